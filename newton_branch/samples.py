@@ -1,0 +1,82 @@
+"""Sample types of residual arguments (paper Sec. III-A) and the kinematic helpers over them.
+
+A *sample* is a Warp struct holding one block's state and a zero-initialized perturbation in its
+coordinates; a residual is a function of samples and values, linear in the perturbations where it
+is linearized (its rows are the derivative with respect to them).
+
+* ``Body``: one body twist ``x_b``. ``pose`` is the body's world pose; ``value`` the twist
+  perturbation ``(v, w)`` in Newton's convention (world frame, linear part at the world origin), so
+  a point ``p`` of the body moves by ``v + w x p``.
+* ``Dof``: one scalar joint dof: ``q`` its coordinate, ``value`` its perturbation.
+* ``Tangent``: a whole block of width ``w`` (a joint tangent ``u_b`` or a free block): ``value``
+  is a ``vector(w)``; ``Tangent.struct(w)`` gives the struct for a width.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import warp as wp
+
+
+@wp.struct
+class Body:
+    """Body sample: world ``pose`` (``wp.transform``) and twist perturbation ``value`` ``(v, w)``."""
+
+    pose: wp.transform
+    value: wp.spatial_vector
+
+
+@wp.struct
+class Dof:
+    """Dof sample: joint coordinate ``q`` [m or rad] and its perturbation ``value``."""
+
+    q: wp.float32
+    value: wp.float32
+
+
+class Tangent:
+    """Marker for a block sample of any width; ``Tangent.struct(w)`` is the Warp struct of width ``w``."""
+
+    @staticmethod
+    @functools.lru_cache(maxsize=None)
+    def struct(width: int):
+        vec = wp.types.vector(length=width, dtype=wp.float32)
+        cls = type(f"Tangent{width}", (), {"__annotations__": {"value": vec}, "__doc__": f"Tangent sample of width {width}."})
+        cls.__module__ = __name__
+        return wp.struct(cls)
+
+
+SAMPLE_TYPES = {Body: "twist", Dof: "dof", Tangent: "tangent"}
+"""Sample type -> the kind of block slice it binds to (``"tangent"`` also accepts free blocks)."""
+
+
+@wp.func
+def position(b: Body, p: wp.vec3) -> wp.vec3:
+    """World position of the body-frame point ``p`` [m] under the perturbation ``b.value``.
+
+    ``transform_point(pose, p) + v + w x transform_point(pose, p)``: linear in ``b.value``; its
+    rows are Newton's analytic position rows ``v + w x p_world`` per motion-subspace column.
+    """
+    pw = wp.transform_point(b.pose, p)
+    return pw + wp.spatial_top(b.value) + wp.cross(wp.spatial_bottom(b.value), pw)
+
+
+@wp.func
+def rotation_error(b: Body, target: wp.quat, offset: wp.quat) -> wp.vec3:
+    """Axis-angle error [rad] of the frame ``pose.q * offset`` against ``target``, perturbed by ``w``.
+
+    Newton's rotation residual (``IKObjectiveRotation``, short arc): the axis-angle of
+    ``(q * offset) * target^-1``, plus the angular perturbation ``w`` (its rows are ``w`` per
+    motion-subspace column, as Newton's analytic rotation rows).
+    """
+    actual = wp.transform_get_rotation(b.pose) * offset
+    q_err = actual * wp.quat_inverse(target)
+    if wp.dot(actual, target) < 0.0:
+        q_err = -q_err
+    v_norm = wp.sqrt(q_err[0] * q_err[0] + q_err[1] * q_err[1] + q_err[2] * q_err[2])
+    err = wp.vec3(2.0 * q_err[0], 2.0 * q_err[1], 2.0 * q_err[2])
+    if v_norm > 1.0e-8:
+        angle = 2.0 * wp.atan2(v_norm, q_err[3])
+        err = wp.vec3(q_err[0], q_err[1], q_err[2]) * (angle / v_norm)
+    return err + wp.spatial_bottom(b.value)

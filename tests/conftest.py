@@ -1,0 +1,44 @@
+"""Shared fixtures: robot files from ../shared/robots and their articulations (loaded once)."""
+
+from __future__ import annotations
+
+import functools
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_ROBOTS = Path(os.environ.get("NEWTON_BRANCH_ROBOTS", ROOT.parent / "shared" / "robots"))
+
+G1 = SHARED_ROBOTS / "unitree_g1" / "g1_29dof_rev_1_0.urdf"
+G1_MJCF = SHARED_ROBOTS / "unitree_g1" / "g1_29dof_rev_1_0.xml"
+H1 = SHARED_ROBOTS / "unitree_h1_with_hand" / "h1_with_hand.urdf"
+
+ROBOT_FILES = {
+    "ur10": (SHARED_ROBOTS / "ur10" / "ur10.urdf", False),
+    "fr3": (SHARED_ROBOTS / "franka_fr3" / "fr3_franka_hand.urdf", False),
+    "allegro": (SHARED_ROBOTS / "allegro_hand" / "allegro_hand_description_right.urdf", False),
+    "anymal": (SHARED_ROBOTS / "anymal_c" / "anymal.urdf", True),
+    "g1": (G1, True),
+    "g1_hands": (SHARED_ROBOTS / "unitree_g1" / "g1_29dof_with_hand_rev_1_0.urdf", True),
+    "h1": (H1, True),
+}
+
+
+@functools.lru_cache(maxsize=None)
+def load(path: str, floating: bool):
+    from newton_branch.adapters.robots import load_robot
+
+    return load_robot(path, floating=floating)
+
+
+def robot_or_skip(path: Path, floating: bool):
+    if not path.is_file():
+        pytest.skip(f"robot file {path} not present (../shared/robots)")
+    return load(str(path), floating).articulation
+
+
+@pytest.fixture(scope="session")
+def g1():
+    return robot_or_skip(G1, True)
