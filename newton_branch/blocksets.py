@@ -234,11 +234,12 @@ class BlockSlice:
         return self.owner.name
 
     def describe(self) -> str:
-        """Short text like ``x[left_hand, right_hand]`` or ``u.dofs[0..34, 1..127]``."""
-        els = _range_text([self.owner.element_label(i) for i in self.elements], self.elements)
+        """Short text like ``x[left_hand, right_hand]``, ``u.dofs[0:35, 1:128]`` (elements, then frames)."""
+        labels = [self.owner.element_label(i) for i in self.elements]
+        els = _range_text(self.elements) if len(labels) > 4 else ", ".join(labels)
         if self.base.frames is None:
             return f"{self.owner.name}[{els}]"
-        return f"{self.owner.name}[{els}, {_range_text([str(t) for t in self.frames], self.frames)}]"
+        return f"{self.owner.name}[{els}; frames {_range_text(self.frames)}]"
 
     def __repr__(self):
         return f"<BlockSlice {self.describe()}>"
@@ -304,10 +305,11 @@ def _positive_int(v, what: str) -> int:
     return v
 
 
-def _range_text(labels: list[str], idx) -> str:
+def _range_text(idx) -> str:
+    """``3``, ``0:35`` for a contiguous run, else the list."""
     idx = list(idx)
-    if len(idx) > 3 and idx == list(range(idx[0], idx[0] + len(idx))):
-        return f"{idx[0]}..{idx[-1]}"
-    if len(labels) > 4:
-        return ", ".join(labels[:3]) + f", ... ({len(labels)})"
-    return ", ".join(labels)
+    if len(idx) == 1:
+        return str(idx[0])
+    if idx == list(range(idx[0], idx[0] + len(idx))):
+        return f"{idx[0]}:{idx[-1] + 1}"
+    return "[" + ", ".join(map(str, idx[:6])) + (", ..." if len(idx) > 6 else "") + "]"

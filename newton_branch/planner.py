@@ -284,8 +284,9 @@ class _Planner:
         parent = [-1] * n_fronts
         n_own = [0] * n_fronts
         for _, _, _, m in self.fronts:
-            if m >= 0:
-                f, g = self.src_producer[m], self.src_consumer[m]
+            g = self.src_consumer.get(m, -1)
+            if g >= 0:  # (a message on twists fixed to the world is a constant: never consumed)
+                f = self.src_producer[m]
                 parent[f] = g
                 n_own[f] = sum(widths[b] for b in {e[2] for e in self.final_entries[m]})
         level = [1] * n_fronts

@@ -8,7 +8,7 @@ selected frames of the samples, a value array has leading shape
 * ``(E,)``, ``(Ts, E)`` or ``(B, Ts, E)`` for sets with one,
 
 followed by the shape of the annotated type (``(3,)`` for ``wp.vec3``, ``(4,)`` for ``wp.quat``).
-A Python scalar, tuple or Warp value is shared by all samples.
+A Python scalar, tuple, Warp value or array of just the type's shape is shared by all samples.
 """
 
 from __future__ import annotations
@@ -198,7 +198,7 @@ class Problem:
                     f"it needs blocks of one nonzero width (e.g. twists, or free blocks)"
                 )
             (w,) = widths
-            _check_array(label, "M", term.M, _leading_shapes(sl, framed) + [()], (w, w), "f", None)
+            _check_array(label, "M", term.M, _leading_shapes(sl, framed), (w, w), "f", None)
         else:
             _check_weight(label, term.weight, sl, framed, per_dof=sl.kind in ("tangent", "dof"))
         kind = "quadratic" if isinstance(term, Quadratic) else "damping"
@@ -208,7 +208,7 @@ class Problem:
 def _leading_shapes(sl: BlockSlice, framed: bool, count: int | None = None) -> list[tuple]:
     E = len(sl.elements) if count is None else count
     B, T = sl.base.instances, len(sl.frames)
-    return [(E,), (T, E), (B, T, E)] if framed else [(E,), (B, E)]
+    return [(), (E,), (T, E), (B, T, E)] if framed else [(), (E,), (B, E)]
 
 
 def _shape_text(shapes) -> str:

@@ -34,9 +34,15 @@ def value_type_shape(t) -> tuple[tuple[int, ...], str] | None:
 
 
 def type_name(t) -> str:
+    """``br.Body``, ``wp.vec3``, ``float``: how a user writes the type."""
     if t in SAMPLE_TYPES:
         return f"br.{t.__name__}"
-    return getattr(t, "__name__", str(t))
+    if t in (float, int, bool):
+        return t.__name__
+    name = wp.types.type_repr(t)
+    if name.endswith("f") and name[:-1] in ("vec2", "vec3", "vec4", "quat", "transform", "mat22", "mat33", "mat44", "spatial_vector", "spatial_matrix"):
+        name = name[:-1]
+    return f"wp.{name}"
 
 
 class Residual:

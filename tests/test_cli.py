@@ -1,0 +1,59 @@
+"""The ``newton-branch plan`` command: table and JSON output, errors."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from newton_branch.adapters.cli import main
+
+from conftest import G1, robot_or_skip
+
+
+def run(capsys, *argv):
+    rc = main(list(argv))
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_plan_default_robot_prints_the_report(capsys):
+    rc, out, _ = run(capsys, "plan")
+    assert rc == 0
+    assert "quadruped.urdf" in out and "12 bodies, 12 dofs, fixed root" in out
+    assert "nnz(L)" in out and "fronts          12" in out
+
+
+@pytest.mark.parametrize(
+    "args,expected",
+    [
+        (["--order", "tree"], (30, 3, 11, 6, 224)),
+        (["--order", "dense"], (1, 1, 1, 0, 630)),
+        (["--order", "frames", "--frames", "128"], (128, 2, 128, 35, 236215)),
+        (["--order", "frames", "--time", "cyclic", "--frames", "128"], (128, 3, 8, 70, 383215)),
+    ],
+)
+def test_plan_g1_json(capsys, args, expected):
+    robot_or_skip(G1, True)
+    rc, out, _ = run(capsys, "plan", str(G1), "--floating", *args, "--json")
+    assert rc == 0
+    d = json.loads(out)
+    assert (d["fronts"], len(d["classes"]), d["depth"], d["max_separator"], d["nnz_L"]) == expected
+    assert d["storage_bytes"] > 0 and d["flops"] > 0 and d["dofs"] == 35 and d["free_roots"] == ["pelvis"]
+
+
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["--order", "frames"], "--order frames needs a horizon"),
+        (["--time", "cyclic"], "--time cyclic applies to --order frames only"),
+        (["--frames", "1"], "--frames must be at least 2"),
+        (["--ee", "no_such_link"], "no body named 'no_such_link'"),
+        (["/no/such/robot.urdf"], "not found"),
+        (["--instances", "1000", "--memory-budget", "1 MiB"], "over the memory_budget of 1.0 MiB"),
+    ],
+)
+def test_plan_errors(capsys, args, message):
+    rc, out, err = run(capsys, "plan", *args)
+    assert rc == 2 and out == ""
+    assert message in err

@@ -1,0 +1,57 @@
+"""The kinematic helpers over br.Body samples, evaluated in a Warp kernel on the CPU."""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+import newton_branch as br
+
+
+@wp.kernel
+def _eval(poses: wp.array(dtype=wp.transform), twists: wp.array(dtype=wp.spatial_vector), p: wp.vec3, target: wp.quat,
+          pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    b = br.Body()
+    b.pose = poses[i]
+    b.value = twists[i]
+    pos[i] = br.position(b, p)
+    rot[i] = br.rotation_error(b, target, wp.quat_identity())
+
+
+def _quat_to_matrix(q):
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def test_position_and_rotation_error_match_numpy():
+    rng = np.random.default_rng(7)
+    n = 16
+    q = rng.standard_normal((n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    t = rng.standard_normal((n, 3))
+    tw = rng.standard_normal((n, 6)) * 0.1
+    p = np.array([0.1, -0.2, 0.3])
+    poses = wp.array(np.concatenate([t, q], axis=1).astype(np.float32), dtype=wp.transform, device="cpu")
+    twists = wp.array(tw.astype(np.float32), dtype=wp.spatial_vector, device="cpu")
+    pos = wp.full(n, wp.vec3(np.nan, np.nan, np.nan), dtype=wp.vec3, device="cpu")
+    rot = wp.full(n, wp.vec3(np.nan, np.nan, np.nan), dtype=wp.vec3, device="cpu")
+    target = np.array([0.0, 0.0, np.sin(0.25), np.cos(0.25)])
+    wp.launch(_eval, dim=n, inputs=[poses, twists, wp.vec3(*p), wp.quat(*target)], outputs=[pos, rot], device="cpu")
+    for i in range(n):
+        pw = _quat_to_matrix(q[i]) @ p + t[i]
+        np.testing.assert_allclose(pos.numpy()[i], pw + tw[i, :3] + np.cross(tw[i, 3:], pw), rtol=1e-5, atol=1e-5)
+        # axis-angle of R * Rt^T (short arc), plus the angular perturbation
+        R = _quat_to_matrix(q[i]) @ _quat_to_matrix(target).T
+        angle = np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))
+        axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / (2 * np.sin(angle))
+        np.testing.assert_allclose(rot.numpy()[i], axis * angle + tw[i, 3:], rtol=1e-4, atol=1e-4)
+
+
+def test_tangent_struct_has_the_width():
+    s = br.Tangent.struct(5)
+    assert s is br.Tangent.struct(5)
+    v = s()
+    assert len(v.value) == 5
