@@ -144,22 +144,14 @@ def build_layout(sym, fronts, n_sources: int, recoveries, columns: int = 1) -> L
         rw += (f.n_e + f.n_s) * columns
     # Sources of one term are contiguous and share a slot size.
     slot_offset, sw = [], 0
-    src_term, src_width, terms = sym.src_term, sym.src_width, sym.terms
-    start = 0
-    while start < sym.n_sources:
-        ti = src_term[start]
-        end = start
-        while end < sym.n_sources and src_term[end] == ti:
-            end += 1
-        term = terms[ti]
-        if term.stored:
-            w = src_width[start]
+    for term, (start, end) in zip(sym.terms, sym.term_sources):
+        if term.stored and end > start:
+            w = sym.src_width[start]
             size = w * w + w + term.rows
             slot_offset.extend(range(sw, sw + (end - start) * size, size))
             sw += (end - start) * size
         else:
             slot_offset.extend([-1] * (end - start))
-        start = end
     slot_offset.extend([-1] * (n_sources - sym.n_sources))  # messages live in their front's C
     solution, xw = [-1] * sym.n_blocks, 0
     widths = sym.widths

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import gc
+from operator import itemgetter
 
 from .order import ELIMINATE, SUBSTITUTE, Order
 from .plan_types import Front, FrontClass, Plan, Recoveries, build_layout
@@ -76,19 +77,27 @@ def _no_gc():
             gc.enable()
 
 
-def _check_actions(sym, order: Order, actions) -> dict:
+def _check_actions(sym, order: Order, actions) -> list:
     """Reject an order that eliminates or substitutes a block twice or leaves blocks behind.
 
-    Returns the action position of every block (where it leaves the live set)."""
-    done = {}
+    Returns the action position of every block (where it leaves the live set; -1: never)."""
+    done = [-1] * sym.n_blocks
     kinds, widths = sym.kinds, sym.widths
+    count = 0
     for i, (ri, op, payload) in enumerate(actions):
-        for blk in (payload,) if op == SUBSTITUTE else payload:
-            if blk in done or (op == ELIMINATE and kinds[blk] == "twist"):
+        if op == SUBSTITUTE:
+            if done[payload] >= 0:
+                _action_error(sym, order, actions, ri, op, payload, done)
+            done[payload] = i
+            count += 1
+            continue
+        for blk in payload:
+            if done[blk] >= 0 or kinds[blk] == "twist":
                 _action_error(sym, order, actions, ri, op, blk, done)
             done[blk] = i
-    if len(done) != sym.n_blocks:
-        missing = [blk for blk in range(sym.n_blocks) if blk not in done and (widths[blk] or kinds[blk] == "twist")]
+        count += len(payload)
+    if count != sym.n_blocks:
+        missing = [blk for blk in range(sym.n_blocks) if done[blk] < 0 and (widths[blk] or kinds[blk] == "twist")]
         if missing:
             names = ", ".join(sym.label(b) for b in missing[:4])
             more = f" and {len(missing) - 4} more" if len(missing) > 4 else ""
@@ -110,6 +119,9 @@ def _action_error(sym, order, actions, ri, op, blk, done):
     )
 
 
+_block_of = itemgetter(2)
+
+
 class _Planner:
     """Planner state (see the module docstring).
 
@@ -117,30 +129,29 @@ class _Planner:
     substituted twists (dead ones are skipped when read). Sources with a single entry on an unknown
     block never change before that block is eliminated and are kept apart in ``unary``."""
 
-    def __init__(self, sym, order: Order, position: dict):
+    def __init__(self, sym, order: Order, position: list):
         self.sym = sym
         self.order = order
         self.position = position
         self.widths = sym.widths
         self.entries = list(sym.src_entries)  # None once assembled into a front
         self.final_entries = list(sym.src_entries)
-        kinds = sym.kinds
+        self.n_orig = sym.n_sources  # ids from here on are messages
         block_srcs = [[] for _ in range(sym.n_blocks)]
         unary = [[] for _ in range(sym.n_blocks)]
         twisty = set()  # sources with an entry on a twist: rewritten when assembled
-        for s, es in enumerate(self.entries):
-            if len(es) == 1:
-                blk = es[0][2]
-                if kinds[blk] != "twist":
-                    unary[blk].append(s)
-                else:
-                    block_srcs[blk].append(s)
-                    twisty.add(s)
-            else:
-                for e in es:
+        entries = self.entries
+        for term, (start, end) in zip(sym.terms, sym.term_sources):
+            on_twists = any(sl.kind == "twist" for sl in term.samples)
+            if len(term.samples) == 1 and not on_twists:  # one entry on an unknown block
+                for s in range(start, end):
+                    unary[entries[s][0][2]].append(s)
+                continue
+            for s in range(start, end):
+                for e in entries[s]:
                     block_srcs[e[2]].append(s)
-                    if kinds[e[2]] == "twist":
-                        twisty.add(s)
+            if on_twists:
+                twisty.update(range(start, end))
         self.block_srcs, self.unary, self.twisty = block_srcs, unary, twisty
         self.live = bytearray([1]) * sym.n_blocks
         self.chains = [(None, 0)]  # chain id -> (first factor, rest of the chain); 0: identity
@@ -148,6 +159,9 @@ class _Planner:
         self.has_x = {key: r.set.has_frame_change for key, r in sym.ranges.items() if r.set.kind == "twist"}
         self.version = 0  # SUBSTITUTE count: expansions computed at an older count are stale
         self._expansion = {}  # twist -> (version, [(block, width, chain), ...])
+        self._relative = {}  # (twist set, body, live ancestor body) -> frame-relative expansion
+        self._entry_memo = {}  # (twist, slot_lo, slot_hi) -> (version, expanded entries)
+        self._tangent_range = {key: sym.ranges[r.set.tangents.key] for key, r in sym.ranges.items() if r.set.kind == "twist"}
         self.src_producer = {}  # message source -> producing front
         self.src_consumer = {}  # message source -> consuming front
         self.fronts = []
@@ -192,39 +206,73 @@ class _Planner:
         self.sub_order.append(x)
 
     def expansion(self, x: int) -> list:
-        """``[(block, width, chain)]``: the substituted twist ``x`` over the live blocks, now."""
+        """``[(block, width, chain)]``: the substituted twist ``x`` over the live blocks, now.
+
+        It depends only on the body and on its first live ancestor twist, so it is kept per
+        ``(twist set, body, live ancestor)`` in frame-relative form and shared by every frame."""
         memo = self._expansion.get(x)
         if memo is not None and memo[0] == self.version:
             return memo[1]
-        sym = self.sym
-        p, ub = sym.twist_parent[x], sym.twist_tangent[x]
+        sym, live = self.sym, self.live
+        twist_parent = sym.twist_parent
         set_key, body = sym.twist_body[x]
-        out = []
-        if p >= 0:
-            fx = ("X", set_key, body) if self.has_x[set_key] else None
-            if self.live[p]:
-                out.append((p, 6, self._cons(fx, 0) if fx else 0))
-            else:
-                for blk, w, ch in self.expansion(p):
-                    out.append((blk, w, self._cons(fx, ch) if fx else ch))
-        if ub >= 0:
-            out.append((ub, self.widths[ub], self._cons(("S", set_key, body), 0)))
+        anc = twist_parent[x]
+        while anc >= 0 and not live[anc]:
+            anc = twist_parent[anc]
+        anc_body = sym.twist_body[anc][1] if anc >= 0 else -1
+        rel = self._relative.get((set_key, body, anc_body))
+        if rel is None:
+            rel = self._relative[(set_key, body, anc_body)] = self._relative_expansion(set_key, body, anc_body)
+        xr = sym.ranges[set_key]
+        ur = self._tangent_range[set_key]
+        t = (x - xr.base) // xr.n_elements
+        xbase, ubase = xr.base + t * xr.n_elements, ur.base + t * ur.n_elements
+        out = [((xbase if is_twist else ubase) + b, w, ch) for is_twist, b, w, ch in rel]
         self._expansion[x] = (self.version, out)
         return out
 
+    def _relative_expansion(self, set_key, body: int, anc_body: int) -> list:
+        """``[(is_twist, body, width, chain)]`` of ``x_body`` substituted up to the live ``x_anc_body``."""
+        robot = self.sym.ranges[set_key].set.robot
+        has_x = self.has_x[set_key]
+        path = []  # substituted twists from x_body up to (excluding) the live ancestor
+        b = body
+        while b >= 0 and b != anc_body:
+            path.append(b)
+            b = robot.parent[b]
+
+        def through(i: int, chain: int) -> int:  # prepend X factors of path[0..i-1]
+            if has_x:
+                for y in reversed(path[:i]):
+                    chain = self._cons(("X", set_key, y), chain)
+            return chain
+
+        out = []
+        for i, y in enumerate(path):
+            if robot.dof_width[y]:
+                out.append((False, y, robot.dof_width[y], through(i, self._cons(("S", set_key, y), 0))))
+        if anc_body >= 0:
+            out.append((True, anc_body, 6, through(len(path), 0)))
+        return out
+
     def _resolve(self, es: tuple) -> tuple:
-        """A source's entries with every substituted twist expanded (``es`` itself if none is)."""
-        live = self.live
+        """A source's entries with every substituted twist expanded over the live blocks."""
+        live, kinds = self.live, self.sym.kinds
         out = []
         for e in es:
             blk = e[2]
-            if live[blk] or self.sym.kinds[blk] != "twist":
+            if live[blk] or kinds[blk] != "twist":
                 out.append(e)
             else:
-                lo, hi = e[0], e[1]
-                for tb, w, ch in self.expansion(blk):
-                    out.append((lo, hi, tb, 0, w, ch))
+                out.extend(self._expanded_entries(blk, e[0], e[1]))
         return tuple(out)
+
+    def _expanded_entries(self, x: int, lo: int, hi: int) -> list:
+        key = (x, lo, hi)
+        memo = self._entry_memo.get(key)
+        if memo is None or memo[0] != self.version:
+            memo = self._entry_memo[key] = (self.version, [(lo, hi, tb, 0, w, ch) for tb, w, ch in self.expansion(x)])
+        return memo[1]
 
     def eliminate(self, V: tuple):
         entries, block_srcs, widths = self.entries, self.block_srcs, self.widths
@@ -235,8 +283,8 @@ class _Planner:
             dynamic.update(block_srcs[v])
             F.extend(self.unary[v])
         sep = set()
-        final, producer, consumer = self.final_entries, self.src_producer, self.src_consumer
-        resolve, twisty = self._resolve, self.twisty
+        final, consumer = self.final_entries, self.src_consumer
+        resolve, twisty, n_orig = self._resolve, self.twisty, self.n_orig
         for s in dynamic:
             es = entries[s]
             if es is None:
@@ -244,15 +292,13 @@ class _Planner:
             F.append(s)
             if s in twisty:
                 es = final[s] = resolve(es)
-            for e in es:
-                sep.add(e[2])
-            if s in producer:
+            sep.update(map(_block_of, es))
+            if s >= n_orig:  # a message
                 consumer[s] = fi
             entries[s] = None
         F.sort()
         sep.difference_update(V)
-        pos = self.position
-        sep = tuple(sorted(sep, key=lambda b: (pos[b], b)))
+        sep = tuple(sorted(sorted(sep), key=self.position.__getitem__))
         message = -1
         if sep:
             message = len(entries)
@@ -268,7 +314,7 @@ class _Planner:
             es = tuple(es)
             entries.append(es)
             final.append(es)
-            producer[message] = fi
+            self.src_producer[message] = fi
         for v in V:
             self.live[v] = 0
             self.front_of[v] = fi
@@ -277,8 +323,9 @@ class _Planner:
 
     def finish(self) -> Plan:
         sym, widths = self.sym, self.widths
-        for s, es in enumerate(self.entries):
-            if es is not None and s in self.twisty:  # never assembled: substituted into the world
+        for s in self.twisty:
+            es = self.entries[s]
+            if es is not None:  # never assembled: every entry was substituted into the world
                 self.final_entries[s] = self._resolve(es)
         n_fronts = len(self.fronts)
         parent = [-1] * n_fronts

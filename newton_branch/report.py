@@ -12,10 +12,17 @@ Pure Python.
 
 from __future__ import annotations
 
+import bisect
+import heapq
+from collections import Counter
 from dataclasses import dataclass
+from operator import itemgetter
 
 from .plan_types import FLOAT_BYTES, Plan
 from .units import format_bytes
+
+
+_lo_chain = itemgetter(0, 5)
 
 
 def _factor_flops(n_e: int, n_s: int) -> int:
@@ -54,20 +61,28 @@ def _assembly_flops(plan: Plan) -> int:
         return w * units + 2 * kw + 2 * kw * k
 
     total = 0
-    n_orig = sym.n_sources
-    original, src_width, src_term = sym.src_entries, sym.src_width, sym.src_term
-    same_cost = {}  # unchanged sources of one term share their structure up to block widths
-    for s, es in enumerate(plan.source_entries):
-        if s < n_orig:
-            if es is original[s]:
-                key = (src_term[s], src_width[s])
-                cost = same_cost.get(key)
-                if cost is None:
-                    cost = same_cost[key] = source_flops(src_width[s], es)
-                total += cost
-            else:
-                total += source_flops(src_width[s], es)
-        elif es:
+    final = plan.source_entries
+    for term, (start, end) in zip(sym.terms, sym.term_sources):
+        if end == start:
+            continue
+        widths = sym.src_width[start:end]
+        if not any(sl.kind == "twist" for sl in term.samples):
+            # recipes never rewritten: one cost per slot width
+            for w, count in Counter(widths).items():
+                k = start + widths.index(w)
+                total += count * source_flops(w, final[k])
+            continue
+        # Sources of one term whose recipes carry the same chains at the same slot offsets cost the same.
+        same_cost = {}
+        for s in range(start, end):
+            es = final[s]
+            key = tuple(map(_lo_chain, es))
+            cost = same_cost.get(key)
+            if cost is None:
+                cost = same_cost[key] = source_flops(widths[s - start], es)
+            total += cost
+    for es in final[sym.n_sources:]:
+        if es:
             total += source_flops(es[-1][1], es)
     return total
 
@@ -128,15 +143,18 @@ class PlanReport:
         factor = sum(_factor_flops(f.n_e, f.n_s) for f in plan.fronts)
         solve = sum(_solve_flops(f.n_e, f.n_s) for f in plan.fronts) + _recovery_flops(plan)
         assembly = _assembly_flops(plan)
-        rides = sorted(plan.rides.items(), key=lambda kv: (-kv[1], kv[0]))
+        widest = heapq.nsmallest(5, plan.rides.items(), key=lambda kv: (-kv[1], kv[0]))
+        blocks = sorted(plan.rides)
         by_set = {}
-        for blk, n in plan.rides.items():
-            name = sym.set_name(blk)
-            by_set[name] = by_set.get(name, 0) + n
+        for r in sorted(sym.ranges.values(), key=lambda r: r.base):
+            lo = bisect.bisect_left(blocks, r.base)
+            hi = bisect.bisect_left(blocks, r.base + r.n_elements * r.n_frames)
+            if hi > lo:
+                by_set[r.set.name] = by_set.get(r.set.name, 0) + sum(map(plan.rides.__getitem__, blocks[lo:hi]))
         widening = {
             "total_rides": sum(plan.rides.values()),
             "by_set": by_set,
-            "widest": [[sym.label(b), n] for b, n in rides[:5]],
+            "widest": [[sym.label(b), n] for b, n in widest],
         }
         empty = [f for f in plan.fronts if not f.sources]
         warnings = ()

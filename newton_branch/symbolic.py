@@ -14,6 +14,7 @@ the planner's SUBSTITUTE grows chains).
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass, field
 
 from .blocksets import BlockSet, BlockSlice, TwistSet
@@ -65,6 +66,7 @@ class SymbolicProblem:
         src_sample: Sample (or block) index of every source within its term.
         src_width: Slot width of every source.
         src_entries: Entries of every source, a tuple of 6-tuples (see the module docstring).
+        term_sources: ``(start, end)`` source-id range of every term (sources are numbered term by term).
     """
 
     instances: int
@@ -79,6 +81,7 @@ class SymbolicProblem:
     src_sample: list = field(default_factory=list)
     src_width: list = field(default_factory=list)
     src_entries: list = field(default_factory=list)
+    term_sources: list = field(default_factory=list)
 
     @property
     def n_blocks(self) -> int:
@@ -102,20 +105,29 @@ class SymbolicProblem:
             return [[r.base + t * r.n_elements + b for b in body] for t in sl.frames]
         return [[r.base + t * r.n_elements + e for e in sl.elements] for t in sl.frames]
 
+    def _range_of(self, block: int) -> SetRange | None:
+        bases = self.__dict__.get("_bases")
+        if bases is None or len(bases[0]) != len(self.ranges):
+            rs = sorted(self.ranges.values(), key=lambda r: r.base)
+            bases = self.__dict__["_bases"] = ([r.base for r in rs], rs)
+        i = bisect.bisect_right(bases[0], block) - 1
+        if i < 0:
+            return None
+        r = bases[1][i]
+        return r if block < r.base + r.n_elements * r.n_frames else None
+
     def label(self, block: int) -> str:
         """Readable block name such as ``u[left_wrist_yaw_link]@7``."""
-        for r in self.ranges.values():
-            if r.base <= block < r.base + r.n_elements * r.n_frames:
-                t, e = divmod(block - r.base, r.n_elements)
-                text = f"{r.set.name}[{r.set.element_label(e)}]"
-                return f"{text}@{t}" if r.set.frames is not None else text
-        return f"block{block}"
+        r = self._range_of(block)
+        if r is None:
+            return f"block{block}"
+        t, e = divmod(block - r.base, r.n_elements)
+        text = f"{r.set.name}[{r.set.element_label(e)}]"
+        return f"{text}@{t}" if r.set.frames is not None else text
 
     def set_name(self, block: int) -> str:
-        for r in self.ranges.values():
-            if r.base <= block < r.base + r.n_elements * r.n_frames:
-                return r.set.name
-        return "?"
+        r = self._range_of(block)
+        return r.set.name if r is not None else "?"
 
 
 def build(instances: int, terms: list[TermSpec]) -> SymbolicProblem:
@@ -131,10 +143,12 @@ def build(instances: int, terms: list[TermSpec]) -> SymbolicProblem:
         if isinstance(r.set, TwistSet):
             _relate_twists(sym, r)
     for ti, term in enumerate(terms):
+        start = sym.n_sources
         if term.kind == "residual":
             _residual_sources(sym, ti, term)
         else:
             _block_sources(sym, ti, term.samples[0])
+        sym.term_sources.append((start, sym.n_sources))
     return sym
 
 
@@ -157,13 +171,14 @@ def _relate_twists(sym: SymbolicProblem, r: SetRange):
     x: TwistSet = r.set
     robot = x.robot
     ur = sym.ranges[x.tangents.key]
+    parent = [p if p >= 0 else None for p in robot.parent]
+    bodies = [(x.key, b) for b in range(r.n_elements)]
     for t in range(r.n_frames):
-        for b in range(r.n_elements):
-            blk = r.base + t * r.n_elements + b
-            p = robot.parent[b]
-            sym.twist_parent[blk] = -1 if p < 0 else r.base + t * r.n_elements + p
-            sym.twist_tangent[blk] = ur.base + t * ur.n_elements + b if robot.dof_width[b] else -1
-            sym.twist_body[blk] = (x.key, b)
+        xb, ub = r.base + t * r.n_elements, ur.base + t * ur.n_elements
+        lo, hi = xb, xb + r.n_elements
+        sym.twist_parent[lo:hi] = [-1 if p is None else xb + p for p in parent]
+        sym.twist_tangent[lo:hi] = [ub + b if d else -1 for b, d in enumerate(robot.dof_width)]
+        sym.twist_body[lo:hi] = bodies
 
 
 def _residual_sources(sym: SymbolicProblem, ti: int, term: TermSpec):
@@ -179,13 +194,8 @@ def _residual_sources(sym: SymbolicProblem, ti: int, term: TermSpec):
             cols = [0] * len(ids)
         per_arg.append((width, width + w, ids, cols, w))
         width += w
-    n = term.samples[0].n_samples
-    if len(per_arg) == 1:
-        ((lo, hi, ids, cols, w),) = per_arg
-        entries = [((lo, hi, blk, c, c + w, 0),) for blk, c in zip(ids, cols)]
-    else:
-        entries = [tuple((lo, hi, ids[s], cols[s], cols[s] + w, 0) for lo, hi, ids, cols, w in per_arg) for s in range(n)]
-    _add_sources(sym, ti, width, entries)
+    per_arg_entries = [[(lo, hi, blk, c, c + w, 0) for blk, c in zip(ids, cols)] for lo, hi, ids, cols, w in per_arg]
+    _add_sources(sym, ti, width, list(zip(*per_arg_entries)))
 
 
 def _block_sources(sym: SymbolicProblem, ti: int, sl: BlockSlice):
