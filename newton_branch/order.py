@@ -45,11 +45,12 @@ class Order:
     def describe(self) -> str:
         return " + ".join(r.describe() for r in self.recipes) or "(empty)"
 
-    def actions(self, sym):
-        """Yield ``(recipe_index, op, payload)`` for every action, resolved against ``sym``."""
+    def actions(self, sym) -> list:
+        """``[(recipe_index, op, payload)]`` for every action, resolved against ``sym``."""
+        out = []
         for i, recipe in enumerate(self.recipes):
-            for op, payload in recipe.actions(sym):
-                yield i, op, payload
+            out.extend([(i, op, payload) for op, payload in recipe.actions(sym)])
+        return out
 
     def __repr__(self):
         return f"<Order {self.describe()}>"
@@ -75,25 +76,23 @@ class _Recipe:
             )
         return r
 
-    def _substitutions(self, sym, sl: BlockSlice):
+    def _substitutions(self, sym, sl: BlockSlice) -> list:
         """SUBSTITUTE actions for the twists of a tangent slice, per frame, leaves first."""
         x = sl.base.twists if isinstance(sl.base, TangentSet) else None
         if x is None or x.key not in sym.ranges:
-            return
+            return []
         r = sym.ranges[x.key]
         selected = set(sl.elements)
         post = [b for b in sl.base.robot.postorder if b in selected]
-        for t in sl.frames:
-            base = r.base + t * r.n_elements
-            for b in post:
-                yield SUBSTITUTE, base + b
+        return [(SUBSTITUTE, r.base + t * r.n_elements + b) for t in sl.frames for b in post]
 
-    def actions(self, sym):
+    def actions(self, sym) -> list:
+        """``[(op, payload)]`` of this recipe."""
         for sl in self.slices:
             self._range(sym, sl)
-        yield from getattr(self, "_actions_" + self.name)(sym)
+        return getattr(self, "_actions_" + self.name)(sym)
 
-    def _actions_tree(self, sym):
+    def _actions_tree(self, sym) -> list:
         (sl,) = self.slices
         u = sl.base
         ur = sym.ranges[u.key]
@@ -101,27 +100,28 @@ class _Recipe:
         width = u.robot.dof_width
         selected = set(sl.elements)
         post = [b for b in u.robot.postorder if b in selected]
+        out = []
         for t in sl.frames:
             ub = ur.base + t * ur.n_elements
             xb = xr.base + t * xr.n_elements if xr is not None else -1
             for b in post:
                 if xr is not None:
-                    yield SUBSTITUTE, xb + b
+                    out.append((SUBSTITUTE, xb + b))
                 if width[b]:
-                    yield ELIMINATE, (ub + b,)
+                    out.append((ELIMINATE, (ub + b,)))
+        return out
 
-    def _actions_dense(self, sym):
+    def _actions_dense(self, sym) -> list:
         (sl,) = self.slices
         u = sl.base
-        yield from self._substitutions(sym, sl)
+        out = self._substitutions(sym, sl)
         ur = sym.ranges[u.key]
         bodies = sorted((b for b in sl.elements if u.robot.dof_width[b]), key=lambda b: u.robot.dof_start[b])
-        for t in sl.frames:
-            if bodies:
-                base = ur.base + t * ur.n_elements
-                yield ELIMINATE, tuple(base + b for b in bodies)
+        if bodies:
+            out += [(ELIMINATE, tuple(ur.base + t * ur.n_elements + b for b in bodies)) for t in sl.frames]
+        return out
 
-    def _frame_blocks(self, sym, t):
+    def _frame_blocks(self, sym, t) -> tuple:
         out = []
         for sl in self.slices:
             if t not in sl.frame_set:
@@ -135,32 +135,32 @@ class _Recipe:
             out.extend(base + e for e in els)
         return tuple(out)
 
-    def _actions_frames(self, sym):
+    def _actions_frames(self, sym) -> list:
+        out = []
         for sl in self.slices:
-            yield from self._substitutions(sym, sl)
-        frames = []
+            out += self._substitutions(sym, sl)
+        frames, seen = [], set()
         for sl in self.slices:
-            frames.extend(t for t in sl.frames if t not in frames)
+            frames += [t for t in sl.frames if t not in seen]
+            seen.update(sl.frames)
+        order = []
         if self.option == "time='cyclic'":
             while len(frames) > 1:
-                for t in frames[1::2]:
-                    blocks = self._frame_blocks(sym, t)
-                    if blocks:
-                        yield ELIMINATE, blocks
+                order += frames[1::2]
                 frames = frames[0::2]
-        for t in frames:
+        order += frames
+        for t in order:
             blocks = self._frame_blocks(sym, t)
             if blocks:
-                yield ELIMINATE, blocks
+                out.append((ELIMINATE, blocks))
+        return out
 
-    def _actions_eliminate(self, sym):
+    def _actions_eliminate(self, sym) -> list:
         (sl,) = self.slices
         blocks = [blk for row in sym.block_ids(sl) for blk in row if sym.widths[blk]]
         if self.option == "together":
-            yield ELIMINATE, tuple(blocks)
-        else:
-            for blk in blocks:
-                yield ELIMINATE, (blk,)
+            return [(ELIMINATE, tuple(blocks))] if blocks else []
+        return [(ELIMINATE, (blk,)) for blk in blocks]
 
 
 def _tangent_slice(u, recipe: str) -> BlockSlice:

@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import contextlib
 import gc
+from collections import Counter
+from itertools import accumulate, repeat
 from operator import itemgetter
 
 from .order import ELIMINATE, SUBSTITUTE, Order
@@ -52,7 +54,7 @@ def plan(problem, order: Order, memory_budget=None) -> Plan:
         sym = problem.symbolic() if hasattr(problem, "symbolic") else problem
         if sym.n_sources == 0:
             raise ValueError("br.plan: the problem has no terms; add residual, quadratic or damping terms first")
-        actions = list(order.actions(sym))
+        actions = order.actions(sym)
         position = _check_actions(sym, order, actions)
         p = _Planner(sym, order, position).run(actions)
     if budget is not None:
@@ -68,11 +70,19 @@ def plan(problem, order: Order, memory_budget=None) -> Plan:
 
 @contextlib.contextmanager
 def _no_gc():
+    """Pause the cyclic collector while planning.
+
+    Planning allocates many small tuples and lists and no reference cycles. Left on, the collector
+    would rescan them over and over; paused, the first young collection afterwards would still scan
+    them all. So they leave as survivors: freeze + unfreeze moves them (with every other live object)
+    to the oldest generation, which the collector visits rarely. Nothing is kept alive longer."""
     enabled = gc.isenabled()
     gc.disable()
     try:
         yield
     finally:
+        gc.freeze()
+        gc.unfreeze()
         if enabled:
             gc.enable()
 
@@ -302,16 +312,14 @@ class _Planner:
         message = -1
         if sep:
             message = len(entries)
-            lo, es = 0, []
+            ws = list(map(widths.__getitem__, sep))
+            ends = list(accumulate(ws))
+            es = tuple(zip([e - w for e, w in zip(ends, ws)], ends, sep, repeat(0), ws, repeat(0)))
             kinds = self.sym.kinds
             for b in sep:
-                w = widths[b]
-                es.append((lo, lo + w, b, 0, w, 0))
-                lo += w
                 block_srcs[b].append(message)
-                if kinds[b] == "twist":
-                    self.twisty.add(message)
-            es = tuple(es)
+            if "twist" in map(kinds.__getitem__, sep):
+                self.twisty.add(message)
             entries.append(es)
             final.append(es)
             self.src_producer[message] = fi
@@ -342,15 +350,15 @@ class _Planner:
             if g >= 0 and level[g] < level[f] + 1:
                 level[g] = level[f] + 1
         classes, class_of, fronts = {}, [], []
-        rides = {}
+        rides = Counter()
+        width_of = widths.__getitem__
         for fi, (V, sep, F, m) in enumerate(self.fronts):
-            n_e = sum(widths[b] for b in V)
-            n_s = sum(widths[b] for b in sep)
+            n_e = sum(map(width_of, V))
+            n_s = sum(map(width_of, sep))
             key = (n_e, n_s, n_own[fi])
             ci = classes.setdefault(key, len(classes))
             class_of.append(ci)
-            for b in sep:
-                rides[b] = rides.get(b, 0) + 1
+            rides.update(sep)
             fronts.append(Front(fi, V, sep, F, m, parent[fi], level[fi], ci, n_e, n_s, n_own[fi]))
         members = [[] for _ in classes]
         for fi, ci in enumerate(class_of):
@@ -366,7 +374,7 @@ class _Planner:
             source_producer=dict(self.src_producer),
             chains=tuple(self.chains),
             recoveries=recoveries,
-            rides=rides,
+            rides=dict(rides),
             layout=build_layout(sym, fronts, len(self.final_entries), recoveries),
         )
 

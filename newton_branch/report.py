@@ -81,9 +81,8 @@ def _assembly_flops(plan: Plan) -> int:
             if cost is None:
                 cost = same_cost[key] = source_flops(widths[s - start], es)
             total += cost
-    for es in final[sym.n_sources:]:
-        if es:
-            total += source_flops(es[-1][1], es)
+    for m, f in plan.source_producer.items():  # messages: slot width n_s of the producing front
+        total += source_flops(plan.fronts[f].n_s, final[m])
     return total
 
 
