@@ -37,6 +37,9 @@ _EXPORTS = {
     "plan": ".planner",
     "Plan": ".plan_types",
     "PlanReport": ".report",
+    "Schedule": ".schedule",
+    "compile": ".solver",
+    "Solver": ".solver",
 }
 
 __all__ = sorted(_EXPORTS) + ["order"]

@@ -112,6 +112,7 @@ class Problem:
             if not self._terms:
                 raise ValueError("the problem has no terms; add residual, quadratic or damping terms first")
             self._symbolic = symbolic.build(self._instances, [t.spec for t in self._terms])
+            self._symbolic.bound = tuple(self._terms)
         return self._symbolic
 
     # -- validation -------------------------------------------------------------------------------

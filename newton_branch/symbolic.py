@@ -67,6 +67,7 @@ class SymbolicProblem:
         src_width: Slot width of every source.
         src_entries: Entries of every source, a tuple of 6-tuples (see the module docstring).
         term_sources: ``(start, end)`` source-id range of every term (sources are numbered term by term).
+        bound: The problem's bound terms (opaque here; the code generator reads their arrays).
     """
 
     instances: int
@@ -82,6 +83,7 @@ class SymbolicProblem:
     src_width: list = field(default_factory=list)
     src_entries: list = field(default_factory=list)
     term_sources: list = field(default_factory=list)
+    bound: tuple = ()
 
     @property
     def n_blocks(self) -> int:

@@ -1,0 +1,65 @@
+"""Gather the by-reference coefficients of damping and quadratic terms into their workspace slots.
+
+Run at every ``factor()``, so changing the caller's arrays changes the next factorization without
+recompiling. Each term reads one float32 array viewed as ``(B or 1, n_values)``: a damping weight
+per coordinate (or per instance), a quadratic matrix per block.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+
+@wp.kernel
+def damping_kernel(work: wp.array2d(dtype=wp.float32), weight: wp.array2d(dtype=wp.float32),
+                   slot: wp.array(dtype=wp.int32), width: wp.array(dtype=wp.int32), first: wp.array(dtype=wp.int32),
+                   per_coordinate: int):
+    """``work[i, slot[s] + j] = weight[i, first[s] + j]`` (or ``weight[i, 0]`` for one weight per instance)."""
+    i, s = wp.tid()
+    ii = i
+    if weight.shape[0] == 1:
+        ii = 0
+    for j in range(width[s]):
+        c = 0
+        if per_coordinate != 0:
+            c = first[s] + j
+        work[i, slot[s] + j] = weight[ii, c]
+
+
+@wp.kernel
+def matrix_kernel(work: wp.array2d(dtype=wp.float32), M: wp.array2d(dtype=wp.float32),
+                  slot: wp.array(dtype=wp.int32), width: wp.array(dtype=wp.int32), first: wp.array(dtype=wp.int32)):
+    """``work[i, slot[s] : + w*w] = M[i, first[s] : + w*w]``."""
+    i, s = wp.tid()
+    ii = i
+    if M.shape[0] == 1:
+        ii = 0
+    w = width[s]
+    for j in range(w * w):
+        work[i, slot[s] + j] = M[ii, first[s] + j]
+
+
+def as_instance_rows(value, B: int, n_values: int, device, what: str):
+    """A float32 ``wp.array2d`` of shape ``(B or 1, n_values)`` over ``value`` (by reference for a ``wp.array``)."""
+    if hasattr(value, "ptr") and hasattr(value, "device"):
+        if str(value.device) != str(wp.get_device(device)):
+            raise ValueError(f"{what}: array is on {value.device}, the solver on {wp.get_device(device)}; move it with .to()")
+        flat = value.flatten() if value.ndim > 1 or value.dtype != wp.float32 else value
+        if flat.dtype != wp.float32:
+            flat = wp.array(ptr=flat.ptr, dtype=wp.float32, shape=(flat.size * wp.types.type_size(flat.dtype),), device=flat.device)
+        size = flat.shape[0]
+        rows = B if size == B * n_values else 1
+        if size not in (B * n_values, n_values):
+            raise ValueError(f"{what}: a by-reference array must hold {n_values} values per instance (or {n_values} shared), got {size}")
+        return flat.reshape((rows, n_values))
+    arr = np.asarray(value, dtype=np.float32)
+    if arr.size == 1:
+        arr = np.broadcast_to(arr.reshape(1, 1), (1, n_values))
+    elif arr.size == n_values:
+        arr = arr.reshape(1, n_values)
+    elif arr.size == B * n_values:
+        arr = arr.reshape(B, n_values)
+    else:
+        raise ValueError(f"{what}: expected 1, {n_values} or {B} x {n_values} values, got shape {arr.shape}")
+    return wp.array(np.ascontiguousarray(arr), dtype=wp.float32, device=device)

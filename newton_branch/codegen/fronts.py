@@ -1,0 +1,339 @@
+"""THREAD front operators (eqs. 3-6) as Warp kernels driven by host-built tables.
+
+One thread per (instance, group) runs its group's fronts in order: assemble the front from its
+sources through their recipes (eq. 3), factor ``L = chol(D)``, ``Z = L^-1 G``, ``M_f = C - Z^T Z``
+in place over ``D | G | C`` (eq. 4), the upward sweep ``y = L^-1 h``, ``m_f = c - Z^T y`` in place
+over the front's right-hand side (eq. 5); the downward sweep ``e = -L^-T (y + Z s)`` and the twist
+recoveries attached to the front (eq. 6) run in reverse. All structure comes from ``FrontTables``
+(see ``codegen.tables``): the kernels never decide it. A non-positive pivot sets
+``flags[instance, front] = 1`` and the run goes on.
+
+Storage per instance is one row of ``work`` (float32); offsets in the tables are absolute within it.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+SOURCE_SLOT = 0  # H (w x w) and g (w) stored contiguously
+SOURCE_MESSAGE = 1  # H is a child's C segment, g its right-hand side's separator part
+SOURCE_DIAGONAL = 2  # H = diag(w values), g = 0
+SOURCE_MATRIX = 3  # H (w x w), g = 0
+
+FACTOR_X = 0
+FACTOR_S = 1
+
+
+@wp.struct
+class FrontTables:
+    """Host-built tables of one plan (see ``codegen.tables.build_tables`` for the layout)."""
+
+    front_d: wp.array(dtype=wp.int32)  # offset of D; G follows (n_e x n_s), then C (n_s x n_s)
+    front_ne: wp.array(dtype=wp.int32)
+    front_ns: wp.array(dtype=wp.int32)
+    front_rhs: wp.array(dtype=wp.int32)  # offset of [h; c]
+    front_src: wp.array(dtype=wp.int32)  # sources of front f: front_src[f] .. front_src[f + 1]
+    front_sol: wp.array(dtype=wp.int32)  # offset of the solution of V (contiguous)
+    front_sep: wp.array(dtype=wp.int32)  # separator coordinates: front_sep[f] .. front_sep[f + 1]
+    front_rec: wp.array(dtype=wp.int32)  # recoveries: front_rec[f] .. front_rec[f + 1]
+    src_kind: wp.array(dtype=wp.int32)
+    src_w: wp.array(dtype=wp.int32)
+    src_h: wp.array(dtype=wp.int32)
+    src_g: wp.array(dtype=wp.int32)
+    src_entry: wp.array(dtype=wp.int32)  # entries of source s: src_entry[s] .. src_entry[s + 1]
+    entry_lo: wp.array(dtype=wp.int32)
+    entry_hi: wp.array(dtype=wp.int32)
+    entry_col: wp.array(dtype=wp.int32)  # first front column of the target coordinates
+    entry_k: wp.array(dtype=wp.int32)  # target coordinates
+    entry_chain: wp.array(dtype=wp.int32)  # -1: identity
+    entry_frame: wp.array(dtype=wp.int32)
+    chain_start: wp.array(dtype=wp.int32)  # factors of chain c: chain_start[c] .. chain_start[c + 1]
+    factor_kind: wp.array(dtype=wp.int32)
+    factor_body: wp.array(dtype=wp.int32)
+    factor_dof: wp.array(dtype=wp.int32)  # first dof of S_b
+    factor_d: wp.array(dtype=wp.int32)
+    sep_off: wp.array(dtype=wp.int32)  # solution offset of every separator coordinate (-1: zero)
+    rec_twist: wp.array(dtype=wp.int32)  # solution offset of the recovered twist (6 words)
+    rec_parent: wp.array(dtype=wp.int32)  # parent twist's offset, -1: world
+    rec_tangent: wp.array(dtype=wp.int32)  # joint solution offset, -1: fixed joint
+    rec_body: wp.array(dtype=wp.int32)
+    rec_frame: wp.array(dtype=wp.int32)
+    rec_dof: wp.array(dtype=wp.int32)
+    rec_d: wp.array(dtype=wp.int32)
+    has_x: wp.int32
+
+
+@wp.func
+def _factor_matrix(t: FrontTables, X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
+                   i: int, frame: int, k: int) -> wp.spatial_matrix:
+    """Factor ``k`` of a chain as a 6x6 matrix (``S_b`` padded with zero columns)."""
+    b = t.factor_body[k]
+    if t.factor_kind[k] == FACTOR_X:
+        return X[i, frame, b]
+    F = wp.spatial_matrix()
+    for j in range(t.factor_d[k]):
+        col = S[i, frame, t.factor_dof[k] + j]
+        for r in range(6):
+            F[r, j] = col[r]
+    return F
+
+
+@wp.func
+def _chain_matrix(t: FrontTables, X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
+                  i: int, e: int) -> wp.spatial_matrix:
+    """``E = F_1 F_2 ... F_k`` of entry ``e`` (6 x k, padded)."""
+    c = t.entry_chain[e]
+    frame = t.entry_frame[e]
+    E = wp.identity(n=6, dtype=wp.float32)
+    for k in range(t.chain_start[c], t.chain_start[c + 1]):
+        E = E @ _factor_matrix(t, X, S, i, frame, k)
+    return E
+
+
+@wp.func
+def _h(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, s: int, r: int, c: int) -> float:
+    """Entry ``(r, c)`` of source ``s``'s quadratic."""
+    kind = t.src_kind[s]
+    if kind == SOURCE_DIAGONAL:
+        if r == c:
+            return work[i, t.src_h[s] + r]
+        return 0.0
+    return work[i, t.src_h[s] + r * t.src_w[s] + c]
+
+
+@wp.func
+def _assemble(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
+              S: wp.array3d(dtype=wp.spatial_vector), i: int, f: int):
+    ne = t.front_ne[f]
+    ns = t.front_ns[f]
+    n = ne + ns
+    d0 = t.front_d[f]
+    r0 = t.front_rhs[f]
+    for a in range(ne * ne + ne * ns + ns * ns):  # D | G | C
+        work[i, d0 + a] = 0.0
+    for a in range(n):
+        work[i, r0 + a] = 0.0
+    for s in range(t.front_src[f], t.front_src[f + 1]):
+        for ea in range(t.src_entry[s], t.src_entry[s + 1]):
+            lo_a = t.entry_lo[ea]
+            rows_a = t.entry_hi[ea] - lo_a
+            ka = t.entry_k[ea]
+            col_a = t.entry_col[ea]
+            chained_a = t.entry_chain[ea] >= 0
+            Ea = wp.identity(n=6, dtype=wp.float32)
+            if chained_a:
+                Ea = _chain_matrix(t, X, S, i, ea)
+            # gradient: E_a^T g_a
+            if t.src_g[s] >= 0:
+                for p in range(ka):
+                    acc = float(0.0)
+                    if chained_a:
+                        for r in range(rows_a):
+                            acc += Ea[r, p] * work[i, t.src_g[s] + lo_a + r]
+                    else:
+                        acc = work[i, t.src_g[s] + lo_a + p]
+                    _add_rhs(work, i, r0, col_a + p, acc)
+            for eb in range(t.src_entry[s], t.src_entry[s + 1]):
+                lo_b = t.entry_lo[eb]
+                rows_b = t.entry_hi[eb] - lo_b
+                kb = t.entry_k[eb]
+                col_b = t.entry_col[eb]
+                chained_b = t.entry_chain[eb] >= 0
+                Eb = wp.identity(n=6, dtype=wp.float32)
+                if chained_b:
+                    Eb = _chain_matrix(t, X, S, i, eb)
+                for p in range(ka):
+                    for q in range(kb):
+                        acc = float(0.0)
+                        if chained_a and chained_b:
+                            for r in range(rows_a):
+                                row = float(0.0)
+                                for c in range(rows_b):
+                                    row += _h(t, work, i, s, lo_a + r, lo_b + c) * Eb[c, q]
+                                acc += Ea[r, p] * row
+                        elif chained_a:
+                            for r in range(rows_a):
+                                acc += Ea[r, p] * _h(t, work, i, s, lo_a + r, lo_b + q)
+                        elif chained_b:
+                            for c in range(rows_b):
+                                acc += _h(t, work, i, s, lo_a + p, lo_b + c) * Eb[c, q]
+                        else:
+                            acc = _h(t, work, i, s, lo_a + p, lo_b + q)
+                        _add_front(work, i, d0, ne, n, col_a + p, col_b + q, acc)
+
+
+@wp.func
+def _front_offset(d0: int, ne: int, n: int, a: int, b: int) -> int:
+    """Offset of element (a, b) of the front matrix in the D | G | C segments (row-major each)."""
+    ns = n - ne
+    if a < ne and b < ne:
+        return d0 + a * ne + b
+    if a < ne:
+        return d0 + ne * ne + a * ns + (b - ne)
+    if b < ne:  # G^T: store into G
+        return d0 + ne * ne + b * ns + (a - ne)
+    return d0 + ne * ne + ne * ns + (a - ne) * ns + (b - ne)
+
+
+@wp.func
+def _add_front(work: wp.array2d(dtype=wp.float32), i: int, d0: int, ne: int, n: int, a: int, b: int, v: float):
+    # G is stored once: take the upper block (a < ne <= b), skip its transpose
+    if a >= ne and b < ne:
+        return
+    o = _front_offset(d0, ne, n, a, b)
+    work[i, o] = work[i, o] + v
+
+
+@wp.func
+def _add_rhs(work: wp.array2d(dtype=wp.float32), i: int, r0: int, a: int, v: float):
+    work[i, r0 + a] = work[i, r0 + a] + v
+
+
+@wp.func
+def _factor_up(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32), i: int, f: int):
+    ne = t.front_ne[f]
+    ns = t.front_ns[f]
+    d0 = t.front_d[f]
+    g0 = d0 + ne * ne
+    c0 = g0 + ne * ns
+    r0 = t.front_rhs[f]
+    flags[i, f] = 0
+    # L = chol(D), lower triangle in place (row-major)
+    for j in range(ne):
+        piv = work[i, d0 + j * ne + j]
+        for k in range(j):
+            piv -= work[i, d0 + j * ne + k] * work[i, d0 + j * ne + k]
+        if not (piv > 0.0):
+            flags[i, f] = 1
+        ljj = wp.sqrt(piv)
+        work[i, d0 + j * ne + j] = ljj
+        for r in range(j + 1, ne):
+            v = work[i, d0 + r * ne + j]
+            for k in range(j):
+                v -= work[i, d0 + r * ne + k] * work[i, d0 + j * ne + k]
+            work[i, d0 + r * ne + j] = v / ljj
+    # Z = L^-1 G (column by column of G, forward substitution over rows)
+    for c in range(ns):
+        for r in range(ne):
+            v = work[i, g0 + r * ns + c]
+            for k in range(r):
+                v -= work[i, d0 + r * ne + k] * work[i, g0 + k * ns + c]
+            work[i, g0 + r * ns + c] = v / work[i, d0 + r * ne + r]
+    # M_f = C - Z^T Z
+    for a in range(ns):
+        for b in range(ns):
+            v = work[i, c0 + a * ns + b]
+            for k in range(ne):
+                v -= work[i, g0 + k * ns + a] * work[i, g0 + k * ns + b]
+            work[i, c0 + a * ns + b] = v
+    # y = L^-1 h, m_f = c - Z^T y
+    for r in range(ne):
+        v = work[i, r0 + r]
+        for k in range(r):
+            v -= work[i, d0 + r * ne + k] * work[i, r0 + k]
+        work[i, r0 + r] = v / work[i, d0 + r * ne + r]
+    for a in range(ns):
+        v = work[i, r0 + ne + a]
+        for k in range(ne):
+            v -= work[i, g0 + k * ns + a] * work[i, r0 + k]
+        work[i, r0 + ne + a] = v
+
+
+@wp.func
+def _separator_value(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, k: int) -> float:
+    o = t.sep_off[k]
+    if o < 0:
+        return 0.0
+    return work[i, o]
+
+
+@wp.func
+def _down(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
+          S: wp.array3d(dtype=wp.spatial_vector), i: int, f: int):
+    ne = t.front_ne[f]
+    ns = t.front_ns[f]
+    d0 = t.front_d[f]
+    g0 = d0 + ne * ne
+    r0 = t.front_rhs[f]
+    sol = t.front_sol[f]
+    s0 = t.front_sep[f]
+    # t = y + Z s, then e = -L^-T t (back substitution), written to the solution of V
+    for r in range(ne):
+        v = work[i, r0 + r]
+        for c in range(ns):
+            v += work[i, g0 + r * ns + c] * _separator_value(t, work, i, s0 + c)
+        work[i, sol + r] = v
+    for jj in range(ne):
+        j = ne - 1 - jj
+        v = work[i, sol + j]
+        for k in range(j + 1, ne):
+            v -= work[i, d0 + k * ne + j] * work[i, sol + k]
+        work[i, sol + j] = v / work[i, d0 + j * ne + j]
+    for r in range(ne):
+        work[i, sol + r] = -work[i, sol + r]
+    # recoveries: x = X x_parent + S u
+    for k in range(t.front_rec[f], t.front_rec[f + 1]):
+        x = wp.spatial_vector()
+        p = t.rec_parent[k]
+        b = t.rec_body[k]
+        frame = t.rec_frame[k]
+        if p >= 0:
+            xp = wp.spatial_vector()
+            for r in range(6):
+                xp[r] = work[i, p + r]
+            if t.has_x != 0:
+                x = X[i, frame, b] * xp
+            else:
+                x = xp
+        u = t.rec_tangent[k]
+        if u >= 0:
+            for j in range(t.rec_d[k]):
+                x = x + S[i, frame, t.rec_dof[k] + j] * work[i, u + j]
+        for r in range(6):
+            work[i, t.rec_twist[k] + r] = x[r]
+
+
+@wp.kernel
+def factor_up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
+                     X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
+                     group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
+                     first_group: int, n_groups: int):
+    """Assemble, factor and sweep up every front of the groups ``first_group .. + n_groups``."""
+    tid = wp.tid()
+    i = tid // n_groups
+    g = first_group + tid % n_groups
+    for k in range(group_start[g], group_start[g + 1]):
+        f = group_fronts[k]
+        _assemble(t, work, X, S, i, f)
+        _factor_up(t, work, flags, i, f)
+
+
+@wp.kernel
+def down_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32),
+                X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
+                group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
+                first_group: int, n_groups: int):
+    """Downward sweep and recoveries of the groups' fronts, parents first."""
+    tid = wp.tid()
+    i = tid // n_groups
+    g = first_group + tid % n_groups
+    start = group_start[g]
+    end = group_start[g + 1]
+    for kk in range(end - start):
+        _down(t, work, X, S, i, group_fronts[end - 1 - kk])
+
+
+@wp.kernel
+def fused_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
+                 X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
+                 group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32)):
+    """Serial schedule: one thread per instance runs every front up, then down."""
+    i = wp.tid()
+    start = group_start[0]
+    end = group_start[1]
+    for k in range(start, end):
+        f = group_fronts[k]
+        _assemble(t, work, X, S, i, f)
+        _factor_up(t, work, flags, i, f)
+    for kk in range(end - start):
+        _down(t, work, X, S, i, group_fronts[end - 1 - kk])

@@ -1,0 +1,368 @@
+"""``br.compile``: lower a plan under a schedule to Warp kernels, and the compiled solver.
+
+The solver owns one float32 workspace row per instance (``codegen.tables.Workspace``) and a
+per-instance, per-front pivot flag. After ``compile`` nothing is allocated and nothing synchronizes,
+so ``linearize()``, ``factor()`` and ``step()`` are capturable with ``wp.ScopedCapture``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from .blocksets import TangentSet
+from .codegen import coefficients, fronts, linearize, tables
+from .schedule import Schedule
+from .terms import Damping, PerInstance, Quadratic, Residual, value_type_shape
+from .units import format_bytes
+
+
+def compile(plan, schedule: Schedule, device=None) -> "Solver":  # noqa: A001 - the paper's name
+    """Generate and load the kernels of ``plan`` under ``schedule`` on ``device``.
+
+    Raises:
+        ValueError: If the schedule was built for another plan, or the device cannot hold the
+            workspace; both before any launch.
+    """
+    return Solver(plan, schedule, device)
+
+
+@dataclass
+class _Launch:
+    kernel: object
+    dim: tuple
+    inputs: list
+
+
+class Solver:
+    """A compiled (plan, schedule). See ``br.compile``.
+
+    Attributes:
+        plan, schedule: What it was compiled from.
+        device: The Warp device.
+        work: ``(B, words)`` float32 workspace (fronts, right-hand sides, slots, solutions).
+        flags: ``(B, n_fronts)`` int32, 1 where a front's pivot was not positive in the last factor.
+        compile_seconds: Wall time of kernel generation and loading.
+    """
+
+    def __init__(self, plan, schedule: Schedule, device=None):
+        if not isinstance(schedule, Schedule):
+            raise TypeError(f"br.compile: schedule must come from br.Schedule.serial/levels/paths, got {type(schedule).__name__}")
+        if schedule.plan_id != id(plan) or schedule.n_fronts != len(plan.fronts):
+            raise ValueError(
+                f"br.compile: the {schedule.kind} schedule names fronts of another plan ({schedule.n_fronts} fronts); "
+                f"build it from this plan with br.Schedule.{schedule.kind}(plan)"
+            )
+        t0 = time.perf_counter()
+        self.plan, self.schedule = plan, schedule
+        self.device = wp.get_device(device)
+        sym = plan.symbolic
+        self.B = B = sym.instances
+        self.workspace = ws = tables.workspace_layout(plan)
+        need = B * ws.words * 4 + B * len(plan.fronts) * 4
+        free = _free_memory(self.device)
+        if free is not None and need > free:
+            raise ValueError(
+                f"br.compile: the workspace needs {format_bytes(need)} ({format_bytes(ws.words * 4)} per instance x {B}) "
+                f"but {self.device} has {format_bytes(free)} free; use fewer instances or a plan with less storage"
+            )
+        self._twists = next((r.set for r in sym.ranges.values() if r.set.kind == "twist"), None)
+        self._tangents = next((r.set for r in sym.ranges.values() if r.set.kind == "tangent"), None)
+        host = tables.build_tables(plan, ws)
+        self.tables = fronts.FrontTables()
+        for name, arr in host.items():
+            setattr(self.tables, name, arr if name == "has_x" else wp.array(arr, dtype=wp.int32, device=self.device))
+        starts, members = [0], []
+        for g in schedule.groups:
+            members.extend(g)
+            starts.append(len(members))
+        self._group_start = wp.array(np.asarray(starts, np.int32), dtype=wp.int32, device=self.device)
+        self._group_fronts = wp.array(np.asarray(members, np.int32), dtype=wp.int32, device=self.device)
+        self.work = wp.zeros((B, ws.words), dtype=wp.float32, device=self.device)
+        self.flags = wp.zeros((B, len(plan.fronts)), dtype=wp.int32, device=self.device)
+        self._S, self._X = self._factor_arrays()
+        self._residual_launches, self._coefficient_launches = [], []
+        self.generated = {}
+        self._bind_terms()
+        self._dof_table = self._build_dof_table()
+        self.compile_seconds = time.perf_counter() - t0
+
+    # -- public --------------------------------------------------------------------------------
+    def linearize(self):
+        """Evaluate every residual term into its slots (``J~^T J~``, ``J~^T r~``, ``r~``)."""
+        for launch in self._residual_launches:
+            wp.launch(launch.kernel, dim=launch.dim, inputs=launch.inputs, device=self.device)
+
+    def factor(self):
+        """Gather the by-reference coefficients, then assemble, factor and sweep up every front."""
+        self._coefficients()
+        self._up()
+
+    def step(self) -> "Step":
+        """Factor and solve: the Gauss-Newton/LM step ``z = -H^-1 g`` over the unknowns."""
+        self._coefficients()
+        if self.schedule.fused:
+            wp.launch(fronts.fused_kernel, dim=self.B, device=self.device,
+                      inputs=[self.tables, self.work, self.flags, self._X, self._S, self._group_start, self._group_fronts])
+        else:
+            self._up()
+            self._down()
+        return Step(self)
+
+    def failed(self) -> np.ndarray:
+        """``(B, n_fronts)`` bool: fronts whose pivot was not positive in the last factorization."""
+        return self.flags.numpy().astype(bool)
+
+    def report(self) -> dict:
+        ws = self.workspace
+        return {
+            "plan": self.plan.report().as_dict(),
+            "schedule": self.schedule.kind,
+            "worker": self.schedule.worker,
+            "groups": len(self.schedule.groups),
+            "launches_per_solve": self.schedule.n_launches,
+            "linearize_launches": len(self._residual_launches),
+            "kernels": sorted(set(["fused"] if self.schedule.fused else ["factor_up", "down"]) | set(self.generated)),
+            "workspace_bytes_per_instance": ws.words * 4,
+            "workspace_bytes": ws.words * 4 * self.B,
+            "device": str(self.device),
+            "compile_seconds": self.compile_seconds,
+        }
+
+    # -- internals -----------------------------------------------------------------------------
+    def _up(self):
+        for launch in self.schedule.launches:
+            wp.launch(fronts.factor_up_kernel, dim=self.B * len(launch), device=self.device,
+                      inputs=[self.tables, self.work, self.flags, self._X, self._S, self._group_start, self._group_fronts,
+                              launch[0], len(launch)])
+
+    def _down(self):
+        for launch in reversed(self.schedule.launches):
+            wp.launch(fronts.down_kernel, dim=self.B * len(launch), device=self.device,
+                      inputs=[self.tables, self.work, self._X, self._S, self._group_start, self._group_fronts,
+                              launch[0], len(launch)])
+
+    def _coefficients(self):
+        for launch in self._coefficient_launches:
+            wp.launch(launch.kernel, dim=launch.dim, inputs=launch.inputs, device=self.device)
+
+    def _frames3(self, array, n: int, dtype, what: str):
+        """View a per-instance array ``(B, [T,] n)`` as ``(B, T, n)``."""
+        x = self._twists
+        T = (x or self._tangents).n_frames
+        if array is None:
+            raise ValueError(f"br.compile: {what} is needed by the solver; pass it to br.tangents/br.twists")
+        if not (hasattr(array, "ptr") and hasattr(array, "device")):
+            array = wp.array(np.ascontiguousarray(array, dtype=np.float32), dtype=dtype, device=self.device)
+        if array.dtype != dtype:
+            raise TypeError(f"br.compile: {what} must be a wp.array of {wp.types.type_repr(dtype)}, got {wp.types.type_repr(array.dtype)}")
+        if str(array.device) != str(self.device):
+            raise ValueError(f"br.compile: {what} is on {array.device}, the solver on {self.device}")
+        if array.size != self.B * T * n:
+            raise ValueError(f"br.compile: {what} has shape {array.shape}; expected {(self.B,) + ((T,) if T > 1 else ()) + (n,)}")
+        return array.reshape((self.B, T, n))
+
+    def _factor_arrays(self):
+        x = self._twists
+        if x is None:
+            dummy_s = wp.zeros((1, 1, 1), dtype=wp.spatial_vector, device=self.device)
+            return dummy_s, wp.zeros((1, 1, 1), dtype=wp.spatial_matrix, device=self.device)
+        S = self._frames3(x.S, x.robot.n_dofs, wp.spatial_vector, f"the motion subspaces S of {x.name!r}")
+        if x.X is None:
+            X = wp.zeros((1, 1, 1), dtype=wp.spatial_matrix, device=self.device)
+        else:
+            X = self._frames3(x.X, x.robot.n_bodies, wp.spatial_matrix, f"the frame changes X of {x.name!r}")
+        return S, X
+
+    def _bind_terms(self):
+        sym = self.plan.symbolic
+        if len(sym.bound) != len(sym.terms):
+            raise ValueError("br.compile: the plan's problem has no bound terms (plan a br.Problem, not a bare symbolic view)")
+        for (start, end), bound in zip(sym.term_sources, sym.bound):
+            if end == start:
+                continue
+            term = bound.term
+            if isinstance(term, Residual):
+                self._bind_residual(bound, start, end)
+            elif isinstance(term, Damping):
+                self._bind_damping(bound, start, end)
+            elif isinstance(term, Quadratic):
+                self._bind_quadratic(bound, start, end)
+
+    def _bind_residual(self, bound, start: int, end: int):
+        term: Residual = bound.term
+        slices = [bound.bindings[n] for n in term.samples]
+        ref = slices[0]
+        E, Ts = len(ref.elements), len(ref.frames)
+        kinds = {n: bound.bindings[n].kind for n in term.samples}
+        widths = {n: (1 if kinds[n] == "dof" else bound.bindings[n].owner.element_width(bound.bindings[n].elements[0])) for n in term.samples}
+        tag = linearize.tag_of(term, kinds, widths)
+        kernel, text = linearize.build(term, kinds, widths, tag)
+        self.generated[f"linearize_{term.name}"] = text
+        slot0 = self.workspace.slots + self.plan.layout.slot_offset[start]
+        inputs = [self.work, slot0, E, wp.array(np.asarray(ref.frames, np.int32), dtype=wp.int32, device=self.device),
+                  self._values3(bound.weight, wp.float32, ref, f"term {bound.name!r}: weight")]
+        for n in term.samples:
+            sl = bound.bindings[n]
+            if sl.kind == "twist":
+                inputs.append(self._frames3(sl.base.pose, sl.base.robot.n_bodies, wp.transform, f"the poses of {sl.base.name!r}"))
+                inputs.append(wp.array(np.asarray(sl.elements, np.int32), dtype=wp.int32, device=self.device))
+            elif sl.kind == "dof":
+                inputs.append(self._frames3(sl.base.q, sl.base.robot.n_dofs, wp.float32, f"the joint coordinates q of {sl.base.name!r}"))
+                inputs.append(wp.array(np.asarray(sl.elements, np.int32), dtype=wp.int32, device=self.device))
+        for n in term.values:
+            inputs.append(self._values3(bound.bindings[n], term.annotation(n), ref, f"term {bound.name!r}: argument {n!r}"))
+        self._residual_launches.append(_Launch(kernel, (self.B, E * Ts), inputs))
+
+    def _values3(self, value, annotation, ref, what: str):
+        """A value argument or weight as a 3-D array ``(B|1, Ts|1, E|1)`` of its type."""
+        dtype = wp.float32 if annotation in (float, wp.float32) else (wp.int32 if annotation is int else annotation)
+        shape, _ = value_type_shape(annotation)
+        B, Ts, E = self.B, len(ref.frames), len(ref.elements)
+        framed = ref.has_frame_axis
+        if isinstance(value, PerInstance):
+            value = value.values
+            lead_map = {(B,): (B, 1, 1)}
+        else:
+            lead_map = {(): (1, 1, 1), (E,): (1, 1, E)}
+            lead_map.update({(Ts, E): (1, Ts, E), (B, Ts, E): (B, Ts, E)} if framed else {(B, E): (B, 1, E)})
+        if hasattr(value, "ptr") and hasattr(value, "device"):
+            lead = tuple(value.shape) if value.dtype == dtype else tuple(value.shape[: value.ndim - len(shape)])
+            if lead not in lead_map:
+                raise ValueError(f"{what}: shape {tuple(value.shape)} does not fit")
+            if value.dtype != dtype:
+                raise TypeError(f"{what}: bind a wp.array of {wp.types.type_repr(dtype)} by reference (got {wp.types.type_repr(value.dtype)})")
+            if str(value.device) != str(self.device):
+                raise ValueError(f"{what}: array is on {value.device}, the solver on {self.device}; move it with .to()")
+            return value.reshape(lead_map[lead])
+        arr = np.asarray(value, dtype=np.float32 if dtype is not wp.int32 else np.int32)
+        lead = arr.shape[: arr.ndim - len(shape)]
+        if lead not in lead_map:
+            raise ValueError(f"{what}: shape {arr.shape} does not fit")
+        arr = np.ascontiguousarray(arr.reshape(lead_map[lead] + tuple(shape)))
+        return wp.array(arr, dtype=dtype, device=self.device)
+
+    @staticmethod
+    def _coordinate_counts(sl):
+        """``([(frame position, first coordinate, width, element position)] per source, coordinates per frame)``."""
+        out = []
+        if sl.kind == "dof":
+            for fi in range(len(sl.frames)):
+                out.extend((fi, j, 1, j) for j in range(len(sl.elements)))
+            return out, len(sl.elements)
+        offsets, acc = [], 0
+        for e in sl.elements:
+            offsets.append(acc)
+            acc += sl.owner.element_width(e)
+        for fi in range(len(sl.frames)):
+            for k, e in enumerate(sl.elements):
+                if sl.owner.element_width(e):
+                    out.append((fi, offsets[k], sl.owner.element_width(e), k))
+        return out, acc
+
+    def _bind_damping(self, bound, start: int, end: int):
+        sl = bound.term.blocks
+        weight = bound.term.weight
+        B, Ts = self.B, len(sl.frames)
+        per_src, n_coord = self._coordinate_counts(sl)
+        per_coordinate = sl.kind in ("tangent", "dof")
+        n_per_frame = n_coord if per_coordinate else len(sl.elements)
+        mode, n_values = 0, 1
+        if isinstance(weight, PerInstance):
+            rows = coefficients.as_instance_rows(weight.values, B, 1, self.device, f"term {bound.name!r}: weight")
+        elif isinstance(weight, (int, float, np.number)):
+            rows = coefficients.as_instance_rows(np.float32(weight), B, 1, self.device, f"term {bound.name!r}: weight")
+        else:
+            size = int(np.prod(weight.shape))
+            framed_values = size in (Ts * n_per_frame, B * Ts * n_per_frame) and sl.has_frame_axis
+            n_values = Ts * n_per_frame if framed_values else n_per_frame
+            rows = coefficients.as_instance_rows(weight, B, n_values, self.device, f"term {bound.name!r}: weight")
+            mode = 1 if per_coordinate else 2
+        firsts = []
+        for fi, coord, w, k in per_src:
+            base = fi * n_per_frame if n_values > n_per_frame else 0
+            firsts.append(base + (coord if per_coordinate else k) if mode else 0)
+        slots = [self.workspace.coefficient_offset[s] for s in range(start, end)]
+        widths = [self.plan.symbolic.src_width[s] for s in range(start, end)]
+        self._coefficient_launches.append(_Launch(coefficients.damping_kernel, (B, end - start), [
+            self.work, rows, _ints(slots, self.device), _ints(widths, self.device), _ints(firsts, self.device), mode]))
+
+    def _bind_quadratic(self, bound, start: int, end: int):
+        sl = bound.term.blocks
+        M = bound.term.M
+        B, Ts, E = self.B, len(sl.frames), len(sl.elements)
+        w = sl.owner.element_width(sl.elements[0])
+        size = int(np.prod(M.shape))
+        per_instance_blocks = size // (w * w)
+        if per_instance_blocks in (B * Ts * E, Ts * E) and sl.has_frame_axis:
+            n_blocks = Ts * E
+        elif per_instance_blocks in (B * E, E):
+            n_blocks = E
+        else:
+            n_blocks = 1
+        rows = coefficients.as_instance_rows(M, B, n_blocks * w * w, self.device, f"term {bound.name!r}: M")
+        firsts = []
+        for k in range(end - start):
+            fi, e = divmod(k, E)
+            b = (fi * E + e) if n_blocks == Ts * E else (e if n_blocks == E else 0)
+            firsts.append(b * w * w)
+        slots = [self.workspace.coefficient_offset[s] for s in range(start, end)]
+        self._coefficient_launches.append(_Launch(coefficients.matrix_kernel, (B, end - start), [
+            self.work, rows, _ints(slots, self.device), _ints([w] * (end - start), self.device), _ints(firsts, self.device)]))
+
+    def _build_dof_table(self):
+        """Solution offset of every (frame, dof) of the tangent set, for ``Step.dofs``."""
+        u = self._tangents
+        if u is None:
+            return None
+        sym = self.plan.symbolic
+        r = sym.ranges[u.key]
+        sol = self.plan.layout.solution_offset
+        table = []
+        for t in range(r.n_frames):
+            for d in range(u.robot.n_dofs):
+                b, j = u.robot.dof_body[d]
+                table.append(self.workspace.solution + sol[r.base + t * r.n_elements + b] + j)
+        return wp.array(np.asarray(table, np.int32), dtype=wp.int32, device=self.device)
+
+
+@wp.kernel
+def _gather_dofs(work: wp.array2d(dtype=wp.float32), table: wp.array(dtype=wp.int32), out: wp.array2d(dtype=wp.float32)):
+    i, k = wp.tid()
+    out[i, k] = work[i, table[k]]
+
+
+class Step:
+    """The solution of the last ``step()``; read it with ``dofs``."""
+
+    def __init__(self, solver: Solver):
+        self.solver = solver
+
+    def dofs(self, u, out=None):
+        """Write the step on the tangents ``u`` into ``out`` (``(B, [T,] n_dofs)`` float32) and return it."""
+        s = self.solver
+        if not isinstance(u, TangentSet) or u is not s._tangents:
+            raise ValueError("Step.dofs: pass the tangent set the problem was built on")
+        shape = (s.B,) + ((u.frames,) if u.frames else ()) + (u.robot.n_dofs,)
+        if out is None:
+            out = wp.empty(shape, dtype=wp.float32, device=s.device)
+        if tuple(out.shape) != shape or out.dtype != wp.float32:
+            raise ValueError(f"Step.dofs: out must be a float32 wp.array of shape {shape}, got {tuple(out.shape)}")
+        wp.launch(_gather_dofs, dim=(s.B, u.n_frames * u.robot.n_dofs), device=s.device,
+                  inputs=[s.work, s._dof_table, out.reshape((s.B, u.n_frames * u.robot.n_dofs))])
+        return out
+
+
+def _ints(values, device):
+    return wp.array(np.asarray(values if values else [0], np.int32), dtype=wp.int32, device=device)
+
+
+def _free_memory(device):
+    if device.is_cuda:
+        return device.free_memory
+    return None
+
+
