@@ -7,6 +7,7 @@ so ``linearize()``, ``factor()`` and ``step()`` are capturable with ``wp.ScopedC
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 
@@ -203,16 +204,15 @@ class Solver:
         kernel, text = linearize.build(term, kinds, widths, tag)
         self.generated[f"linearize_{term.name}"] = text
         slot0 = self.workspace.slots + self.plan.layout.slot_offset[start]
-        inputs = [self.work, slot0, E, wp.array(np.asarray(ref.frames, np.int32), dtype=wp.int32, device=self.device),
-                  self._values3(bound.weight, wp.float32, ref, f"term {bound.name!r}: weight")]
+        inputs = [self.work, slot0, E, self._values3(bound.weight, wp.float32, ref, f"term {bound.name!r}: weight")]
         for n in term.samples:
             sl = bound.bindings[n]
             if sl.kind == "twist":
                 inputs.append(self._frames3(sl.base.pose, sl.base.robot.n_bodies, wp.transform, f"the poses of {sl.base.name!r}"))
-                inputs.append(wp.array(np.asarray(sl.elements, np.int32), dtype=wp.int32, device=self.device))
+                inputs += [_ints(sl.elements, self.device), _ints(sl.frames, self.device)]
             elif sl.kind == "dof":
                 inputs.append(self._frames3(sl.base.q, sl.base.robot.n_dofs, wp.float32, f"the joint coordinates q of {sl.base.name!r}"))
-                inputs.append(wp.array(np.asarray(sl.elements, np.int32), dtype=wp.int32, device=self.device))
+                inputs += [_ints(sl.elements, self.device), _ints(sl.frames, self.device)]
         for n in term.values:
             inputs.append(self._values3(bound.bindings[n], term.annotation(n), ref, f"term {bound.name!r}: argument {n!r}"))
         self._residual_launches.append(_Launch(kernel, (self.B, E * Ts), inputs))
@@ -361,8 +361,12 @@ def _ints(values, device):
 
 
 def _free_memory(device):
+    """Free bytes on a CUDA device; physical memory for the CPU."""
     if device.is_cuda:
         return device.free_memory
-    return None
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
 
 

@@ -141,20 +141,20 @@ def generate(residual, sample_kinds: dict, widths: dict, tag: str) -> str:
         else:
             body.append("    return _J(j)")
     # kernel
-    kargs = ["work: wp.array2d(dtype=wp.float32)", "slot0: int", "n_el: int", "frames: wp.array(dtype=wp.int32)",
-             "weight: wp.array3d(dtype=wp.float32)"]
+    kargs = ["work: wp.array2d(dtype=wp.float32)", "slot0: int", "n_el: int", "weight: wp.array3d(dtype=wp.float32)"]
     for n in residual.samples:
         if sample_kinds[n] in ("twist", "dof"):
             kargs.append(f"state_{n}: wp.array3d(dtype={_SAMPLE_STATE[sample_kinds[n]]})")
             kargs.append(f"index_{n}: wp.array(dtype=wp.int32)")
+            kargs.append(f"frames_{n}: wp.array(dtype=wp.int32)")
     for n in residual.values:
         kargs.append(f"arr_{n}: wp.array3d(dtype={vtypes[n]})")
     k = ["", "", '@wp.kernel(module="unique")', f"def linearize_{tag}({', '.join(kargs)}):",
-         "    i, s = wp.tid()", "    fi = s // n_el", "    e = s - fi * n_el", "    t = frames[fi]"]
+         "    i, s = wp.tid()", "    fi = s // n_el", "    e = s - fi * n_el"]
     for n in residual.samples:
         kind = sample_kinds[n]
         if kind in ("twist", "dof"):
-            k.append(f"    st_{n} = state_{n}[i, t, index_{n}[e]]")
+            k.append(f"    st_{n} = state_{n}[i, frames_{n}[fi], index_{n}[e]]")
         else:
             k.append(f"    st_{n} = wp.float32(0.0)")
         k.append(f"    v_{n} = {perturb_type[n]}()" if kind != "dof" else f"    v_{n} = wp.float32(0.0)")

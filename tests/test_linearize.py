@@ -1,0 +1,153 @@
+"""Generated linearize kernels: slots J~^T J~ | J~^T r~ | r~ against numpy, for every sample kind,
+value layout and weight form, with rows from autodiff and from ``@term.jacobian``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import warp as wp
+
+import newton_branch as br
+from newton_branch.adapters.problems import limit, orient, reach, smooth
+
+from test_samples import _quat_to_matrix
+from test_solver import DEVICE, random_robot_arrays
+
+
+def _slots(solver, term_index):
+    plan = solver.plan
+    sym = plan.symbolic
+    start, end = sym.term_sources[term_index]
+    w = sym.src_width[start]
+    rows = sym.terms[term_index].rows
+    work = solver.work.numpy()
+    out = []
+    for s in range(start, end):
+        o = solver.workspace.slots + plan.layout.slot_offset[s]
+        H = work[:, o : o + w * w].reshape(-1, w, w)
+        g = work[:, o + w * w : o + w * w + w]
+        r = work[:, o + w * w + w : o + w * w + w + rows]
+        out.append((H, g, r))
+    return out
+
+
+def _skew(p):
+    return np.array([[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]])
+
+
+def _check_slot(slot, i, J, r):
+    H, g, rr = slot
+    np.testing.assert_allclose(rr[i], r, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(H[i], J.T @ J, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(g[i], J.T @ r, rtol=1e-4, atol=1e-4)
+
+
+@pytest.mark.parametrize("layout", ["shared", "per_instance_frame"])
+def test_reach_orient_limit_smooth_slots(layout):
+    rng = np.random.default_rng()
+    robot = br.Articulation(parent=(-1, 0, 1, 1), dof_width=(6, 1, 2, 1))
+    B, T = 3, 2
+    a = random_robot_arrays(robot, B, T, rng)
+    u = br.tangents(robot, instances=B, frames=T, q=a["q"])
+    x = br.twists(u, pose=a["pose"], S=a["S"])
+    ees = [2, 3]
+    if layout == "shared":
+        target = rng.standard_normal((2, 3)).astype(np.float32)
+        weight = 1.7
+    else:
+        target = wp.array(rng.standard_normal((B, T, 2, 3)).astype(np.float32), dtype=wp.vec3, device=DEVICE)
+        weight = rng.uniform(0.5, 2.0, (B, T, 2)).astype(np.float32)
+    tq = rng.standard_normal(4)
+    tq /= np.linalg.norm(tq)
+    prob = br.Problem()
+    prob.add(reach, b=x[ees], target=target, offset=(0.1, 0.2, -0.3), weight=weight)
+    prob.add(orient, b=x[ees], target=tuple(tq), offset=(0.0, 0.0, 0.0, 1.0))
+    prob.add(limit, d=u.dofs, lo=-0.2, hi=0.3, weight=br.per_instance(np.array([1.0, 2.0, 3.0], np.float32)))
+    prob.add(smooth, a=u.dofs[:, :-1], b=u.dofs[:, 1:], inv_dt=30.0, weight=0.05)
+    prob.add(br.damping(u, weight=1.0))
+    plan = br.plan(prob, br.order.tree(u))
+    solver = br.compile(plan, br.Schedule.serial(plan), device=DEVICE)
+    solver.work.fill_(float("nan"))
+    solver.linearize()
+    pose = a["pose"].numpy()
+    q = a["q"].numpy()
+    tgt = target if isinstance(target, np.ndarray) else target.numpy()
+    reach_slots, orient_slots, limit_slots, smooth_slots = (_slots(solver, k) for k in range(4))
+    for i in range(B):
+        for t in range(T):
+            for e, b in enumerate(ees):
+                s = t * 2 + e
+                R = _quat_to_matrix(pose[i, t, b, 3:])
+                p = R @ np.array([0.1, 0.2, -0.3]) + pose[i, t, b, :3]
+                w = weight if np.isscalar(weight) else weight[i, t, e]
+                tg = tgt[e] if tgt.ndim == 2 else tgt[i, t, e]
+                _check_slot(reach_slots[s], i, w * np.hstack([np.eye(3), -_skew(p)]), w * (p - tg))
+                Rt = _quat_to_matrix(tq)
+                E = R @ Rt.T
+                angle = np.arccos(np.clip((np.trace(E) - 1) / 2, -1, 1))
+                axis = np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]]) / (2 * np.sin(angle))
+                _check_slot(orient_slots[s], i, np.hstack([np.zeros((3, 3)), np.eye(3)]), axis * angle)
+            for d in range(robot.n_dofs):
+                v = q[i, t, d]
+                r = max(v - 0.3, 0.0) + max(-0.2 - v, 0.0)
+                J = 1.0 if v > 0.3 else (-1.0 if v < -0.2 else 0.0)
+                w = [1.0, 2.0, 3.0][i]
+                _check_slot(limit_slots[t * robot.n_dofs + d], i, np.array([[w * J]]), np.array([w * r]))
+        for d in range(robot.n_dofs):
+            r = 0.05 * 30.0 * (q[i, 1, d] - q[i, 0, d])
+            _check_slot(smooth_slots[d], i, 0.05 * 30.0 * np.array([[-1.0, 1.0]]), np.array([r]))
+
+
+@br.residual
+def offset_reach(b: br.Body, o: br.Tangent, target: wp.vec3) -> wp.vec3:
+    """A body point plus a free offset block (calibration), against a target."""
+    return br.position(b, wp.vec3(0.0)) + wp.vec3(o.value[0], o.value[1], o.value[2]) - target
+
+
+_M36 = wp.types.matrix(shape=(3, 9), dtype=wp.float32)
+
+
+@br.residual
+def offset_reach_analytic(b: br.Body, o: br.Tangent, target: wp.vec3) -> wp.vec3:
+    return br.position(b, wp.vec3(0.0)) + wp.vec3(o.value[0], o.value[1], o.value[2]) - target
+
+
+@offset_reach_analytic.jacobian
+def _offset_reach_rows(b: br.Body, o: br.Tangent, target: wp.vec3):
+    p = wp.transform_get_translation(b.pose)
+    J = _M36()
+    for k in range(3):
+        J[k, k] = 1.0
+        J[k, 6 + k] = 1.0
+    J[0, 4] = p[2]
+    J[0, 5] = -p[1]
+    J[1, 3] = -p[2]
+    J[1, 5] = p[0]
+    J[2, 3] = p[1]
+    J[2, 4] = -p[0]
+    return J
+
+
+def test_free_block_samples_and_analytic_rows_match_autodiff():
+    rng = np.random.default_rng(2)
+    robot = br.Articulation(parent=(-1, 0), dof_width=(1, 1))
+    a = random_robot_arrays(robot, 2, None, rng)
+    u = br.tangents(robot, instances=2, q=a["q"])
+    x = br.twists(u, pose=a["pose"], S=a["S"])
+    o = br.blocks(3, instances=2)
+    tgt = rng.standard_normal(3).astype(np.float32)
+    results = []
+    for res in (offset_reach, offset_reach_analytic):
+        prob = br.Problem()
+        prob.add(res, b=x[1], o=o[0], target=tgt)
+        prob.add(br.damping(u))
+        prob.add(br.damping(o))
+        plan = br.plan(prob, br.order.tree(u) + br.order.eliminate(o))
+        solver = br.compile(plan, br.Schedule.levels(plan), device=DEVICE)
+        solver.linearize()
+        results.append(_slots(solver, 0)[0])
+    p = a["pose"].numpy()[:, 1, :3]
+    for i in range(2):
+        J = np.hstack([np.eye(3), -_skew(p[i]), np.eye(3)])
+        _check_slot(results[0], i, J, p[i] - tgt)
+        _check_slot(results[1], i, J, p[i] - tgt)

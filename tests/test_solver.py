@@ -1,0 +1,223 @@
+"""Compiled solvers on the CPU against the float64 oracle: every plan x schedule, fresh random inputs.
+
+Each case builds a problem with random poses, motion subspaces, joint coordinates and targets,
+linearizes it with the generated kernels, and compares the step of every (plan, schedule) with the
+oracle's dense solve of the same slots (damping coefficients taken from the term, not the solver).
+Outputs are poisoned before every run; pivot flags must mark exactly the instances whose H is not
+positive definite.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import warp as wp
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import newton_branch as br
+from newton_branch import oracle
+from newton_branch.adapters.problems import limit, reach, smooth
+
+DEVICE = "cpu"
+SCHEDULES = ("serial", "levels", "paths")
+
+
+def random_robot_arrays(robot, B, T, rng, frame_change=False):
+    n = robot.n_bodies
+    lead = (B,) + ((T,) if T else ())
+    pose = np.zeros(lead + (n, 7), np.float32)
+    pose[..., :3] = rng.standard_normal(lead + (n, 3))
+    quat = rng.standard_normal(lead + (n, 4))
+    pose[..., 3:] = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+    S = rng.standard_normal(lead + (robot.n_dofs, 6)).astype(np.float32)
+    q = rng.uniform(-1, 1, lead + (robot.n_dofs,)).astype(np.float32)
+    arrays = {
+        "pose": wp.array(pose, dtype=wp.transform, device=DEVICE),
+        "S": wp.array(S, dtype=wp.spatial_vector, device=DEVICE),
+        "q": wp.array(q, dtype=wp.float32, device=DEVICE),
+    }
+    if frame_change:
+        X = np.eye(6, dtype=np.float32) + 0.2 * rng.standard_normal(lead + (n, 6, 6)).astype(np.float32)
+        arrays["X"] = wp.array(X, dtype=wp.spatial_matrix, device=DEVICE)
+    return arrays
+
+
+def build_problem(robot, B, T, rng, ees, damping=0.5, frame_change=False):
+    a = random_robot_arrays(robot, B, T, rng, frame_change)
+    u = br.tangents(robot, instances=B, frames=T, q=a["q"])
+    x = br.twists(u, pose=a["pose"], S=a["S"], X=a.get("X"))
+    prob = br.Problem()
+    lead = (B,) + ((T,) if T else ()) + (len(ees),)
+    prob.add(reach, b=x[list(ees)], target=rng.standard_normal(lead + (3,)).astype(np.float32), offset=(0.05, -0.02, 0.1))
+    prob.add(limit, d=u.dofs, lo=-0.3, hi=0.3, weight=2.0)
+    if T:
+        prob.add(smooth, a=u.dofs[:, :-1], b=u.dofs[:, 1:], inv_dt=4.0, weight=0.5)
+    prob.add(br.damping(u, weight=damping))
+    return prob, u, x, a
+
+
+def oracle_steps(solver, u, a, damping):
+    """Per instance: the oracle's step as a (frames, n_dofs) array, and cond(H)."""
+    plan = solver.plan
+    sym = plan.symbolic
+    ws = solver.workspace
+    work = solver.work.numpy()
+    robot = u.robot
+    S = a["S"].numpy().reshape(solver.B, u.n_frames, robot.n_dofs, 6)
+    X = a["X"].numpy().reshape(solver.B, u.n_frames, robot.n_bodies, 6, 6) if "X" in a else None
+    lam = damping.values if isinstance(damping, br.terms.PerInstance) else np.full(solver.B, damping)
+    out, conds = [], []
+    for i in range(solver.B):
+        H, g = [], []
+        for s in range(sym.n_sources):
+            w = sym.src_width[s]
+            term = sym.terms[sym.src_term[s]]
+            if term.stored:
+                o = ws.slots + plan.layout.slot_offset[s]
+                H.append(work[i, o : o + w * w].reshape(w, w).astype(np.float64))
+                g.append(work[i, o + w * w : o + w * w + w].astype(np.float64))
+            else:
+                H.append(float(lam[i]) * np.eye(w))
+                g.append(np.zeros(w))
+
+        def factor(kind, key, body, frame, i=i):
+            if kind == "X":
+                return X[i, frame, body].astype(np.float64)
+            s0 = robot.dof_start[body]
+            return S[i, frame, s0 : s0 + robot.dof_width[body]].T.astype(np.float64)
+
+        d = oracle.dense_system(sym, H, g, factor)
+        conds.append(np.linalg.cond(d.H))
+        if not d.is_positive_definite():
+            out.append(None)
+            continue
+        z = d.step()
+        steps = np.zeros((u.n_frames, robot.n_dofs))
+        for t in range(u.n_frames):
+            for b in range(robot.n_bodies):
+                if robot.dof_width[b]:
+                    s0 = robot.dof_start[b]
+                    steps[t, s0 : s0 + robot.dof_width[b]] = d.block(z, sym.block_id(u, b, t))
+        out.append(steps)
+    return out, conds
+
+
+def run_poisoned(solver, u):
+    solver.work.fill_(float("nan"))
+    solver.flags.fill_(7)
+    shape = (solver.B,) + ((u.frames,) if u.frames else ()) + (u.robot.n_dofs,)
+    out = wp.full(shape, float("nan"), dtype=wp.float32, device=DEVICE)
+    solver.linearize()
+    solver.step().dofs(u, out=out)
+    return out.numpy().reshape(solver.B, u.n_frames, u.robot.n_dofs)
+
+
+def check_against_oracle(prob, u, a, damping, order):
+    plan = br.plan(prob, order)
+    results = {}
+    for kind in SCHEDULES:
+        solver = br.compile(plan, getattr(br.Schedule, kind)(plan), device=DEVICE)
+        got = run_poisoned(solver, u)
+        flags = solver.flags.numpy()
+        assert set(np.unique(flags)) <= {0, 1}, "every pivot flag written"
+        want, conds = oracle_steps(solver, u, a, damping)
+        for i, w in enumerate(want):
+            assert w is not None, f"oracle H not positive definite (cond {conds[i]:.3g})"
+            assert np.all(np.isfinite(got[i])), f"{kind}: unwritten or non-finite output"
+            err = np.abs(got[i] - w).max() / max(np.abs(w).max(), 1e-12)
+            assert err < 1e-4, f"{order.describe()} / {kind}: relative error {err:.3g} (cond(H) {conds[i]:.3g})"
+            assert not flags[i].any()
+        results[kind] = got
+    for kind in SCHEDULES[1:]:  # schedules agree with each other to float32 rounding
+        np.testing.assert_allclose(results[kind], results["serial"], rtol=1e-5, atol=1e-5 * np.abs(results["serial"]).max())
+
+
+@st.composite
+def trees(draw):
+    n = draw(st.integers(1, 7))
+    parent = [-1] + [draw(st.integers(-1, b - 1)) for b in range(1, n)]
+    width = [draw(st.sampled_from([6, 1, 0])) if parent[b] < 0 else draw(st.sampled_from([1, 1, 2, 0, 3])) for b in range(n)]
+    if sum(width) == 0:
+        width[0] = 1
+    frames = draw(st.sampled_from([None, None, 2, 3]))
+    ees = draw(st.lists(st.integers(0, n - 1), min_size=1, max_size=3, unique=True))
+    order = draw(st.sampled_from(["tree", "dense"] + (["chrono", "cyclic"] if frames else [])))
+    return parent, width, frames, ees, order, draw(st.booleans()), draw(st.integers(0, 2**31 - 1))
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(trees())
+def test_random_trees_every_plan_and_schedule(case):
+    parent, width, frames, ees, order_name, frame_change, seed = case
+    rng = np.random.default_rng(seed)
+    robot = br.Articulation(parent=tuple(parent), dof_width=tuple(width))
+    prob, u, x, a = build_problem(robot, 2, frames, rng, ees, frame_change=frame_change)
+    order = {"tree": br.order.tree, "dense": br.order.dense,
+             "chrono": lambda v: br.order.frames(v, time="chrono"), "cyclic": lambda v: br.order.frames(v, time="cyclic")}[order_name](u)
+    check_against_oracle(prob, u, a, 0.5, order)
+
+
+@pytest.mark.parametrize("order", ["tree", "dense"])
+def test_g1_every_schedule(g1, order):
+    rng = np.random.default_rng()
+    ees = [g1.body_index(n) for n in ("left_wrist_yaw_link", "right_wrist_yaw_link", "left_ankle_roll_link", "right_ankle_roll_link")]
+    prob, u, x, a = build_problem(g1, 3, None, rng, ees)
+    check_against_oracle(prob, u, a, 0.5, getattr(br.order, order)(u))
+
+
+def test_pivot_flags_mark_exactly_the_singular_instances():
+    rng = np.random.default_rng(5)
+    robot = br.Articulation(parent=(-1, 0, 1), dof_width=(1, 1, 1))
+    a = random_robot_arrays(robot, 3, None, rng)
+    u = br.tangents(robot, instances=3, q=a["q"])
+    x = br.twists(u, pose=a["pose"], S=a["S"])
+    prob = br.Problem()
+    prob.add(reach, b=x[1], target=np.zeros(3, np.float32), offset=(0.0, 0.0, 0.0))
+    lam = np.array([1.0, 0.0, 0.5], np.float32)  # instance 1: body 2 has nothing at all
+    prob.add(br.damping(u, weight=br.per_instance(lam)))
+    plan = br.plan(prob, br.order.tree(u))
+    for kind in SCHEDULES:
+        solver = br.compile(plan, getattr(br.Schedule, kind)(plan), device=DEVICE)
+        run_poisoned(solver, u)
+        want, _ = oracle_steps(solver, u, a, br.per_instance(lam))
+        flags = solver.failed()
+        assert [w is None for w in want] == [False, True, False]
+        assert flags.any(axis=1).tolist() == [False, True, False]
+        assert flags[1, 0]  # the front of u[body2] is the first in postorder
+
+
+def test_capture_and_replay_on_cpu():
+    rng = np.random.default_rng(9)
+    robot = br.Articulation(parent=(-1, 0, 0, 2), dof_width=(6, 1, 1, 2))
+    prob, u, x, a = build_problem(robot, 4, None, rng, [1, 3])
+    plan = br.plan(prob, br.order.tree(u))
+    solver = br.compile(plan, br.Schedule.levels(plan), device=DEVICE)
+    out = wp.zeros((4, robot.n_dofs), dtype=wp.float32, device=DEVICE)
+    solver.linearize()
+    eager = solver.step().dofs(u, out=out).numpy().copy()
+    with wp.ScopedCapture(device=DEVICE) as capture:
+        solver.linearize()
+        solver.step().dofs(u, out=out)
+    out.fill_(float("nan"))
+    solver.work.fill_(float("nan"))
+    wp.capture_launch(capture.graph)
+    np.testing.assert_array_equal(out.numpy(), eager)
+
+
+def test_compile_refuses_bad_input():
+    rng = np.random.default_rng(1)
+    robot = br.Articulation(parent=(-1, 0), dof_width=(1, 1))
+    prob, u, x, a = build_problem(robot, 2, None, rng, [1])
+    plan = br.plan(prob, br.order.tree(u))
+    other = br.plan(prob, br.order.dense(u))
+    with pytest.raises(ValueError, match="the serial schedule names fronts of another plan"):
+        br.compile(plan, br.Schedule.serial(other), device=DEVICE)
+    big = br.tangents(robot, instances=10**9)
+    bx = br.twists(big)
+    huge = br.Problem()
+    huge.add(br.damping(big))
+    huge.add(br.quadratic(bx, np.eye(6, dtype=np.float32)))
+    hp = br.plan(huge, br.order.tree(big))
+    with pytest.raises(ValueError, match=r"the workspace needs .* per instance x 1000000000\) but cpu has"):
+        br.compile(hp, br.Schedule.serial(hp), device=DEVICE)
