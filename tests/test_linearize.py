@@ -10,7 +10,7 @@ import warp as wp
 import newton_branch as br
 from newton_branch.adapters.problems import limit, orient, reach, smooth
 
-from test_samples import _quat_to_matrix
+from test_samples import _quat_to_matrix, axis_angle_error
 from test_solver import DEVICE, random_robot_arrays
 
 
@@ -82,11 +82,8 @@ def test_reach_orient_limit_smooth_slots(layout):
                 w = weight if np.isscalar(weight) else weight[i, t, e]
                 tg = tgt[e] if tgt.ndim == 2 else tgt[i, t, e]
                 _check_slot(reach_slots[s], i, w * np.hstack([np.eye(3), -_skew(p)]), w * (p - tg))
-                Rt = _quat_to_matrix(tq)
-                E = R @ Rt.T
-                angle = np.arccos(np.clip((np.trace(E) - 1) / 2, -1, 1))
-                axis = np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]]) / (2 * np.sin(angle))
-                _check_slot(orient_slots[s], i, np.hstack([np.zeros((3, 3)), np.eye(3)]), axis * angle)
+                err = axis_angle_error(pose[i, t, b, 3:], tq)
+                _check_slot(orient_slots[s], i, np.hstack([np.zeros((3, 3)), np.eye(3)]), err)
             for d in range(robot.n_dofs):
                 v = q[i, t, d]
                 r = max(v - 0.3, 0.0) + max(-0.2 - v, 0.0)

@@ -26,6 +26,23 @@ def _quat_to_matrix(q):
                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
+def _quat_mul(a, b):
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
+
+
+def axis_angle_error(qa, qt):
+    """Short-arc axis-angle of ``qa * qt^-1`` in float64 (quaternions xyzw)."""
+    qa, qt = np.asarray(qa, np.float64), np.asarray(qt, np.float64)
+    e = _quat_mul(qa, np.array([-qt[0], -qt[1], -qt[2], qt[3]]))
+    if np.dot(qa, qt) < 0:
+        e = -e
+    n = np.linalg.norm(e[:3])
+    return e[:3] * (2 * np.arctan2(n, e[3]) / n) if n > 1e-12 else 2 * e[:3]
+
+
 def test_position_and_rotation_error_match_numpy():
     rng = np.random.default_rng(7)
     n = 16
@@ -43,11 +60,8 @@ def test_position_and_rotation_error_match_numpy():
     for i in range(n):
         pw = _quat_to_matrix(q[i]) @ p + t[i]
         np.testing.assert_allclose(pos.numpy()[i], pw + tw[i, :3] + np.cross(tw[i, 3:], pw), rtol=1e-5, atol=1e-5)
-        # axis-angle of R * Rt^T (short arc), plus the angular perturbation
-        R = _quat_to_matrix(q[i]) @ _quat_to_matrix(target).T
-        angle = np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))
-        axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / (2 * np.sin(angle))
-        np.testing.assert_allclose(rot.numpy()[i], axis * angle + tw[i, 3:], rtol=1e-4, atol=1e-4)
+        # axis-angle of q * target^-1 (short arc), plus the angular perturbation
+        np.testing.assert_allclose(rot.numpy()[i], axis_angle_error(q[i], target) + tw[i, 3:], rtol=1e-4, atol=1e-4)
 
 
 def test_tangent_struct_has_the_width():
