@@ -104,3 +104,99 @@ def dense_system(sym, slot_H, slot_g, factor) -> DenseSystem:
     system = DenseSystem(H, g, offset, J)
     system._width = widths
     return system
+
+
+def _host(array) -> np.ndarray:
+    return array.numpy() if hasattr(array, "numpy") else np.asarray(array)
+
+
+def of_solver(solver, instance: int) -> DenseSystem:
+    """The dense system of one instance of a compiled solver after ``linearize()``.
+
+    Residual slots are read from the solver's workspace; damping and quadratic coefficients come from
+    the problem's own bound arrays and the factors ``X_b``, ``S_b`` from the twist set's arrays, so the
+    solver's coefficient gathering, recipes and front kernels are all checked against it.
+    """
+    from .terms import Damping, Quadratic
+
+    plan, ws = solver.plan, solver.workspace
+    sym = plan.symbolic
+    work = solver.work.numpy()[instance].astype(np.float64)
+    H, g = [None] * sym.n_sources, [None] * sym.n_sources
+    for (start, end), bound in zip(sym.term_sources, sym.bound):
+        term = bound.term
+        for k, s in enumerate(range(start, end)):
+            w = sym.src_width[s]
+            if isinstance(term, Damping):
+                H[s], g[s] = np.diag(_damping_diagonal(term, solver.B, instance, k, w)), np.zeros(w)
+            elif isinstance(term, Quadratic):
+                H[s], g[s] = _quadratic_block(term, solver.B, instance, k, w), np.zeros(w)
+            else:
+                o = ws.slots + plan.layout.slot_offset[s]
+                H[s] = work[o : o + w * w].reshape(w, w)
+                g[s] = work[o + w * w : o + w * w + w]
+    x = solver._twists
+    S = _host(x.S).reshape(solver.B, x.n_frames, x.robot.n_dofs, 6) if x is not None else None
+    X = _host(x.X).reshape(solver.B, x.n_frames, x.robot.n_bodies, 6, 6) if x is not None and x.X is not None else None
+
+    def factor(kind, key, body, frame):
+        if kind == "X":
+            return X[instance, frame, body].astype(np.float64)
+        s0 = x.robot.dof_start[body]
+        return S[instance, frame, s0 : s0 + x.robot.dof_width[body]].T.astype(np.float64)
+
+    return dense_system(sym, H, g, factor)
+
+
+def _block_term_sources(sl):
+    """Per source of a damping/quadratic term, in source order: (frame position, element position, coordinates)."""
+    out = []
+    if sl.kind == "dof":
+        for fi in range(len(sl.frames)):
+            out.extend((fi, e, [e]) for e in range(len(sl.elements)))
+        return out, len(sl.elements)
+    acc, per = 0, []
+    for e in sl.elements:
+        w = sl.owner.element_width(e)
+        per.append((w, list(range(acc, acc + w))))
+        acc += w
+    for fi in range(len(sl.frames)):
+        for k, (w, coords) in enumerate(per):
+            if w:
+                out.append((fi, k, coords if sl.kind == "tangent" else [k]))
+    return out, acc if sl.kind == "tangent" else len(sl.elements)
+
+
+def _damping_diagonal(term, B: int, instance: int, k: int, w: int) -> np.ndarray:
+    from .terms import PerInstance
+
+    if isinstance(term.weight, PerInstance):
+        return np.full(w, float(_host(term.weight.values)[instance]))
+    arr = np.asarray(_host(term.weight), dtype=np.float64)
+    if arr.ndim == 0:
+        return np.full(w, float(arr))
+    sources, C = _block_term_sources(term.blocks)
+    fi, _, coords = sources[k]
+    framed = term.blocks.has_frame_axis
+    if arr.ndim == 1:
+        row = arr
+    elif arr.ndim == 2:
+        row = arr[fi] if framed else arr[instance]
+    else:
+        row = arr[instance, fi]
+    vals = row[coords]
+    return vals if len(vals) == w else np.full(w, vals[0])
+
+
+def _quadratic_block(term, B: int, instance: int, k: int, w: int) -> np.ndarray:
+    M = np.asarray(_host(term.M), dtype=np.float64)
+    sources, _ = _block_term_sources(term.blocks)
+    fi, e, _ = sources[k]
+    framed = term.blocks.has_frame_axis
+    if M.ndim == 2:
+        return M
+    if M.ndim == 3:
+        return M[e]
+    if M.ndim == 4:
+        return M[fi, e] if framed else M[instance, e]
+    return M[instance, fi, e]

@@ -276,7 +276,7 @@ class Solver:
         elif isinstance(weight, (int, float, np.number)):
             rows = coefficients.as_instance_rows(np.float32(weight), B, 1, self.device, f"term {bound.name!r}: weight")
         else:
-            size = int(np.prod(weight.shape))
+            size = _scalar_count(weight)
             framed_values = size in (Ts * n_per_frame, B * Ts * n_per_frame) and sl.has_frame_axis
             n_values = Ts * n_per_frame if framed_values else n_per_frame
             rows = coefficients.as_instance_rows(weight, B, n_values, self.device, f"term {bound.name!r}: weight")
@@ -295,7 +295,7 @@ class Solver:
         M = bound.term.M
         B, Ts, E = self.B, len(sl.frames), len(sl.elements)
         w = sl.owner.element_width(sl.elements[0])
-        size = int(np.prod(M.shape))
+        size = _scalar_count(M)
         per_instance_blocks = size // (w * w)
         if per_instance_blocks in (B * Ts * E, Ts * E) and sl.has_frame_axis:
             n_blocks = Ts * E
@@ -354,6 +354,13 @@ class Step:
         wp.launch(_gather_dofs, dim=(s.B, u.n_frames * u.robot.n_dofs), device=s.device,
                   inputs=[s.work, s._dof_table, out.reshape((s.B, u.n_frames * u.robot.n_dofs))])
         return out
+
+
+def _scalar_count(value) -> int:
+    """Float32 scalars in an array (a ``wp.array`` of vectors or matrices counts their components)."""
+    if hasattr(value, "ptr") and hasattr(value, "dtype"):
+        return int(value.size) * wp.types.type_size(value.dtype)
+    return int(np.asarray(value).size)
 
 
 def _ints(values, device):

@@ -57,37 +57,13 @@ def build_problem(robot, B, T, rng, ees, damping=0.5, frame_change=False):
     return prob, u, x, a
 
 
-def oracle_steps(solver, u, a, damping):
-    """Per instance: the oracle's step as a (frames, n_dofs) array, and cond(H)."""
-    plan = solver.plan
-    sym = plan.symbolic
-    ws = solver.workspace
-    work = solver.work.numpy()
+def oracle_steps(solver, u):
+    """Per instance: the oracle's step as a (frames, n_dofs) array (None if H is not PD), and cond(H)."""
+    sym = solver.plan.symbolic
     robot = u.robot
-    S = a["S"].numpy().reshape(solver.B, u.n_frames, robot.n_dofs, 6)
-    X = a["X"].numpy().reshape(solver.B, u.n_frames, robot.n_bodies, 6, 6) if "X" in a else None
-    lam = damping.values if isinstance(damping, br.terms.PerInstance) else np.full(solver.B, damping)
     out, conds = [], []
     for i in range(solver.B):
-        H, g = [], []
-        for s in range(sym.n_sources):
-            w = sym.src_width[s]
-            term = sym.terms[sym.src_term[s]]
-            if term.stored:
-                o = ws.slots + plan.layout.slot_offset[s]
-                H.append(work[i, o : o + w * w].reshape(w, w).astype(np.float64))
-                g.append(work[i, o + w * w : o + w * w + w].astype(np.float64))
-            else:
-                H.append(float(lam[i]) * np.eye(w))
-                g.append(np.zeros(w))
-
-        def factor(kind, key, body, frame, i=i):
-            if kind == "X":
-                return X[i, frame, body].astype(np.float64)
-            s0 = robot.dof_start[body]
-            return S[i, frame, s0 : s0 + robot.dof_width[body]].T.astype(np.float64)
-
-        d = oracle.dense_system(sym, H, g, factor)
+        d = oracle.of_solver(solver, i)
         conds.append(np.linalg.cond(d.H))
         if not d.is_positive_definite():
             out.append(None)
@@ -121,7 +97,7 @@ def check_against_oracle(prob, u, a, damping, order):
         got = run_poisoned(solver, u)
         flags = solver.flags.numpy()
         assert set(np.unique(flags)) <= {0, 1}, "every pivot flag written"
-        want, conds = oracle_steps(solver, u, a, damping)
+        want, conds = oracle_steps(solver, u)
         for i, w in enumerate(want):
             assert w is not None, f"oracle H not positive definite (cond {conds[i]:.3g})"
             assert np.all(np.isfinite(got[i])), f"{kind}: unwritten or non-finite output"
@@ -180,7 +156,7 @@ def test_pivot_flags_mark_exactly_the_singular_instances():
     for kind in SCHEDULES:
         solver = br.compile(plan, getattr(br.Schedule, kind)(plan), device=DEVICE)
         run_poisoned(solver, u)
-        want, _ = oracle_steps(solver, u, a, br.per_instance(lam))
+        want, _ = oracle_steps(solver, u)
         flags = solver.failed()
         assert [w is None for w in want] == [False, True, False]
         assert flags.any(axis=1).tolist() == [False, True, False]
@@ -221,3 +197,31 @@ def test_compile_refuses_bad_input():
     hp = br.plan(huge, br.order.tree(big))
     with pytest.raises(ValueError, match=r"the workspace needs .* per instance x 1000000000\) but cpu has"):
         br.compile(hp, br.Schedule.serial(hp), device=DEVICE)
+
+
+@pytest.mark.parametrize("order", ["tree", "dense"])
+def test_inertia_problem_with_by_reference_coefficients(order):
+    """A quadratic on the twists (an inertia-like problem) plus per-dof damping arrays, read by reference."""
+    rng = np.random.default_rng()
+    robot = br.Articulation(parent=(-1, 0, 1, 0), dof_width=(6, 1, 3, 1))
+    B = 3
+    a = random_robot_arrays(robot, B, None, rng)
+    u = br.tangents(robot, instances=B, q=a["q"])
+    x = br.twists(u, pose=a["pose"], S=a["S"])
+    A = rng.standard_normal((B, robot.n_bodies, 6, 6))
+    M = wp.array((A @ A.transpose(0, 1, 3, 2) / 6 + np.eye(6)).astype(np.float32), dtype=wp.spatial_matrix, device=DEVICE)
+    lam = wp.array(rng.uniform(0.1, 1.0, (B, robot.n_dofs)).astype(np.float32), dtype=wp.float32, device=DEVICE)
+    prob = br.Problem()
+    prob.add(br.quadratic(x, M))
+    prob.add(br.damping(u, weight=lam))
+    prob.add(reach, b=x[2], target=np.zeros(3, np.float32), offset=(0.0, 0.1, 0.0))
+    check_against_oracle(prob, u, a, None, getattr(br.order, order)(u))
+    # by reference: change the coefficients, no recompilation, the next factorization sees them
+    plan = br.plan(prob, getattr(br.order, order)(u))
+    solver = br.compile(plan, br.Schedule.serial(plan), device=DEVICE)
+    first = run_poisoned(solver, u).copy()
+    lam.assign(lam.numpy() * 4.0)
+    second = run_poisoned(solver, u)
+    want, _ = oracle_steps(solver, u)
+    assert not np.allclose(first, second)
+    np.testing.assert_allclose(second[:, 0], np.stack(want)[:, 0], rtol=1e-4, atol=1e-5)
