@@ -1,0 +1,280 @@
+"""Configuration map of single-frame IK solves (paper Fig. 3, T=1 row): which (plan, schedule) wins.
+
+For every robot x batch size B x configuration (plan tree|dense x schedule serial|levels|paths), times
+one linearize + factor + solve of the paper's single-frame IK problem (position and rotation
+residuals on the end-effectors, joint limits, damping) on random states, per the protocol of
+DESIGN.md: an eager call (kernels compiled and loaded), then a CUDA graph captured and replayed 3
+times warm and 20 times timed with synchronization; the median is reported. Every row passes an
+accuracy gate first: the step of a few instances matches the float64 oracle (``oracle.of_solver``)
+to a relative error below 1e-4.
+
+Writes ``solve_map.json`` and ``solve_map.png`` (winner per cell) under ``--out``.
+
+Usage::
+
+    python bench/solve_map.py --robots-dir .robots --out bench/results/<gpu>
+    python bench/solve_map.py --device cpu --robots ur10 --batches 1 4 --out /tmp/map   # smoke run
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import gc
+import json
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+ROBOTS = {  # label: (file under the robots folder, free root)
+    "ur10": ("ur10/ur10.urdf", False),
+    "fr3": ("franka_fr3/fr3_franka_hand.urdf", False),
+    "allegro": ("allegro_hand/allegro_hand_description_right.urdf", False),
+    "anymal": ("anymal_c/anymal.urdf", True),
+    "g1": ("unitree_g1/g1_29dof_rev_1_0.urdf", True),
+    "g1_hands": ("unitree_g1/g1_29dof_with_hand_rev_1_0.urdf", True),
+    "h1": ("unitree_h1_with_hand/h1_with_hand.urdf", True),
+}
+BATCHES = (1, 4, 16, 64, 256, 1024, 4096, 16384)
+PLANS = ("tree", "dense")
+SCHEDULES = ("serial", "levels", "paths")
+LETTER = {"serial": "S", "levels": "L", "paths": "P"}
+
+
+def machine_info(device) -> dict:
+    import warp as wp
+
+    import newton_branch
+
+    d = wp.get_device(device)
+    info = {
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "device": str(d),
+        "gpu": d.name if d.is_cuda else None,
+        "python": platform.python_version(),
+        "versions": {"newton_branch": newton_branch.__version__, "warp": wp.config.version},
+    }
+    try:
+        import newton
+
+        info["versions"]["newton"] = newton.__version__
+    except ImportError:
+        pass
+    if d.is_cuda:
+        info["sm"] = d.arch
+        info["sm_count"] = getattr(d, "sm_count", None)
+        try:
+            out = subprocess.run(["nvidia-smi", "--query-gpu=name,driver_version,memory.total", "--format=csv,noheader"],
+                                 capture_output=True, text=True, timeout=20).stdout.strip()
+            info["nvidia_smi"] = out
+            info["driver"] = out.split(",")[1].strip() if "," in out else None
+        except (OSError, subprocess.SubprocessError):
+            info["driver"] = None
+    return info
+
+
+def make_problem(robot, B: int, device, seed: int = 0):
+    """The single-frame IK problem on random states: returns (problem, u, out array)."""
+    import warp as wp
+
+    import newton_branch as br
+    from newton_branch.adapters.problems import LIMITED_JOINTS, default_end_effectors, limit, orient, reach
+
+    rng = np.random.default_rng(seed)
+    n = robot.n_bodies
+    pose = np.zeros((B, n, 7), np.float32)
+    pose[..., :3] = rng.standard_normal((B, n, 3))
+    quat = rng.standard_normal((B, n, 4))
+    pose[..., 3:] = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+    S = rng.standard_normal((B, robot.n_dofs, 6)).astype(np.float32) * 0.5
+    q = rng.uniform(-1.5, 1.5, (B, robot.n_dofs)).astype(np.float32)
+    u = br.tangents(robot, instances=B, q=wp.array(q, dtype=wp.float32, device=device))
+    x = br.twists(u, pose=wp.array(pose, dtype=wp.transform, device=device), S=wp.array(S, dtype=wp.spatial_vector, device=device))
+    ees = list(default_end_effectors(robot))
+    E = len(ees)
+    targets = wp.array(rng.standard_normal((B, E, 3)).astype(np.float32), dtype=wp.vec3, device=device)
+    rot = rng.standard_normal((B, E, 4)).astype(np.float32)
+    rot /= np.linalg.norm(rot, axis=-1, keepdims=True)
+    prob = br.Problem()
+    prob.add(reach, b=x[ees], target=targets, offset=(0.0, 0.0, 0.0))
+    prob.add(orient, b=x[ees], target=wp.array(rot, dtype=wp.quat, device=device), offset=(0.0, 0.0, 0.0, 1.0))
+    limited = [s + j for b, (s, d) in enumerate(zip(robot.dof_start, robot.dof_width)) if robot.joint_types[b] in LIMITED_JOINTS for j in range(d)]
+    if limited:
+        prob.add(limit, d=u.dofs[limited], lo=-1.0, hi=1.0, weight=10.0)
+    lam = wp.array(np.full(B, 0.5, np.float32), dtype=wp.float32, device=device)
+    prob.add(br.damping(u, weight=br.per_instance(lam)))
+    out = wp.zeros((B, robot.n_dofs), dtype=wp.float32, device=device)
+    return prob, u, out
+
+
+def oracle_error(solver, u, got: np.ndarray, instances) -> float:
+    from newton_branch import oracle
+
+    sym = solver.plan.symbolic
+    robot = u.robot
+    worst = 0.0
+    for i in instances:
+        d = oracle.of_solver(solver, i)
+        z = d.step()
+        want = np.zeros(robot.n_dofs)
+        for b in range(robot.n_bodies):
+            if robot.dof_width[b]:
+                s0 = robot.dof_start[b]
+                want[s0 : s0 + robot.dof_width[b]] = d.block(z, sym.block_id(u, b, 0))
+        worst = max(worst, float(np.abs(got[i] - want).max() / max(np.abs(want).max(), 1e-12)))
+    return worst
+
+
+def time_cell(robot, B: int, plan_name: str, schedule: str, device, warm: int, timed: int, check: int) -> dict:
+    import warp as wp
+
+    import newton_branch as br
+
+    prob, u, out = make_problem(robot, B, device)
+    plan = br.plan(prob, getattr(br.order, plan_name)(u))
+    t0 = time.perf_counter()
+    solver = br.compile(plan, getattr(br.Schedule, schedule)(plan), device=device)
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    solver.linearize()
+    solver.step().dofs(u, out=out)
+    wp.synchronize_device(device)
+    first_call_s = time.perf_counter() - t0
+    err = oracle_error(solver, u, out.numpy(), range(min(check, B)))
+    flags = bool(solver.failed().any())
+    times = []
+    if wp.get_device(device).is_cuda:
+        with wp.ScopedCapture(device=device) as capture:
+            solver.linearize()
+            solver.step().dofs(u, out=out)
+        for k in range(warm + timed):
+            wp.synchronize_device(device)
+            t = time.perf_counter()
+            wp.capture_launch(capture.graph)
+            wp.synchronize_device(device)
+            if k >= warm:
+                times.append((time.perf_counter() - t) * 1e3)
+    else:  # CPU smoke runs: eager calls
+        for k in range(warm + timed):
+            t = time.perf_counter()
+            solver.linearize()
+            solver.step().dofs(u, out=out)
+            if k >= warm:
+                times.append((time.perf_counter() - t) * 1e3)
+    rep = solver.report()
+    row = {
+        "plan": plan_name, "schedule": schedule, "B": B,
+        "ms": statistics.median(times), "ms_min": min(times), "replays": len(times),
+        "compile_s": compile_s, "first_call_s": first_call_s,
+        "oracle_rel_err": err, "pivot_failed": flags, "gate": bool(err < 1e-4 and not flags and np.isfinite(err)),
+        "launches_per_solve": rep["launches_per_solve"] + rep["linearize_launches"],
+        "workspace_bytes_per_instance": rep["workspace_bytes_per_instance"],
+    }
+    del solver, plan, prob
+    gc.collect()
+    return row
+
+
+def plot(result: dict, path: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    robots = result["robots"]
+    batches = result["batches"]
+    configs = [f"{p}/{s}" for p in PLANS for s in SCHEDULES]
+    cmap = plt.get_cmap("tab10")
+    fig, ax = plt.subplots(figsize=(1.2 * len(batches) + 3, 0.7 * len(robots) + 2))
+    grid = np.full((len(robots), len(batches)), np.nan)
+    for r, robot in enumerate(robots):
+        for c, B in enumerate(batches):
+            win = result["winners"].get(f"{robot}/{B}")
+            if win is None:
+                continue
+            k = configs.index(f"{win['plan']}/{win['schedule']}")
+            grid[r, c] = k
+            ax.text(c, r, f"{LETTER[win['schedule']]}\n{win['ms']:.3g} ms", ha="center", va="center", fontsize=7)
+    ax.imshow(grid, cmap=matplotlib.colors.ListedColormap([cmap(i) for i in range(len(configs))]), vmin=-0.5,
+              vmax=len(configs) - 0.5, aspect="auto")
+    ax.set_xticks(range(len(batches)), [str(b) for b in batches])
+    ax.set_yticks(range(len(robots)), robots)
+    ax.set_xlabel("batch size B")
+    handles = [matplotlib.patches.Patch(color=cmap(i), label=c) for i, c in enumerate(configs)]
+    ax.legend(handles=handles, bbox_to_anchor=(1.01, 1), loc="upper left", fontsize=7, title="plan/schedule")
+    m = result["machine"]
+    ax.set_title(f"fastest gate-passing configuration per cell (single-frame IK, linearize+factor+solve)\n"
+                 f"{m.get('gpu') or m['device']}, {m['date'][:10]}", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
+    parser.add_argument("--robots-dir", default=str(ROOT.parent / "shared" / "robots"))
+    parser.add_argument("--batches", nargs="+", type=int, default=list(BATCHES))
+    parser.add_argument("--device", default=None)
+    parser.add_argument("--warm", type=int, default=3)
+    parser.add_argument("--timed", type=int, default=20)
+    parser.add_argument("--check", type=int, default=4, help="instances compared with the float64 oracle per cell")
+    parser.add_argument("--out", default=str(ROOT / "bench" / "results" / "solve_map"))
+    args = parser.parse_args(argv)
+
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING
+    from newton_branch.adapters.robots import load_robot
+
+    device = args.device or ("cuda:0" if wp.is_cuda_available() else "cpu")
+    result = {"benchmark": "solve_map", "machine": machine_info(device), "robots": args.robots, "batches": args.batches,
+              "protocol": "eager call, then CUDA graph: 3 warm + 20 timed replays with sync, median; gate: oracle rel. err < 1e-4",
+              "rows": [], "winners": {}}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in args.robots:
+        rel, floating = ROBOTS[name]
+        robot = load_robot(str(Path(args.robots_dir) / rel), floating=floating).articulation
+        for B in args.batches:
+            cell = []
+            for plan_name in PLANS:
+                for schedule in SCHEDULES:
+                    row = time_cell(robot, B, plan_name, schedule, device, args.warm, args.timed, args.check)
+                    row["robot"] = name
+                    result["rows"].append(row)
+                    cell.append(row)
+                    print(f"{name:9s} B={B:6d} {plan_name:5s}/{schedule:6s} {row['ms']:10.4f} ms  compile {row['compile_s']:6.2f} s"
+                          f"  first call {row['first_call_s']:7.3f} s  oracle err {row['oracle_rel_err']:.2e}"
+                          f"  {'ok' if row['gate'] else 'GATE FAILED'}", flush=True)
+            passing = [r for r in cell if r["gate"]]
+            if passing:
+                best = min(passing, key=lambda r: r["ms"])
+                result["winners"][f"{name}/{B}"] = {k: best[k] for k in ("plan", "schedule", "ms")}
+            (out / "solve_map.json").write_text(json.dumps(result, indent=2))
+    # the best single fixed configuration and its worst ratio to the per-cell winner
+    ratios = {}
+    for p in PLANS:
+        for s in SCHEDULES:
+            rs = []
+            for key, win in result["winners"].items():
+                name, B = key.split("/")
+                row = next(r for r in result["rows"] if r["robot"] == name and r["B"] == int(B) and r["plan"] == p and r["schedule"] == s)
+                rs.append(row["ms"] / win["ms"] if row["gate"] else float("inf"))
+            ratios[f"{p}/{s}"] = {"geomean": float(np.exp(np.mean(np.log(rs)))) if rs else None, "worst": max(rs) if rs else None}
+    result["fixed_configurations"] = ratios
+    (out / "solve_map.json").write_text(json.dumps(result, indent=2))
+    plot(result, out / "solve_map.png")
+    print(json.dumps(ratios, indent=1))
+    print(f"wrote {out / 'solve_map.json'} and {out / 'solve_map.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
