@@ -225,3 +225,16 @@ def test_inertia_problem_with_by_reference_coefficients(order):
     want, _ = oracle_steps(solver, u)
     assert not np.allclose(first, second)
     np.testing.assert_allclose(second[:, 0], np.stack(want)[:, 0], rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["ur10", "fr3", "allegro", "anymal", "g1_hands", "h1"])
+def test_paper_robots_every_plan_and_schedule(name):
+    from conftest import ROBOT_FILES, robot_or_skip
+    from newton_branch.adapters.problems import default_end_effectors
+
+    path, floating = ROBOT_FILES[name]
+    robot = robot_or_skip(path, floating)
+    rng = np.random.default_rng()
+    prob, u, x, a = build_problem(robot, 2, None, rng, list(default_end_effectors(robot))[:4])
+    for order in ("tree", "dense"):
+        check_against_oracle(prob, u, a, None, getattr(br.order, order)(u))
