@@ -182,6 +182,47 @@ def time_cell(robot, B: int, plan_name: str, schedule: str, device, warm: int, t
     return row
 
 
+def summarize(result: dict) -> dict:
+    """Each fixed configuration's ratio to the per-cell winner (geometric mean and worst), and the
+    best configuration per robot and batch size."""
+    ratios = {}
+    for p in PLANS:
+        for s in SCHEDULES:
+            rs = []
+            for key, win in result["winners"].items():
+                name, B = key.split("/")
+                row = next(r for r in result["rows"] if r["robot"] == name and r["B"] == int(B) and r["plan"] == p and r["schedule"] == s)
+                rs.append(row["ms"] / win["ms"] if row["gate"] else float("inf"))
+            finite = np.isfinite(rs).all() if rs else False
+            ratios[f"{p}/{s}"] = {"geomean": float(np.exp(np.mean(np.log(rs)))) if rs and finite else None,
+                                  "worst": float(max(rs)) if rs else None}
+    result["fixed_configurations"] = ratios
+    best = min((k for k, v in ratios.items() if v["geomean"] is not None), key=lambda k: ratios[k]["geomean"], default=None)
+    result["best_fixed_configuration"] = best
+    return result
+
+
+def write(result: dict, out: Path):
+    out.mkdir(parents=True, exist_ok=True)
+    summarize(result)
+    (out / "solve_map.json").write_text(json.dumps(result, indent=2))
+    plot(result, out / "solve_map.png")
+    print(json.dumps(result["fixed_configurations"], indent=1))
+    print(f"best fixed configuration: {result['best_fixed_configuration']}")
+    print(f"wrote {out / 'solve_map.json'} and {out / 'solve_map.png'}")
+
+
+def merge(paths, out: Path):
+    """Join the JSON of several runs on one machine (e.g. robots split over two calls)."""
+    parts = [json.loads(Path(p).read_text()) for p in paths]
+    result = dict(parts[0])
+    result["robots"] = [r for part in parts for r in part["robots"]]
+    result["rows"] = [row for part in parts for row in part["rows"]]
+    result["winners"] = {k: v for part in parts for k, v in part["winners"].items()}
+    result["runs"] = [part["machine"] for part in parts]
+    write(result, out)
+
+
 def plot(result: dict, path: Path):
     import matplotlib
 
@@ -226,7 +267,11 @@ def main(argv=None) -> int:
     parser.add_argument("--timed", type=int, default=20)
     parser.add_argument("--check", type=int, default=4, help="instances compared with the float64 oracle per cell")
     parser.add_argument("--out", default=str(ROOT / "bench" / "results" / "solve_map"))
+    parser.add_argument("--merge", nargs="+", default=None, metavar="JSON", help="join earlier runs' JSON into --out and plot")
     args = parser.parse_args(argv)
+    if args.merge:
+        merge(args.merge, Path(args.out))
+        return 0
 
     import warp as wp
 
@@ -258,21 +303,7 @@ def main(argv=None) -> int:
                 best = min(passing, key=lambda r: r["ms"])
                 result["winners"][f"{name}/{B}"] = {k: best[k] for k in ("plan", "schedule", "ms")}
             (out / "solve_map.json").write_text(json.dumps(result, indent=2))
-    # the best single fixed configuration and its worst ratio to the per-cell winner
-    ratios = {}
-    for p in PLANS:
-        for s in SCHEDULES:
-            rs = []
-            for key, win in result["winners"].items():
-                name, B = key.split("/")
-                row = next(r for r in result["rows"] if r["robot"] == name and r["B"] == int(B) and r["plan"] == p and r["schedule"] == s)
-                rs.append(row["ms"] / win["ms"] if row["gate"] else float("inf"))
-            ratios[f"{p}/{s}"] = {"geomean": float(np.exp(np.mean(np.log(rs)))) if rs else None, "worst": max(rs) if rs else None}
-    result["fixed_configurations"] = ratios
-    (out / "solve_map.json").write_text(json.dumps(result, indent=2))
-    plot(result, out / "solve_map.png")
-    print(json.dumps(ratios, indent=1))
-    print(f"wrote {out / 'solve_map.json'} and {out / 'solve_map.png'}")
+    write(result, out)
     return 0
 
 
