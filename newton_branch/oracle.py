@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .symbolic import block_term_sources
+
 
 @dataclass
 class DenseSystem:
@@ -148,25 +150,6 @@ def of_solver(solver, instance: int) -> DenseSystem:
     return dense_system(sym, H, g, factor)
 
 
-def _block_term_sources(sl):
-    """Per source of a damping/quadratic term, in source order: (frame position, element position, coordinates)."""
-    out = []
-    if sl.kind == "dof":
-        for fi in range(len(sl.frames)):
-            out.extend((fi, e, [e]) for e in range(len(sl.elements)))
-        return out, len(sl.elements)
-    acc, per = 0, []
-    for e in sl.elements:
-        w = sl.owner.element_width(e)
-        per.append((w, list(range(acc, acc + w))))
-        acc += w
-    for fi in range(len(sl.frames)):
-        for k, (w, coords) in enumerate(per):
-            if w:
-                out.append((fi, k, coords if sl.kind == "tangent" else [k]))
-    return out, acc if sl.kind == "tangent" else len(sl.elements)
-
-
 def _damping_diagonal(term, B: int, instance: int, k: int, w: int) -> np.ndarray:
     from .terms import PerInstance
 
@@ -175,7 +158,7 @@ def _damping_diagonal(term, B: int, instance: int, k: int, w: int) -> np.ndarray
     arr = np.asarray(_host(term.weight), dtype=np.float64)
     if arr.ndim == 0:
         return np.full(w, float(arr))
-    sources, C = _block_term_sources(term.blocks)
+    sources, _ = block_term_sources(term.blocks)
     fi, _, coords = sources[k]
     framed = term.blocks.has_frame_axis
     if arr.ndim == 1:
@@ -190,7 +173,7 @@ def _damping_diagonal(term, B: int, instance: int, k: int, w: int) -> np.ndarray
 
 def _quadratic_block(term, B: int, instance: int, k: int, w: int) -> np.ndarray:
     M = np.asarray(_host(term.M), dtype=np.float64)
-    sources, _ = _block_term_sources(term.blocks)
+    sources, _ = block_term_sources(term.blocks)
     fi, e, _ = sources[k]
     framed = term.blocks.has_frame_axis
     if M.ndim == 2:

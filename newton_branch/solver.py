@@ -16,6 +16,7 @@ import warp as wp
 
 from .blocksets import TangentSet
 from .codegen import coefficients, fronts, linearize, tables
+from .symbolic import block_term_sources
 from .schedule import Schedule
 from .terms import Damping, PerInstance, Quadratic, Residual, value_type_shape
 from .units import format_bytes
@@ -245,46 +246,24 @@ class Solver:
         arr = np.ascontiguousarray(arr.reshape(lead_map[lead] + tuple(shape)))
         return wp.array(arr, dtype=dtype, device=self.device)
 
-    @staticmethod
-    def _coordinate_counts(sl):
-        """``([(frame position, first coordinate, width, element position)] per source, coordinates per frame)``."""
-        out = []
-        if sl.kind == "dof":
-            for fi in range(len(sl.frames)):
-                out.extend((fi, j, 1, j) for j in range(len(sl.elements)))
-            return out, len(sl.elements)
-        offsets, acc = [], 0
-        for e in sl.elements:
-            offsets.append(acc)
-            acc += sl.owner.element_width(e)
-        for fi in range(len(sl.frames)):
-            for k, e in enumerate(sl.elements):
-                if sl.owner.element_width(e):
-                    out.append((fi, offsets[k], sl.owner.element_width(e), k))
-        return out, acc
-
     def _bind_damping(self, bound, start: int, end: int):
         sl = bound.term.blocks
         weight = bound.term.weight
         B, Ts = self.B, len(sl.frames)
-        per_src, n_coord = self._coordinate_counts(sl)
-        per_coordinate = sl.kind in ("tangent", "dof")
-        n_per_frame = n_coord if per_coordinate else len(sl.elements)
-        mode, n_values = 0, 1
+        per_src, n_per_frame = block_term_sources(sl)
+        mode, n_values = 0, 1  # mode 0: one weight; 1: per coordinate; 2: per block
         if isinstance(weight, PerInstance):
             rows = coefficients.as_instance_rows(weight.values, B, 1, self.device, f"term {bound.name!r}: weight")
         elif isinstance(weight, (int, float, np.number)):
             rows = coefficients.as_instance_rows(np.float32(weight), B, 1, self.device, f"term {bound.name!r}: weight")
         else:
             size = _scalar_count(weight)
-            framed_values = size in (Ts * n_per_frame, B * Ts * n_per_frame) and sl.has_frame_axis
+            framed_values = sl.has_frame_axis and size in (Ts * n_per_frame, B * Ts * n_per_frame)
             n_values = Ts * n_per_frame if framed_values else n_per_frame
             rows = coefficients.as_instance_rows(weight, B, n_values, self.device, f"term {bound.name!r}: weight")
-            mode = 1 if per_coordinate else 2
-        firsts = []
-        for fi, coord, w, k in per_src:
-            base = fi * n_per_frame if n_values > n_per_frame else 0
-            firsts.append(base + (coord if per_coordinate else k) if mode else 0)
+            mode = 1 if sl.kind in ("tangent", "dof") else 2
+        base = n_per_frame if n_values > n_per_frame else 0
+        firsts = [fi * base + coords[0] if mode else 0 for fi, _, coords in per_src]
         slots = [self.workspace.coefficient_offset[s] for s in range(start, end)]
         widths = [self.plan.symbolic.src_width[s] for s in range(start, end)]
         self._coefficient_launches.append(_Launch(coefficients.damping_kernel, (B, end - start), [
@@ -305,8 +284,7 @@ class Solver:
             n_blocks = 1
         rows = coefficients.as_instance_rows(M, B, n_blocks * w * w, self.device, f"term {bound.name!r}: M")
         firsts = []
-        for k in range(end - start):
-            fi, e = divmod(k, E)
+        for fi, e, _ in block_term_sources(sl)[0]:
             b = (fi * E + e) if n_blocks == Ts * E else (e if n_blocks == E else 0)
             firsts.append(b * w * w)
         slots = [self.workspace.coefficient_offset[s] for s in range(start, end)]

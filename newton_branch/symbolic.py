@@ -218,3 +218,25 @@ def _add_sources(sym, ti, width, entries):
     sym.src_sample.extend(range(n))
     sym.src_width.extend(width if isinstance(width, list) else [width] * n)
     sym.src_entries.extend(entries)
+
+
+def block_term_sources(sl):
+    """The sources of a damping or quadratic term on ``sl``, in source order (as ``build`` numbers them).
+
+    Returns ``([(frame position, element position, coordinate indices)], coordinates per frame)``;
+    coordinates count dofs for tangent and dof slices and blocks for free blocks and twists."""
+    out = []
+    if sl.kind == "dof":
+        for fi in range(len(sl.frames)):
+            out.extend((fi, e, [e]) for e in range(len(sl.elements)))
+        return out, len(sl.elements)
+    acc, per = 0, []
+    for e in sl.elements:
+        w = sl.owner.element_width(e)
+        per.append((w, list(range(acc, acc + w))))
+        acc += w
+    for fi in range(len(sl.frames)):
+        for k, (w, coords) in enumerate(per):
+            if w:
+                out.append((fi, k, coords if sl.kind == "tangent" else [k]))
+    return out, acc if sl.kind == "tangent" else len(sl.elements)

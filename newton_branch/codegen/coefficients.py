@@ -14,16 +14,19 @@ import warp as wp
 @wp.kernel
 def damping_kernel(work: wp.array2d(dtype=wp.float32), weight: wp.array2d(dtype=wp.float32),
                    slot: wp.array(dtype=wp.int32), width: wp.array(dtype=wp.int32), first: wp.array(dtype=wp.int32),
-                   per_coordinate: int):
-    """``work[i, slot[s] + j] = weight[i, first[s] + j]`` (or ``weight[i, 0]`` for one weight per instance)."""
+                   mode: int):
+    """``work[i, slot[s] + j] = weight[i, c]`` with ``c`` = 0 (mode 0: one weight), ``first[s] + j``
+    (mode 1: per coordinate) or ``first[s]`` (mode 2: per block); row 0 for weights shared by instances."""
     i, s = wp.tid()
     ii = i
     if weight.shape[0] == 1:
         ii = 0
     for j in range(width[s]):
         c = 0
-        if per_coordinate != 0:
+        if mode == 1:
             c = first[s] + j
+        elif mode == 2:
+            c = first[s]
         work[i, slot[s] + j] = weight[ii, c]
 
 

@@ -91,6 +91,16 @@ def _chain_matrix(t: FrontTables, X: wp.array3d(dtype=wp.spatial_matrix), S: wp.
 
 
 @wp.func
+def _entry(t: FrontTables, X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector), i: int, e: int):
+    """Entry ``e``: first slot row, slot rows, target coordinates, first front column, chained?, ``E``."""
+    E = wp.identity(n=6, dtype=wp.float32)
+    chained = t.entry_chain[e] >= 0
+    if chained:
+        E = _chain_matrix(t, X, S, i, e)
+    return t.entry_lo[e], t.entry_hi[e] - t.entry_lo[e], t.entry_k[e], t.entry_col[e], chained, E
+
+
+@wp.func
 def _h(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, s: int, r: int, c: int) -> float:
     """Entry ``(r, c)`` of source ``s``'s quadratic."""
     kind = t.src_kind[s]
@@ -115,14 +125,7 @@ def _assemble(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(
         work[i, r0 + a] = 0.0
     for s in range(t.front_src[f], t.front_src[f + 1]):
         for ea in range(t.src_entry[s], t.src_entry[s + 1]):
-            lo_a = t.entry_lo[ea]
-            rows_a = t.entry_hi[ea] - lo_a
-            ka = t.entry_k[ea]
-            col_a = t.entry_col[ea]
-            chained_a = t.entry_chain[ea] >= 0
-            Ea = wp.identity(n=6, dtype=wp.float32)
-            if chained_a:
-                Ea = _chain_matrix(t, X, S, i, ea)
+            lo_a, rows_a, ka, col_a, chained_a, Ea = _entry(t, X, S, i, ea)
             # gradient: E_a^T g_a
             if t.src_g[s] >= 0:
                 for p in range(ka):
@@ -134,14 +137,7 @@ def _assemble(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(
                         acc = work[i, t.src_g[s] + lo_a + p]
                     _add_rhs(work, i, r0, col_a + p, acc)
             for eb in range(t.src_entry[s], t.src_entry[s + 1]):
-                lo_b = t.entry_lo[eb]
-                rows_b = t.entry_hi[eb] - lo_b
-                kb = t.entry_k[eb]
-                col_b = t.entry_col[eb]
-                chained_b = t.entry_chain[eb] >= 0
-                Eb = wp.identity(n=6, dtype=wp.float32)
-                if chained_b:
-                    Eb = _chain_matrix(t, X, S, i, eb)
+                lo_b, rows_b, kb, col_b, chained_b, Eb = _entry(t, X, S, i, eb)
                 for p in range(ka):
                     for q in range(kb):
                         acc = float(0.0)

@@ -109,30 +109,22 @@ def generate(residual, sample_kinds: dict, widths: dict, tag: str) -> str:
     args += [f"st_{n}: {_SAMPLE_STATE[sample_kinds[n]]}" for n in residual.samples]
     args += [f"{n}: {vtypes[n]}" for n in residual.values]
     call_args = ", ".join([f"v_{n}" for n in residual.samples] + [f"st_{n}" for n in residual.samples] + list(residual.values))
-    body = ["", "", "@wp.func", f"def _eval({', '.join(args)}) -> _RV:"]
+    samples = []  # build each sample struct from its state and perturbation
     for n in residual.samples:
-        k = sample_kinds[n]
-        body.append(f"    {n} = {structs[n]}()")
-        if k == "twist":
-            body.append(f"    {n}.pose = st_{n}")
-        elif k == "dof":
-            body.append(f"    {n}.q = st_{n}")
-        body.append(f"    {n}.value = v_{n}")
+        samples.append(f"    {n} = {structs[n]}()")
+        if sample_kinds[n] == "twist":
+            samples.append(f"    {n}.pose = st_{n}")
+        elif sample_kinds[n] == "dof":
+            samples.append(f"    {n}.q = st_{n}")
+        samples.append(f"    {n}.value = v_{n}")
+    body = ["", "", "@wp.func", f"def _eval({', '.join(args)}) -> _RV:"] + samples
     res_call = ", ".join(n for n, _ in residual.params)
     body.append(f"    r = _residual({res_call})")
     body.append("    return _RV(" + (", ".join(f"r[{k}]" for k in range(R)) if R > 1 or value_type_shape(residual.return_type)[0] else "r") + ")")
     for k in range(R):
         body += ["", "", "@wp.func", f"def _row{k}({', '.join(args)}) -> wp.float32:", f"    return _eval({call_args})[{k}]"]
     if residual.analytic is not None:
-        body += ["", "", "@wp.func", f"def _rows({', '.join(args)}) -> _J:"]
-        for n in residual.samples:
-            k = sample_kinds[n]
-            body.append(f"    {n} = {structs[n]}()")
-            if k == "twist":
-                body.append(f"    {n}.pose = st_{n}")
-            elif k == "dof":
-                body.append(f"    {n}.q = st_{n}")
-            body.append(f"    {n}.value = v_{n}")
+        body += ["", "", "@wp.func", f"def _rows({', '.join(args)}) -> _J:"] + samples
         body.append(f"    j = _jacobian({res_call})")
         if R == 1 and W == 1:
             body.append("    return _J(j)")
