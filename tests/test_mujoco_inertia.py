@@ -1,0 +1,76 @@
+"""An inertia problem (a quadratic on the body twists) solved by the generated kernels, against
+MuJoCo's float64 joint-space mass matrix (mj_fullM) of the same robot at the same configuration."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import warp as wp
+
+import newton_branch as br
+from newton_branch import oracle
+
+from conftest import ROBOT_FILES, load
+from test_solver import run_poisoned
+
+
+def spatial_inertia(mass, com_world, inertia_world):
+    """6x6 inertia in Newton's twist coordinates (v at the world origin, w): 1/2 x^T I x is the energy."""
+    cx = np.array([[0, -com_world[2], com_world[1]], [com_world[2], 0, -com_world[0]], [-com_world[1], com_world[0], 0]])
+    A = np.hstack([np.eye(3), -cx])  # velocity of the centre of mass
+    I = mass * A.T @ A
+    I[3:, 3:] += inertia_world
+    return I
+
+
+def test_inertia_problem_matches_mujoco_mass_matrix():
+    import mujoco
+    import newton
+    import newton.ik as ik
+
+    path, _ = ROBOT_FILES["ur10"]
+    if not path.is_file():
+        pytest.skip(f"{path} not present")
+    loaded = load(str(path), False)
+    model, robot = loaded.model, loaded.articulation
+    B = 2
+    rng = np.random.default_rng()
+    q = rng.uniform(-2.0, 2.0, (B, robot.n_dofs)).astype(np.float32)
+    # Newton's FK poses and world-frame motion subspaces at q (the inputs an adapter passes)
+    dummy = [ik.IKObjectivePosition(robot.n_bodies - 1, wp.vec3(0.0), wp.zeros(B, dtype=wp.vec3, device="cpu"))]
+    opt = ik.IKOptimizerLM(model, B, dummy, jacobian_mode=ik.IKJacobianType.ANALYTIC)
+    ctx = opt._ctx_solver(wp.array(q, dtype=wp.float32, device="cpu"))
+    opt._residuals_analytic(ctx)
+    opt._jacobian_at(ctx)
+    body_q = ctx.fk_body_q.numpy()
+    mass, com, inertia = model.body_mass.numpy(), model.body_com.numpy(), model.body_inertia.numpy()
+    I = np.zeros((B, robot.n_bodies, 6, 6), np.float32)
+    for i in range(B):
+        for b in range(robot.n_bodies):
+            x, y, z, w = body_q[i, b, 3:]
+            R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                          [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                          [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+            I[i, b] = spatial_inertia(mass[b], R @ com[b] + body_q[i, b, :3], R @ inertia[b] @ R.T)
+    u = br.tangents(robot, instances=B, q=wp.array(q, dtype=wp.float32, device="cpu"))
+    x = br.twists(u, pose=ctx.fk_body_q, S=ctx.motion_subspace)
+    prob = br.Problem()
+    prob.add(br.quadratic(x, wp.array(I, dtype=wp.spatial_matrix, device="cpu")))
+    prob.add(br.damping(u, weight=1e-9))  # keeps a term on every joint; negligible against M
+
+    mj = mujoco.MjModel.from_xml_path(str(path))
+    data = mujoco.MjData(mj)
+    names = [robot.joint_names[b].rsplit("/", 1)[-1] for b in range(robot.n_bodies)]
+    for order in (br.order.tree(u), br.order.dense(u)):
+        plan = br.plan(prob, order)
+        solver = br.compile(plan, br.Schedule.levels(plan), device="cpu")
+        run_poisoned(solver, u)
+        for i in range(B):
+            H = oracle.of_solver(solver, i).H
+            for j, name in enumerate(names):
+                data.qpos[mj.joint(name).qposadr[0]] = q[i, robot.dof_start[j]]
+            mujoco.mj_forward(mj, data)
+            M = np.zeros((mj.nv, mj.nv))
+            mujoco.mj_fullM(mj, data, M)
+            perm = [mj.joint(name).dofadr[0] for name in names]
+            np.testing.assert_allclose(H, M[np.ix_(perm, perm)] + 1e-9 * np.eye(robot.n_dofs), rtol=2e-4, atol=2e-4)
