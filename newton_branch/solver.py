@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .blocksets import TangentSet
+from .blocksets import TangentSet, as_slice
 from .codegen import coefficients, fronts, linearize, tables
 from .symbolic import block_term_sources
 from .schedule import Schedule
@@ -73,7 +73,7 @@ class Solver:
             )
         self._twists = next((r.set for r in sym.ranges.values() if r.set.kind == "twist"), None)
         self._tangents = next((r.set for r in sym.ranges.values() if r.set.kind == "tangent"), None)
-        host = tables.build_tables(plan, ws)
+        host, self._source_index = tables.build_tables(plan, ws)
         self.tables = fronts.FrontTables()
         for name, arr in host.items():
             setattr(self.tables, name, arr if name == "has_x" else wp.array(arr, dtype=wp.int32, device=self.device))
@@ -86,6 +86,9 @@ class Solver:
         self.work = wp.zeros((B, ws.words), dtype=wp.float32, device=self.device)
         self.flags = wp.zeros((B, len(plan.fronts)), dtype=wp.int32, device=self.device)
         self._S, self._X = self._factor_arrays()
+        self._no_inject = wp.full(max(len(self._source_index), 1), -1, dtype=wp.int32, device=self.device)
+        self._no_rhs = wp.zeros((1, 1), dtype=wp.float32, device=self.device)
+        self._injections = {}
         self._residual_launches, self._coefficient_launches = [], []
         self.generated = {}
         self._bind_terms()
@@ -101,16 +104,48 @@ class Solver:
     def factor(self):
         """Gather the by-reference coefficients, then assemble, factor and sweep up every front."""
         self._coefficients()
-        self._up()
+        if self.schedule.fused:  # the serial schedule's fused kernel also solves
+            self._fused(self._no_inject, self._no_rhs, refactor=True)
+        else:
+            self._up(self._no_inject, self._no_rhs)
 
     def step(self) -> "Step":
         """Factor and solve: the Gauss-Newton/LM step ``z = -H^-1 g`` over the unknowns."""
         self._coefficients()
         if self.schedule.fused:
-            wp.launch(fronts.fused_kernel, dim=self.B, device=self.device,
-                      inputs=[self.tables, self.work, self.flags, self._X, self._S, self._group_start, self._group_fronts])
+            self._fused(self._no_inject, self._no_rhs, refactor=True)
         else:
-            self._up()
+            self._up(self._no_inject, self._no_rhs)
+            self._down()
+        return Step(self)
+
+    def solve(self, rhs, on, columns: int = 1) -> "Step":
+        """Solve with the current factorization and ``g + A^T v``: the response operator.
+
+        Args:
+            rhs: ``v``, a float32 ``wp.array`` (by reference) with ``B x (coordinates of on)`` values,
+                frame-major, block by block (e.g. ``(B, n_bodies)`` of ``wp.spatial_vector`` for twists).
+            on: The blocks ``v`` lives on (twists ``x``, tangents ``u``, free blocks, or a slice); each
+                needs a term with a slot exactly on it (``br.quadratic``, ``br.damping``, ...).
+            columns: Right-hand sides per instance; one for now.
+
+        Raises:
+            NotImplementedError: For ``columns > 1``.
+            ValueError: For blocks without such a term, or a wrongly sized ``rhs``.
+        """
+        if columns != 1:
+            raise NotImplementedError(f"Solver.solve: columns={columns}; this solver solves one right-hand side per instance (columns=1)")
+        inject, width = self._injection(on)
+        rhs_in = coefficients.as_instance_rows(rhs, self.B, width, self.device, "Solver.solve: rhs")
+        if rhs_in.shape[0] != self.B:
+            raise ValueError(f"Solver.solve: rhs must hold {width} values for each of the {self.B} instances")
+        if self.schedule.fused:
+            self._fused(inject, rhs_in, refactor=False)
+        else:
+            for launch in self.schedule.launches:
+                wp.launch(fronts.rhs_up_kernel, dim=self.B * len(launch), device=self.device,
+                          inputs=[self.tables, self.work, self._X, self._S, inject, rhs_in, self._group_start,
+                                  self._group_fronts, launch[0], len(launch)])
             self._down()
         return Step(self)
 
@@ -135,11 +170,46 @@ class Solver:
         }
 
     # -- internals -----------------------------------------------------------------------------
-    def _up(self):
+    def _up(self, inject, rhs_in):
         for launch in self.schedule.launches:
             wp.launch(fronts.factor_up_kernel, dim=self.B * len(launch), device=self.device,
-                      inputs=[self.tables, self.work, self.flags, self._X, self._S, self._group_start, self._group_fronts,
-                              launch[0], len(launch)])
+                      inputs=[self.tables, self.work, self.flags, self._X, self._S, inject, rhs_in, self._group_start,
+                              self._group_fronts, launch[0], len(launch)])
+
+    def _fused(self, inject, rhs_in, refactor: bool):
+        wp.launch(fronts.fused_kernel, dim=self.B, device=self.device,
+                  inputs=[self.tables, self.work, self.flags, self._X, self._S, inject, rhs_in, self._group_start,
+                          self._group_fronts, int(refactor)])
+
+    def _injection(self, on):
+        """Per table source, the offset of its injected right-hand side (-1: none), for blocks ``on``."""
+        sl = as_slice(on)
+        if sl.kind == "dof":
+            raise NotImplementedError("Solver.solve: on=u.dofs is not supported; pass whole blocks (the tangents u, twists x or free blocks)")
+        key = (sl.base.key, sl.kind, sl.elements, sl.frames)
+        if key not in self._injections:
+            sym = self.plan.symbolic
+            if sl.base.key not in sym.ranges:
+                raise ValueError(f"Solver.solve: {sl.describe()} is not in this problem")
+            carrier = {}  # block -> a source whose slot is exactly that block
+            for s in range(sym.n_sources):
+                es = sym.src_entries[s]
+                if len(es) == 1 and es[0][0] == 0 and es[0][3] == 0 and es[0][1] == sym.widths[es[0][2]] == es[0][4]:
+                    carrier.setdefault(es[0][2], s)
+            inject = np.full(max(len(self._source_index), 1), -1, np.int32)
+            width = 0
+            for row in sym.block_ids(sl):
+                for blk in row:
+                    if not sym.widths[blk]:
+                        continue
+                    s = carrier.get(blk)
+                    if s is None:
+                        raise ValueError(f"Solver.solve: {sym.label(blk)} has no term whose slot is that block; "
+                                         f"add one on {sl.name} (e.g. br.quadratic or br.damping) to solve on it")
+                    inject[self._source_index[s]] = width
+                    width += sym.widths[blk]
+            self._injections[key] = (wp.array(inject, dtype=wp.int32, device=self.device), width)
+        return self._injections[key]
 
     def _down(self):
         for launch in reversed(self.schedule.launches):

@@ -238,3 +238,42 @@ def test_paper_robots_every_plan_and_schedule(name):
     prob, u, x, a = build_problem(robot, 2, None, rng, list(default_end_effectors(robot))[:4])
     for order in ("tree", "dense"):
         check_against_oracle(prob, u, a, None, getattr(br.order, order)(u))
+
+
+@pytest.mark.parametrize("order", ["tree", "dense"])
+def test_solve_adds_the_response_right_hand_side(order):
+    """solve(rhs=v, on=x) reuses the factorization: z = -H^-1 (g + A^T v), A the twists' Jacobian."""
+    rng = np.random.default_rng()
+    robot = br.Articulation(parent=(-1, 0, 1, 1), dof_width=(6, 1, 2, 1))
+    B = 2
+    a = random_robot_arrays(robot, B, None, rng)
+    u = br.tangents(robot, instances=B, q=a["q"])
+    x = br.twists(u, pose=a["pose"], S=a["S"])
+    A = rng.standard_normal((B, robot.n_bodies, 6, 6))
+    M = (A @ A.transpose(0, 1, 3, 2) / 6 + np.eye(6)).astype(np.float32)
+    prob = br.Problem()
+    prob.add(br.quadratic(x, M))
+    prob.add(br.damping(u, weight=0.1))
+    prob.add(reach, b=x[[2, 3]], target=np.zeros(3, np.float32), offset=(0.0, 0.1, 0.0))
+    plan = br.plan(prob, getattr(br.order, order)(u))
+    v_np = rng.standard_normal((B, robot.n_bodies, 6)).astype(np.float32)
+    v = wp.array(v_np, dtype=wp.spatial_vector, device=DEVICE)
+    sym = plan.symbolic
+    for kind in SCHEDULES:
+        solver = br.compile(plan, getattr(br.Schedule, kind)(plan), device=DEVICE)
+        solver.linearize()
+        solver.factor()
+        out = wp.full((B, robot.n_dofs), float("nan"), dtype=wp.float32, device=DEVICE)
+        got = solver.solve(rhs=v, on=x).dofs(u, out=out).numpy()
+        for i in range(B):
+            d = oracle.of_solver(solver, i)
+            Atv = sum(d.twist_jacobian[sym.block_id(x, b, 0)].T @ v_np[i, b] for b in range(robot.n_bodies))
+            z = -np.linalg.solve(d.H, d.g + Atv)
+            want = np.concatenate([d.block(z, sym.block_id(u, b, 0)) for b in range(robot.n_bodies)])
+            np.testing.assert_allclose(got[i], want, rtol=1e-4, atol=1e-5 * np.abs(want).max())
+    with pytest.raises(ValueError, match=r"o\[0\] is not in this problem"):
+        solver.solve(rhs=wp.zeros(B * 2, dtype=wp.float32, device=DEVICE), on=br.blocks(2, instances=B))
+    with pytest.raises(NotImplementedError, match="on=u.dofs is not supported"):
+        solver.solve(rhs=v, on=u.dofs)
+    with pytest.raises(NotImplementedError, match="columns=2"):
+        solver.solve(rhs=v, on=x, columns=2)

@@ -112,30 +112,18 @@ def _h(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, s: int, r: in
 
 
 @wp.func
-def _assemble(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
-              S: wp.array3d(dtype=wp.spatial_vector), i: int, f: int):
+def _assemble_matrix(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
+                     S: wp.array3d(dtype=wp.spatial_vector), i: int, f: int):
+    """``[[D, G], [G^T, C]] = sum_s E_s^T H_s E_s`` over the front's sources (eq. 3)."""
     ne = t.front_ne[f]
     ns = t.front_ns[f]
     n = ne + ns
     d0 = t.front_d[f]
-    r0 = t.front_rhs[f]
     for a in range(ne * ne + ne * ns + ns * ns):  # D | G | C
         work[i, d0 + a] = 0.0
-    for a in range(n):
-        work[i, r0 + a] = 0.0
     for s in range(t.front_src[f], t.front_src[f + 1]):
         for ea in range(t.src_entry[s], t.src_entry[s + 1]):
             lo_a, rows_a, ka, col_a, chained_a, Ea = _entry(t, X, S, i, ea)
-            # gradient: E_a^T g_a
-            if t.src_g[s] >= 0:
-                for p in range(ka):
-                    acc = float(0.0)
-                    if chained_a:
-                        for r in range(rows_a):
-                            acc += Ea[r, p] * work[i, t.src_g[s] + lo_a + r]
-                    else:
-                        acc = work[i, t.src_g[s] + lo_a + p]
-                    _add_rhs(work, i, r0, col_a + p, acc)
             for eb in range(t.src_entry[s], t.src_entry[s + 1]):
                 lo_b, rows_b, kb, col_b, chained_b, Eb = _entry(t, X, S, i, eb)
                 for p in range(ka):
@@ -156,6 +144,42 @@ def _assemble(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(
                         else:
                             acc = _h(t, work, i, s, lo_a + p, lo_b + q)
                         _add_front(work, i, d0, ne, n, col_a + p, col_b + q, acc)
+
+
+@wp.func
+def _g(t: FrontTables, work: wp.array2d(dtype=wp.float32), inject: wp.array(dtype=wp.int32),
+       rhs_in: wp.array2d(dtype=wp.float32), i: int, s: int, r: int) -> float:
+    """Row ``r`` of source ``s``'s linear term, plus the response right-hand side injected into it."""
+    v = float(0.0)
+    if t.src_g[s] >= 0:
+        v = work[i, t.src_g[s] + r]
+    if inject[s] >= 0:
+        v += rhs_in[i, inject[s] + r]
+    return v
+
+
+@wp.func
+def _assemble_rhs(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
+                  S: wp.array3d(dtype=wp.spatial_vector), inject: wp.array(dtype=wp.int32),
+                  rhs_in: wp.array2d(dtype=wp.float32), i: int, f: int):
+    """``[h; c] = sum_s E_s^T g_s`` (eq. 3), with ``A^T v`` injected into the sources that carry it."""
+    n = t.front_ne[f] + t.front_ns[f]
+    r0 = t.front_rhs[f]
+    for a in range(n):
+        work[i, r0 + a] = 0.0
+    for s in range(t.front_src[f], t.front_src[f + 1]):
+        if t.src_g[s] < 0 and inject[s] < 0:
+            continue
+        for ea in range(t.src_entry[s], t.src_entry[s + 1]):
+            lo_a, rows_a, ka, col_a, chained_a, Ea = _entry(t, X, S, i, ea)
+            for p in range(ka):
+                acc = float(0.0)
+                if chained_a:
+                    for r in range(rows_a):
+                        acc += Ea[r, p] * _g(t, work, inject, rhs_in, i, s, lo_a + r)
+                else:
+                    acc = _g(t, work, inject, rhs_in, i, s, lo_a + p)
+                _add_rhs(work, i, r0, col_a + p, acc)
 
 
 @wp.func
@@ -186,7 +210,8 @@ def _add_rhs(work: wp.array2d(dtype=wp.float32), i: int, r0: int, a: int, v: flo
 
 
 @wp.func
-def _factor_up(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32), i: int, f: int):
+def _factor(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32), i: int, f: int):
+    """``L = chol(D)``, ``Z = L^-1 G``, ``M_f = C - Z^T Z`` in place (eq. 4); flag a non-positive pivot."""
     ne = t.front_ne[f]
     ns = t.front_ns[f]
     d0 = t.front_d[f]
@@ -222,7 +247,16 @@ def _factor_up(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.arr
             for k in range(ne):
                 v -= work[i, g0 + k * ns + a] * work[i, g0 + k * ns + b]
             work[i, c0 + a * ns + b] = v
-    # y = L^-1 h, m_f = c - Z^T y
+
+
+@wp.func
+def _up(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, f: int):
+    """Upward sweep (eq. 5): ``y = L^-1 h``, ``m_f = c - Z^T y`` in place over ``[h; c]``."""
+    ne = t.front_ne[f]
+    ns = t.front_ns[f]
+    d0 = t.front_d[f]
+    g0 = d0 + ne * ne
+    r0 = t.front_rhs[f]
     for r in range(ne):
         v = work[i, r0 + r]
         for k in range(r):
@@ -292,6 +326,7 @@ def _down(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtyp
 @wp.kernel
 def factor_up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
                      X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
+                     inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
                      group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
                      first_group: int, n_groups: int):
     """Assemble, factor and sweep up every front of the groups ``first_group .. + n_groups``."""
@@ -300,8 +335,26 @@ def factor_up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: 
     g = first_group + tid % n_groups
     for k in range(group_start[g], group_start[g + 1]):
         f = group_fronts[k]
-        _assemble(t, work, X, S, i, f)
-        _factor_up(t, work, flags, i, f)
+        _assemble_matrix(t, work, X, S, i, f)
+        _assemble_rhs(t, work, X, S, inject, rhs_in, i, f)
+        _factor(t, work, flags, i, f)
+        _up(t, work, i, f)
+
+
+@wp.kernel
+def rhs_up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32),
+                  X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
+                  inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
+                  group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
+                  first_group: int, n_groups: int):
+    """Right-hand side only: assemble ``[h; c]`` and sweep up through the existing factors."""
+    tid = wp.tid()
+    i = tid // n_groups
+    g = first_group + tid % n_groups
+    for k in range(group_start[g], group_start[g + 1]):
+        f = group_fronts[k]
+        _assemble_rhs(t, work, X, S, inject, rhs_in, i, f)
+        _up(t, work, i, f)
 
 
 @wp.kernel
@@ -322,14 +375,19 @@ def down_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32),
 @wp.kernel
 def fused_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
                  X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
-                 group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32)):
-    """Serial schedule: one thread per instance runs every front up, then down."""
+                 inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
+                 group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32), refactor: int):
+    """Serial schedule: one thread per instance runs every front up (factoring if ``refactor``), then down."""
     i = wp.tid()
     start = group_start[0]
     end = group_start[1]
     for k in range(start, end):
         f = group_fronts[k]
-        _assemble(t, work, X, S, i, f)
-        _factor_up(t, work, flags, i, f)
+        if refactor != 0:
+            _assemble_matrix(t, work, X, S, i, f)
+        _assemble_rhs(t, work, X, S, inject, rhs_in, i, f)
+        if refactor != 0:
+            _factor(t, work, flags, i, f)
+        _up(t, work, i, f)
     for kk in range(end - start):
         _down(t, work, X, S, i, group_fronts[end - 1 - kk])

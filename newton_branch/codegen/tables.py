@@ -58,8 +58,9 @@ def workspace_layout(plan) -> Workspace:
     return Workspace(rhs, slots, coef, solution, solution + words["solution"], offsets)
 
 
-def build_tables(plan, ws: Workspace) -> dict:
-    """Numpy int32 arrays of every ``FrontTables`` field (see ``codegen.fronts``)."""
+def build_tables(plan, ws: Workspace) -> tuple[dict, dict]:
+    """Numpy int32 arrays of every ``FrontTables`` field (see ``codegen.fronts``), and the table index
+    of every plan source (its row in the ``src_*`` tables)."""
     sym = plan.symbolic
     layout = plan.layout
     widths = sym.widths
@@ -103,6 +104,7 @@ def build_tables(plan, ws: Workspace) -> dict:
     recs.setdefault(last, [])
     recs[last] = [r for r in recs.get(-1, [])] + recs[last]  # zero twists: written by the first front down
     producer = plan.source_producer
+    source_index = {}
     for f in plan.fronts:
         T["front_d"].append(layout.front_offset[f.index])
         T["front_ne"].append(f.n_e)
@@ -119,6 +121,7 @@ def build_tables(plan, ws: Workspace) -> dict:
         for b in f.separator:
             T["sep_off"].extend(range(sol[b], sol[b] + widths[b]) if b not in zero else [-1] * widths[b])
         for s in f.sources:
+            source_index[s] = len(T["src_kind"])
             T["src_entry"].append(len(T["entry_lo"]))
             if s in producer:
                 child = plan.fronts[producer[s]]
@@ -161,4 +164,4 @@ def build_tables(plan, ws: Workspace) -> dict:
     T["factor_kind"], T["factor_body"], T["factor_dof"], T["factor_d"] = factor_kind, factor_body, factor_dof, factor_d
     out = {k: np.asarray(v if v else [0], dtype=np.int32) for k, v in T.items()}
     out["has_x"] = int(bool(twist_sets) and twist_sets[0].has_frame_change)
-    return out
+    return out, source_index
