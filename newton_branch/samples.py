@@ -80,3 +80,23 @@ def rotation_error(b: Body, target: wp.quat, offset: wp.quat) -> wp.vec3:
         angle = 2.0 * wp.atan2(v_norm, q_err[3])
         err = wp.vec3(q_err[0], q_err[1], q_err[2]) * (angle / v_norm)
     return err + wp.spatial_bottom(b.value)
+
+
+# Custom adjoints: the analytic rows with respect to the perturbation, so autodiff of a residual that
+# is linear in the perturbation yields exactly Newton's hand-written rows without differentiating
+# the pose arithmetic. Poses are state, not variables: no adjoint flows into them.
+
+
+@wp.func_grad(position)
+def _position_grad(b: Body, p: wp.vec3, adj_ret: wp.vec3):
+    pw = wp.transform_point(b.pose, p)
+    # d/dv = I, d/dw (w x pw) = -[pw]x, so adj_w = [pw]x adj = pw x adj
+    wp.adjoint[b.value] += wp.spatial_vector(adj_ret, wp.cross(pw, adj_ret))
+    # d/dp = (I + [w]x) R: adj_p = R^T (adj - w x adj)
+    w = wp.spatial_bottom(b.value)
+    wp.adjoint[p] += wp.quat_rotate_inv(wp.transform_get_rotation(b.pose), adj_ret - wp.cross(w, adj_ret))
+
+
+@wp.func_grad(rotation_error)
+def _rotation_error_grad(b: Body, target: wp.quat, offset: wp.quat, adj_ret: wp.vec3):
+    wp.adjoint[b.value] += wp.spatial_vector(wp.vec3(0.0), adj_ret)

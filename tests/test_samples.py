@@ -69,3 +69,44 @@ def test_tangent_struct_has_the_width():
     assert s is br.Tangent.struct(5)
     v = s()
     assert len(v.value) == 5
+
+
+@wp.func
+def _px(v: wp.spatial_vector, pose: wp.transform, p: wp.vec3) -> wp.float32:
+    b = br.Body()
+    b.pose = pose
+    b.value = v
+    return br.position(b, p)[1] + br.rotation_error(b, wp.quat_identity(), wp.quat_identity())[2]
+
+
+@wp.kernel
+def _grads(poses: wp.array(dtype=wp.transform), p: wp.vec3, dv: wp.array(dtype=wp.spatial_vector), dpose: wp.array(dtype=wp.transform),
+           dp: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    v0 = wp.spatial_vector()
+    pose = poses[i]
+    a, b, c = wp.grad(_px)(v0, pose, p)
+    dv[i] = a
+    dpose[i] = b
+    dp[i] = c
+
+
+def test_custom_adjoints_give_the_analytic_rows_and_leave_poses_alone():
+    rng = np.random.default_rng(3)
+    q = rng.standard_normal((4, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    t = rng.standard_normal((4, 3))
+    poses = wp.array(np.concatenate([t, q], axis=1).astype(np.float32), dtype=wp.transform, device="cpu")
+    p = np.array([0.3, -0.1, 0.2])
+    dv = wp.zeros(4, dtype=wp.spatial_vector, device="cpu")
+    dpose = wp.full(4, wp.transform(wp.vec3(1.0), wp.quat(1.0, 1.0, 1.0, 1.0)), dtype=wp.transform, device="cpu")
+    dp = wp.zeros(4, dtype=wp.vec3, device="cpu")
+    wp.launch(_grads, dim=4, inputs=[poses, wp.vec3(*p), dv, dpose, dp], device="cpu")
+    for i in range(4):
+        R = _quat_to_matrix(q[i])
+        pw = R @ p + t[i]
+        e = np.array([0.0, 1.0, 0.0])
+        # rows of y-position: [e, pw x e]; of z-rotation: [0, e_z]
+        np.testing.assert_allclose(dv.numpy()[i], np.concatenate([e, np.cross(pw, e) + [0, 0, 1]]), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(dp.numpy()[i], R.T @ e, rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(dpose.numpy(), 0.0)  # the custom adjoints send nothing to the pose
