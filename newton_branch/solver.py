@@ -162,7 +162,8 @@ class Solver:
             "groups": len(self.schedule.groups),
             "launches_per_solve": self.schedule.n_launches,
             "linearize_launches": len(self._residual_launches),
-            "kernels": sorted(set(["fused"] if self.schedule.fused else ["factor_up", "down"]) | set(self.generated)),
+            "kernels": sorted(set(["fused_kernel"] if self.schedule.fused else ["factor_up_kernel", "rhs_up_kernel", "down_kernel"])
+                              | set(self.generated) | {launch.kernel.key for launch in self._coefficient_launches}),
             "workspace_bytes_per_instance": ws.words * 4,
             "workspace_bytes": ws.words * 4 * self.B,
             "device": str(self.device),
