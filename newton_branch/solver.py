@@ -22,13 +22,26 @@ from .terms import Damping, PerInstance, Quadratic, Residual, value_type_shape
 from .units import format_bytes
 
 
-def compile(plan, schedule: Schedule, device=None) -> "Solver":  # noqa: A001 - the paper's name
+def compile(plan, schedule: Schedule, device=None, specialize: bool = False) -> "Solver":  # noqa: A001 - the paper's name
     """Generate and load the kernels of ``plan`` under ``schedule`` on ``device``.
+
+    Args:
+        plan: A ``Plan`` from ``br.plan``.
+        schedule: A ``br.Schedule`` built from that plan.
+        device: Warp device (default: Warp's default device).
+        specialize: Plan-specialised kernels (literal offsets, messages in registers); not available
+            yet: the table-driven kernels serve every plan.
 
     Raises:
         ValueError: If the schedule was built for another plan, or the device cannot hold the
             workspace; both before any launch.
+        NotImplementedError: For ``specialize=True``.
     """
+    if specialize:
+        raise NotImplementedError(
+            f"br.compile: specialize=True (plan-specialised {schedule.kind} kernels) is not implemented yet; "
+            f"use specialize=False, whose table-driven kernels run every plan and schedule"
+        )
     return Solver(plan, schedule, device)
 
 

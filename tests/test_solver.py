@@ -187,6 +187,8 @@ def test_compile_refuses_bad_input():
     prob, u, x, a = build_problem(robot, 2, None, rng, [1])
     plan = br.plan(prob, br.order.tree(u))
     other = br.plan(prob, br.order.dense(u))
+    with pytest.raises(NotImplementedError, match="specialize=True"):
+        br.compile(plan, br.Schedule.serial(plan), device=DEVICE, specialize=True)
     with pytest.raises(ValueError, match="the serial schedule names fronts of another plan"):
         br.compile(plan, br.Schedule.serial(other), device=DEVICE)
     big = br.tangents(robot, instances=10**9)
