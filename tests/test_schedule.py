@@ -1,0 +1,42 @@
+"""Schedules partition a plan's fronts into groups and launches; they change speed, not structure."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+import newton_branch as br
+from newton_branch.adapters.problems import ik_problem
+
+
+@pytest.mark.parametrize("order", ["tree", "dense"])
+def test_g1_schedules(g1, order):
+    ik = ik_problem(g1)
+    plan = br.plan(ik.problem, getattr(br.order, order)(ik.u))
+    n = len(plan.fronts)
+    serial, levels, paths = br.Schedule.serial(plan), br.Schedule.levels(plan), br.Schedule.paths(plan)
+    assert serial.n_launches == 1 and serial.groups == (tuple(range(n)),)
+    assert len(levels.launches) == plan.depth and levels.n_launches == 2 * plan.depth
+    assert len(paths.launches) <= math.ceil(math.log2(max(n, 2))) + 1
+    for sched in (serial, levels, paths):
+        position = {f: (li, k) for li, launch in enumerate(sched.launches) for g in launch for k, f in enumerate(sched.groups[g])}
+        for f in plan.fronts:  # a front's children finish before it: in an earlier launch or earlier in its group
+            if f.parent >= 0:
+                assert position[f.index] < position[f.parent]
+
+
+def test_paths_on_the_g1_tree_are_few(g1):
+    ik = ik_problem(g1)
+    plan = br.plan(ik.problem, br.order.tree(ik.u))
+    paths = br.Schedule.paths(plan)
+    # the heavy path runs pelvis - waist - torso - one arm; both legs and the other arm hang off it
+    assert len(paths.launches) == 2 and len(paths.groups) == 4
+    assert sorted(f for g in paths.groups for f in g) == list(range(30))
+
+
+def test_schedule_validates_its_tables():
+    with pytest.raises(ValueError, match="not contiguous"):
+        br.Schedule("levels", "THREAD", 0, 2, ((0,), (1,)), ((1, 0),))
+    with pytest.raises(ValueError, match="do not partition"):
+        br.Schedule("levels", "THREAD", 0, 3, ((0,), (1,)), ((0, 1),))
