@@ -122,7 +122,7 @@ def run(args) -> dict:
             cases = [("tree", None, args.repeat_single), ("dense", None, args.repeat_single)]
             cases += [(o, T, args.repeat) for T in args.frames for o in ("frames chrono", "frames cyclic")]
             for order_name, T, repeat in cases:
-                row = time_plan(lambda: ik_problem(robot, frames=T, end_effectors=ees), orders[order_name], repeat)
+                row = time_plan(lambda r=robot, T=T, e=ees: ik_problem(r, frames=T, end_effectors=e), orders[order_name], repeat)
                 target = SINGLE_FRAME_TARGET_MS if T is None else TRAJECTORY_TARGET_MS
                 row.update(robot=name, end_effectors=ee_name, order=order_name, frames=T or 1, target_ms=target,
                            meets_target=row["total_ms"] < target)

@@ -141,7 +141,7 @@ def build(instances: int, terms: list[TermSpec]) -> SymbolicProblem:
             if isinstance(base, TwistSet):
                 _register(sym, base.tangents)
             _register(sym, base)
-    for key, r in list(sym.ranges.items()):
+    for r in list(sym.ranges.values()):
         if isinstance(r.set, TwistSet):
             _relate_twists(sym, r)
     for ti, term in enumerate(terms):

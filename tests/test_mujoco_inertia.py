@@ -25,7 +25,6 @@ def spatial_inertia(mass, com_world, inertia_world):
 
 def test_inertia_problem_matches_mujoco_mass_matrix():
     import mujoco
-    import newton
     import newton.ik as ik
 
     path, _ = ROBOT_FILES["ur10"]

@@ -219,9 +219,9 @@ def check_flops(plan):
     assembly = 0
     for s, es in enumerate(plan.source_entries):
         w = sym.src_width[s] if s < sym.n_sources else plan.fronts[plan.source_producer[s]].n_s
-        for lo, hi, blk, c0, c1, ch in es:
+        for lo, hi, _, c0, c1, ch in es:
             assembly += w * sum(factor_cost(f) for f in plan.chain_factors(ch)) + 2 * (c1 - c0) * (hi - lo)
-            for lo2, hi2, _, d0, d1, _ in es:
+            for *_, d0, d1, _ in es:
                 assembly += 2 * (c1 - c0) * (hi - lo) * (d1 - d0)
     factor = sum(f.n_e**3 // 3 + f.n_e**2 * f.n_s + f.n_e * f.n_s * (f.n_s + 1) for f in plan.fronts)
     phases = plan.report().flops_by_phase

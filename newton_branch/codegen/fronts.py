@@ -219,7 +219,6 @@ def _factor(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2
     d0 = t.front_d[f]
     g0 = d0 + ne * ne
     c0 = g0 + ne * ns
-    r0 = t.front_rhs[f]
     flags[i, f] = 0
     # L = chol(D), lower triangle in place (row-major)
     for j in range(ne):

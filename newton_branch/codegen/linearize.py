@@ -91,8 +91,8 @@ def generate(residual, sample_kinds: dict, widths: dict, tag: str) -> str:
                 structs[n] = _type_ref(Tangent.struct(widths[n]), f"tangent{widths[n]}", head)
         else:
             vtypes[n] = _type_ref(t, f"value_{n}", head)
-    head.append(f'_Body = lookup("struct:Body")')
-    head.append(f'_Dof = lookup("struct:Dof")')
+    head.append('_Body = lookup("struct:Body")')
+    head.append('_Dof = lookup("struct:Dof")')
     register("struct:Body", Body)
     register("struct:Dof", Dof)
     head.append(f"_J = wp.types.matrix(shape=({R}, {W}), dtype=wp.float32)")
