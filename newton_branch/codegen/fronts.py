@@ -128,16 +128,20 @@ def _assemble_matrix(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.a
             lo_a, rows_a, ka, col_a, chained_a, Ea = _entry(t, X, S, i, ea)
             for eb in range(t.src_entry[s], t.src_entry[s + 1]):
                 lo_b, rows_b, kb, col_b, chained_b, Eb = _entry(t, X, S, i, eb)
+                if chained_a and chained_b:  # twist x twist: E_a^T H_ab E_b with 6x6 register products
+                    Hab = wp.spatial_matrix()
+                    for r in range(rows_a):
+                        for c in range(rows_b):
+                            Hab[r, c] = _h(t, work, i, s, lo_a + r, lo_b + c)
+                    Mab = wp.transpose(Ea) @ Hab @ Eb
+                    for p in range(ka):
+                        for q in range(kb):
+                            _add_front(work, i, d0, ne, n, col_a + p, col_b + q, Mab[p, q])
+                    continue
                 for p in range(ka):
                     for q in range(kb):
                         acc = float(0.0)
-                        if chained_a and chained_b:
-                            for r in range(rows_a):
-                                row = float(0.0)
-                                for c in range(rows_b):
-                                    row += _h(t, work, i, s, lo_a + r, lo_b + c) * Eb[c, q]
-                                acc += Ea[r, p] * row
-                        elif chained_a:
+                        if chained_a:
                             for r in range(rows_a):
                                 acc += Ea[r, p] * _h(t, work, i, s, lo_a + r, lo_b + q)
                         elif chained_b:
