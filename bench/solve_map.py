@@ -286,7 +286,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     for name in args.robots:
         rel, floating = ROBOTS[name]
-        robot = load_robot(str(Path(args.robots_dir) / rel), floating=floating).articulation
+        robot = load_robot(str(Path(args.robots_dir) / rel), floating=floating, device=device).articulation
         for B in args.batches:
             cell = []
             for plan_name in PLANS:
