@@ -42,3 +42,16 @@ def robot_or_skip(path: Path, floating: bool):
 @pytest.fixture(scope="session")
 def g1():
     return robot_or_skip(G1, True)
+
+
+def newton_kinematics(model, q, objectives):
+    """Newton's own FK poses, motion subspaces, analytic Jacobian and residuals at joint coordinates ``q``
+    (``(B, n_coords)``), through ``IKOptimizerLM`` in analytic mode: the inputs an adapter hands over."""
+    import newton.ik as ik
+    import warp as wp
+
+    opt = ik.IKOptimizerLM(model, q.shape[0], objectives, jacobian_mode=ik.IKJacobianType.ANALYTIC)
+    ctx = opt._ctx_solver(wp.array(q, dtype=wp.float32, device=model.device))
+    opt._residuals_analytic(ctx)
+    jacobian = opt._jacobian_at(ctx)
+    return ctx.fk_body_q, ctx.motion_subspace, jacobian, ctx.residuals

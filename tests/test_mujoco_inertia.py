@@ -10,7 +10,7 @@ import warp as wp
 import newton_branch as br
 from newton_branch import oracle
 
-from conftest import ROBOT_FILES, load
+from conftest import ROBOT_FILES, load, newton_kinematics
 from test_solver import run_poisoned
 
 
@@ -37,11 +37,8 @@ def test_inertia_problem_matches_mujoco_mass_matrix():
     q = rng.uniform(-2.0, 2.0, (B, robot.n_dofs)).astype(np.float32)
     # Newton's FK poses and world-frame motion subspaces at q (the inputs an adapter passes)
     dummy = [ik.IKObjectivePosition(robot.n_bodies - 1, wp.vec3(0.0), wp.zeros(B, dtype=wp.vec3, device="cpu"))]
-    opt = ik.IKOptimizerLM(model, B, dummy, jacobian_mode=ik.IKJacobianType.ANALYTIC)
-    ctx = opt._ctx_solver(wp.array(q, dtype=wp.float32, device="cpu"))
-    opt._residuals_analytic(ctx)
-    opt._jacobian_at(ctx)
-    body_q = ctx.fk_body_q.numpy()
+    pose, motion_subspace, _, _ = newton_kinematics(model, q, dummy)
+    body_q = pose.numpy()
     mass, com, inertia = model.body_mass.numpy(), model.body_com.numpy(), model.body_inertia.numpy()
     I = np.zeros((B, robot.n_bodies, 6, 6), np.float32)
     for i in range(B):
@@ -52,7 +49,7 @@ def test_inertia_problem_matches_mujoco_mass_matrix():
                           [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
             I[i, b] = spatial_inertia(mass[b], R @ com[b] + body_q[i, b, :3], R @ inertia[b] @ R.T)
     u = br.tangents(robot, instances=B, q=wp.array(q, dtype=wp.float32, device="cpu"))
-    x = br.twists(u, pose=ctx.fk_body_q, S=ctx.motion_subspace)
+    x = br.twists(u, pose=pose, S=motion_subspace)
     prob = br.Problem()
     prob.add(br.quadratic(x, wp.array(I, dtype=wp.spatial_matrix, device="cpu")))
     prob.add(br.damping(u, weight=1e-9))  # keeps a term on every joint; negligible against M

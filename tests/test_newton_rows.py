@@ -12,7 +12,7 @@ import newton_branch as br
 from newton_branch import oracle
 from newton_branch.adapters.problems import orient, reach
 
-from conftest import ROBOT_FILES, load
+from conftest import ROBOT_FILES, load, newton_kinematics
 
 
 @pytest.mark.parametrize("name,links", [("ur10", ["wrist_3_link"]), ("g1", ["left_wrist_yaw_link", "right_ankle_roll_link"])])
@@ -35,20 +35,17 @@ def test_rows_match_newton_analytic_objectives(name, links):
     for k, b in enumerate(ees):
         objectives.append(ik.IKObjectivePosition(b, offset, wp.array(tgt_p[k], dtype=wp.vec3, device="cpu")))
         objectives.append(ik.IKObjectiveRotation(b, wp.quat_identity(), wp.array(tq[k], dtype=wp.vec4, device="cpu")))
-    opt = ik.IKOptimizerLM(model, B, objectives, jacobian_mode=ik.IKJacobianType.ANALYTIC)
     q0 = np.tile(model.joint_q.numpy(), (B, 1))
     q0 += 0.3 * rng.standard_normal(q0.shape).astype(np.float32)
     if floating:  # keep the free root's quaternion normalized
         quat = q0[:, 3:7]
         q0[:, 3:7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
-    joint_q = wp.array(q0.astype(np.float32), dtype=wp.float32, device="cpu")
-    ctx = opt._ctx_solver(joint_q)
-    opt._residuals_analytic(ctx)
-    J_newton = opt._jacobian_at(ctx).numpy().astype(np.float64)
-    r_newton = ctx.residuals.numpy().astype(np.float64)
+    body_q, motion_subspace, J, r = newton_kinematics(model, q0.astype(np.float32), objectives)
+    J_newton = J.numpy().astype(np.float64)
+    r_newton = r.numpy().astype(np.float64)
 
     u = br.tangents(robot, instances=B, q=wp.zeros((B, robot.n_dofs), dtype=wp.float32, device="cpu"))
-    x = br.twists(u, pose=ctx.fk_body_q, S=ctx.motion_subspace)
+    x = br.twists(u, pose=body_q, S=motion_subspace)
     prob = br.Problem()
     for k, b in enumerate(ees):  # one term per end-effector, in Newton's residual order
         prob.add(reach, b=x[b], target=tgt_p[k].reshape(B, 1, 3), offset=tuple(offset))

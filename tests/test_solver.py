@@ -43,6 +43,12 @@ def random_robot_arrays(robot, B, T, rng, frame_change=False):
     return arrays
 
 
+def random_inertias(B, n, rng):
+    """Random SPD 6x6 blocks, shape (B, n, 6, 6), float32."""
+    A = rng.standard_normal((B, n, 6, 6))
+    return (A @ A.transpose(0, 1, 3, 2) / 6 + np.eye(6)).astype(np.float32)
+
+
 def build_problem(robot, B, T, rng, ees, damping=0.5, frame_change=False):
     a = random_robot_arrays(robot, B, T, rng, frame_change)
     u = br.tangents(robot, instances=B, frames=T, q=a["q"])
@@ -210,8 +216,7 @@ def test_inertia_problem_with_by_reference_coefficients(order):
     a = random_robot_arrays(robot, B, None, rng)
     u = br.tangents(robot, instances=B, q=a["q"])
     x = br.twists(u, pose=a["pose"], S=a["S"])
-    A = rng.standard_normal((B, robot.n_bodies, 6, 6))
-    M = wp.array((A @ A.transpose(0, 1, 3, 2) / 6 + np.eye(6)).astype(np.float32), dtype=wp.spatial_matrix, device=DEVICE)
+    M = wp.array(random_inertias(B, robot.n_bodies, rng), dtype=wp.spatial_matrix, device=DEVICE)
     lam = wp.array(rng.uniform(0.1, 1.0, (B, robot.n_dofs)).astype(np.float32), dtype=wp.float32, device=DEVICE)
     prob = br.Problem()
     prob.add(br.quadratic(x, M))
@@ -251,8 +256,7 @@ def test_solve_adds_the_response_right_hand_side(order):
     a = random_robot_arrays(robot, B, None, rng)
     u = br.tangents(robot, instances=B, q=a["q"])
     x = br.twists(u, pose=a["pose"], S=a["S"])
-    A = rng.standard_normal((B, robot.n_bodies, 6, 6))
-    M = (A @ A.transpose(0, 1, 3, 2) / 6 + np.eye(6)).astype(np.float32)
+    M = random_inertias(B, robot.n_bodies, rng)
     prob = br.Problem()
     prob.add(br.quadratic(x, M))
     prob.add(br.damping(u, weight=0.1))

@@ -328,6 +328,12 @@ def _down(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtyp
             work[i, t.rec_twist[k] + r] = x[r]
 
 
+@wp.func
+def _worker(tid: int, first_group: int, n_groups: int):
+    """Thread ``tid`` of a launch over ``n_groups`` groups: (instance, group)."""
+    return tid // n_groups, first_group + tid % n_groups
+
+
 @wp.kernel
 def factor_up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
                      X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
@@ -335,9 +341,7 @@ def factor_up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: 
                      group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
                      first_group: int, n_groups: int):
     """Assemble, factor and sweep up every front of the groups ``first_group .. + n_groups``."""
-    tid = wp.tid()
-    i = tid // n_groups
-    g = first_group + tid % n_groups
+    i, g = _worker(wp.tid(), first_group, n_groups)
     for k in range(group_start[g], group_start[g + 1]):
         f = group_fronts[k]
         _assemble_matrix(t, work, X, S, i, f)
@@ -353,9 +357,7 @@ def rhs_up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32),
                   group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
                   first_group: int, n_groups: int):
     """Right-hand side only: assemble ``[h; c]`` and sweep up through the existing factors."""
-    tid = wp.tid()
-    i = tid // n_groups
-    g = first_group + tid % n_groups
+    i, g = _worker(wp.tid(), first_group, n_groups)
     for k in range(group_start[g], group_start[g + 1]):
         f = group_fronts[k]
         _assemble_rhs(t, work, X, S, inject, rhs_in, i, f)
@@ -368,9 +370,7 @@ def down_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32),
                 group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
                 first_group: int, n_groups: int):
     """Downward sweep and recoveries of the groups' fronts, parents first."""
-    tid = wp.tid()
-    i = tid // n_groups
-    g = first_group + tid % n_groups
+    i, g = _worker(wp.tid(), first_group, n_groups)
     start = group_start[g]
     end = group_start[g + 1]
     for kk in range(end - start):
