@@ -206,10 +206,19 @@ class Problem:
         return {"blocks": sl}, symbolic.TermSpec(label, kind, 0, (sl,), stored=False)
 
 
-def _leading_shapes(sl: BlockSlice, framed: bool, count: int | None = None) -> list[tuple]:
+def value_layouts(sl: BlockSlice, framed: bool, count: int | None = None) -> dict:
+    """Allowed leading shapes of a value array bound with samples ``sl`` (see the module docstring),
+    each with the 3-D view ``(B|1, Ts|1, E|1)`` the solver reads it through. ``count`` replaces the
+    element count (coordinates of a per-dof damping weight)."""
     E = len(sl.elements) if count is None else count
     B, T = sl.base.instances, len(sl.frames)
-    return [(), (E,), (T, E), (B, T, E)] if framed else [(), (E,), (B, E)]
+    if framed:
+        return {(): (1, 1, 1), (E,): (1, 1, E), (T, E): (1, T, E), (B, T, E): (B, T, E)}
+    return {(): (1, 1, 1), (E,): (1, 1, E), (B, E): (B, 1, E)}
+
+
+def _leading_shapes(sl: BlockSlice, framed: bool, count: int | None = None) -> list[tuple]:
+    return list(value_layouts(sl, framed, count))
 
 
 def _shape_text(shapes) -> str:

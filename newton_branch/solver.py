@@ -17,6 +17,7 @@ import warp as wp
 from .blocksets import TangentSet, as_slice
 from .codegen import coefficients, fronts, linearize, tables
 from .symbolic import block_term_sources
+from .problem import value_layouts
 from .schedule import Schedule
 from .terms import Damping, PerInstance, Quadratic, Residual, value_type_shape
 from .units import format_bytes
@@ -155,10 +156,7 @@ class Solver:
         if self.schedule.fused:
             self._fused(inject, rhs_in, refactor=False)
         else:
-            for launch in self.schedule.launches:
-                wp.launch(fronts.rhs_up_kernel, dim=self.B * len(launch), device=self.device,
-                          inputs=[self.tables, self.work, self._X, self._S, inject, rhs_in, self._group_start,
-                                  self._group_fronts, launch[0], len(launch)])
+            self._up(inject, rhs_in, refactor=False)
             self._down()
         return Step(self)
 
@@ -175,7 +173,7 @@ class Solver:
             "groups": len(self.schedule.groups),
             "launches_per_solve": self.schedule.n_launches,
             "linearize_launches": len(self._residual_launches),
-            "kernels": sorted(set(["fused_kernel"] if self.schedule.fused else ["factor_up_kernel", "rhs_up_kernel", "down_kernel"])
+            "kernels": sorted(set(["fused_kernel"] if self.schedule.fused else ["up_kernel", "down_kernel"])
                               | set(self.generated) | {launch.kernel.key for launch in self._coefficient_launches}),
             "workspace_bytes_per_instance": ws.words * 4,
             "workspace_bytes": ws.words * 4 * self.B,
@@ -184,11 +182,11 @@ class Solver:
         }
 
     # -- internals -----------------------------------------------------------------------------
-    def _up(self, inject, rhs_in):
+    def _up(self, inject, rhs_in, refactor: bool = True):
         for launch in self.schedule.launches:
-            wp.launch(fronts.factor_up_kernel, dim=self.B * len(launch), device=self.device,
+            wp.launch(fronts.up_kernel, dim=self.B * len(launch), device=self.device,
                       inputs=[self.tables, self.work, self.flags, self._X, self._S, inject, rhs_in, self._group_start,
-                              self._group_fronts, launch[0], len(launch)])
+                              self._group_fronts, launch[0], len(launch), int(refactor)])
 
     def _fused(self, inject, rhs_in, refactor: bool):
         wp.launch(fronts.fused_kernel, dim=self.B, device=self.device,
@@ -306,14 +304,11 @@ class Solver:
         """A value argument or weight as a 3-D array ``(B|1, Ts|1, E|1)`` of its type."""
         dtype = wp.float32 if annotation in (float, wp.float32) else (wp.int32 if annotation is int else annotation)
         shape, _ = value_type_shape(annotation)
-        B, Ts, E = self.B, len(ref.frames), len(ref.elements)
-        framed = ref.has_frame_axis
         if isinstance(value, PerInstance):
             value = value.values
-            lead_map = {(B,): (B, 1, 1)}
+            lead_map = {(self.B,): (self.B, 1, 1)}
         else:
-            lead_map = {(): (1, 1, 1), (E,): (1, 1, E)}
-            lead_map.update({(Ts, E): (1, Ts, E), (B, Ts, E): (B, Ts, E)} if framed else {(B, E): (B, 1, E)})
+            lead_map = value_layouts(ref, ref.has_frame_axis)
         if hasattr(value, "ptr") and hasattr(value, "device"):
             lead = tuple(value.shape) if value.dtype == dtype else tuple(value.shape[: value.ndim - len(shape)])
             if lead not in lead_map:

@@ -4,8 +4,8 @@ One thread per (instance, group) runs its group's fronts in order: assemble the 
 sources through their recipes (eq. 3), factor ``L = chol(D)``, ``Z = L^-1 G``, ``M_f = C - Z^T Z``
 in place over ``D | G | C`` (eq. 4), the upward sweep ``y = L^-1 h``, ``m_f = c - Z^T y`` in place
 over the front's right-hand side (eq. 5); the downward sweep ``e = -L^-T (y + Z s)`` and the twist
-recoveries attached to the front (eq. 6) run in reverse. ``rhs_up_kernel`` re-assembles only the
-right-hand sides (with a response ``A^T v`` injected into the sources that carry it) and sweeps up
+recoveries attached to the front (eq. 6) run in reverse. Without ``refactor``, the upward kernels
+re-assemble only the right-hand sides (with a response ``A^T v`` injected into the sources that carry it) and sweeps up
 through the existing factors. All structure comes from ``FrontTables``
 (see ``codegen.tables``): the kernels never decide it. A non-positive pivot sets
 ``flags[instance, front] = 1`` and the run goes on.
@@ -329,39 +329,34 @@ def _down(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtyp
 
 
 @wp.func
+def _front_up(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
+              X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
+              inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32), i: int, f: int, refactor: int):
+    if refactor != 0:
+        _assemble_matrix(t, work, X, S, i, f)
+    _assemble_rhs(t, work, X, S, inject, rhs_in, i, f)
+    if refactor != 0:
+        _factor(t, work, flags, i, f)
+    _up(t, work, i, f)
+
+
+@wp.func
 def _worker(tid: int, first_group: int, n_groups: int):
     """Thread ``tid`` of a launch over ``n_groups`` groups: (instance, group)."""
     return tid // n_groups, first_group + tid % n_groups
 
 
 @wp.kernel
-def factor_up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
-                     X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
-                     inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
-                     group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
-                     first_group: int, n_groups: int):
-    """Assemble, factor and sweep up every front of the groups ``first_group .. + n_groups``."""
+def up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
+              X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
+              inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
+              group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
+              first_group: int, n_groups: int, refactor: int):
+    """Upward phase of the groups ``first_group .. + n_groups``: assemble and factor every front (if
+    ``refactor``; else keep its factors), assemble its right-hand side and sweep up."""
     i, g = _worker(wp.tid(), first_group, n_groups)
     for k in range(group_start[g], group_start[g + 1]):
-        f = group_fronts[k]
-        _assemble_matrix(t, work, X, S, i, f)
-        _assemble_rhs(t, work, X, S, inject, rhs_in, i, f)
-        _factor(t, work, flags, i, f)
-        _up(t, work, i, f)
-
-
-@wp.kernel
-def rhs_up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32),
-                  X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
-                  inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
-                  group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
-                  first_group: int, n_groups: int):
-    """Right-hand side only: assemble ``[h; c]`` and sweep up through the existing factors."""
-    i, g = _worker(wp.tid(), first_group, n_groups)
-    for k in range(group_start[g], group_start[g + 1]):
-        f = group_fronts[k]
-        _assemble_rhs(t, work, X, S, inject, rhs_in, i, f)
-        _up(t, work, i, f)
+        _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor)
 
 
 @wp.kernel
@@ -387,12 +382,6 @@ def fused_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.a
     start = group_start[0]
     end = group_start[1]
     for k in range(start, end):
-        f = group_fronts[k]
-        if refactor != 0:
-            _assemble_matrix(t, work, X, S, i, f)
-        _assemble_rhs(t, work, X, S, inject, rhs_in, i, f)
-        if refactor != 0:
-            _factor(t, work, flags, i, f)
-        _up(t, work, i, f)
+        _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor)
     for kk in range(end - start):
         _down(t, work, X, S, i, group_fronts[end - 1 - kk])
