@@ -33,10 +33,15 @@ def load(path: str, floating: bool):
     return load_robot(path, floating=floating)
 
 
-def robot_or_skip(path: Path, floating: bool):
+def loaded_or_skip(path: Path, floating: bool):
+    """The ``LoadedRobot`` (Newton model + articulation) of a robot file, or skip the test without it."""
     if not path.is_file():
         pytest.skip(f"robot file {path} not present (../shared/robots)")
-    return load(str(path), floating).articulation
+    return load(str(path), floating)
+
+
+def robot_or_skip(path: Path, floating: bool):
+    return loaded_or_skip(path, floating).articulation
 
 
 @pytest.fixture(scope="session")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from conftest import ROBOT_FILES, load
+from conftest import ROBOT_FILES, loaded_or_skip
 
 
 @pytest.mark.parametrize("name", ["ur10", "g1", "allegro"])
@@ -15,9 +15,7 @@ def test_newton_fk_matches_yourdfpy(name):
     import yourdfpy
 
     path, _ = ROBOT_FILES[name]
-    if not path.is_file():
-        pytest.skip(f"{path} not present")
-    loaded = load(str(path), False)  # fixed root: both tools put the root link at the origin
+    loaded = loaded_or_skip(path, False)  # fixed root: both tools put the root link at the origin
     model, robot = loaded.model, loaded.articulation
     urdf = yourdfpy.URDF.load(str(path), build_scene_graph=True, load_meshes=False)
     rng = np.random.default_rng()

@@ -11,7 +11,7 @@ import newton_branch as br
 from newton_branch.adapters.problems import limit, orient, reach, smooth
 
 from test_samples import _quat_to_matrix, axis_angle_error
-from test_solver import DEVICE, random_robot_arrays
+from test_solver import DEVICE, random_blocks
 
 
 def _slots(solver, term_index):
@@ -47,9 +47,7 @@ def test_reach_orient_limit_smooth_slots(layout):
     rng = np.random.default_rng()
     robot = br.Articulation(parent=(-1, 0, 1, 1), dof_width=(6, 1, 2, 1))
     B, T = 3, 2
-    a = random_robot_arrays(robot, B, T, rng)
-    u = br.tangents(robot, instances=B, frames=T, q=a["q"])
-    x = br.twists(u, pose=a["pose"], S=a["S"])
+    u, x, a = random_blocks(robot, B, T, rng)
     ees = [2, 3]
     if layout == "shared":
         target = rng.standard_normal((2, 3)).astype(np.float32)
@@ -128,9 +126,7 @@ def _offset_reach_rows(b: br.Body, o: br.Tangent, target: wp.vec3):
 def test_free_block_samples_and_analytic_rows_match_autodiff():
     rng = np.random.default_rng(2)
     robot = br.Articulation(parent=(-1, 0), dof_width=(1, 1))
-    a = random_robot_arrays(robot, 2, None, rng)
-    u = br.tangents(robot, instances=2, q=a["q"])
-    x = br.twists(u, pose=a["pose"], S=a["S"])
+    u, x, a = random_blocks(robot, 2, None, rng)
     o = br.blocks(3, instances=2)
     tgt = rng.standard_normal(3).astype(np.float32)
     results = []

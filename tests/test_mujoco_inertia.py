@@ -4,13 +4,12 @@ MuJoCo's float64 joint-space mass matrix (mj_fullM) of the same robot at the sam
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import warp as wp
 
 import newton_branch as br
 from newton_branch import oracle
 
-from conftest import ROBOT_FILES, load, newton_kinematics
+from conftest import ROBOT_FILES, loaded_or_skip, newton_kinematics
 from test_solver import run_poisoned
 
 
@@ -28,9 +27,7 @@ def test_inertia_problem_matches_mujoco_mass_matrix():
     import newton.ik as ik
 
     path, _ = ROBOT_FILES["ur10"]
-    if not path.is_file():
-        pytest.skip(f"{path} not present")
-    loaded = load(str(path), False)
+    loaded = loaded_or_skip(path, False)
     model, robot = loaded.model, loaded.articulation
     B = 2
     rng = np.random.default_rng()

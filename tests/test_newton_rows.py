@@ -12,7 +12,7 @@ import newton_branch as br
 from newton_branch import oracle
 from newton_branch.adapters.problems import orient, reach
 
-from conftest import ROBOT_FILES, load, newton_kinematics
+from conftest import ROBOT_FILES, loaded_or_skip, newton_kinematics
 
 
 @pytest.mark.parametrize("name,links", [("ur10", ["wrist_3_link"]), ("g1", ["left_wrist_yaw_link", "right_ankle_roll_link"])])
@@ -20,9 +20,7 @@ def test_rows_match_newton_analytic_objectives(name, links):
     import newton.ik as ik
 
     path, floating = ROBOT_FILES[name]
-    if not path.is_file():
-        pytest.skip(f"{path} not present")
-    loaded = load(str(path), floating)
+    loaded = loaded_or_skip(path, floating)
     model, robot = loaded.model, loaded.articulation
     B = 3
     rng = np.random.default_rng()

@@ -43,6 +43,14 @@ def random_robot_arrays(robot, B, T, rng, frame_change=False):
     return arrays
 
 
+def random_blocks(robot, B, T, rng, frame_change=False):
+    """Tangents and twists of ``robot`` bound to fresh random state arrays: ``(u, x, arrays)``."""
+    a = random_robot_arrays(robot, B, T, rng, frame_change)
+    u = br.tangents(robot, instances=B, frames=T, q=a["q"])
+    x = br.twists(u, pose=a["pose"], S=a["S"], X=a.get("X"))
+    return u, x, a
+
+
 def random_inertias(B, n, rng):
     """Random SPD 6x6 blocks, shape (B, n, 6, 6), float32."""
     A = rng.standard_normal((B, n, 6, 6))
@@ -50,9 +58,7 @@ def random_inertias(B, n, rng):
 
 
 def build_problem(robot, B, T, rng, ees, damping=0.5, frame_change=False):
-    a = random_robot_arrays(robot, B, T, rng, frame_change)
-    u = br.tangents(robot, instances=B, frames=T, q=a["q"])
-    x = br.twists(u, pose=a["pose"], S=a["S"], X=a.get("X"))
+    u, x, a = random_blocks(robot, B, T, rng, frame_change)
     prob = br.Problem()
     lead = (B,) + ((T,) if T else ()) + (len(ees),)
     prob.add(reach, b=x[list(ees)], target=rng.standard_normal(lead + (3,)).astype(np.float32), offset=(0.05, -0.02, 0.1))
@@ -151,9 +157,7 @@ def test_g1_every_schedule(g1, order):
 def test_pivot_flags_mark_exactly_the_singular_instances():
     rng = np.random.default_rng(5)
     robot = br.Articulation(parent=(-1, 0, 1), dof_width=(1, 1, 1))
-    a = random_robot_arrays(robot, 3, None, rng)
-    u = br.tangents(robot, instances=3, q=a["q"])
-    x = br.twists(u, pose=a["pose"], S=a["S"])
+    u, x, a = random_blocks(robot, 3, None, rng)
     prob = br.Problem()
     prob.add(reach, b=x[1], target=np.zeros(3, np.float32), offset=(0.0, 0.0, 0.0))
     lam = np.array([1.0, 0.0, 0.5], np.float32)  # instance 1: body 2 has nothing at all
@@ -213,9 +217,7 @@ def test_inertia_problem_with_by_reference_coefficients(order):
     rng = np.random.default_rng()
     robot = br.Articulation(parent=(-1, 0, 1, 0), dof_width=(6, 1, 3, 1))
     B = 3
-    a = random_robot_arrays(robot, B, None, rng)
-    u = br.tangents(robot, instances=B, q=a["q"])
-    x = br.twists(u, pose=a["pose"], S=a["S"])
+    u, x, a = random_blocks(robot, B, None, rng)
     M = wp.array(random_inertias(B, robot.n_bodies, rng), dtype=wp.spatial_matrix, device=DEVICE)
     lam = wp.array(rng.uniform(0.1, 1.0, (B, robot.n_dofs)).astype(np.float32), dtype=wp.float32, device=DEVICE)
     prob = br.Problem()
@@ -253,9 +255,7 @@ def test_solve_adds_the_response_right_hand_side(order):
     rng = np.random.default_rng()
     robot = br.Articulation(parent=(-1, 0, 1, 1), dof_width=(6, 1, 2, 1))
     B = 2
-    a = random_robot_arrays(robot, B, None, rng)
-    u = br.tangents(robot, instances=B, q=a["q"])
-    x = br.twists(u, pose=a["pose"], S=a["S"])
+    u, x, a = random_blocks(robot, B, None, rng)
     M = random_inertias(B, robot.n_bodies, rng)
     prob = br.Problem()
     prob.add(br.quadratic(x, M))
