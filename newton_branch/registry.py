@@ -1,0 +1,146 @@
+"""Solver registry: factories by ``(kind, name)``, so scene configs pick solvers by name.
+
+Newton has no solver registry; this one lets a scene runner write ``registry.get("ik", name)(...)``
+for any installed solver of a kind, with one call signature per kind.
+
+Kinds and their factory signatures
+----------------------------------
+``"ik"`` — batched multi-start single-frame IK (built in: ``"branch"``, ``"native"``)::
+
+    factory(model, n_problems, objectives, *, starts=17, iterations=24, sampler="protocol",
+            rng_seed=12345, locked_joints=None, posture_weights=None, rest_pose=None,
+            lambda_initial=0.1, lambda_factor=2.0, lambda_min=1e-5, lambda_max=1e10, rho_min=1e-3,
+            **options) -> solver
+
+``model`` is a ``newton.Model``, ``objectives`` a list of ``newton.ik`` objectives whose targets
+have ``n_problems`` entries. The solver has ``solve(joint_q_in, joint_q_out=None)`` (returns
+``joint_q_out``, ``(n_problems, joint_coord_count)``), ``step(joint_q_in, joint_q_out,
+iterations=None)`` (capturable), ``best_costs`` (``(n_problems,)``) and ``costs`` (per start).
+``options`` are solver specific (``"branch"``: ``order``, ``schedule``, ``schedule_options``;
+``"native"``: ``jacobian_mode``); an unknown option raises ``TypeError``.
+
+Plug-ins
+--------
+Another installed package adds solvers without touching this one through the entry-point group
+``newton_branch.solvers``; each entry is named ``"<kind>:<name>"`` and points at the factory::
+
+    [project.entry-points."newton_branch.solvers"]
+    "ik:my_solver" = "my_package.ik:make_solver"
+
+Entry points are read on the first ``get``/``available`` and a factory is imported only when it is
+asked for. Built-ins are registered the same lazy way (the adapters are not imported with the core);
+``register`` at run time takes precedence over both.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.metadata
+import warnings
+from collections.abc import Callable
+
+ENTRY_POINT_GROUP = "newton_branch.solvers"
+
+_BUILTIN = {
+    ("ik", "branch"): "newton_branch.adapters.ik:branch_factory",
+    ("ik", "native"): "newton_branch.adapters.ik:native_factory",
+}
+
+_registered: dict[tuple[str, str], Callable] = {}
+_lazy: dict[tuple[str, str], object] = {}  # "module:attr" strings or entry points, loaded on get
+_entry_points_read = False
+
+
+def register(kind: str, name: str, factory: Callable, *, replace: bool = False) -> None:
+    """Register ``factory`` as solver ``name`` of ``kind``.
+
+    Raises:
+        TypeError: If ``factory`` is not callable or the names are not strings.
+        ValueError: If ``kind:name`` is registered already (pass ``replace=True`` to override).
+    """
+    _check_name(kind, "kind")
+    _check_name(name, "name")
+    if not callable(factory):
+        raise TypeError(f"registry.register({kind!r}, {name!r}): factory must be callable, got {type(factory).__name__}")
+    key = (kind, name)
+    if key in _registered and not replace:
+        raise ValueError(f"registry.register: {kind}:{name} is registered already; pass replace=True to override it")
+    _registered[key] = factory
+
+
+def unregister(kind: str, name: str) -> None:
+    """Remove a run-time registration (built-ins and entry points stay)."""
+    _registered.pop((kind, name), None)
+
+
+def get(kind: str, name: str) -> Callable:
+    """The factory of solver ``name`` of ``kind`` (see the module docstring for its signature).
+
+    Raises:
+        ValueError: For an unknown name, listing the available ones of that kind.
+    """
+    _read_entry_points()
+    key = (kind, name)
+    if key in _registered:
+        return _registered[key]
+    if key in _lazy:
+        return _load(key)
+    names = available(kind)
+    if not names:
+        known = sorted({k for k, _ in (*_registered, *_lazy)})
+        raise ValueError(f"no solvers of kind {kind!r}; known kinds: {', '.join(known) or 'none'}")
+    raise ValueError(f"unknown {kind} solver {name!r}; available: {', '.join(names)}")
+
+
+def available(kind: str) -> tuple[str, ...]:
+    """Names of the solvers of ``kind``, sorted."""
+    _read_entry_points()
+    return tuple(sorted({n for k, n in (*_registered, *_lazy) if k == kind}))
+
+
+def _load(key):
+    target = _lazy[key]
+    try:
+        if isinstance(target, str):
+            module, _, attr = target.partition(":")
+            factory = getattr(importlib.import_module(module), attr)
+        else:
+            factory = target.load()
+    except Exception as exc:
+        raise ImportError(f"solver {key[0]}:{key[1]} could not be loaded from {getattr(target, 'value', target)}: {exc}") from exc
+    if not callable(factory):
+        raise TypeError(f"solver {key[0]}:{key[1]} ({getattr(target, 'value', target)}) is not callable")
+    _registered.setdefault(key, factory)
+    return _registered[key]
+
+
+def _read_entry_points() -> None:
+    global _entry_points_read
+    if _entry_points_read:
+        return
+    _entry_points_read = True
+    _lazy.update(_BUILTIN)
+    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+        kind, sep, name = ep.name.partition(":")
+        if not sep or not kind or not name:
+            warnings.warn(f"entry point {ep.name!r} ({ep.value}) in {ENTRY_POINT_GROUP!r} is not named 'kind:name'; skipped", stacklevel=3)
+            continue
+        key = (kind, name)
+        current = _lazy.get(key)
+        if current is not None and getattr(current, "value", current).replace(" ", "") != ep.value.replace(" ", ""):
+            warnings.warn(f"entry point {ep.name!r} ({ep.value}) clashes with {getattr(current, 'value', current)}; kept the first", stacklevel=3)
+            continue
+        _lazy.setdefault(key, ep)
+
+
+def _reset_for_tests() -> None:
+    """Forget run-time registrations and re-read entry points on next use."""
+    global _entry_points_read
+    _registered.clear()
+    _lazy.clear()
+    _entry_points_read = False
+
+
+def _check_name(value, what: str) -> None:
+    if not isinstance(value, str) or not value or ":" in value:
+        raise TypeError(f"registry: solver {what} must be a non-empty str without ':', got {value!r}")

@@ -1,0 +1,309 @@
+"""IKOptimizerBranch and MultiStartIK (adapters/ik.py) against Newton's own IKOptimizerLM.
+
+Targets are forward kinematics of fresh random poses within the joint limits, so they are reachable;
+both solvers start from the same 17-start protocol (nominal pose + uniform within the limits) unless
+a test says otherwise, and must pass the matched-accuracy gate of DESIGN.md against each other.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import warp as wp
+from conftest import ROBOT_FILES, loaded_or_skip
+from newton_branch.adapters import ik
+
+UR10_LINKS = ["wrist_3_link", "forearm_link"]
+G1_LINKS = ["left_wrist_yaw_link", "right_wrist_yaw_link", "left_ankle_roll_link", "right_ankle_roll_link"]
+
+
+def _robot(name):
+    path, floating = ROBOT_FILES[name]
+    return loaded_or_skip(path, floating)
+
+
+def _random_pose(model, rng, n, keep=()):
+    """``(n, n_coords)`` joint coordinates: the nominal pose with every limited scalar dof drawn
+    uniformly inside its limits (within +-2 rad), except the coordinates in ``keep``."""
+    q = np.tile(model.joint_q.numpy(), (n, 1)).astype(np.float32)
+    lo, hi = model.joint_limit_lower.numpy(), model.joint_limit_upper.numpy()
+    coord = ik.dof_coordinates(model)
+    for d in range(model.joint_dof_count):
+        if hi[d] - lo[d] < 1e5 and coord[d] not in keep:
+            q[:, coord[d]] = rng.uniform(max(lo[d], -2.0), min(hi[d], 2.0), n)
+    return q
+
+
+def _targets(model, links, q):
+    robot = ik.br.Articulation.from_newton(model)
+    pose = ik.forward_kinematics(model, q)[:, [robot.body_index(link) for link in links]]
+    return pose[..., :3].copy(), pose[..., 3:].copy()
+
+
+def _gate(model, links, pos, rot, ours, ref):
+    m_ours = ik.ik_metrics(model, ours.joint_q, links, pos, rot)
+    m_ref = ik.ik_metrics(model, ref.joint_q, links, pos, rot)
+    passed, why = ik.matched_accuracy(m_ours, m_ref, float(ours.costs.sum()), float(ref.costs.sum()))
+    return passed, why, m_ours, m_ref
+
+
+def test_new_trap_overrides_run(monkeypatch):
+    """IKOptimizerLM.__new__ would return Newton's specialised class; ours must be in the MRO, our
+    methods must run and native's tiled solve must not."""
+    loaded = _robot("ur10")
+    model = loaded.model
+    rng = np.random.default_rng()
+    q = _random_pose(model, rng, 2)
+    objectives = ik.make_objectives(model, UR10_LINKS, *_targets(model, UR10_LINKS, q))
+    opt = ik.IKOptimizerBranch(model, 2, objectives, schedule="serial")
+    mro = type(opt).__mro__
+    assert isinstance(opt, ik.IKOptimizerBranch) and mro[1] is ik.IKOptimizerBranch and ik.IKOptimizerLM in mro
+    owner = next(c for c in mro if "_solve_tiled" in c.__dict__)
+    assert owner is ik.IKOptimizerBranch
+    assert type(ik.IKOptimizerBranch(model, 2, objectives, schedule="serial")) is type(opt)  # own cache
+    native_type = type(ik.IKOptimizerLM(model, 2, objectives))
+    assert native_type not in mro
+
+    calls = {"_solve_tiled": 0, "_jacobian_at": 0, "_residuals_analytic": 0}
+    for name in calls:
+        original = getattr(ik.IKOptimizerBranch, name)
+
+        def counted(self, *a, _name=name, _f=original, **k):
+            calls[_name] += 1
+            return _f(self, *a, **k)
+
+        monkeypatch.setattr(ik.IKOptimizerBranch, name, counted)
+
+    def refuse(*a, **k):
+        raise AssertionError("native _solve_tiled ran")
+
+    monkeypatch.setattr(native_type, "_solve_tiled", refuse)
+    q0 = wp.array(np.tile(model.joint_q.numpy(), (2, 1)), dtype=wp.float32, device=model.device)
+    out = wp.zeros_like(q0)
+    opt.step(q0, out, iterations=3)
+    assert calls == {"_solve_tiled": 3, "_jacobian_at": 3, "_residuals_analytic": 4}
+    assert np.all(np.isfinite(out.numpy())) and not np.array_equal(out.numpy(), q0.numpy())
+
+
+def test_residuals_and_costs_equal_native():
+    """Our one-launch residual evaluation reproduces Newton's objective kernels row for row (offsets,
+    weights, joint limits, posture), so costs are the same numbers."""
+    loaded = _robot("g1")
+    model = loaded.model
+    rng = np.random.default_rng()
+    n = 3
+    q_t = _random_pose(model, rng, n)
+    pos, rot = _targets(model, G1_LINKS, q_t)
+    E = len(G1_LINKS)
+    offsets = rng.uniform(-0.1, 0.1, (E, 3)).astype(np.float32)
+    rot_off = rng.standard_normal((E, 4)).astype(np.float32)
+    rot_off /= np.linalg.norm(rot_off, axis=1, keepdims=True)
+    objectives = ik.make_objectives(model, G1_LINKS, pos + 0.05 * rng.standard_normal(pos.shape).astype(np.float32), rot,
+                                    offsets=offsets, rotation_offsets=rot_off, position_weight=float(rng.uniform(0.5, 2)),
+                                    rotation_weight=float(rng.uniform(0.5, 2)), limit_weight=float(rng.uniform(1, 10)))
+    weights = np.zeros(model.joint_dof_count, np.float32)
+    weights[6:] = rng.uniform(0.0, 0.5, model.joint_dof_count - 6)
+    objectives.append(ik.IKObjectivePosture(_random_pose(model, rng, 1)[0], weights))
+    q = _random_pose(model, rng, n)
+    lo, hi = model.joint_limit_lower.numpy(), model.joint_limit_upper.numpy()
+    coord = ik.dof_coordinates(model)
+    q[:, coord[10]] = hi[10] + 0.3  # two limits violated
+    q[:, coord[20]] = lo[20] - 0.2
+    qa = wp.array(q, dtype=wp.float32, device=model.device)
+    ours = ik.IKOptimizerBranch(model, n, objectives, schedule="serial")
+    ours_cost = ours.compute_costs(qa).numpy().copy()
+    ours_r = ours.residuals.numpy().copy()
+    native = ik.IKOptimizerLM(model, n, objectives, jacobian_mode=ik.IKJacobianType.ANALYTIC)
+    native_cost = native.compute_costs(qa).numpy()
+    native_r = native.residuals.numpy()
+    assert np.abs(native_r).max() > 0.1 and ours_r.shape == native_r.shape
+    np.testing.assert_allclose(ours_r, native_r, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(ours_cost, native_cost, rtol=1e-5)
+
+
+def test_lm_iterations_equal_native():
+    """The same LM iteration as native: step, predicted reduction, proposed cost and damping agree with
+    IKOptimizerLM (analytic rows) at every iteration up to the first rejected step, after which native
+    linearizes at the rejected proposal's poses and we at the current ones (the paper's divergence)."""
+    loaded = _robot("ur10")
+    model = loaded.model
+    rng = np.random.default_rng()
+    n = 3
+    pos, rot = _targets(model, UR10_LINKS, _random_pose(model, rng, n))
+    objectives = ik.make_objectives(model, UR10_LINKS, pos, rot)
+    q0 = _random_pose(model, rng, n)
+    traces = []
+    for opt in (ik.IKOptimizerBranch(model, n, objectives, order="dense", schedule="levels"),
+                ik.IKOptimizerLM(model, n, objectives, jacobian_mode=ik.IKJacobianType.ANALYTIC)):
+        q = wp.array(q0, dtype=wp.float32, device=model.device)
+        trace = []
+        for it in range(6):
+            if it == 0:
+                opt.step(q, q, iterations=1)
+            else:
+                opt._step(q, iteration=it)
+            trace.append([opt.dq_dof.numpy().copy(), opt.pred_reduction.numpy().copy(), opt.costs_proposed.numpy().copy(),
+                          opt.lambda_values.numpy().copy(), opt.accept_flags.numpy().copy()])
+        traces.append(trace)
+    compared = 0
+    for ours, native in zip(*traces):
+        for a, b in zip(ours, native):
+            np.testing.assert_allclose(a, b, rtol=2e-3, atol=2e-5)
+        compared += 1
+        if not (ours[4].all() and native[4].all()):
+            break
+    assert compared >= 1
+
+
+CASES = [
+    ("ur10", UR10_LINKS, "tree", "serial"),
+    ("ur10", UR10_LINKS, "dense", "paths"),
+    ("g1", G1_LINKS, "tree", "levels"),
+]
+
+
+@pytest.mark.parametrize("name,links,order,schedule", CASES, ids=[f"{c[0]}-{c[2]}-{c[3]}" for c in CASES])
+def test_matched_accuracy_against_native(name, links, order, schedule):
+    """The paper's multi-start protocol (17 starts, 24 iterations, best by cost) with both solvers on
+    fixed- and free-root robots, several end-effectors, joint limits active: the gate passes."""
+    loaded = _robot(name)
+    model = loaded.model
+    rng = np.random.default_rng()
+    n = 2
+    pos, rot = _targets(model, links, _random_pose(model, rng, n))
+    seed = int(rng.integers(1 << 30))
+    branch = ik.solve(model, links, pos, rot, solver="branch", rng_seed=seed, order=order, schedule=schedule)
+    native = ik.solve(model, links, pos, rot, solver="native", rng_seed=seed)
+    assert branch.solver._impl.order == order and branch.solver._impl.schedule_kind == schedule
+    passed, why, m_b, _ = _gate(model, links, pos, rot, branch, native)
+    assert passed, why
+    assert m_b["position_max"] < 1e-3 and m_b["rotation_max"] < 1e-2 and m_b["limit_max"] <= 1e-5
+    assert m_b["success_rate"] == 1.0
+
+
+def test_posture_pulls_redundant_joints_to_rest():
+    """Position-only targets leave the UR10's wrist redundant; a posture objective on the wrist joints
+    brings them to the rest pose while the end-effector still reaches within 1 mm (both solvers)."""
+    loaded = _robot("ur10")
+    model = loaded.model
+    rng = np.random.default_rng()
+    n = 2
+    rest = _random_pose(model, rng, 1)[0]
+    wrist = [3, 4, 5]
+    q_t = _random_pose(model, rng, n)
+    q_t[:, wrist] = rest[wrist]  # a reachable pose with the wrist at rest
+    links = ["wrist_3_link"]
+    pos, _ = _targets(model, links, q_t)
+    weights = np.zeros(model.joint_dof_count, np.float32)
+    weights[wrist] = 0.05
+    common = {"sampler": "uniform", "rng_seed": int(rng.integers(1 << 30))}
+    free = ik.solve(model, links, pos, solver="branch", **common)
+    pulled = ik.solve(model, links, pos, solver="branch", posture_weights=weights, rest_pose=rest, **common)
+    native = ik.solve(model, links, pos, solver="native", posture_weights=weights, rest_pose=rest, **common)
+    for res in (free, pulled, native):
+        assert ik.ik_metrics(model, res.joint_q, links, pos)["position_max"] < 1e-3
+    dist_free = np.abs(free.joint_q[:, wrist] - rest[wrist]).max()
+    dist_pulled = np.abs(pulled.joint_q[:, wrist] - rest[wrist]).max()
+    assert dist_pulled < 2e-2 < dist_free
+    passed, why, *_ = _gate(model, links, pos, None, pulled, native)
+    assert passed, why
+
+
+def test_locked_joints_never_move_with_17_starts():
+    """Locked joints (by name and by index) are held exactly through 17-start uniform sampling, for both
+    solvers; the other joints still reach the targets."""
+    loaded = _robot("ur10")
+    model = loaded.model
+    robot = loaded.articulation
+    rng = np.random.default_rng()
+    n = 2
+    q_in = _random_pose(model, rng, n)
+    locked_coords = [2, 4]  # elbow_joint, wrist_2_joint
+    q_t = _random_pose(model, rng, n)
+    q_t[:, locked_coords] = q_in[:, locked_coords]
+    links = ["wrist_3_link"]
+    pos, _ = _targets(model, links, q_t)
+    wrist_2_joint = int(np.flatnonzero(model.joint_child.numpy() == robot.body_index("wrist_2_link"))[0])
+    locked = ["elbow_joint", wrist_2_joint]  # by name and by Newton joint index
+    for solver in ("branch", "native"):
+        res = ik.solve(model, links, pos, solver=solver, joint_q=q_in, locked_joints=locked, sampler="uniform",
+                       rng_seed=int(rng.integers(1 << 30)))
+        ms = res.solver
+        assert ms.n_seeds == 17
+        expanded = ms.joint_q_expanded.numpy()
+        assert np.array_equal(expanded[:, locked_coords], np.repeat(q_in[:, locked_coords], 17, axis=0))
+        assert np.array_equal(res.joint_q[:, locked_coords], q_in[:, locked_coords])
+        free = [c for c in range(6) if c not in locked_coords]
+        assert np.unique(expanded[:, free[0]]).size > 17  # the others were sampled
+        assert ik.ik_metrics(model, res.joint_q, links, pos)["position_max"] < 1e-3
+    opt = ik.IKOptimizerBranch(model, 2, ik.make_objectives(model, links, pos), locked_joints=locked)
+    assert opt.u.robot.n_dofs == 4 and opt.locked_bodies == tuple(sorted(robot.body_index(b) for b in ("forearm_link", "wrist_2_link")))
+
+
+def test_bad_inputs_fail_before_any_launch(monkeypatch):
+    loaded = _robot("ur10")
+    model = loaded.model
+    rng = np.random.default_rng()
+    pos, rot = _targets(model, UR10_LINKS, _random_pose(model, rng, 2))
+    good = ik.make_objectives(model, UR10_LINKS, pos, rot)
+    nan_pos = pos.copy()
+    nan_pos[1, 0, 2] = np.nan
+    nan_objectives = ik.make_objectives(model, UR10_LINKS, pos, rot)
+    nan_objectives[0].target_positions = wp.array(nan_pos[:, 0], dtype=wp.vec3, device=model.device)
+    bad_link = ik.make_objectives(model, UR10_LINKS, pos, rot)
+    bad_link[2].link_index = 99
+
+    launched = []
+    monkeypatch.setattr(wp, "launch", lambda *a, **k: launched.append(a))
+    monkeypatch.setattr(wp, "launch_tiled", lambda *a, **k: launched.append(a))
+    with pytest.raises(ValueError, match="locked joint 'no_such_joint' does not exist"):
+        ik.MultiStartIK(model, 2, good, locked_joints=["no_such_joint"])
+    with pytest.raises(ValueError, match="locked joint 17 does not exist"):
+        ik.IKOptimizerBranch(model, 2, good, locked_joints=[17])
+    with pytest.raises(ValueError, match=r"link 99 is not a body"):
+        ik.IKOptimizerBranch(model, 2, bad_link)
+    with pytest.raises(ValueError, match=r"objective 0 .*'ur10/wrist_3_link'.*problems \[1\] are not finite"):
+        ik.MultiStartIK(model, 2, nan_objectives, solver="native")
+    with pytest.raises(ValueError, match="link 'no_such_link'"):
+        ik.solve(model, ["no_such_link"], pos[:, :1], rot[:, :1])
+    with pytest.raises(ValueError, match="position targets of link 'wrist_3_link' are not finite"):
+        ik.solve(model, UR10_LINKS, nan_pos, rot)
+    with pytest.raises(ValueError, match="IKObjectivePosture: posture_weights has 3 entries"):
+        ik.MultiStartIK(model, 2, good, posture_weights=np.ones(3))
+    with pytest.raises(ValueError, match="schedule 'fused'"):
+        ik.IKOptimizerBranch(model, 2, good, schedule="fused")
+    assert launched == []
+
+
+def test_multistart_solve_captures_and_replays():
+    """A whole multi-start solve (seed, sample, 24 LM iterations, costs, selection) recorded with
+    wp.ScopedCapture replays to the eager result, and re-reads targets changed in place."""
+    loaded = _robot("ur10")
+    model = loaded.model
+    rng = np.random.default_rng()
+    n = 2
+    pos, rot = _targets(model, UR10_LINKS, _random_pose(model, rng, n))
+    objectives = ik.make_objectives(model, UR10_LINKS, pos, rot)
+    ms = ik.MultiStartIK(model, n, objectives, starts=4, schedule="levels")
+    q_in = wp.array(_random_pose(model, rng, n), dtype=wp.float32, device=model.device)
+    eager = wp.zeros_like(q_in)
+    ms.reset()
+    ms.step(q_in, eager)
+    eager_q, eager_cost = eager.numpy().copy(), ms.best_costs.numpy().copy()
+    replayed = wp.zeros_like(q_in)
+    with wp.ScopedCapture(device=model.device) as capture:
+        ms.reset()
+        ms.step(q_in, replayed)
+    replayed.zero_()
+    wp.capture_launch(capture.graph)
+    np.testing.assert_array_equal(replayed.numpy(), eager_q)
+    np.testing.assert_array_equal(ms.best_costs.numpy(), eager_cost)
+    pos2, rot2 = _targets(model, UR10_LINKS, _random_pose(model, rng, n))
+    for e in range(len(UR10_LINKS)):  # objectives: position, rotation per link, then the limits
+        objectives[2 * e].set_target_positions(wp.array(pos2[:, e], dtype=wp.vec3, device=model.device))
+        objectives[2 * e + 1].set_target_rotations(wp.array(rot2[:, e], dtype=wp.vec4, device=model.device))
+    wp.capture_launch(capture.graph)
+    assert not np.array_equal(replayed.numpy(), eager_q)
+    ms.reset()
+    ms.step(q_in, eager)
+    np.testing.assert_array_equal(replayed.numpy(), eager.numpy())
