@@ -1,0 +1,137 @@
+"""newton_branch.registry: built-in IK solvers, run-time registration, the entry-point group."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import inspect
+import subprocess
+import sys
+import types
+import uuid
+
+import numpy as np
+import pytest
+
+from newton_branch import registry
+
+
+@pytest.fixture(autouse=True)
+def fresh_registry():
+    registry._reset_for_tests()
+    yield
+    registry._reset_for_tests()
+
+
+def _fake_entry_points(monkeypatch, *entries):
+    """Make ``importlib.metadata.entry_points(group=...)`` return ``entries`` for our group."""
+    real = importlib.metadata.entry_points
+    eps = [importlib.metadata.EntryPoint(name=n, value=v, group=registry.ENTRY_POINT_GROUP) for n, v in entries]
+
+    def fake(**kw):
+        if kw.get("group") == registry.ENTRY_POINT_GROUP:
+            return eps
+        return real(**kw)
+
+    monkeypatch.setattr(importlib.metadata, "entry_points", fake)
+
+
+def test_builtin_ik_solvers_share_one_signature():
+    assert {"branch", "native"} <= set(registry.available("ik"))
+    branch, native = registry.get("ik", "branch"), registry.get("ik", "native")
+    assert inspect.signature(branch) == inspect.signature(native)
+    from newton_branch.adapters import ik
+
+    assert branch is ik.branch_factory and native is ik.native_factory
+
+
+def test_unknown_name_lists_available():
+    name = f"nope_{uuid.uuid4().hex[:6]}"
+    with pytest.raises(ValueError, match=rf"unknown ik solver '{name}'; available: .*branch.*native"):
+        registry.get("ik", name)
+    with pytest.raises(ValueError, match="no solvers of kind 'contact'; known kinds: ik"):
+        registry.get("contact", "steel")
+
+
+def test_register_and_replace():
+    calls = []
+
+    def factory(model, n_problems, objectives, **kw):
+        calls.append((model, n_problems))
+        return "made"
+
+    name = f"mine_{uuid.uuid4().hex[:6]}"
+    registry.register("ik", name, factory)
+    assert name in registry.available("ik")
+    assert registry.get("ik", name)(None, 3, []) == "made" and calls == [(None, 3)]
+    with pytest.raises(ValueError, match=f"ik:{name} is registered already"):
+        registry.register("ik", name, factory)
+    registry.register("ik", name, lambda *a, **k: "other", replace=True)
+    assert registry.get("ik", name)(None, 1, []) == "other"
+    with pytest.raises(TypeError, match="factory must be callable"):
+        registry.register("ik", "x", 42)
+    with pytest.raises(TypeError, match="without ':'"):
+        registry.register("ik", "a:b", factory)
+
+
+def test_entry_points_load_lazily(monkeypatch):
+    module = f"fake_solvers_{uuid.uuid4().hex[:8]}"
+    _fake_entry_points(monkeypatch, ("ik:plugged", f"{module}:make"), ("trajectory:plugged", f"{module}:make_traj"))
+    # listed without importing the plug-in (its module does not even exist yet)
+    assert "plugged" in registry.available("ik") and registry.available("trajectory") == ("plugged",)
+    assert module not in sys.modules
+    fake = types.ModuleType(module)
+    fake.make = lambda model, n_problems, objectives, **kw: ("plugged", n_problems)
+    fake.make_traj = lambda *a, **k: "traj"
+    monkeypatch.setitem(sys.modules, module, fake)
+    assert registry.get("ik", "plugged")(None, 5, []) == ("plugged", 5)
+    assert registry.get("trajectory", "plugged")() == "traj"
+
+
+def test_bad_entry_points(monkeypatch):
+    missing = f"missing_{uuid.uuid4().hex[:8]}"
+    _fake_entry_points(monkeypatch, ("no_colon", "x:y"), ("ik:broken", f"{missing}:f"),
+                       ("ik:branch", "somewhere.else:factory"))
+    with pytest.warns(UserWarning) as record:
+        names = registry.available("ik")
+    messages = " ".join(str(w.message) for w in record)
+    assert "'no_colon'" in messages and "not named 'kind:name'" in messages
+    assert "'ik:branch'" in messages and "clashes" in messages
+    assert "broken" in names
+    with pytest.raises(ImportError, match=f"solver ik:broken could not be loaded from {missing}:f"):
+        registry.get("ik", "broken")
+    from newton_branch.adapters import ik
+
+    assert registry.get("ik", "branch") is ik.branch_factory  # the built-in was kept
+
+
+def test_core_imports_no_adapter():
+    code = ("import sys, newton_branch, newton_branch.registry as r; print(sorted(r.available('ik'))); "
+            "print(any(m.startswith('newton_branch.adapters') for m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split("\n")
+    assert "'branch'" in out[0] and "'native'" in out[0]
+    assert out[1] == "False"
+
+
+def test_factories_called_identically():
+    """A scene runner's call: the same arguments through either name give comparable solvers."""
+    import warp as wp
+    from conftest import ROBOT_FILES, loaded_or_skip
+    from newton_branch.adapters import ik
+
+    path, floating = ROBOT_FILES["ur10"]
+    model = loaded_or_skip(path, floating).model
+    rng = np.random.default_rng()
+    q_t = np.tile(model.joint_q.numpy(), (2, 1)).astype(np.float32) + rng.uniform(-0.5, 0.5, (2, 6)).astype(np.float32)
+    body = ik.br.Articulation.from_newton(model).body_index("wrist_3_link")
+    pose = ik.forward_kinematics(model, q_t)[:, [body]]
+    q0 = wp.array(np.tile(model.joint_q.numpy(), (2, 1)), dtype=wp.float32, device=model.device)
+    results = {}
+    for name in ("branch", "native"):
+        objectives = ik.make_objectives(model, ["wrist_3_link"], pose[..., :3], pose[..., 3:])
+        solver = registry.get("ik", name)(model, 2, objectives, starts=3, iterations=24, rng_seed=7)
+        results[name] = solver.solve(q0).numpy()
+        with pytest.raises(TypeError, match="unknown option"):
+            registry.get("ik", name)(model, 2, objectives, bogus=1)
+    for q in results.values():
+        got = ik.forward_kinematics(model, q)[:, body, :3]
+        assert np.abs(got - pose[:, 0, :3]).max() < 1e-3
