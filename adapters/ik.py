@@ -488,7 +488,8 @@ class IKOptimizerBranch(IKOptimizerLM):
 
     Raises:
         ValueError: Before any kernel launch, naming the item: an unknown link or locked joint,
-            non-finite targets, an objective without a term, an unknown order or schedule.
+            non-finite targets, an unknown order or schedule.
+        TypeError: For an objective type without a term (named).
 
     Attributes:
         problem, plan, solver: The ``br.Problem``, its plan and the compiled solver.
