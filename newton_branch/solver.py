@@ -15,7 +15,7 @@ import numpy as np
 import warp as wp
 
 from .blocksets import TangentSet, as_slice
-from .codegen import coefficients, fronts, linearize, tables
+from .codegen import coefficients, fronts, linearize, specialized, tables
 from .symbolic import block_term_sources
 from .problem import value_layouts
 from .schedule import Schedule
@@ -23,27 +23,32 @@ from .terms import Damping, PerInstance, Quadratic, Residual, value_type_shape
 from .units import format_bytes
 
 
-def compile(plan, schedule: Schedule, device=None, specialize: bool = False) -> "Solver":  # noqa: A001 - the paper's name
+def compile(plan, schedule: Schedule, device=None, specialize: bool = False, columns: int = 1) -> "Solver":  # noqa: A001 - the paper's name
     """Generate and load the kernels of ``plan`` under ``schedule`` on ``device``.
 
     Args:
         plan: A ``Plan`` from ``br.plan``.
         schedule: A ``br.Schedule`` built from that plan.
         device: Warp device (default: Warp's default device).
-        specialize: Plan-specialised kernels (literal offsets, messages in registers); not available
-            yet: the table-driven kernels serve every plan.
+        specialize: For the serial schedule, one kernel per (plan, launch) with literal offsets and
+            messages passed in registers (``codegen.specialized``); otherwise the table-driven kernels
+            shared by every plan.
+        columns: The most right-hand sides per instance one ``solve(..., columns=k)`` takes; their
+            solutions are kept side by side (``B x columns`` solution vectors, allocated here).
 
     Raises:
         ValueError: If the schedule was built for another plan, or the device cannot hold the
             workspace; both before any launch.
-        NotImplementedError: For ``specialize=True``.
+        NotImplementedError: For ``specialize=True`` with a schedule other than serial.
     """
-    if specialize:
+    if specialize and getattr(schedule, "kind", None) != "serial":
         raise NotImplementedError(
-            f"br.compile: specialize=True (plan-specialised {schedule.kind} kernels) is not implemented yet; "
-            f"use specialize=False, whose table-driven kernels run every plan and schedule"
+            f"br.compile: specialize=True is available for Schedule.serial; the {getattr(schedule, 'kind', schedule)!r} "
+            f"schedule runs the table-driven kernels (specialize=False)"
         )
-    return Solver(plan, schedule, device)
+    if not isinstance(columns, (int, np.integer)) or columns < 1:
+        raise ValueError(f"br.compile: columns must be a positive int (right-hand sides per instance), got {columns!r}")
+    return Solver(plan, schedule, device, specialize=specialize, columns=int(columns))
 
 
 @dataclass
@@ -61,10 +66,12 @@ class Solver:
         device: The Warp device.
         work: ``(B, words)`` float32 workspace (fronts, right-hand sides, slots, solutions).
         flags: ``(B, n_fronts)`` int32, 1 where a front's pivot was not positive in the last factor.
-        compile_seconds: Wall time of kernel generation and loading.
+        specialized: Whether the fronts run in plan-specialised kernels.
+        compile_seconds: Wall time of kernel generation and loading (``load_seconds`` of it loading
+            Warp modules: compiled cold, or read from Warp's kernel cache warm).
     """
 
-    def __init__(self, plan, schedule: Schedule, device=None):
+    def __init__(self, plan, schedule: Schedule, device=None, specialize: bool = False, columns: int = 1):
         if not isinstance(schedule, Schedule):
             raise TypeError(f"br.compile: schedule must come from br.Schedule.serial/levels/paths, got {type(schedule).__name__}")
         if schedule.plan_id != id(plan) or schedule.n_fronts != len(plan.fronts):
@@ -78,7 +85,9 @@ class Solver:
         sym = plan.symbolic
         self.B = B = sym.instances
         self.workspace = ws = tables.workspace_layout(plan)
-        need = B * ws.words * 4 + B * len(plan.fronts) * 4
+        self.columns = columns
+        n_solution = ws.words - ws.solution
+        need = B * ws.words * 4 + B * len(plan.fronts) * 4 + (B * columns * n_solution * 4 if columns > 1 else 0)
         free = _free_memory(self.device)
         if free is not None and need > free:
             raise ValueError(
@@ -97,16 +106,25 @@ class Solver:
             starts.append(len(members))
         self._group_start = wp.array(np.asarray(starts, np.int32), dtype=wp.int32, device=self.device)
         self._group_fronts = wp.array(np.asarray(members, np.int32), dtype=wp.int32, device=self.device)
+        self.specialized = bool(specialize)
+        self.generated = {}
+        self._special = None
+        if self.specialized:
+            self._special, self.generated["fronts_serial_specialized"] = specialized.serial_module(host, schedule.groups[0])
         self.work = wp.zeros((B, ws.words), dtype=wp.float32, device=self.device)
         self.flags = wp.zeros((B, len(plan.fronts)), dtype=wp.int32, device=self.device)
+        # multi-column solves: column c's solution region is copied to [c * n_solution, (c + 1) * n_solution)
+        self._column_solutions = wp.zeros((B, columns * n_solution), dtype=wp.float32, device=self.device) if columns > 1 else None
         self._S, self._X = self._factor_arrays()
         self._no_inject = wp.full(max(len(self._source_index), 1), -1, dtype=wp.int32, device=self.device)
         self._no_rhs = wp.zeros((1, 1), dtype=wp.float32, device=self.device)
         self._injections = {}
         self._residual_launches, self._coefficient_launches = [], []
-        self.generated = {}
         self._bind_terms()
         self._dof_table = self._build_dof_table()
+        self._twist_table = self._build_twist_table()
+        self.module_loads = self._load_modules()
+        self.load_seconds = sum(m["seconds"] for m in self.module_loads)
         self.compile_seconds = time.perf_counter() - t0
 
     # -- public --------------------------------------------------------------------------------
@@ -137,28 +155,41 @@ class Solver:
         """Solve with the current factorization and ``g + A^T v``: the response operator.
 
         Args:
-            rhs: ``v``, a float32 ``wp.array`` (by reference) with ``B x (coordinates of on)`` values,
-                frame-major, block by block (e.g. ``(B, n_bodies)`` of ``wp.spatial_vector`` for twists).
+            rhs: ``v``, a float32 ``wp.array`` (by reference) with ``B x columns x (coordinates of on)``
+                values: instance-major, then column, then the blocks of ``on`` frame-major, block by
+                block (e.g. ``(B, n_bodies)`` of ``wp.spatial_vector`` for twists, one column).
             on: The blocks ``v`` lives on (twists ``x``, tangents ``u``, free blocks, or a slice); each
                 needs a term with a slot exactly on it (``br.quadratic``, ``br.damping``, ...).
-            columns: Right-hand sides per instance; one for now.
+            columns: Right-hand sides per instance, at most the ``columns`` the solver was compiled
+                with. Each column is one upward and downward sweep over the stored factors.
+
+        Returns:
+            A ``Step``; for ``columns > 1`` its reads have a column axis after the instance axis.
 
         Raises:
-            NotImplementedError: For ``columns > 1``.
-            ValueError: For blocks without such a term, or a wrongly sized ``rhs``.
+            ValueError: For blocks without such a term, a wrongly sized ``rhs``, or more columns
+                than compiled.
         """
-        if columns != 1:
-            raise NotImplementedError(f"Solver.solve: columns={columns}; this solver solves one right-hand side per instance (columns=1)")
-        inject, width = self._injection(on)
-        rhs_in = coefficients.as_instance_rows(rhs, self.B, width, self.device, "Solver.solve: rhs")
+        if not isinstance(columns, (int, np.integer)) or not 1 <= columns <= self.columns:
+            raise ValueError(f"Solver.solve: columns={columns!r}; this solver was compiled for 1..{self.columns} columns "
+                             f"(pass columns= to br.compile for more)")
+        inject, width = self._injection(on, 0)
+        rhs_in = coefficients.as_instance_rows(rhs, self.B, columns * width, self.device, "Solver.solve: rhs")
         if rhs_in.shape[0] != self.B:
-            raise ValueError(f"Solver.solve: rhs must hold {width} values for each of the {self.B} instances")
-        if self.schedule.fused:
-            self._fused(inject, rhs_in, refactor=False)
-        else:
-            self._up(inject, rhs_in, refactor=False)
-            self._down()
-        return Step(self)
+            raise ValueError(f"Solver.solve: rhs must hold {columns} x {width} values for each of the {self.B} instances")
+        for c in range(columns):
+            if c:
+                inject, _ = self._injection(on, c * width)
+            if self.schedule.fused:
+                self._fused(inject, rhs_in, refactor=False)
+            else:
+                self._up(inject, rhs_in, refactor=False)
+                self._down()
+            if columns > 1:
+                n = self.workspace.words - self.workspace.solution
+                wp.launch(_copy_solution, dim=(self.B, n), device=self.device,
+                          inputs=[self.work, self.workspace.solution, self._column_solutions, c * n])
+        return Step(self, columns if columns > 1 else None)
 
     def failed(self) -> np.ndarray:
         """``(B, n_fronts)`` bool: fronts whose pivot was not positive in the last factorization."""
@@ -173,12 +204,17 @@ class Solver:
             "groups": len(self.schedule.groups),
             "launches_per_solve": self.schedule.n_launches,
             "linearize_launches": len(self._residual_launches),
-            "kernels": sorted(set(["fused_kernel"] if self.schedule.fused else ["up_kernel", "down_kernel"])
+            "specialized": self.specialized,
+            "kernels": sorted(set(self._front_kernel_names())
                               | set(self.generated) | {launch.kernel.key for launch in self._coefficient_launches}),
             "workspace_bytes_per_instance": ws.words * 4,
             "workspace_bytes": ws.words * 4 * self.B,
             "device": str(self.device),
             "compile_seconds": self.compile_seconds,
+            "load_seconds": self.load_seconds,
+            "modules_compiled": sum(1 for m in self.module_loads if m["compiled"]),
+            "modules_cached": sum(1 for m in self.module_loads if not m["compiled"]),
+            "module_loads": self.module_loads,
         }
 
     # -- internals -----------------------------------------------------------------------------
@@ -189,16 +225,23 @@ class Solver:
                               self._group_fronts, launch[0], len(launch), int(refactor)])
 
     def _fused(self, inject, rhs_in, refactor: bool):
+        if self._special is not None:
+            if refactor:
+                wp.launch(self._special.step_kernel, dim=self.B, device=self.device, inputs=[self.work, self._X, self._S, self.flags])
+            else:
+                wp.launch(self._special.resolve_kernel, dim=self.B, device=self.device, inputs=[self.work, self._X, self._S, inject, rhs_in])
+            return
         wp.launch(fronts.fused_kernel, dim=self.B, device=self.device,
                   inputs=[self.tables, self.work, self.flags, self._X, self._S, inject, rhs_in, self._group_start,
                           self._group_fronts, int(refactor)])
 
-    def _injection(self, on):
-        """Per table source, the offset of its injected right-hand side (-1: none), for blocks ``on``."""
+    def _injection(self, on, shift: int):
+        """Per table source, the offset of its injected right-hand side (-1: none; offsets start at
+        ``shift`` words into the instance's row of ``rhs``), for blocks ``on``; and the blocks' width."""
         sl = as_slice(on)
         if sl.kind == "dof":
             raise NotImplementedError("Solver.solve: on=u.dofs is not supported; pass whole blocks (the tangents u, twists x or free blocks)")
-        key = (sl.base.key, sl.kind, sl.elements, sl.frames)
+        key = (sl.base.key, sl.kind, sl.elements, sl.frames, shift)
         if key not in self._injections:
             sym = self.plan.symbolic
             if sl.base.key not in sym.ranges:
@@ -218,7 +261,7 @@ class Solver:
                     if s is None:
                         raise ValueError(f"Solver.solve: {sym.label(blk)} has no term whose slot is that block; "
                                          f"add one on {sl.name} (e.g. br.quadratic or br.damping) to solve on it")
-                    inject[self._source_index[s]] = width
+                    inject[self._source_index[s]] = shift + width
                     width += sym.widths[blk]
             self._injections[key] = (wp.array(inject, dtype=wp.int32, device=self.device), width)
         return self._injections[key]
@@ -228,6 +271,52 @@ class Solver:
             wp.launch(fronts.down_kernel, dim=self.B * len(launch), device=self.device,
                       inputs=[self.tables, self.work, self._X, self._S, self._group_start, self._group_fronts,
                               launch[0], len(launch)])
+
+    def _front_kernel_names(self) -> list[str]:
+        if self._special is not None:
+            return ["step_kernel", "resolve_kernel"]
+        return ["fused_kernel"] if self.schedule.fused else ["up_kernel", "down_kernel"]
+
+    def _kernels(self) -> list:
+        """Every Warp kernel this solver launches."""
+        if self._special is not None:
+            front = [self._special.step_kernel, self._special.resolve_kernel]
+        else:
+            front = [fronts.fused_kernel] if self.schedule.fused else [fronts.up_kernel, fronts.down_kernel]
+        rest = [launch.kernel for launch in self._residual_launches + self._coefficient_launches]
+        return front + rest + [_gather_dofs, _gather_twists, _copy_solution, _gather_columns]
+
+    def _load_modules(self) -> list[dict]:
+        """Load (compile, or read from Warp's kernel cache) every module the solver launches, timed.
+
+        Returns one record per module: its name, seconds, and whether it was compiled (cold) or
+        found in the kernel cache (warm). Loading here keeps compilation out of the first launch
+        and out of graph capture.
+        """
+        # the block size wp.launch uses (the CPU runs block_dim 1; a module's hash depends on it)
+        self._block_dim = 1 if self.device.is_cpu else None
+        records, seen = [], set()
+        for kernel in self._kernels():
+            module = kernel.module
+            if id(module) in seen:
+                continue
+            seen.add(id(module))
+            before = self._cached(module)
+            t0 = time.perf_counter()
+            module.load(self.device, block_dim=self._block_dim)
+            records.append({"module": module.name, "seconds": time.perf_counter() - t0, "compiled": not before})
+        return records
+
+    def _cached(self, module) -> bool:
+        """Whether ``module``'s binary for this device is already loaded or in Warp's kernel cache."""
+        if module.execs.get((self.device.context, self._block_dim)) is not None:
+            return True
+        try:
+            ident = module.get_module_identifier(self._block_dim)
+            name = module._get_compile_output_name(self.device, block_dim=self._block_dim)
+        except Exception:  # noqa: BLE001 - a private Warp API; without it, report the load as cold
+            return False
+        return os.path.exists(os.path.join(wp.config.kernel_cache_dir, ident, name))
 
     def _coefficients(self):
         for launch in self._coefficient_launches:
@@ -370,6 +459,20 @@ class Solver:
         self._coefficient_launches.append(_Launch(coefficients.matrix_kernel, (B, end - start), [
             self.work, rows, _ints(slots, self.device), _ints([w] * (end - start), self.device), _ints(firsts, self.device)]))
 
+    def _build_twist_table(self):
+        """Solution offset of every (frame, body) twist (-1: none stored), for ``Step.twists``."""
+        x = self._twists
+        if x is None:
+            return None
+        r = self.plan.symbolic.ranges[x.key]
+        sol = self.plan.layout.solution_offset
+        table = []
+        for t in range(r.n_frames):
+            for b in range(x.robot.n_bodies):
+                o = sol[r.base + t * r.n_elements + b]
+                table.append(self.workspace.solution + o if o >= 0 else -1)
+        return wp.array(np.asarray(table, np.int32), dtype=wp.int32, device=self.device)
+
     def _build_dof_table(self):
         """Solution offset of every (frame, dof) of the tangent set, for ``Step.dofs``."""
         u = self._tangents
@@ -392,24 +495,83 @@ def _gather_dofs(work: wp.array2d(dtype=wp.float32), table: wp.array(dtype=wp.in
     out[i, k] = work[i, table[k]]
 
 
-class Step:
-    """The solution of the last ``step()``; read it with ``dofs``."""
+@wp.kernel
+def _copy_solution(work: wp.array2d(dtype=wp.float32), first: int, out: wp.array2d(dtype=wp.float32), at: int):
+    i, k = wp.tid()
+    out[i, at + k] = work[i, first + k]
 
-    def __init__(self, solver: Solver):
+
+@wp.kernel
+def _gather_columns(cols: wp.array2d(dtype=wp.float32), table: wp.array(dtype=wp.int32), first: int, n_solution: int,
+                    out: wp.array3d(dtype=wp.float32)):
+    i, c, k = wp.tid()
+    out[i, c, k] = cols[i, c * n_solution + table[k] - first]
+
+
+@wp.kernel
+def _gather_twists(work: wp.array2d(dtype=wp.float32), table: wp.array(dtype=wp.int32), out: wp.array2d(dtype=wp.spatial_vector)):
+    i, k = wp.tid()
+    x = wp.spatial_vector()
+    o = table[k]
+    if o >= 0:
+        for r in range(6):
+            x[r] = work[i, o + r]
+    out[i, k] = x
+
+
+class Step:
+    """The solution of the last ``step()`` or ``solve()``; read it with ``dofs`` (and ``twists``).
+
+    Attributes:
+        columns: ``None`` for one right-hand side; else the column count of a multi-column solve.
+    """
+
+    def __init__(self, solver: Solver, columns: int | None = None):
         self.solver = solver
+        self.columns = columns
 
     def dofs(self, u, out=None):
-        """Write the step on the tangents ``u`` into ``out`` (``(B, [T,] n_dofs)`` float32) and return it."""
+        """Write the step on the tangents ``u`` into ``out`` and return it.
+
+        ``out``: float32, ``(B, [T,] n_dofs)``, or ``(B, columns, [T,] n_dofs)`` after a multi-column solve.
+        """
         s = self.solver
         if not isinstance(u, TangentSet) or u is not s._tangents:
             raise ValueError("Step.dofs: pass the tangent set the problem was built on")
-        shape = (s.B,) + ((u.frames,) if u.frames else ()) + (u.robot.n_dofs,)
+        per = ((u.frames,) if u.frames else ()) + (u.robot.n_dofs,)
+        n = u.n_frames * u.robot.n_dofs
+        shape = (s.B,) + ((self.columns,) if self.columns else ()) + per
         if out is None:
             out = wp.empty(shape, dtype=wp.float32, device=s.device)
         if tuple(out.shape) != shape or out.dtype != wp.float32:
             raise ValueError(f"Step.dofs: out must be a float32 wp.array of shape {shape}, got {tuple(out.shape)}")
-        wp.launch(_gather_dofs, dim=(s.B, u.n_frames * u.robot.n_dofs), device=s.device,
-                  inputs=[s.work, s._dof_table, out.reshape((s.B, u.n_frames * u.robot.n_dofs))])
+        if self.columns:
+            ws = s.workspace
+            wp.launch(_gather_columns, dim=(s.B, self.columns, n), device=s.device,
+                      inputs=[s._column_solutions, s._dof_table, ws.solution, ws.words - ws.solution,
+                              out.reshape((s.B, self.columns, n))])
+        else:
+            wp.launch(_gather_dofs, dim=(s.B, n), device=s.device, inputs=[s.work, s._dof_table, out.reshape((s.B, n))])
+        return out
+
+    def twists(self, x, out=None):
+        """Write the body twists ``x`` of the step (recovered by eq. 6, or eliminated) into ``out``.
+
+        ``out``: ``wp.spatial_vector``, ``(B, [T,] n_bodies)``; bodies fixed to the world read zero.
+        One right-hand side only.
+        """
+        s = self.solver
+        if self.columns:
+            raise NotImplementedError("Step.twists: read twists of a one-column solve (columns=1)")
+        if x is not s._twists:
+            raise ValueError("Step.twists: pass the twist set the problem was built on")
+        n = x.n_frames * x.robot.n_bodies
+        shape = (s.B,) + ((x.frames,) if x.frames else ()) + (x.robot.n_bodies,)
+        if out is None:
+            out = wp.empty(shape, dtype=wp.spatial_vector, device=s.device)
+        if tuple(out.shape) != shape or out.dtype != wp.spatial_vector:
+            raise ValueError(f"Step.twists: out must be a wp.spatial_vector array of shape {shape}, got {tuple(out.shape)}")
+        wp.launch(_gather_twists, dim=(s.B, n), device=s.device, inputs=[s.work, s._twist_table, out.reshape((s.B, n))])
         return out
 
 

@@ -7,6 +7,11 @@ import os
 from pathlib import Path
 
 import pytest
+import warp as wp
+
+# The tests check numbers, not speed: compile Warp's CPU modules without optimization (a cold
+# plan-specialised G1 kernel takes ~10 s at -O0 against ~45 s at -O2). NEWTON_BRANCH_TEST_OPT=2 restores it.
+wp.config.optimization_level = int(os.environ.get("NEWTON_BRANCH_TEST_OPT", "0"))
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_ROBOTS = Path(os.environ.get("NEWTON_BRANCH_ROBOTS", ROOT.parent / "shared" / "robots"))

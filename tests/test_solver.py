@@ -21,6 +21,11 @@ from newton_branch.adapters.problems import limit, reach, smooth
 
 DEVICE = "cpu"
 SCHEDULES = ("serial", "levels", "paths")
+VARIANTS = (("serial", False), ("serial", True), ("levels", False), ("paths", False))  # (schedule, specialize)
+
+
+def compile_variant(plan, kind, specialize):
+    return br.compile(plan, getattr(br.Schedule, kind)(plan), device=DEVICE, specialize=specialize)
 
 
 def random_robot_arrays(robot, B, T, rng, frame_change=False):
@@ -104,8 +109,8 @@ def run_poisoned(solver, u):
 def check_against_oracle(prob, u, a, damping, order):
     plan = br.plan(prob, order)
     results = {}
-    for kind in SCHEDULES:
-        solver = br.compile(plan, getattr(br.Schedule, kind)(plan), device=DEVICE)
+    for kind, specialize in VARIANTS:
+        solver = compile_variant(plan, kind, specialize)
         got = run_poisoned(solver, u)
         flags = solver.flags.numpy()
         assert set(np.unique(flags)) <= {0, 1}, "every pivot flag written"
@@ -114,11 +119,12 @@ def check_against_oracle(prob, u, a, damping, order):
             assert w is not None, f"oracle H not positive definite (cond {conds[i]:.3g})"
             assert np.all(np.isfinite(got[i])), f"{kind}: unwritten or non-finite output"
             err = np.abs(got[i] - w).max() / max(np.abs(w).max(), 1e-12)
-            assert err < 1e-4, f"{order.describe()} / {kind}: relative error {err:.3g} (cond(H) {conds[i]:.3g})"
+            assert err < 1e-4, f"{order.describe()} / {kind} (specialize={specialize}): relative error {err:.3g} (cond(H) {conds[i]:.3g})"
             assert not flags[i].any()
-        results[kind] = got
-    for kind in SCHEDULES[1:]:  # schedules agree with each other to float32 rounding
-        np.testing.assert_allclose(results[kind], results["serial"], rtol=1e-5, atol=1e-5 * np.abs(results["serial"]).max())
+        results[kind, specialize] = got
+    base = results["serial", False]
+    for key in VARIANTS[1:]:  # schedules and variants agree with each other to float32 rounding
+        np.testing.assert_allclose(results[key], base, rtol=1e-5, atol=1e-5 * np.abs(base).max(), err_msg=str(key))
 
 
 @st.composite
@@ -163,8 +169,8 @@ def test_pivot_flags_mark_exactly_the_singular_instances():
     lam = np.array([1.0, 0.0, 0.5], np.float32)  # instance 1: body 2 has nothing at all
     prob.add(br.damping(u, weight=br.per_instance(lam)))
     plan = br.plan(prob, br.order.tree(u))
-    for kind in SCHEDULES:
-        solver = br.compile(plan, getattr(br.Schedule, kind)(plan), device=DEVICE)
+    for kind, specialize in VARIANTS:
+        solver = compile_variant(plan, kind, specialize)
         run_poisoned(solver, u)
         want, _ = oracle_steps(solver, u)
         flags = solver.failed()
@@ -197,8 +203,8 @@ def test_compile_refuses_bad_input():
     prob, u, x, a = build_problem(robot, 2, None, rng, [1])
     plan = br.plan(prob, br.order.tree(u))
     other = br.plan(prob, br.order.dense(u))
-    with pytest.raises(NotImplementedError, match="specialize=True"):
-        br.compile(plan, br.Schedule.serial(plan), device=DEVICE, specialize=True)
+    with pytest.raises(NotImplementedError, match="specialize=True is available for Schedule.serial; the 'levels'"):
+        br.compile(plan, br.Schedule.levels(plan), device=DEVICE, specialize=True)
     with pytest.raises(ValueError, match="the serial schedule names fronts of another plan"):
         br.compile(plan, br.Schedule.serial(other), device=DEVICE)
     big = br.tangents(robot, instances=10**9)
@@ -265,8 +271,8 @@ def test_solve_adds_the_response_right_hand_side(order):
     v_np = rng.standard_normal((B, robot.n_bodies, 6)).astype(np.float32)
     v = wp.array(v_np, dtype=wp.spatial_vector, device=DEVICE)
     sym = plan.symbolic
-    for kind in SCHEDULES:
-        solver = br.compile(plan, getattr(br.Schedule, kind)(plan), device=DEVICE)
+    for kind, specialize in VARIANTS:
+        solver = compile_variant(plan, kind, specialize)
         solver.linearize()
         solver.factor()
         out = wp.full((B, robot.n_dofs), float("nan"), dtype=wp.float32, device=DEVICE)
@@ -281,5 +287,44 @@ def test_solve_adds_the_response_right_hand_side(order):
         solver.solve(rhs=wp.zeros(B * 2, dtype=wp.float32, device=DEVICE), on=br.blocks(2, instances=B))
     with pytest.raises(NotImplementedError, match="on=u.dofs is not supported"):
         solver.solve(rhs=v, on=u.dofs)
-    with pytest.raises(NotImplementedError, match="columns=2"):
+    with pytest.raises(ValueError, match=r"columns=2; this solver was compiled for 1..1 columns"):
         solver.solve(rhs=v, on=x, columns=2)
+
+
+@pytest.mark.parametrize("order", ["tree", "dense"])
+def test_multi_column_solves_and_step_twists(order):
+    """solve(columns=k) gives each column's -H^-1 (g + A^T v_c); Step.twists(x) gives A z of the step."""
+    rng = np.random.default_rng()
+    robot = br.Articulation(parent=(-1, 0, 1, 0), dof_width=(6, 1, 2, 1))
+    B, K = 2, 3
+    u, x, a = random_blocks(robot, B, None, rng)
+    prob = br.Problem()
+    prob.add(br.quadratic(x, random_inertias(B, robot.n_bodies, rng)))
+    prob.add(br.damping(u, weight=0.1))
+    prob.add(reach, b=x[[2, 3]], target=np.zeros(3, np.float32), offset=(0.0, 0.1, 0.0))
+    plan = br.plan(prob, getattr(br.order, order)(u))
+    sym = plan.symbolic
+    v_np = rng.standard_normal((B, K, robot.n_bodies, 6)).astype(np.float32)
+    v = wp.array(v_np.reshape(B, K * robot.n_bodies, 6), dtype=wp.spatial_vector, device=DEVICE)
+    for kind, specialize in VARIANTS:
+        solver = br.compile(plan, getattr(br.Schedule, kind)(plan), device=DEVICE, specialize=specialize, columns=K)
+        solver.work.fill_(float("nan"))
+        solver.linearize()
+        tw = wp.full((B, robot.n_bodies), wp.spatial_vector(*([float("nan")] * 6)), dtype=wp.spatial_vector, device=DEVICE)
+        step = solver.step()
+        step.twists(x, out=tw)
+        out = wp.full((B, K, robot.n_dofs), float("nan"), dtype=wp.float32, device=DEVICE)
+        got = solver.solve(rhs=v, on=x, columns=K).dofs(u, out=out).numpy()
+        for i in range(B):
+            d = oracle.of_solver(solver, i)
+            z = d.step()
+            for b in range(robot.n_bodies):
+                want_x = d.twist_jacobian[sym.block_id(x, b, 0)] @ z
+                np.testing.assert_allclose(tw.numpy()[i, b], want_x, rtol=1e-4, atol=1e-5 * np.abs(want_x).max(), err_msg=f"{kind} twist {b}")
+            for c in range(K):
+                Atv = sum(d.twist_jacobian[sym.block_id(x, b, 0)].T @ v_np[i, c, b] for b in range(robot.n_bodies))
+                zc = -np.linalg.solve(d.H, d.g + Atv)
+                want = np.concatenate([d.block(zc, sym.block_id(u, b, 0)) for b in range(robot.n_bodies)])
+                np.testing.assert_allclose(got[i, c], want, rtol=1e-4, atol=1e-5 * np.abs(want).max(), err_msg=f"{kind} column {c}")
+    with pytest.raises(ValueError, match="columns must be a positive int"):
+        br.compile(plan, br.Schedule.serial(plan), device=DEVICE, columns=0)

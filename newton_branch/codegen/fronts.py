@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import warp as wp
 
+wp.set_module_options({"enable_backward": False})  # forward-only kernels: no adjoint code to compile
+
 SOURCE_SLOT = 0  # H (w x w) and g (w) stored contiguously
 SOURCE_MESSAGE = 1  # H is a child's C segment, g its right-hand side's separator part
 SOURCE_DIAGONAL = 2  # H = diag(w values), g = 0

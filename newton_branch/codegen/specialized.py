@@ -1,0 +1,428 @@
+"""Plan-specialised serial kernels (``br.compile(..., specialize=True)``): one kernel per (plan, launch).
+
+The serial schedule's table-driven ``fused_kernel`` (``codegen.fronts``) reads every offset, width
+and recipe from ``FrontTables`` at run time and passes messages through the workspace. Here the
+same tables are lowered once more, into the text of a kernel with the fronts in postorder as
+straight-line code: every offset, width, source and factor chain is a literal, each front lives in
+a register matrix ``A_f`` (``n x n``, ``n = n_e + n_s``) and right-hand side ``h_f``, and a front's
+message ``(M_f, m_f)`` stays in registers until its parent assembles it. Factors ``L | Z`` and the
+upward solutions ``y`` are stored in the workspace for the downward sweep and for later solves.
+
+Two kernels per plan: ``step_kernel`` (assemble, factor, up, down; ``step()`` and ``factor()``) and
+``resolve_kernel`` (right-hand sides only, with a response ``A^T v`` injected, on the stored factors;
+``solve()``). The per-class operators are generated with literal sizes, so Warp unrolls their loops
+up to ``wp.config.max_unroll``. Nothing here re-decides the plan: the text is a function of the
+tables of ``codegen.tables.build_tables`` and the schedule's front order.
+"""
+
+from __future__ import annotations
+
+from .fronts import FACTOR_X, SOURCE_DIAGONAL, SOURCE_MESSAGE, SOURCE_SLOT
+from .source import load_module
+
+_IDENTITY = "wp.identity(n=6, dtype=wp.float32)"
+
+
+def _class_funcs(ne: int, ns: int) -> list[str]:
+    """Register operators of the front class ``(n_e; n_s)`` (eqs. 4-6), sizes literal."""
+    n = ne + ns
+    c = f"{ne}_{ns}"
+    out = [f'''
+@wp.func
+def _factor_{c}(A: _M{n}):
+    """L = chol(D), Z = L^-1 G, C - Z^T Z in place; returns (A, 1 if a pivot was not positive)."""
+    bad = int(0)
+    for j in range({ne}):
+        piv = A[j, j]
+        for k in range(j):
+            piv -= A[j, k] * A[j, k]
+        if not (piv > 0.0):
+            bad = 1
+        ljj = wp.sqrt(piv)
+        A[j, j] = ljj
+        for r in range(j + 1, {ne}):
+            v = A[r, j]
+            for k in range(j):
+                v -= A[r, k] * A[j, k]
+            A[r, j] = v / ljj
+''']
+    if ns:
+        out.append(f'''    for c in range({ns}):
+        for r in range({ne}):
+            v = A[r, {ne} + c]
+            for k in range(r):
+                v -= A[r, k] * A[k, {ne} + c]
+            A[r, {ne} + c] = v / A[r, r]
+    for a in range({ns}):
+        for b in range({ns}):
+            v = A[{ne} + a, {ne} + b]
+            for k in range({ne}):
+                v -= A[k, {ne} + a] * A[k, {ne} + b]
+            A[{ne} + a, {ne} + b] = v
+''')
+    out.append(f'''    return A, bad
+
+
+@wp.func
+def _up_{c}(A: _M{n}, h: _V{n}):
+    """y = L^-1 h, m = c - Z^T y in place over [h; c] (eq. 5)."""
+    for r in range({ne}):
+        v = h[r]
+        for k in range(r):
+            v -= A[r, k] * h[k]
+        h[r] = v / A[r, r]
+''')
+    if ns:
+        out.append(f'''    for a in range({ns}):
+        v = h[{ne} + a]
+        for k in range({ne}):
+            v -= A[k, {ne} + a] * h[k]
+        h[{ne} + a] = v
+''')
+    out.append(f'''    return h
+
+
+@wp.func
+def _store_{c}(work: wp.array2d(dtype=wp.float32), i: int, d0: int, A: _M{n}, r0: int, h: _V{n}):
+    """Write L (lower, row-major n_e x n_e), Z (n_e x n_s) and y (n_e) to the workspace."""
+    for r in range({ne}):
+        for k in range(r + 1):
+            work[i, d0 + r * {ne} + k] = A[r, k]
+        work[i, r0 + r] = h[r]
+''')
+    if ns:
+        out.append(f'''        for k in range({ns}):
+            work[i, d0 + {ne * ne} + r * {ns} + k] = A[r, {ne} + k]
+''')
+    out.append(f'''
+
+@wp.func
+def _load_{c}(work: wp.array2d(dtype=wp.float32), i: int, d0: int):
+    """L and Z of a stored factorization as a register front."""
+    A = _M{n}()
+    for r in range({ne}):
+        for k in range(r + 1):
+            A[r, k] = work[i, d0 + r * {ne} + k]
+''')
+    if ns:
+        out.append(f'''        for k in range({ns}):
+            A[r, {ne} + k] = work[i, d0 + {ne * ne} + r * {ns} + k]
+''')
+    out.append("    return A\n")
+    sep_arg = f", s: _V{ns}" if ns else ""
+    out.append(f'''
+
+@wp.func
+def _down_{c}(work: wp.array2d(dtype=wp.float32), i: int, d0: int, r0: int, sol: int{sep_arg}):
+    """e = -L^-T (y + Z s) written to the solution of V (eq. 6)."""
+    e = _V{ne}()
+    for r in range({ne}):
+        v = work[i, r0 + r]
+''')
+    if ns:
+        out.append(f'''        for k in range({ns}):
+            v += work[i, d0 + {ne * ne} + r * {ns} + k] * s[k]
+''')
+    out.append(f'''        e[r] = v
+    for jj in range({ne}):
+        j = {ne - 1} - jj
+        v = e[j]
+        for k in range(j + 1, {ne}):
+            v -= work[i, d0 + k * {ne} + j] * e[k]
+        e[j] = v / work[i, d0 + j * {ne} + j]
+    for r in range({ne}):
+        work[i, sol + r] = -e[r]
+''')
+    if ns:
+        out.append(f'''
+
+@wp.func
+def _message_{c}(A: _M{n}, h: _V{n}):
+    """The front's message (M_f, m_f): the Schur complement and its right-hand side."""
+    M = _M{ns}()
+    m = _V{ns}()
+    for a in range({ns}):
+        m[a] = h[{ne} + a]
+        for b in range({ns}):
+            M[a, b] = A[{ne} + a, {ne} + b]
+    return M, m
+''')
+    return out
+
+
+class _Emitter:
+    """Kernel body text of one plan's fronts from its tables (``codegen.tables.build_tables``)."""
+
+    def __init__(self, T: dict, order):
+        self.T = {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in T.items()}
+        self.order = list(order)
+        t = self.T
+        n_fronts = len(self.order)
+        self.ne = t["front_ne"][:n_fronts]
+        self.ns = t["front_ns"][:n_fronts]
+        self.child_of_c = {}  # offset of a front's C segment -> that front
+        for f in range(n_fronts):
+            self.child_of_c[t["front_d"][f] + self.ne[f] ** 2 + self.ne[f] * self.ns[f]] = f
+        self.sends = set()
+        for s, kind in enumerate(t["src_kind"]):
+            if kind == SOURCE_MESSAGE and s < t["front_src"][n_fronts]:
+                self.sends.add(self.child_of_c[t["src_h"][s]])
+        self.classes = sorted({(self.ne[f], self.ns[f]) for f in self.order})
+        self._loaded = -1  # the source whose H sits in the register matrix Hs
+
+    # -- pieces ------------------------------------------------------------------------------
+    def _chain(self, e: int) -> str:
+        t = self.T
+        c = t["entry_chain"][e]
+        fr = t["entry_frame"][e]
+        factors = []
+        for k in range(t["chain_start"][c], t["chain_start"][c + 1]):
+            b = t["factor_body"][k]
+            if t["factor_kind"][k] == FACTOR_X:
+                factors.append(f"X[i, {fr}, {b}]")
+            else:
+                factors.append(f"_s_cols(S, i, {fr}, {t['factor_dof'][k]}, {t['factor_d'][k]})")
+        return " @ ".join(factors) if factors else _IDENTITY
+
+    def _h(self, s: int, r: str, c: str) -> str:
+        t = self.T
+        kind = t["src_kind"][s]
+        if kind == SOURCE_MESSAGE:
+            return f"M{self.child_of_c[t['src_h'][s]]}[{r}, {c}]"
+        if s == self._loaded:
+            return f"Hs[{r}, {c}]"
+        return f"work[i, {t['src_h'][s]} + ({r}) * {t['src_w'][s]} + {c}]"
+
+    def _g(self, s: int, r: str) -> str | None:
+        t = self.T
+        kind = t["src_kind"][s]
+        if kind == SOURCE_MESSAGE:
+            return f"m{self.child_of_c[t['src_h'][s]]}[{r}]"
+        if kind == SOURCE_SLOT:
+            return f"work[i, {t['src_g'][s]} + {r}]"
+        return None
+
+    def _entries(self, s: int):
+        t = self.T
+        for e in range(t["src_entry"][s], t["src_entry"][s + 1]):
+            lo, hi = t["entry_lo"][e], t["entry_hi"][e]
+            yield e, lo, hi - lo, t["entry_k"][e], t["entry_col"][e], t["entry_chain"][e] >= 0
+
+    def _hab(self, L: list, s: int, la: int, ra: int, lb: int, rb: int, ind: str):
+        """``Hab = H[la:la+ra, lb:lb+rb]`` into a 6x6 register matrix."""
+        L.append(f"{ind}Hab = wp.spatial_matrix()")
+        if self.T["src_kind"][s] == SOURCE_DIAGONAL:
+            lo, hi = max(la, lb), min(la + ra, lb + rb)
+            if hi > lo:
+                L.append(f"{ind}for t in range({hi - lo}):")
+                L.append(f"{ind}    Hab[{lo - la} + t, {lo - lb} + t] = work[i, {self.T['src_h'][s] + lo} + t]")
+            return
+        L.append(f"{ind}for r in range({ra}):")
+        L.append(f"{ind}    for c in range({rb}):")
+        L.append(f"{ind}        Hab[r, c] = {self._h(s, f'{la} + r', f'{lb} + c')}")
+
+    def _matrix(self, L: list, f: int, s: int, E: dict, ind: str):
+        """``A_f += sum over entry pairs E_a^T H_ab E_b`` of source ``s`` (eq. 3)."""
+        diag = self.T["src_kind"][s] == SOURCE_DIAGONAL
+        entries = list(self._entries(s))
+        w = self.T["src_w"][s]
+        self._loaded = -1
+        if self.T["src_kind"][s] != SOURCE_MESSAGE and not diag and w <= 6 and len(entries) > 1:
+            L.append(f"{ind}Hs = wp.spatial_matrix()  # source {s}, read once")
+            L.append(f"{ind}for r in range({w}):")
+            L.append(f"{ind}    for c in range({w}):")
+            L.append(f"{ind}        Hs[r, c] = work[i, {self.T['src_h'][s]} + r * {w} + c]")
+            self._loaded = s
+        for ea, la, ra, ka, ca, cha in entries:
+            for eb, lb, rb, kb, cb, chb in entries:
+                if not (cha or chb):
+                    if diag:
+                        lo, hi = max(la, lb), min(la + ka, lb + kb)
+                        if hi > lo:
+                            L.append(f"{ind}for t in range({hi - lo}):")
+                            L.append(f"{ind}    A{f}[{ca + lo - la} + t, {cb + lo - lb} + t] += work[i, {self.T['src_h'][s] + lo} + t]")
+                        continue
+                    L.append(f"{ind}for p in range({ka}):")
+                    L.append(f"{ind}    for q in range({kb}):")
+                    L.append(f"{ind}        A{f}[{ca} + p, {cb} + q] += {self._h(s, f'{la} + p', f'{lb} + q')}")
+                    continue
+                if ra <= 6 and rb <= 6:
+                    self._hab(L, s, la, ra, lb, rb, ind)
+                    lhs = f"wp.transpose({E[ea]}) @ Hab" if cha else "Hab"
+                    L.append(f"{ind}Mab = {lhs} @ {E[eb]}" if chb else f"{ind}Mab = {lhs}")
+                    L.append(f"{ind}for p in range({ka}):")
+                    L.append(f"{ind}    for q in range({kb}):")
+                    L.append(f"{ind}        A{f}[{ca} + p, {cb} + q] += Mab[p, q]")
+                    continue
+                # a chained entry against an unchained one wider than 6: sum over the slot rows
+                L.append(f"{ind}for p in range({ka}):")
+                L.append(f"{ind}    for q in range({kb}):")
+                L.append(f"{ind}        acc = float(0.0)")
+                if cha:
+                    L.append(f"{ind}        for r in range({ra}):")
+                    L.append(f"{ind}            acc += {E[ea]}[r, p] * {self._h_any(s, f'{la} + r', f'{lb} + q')}")
+                else:
+                    L.append(f"{ind}        for c in range({rb}):")
+                    L.append(f"{ind}            acc += {self._h_any(s, f'{la} + p', f'{lb} + c')} * {E[eb]}[c, q]")
+                L.append(f"{ind}        A{f}[{ca} + p, {cb} + q] += acc")
+
+    def _h_any(self, s: int, r: str, c: str) -> str:
+        if self.T["src_kind"][s] == SOURCE_DIAGONAL:
+            return f"wp.where(({r}) == ({c}), work[i, {self.T['src_h'][s]} + {r}], 0.0)"
+        return self._h(s, r, c)
+
+    def _rhs(self, L: list, f: int, s: int, E: dict, sidx: int, inject: bool, ind: str):
+        """``h_f += E_a^T (g_s + injected v)`` over the entries of source ``s`` (eq. 3)."""
+        message = self.T["src_kind"][s] == SOURCE_MESSAGE
+        inj = inject and not message
+        for ea, la, ra, ka, ca, cha in self._entries(s):
+            g = self._g(s, f"{la} + r")
+            if g is None and not inj:
+                continue
+            if cha and ra <= 6:
+                L.append(f"{ind}gv = wp.spatial_vector()")
+                if g is not None:
+                    L.append(f"{ind}for r in range({ra}):")
+                    L.append(f"{ind}    gv[r] = {g}")
+                if inj:
+                    L.append(f"{ind}if inject[{sidx}] >= 0:")
+                    L.append(f"{ind}    for r in range({ra}):")
+                    L.append(f"{ind}        gv[r] += rhs_in[i, inject[{sidx}] + {la} + r]")
+                L.append(f"{ind}tv = wp.transpose({E[ea]}) * gv")
+                L.append(f"{ind}for p in range({ka}):")
+                L.append(f"{ind}    h{f}[{ca} + p] += tv[p]")
+                continue
+            if cha:
+                terms = ([g] if g is not None else []) + ([f"wp.where(inject[{sidx}] >= 0, rhs_in[i, wp.max(inject[{sidx}], 0) + {la} + r], 0.0)"] if inj else [])
+                L.append(f"{ind}for p in range({ka}):")
+                L.append(f"{ind}    acc = float(0.0)")
+                L.append(f"{ind}    for r in range({ra}):")
+                L.append(f"{ind}        acc += {E[ea]}[r, p] * ({' + '.join(terms)})")
+                L.append(f"{ind}    h{f}[{ca} + p] += acc")
+                continue
+            if g is not None:
+                L.append(f"{ind}for p in range({ka}):")
+                L.append(f"{ind}    h{f}[{ca} + p] += {self._g(s, f'{la} + p')}")
+            if inj:
+                L.append(f"{ind}if inject[{sidx}] >= 0:")
+                L.append(f"{ind}    for p in range({ka}):")
+                L.append(f"{ind}        h{f}[{ca} + p] += rhs_in[i, inject[{sidx}] + {la} + p]")
+
+    def _front_up(self, L: list, f: int, refactor: bool, ind: str = "    "):
+        t = self.T
+        ne, ns = self.ne[f], self.ns[f]
+        n, c = ne + ns, f"{ne}_{ns}"
+        srcs = range(t["front_src"][f], t["front_src"][f + 1])
+        L.append(f"{ind}# front {f}: (n_e {ne}; n_s {ns}), {len(srcs)} sources")
+        E = {}
+        for s in srcs:
+            for e, *_rest, chained in self._entries(s):
+                if chained:
+                    E[e] = f"E{e}"
+                    L.append(f"{ind}E{e} = {self._chain(e)}")
+        if refactor:
+            L.append(f"{ind}A{f} = _M{n}()")
+            for s in srcs:
+                self._matrix(L, f, s, E, ind)
+        else:
+            L.append(f"{ind}A{f} = _load_{c}(work, i, {t['front_d'][f]})")
+        L.append(f"{ind}h{f} = _V{n}()")
+        for s in srcs:
+            self._rhs(L, f, s, E, s, inject=not refactor, ind=ind)
+        if refactor:
+            L.append(f"{ind}A{f}, bad = _factor_{c}(A{f})")
+            L.append(f"{ind}flags[i, {f}] = bad")
+        L.append(f"{ind}h{f} = _up_{c}(A{f}, h{f})")
+        L.append(f"{ind}_store_{c}(work, i, {t['front_d'][f]}, A{f}, {t['front_rhs'][f]}, h{f})" if refactor else
+                 f"{ind}for r in range({ne}):\n{ind}    work[i, {t['front_rhs'][f]} + r] = h{f}[r]")
+        if f in self.sends:
+            L.append(f"{ind}M{f}, m{f} = _message_{c}(A{f}, h{f})")
+
+    def _front_down(self, L: list, f: int, has_x: bool, ind: str = "    "):
+        t = self.T
+        ne, ns = self.ne[f], self.ns[f]
+        c = f"{ne}_{ns}"
+        sep = ""
+        if ns:
+            L.append(f"{ind}s{f} = _V{ns}()")
+            for k, off in enumerate(t["sep_off"][t["front_sep"][f]:t["front_sep"][f + 1]]):
+                if off >= 0:
+                    L.append(f"{ind}s{f}[{k}] = work[i, {off}]")
+            sep = f", s{f}"
+        L.append(f"{ind}_down_{c}(work, i, {t['front_d'][f]}, {t['front_rhs'][f]}, {t['front_sol'][f]}{sep})")
+        for k in range(t["front_rec"][f], t["front_rec"][f + 1]):
+            p, b, fr = t["rec_parent"][k], t["rec_body"][k], t["rec_frame"][k]
+            if p >= 0:
+                xp = f"_twist(work, i, {p})"
+                L.append(f"{ind}x = X[i, {fr}, {b}] * {xp}" if has_x else f"{ind}x = {xp}")
+            else:
+                L.append(f"{ind}x = wp.spatial_vector()")
+            u = t["rec_tangent"][k]
+            if u >= 0:
+                L.append(f"{ind}for j in range({t['rec_d'][k]}):")
+                L.append(f"{ind}    x = x + S[i, {fr}, {t['rec_dof'][k]} + j] * work[i, {u} + j]")
+            L.append(f"{ind}for r in range(6):")
+            L.append(f"{ind}    work[i, {t['rec_twist'][k]} + r] = x[r]")
+
+    # -- module ------------------------------------------------------------------------------
+    def text(self) -> str:
+        has_x = bool(self.T["has_x"])
+        sizes = set()
+        for ne, ns in self.classes:
+            sizes |= {ne, ne + ns} | ({ns} if ns else set())
+        head = ["import warp as wp", "", "# forward only (no adjoint code); loops stay loops with literal bounds, for the C++/CUDA compiler to unroll",
+                "wp.set_module_options({\"enable_backward\": False, \"max_unroll\": 1})", ""]
+        for n in sorted(sizes):
+            head.append(f"_M{n} = wp.types.matrix(shape=({n}, {n}), dtype=wp.float32)")
+            head.append(f"_V{n} = wp.types.vector(length={n}, dtype=wp.float32)")
+        head.append('''
+
+@wp.func
+def _s_cols(S: wp.array3d(dtype=wp.spatial_vector), i: int, fr: int, dof: int, d: int) -> wp.spatial_matrix:
+    """S_b as a 6x6 matrix (d columns, zero padded)."""
+    F = wp.spatial_matrix()
+    for j in range(d):
+        col = S[i, fr, dof + j]
+        for r in range(6):
+            F[r, j] = col[r]
+    return F
+
+
+@wp.func
+def _twist(work: wp.array2d(dtype=wp.float32), i: int, o: int) -> wp.spatial_vector:
+    x = wp.spatial_vector()
+    for r in range(6):
+        x[r] = work[i, o + r]
+    return x
+''')
+        for ne, ns in self.classes:
+            head.extend(_class_funcs(ne, ns))
+        args = ("work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix), "
+                "S: wp.array3d(dtype=wp.spatial_vector)")
+        body = ["", "", "@wp.kernel", f"def step_kernel({args}, flags: wp.array2d(dtype=wp.int32)):",
+                '    """Serial schedule, this plan only: every front assembled, factored and swept up, then down."""',
+                "    i = wp.tid()"]
+        for f in self.order:
+            self._front_up(body, f, refactor=True)
+        for f in reversed(self.order):
+            self._front_down(body, f, has_x)
+        body += ["", "", "@wp.kernel",
+                 f"def resolve_kernel({args}, inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32)):",
+                 '    """Right-hand sides only (with A^T v injected) on the stored factors, up then down."""',
+                 "    i = wp.tid()"]
+        for f in self.order:
+            self._front_up(body, f, refactor=False)
+        for f in reversed(self.order):
+            self._front_down(body, f, has_x)
+        return "\n".join(head + body) + "\n"
+
+
+def serial_module(host_tables: dict, order, name: str = "serial"):
+    """Generate, write and import the plan-specialised serial module; returns ``(module, text)``.
+
+    Args:
+        host_tables: The plan's tables from ``codegen.tables.build_tables`` (numpy int32 arrays).
+        order: Front indices in the schedule's (upward) order.
+    """
+    text = _Emitter(host_tables, order).text()
+    return load_module(name, text), text
