@@ -485,6 +485,7 @@ class IKOptimizerBranch(IKOptimizerLM):
         order: Elimination plan, ``"tree"`` or ``"dense"`` (default from ``default_configuration``).
         schedule: ``"serial"``, ``"levels"`` or ``"paths"`` (default from ``default_configuration``).
         schedule_options: Keyword arguments of the ``br.Schedule`` constructor.
+        specialize: Plan-specialised kernels (``br.compile(..., specialize=True)``; serial schedule).
 
     Raises:
         ValueError: Before any kernel launch, naming the item: an unknown link or locked joint,
@@ -530,6 +531,7 @@ class IKOptimizerBranch(IKOptimizerLM):
         order: str | None = None,
         schedule: str | None = None,
         schedule_options: dict | None = None,
+        specialize: bool = False,
     ):
         objectives = list(objectives)
         validate_objectives(model, objectives)
@@ -544,6 +546,9 @@ class IKOptimizerBranch(IKOptimizerLM):
             raise ValueError(f"IKOptimizerBranch: order {order!r}; choose one of {', '.join(ORDERS)}")
         if schedule not in SCHEDULES:
             raise ValueError(f"IKOptimizerBranch: schedule {schedule!r}; choose one of {', '.join(SCHEDULES)}")
+        if specialize and schedule != "serial":
+            raise ValueError(f"IKOptimizerBranch: specialize=True needs schedule='serial' (got {schedule!r})")
+        self.specialize = bool(specialize)
         super().__init__(model, n_batch, objectives, lambda_initial, IKJacobianType.ANALYTIC, lambda_factor,
                          lambda_min, lambda_max, rho_min, problem_idx=problem_idx)
         self.order, self.schedule_kind = order, schedule
@@ -649,7 +654,7 @@ class IKOptimizerBranch(IKOptimizerLM):
         self.problem, self.u, self.x = prob, u, x
         self.plan = br.plan(prob, getattr(br.order, self.order)(u))
         sched = getattr(br.Schedule, self.schedule_kind)(self.plan, **schedule_options)
-        self.solver = br.compile(self.plan, sched, device=dev)
+        self.solver = br.compile(self.plan, sched, device=dev, specialize=self.specialize)
 
     # -- overrides ---------------------------------------------------------------------------------
     def step(self, joint_q_in, joint_q_out, iterations: int = 10, step_size: float = 1.0) -> None:
@@ -751,7 +756,7 @@ class MultiStartIK(IKSolver):
         posture_weights, rest_pose: Per-dof weights and rest ``joint_q`` of a posture objective
             (``IKObjectivePosture``, appended to the objectives); rest defaults to ``model.joint_q``.
         lambda_initial, lambda_factor, lambda_min, lambda_max, rho_min: LM parameters.
-        **options: Branch: ``order``, ``schedule``, ``schedule_options``; native: ``jacobian_mode``
+        **options: Branch: ``order``, ``schedule``, ``schedule_options``, ``specialize``; native: ``jacobian_mode``
             (default analytic).
     """
 
@@ -766,7 +771,7 @@ class MultiStartIK(IKSolver):
             raise ValueError(f"MultiStartIK: sampler {sampler!r}; choose 'protocol' (input pose + uniform) or 'uniform'")
         if isinstance(starts, bool) or not isinstance(starts, int) or starts < 1:
             raise ValueError(f"MultiStartIK: starts must be a positive int, got {starts!r}")
-        allowed = {"branch": {"order", "schedule", "schedule_options"}, "native": {"jacobian_mode"}}[solver]
+        allowed = {"branch": {"order", "schedule", "schedule_options", "specialize"}, "native": {"jacobian_mode"}}[solver]
         unknown = sorted(set(options) - allowed)
         if unknown:
             raise TypeError(f"MultiStartIK(solver={solver!r}): unknown option(s) {', '.join(unknown)}; it takes {', '.join(sorted(allowed))}")

@@ -44,8 +44,13 @@ ROBOTS = {  # label: (file under the robots folder, free root)
 }
 BATCHES = (1, 4, 16, 64, 256, 1024, 4096, 16384)
 PLANS = ("tree", "dense")
-SCHEDULES = ("serial", "levels", "paths")
-LETTER = {"serial": "S", "levels": "L", "paths": "P"}
+SCHEDULES = ("serial", "serial_specialized", "levels", "paths")  # serial_specialized: Schedule.serial, specialize=True
+LETTER = {"serial": "S", "serial_specialized": "S*", "levels": "L", "paths": "P"}
+
+
+def schedule_of(name: str) -> tuple[str, bool]:
+    """``(br.Schedule constructor, specialize)`` of a configuration's schedule name."""
+    return ("serial", True) if name == "serial_specialized" else (name, False)
 
 
 def machine_info(device) -> dict:
@@ -139,8 +144,9 @@ def time_cell(robot, B: int, plan_name: str, schedule: str, device, warm: int, t
 
     prob, u, out = make_problem(robot, B, device)
     plan = br.plan(prob, getattr(br.order, plan_name)(u))
+    kind, specialize = schedule_of(schedule)
     t0 = time.perf_counter()
-    solver = br.compile(plan, getattr(br.Schedule, schedule)(plan), device=device)
+    solver = br.compile(plan, getattr(br.Schedule, kind)(plan), device=device, specialize=specialize)
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     solver.linearize()
@@ -172,7 +178,8 @@ def time_cell(robot, B: int, plan_name: str, schedule: str, device, warm: int, t
     row = {
         "plan": plan_name, "schedule": schedule, "B": B,
         "ms": statistics.median(times), "ms_min": min(times), "replays": len(times),
-        "compile_s": compile_s, "first_call_s": first_call_s,
+        "compile_s": compile_s, "first_call_s": first_call_s, "specialize": specialize,
+        "load_s": rep["load_seconds"], "modules_compiled": rep["modules_compiled"], "modules_cached": rep["modules_cached"],
         "oracle_rel_err": err, "pivot_failed": flags, "gate": bool(err < 1e-4 and not flags and np.isfinite(err)),
         "launches_per_solve": rep["launches_per_solve"] + rep["linearize_launches"],
         "workspace_bytes_per_instance": rep["workspace_bytes_per_instance"],
@@ -187,7 +194,7 @@ def summarize(result: dict) -> dict:
     best configuration per robot and batch size."""
     ratios = {}
     for p in PLANS:
-        for s in SCHEDULES:
+        for s in result.get("schedules", SCHEDULES):
             rs = []
             for key, win in result["winners"].items():
                 name, B = key.split("/")
@@ -231,7 +238,7 @@ def plot(result: dict, path: Path):
 
     robots = result["robots"]
     batches = result["batches"]
-    configs = [f"{p}/{s}" for p in PLANS for s in SCHEDULES]
+    configs = [f"{p}/{s}" for p in PLANS for s in result.get("schedules", SCHEDULES)]
     cmap = plt.get_cmap("tab10")
     fig, ax = plt.subplots(figsize=(1.2 * len(batches) + 3, 0.7 * len(robots) + 2))
     grid = np.full((len(robots), len(batches)), np.nan)
@@ -266,6 +273,8 @@ def main(argv=None) -> int:
     parser.add_argument("--warm", type=int, default=3)
     parser.add_argument("--timed", type=int, default=20)
     parser.add_argument("--check", type=int, default=4, help="instances compared with the float64 oracle per cell")
+    parser.add_argument("--schedules", nargs="+", default=list(SCHEDULES), choices=list(SCHEDULES))
+    parser.add_argument("--time-limit", type=float, default=None, help="seconds: stop starting new cells after this, write what exists")
     parser.add_argument("--out", default=str(ROOT / "bench" / "results" / "solve_map"))
     parser.add_argument("--merge", nargs="+", default=None, metavar="JSON", help="join earlier runs' JSON into --out and plot")
     args = parser.parse_args(argv)
@@ -280,22 +289,28 @@ def main(argv=None) -> int:
 
     device = args.device or ("cuda:0" if wp.is_cuda_available() else "cpu")
     result = {"benchmark": "solve_map", "machine": machine_info(device), "robots": args.robots, "batches": args.batches,
+              "schedules": args.schedules,
               "protocol": "eager call, then CUDA graph: 3 warm + 20 timed replays with sync, median; gate: oracle rel. err < 1e-4",
               "rows": [], "winners": {}}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
     for name in args.robots:
         rel, floating = ROBOTS[name]
         robot = load_robot(str(Path(args.robots_dir) / rel), floating=floating, device=device).articulation
         for B in args.batches:
+            if args.time_limit is not None and time.perf_counter() - started > args.time_limit:
+                print(f"time limit reached: skipping {name} B={B} and later cells", flush=True)
+                result.setdefault("skipped", []).append(f"{name}/{B}")
+                continue
             cell = []
             for plan_name in PLANS:
-                for schedule in SCHEDULES:
+                for schedule in args.schedules:
                     row = time_cell(robot, B, plan_name, schedule, device, args.warm, args.timed, args.check)
                     row["robot"] = name
                     result["rows"].append(row)
                     cell.append(row)
-                    print(f"{name:9s} B={B:6d} {plan_name:5s}/{schedule:6s} {row['ms']:10.4f} ms  compile {row['compile_s']:6.2f} s"
+                    print(f"{name:9s} B={B:6d} {plan_name:5s}/{schedule:18s} {row['ms']:10.4f} ms  compile {row['compile_s']:6.2f} s"
                           f"  first call {row['first_call_s']:7.3f} s  oracle err {row['oracle_rel_err']:.2e}"
                           f"  {'ok' if row['gate'] else 'GATE FAILED'}", flush=True)
             passing = [r for r in cell if r["gate"]]

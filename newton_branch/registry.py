@@ -16,7 +16,7 @@ Kinds and their factory signatures
 have ``n_problems`` entries. The solver has ``solve(joint_q_in, joint_q_out=None)`` (returns
 ``joint_q_out``, ``(n_problems, joint_coord_count)``), ``step(joint_q_in, joint_q_out,
 iterations=None)`` (capturable), ``best_costs`` (``(n_problems,)``) and ``costs`` (per start).
-``options`` are solver specific (``"branch"``: ``order``, ``schedule``, ``schedule_options``;
+``options`` are solver specific (``"branch"``: ``order``, ``schedule``, ``schedule_options``, ``specialize``;
 ``"native"``: ``jacobian_mode``); an unknown option raises ``TypeError``.
 
 Plug-ins
