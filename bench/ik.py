@@ -1,0 +1,729 @@
+"""Single-frame multi-start IK at matched accuracy (paper Sec. V-A, Fig. 5 (a)-(g)): BRANCH vs native.
+
+For every robot x batch size B, B problems with forward-kinematics targets of a perturbed nominal
+pose (fixed seed; every solver gets the same targets) are solved by the paper's protocol: 17 starts
+per problem (the nominal pose and 16 uniform within the joint limits, the same starts for every
+solver), 24 Levenberg-Marquardt iterations from each, the best start kept by cost. Rows:
+
+* ``native``: Newton's ``IKOptimizerLM`` (``registry.get("ik", "native")``), the reference of its cell;
+* ``branch``: ``IKOptimizerBranch`` (``registry.get("ik", "branch")``) for every configuration
+  (plan tree|dense x schedule serial|levels|paths, and tree/serial with ``specialize=True``); the
+  per-cell winner is the fastest configuration that passes the gate;
+* ``pk`` (``--with-pk``): pytorch_kinematics' damped least squares (``PseudoInverseIK``) where the
+  problem is one end-effector of a fixed-root serial chain, from the same 17 starts.
+
+Timing per row: one eager solve (compilation and module loading are timed apart from it: construction
+and first call, with whether Warp's kernel cache was hit), then the whole multi-start solve captured in
+a CUDA graph (``wp.ScopedCapture``), replayed 3 times warm and 20 times timed with synchronization;
+the median is reported, excluding compilation and transfers. On the CPU there is no CUDA graph: eager
+calls are timed (the JSON says so). pytorch_kinematics runs eagerly (a Python loop of torch kernels),
+timed with ``torch.cuda.synchronize``.
+
+Every row passes the matched-accuracy gate against native of its cell (``adapters.ik.matched_accuracy``)
+or is marked failed. Writes ``ik.json`` and ``ik.png`` under ``--out``.
+
+Usage::
+
+    python bench/ik.py --robots-dir ../shared/robots --out bench/results/<gpu> --with-pk
+    python bench/ik.py --robots ur10 fr3 --batches 1 16 256 --time-limit 420 --out /tmp/part1
+    python bench/ik.py --merge /tmp/part1/ik.json /tmp/part2/ik.json --out bench/results/<gpu>
+    python bench/ik.py --device cpu --robots ur10 --batches 1 4 --out /tmp/ikbench   # smoke run
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import gc
+import importlib.metadata
+import importlib.util
+import io
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# label: (file under the robots folder, free root, end-effectors: body names, or None for the leaves of
+# the body tree). pytorch_kinematics applies where the root is fixed and there is one end-effector.
+ROBOTS = {
+    "ur10": ("ur10/ur10.urdf", False, ("wrist_3_link",)),
+    "fr3": ("franka_fr3/fr3_franka_hand.urdf", False, ("fr3_link7",)),  # the flange; the hand is collapsed into it
+    "allegro": ("allegro_hand/allegro_hand_description_right.urdf", False, None),  # four fingertips
+    "anymal": ("anymal_c/anymal.urdf", True, None),  # four feet
+    "g1": ("unitree_g1/g1_29dof_rev_1_0.urdf", False, ("left_wrist_yaw_link", "right_wrist_yaw_link")),  # fixed pelvis, both hands
+    "g1_hands": ("unitree_g1/g1_29dof_with_hand_rev_1_0.urdf", True, None),  # feet and six finger links
+    "h1": ("unitree_h1_with_hand/h1_with_hand.urdf", True, None),  # feet and ten finger links
+}
+BATCHES = (1, 16, 256, 1024, 4096, 16384)
+STARTS = 17
+ITERATIONS = 24
+CONFIGS = ("tree/serial", "tree/levels", "tree/paths", "dense/serial", "dense/levels", "dense/paths", "tree/serial+specialize")
+ALL_CONFIGS = CONFIGS + ("dense/serial+specialize",)
+PK_VERSION = "0.10.0"
+PK_TOLERANCE = 1e-6  # pk freezes a start once it is inside its tolerance; below any gate allowance
+# pk's default regularization (1e-9 on J J^T) is below float32 resolution: a start that converges onto a
+# singular configuration (UR10 targets near its wrist singularity) makes torch.linalg.solve raise.
+PK_REGULARIZATION = 1e-5
+PK_SETTINGS = {
+    "solver": "pytorch_kinematics.PseudoInverseIK (damped least squares)", "max_iterations": ITERATIONS,
+    "early_stopping_any_converged": False, "early_stopping_no_improvement": None, "lm_damping": 0.1,
+    "lr": 1.0, "line_search": None, "clamp_to_limits": True, "enforce_joint_limits": False, "pos_tolerance": PK_TOLERANCE,
+    "rot_tolerance": PK_TOLERANCE, "retry_configs": "the same 17 starts per problem as native/branch (chain dofs only)",
+    "selection": "best start by position^2 + rotation^2 (its own error; the matched cost, limit term zero after clamping)",
+    "dtype": "float32",
+}
+SCALAR_JOINTS = ("revolute", "prismatic", "d6")
+
+
+def log(msg: str) -> None:
+    print(msg, flush=True)
+
+
+# -- machine, robots, targets ----------------------------------------------------------------------
+
+
+def machine_info(device) -> dict:
+    """solve_map's machine record (GPU name, driver, versions, date), plus torch / pytorch_kinematics."""
+    spec = importlib.util.spec_from_file_location("_bench_solve_map", Path(__file__).resolve().parent / "solve_map.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    info = mod.machine_info(device)
+    for name, dist in (("torch", "torch"), ("pytorch_kinematics", "pytorch-kinematics")):
+        try:
+            info["versions"][name] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            pass
+    return info
+
+
+def nominal_pose(model) -> np.ndarray:
+    """``model.joint_q`` with every limited scalar coordinate clipped into its limits (FR3's zero pose is not)."""
+    from newton_branch.adapters import ik
+
+    q = model.joint_q.numpy().astype(np.float32).copy()
+    lo, hi = model.joint_limit_lower.numpy(), model.joint_limit_upper.numpy()
+    for d, c in enumerate(ik.dof_coordinates(model)):
+        if c >= 0 and hi[d] - lo[d] < 1e5:
+            q[c] = np.clip(q[c], lo[d], hi[d])
+    return q
+
+
+def make_targets(model, robot, bodies, B: int, seed: int, spread: float):
+    """The paper's targets: FK of the nominal pose with every scalar dof perturbed uniformly by up to
+    ``spread`` [rad or m] (clipped to its limits; a free root stays at nominal), fixed seed.
+
+    Returns ``(q_nominal (B, n_coords), q_target (B, n_coords), positions (B, E, 3), rotations (B, E, 4))``."""
+    from newton_branch.adapters import ik
+
+    rng = np.random.default_rng(seed)
+    nominal = nominal_pose(model)
+    q = np.tile(nominal, (B, 1))
+    lo, hi = model.joint_limit_lower.numpy(), model.joint_limit_upper.numpy()
+    coord = ik.dof_coordinates(model)
+    for b in range(robot.n_bodies):
+        if robot.joint_types[b] not in SCALAR_JOINTS:
+            continue
+        for k in range(robot.dof_width[b]):
+            d = robot.dof_start[b] + k
+            c = coord[d]
+            v = nominal[c] + rng.uniform(-spread, spread, B)
+            q[:, c] = np.clip(v, lo[d], hi[d]) if hi[d] - lo[d] < 1e5 else v
+    pose = ik.forward_kinematics(model, q)[:, list(bodies)]
+    return np.tile(nominal, (B, 1)), q, pose[..., :3].astype(np.float32).copy(), pose[..., 3:].astype(np.float32).copy()
+
+
+def summarize_metrics(m: dict, costs=None) -> dict:
+    """JSON-able quality metrics of ``ik_metrics``: position/rotation error median/p95/max (and RMS),
+    joint-limit violation, success at 1 mm / 0.01 rad, and the summed best cost when there is one."""
+    out = {}
+    for key in ("position", "rotation"):
+        e = m.get(f"{key}_error")
+        if e is None:
+            continue
+        e = np.asarray(e, np.float64).reshape(-1)
+        out[f"{key}_median"] = float(np.median(e))
+        out[f"{key}_p95"] = float(np.percentile(e, 95))
+        out[f"{key}_max"] = float(e.max())
+        out[f"{key}_rms"] = float(m[f"{key}_rms"])
+    out["limit_max"] = float(m["limit_max"])
+    out["success_rate"] = float(m["success_rate"])
+    if costs is not None:
+        out["cost_sum"] = float(np.sum(np.asarray(costs, np.float64)))
+        out["cost_max"] = float(np.max(costs))
+    return out
+
+
+# -- Warp rows (native and branch) -----------------------------------------------------------------
+
+
+def _cache_entries() -> set:
+    import warp as wp
+
+    d = wp.config.kernel_cache_dir
+    try:
+        return set(os.listdir(d)) if d else set()
+    except OSError:
+        return set()
+
+
+def unload_modules() -> int:
+    """Unload every loaded Warp module, so that the next row loads from Warp's kernel cache (a warm
+    load) instead of reusing modules already in memory. Returns how many were unloaded."""
+    try:
+        from warp._src import context as wpc  # private Warp API
+    except ImportError:
+        return 0
+    n = 0
+    for module in list(wpc.user_modules.values()):
+        if module.execs:
+            module.unload()
+            n += 1
+    return n
+
+
+def _specialize(ms, device) -> dict:
+    """Recompile the branch optimizer's solver with ``br.compile(..., specialize=True)`` (serial schedule):
+    ``IKOptimizerBranch`` has no option for it (its ``schedule_options`` go to the ``br.Schedule``
+    constructor), so the compiled solver is replaced; the problem's arrays are bound by reference."""
+    import newton_branch as br
+
+    impl = ms._impl
+    if impl.schedule_kind != "serial":
+        raise ValueError(f"specialize=True needs the serial schedule, not {impl.schedule_kind!r}")
+    old = impl.solver
+    impl.solver = br.compile(impl.plan, br.Schedule.serial(impl.plan), device=device, specialize=True)
+    del old
+    if not impl.solver.report().get("specialized", False):
+        raise RuntimeError("br.compile(specialize=True) returned a table-driven solver")
+    return impl.solver.report()
+
+
+def time_warp(ms, q_in, q_out, device, warm: int, timed: int) -> tuple[list, str]:
+    """Milliseconds per whole multi-start solve: CUDA-graph replays on a GPU, eager calls on the CPU."""
+    import warp as wp
+
+    times = []
+    mode = "eager"
+    if wp.get_device(device).is_cuda:
+        try:
+            with wp.ScopedCapture(device=device) as capture:
+                ms.step(q_in, q_out)
+        except Exception as exc:  # noqa: BLE001 - time eager calls instead, and say why
+            mode = f"eager (CUDA graph capture failed: {type(exc).__name__}: {exc})"
+            capture = None
+    else:
+        capture = None
+    if capture is not None:
+        for k in range(warm + timed):
+            wp.synchronize_device(device)
+            t = time.perf_counter()
+            wp.capture_launch(capture.graph)
+            wp.synchronize_device(device)
+            if k >= warm:
+                times.append((time.perf_counter() - t) * 1e3)
+        del capture
+        return times, "cuda_graph"
+    for k in range(warm + timed):
+        wp.synchronize_device(device)
+        t = time.perf_counter()
+        ms.step(q_in, q_out)
+        wp.synchronize_device(device)
+        if k >= warm:
+            times.append((time.perf_counter() - t) * 1e3)
+    return times, mode
+
+
+def warp_row(cell: dict, solver: str, config: str | None, args, device, want_starts: bool = False) -> dict:
+    """One native or branch row: construct (compile), eager solve, metrics, timed solves."""
+    import warp as wp
+    from newton_branch.adapters import ik
+
+    from newton_branch import registry
+
+    model = cell["model"]
+    B = cell["B"]
+    row = {"solver": solver, "config": config or "native", "B": B}
+    opts = {}
+    if solver == "branch":
+        plan_sched, _, special = config.partition("+")
+        opts["order"], opts["schedule"] = plan_sched.split("/")
+        row["plan"], row["schedule"], row["specialize"] = opts["order"], opts["schedule"], special == "specialize"
+    objectives = ik.make_objectives(model, cell["links"], cell["positions"], cell["rotations"])
+    before = _cache_entries()
+    wp.synchronize_device(device)
+    t0 = time.perf_counter()
+    ms = registry.get("ik", solver)(model, B, objectives, starts=STARTS, iterations=ITERATIONS, rng_seed=args.seed, **opts)
+    rep = None
+    if solver == "branch":
+        rep = _specialize(ms, device) if row["specialize"] else ms._impl.solver.report()
+    wp.synchronize_device(device)
+    row["compile_s"] = time.perf_counter() - t0
+    q_in = wp.array(cell["q_nominal"], dtype=wp.float32, device=device)
+    q_out = wp.zeros_like(q_in)
+    t0 = time.perf_counter()
+    ms.step(q_in, q_out)
+    wp.synchronize_device(device)
+    row["first_call_s"] = time.perf_counter() - t0
+    new = _cache_entries() - before
+    row["kernel_cache_new"] = len(new)
+    row["compile_state"] = "cold" if new else "warm"
+    if rep is not None:
+        row.update({k: rep[k] for k in ("modules_compiled", "modules_cached", "load_seconds", "compile_seconds",
+                                        "workspace_bytes_per_instance", "specialized") if k in rep})
+        row["launches_per_linear_solve"] = rep.get("launches_per_solve", 0) + rep.get("linearize_launches", 0)
+    joint_q = q_out.numpy().copy()
+    costs = ms.best_costs.numpy().copy()
+    times, mode = time_warp(ms, q_in, q_out, device, args.warm, args.timed)
+    row.update(ms=statistics.median(times), ms_min=min(times), ms_max=max(times), replays=len(times), timing=mode)
+    starts = None
+    if want_starts:  # the starts of the first solve (the sampler's seed is reset to rng_seed)
+        ms.reset()
+        ms._sample(q_in)
+        starts = ms.joint_q_expanded.numpy().copy().reshape(B, STARTS, -1)
+    metrics = ik.ik_metrics(model, joint_q, cell["links"], cell["positions"], cell["rotations"])
+    del ms, q_in, q_out, objectives
+    return row, metrics, costs, starts
+
+
+# -- pytorch_kinematics rows -----------------------------------------------------------------------
+
+
+def pk_available() -> tuple[bool, str]:
+    try:
+        import pytorch_kinematics  # noqa: F401
+        import torch  # noqa: F401
+    except Exception as exc:  # noqa: BLE001 - any import failure means: skip
+        return False, f"pytorch_kinematics not importable: {type(exc).__name__}: {exc}"
+    return True, "imported"
+
+
+def pk_applicable(floating: bool, links) -> tuple[bool, str]:
+    if floating:
+        return False, "free root: pytorch_kinematics chains have no floating-base joint"
+    if len(links) != 1:
+        return False, f"{len(links)} end-effectors: PseudoInverseIK solves one end-effector of a serial chain"
+    return True, "fixed root, one end-effector"
+
+
+class PKSolver:
+    """pytorch_kinematics' ``PseudoInverseIK`` on the serial chain root -> ``link``, from given starts.
+
+    Settings: 24 iterations with early stopping off (the matched iteration budget), its default damped
+    least squares (``lm_damping=0.1``, ``lr=1``, no line search; ``regularlization`` 1e-5, see
+    ``PK_REGULARIZATION``), joint limits
+    by clamping after every step (``clamp_to_limits=True``; its post-solve limit refinement, 10 more
+    iterations, off), tolerances 1e-6 m / 1e-6 rad (its sticky convergence would otherwise freeze a
+    start at its first iterate inside 1 mm / 0.01 rad). Best start per problem by its own squared error
+    (position^2 + rotation^2: the matched cost, whose limit term is zero after clamping)."""
+
+    def __init__(self, urdf: str, link: str, model, robot, starts: np.ndarray, positions, rotations, device: str,
+                 regularization: float = PK_REGULARIZATION):
+        import pytorch_kinematics as pk
+        import torch
+        from newton_branch.adapters import ik
+
+        self.torch = torch
+        self.device = device
+        with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+            chain = pk.build_serial_chain_from_urdf(Path(urdf).read_bytes(), link)
+        self.chain = chain.to(dtype=torch.float32, device=device)
+        names = self.chain.get_joint_parameter_names(exclude_fixed=True)
+        short = {n.rsplit("/", 1)[-1]: b for b, n in enumerate(robot.joint_names)}
+        coord = ik.dof_coordinates(model)
+        missing = [n for n in names if n not in short]
+        if missing:
+            raise ValueError(f"pytorch_kinematics joints {missing} not in the Newton model")
+        self.coords = np.array([coord[robot.dof_start[short[n]]] for n in names], np.int64)
+        B, M, _ = starts.shape
+        self.B, self.M = B, M
+        retry = torch.tensor(starts[:, :, self.coords], dtype=torch.float32, device=device)
+        # The constructor validates (M, DOF) starts shared by every problem; solve() also takes per-problem
+        # starts (N, M, DOF) in initial_config, which is how each problem gets its own 17.
+        self.ik = pk.PseudoInverseIK(self.chain, retry_configs=retry[0], max_iterations=ITERATIONS, pos_tolerance=PK_TOLERANCE,
+                                     rot_tolerance=PK_TOLERANCE, early_stopping_any_converged=False, regularlization=regularization,
+                                     early_stopping_no_improvement=None, enforce_joint_limits=False, clamp_to_limits=True)
+        self.ik.initial_config = retry
+        pos = torch.tensor(np.asarray(positions)[:, 0], dtype=torch.float32, device=device)
+        xyzw = np.asarray(rotations)[:, 0]
+        wxyz = torch.tensor(xyzw[:, [3, 0, 1, 2]], dtype=torch.float32, device=device)
+        self.target = pk.Transform3d(pos=pos, rot=wxyz, device=device, dtype=torch.float32)
+        self.rows = torch.arange(B, device=device)
+
+    def solve(self):
+        sol = self.ik.solve(self.target)
+        err = sol.err_pos**2 + sol.err_rot**2
+        best = err.argmin(dim=1)
+        return sol.solutions[self.rows, best], err[self.rows, best]
+
+    def sync(self):
+        if str(self.device).startswith("cuda"):
+            self.torch.cuda.synchronize()
+
+
+def pk_row(cell: dict, args, starts: np.ndarray) -> tuple[dict, dict]:
+    model, robot = cell["model"], cell["robot"]
+    device = "cuda" if cell["is_cuda"] else "cpu"
+    row = {"solver": "pk", "config": "pk", "B": cell["B"], "regularization": args.pk_regularization, "timing": "eager (torch.cuda.synchronize)" if device == "cuda" else "eager"}
+    t0 = time.perf_counter()
+    solver = PKSolver(cell["urdf"], cell["link_names"][0], model, robot, starts, cell["positions"], cell["rotations"], device,
+                      regularization=args.pk_regularization)
+    solver.sync()
+    row["compile_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    q, _ = solver.solve()
+    solver.sync()
+    row["first_call_s"] = time.perf_counter() - t0
+    row["compile_state"] = "none (eager torch)"
+    full = np.array(cell["q_nominal"], np.float32, copy=True)
+    full[:, solver.coords] = q.detach().cpu().numpy()
+    times = []
+    for k in range(args.warm + args.timed):
+        solver.sync()
+        t = time.perf_counter()
+        solver.solve()
+        solver.sync()
+        if k >= args.warm:
+            times.append((time.perf_counter() - t) * 1e3)
+    row.update(ms=statistics.median(times), ms_min=min(times), ms_max=max(times), replays=len(times), dofs=len(solver.coords))
+    from newton_branch.adapters import ik
+
+    metrics = ik.ik_metrics(model, full, cell["links"], cell["positions"], cell["rotations"])
+    del solver
+    return row, metrics
+
+
+# -- the run ---------------------------------------------------------------------------------------
+
+
+def gate(row_metrics, ref_metrics, cost, ref_cost) -> dict:
+    from newton_branch.adapters import ik
+
+    passed, reason = ik.matched_accuracy(row_metrics, ref_metrics, cost, ref_cost)
+    return {"passed": bool(passed), "reason": reason}
+
+
+def _fmt(row: dict) -> str:
+    g = row.get("gate", {})
+    verdict = "ref" if row["solver"] == "native" else ("ok" if g.get("passed") else "GATE FAILED")
+    if row.get("error"):
+        return f"{row['robot']:9s} B={row['B']:6d} {row['config']:24s} ERROR {row['error'][:160]}"
+    m = row.get("metrics", {})
+    return (f"{row['robot']:9s} B={row['B']:6d} {row['config']:24s} {row['ms']:10.3f} ms  compile {row.get('compile_s', 0):7.2f} s "
+            f"first call {row.get('first_call_s', 0):7.2f} s ({row.get('compile_state', '')})  pos max {m.get('position_max', float('nan')):.2e} m "
+            f"rot max {m.get('rotation_max', float('nan')):.2e}  success {m.get('success_rate', float('nan')):.0%}  {verdict}")
+
+
+def run(args) -> dict:
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING
+    wp.config.quiet = True
+    wp.init()
+    from newton_branch.adapters.problems import default_end_effectors
+    from newton_branch.adapters.robots import load_robot
+
+    import newton_branch as br
+
+    start = time.perf_counter()
+    device = args.device or ("cuda:0" if wp.is_cuda_available() else "cpu")
+    is_cuda = wp.get_device(device).is_cuda
+    configs = list(args.configs)
+    notes = [
+        ("IKOptimizerBranch has no specialize option (its schedule_options go to the br.Schedule constructor); the "
+        "'+specialize' configurations recompile the optimizer's solver with br.compile(plan, Schedule.serial(plan), "
+        "specialize=True) after construction (the first compile's modules are those of the plain serial configuration); "
+        "compile_s includes both."),
+        ("compile_s: construction of the multi-start solver (branch: br.compile, modules loaded); first_call_s: the first "
+        "eager solve (native: Newton's kernels compile or load at first launch). compile_state 'cold' when the Warp kernel "
+        "cache gained entries during construction + first call, else 'warm' (modules loaded from the cache)."),
+    ]
+    if not args.keep_loaded:
+        notes.append("Every loaded Warp module is unloaded between rows, so 'warm' rows load from the kernel cache.")
+    if not is_cuda:
+        notes.append("CPU run: no CUDA graph; ms are eager calls (3 warm + timed) with synchronization.")
+    result = {
+        "benchmark": "ik",
+        "machine": machine_info(device),
+        "robots": list(args.robots),
+        "batches": list(args.batches),
+        "configs": configs,
+        "protocol": {
+            "starts": STARTS, "iterations": ITERATIONS, "start_sampler": "nominal pose + 16 uniform within the joint limits (MultiStartIK 'protocol')",
+            "selection": "best start per problem by cost", "targets": f"FK of the nominal pose perturbed by U(-{args.spread}, {args.spread}) per scalar dof, clipped to limits",
+            "seed": args.seed, "warm": args.warm, "timed": args.timed, "cuda_graph": is_cuda,
+            "timing": "CUDA graph of the whole multi-start solve after one eager call; median of timed replays with sync"
+            if is_cuda else "eager calls with synchronization (CPU: no CUDA graph)",
+            "gate": "adapters.ik.matched_accuracy against native of the cell (cost within 0.2%, or every metric within 0.2% + 1 mm / 1e-3 rad / 1e-5)",
+        },
+        "specialize_supported": "specialize" in __import__("inspect").signature(br.compile).parameters,
+        "pk": {"requested": bool(args.with_pk)},
+        "robot_info": {},
+        "notes": notes,
+        "rows": [],
+        "stopped": None,
+    }
+    if args.with_pk:
+        ok, why = pk_available()
+        result["pk"].update(available=ok, note=why, version_pinned=PK_VERSION,
+                            timing="eager Python loop of torch kernels, torch.cuda.synchronize around each solve; no CUDA graph",
+                            settings=dict(PK_SETTINGS, regularlization=args.pk_regularization,
+                                          regularlization_note="pk's default 1e-9 is below float32 resolution (see PK_REGULARIZATION)"))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    def out_of_time(what: str) -> bool:
+        if args.time_limit is None or time.perf_counter() - start < args.time_limit:
+            return False
+        result["stopped"] = {"reason": f"--time-limit {args.time_limit:g} s reached", "elapsed_s": time.perf_counter() - start, "next": what}
+        log(f"time limit reached before {what}: writing what exists")
+        return True
+
+    def add(row: dict):
+        result["rows"].append(row)
+        log(_fmt(row))
+        summarize(result)
+        (out / "ik.json").write_text(json.dumps(result, indent=1))
+
+    stop = False
+    for name in args.robots:
+        rel, floating, ee = ROBOTS[name]
+        path = str(Path(args.robots_dir) / rel)
+        loaded = load_robot(path, floating=floating, device=device)
+        model, robot = loaded.model, loaded.articulation
+        bodies = [robot.body_index(n) for n in ee] if ee else list(default_end_effectors(robot))
+        link_names = [robot.body_names[b].rsplit("/", 1)[-1] for b in bodies]
+        pk_ok, pk_why = pk_applicable(floating, bodies)
+        result["robot_info"][name] = {"file": rel, "floating": floating, "n_dofs": robot.n_dofs, "n_coords": model.joint_coord_count,
+                                      "end_effectors": link_names, "pk_applicable": pk_ok, "pk_note": pk_why}
+        log(f"{name}: {robot.n_dofs} dofs, {len(bodies)} end-effectors {link_names}, free root {floating}")
+        for B in args.batches:
+            q_nom, _, pos, rot = make_targets(model, robot, bodies, B, args.seed, args.spread)
+            cell = {"model": model, "robot": robot, "B": B, "links": bodies, "link_names": link_names, "positions": pos, "rotations": rot,
+                    "q_nominal": q_nom, "urdf": path, "is_cuda": is_cuda}
+            if out_of_time(f"{name} B={B} native"):
+                stop = True
+                break
+            want_pk = args.with_pk and result["pk"].get("available") and pk_ok
+            try:
+                ref, ref_m, ref_costs, starts = warp_row(cell, "native", None, args, device, want_starts=want_pk)
+            except Exception as exc:  # noqa: BLE001 - record and go on to the next cell
+                row = {"robot": name, "solver": "native", "config": "native", "B": B, "error": f"{type(exc).__name__}: {exc}",
+                       "gate": {"passed": False, "reason": "native failed: no reference for this cell"}}
+                add(row)
+                _cleanup(args)
+                continue
+            ref_cost = float(np.sum(ref_costs, dtype=np.float64))
+            ref.update(robot=name, metrics=summarize_metrics(ref_m, ref_costs), gate={"passed": True, "reason": "reference (native of the cell)"})
+            add(ref)
+            _cleanup(args)
+            for config in configs:
+                if out_of_time(f"{name} B={B} {config}"):
+                    stop = True
+                    break
+                try:
+                    row, m, costs, _ = warp_row(cell, "branch", config, args, device)
+                    row.update(robot=name, metrics=summarize_metrics(m, costs),
+                               gate=gate(m, ref_m, float(np.sum(costs, dtype=np.float64)), ref_cost))
+                except Exception as exc:  # noqa: BLE001
+                    row = {"robot": name, "solver": "branch", "config": config, "B": B, "error": f"{type(exc).__name__}: {exc}",
+                           "gate": {"passed": False, "reason": "error"}}
+                add(row)
+                _cleanup(args)
+            if stop:
+                break
+            if args.with_pk:
+                if not result["pk"].get("available"):
+                    pass  # noted once in result["pk"]
+                elif not pk_ok:
+                    pass  # noted per robot in robot_info
+                elif out_of_time(f"{name} B={B} pk"):
+                    stop = True
+                    break
+                else:
+                    try:
+                        row, m = pk_row(cell, args, starts)
+                        row.update(robot=name, metrics=summarize_metrics(m), gate=gate(m, ref_m, None, None))
+                    except Exception as exc:  # noqa: BLE001
+                        row = {"robot": name, "solver": "pk", "config": "pk", "B": B, "error": f"{type(exc).__name__}: {exc}",
+                               "gate": {"passed": False, "reason": "error"}}
+                    add(row)
+                    _cleanup(args)
+        del model, robot, loaded
+        gc.collect()
+        if stop:
+            break
+    result["elapsed_s"] = time.perf_counter() - start
+    return result
+
+
+def _cleanup(args):
+    import warp as wp
+
+    gc.collect()
+    wp.synchronize()
+    if not args.keep_loaded:
+        unload_modules()
+
+
+# -- summaries, output, merge, plot ----------------------------------------------------------------
+
+
+def summarize(result: dict) -> dict:
+    """Per-cell winner (fastest gate-passing branch row), ratios branch-best/native and branch-best/pk,
+    and cold/warm compile seconds per (robot, configuration)."""
+    rows = result["rows"]
+    winners, ratios = {}, {}
+    cells = sorted({(r["robot"], r["B"]) for r in rows}, key=lambda c: (result["robots"].index(c[0]) if c[0] in result["robots"] else 99, c[1]))
+    for robot, B in cells:
+        here = [r for r in rows if r["robot"] == robot and r["B"] == B and not r.get("error")]
+        key = f"{robot}/{B}"
+        branch = [r for r in here if r["solver"] == "branch" and r["gate"]["passed"]]
+        native = next((r for r in here if r["solver"] == "native"), None)
+        pk = next((r for r in here if r["solver"] == "pk"), None)
+        if branch:
+            best = min(branch, key=lambda r: r["ms"])
+            winners[key] = {"config": best["config"], "ms": best["ms"]}
+        ratio = {"native_ms": native["ms"] if native else None, "pk_ms": pk["ms"] if pk else None,
+                 "pk_gate": pk["gate"]["passed"] if pk else None, "branch_best_ms": winners[key]["ms"] if branch else None}
+        ratio["branch_best_over_native"] = ratio["branch_best_ms"] / native["ms"] if branch and native else None
+        ratio["branch_best_over_pk"] = ratio["branch_best_ms"] / pk["ms"] if branch and pk else None
+        ratios[key] = ratio
+    compile_ = {}
+    for r in rows:
+        if r.get("error") or "compile_s" not in r or r["solver"] == "pk":
+            continue
+        c = compile_.setdefault(f"{r['robot']}/{r['config']}", {"cold_s": [], "warm_s": [], "cold_B": [], "warm_B": []})
+        state = "cold" if r.get("compile_state") == "cold" else "warm"
+        c[f"{state}_s"].append(r["compile_s"] + r["first_call_s"])
+        c[f"{state}_B"].append(r["B"])
+    for c in compile_.values():  # construction + first call; cold: the first (compiling) row, warm: median of the others
+        c["cold_s"] = c["cold_s"][0] if c["cold_s"] else None
+        c["warm_s"] = statistics.median(c["warm_s"]) if c["warm_s"] else None
+        c["cold_B"] = c["cold_B"][0] if c["cold_B"] else None
+    result["winners"], result["ratios"], result["compile"] = winners, ratios, compile_
+    result["gate_failures"] = [f"{r['robot']}/{r['B']}/{r['config']}: {r['gate']['reason']}" for r in rows if not r["gate"]["passed"]]
+    return result
+
+
+def write(result: dict, out: Path):
+    out.mkdir(parents=True, exist_ok=True)
+    summarize(result)
+    (out / "ik.json").write_text(json.dumps(result, indent=1))
+    plot(result, out / "ik.png")
+    for key, r in result["ratios"].items():
+        w = result["winners"].get(key, {})
+        log(f"{key:16s} branch best {w.get('config', '-'):24s} {_num(r['branch_best_ms'])} ms  native {_num(r['native_ms'])} ms  "
+            f"pk {_num(r['pk_ms'])} ms  best/native {_num(r['branch_best_over_native'])}  best/pk {_num(r['branch_best_over_pk'])}")
+    log(f"{len(result['gate_failures'])} gate failures; wrote {out / 'ik.json'} and {out / 'ik.png'}")
+
+
+def _num(x) -> str:
+    return "-" if x is None else f"{x:.4g}"
+
+
+def merge(paths, out: Path):
+    """Join the JSON of several runs on one machine (robots or batches split over calls). A later
+    part's row replaces an earlier one of the same (robot, B, config)."""
+    parts = [json.loads(Path(p).read_text()) for p in paths]
+    result = dict(parts[0])
+    rows = {}
+    for part in parts:
+        for r in part["rows"]:
+            rows[(r["robot"], r["B"], r["config"])] = r
+    result["rows"] = list(rows.values())
+    result["robots"] = list(dict.fromkeys(n for part in parts for n in part["robots"]))
+    result["batches"] = sorted({b for part in parts for b in part["batches"]})
+    result["configs"] = list(dict.fromkeys(c for part in parts for c in part["configs"]))
+    result["robot_info"] = {k: v for part in parts for k, v in part["robot_info"].items()}
+    result["notes"] = list(dict.fromkeys(n for part in parts for n in part["notes"]))
+    result["runs"] = [{"machine": part["machine"], "robots": part["robots"], "batches": part["batches"], "stopped": part.get("stopped")}
+                      for part in parts]
+    result["stopped"] = [part["stopped"] for part in parts if part.get("stopped")] or None
+    if len({(p["machine"].get("gpu"), p["machine"].get("device")) for p in parts}) > 1:
+        result["notes"].append("WARNING: the merged parts ran on different devices; do not compare their timings")
+    write(result, out)
+
+
+def plot(result: dict, path: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    robots = [r for r in result["robots"] if any(row["robot"] == r for row in result["rows"])] or result["robots"]
+    n = max(len(robots), 1)
+    cols = min(n, 4)
+    rows_n = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows_n, cols, figsize=(3.6 * cols, 3.1 * rows_n), squeeze=False)
+    cmap = plt.get_cmap("tab10")
+    for ax in axes.flat[n:]:
+        ax.axis("off")
+    for ax, robot in zip(axes.flat, robots):
+        rows = [r for r in result["rows"] if r["robot"] == robot and not r.get("error")]
+        for k, config in enumerate(result["configs"]):
+            pts = sorted((r["B"], r["ms"]) for r in rows if r["config"] == config)
+            if pts:
+                ax.plot(*zip(*pts), color=cmap(k % 10), alpha=0.25, lw=0.8, marker=".", ms=3)
+        best = sorted((int(key.split("/")[1]), w["ms"]) for key, w in result["winners"].items() if key.split("/")[0] == robot)
+        if best:
+            ax.plot(*zip(*best), color="tab:red", lw=2, marker="o", ms=4, label="branch (best)")
+        for solver, color, label in (("native", "black", "native (Newton LM)"), ("pk", "tab:blue", "pytorch_kinematics")):
+            pts = sorted((r["B"], r["ms"], r["gate"]["passed"]) for r in rows if r["solver"] == solver)
+            if pts:
+                ax.plot([p[0] for p in pts], [p[1] for p in pts], color=color, lw=1.5, marker="s", ms=3, label=label)
+                bad = [p for p in pts if not p[2]]
+                if bad:
+                    ax.plot([p[0] for p in bad], [p[1] for p in bad], "x", color="tab:orange", ms=8, mew=2,
+                            label="gate failed" if solver == "pk" else None)
+        ax.set_xscale("log", base=2)
+        ax.set_yscale("log")
+        info = result.get("robot_info", {}).get(robot, {})
+        ax.set_title(f"{robot} ({info.get('n_dofs', '?')} dof)", fontsize=9)
+        ax.set_xlabel("batch size B", fontsize=8)
+        ax.set_ylabel("ms per multi-start solve", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=6)
+    m = result["machine"]
+    timing = "CUDA graph replays" if result["protocol"].get("cuda_graph") else "eager calls (no CUDA graph)"
+    fig.suptitle(f"single-frame IK, {STARTS} starts x {ITERATIONS} LM iterations, best by cost; faint: each branch configuration; "
+                 f"{timing}\n{m.get('gpu') or m['device']}, {m['date'][:10]}", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
+    parser.add_argument("--robots-dir", default=str(ROOT.parent / "shared" / "robots"))
+    parser.add_argument("--batches", nargs="+", type=int, default=list(BATCHES))
+    parser.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(ALL_CONFIGS), help="branch configurations (plan/schedule[+specialize])")
+    parser.add_argument("--with-pk", action="store_true", help="add pytorch_kinematics rows where it imports and applies")
+    parser.add_argument("--pk-regularization", type=float, default=PK_REGULARIZATION, help="pytorch_kinematics' regularlization of J J^T")
+    parser.add_argument("--device", default=None)
+    parser.add_argument("--warm", type=int, default=3)
+    parser.add_argument("--timed", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=0, help="targets and the start sampler")
+    parser.add_argument("--spread", type=float, default=0.5, help="perturbation of the nominal pose per dof [rad or m]")
+    parser.add_argument("--time-limit", type=float, default=None, metavar="S", help="stop adding rows after S seconds and write what exists")
+    parser.add_argument("--keep-loaded", action="store_true", help="do not unload Warp modules between rows")
+    parser.add_argument("--out", default=str(ROOT / "bench" / "results" / "ik"))
+    parser.add_argument("--merge", nargs="+", default=None, metavar="JSON", help="join earlier runs' JSON into --out and plot")
+    args = parser.parse_args(argv)
+    if args.merge:
+        merge(args.merge, Path(args.out))
+        return 0
+    result = run(args)
+    write(result, Path(args.out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
