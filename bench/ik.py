@@ -187,10 +187,19 @@ def unload_modules() -> int:
     return n
 
 
+def adapter_specializes() -> bool:
+    """Whether ``IKOptimizerBranch`` takes ``specialize=`` (it does from the commit that added it)."""
+    import inspect
+
+    from newton_branch.adapters import ik
+
+    return "specialize" in inspect.signature(ik.IKOptimizerBranch.__init__).parameters
+
+
 def _specialize(ms, device) -> dict:
-    """Recompile the branch optimizer's solver with ``br.compile(..., specialize=True)`` (serial schedule):
-    ``IKOptimizerBranch`` has no option for it (its ``schedule_options`` go to the ``br.Schedule``
-    constructor), so the compiled solver is replaced; the problem's arrays are bound by reference."""
+    """For an adapter without the ``specialize`` option: recompile the branch optimizer's solver with
+    ``br.compile(..., specialize=True)`` (serial schedule), replacing the compiled solver; the problem's
+    arrays are bound by reference."""
     import newton_branch as br
 
     impl = ms._impl
@@ -258,10 +267,16 @@ def warp_row(cell: dict, solver: str, config: str | None, args, device, want_sta
     before = _cache_entries()
     wp.synchronize_device(device)
     t0 = time.perf_counter()
+    wrap = solver == "branch" and row["specialize"] and not adapter_specializes()
+    if solver == "branch" and row["specialize"] and not wrap:
+        opts["specialize"] = True
     ms = registry.get("ik", solver)(model, B, objectives, starts=STARTS, iterations=ITERATIONS, rng_seed=args.seed, **opts)
     rep = None
     if solver == "branch":
-        rep = _specialize(ms, device) if row["specialize"] else ms._impl.solver.report()
+        rep = _specialize(ms, device) if wrap else ms._impl.solver.report()
+        if row["specialize"] and not rep.get("specialized", False):
+            raise RuntimeError("specialize=True gave a table-driven solver")
+        row["specialize_via"] = "recompiled after construction (adapter has no option)" if wrap else "IKOptimizerBranch(specialize=True)"
     wp.synchronize_device(device)
     row["compile_s"] = time.perf_counter() - t0
     q_in = wp.array(cell["q_nominal"], dtype=wp.float32, device=device)
@@ -435,10 +450,10 @@ def run(args) -> dict:
     is_cuda = wp.get_device(device).is_cuda
     configs = list(args.configs)
     notes = [
-        ("IKOptimizerBranch has no specialize option (its schedule_options go to the br.Schedule constructor); the "
-        "'+specialize' configurations recompile the optimizer's solver with br.compile(plan, Schedule.serial(plan), "
-        "specialize=True) after construction (the first compile's modules are those of the plain serial configuration); "
-        "compile_s includes both."),
+        ("'+specialize' configurations: IKOptimizerBranch(specialize=True), plan-specialised serial kernels."
+         if adapter_specializes() else
+         "IKOptimizerBranch has no specialize option: the '+specialize' configurations recompile the optimizer's solver "
+         "with br.compile(plan, Schedule.serial(plan), specialize=True) after construction; compile_s includes both."),
         ("compile_s: construction of the multi-start solver (branch: br.compile, modules loaded); first_call_s: the first "
         "eager solve (native: Newton's kernels compile or load at first launch). compile_state 'cold' when the Warp kernel "
         "cache gained entries during construction + first call, else 'warm' (modules loaded from the cache)."),
@@ -689,7 +704,8 @@ def plot(result: dict, path: Path):
         ax.set_ylabel("ms per multi-start solve", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=6)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=6)
     m = result["machine"]
     timing = "CUDA graph replays" if result["protocol"].get("cuda_graph") else "eager calls (no CUDA graph)"
     fig.suptitle(f"single-frame IK, {STARTS} starts x {ITERATIONS} LM iterations, best by cost; faint: each branch configuration; "
