@@ -54,7 +54,7 @@ def _parser() -> argparse.ArgumentParser:
 
 IK_DEFAULT_BATCH = 64
 JSON_KEYS_HELP = (
-    "JSON keys: scene, robot, dofs, end_effectors, batch, starts, iterations, solver, plan, schedule, device, device_name, "
+    "JSON keys: scene, scene_file, robot, floating, dofs, end_effectors, locked_joints, targets, seed, scale, batch, starts, iterations, solver, plan, schedule, device, device_name, "
     "position_error_{median,p95,max} [m], rotation_error_{median,p95,max} [rad], position_rms, rotation_rms, "
     "limit_violation_max, success_rate (1 mm and 0.01 rad), cost_total, time_per_solve_s, solve_times_s, timing, "
     "compile_seconds, first_solve_seconds, modules_compiled, kernel_cache, branch_compile, plan_report, versions, date."
@@ -173,14 +173,13 @@ def _plan(args) -> int:
 
 
 class _Progress:
-    """Compact progress lines on stderr: ``newton-branch <command>: ...``, with elapsed seconds."""
+    """Compact progress lines on stderr, each with the seconds since the command started."""
 
-    def __init__(self, command: str, quiet: bool = False):
-        self.command, self.quiet, self.t0 = command, quiet, time.perf_counter()
+    def __init__(self):
+        self.t0 = time.perf_counter()
 
     def __call__(self, message: str) -> None:
-        if not self.quiet:
-            print(f"[{time.perf_counter() - self.t0:6.1f} s] {message}", file=sys.stderr, flush=True)
+        print(f"[{time.perf_counter() - self.t0:6.1f} s] {message}", file=sys.stderr, flush=True)
 
 
 def _quiet_warp():
@@ -241,7 +240,7 @@ def _print_summary(s: dict) -> None:
     print(f"robot       {s['robot']} ({s['dofs']} dofs{', floating' if s['floating'] else ''})")
     print(f"solver      {s['solver']}{plan} on {s['device']} ({s['device_name']})")
     print(f"problems    {s['batch']} x {s['starts']} starts, {s['iterations']} LM iterations; end-effectors {', '.join(s['end_effectors'])}")
-    print(f"targets     {s['targets']}" + (f" (seed {s['seed']})" if s["targets"] == "perturbed" else ""))
+    print(f"targets     {s['targets']}" + (f" nominal pose (seed {s['seed']}, scale {s['scale']:g})" if s["targets"] == "perturbed" else ""))
     print(f"{'':26}{'median':>10}{'p95':>10}{'max':>10}")
     print(f"{'position error [mm]':26}" + "".join(f"{_fmt(s['position_error_' + k], 1e3):>10}" for k in ("median", "p95", "max")))
     print(f"{'rotation error [mrad]':26}" + "".join(f"{_fmt(s['rotation_error_' + k], 1e3):>10}" for k in ("median", "p95", "max")))
@@ -258,7 +257,7 @@ COLD_NOTE = "a first run compiles Warp kernels: minutes on a CPU; Warp's kernel 
 
 
 def _ik(args) -> int:
-    log = _Progress("ik")
+    log = _Progress()
     log(f"starting ({COLD_NOTE})")
     _quiet_warp()
     from . import scenes
@@ -283,7 +282,7 @@ def _run(args) -> int:
 
     _check_positive(args.batch, "--batch")
     _check_positive(args.repeats, "--repeats")
-    log = _Progress("run")
+    log = _Progress()
     log(f"starting ({COLD_NOTE})")
     scene = scenes.load_scene(args.scene)
     if args.batch is not None:
@@ -304,7 +303,7 @@ def _regress(args) -> int:
     from . import scenes
 
     _check_positive(args.batch, "--batch")
-    log = _Progress("regress")
+    log = _Progress()
     log(f"starting ({COLD_NOTE})")
     paths = scenes.scene_paths(args.scenes or [scenes.CHECKOUT / "scenes"])
     loaded = [scenes.load_scene(p) for p in paths]  # every file parses before anything runs

@@ -86,12 +86,13 @@ def robots_dir() -> Path:
     return Path(env) if env else CHECKOUT.parent / "shared" / "robots"
 
 
-def resolve_robot(robot: str | None, base: Path | None = None) -> str:
+def resolve_robot(robot: str | None, base: Path | None = None, where: str = "arguments") -> str:
     """A robot file path or bundled asset name by the lookup rule of the module docstring.
 
     Args:
         robot: Path or bundled asset name; ``None`` is Newton's bundled ``quadruped.urdf``.
         base: Folder for relative paths (the scene file's; default the working directory).
+        where: Prefix of the error message (the scene file).
 
     Raises:
         SceneError: Listing every place looked at.
@@ -107,7 +108,7 @@ def resolve_robot(robot: str | None, base: Path | None = None) -> str:
         return resolve_robot_path(robot)  # a Newton bundled asset
     except ValueError:
         pass
-    raise SceneError(f"robot {robot!r} not found: looked at {', '.join(map(str, tried))} and Newton's bundled assets "
+    raise SceneError(f"{where}: robot {robot!r} not found: looked at {', '.join(map(str, tried))} and Newton's bundled assets "
                      f"(robots folder: $NEWTON_BRANCH_ROBOTS or ../shared/robots beside the checkout)")
 
 
@@ -284,7 +285,7 @@ def load_scene(path: str | os.PathLike) -> Scene:
         weight = float(weight)
     return Scene(
         name=_typed(data, "name", str, where, "", path.stem),
-        robot=resolve_robot(robot, base),
+        robot=resolve_robot(robot, base, where),
         source=str(path),
         floating=_typed(data, "floating", bool, where, "", False),
         end_effectors=_string_list(data, "end_effectors", where),
@@ -654,6 +655,7 @@ def summary(result: RunResult) -> dict:
         "locked_joints": list(scene.locked_joints),
         "targets": scene.targets,
         "seed": scene.seed,
+        "scale": scene.scale if scene.targets == "perturbed" else None,
         "batch": prep.n,
         "starts": scene.starts,
         "iterations": scene.iterations,

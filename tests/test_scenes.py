@@ -1,0 +1,192 @@
+"""Scene configs (adapters/scenes.py) and the ``newton-branch run`` / ``regress`` commands."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import ROOT, SHARED_ROBOTS
+from newton_branch.adapters import ik, scenes
+from newton_branch.adapters.cli import main
+
+from newton_branch import registry
+
+SCENES = sorted((ROOT / "scenes").glob("*.toml"))
+SUMMARY_KEYS = {
+    "scene", "robot", "dofs", "end_effectors", "seed", "scale", "batch", "starts", "iterations", "solver", "plan", "schedule", "device",
+    "device_name", "position_error_median", "position_error_p95", "position_error_max", "rotation_error_median",
+    "rotation_error_p95", "rotation_error_max", "position_rms", "rotation_rms", "limit_violation_max", "success_rate",
+    "cost_total", "time_per_solve_s", "solve_times_s", "timing", "compile_seconds", "first_solve_seconds", "modules_compiled",
+    "kernel_cache", "branch_compile", "plan_report", "versions", "date",
+}
+
+
+def run(capsys, *argv):
+    rc = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def _needs_robots(path: Path):
+    text = path.read_text()
+    if "quadruped.urdf" not in text and not SHARED_ROBOTS.is_dir():
+        pytest.skip(f"robot files not present ({SHARED_ROBOTS})")
+
+
+def _scene(tmp_path, text: str, name: str = "s.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+QUADRUPED = 'robot = "quadruped.urdf"\nbatch = 2\n'
+
+
+@pytest.mark.parametrize("path", SCENES, ids=[p.stem for p in SCENES])
+def test_every_shipped_scene_parses_and_fits_its_robot(path):
+    """Every scene parses, names a solver of the registry, and its links and locked joints exist on its
+    robot (prepare builds the targets: finite, one row per problem)."""
+    _needs_robots(path)
+    scene = scenes.load_scene(path)
+    assert scene.solver in registry.available("ik") and scene.batch <= 16  # small enough for regress on a CPU
+    prep = scenes.prepare(scene, "cpu")
+    assert prep.positions.shape == (scene.batch, len(prep.links), 3) and np.all(np.isfinite(prep.positions))
+    assert prep.rotations is None or prep.rotations.shape == (scene.batch, len(prep.links), 4)
+
+
+def test_shipped_scenes_cover_every_robot_folder():
+    if not SHARED_ROBOTS.is_dir():
+        pytest.skip(f"robot files not present ({SHARED_ROBOTS})")
+    named = {scenes.load_scene(p).robot for p in SCENES}
+    folders = {p.name for p in SHARED_ROBOTS.iterdir() if p.is_dir()}
+    covered = {Path(r).parent.name for r in named}
+    assert folders <= covered, f"robot folders without a scene: {sorted(folders - covered)}"
+    assert any(r.endswith("quadruped.urdf") for r in named)
+
+
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        (QUADRUPED + "bach = 4\n", "unknown key 'bach' (did you mean 'batch'?)"),
+        (QUADRUPED + "[targets]\nsead = 1\n", "unknown key targets.'sead'"),
+        (QUADRUPED + "[posture]\nweight = 1.0\nrest_pose = 'nominal'\n", "unknown key posture.'rest_pose'"),
+        (QUADRUPED + 'solver = "fancy"\n', "unknown solver 'fancy'; available: branch, native"),
+        (QUADRUPED + '[solver_options]\norder = "tree"\nschedul = "levels"\n', "solver_options.schedul is not an option of solver 'branch'"),
+        (QUADRUPED + '[solver_options]\nschedule = "fused"\n', "solver_options.schedule = 'fused'; choose one of serial, levels, paths"),
+        ('robot = "quadruped.urdf"\nbatch = "8"\n', "batch must be int, got str '8'"),
+        ('robot = "quadruped.urdf"\nbatch = 0\n', "batch must be an integer >= 1, got 0"),
+        (QUADRUPED + "floating = 1\n", "floating must be bool, got int 1"),
+        (QUADRUPED + 'end_effectors = ["a", 3]\n', "end_effectors[1] must be str, got 3"),
+        (QUADRUPED + "[targets]\nscale = -1.0\n", "targets.scale must be a finite number >= 0"),
+        (QUADRUPED + '[targets]\nsource = "missing.npz"\n', "targets.source 'missing.npz': no such file"),
+        ("batch = 2\n", "robot is required"),
+        ('robot = "no/such/robot.urdf"\n', "robot 'no/such/robot.urdf' not found"),
+        (QUADRUPED + "batch = 3\n", "not valid TOML"),
+    ],
+)
+def test_scene_errors_name_the_file_and_key(tmp_path, text, message):
+    path = _scene(tmp_path, text)
+    with pytest.raises(scenes.SceneError) as err:
+        scenes.load_scene(path)
+    assert str(path) in str(err.value) and message in str(err.value)
+
+
+def test_robot_lookup_scene_folder_then_robots_folder(tmp_path, monkeypatch):
+    """A relative robot path is read beside the scene file first, then in $NEWTON_BRANCH_ROBOTS."""
+    import newton.examples
+
+    quad = Path(newton.examples.get_asset("quadruped.urdf"))
+    robots = tmp_path / "robots" / "q"
+    robots.mkdir(parents=True)
+    shutil.copy(quad, robots / "quad.urdf")
+    monkeypatch.setenv("NEWTON_BRANCH_ROBOTS", str(tmp_path / "robots"))
+    (tmp_path / "scenes").mkdir()
+    path = _scene(tmp_path / "scenes", 'robot = "q/quad.urdf"\n')
+    assert scenes.load_scene(path).robot == str(robots / "quad.urdf")
+    beside = tmp_path / "scenes" / "q"
+    beside.mkdir()
+    shutil.copy(quad, beside / "quad.urdf")
+    assert scenes.load_scene(path).robot == str(beside / "quad.urdf")
+
+
+def test_run_writes_npz_and_json(tmp_path, capsys):
+    """``run`` writes the configurations and the documented metrics; the JSON numbers are those of the
+    written configurations, and reachable targets are reached."""
+    seed = int(np.random.default_rng().integers(1 << 30))
+    path = _scene(tmp_path, QUADRUPED + f'name = "quad"\n[targets]\nseed = {seed}\nscale = 0.3\n'
+                                        '[solver_options]\norder = "tree"\nschedule = "serial"\n')
+    rc, out, err = run(capsys, "run", path, "--out", tmp_path / "out", "--batch", 3, "--repeats", 1)
+    assert rc == 0, err
+    assert "position error [mm]" in out and "compil" in err
+    summary = json.loads((tmp_path / "out" / "quad.json").read_text())
+    assert SUMMARY_KEYS <= set(summary)
+    assert summary["solver"] == "branch" and summary["plan"] == "tree" and summary["schedule"] == "serial"
+    assert summary["batch"] == 3 and summary["device"] == "cpu" and summary["scene_file"] == str(path)
+    assert set(summary["versions"]) >= {"newton-branch", "newton", "warp-lang"}
+    data = np.load(tmp_path / "out" / "quad.npz")
+    assert data["joint_q"].shape == (3, 12) and data["position_error"].shape == (3, 4) and data["rotation_error"].shape == (3, 4)
+    loaded = scenes.load_robot("quadruped.urdf")
+    m = ik.ik_metrics(loaded.model, data["joint_q"], list(data["links"]), data["positions"], data["rotations"])
+    assert summary["position_error_max"] == pytest.approx(m["position_max"], rel=1e-5, abs=1e-9)
+    assert summary["rotation_error_p95"] == pytest.approx(np.percentile(m["rotation_error"], 95), rel=1e-5, abs=1e-9)
+    assert summary["position_error_max"] < 1e-3 and summary["success_rate"] == 1.0
+
+
+def test_run_targets_file(tmp_path, capsys):
+    """Targets from a .npz (path relative to the scene): the first ``batch`` rows are solved, with the file's links."""
+    rng = np.random.default_rng()
+    loaded = scenes.load_robot("quadruped.urdf")
+    links = ["LF_SHANK", "RH_SHANK"]
+    q = scenes.perturbed_pose(loaded, rng, 4, 0.3)
+    pose = ik.forward_kinematics(loaded.model, q)[:, [loaded.articulation.body_index(n) for n in links]]
+    np.savez(tmp_path / "poses.npz", positions=pose[..., :3], rotations=pose[..., 3:], links=np.array(links))
+    path = _scene(tmp_path, 'robot = "quadruped.urdf"\nbatch = 3\nsolver = "native"\n[targets]\nsource = "poses.npz"\n')
+    rc, out, err = run(capsys, "run", path, "--out", tmp_path / "out", "--json", "--repeats", 1)
+    assert rc == 0, err
+    summary = json.loads(out)
+    assert summary["targets"] == str(tmp_path / "poses.npz") and summary["end_effectors"] == links and summary["batch"] == 3
+    assert summary["solver"] == "native" and summary["plan"] is None
+    np.testing.assert_allclose(np.load(tmp_path / "out" / "s.npz")["positions"], pose[:3, :, :3], atol=1e-6)
+    assert summary["position_error_max"] < 1e-3
+
+
+def test_regress_passes_on_a_subset(capsys):
+    paths = [ROOT / "scenes" / "quadruped.toml", ROOT / "scenes" / "ur10.toml"]
+    if not SHARED_ROBOTS.is_dir():
+        paths = paths[:1]
+    rc, out, err = run(capsys, "regress", *paths, "--batch", 2)
+    assert rc == 0, out + err
+    lines = out.splitlines()
+    assert lines[0].startswith("scene") and "gate" in lines[0]
+    for p in paths:
+        assert any(line.startswith(p.stem) and line.rstrip().endswith("pass") for line in lines)
+    assert f"{len(paths)}/{len(paths)} scenes pass" in out
+
+
+def test_regress_fails_on_a_solver_that_returns_the_start(capsys, tmp_path):
+    """A 'branch' that does no LM iteration (returns the best start pose) fails the gate against native:
+    exit 1, a table with FAIL and the reason; a scene with an unknown link is an ERROR row."""
+    seed = int(np.random.default_rng().integers(1 << 30))
+    _scene(tmp_path, QUADRUPED + f"[targets]\nseed = {seed}\n", "a_quad.toml")
+    _scene(tmp_path, QUADRUPED + 'end_effectors = ["no_such_link"]\n', "b_bad.toml")
+
+    def start_pose(model, n, objectives, **kwargs):
+        for key in scenes.BRANCH_OPTIONS:
+            kwargs.pop(key, None)
+        return ik.native_factory(model, n, objectives, **{**kwargs, "iterations": 0})
+
+    registry.register("ik", "branch", start_pose, replace=True)
+    try:
+        rc, out, _ = run(capsys, "regress", tmp_path)
+    finally:
+        registry.unregister("ik", "branch")
+    assert rc == 1
+    row = next(line for line in out.splitlines() if line.startswith("a_quad"))
+    assert "FAIL" in row and "position_max" in row
+    err_row = next(line for line in out.splitlines() if line.startswith("b_bad"))
+    assert "ERROR" in err_row and "no_such_link" in err_row
+    assert "0/2 scenes pass" in out and "FAILED: a_quad, b_bad" in out
+    assert registry.get("ik", "branch") is ik.branch_factory  # the built-in is back
