@@ -20,8 +20,8 @@ A scene names a robot, its end-effectors, targets, the batch and the solver::
     scale = 0.5                        # [rad] or [m], per joint coordinate
     rotations = true                   # rotation targets too (perturbed targets only)
 
-    [solver_options]                   # options of `solver` (branch: order, schedule, schedule_options;
-    order = "tree"                     # native: jacobian_mode)
+    [solver_options]                   # options of `solver` (branch: order, schedule, schedule_options,
+    order = "tree"                     # specialize; native: jacobian_mode)
     schedule = "levels"
 
     [posture]                          # optional rest-pose regularizer on every one-coordinate joint
@@ -68,7 +68,7 @@ SCENE_KEYS = ("name", "robot", "floating", "end_effectors", "batch", "starts", "
               "targets", "solver_options", "posture")
 TARGET_KEYS = ("source", "seed", "scale", "rotations")
 POSTURE_KEYS = ("weight", "rest")
-BRANCH_OPTIONS = ("order", "schedule", "schedule_options")
+BRANCH_OPTIONS = ("order", "schedule", "schedule_options", "specialize")  # as MultiStartIK(solver="branch") takes
 NATIVE_OPTIONS = ("jacobian_mode",)
 JACOBIAN_MODES = ("analytic", "autodiff", "mixed")
 
@@ -125,7 +125,8 @@ class Scene:
         batch: Problems ``n`` solved together (>= 1).
         starts, iterations: Multi-start protocol (paper: 17 and 24).
         solver: Name of an ``"ik"`` solver in ``newton_branch.registry``.
-        solver_options: Options of that solver (branch: ``order``, ``schedule``, ``schedule_options``).
+        solver_options: Options of that solver (branch: ``order``, ``schedule``, ``schedule_options``,
+            ``specialize``; native: ``jacobian_mode``).
         locked_joints: Joint names or Newton joint indices held at the nominal pose.
         targets: ``"perturbed"`` or a ``.npz`` path (resolved).
         seed: Seeds the target perturbation and the start sampler.
@@ -197,6 +198,8 @@ def check_solver(solver: str, options: dict, where: str = "arguments") -> None:
             raise SceneError(f"{where}: solver_options.{key} = {value!r}; choose one of {', '.join(choices)}")
         if key == "schedule_options" and not isinstance(value, dict):
             raise SceneError(f"{where}: solver_options.schedule_options must be a table, got {type(value).__name__}")
+        if key == "specialize" and not isinstance(value, bool):
+            raise SceneError(f"{where}: solver_options.specialize must be true or false, got {value!r}")
 
 
 # -- parsing --------------------------------------------------------------------------------------
@@ -662,6 +665,7 @@ def summary(result: RunResult) -> dict:
         "solver": result.solver,
         "plan": getattr(ms, "order", None),
         "schedule": getattr(ms, "schedule_kind", None),
+        "specialize": getattr(ms, "specialize", None),
         "device": str(device),
         "device_name": wp.get_device(device).name,
         "position_error_median": _stats(m["position_error"])["median"],
