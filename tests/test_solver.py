@@ -179,12 +179,13 @@ def test_pivot_flags_mark_exactly_the_singular_instances():
         assert flags[1, 0]  # the front of u[body2] is the first in postorder
 
 
-def test_capture_and_replay_on_cpu():
+@pytest.mark.parametrize("kind,specialize", [("levels", False), ("serial", True)])
+def test_capture_and_replay_on_cpu(kind, specialize):
     rng = np.random.default_rng(9)
     robot = br.Articulation(parent=(-1, 0, 0, 2), dof_width=(6, 1, 1, 2))
     prob, u, x, a = build_problem(robot, 4, None, rng, [1, 3])
     plan = br.plan(prob, br.order.tree(u))
-    solver = br.compile(plan, br.Schedule.levels(plan), device=DEVICE)
+    solver = compile_variant(plan, kind, specialize)
     out = wp.zeros((4, robot.n_dofs), dtype=wp.float32, device=DEVICE)
     solver.linearize()
     eager = solver.step().dofs(u, out=out).numpy().copy()
@@ -328,3 +329,19 @@ def test_multi_column_solves_and_step_twists(order):
                 np.testing.assert_allclose(got[i, c], want, rtol=1e-4, atol=1e-5 * np.abs(want).max(), err_msg=f"{kind} column {c}")
     with pytest.raises(ValueError, match="columns must be a positive int"):
         br.compile(plan, br.Schedule.serial(plan), device=DEVICE, columns=0)
+
+
+def test_report_states_cold_and_warm_module_loads(tmp_path, monkeypatch):
+    """A module built for the first time reports compiled (cold); the same plan again loads warm."""
+    monkeypatch.setattr(wp.config, "kernel_cache_dir", str(tmp_path))
+    rng = np.random.default_rng()
+    robot = br.Articulation(parent=tuple(range(-1, 8)), dof_width=(2,) * 9)  # a plan no other test builds
+    prob, u, x, a = build_problem(robot, 2, None, rng, [8])
+    plan = br.plan(prob, br.order.tree(u))
+    cold = compile_variant(plan, "serial", True).report()
+    special = [m for m in cold["module_loads"] if m["module"].startswith("nb_serial_")]
+    assert len(special) == 1 and special[0]["compiled"], cold["module_loads"]
+    assert cold["modules_compiled"] >= 1 and cold["load_seconds"] > 0
+    warm = compile_variant(plan, "serial", True).report()
+    assert warm["modules_compiled"] == 0 and warm["modules_cached"] == len(warm["module_loads"])
+    assert warm["specialized"] and "step_kernel" in warm["kernels"]
