@@ -69,7 +69,9 @@ ORDERS = ("tree", "dense")
 SCHEDULES = ("serial", "levels", "paths")
 _NO_LIMIT_SPAN = 9.9e5  # Newton's IKObjectiveJointLimit treats a wider range as no limit
 _SAMPLE_SPAN = 1.0e5  # Newton's IKSolver samples coordinates with a narrower finite range
-_SCALAR_JOINTS = ("prismatic", "revolute", "d6")  # one coordinate per dof
+SCALAR_JOINTS = ("prismatic", "revolute", "d6")  # one coordinate per dof
+BRANCH_OPTIONS = ("order", "schedule", "schedule_options", "specialize")  # MultiStartIK(solver="branch", **options)
+NATIVE_OPTIONS = ("jacobian_mode",)  # MultiStartIK(solver="native", **options)
 _HELPERS = ("_integrate_dq_dof", "_compute_motion_subspace_2d", "_fk_two_pass")  # Newton's specialised kernels
 
 Body = br.Body
@@ -140,7 +142,7 @@ class IKObjectivePosture(IKObjective):
         full = br.Articulation.from_newton(model)
         for b in range(full.n_bodies):
             s, w = full.dof_start[b], full.dof_width[b]
-            if w and full.joint_types[b] not in _SCALAR_JOINTS and np.any(self.weights[s : s + w] != 0):
+            if w and full.joint_types[b] not in SCALAR_JOINTS and np.any(self.weights[s : s + w] != 0):
                 raise ValueError(
                     f"IKObjectivePosture: joint {full.joint_names[b]!r} is a {full.joint_types[b]} joint; posture weights apply to "
                     f"one-coordinate joints (revolute, prismatic, d6) only, set its dofs {list(range(s, s + w))} to 0"
@@ -771,7 +773,7 @@ class MultiStartIK(IKSolver):
             raise ValueError(f"MultiStartIK: sampler {sampler!r}; choose 'protocol' (input pose + uniform) or 'uniform'")
         if isinstance(starts, bool) or not isinstance(starts, int) or starts < 1:
             raise ValueError(f"MultiStartIK: starts must be a positive int, got {starts!r}")
-        allowed = {"branch": {"order", "schedule", "schedule_options", "specialize"}, "native": {"jacobian_mode"}}[solver]
+        allowed = set({"branch": BRANCH_OPTIONS, "native": NATIVE_OPTIONS}[solver])
         unknown = sorted(set(options) - allowed)
         if unknown:
             raise TypeError(f"MultiStartIK(solver={solver!r}): unknown option(s) {', '.join(unknown)}; it takes {', '.join(sorted(allowed))}")
@@ -821,7 +823,7 @@ class MultiStartIK(IKSolver):
         upper = np.zeros(self.n_coords, np.float32)
         sampled = np.zeros(self.n_coords, np.int32)
         for b in range(full.n_bodies):
-            if b in locked or full.joint_types[b] not in _SCALAR_JOINTS:
+            if b in locked or full.joint_types[b] not in SCALAR_JOINTS:
                 continue
             c0 = int(q_start[body_joint[b]])
             for k in range(full.dof_width[b]):
@@ -829,6 +831,8 @@ class MultiStartIK(IKSolver):
                 lo, hi = float(lo_d[d]), float(hi_d[d])
                 if np.isfinite(lo) and np.isfinite(hi) and 0.0 <= hi - lo < _SAMPLE_SPAN:
                     lower[c0 + k], upper[c0 + k], sampled[c0 + k] = lo, hi, 1
+                elif full.joint_types[b] == "revolute":  # no limits: one full turn
+                    lower[c0 + k], upper[c0 + k], sampled[c0 + k] = -np.pi, np.pi, 1
         self._lower = wp.array(lower, dtype=wp.float32, device=self.device)
         self._upper = wp.array(upper, dtype=wp.float32, device=self.device)
         self._sampled = wp.array(sampled, dtype=wp.int32, device=self.device)

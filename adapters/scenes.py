@@ -60,6 +60,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
+from .ik import BRANCH_OPTIONS, NATIVE_OPTIONS
 from .robots import BUNDLED_DEFAULT, LoadedRobot, load_robot, resolve_robot_path
 
 CHECKOUT = Path(__file__).resolve().parents[1]
@@ -68,8 +69,6 @@ SCENE_KEYS = ("name", "robot", "floating", "end_effectors", "batch", "starts", "
               "targets", "solver_options", "posture")
 TARGET_KEYS = ("source", "seed", "scale", "rotations")
 POSTURE_KEYS = ("weight", "rest")
-BRANCH_OPTIONS = ("order", "schedule", "schedule_options", "specialize")  # as MultiStartIK(solver="branch") takes
-NATIVE_OPTIONS = ("jacobian_mode",)
 JACOBIAN_MODES = ("analytic", "autodiff", "mixed")
 
 SUCCESS_POSITION = 1e-3  # [m], as adapters.ik.ik_metrics
@@ -401,14 +400,14 @@ def perturbed_pose(loaded: LoadedRobot, rng: np.random.Generator, n: int, scale:
     """``(n, joint_coord_count)``: the nominal pose with every coordinate of a one-coordinate joint
     (revolute, prismatic, D6 axis) moved uniformly within ``+-scale`` and clipped to its limits;
     free and ball joints and the joints of bodies ``locked`` stay nominal."""
-    from .ik import _SCALAR_JOINTS, dof_coordinates
+    from .ik import SCALAR_JOINTS, dof_coordinates
 
     model, full = loaded.model, loaded.articulation
     q = np.tile(model.joint_q.numpy().astype(np.float64), (n, 1))
     lo, hi = model.joint_limit_lower.numpy(), model.joint_limit_upper.numpy()
     coord = dof_coordinates(model)
     for b in range(full.n_bodies):
-        if b in locked or full.joint_types[b] not in _SCALAR_JOINTS:
+        if b in locked or full.joint_types[b] not in SCALAR_JOINTS:
             continue
         for d in range(full.dof_start[b], full.dof_start[b] + full.dof_width[b]):
             c = coord[d]
@@ -452,11 +451,11 @@ def prepare(scene: Scene, device: str | None = None, log: Callable[[str], None] 
         raise SceneError(f"{where}: {exc}") from None
     rest = weights = None
     if scene.posture_weight is not None:
-        from .ik import _SCALAR_JOINTS
+        from .ik import SCALAR_JOINTS
 
         weights = np.zeros(model.joint_dof_count, np.float32)
         for b in range(full.n_bodies):
-            if full.joint_types[b] in _SCALAR_JOINTS and b not in locked:
+            if full.joint_types[b] in SCALAR_JOINTS and b not in locked:
                 weights[full.dof_start[b] : full.dof_start[b] + full.dof_width[b]] = scene.posture_weight
         rest = model.joint_q.numpy().astype(np.float32) if scene.posture_rest == "nominal" else np.asarray(scene.posture_rest, np.float32)
         if rest.shape != (model.joint_coord_count,):
