@@ -399,6 +399,7 @@ class Solver:
         else:
             lead_map = value_layouts(ref, ref.has_frame_axis)
         if hasattr(value, "ptr") and hasattr(value, "device"):
+            value = _same_layout(value, dtype)
             lead = tuple(value.shape) if value.dtype == dtype else tuple(value.shape[: value.ndim - len(shape)])
             if lead not in lead_map:
                 raise ValueError(f"{what}: shape {tuple(value.shape)} does not fit")
@@ -580,6 +581,20 @@ def _scalar_count(value) -> int:
     if hasattr(value, "ptr") and hasattr(value, "dtype"):
         return int(value.size) * wp.types.type_size(value.dtype)
     return int(np.asarray(value).size)
+
+
+def _same_layout(array, dtype):
+    """``array`` viewed as ``dtype`` where both are vector types of one length and scalar (e.g. Newton's
+    ``vec4`` quaternion targets for a ``wp.quat`` argument), by reference; else ``array`` itself."""
+    a, b = array.dtype, dtype
+    shapes = [getattr(t, "_shape_", None) for t in (a, b)]
+    if a is b or shapes[0] is None or len(shapes[0]) != 1 or shapes[0] != shapes[1]:
+        return array
+    if a._wp_scalar_type_ is not b._wp_scalar_type_ or not array.is_contiguous:
+        return array
+    view = wp.array(ptr=array.ptr, dtype=b, shape=array.shape, device=array.device)
+    view._ref = array  # keep the owner alive
+    return view
 
 
 def _ints(values, device):

@@ -345,3 +345,30 @@ def test_report_states_cold_and_warm_module_loads(tmp_path, monkeypatch):
     warm = compile_variant(plan, "serial", True).report()
     assert warm["modules_compiled"] == 0 and warm["modules_cached"] == len(warm["module_loads"])
     assert warm["specialized"] and "step_kernel" in warm["kernels"]
+
+
+def test_vec4_arrays_bind_by_reference_to_quat_arguments():
+    """Newton stores quaternion targets as vec4: they bind to a wp.quat argument by reference."""
+    from newton_branch.adapters.problems import orient
+
+    rng = np.random.default_rng()
+    robot = br.Articulation(parent=(-1, 0, 1), dof_width=(1, 2, 1))
+    u, x, a = random_blocks(robot, 2, None, rng)
+    q = rng.standard_normal((2, 1, 4)).astype(np.float32)
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    steps = []
+    for dtype in (wp.vec4, wp.quat):
+        target = wp.array(q, dtype=dtype, device=DEVICE)
+        prob = br.Problem()
+        prob.add(orient, b=x[[2]], target=target, offset=(0.0, 0.0, 0.0, 1.0))
+        prob.add(br.damping(u, weight=0.1))
+        plan = br.plan(prob, br.order.tree(u))
+        solver = br.compile(plan, br.Schedule.serial(plan), device=DEVICE)
+        solver.linearize()
+        first = solver.step().dofs(u).numpy().copy()
+        target.assign(np.roll(q, 1, axis=0))  # by reference: the next linearization reads the new targets
+        solver.linearize()
+        steps.append((first, solver.step().dofs(u).numpy().copy()))
+    assert not np.allclose(steps[0][0], steps[0][1])
+    np.testing.assert_array_equal(steps[0][0], steps[1][0])
+    np.testing.assert_array_equal(steps[0][1], steps[1][1])
