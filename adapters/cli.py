@@ -85,7 +85,9 @@ def _ik_parser(sub) -> None:
     p.add_argument("--solver", default="branch", metavar="NAME", help="IK solver from the registry: branch (default), native, ...")
     p.add_argument("--order", choices=("tree", "dense"), default=None, help="branch: elimination plan (default: chosen per robot and batch)")
     p.add_argument("--schedule", choices=("serial", "levels", "paths"), default=None,
-                   help="branch: GPU schedule (default: chosen per robot and batch)")
+                   help="branch: GPU schedule (default: the plan-specialised serial schedule)")
+    p.add_argument("--specialize", action=argparse.BooleanOptionalAction, default=None,
+                   help="branch: plan-specialised kernels (serial schedule; on by default without --schedule)")
     p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
     p.add_argument("--floating", action="store_true", help="give the root a free joint where the file has none")
     p.add_argument("--starts", type=int, default=17, metavar="K", help="starts per problem (default 17)")
@@ -201,7 +203,7 @@ def _ik_scene(args):
     _check_positive(args.starts, "--starts")
     _check_positive(args.iterations, "--iterations")
     _check_positive(args.repeats, "--repeats")
-    options = {k: v for k, v in (("order", args.order), ("schedule", args.schedule)) if v is not None}
+    options = {k: v for k, v in (("order", args.order), ("schedule", args.schedule), ("specialize", args.specialize)) if v is not None}
     if options and args.solver != "branch":
         raise ValueError(f"--{next(iter(options))} applies to --solver branch only")
     targets = args.targets
@@ -236,7 +238,7 @@ def _fmt(v, scale=1.0):
 
 
 def _print_summary(s: dict) -> None:
-    plan = f" ({s['plan']} plan, {s['schedule']} schedule)" if s["plan"] else ""
+    plan = f" ({s['plan']} plan, {'plan-specialised ' if s.get('specialize') else ''}{s['schedule']} schedule)" if s["plan"] else ""
     print(f"robot       {s['robot']} ({s['dofs']} dofs{', floating' if s['floating'] else ''})")
     print(f"solver      {s['solver']}{plan} on {s['device']} ({s['device_name']})")
     print(f"problems    {s['batch']} x {s['starts']} starts, {s['iterations']} LM iterations; end-effectors {', '.join(s['end_effectors'])}")

@@ -306,13 +306,13 @@ def reduced_articulation(full: br.Articulation, locked: Sequence[int]) -> tuple[
     return robot, np.asarray(red_to_full, np.int32)
 
 
-def default_configuration(n_dofs: int, n_batch: int) -> tuple[str, str]:
-    """``(order, schedule)`` from the H200 map (bench/results/h200/solve_map.json): the tree plan wins
-    every cell; the serial schedule wins the 6-dof arm at every batch and the 9-dof arm up to B = 64,
-    the levels schedule the rest but one hand (paths; close runner-up levels)."""
-    if n_dofs <= 6 or (n_dofs <= 9 and n_batch <= 64):
-        return "tree", "serial"
-    return "tree", "levels"
+def default_configuration(n_dofs: int, n_batch: int) -> tuple[str, str, bool]:
+    """``(order, schedule, specialize)`` by default: the tree plan under the plan-specialised serial
+    schedule. Measured (bench/results/h100/ik-a.json, NVIDIA H100, complete 17-start solves): on the
+    UR10 and the FR3 it is the fastest branch configuration in every cell, 1.6-5x faster than the best
+    table-driven schedule; the tree plan wins every cell of the H200 solve map."""
+    del n_dofs, n_batch  # one rule for every robot and batch measured so far
+    return "tree", "serial", True
 
 
 # -- kernels of the branch optimizer --------------------------------------------------------------
@@ -488,6 +488,7 @@ class IKOptimizerBranch(IKOptimizerLM):
         schedule: ``"serial"``, ``"levels"`` or ``"paths"`` (default from ``default_configuration``).
         schedule_options: Keyword arguments of the ``br.Schedule`` constructor.
         specialize: Plan-specialised kernels (``br.compile(..., specialize=True)``; serial schedule).
+            Default: ``default_configuration``'s when no schedule is given, else ``False``.
 
     Raises:
         ValueError: Before any kernel launch, naming the item: an unknown link or locked joint,
@@ -533,7 +534,7 @@ class IKOptimizerBranch(IKOptimizerLM):
         order: str | None = None,
         schedule: str | None = None,
         schedule_options: dict | None = None,
-        specialize: bool = False,
+        specialize: bool | None = None,
     ):
         objectives = list(objectives)
         validate_objectives(model, objectives)
@@ -542,7 +543,9 @@ class IKOptimizerBranch(IKOptimizerLM):
         robot, red_to_full = reduced_articulation(full, self.locked_bodies)
         if robot.n_dofs == 0:
             raise ValueError("IKOptimizerBranch: every joint is locked; nothing to solve")
-        d_order, d_schedule = default_configuration(robot.n_dofs, n_batch)
+        d_order, d_schedule, d_specialize = default_configuration(robot.n_dofs, n_batch)
+        if specialize is None:  # the default configuration's, unless a schedule was chosen
+            specialize = d_specialize if schedule is None else False
         order, schedule = order or d_order, schedule or d_schedule
         if order not in ORDERS:
             raise ValueError(f"IKOptimizerBranch: order {order!r}; choose one of {', '.join(ORDERS)}")

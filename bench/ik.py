@@ -268,8 +268,8 @@ def warp_row(cell: dict, solver: str, config: str | None, args, device, want_sta
     wp.synchronize_device(device)
     t0 = time.perf_counter()
     wrap = solver == "branch" and row["specialize"] and not adapter_specializes()
-    if solver == "branch" and row["specialize"] and not wrap:
-        opts["specialize"] = True
+    if solver == "branch" and not wrap:
+        opts["specialize"] = row["specialize"]
     ms = registry.get("ik", solver)(model, B, objectives, starts=STARTS, iterations=ITERATIONS, rng_seed=args.seed, **opts)
     rep = None
     if solver == "branch":

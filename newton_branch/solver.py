@@ -111,10 +111,10 @@ class Solver:
         self._special = None
         if self.specialized:
             self._special, self.generated["fronts_serial_specialized"] = specialized.serial_module(host, schedule.groups[0])
-        self.work = wp.zeros((B, ws.words), dtype=wp.float32, device=self.device)
-        self.flags = wp.zeros((B, len(plan.fronts)), dtype=wp.int32, device=self.device)
+        self.work = _instance_minor((B, ws.words), wp.float32, self.device)
+        self.flags = _instance_minor((B, len(plan.fronts)), wp.int32, self.device)
         # multi-column solves: column c's solution region is copied to [c * n_solution, (c + 1) * n_solution)
-        self._column_solutions = wp.zeros((B, columns * n_solution), dtype=wp.float32, device=self.device) if columns > 1 else None
+        self._column_solutions = _instance_minor((B, columns * n_solution), wp.float32, self.device) if columns > 1 else None
         self._S, self._X = self._factor_arrays()
         self._no_inject = wp.full(max(len(self._source_index), 1), -1, dtype=wp.int32, device=self.device)
         self._no_rhs = wp.zeros((1, 1), dtype=wp.float32, device=self.device)
@@ -581,6 +581,17 @@ def _scalar_count(value) -> int:
     if hasattr(value, "ptr") and hasattr(value, "dtype"):
         return int(value.size) * wp.types.type_size(value.dtype)
     return int(np.asarray(value).size)
+
+
+def _instance_minor(shape: tuple[int, int], dtype, device):
+    """A zeroed ``(B, n)`` array indexed ``[instance, word]`` but stored word-major (``n x B``), so
+    that the threads of neighbouring instances touch neighbouring addresses (coalesced on CUDA)."""
+    B, n = shape
+    storage = wp.zeros((max(n, 1), B), dtype=dtype, device=device)
+    size = wp.types.type_size_in_bytes(dtype)
+    view = wp.array(ptr=storage.ptr, dtype=dtype, shape=(B, n), strides=(size, size * B), device=device)
+    view._ref = storage  # the view owns no memory: keep the storage alive with it
+    return view
 
 
 def _same_layout(array, dtype):
