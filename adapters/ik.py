@@ -309,7 +309,7 @@ def reduced_articulation(full: br.Articulation, locked: Sequence[int]) -> tuple[
 def default_configuration(n_dofs: int, n_batch: int) -> tuple[str, str, bool]:
     """``(order, schedule, specialize)`` by default: the tree plan under the plan-specialised serial
     schedule. Measured (bench/results/h100/ik-a.json, NVIDIA H100, complete 17-start solves): on the
-    UR10 and the FR3 it is the fastest branch configuration in every cell, 1.6-5x faster than the best
+    UR10 and the FR3 it is the fastest branch configuration in every cell, 3.5-5x faster than the best
     table-driven schedule; the tree plan wins every cell of the H200 solve map."""
     del n_dofs, n_batch  # one rule for every robot and batch measured so far
     return "tree", "serial", True
