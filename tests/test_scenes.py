@@ -166,6 +166,17 @@ def test_regress_passes_on_a_subset(capsys):
     assert f"{len(paths)}/{len(paths)} scenes pass" in out
 
 
+def test_regress_every_shipped_scene(capsys):
+    """Every shipped scene (fixed and free roots, several end-effectors, joint limits, locked joints,
+    posture) passes the matched-accuracy gate of branch against native."""
+    if not SHARED_ROBOTS.is_dir():
+        pytest.skip(f"robot files not present ({SHARED_ROBOTS})")
+    rc, out, err = run(capsys, "regress", ROOT / "scenes", "--batch", 2)
+    assert rc == 0, out + err
+    n = len(list((ROOT / "scenes").glob("*.toml")))
+    assert f"{n}/{n} scenes pass" in out
+
+
 def test_regress_fails_on_a_solver_that_returns_the_start(capsys, tmp_path):
     """A 'branch' that does no LM iteration (returns the best start pose) fails the gate against native:
     exit 1, a table with FAIL and the reason; a scene with an unknown link is an ERROR row."""
