@@ -168,7 +168,6 @@ class _Emitter:
             if kind == SOURCE_MESSAGE and s < t["front_src"][n_fronts]:
                 self.sends.add(self.child_of_c[t["src_h"][s]])
         self.classes = sorted({(self.ne[f], self.ns[f]) for f in self.order})
-        self._loaded = -1  # the source whose H sits in the register matrix Hs
 
     # -- pieces ------------------------------------------------------------------------------
     def _chain(self, e: int) -> str:
@@ -184,12 +183,13 @@ class _Emitter:
                 factors.append(f"_s_cols(S, i, {fr}, {t['factor_dof'][k]}, {t['factor_d'][k]})")
         return " @ ".join(factors) if factors else _IDENTITY
 
-    def _h(self, s: int, r: str, c: str) -> str:
+    def _h(self, s: int, r: str, c: str, held: bool = False) -> str:
+        """Element ``(r, c)`` of source ``s``'s quadratic; ``held``: it sits in the register matrix ``Hs``."""
         t = self.T
         kind = t["src_kind"][s]
         if kind == SOURCE_MESSAGE:
             return f"M{self.child_of_c[t['src_h'][s]]}[{r}, {c}]"
-        if s == self._loaded:
+        if held:
             return f"Hs[{r}, {c}]"
         return f"work[i, {t['src_h'][s]} + ({r}) * {t['src_w'][s]} + {c}]"
 
@@ -208,46 +208,47 @@ class _Emitter:
             lo, hi = t["entry_lo"][e], t["entry_hi"][e]
             yield e, lo, hi - lo, t["entry_k"][e], t["entry_col"][e], t["entry_chain"][e] >= 0
 
-    def _hab(self, L: list, s: int, la: int, ra: int, lb: int, rb: int, ind: str):
+    def _diagonal(self, L: list, s: int, la: int, na: int, lb: int, nb: int, target: str, ra: int, cb: int, op: str, ind: str):
+        """``target[ra + (k - la), cb + (k - lb)] op diag_k`` over the diagonal of a ``SOURCE_DIAGONAL``
+        source ``s`` shared by slot rows ``la .. la + na`` and columns ``lb .. lb + nb``."""
+        lo, hi = max(la, lb), min(la + na, lb + nb)
+        if hi > lo:
+            L.append(f"{ind}for t in range({hi - lo}):")
+            L.append(f"{ind}    {target}[{ra + lo - la} + t, {cb + lo - lb} + t] {op} work[i, {self.T['src_h'][s] + lo} + t]")
+
+    def _hab(self, L: list, s: int, la: int, ra: int, lb: int, rb: int, held: bool, ind: str):
         """``Hab = H[la:la+ra, lb:lb+rb]`` into a 6x6 register matrix."""
         L.append(f"{ind}Hab = wp.spatial_matrix()")
         if self.T["src_kind"][s] == SOURCE_DIAGONAL:
-            lo, hi = max(la, lb), min(la + ra, lb + rb)
-            if hi > lo:
-                L.append(f"{ind}for t in range({hi - lo}):")
-                L.append(f"{ind}    Hab[{lo - la} + t, {lo - lb} + t] = work[i, {self.T['src_h'][s] + lo} + t]")
+            self._diagonal(L, s, la, ra, lb, rb, "Hab", 0, 0, "=", ind)
             return
         L.append(f"{ind}for r in range({ra}):")
         L.append(f"{ind}    for c in range({rb}):")
-        L.append(f"{ind}        Hab[r, c] = {self._h(s, f'{la} + r', f'{lb} + c')}")
+        L.append(f"{ind}        Hab[r, c] = {self._h(s, f'{la} + r', f'{lb} + c', held)}")
 
     def _matrix(self, L: list, f: int, s: int, E: dict, ind: str):
         """``A_f += sum over entry pairs E_a^T H_ab E_b`` of source ``s`` (eq. 3)."""
         diag = self.T["src_kind"][s] == SOURCE_DIAGONAL
         entries = list(self._entries(s))
         w = self.T["src_w"][s]
-        self._loaded = -1
-        if self.T["src_kind"][s] != SOURCE_MESSAGE and not diag and w <= 6 and len(entries) > 1:
+        held = self.T["src_kind"][s] != SOURCE_MESSAGE and not diag and w <= 6 and len(entries) > 1
+        if held:
             L.append(f"{ind}Hs = wp.spatial_matrix()  # source {s}, read once")
             L.append(f"{ind}for r in range({w}):")
             L.append(f"{ind}    for c in range({w}):")
             L.append(f"{ind}        Hs[r, c] = work[i, {self.T['src_h'][s]} + r * {w} + c]")
-            self._loaded = s
         for ea, la, ra, ka, ca, cha in entries:
             for eb, lb, rb, kb, cb, chb in entries:
                 if not (cha or chb):
                     if diag:
-                        lo, hi = max(la, lb), min(la + ka, lb + kb)
-                        if hi > lo:
-                            L.append(f"{ind}for t in range({hi - lo}):")
-                            L.append(f"{ind}    A{f}[{ca + lo - la} + t, {cb + lo - lb} + t] += work[i, {self.T['src_h'][s] + lo} + t]")
+                        self._diagonal(L, s, la, ka, lb, kb, f"A{f}", ca, cb, "+=", ind)
                         continue
                     L.append(f"{ind}for p in range({ka}):")
                     L.append(f"{ind}    for q in range({kb}):")
-                    L.append(f"{ind}        A{f}[{ca} + p, {cb} + q] += {self._h(s, f'{la} + p', f'{lb} + q')}")
+                    L.append(f"{ind}        A{f}[{ca} + p, {cb} + q] += {self._h(s, f'{la} + p', f'{lb} + q', held)}")
                     continue
                 if ra <= 6 and rb <= 6:
-                    self._hab(L, s, la, ra, lb, rb, ind)
+                    self._hab(L, s, la, ra, lb, rb, held, ind)
                     lhs = f"wp.transpose({E[ea]}) @ Hab" if cha else "Hab"
                     L.append(f"{ind}Mab = {lhs} @ {E[eb]}" if chb else f"{ind}Mab = {lhs}")
                     L.append(f"{ind}for p in range({ka}):")
@@ -260,16 +261,16 @@ class _Emitter:
                 L.append(f"{ind}        acc = float(0.0)")
                 if cha:
                     L.append(f"{ind}        for r in range({ra}):")
-                    L.append(f"{ind}            acc += {E[ea]}[r, p] * {self._h_any(s, f'{la} + r', f'{lb} + q')}")
+                    L.append(f"{ind}            acc += {E[ea]}[r, p] * {self._h_any(s, f'{la} + r', f'{lb} + q', held)}")
                 else:
                     L.append(f"{ind}        for c in range({rb}):")
-                    L.append(f"{ind}            acc += {self._h_any(s, f'{la} + p', f'{lb} + c')} * {E[eb]}[c, q]")
+                    L.append(f"{ind}            acc += {self._h_any(s, f'{la} + p', f'{lb} + c', held)} * {E[eb]}[c, q]")
                 L.append(f"{ind}        A{f}[{ca} + p, {cb} + q] += acc")
 
-    def _h_any(self, s: int, r: str, c: str) -> str:
+    def _h_any(self, s: int, r: str, c: str, held: bool) -> str:
         if self.T["src_kind"][s] == SOURCE_DIAGONAL:
             return f"wp.where(({r}) == ({c}), work[i, {self.T['src_h'][s]} + {r}], 0.0)"
-        return self._h(s, r, c)
+        return self._h(s, r, c, held)
 
     def _rhs(self, L: list, f: int, s: int, E: dict, sidx: int, inject: bool, ind: str):
         """``h_f += E_a^T (g_s + injected v)`` over the entries of source ``s`` (eq. 3)."""
