@@ -173,13 +173,12 @@ class Solver:
         if not isinstance(columns, (int, np.integer)) or not 1 <= columns <= self.columns:
             raise ValueError(f"Solver.solve: columns={columns!r}; this solver was compiled for 1..{self.columns} columns "
                              f"(pass columns= to br.compile for more)")
-        inject, width = self._injection(on, 0)
+        width = self._injection(on, 0)[1]
         rhs_in = coefficients.as_instance_rows(rhs, self.B, columns * width, self.device, "Solver.solve: rhs")
         if rhs_in.shape[0] != self.B:
             raise ValueError(f"Solver.solve: rhs must hold {columns} x {width} values for each of the {self.B} instances")
         for c in range(columns):
-            if c:
-                inject, _ = self._injection(on, c * width)
+            inject = self._injection(on, c * width)[0]  # column c's values start c * width words into a row
             if self.schedule.fused:
                 self._fused(inject, rhs_in, refactor=False)
             else:
