@@ -70,6 +70,8 @@ SCHEDULES = ("serial", "levels", "paths")
 _NO_LIMIT_SPAN = 9.9e5  # Newton's IKObjectiveJointLimit treats a wider range as no limit
 _SAMPLE_SPAN = 1.0e5  # Newton's IKSolver samples coordinates with a narrower finite range
 SCALAR_JOINTS = ("prismatic", "revolute", "d6")  # one coordinate per dof
+SUCCESS_POSITION = 1e-3  # [m]: an end-effector within this of its target counts as reached (ik_metrics)
+SUCCESS_ROTATION = 1e-2  # [rad]
 BRANCH_OPTIONS = ("order", "schedule", "schedule_options", "specialize")  # MultiStartIK(solver="branch", **options)
 NATIVE_OPTIONS = ("jacobian_mode",)  # MultiStartIK(solver="native", **options)
 _HELPERS = ("_integrate_dq_dof", "_compute_motion_subspace_2d", "_fk_two_pass")  # Newton's specialised kernels
@@ -995,7 +997,7 @@ def ik_metrics(model, joint_q, links, positions, rotations=None, *, offsets=None
     p = pose[..., :3] + _rotate(pose[..., 3:], np.broadcast_to(offsets, pose[..., :3].shape))
     pos_err = np.linalg.norm(p - positions, axis=-1)
     out = {"position_error": pos_err, "position_rms": float(np.sqrt(np.mean(pos_err**2))), "position_max": float(pos_err.max())}
-    ok = pos_err < 1e-3
+    ok = pos_err < SUCCESS_POSITION
     if rotations is not None:
         rot_off = np.tile([0.0, 0, 0, 1], (E, 1)) if rotation_offsets is None else np.asarray(rotation_offsets, np.float64).reshape(E, 4)
         actual = _qmul(pose[..., 3:], np.broadcast_to(rot_off, pose[..., 3:].shape))
@@ -1004,7 +1006,7 @@ def ik_metrics(model, joint_q, links, positions, rotations=None, *, offsets=None
         err = _qmul(actual, target * np.array([-1.0, -1.0, -1.0, 1.0]))  # actual * target^-1
         rot_err = 2.0 * np.arctan2(np.linalg.norm(err[..., :3], axis=-1), np.abs(err[..., 3]))
         out.update(rotation_error=rot_err, rotation_rms=float(np.sqrt(np.mean(rot_err**2))), rotation_max=float(rot_err.max()))
-        ok &= rot_err < 1e-2
+        ok &= rot_err < SUCCESS_ROTATION
     lo, hi = model.joint_limit_lower.numpy().astype(np.float64), model.joint_limit_upper.numpy().astype(np.float64)
     coord = dof_coordinates(model)
     limited = np.flatnonzero((hi - lo <= _NO_LIMIT_SPAN) & (coord >= 0))

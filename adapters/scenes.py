@@ -60,7 +60,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-from .ik import BRANCH_OPTIONS, NATIVE_OPTIONS
+from .ik import BRANCH_OPTIONS, NATIVE_OPTIONS, SUCCESS_POSITION, SUCCESS_ROTATION
 from .robots import BUNDLED_DEFAULT, LoadedRobot, load_robot, resolve_robot_path
 
 CHECKOUT = Path(__file__).resolve().parents[1]
@@ -71,8 +71,6 @@ TARGET_KEYS = ("source", "seed", "scale", "rotations")
 POSTURE_KEYS = ("weight", "rest")
 JACOBIAN_MODES = ("analytic", "autodiff", "mixed")
 
-SUCCESS_POSITION = 1e-3  # [m], as adapters.ik.ik_metrics
-SUCCESS_ROTATION = 1e-2  # [rad]
 
 
 class SceneError(ValueError):
