@@ -187,32 +187,6 @@ def unload_modules() -> int:
     return n
 
 
-def adapter_specializes() -> bool:
-    """Whether ``IKOptimizerBranch`` takes ``specialize=`` (it does from the commit that added it)."""
-    import inspect
-
-    from newton_branch.adapters import ik
-
-    return "specialize" in inspect.signature(ik.IKOptimizerBranch.__init__).parameters
-
-
-def _specialize(ms, device) -> dict:
-    """For an adapter without the ``specialize`` option: recompile the branch optimizer's solver with
-    ``br.compile(..., specialize=True)`` (serial schedule), replacing the compiled solver; the problem's
-    arrays are bound by reference."""
-    import newton_branch as br
-
-    impl = ms._impl
-    if impl.schedule_kind != "serial":
-        raise ValueError(f"specialize=True needs the serial schedule, not {impl.schedule_kind!r}")
-    old = impl.solver
-    impl.solver = br.compile(impl.plan, br.Schedule.serial(impl.plan), device=device, specialize=True)
-    del old
-    if not impl.solver.report().get("specialized", False):
-        raise RuntimeError("br.compile(specialize=True) returned a table-driven solver")
-    return impl.solver.report()
-
-
 def time_warp(ms, q_in, q_out, device, warm: int, timed: int) -> tuple[list, str]:
     """Milliseconds per whole multi-start solve: CUDA-graph replays on a GPU, eager calls on the CPU."""
     import warp as wp
@@ -267,16 +241,14 @@ def warp_row(cell: dict, solver: str, config: str | None, args, device, want_sta
     before = _cache_entries()
     wp.synchronize_device(device)
     t0 = time.perf_counter()
-    wrap = solver == "branch" and row["specialize"] and not adapter_specializes()
-    if solver == "branch" and not wrap:
+    if solver == "branch":
         opts["specialize"] = row["specialize"]
     ms = registry.get("ik", solver)(model, B, objectives, starts=STARTS, iterations=ITERATIONS, rng_seed=args.seed, **opts)
     rep = None
     if solver == "branch":
-        rep = _specialize(ms, device) if wrap else ms._impl.solver.report()
+        rep = ms._impl.solver.report()
         if row["specialize"] and not rep.get("specialized", False):
             raise RuntimeError("specialize=True gave a table-driven solver")
-        row["specialize_via"] = "recompiled after construction (adapter has no option)" if wrap else "IKOptimizerBranch(specialize=True)"
     wp.synchronize_device(device)
     row["compile_s"] = time.perf_counter() - t0
     q_in = wp.array(cell["q_nominal"], dtype=wp.float32, device=device)
@@ -450,10 +422,7 @@ def run(args) -> dict:
     is_cuda = wp.get_device(device).is_cuda
     configs = list(args.configs)
     notes = [
-        ("'+specialize' configurations: IKOptimizerBranch(specialize=True), plan-specialised serial kernels."
-         if adapter_specializes() else
-         "IKOptimizerBranch has no specialize option: the '+specialize' configurations recompile the optimizer's solver "
-         "with br.compile(plan, Schedule.serial(plan), specialize=True) after construction; compile_s includes both."),
+        "'+specialize' configurations: IKOptimizerBranch(specialize=True), plan-specialised serial kernels.",
         ("compile_s: construction of the multi-start solver (branch: br.compile, modules loaded); first_call_s: the first "
         "eager solve (native: Newton's kernels compile or load at first launch). compile_state 'cold' when the Warp kernel "
         "cache gained entries during construction + first call, else 'warm' (modules loaded from the cache)."),
