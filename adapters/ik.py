@@ -42,6 +42,7 @@ from typing import ClassVar
 
 import numpy as np
 import warp as wp
+from newton import JointType
 from newton.ik import (
     IKJacobianType,
     IKObjective,
@@ -52,6 +53,10 @@ from newton.ik import (
     IKOptimizerLM,
     IKSolver,
 )
+
+# Newton's own motion-subspace functions (what its _compute_motion_subspace_2d kernel calls), so that
+# the refresh below is bit-identical to it; private path, pinned with newton 1.8.
+from newton._src.sim.articulation import jcalc_motion_subspace, write_free_distance_motion_subspace
 
 import newton_branch as br
 
@@ -323,7 +328,8 @@ def default_configuration(n_dofs: int, n_batch: int) -> tuple[str, str, bool]:
 @wp.struct
 class _Items:
     """Residual items of Newton's residual vector, one per position/rotation objective and per
-    limited or posture-weighted dof (``kind`` 0, 1, 2, 3)."""
+    limited or posture-weighted dof (``kind`` 0, 1, 2, 3), and a zero item (4) on every other row of a
+    limit or posture objective, so that one launch writes the whole residual vector."""
 
     kind: wp.array(dtype=wp.int32)
     row: wp.array(dtype=wp.int32)  # first row in Newton's residual vector
@@ -356,6 +362,8 @@ def _item_residual(
     dofs ``dq``): ``r + J dz``, every definition being affine in the perturbation."""
     kind = items.kind[k]
     w = items.weight[k]
+    if kind == 4:
+        return wp.vec3(0.0, 0.0, 0.0)
     if kind >= 2:
         v = wp.float32(0.0)
         if perturbed != 0:
@@ -396,19 +404,58 @@ def _residuals_kernel(
 
 
 @wp.kernel
-def _gather_state(
+def _refresh_kinematics(
+    select: int,
+    accept: wp.array(dtype=wp.int32),
+    body_q_proposed: wp.array2d(dtype=wp.transform),
+    joint_type: wp.array(dtype=wp.int32),
+    joint_parent: wp.array(dtype=wp.int32),
+    joint_child: wp.array(dtype=wp.int32),
+    joint_q_start: wp.array(dtype=wp.int32),
+    joint_qd_start: wp.array(dtype=wp.int32),
+    joint_axis: wp.array(dtype=wp.vec3),
+    joint_dof_dim: wp.array2d(dtype=wp.int32),
+    joint_X_p: wp.array(dtype=wp.transform),
     joint_q: wp.array2d(dtype=wp.float32),
-    S: wp.array2d(dtype=wp.spatial_vector),
-    red_to_full: wp.array(dtype=wp.int32),
+    full_to_red: wp.array(dtype=wp.int32),
     dof_coord: wp.array(dtype=wp.int32),
-    q_out: wp.array2d(dtype=wp.float32),
-    S_out: wp.array2d(dtype=wp.spatial_vector),
+    body_q: wp.array2d(dtype=wp.transform),
+    S: wp.array2d(dtype=wp.spatial_vector),
+    q_red: wp.array2d(dtype=wp.float32),
+    S_red: wp.array2d(dtype=wp.spatial_vector),
 ):
-    """Joint coordinates and motion subspaces of the solved dofs, ``(rows, n_solved)``."""
-    i, k = wp.tid()
-    d = red_to_full[k]
-    q_out[i, k] = joint_q[i, dof_coord[d]]
-    S_out[i, k] = S[i, d]
+    """The kinematics at the current coordinates, one thread per (row, joint), in one launch.
+
+    Poses: with ``select``, rows whose last step was accepted take the proposed step's FK poses
+    (``joint_q`` is that step's coordinates, bit for bit); other rows keep ``body_q``, the FK of
+    unchanged coordinates. Then Newton's world-frame motion subspaces ``S`` (as
+    ``_compute_motion_subspace_2d``) and the solved dofs' coordinates and subspaces ``q_red``, ``S_red``.
+    Reads of ``body_q`` happen only on rows that no thread writes.
+    """
+    i, j = wp.tid()
+    take = select != 0 and accept[i] != 0
+    child = joint_child[j]
+    if take:
+        body_q[i, child] = body_q_proposed[i, child]
+    parent = joint_parent[j]
+    X_wpj = joint_X_p[j]
+    if parent >= 0:
+        if take:
+            X_wpj = body_q_proposed[i, parent] * X_wpj
+        else:
+            X_wpj = body_q[i, parent] * X_wpj
+    qd_start = joint_qd_start[j]
+    row = S[i]
+    if joint_type[j] == JointType.FREE or joint_type[j] == JointType.DISTANCE:
+        write_free_distance_motion_subspace(X_wpj, wp.transform_get_translation(X_wpj), qd_start, row)
+    else:
+        jcalc_motion_subspace(joint_type[j], joint_axis, joint_q[i], joint_dof_dim[j, 0], joint_dof_dim[j, 1], X_wpj,
+                              wp.transform_identity(), wp.vec3(), joint_q_start[j], qd_start, row)
+    for d in range(qd_start, joint_qd_start[j + 1]):
+        k = full_to_red[d]
+        if k >= 0:
+            q_red[i, k] = joint_q[i, dof_coord[d]]
+            S_red[i, k] = row[d]
 
 
 @wp.kernel
@@ -428,7 +475,8 @@ def _gather_rotations(src: wp.array(dtype=wp.vec4), problem: wp.array(dtype=wp.i
 
 @wp.kernel
 def _finish_step(
-    dq_solved: wp.array2d(dtype=wp.float32),
+    work: wp.array2d(dtype=wp.float32),
+    dof_word: wp.array(dtype=wp.int32),
     full_to_red: wp.array(dtype=wp.int32),
     topo: wp.array(dtype=wp.int32),
     parent: wp.array(dtype=wp.int32),
@@ -446,7 +494,8 @@ def _finish_step(
     xi: wp.array2d(dtype=wp.spatial_vector),
     pred: wp.array(dtype=wp.float32),
 ):
-    """Per row: scatter the solved step into Newton's dof vector (exact zeros on locked dofs), form the
+    """Per row: scatter the solved step (dof ``k`` at ``work[i, dof_word[k]]``, the solver's
+    ``Step.dof_words``) into Newton's dof vector (exact zeros on locked dofs), form the
     step's body twists ``x_b = x_pa(b) + S_b dz_b`` and native's predicted reduction
     ``0.5 dz^T (lambda dz - g) = lambda |dz|^2 + 0.5 |J dz|^2``."""
     i = wp.tid()
@@ -455,7 +504,7 @@ def _finish_step(
         k = full_to_red[d]
         v = wp.float32(0.0)
         if k >= 0:
-            v = dq_solved[i, k]
+            v = work[i, dof_word[k]]
         dq[i, d] = v
         sq += v * v
     for n in range(topo.shape[0]):
@@ -574,7 +623,7 @@ class IKOptimizerBranch(IKOptimizerLM):
         self._dof_coord = wp.array(dof_coord, dtype=wp.int32, device=dev)
         self._q_red = wp.zeros((B, n_red), dtype=wp.float32, device=dev)
         self._S_red = wp.zeros((B, n_red), dtype=wp.spatial_vector, device=dev)
-        self._dq_red = wp.zeros((B, n_red), dtype=wp.float32, device=dev)
+        self._body_q_proposed = wp.zeros_like(self.body_q)  # FK of the proposed step (_residuals_analytic)
         self._xi = wp.zeros((B, full.n_bodies), dtype=wp.spatial_vector, device=dev)
         topo = list(reversed(full.postorder))
         self._topo = wp.array(np.asarray(topo, np.int32), dtype=wp.int32, device=dev)
@@ -635,16 +684,22 @@ class IKOptimizerBranch(IKOptimizerLM):
             if isinstance(o, IKObjectiveJointLimit):
                 lo, hi = o.joint_limit_lower.numpy(), o.joint_limit_upper.numpy()
                 dofs = [d for d in range(full.n_dofs) if dof_coord[d] >= 0 and hi[d] - lo[d] <= _NO_LIMIT_SPAN]
-                for d in dofs:
-                    item(2, self.residual_offsets[k] + d, o.weight, dof=d, a=lo[d], b=hi[d])
+                for d in range(full.n_dofs):
+                    if d in dofs:
+                        item(2, self.residual_offsets[k] + d, o.weight, dof=d, a=lo[d], b=hi[d])
+                    else:
+                        item(4, self.residual_offsets[k] + d, 0.0, dof=d)
                 solved = [d for d in dofs if full_to_red[d] >= 0]
                 if solved:
                     prob.add(limit_newton, d=u.dofs[[int(full_to_red[d]) for d in solved]], lo=lo[solved].astype(np.float32),
                              hi=hi[solved].astype(np.float32), weight=float(o.weight), name=f"limit{k}")
             elif isinstance(o, IKObjectivePosture):
                 dofs = [d for d in range(full.n_dofs) if o.weights[d] != 0]
-                for d in dofs:
-                    item(3, self.residual_offsets[k] + d, o.weights[d], dof=d, a=o.rest_pose[dof_coord[d]])
+                for d in range(full.n_dofs):
+                    if d in dofs:
+                        item(3, self.residual_offsets[k] + d, o.weights[d], dof=d, a=o.rest_pose[dof_coord[d]])
+                    else:
+                        item(4, self.residual_offsets[k] + d, 0.0, dof=d)
                 solved = [d for d in dofs if full_to_red[d] >= 0]
                 if solved:
                     prob.add(posture, d=u.dofs[[int(full_to_red[d]) for d in solved]], rest=o.rest_pose[dof_coord[solved]],
@@ -658,6 +713,8 @@ class IKOptimizerBranch(IKOptimizerLM):
             vals = items[name] or [{"point": (0.0, 0.0, 0.0), "frame": (0.0, 0.0, 0.0, 1.0)}.get(name, 0)]
             setattr(self._items, name, wp.array(np.asarray(vals, dtype=np.int32 if dtype is wp.int32 else np.float32), dtype=dtype, device=dev))
         self._n_items = len(items["kind"])
+        rows = [r + j for kind, r in zip(items["kind"], items["row"]) for j in range(3 if kind < 2 else 1)]
+        self._rows_covered = len(set(rows)) == len(rows) == self.n_residuals  # every row written: no zero fill
         self.problem, self.u, self.x = prob, u, x
         self.plan = br.plan(prob, getattr(br.order, self.order)(u))
         sched = getattr(br.Schedule, self.schedule_kind)(self.plan, **schedule_options)
@@ -674,35 +731,50 @@ class IKOptimizerBranch(IKOptimizerLM):
         self._gather_targets()
         return super().compute_costs(joint_q)
 
+    def _step(self, joint_q, step_size: float = 1.0, iteration: int = 0) -> None:
+        """``IKOptimizerLM._step``; remembers the iteration for the kinematics refresh of ``_jacobian_at``."""
+        self._iteration = iteration
+        super()._step(joint_q, step_size=step_size, iteration=iteration)
+
     def _residuals_analytic(self, ctx) -> None:
-        """Newton's FK, then every residual of Newton's vector in one launch from the terms' definitions."""
-        self._fk_two_pass(self.model, ctx.joint_q, ctx.fk_body_q, ctx.fk_X_local, ctx.joint_q.shape[0])
-        ctx.residuals.zero_()
+        """Newton's FK, then every residual of Newton's vector in one launch from the terms' definitions.
+        The proposed step's poses go to their own buffer, so the current poses stay valid for rows that
+        reject it (``_jacobian_at``)."""
+        proposed = ctx.residuals.ptr == self.residuals_proposed.ptr
+        body_q = self._body_q_proposed if proposed else self.body_q
+        self._fk_two_pass(self.model, ctx.joint_q, body_q, ctx.fk_X_local, ctx.joint_q.shape[0])
+        if not self._rows_covered:
+            ctx.residuals.zero_()
         if self._n_items:
             wp.launch(_residuals_kernel, dim=(ctx.joint_q.shape[0], self._n_items), device=self.device,
-                      inputs=[self._items, ctx.fk_body_q, ctx.joint_q, self._xi, self.dq_dof, self._tgt_pos, self._tgt_rot],
+                      inputs=[self._items, body_q, ctx.joint_q, self._xi, self.dq_dof, self._tgt_pos, self._tgt_rot],
                       outputs=[ctx.residuals])
 
     _residuals_autodiff = _residuals_analytic
 
     def _jacobian_at(self, ctx):
-        """Refresh the kinematics at ``ctx.joint_q`` (FK poses, motion subspaces, dof coordinates) and
-        linearize every term into the solver's slots; the dense Jacobian is never formed."""
-        n = ctx.joint_q.shape[0]
-        self._fk_two_pass(self.model, ctx.joint_q, self.body_q, self.X_local, n)
-        self._compute_motion_subspace(joint_q_in=ctx.joint_q, body_q=self.body_q, joint_S_s_out=self.joint_S_s)
-        wp.launch(_gather_state, dim=self._q_red.shape, device=self.device,
-                  inputs=[ctx.joint_q, self.joint_S_s, self._red_to_full, self._dof_coord], outputs=[self._q_red, self._S_red])
+        """Refresh the kinematics at ``ctx.joint_q`` (poses, motion subspaces, dof coordinates; one launch)
+        and linearize every term into the solver's slots; the dense Jacobian is never formed.
+
+        Iteration 0 follows the residual evaluation at ``ctx.joint_q``, so ``body_q`` is current; later
+        iterations take each row's poses from the proposed step's FK where that step was accepted."""
+        m = self.model
+        select = 0 if getattr(self, "_iteration", 0) == 0 else 1
+        wp.launch(_refresh_kinematics, dim=(ctx.joint_q.shape[0], m.joint_count), device=self.device,
+                  inputs=[select, self.accept_flags, self._body_q_proposed, m.joint_type, m.joint_parent, m.joint_child,
+                          m.joint_q_start, m.joint_qd_start, m.joint_axis, m.joint_dof_dim, m.joint_X_p, ctx.joint_q,
+                          self._full_to_red, self._dof_coord],
+                  outputs=[self.body_q, self.joint_S_s, self._q_red, self._S_red])
         self._joint_q_lin = ctx.joint_q  # the coordinates of this linearization (read by _solve_tiled)
         self.solver.linearize()
         return ctx.jacobian_out
 
     def _solve_tiled(self, jacobian, residuals, lambda_values, dq_dof, pred_reduction) -> None:
         """The damped step ``dz = -(J^T J + lambda I)^-1 J^T r`` from the compiled (plan, schedule), scattered
-        into ``dq_dof``, and native's predicted reduction into ``pred_reduction``."""
-        self.solver.step().dofs(self.u, out=self._dq_red)
+        from the solver's workspace into ``dq_dof``, and native's predicted reduction into ``pred_reduction``."""
+        work, table = self.solver.step().dof_words(self.u)
         wp.launch(_finish_step, dim=self.n_batch, device=self.device,
-                  inputs=[self._dq_red, self._full_to_red, self._topo, self._parent, self._dof_start, self._dof_width, self.joint_S_s,
+                  inputs=[work, table, self._full_to_red, self._topo, self._parent, self._dof_start, self._dof_width, self.joint_S_s,
                           lambda_values, self._items, self._n_items, self.body_q, self._joint_q_lin, self._tgt_pos, self._tgt_rot],
                   outputs=[dq_dof, self._xi, pred_reduction])
 

@@ -222,6 +222,22 @@ def time_warp(ms, q_in, q_out, device, warm: int, timed: int) -> tuple[list, str
     return times, mode
 
 
+def kernel_profile(ms, q_in, q_out, device, top: int = 12) -> dict:
+    """GPU time per kernel of one eager multi-start solve (Warp's CUDA activity timing), summed by kernel
+    name, the largest first. Eager launches: the sum is not the graph replay's time, but the shares are."""
+    import warp as wp
+
+    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
+    ms.step(q_in, q_out)
+    results = wp.timing_end()
+    per = {}
+    for r in results:
+        calls, total = per.get(r.name, (0, 0.0))
+        per[r.name] = (calls + 1, total + r.elapsed)
+    kernels = sorted(({"kernel": k, "calls": c, "ms": t} for k, (c, t) in per.items()), key=lambda e: -e["ms"])
+    return {"launches": sum(c for c, _ in per.values()), "kernel_ms": sum(t for _, t in per.values()), "kernels": kernels[:top]}
+
+
 def warp_row(cell: dict, solver: str, config: str | None, args, device, want_starts: bool = False) -> dict:
     """One native or branch row: construct (compile), eager solve, metrics, timed solves."""
     import warp as wp
@@ -268,6 +284,11 @@ def warp_row(cell: dict, solver: str, config: str | None, args, device, want_sta
     costs = ms.best_costs.numpy().copy()
     times, mode = time_warp(ms, q_in, q_out, device, args.warm, args.timed)
     row.update(ms=statistics.median(times), ms_min=min(times), ms_max=max(times), replays=len(times), timing=mode)
+    if args.profile and wp.get_device(device).is_cuda:
+        row["profile"] = kernel_profile(ms, q_in, q_out, device)
+        prof = row["profile"]
+        log(f"  profile: {prof['launches']} launches, {prof['kernel_ms']:.2f} ms of kernels; "
+            + ", ".join(f"{e['kernel']} x{e['calls']} {e['ms']:.2f}" for e in prof["kernels"][:6]))
     starts = None
     if want_starts:  # the starts of the first solve (the sampler's seed is reset to rng_seed)
         ms.reset()
@@ -698,6 +719,7 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="targets and the start sampler")
     parser.add_argument("--spread", type=float, default=0.5, help="perturbation of the nominal pose per dof [rad or m]")
     parser.add_argument("--time-limit", type=float, default=None, metavar="S", help="stop adding rows after S seconds and write what exists")
+    parser.add_argument("--profile", action="store_true", help="CUDA: add each row's GPU time per kernel (one eager solve)")
     parser.add_argument("--keep-loaded", action="store_true", help="do not unload Warp modules between rows")
     parser.add_argument("--out", default=str(ROOT / "bench" / "results" / "ik"))
     parser.add_argument("--merge", nargs="+", default=None, metavar="JSON", help="join earlier runs' JSON into --out and plot")

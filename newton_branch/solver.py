@@ -554,6 +554,19 @@ class Step:
             wp.launch(_gather_dofs, dim=(s.B, n), device=s.device, inputs=[s.work, s._dof_table, out.reshape((s.B, n))])
         return out
 
+    def dof_words(self, u):
+        """The step on the tangents ``u`` where it lies, without a copy: ``(work, table)`` with dof ``k`` of
+        instance ``i`` (frame-major, as ``dofs``) at ``work[i, table[k]]``; ``work`` is the solver's
+        float32 ``(B, words)`` workspace view, ``table`` an int32 ``wp.array``. For kernels that consume
+        the step in place (saving ``dofs``' launch); valid until the next ``step()`` or ``solve()``.
+        One right-hand side only."""
+        s = self.solver
+        if self.columns:
+            raise NotImplementedError("Step.dof_words: read a multi-column solve with Step.dofs")
+        if not isinstance(u, TangentSet) or u is not s._tangents:
+            raise ValueError("Step.dof_words: pass the tangent set the problem was built on")
+        return s.work, s._dof_table
+
     def twists(self, x, out=None):
         """Write the body twists ``x`` of the step (recovered by eq. 6, or eliminated) into ``out``.
 

@@ -163,6 +163,44 @@ def test_lm_iterations_equal_native():
     assert compared >= 1
 
 
+def test_refreshed_kinematics_are_fk_at_the_current_coordinates():
+    """At every linearization the poses, motion subspaces and solved-dof coordinates the solver reads
+    equal Newton's FK and motion subspaces at the current coordinates, bit for bit, on rows that
+    accepted and rows that rejected their last step (one refresh launch selects the proposed poses)."""
+    loaded = _robot("g1")
+    model = loaded.model
+    rng = np.random.default_rng()
+    n = 8
+    pos, rot = _targets(model, G1_LINKS, _random_pose(model, rng, n))
+    objectives = ik.make_objectives(model, G1_LINKS, pos, rot)
+    opt = ik.IKOptimizerBranch(model, n, objectives, rho_min=0.6, locked_joints=["left_knee_joint"])
+    native = ik.IKOptimizerLM(model, n, objectives, jacobian_mode=ik.IKJacobianType.ANALYTIC)
+    seen, decisions = [], []
+    linearize = opt.solver.linearize
+
+    def check():
+        q = opt._joint_q_lin
+        native._fk_two_pass(model, q, native.body_q, native.X_local, n)
+        native._compute_motion_subspace(joint_q_in=q, body_q=native.body_q, joint_S_s_out=native.joint_S_s)
+        np.testing.assert_array_equal(opt.body_q.numpy(), native.body_q.numpy())
+        np.testing.assert_array_equal(opt.joint_S_s.numpy(), native.joint_S_s.numpy())
+        red = opt._red_to_full.numpy()
+        np.testing.assert_array_equal(opt._S_red.numpy(), native.joint_S_s.numpy()[:, red])
+        np.testing.assert_array_equal(opt._q_red.numpy(), q.numpy()[:, ik.dof_coordinates(model)[red]])
+        seen.append(opt.accept_flags.numpy().copy())
+        linearize()
+
+    opt.solver.linearize = check
+    q = wp.array(_random_pose(model, rng, n), dtype=wp.float32, device=model.device)
+    opt.step(q, q, iterations=1)
+    for it in range(1, 8):
+        opt._step(q, iteration=it)
+        decisions.append(opt.accept_flags.numpy().copy())
+    assert len(seen) == 8
+    decided = np.concatenate(decisions[:-1])
+    assert decided.any() and not decided.all(), "the test needs accepted and rejected steps"
+
+
 CASES = [
     ("ur10", UR10_LINKS, "tree", "serial"),
     ("ur10", UR10_LINKS, "dense", "paths"),

@@ -102,8 +102,12 @@ def run_poisoned(solver, u):
     shape = (solver.B,) + ((u.frames,) if u.frames else ()) + (u.robot.n_dofs,)
     out = wp.full(shape, float("nan"), dtype=wp.float32, device=DEVICE)
     solver.linearize()
-    solver.step().dofs(u, out=out)
-    return out.numpy().reshape(solver.B, u.n_frames, u.robot.n_dofs)
+    step = solver.step()
+    step.dofs(u, out=out)
+    got = out.numpy().reshape(solver.B, u.n_frames, u.robot.n_dofs)
+    work, table = step.dof_words(u)  # the same step read in place
+    np.testing.assert_array_equal(work.numpy()[:, table.numpy()], got.reshape(solver.B, -1))
+    return got
 
 
 def check_against_oracle(prob, u, a, damping, order):
