@@ -1,0 +1,151 @@
+"""Compile the CUDA modules of ``bench/ik.py`` ahead of time, on a machine without a GPU.
+
+Cold CUDA compiles dominate a short GPU session: Newton's tiled LM solve takes 80-90 s per robot,
+each plan-specialised BRANCH module 8-14 s. This script records which Warp modules (and block sizes)
+the IK benchmark's rows launch, without running any kernel, then compiles each one for one CUDA
+architecture with NVRTC (``sm_90`` by default: H100 and H200) into a kernel-cache directory and
+packs it as ``.tar.gz`` (CUBIN only; LTO intermediates left out). On the GPU machine, unpack it and
+point ``WARP_CACHE_PATH`` at it: modules whose hash matches load warm; anything else compiles as
+usual, so a stale cache costs time, never correctness.
+
+Usage:
+    python bench/prebuild.py --robots-dir .robots --robots g1 h1 --out .gpu/cache.tgz
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import sys
+import tarfile
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))
+
+import ik as bench_ik  # noqa: E402  (bench/ik.py: robots, configurations, protocol)
+
+DEFAULT_BLOCK_DIM = 256  # wp.launch's block size when none is given (a module's hash depends on it)
+
+
+@contextlib.contextmanager
+def recorded_launches(found: dict):
+    """Record ``(module, block_dim)`` of every launch and module load inside the block, running none.
+    ``found`` maps ``(id(module), block_dim)`` to the module."""
+    import warp as wp
+    from warp._src import context as wpc
+
+    real_launch, real_tiled, real_load = wpc.launch, wpc.launch_tiled, wpc.Module.load
+
+    def block(module, block_dim):  # the CPU runs block_dim 1 where CUDA takes the module's default
+        return block_dim if block_dim not in (None, 1) else module.options.get("block_dim", DEFAULT_BLOCK_DIM)
+
+    def launch(kernel, dim, *args, block_dim=None, **kwargs):
+        found[id(kernel.module), block(kernel.module, block_dim)] = kernel.module
+
+    def launch_tiled(kernel, *args, block_dim=None, **kwargs):  # the block size as asked, before the CPU's 1
+        found[id(kernel.module), block(kernel.module, block_dim)] = kernel.module
+
+    def load(self, device=None, block_dim=None, *args, **kwargs):
+        found[id(self), block(self, block_dim)] = self
+
+    wpc.launch = wp.launch = launch
+    wpc.launch_tiled = wp.launch_tiled = launch_tiled
+    wpc.Module.load = load
+    try:
+        yield
+    finally:
+        wpc.launch = wp.launch = real_launch
+        wpc.launch_tiled = wp.launch_tiled = real_tiled
+        wpc.Module.load = real_load
+
+
+def modules_of_rows(robots, configs, robots_dir: str, batch: int) -> dict:
+    """Every module (with its block size) that native and each branch configuration launch in a
+    multi-start solve of ``batch`` problems on each robot."""
+    import warp as wp
+    from newton_branch.adapters import ik
+    from newton_branch.adapters.problems import default_end_effectors
+    from newton_branch.adapters.robots import load_robot
+
+    from newton_branch import registry
+
+    found = {}
+    for name in robots:
+        rel, floating, ee = bench_ik.ROBOTS[name]
+        loaded = load_robot(str(Path(robots_dir) / rel), floating=floating, device="cpu")
+        model, robot = loaded.model, loaded.articulation
+        bodies = [robot.body_index(n) for n in ee] if ee else list(default_end_effectors(robot))
+        q_nom, _, pos, rot = bench_ik.make_targets(model, robot, bodies, batch, 0, 0.3)
+        for config in ["native", *configs]:
+            opts = {}
+            solver = "native"
+            if config != "native":
+                solver = "branch"
+                plan_sched, _, special = config.partition("+")
+                opts["order"], opts["schedule"] = plan_sched.split("/")
+                opts["specialize"] = special == "specialize"
+            before = len(found)
+            with recorded_launches(found):
+                objectives = ik.make_objectives(model, bodies, pos, rot)
+                ms = registry.get("ik", solver)(model, batch, objectives, starts=bench_ik.STARTS,
+                                                iterations=bench_ik.ITERATIONS, **opts)
+                q = wp.array(q_nom, dtype=wp.float32, device="cpu")
+                ms.step(q, wp.zeros_like(q))
+            print(f"{name} {config}: {len(found) - before} new modules", flush=True)
+    return found
+
+
+def compile_all(found: dict, arch: int, cache_dir: str) -> list[dict]:
+    import warp as wp
+
+    wp.config.kernel_cache_dir = cache_dir
+    records = []
+    for (_, bd), module in sorted(found.items(), key=lambda kv: (kv[1].name, kv[0][1])):
+        t0 = time.perf_counter()
+        print(f"  compiling {module.name} (block_dim {bd})", flush=True)
+        options = module.resolve_options(wp.config, block_dim=bd)
+        compiled = module._compile(None, None, output_arch=arch, use_ptx=False, options=options)  # private Warp API
+        records.append({"module": module.name, "block_dim": bd, "seconds": time.perf_counter() - t0, "compiled": bool(compiled)})
+        print(f"  sm_{arch} {module.name} (block_dim {bd}): {records[-1]['seconds']:.1f} s", flush=True)
+    return records
+
+
+def pack(cache_dir: str, out: Path) -> int:
+    """``out``: the cache's module directories (CUBIN, meta, source), without LTO intermediates."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tarfile.open(out, "w:gz") as tar:
+        for entry in sorted(os.listdir(cache_dir)):
+            if entry != "lto":
+                tar.add(os.path.join(cache_dir, entry), arcname=entry)
+    return out.stat().st_size
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--robots", nargs="+", choices=list(bench_ik.ROBOTS), default=list(bench_ik.ROBOTS))
+    parser.add_argument("--robots-dir", default=str(ROOT.parent / "shared" / "robots"))
+    parser.add_argument("--configs", nargs="+", choices=list(bench_ik.ALL_CONFIGS), default=["tree/serial+specialize", "tree/levels"])
+    parser.add_argument("--arch", type=int, default=90, help="CUDA SM architecture (90: H100, H200)")
+    parser.add_argument("--batch", type=int, default=1, help="problems per solve while recording (module hashes do not depend on it)")
+    parser.add_argument("--out", default=str(ROOT / ".gpu" / "kernel-cache.tgz"))
+    args = parser.parse_args(argv)
+
+    import warp as wp
+
+    wp.config.quiet = True
+    wp.init()
+    found = modules_of_rows(args.robots, args.configs, args.robots_dir, args.batch)
+    with tempfile.TemporaryDirectory() as cache_dir:
+        records = compile_all(found, args.arch, cache_dir)
+        size = pack(cache_dir, Path(args.out))
+    total = sum(r["seconds"] for r in records)
+    print(f"{len(records)} modules for sm_{args.arch} in {total:.0f} s -> {args.out} ({size / 2**20:.1f} MiB)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

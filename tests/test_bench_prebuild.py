@@ -1,0 +1,64 @@
+"""bench/prebuild.py: launches are recorded without running, and a recorded module compiles for a
+CUDA architecture with NVRTC on a machine without a GPU, packed as a kernel cache."""
+
+from __future__ import annotations
+
+import importlib.util
+import tarfile
+
+import numpy as np
+import warp as wp
+from conftest import ROOT
+
+
+def _prebuild():
+    spec = importlib.util.spec_from_file_location("bench_prebuild", ROOT / "bench" / "prebuild.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@wp.kernel
+def _add_one(a: wp.array(dtype=wp.float32)):
+    i = wp.tid()
+    a[i] = a[i] + 1.0
+
+
+@wp.kernel
+def _tile_sum(a: wp.array(dtype=wp.float32), out: wp.array(dtype=wp.float32)):
+    t = wp.tile_load(a, shape=8)
+    wp.tile_store(out, wp.tile_sum(t))
+
+
+def test_launches_are_recorded_not_run():
+    pre = _prebuild()
+    a = wp.zeros(4, dtype=wp.float32, device="cpu")
+    out = wp.zeros(1, dtype=wp.float32, device="cpu")
+    found = {}
+    with pre.recorded_launches(found):
+        wp.launch(_add_one, dim=4, inputs=[a], device="cpu")
+        wp.launch_tiled(_tile_sum, dim=1, inputs=[a, out], block_dim=32, device="cpu")
+    assert np.all(a.numpy() == 0.0), "a recorded launch must not run"
+    module = _add_one.module
+    assert (id(module), 256) in found and (id(module), 32) in found  # the CUDA block sizes, not the CPU's 1
+    wp.launch(_add_one, dim=4, inputs=[a], device="cpu")  # launches run again afterwards
+    assert np.all(a.numpy() == 1.0)
+
+
+def test_compile_for_sm90_and_pack(tmp_path):
+    pre = _prebuild()
+    found = {(id(_add_one.module), 256): _add_one.module}
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    saved = wp.config.kernel_cache_dir
+    try:
+        records = pre.compile_all(found, 90, str(cache))
+    finally:
+        wp.config.kernel_cache_dir = saved
+    assert records and records[0]["compiled"]
+    size = pre.pack(str(cache), tmp_path / "kc.tgz")
+    assert size > 0
+    with tarfile.open(tmp_path / "kc.tgz") as tar:
+        names = tar.getnames()
+    assert any(n.endswith(".sm90.cubin") for n in names), names
+    assert not any(n.startswith("lto") for n in names)
