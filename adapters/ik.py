@@ -43,6 +43,13 @@ from typing import ClassVar
 import numpy as np
 import warp as wp
 from newton import JointType
+
+# Newton's own motion-subspace functions (what its _compute_motion_subspace_2d kernel calls), so that
+# the refresh below is bit-identical to it; private path, pinned with newton 1.8.
+from newton._src.sim.articulation import (
+    jcalc_motion_subspace,
+    write_free_distance_motion_subspace,
+)
 from newton.ik import (
     IKJacobianType,
     IKObjective,
@@ -53,10 +60,6 @@ from newton.ik import (
     IKOptimizerLM,
     IKSolver,
 )
-
-# Newton's own motion-subspace functions (what its _compute_motion_subspace_2d kernel calls), so that
-# the refresh below is bit-identical to it; private path, pinned with newton 1.8.
-from newton._src.sim.articulation import jcalc_motion_subspace, write_free_distance_motion_subspace
 
 import newton_branch as br
 
@@ -352,30 +355,21 @@ def _item_residual(
     i: int,
     body_q: wp.array2d(dtype=wp.transform),
     joint_q: wp.array2d(dtype=wp.float32),
-    xi: wp.array2d(dtype=wp.spatial_vector),
-    dq: wp.array2d(dtype=wp.float32),
-    perturbed: int,
     tgt_pos: wp.array(dtype=wp.vec3),
     tgt_rot: wp.array(dtype=wp.quat),
 ) -> wp.vec3:
-    """Weighted residual of item ``k`` of row ``i``; with ``perturbed`` at the step (body twists ``xi``,
-    dofs ``dq``): ``r + J dz``, every definition being affine in the perturbation."""
+    """Weighted residual of item ``k`` of row ``i`` (rows 1 and 2 zero for limit, posture and zero items)."""
     kind = items.kind[k]
     w = items.weight[k]
     if kind == 4:
         return wp.vec3(0.0, 0.0, 0.0)
     if kind >= 2:
-        v = wp.float32(0.0)
-        if perturbed != 0:
-            v = dq[i, items.dof[k]]
         q = joint_q[i, items.coord[k]]
         if kind == 2:
-            return wp.vec3(w * limit_violation(q, v, items.a[k], items.b[k]), 0.0, 0.0)
-        return wp.vec3(w * posture_error(q, v, items.a[k]), 0.0, 0.0)
+            return wp.vec3(w * limit_violation(q, 0.0, items.a[k], items.b[k]), 0.0, 0.0)
+        return wp.vec3(w * posture_error(q, 0.0, items.a[k]), 0.0, 0.0)
     s = Body()
     s.pose = body_q[i, items.body[k]]
-    if perturbed != 0:
-        s.value = xi[i, items.body[k]]
     t = items.target[k] + i * items.stride[k]
     if kind == 0:
         return w * position_error(s, tgt_pos[t], items.point[k])
@@ -387,15 +381,13 @@ def _residuals_kernel(
     items: _Items,
     body_q: wp.array2d(dtype=wp.transform),
     joint_q: wp.array2d(dtype=wp.float32),
-    xi: wp.array2d(dtype=wp.spatial_vector),
-    dq: wp.array2d(dtype=wp.float32),
     tgt_pos: wp.array(dtype=wp.vec3),
     tgt_rot: wp.array(dtype=wp.quat),
     residuals: wp.array2d(dtype=wp.float32),
 ):
     """Newton's residual vector ``(rows, n_residuals)``: one thread per (row, item)."""
     i, k = wp.tid()
-    r = _item_residual(items, k, i, body_q, joint_q, xi, dq, 0, tgt_pos, tgt_rot)
+    r = _item_residual(items, k, i, body_q, joint_q, tgt_pos, tgt_rot)
     o = items.row[k]
     residuals[i, o] = r[0]
     if items.kind[k] < 2:
@@ -477,27 +469,17 @@ def _gather_rotations(src: wp.array(dtype=wp.vec4), problem: wp.array(dtype=wp.i
 def _finish_step(
     work: wp.array2d(dtype=wp.float32),
     dof_word: wp.array(dtype=wp.int32),
+    y_word: wp.array(dtype=wp.int32),
     full_to_red: wp.array(dtype=wp.int32),
-    topo: wp.array(dtype=wp.int32),
-    parent: wp.array(dtype=wp.int32),
-    dof_start: wp.array(dtype=wp.int32),
-    dof_width: wp.array(dtype=wp.int32),
-    S: wp.array2d(dtype=wp.spatial_vector),
     lam: wp.array(dtype=wp.float32),
-    items: _Items,
-    n_items: int,
-    body_q: wp.array2d(dtype=wp.transform),
-    joint_q: wp.array2d(dtype=wp.float32),
-    tgt_pos: wp.array(dtype=wp.vec3),
-    tgt_rot: wp.array(dtype=wp.quat),
     dq: wp.array2d(dtype=wp.float32),
-    xi: wp.array2d(dtype=wp.spatial_vector),
     pred: wp.array(dtype=wp.float32),
 ):
-    """Per row: scatter the solved step (dof ``k`` at ``work[i, dof_word[k]]``, the solver's
-    ``Step.dof_words``) into Newton's dof vector (exact zeros on locked dofs), form the
-    step's body twists ``x_b = x_pa(b) + S_b dz_b`` and native's predicted reduction
-    ``0.5 dz^T (lambda dz - g) = lambda |dz|^2 + 0.5 |J dz|^2``."""
+    """Per row: scatter the solved step (dof ``k`` at ``work[i, dof_word[k]]``, ``Step.dof_words``)
+    into Newton's dof vector (exact zeros on locked dofs), and native's predicted reduction
+    ``0.5 dz^T (lambda dz - g)``. With ``(J^T J + lambda I) dz = -g`` that is
+    ``0.5 (lambda |dz|^2 + g^T H^-1 g)``, and ``g^T H^-1 g = |y|^2`` for the factorization's
+    forward-substitution vector ``y`` (at ``work[i, y_word[k]]``, ``Step.decrement_words``)."""
     i = wp.tid()
     sq = wp.float32(0.0)
     for d in range(full_to_red.shape[0]):
@@ -507,21 +489,11 @@ def _finish_step(
             v = work[i, dof_word[k]]
         dq[i, d] = v
         sq += v * v
-    for n in range(topo.shape[0]):
-        b = topo[n]
-        x = wp.spatial_vector()
-        if parent[b] >= 0:
-            x = xi[i, parent[b]]
-        for j in range(dof_width[b]):
-            d = dof_start[b] + j
-            x += S[i, d] * dq[i, d]
-        xi[i, b] = x
-    lin = wp.float32(0.0)
-    for k in range(n_items):
-        e = _item_residual(items, k, i, body_q, joint_q, xi, dq, 1, tgt_pos, tgt_rot) - _item_residual(
-            items, k, i, body_q, joint_q, xi, dq, 0, tgt_pos, tgt_rot)
-        lin += wp.dot(e, e)
-    pred[i] = lam[i] * sq + 0.5 * lin
+    dec = wp.float32(0.0)
+    for k in range(y_word.shape[0]):
+        y = work[i, y_word[k]]
+        dec += y * y
+    pred[i] = 0.5 * (lam[i] * sq + dec)
 
 
 # -- the optimizer --------------------------------------------------------------------------------
@@ -624,12 +596,6 @@ class IKOptimizerBranch(IKOptimizerLM):
         self._q_red = wp.zeros((B, n_red), dtype=wp.float32, device=dev)
         self._S_red = wp.zeros((B, n_red), dtype=wp.spatial_vector, device=dev)
         self._body_q_proposed = wp.zeros_like(self.body_q)  # FK of the proposed step (_residuals_analytic)
-        self._xi = wp.zeros((B, full.n_bodies), dtype=wp.spatial_vector, device=dev)
-        topo = list(reversed(full.postorder))
-        self._topo = wp.array(np.asarray(topo, np.int32), dtype=wp.int32, device=dev)
-        self._parent = wp.array(np.asarray(full.parent, np.int32), dtype=wp.int32, device=dev)
-        self._dof_start = wp.array(np.asarray(full.dof_start, np.int32), dtype=wp.int32, device=dev)
-        self._dof_width = wp.array(np.asarray(full.dof_width, np.int32), dtype=wp.int32, device=dev)
 
         u = br.tangents(robot, instances=B, q=self._q_red)
         x = br.twists(u, pose=self.body_q, S=self._S_red)
@@ -747,7 +713,7 @@ class IKOptimizerBranch(IKOptimizerLM):
             ctx.residuals.zero_()
         if self._n_items:
             wp.launch(_residuals_kernel, dim=(ctx.joint_q.shape[0], self._n_items), device=self.device,
-                      inputs=[self._items, body_q, ctx.joint_q, self._xi, self.dq_dof, self._tgt_pos, self._tgt_rot],
+                      inputs=[self._items, body_q, ctx.joint_q, self._tgt_pos, self._tgt_rot],
                       outputs=[ctx.residuals])
 
     _residuals_autodiff = _residuals_analytic
@@ -765,18 +731,18 @@ class IKOptimizerBranch(IKOptimizerLM):
                           m.joint_q_start, m.joint_qd_start, m.joint_axis, m.joint_dof_dim, m.joint_X_p, ctx.joint_q,
                           self._full_to_red, self._dof_coord],
                   outputs=[self.body_q, self.joint_S_s, self._q_red, self._S_red])
-        self._joint_q_lin = ctx.joint_q  # the coordinates of this linearization (read by _solve_tiled)
+        self._joint_q_lin = ctx.joint_q  # the coordinates of this linearization
         self.solver.linearize()
         return ctx.jacobian_out
 
     def _solve_tiled(self, jacobian, residuals, lambda_values, dq_dof, pred_reduction) -> None:
         """The damped step ``dz = -(J^T J + lambda I)^-1 J^T r`` from the compiled (plan, schedule), scattered
         from the solver's workspace into ``dq_dof``, and native's predicted reduction into ``pred_reduction``."""
-        work, table = self.solver.step().dof_words(self.u)
+        step = self.solver.step()
+        work, dof_word = step.dof_words(self.u)
+        _, y_word = step.decrement_words()
         wp.launch(_finish_step, dim=self.n_batch, device=self.device,
-                  inputs=[work, table, self._full_to_red, self._topo, self._parent, self._dof_start, self._dof_width, self.joint_S_s,
-                          lambda_values, self._items, self._n_items, self.body_q, self._joint_q_lin, self._tgt_pos, self._tgt_rot],
-                  outputs=[dq_dof, self._xi, pred_reduction])
+                  inputs=[work, dof_word, y_word, self._full_to_red, lambda_values], outputs=[dq_dof, pred_reduction])
 
     def _gather_targets(self) -> None:
         for kernel, src, first, stride in self._gathers:

@@ -19,14 +19,13 @@ import contextlib
 import os
 import sys
 import tarfile
-import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
-import ik as bench_ik  # noqa: E402  (bench/ik.py: robots, configurations, protocol)
+import ik as bench_ik
 
 DEFAULT_BLOCK_DIM = 256  # wp.launch's block size when none is given (a module's hash depends on it)
 
@@ -109,16 +108,18 @@ def compile_all(found: dict, arch: int, cache_dir: str) -> list[dict]:
         print(f"  compiling {module.name} (block_dim {bd})", flush=True)
         options = module.resolve_options(wp.config, block_dim=bd)
         compiled = module._compile(None, None, output_arch=arch, use_ptx=False, options=options)  # private Warp API
-        records.append({"module": module.name, "block_dim": bd, "seconds": time.perf_counter() - t0, "compiled": bool(compiled)})
+        records.append({"module": module.name, "block_dim": bd, "seconds": time.perf_counter() - t0, "compiled": bool(compiled),
+                        "dir": module.get_module_identifier(block_dim=bd)})
         print(f"  sm_{arch} {module.name} (block_dim {bd}): {records[-1]['seconds']:.1f} s", flush=True)
     return records
 
 
-def pack(cache_dir: str, out: Path) -> int:
-    """``out``: the cache's module directories (CUBIN, meta, source), without LTO intermediates."""
+def pack(cache_dir: str, out: Path, entries=None) -> int:
+    """``out``: the cache's module directories (CUBIN, meta, source; ``entries`` only, if given),
+    without LTO intermediates."""
     out.parent.mkdir(parents=True, exist_ok=True)
     with tarfile.open(out, "w:gz") as tar:
-        for entry in sorted(os.listdir(cache_dir)):
+        for entry in sorted(entries if entries is not None else os.listdir(cache_dir)):
             if entry != "lto":
                 tar.add(os.path.join(cache_dir, entry), arcname=entry)
     return out.stat().st_size
@@ -132,6 +133,8 @@ def main(argv=None) -> int:
     parser.add_argument("--arch", type=int, default=90, help="CUDA SM architecture (90: H100, H200)")
     parser.add_argument("--batch", type=int, default=1, help="problems per solve while recording (module hashes do not depend on it)")
     parser.add_argument("--out", default=str(ROOT / ".gpu" / "kernel-cache.tgz"))
+    parser.add_argument("--build-dir", default=str(ROOT / ".gpu" / "kernel-build"),
+                        help="kernel cache compiled into (kept: unchanged modules are not compiled again)")
     args = parser.parse_args(argv)
 
     import warp as wp
@@ -139,10 +142,11 @@ def main(argv=None) -> int:
     wp.config.quiet = True
     wp.init()
     found = modules_of_rows(args.robots, args.configs, args.robots_dir, args.batch)
-    with tempfile.TemporaryDirectory() as cache_dir:
-        records = compile_all(found, args.arch, cache_dir)
-        size = pack(cache_dir, Path(args.out))
+    os.makedirs(args.build_dir, exist_ok=True)
+    records = compile_all(found, args.arch, args.build_dir)
+    size = pack(args.build_dir, Path(args.out), sorted({r["dir"] for r in records}))
     total = sum(r["seconds"] for r in records)
+    print(f"{sum(r['compiled'] for r in records)} of {len(records)} modules compiled (the rest were in --build-dir);", end=" ")
     print(f"{len(records)} modules for sm_{args.arch} in {total:.0f} s -> {args.out} ({size / 2**20:.1f} MiB)")
     return 0
 

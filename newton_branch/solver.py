@@ -119,9 +119,13 @@ class Solver:
         self._no_inject = wp.full(max(len(self._source_index), 1), -1, dtype=wp.int32, device=self.device)
         self._no_rhs = wp.zeros((1, 1), dtype=wp.float32, device=self.device)
         self._injections = {}
+        # per residual term its own kernel, dim and inputs (linearize() launches them fused) and signature
+        self._residual_terms, self._residual_signatures = [], []
         self._residual_launches, self._coefficient_launches = [], []
         self._bind_terms()
+        self._fuse_residuals()
         self._dof_table = self._build_dof_table()
+        self._decrement_table = self._build_decrement_table()
         self._twist_table = self._build_twist_table()
         self.module_loads = self._load_modules()
         self.load_seconds = sum(m["seconds"] for m in self.module_loads)
@@ -129,8 +133,9 @@ class Solver:
 
     # -- public --------------------------------------------------------------------------------
     def linearize(self):
-        """Evaluate every residual term into its slots (``J~^T J~``, ``J~^T r~``, ``r~``)."""
-        for launch in self._residual_launches:
+        """Evaluate every residual term into its slots (``J~^T J~``, ``J~^T r~``, ``r~``): one launch of
+        the fused kernel over all terms (none without residual terms)."""
+        for launch in self._residual_launches:  # at most one
             wp.launch(launch.kernel, dim=launch.dim, inputs=launch.inputs, device=self.device)
 
     def factor(self):
@@ -373,6 +378,7 @@ class Solver:
         widths = {n: (1 if kinds[n] == "dof" else bound.bindings[n].owner.element_width(bound.bindings[n].elements[0])) for n in term.samples}
         tag = linearize.tag_of(term, kinds, widths)
         kernel, text = linearize.build(term, kinds, widths, tag)
+        self._residual_signatures.append(linearize.signature(term, kinds, widths, tag))
         self.generated[f"linearize_{term.name}"] = text
         slot0 = self.workspace.slots + self.plan.layout.slot_offset[start]
         inputs = [self.work, slot0, E, self._values3(bound.weight, wp.float32, ref, f"term {bound.name!r}: weight")]
@@ -386,7 +392,16 @@ class Solver:
                 inputs += [_ints(sl.elements, self.device), _ints(sl.frames, self.device)]
         for n in term.values:
             inputs.append(self._values3(bound.bindings[n], term.annotation(n), ref, f"term {bound.name!r}: argument {n!r}"))
-        self._residual_launches.append(_Launch(kernel, (self.B, E * Ts), inputs))
+        self._residual_terms.append(_Launch(kernel, (self.B, E * Ts), inputs))
+
+    def _fuse_residuals(self):
+        """``linearize()``'s one launch: the fused kernel over the residual terms bound, in their order."""
+        if not self._residual_terms:
+            return
+        kernel, self.generated["linearize_fused"] = linearize.build_fused(self._residual_signatures)
+        inputs = linearize.fused_inputs(self.work, [(t.inputs, t.dim[1]) for t in self._residual_terms])
+        n = sum(t.dim[1] for t in self._residual_terms)
+        self._residual_launches = [_Launch(kernel, (self.B, n), inputs)]
 
     def _values3(self, value, annotation, ref, what: str):
         """A value argument or weight as a 3-D array ``(B|1, Ts|1, E|1)`` of its type."""
@@ -473,6 +488,13 @@ class Solver:
                 table.append(self.workspace.solution + o if o >= 0 else -1)
         return wp.array(np.asarray(table, np.int32), dtype=wp.int32, device=self.device)
 
+    def _build_decrement_table(self):
+        """Words of every front's forward-substitution vector ``y_f`` (its first ``n_e`` right-hand-side
+        words after the upward sweep), for ``Step.decrement``."""
+        ws, layout = self.workspace, self.plan.layout
+        words = [ws.rhs + layout.rhs_offset[f.index] + r for f in self.plan.fronts for r in range(f.n_e)]
+        return wp.array(np.asarray(words, np.int32), dtype=wp.int32, device=self.device)
+
     def _build_dof_table(self):
         """Solution offset of every (frame, dof) of the tangent set, for ``Step.dofs``."""
         u = self._tangents
@@ -493,6 +515,16 @@ class Solver:
 def _gather_dofs(work: wp.array2d(dtype=wp.float32), table: wp.array(dtype=wp.int32), out: wp.array2d(dtype=wp.float32)):
     i, k = wp.tid()
     out[i, k] = work[i, table[k]]
+
+
+@wp.kernel
+def _sum_squares(work: wp.array2d(dtype=wp.float32), table: wp.array(dtype=wp.int32), out: wp.array(dtype=wp.float32)):
+    i = wp.tid()
+    acc = wp.float32(0.0)
+    for k in range(table.shape[0]):
+        v = work[i, table[k]]
+        acc += v * v
+    out[i] = acc
 
 
 @wp.kernel
@@ -566,6 +598,30 @@ class Step:
         if not isinstance(u, TangentSet) or u is not s._tangents:
             raise ValueError("Step.dof_words: pass the tangent set the problem was built on")
         return s.work, s._dof_table
+
+    def decrement_words(self):
+        """``(work, table)``: the forward-substitution vector ``y = L^-1 h`` of the last factorization,
+        in place (``work[i, table[k]]``, every front's eliminated rows), so that ``|y|^2 = h^T H^-1 h``
+        per instance; ``h`` is ``g`` after ``step()``, ``g + A^T v`` after ``solve()``. One right-hand
+        side only; valid until the next ``step()`` or ``solve()``."""
+        s = self.solver
+        if self.columns:
+            raise NotImplementedError("Step.decrement_words: one right-hand side only (columns=1)")
+        return s.work, s._decrement_table
+
+    def decrement(self, out=None):
+        """``h^T H^-1 h = |L^-1 h|^2`` per instance into ``out`` (float32, ``(B,)``) and return it: the
+        squared Newton decrement of the step (``h = g``), from the stored factors without a solve.
+        For a Gauss-Newton/LM model ``0.5 |r + J z|^2 + 0.5 z^T D z`` with ``H = J^T J + D``, the model's
+        predicted reduction at the step is ``0.5 (decrement + z^T D z)``."""
+        s = self.solver
+        work, table = self.decrement_words()
+        if out is None:
+            out = wp.empty(s.B, dtype=wp.float32, device=s.device)
+        if tuple(out.shape) != (s.B,) or out.dtype != wp.float32:
+            raise ValueError(f"Step.decrement: out must be a float32 wp.array of shape ({s.B},), got {tuple(out.shape)}")
+        wp.launch(_sum_squares, dim=s.B, device=s.device, inputs=[work, table, out])
+        return out
 
     def twists(self, x, out=None):
         """Write the body twists ``x`` of the step (recovered by eq. 6, or eliminated) into ``out``.

@@ -56,7 +56,9 @@ def test_compile_for_sm90_and_pack(tmp_path):
     finally:
         wp.config.kernel_cache_dir = saved
     assert records and records[0]["compiled"]
-    size = pre.pack(str(cache), tmp_path / "kc.tgz")
+    assert not pre.compile_all(found, 90, str(cache))[0]["compiled"]  # the second time: found in the cache
+    wp.config.kernel_cache_dir = saved
+    size = pre.pack(str(cache), tmp_path / "kc.tgz", [records[0]["dir"]])
     assert size > 0
     with tarfile.open(tmp_path / "kc.tgz") as tar:
         names = tar.getnames()

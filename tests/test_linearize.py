@@ -11,7 +11,7 @@ import newton_branch as br
 from newton_branch.adapters.problems import limit, orient, reach, smooth
 
 from test_samples import _quat_to_matrix, axis_angle_error
-from test_solver import DEVICE, random_blocks
+from test_solver import DEVICE, random_blocks, random_robot_arrays
 
 
 def _slots(solver, term_index):
@@ -144,3 +144,73 @@ def test_free_block_samples_and_analytic_rows_match_autodiff():
         J = np.hstack([np.eye(3), -_skew(p[i]), np.eye(3)])
         _check_slot(results[0], i, J, p[i] - tgt)
         _check_slot(results[1], i, J, p[i] - tgt)
+
+
+def _fused_case(case, rng):
+    """A problem of several residual kinds, compiled: ``(solver, its bound arrays, robot, frames)``."""
+    robot = br.Articulation(parent=(-1, 0, 1, 1), dof_width=(6, 1, 2, 1))
+    B = 3
+    if case == "trajectory":  # twist samples with a by-reference value array, dof samples, two frames
+        T = 2
+        u, x, a = random_blocks(robot, B, T, rng)
+        a["target"] = wp.array(rng.standard_normal((B, T, 2, 3)).astype(np.float32), dtype=wp.vec3, device=DEVICE)
+        prob = br.Problem()
+        prob.add(reach, b=x[[2, 3]], target=a["target"], offset=(0.1, 0.2, -0.3), weight=rng.uniform(0.5, 2.0, (B, T, 2)).astype(np.float32))
+        prob.add(orient, b=x[[2, 3]], target=(0.0, 0.0, 0.6, 0.8), offset=(0.0, 0.0, 0.0, 1.0))
+        prob.add(limit, d=u.dofs, lo=-0.2, hi=0.3, weight=br.per_instance(np.array([1.0, 2.0, 3.0], np.float32)))
+        prob.add(smooth, a=u.dofs[:, :-1], b=u.dofs[:, 1:], inv_dt=30.0, weight=0.05)
+        prob.add(br.damping(u, weight=1.0))
+        plan = br.plan(prob, br.order.tree(u))
+        return br.compile(plan, br.Schedule.serial(plan), device=DEVICE), a, robot, T
+    # a free block sample (autodiff and analytic rows) next to twist and dof samples
+    u, x, a = random_blocks(robot, B, None, rng)
+    o = br.blocks(3, instances=B)
+    a["target"] = wp.array(rng.standard_normal((B, 1, 3)).astype(np.float32), dtype=wp.vec3, device=DEVICE)
+    prob = br.Problem()
+    prob.add(offset_reach, b=x[3], o=o[0], target=a["target"])
+    prob.add(offset_reach_analytic, b=x[2], o=o[0], target=(0.1, 0.0, 0.2))
+    prob.add(reach, b=x[[1, 3]], target=np.zeros((2, 3), np.float32), offset=(0.0, 0.1, 0.0))
+    prob.add(limit, d=u.dofs[[0, 6, 8]], lo=-0.2, hi=0.3)
+    prob.add(br.damping(u))
+    prob.add(br.damping(o))
+    plan = br.plan(prob, br.order.tree(u) + br.order.eliminate(o))
+    return br.compile(plan, br.Schedule.levels(plan), device=DEVICE), a, robot, None
+
+
+@pytest.mark.parametrize("case", ["trajectory", "free_block"])
+def test_fused_linearize_is_one_launch_equal_to_the_per_term_kernels(case, monkeypatch):
+    """``linearize()`` is one launch of the fused kernel, and it writes what the terms' own kernels
+    write, word for word (workspace poisoned with NaN before each run, fresh inputs each round)."""
+    rng = np.random.default_rng()
+    solver, arrays, robot, T = _fused_case(case, rng)
+    sym = solver.plan.symbolic
+    residuals = [k for k, t in enumerate(sym.terms) if t.kind == "residual"]
+    assert len(solver._residual_terms) == len(residuals) >= 3
+    assert solver.report()["linearize_launches"] == 1 and "linearize_fused" in solver.generated
+    fused = solver._residual_launches[0]
+    assert fused.dim == (solver.B, sum(t.dim[1] for t in solver._residual_terms))
+    assert any(m["module"] == fused.kernel.module.name for m in solver.module_loads)
+    slot_words = sum(h.size + g.size + r.size for k in residuals for h, g, r in _slots(solver, k))
+    real_launch, launched = wp.launch, []
+
+    def launch(kernel, *args, **kwargs):
+        launched.append(kernel)
+        return real_launch(kernel, *args, **kwargs)
+
+    monkeypatch.setattr(wp, "launch", launch)
+    for _ in range(2):  # fresh random state and targets, read by reference
+        fresh = random_robot_arrays(robot, solver.B, T, rng)
+        for name in ("pose", "q"):
+            arrays[name].assign(fresh[name])
+        arrays["target"].assign(rng.standard_normal(arrays["target"].shape + (3,)).astype(np.float32))
+        solver.work.fill_(float("nan"))
+        launched.clear()
+        solver.linearize()
+        assert launched == [fused.kernel]
+        got = solver.work.numpy().copy()  # on the CPU numpy() is a view of the workspace
+        solver.work.fill_(float("nan"))
+        for term in solver._residual_terms:
+            real_launch(term.kernel, dim=term.dim, inputs=term.inputs, device=solver.device)
+        want = solver.work.numpy()
+        assert np.isfinite(want).sum() == slot_words  # the per-term kernels wrote every slot word (of every instance)
+        np.testing.assert_array_equal(got, want)  # element by element, NaN where neither wrote

@@ -107,6 +107,7 @@ def run_poisoned(solver, u):
     got = out.numpy().reshape(solver.B, u.n_frames, u.robot.n_dofs)
     work, table = step.dof_words(u)  # the same step read in place
     np.testing.assert_array_equal(work.numpy()[:, table.numpy()], got.reshape(solver.B, -1))
+    solver.last_decrement = step.decrement(out=wp.full(solver.B, float("nan"), dtype=wp.float32, device=DEVICE)).numpy()
     return got
 
 
@@ -125,6 +126,10 @@ def check_against_oracle(prob, u, a, damping, order):
             err = np.abs(got[i] - w).max() / max(np.abs(w).max(), 1e-12)
             assert err < 1e-4, f"{order.describe()} / {kind} (specialize={specialize}): relative error {err:.3g} (cond(H) {conds[i]:.3g})"
             assert not flags[i].any()
+            d = oracle.of_solver(solver, i)
+            want_dec = float(d.g @ np.linalg.solve(d.H, d.g))  # g^T H^-1 g = |L^-1 g|^2
+            assert abs(solver.last_decrement[i] - want_dec) <= 1e-4 * want_dec + 1e-7, (
+                f"{kind} (specialize={specialize}): decrement {solver.last_decrement[i]:.6g}, oracle {want_dec:.6g}")
         results[kind, specialize] = got
     base = results["serial", False]
     for key in VARIANTS[1:]:  # schedules and variants agree with each other to float32 rounding

@@ -1,10 +1,12 @@
-"""One generated kernel per residual term: evaluate r and its Jacobian rows into the term's slots.
+"""Generated linearize code per residual term: evaluate r and its Jacobian rows into the term's slots.
 
-For a term with sample widths summing to ``W`` and ``R`` rows, thread ``(instance i, sample s)``
-builds the samples (state from the bound arrays, zero perturbation), evaluates ``r``, takes its
-rows from in-kernel reverse-mode autodiff (``wp.grad`` of each row with respect to the
-perturbations; loops are unrolled, so autodiff is exact) or from the term's ``@jacobian``, applies
-the weight and writes the slot ``J~^T J~ (W x W) | J~^T r~ (W) | r~ (R)``.
+For a term with sample widths summing to ``W`` and ``R`` rows, the body ``linearize_body_{tag}(i, s, ...)``
+(a ``wp.func``) serves instance ``i``, sample ``s``: it builds the samples (state from the bound arrays,
+zero perturbation), evaluates ``r``, takes its rows from in-kernel reverse-mode autodiff (``wp.grad``
+of each row with respect to the perturbations; loops are unrolled, so autodiff is exact) or from the
+term's ``@jacobian``, applies the weight and writes the slot ``J~^T J~ (W x W) | J~^T r~ (W) | r~ (R)``.
+The term's own kernel ``linearize_{tag}`` (dim ``(B, E * Ts)``) calls it once per thread; the fused
+kernel of a solver (``build_fused``) calls every term's body from one launch of dim ``(B, sum E * Ts)``.
 
 Every value argument and the weight arrive as 3-D arrays ``(B or 1, Ts or 1, E or 1)`` of their type,
 broadcast by ``min(index, shape - 1)``: a ``wp.array`` by reference, anything else copied once.
@@ -13,7 +15,9 @@ broadcast by ``min(index, shape - 1)``: a ``wp.array`` by reference, anything el
 from __future__ import annotations
 
 import hashlib
+import re
 import warnings
+from dataclasses import dataclass
 
 import warp as wp
 
@@ -25,6 +29,26 @@ from .source import load_module, register
 warnings.filterwarnings("ignore", message=r'grad\(\) call for function "_row\d+"')
 
 _SAMPLE_STATE = {"twist": "wp.transform", "dof": "wp.float32", "tangent": "wp.float32", "free": "wp.float32"}
+_WORK = "wp.array2d(dtype=wp.float32)"
+_HEAD = ["import warp as wp", "from newton_branch.codegen.source import lookup", ""]
+
+
+@dataclass(frozen=True)
+class Signature:
+    """The arguments of one term's body ``linearize_body_{tag}(i, s, *args)`` and kernel ``linearize_{tag}(*args)``.
+
+    Attributes:
+        tag: The term configuration (``tag_of``).
+        args: ``(name, annotation source)`` in call order: ``work`` ``(B, words)``, ``slot0``, ``n_el``
+            (elements ``E``), ``weight`` ``(B|1, Ts|1, E|1)``; per twist or dof sample ``state_<n>``
+            ``(B, T, n_bodies|n_dofs)``, ``index_<n>`` ``(E,)``, ``frames_<n>`` ``(Ts,)``; per value
+            ``arr_<n>`` ``(B|1, Ts|1, E|1)``.
+        types: ``(alias, lookup key)`` of the registered types the annotations name.
+    """
+
+    tag: str
+    args: tuple[tuple[str, str], ...]
+    types: tuple[tuple[str, str], ...]
 
 
 def residual_key(residual) -> str:
@@ -37,16 +61,59 @@ def residual_key(residual) -> str:
     return f"{fn.__module__}.{fn.__qualname__}.{digest.hexdigest()[:12]}"
 
 
-def _type_ref(t, key: str, lines: list) -> str:
+def _type_ref(t, key: str, types: dict) -> str:
+    """The source naming type ``t``: a Warp scalar, or an alias bound by ``lookup`` (recorded in
+    ``types``, alias -> key). Aliases follow the key, so modules that combine terms can share them."""
     if t is float:
         return "wp.float32"
     if t is int:
         return "wp.int32"
-    name = f"_T_{key}"
     ref = f"{key}:{wp.types.type_repr(t)}"
+    name = "_T_" + re.sub(r"\W", "_", ref)
     register(ref, t)
-    lines.append(f'{name} = lookup("{ref}")')
+    if types.setdefault(name, ref) != ref:
+        raise RuntimeError(f"linearize: type aliases {types[name]!r} and {ref!r} collide as {name}")
     return name
+
+
+def _lookups(types) -> list[str]:
+    return [f'{name} = lookup("{ref}")' for name, ref in types]
+
+
+def signature(residual, sample_kinds: dict, widths: dict, tag: str) -> Signature:
+    """The arguments of one term's linearize body and kernel (registers the value types they name)."""
+    types = {}
+    args = [("work", _WORK), ("slot0", "int"), ("n_el", "int"), ("weight", "wp.array3d(dtype=wp.float32)")]
+    for n in residual.samples:
+        if sample_kinds[n] in ("twist", "dof"):
+            args.append((f"state_{n}", f"wp.array3d(dtype={_SAMPLE_STATE[sample_kinds[n]]})"))
+            args.append((f"index_{n}", "wp.array(dtype=wp.int32)"))
+            args.append((f"frames_{n}", "wp.array(dtype=wp.int32)"))
+    for n in residual.values:
+        args.append((f"arr_{n}", f"wp.array3d(dtype={_type_ref(residual.annotation(n), f'value_{n}', types)})"))
+    return Signature(tag, tuple(args), tuple(types.items()))
+
+
+def _kernel(name: str, sigs: list[Signature], fused: bool) -> list[str]:
+    """Source lines of a kernel ``name`` calling ``linearize_body_{tag}`` of each signature, dim ``(B, n)``.
+
+    Not ``fused`` (one signature): the term's own arguments; thread ``(i, s)`` runs sample ``s`` (``n = E * Ts``).
+    ``fused``: ``work`` once, then per term ``k`` its range end ``t{k}_end`` (exclusive, counted over all
+    terms) and its other arguments prefixed ``t{k}_``; thread ``(i, s)`` runs the term whose range holds
+    ``s``, at sample ``s`` minus the range's start (``n = t{last}_end``; threads past it do nothing).
+    """
+    params, lines, start = [f"work: {_WORK}"], ["    i, s = wp.tid()"], None
+    for k, sig in enumerate(sigs):
+        p = f"t{k}_" if fused else ""
+        own = sig.args[1:]
+        params += ([f"{p}end: int"] if fused else []) + [f"{p}{a}: {t}" for a, t in own]
+        call = f"linearize_body_{sig.tag}(i, {'s' if start is None else f's - {start}'}, work, {', '.join(p + a for a, _ in own)})"
+        if fused:
+            lines += [f"    {'elif' if k else 'if'} s < {p}end:", f"        {call}"]
+            start = f"{p}end"
+        else:
+            lines.append(f"    {call}")
+    return ["", "", '@wp.kernel(module="unique")', f"def {name}({', '.join(params)}):"] + lines
 
 
 def residual_func(residual, widths: dict):
@@ -72,14 +139,17 @@ def residual_func(residual, widths: dict):
 
 
 def generate(residual, sample_kinds: dict, widths: dict, tag: str) -> str:
-    """Source of the linearize module of one term (``sample_kinds``/``widths`` per sample parameter)."""
+    """Source of the linearize module of one term (``sample_kinds``/``widths`` per sample parameter):
+    ``linearize_body_{tag}`` (``wp.func``) and the kernel ``linearize_{tag}`` calling it."""
     R = residual.rows
     W = sum(widths[n] for n in residual.samples)
-    head = ["import warp as wp", "from newton_branch.codegen.source import lookup", ""]
+    sig = signature(residual, sample_kinds, widths, tag)
+    head = list(_HEAD)
     res_key = f"res:{residual_key(residual)}:{tag}"
     head.append(f'_residual = lookup("{res_key}")')
     if residual.analytic is not None:
         head.append(f'_jacobian = lookup("jac:{residual_key(residual)}:{tag}")')
+    types = dict(sig.types)
     structs, vtypes = {}, {}
     for n, t in residual.params:
         if n in residual.samples:
@@ -88,9 +158,10 @@ def generate(residual, sample_kinds: dict, widths: dict, tag: str) -> str:
             elif t is Dof:
                 structs[n] = "_Dof"
             else:
-                structs[n] = _type_ref(Tangent.struct(widths[n]), f"tangent{widths[n]}", head)
+                structs[n] = _type_ref(Tangent.struct(widths[n]), f"tangent{widths[n]}", types)
         else:
-            vtypes[n] = _type_ref(t, f"value_{n}", head)
+            vtypes[n] = _type_ref(t, f"value_{n}", types)
+    head += _lookups(types.items())
     head.append('_Body = lookup("struct:Body")')
     head.append('_Dof = lookup("struct:Dof")')
     register("struct:Body", Body)
@@ -132,17 +203,10 @@ def generate(residual, sample_kinds: dict, widths: dict, tag: str) -> str:
             body.append("    return _J(" + ", ".join(f"j[{c}]" for c in range(W)) + ")")
         else:
             body.append("    return _J(j)")
-    # kernel
-    kargs = ["work: wp.array2d(dtype=wp.float32)", "slot0: int", "n_el: int", "weight: wp.array3d(dtype=wp.float32)"]
-    for n in residual.samples:
-        if sample_kinds[n] in ("twist", "dof"):
-            kargs.append(f"state_{n}: wp.array3d(dtype={_SAMPLE_STATE[sample_kinds[n]]})")
-            kargs.append(f"index_{n}: wp.array(dtype=wp.int32)")
-            kargs.append(f"frames_{n}: wp.array(dtype=wp.int32)")
-    for n in residual.values:
-        kargs.append(f"arr_{n}: wp.array3d(dtype={vtypes[n]})")
-    k = ["", "", '@wp.kernel(module="unique")', f"def linearize_{tag}({', '.join(kargs)}):",
-         "    i, s = wp.tid()", "    fi = s // n_el", "    e = s - fi * n_el"]
+    # the body: thread (i, s) of the term; values are read into val_<n> (no clash with the locals)
+    params = ", ".join(f"{a}: {t}" for a, t in sig.args)
+    k = ["", "", "@wp.func", f"def linearize_body_{tag}(i: int, s: int, {params}):",
+         "    fi = s // n_el", "    e = s - fi * n_el"]
     for n in residual.samples:
         kind = sample_kinds[n]
         if kind in ("twist", "dof"):
@@ -151,9 +215,9 @@ def generate(residual, sample_kinds: dict, widths: dict, tag: str) -> str:
             k.append(f"    st_{n} = wp.float32(0.0)")
         k.append(f"    v_{n} = {perturb_type[n]}()" if kind != "dof" else f"    v_{n} = wp.float32(0.0)")
     for n in residual.values:
-        k.append(f"    {n} = arr_{n}[wp.min(i, arr_{n}.shape[0] - 1), wp.min(fi, arr_{n}.shape[1] - 1), wp.min(e, arr_{n}.shape[2] - 1)]")
+        k.append(f"    val_{n} = arr_{n}[wp.min(i, arr_{n}.shape[0] - 1), wp.min(fi, arr_{n}.shape[1] - 1), wp.min(e, arr_{n}.shape[2] - 1)]")
     k.append("    w = weight[wp.min(i, weight.shape[0] - 1), wp.min(fi, weight.shape[1] - 1), wp.min(e, weight.shape[2] - 1)]")
-    all_args = ", ".join([f"v_{n}" for n in residual.samples] + [f"st_{n}" for n in residual.samples] + list(residual.values))
+    all_args = ", ".join([f"v_{n}" for n in residual.samples] + [f"st_{n}" for n in residual.samples] + [f"val_{n}" for n in residual.values])
     k.append(f"    r = _eval({all_args}) * w")
     if residual.analytic is not None:
         k.append(f"    J = _rows({all_args}) * w")
@@ -181,10 +245,37 @@ def generate(residual, sample_kinds: dict, widths: dict, tag: str) -> str:
     k.append(f"        work[i, base + {W * W} + a] = g[a]")
     k.append(f"    for a in range({R}):")
     k.append(f"        work[i, base + {W * W + W} + a] = r[a]")
+    k += _kernel(f"linearize_{tag}", [sig], fused=False)
     register(res_key, residual_func(residual, widths))
     if residual.analytic is not None:
         register(f"jac:{residual_key(residual)}:{tag}", _analytic_func(residual, widths))
     return "\n".join(head + body + k) + "\n"
+
+
+def generate_fused(sigs: list[Signature]) -> str:
+    """Source of the module of ``linearize_fused``: one kernel over every term (``_kernel``, several
+    signatures), calling the bodies the terms' modules registered (``build``). The text depends on
+    the terms' configurations and order only, not on their sizes (the range ends are arguments)."""
+    if not sigs:
+        raise ValueError("linearize: a fused kernel needs at least one term")
+    types = {}
+    for sig in sigs:
+        for name, ref in sig.types:
+            if types.setdefault(name, ref) != ref:
+                raise RuntimeError(f"linearize: type aliases {types[name]!r} and {ref!r} collide as {name}")
+    head = list(_HEAD) + _lookups(types.items())
+    head += [f'linearize_body_{tag} = lookup("body:{tag}")' for tag in dict.fromkeys(sig.tag for sig in sigs)]
+    return "\n".join(head + _kernel("linearize_fused", list(sigs), fused=True)) + "\n"
+
+
+def fused_inputs(work, terms) -> list:
+    """Inputs of ``linearize_fused`` from ``(inputs, n)`` per term: its own kernel's inputs
+    ``[work, slot0, n_el, ...]`` (``Signature.args`` order) and its sample count ``n = E * Ts``."""
+    out, end = [work], 0
+    for inputs, n in terms:
+        end += n
+        out += [end] + list(inputs[1:])
+    return out
 
 
 def _analytic_func(residual, widths):
@@ -209,7 +300,15 @@ def tag_of(residual, sample_kinds: dict, widths: dict) -> str:
 
 
 def build(residual, sample_kinds: dict, widths: dict, tag: str):
-    """The linearize kernel of one term (generated, written to the cache, imported)."""
+    """The linearize kernel of one term (generated, written to the cache, imported) and its source;
+    its body is registered as ``body:{tag}`` for ``build_fused``."""
     text = generate(residual, sample_kinds, widths, tag)
     module = load_module(f"linearize_{residual.name}", text)
+    register(f"body:{tag}", getattr(module, f"linearize_body_{tag}"))
     return getattr(module, f"linearize_{tag}"), text
+
+
+def build_fused(sigs: list[Signature]):
+    """The fused linearize kernel of terms already built (``build``), in this order, and its source."""
+    text = generate_fused(sigs)
+    return load_module("linearize_fused", text).linearize_fused, text
