@@ -209,8 +209,8 @@ class Solver:
             "launches_per_solve": self.schedule.n_launches,
             "linearize_launches": len(self._residual_launches),
             "specialized": self.specialized,
-            "kernels": sorted(set(self._front_kernel_names())
-                              | set(self.generated) | {launch.kernel.key for launch in self._coefficient_launches}),
+            "kernels": sorted(set(self._front_kernel_names())  # the kernels launched (generated texts: self.generated)
+                              | {launch.kernel.key for launch in self._residual_launches + self._coefficient_launches}),
             "workspace_bytes_per_instance": ws.words * 4,
             "workspace_bytes": ws.words * 4 * self.B,
             "device": str(self.device),
