@@ -316,13 +316,24 @@ def reduced_articulation(full: br.Articulation, locked: Sequence[int]) -> tuple[
     return robot, np.asarray(red_to_full, np.int32)
 
 
+SPECIALIZE_MAX_DOFS = 32  # above this the plan-specialised module takes minutes to compile cold
+
+
 def default_configuration(n_dofs: int, n_batch: int) -> tuple[str, str, bool]:
-    """``(order, schedule, specialize)`` by default: the tree plan under the plan-specialised serial
-    schedule. Measured (bench/results/h100/ik-a.json, NVIDIA H100, complete 17-start solves): on the
-    UR10 and the FR3 it is the fastest branch configuration in every cell, 3.5-5x faster than the best
-    table-driven schedule; the tree plan wins every cell of the H200 solve map."""
-    del n_dofs, n_batch  # one rule for every robot and batch measured so far
-    return "tree", "serial", True
+    """``(order, schedule, specialize)`` by default: the tree plan, under the plan-specialised serial
+    schedule up to ``SPECIALIZE_MAX_DOFS`` solved dofs and the levels schedule above.
+
+    Measured on an NVIDIA H100 (complete 17-start solves, bench/results/h100/): the specialised serial
+    kernel is the fastest branch configuration in every UR10, FR3 and G1 cell, 3.5-5x faster than the
+    best table-driven schedule on the UR10/FR3 and 5-6x faster than tree/levels on the G1. Its cold
+    CUDA compile grows with the plan (NVRTC for sm_90 on a 2-core CPU, bench/prebuild.py: UR10 9 s,
+    FR3 14 s, G1 29 dofs 156 s, H1 51 dofs over 16 min), so larger robots default to tree/levels, the
+    table-driven winner of the H200 solve map on the H1 and the G1 with hands (one module for every
+    robot, about 10 s cold)."""
+    del n_batch  # one rule for every batch measured so far
+    if n_dofs <= SPECIALIZE_MAX_DOFS:
+        return "tree", "serial", True
+    return "tree", "levels", False
 
 
 # -- kernels of the branch optimizer --------------------------------------------------------------
@@ -569,6 +580,8 @@ class IKOptimizerBranch(IKOptimizerLM):
         d_order, d_schedule, d_specialize = default_configuration(robot.n_dofs, n_batch)
         if specialize is None:  # the default configuration's, unless a schedule was chosen
             specialize = d_specialize if schedule is None else False
+        if schedule is None and specialize:
+            schedule = "serial"  # the one schedule with a plan-specialised variant
         order, schedule = order or d_order, schedule or d_schedule
         if order not in ORDERS:
             raise ValueError(f"IKOptimizerBranch: order {order!r}; choose one of {', '.join(ORDERS)}")

@@ -91,6 +91,20 @@ def test_new_trap_overrides_run(monkeypatch):
     assert np.all(np.isfinite(out.numpy())) and not np.array_equal(out.numpy(), q0.numpy())
 
 
+def test_default_configuration_by_robot_size():
+    """Plan-specialised serial up to SPECIALIZE_MAX_DOFS solved dofs (fast to run, compile time grows
+    with the plan), tree/levels above; specialize=True alone picks the serial schedule."""
+    assert ik.default_configuration(6, 1) == ("tree", "serial", True)
+    assert ik.default_configuration(ik.SPECIALIZE_MAX_DOFS, 16384) == ("tree", "serial", True)
+    assert ik.default_configuration(ik.SPECIALIZE_MAX_DOFS + 1, 1) == ("tree", "levels", False)
+    loaded = _robot("ur10")
+    model = loaded.model
+    q = _random_pose(model, np.random.default_rng(), 1)
+    objectives = ik.make_objectives(model, UR10_LINKS, *_targets(model, UR10_LINKS, q))
+    opt = ik.IKOptimizerBranch(model, 1, objectives, order="dense", specialize=True)
+    assert (opt.order, opt.schedule_kind, opt.specialize) == ("dense", "serial", True)
+
+
 def test_residuals_and_costs_equal_native():
     """Our one-launch residual evaluation reproduces Newton's objective kernels row for row (offsets,
     weights, joint limits, posture), so costs are the same numbers."""
