@@ -111,6 +111,13 @@ def run_poisoned(solver, u):
     return got
 
 
+def assert_normwise(got, want, what: str, H, tol: float = 1e-4):
+    """``max|got - want| / max|want| < tol``: the oracle comparison's relative error (float32 solves
+    lose about cond(H) * 6e-8 of that norm, so single elements near zero are not held to it)."""
+    err = np.abs(np.asarray(got) - want).max() / max(np.abs(want).max(), 1e-12)
+    assert err < tol, f"{what}: relative error {err:.3g} (cond(H) {np.linalg.cond(H):.3g})"
+
+
 def check_against_oracle(prob, u, a, damping, order):
     plan = br.plan(prob, order)
     results = {}
@@ -292,7 +299,7 @@ def test_solve_adds_the_response_right_hand_side(order):
             Atv = sum(d.twist_jacobian[sym.block_id(x, b, 0)].T @ v_np[i, b] for b in range(robot.n_bodies))
             z = -np.linalg.solve(d.H, d.g + Atv)
             want = np.concatenate([d.block(z, sym.block_id(u, b, 0)) for b in range(robot.n_bodies)])
-            np.testing.assert_allclose(got[i], want, rtol=1e-4, atol=1e-5 * np.abs(want).max())
+            assert_normwise(got[i], want, f"{kind} (specialize={specialize}) instance {i}", d.H)
     with pytest.raises(ValueError, match=r"o\[0\] is not in this problem"):
         solver.solve(rhs=wp.zeros(B * 2, dtype=wp.float32, device=DEVICE), on=br.blocks(2, instances=B))
     with pytest.raises(NotImplementedError, match="on=u.dofs is not supported"):
@@ -330,12 +337,16 @@ def test_multi_column_solves_and_step_twists(order):
             z = d.step()
             for b in range(robot.n_bodies):
                 want_x = d.twist_jacobian[sym.block_id(x, b, 0)] @ z
-                np.testing.assert_allclose(tw.numpy()[i, b], want_x, rtol=1e-4, atol=1e-5 * np.abs(want_x).max(), err_msg=f"{kind} twist {b}")
+                assert_normwise(tw.numpy()[i, b], want_x, f"{kind} twist {b}", d.H)
             for c in range(K):
                 Atv = sum(d.twist_jacobian[sym.block_id(x, b, 0)].T @ v_np[i, c, b] for b in range(robot.n_bodies))
                 zc = -np.linalg.solve(d.H, d.g + Atv)
                 want = np.concatenate([d.block(zc, sym.block_id(u, b, 0)) for b in range(robot.n_bodies)])
-                np.testing.assert_allclose(got[i, c], want, rtol=1e-4, atol=1e-5 * np.abs(want).max(), err_msg=f"{kind} column {c}")
+                assert_normwise(got[i, c], want, f"{kind} column {c}", d.H)
+    with pytest.raises(NotImplementedError, match="one right-hand side"):
+        solver.solve(rhs=v, on=x, columns=K).decrement()
+    with pytest.raises(ValueError, match="out must be a float32"):
+        solver.step().decrement(out=wp.zeros(B + 1, dtype=wp.float32, device=DEVICE))
     with pytest.raises(ValueError, match="columns must be a positive int"):
         br.compile(plan, br.Schedule.serial(plan), device=DEVICE, columns=0)
 
