@@ -118,9 +118,11 @@ class IKObjectivePosture(IKObjective):
     """Posture (rest-pose) regularizer: one residual row per dof, ``w_d (q_c(d) - rest_c(d))``.
 
     Args:
-        rest_pose: Rest joint coordinates [m or rad], shape ``[joint_coord_count]`` (copied).
-        weights: Per-dof weights, shape ``[joint_dof_count]`` (copied); zero leaves a dof free. Only
-            one-coordinate joints (revolute, prismatic, D6 axes) can carry a weight.
+        rest_pose: Rest joint coordinates [m or rad], shape ``[joint_coord_count]``; change it between
+            solves with ``set_rest_pose`` (both optimizers read it at every solve).
+        weights: Per-dof weights, shape ``[joint_dof_count]`` (copied: which dofs carry a weight is part
+            of the compiled problem); zero leaves a dof free. Only one-coordinate joints (revolute,
+            prismatic, D6 axes) can carry a weight.
 
     Works with ``IKOptimizerLM`` (analytic and autodiff Jacobians) and ``IKOptimizerBranch``.
     """
@@ -136,6 +138,17 @@ class IKObjectivePosture(IKObjective):
             raise ValueError(f"IKObjectivePosture: posture_weights must be finite and >= 0; dofs {bad.tolist()} are not")
         self.n_dofs = len(self.weights)
         self.e_array = None
+
+    def set_rest_pose(self, rest_pose) -> None:
+        """New rest coordinates (``[joint_coord_count]``, finite), used from the next solve on."""
+        rest = np.array(_host(rest_pose), dtype=np.float32).reshape(-1)
+        if rest.shape != self.rest_pose.shape:
+            raise ValueError(f"IKObjectivePosture.set_rest_pose: {rest.size} coordinates; the objective has {self.rest_pose.size}")
+        if not np.all(np.isfinite(rest)):
+            raise ValueError(f"IKObjectivePosture.set_rest_pose: non-finite entries at coordinates {np.flatnonzero(~np.isfinite(rest)).tolist()}")
+        self.rest_pose = rest
+        if getattr(self, "_rest", None) is not None:
+            self._rest.assign(rest)
 
     def residual_dim(self) -> int:
         return self.n_dofs
@@ -462,6 +475,17 @@ def _refresh_kinematics(
 
 
 @wp.kernel
+def _gather_rest(rest_pose: wp.array(dtype=wp.float32), coord: wp.array(dtype=wp.int32), item: wp.array(dtype=wp.int32),
+                 term: wp.array(dtype=wp.int32), item_a: wp.array(dtype=wp.float32), term_rest: wp.array(dtype=wp.float32)):
+    """A posture objective's rest coordinates into its residual items and its term (``term`` -1: locked dof)."""
+    j = wp.tid()
+    r = rest_pose[coord[j]]
+    item_a[item[j]] = r
+    if term[j] >= 0:
+        term_rest[term[j]] = r
+
+
+@wp.kernel
 def _gather_positions(src: wp.array(dtype=wp.vec3), problem: wp.array(dtype=wp.int32), first: int, stride: int,
                       out: wp.array(dtype=wp.vec3)):
     i = wp.tid()
@@ -623,6 +647,7 @@ class IKOptimizerBranch(IKOptimizerLM):
         # Position and rotation objectives: one term per group of objectives on distinct links; each
         # group's targets are a contiguous (B, E) block of one flat array, gathered per step.
         self._gathers = []
+        self._rest_gathers = []  # posture objectives: (objective, coordinate, item, term index per weighted dof, term rest)
         flat = {}
         for kind, cls in ((0, IKObjectivePosition), (1, IKObjectiveRotation)):
             objs = [(k, o) for k, o in enumerate(self.objectives) if isinstance(o, cls)]
@@ -674,15 +699,22 @@ class IKOptimizerBranch(IKOptimizerLM):
                              hi=hi[solved].astype(np.float32), weight=float(o.weight), name=f"limit{k}")
             elif isinstance(o, IKObjectivePosture):
                 dofs = [d for d in range(full.n_dofs) if o.weights[d] != 0]
+                item_of = {}
                 for d in range(full.n_dofs):
                     if d in dofs:
+                        item_of[d] = len(items["kind"])
                         item(3, self.residual_offsets[k] + d, o.weights[d], dof=d, a=o.rest_pose[dof_coord[d]])
                     else:
                         item(4, self.residual_offsets[k] + d, 0.0, dof=d)
                 solved = [d for d in dofs if full_to_red[d] >= 0]
-                if solved:
-                    prob.add(posture, d=u.dofs[[int(full_to_red[d]) for d in solved]], rest=o.rest_pose[dof_coord[solved]],
+                rest = wp.array(o.rest_pose[dof_coord[solved]] if solved else np.zeros(1, np.float32), dtype=wp.float32, device=dev)
+                if solved:  # the rest pose by reference: gathered from the objective at every solve
+                    prob.add(posture, d=u.dofs[[int(full_to_red[d]) for d in solved]], rest=rest,
                              weight=o.weights[solved], name=f"posture{k}")
+                if dofs:
+                    term_of = {d: j for j, d in enumerate(solved)}
+                    self._rest_gathers.append((o, *(wp.array(np.asarray(v, np.int32), dtype=wp.int32, device=dev) for v in (
+                        [dof_coord[d] for d in dofs], [item_of[d] for d in dofs], [term_of.get(d, -1) for d in dofs])), rest))
         prob.add(br.damping(u, weight=br.per_instance(self.lambda_values)), name="damping")
 
         self._items = _Items()
@@ -758,9 +790,14 @@ class IKOptimizerBranch(IKOptimizerLM):
                   inputs=[work, dof_word, y_word, self._full_to_red, lambda_values], outputs=[dq_dof, pred_reduction])
 
     def _gather_targets(self) -> None:
+        """The objectives' current targets per row, and posture rest poses, into the arrays the residual
+        kernel and the solver's terms read."""
         for kernel, src, first, stride in self._gathers:
             wp.launch(kernel, dim=self.n_batch, device=self.device, inputs=[src, self.problem_idx, first, stride],
                       outputs=[self._tgt_pos if kernel is _gather_positions else self._tgt_rot])
+        for o, coord, item_index, term_index, rest in self._rest_gathers:
+            wp.launch(_gather_rest, dim=coord.shape[0], device=self.device, inputs=[o._rest, coord, item_index, term_index],
+                      outputs=[self._items.a, rest])
 
 
 # -- multi-start solving --------------------------------------------------------------------------

@@ -268,6 +268,36 @@ def test_posture_pulls_redundant_joints_to_rest():
     assert passed, why
 
 
+def test_posture_rest_pose_is_read_at_every_solve():
+    """set_rest_pose between solves: both solvers then give what a solver built with the new rest pose
+    gives (same starts), and the wrist follows the new rest pose."""
+    loaded = _robot("ur10")
+    model = loaded.model
+    rng = np.random.default_rng()
+    n = 2
+    wrist = [3, 4, 5]
+    rest_a, rest_b = _random_pose(model, rng, 2)
+    q_t = _random_pose(model, rng, n)
+    links = ["wrist_3_link"]
+    pos, _ = _targets(model, links, q_t)
+    weights = np.zeros(model.joint_dof_count, np.float32)
+    weights[wrist] = 0.05
+    common = {"sampler": "uniform", "rng_seed": int(rng.integers(1 << 30)), "posture_weights": weights}
+    q0 = np.tile(model.joint_q.numpy(), (n, 1))
+    for solver in ("branch", "native"):
+        first = ik.solve(model, links, pos, solver=solver, rest_pose=rest_a, **common)
+        ms = first.solver
+        posture = next(o for o in ms.objectives if isinstance(o, ik.IKObjectivePosture))
+        posture.set_rest_pose(rest_b)
+        ms.reset()  # the sampler back to rng_seed: the fresh solver's starts
+        again = ms.solve(q0).numpy().copy()
+        fresh = ik.solve(model, links, pos, solver=solver, rest_pose=rest_b, **common).joint_q
+        np.testing.assert_allclose(again, fresh, rtol=1e-5, atol=1e-6, err_msg=solver)
+        assert np.abs(again[:, wrist] - rest_b[wrist]).max() < np.abs(first.joint_q[:, wrist] - rest_b[wrist]).max(), solver
+    with pytest.raises(ValueError, match="non-finite"):
+        posture.set_rest_pose(np.full_like(rest_b, np.nan))
+
+
 def test_locked_joints_never_move_with_17_starts():
     """Locked joints (by name and by index) are held exactly through 17-start uniform sampling, for both
     solvers; the other joints still reach the targets."""
