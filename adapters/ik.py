@@ -355,8 +355,8 @@ def default_configuration(n_dofs: int, n_batch: int) -> tuple[str, str, bool]:
 @wp.struct
 class _Items:
     """Residual items of Newton's residual vector, one per position/rotation objective and per
-    limited or posture-weighted dof (``kind`` 0, 1, 2, 3), and a zero item (4) on every other row of a
-    limit or posture objective, so that one launch writes the whole residual vector."""
+    limited or posture-weighted dof (``kind`` 0, 1, 2, 3), and a zero item (4) on every row no other
+    item writes, so that one launch writes the whole residual vector."""
 
     kind: wp.array(dtype=wp.int32)
     row: wp.array(dtype=wp.int32)  # first row in Newton's residual vector
@@ -617,6 +617,7 @@ class IKOptimizerBranch(IKOptimizerLM):
         super().__init__(model, n_batch, objectives, lambda_initial, IKJacobianType.ANALYTIC, lambda_factor,
                          lambda_min, lambda_max, rho_min, problem_idx=problem_idx)
         self.order, self.schedule_kind = order, schedule
+        self._iteration = 0  # of the LM iteration running (_step), for the kinematics refresh
         self.jacobian = wp.zeros((n_batch, 1, 1), dtype=wp.float32, device=self.device)  # never formed
         self._build(full, robot, red_to_full, schedule_options or {})
 
@@ -627,7 +628,6 @@ class IKOptimizerBranch(IKOptimizerLM):
         full_to_red = np.full(full.n_dofs, -1, np.int32)
         full_to_red[red_to_full] = np.arange(n_red, dtype=np.int32)
         dof_coord = dof_coordinates(self.model)
-        self._red_to_full = wp.array(red_to_full, dtype=wp.int32, device=dev)
         self._full_to_red = wp.array(full_to_red, dtype=wp.int32, device=dev)
         self._dof_coord = wp.array(dof_coord, dtype=wp.int32, device=dev)
         self._q_red = wp.zeros((B, n_red), dtype=wp.float32, device=dev)
@@ -688,11 +688,8 @@ class IKOptimizerBranch(IKOptimizerLM):
             if isinstance(o, IKObjectiveJointLimit):
                 lo, hi = o.joint_limit_lower.numpy(), o.joint_limit_upper.numpy()
                 dofs = [d for d in range(full.n_dofs) if dof_coord[d] >= 0 and hi[d] - lo[d] <= _NO_LIMIT_SPAN]
-                for d in range(full.n_dofs):
-                    if d in dofs:
-                        item(2, self.residual_offsets[k] + d, o.weight, dof=d, a=lo[d], b=hi[d])
-                    else:
-                        item(4, self.residual_offsets[k] + d, 0.0, dof=d)
+                for d in dofs:
+                    item(2, self.residual_offsets[k] + d, o.weight, dof=d, a=lo[d], b=hi[d])
                 solved = [d for d in dofs if full_to_red[d] >= 0]
                 if solved:
                     prob.add(limit_newton, d=u.dofs[[int(full_to_red[d]) for d in solved]], lo=lo[solved].astype(np.float32),
@@ -700,12 +697,9 @@ class IKOptimizerBranch(IKOptimizerLM):
             elif isinstance(o, IKObjectivePosture):
                 dofs = [d for d in range(full.n_dofs) if o.weights[d] != 0]
                 item_of = {}
-                for d in range(full.n_dofs):
-                    if d in dofs:
-                        item_of[d] = len(items["kind"])
-                        item(3, self.residual_offsets[k] + d, o.weights[d], dof=d, a=o.rest_pose[dof_coord[d]])
-                    else:
-                        item(4, self.residual_offsets[k] + d, 0.0, dof=d)
+                for d in dofs:
+                    item_of[d] = len(items["kind"])
+                    item(3, self.residual_offsets[k] + d, o.weights[d], dof=d, a=o.rest_pose[dof_coord[d]])
                 solved = [d for d in dofs if full_to_red[d] >= 0]
                 rest = wp.array(o.rest_pose[dof_coord[solved]] if solved else np.zeros(1, np.float32), dtype=wp.float32, device=dev)
                 if solved:  # the rest pose by reference: gathered from the objective at every solve
@@ -716,6 +710,12 @@ class IKOptimizerBranch(IKOptimizerLM):
                     self._rest_gathers.append((o, *(wp.array(np.asarray(v, np.int32), dtype=wp.int32, device=dev) for v in (
                         [dof_coord[d] for d in dofs], [item_of[d] for d in dofs], [term_of.get(d, -1) for d in dofs])), rest))
         prob.add(br.damping(u, weight=br.per_instance(self.lambda_values)), name="damping")
+        # a zero item on every row no objective item writes (unlimited or unweighted dofs), so that the
+        # residual kernel writes Newton's whole vector and needs no zero fill
+        written = {r + j for kind, r in zip(items["kind"], items["row"]) for j in range(3 if kind < 2 else 1)}
+        for r in range(self.n_residuals):
+            if r not in written:
+                item(4, r, 0.0)
 
         self._items = _Items()
         for name, dtype in (("kind", wp.int32), ("row", wp.int32), ("body", wp.int32), ("dof", wp.int32), ("coord", wp.int32),
@@ -724,8 +724,6 @@ class IKOptimizerBranch(IKOptimizerLM):
             vals = items[name] or [{"point": (0.0, 0.0, 0.0), "frame": (0.0, 0.0, 0.0, 1.0)}.get(name, 0)]
             setattr(self._items, name, wp.array(np.asarray(vals, dtype=np.int32 if dtype is wp.int32 else np.float32), dtype=dtype, device=dev))
         self._n_items = len(items["kind"])
-        rows = [r + j for kind, r in zip(items["kind"], items["row"]) for j in range(3 if kind < 2 else 1)]
-        self._rows_covered = len(set(rows)) == len(rows) == self.n_residuals  # every row written: no zero fill
         self.problem, self.u, self.x = prob, u, x
         self.plan = br.plan(prob, getattr(br.order, self.order)(u))
         sched = getattr(br.Schedule, self.schedule_kind)(self.plan, **schedule_options)
@@ -734,12 +732,12 @@ class IKOptimizerBranch(IKOptimizerLM):
     # -- overrides ---------------------------------------------------------------------------------
     def step(self, joint_q_in, joint_q_out, iterations: int = 10, step_size: float = 1.0) -> None:
         """``IKOptimizerLM.step``, after gathering the objectives' current targets per row."""
-        self._gather_targets()
+        self._gather_objective_values()
         super().step(joint_q_in, joint_q_out, iterations=iterations, step_size=step_size)
 
     def compute_costs(self, joint_q):
         """``IKOptimizerLM.compute_costs``, after gathering the objectives' current targets per row."""
-        self._gather_targets()
+        self._gather_objective_values()
         return super().compute_costs(joint_q)
 
     def _step(self, joint_q, step_size: float = 1.0, iteration: int = 0) -> None:
@@ -754,9 +752,7 @@ class IKOptimizerBranch(IKOptimizerLM):
         proposed = ctx.residuals.ptr == self.residuals_proposed.ptr
         body_q = self._body_q_proposed if proposed else self.body_q
         self._fk_two_pass(self.model, ctx.joint_q, body_q, ctx.fk_X_local, ctx.joint_q.shape[0])
-        if not self._rows_covered:
-            ctx.residuals.zero_()
-        if self._n_items:
+        if self._n_items:  # the items cover every row
             wp.launch(_residuals_kernel, dim=(ctx.joint_q.shape[0], self._n_items), device=self.device,
                       inputs=[self._items, body_q, ctx.joint_q, self._tgt_pos, self._tgt_rot],
                       outputs=[ctx.residuals])
@@ -770,13 +766,12 @@ class IKOptimizerBranch(IKOptimizerLM):
         Iteration 0 follows the residual evaluation at ``ctx.joint_q``, so ``body_q`` is current; later
         iterations take each row's poses from the proposed step's FK where that step was accepted."""
         m = self.model
-        select = 0 if getattr(self, "_iteration", 0) == 0 else 1
+        select = 0 if self._iteration == 0 else 1
         wp.launch(_refresh_kinematics, dim=(ctx.joint_q.shape[0], m.joint_count), device=self.device,
                   inputs=[select, self.accept_flags, self._body_q_proposed, m.joint_type, m.joint_parent, m.joint_child,
                           m.joint_q_start, m.joint_qd_start, m.joint_axis, m.joint_dof_dim, m.joint_X_p, ctx.joint_q,
                           self._full_to_red, self._dof_coord],
                   outputs=[self.body_q, self.joint_S_s, self._q_red, self._S_red])
-        self._joint_q_lin = ctx.joint_q  # the coordinates of this linearization
         self.solver.linearize()
         return ctx.jacobian_out
 
@@ -789,7 +784,7 @@ class IKOptimizerBranch(IKOptimizerLM):
         wp.launch(_finish_step, dim=self.n_batch, device=self.device,
                   inputs=[work, dof_word, y_word, self._full_to_red, lambda_values], outputs=[dq_dof, pred_reduction])
 
-    def _gather_targets(self) -> None:
+    def _gather_objective_values(self) -> None:
         """The objectives' current targets per row, and posture rest poses, into the arrays the residual
         kernel and the solver's terms read."""
         for kernel, src, first, stride in self._gathers:

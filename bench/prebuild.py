@@ -42,17 +42,14 @@ def recorded_launches(found: dict):
     def block(module, block_dim):  # the CPU runs block_dim 1 where CUDA takes the module's default
         return block_dim if block_dim not in (None, 1) else module.options.get("block_dim", DEFAULT_BLOCK_DIM)
 
-    def launch(kernel, dim, *args, block_dim=None, **kwargs):
-        found[id(kernel.module), block(kernel.module, block_dim)] = kernel.module
-
-    def launch_tiled(kernel, *args, block_dim=None, **kwargs):  # the block size as asked, before the CPU's 1
+    def launch(kernel, *args, block_dim=None, **kwargs):  # wp.launch and wp.launch_tiled: the block size as asked
         found[id(kernel.module), block(kernel.module, block_dim)] = kernel.module
 
     def load(self, device=None, block_dim=None, *args, **kwargs):
         found[id(self), block(self, block_dim)] = self
 
     wpc.launch = wp.launch = launch
-    wpc.launch_tiled = wp.launch_tiled = launch_tiled
+    wpc.launch_tiled = wp.launch_tiled = launch
     wpc.Module.load = load
     try:
         yield

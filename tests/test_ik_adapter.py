@@ -192,13 +192,13 @@ def test_refreshed_kinematics_are_fk_at_the_current_coordinates():
     seen, decisions = [], []
     linearize = opt.solver.linearize
 
-    def check():
-        q = opt._joint_q_lin
+    _, red = ik.reduced_articulation(ik.br.Articulation.from_newton(model), opt.locked_bodies)
+
+    def check():  # at every linearization; q (below) is the optimizer's coordinates, updated in place
         native._fk_two_pass(model, q, native.body_q, native.X_local, n)
         native._compute_motion_subspace(joint_q_in=q, body_q=native.body_q, joint_S_s_out=native.joint_S_s)
         np.testing.assert_array_equal(opt.body_q.numpy(), native.body_q.numpy())
         np.testing.assert_array_equal(opt.joint_S_s.numpy(), native.joint_S_s.numpy())
-        red = opt._red_to_full.numpy()
         np.testing.assert_array_equal(opt._S_red.numpy(), native.joint_S_s.numpy()[:, red])
         np.testing.assert_array_equal(opt._q_red.numpy(), q.numpy()[:, ik.dof_coordinates(model)[red]])
         seen.append(opt.accept_flags.numpy().copy())

@@ -75,16 +75,19 @@ def build_problem(robot, B, T, rng, ees, damping=0.5, frame_change=False):
 
 
 def oracle_steps(solver, u):
-    """Per instance: the oracle's step as a (frames, n_dofs) array (None if H is not PD), and cond(H)."""
+    """Per instance: the oracle's step as a (frames, n_dofs) array (None if H is not PD), cond(H), and
+    the decrement g^T H^-1 g (None if H is not PD)."""
     sym = solver.plan.symbolic
     robot = u.robot
-    out, conds = [], []
+    out, conds, decs = [], [], []
     for i in range(solver.B):
         d = oracle.of_solver(solver, i)
         conds.append(np.linalg.cond(d.H))
         if not d.is_positive_definite():
             out.append(None)
+            decs.append(None)
             continue
+        decs.append(float(d.g @ np.linalg.solve(d.H, d.g)))
         z = d.step()
         steps = np.zeros((u.n_frames, robot.n_dofs))
         for t in range(u.n_frames):
@@ -93,10 +96,12 @@ def oracle_steps(solver, u):
                     s0 = robot.dof_start[b]
                     steps[t, s0 : s0 + robot.dof_width[b]] = d.block(z, sym.block_id(u, b, t))
         out.append(steps)
-    return out, conds
+    return out, conds, decs
 
 
-def run_poisoned(solver, u):
+def run_poisoned(solver, u, decrement=None):
+    """Linearize and step with NaN-poisoned workspace and outputs; the step's dofs ``(B, frames, n_dofs)``
+    (checked against ``Step.dof_words``), and ``Step.decrement`` into ``decrement`` if given."""
     solver.work.fill_(float("nan"))
     solver.flags.fill_(7)
     shape = (solver.B,) + ((u.frames,) if u.frames else ()) + (u.robot.n_dofs,)
@@ -107,7 +112,8 @@ def run_poisoned(solver, u):
     got = out.numpy().reshape(solver.B, u.n_frames, u.robot.n_dofs)
     work, table = step.dof_words(u)  # the same step read in place
     np.testing.assert_array_equal(work.numpy()[:, table.numpy()], got.reshape(solver.B, -1))
-    solver.last_decrement = step.decrement(out=wp.full(solver.B, float("nan"), dtype=wp.float32, device=DEVICE)).numpy()
+    if decrement is not None:
+        step.decrement(out=decrement)
     return got
 
 
@@ -123,20 +129,20 @@ def check_against_oracle(prob, u, a, damping, order):
     results = {}
     for kind, specialize in VARIANTS:
         solver = compile_variant(plan, kind, specialize)
-        got = run_poisoned(solver, u)
+        decrement = wp.full(solver.B, float("nan"), dtype=wp.float32, device=DEVICE)
+        got = run_poisoned(solver, u, decrement)
+        dec = decrement.numpy().copy()
         flags = solver.flags.numpy()
         assert set(np.unique(flags)) <= {0, 1}, "every pivot flag written"
-        want, conds = oracle_steps(solver, u)
+        want, conds, want_decs = oracle_steps(solver, u)
         for i, w in enumerate(want):
             assert w is not None, f"oracle H not positive definite (cond {conds[i]:.3g})"
             assert np.all(np.isfinite(got[i])), f"{kind}: unwritten or non-finite output"
             err = np.abs(got[i] - w).max() / max(np.abs(w).max(), 1e-12)
             assert err < 1e-4, f"{order.describe()} / {kind} (specialize={specialize}): relative error {err:.3g} (cond(H) {conds[i]:.3g})"
             assert not flags[i].any()
-            d = oracle.of_solver(solver, i)
-            want_dec = float(d.g @ np.linalg.solve(d.H, d.g))  # g^T H^-1 g = |L^-1 g|^2
-            assert abs(solver.last_decrement[i] - want_dec) <= 1e-4 * want_dec + 1e-7, (
-                f"{kind} (specialize={specialize}): decrement {solver.last_decrement[i]:.6g}, oracle {want_dec:.6g}")
+            assert abs(dec[i] - want_decs[i]) <= 1e-4 * want_decs[i] + 1e-7, (  # g^T H^-1 g = |L^-1 g|^2
+                f"{kind} (specialize={specialize}): decrement {dec[i]:.6g}, oracle {want_decs[i]:.6g}")
         results[kind, specialize] = got
     base = results["serial", False]
     for key in VARIANTS[1:]:  # schedules and variants agree with each other to float32 rounding
@@ -188,7 +194,7 @@ def test_pivot_flags_mark_exactly_the_singular_instances():
     for kind, specialize in VARIANTS:
         solver = compile_variant(plan, kind, specialize)
         run_poisoned(solver, u)
-        want, _ = oracle_steps(solver, u)
+        want, *_ = oracle_steps(solver, u)
         flags = solver.failed()
         assert [w is None for w in want] == [False, True, False]
         assert flags.any(axis=1).tolist() == [False, True, False]
@@ -254,7 +260,7 @@ def test_inertia_problem_with_by_reference_coefficients(order):
     first = run_poisoned(solver, u).copy()
     lam.assign(lam.numpy() * 4.0)
     second = run_poisoned(solver, u)
-    want, _ = oracle_steps(solver, u)
+    want, *_ = oracle_steps(solver, u)
     assert not np.allclose(first, second)
     np.testing.assert_allclose(second[:, 0], np.stack(want)[:, 0], rtol=1e-4, atol=1e-5)
 

@@ -71,9 +71,14 @@ def _type_ref(t, key: str, types: dict) -> str:
     ref = f"{key}:{wp.types.type_repr(t)}"
     name = "_T_" + re.sub(r"\W", "_", ref)
     register(ref, t)
+    _add_alias(types, name, ref)
+    return name
+
+
+def _add_alias(types: dict, name: str, ref: str) -> None:
+    """Record alias ``name`` -> lookup key ``ref``; one alias naming two keys is an error."""
     if types.setdefault(name, ref) != ref:
         raise RuntimeError(f"linearize: type aliases {types[name]!r} and {ref!r} collide as {name}")
-    return name
 
 
 def _lookups(types) -> list[str]:
@@ -261,8 +266,7 @@ def generate_fused(sigs: list[Signature]) -> str:
     types = {}
     for sig in sigs:
         for name, ref in sig.types:
-            if types.setdefault(name, ref) != ref:
-                raise RuntimeError(f"linearize: type aliases {types[name]!r} and {ref!r} collide as {name}")
+            _add_alias(types, name, ref)
     head = list(_HEAD) + _lookups(types.items())
     head += [f'linearize_body_{tag} = lookup("body:{tag}")' for tag in dict.fromkeys(sig.tag for sig in sigs)]
     return "\n".join(head + _kernel("linearize_fused", list(sigs), fused=True)) + "\n"
