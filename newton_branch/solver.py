@@ -226,7 +226,7 @@ class Solver:
         for launch in self.schedule.launches:
             wp.launch(fronts.up_kernel, dim=self.B * len(launch), device=self.device,
                       inputs=[self.tables, self.work, self.flags, self._X, self._S, inject, rhs_in, self._group_start,
-                              self._group_fronts, launch[0], len(launch), int(refactor)])
+                              self._group_fronts, launch[0], int(refactor)])
 
     def _fused(self, inject, rhs_in, refactor: bool):
         if self._special is not None:
@@ -273,8 +273,7 @@ class Solver:
     def _down(self):
         for launch in reversed(self.schedule.launches):
             wp.launch(fronts.down_kernel, dim=self.B * len(launch), device=self.device,
-                      inputs=[self.tables, self.work, self._X, self._S, self._group_start, self._group_fronts,
-                              launch[0], len(launch)])
+                      inputs=[self.tables, self.work, self._X, self._S, self._group_start, self._group_fronts, launch[0]])
 
     def _front_kernel_names(self) -> list[str]:
         if self._special is not None:

@@ -343,9 +343,11 @@ def _front_up(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.arra
 
 
 @wp.func
-def _worker(tid: int, first_group: int, n_groups: int):
-    """Thread ``tid`` of a launch over ``n_groups`` groups: (instance, group)."""
-    return tid // n_groups, first_group + tid % n_groups
+def _worker(tid: int, n_instances: int, first_group: int):
+    """Thread ``tid`` of a launch over groups ``first_group ..``: (instance, group). Instances vary
+    fastest, so a warp runs one group (no divergence) over consecutive instances, whose words are
+    adjacent in the instance-minor workspace (coalesced)."""
+    return tid % n_instances, first_group + tid // n_instances
 
 
 @wp.kernel
@@ -353,10 +355,10 @@ def up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.arra
               X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
               inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
               group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
-              first_group: int, n_groups: int, refactor: int):
-    """Upward phase of the groups ``first_group .. + n_groups``: assemble and factor every front (if
+              first_group: int, refactor: int):
+    """Upward phase of the launch's groups ``first_group ..`` (``dim = B x groups``): assemble and factor every front (if
     ``refactor``; else keep its factors), assemble its right-hand side and sweep up."""
-    i, g = _worker(wp.tid(), first_group, n_groups)
+    i, g = _worker(wp.tid(), work.shape[0], first_group)
     for k in range(group_start[g], group_start[g + 1]):
         _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor)
 
@@ -365,9 +367,9 @@ def up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.arra
 def down_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32),
                 X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
                 group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
-                first_group: int, n_groups: int):
+                first_group: int):
     """Downward sweep and recoveries of the groups' fronts, parents first."""
-    i, g = _worker(wp.tid(), first_group, n_groups)
+    i, g = _worker(wp.tid(), work.shape[0], first_group)
     start = group_start[g]
     end = group_start[g + 1]
     for kk in range(end - start):
