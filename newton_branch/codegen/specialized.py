@@ -168,17 +168,29 @@ class _Emitter:
             if kind == SOURCE_MESSAGE and s < t["front_src"][n_fronts]:
                 self.sends.add(self.child_of_c[t["src_h"][s]])
         self.classes = sorted({(self.ne[f], self.ns[f]) for f in self.order})
+        self.s_widths = set()  # widths d of the exact-shape S_b factors (_s{d}) the text uses
 
     # -- pieces ------------------------------------------------------------------------------
     def _chain(self, e: int) -> str:
+        """``E = F_1 ... F_k`` of entry ``e`` at its exact shape, ``6 x entry_k``: an ``S_b`` factor is
+        ``6 x d`` (``_s{d}``), so a one-dof joint costs a column, not a padded 6x6 product. A chain
+        whose ``S_b`` is not its last factor, or that is wider than the entry, keeps the padded form."""
         t = self.T
         c = t["entry_chain"][e]
         fr = t["entry_frame"][e]
+        ks = range(t["chain_start"][c], t["chain_start"][c + 1])
+        kinds = [t["factor_kind"][k] for k in ks]
+        exact = all(kind == FACTOR_X for kind in kinds[:-1])
+        width = 6 if not kinds or kinds[-1] == FACTOR_X else t["factor_d"][ks[-1]]
+        exact = exact and width == t["entry_k"][e]
         factors = []
-        for k in range(t["chain_start"][c], t["chain_start"][c + 1]):
+        for k in ks:
             b = t["factor_body"][k]
             if t["factor_kind"][k] == FACTOR_X:
                 factors.append(f"X[i, {fr}, {b}]")
+            elif exact:
+                self.s_widths.add(t["factor_d"][k])
+                factors.append(f"_s{t['factor_d'][k]}(S, i, {fr}, {t['factor_dof'][k]})")
             else:
                 factors.append(f"_s_cols(S, i, {fr}, {t['factor_dof'][k]}, {t['factor_d'][k]})")
         return " @ ".join(factors) if factors else _IDENTITY
@@ -237,8 +249,11 @@ class _Emitter:
             L.append(f"{ind}for r in range({w}):")
             L.append(f"{ind}    for c in range({w}):")
             L.append(f"{ind}        Hs[r, c] = work[i, {self.T['src_h'][s]} + r * {w} + c]")
-        for ea, la, ra, ka, ca, cha in entries:
-            for eb, lb, rb, kb, cb, chb in entries:
+        for a, (ea, la, ra, ka, ca, cha) in enumerate(entries):
+            for b, (eb, lb, rb, kb, cb, chb) in enumerate(entries):
+                small = (cha or chb) and ra <= 6 and rb <= 6
+                if small and b < a:
+                    continue  # added as the transpose of pair (b, a): H is symmetric
                 if not (cha or chb):
                     if diag:
                         self._diagonal(L, s, la, ka, lb, kb, f"A{f}", ca, cb, "+=", ind)
@@ -247,13 +262,16 @@ class _Emitter:
                     L.append(f"{ind}    for q in range({kb}):")
                     L.append(f"{ind}        A{f}[{ca} + p, {cb} + q] += {self._h(s, f'{la} + p', f'{lb} + q', held)}")
                     continue
-                if ra <= 6 and rb <= 6:
+                if small:  # E_a^T H_ab E_b at exact shapes (k_a x 6)(6 x 6)(6 x k_b)
                     self._hab(L, s, la, ra, lb, rb, held, ind)
-                    lhs = f"wp.transpose({E[ea]}) @ Hab" if cha else "Hab"
-                    L.append(f"{ind}Mab = {lhs} @ {E[eb]}" if chb else f"{ind}Mab = {lhs}")
+                    rhs = f"(Hab @ {E[eb]})" if chb else "Hab"
+                    M = f"M_{ka if cha else 6}_{kb if chb else 6}"  # one name per shape (Warp's SSA keeps a name's type)
+                    L.append(f"{ind}{M} = wp.transpose({E[ea]}) @ {rhs}" if cha else f"{ind}{M} = {rhs}")
                     L.append(f"{ind}for p in range({ka}):")
                     L.append(f"{ind}    for q in range({kb}):")
-                    L.append(f"{ind}        A{f}[{ca} + p, {cb} + q] += Mab[p, q]")
+                    L.append(f"{ind}        A{f}[{ca} + p, {cb} + q] += {M}[p, q]")
+                    if b > a:
+                        L.append(f"{ind}        A{f}[{cb} + q, {ca} + p] += {M}[p, q]")
                     continue
                 # a chained entry against an unchained one wider than 6: sum over the slot rows
                 L.append(f"{ind}for p in range({ka}):")
@@ -289,9 +307,9 @@ class _Emitter:
                     L.append(f"{ind}if inject[{sidx}] >= 0:")
                     L.append(f"{ind}    for r in range({ra}):")
                     L.append(f"{ind}        gv[r] += rhs_in[i, inject[{sidx}] + {la} + r]")
-                L.append(f"{ind}tv = wp.transpose({E[ea]}) * gv")
+                L.append(f"{ind}tv{ka} = wp.transpose({E[ea]}) * gv")
                 L.append(f"{ind}for p in range({ka}):")
-                L.append(f"{ind}    h{f}[{ca} + p] += tv[p]")
+                L.append(f"{ind}    h{f}[{ca} + p] += tv{ka}[p]")
                 continue
             if cha:
                 terms = ([g] if g is not None else []) + ([f"wp.where(inject[{sidx}] >= 0, rhs_in[i, wp.max(inject[{sidx}], 0) + {la} + r], 0.0)"] if inj else [])
@@ -315,12 +333,15 @@ class _Emitter:
         n, c = ne + ns, f"{ne}_{ns}"
         srcs = range(t["front_src"][f], t["front_src"][f + 1])
         L.append(f"{ind}# front {f}: (n_e {ne}; n_s {ns}), {len(srcs)} sources")
-        E = {}
+        E, names = {}, {}  # entry -> its chain's register; chain text -> register (equal chains share one)
         for s in srcs:
             for e, *_rest, chained in self._entries(s):
                 if chained:
-                    E[e] = f"E{e}"
-                    L.append(f"{ind}E{e} = {self._chain(e)}")
+                    text = self._chain(e)
+                    if text not in names:
+                        names[text] = f"E{e}"
+                        L.append(f"{ind}E{e} = {text}")
+                    E[e] = names[text]
         if refactor:
             L.append(f"{ind}A{f} = _M{n}()")
             for s in srcs:
@@ -368,6 +389,27 @@ class _Emitter:
     # -- module ------------------------------------------------------------------------------
     def text(self) -> str:
         has_x = bool(self.T["has_x"])
+        args = ("work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix), "
+                "S: wp.array3d(dtype=wp.spatial_vector)")
+        body = ["", "", "@wp.kernel", f"def step_kernel({args}, flags: wp.array2d(dtype=wp.int32)):",
+                '    """Serial schedule, this plan only: every front assembled, factored and swept up, then down."""',
+                "    i = wp.tid()"]
+        for f in self.order:
+            self._front_up(body, f, refactor=True)
+        for f in reversed(self.order):
+            self._front_down(body, f, has_x)
+        body += ["", "", "@wp.kernel",
+                 f"def resolve_kernel({args}, inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32)):",
+                 '    """Right-hand sides only (with A^T v injected) on the stored factors, up then down."""',
+                 "    i = wp.tid()"]
+        for f in self.order:
+            self._front_up(body, f, refactor=False)
+        for f in reversed(self.order):
+            self._front_down(body, f, has_x)
+        return "\n".join(self._head() + body) + "\n"
+
+    def _head(self) -> list[str]:
+        """Imports, module options, the register types and the helpers the body (emitted first) uses."""
         sizes = set()
         for ne, ns in self.classes:
             sizes |= {ne, ne + ns} | ({ns} if ns else set())
@@ -376,6 +418,8 @@ class _Emitter:
         for n in sorted(sizes):
             head.append(f"_M{n} = wp.types.matrix(shape=({n}, {n}), dtype=wp.float32)")
             head.append(f"_V{n} = wp.types.vector(length={n}, dtype=wp.float32)")
+        for d in sorted(self.s_widths - {6}):
+            head.append(f"_E{d} = wp.types.matrix(shape=(6, {d}), dtype=wp.float32)")
         head.append('''
 
 @wp.func
@@ -396,26 +440,23 @@ def _twist(work: wp.array2d(dtype=wp.float32), i: int, o: int) -> wp.spatial_vec
         x[r] = work[i, o + r]
     return x
 ''')
+        for d in sorted(self.s_widths):
+            t = "wp.spatial_matrix" if d == 6 else f"_E{d}"
+            head.append(f'''
+
+@wp.func
+def _s{d}(S: wp.array3d(dtype=wp.spatial_vector), i: int, fr: int, dof: int) -> {t}:
+    """S_b of a {d}-dof joint, 6 x {d}."""
+    F = {t}()
+    for j in range({d}):
+        col = S[i, fr, dof + j]
+        for r in range(6):
+            F[r, j] = col[r]
+    return F
+''')
         for ne, ns in self.classes:
             head.extend(_class_funcs(ne, ns))
-        args = ("work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix), "
-                "S: wp.array3d(dtype=wp.spatial_vector)")
-        body = ["", "", "@wp.kernel", f"def step_kernel({args}, flags: wp.array2d(dtype=wp.int32)):",
-                '    """Serial schedule, this plan only: every front assembled, factored and swept up, then down."""',
-                "    i = wp.tid()"]
-        for f in self.order:
-            self._front_up(body, f, refactor=True)
-        for f in reversed(self.order):
-            self._front_down(body, f, has_x)
-        body += ["", "", "@wp.kernel",
-                 f"def resolve_kernel({args}, inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32)):",
-                 '    """Right-hand sides only (with A^T v injected) on the stored factors, up then down."""',
-                 "    i = wp.tid()"]
-        for f in self.order:
-            self._front_up(body, f, refactor=False)
-        for f in reversed(self.order):
-            self._front_down(body, f, has_x)
-        return "\n".join(head + body) + "\n"
+        return head
 
 
 def serial_module(host_tables: dict, order, name: str = "serial"):
