@@ -329,22 +329,22 @@ def reduced_articulation(full: br.Articulation, locked: Sequence[int]) -> tuple[
     return robot, np.asarray(red_to_full, np.int32)
 
 
-SPECIALIZE_MAX_DOFS = 32  # above this the plan-specialised module takes minutes to compile cold
+SPECIALIZE_MAX_DOFS = 32  # on the CPU, above this the plan-specialised module takes minutes to compile cold
 
 
-def default_configuration(n_dofs: int, n_batch: int) -> tuple[str, str, bool]:
-    """``(order, schedule, specialize)`` by default: the tree plan, under the plan-specialised serial
-    schedule up to ``SPECIALIZE_MAX_DOFS`` solved dofs and the levels schedule above.
+def default_configuration(n_dofs: int, n_batch: int, device=None) -> tuple[str, str, bool]:
+    """``(order, schedule, specialize)`` by default: the tree plan under the plan-specialised serial
+    schedule on CUDA; on the CPU the same up to ``SPECIALIZE_MAX_DOFS`` solved dofs, tree/levels above.
 
-    Measured on an NVIDIA H100 (complete 17-start solves, bench/results/h100/): the specialised serial
-    kernel is the fastest branch configuration in every UR10, FR3 and G1 cell, 3.5-5x faster than the
-    best table-driven schedule on the UR10/FR3 and 5-6x faster than tree/levels on the G1. Its cold
-    CUDA compile grows with the plan (NVRTC for sm_90 on a 2-core CPU, bench/prebuild.py: UR10 9 s,
-    FR3 14 s, G1 29 dofs 156 s, H1 51 dofs over 16 min), so larger robots default to tree/levels, the
-    table-driven winner of the H200 solve map on the H1 and the G1 with hands (one module for every
-    robot, about 10 s cold)."""
+    Measured on an NVIDIA H200 (complete 17-start solves, bench/results/h200/ik.json, seven robots,
+    B = 1 .. 16384): the specialised serial kernel is the fastest branch configuration in every cell,
+    3.4-8.7x faster than tree/levels (UR10 to H1). Its one-time cold compile grows with the plan
+    (NVRTC for sm_90 on a 2-core CPU, bench/prebuild.py: UR10 5 s, G1 30 s, G1 with hands 207 s,
+    H1 255 s; then cached), which pays for itself on CUDA; on the CPU (H1: about 2 min with LLVM)
+    robots above ``SPECIALIZE_MAX_DOFS`` take the table-driven tree/levels module, shared by every
+    robot and about 10 s cold."""
     del n_batch  # one rule for every batch measured so far
-    if n_dofs <= SPECIALIZE_MAX_DOFS:
+    if n_dofs <= SPECIALIZE_MAX_DOFS or wp.get_device(device).is_cuda:
         return "tree", "serial", True
     return "tree", "levels", False
 
@@ -601,7 +601,7 @@ class IKOptimizerBranch(IKOptimizerLM):
         robot, red_to_full = reduced_articulation(full, self.locked_bodies)
         if robot.n_dofs == 0:
             raise ValueError("IKOptimizerBranch: every joint is locked; nothing to solve")
-        d_order, d_schedule, d_specialize = default_configuration(robot.n_dofs, n_batch)
+        d_order, d_schedule, d_specialize = default_configuration(robot.n_dofs, n_batch, model.device)
         if specialize is None:  # the default configuration's, unless a schedule was chosen
             specialize = d_specialize if schedule is None else False
         if schedule is None and specialize:

@@ -391,16 +391,16 @@ class Solver:
                 inputs += [_ints(sl.elements, self.device), _ints(sl.frames, self.device)]
         for n in term.values:
             inputs.append(self._values3(bound.bindings[n], term.annotation(n), ref, f"term {bound.name!r}: argument {n!r}"))
-        self._residual_terms.append(_Launch(kernel, (self.B, E * Ts), inputs))
+        self._residual_terms.append(_Launch(kernel, (E * Ts, self.B), inputs))  # instances vary fastest
 
     def _fuse_residuals(self):
         """``linearize()``'s one launch: the fused kernel over the residual terms bound, in their order."""
         if not self._residual_terms:
             return
         kernel, self.generated["linearize_fused"] = linearize.build_fused(self._residual_signatures)
-        inputs = linearize.fused_inputs(self.work, [(t.inputs, t.dim[1]) for t in self._residual_terms])
-        n = sum(t.dim[1] for t in self._residual_terms)
-        self._residual_launches = [_Launch(kernel, (self.B, n), inputs)]
+        inputs = linearize.fused_inputs(self.work, [(t.inputs, t.dim[0]) for t in self._residual_terms])
+        n = sum(t.dim[0] for t in self._residual_terms)
+        self._residual_launches = [_Launch(kernel, (n, self.B), inputs)]
 
     def _values3(self, value, annotation, ref, what: str):
         """A value argument or weight as a 3-D array ``(B|1, Ts|1, E|1)`` of its type."""
@@ -448,7 +448,7 @@ class Solver:
         firsts = [fi * base + coords[0] if mode else 0 for fi, _, coords in per_src]
         slots = [self.workspace.coefficient_offset[s] for s in range(start, end)]
         widths = [self.plan.symbolic.src_width[s] for s in range(start, end)]
-        self._coefficient_launches.append(_Launch(coefficients.damping_kernel, (B, end - start), [
+        self._coefficient_launches.append(_Launch(coefficients.damping_kernel, (end - start, B), [
             self.work, rows, _ints(slots, self.device), _ints(widths, self.device), _ints(firsts, self.device), mode]))
 
     def _bind_quadratic(self, bound, start: int, end: int):
@@ -470,7 +470,7 @@ class Solver:
             b = (fi * E + e) if n_blocks == Ts * E else (e if n_blocks == E else 0)
             firsts.append(b * w * w)
         slots = [self.workspace.coefficient_offset[s] for s in range(start, end)]
-        self._coefficient_launches.append(_Launch(coefficients.matrix_kernel, (B, end - start), [
+        self._coefficient_launches.append(_Launch(coefficients.matrix_kernel, (end - start, B), [
             self.work, rows, _ints(slots, self.device), _ints([w] * (end - start), self.device), _ints(firsts, self.device)]))
 
     def _build_twist_table(self):

@@ -188,7 +188,7 @@ def test_fused_linearize_is_one_launch_equal_to_the_per_term_kernels(case, monke
     assert len(solver._residual_terms) == len(residuals) >= 3
     assert solver.report()["linearize_launches"] == 1 and "linearize_fused" in solver.generated
     fused = solver._residual_launches[0]
-    assert fused.dim == (solver.B, sum(t.dim[1] for t in solver._residual_terms))
+    assert fused.dim == (sum(t.dim[0] for t in solver._residual_terms), solver.B)
     assert any(m["module"] == fused.kernel.module.name for m in solver.module_loads)
     slot_words = sum(h.size + g.size + r.size for k in residuals for h, g, r in _slots(solver, k))
     real_launch, launched = wp.launch, []

@@ -1,6 +1,7 @@
 """Gather the by-reference coefficients of damping and quadratic terms into their workspace slots.
 
-Run at every ``factor()``, so changing the caller's arrays changes the next factorization without
+Launched with dim ``(sources, B)``: consecutive threads are consecutive instances of one source,
+whose words are adjacent in the instance-minor workspace. Run at every ``factor()``, so changing the caller's arrays changes the next factorization without
 recompiling. Each term reads one float32 array viewed as ``(B or 1, n_values)``: a damping weight
 per coordinate (or per instance), a quadratic matrix per block.
 """
@@ -17,7 +18,7 @@ def damping_kernel(work: wp.array2d(dtype=wp.float32), weight: wp.array2d(dtype=
                    mode: int):
     """``work[i, slot[s] + j] = weight[i, c]`` with ``c`` = 0 (mode 0: one weight), ``first[s] + j``
     (mode 1: per coordinate) or ``first[s]`` (mode 2: per block); row 0 for weights shared by instances."""
-    i, s = wp.tid()
+    s, i = wp.tid()
     ii = i
     if weight.shape[0] == 1:
         ii = 0
@@ -34,7 +35,7 @@ def damping_kernel(work: wp.array2d(dtype=wp.float32), weight: wp.array2d(dtype=
 def matrix_kernel(work: wp.array2d(dtype=wp.float32), M: wp.array2d(dtype=wp.float32),
                   slot: wp.array(dtype=wp.int32), width: wp.array(dtype=wp.int32), first: wp.array(dtype=wp.int32)):
     """``work[i, slot[s] : + w*w] = M[i, first[s] : + w*w]``."""
-    i, s = wp.tid()
+    s, i = wp.tid()
     ii = i
     if M.shape[0] == 1:
         ii = 0

@@ -5,8 +5,8 @@ For a term with sample widths summing to ``W`` and ``R`` rows, the body ``linear
 zero perturbation), evaluates ``r``, takes its rows from in-kernel reverse-mode autodiff (``wp.grad``
 of each row with respect to the perturbations; loops are unrolled, so autodiff is exact) or from the
 term's ``@jacobian``, applies the weight and writes the slot ``J~^T J~ (W x W) | J~^T r~ (W) | r~ (R)``.
-The term's own kernel ``linearize_{tag}`` (dim ``(B, E * Ts)``) calls it once per thread; the fused
-kernel of a solver (``build_fused``) calls every term's body from one launch of dim ``(B, sum E * Ts)``.
+The term's own kernel ``linearize_{tag}`` (dim ``(E * Ts, B)``) calls it once per thread; the fused
+kernel of a solver (``build_fused``) calls every term's body from one launch of dim ``(sum E * Ts, B)``.
 
 Every value argument and the weight arrive as 3-D arrays ``(B or 1, Ts or 1, E or 1)`` of their type,
 broadcast by ``min(index, shape - 1)``: a ``wp.array`` by reference, anything else copied once.
@@ -100,14 +100,16 @@ def signature(residual, sample_kinds: dict, widths: dict, tag: str) -> Signature
 
 
 def _kernel(name: str, sigs: list[Signature], fused: bool) -> list[str]:
-    """Source lines of a kernel ``name`` calling ``linearize_body_{tag}`` of each signature, dim ``(B, n)``.
+    """Source lines of a kernel ``name`` calling ``linearize_body_{tag}`` of each signature, dim ``(n, B)``
+    (instances vary fastest: a warp runs one sample of consecutive instances, whose slot words are
+    adjacent in the instance-minor workspace).
 
     Not ``fused`` (one signature): the term's own arguments; thread ``(i, s)`` runs sample ``s`` (``n = E * Ts``).
     ``fused``: ``work`` once, then per term ``k`` its range end ``t{k}_end`` (exclusive, counted over all
     terms) and its other arguments prefixed ``t{k}_``; thread ``(i, s)`` runs the term whose range holds
     ``s``, at sample ``s`` minus the range's start (``n = t{last}_end``; threads past it do nothing).
     """
-    params, lines, start = [f"work: {_WORK}"], ["    i, s = wp.tid()"], None
+    params, lines, start = [f"work: {_WORK}"], ["    s, i = wp.tid()"], None
     for k, sig in enumerate(sigs):
         p = f"t{k}_" if fused else ""
         own = sig.args[1:]
