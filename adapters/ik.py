@@ -500,6 +500,9 @@ def _gather_rotations(src: wp.array(dtype=wp.vec4), problem: wp.array(dtype=wp.i
     out[first + i * stride] = wp.quat(v[0], v[1], v[2], v[3])
 
 
+FINISH_LANES = 32  # threads per row of _finish_step (one warp)
+
+
 @wp.kernel
 def _finish_step(
     work: wp.array2d(dtype=wp.float32),
@@ -510,14 +513,17 @@ def _finish_step(
     dq: wp.array2d(dtype=wp.float32),
     pred: wp.array(dtype=wp.float32),
 ):
-    """Per row: scatter the solved step (dof ``k`` at ``work[i, dof_word[k]]``, ``Step.dof_words``)
-    into Newton's dof vector (exact zeros on locked dofs), and native's predicted reduction
-    ``0.5 dz^T (lambda dz - g)``. With ``(J^T J + lambda I) dz = -g`` that is
-    ``0.5 (lambda |dz|^2 + g^T H^-1 g)``, and ``g^T H^-1 g = |y|^2`` for the factorization's
-    forward-substitution vector ``y`` (at ``work[i, y_word[k]]``, ``Step.decrement_words``)."""
-    i = wp.tid()
+    """Per row (one block of ``FINISH_LANES`` threads, ``wp.launch_tiled``): scatter the solved step
+    (dof ``k`` at ``work[i, dof_word[k]]``, ``Step.dof_words``) into Newton's dof vector (exact zeros
+    on locked dofs), and native's predicted reduction ``0.5 dz^T (lambda dz - g)``. With
+    ``(J^T J + lambda I) dz = -g`` that is ``0.5 (lambda |dz|^2 + g^T H^-1 g)``, and
+    ``g^T H^-1 g = |y|^2`` for the factorization's forward-substitution vector ``y`` (at
+    ``work[i, y_word[k]]``, ``Step.decrement_words``). The lanes split the words and sum with one
+    block reduction, so a row waits for about one load instead of one per word."""
+    i, lane = wp.tid()
+    lanes = wp.block_dim()  # 1 on the CPU
     sq = wp.float32(0.0)
-    for d in range(full_to_red.shape[0]):
+    for d in range(lane, full_to_red.shape[0], lanes):
         k = full_to_red[d]
         v = wp.float32(0.0)
         if k >= 0:
@@ -525,10 +531,12 @@ def _finish_step(
         dq[i, d] = v
         sq += v * v
     dec = wp.float32(0.0)
-    for k in range(y_word.shape[0]):
+    for k in range(lane, y_word.shape[0], lanes):
         y = work[i, y_word[k]]
         dec += y * y
-    pred[i] = 0.5 * (lam[i] * sq + dec)
+    total = wp.tile_sum(wp.tile(0.5 * (lam[i] * sq + dec)))
+    if lane == 0:
+        pred[i] = wp.tile_extract(total, 0)
 
 
 # -- the optimizer --------------------------------------------------------------------------------
@@ -781,8 +789,8 @@ class IKOptimizerBranch(IKOptimizerLM):
         step = self.solver.step()
         work, dof_word = step.dof_words(self.u)
         _, y_word = step.decrement_words()
-        wp.launch(_finish_step, dim=self.n_batch, device=self.device,
-                  inputs=[work, dof_word, y_word, self._full_to_red, lambda_values], outputs=[dq_dof, pred_reduction])
+        wp.launch_tiled(_finish_step, dim=[self.n_batch], block_dim=FINISH_LANES, device=self.device,
+                        inputs=[work, dof_word, y_word, self._full_to_red, lambda_values], outputs=[dq_dof, pred_reduction])
 
     def _gather_objective_values(self) -> None:
         """The objectives' current targets per row, and posture rest poses, into the arrays the residual

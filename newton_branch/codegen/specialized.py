@@ -113,25 +113,24 @@ def _load_{c}(work: wp.array2d(dtype=wp.float32), i: int, d0: int):
     out.append(f'''
 
 @wp.func
-def _down_{c}(work: wp.array2d(dtype=wp.float32), i: int, d0: int, r0: int, sol: int{sep_arg}):
-    """e = -L^-T (y + Z s) written to the solution of V (eq. 6)."""
+def _down_{c}(A: _M{n}, y: _V{ne}{sep_arg}):
+    """e = -L^-T (y + Z s) (eq. 6) from a stored factorization in registers (``_load``)."""
     e = _V{ne}()
     for r in range({ne}):
-        v = work[i, r0 + r]
+        v = y[r]
 ''')
     if ns:
         out.append(f'''        for k in range({ns}):
-            v += work[i, d0 + {ne * ne} + r * {ns} + k] * s[k]
+            v += A[r, {ne} + k] * s[k]
 ''')
     out.append(f'''        e[r] = v
     for jj in range({ne}):
         j = {ne - 1} - jj
         v = e[j]
         for k in range(j + 1, {ne}):
-            v -= work[i, d0 + k * {ne} + j] * e[k]
-        e[j] = v / work[i, d0 + j * {ne} + j]
-    for r in range({ne}):
-        work[i, sol + r] = -e[r]
+            v -= A[k, j] * e[k]
+        e[j] = v / A[j, j]
+    return -e
 ''')
     if ns:
         out.append(f'''
@@ -169,6 +168,9 @@ class _Emitter:
                 self.sends.add(self.child_of_c[t["src_h"][s]])
         self.classes = sorted({(self.ne[f], self.ns[f]) for f in self.order})
         self.s_widths = set()  # widths d of the exact-shape S_b factors (_s{d}) the text uses
+        self.E = {}  # front -> {entry: register of its chain}, set by _loads
+        self.vector_sizes = set()  # lengths of _V{n} the recoveries use beyond the fronts' own
+        self.held_words = {}  # solution word -> the register holding it, within one downward sweep
 
     # -- pieces ------------------------------------------------------------------------------
     def _chain(self, e: int) -> str:
@@ -195,15 +197,24 @@ class _Emitter:
                 factors.append(f"_s_cols(S, i, {fr}, {t['factor_dof'][k]}, {t['factor_d'][k]})")
         return " @ ".join(factors) if factors else _IDENTITY
 
-    def _h(self, s: int, r: str, c: str, held: bool = False) -> str:
-        """Element ``(r, c)`` of source ``s``'s quadratic; ``held``: it sits in the register matrix ``Hs``."""
+    def _held(self, s: int) -> bool:
+        """Whether source ``s``'s values are loaded into registers ahead of its front (``_loads``):
+        stored sources (slot, diagonal, matrix) up to 6 wide."""
+        return self.T["src_kind"][s] != SOURCE_MESSAGE and self.T["src_w"][s] <= 6
+
+    def _h(self, s: int, r: str, c: str) -> str:
+        """Element ``(r, c)`` of source ``s``'s quadratic (not diagonal)."""
         t = self.T
         kind = t["src_kind"][s]
         if kind == SOURCE_MESSAGE:
             return f"M{self.child_of_c[t['src_h'][s]]}[{r}, {c}]"
-        if held:
-            return f"Hs[{r}, {c}]"
+        if self._held(s):
+            return f"H{s}[{r}, {c}]"
         return f"work[i, {t['src_h'][s]} + ({r}) * {t['src_w'][s]} + {c}]"
+
+    def _d(self, s: int, k: str) -> str:
+        """Diagonal element ``k`` of a ``SOURCE_DIAGONAL`` source."""
+        return f"D{s}[{k}]" if self._held(s) else f"work[i, {self.T['src_h'][s]} + {k}]"
 
     def _g(self, s: int, r: str) -> str | None:
         t = self.T
@@ -211,8 +222,43 @@ class _Emitter:
         if kind == SOURCE_MESSAGE:
             return f"m{self.child_of_c[t['src_h'][s]]}[{r}]"
         if kind == SOURCE_SLOT:
-            return f"work[i, {t['src_g'][s]} + {r}]"
+            return f"G{s}[{r}]" if self._held(s) else f"work[i, {t['src_g'][s]} + {r}]"
         return None
+
+    def _loads(self, L: list, f: int, refactor: bool, ind: str = "    "):
+        """Front ``f``'s inputs into registers: its chains ``E`` (from ``X`` and ``S``) and its held
+        sources' ``H`` / diagonal (``refactor``) and ``g``. The text emits them one front ahead of
+        their use, before the previous front's stores, so the loads overlap that front's arithmetic
+        (the compiler cannot move a load above a store to the same array by itself)."""
+        t = self.T
+        srcs = range(t["front_src"][f], t["front_src"][f + 1])
+        E, names = {}, {}  # entry -> its chain's register; chain text -> register (equal chains share one)
+        for s in srcs:
+            for e, *_rest, chained in self._entries(s):
+                if chained:
+                    text = self._chain(e)
+                    if text not in names:
+                        names[text] = f"E{e}"
+                        L.append(f"{ind}E{e} = {text}")
+                    E[e] = names[text]
+        self.E[f] = E
+        for s in srcs:
+            if not self._held(s):
+                continue
+            kind, w = t["src_kind"][s], t["src_w"][s]
+            if refactor and kind == SOURCE_DIAGONAL:
+                L.append(f"{ind}D{s} = wp.spatial_vector()")
+                L.append(f"{ind}for r in range({w}):")
+                L.append(f"{ind}    D{s}[r] = work[i, {t['src_h'][s]} + r]")
+            elif refactor:
+                L.append(f"{ind}H{s} = wp.spatial_matrix()")
+                L.append(f"{ind}for r in range({w}):")
+                L.append(f"{ind}    for c in range({w}):")
+                L.append(f"{ind}        H{s}[r, c] = work[i, {t['src_h'][s]} + r * {w} + c]")
+            if kind == SOURCE_SLOT:
+                L.append(f"{ind}G{s} = wp.spatial_vector()")
+                L.append(f"{ind}for r in range({w}):")
+                L.append(f"{ind}    G{s}[r] = work[i, {t['src_g'][s]} + r]")
 
     def _entries(self, s: int):
         t = self.T
@@ -226,9 +272,9 @@ class _Emitter:
         lo, hi = max(la, lb), min(la + na, lb + nb)
         if hi > lo:
             L.append(f"{ind}for t in range({hi - lo}):")
-            L.append(f"{ind}    {target}[{ra + lo - la} + t, {cb + lo - lb} + t] {op} work[i, {self.T['src_h'][s] + lo} + t]")
+            L.append(f"{ind}    {target}[{ra + lo - la} + t, {cb + lo - lb} + t] {op} {self._d(s, f'{lo} + t')}")
 
-    def _hab(self, L: list, s: int, la: int, ra: int, lb: int, rb: int, held: bool, ind: str):
+    def _hab(self, L: list, s: int, la: int, ra: int, lb: int, rb: int, ind: str):
         """``Hab = H[la:la+ra, lb:lb+rb]`` into a 6x6 register matrix."""
         L.append(f"{ind}Hab = wp.spatial_matrix()")
         if self.T["src_kind"][s] == SOURCE_DIAGONAL:
@@ -236,19 +282,12 @@ class _Emitter:
             return
         L.append(f"{ind}for r in range({ra}):")
         L.append(f"{ind}    for c in range({rb}):")
-        L.append(f"{ind}        Hab[r, c] = {self._h(s, f'{la} + r', f'{lb} + c', held)}")
+        L.append(f"{ind}        Hab[r, c] = {self._h(s, f'{la} + r', f'{lb} + c')}")
 
     def _matrix(self, L: list, f: int, s: int, E: dict, ind: str):
         """``A_f += sum over entry pairs E_a^T H_ab E_b`` of source ``s`` (eq. 3)."""
         diag = self.T["src_kind"][s] == SOURCE_DIAGONAL
         entries = list(self._entries(s))
-        w = self.T["src_w"][s]
-        held = self.T["src_kind"][s] != SOURCE_MESSAGE and not diag and w <= 6 and len(entries) > 1
-        if held:
-            L.append(f"{ind}Hs = wp.spatial_matrix()  # source {s}, read once")
-            L.append(f"{ind}for r in range({w}):")
-            L.append(f"{ind}    for c in range({w}):")
-            L.append(f"{ind}        Hs[r, c] = work[i, {self.T['src_h'][s]} + r * {w} + c]")
         for a, (ea, la, ra, ka, ca, cha) in enumerate(entries):
             for b, (eb, lb, rb, kb, cb, chb) in enumerate(entries):
                 small = (cha or chb) and ra <= 6 and rb <= 6
@@ -260,10 +299,10 @@ class _Emitter:
                         continue
                     L.append(f"{ind}for p in range({ka}):")
                     L.append(f"{ind}    for q in range({kb}):")
-                    L.append(f"{ind}        A{f}[{ca} + p, {cb} + q] += {self._h(s, f'{la} + p', f'{lb} + q', held)}")
+                    L.append(f"{ind}        A{f}[{ca} + p, {cb} + q] += {self._h(s, f'{la} + p', f'{lb} + q')}")
                     continue
                 if small:  # E_a^T H_ab E_b at exact shapes (k_a x 6)(6 x 6)(6 x k_b)
-                    self._hab(L, s, la, ra, lb, rb, held, ind)
+                    self._hab(L, s, la, ra, lb, rb, ind)
                     rhs = f"(Hab @ {E[eb]})" if chb else "Hab"
                     M = f"M_{ka if cha else 6}_{kb if chb else 6}"  # one name per shape (Warp's SSA keeps a name's type)
                     L.append(f"{ind}{M} = wp.transpose({E[ea]}) @ {rhs}" if cha else f"{ind}{M} = {rhs}")
@@ -279,16 +318,16 @@ class _Emitter:
                 L.append(f"{ind}        acc = float(0.0)")
                 if cha:
                     L.append(f"{ind}        for r in range({ra}):")
-                    L.append(f"{ind}            acc += {E[ea]}[r, p] * {self._h_any(s, f'{la} + r', f'{lb} + q', held)}")
+                    L.append(f"{ind}            acc += {E[ea]}[r, p] * {self._h_any(s, f'{la} + r', f'{lb} + q')}")
                 else:
                     L.append(f"{ind}        for c in range({rb}):")
-                    L.append(f"{ind}            acc += {self._h_any(s, f'{la} + p', f'{lb} + c', held)} * {E[eb]}[c, q]")
+                    L.append(f"{ind}            acc += {self._h_any(s, f'{la} + p', f'{lb} + c')} * {E[eb]}[c, q]")
                 L.append(f"{ind}        A{f}[{ca} + p, {cb} + q] += acc")
 
-    def _h_any(self, s: int, r: str, c: str, held: bool) -> str:
+    def _h_any(self, s: int, r: str, c: str) -> str:
         if self.T["src_kind"][s] == SOURCE_DIAGONAL:
-            return f"wp.where(({r}) == ({c}), work[i, {self.T['src_h'][s]} + {r}], 0.0)"
-        return self._h(s, r, c, held)
+            return f"wp.where(({r}) == ({c}), {self._d(s, r)}, 0.0)"
+        return self._h(s, r, c)
 
     def _rhs(self, L: list, f: int, s: int, E: dict, sidx: int, inject: bool, ind: str):
         """``h_f += E_a^T (g_s + injected v)`` over the entries of source ``s`` (eq. 3)."""
@@ -332,16 +371,8 @@ class _Emitter:
         ne, ns = self.ne[f], self.ns[f]
         n, c = ne + ns, f"{ne}_{ns}"
         srcs = range(t["front_src"][f], t["front_src"][f + 1])
-        L.append(f"{ind}# front {f}: (n_e {ne}; n_s {ns}), {len(srcs)} sources")
-        E, names = {}, {}  # entry -> its chain's register; chain text -> register (equal chains share one)
-        for s in srcs:
-            for e, *_rest, chained in self._entries(s):
-                if chained:
-                    text = self._chain(e)
-                    if text not in names:
-                        names[text] = f"E{e}"
-                        L.append(f"{ind}E{e} = {text}")
-                    E[e] = names[text]
+        L.append(f"{ind}# front {f}: (n_e {ne}; n_s {ns}), {len(srcs)} sources (inputs loaded by _loads)")
+        E = self.E[f]
         if refactor:
             L.append(f"{ind}A{f} = _M{n}()")
             for s in srcs:
@@ -360,33 +391,86 @@ class _Emitter:
         if f in self.sends:
             L.append(f"{ind}M{f}, m{f} = _message_{c}(A{f}, h{f})")
 
-    def _front_down(self, L: list, f: int, has_x: bool, ind: str = "    "):
+    def _down_loads(self, L: list, f: int, has_x: bool, ind: str = "    "):
+        """Front ``f``'s downward inputs into registers: its stored ``L | Z`` and ``y``, and the
+        ``X`` and ``S_b`` of its recoveries (emitted one front ahead, like ``_loads``)."""
         t = self.T
         ne, ns = self.ne[f], self.ns[f]
-        c = f"{ne}_{ns}"
+        L.append(f"{ind}F{f} = _load_{ne}_{ns}(work, i, {t['front_d'][f]})")
+        L.append(f"{ind}Y{f} = _V{ne}()")
+        L.append(f"{ind}for r in range({ne}):")
+        L.append(f"{ind}    Y{f}[r] = work[i, {t['front_rhs'][f]} + r]")
+        for k in range(t["front_rec"][f], t["front_rec"][f + 1]):
+            if has_x and t["rec_parent"][k] >= 0:
+                L.append(f"{ind}XR{k} = X[i, {t['rec_frame'][k]}, {t['rec_body'][k]}]")
+            if t["rec_tangent"][k] >= 0:
+                d = t["rec_d"][k]
+                if d == 1:
+                    L.append(f"{ind}SR{k} = S[i, {t['rec_frame'][k]}, {t['rec_dof'][k]}]")
+                else:
+                    self.s_widths.add(d)
+                    self.vector_sizes.add(d)
+                    L.append(f"{ind}SR{k} = _s{d}(S, i, {t['rec_frame'][k]}, {t['rec_dof'][k]})")
+
+    def _word(self, o: int, n: int = 1) -> list[str]:
+        """Solution words ``o .. o + n``: the registers that computed them in this sweep, else loads."""
+        return [self.held_words.get(o + r, f"work[i, {o + r}]") for r in range(n)]
+
+    def _front_down(self, L: list, f: int, has_x: bool, ind: str = "    "):
+        """``e = -L^-T (y + Z s)`` and the recoveries ``x = X x_parent + S u`` of front ``f``, from
+        registers: its loads (``_down_loads``) and the words this sweep computed (``held_words``);
+        every solution word is also stored."""
+        t = self.T
+        ne, ns = self.ne[f], self.ns[f]
         sep = ""
         if ns:
             L.append(f"{ind}s{f} = _V{ns}()")
             for k, off in enumerate(t["sep_off"][t["front_sep"][f]:t["front_sep"][f + 1]]):
                 if off >= 0:
-                    L.append(f"{ind}s{f}[{k}] = work[i, {off}]")
+                    L.append(f"{ind}s{f}[{k}] = {self._word(off)[0]}")
             sep = f", s{f}"
-        L.append(f"{ind}_down_{c}(work, i, {t['front_d'][f]}, {t['front_rhs'][f]}, {t['front_sol'][f]}{sep})")
+        sol = t["front_sol"][f]
+        L.append(f"{ind}e{f} = _down_{ne}_{ns}(F{f}, Y{f}{sep})")
+        L.append(f"{ind}for r in range({ne}):")
+        L.append(f"{ind}    work[i, {sol} + r] = e{f}[r]")
+        self.held_words.update({sol + r: f"e{f}[{r}]" for r in range(ne)})
         for k in range(t["front_rec"][f], t["front_rec"][f + 1]):
-            p, b, fr = t["rec_parent"][k], t["rec_body"][k], t["rec_frame"][k]
+            p = t["rec_parent"][k]
             if p >= 0:
-                xp = f"_twist(work, i, {p})"
-                L.append(f"{ind}x = X[i, {fr}, {b}] * {xp}" if has_x else f"{ind}x = {xp}")
+                L.append(f"{ind}xp = wp.spatial_vector({', '.join(self._word(p, 6))})")
+                L.append(f"{ind}x{k} = XR{k} * xp" if has_x else f"{ind}x{k} = xp")
             else:
-                L.append(f"{ind}x = wp.spatial_vector()")
+                L.append(f"{ind}x{k} = wp.spatial_vector()")
             u = t["rec_tangent"][k]
             if u >= 0:
-                L.append(f"{ind}for j in range({t['rec_d'][k]}):")
-                L.append(f"{ind}    x = x + S[i, {fr}, {t['rec_dof'][k]} + j] * work[i, {u} + j]")
+                d = t["rec_d"][k]
+                vals = self._word(u, d)
+                L.append(f"{ind}x{k} = x{k} + SR{k} * {vals[0] if d == 1 else f'_V{d}(' + ', '.join(vals) + ')'}")
             L.append(f"{ind}for r in range(6):")
-            L.append(f"{ind}    work[i, {t['rec_twist'][k]} + r] = x[r]")
+            L.append(f"{ind}    work[i, {t['rec_twist'][k]} + r] = x{k}[r]")
+            self.held_words.update({t["rec_twist"][k] + r: f"x{k}[{r}]" for r in range(6)})
+
+    def _down_sweep(self, L: list, has_x: bool):
+        """Every front down in reverse order, each front's inputs loaded one front ahead."""
+        self.held_words = {}
+        down = list(reversed(self.order))
+        if down:
+            self._down_loads(L, down[0], has_x)
+        for k, f in enumerate(down):
+            if k + 1 < len(down):
+                self._down_loads(L, down[k + 1], has_x)
+            self._front_down(L, f, has_x)
 
     # -- module ------------------------------------------------------------------------------
+    def _up_sweep(self, L: list, refactor: bool):
+        """Every front up in the schedule's order, each front's inputs loaded one front ahead."""
+        if self.order:
+            self._loads(L, self.order[0], refactor)
+        for k, f in enumerate(self.order):
+            if k + 1 < len(self.order):
+                self._loads(L, self.order[k + 1], refactor)
+            self._front_up(L, f, refactor)
+
     def text(self) -> str:
         has_x = bool(self.T["has_x"])
         args = ("work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix), "
@@ -394,18 +478,14 @@ class _Emitter:
         body = ["", "", "@wp.kernel", f"def step_kernel({args}, flags: wp.array2d(dtype=wp.int32)):",
                 '    """Serial schedule, this plan only: every front assembled, factored and swept up, then down."""',
                 "    i = wp.tid()"]
-        for f in self.order:
-            self._front_up(body, f, refactor=True)
-        for f in reversed(self.order):
-            self._front_down(body, f, has_x)
+        self._up_sweep(body, refactor=True)
+        self._down_sweep(body, has_x)
         body += ["", "", "@wp.kernel",
                  f"def resolve_kernel({args}, inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32)):",
                  '    """Right-hand sides only (with A^T v injected) on the stored factors, up then down."""',
                  "    i = wp.tid()"]
-        for f in self.order:
-            self._front_up(body, f, refactor=False)
-        for f in reversed(self.order):
-            self._front_down(body, f, has_x)
+        self._up_sweep(body, refactor=False)
+        self._down_sweep(body, has_x)
         return "\n".join(self._head() + body) + "\n"
 
     def _head(self) -> list[str]:
@@ -413,6 +493,7 @@ class _Emitter:
         sizes = set()
         for ne, ns in self.classes:
             sizes |= {ne, ne + ns} | ({ns} if ns else set())
+        sizes |= self.vector_sizes
         head = ["import warp as wp", "", "# forward only (no adjoint code); loops stay loops with literal bounds, for the C++/CUDA compiler to unroll",
                 "wp.set_module_options({\"enable_backward\": False, \"max_unroll\": 1})", ""]
         for n in sorted(sizes):
