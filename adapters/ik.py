@@ -503,7 +503,7 @@ def _gather_rotations(src: wp.array(dtype=wp.vec4), problem: wp.array(dtype=wp.i
 FINISH_LANES = 32  # threads per row of _finish_step (one warp)
 
 
-@wp.kernel
+@wp.kernel(module="unique")  # its own module: launched at block_dim 32, which would compile the whole module again
 def _finish_step(
     work: wp.array2d(dtype=wp.float32),
     dof_word: wp.array(dtype=wp.int32),
