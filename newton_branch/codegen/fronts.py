@@ -17,7 +17,14 @@ from __future__ import annotations
 
 import warp as wp
 
-wp.set_module_options({"enable_backward": False})  # forward-only kernels: no adjoint code to compile
+# Threads per block of every front kernel (table-driven here, plan-specialised in codegen.specialized).
+# A front kernel is one long serial chain per thread, bound by instruction issue: 128 threads are one
+# warp per SM sub-partition, so up to 132 x 128 threads (H100) no two warps share a scheduler, where
+# Warp's default 256 puts two on each and halves every thread's speed at small batches.
+FRONT_BLOCK_DIM = 128
+
+# forward-only kernels: no adjoint code to compile
+wp.set_module_options({"enable_backward": False, "block_dim": FRONT_BLOCK_DIM})
 
 SOURCE_SLOT = 0  # H (w x w) and g (w) stored contiguously
 SOURCE_MESSAGE = 1  # H is a child's C segment, g its right-hand side's separator part

@@ -17,7 +17,7 @@ tables of ``codegen.tables.build_tables`` and the schedule's front order.
 
 from __future__ import annotations
 
-from .fronts import FACTOR_X, SOURCE_DIAGONAL, SOURCE_MESSAGE, SOURCE_SLOT
+from .fronts import FACTOR_X, FRONT_BLOCK_DIM, SOURCE_DIAGONAL, SOURCE_MESSAGE, SOURCE_SLOT
 from .source import load_module
 
 _IDENTITY = "wp.identity(n=6, dtype=wp.float32)"
@@ -495,7 +495,7 @@ class _Emitter:
             sizes |= {ne, ne + ns} | ({ns} if ns else set())
         sizes |= self.vector_sizes
         head = ["import warp as wp", "", "# forward only (no adjoint code); loops stay loops with literal bounds, for the C++/CUDA compiler to unroll",
-                "wp.set_module_options({\"enable_backward\": False, \"max_unroll\": 1})", ""]
+                f"wp.set_module_options({{\"enable_backward\": False, \"max_unroll\": 1, \"block_dim\": {FRONT_BLOCK_DIM}}})", ""]
         for n in sorted(sizes):
             head.append(f"_M{n} = wp.types.matrix(shape=({n}, {n}), dtype=wp.float32)")
             head.append(f"_V{n} = wp.types.vector(length={n}, dtype=wp.float32)")
