@@ -500,28 +500,20 @@ def _gather_rotations(src: wp.array(dtype=wp.vec4), problem: wp.array(dtype=wp.i
     out[first + i * stride] = wp.quat(v[0], v[1], v[2], v[3])
 
 
-FINISH_LANES = 32  # threads per row of _finish_step (one warp)
+FINISH_LANES = 32  # threads per row of _finish_step_tiled (one warp)
+FINISH_TILED_MAX_ROWS = 8192  # above this, one thread per row is faster (NVIDIA H100, bench/results/h100)
 
 
-@wp.kernel(module="unique")  # its own module: launched at block_dim 32, which would compile the whole module again
-def _finish_step(
-    work: wp.array2d(dtype=wp.float32),
-    dof_word: wp.array(dtype=wp.int32),
-    y_word: wp.array(dtype=wp.int32),
-    full_to_red: wp.array(dtype=wp.int32),
-    lam: wp.array(dtype=wp.float32),
-    dq: wp.array2d(dtype=wp.float32),
-    pred: wp.array(dtype=wp.float32),
-):
-    """Per row (one block of ``FINISH_LANES`` threads, ``wp.launch_tiled``): scatter the solved step
-    (dof ``k`` at ``work[i, dof_word[k]]``, ``Step.dof_words``) into Newton's dof vector (exact zeros
-    on locked dofs), and native's predicted reduction ``0.5 dz^T (lambda dz - g)``. With
-    ``(J^T J + lambda I) dz = -g`` that is ``0.5 (lambda |dz|^2 + g^T H^-1 g)``, and
+@wp.func
+def _finish_row(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dtype=wp.int32), y_word: wp.array(dtype=wp.int32),
+                full_to_red: wp.array(dtype=wp.int32), lam: wp.array(dtype=wp.float32), dq: wp.array2d(dtype=wp.float32),
+                i: int, lane: int, lanes: int) -> float:
+    """Row ``i``, words ``lane, lane + lanes, ..``: scatter the solved step (dof ``k`` at
+    ``work[i, dof_word[k]]``, ``Step.dof_words``) into Newton's dof vector (exact zeros on locked
+    dofs) and return this lane's share of native's predicted reduction ``0.5 dz^T (lambda dz - g)``.
+    With ``(J^T J + lambda I) dz = -g`` that is ``0.5 (lambda |dz|^2 + g^T H^-1 g)``, and
     ``g^T H^-1 g = |y|^2`` for the factorization's forward-substitution vector ``y`` (at
-    ``work[i, y_word[k]]``, ``Step.decrement_words``). The lanes split the words and sum with one
-    block reduction, so a row waits for about one load instead of one per word."""
-    i, lane = wp.tid()
-    lanes = wp.block_dim()  # 1 on the CPU
+    ``work[i, y_word[k]]``, ``Step.decrement_words``)."""
     sq = wp.float32(0.0)
     for d in range(lane, full_to_red.shape[0], lanes):
         k = full_to_red[d]
@@ -534,7 +526,27 @@ def _finish_step(
     for k in range(lane, y_word.shape[0], lanes):
         y = work[i, y_word[k]]
         dec += y * y
-    total = wp.tile_sum(wp.tile(0.5 * (lam[i] * sq + dec)))
+    return 0.5 * (lam[i] * sq + dec)
+
+
+@wp.kernel
+def _finish_step(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dtype=wp.int32), y_word: wp.array(dtype=wp.int32),
+                 full_to_red: wp.array(dtype=wp.int32), lam: wp.array(dtype=wp.float32), dq: wp.array2d(dtype=wp.float32),
+                 pred: wp.array(dtype=wp.float32)):
+    """One thread per row (``_finish_row``): for many rows."""
+    i = wp.tid()
+    pred[i] = _finish_row(work, dof_word, y_word, full_to_red, lam, dq, i, 0, 1)
+
+
+@wp.kernel(module="unique")  # its own module: launched at block_dim 32, which would compile the whole module again
+def _finish_step_tiled(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dtype=wp.int32), y_word: wp.array(dtype=wp.int32),
+                       full_to_red: wp.array(dtype=wp.int32), lam: wp.array(dtype=wp.float32), dq: wp.array2d(dtype=wp.float32),
+                       pred: wp.array(dtype=wp.float32)):
+    """One block of ``FINISH_LANES`` threads per row (``wp.launch_tiled``), summed by one block
+    reduction: a row waits for about one load instead of one per word. For few rows, where latency
+    is the cost (H100, G1 B = 16: 6 us per call against 19 us for one thread per row)."""
+    i, lane = wp.tid()
+    total = wp.tile_sum(wp.tile(_finish_row(work, dof_word, y_word, full_to_red, lam, dq, i, lane, wp.block_dim())))
     if lane == 0:
         pred[i] = wp.tile_extract(total, 0)
 
@@ -789,8 +801,11 @@ class IKOptimizerBranch(IKOptimizerLM):
         step = self.solver.step()
         work, dof_word = step.dof_words(self.u)
         _, y_word = step.decrement_words()
-        wp.launch_tiled(_finish_step, dim=[self.n_batch], block_dim=FINISH_LANES, device=self.device,
-                        inputs=[work, dof_word, y_word, self._full_to_red, lambda_values], outputs=[dq_dof, pred_reduction])
+        args = dict(device=self.device, inputs=[work, dof_word, y_word, self._full_to_red, lambda_values], outputs=[dq_dof, pred_reduction])
+        if self.n_batch <= FINISH_TILED_MAX_ROWS:
+            wp.launch_tiled(_finish_step_tiled, dim=[self.n_batch], block_dim=FINISH_LANES, **args)
+        else:
+            wp.launch(_finish_step, dim=self.n_batch, **args)
 
     def _gather_objective_values(self) -> None:
         """The objectives' current targets per row, and posture rest poses, into the arrays the residual

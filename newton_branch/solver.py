@@ -82,6 +82,7 @@ class Solver:
         t0 = time.perf_counter()
         self.plan, self.schedule = plan, schedule
         self.device = wp.get_device(device)
+        self._front_block_dim = 1 if self.device.is_cpu else fronts.FRONT_BLOCK_DIM  # the front modules' own block size
         sym = plan.symbolic
         self.B = B = sym.instances
         self.workspace = ws = tables.workspace_layout(plan)
@@ -224,18 +225,18 @@ class Solver:
     # -- internals -----------------------------------------------------------------------------
     def _up(self, inject, rhs_in, refactor: bool = True):
         for launch in self.schedule.launches:
-            wp.launch(fronts.up_kernel, dim=self.B * len(launch), device=self.device,
+            wp.launch(fronts.up_kernel, dim=self.B * len(launch), block_dim=self._front_block_dim, device=self.device,
                       inputs=[self.tables, self.work, self.flags, self._X, self._S, inject, rhs_in, self._group_start,
                               self._group_fronts, launch[0], int(refactor)])
 
     def _fused(self, inject, rhs_in, refactor: bool):
         if self._special is not None:
             if refactor:
-                wp.launch(self._special.step_kernel, dim=self.B, device=self.device, inputs=[self.work, self._X, self._S, self.flags])
+                wp.launch(self._special.step_kernel, dim=self.B, block_dim=self._front_block_dim, device=self.device, inputs=[self.work, self._X, self._S, self.flags])
             else:
-                wp.launch(self._special.resolve_kernel, dim=self.B, device=self.device, inputs=[self.work, self._X, self._S, inject, rhs_in])
+                wp.launch(self._special.resolve_kernel, dim=self.B, block_dim=self._front_block_dim, device=self.device, inputs=[self.work, self._X, self._S, inject, rhs_in])
             return
-        wp.launch(fronts.fused_kernel, dim=self.B, device=self.device,
+        wp.launch(fronts.fused_kernel, dim=self.B, block_dim=self._front_block_dim, device=self.device,
                   inputs=[self.tables, self.work, self.flags, self._X, self._S, inject, rhs_in, self._group_start,
                           self._group_fronts, int(refactor)])
 
@@ -272,7 +273,7 @@ class Solver:
 
     def _down(self):
         for launch in reversed(self.schedule.launches):
-            wp.launch(fronts.down_kernel, dim=self.B * len(launch), device=self.device,
+            wp.launch(fronts.down_kernel, dim=self.B * len(launch), block_dim=self._front_block_dim, device=self.device,
                       inputs=[self.tables, self.work, self._X, self._S, self._group_start, self._group_fronts, launch[0]])
 
     def _front_kernel_names(self) -> list[str]:
@@ -296,7 +297,8 @@ class Solver:
         found in the kernel cache (warm). Loading here keeps compilation out of the first launch
         and out of graph capture.
         """
-        # the block size wp.launch uses (the CPU runs block_dim 1; a module's hash depends on it)
+        # the block size wp.launch uses (the CPU runs block_dim 1; a module's hash depends on it): the
+        # module's own option (front modules: FRONT_BLOCK_DIM, passed at their launches too), else 256
         self._block_dim = 1 if self.device.is_cpu else None
         records, seen = [], set()
         for kernel in self._kernels():

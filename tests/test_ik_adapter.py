@@ -141,10 +141,14 @@ def test_residuals_and_costs_equal_native():
     np.testing.assert_allclose(ours_cost, native_cost, rtol=1e-5)
 
 
-def test_lm_iterations_equal_native():
+@pytest.mark.parametrize("finish", ["tiled", "thread per row"])
+def test_lm_iterations_equal_native(finish, monkeypatch):
     """The same LM iteration as native: step, predicted reduction, proposed cost and damping agree with
     IKOptimizerLM (analytic rows) at every iteration up to the first rejected step, after which native
-    linearizes at the rejected proposal's poses and we at the current ones (the paper's divergence)."""
+    linearizes at the rejected proposal's poses and we at the current ones (the paper's divergence).
+    Both predicted-reduction kernels (few rows: one block per row; many: one thread per row)."""
+    if finish != "tiled":
+        monkeypatch.setattr(ik, "FINISH_TILED_MAX_ROWS", 0)
     loaded = _robot("ur10")
     model = loaded.model
     rng = np.random.default_rng()
