@@ -208,6 +208,11 @@ class Solver:
             "worker": self.schedule.worker,
             "groups": len(self.schedule.groups),
             "launches_per_solve": self.schedule.n_launches,
+            # THREAD workers: one thread per (instance, group); a launch runs its groups side by side
+            "threads_per_instance": max(len(launch) for launch in self.schedule.launches),
+            "block_dim": self._front_block_dim,
+            "shared_memory_bytes_per_block": 0,
+            "storage": "global memory, instance-minor (word-major): work[i, w] at w * B + i",
             "linearize_launches": len(self._residual_launches),
             "specialized": self.specialized,
             "kernels": sorted(set(self._front_kernel_names())  # the kernels launched (generated texts: self.generated)

@@ -220,6 +220,23 @@ def test_capture_and_replay_on_cpu(kind, specialize):
     np.testing.assert_array_equal(out.numpy(), eager)
 
 
+def test_report_states_the_schedule_before_any_launch():
+    """Launches per solve, threads per instance, block size, shared memory and storage, from the
+    schedule alone (no kernel has run): serial one launch and one thread, levels two launches per level
+    and as many threads as its widest level."""
+    rng = np.random.default_rng(3)
+    robot = br.Articulation(parent=(-1, 0, 0, 1, 1), dof_width=(1, 1, 1, 1, 1))
+    prob, u, x, a = build_problem(robot, 2, None, rng, [2, 3, 4])
+    plan = br.plan(prob, br.order.tree(u))
+    widest = max(len(level) for level in plan.levels)
+    assert widest > 1
+    for kind, launches, threads in (("serial", 1, 1), ("levels", 2 * len(plan.levels), widest)):
+        r = compile_variant(plan, kind, False).report()
+        assert (r["launches_per_solve"], r["threads_per_instance"]) == (launches, threads), kind
+        assert r["block_dim"] == 1 and r["shared_memory_bytes_per_block"] == 0  # the CPU runs one thread per block
+        assert r["storage"].startswith("global memory, instance-minor")
+
+
 def test_compile_refuses_bad_input():
     rng = np.random.default_rng(1)
     robot = br.Articulation(parent=(-1, 0), dof_width=(1, 1))
