@@ -255,7 +255,8 @@ def _print_summary(s: dict) -> None:
     print(f"compile                   {s['compile_seconds']:.1f} s, {cache}")
 
 
-COLD_NOTE = "a first run compiles Warp kernels: minutes on a CPU; Warp's kernel cache makes later runs fast"
+COLD_NOTE = ("a first run compiles Warp kernels: minutes on a CPU, and on CUDA up to about 5 minutes for a robot of 50 dofs "
+             "(its plan-specialised kernel); Warp's kernel cache makes later runs fast")
 
 
 def _ik(args) -> int:
