@@ -801,7 +801,7 @@ class IKOptimizerBranch(IKOptimizerLM):
         step = self.solver.step()
         work, dof_word = step.dof_words(self.u)
         _, y_word = step.decrement_words()
-        args = dict(device=self.device, inputs=[work, dof_word, y_word, self._full_to_red, lambda_values], outputs=[dq_dof, pred_reduction])
+        args = {"device": self.device, "inputs": [work, dof_word, y_word, self._full_to_red, lambda_values], "outputs": [dq_dof, pred_reduction]}
         if self.n_batch <= FINISH_TILED_MAX_ROWS:
             wp.launch_tiled(_finish_step_tiled, dim=[self.n_batch], block_dim=FINISH_LANES, **args)
         else:

@@ -17,7 +17,13 @@ tables of ``codegen.tables.build_tables`` and the schedule's front order.
 
 from __future__ import annotations
 
-from .fronts import FACTOR_X, FRONT_BLOCK_DIM, SOURCE_DIAGONAL, SOURCE_MESSAGE, SOURCE_SLOT
+from .fronts import (
+    FACTOR_X,
+    FRONT_BLOCK_DIM,
+    SOURCE_DIAGONAL,
+    SOURCE_MESSAGE,
+    SOURCE_SLOT,
+)
 from .source import load_module
 
 _IDENTITY = "wp.identity(n=6, dtype=wp.float32)"
