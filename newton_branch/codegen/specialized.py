@@ -456,26 +456,25 @@ class _Emitter:
             L.append(f"{ind}    work[i, {t['rec_twist'][k]} + r] = x{k}[r]")
             self.held_words.update({t["rec_twist"][k] + r: f"x{k}[{r}]" for r in range(6)})
 
+    # -- module ------------------------------------------------------------------------------
+    @staticmethod
+    def _pipelined(fronts: list, load, run):
+        """``run(f)`` for every front in order, with ``load(f)`` emitted one front ahead of it."""
+        if fronts:
+            load(fronts[0])
+        for k, f in enumerate(fronts):
+            if k + 1 < len(fronts):
+                load(fronts[k + 1])
+            run(f)
+
+    def _up_sweep(self, L: list, refactor: bool):
+        """Every front up in the schedule's order, each front's inputs loaded one front ahead."""
+        self._pipelined(self.order, lambda f: self._loads(L, f, refactor), lambda f: self._front_up(L, f, refactor))
+
     def _down_sweep(self, L: list, has_x: bool):
         """Every front down in reverse order, each front's inputs loaded one front ahead."""
         self.held_words = {}
-        down = list(reversed(self.order))
-        if down:
-            self._down_loads(L, down[0], has_x)
-        for k, f in enumerate(down):
-            if k + 1 < len(down):
-                self._down_loads(L, down[k + 1], has_x)
-            self._front_down(L, f, has_x)
-
-    # -- module ------------------------------------------------------------------------------
-    def _up_sweep(self, L: list, refactor: bool):
-        """Every front up in the schedule's order, each front's inputs loaded one front ahead."""
-        if self.order:
-            self._loads(L, self.order[0], refactor)
-        for k, f in enumerate(self.order):
-            if k + 1 < len(self.order):
-                self._loads(L, self.order[k + 1], refactor)
-            self._front_up(L, f, refactor)
+        self._pipelined(list(reversed(self.order)), lambda f: self._down_loads(L, f, has_x), lambda f: self._front_down(L, f, has_x))
 
     def text(self) -> str:
         has_x = bool(self.T["has_x"])
@@ -518,14 +517,6 @@ def _s_cols(S: wp.array3d(dtype=wp.spatial_vector), i: int, fr: int, dof: int, d
         for r in range(6):
             F[r, j] = col[r]
     return F
-
-
-@wp.func
-def _twist(work: wp.array2d(dtype=wp.float32), i: int, o: int) -> wp.spatial_vector:
-    x = wp.spatial_vector()
-    for r in range(6):
-        x[r] = work[i, o + r]
-    return x
 ''')
         for d in sorted(self.s_widths):
             t = "wp.spatial_matrix" if d == 6 else f"_E{d}"
