@@ -3,17 +3,24 @@
 A schedule partitions the fronts into *groups*, each run sequentially by one worker in topological
 order (children first for the upward phase, reversed for the downward phase), and orders the groups
 into *launches*: groups of one launch are independent. A schedule changes speed only, never the
-result. THREAD workers (one thread per instance and group) are built here:
+result. THREAD workers (one thread per instance and group) and LANES workers (a cooperative block of
+threads per k instances) are built here:
 
 * ``Schedule.serial(plan)``: one group of all fronts in postorder; factor, up and down in one launch.
 * ``Schedule.levels(plan)``: one group per front, one launch per level of the front tree.
 * ``Schedule.paths(plan)``: one group per heavy path of the front tree; a launch per path height,
   ``O(log n_fronts)`` launches per phase.
+* ``Schedule.instance_blocks(plan, k=)``: one cooperative block per ``k`` consecutive instances; lane
+  ``i`` runs front ``i // k`` of the current level for instance ``i % k``, and a block barrier
+  publishes each level, so factor, up and down are one launch.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+MAX_BLOCK_DIM = 1024  # threads per block on every CUDA device (and Warp's CPU block limit)
+DEFAULT_INSTANCES_PER_BLOCK = 32  # one warp per front slot: the lanes of a warp run one front, no divergence
 
 
 @dataclass(frozen=True)
@@ -21,14 +28,15 @@ class Schedule:
     """A partition of a plan's fronts into groups and launches.
 
     Attributes:
-        kind: ``"serial"``, ``"levels"`` or ``"paths"``.
-        worker: ``"THREAD"``.
+        kind: ``"serial"``, ``"levels"``, ``"paths"`` or ``"instance_blocks"``.
+        worker: ``"THREAD"`` or ``"LANES"``.
         plan_id: ``id`` of the plan it was built for (checked by ``br.compile``).
         n_fronts: Fronts of that plan.
         groups: Front indices per group, children before parents.
         launches: Group indices per launch of the upward phase (a contiguous run each), in order; the
             downward phase runs them in reverse.
-        fused: Whether factor, up and down run in one launch (serial).
+        fused: Whether factor, up and down run in one launch (serial, instance_blocks).
+        k: Instances per cooperative block (LANES); 1 for THREAD workers.
     """
 
     kind: str
@@ -38,6 +46,7 @@ class Schedule:
     groups: tuple[tuple[int, ...], ...]
     launches: tuple[tuple[int, ...], ...]
     fused: bool = False
+    k: int = 1
 
     def __post_init__(self):
         for launch in self.launches:  # the kernels address a launch's groups as one contiguous run
@@ -48,12 +57,23 @@ class Schedule:
             raise ValueError(f"Schedule {self.kind}: groups do not partition the {self.n_fronts} fronts")
 
     @property
+    def lanes_per_instance(self) -> int:
+        """Threads that work on one instance at once: the widest launch (LANES: the widest level)."""
+        return max(len(launch) for launch in self.launches)
+
+    @property
+    def block_dim(self) -> int | None:
+        """Threads per cooperative block (LANES: ``k`` x lanes per instance); None for THREAD workers."""
+        return self.k * self.lanes_per_instance if self.worker == "LANES" else None
+
+    @property
     def n_launches(self) -> int:
         """Kernel launches per factor + solve (excluding linearization)."""
         return 1 if self.fused else 2 * len(self.launches)
 
     def describe(self) -> str:
-        return f"{self.kind} ({self.worker}): {len(self.groups)} groups, {self.n_launches} launches per solve"
+        blocks = f", {self.k} instances x {self.lanes_per_instance} lanes per block" if self.worker == "LANES" else ""
+        return f"{self.kind} ({self.worker}): {len(self.groups)} groups, {self.n_launches} launches per solve{blocks}"
 
     @staticmethod
     def serial(plan) -> "Schedule":
@@ -110,3 +130,32 @@ class Schedule:
             launches.append(tuple(range(start, start + count)))
             start += count
         return Schedule("paths", "THREAD", id(plan), n, groups, tuple(launches))
+
+    @staticmethod
+    def instance_blocks(plan, k: int | None = None) -> "Schedule":
+        """One cooperative block per ``k`` consecutive instances, one lane per (front of the widest
+        level, instance): ``k x width`` threads per block; each level is published to the block by a
+        barrier, so a whole solve is one launch.
+
+        Args:
+            k: Instances per block; default 32 (a warp per front slot), fewer where the plan's widest
+                level would exceed 1024 threads per block.
+
+        Raises:
+            ValueError: If ``k`` is not a positive integer or ``k x width`` exceeds 1024.
+        """
+        levels = Schedule.levels(plan)
+        width = max(len(launch) for launch in levels.launches)
+        if width > MAX_BLOCK_DIM:
+            raise ValueError(f"Schedule.instance_blocks: the plan's widest level has {width} fronts, more than the "
+                             f"{MAX_BLOCK_DIM} threads of a block; use Schedule.levels or Schedule.paths")
+        if k is None:
+            k = max(1, min(DEFAULT_INSTANCES_PER_BLOCK, MAX_BLOCK_DIM // width))
+        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+            raise ValueError(f"Schedule.instance_blocks: k={k!r}; k (instances per block) must be a positive integer")
+        if k * width > MAX_BLOCK_DIM:
+            raise ValueError(
+                f"Schedule.instance_blocks: k={k} instances x {width} lanes (the plan's widest level) = {k * width} "
+                f"threads per block, more than {MAX_BLOCK_DIM}; use k <= {max(1, MAX_BLOCK_DIM // width)}"
+            )
+        return Schedule("instance_blocks", "LANES", id(plan), len(plan.fronts), levels.groups, levels.launches, fused=True, k=k)

@@ -15,12 +15,15 @@ import numpy as np
 import warp as wp
 
 from .blocksets import TangentSet, as_slice
-from .codegen import coefficients, fronts, linearize, specialized, tables
+from .codegen import coefficients, fronts, lanes, linearize, specialized, tables
 from .symbolic import block_term_sources
 from .problem import value_layouts
 from .schedule import Schedule
 from .terms import Damping, PerInstance, Quadratic, Residual, value_type_shape
 from .units import format_bytes
+
+
+SPECIALIZED_SCHEDULES = ("serial", "instance_blocks")  # schedules with a plan-specialised variant
 
 
 def compile(plan, schedule: Schedule, device=None, specialize: bool = False, columns: int = 1) -> "Solver":  # noqa: A001 - the paper's name
@@ -30,20 +33,20 @@ def compile(plan, schedule: Schedule, device=None, specialize: bool = False, col
         plan: A ``Plan`` from ``br.plan``.
         schedule: A ``br.Schedule`` built from that plan.
         device: Warp device (default: Warp's default device).
-        specialize: For the serial schedule, one kernel per (plan, launch) with literal offsets and
-            messages passed in registers (``codegen.specialized``); otherwise the table-driven kernels
-            shared by every plan.
+        specialize: For the serial and instance-blocks schedules, one kernel per (plan, launch) with
+            literal offsets (``codegen.specialized``; serial passes messages in registers); otherwise
+            the table-driven kernels shared by every plan.
         columns: The most right-hand sides per instance one ``solve(..., columns=k)`` takes; their
             solutions are kept side by side (``B x columns`` solution vectors, allocated here).
 
     Raises:
         ValueError: If the schedule was built for another plan, or the device cannot hold the
             workspace; both before any launch.
-        NotImplementedError: For ``specialize=True`` with a schedule other than serial.
+        NotImplementedError: For ``specialize=True`` with a schedule other than serial or instance_blocks.
     """
-    if specialize and getattr(schedule, "kind", None) != "serial":
+    if specialize and getattr(schedule, "kind", None) not in SPECIALIZED_SCHEDULES:
         raise NotImplementedError(
-            f"br.compile: specialize=True is available for Schedule.serial; the {getattr(schedule, 'kind', schedule)!r} "
+            f"br.compile: specialize=True is available for Schedule.serial and Schedule.instance_blocks; the {getattr(schedule, 'kind', schedule)!r} "
             f"schedule runs the table-driven kernels (specialize=False)"
         )
     if not isinstance(columns, (int, np.integer)) or columns < 1:
@@ -73,7 +76,7 @@ class Solver:
 
     def __init__(self, plan, schedule: Schedule, device=None, specialize: bool = False, columns: int = 1):
         if not isinstance(schedule, Schedule):
-            raise TypeError(f"br.compile: schedule must come from br.Schedule.serial/levels/paths, got {type(schedule).__name__}")
+            raise TypeError(f"br.compile: schedule must come from br.Schedule.serial/levels/paths/instance_blocks, got {type(schedule).__name__}")
         if schedule.plan_id != id(plan) or schedule.n_fronts != len(plan.fronts):
             raise ValueError(
                 f"br.compile: the {schedule.kind} schedule names fronts of another plan ({schedule.n_fronts} fronts); "
@@ -82,7 +85,9 @@ class Solver:
         t0 = time.perf_counter()
         self.plan, self.schedule = plan, schedule
         self.device = wp.get_device(device)
-        self._front_block_dim = 1 if self.device.is_cpu else fronts.FRONT_BLOCK_DIM  # the front modules' own block size
+        # threads per block of the front launches: LANES blocks are k x width, the front modules' own otherwise
+        self._lanes = schedule.worker == "LANES"
+        self._front_block_dim = 1 if self.device.is_cpu else (schedule.block_dim or fronts.FRONT_BLOCK_DIM)
         sym = plan.symbolic
         self.B = B = sym.instances
         self.workspace = ws = tables.workspace_layout(plan)
@@ -107,10 +112,16 @@ class Solver:
             starts.append(len(members))
         self._group_start = wp.array(np.asarray(starts, np.int32), dtype=wp.int32, device=self.device)
         self._group_fronts = wp.array(np.asarray(members, np.int32), dtype=wp.int32, device=self.device)
+        level_start = [launch[0] for launch in schedule.launches] + [len(schedule.groups)]
+        self._level_start = wp.array(np.asarray(level_start, np.int32), dtype=wp.int32, device=self.device)
         self.specialized = bool(specialize)
         self.generated = {}
         self._special = None
-        if self.specialized:
+        if self.specialized and self._lanes:
+            levels = [[schedule.groups[g][0] for g in launch] for launch in schedule.launches]
+            self._special, self.generated["fronts_lanes_specialized"] = specialized.lanes_module(
+                host, levels, schedule.k, schedule.block_dim)
+        elif self.specialized:
             self._special, self.generated["fronts_serial_specialized"] = specialized.serial_module(host, schedule.groups[0])
         self.work = _instance_minor((B, ws.words), wp.float32, self.device)
         self.flags = _instance_minor((B, len(plan.fronts)), wp.int32, self.device)
@@ -208,8 +219,10 @@ class Solver:
             "worker": self.schedule.worker,
             "groups": len(self.schedule.groups),
             "launches_per_solve": self.schedule.n_launches,
-            # THREAD workers: one thread per (instance, group); a launch runs its groups side by side
-            "threads_per_instance": max(len(launch) for launch in self.schedule.launches),
+            # THREAD: one thread per (instance, group), a launch runs its groups side by side; LANES: a
+            # lane per front of the widest level, k instances per block
+            "threads_per_instance": self.schedule.lanes_per_instance,
+            "instances_per_block": self.schedule.k if self._lanes else None,
             "block_dim": self._front_block_dim,
             "shared_memory_bytes_per_block": 0,
             "storage": "global memory, instance-minor (word-major): work[i, w] at w * B + i",
@@ -235,6 +248,9 @@ class Solver:
                               self._group_fronts, launch[0], int(refactor)])
 
     def _fused(self, inject, rhs_in, refactor: bool):
+        if self._lanes:
+            self._instance_blocks(inject, rhs_in, refactor)
+            return
         if self._special is not None:
             if refactor:
                 wp.launch(self._special.step_kernel, dim=self.B, block_dim=self._front_block_dim, device=self.device, inputs=[self.work, self._X, self._S, self.flags])
@@ -244,6 +260,21 @@ class Solver:
         wp.launch(fronts.fused_kernel, dim=self.B, block_dim=self._front_block_dim, device=self.device,
                   inputs=[self.tables, self.work, self.flags, self._X, self._S, inject, rhs_in, self._group_start,
                           self._group_fronts, int(refactor)])
+
+    def _instance_blocks(self, inject, rhs_in, refactor: bool):
+        """One launch of ``ceil(B / k)`` cooperative blocks; on the CPU, one sequential task per block."""
+        k, block = self.schedule.k, self.schedule.block_dim
+        blocks = (self.B + k - 1) // k
+        cpu = self.device.is_cpu
+        dim = blocks if cpu else blocks * block
+        if self._special is not None:
+            name = ("step_kernel" if refactor else "resolve_kernel") + ("_sequential" if cpu else "")
+            inputs = [self.work, self._X, self._S] + ([self.flags] if refactor else [inject, rhs_in])
+            wp.launch(getattr(self._special, name), dim=dim, block_dim=self._front_block_dim, device=self.device, inputs=inputs)
+            return
+        wp.launch(lanes.lanes_kernel_sequential if cpu else lanes.lanes_kernel, dim=dim, block_dim=self._front_block_dim,
+                  device=self.device, inputs=[self.tables, self.work, self.flags, self._X, self._S, inject, rhs_in,
+                                              self._level_start, self._group_start, self._group_fronts, k, block, int(refactor)])
 
     def _injection(self, on, shift: int):
         """Per table source, the offset of its injected right-hand side (-1: none; offsets start at
@@ -282,18 +313,22 @@ class Solver:
                       inputs=[self.tables, self.work, self._X, self._S, self._group_start, self._group_fronts, launch[0]])
 
     def _front_kernel_names(self) -> list[str]:
+        return [kernel.key for kernel in self._front_kernels()]
+
+    def _front_kernels(self) -> list:
+        """The front kernels this solver launches on its device."""
+        cpu = self.device.is_cpu
         if self._special is not None:
-            return ["step_kernel", "resolve_kernel"]
-        return ["fused_kernel"] if self.schedule.fused else ["up_kernel", "down_kernel"]
+            suffix = "_sequential" if self._lanes and cpu else ""
+            return [getattr(self._special, "step_kernel" + suffix), getattr(self._special, "resolve_kernel" + suffix)]
+        if self._lanes:
+            return [lanes.lanes_kernel_sequential if cpu else lanes.lanes_kernel]
+        return [fronts.fused_kernel] if self.schedule.fused else [fronts.up_kernel, fronts.down_kernel]
 
     def _kernels(self) -> list:
         """Every Warp kernel this solver launches."""
-        if self._special is not None:
-            front = [self._special.step_kernel, self._special.resolve_kernel]
-        else:
-            front = [fronts.fused_kernel] if self.schedule.fused else [fronts.up_kernel, fronts.down_kernel]
         rest = [launch.kernel for launch in self._residual_launches + self._coefficient_launches]
-        return front + rest + [_gather_dofs, _gather_twists, _copy_solution, _gather_columns]
+        return self._front_kernels() + rest + [_gather_dofs, _gather_twists, _copy_solution, _gather_columns]
 
     def _load_modules(self) -> list[dict]:
         """Load (compile, or read from Warp's kernel cache) every module the solver launches, timed.
@@ -302,28 +337,37 @@ class Solver:
         found in the kernel cache (warm). Loading here keeps compilation out of the first launch
         and out of graph capture.
         """
-        # the block size wp.launch uses (the CPU runs block_dim 1; a module's hash depends on it): the
-        # module's own option (front modules: FRONT_BLOCK_DIM, passed at their launches too), else 256
-        self._block_dim = 1 if self.device.is_cpu else None
         records, seen = [], set()
         for kernel in self._kernels():
             module = kernel.module
             if id(module) in seen:
                 continue
             seen.add(id(module))
-            before = self._cached(module)
+            block_dim = self._module_block_dim(module)
+            before = self._cached(module, block_dim)
             t0 = time.perf_counter()
-            module.load(self.device, block_dim=self._block_dim)
+            module.load(self.device, block_dim=block_dim)
             records.append({"module": module.name, "seconds": time.perf_counter() - t0, "compiled": not before})
         return records
 
-    def _cached(self, module) -> bool:
+    def _module_block_dim(self, module):
+        """The block size ``module`` is launched at (a module's hash depends on it): 1 on the CPU; the
+        LANES block for the table-driven instance-blocks module, whose launches set it; else None, the
+        module's own option (front modules: FRONT_BLOCK_DIM, or the specialised LANES block; passed
+        at their launches too), or Warp's 256."""
+        if self.device.is_cpu:
+            return 1
+        if self._lanes and module is lanes.lanes_kernel.module:
+            return self.schedule.block_dim
+        return None
+
+    def _cached(self, module, block_dim) -> bool:
         """Whether ``module``'s binary for this device is already loaded or in Warp's kernel cache."""
-        if module.execs.get((self.device.context, self._block_dim)) is not None:
+        if module.execs.get((self.device.context, block_dim)) is not None:
             return True
         try:
-            ident = module.get_module_identifier(self._block_dim)
-            name = module._get_compile_output_name(self.device, block_dim=self._block_dim)
+            ident = module.get_module_identifier(block_dim)
+            name = module._get_compile_output_name(self.device, block_dim=block_dim)
         except Exception:  # noqa: BLE001 - a private Warp API; without it, report the load as cold
             return False
         return os.path.exists(os.path.join(wp.config.kernel_cache_dir, ident, name))

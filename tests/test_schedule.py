@@ -40,3 +40,21 @@ def test_schedule_validates_its_tables():
         br.Schedule("levels", "THREAD", 0, 2, ((0,), (1,)), ((1, 0),))
     with pytest.raises(ValueError, match="do not partition"):
         br.Schedule("levels", "THREAD", 0, 3, ((0,), (1,)), ((0, 1),))
+
+
+def test_instance_blocks_lay_k_instances_over_the_widest_level(g1):
+    ik = ik_problem(g1)
+    plan = br.plan(ik.problem, br.order.tree(ik.u))
+    widest = max(len(level) for level in plan.levels)
+    levels = br.Schedule.levels(plan)
+    blocks = br.Schedule.instance_blocks(plan)
+    assert (blocks.kind, blocks.worker, blocks.n_launches, blocks.k) == ("instance_blocks", "LANES", 1, 32)
+    assert blocks.groups == levels.groups and blocks.launches == levels.launches
+    assert blocks.lanes_per_instance == widest and blocks.block_dim == 32 * widest
+    assert br.Schedule.instance_blocks(plan, k=5).block_dim == 5 * widest
+    assert levels.block_dim is None and "LANES" not in levels.describe()
+    assert f"32 instances x {widest} lanes per block" in blocks.describe()
+    with pytest.raises(ValueError, match=r"k=0; k \(instances per block\) must be a positive integer"):
+        br.Schedule.instance_blocks(plan, k=0)
+    with pytest.raises(ValueError, match=rf"k=1000 instances x {widest} lanes .* more than 1024; use k <= {1024 // widest}"):
+        br.Schedule.instance_blocks(plan, k=1000)

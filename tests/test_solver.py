@@ -4,10 +4,13 @@ Each case builds a problem with random poses, motion subspaces, joint coordinate
 linearizes it with the generated kernels, and compares the step of every (plan, schedule) with the
 oracle's dense solve of the same slots (damping coefficients taken from the term, not the solver).
 Outputs are poisoned before every run; pivot flags must mark exactly the instances whose H is not
-positive definite.
+positive definite, and a second run on the same inputs must give bit-identical results (a moving
+result is a race). ``NEWTON_BRANCH_TEST_DEVICE=cuda`` runs the same comparisons on a GPU.
 """
 
 from __future__ import annotations
+
+import os
 
 import numpy as np
 import pytest
@@ -19,13 +22,21 @@ import newton_branch as br
 from newton_branch import oracle
 from newton_branch.adapters.problems import limit, reach, smooth
 
-DEVICE = "cpu"
-SCHEDULES = ("serial", "levels", "paths")
-VARIANTS = (("serial", False), ("serial", True), ("levels", False), ("paths", False))  # (schedule, specialize)
+DEVICE = os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu")
+SCHEDULES = ("serial", "levels", "paths", "instance_blocks")
+VARIANTS = (("serial", False), ("serial", True), ("levels", False), ("paths", False),
+            ("instance_blocks", False), ("instance_blocks", True))  # (schedule, specialize)
+LANES_K = 2  # instances per block in the tests: several blocks, the last one partial at odd B
 
 
-def compile_variant(plan, kind, specialize):
-    return br.compile(plan, getattr(br.Schedule, kind)(plan), device=DEVICE, specialize=specialize)
+def schedule_of(plan, kind):
+    if kind == "instance_blocks":
+        return br.Schedule.instance_blocks(plan, k=LANES_K)
+    return getattr(br.Schedule, kind)(plan)
+
+
+def compile_variant(plan, kind, specialize, **options):
+    return br.compile(plan, schedule_of(plan, kind), device=DEVICE, specialize=specialize, **options)
 
 
 def random_robot_arrays(robot, B, T, rng, frame_change=False):
@@ -132,6 +143,7 @@ def check_against_oracle(prob, u, a, damping, order):
         decrement = wp.full(solver.B, float("nan"), dtype=wp.float32, device=DEVICE)
         got = run_poisoned(solver, u, decrement)
         dec = decrement.numpy().copy()
+        np.testing.assert_array_equal(run_poisoned(solver, u), got, err_msg=f"{kind} (specialize={specialize}): a second run differs")
         flags = solver.flags.numpy()
         assert set(np.unique(flags)) <= {0, 1}, "every pivot flag written"
         want, conds, want_decs = oracle_steps(solver, u)
@@ -230,10 +242,15 @@ def test_report_states_the_schedule_before_any_launch():
     plan = br.plan(prob, br.order.tree(u))
     widest = max(len(level) for level in plan.levels)
     assert widest > 1
-    for kind, launches, threads in (("serial", 1, 1), ("levels", 2 * len(plan.levels), widest)):
+    for kind, launches, threads in (("serial", 1, 1), ("levels", 2 * len(plan.levels), widest), ("instance_blocks", 1, widest)):
         r = compile_variant(plan, kind, False).report()
         assert (r["launches_per_solve"], r["threads_per_instance"]) == (launches, threads), kind
-        assert r["block_dim"] == 1 and r["shared_memory_bytes_per_block"] == 0  # the CPU runs one thread per block
+        assert r["shared_memory_bytes_per_block"] == 0
+        assert r["instances_per_block"] == (LANES_K if kind == "instance_blocks" else None)
+        if DEVICE == "cpu":
+            assert r["block_dim"] == 1  # the CPU runs one thread per block (LANES: one task per block, lanes in order)
+        elif kind == "instance_blocks":
+            assert r["block_dim"] == LANES_K * widest
         assert r["storage"].startswith("global memory, instance-minor")
 
 
@@ -243,7 +260,7 @@ def test_compile_refuses_bad_input():
     prob, u, x, a = build_problem(robot, 2, None, rng, [1])
     plan = br.plan(prob, br.order.tree(u))
     other = br.plan(prob, br.order.dense(u))
-    with pytest.raises(NotImplementedError, match="specialize=True is available for Schedule.serial; the 'levels'"):
+    with pytest.raises(NotImplementedError, match="specialize=True is available for Schedule.serial and Schedule.instance_blocks; the 'levels'"):
         br.compile(plan, br.Schedule.levels(plan), device=DEVICE, specialize=True)
     with pytest.raises(ValueError, match="the serial schedule names fronts of another plan"):
         br.compile(plan, br.Schedule.serial(other), device=DEVICE)
@@ -347,7 +364,7 @@ def test_multi_column_solves_and_step_twists(order):
     v_np = rng.standard_normal((B, K, robot.n_bodies, 6)).astype(np.float32)
     v = wp.array(v_np.reshape(B, K * robot.n_bodies, 6), dtype=wp.spatial_vector, device=DEVICE)
     for kind, specialize in VARIANTS:
-        solver = br.compile(plan, getattr(br.Schedule, kind)(plan), device=DEVICE, specialize=specialize, columns=K)
+        solver = compile_variant(plan, kind, specialize, columns=K)
         solver.work.fill_(float("nan"))
         solver.linearize()
         tw = wp.full((B, robot.n_bodies), wp.spatial_vector(*([float("nan")] * 6)), dtype=wp.spatial_vector, device=DEVICE)

@@ -158,9 +158,13 @@ def _message_{c}(A: _M{n}, h: _V{n}):
 class _Emitter:
     """Kernel body text of one plan's fronts from its tables (``codegen.tables.build_tables``)."""
 
-    def __init__(self, T: dict, order):
+    def __init__(self, T: dict, order, messages_in_registers: bool = True):
+        """``order``: the fronts in upward order. ``messages_in_registers``: a front's message stays
+        in registers for its parent (one thread runs both: serial); otherwise it is stored to its
+        ``C`` segment and right-hand side and the parent loads it (LANES: another thread may)."""
         self.T = {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in T.items()}
         self.order = list(order)
+        self.in_registers = messages_in_registers
         t = self.T
         n_fronts = len(self.order)
         self.ne = t["front_ne"][:n_fronts]
@@ -205,14 +209,16 @@ class _Emitter:
 
     def _held(self, s: int) -> bool:
         """Whether source ``s``'s values are loaded into registers ahead of its front (``_loads``):
-        stored sources (slot, diagonal, matrix) up to 6 wide."""
-        return self.T["src_kind"][s] != SOURCE_MESSAGE and self.T["src_w"][s] <= 6
+        stored sources (slot, diagonal, matrix, and messages not passed in registers) up to 6 wide."""
+        return (self.T["src_kind"][s] != SOURCE_MESSAGE or not self.in_registers) and self.T["src_w"][s] <= 6
+
+    def _register_message(self, s: int) -> bool:
+        return self.T["src_kind"][s] == SOURCE_MESSAGE and self.in_registers
 
     def _h(self, s: int, r: str, c: str) -> str:
         """Element ``(r, c)`` of source ``s``'s quadratic (not diagonal)."""
         t = self.T
-        kind = t["src_kind"][s]
-        if kind == SOURCE_MESSAGE:
+        if self._register_message(s):
             return f"M{self.child_of_c[t['src_h'][s]]}[{r}, {c}]"
         if self._held(s):
             return f"H{s}[{r}, {c}]"
@@ -225,9 +231,9 @@ class _Emitter:
     def _g(self, s: int, r: str) -> str | None:
         t = self.T
         kind = t["src_kind"][s]
-        if kind == SOURCE_MESSAGE:
+        if self._register_message(s):
             return f"m{self.child_of_c[t['src_h'][s]]}[{r}]"
-        if kind == SOURCE_SLOT:
+        if kind in (SOURCE_SLOT, SOURCE_MESSAGE):
             return f"G{s}[{r}]" if self._held(s) else f"work[i, {t['src_g'][s]} + {r}]"
         return None
 
@@ -261,7 +267,7 @@ class _Emitter:
                 L.append(f"{ind}for r in range({w}):")
                 L.append(f"{ind}    for c in range({w}):")
                 L.append(f"{ind}        H{s}[r, c] = work[i, {t['src_h'][s]} + r * {w} + c]")
-            if kind == SOURCE_SLOT:
+            if kind in (SOURCE_SLOT, SOURCE_MESSAGE):
                 L.append(f"{ind}G{s} = wp.spatial_vector()")
                 L.append(f"{ind}for r in range({w}):")
                 L.append(f"{ind}    G{s}[r] = work[i, {t['src_g'][s]} + r]")
@@ -394,8 +400,15 @@ class _Emitter:
         L.append(f"{ind}h{f} = _up_{c}(A{f}, h{f})")
         L.append(f"{ind}_store_{c}(work, i, {t['front_d'][f]}, A{f}, {t['front_rhs'][f]}, h{f})" if refactor else
                  f"{ind}for r in range({ne}):\n{ind}    work[i, {t['front_rhs'][f]} + r] = h{f}[r]")
-        if f in self.sends:
+        if f in self.sends and self.in_registers:
             L.append(f"{ind}M{f}, m{f} = _message_{c}(A{f}, h{f})")
+        elif f in self.sends:  # stored for the parent: C (refactoring only) and m after y
+            c0 = t["front_d"][f] + ne * ne + ne * ns
+            L.append(f"{ind}for a in range({ns}):")
+            L.append(f"{ind}    work[i, {t['front_rhs'][f] + ne} + a] = h{f}[{ne} + a]")
+            if refactor:
+                L.append(f"{ind}    for b in range({ns}):")
+                L.append(f"{ind}        work[i, {c0} + a * {ns} + b] = A{f}[{ne} + a, {ne} + b]")
 
     def _down_loads(self, L: list, f: int, has_x: bool, ind: str = "    "):
         """Front ``f``'s downward inputs into registers: its stored ``L | Z`` and ``y``, and the
@@ -493,14 +506,63 @@ class _Emitter:
         self._down_sweep(body, has_x)
         return "\n".join(self._head() + body) + "\n"
 
-    def _head(self) -> list[str]:
+    def lanes_text(self, levels, k: int, block: int) -> str:
+        """The instance-blocks module (``Schedule.instance_blocks``, see ``codegen.lanes``): per front an
+        upward (step and resolve) and a downward function, per level a dispatch on the lane's front
+        slot, and per kernel a CUDA driver (a block barrier after each level) and a CPU driver
+        (``*_sequential``: the lanes of each level in order)."""
+        has_x = bool(self.T["has_x"])
+        arrays = ("work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix), "
+                  "S: wp.array3d(dtype=wp.spatial_vector)")
+        extra = {"step": ", flags: wp.array2d(dtype=wp.int32)",
+                 "resolve": ", inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32)"}
+        names = {"step": "work, X, S, flags", "resolve": "work, X, S, inject, rhs_in"}
+        body = []
+        for f in self.order:
+            for kind, refactor in (("step", True), ("resolve", False)):
+                body += ["", "", "@wp.func", f"def _{kind}_up_{f}({arrays}{extra[kind]}, i: int):"]
+                self._loads(body, f, refactor)
+                self._front_up(body, f, refactor)
+            body += ["", "", "@wp.func", f"def _down_front_{f}({arrays}, i: int):"]
+            self.held_words = {}  # words of other fronts may come from other threads: load them
+            self._down_loads(body, f, has_x)
+            self._front_down(body, f, has_x)
+        phases = {"step": [], "resolve": []}
+        for kind in ("step", "resolve"):
+            for direction, seq in (("up", levels), ("down", list(reversed(levels)))):
+                for level in seq:
+                    name = f"_{kind}_{direction}_level_{len(phases[kind])}"
+                    args = names[kind] if direction == "up" else "work, X, S"
+                    phases[kind].append((name, args))
+                    params = f"{arrays}{extra[kind]}" if direction == "up" else arrays
+                    body += ["", "", "@wp.func", f"def {name}({params}, i: int, j: int):"]
+                    for slot, f in enumerate(level):
+                        call = f"_{kind}_up_{f}({args}, i)" if direction == "up" else f"_down_front_{f}({args}, i)"
+                        body += [f"    {'if' if slot == 0 else 'elif'} j == {slot}:", f"        {call}"]
+        for kind in ("step", "resolve"):
+            body += ["", "", "@wp.kernel", f"def {kind}_kernel({arrays}{extra[kind]}):",
+                     f'    """Instance blocks (CUDA: dim = blocks x {block}, block_dim {block}): {kind}, a barrier after each level."""',
+                     f"    i, j = lane_work(wp.tid(), {k}, {block}, work.shape[0])"]
+            for name, args in phases[kind]:
+                body += [f"    {name}({args}, i, j)", "    block_barrier()"]
+            body += ["", "", "@wp.kernel", f"def {kind}_kernel_sequential({arrays}{extra[kind]}):",
+                     f'    """{kind}_kernel on the CPU (dim = blocks): the lanes of each level in order."""',
+                     "    b = wp.tid()"]
+            for name, args in phases[kind]:
+                body += [f"    for lane in range({block}):", f"        i, j = lane_work(b * {block} + lane, {k}, {block}, work.shape[0])",
+                         f"        {name}({args}, i, j)"]
+        head = self._head(block_dim=block)
+        head.insert(1, "from newton_branch.codegen.lanes import block_barrier, lane_work")
+        return "\n".join(head + body) + "\n"
+
+    def _head(self, block_dim: int = FRONT_BLOCK_DIM) -> list[str]:
         """Imports, module options, the register types and the helpers the body (emitted first) uses."""
         sizes = set()
         for ne, ns in self.classes:
             sizes |= {ne, ne + ns} | ({ns} if ns else set())
         sizes |= self.vector_sizes
         head = ["import warp as wp", "", "# forward only (no adjoint code); loops stay loops with literal bounds, for the C++/CUDA compiler to unroll",
-                f"wp.set_module_options({{\"enable_backward\": False, \"max_unroll\": 1, \"block_dim\": {FRONT_BLOCK_DIM}}})", ""]
+                f"wp.set_module_options({{\"enable_backward\": False, \"max_unroll\": 1, \"block_dim\": {block_dim}}})", ""]
         for n in sorted(sizes):
             head.append(f"_M{n} = wp.types.matrix(shape=({n}, {n}), dtype=wp.float32)")
             head.append(f"_V{n} = wp.types.vector(length={n}, dtype=wp.float32)")
@@ -545,4 +607,18 @@ def serial_module(host_tables: dict, order, name: str = "serial"):
         order: Front indices in the schedule's (upward) order.
     """
     text = _Emitter(host_tables, order).text()
+    return load_module(name, text), text
+
+
+def lanes_module(host_tables: dict, levels, k: int, block: int, name: str = "lanes"):
+    """Generate, write and import the plan-specialised instance-blocks module; returns ``(module, text)``.
+
+    Args:
+        host_tables: The plan's tables from ``codegen.tables.build_tables`` (numpy int32 arrays).
+        levels: Front indices per level, leaves first (``Schedule.instance_blocks``' launches).
+        k: Instances per block.
+        block: Threads per block, ``k x`` the widest level.
+    """
+    order = [f for level in levels for f in level]
+    text = _Emitter(host_tables, order, messages_in_registers=False).lanes_text(levels, k, block)
     return load_module(name, text), text

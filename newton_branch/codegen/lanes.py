@@ -1,0 +1,109 @@
+"""LANES worker (``Schedule.instance_blocks``): one cooperative block per ``k`` instances, table-driven.
+
+A block of ``k x width`` threads (``width``: the plan's widest level) solves ``k`` consecutive
+instances: in level ``l`` lane ``t`` runs group ``t // k`` of that level for instance
+``first + t % k`` (instances vary fastest, so a warp of a ``k = 32`` block runs one front), and a
+block barrier publishes the level before the next one reads it. Race freedom: fronts of one level
+are independent (none is another's ancestor), a front writes only its own segments (``D | G | C``,
+its right-hand side, its solution words and the twists it recovers), and it reads only what earlier
+levels wrote (its children's messages going up, its ancestors' solution words and twists going
+down), each behind at least one barrier.
+
+On CUDA the barrier is ``__syncthreads()``, so the launch must be ``blocks x (k x width)`` threads at
+``block_dim = k x width``. Warp's CPU backend runs one thread after another, so there the same level
+functions run under ``*_sequential`` drivers: one task per block, a level's lanes in order, the
+next level after the last lane (sequential order is a valid interleaving of the barrier program).
+The plan-specialised variant (``codegen.specialized.lanes_module``) uses the same helpers.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .fronts import FrontTables, _down, _front_up
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.func_native(
+    """
+#if defined(__CUDA_ARCH__)
+__syncthreads();
+#endif
+"""
+)
+def block_barrier():
+    """Every thread of the block waits here until all have arrived and their writes are visible
+    (CUDA ``__syncthreads()``; nothing on the CPU, whose drivers run the lanes in order)."""
+    ...
+
+
+@wp.func
+def lane_work(tid: int, k: int, block: int, n_instances: int):
+    """Thread ``tid`` of a LANES launch: (instance, front slot within the level); slot ``-1`` for a
+    lane past the last instance (it only takes part in the barriers)."""
+    b = tid // block
+    lane = tid - b * block
+    i = b * k + lane % k
+    return wp.min(i, n_instances - 1), wp.where(i < n_instances, lane // k, -1)
+
+
+@wp.func
+def _level_up(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
+              X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
+              inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
+              level_start: wp.array(dtype=wp.int32), group_start: wp.array(dtype=wp.int32),
+              group_fronts: wp.array(dtype=wp.int32), level: int, i: int, j: int, refactor: int):
+    g = level_start[level] + j
+    if j >= 0 and g < level_start[level + 1]:
+        for kk in range(group_start[g], group_start[g + 1]):
+            _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[kk], refactor)
+
+
+@wp.func
+def _level_down(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
+                S: wp.array3d(dtype=wp.spatial_vector), level_start: wp.array(dtype=wp.int32),
+                group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32), level: int, i: int, j: int):
+    g = level_start[level] + j
+    if j >= 0 and g < level_start[level + 1]:
+        start = group_start[g]
+        end = group_start[g + 1]
+        for kk in range(end - start):
+            _down(t, work, X, S, i, group_fronts[end - 1 - kk])
+
+
+@wp.kernel
+def lanes_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
+                 X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
+                 inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
+                 level_start: wp.array(dtype=wp.int32), group_start: wp.array(dtype=wp.int32),
+                 group_fronts: wp.array(dtype=wp.int32), k: int, block: int, refactor: int):
+    """Instance blocks (CUDA, ``dim = blocks x block`` at ``block_dim = block``): every level up
+    (factoring if ``refactor``), then every level down, a barrier after each."""
+    i, j = lane_work(wp.tid(), k, block, work.shape[0])
+    n_levels = level_start.shape[0] - 1
+    for level in range(n_levels):
+        _level_up(t, work, flags, X, S, inject, rhs_in, level_start, group_start, group_fronts, level, i, j, refactor)
+        block_barrier()
+    for ll in range(n_levels):
+        _level_down(t, work, X, S, level_start, group_start, group_fronts, n_levels - 1 - ll, i, j)
+        block_barrier()
+
+
+@wp.kernel
+def lanes_kernel_sequential(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
+                            X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
+                            inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
+                            level_start: wp.array(dtype=wp.int32), group_start: wp.array(dtype=wp.int32),
+                            group_fronts: wp.array(dtype=wp.int32), k: int, block: int, refactor: int):
+    """``lanes_kernel`` on the CPU (``dim = blocks``): the lanes of each level in order."""
+    b = wp.tid()
+    n_levels = level_start.shape[0] - 1
+    for level in range(n_levels):
+        for lane in range(block):
+            i, j = lane_work(b * block + lane, k, block, work.shape[0])
+            _level_up(t, work, flags, X, S, inject, rhs_in, level_start, group_start, group_fronts, level, i, j, refactor)
+    for ll in range(n_levels):
+        for lane in range(block):
+            i, j = lane_work(b * block + lane, k, block, work.shape[0])
+            _level_down(t, work, X, S, level_start, group_start, group_fronts, n_levels - 1 - ll, i, j)
