@@ -6,7 +6,7 @@ MJCF; default: Newton's bundled ``quadruped.urdf``). With ``--frames T`` the pro
 IK (per-frame reach residuals plus a velocity smoothness residual between neighbouring frames).
 
 ``newton-branch ik [ROBOT] [--batch B] [--ee LINK ...] [--targets perturbed|FILE.npz] [--seed S]
-[--scale S] [--solver branch|native] [--order tree|dense] [--schedule serial|levels|paths]
+[--scale S] [--solver branch|native] [--order tree|dense] [--schedule serial|levels|paths|instance_blocks]
 [--device D] [--floating] [--starts K] [--iterations N] [--lock JOINT ...] [--posture-weight W]
 [--out FILE.npz] [--json]`` solves batched multi-start IK with the paper's protocol and prints a
 summary (errors, limit violation, success rate, time per solve, compile time).
@@ -28,6 +28,10 @@ import json
 import os
 import sys
 import time
+
+from newton_branch import (
+    schedule as schedule_kinds,  # pure Python: no Warp import before the help text
+)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -84,10 +88,11 @@ def _ik_parser(sub) -> None:
     p.add_argument("--position-only", action="store_true", help="perturbed targets without rotations")
     p.add_argument("--solver", default="branch", metavar="NAME", help="IK solver from the registry: branch (default), native, ...")
     p.add_argument("--order", choices=("tree", "dense"), default=None, help="branch: elimination plan (default: chosen per robot and batch)")
-    p.add_argument("--schedule", choices=("serial", "levels", "paths"), default=None,
+    p.add_argument("--schedule", choices=schedule_kinds.KINDS, default=None,
                    help="branch: GPU schedule (default: plan-specialised serial; on the CPU above 32 dofs, levels)")
     p.add_argument("--specialize", action=argparse.BooleanOptionalAction, default=None,
-                   help="branch: plan-specialised kernels (serial schedule; on by default without --schedule, except on the CPU above 32 dofs)")
+                   help="branch: plan-specialised kernels (serial and instance_blocks schedules; on by default without --schedule, "
+                        "except on the CPU above 32 dofs)")
     p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
     p.add_argument("--floating", action="store_true", help="give the root a free joint where the file has none")
     p.add_argument("--starts", type=int, default=17, metavar="K", help="starts per problem (default 17)")

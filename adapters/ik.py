@@ -62,6 +62,7 @@ from newton.ik import (
 )
 
 import newton_branch as br
+from newton_branch import schedule as schedule_kinds
 
 from .problems import (
     limit_newton,
@@ -74,7 +75,8 @@ from .problems import (
 )
 
 ORDERS = ("tree", "dense")
-SCHEDULES = ("serial", "levels", "paths")
+SCHEDULES = schedule_kinds.KINDS
+SPECIALIZED_SCHEDULES = schedule_kinds.SPECIALIZED_KINDS
 _NO_LIMIT_SPAN = 9.9e5  # Newton's IKObjectiveJointLimit treats a wider range as no limit
 _SAMPLE_SPAN = 1.0e5  # Newton's IKSolver samples coordinates with a narrower finite range
 SCALAR_JOINTS = ("prismatic", "revolute", "d6")  # one coordinate per dof
@@ -563,9 +565,11 @@ class IKOptimizerBranch(IKOptimizerLM):
             ``IKObjectiveRotation``, ``IKObjectiveJointLimit``, ``IKObjectivePosture``).
         locked_joints: Joint names or Newton joint indices held fixed: removed from the solve.
         order: Elimination plan, ``"tree"`` or ``"dense"`` (default from ``default_configuration``).
-        schedule: ``"serial"``, ``"levels"`` or ``"paths"`` (default from ``default_configuration``).
-        schedule_options: Keyword arguments of the ``br.Schedule`` constructor.
-        specialize: Plan-specialised kernels (``br.compile(..., specialize=True)``; serial schedule).
+        schedule: ``"serial"``, ``"levels"``, ``"paths"`` or ``"instance_blocks"`` (default from
+            ``default_configuration``).
+        schedule_options: Keyword arguments of the ``br.Schedule`` constructor (instance_blocks: ``k``).
+        specialize: Plan-specialised kernels (``br.compile(..., specialize=True)``; serial and
+            instance_blocks schedules).
             Default: ``default_configuration``'s when no schedule is given, else ``False``.
 
     Raises:
@@ -631,8 +635,8 @@ class IKOptimizerBranch(IKOptimizerLM):
             raise ValueError(f"IKOptimizerBranch: order {order!r}; choose one of {', '.join(ORDERS)}")
         if schedule not in SCHEDULES:
             raise ValueError(f"IKOptimizerBranch: schedule {schedule!r}; choose one of {', '.join(SCHEDULES)}")
-        if specialize and schedule != "serial":
-            raise ValueError(f"IKOptimizerBranch: specialize=True needs schedule='serial' (got {schedule!r})")
+        if specialize and schedule not in SPECIALIZED_SCHEDULES:
+            raise ValueError(f"IKOptimizerBranch: specialize=True needs schedule 'serial' or 'instance_blocks' (got {schedule!r})")
         self.specialize = bool(specialize)
         super().__init__(model, n_batch, objectives, lambda_initial, IKJacobianType.ANALYTIC, lambda_factor,
                          lambda_min, lambda_max, rho_min, problem_idx=problem_idx)

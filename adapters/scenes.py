@@ -60,7 +60,13 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-from .ik import BRANCH_OPTIONS, NATIVE_OPTIONS, SUCCESS_POSITION, SUCCESS_ROTATION
+from .ik import (
+    BRANCH_OPTIONS,
+    NATIVE_OPTIONS,
+    SCHEDULES,
+    SUCCESS_POSITION,
+    SUCCESS_ROTATION,
+)
 from .robots import BUNDLED_DEFAULT, LoadedRobot, load_robot, resolve_robot_path
 
 CHECKOUT = Path(__file__).resolve().parents[1]
@@ -190,7 +196,7 @@ def check_solver(solver: str, options: dict, where: str = "arguments") -> None:
     for key, value in options.items():
         if key not in allowed:
             raise SceneError(f"{where}: solver_options.{key} is not an option of solver {solver!r}; it takes {', '.join(allowed)}")
-        choices = {"order": ("tree", "dense"), "schedule": ("serial", "levels", "paths"), "jacobian_mode": JACOBIAN_MODES}.get(key)
+        choices = {"order": ("tree", "dense"), "schedule": SCHEDULES, "jacobian_mode": JACOBIAN_MODES}.get(key)
         if choices and value not in choices:
             raise SceneError(f"{where}: solver_options.{key} = {value!r}; choose one of {', '.join(choices)}")
         if key == "schedule_options" and not isinstance(value, dict):

@@ -7,7 +7,8 @@ solver), 24 Levenberg-Marquardt iterations from each, the best start kept by cos
 
 * ``native``: Newton's ``IKOptimizerLM`` (``registry.get("ik", "native")``), the reference of its cell;
 * ``branch``: ``IKOptimizerBranch`` (``registry.get("ik", "branch")``) for every configuration
-  (plan tree|dense x schedule serial|levels|paths, and tree/serial with ``specialize=True``); the
+  (plan tree|dense x schedule serial|levels|paths|instance_blocks, and tree/serial and
+  tree/instance_blocks with ``specialize=True``); the
   per-cell winner is the fastest configuration that passes the gate;
 * ``pk`` (``--with-pk``): pytorch_kinematics' damped least squares (``PseudoInverseIK``) where the
   problem is one end-effector of a fixed-root serial chain, from the same 17 starts.
@@ -63,8 +64,9 @@ ROBOTS = {
 BATCHES = (1, 16, 256, 1024, 4096, 16384)
 STARTS = 17
 ITERATIONS = 24
-CONFIGS = ("tree/serial", "tree/levels", "tree/paths", "dense/serial", "dense/levels", "dense/paths", "tree/serial+specialize")
-ALL_CONFIGS = CONFIGS + ("dense/serial+specialize",)
+CONFIGS = ("tree/serial", "tree/levels", "tree/paths", "tree/instance_blocks", "dense/serial", "dense/levels", "dense/paths",
+           "dense/instance_blocks", "tree/serial+specialize", "tree/instance_blocks+specialize")
+ALL_CONFIGS = CONFIGS + ("dense/serial+specialize", "dense/instance_blocks+specialize")
 PK_VERSION = "0.10.0"
 PK_TOLERANCE = 1e-6  # pk freezes a start once it is inside its tolerance; below any gate allowance
 # pk's default regularization (1e-9 on J J^T) is below float32 resolution: a start that converges onto a
@@ -443,7 +445,7 @@ def run(args) -> dict:
     is_cuda = wp.get_device(device).is_cuda
     configs = list(args.configs)
     notes = [
-        "'+specialize' configurations: IKOptimizerBranch(specialize=True), plan-specialised serial kernels.",
+        "'+specialize' configurations: IKOptimizerBranch(specialize=True), plan-specialised kernels of that schedule.",
         ("compile_s: construction of the multi-start solver (branch: br.compile, modules loaded); first_call_s: the first "
         "eager solve (native: Newton's kernels compile or load at first launch). compile_state 'cold' when the Warp kernel "
         "cache gained entries during construction + first call, else 'warm' (modules loaded from the cache)."),

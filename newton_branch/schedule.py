@@ -19,6 +19,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+KINDS = ("serial", "levels", "paths", "instance_blocks")  # the Schedule constructors, by name
+SPECIALIZED_KINDS = ("serial", "instance_blocks")  # those with a plan-specialised variant (br.compile(specialize=True))
 MAX_BLOCK_DIM = 1024  # threads per block on every CUDA device (and Warp's CPU block limit)
 DEFAULT_INSTANCES_PER_BLOCK = 32  # one warp per front slot: the lanes of a warp run one front, no divergence
 

@@ -16,14 +16,11 @@ import warp as wp
 
 from .blocksets import TangentSet, as_slice
 from .codegen import coefficients, fronts, lanes, linearize, specialized, tables
-from .symbolic import block_term_sources
 from .problem import value_layouts
-from .schedule import Schedule
+from .schedule import SPECIALIZED_KINDS, Schedule
+from .symbolic import block_term_sources
 from .terms import Damping, PerInstance, Quadratic, Residual, value_type_shape
 from .units import format_bytes
-
-
-SPECIALIZED_SCHEDULES = ("serial", "instance_blocks")  # schedules with a plan-specialised variant
 
 
 def compile(plan, schedule: Schedule, device=None, specialize: bool = False, columns: int = 1) -> "Solver":  # noqa: A001 - the paper's name
@@ -44,7 +41,7 @@ def compile(plan, schedule: Schedule, device=None, specialize: bool = False, col
             workspace; both before any launch.
         NotImplementedError: For ``specialize=True`` with a schedule other than serial or instance_blocks.
     """
-    if specialize and getattr(schedule, "kind", None) not in SPECIALIZED_SCHEDULES:
+    if specialize and getattr(schedule, "kind", None) not in SPECIALIZED_KINDS:
         raise NotImplementedError(
             f"br.compile: specialize=True is available for Schedule.serial and Schedule.instance_blocks; the {getattr(schedule, 'kind', schedule)!r} "
             f"schedule runs the table-driven kernels (specialize=False)"

@@ -223,6 +223,7 @@ CASES = [
     ("ur10", UR10_LINKS, "tree", "serial"),
     ("ur10", UR10_LINKS, "dense", "paths"),
     ("g1", G1_LINKS, "tree", "levels"),
+    ("g1", G1_LINKS, "tree", "instance_blocks"),  # 34 instances: two blocks of 32, the second partial
 ]
 
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 
 import pytest
+from newton_branch.adapters.problems import ik_problem
 
 import newton_branch as br
-from newton_branch.adapters.problems import ik_problem
 
 
 @pytest.mark.parametrize("order", ["tree", "dense"])

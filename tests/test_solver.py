@@ -17,10 +17,10 @@ import pytest
 import warp as wp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from newton_branch.adapters.problems import limit, reach, smooth
 
 import newton_branch as br
 from newton_branch import oracle
-from newton_branch.adapters.problems import limit, reach, smooth
 
 DEVICE = os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu")
 SCHEDULES = ("serial", "levels", "paths", "instance_blocks")

@@ -35,7 +35,6 @@ __syncthreads();
 def block_barrier():
     """Every thread of the block waits here until all have arrived and their writes are visible
     (CUDA ``__syncthreads()``; nothing on the CPU, whose drivers run the lanes in order)."""
-    ...
 
 
 @wp.func
