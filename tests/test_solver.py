@@ -174,7 +174,7 @@ def trees(draw):
     return parent, width, frames, ees, order, draw(st.booleans()), draw(st.integers(0, 2**31 - 1))
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=int(os.environ.get("NEWTON_BRANCH_TEST_EXAMPLES", "25")), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(trees())
 def test_random_trees_every_plan_and_schedule(case):
     parent, width, frames, ees, order_name, frame_change, seed = case
