@@ -1,6 +1,7 @@
 """Configuration map of single-frame IK solves (paper Fig. 3, T=1 row): which (plan, schedule) wins.
 
-For every robot x batch size B x configuration (plan tree|dense x schedule serial|levels|paths), times
+For every robot x batch size B x configuration (plan tree|dense x schedule serial|levels|paths|
+instance_blocks, serial and instance_blocks also plan-specialised), times
 one linearize + factor + solve of the paper's single-frame IK problem (position and rotation
 residuals on the end-effectors, joint limits, damping) on random states, per the protocol of
 DESIGN.md: an eager call (kernels compiled and loaded), then a CUDA graph captured and replayed 3
@@ -44,13 +45,15 @@ ROBOTS = {  # label: (file under the robots folder, free root)
 }
 BATCHES = (1, 4, 16, 64, 256, 1024, 4096, 16384)
 PLANS = ("tree", "dense")
-SCHEDULES = ("serial", "serial_specialized", "levels", "paths")  # serial_specialized: Schedule.serial, specialize=True
-LETTER = {"serial": "S", "serial_specialized": "S*", "levels": "L", "paths": "P"}
+# X_specialized: Schedule.X with specialize=True
+SCHEDULES = ("serial", "serial_specialized", "levels", "paths", "instance_blocks", "instance_blocks_specialized")
+LETTER = {"serial": "S", "serial_specialized": "S*", "levels": "L", "paths": "P", "instance_blocks": "I", "instance_blocks_specialized": "I*"}
 
 
 def schedule_of(name: str) -> tuple[str, bool]:
     """``(br.Schedule constructor, specialize)`` of a configuration's schedule name."""
-    return ("serial", True) if name == "serial_specialized" else (name, False)
+    kind = name.removesuffix("_specialized")
+    return kind, kind != name
 
 
 def machine_info(device) -> dict:
