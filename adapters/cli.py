@@ -89,10 +89,9 @@ def _ik_parser(sub) -> None:
     p.add_argument("--solver", default="branch", metavar="NAME", help="IK solver from the registry: branch (default), native, ...")
     p.add_argument("--order", choices=("tree", "dense"), default=None, help="branch: elimination plan (default: chosen per robot and batch)")
     p.add_argument("--schedule", choices=schedule_kinds.KINDS, default=None,
-                   help="branch: GPU schedule (default: plan-specialised serial; on the CPU above 32 dofs, levels)")
+                   help="branch: GPU schedule (default: plan-specialised serial; on the CPU above 32 dofs, plan-specialised instance_blocks)")
     p.add_argument("--specialize", action=argparse.BooleanOptionalAction, default=None,
-                   help="branch: plan-specialised kernels (serial and instance_blocks schedules; on by default without --schedule, "
-                        "except on the CPU above 32 dofs)")
+                   help="branch: plan-specialised kernels (serial and instance_blocks schedules; on by default without --schedule)")
     p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
     p.add_argument("--floating", action="store_true", help="give the root a free joint where the file has none")
     p.add_argument("--starts", type=int, default=17, metavar="K", help="starts per problem (default 17)")

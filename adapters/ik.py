@@ -331,24 +331,27 @@ def reduced_articulation(full: br.Articulation, locked: Sequence[int]) -> tuple[
     return robot, np.asarray(red_to_full, np.int32)
 
 
-SPECIALIZE_MAX_DOFS = 32  # on the CPU, above this the plan-specialised module takes minutes to compile cold
+SPECIALIZE_MAX_DOFS = 32  # on the CPU, above this the plan-specialised serial module takes minutes to compile cold
 
 
 def default_configuration(n_dofs: int, n_batch: int, device=None) -> tuple[str, str, bool]:
     """``(order, schedule, specialize)`` by default: the tree plan under the plan-specialised serial
-    schedule on CUDA; on the CPU the same up to ``SPECIALIZE_MAX_DOFS`` solved dofs, tree/levels above.
+    schedule on CUDA and, on the CPU, up to ``SPECIALIZE_MAX_DOFS`` solved dofs; above that on the CPU
+    the plan-specialised instance-blocks schedule.
 
     Measured on an NVIDIA H200 (complete 17-start solves, bench/results/h200/ik.json, seven robots,
     B = 1 .. 16384): the specialised serial kernel is the fastest branch configuration in every cell,
     3.4-8.7x faster than tree/levels (UR10 to H1). Its one-time cold compile grows with the plan
     (NVRTC for sm_90 on a 2-core CPU, bench/prebuild.py: UR10 5 s, G1 30 s, G1 with hands 207 s,
-    H1 255 s; then cached), which pays for itself on CUDA; on the CPU (H1: about 2 min with LLVM)
-    robots above ``SPECIALIZE_MAX_DOFS`` take the table-driven tree/levels module, shared by every
-    robot and about 10 s cold."""
+    H1 255 s; then cached). On the CPU (2 cores, LLVM, cold cache, ``newton-branch ik --device cpu
+    --batch 2``) the H1's specialised serial module takes about 2 min; its specialised instance-blocks
+    module, one function per front, 51 s, and solves in 51 ms against 177 ms for tree/levels (18 s
+    cold); on the G1 the two specialised schedules are alike (41 s / 34 ms serial, 35 s / 35 ms
+    instance blocks)."""
     del n_batch  # one rule for every batch measured so far
     if n_dofs <= SPECIALIZE_MAX_DOFS or wp.get_device(device).is_cuda:
         return "tree", "serial", True
-    return "tree", "levels", False
+    return "tree", "instance_blocks", True
 
 
 # -- kernels of the branch optimizer --------------------------------------------------------------

@@ -93,10 +93,11 @@ def test_new_trap_overrides_run(monkeypatch):
 
 def test_default_configuration_by_robot_size():
     """Plan-specialised serial on CUDA, and on the CPU up to SPECIALIZE_MAX_DOFS solved dofs (its
-    compile time grows with the plan), tree/levels above; specialize=True alone picks the serial schedule."""
+    compile time grows with the plan), plan-specialised instance blocks above; specialize=True alone picks
+    the serial schedule."""
     assert ik.default_configuration(6, 1, "cpu") == ("tree", "serial", True)
     assert ik.default_configuration(ik.SPECIALIZE_MAX_DOFS, 16384, "cpu") == ("tree", "serial", True)
-    assert ik.default_configuration(ik.SPECIALIZE_MAX_DOFS + 1, 1, "cpu") == ("tree", "levels", False)
+    assert ik.default_configuration(ik.SPECIALIZE_MAX_DOFS + 1, 1, "cpu") == ("tree", "instance_blocks", True)
     loaded = _robot("ur10")
     model = loaded.model
     q = _random_pose(model, np.random.default_rng(), 1)
