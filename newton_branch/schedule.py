@@ -21,6 +21,12 @@ from dataclasses import dataclass
 
 KINDS = ("serial", "levels", "paths", "instance_blocks")  # the Schedule constructors, by name
 SPECIALIZED_KINDS = ("serial", "instance_blocks")  # those with a plan-specialised variant (br.compile(specialize=True))
+# Threads per block of every THREAD front kernel (table-driven in codegen.fronts, plan-specialised in
+# codegen.specialized). A front kernel is one long serial chain per thread, bound by instruction issue:
+# 128 threads are one warp per SM sub-partition, so up to 132 x 128 threads (H100) no two warps share a
+# scheduler, where Warp's default 256 puts two on each and halves every thread's speed at small batches.
+FRONT_BLOCK_DIM = 128
+STORAGE = "global memory, instance-minor (word-major): work[i, w] at w * B + i"  # every schedule's workspace
 MAX_BLOCK_DIM = 1024  # threads per block on every CUDA device (and Warp's CPU block limit)
 DEFAULT_INSTANCES_PER_BLOCK = 32  # one warp per front slot: the lanes of a warp run one front, no divergence
 
@@ -72,6 +78,25 @@ class Schedule:
     def n_launches(self) -> int:
         """Kernel launches per factor + solve (excluding linearization)."""
         return 1 if self.fused else 2 * len(self.launches)
+
+    def report(self, cpu: bool = False) -> dict:
+        """What the schedule launches, stated before any launch: launches per solve (factor + solve,
+        linearization excluded), threads per instance, instances per block (LANES), threads per block
+        (``cpu``: Warp's CPU backend runs one thread per block; a LANES block is one task running its
+        lanes in order), shared memory per block and where the workspace lives."""
+        return {
+            "schedule": self.kind,
+            "worker": self.worker,
+            "groups": len(self.groups),
+            "launches_per_solve": self.n_launches,
+            # THREAD: one thread per (instance, group), a launch runs its groups side by side; LANES: a
+            # lane per front of the widest level, k instances per block
+            "threads_per_instance": self.lanes_per_instance,
+            "instances_per_block": self.k if self.worker == "LANES" else None,
+            "block_dim": 1 if cpu else (self.block_dim or FRONT_BLOCK_DIM),
+            "shared_memory_bytes_per_block": 0,
+            "storage": STORAGE,
+        }
 
     def describe(self) -> str:
         blocks = f", {self.k} instances x {self.lanes_per_instance} lanes per block" if self.worker == "LANES" else ""

@@ -84,7 +84,7 @@ class Solver:
         self.device = wp.get_device(device)
         # threads per block of the front launches: LANES blocks are k x width, the front modules' own otherwise
         self._lanes = schedule.worker == "LANES"
-        self._front_block_dim = 1 if self.device.is_cpu else (schedule.block_dim or fronts.FRONT_BLOCK_DIM)
+        self._front_block_dim = schedule.report(cpu=self.device.is_cpu)["block_dim"]
         sym = plan.symbolic
         self.B = B = sym.instances
         self.workspace = ws = tables.workspace_layout(plan)
@@ -212,17 +212,7 @@ class Solver:
         ws = self.workspace
         return {
             "plan": self.plan.report().as_dict(),
-            "schedule": self.schedule.kind,
-            "worker": self.schedule.worker,
-            "groups": len(self.schedule.groups),
-            "launches_per_solve": self.schedule.n_launches,
-            # THREAD: one thread per (instance, group), a launch runs its groups side by side; LANES: a
-            # lane per front of the widest level, k instances per block
-            "threads_per_instance": self.schedule.lanes_per_instance,
-            "instances_per_block": self.schedule.k if self._lanes else None,
-            "block_dim": self._front_block_dim,
-            "shared_memory_bytes_per_block": 0,
-            "storage": "global memory, instance-minor (word-major): work[i, w] at w * B + i",
+            **self.schedule.report(cpu=self.device.is_cpu),
             "linearize_launches": len(self._residual_launches),
             "specialized": self.specialized,
             "kernels": sorted(set(self._front_kernel_names())  # the kernels launched (generated texts: self.generated)

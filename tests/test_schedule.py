@@ -58,3 +58,20 @@ def test_instance_blocks_lay_k_instances_over_the_widest_level(g1):
         br.Schedule.instance_blocks(plan, k=0)
     with pytest.raises(ValueError, match=rf"k=1000 instances x {widest} lanes .* more than 1024; use k <= {1024 // widest}"):
         br.Schedule.instance_blocks(plan, k=1000)
+
+
+def test_schedule_reports_what_it_launches_before_any_compile(g1):
+    ik = ik_problem(g1)
+    plan = br.plan(ik.problem, br.order.tree(ik.u))
+    widest = max(len(level) for level in plan.levels)
+    serial, levels, blocks = br.Schedule.serial(plan), br.Schedule.levels(plan), br.Schedule.instance_blocks(plan, k=8)
+    r = serial.report()
+    assert (r["launches_per_solve"], r["threads_per_instance"], r["block_dim"], r["instances_per_block"]) == (1, 1, 128, None)
+    r = levels.report()
+    assert (r["launches_per_solve"], r["threads_per_instance"], r["block_dim"]) == (2 * plan.depth, widest, 128)
+    r = blocks.report()
+    assert (r["worker"], r["launches_per_solve"], r["threads_per_instance"], r["instances_per_block"], r["block_dim"]) == (
+        "LANES", 1, widest, 8, 8 * widest)
+    assert blocks.report(cpu=True)["block_dim"] == 1
+    assert all(s.report()["shared_memory_bytes_per_block"] == 0 and s.report()["storage"].startswith("global memory")
+               for s in (serial, levels, blocks))

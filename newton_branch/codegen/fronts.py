@@ -17,11 +17,7 @@ from __future__ import annotations
 
 import warp as wp
 
-# Threads per block of every front kernel (table-driven here, plan-specialised in codegen.specialized).
-# A front kernel is one long serial chain per thread, bound by instruction issue: 128 threads are one
-# warp per SM sub-partition, so up to 132 x 128 threads (H100) no two warps share a scheduler, where
-# Warp's default 256 puts two on each and halves every thread's speed at small batches.
-FRONT_BLOCK_DIM = 128
+from ..schedule import FRONT_BLOCK_DIM  # threads per block of every THREAD front kernel
 
 # forward-only kernels: no adjoint code to compile
 wp.set_module_options({"enable_backward": False, "block_dim": FRONT_BLOCK_DIM})
