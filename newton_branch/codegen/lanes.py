@@ -10,7 +10,9 @@ levels wrote (its children's messages going up, its ancestors' solution words an
 down), each behind at least one barrier.
 
 On CUDA the barrier is ``__syncthreads()``, so the launch must be ``blocks x (k x width)`` threads at
-``block_dim = k x width``. Warp's CPU backend runs one thread after another, so there the same level
+``block_dim = k x width``. A block of ``b`` threads may use at most ``65536 / b`` registers per thread,
+so each CUDA driver is compiled under ``__launch_bounds__``: the plan-specialised one at its own block,
+this table-driven one (shared by every plan) at the largest, 1024. Warp's CPU backend runs one thread after another, so there the same level
 functions run under ``*_sequential`` drivers: one task per block, a level's lanes in order, the
 next level after the last lane (sequential order is a valid interleaving of the barrier program).
 The plan-specialised variant (``codegen.specialized.lanes_module``) uses the same helpers.
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import warp as wp
 
+from ..schedule import MAX_BLOCK_DIM
 from .fronts import FrontTables, _down, _front_up
 
 wp.set_module_options({"enable_backward": False})
@@ -71,7 +74,7 @@ def _level_down(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3
             _down(t, work, X, S, i, group_fronts[end - 1 - kk])
 
 
-@wp.kernel
+@wp.kernel(launch_bounds=MAX_BLOCK_DIM)
 def lanes_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
                  X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
                  inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),

@@ -540,7 +540,8 @@ class _Emitter:
                         call = f"_{kind}_up_{f}({args}, i)" if direction == "up" else f"_down_front_{f}({args}, i)"
                         body += [f"    {'if' if slot == 0 else 'elif'} j == {slot}:", f"        {call}"]
         for kind in ("step", "resolve"):
-            body += ["", "", "@wp.kernel", f"def {kind}_kernel({arrays}{extra[kind]}):",
+            body += ["", "", f"@wp.kernel(launch_bounds={block})  # at most 65536 / {block} registers per thread",
+                     f"def {kind}_kernel({arrays}{extra[kind]}):",
                      f'    """Instance blocks (CUDA: dim = blocks x {block}, block_dim {block}): {kind}, a barrier after each level."""',
                      f"    i, j = lane_work(wp.tid(), {k}, {block}, work.shape[0])"]
             for name, args in phases[kind]:
