@@ -432,3 +432,42 @@ def test_vec4_arrays_bind_by_reference_to_quat_arguments():
     assert not np.allclose(steps[0][0], steps[0][1])
     np.testing.assert_array_equal(steps[0][0], steps[1][0])
     np.testing.assert_array_equal(steps[0][1], steps[1][1])
+
+
+@pytest.mark.skipif(DEVICE != "cpu", reason="Warp's cooperative CPU blocks (fibers)")
+@pytest.mark.parametrize("specialize", [False, True])
+def test_instance_blocks_barrier_program_on_cpu_fibers(specialize, monkeypatch):
+    """The CUDA driver of instance blocks (a block barrier after every level), run on the CPU as
+    cooperative blocks (``wp.config.enable_cpu_blocks``: one fiber per lane, switched at each
+    barrier), gives the sequential driver's step bit for bit; run as independent threads (no
+    cooperative block, so the barriers wait for nobody) it does not: the barriers carry the order."""
+    rng = np.random.default_rng(4)
+    robot = br.Articulation(parent=(-1, 0, 0, 1, 1, 2), dof_width=(1, 1, 1, 2, 1, 1))
+    B = 5
+    prob, u, x, a = build_problem(robot, B, None, rng, [3, 4, 5])
+    plan = br.plan(prob, br.order.tree(u))
+    sched = br.Schedule.instance_blocks(plan, k=LANES_K)
+    solver = br.compile(plan, sched, device=DEVICE, specialize=specialize)
+    want = run_poisoned(solver, u)
+    if specialize:
+        kernel, inputs = solver._special.step_kernel, [solver.work, solver._X, solver._S, solver.flags]
+    else:
+        from newton_branch.codegen import lanes
+
+        kernel = lanes.lanes_kernel
+        inputs = [solver.tables, solver.work, solver.flags, solver._X, solver._S, solver._no_inject, solver._no_rhs,
+                  solver._level_start, solver._group_start, solver._group_fronts, sched.k, sched.block_dim, 1]
+    blocks = (B + sched.k - 1) // sched.k
+
+    def barrier_program(cooperative: bool):
+        monkeypatch.setattr(wp.config, "enable_cpu_blocks", cooperative)
+        solver.work.fill_(float("nan"))
+        solver.linearize()
+        solver._coefficients()
+        wp.launch(kernel, dim=blocks * sched.block_dim, block_dim=sched.block_dim, device=DEVICE, inputs=inputs)
+        out = wp.full((B, robot.n_dofs), float("nan"), dtype=wp.float32, device=DEVICE)
+        return br.solver.Step(solver).dofs(u, out=out).numpy().reshape(want.shape)
+
+    np.testing.assert_array_equal(barrier_program(cooperative=True), want)
+    unordered = barrier_program(cooperative=False)
+    assert not np.array_equal(unordered, want, equal_nan=True)

@@ -28,16 +28,11 @@ from .fronts import FrontTables, _down, _front_up
 wp.set_module_options({"enable_backward": False})
 
 
-@wp.func_native(
-    """
-#if defined(__CUDA_ARCH__)
-__syncthreads();
-#endif
-"""
-)
+@wp.func_native("WP_TILE_SYNC();")
 def block_barrier():
-    """Every thread of the block waits here until all have arrived and their writes are visible
-    (CUDA ``__syncthreads()``; nothing on the CPU, whose drivers run the lanes in order)."""
+    """Every thread of the block waits here until all have arrived and their writes are visible:
+    Warp's tile barrier, ``__syncthreads()`` on CUDA; on the CPU a fiber switch in a cooperative
+    block (``wp.config.enable_cpu_blocks``), else nothing (one thread per block)."""
 
 
 @wp.func
