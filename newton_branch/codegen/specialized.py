@@ -527,18 +527,23 @@ class _Emitter:
             self.held_words = {}  # words of other fronts may come from other threads: load them
             self._down_loads(body, f, has_x)
             self._front_down(body, f, has_x)
-        phases = {"step": [], "resolve": []}
+        def level_function(name: str, params: str, level, call) -> None:
+            body.extend(["", "", "@wp.func", f"def {name}({params}, i: int, j: int):"])
+            for slot, f in enumerate(level):
+                body.extend([f"    {'if' if slot == 0 else 'elif'} j == {slot}:", f"        {call(f)}"])
+
+        downs = []  # the downward levels, parents first: one function each, shared by both kernels
+        for d, level in enumerate(reversed(levels)):
+            downs.append((f"_down_level_{d}", "work, X, S"))
+            level_function(downs[-1][0], arrays, level, lambda f: f"_down_front_{f}(work, X, S, i)")
+        phases = {}
         for kind in ("step", "resolve"):
-            for direction, seq in (("up", levels), ("down", list(reversed(levels)))):
-                for level in seq:
-                    name = f"_{kind}_{direction}_level_{len(phases[kind])}"
-                    args = names[kind] if direction == "up" else "work, X, S"
-                    phases[kind].append((name, args))
-                    params = f"{arrays}{extra[kind]}" if direction == "up" else arrays
-                    body += ["", "", "@wp.func", f"def {name}({params}, i: int, j: int):"]
-                    for slot, f in enumerate(level):
-                        call = f"_{kind}_up_{f}({args}, i)" if direction == "up" else f"_down_front_{f}({args}, i)"
-                        body += [f"    {'if' if slot == 0 else 'elif'} j == {slot}:", f"        {call}"]
+            ups = []
+            for u, level in enumerate(levels):
+                ups.append((f"_{kind}_up_level_{u}", names[kind]))
+                level_function(ups[-1][0], f"{arrays}{extra[kind]}", level,
+                               lambda f, kind=kind: f"_{kind}_up_{f}({names[kind]}, i)")
+            phases[kind] = ups + downs
         for kind in ("step", "resolve"):
             body += ["", "", f"@wp.kernel(launch_bounds={block})  # at most 65536 / {block} registers per thread",
                      f"def {kind}_kernel({arrays}{extra[kind]}):",
