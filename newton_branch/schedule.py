@@ -172,7 +172,7 @@ class Schedule:
             ValueError: If ``k`` is not a positive integer or ``k x width`` exceeds 1024.
         """
         levels = Schedule.levels(plan)
-        width = max(len(launch) for launch in levels.launches)
+        width = levels.lanes_per_instance
         if width > MAX_BLOCK_DIM:
             raise ValueError(f"Schedule.instance_blocks: the plan's widest level has {width} fronts, more than the "
                              f"{MAX_BLOCK_DIM} threads of a block; use Schedule.levels or Schedule.paths")

@@ -234,34 +234,27 @@ class Solver:
                       inputs=[self.tables, self.work, self.flags, self._X, self._S, inject, rhs_in, self._group_start,
                               self._group_fronts, launch[0], int(refactor)])
 
-    def _fused(self, inject, rhs_in, refactor: bool):
+    def _fused(self, inject, rhs_in, refactor: bool, cooperative: bool | None = None):
+        """The one launch of a fused schedule (serial, instance_blocks): factor (if ``refactor``), up
+        and down. LANES: ``cooperative`` (default: on CUDA) launches the barrier driver as ``ceil(B / k)``
+        blocks of ``k x width`` threads; otherwise the sequential driver, one task per block."""
+        kernels = self._front_kernels(cooperative)
+        dim, block_dim = self.B, self._front_block_dim
         if self._lanes:
-            self._instance_blocks(inject, rhs_in, refactor)
-            return
-        if self._special is not None:
-            if refactor:
-                wp.launch(self._special.step_kernel, dim=self.B, block_dim=self._front_block_dim, device=self.device, inputs=[self.work, self._X, self._S, self.flags])
-            else:
-                wp.launch(self._special.resolve_kernel, dim=self.B, block_dim=self._front_block_dim, device=self.device, inputs=[self.work, self._X, self._S, inject, rhs_in])
-            return
-        wp.launch(fronts.fused_kernel, dim=self.B, block_dim=self._front_block_dim, device=self.device,
-                  inputs=[self.tables, self.work, self.flags, self._X, self._S, inject, rhs_in, self._group_start,
-                          self._group_fronts, int(refactor)])
-
-    def _instance_blocks(self, inject, rhs_in, refactor: bool):
-        """One launch of ``ceil(B / k)`` cooperative blocks; on the CPU, one sequential task per block."""
-        k, block = self.schedule.k, self.schedule.block_dim
-        blocks = (self.B + k - 1) // k
-        cpu = self.device.is_cpu
-        dim = blocks if cpu else blocks * block
-        if self._special is not None:
-            name = ("step_kernel" if refactor else "resolve_kernel") + ("_sequential" if cpu else "")
+            blocks = -(-self.B // self.schedule.k)
+            cooperative = not self.device.is_cpu if cooperative is None else cooperative
+            dim, block_dim = (blocks * self.schedule.block_dim, self.schedule.block_dim) if cooperative else (blocks, 1)
+        if self._special is not None:  # its step and resolve kernels
+            kernel = kernels[0] if refactor else kernels[1]
             inputs = [self.work, self._X, self._S] + ([self.flags] if refactor else [inject, rhs_in])
-            wp.launch(getattr(self._special, name), dim=dim, block_dim=self._front_block_dim, device=self.device, inputs=inputs)
-            return
-        wp.launch(lanes.lanes_kernel_sequential if cpu else lanes.lanes_kernel, dim=dim, block_dim=self._front_block_dim,
-                  device=self.device, inputs=[self.tables, self.work, self.flags, self._X, self._S, inject, rhs_in,
-                                              self._level_start, self._group_start, self._group_fronts, k, block, int(refactor)])
+        else:
+            kernel = kernels[0]
+            inputs = [self.tables, self.work, self.flags, self._X, self._S, inject, rhs_in]
+            if self._lanes:
+                inputs += [self._level_start, self._group_start, self._group_fronts, self.schedule.k, self.schedule.block_dim, int(refactor)]
+            else:
+                inputs += [self._group_start, self._group_fronts, int(refactor)]
+        wp.launch(kernel, dim=dim, block_dim=block_dim, device=self.device, inputs=inputs)
 
     def _injection(self, on, shift: int):
         """Per table source, the offset of its injected right-hand side (-1: none; offsets start at
@@ -302,14 +295,15 @@ class Solver:
     def _front_kernel_names(self) -> list[str]:
         return [kernel.key for kernel in self._front_kernels()]
 
-    def _front_kernels(self) -> list:
-        """The front kernels this solver launches on its device."""
-        cpu = self.device.is_cpu
+    def _front_kernels(self, cooperative: bool | None = None) -> list:
+        """The front kernels this solver launches (``_fused``: step then resolve when specialised).
+        LANES: the barrier drivers if ``cooperative`` (default: on CUDA), else the sequential ones."""
+        sequential = self._lanes and (self.device.is_cpu if cooperative is None else not cooperative)
         if self._special is not None:
-            suffix = "_sequential" if self._lanes and cpu else ""
+            suffix = "_sequential" if sequential else ""
             return [getattr(self._special, "step_kernel" + suffix), getattr(self._special, "resolve_kernel" + suffix)]
         if self._lanes:
-            return [lanes.lanes_kernel_sequential if cpu else lanes.lanes_kernel]
+            return [lanes.lanes_kernel_sequential if sequential else lanes.lanes_kernel]
         return [fronts.fused_kernel] if self.schedule.fused else [fronts.up_kernel, fronts.down_kernel]
 
     def _kernels(self) -> list:

@@ -449,25 +449,16 @@ def test_instance_blocks_barrier_program_on_cpu_fibers(specialize, monkeypatch):
     sched = br.Schedule.instance_blocks(plan, k=LANES_K)
     solver = br.compile(plan, sched, device=DEVICE, specialize=specialize)
     want = run_poisoned(solver, u)
-    if specialize:
-        kernel, inputs = solver._special.step_kernel, [solver.work, solver._X, solver._S, solver.flags]
-    else:
-        from newton_branch.codegen import lanes
 
-        kernel = lanes.lanes_kernel
-        inputs = [solver.tables, solver.work, solver.flags, solver._X, solver._S, solver._no_inject, solver._no_rhs,
-                  solver._level_start, solver._group_start, solver._group_fronts, sched.k, sched.block_dim, 1]
-    blocks = (B + sched.k - 1) // sched.k
-
-    def barrier_program(cooperative: bool):
-        monkeypatch.setattr(wp.config, "enable_cpu_blocks", cooperative)
+    def barrier_program(fibers: bool):
+        monkeypatch.setattr(wp.config, "enable_cpu_blocks", fibers)
         solver.work.fill_(float("nan"))
         solver.linearize()
         solver._coefficients()
-        wp.launch(kernel, dim=blocks * sched.block_dim, block_dim=sched.block_dim, device=DEVICE, inputs=inputs)
+        solver._fused(solver._no_inject, solver._no_rhs, refactor=True, cooperative=True)  # the CUDA driver
         out = wp.full((B, robot.n_dofs), float("nan"), dtype=wp.float32, device=DEVICE)
         return br.solver.Step(solver).dofs(u, out=out).numpy().reshape(want.shape)
 
-    np.testing.assert_array_equal(barrier_program(cooperative=True), want)
-    unordered = barrier_program(cooperative=False)
+    np.testing.assert_array_equal(barrier_program(fibers=True), want)
+    unordered = barrier_program(fibers=False)
     assert not np.array_equal(unordered, want, equal_nan=True)
