@@ -27,6 +27,12 @@ from .fronts import (
 from .source import load_module
 
 _IDENTITY = "wp.identity(n=6, dtype=wp.float32)"
+# parameters of every generated front kernel and function: the arrays, then the step's and the
+# resolve's own (after the arrays), and the argument names that pass them on
+_ARRAYS = "work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector)"
+_OWN = {"step": ", flags: wp.array2d(dtype=wp.int32)",
+        "resolve": ", inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32)"}
+_PASS = {"step": "work, X, S, flags", "resolve": "work, X, S, inject, rhs_in"}
 
 
 def _class_funcs(ne: int, ns: int) -> list[str]:
@@ -491,15 +497,13 @@ class _Emitter:
 
     def text(self) -> str:
         has_x = bool(self.T["has_x"])
-        args = ("work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix), "
-                "S: wp.array3d(dtype=wp.spatial_vector)")
-        body = ["", "", "@wp.kernel", f"def step_kernel({args}, flags: wp.array2d(dtype=wp.int32)):",
+        body = ["", "", "@wp.kernel", f"def step_kernel({_ARRAYS}{_OWN['step']}):",
                 '    """Serial schedule, this plan only: every front assembled, factored and swept up, then down."""',
                 "    i = wp.tid()"]
         self._up_sweep(body, refactor=True)
         self._down_sweep(body, has_x)
         body += ["", "", "@wp.kernel",
-                 f"def resolve_kernel({args}, inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32)):",
+                 f"def resolve_kernel({_ARRAYS}{_OWN['resolve']}):",
                  '    """Right-hand sides only (with A^T v injected) on the stored factors, up then down."""',
                  "    i = wp.tid()"]
         self._up_sweep(body, refactor=False)
@@ -512,21 +516,17 @@ class _Emitter:
         slot, and per kernel a CUDA driver (a block barrier after each level) and a CPU driver
         (``*_sequential``: the lanes of each level in order)."""
         has_x = bool(self.T["has_x"])
-        arrays = ("work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix), "
-                  "S: wp.array3d(dtype=wp.spatial_vector)")
-        extra = {"step": ", flags: wp.array2d(dtype=wp.int32)",
-                 "resolve": ", inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32)"}
-        names = {"step": "work, X, S, flags", "resolve": "work, X, S, inject, rhs_in"}
         body = []
         for f in self.order:
             for kind, refactor in (("step", True), ("resolve", False)):
-                body += ["", "", "@wp.func", f"def _{kind}_up_{f}({arrays}{extra[kind]}, i: int):"]
+                body += ["", "", "@wp.func", f"def _{kind}_up_{f}({_ARRAYS}{_OWN[kind]}, i: int):"]
                 self._loads(body, f, refactor)
                 self._front_up(body, f, refactor)
-            body += ["", "", "@wp.func", f"def _down_front_{f}({arrays}, i: int):"]
+            body += ["", "", "@wp.func", f"def _down_front_{f}({_ARRAYS}, i: int):"]
             self.held_words = {}  # words of other fronts may come from other threads: load them
             self._down_loads(body, f, has_x)
             self._front_down(body, f, has_x)
+
         def level_function(name: str, params: str, level, call) -> None:
             body.extend(["", "", "@wp.func", f"def {name}({params}, i: int, j: int):"])
             for slot, f in enumerate(level):
@@ -535,39 +535,38 @@ class _Emitter:
         downs = []  # the downward levels, parents first: one function each, shared by both kernels
         for d, level in enumerate(reversed(levels)):
             downs.append((f"_down_level_{d}", "work, X, S"))
-            level_function(downs[-1][0], arrays, level, lambda f: f"_down_front_{f}(work, X, S, i)")
+            level_function(downs[-1][0], _ARRAYS, level, lambda f: f"_down_front_{f}(work, X, S, i)")
         phases = {}
         for kind in ("step", "resolve"):
             ups = []
             for u, level in enumerate(levels):
-                ups.append((f"_{kind}_up_level_{u}", names[kind]))
-                level_function(ups[-1][0], f"{arrays}{extra[kind]}", level,
-                               lambda f, kind=kind: f"_{kind}_up_{f}({names[kind]}, i)")
+                ups.append((f"_{kind}_up_level_{u}", _PASS[kind]))
+                level_function(ups[-1][0], f"{_ARRAYS}{_OWN[kind]}", level,
+                               lambda f, kind=kind: f"_{kind}_up_{f}({_PASS[kind]}, i)")
             phases[kind] = ups + downs
         for kind in ("step", "resolve"):
             body += ["", "", f"@wp.kernel(launch_bounds={block})  # at most 65536 / {block} registers per thread",
-                     f"def {kind}_kernel({arrays}{extra[kind]}):",
+                     f"def {kind}_kernel({_ARRAYS}{_OWN[kind]}):",
                      f'    """Instance blocks (CUDA: dim = blocks x {block}, block_dim {block}): {kind}, a barrier after each level."""',
                      f"    i, j = lane_work(wp.tid(), {k}, {block}, work.shape[0])"]
             for name, args in phases[kind]:
                 body += [f"    {name}({args}, i, j)", "    block_barrier()"]
-            body += ["", "", "@wp.kernel", f"def {kind}_kernel_sequential({arrays}{extra[kind]}):",
+            body += ["", "", "@wp.kernel", f"def {kind}_kernel_sequential({_ARRAYS}{_OWN[kind]}):",
                      f'    """{kind}_kernel on the CPU (dim = blocks): the lanes of each level in order."""',
                      "    b = wp.tid()"]
             for name, args in phases[kind]:
                 body += [f"    for lane in range({block}):", f"        i, j = lane_work(b * {block} + lane, {k}, {block}, work.shape[0])",
                          f"        {name}({args}, i, j)"]
-        head = self._head(block_dim=block)
-        head.insert(1, "from newton_branch.codegen.lanes import block_barrier, lane_work")
+        head = self._head(block_dim=block, imports=["from newton_branch.codegen.lanes import block_barrier, lane_work"])
         return "\n".join(head + body) + "\n"
 
-    def _head(self, block_dim: int = FRONT_BLOCK_DIM) -> list[str]:
+    def _head(self, block_dim: int = FRONT_BLOCK_DIM, imports: list[str] = ()) -> list[str]:
         """Imports, module options, the register types and the helpers the body (emitted first) uses."""
         sizes = set()
         for ne, ns in self.classes:
             sizes |= {ne, ne + ns} | ({ns} if ns else set())
         sizes |= self.vector_sizes
-        head = ["import warp as wp", "", "# forward only (no adjoint code); loops stay loops with literal bounds, for the C++/CUDA compiler to unroll",
+        head = ["import warp as wp", *imports, "", "# forward only (no adjoint code); loops stay loops with literal bounds, for the C++/CUDA compiler to unroll",
                 f"wp.set_module_options({{\"enable_backward\": False, \"max_unroll\": 1, \"block_dim\": {block_dim}}})", ""]
         for n in sorted(sizes):
             head.append(f"_M{n} = wp.types.matrix(shape=({n}, {n}), dtype=wp.float32)")
