@@ -10,7 +10,6 @@ src=.gpu/src; [ -d "$src" ] || src=.
 mkdir -p /tmp/wc/1.19.0
 for t in .gpu/kc-*.tgz; do [ -f "$t" ] && tar xzf "$t" -C /tmp/wc/1.19.0; done
 export WARP_CACHE_PATH=/tmp/wc
-rm -rf /tmp/nb && mkdir -p /tmp/nb && cp -r "$src/newton_branch" /tmp/nb/ && cp -r "$src/adapters" /tmp/nb/newton_branch/adapters
-export PYTHONPATH=/tmp/site:/tmp/nb PYTHONUNBUFFERED=1
+source bench/device_layout.sh "$src"
 timeout $((limit + 60)) python "$src/bench/ik.py" --robots-dir .robots --time-limit "$limit" --out "$OUT/$name" "$@" 2>&1 \
   | grep -v Warning | tail -150

@@ -7,8 +7,8 @@
 set -o pipefail
 limit=$1; shift
 here=$PWD
-rm -rf /tmp/nb && mkdir -p /tmp/nb && cp -r newton_branch tests pyproject.toml /tmp/nb/ && cp -r adapters /tmp/nb/newton_branch/adapters
+source bench/device_layout.sh . && cp -r tests pyproject.toml /tmp/nb/
 cd /tmp/nb || exit 1
-export PYTHONPATH=/tmp/site:/tmp/nb PYTHONUNBUFFERED=1 NEWTON_BRANCH_TEST_DEVICE=cuda NEWTON_BRANCH_ROBOTS="$here/.robots"
+export NEWTON_BRANCH_TEST_DEVICE=cuda NEWTON_BRANCH_ROBOTS="$here/.robots"
 timeout "$limit" python -m pytest -p no:cacheprovider -q --junitxml="$OUT/tests-cuda.xml" --durations=15 "$@" 2>&1 \
   | grep -v Warning | tail -80

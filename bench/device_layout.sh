@@ -1,0 +1,6 @@
+#!/bin/bash
+# Sourced by the GPU-machine scripts: the installed package layout (adapters as newton_branch.adapters)
+# of checkout SRC in /tmp/nb, on the path after the kit's /tmp/site.
+#   source bench/device_layout.sh SRC
+rm -rf /tmp/nb && mkdir -p /tmp/nb && cp -r "$1/newton_branch" /tmp/nb/ && cp -r "$1/adapters" /tmp/nb/newton_branch/adapters
+export PYTHONPATH=/tmp/site:/tmp/nb PYTHONUNBUFFERED=1
