@@ -109,8 +109,10 @@ class Solver:
             starts.append(len(members))
         self._group_start = wp.array(np.asarray(starts, np.int32), dtype=wp.int32, device=self.device)
         self._group_fronts = wp.array(np.asarray(members, np.int32), dtype=wp.int32, device=self.device)
-        level_start = [launch[0] for launch in schedule.launches] + [len(schedule.groups)]
-        self._level_start = wp.array(np.asarray(level_start, np.int32), dtype=wp.int32, device=self.device)
+        self._level_start = None  # first group of each level, LANES only (its table-driven kernel walks the levels)
+        if self._lanes:
+            level_start = [launch[0] for launch in schedule.launches] + [len(schedule.groups)]
+            self._level_start = wp.array(np.asarray(level_start, np.int32), dtype=wp.int32, device=self.device)
         self.specialized = bool(specialize)
         self.generated = {}
         self._special = None
