@@ -3,8 +3,9 @@
 A schedule partitions the fronts into *groups*, each run sequentially by one worker in topological
 order (children first for the upward phase, reversed for the downward phase), and orders the groups
 into *launches*: groups of one launch are independent. A schedule changes speed only, never the
-result. THREAD workers (one thread per instance and group) and LANES workers (a cooperative block of
-threads per k instances) are built here:
+result. THREAD workers (one thread per instance and group), LANES workers (a cooperative block of
+threads per k instances) and BLOCK workers (a block of threads per instance and group, running each
+front's dense operators on tiles in shared memory) are built here:
 
 * ``Schedule.serial(plan)``: one group of all fronts in postorder; factor, up and down in one launch.
 * ``Schedule.levels(plan)``: one group per front, one launch per level of the front tree.
@@ -13,14 +14,23 @@ threads per k instances) are built here:
 * ``Schedule.instance_blocks(plan, k=)``: one cooperative block per ``k`` consecutive instances; lane
   ``i`` runs front ``i // k`` of the current level for instance ``i % k``, and a block barrier
   publishes each level, so factor, up and down are one launch.
+* ``Schedule.cooperative(plan)``: per level one gather launch assembling the level's fronts, then one
+  tile launch per front class (a block per instance and front); downward one launch per level.
+* ``Schedule.fused(plan)``: one group per maximal single-child chain of fronts, run by one block as a
+  loop over runs of equal classes; chains of equal height share a launch.
+
+BLOCK tiles live in shared memory: ``tile_layout`` states, per class and shared-memory budget, whether
+the plain tile factor fits or the class needs a *split factor* (``L`` and ``Z`` first, then the Schur
+update over contiguous row blocks of ``C``), and the bytes per block either way.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-KINDS = ("serial", "levels", "paths", "instance_blocks")  # the Schedule constructors, by name
-SPECIALIZED_KINDS = ("serial", "instance_blocks")  # those with a plan-specialised variant (br.compile(specialize=True))
+KINDS = ("serial", "levels", "paths", "instance_blocks", "cooperative", "fused")  # the Schedule constructors, by name
+SPECIALIZED_KINDS = ("serial", "instance_blocks", "cooperative", "fused")  # with a plan-specialised variant (br.compile(specialize=True))
+TILE_KINDS = ("cooperative", "fused")  # BLOCK workers: fronts on tiles in shared memory
 # Threads per block of every THREAD front kernel (table-driven in codegen.fronts, plan-specialised in
 # codegen.specialized). A front kernel is one long serial chain per thread, bound by instruction issue:
 # 128 threads are one warp per SM sub-partition, so up to 132 x 128 threads (H100) no two warps share a
@@ -29,6 +39,60 @@ FRONT_BLOCK_DIM = 128
 STORAGE = "global memory, instance-minor (word-major): work[i, w] at w * B + i"  # every schedule's workspace
 MAX_BLOCK_DIM = 1024  # threads per block on every CUDA device (and Warp's CPU block limit)
 DEFAULT_INSTANCES_PER_BLOCK = 32  # one warp per front slot: the lanes of a warp run one front, no divergence
+DEFAULT_TILE_BLOCK_DIM = 64  # threads of a BLOCK worker's block (one per instance and group)
+CPU_TILE_ARENA_BYTES = 256 * 1024  # Warp's CPU shared-memory arena per block (WP_MAX_CPU_SHARED); beyond it the process dies
+TILE_ALIGN_BYTES = 16  # Warp aligns every shared tile allocation
+
+
+def _tile_bytes(words: int) -> int:
+    b = 4 * words
+    return -(-b // TILE_ALIGN_BYTES) * TILE_ALIGN_BYTES
+
+
+@dataclass(frozen=True)
+class TileLayout:
+    """How one front class ``(n_e; n_s)`` runs on tiles in shared memory under a budget.
+
+    Attributes:
+        n_e, n_s: The class's widths.
+        split: False: the plain factor holds ``D | G | C`` and ``[h; c]`` in shared memory at once.
+            True: a split factor; first ``D | G`` and ``[h; c]`` (``L``, ``Z``, ``y``, ``m``), then the
+            Schur update ``C <- C - Z^T Z`` over contiguous row blocks of ``C``, each with ``Z``.
+        row_blocks: ``(first row, rows)`` of each Schur row block of ``C`` (split only).
+        bytes: Shared memory per block: the widest step.
+    """
+
+    n_e: int
+    n_s: int
+    split: bool
+    row_blocks: tuple[tuple[int, int], ...]
+    bytes: int
+
+
+def tile_layout(n_e: int, n_s: int, budget: int) -> TileLayout:
+    """The plain tile factor of class ``(n_e; n_s)`` if it fits ``budget`` bytes of shared memory per
+    block, else its split factor with the largest Schur row blocks that fit.
+
+    Raises:
+        ValueError: If not even the split factor's widest step fits (naming the class and bytes).
+    """
+    n = n_e + n_s
+    plain = _tile_bytes(n_e * n_e + n_e * n_s + n_s * n_s) + _tile_bytes(n)
+    if plain <= budget:
+        return TileLayout(n_e, n_s, False, (), plain)
+    first = _tile_bytes(n_e * n_e + n_e * n_s) + _tile_bytes(n)  # L, Z and the right-hand side
+    rows = min(n_s, max(1, (n_e * n_e + n) // max(n_s, 1)))  # a Schur step no wider than the first
+    while rows > 1 and _tile_bytes(n_e * n_s) + _tile_bytes(rows * n_s) > budget:
+        rows -= 1
+    schur = _tile_bytes(n_e * n_s) + _tile_bytes(rows * n_s)
+    if first > budget or schur > budget:
+        raise ValueError(
+            f"front class ({n_e}; {n_s}): its tile factor needs {plain} B of shared memory per block and its split "
+            f"factor {max(first, schur)} B, more than the budget of {budget} B; use a THREAD or LANES schedule "
+            f"(serial, levels, paths, instance_blocks) or a plan with smaller fronts"
+        )
+    blocks = tuple((r, min(rows, n_s - r)) for r in range(0, n_s, rows))
+    return TileLayout(n_e, n_s, True, blocks, max(first, schur))
 
 
 @dataclass(frozen=True)
@@ -43,8 +107,13 @@ class Schedule:
         groups: Front indices per group, children before parents.
         launches: Group indices per launch of the upward phase (a contiguous run each), in order; the
             downward phase runs them in reverse.
-        fused: Whether factor, up and down run in one launch (serial, instance_blocks).
-        k: Instances per cooperative block (LANES); 1 for THREAD workers.
+        one_launch: Whether factor, up and down run in one launch (serial, instance_blocks).
+        k: Instances per cooperative block (LANES); 1 for THREAD and BLOCK workers.
+        threads: Threads per block of a BLOCK worker (its tile operators); 1 otherwise.
+        tile_keys: BLOCK: per group, the tile kernel it runs (cooperative: the front's ``(n_e, n_s)``;
+            fused: the chain's runs ``((n_e, n_s, count), ...)``); the groups of one launch with equal
+            keys are contiguous, one tile launch each.
+        front_shapes: BLOCK: ``(n_e, n_s)`` of every front.
     """
 
     kind: str
@@ -53,8 +122,11 @@ class Schedule:
     n_fronts: int
     groups: tuple[tuple[int, ...], ...]
     launches: tuple[tuple[int, ...], ...]
-    fused: bool = False
+    one_launch: bool = False
     k: int = 1
+    threads: int = 1
+    tile_keys: tuple = ()
+    front_shapes: tuple[tuple[int, int], ...] = ()
 
     def __post_init__(self):
         for launch in self.launches:  # the kernels address a launch's groups as one contiguous run
@@ -71,41 +143,68 @@ class Schedule:
 
     @property
     def block_dim(self) -> int | None:
-        """Threads per cooperative block (LANES: ``k`` x lanes per instance); None for THREAD workers."""
-        return self.k * self.lanes_per_instance if self.worker == "LANES" else None
+        """Threads per cooperative block (LANES: ``k`` x lanes per instance; BLOCK: its tile threads);
+        None for THREAD workers."""
+        if self.worker == "LANES":
+            return self.k * self.lanes_per_instance
+        return self.threads if self.worker == "BLOCK" else None
+
+    def tile_runs(self, launch: tuple[int, ...]) -> list[tuple[object, int, int]]:
+        """BLOCK: the tile launches of one launch's upward phase, ``(key, first group, groups)`` each."""
+        runs = []
+        for g in launch:
+            if runs and runs[-1][0] == self.tile_keys[g]:
+                runs[-1][2] += 1
+            else:
+                runs.append([self.tile_keys[g], g, 1])
+        return [tuple(r) for r in runs]
 
     @property
     def n_launches(self) -> int:
-        """Kernel launches per factor + solve (excluding linearization)."""
-        return 1 if self.fused else 2 * len(self.launches)
+        """Kernel launches per factor + solve (excluding linearization). BLOCK: per launch a gather,
+        one tile launch per kernel key and a downward launch."""
+        if self.worker == "BLOCK":
+            return sum(2 + len(self.tile_runs(launch)) for launch in self.launches)
+        return 1 if self.one_launch else 2 * len(self.launches)
 
-    def report(self, cpu: bool = False) -> dict:
+    def tile_layouts(self, budget: int) -> dict[tuple[int, int], TileLayout]:
+        """BLOCK: the ``TileLayout`` of every front class under ``budget`` bytes per block (see
+        ``tile_layout``; raises ``ValueError`` for a class that fits in no way)."""
+        return {shape: tile_layout(*shape, budget) for shape in sorted(set(self.front_shapes))}
+
+    def report(self, cpu: bool = False, shared_memory_budget: int | None = None) -> dict:
         """What the schedule launches, stated before any launch: launches per solve (factor + solve,
         linearization excluded), threads per instance, instances per block (LANES), threads per block
         (``cpu``: Warp's CPU backend runs one thread per block; a LANES block is one task running its
-        lanes in order), shared memory per block and where the workspace lives."""
+        lanes in order), shared memory per block (BLOCK: the widest class under
+        ``shared_memory_budget``, default Warp's CPU arena, with the classes that run split) and where
+        the workspace lives."""
+        tiles = self.worker == "BLOCK"
+        layouts = self.tile_layouts(shared_memory_budget or CPU_TILE_ARENA_BYTES) if tiles else {}
         return {
             "schedule": self.kind,
             "worker": self.worker,
             "groups": len(self.groups),
             "launches_per_solve": self.n_launches,
             # THREAD: one thread per (instance, group), a launch runs its groups side by side; LANES: a
-            # lane per front of the widest level, k instances per block
-            "threads_per_instance": self.lanes_per_instance,
-            "instances_per_block": self.k if self.worker == "LANES" else None,
+            # lane per front of the widest level, k instances per block; BLOCK: a block per (instance, group)
+            "threads_per_instance": self.lanes_per_instance * (1 if cpu or not tiles else self.threads),
+            "instances_per_block": self.k if self.worker == "LANES" else (1 if tiles else None),
             "block_dim": 1 if cpu else (self.block_dim or FRONT_BLOCK_DIM),
-            "shared_memory_bytes_per_block": 0,
-            "storage": STORAGE,
+            "shared_memory_bytes_per_block": max((lay.bytes for lay in layouts.values()), default=0),
+            "split_classes": [f"({lay.n_e}; {lay.n_s})" for lay in layouts.values() if lay.split],
+            "storage": STORAGE if not tiles else STORAGE + "; each front's D | G | C and [h; c] on shared-memory tiles while it runs",
         }
 
     def describe(self) -> str:
         blocks = f", {self.k} instances x {self.lanes_per_instance} lanes per block" if self.worker == "LANES" else ""
+        blocks = f", {self.threads} threads per block and group" if self.worker == "BLOCK" else blocks
         return f"{self.kind} ({self.worker}): {len(self.groups)} groups, {self.n_launches} launches per solve{blocks}"
 
     @staticmethod
     def serial(plan) -> "Schedule":
         """One thread per instance runs every front in postorder; one launch per solve."""
-        return Schedule("serial", "THREAD", id(plan), len(plan.fronts), (tuple(range(len(plan.fronts))),), ((0,),), fused=True)
+        return Schedule("serial", "THREAD", id(plan), len(plan.fronts), (tuple(range(len(plan.fronts))),), ((0,),), one_launch=True)
 
     @staticmethod
     def levels(plan) -> "Schedule":
@@ -185,4 +284,76 @@ class Schedule:
                 f"Schedule.instance_blocks: k={k} instances x {width} lanes (the plan's widest level) = {k * width} "
                 f"threads per block, more than {MAX_BLOCK_DIM}; use k <= {max(1, MAX_BLOCK_DIM // width)}"
             )
-        return Schedule("instance_blocks", "LANES", id(plan), len(plan.fronts), levels.groups, levels.launches, fused=True, k=k)
+        return Schedule("instance_blocks", "LANES", id(plan), len(plan.fronts), levels.groups, levels.launches, one_launch=True, k=k)
+
+    @staticmethod
+    def cooperative(plan, block_dim: int = DEFAULT_TILE_BLOCK_DIM) -> "Schedule":
+        """Per level one gather launch assembling its fronts (eq. 3), then one tile launch per front
+        class in the level: a block of ``block_dim`` threads per (instance, front) factors the front in
+        shared memory and sweeps it up; the downward sweep runs one launch per level.
+
+        Raises:
+            ValueError: If ``block_dim`` is not an int in 1..1024.
+        """
+        _check_threads("cooperative", block_dim)
+        shape = [(f.n_e, f.n_s) for f in plan.fronts]
+        groups, launches = [], []
+        for level in plan.levels:
+            launches.append(tuple(range(len(groups), len(groups) + len(level))))
+            groups.extend((f,) for f in sorted(level, key=lambda f: (shape[f], f)))  # a class's fronts contiguous
+        return Schedule("cooperative", "BLOCK", id(plan), len(plan.fronts), tuple(groups), tuple(launches),
+                        threads=block_dim, tile_keys=tuple(shape[g[0]] for g in groups), front_shapes=tuple(shape))
+
+    @staticmethod
+    def fused(plan, block_dim: int = DEFAULT_TILE_BLOCK_DIM) -> "Schedule":
+        """One group per maximal single-child chain of fronts (a front continues the chain of its only
+        child), run by one block of ``block_dim`` threads per instance as a loop over runs of equal
+        classes; each link adds the previous link's message, then factors and sweeps up on tiles.
+        Chains of equal height (1 + the highest chain below) share a launch, with a gather launch
+        before it for every source except the in-chain messages.
+
+        Raises:
+            ValueError: If ``block_dim`` is not an int in 1..1024.
+        """
+        _check_threads("fused", block_dim)
+        n = len(plan.fronts)
+        children = [[] for _ in range(n)]
+        for f in plan.fronts:
+            if f.parent >= 0:
+                children[f.parent].append(f.index)
+        chain_of, chains = [-1] * n, []
+        for f in plan.fronts:  # children first
+            if len(children[f.index]) == 1:
+                chain_of[f.index] = chain_of[children[f.index][0]]
+                chains[chain_of[f.index]].append(f.index)
+            else:
+                chain_of[f.index] = len(chains)
+                chains.append([f.index])
+        height = [0] * len(chains)
+        for c, chain in enumerate(chains):  # a chain's children chains hang off its bottom front, and come first
+            height[c] = 1 + max((height[chain_of[k]] for k in children[chain[0]]), default=-1)
+        shape = [(f.n_e, f.n_s) for f in plan.fronts]
+
+        def runs(chain):
+            out = []
+            for f in chain:
+                if out and out[-1][:2] == shape[f]:
+                    out[-1][2] += 1
+                else:
+                    out.append([*shape[f], 1])
+            return tuple(tuple(r) for r in out)
+
+        order = sorted(range(len(chains)), key=lambda c: (height[c], runs(chains[c]), c))
+        groups = tuple(tuple(chains[c]) for c in order)
+        launches, start = [], 0
+        for h in range(max(height, default=-1) + 1):
+            count = sum(1 for c in order if height[c] == h)
+            launches.append(tuple(range(start, start + count)))
+            start += count
+        return Schedule("fused", "BLOCK", id(plan), n, groups, tuple(launches), threads=block_dim,
+                        tile_keys=tuple(runs(g) for g in groups), front_shapes=tuple(shape))
+
+
+def _check_threads(kind: str, block_dim) -> None:
+    if isinstance(block_dim, bool) or not isinstance(block_dim, int) or not 1 <= block_dim <= MAX_BLOCK_DIM:
+        raise ValueError(f"Schedule.{kind}: block_dim={block_dim!r}; threads per block must be an int in 1..{MAX_BLOCK_DIM}")

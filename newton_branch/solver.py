@@ -15,40 +15,49 @@ import numpy as np
 import warp as wp
 
 from .blocksets import TangentSet, as_slice
-from .codegen import coefficients, fronts, lanes, linearize, specialized, tables
+from .codegen import blocks, coefficients, fronts, lanes, linearize, specialized, tables
 from .problem import value_layouts
-from .schedule import SPECIALIZED_KINDS, Schedule
+from .schedule import CPU_TILE_ARENA_BYTES, FRONT_BLOCK_DIM, SPECIALIZED_KINDS, Schedule
 from .symbolic import block_term_sources
 from .terms import Damping, PerInstance, Quadratic, Residual, value_type_shape
 from .units import format_bytes
 
 
-def compile(plan, schedule: Schedule, device=None, specialize: bool = False, columns: int = 1) -> "Solver":  # noqa: A001 - the paper's name
+def compile(plan, schedule: Schedule, device=None, specialize: bool = False, columns: int = 1,  # noqa: A001 - the paper's name
+            shared_memory_budget: int | None = None) -> "Solver":
     """Generate and load the kernels of ``plan`` under ``schedule`` on ``device``.
 
     Args:
         plan: A ``Plan`` from ``br.plan``.
         schedule: A ``br.Schedule`` built from that plan.
         device: Warp device (default: Warp's default device).
-        specialize: For the serial and instance-blocks schedules, one kernel per (plan, launch) with
-            literal offsets (``codegen.specialized``; serial passes messages in registers); otherwise
-            the table-driven kernels shared by every plan.
+        specialize: For the serial, instance-blocks, cooperative and fused schedules, one kernel per
+            (plan, launch) with literal offsets (``codegen.specialized``, ``codegen.blocks``; serial
+            passes messages in registers); otherwise the table-driven kernels shared by every plan.
         columns: The most right-hand sides per instance one ``solve(..., columns=k)`` takes; their
             solutions are kept side by side (``B x columns`` solution vectors, allocated here).
+        shared_memory_budget: Bytes of shared memory per block the tile schedules (cooperative,
+            fused) may use; a class whose plain tile factor exceeds it runs as a split factor.
+            Default: the device's opt-in maximum per block on CUDA, Warp's 256 KiB arena on the CPU;
+            a larger value is refused.
 
     Raises:
-        ValueError: If the schedule was built for another plan, or the device cannot hold the
-            workspace; both before any launch.
-        NotImplementedError: For ``specialize=True`` with a schedule other than serial or instance_blocks.
+        ValueError: If the schedule was built for another plan, the device cannot hold the
+            workspace, or a front class fits the shared-memory budget in no way (tile schedules);
+            all before any launch.
+        NotImplementedError: For ``specialize=True`` with the levels or paths schedule.
     """
     if specialize and getattr(schedule, "kind", None) not in SPECIALIZED_KINDS:
         raise NotImplementedError(
-            f"br.compile: specialize=True is available for Schedule.serial and Schedule.instance_blocks; the {getattr(schedule, 'kind', schedule)!r} "
-            f"schedule runs the table-driven kernels (specialize=False)"
+            f"br.compile: specialize=True is available for the {', '.join(SPECIALIZED_KINDS)} schedules; the "
+            f"{getattr(schedule, 'kind', schedule)!r} schedule runs the table-driven kernels (specialize=False)"
         )
     if not isinstance(columns, (int, np.integer)) or columns < 1:
         raise ValueError(f"br.compile: columns must be a positive int (right-hand sides per instance), got {columns!r}")
-    return Solver(plan, schedule, device, specialize=specialize, columns=int(columns))
+    if shared_memory_budget is not None and (isinstance(shared_memory_budget, bool)
+                                             or not isinstance(shared_memory_budget, (int, np.integer)) or shared_memory_budget < 1):
+        raise ValueError(f"br.compile: shared_memory_budget must be a positive int (bytes per block), got {shared_memory_budget!r}")
+    return Solver(plan, schedule, device, specialize=specialize, columns=int(columns), shared_memory_budget=shared_memory_budget)
 
 
 @dataclass
@@ -71,9 +80,11 @@ class Solver:
             Warp modules: compiled cold, or read from Warp's kernel cache warm).
     """
 
-    def __init__(self, plan, schedule: Schedule, device=None, specialize: bool = False, columns: int = 1):
+    def __init__(self, plan, schedule: Schedule, device=None, specialize: bool = False, columns: int = 1,
+                 shared_memory_budget: int | None = None):
         if not isinstance(schedule, Schedule):
-            raise TypeError(f"br.compile: schedule must come from br.Schedule.serial/levels/paths/instance_blocks, got {type(schedule).__name__}")
+            raise TypeError(f"br.compile: schedule must come from br.Schedule.serial/levels/paths/instance_blocks/cooperative/fused, "
+                            f"got {type(schedule).__name__}")
         if schedule.plan_id != id(plan) or schedule.n_fronts != len(plan.fronts):
             raise ValueError(
                 f"br.compile: the {schedule.kind} schedule names fronts of another plan ({schedule.n_fronts} fronts); "
@@ -82,9 +93,16 @@ class Solver:
         t0 = time.perf_counter()
         self.plan, self.schedule = plan, schedule
         self.device = wp.get_device(device)
-        # threads per block of the front launches: LANES blocks are k x width, the front modules' own otherwise
+        # threads per block of the front launches: LANES blocks are k x width, the front modules' own otherwise;
+        # BLOCK schedules launch their tiles at their own block and the THREAD gather and down kernels at the fronts'
         self._lanes = schedule.worker == "LANES"
+        self._tiles = schedule.worker == "BLOCK"
         self._front_block_dim = schedule.report(cpu=self.device.is_cpu)["block_dim"]
+        self._tile_block_dim = self._front_block_dim
+        if self._tiles:
+            self._front_block_dim = 1 if self.device.is_cpu else FRONT_BLOCK_DIM
+        self.shared_memory_budget = self._budget(shared_memory_budget) if self._tiles else None
+        self._tile_layouts = schedule.tile_layouts(self.shared_memory_budget) if self._tiles else {}
         sym = plan.symbolic
         self.B = B = sym.instances
         self.workspace = ws = tables.workspace_layout(plan)
@@ -120,8 +138,18 @@ class Solver:
             levels = [[schedule.groups[g][0] for g in launch] for launch in schedule.launches]
             self._special, self.generated["fronts_lanes_specialized"] = specialized.lanes_module(
                 host, levels, schedule.k, schedule.block_dim)
-        elif self.specialized:
+        elif self.specialized and not self._tiles:
             self._special, self.generated["fronts_serial_specialized"] = specialized.serial_module(host, schedule.groups[0])
+        self._blocks = None  # the BLOCK module (its tile kernels), its in-chain message table and gather skips
+        if self._tiles:
+            chain_src = self._chain_sources(plan, schedule)
+            skip = np.zeros(max(len(self._source_index), 1), np.int32)
+            skip[[s for s in chain_src if s >= 0]] = 1
+            self._chain_src = wp.array(np.asarray(chain_src, np.int32), dtype=wp.int32, device=self.device)
+            self._skip = wp.array(skip, dtype=wp.int32, device=self.device)
+            key = f"fronts_{schedule.kind}" + ("_specialized" if self.specialized else "")
+            self._blocks, self.generated[key] = blocks.block_module(
+                schedule, self._tile_layouts, host if self.specialized else None, chain_src if self.specialized else None)
         self.work = _instance_minor((B, ws.words), wp.float32, self.device)
         self.flags = _instance_minor((B, len(plan.fronts)), wp.int32, self.device)
         # multi-column solves: column c's solution region is copied to [c * n_solution, (c + 1) * n_solution)
@@ -152,7 +180,7 @@ class Solver:
     def factor(self):
         """Gather the by-reference coefficients, then assemble, factor and sweep up every front."""
         self._coefficients()
-        if self.schedule.fused:  # the serial schedule's fused kernel also solves
+        if self.schedule.one_launch:  # the serial schedule's fused kernel also solves
             self._fused(self._no_inject, self._no_rhs, refactor=True)
         else:
             self._up(self._no_inject, self._no_rhs)
@@ -160,7 +188,7 @@ class Solver:
     def step(self) -> "Step":
         """Factor and solve: the Gauss-Newton/LM step ``z = -H^-1 g`` over the unknowns."""
         self._coefficients()
-        if self.schedule.fused:
+        if self.schedule.one_launch:
             self._fused(self._no_inject, self._no_rhs, refactor=True)
         else:
             self._up(self._no_inject, self._no_rhs)
@@ -195,7 +223,7 @@ class Solver:
             raise ValueError(f"Solver.solve: rhs must hold {columns} x {width} values for each of the {self.B} instances")
         for c in range(columns):
             inject = self._injection(on, c * width)[0]  # column c's values start c * width words into a row
-            if self.schedule.fused:
+            if self.schedule.one_launch:
                 self._fused(inject, rhs_in, refactor=False)
             else:
                 self._up(inject, rhs_in, refactor=False)
@@ -214,7 +242,8 @@ class Solver:
         ws = self.workspace
         return {
             "plan": self.plan.report().as_dict(),
-            **self.schedule.report(cpu=self.device.is_cpu),
+            **self.schedule.report(cpu=self.device.is_cpu, shared_memory_budget=self.shared_memory_budget),
+            "shared_memory_budget": self.shared_memory_budget,
             "linearize_launches": len(self._residual_launches),
             "specialized": self.specialized,
             "kernels": sorted(set(self._front_kernel_names())  # the kernels launched (generated texts: self.generated)
@@ -231,10 +260,51 @@ class Solver:
 
     # -- internals -----------------------------------------------------------------------------
     def _up(self, inject, rhs_in, refactor: bool = True):
+        if self._tiles:
+            self._tile_up(inject, rhs_in, refactor)
+            return
         for launch in self.schedule.launches:
             wp.launch(fronts.up_kernel, dim=self.B * len(launch), block_dim=self._front_block_dim, device=self.device,
                       inputs=[self.tables, self.work, self.flags, self._X, self._S, inject, rhs_in, self._group_start,
                               self._group_fronts, launch[0], int(refactor)])
+
+    def _tile_up(self, inject, rhs_in, refactor: bool):
+        """BLOCK upward phase: per launch the THREAD gather of its fronts, then one tile launch per
+        kernel key (a block of ``threads`` per instance and group)."""
+        for li, launch in enumerate(self.schedule.launches):
+            wp.launch(fronts.gather_kernel, dim=self.B * len(launch), block_dim=self._front_block_dim, device=self.device,
+                      inputs=[self.tables, self.work, self._X, self._S, inject, rhs_in, self._group_start, self._group_fronts,
+                              self._skip, launch[0], int(refactor)])
+            for key, first, count in self.schedule.tile_runs(launch):
+                fused = self.schedule.kind == "fused"
+                if self.specialized:
+                    kernel = getattr(self._blocks, blocks.kernel_name(key, li))
+                    inputs = ([self.tables, self.work, self._X, self._S, inject, rhs_in, self.flags] if fused
+                              else [self.work, self.flags]) + [int(refactor)]
+                else:
+                    kernel = getattr(self._blocks, blocks.kernel_name(key))
+                    inputs = ([self.tables, self.work, self._X, self._S, inject, rhs_in, self.flags, self._chain_src, self._group_start]
+                              if fused else [self.tables, self.work, self.flags]) + [self._group_fronts, first, int(refactor)]
+                wp.launch_tiled(kernel, dim=(self.B, count), block_dim=self._tile_block_dim, device=self.device, inputs=inputs)
+
+    def _budget(self, requested: int | None) -> int:
+        """Shared memory per block for the tile schedules: the device's (CUDA: opt-in maximum; CPU:
+        Warp's arena, beyond which the process dies), or ``requested`` up to it."""
+        limit = CPU_TILE_ARENA_BYTES if self.device.is_cpu else int(self.device.max_shared_memory_per_block)
+        if requested is not None and requested > limit:
+            raise ValueError(f"br.compile: shared_memory_budget={requested} B is more than {self.device} allows per block ({limit} B)")
+        return limit if requested is None else int(requested)
+
+    def _chain_sources(self, plan, schedule) -> list[int]:
+        """Per front, the table source of the message its previous chain link sends (fused; -1: none)."""
+        out = [-1] * len(plan.fronts)
+        if schedule.kind != "fused":
+            return out
+        producer = plan.source_producer
+        for chain in schedule.groups:
+            for below, f in zip(chain, chain[1:]):
+                out[f] = next(self._source_index[s] for s in plan.fronts[f].sources if producer.get(s) == below)
+        return out
 
     def _fused(self, inject, rhs_in, refactor: bool, cooperative: bool | None = None):
         """The one launch of a fused schedule (serial, instance_blocks): factor (if ``refactor``), up
@@ -306,7 +376,11 @@ class Solver:
             return [getattr(self._special, "step_kernel" + suffix), getattr(self._special, "resolve_kernel" + suffix)]
         if self._lanes:
             return [lanes.lanes_kernel_sequential if sequential else lanes.lanes_kernel]
-        return [fronts.fused_kernel] if self.schedule.fused else [fronts.up_kernel, fronts.down_kernel]
+        if self._tiles:
+            names = sorted({blocks.kernel_name(key, li if self.specialized else None)
+                            for li, launch in enumerate(self.schedule.launches) for key, _, _ in self.schedule.tile_runs(launch)})
+            return [fronts.gather_kernel] + [getattr(self._blocks, name) for name in names] + [fronts.down_kernel]
+        return [fronts.fused_kernel] if self.schedule.one_launch else [fronts.up_kernel, fronts.down_kernel]
 
     def _kernels(self) -> list:
         """Every Warp kernel this solver launches."""
@@ -336,8 +410,8 @@ class Solver:
     def _module_block_dim(self, module):
         """The block size ``module`` is launched at (a module's hash depends on it): 1 on the CPU; the
         LANES block for the table-driven instance-blocks module, whose launches set it; else None, the
-        module's own option (front modules: FRONT_BLOCK_DIM, or the specialised LANES block; passed
-        at their launches too), or Warp's 256."""
+        module's own option (front modules: FRONT_BLOCK_DIM, the specialised LANES block, or the BLOCK
+        module's tile threads; passed at their launches too), or Warp's 256."""
         if self.device.is_cpu:
             return 1
         if self._lanes and module is lanes.lanes_kernel.module:

@@ -25,7 +25,8 @@ from newton_branch import oracle
 DEVICE = os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu")
 SCHEDULES = ("serial", "levels", "paths", "instance_blocks")
 VARIANTS = (("serial", False), ("serial", True), ("levels", False), ("paths", False),
-            ("instance_blocks", False), ("instance_blocks", True))  # (schedule, specialize)
+            ("instance_blocks", False), ("instance_blocks", True), ("cooperative", False), ("cooperative", True),
+            ("fused", False), ("fused", True))  # (schedule, specialize): all six schedules, every specialised variant
 LANES_K = 2  # instances per block in the tests: several blocks, the last one partial at odd B
 
 
@@ -260,7 +261,7 @@ def test_compile_refuses_bad_input():
     prob, u, x, a = build_problem(robot, 2, None, rng, [1])
     plan = br.plan(prob, br.order.tree(u))
     other = br.plan(prob, br.order.dense(u))
-    with pytest.raises(NotImplementedError, match="specialize=True is available for Schedule.serial and Schedule.instance_blocks; the 'levels'"):
+    with pytest.raises(NotImplementedError, match="specialize=True is available for the serial, instance_blocks, cooperative, fused schedules; the 'levels'"):
         br.compile(plan, br.Schedule.levels(plan), device=DEVICE, specialize=True)
     with pytest.raises(ValueError, match="the serial schedule names fronts of another plan"):
         br.compile(plan, br.Schedule.serial(other), device=DEVICE)

@@ -119,42 +119,65 @@ def _h(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, s: int, r: in
 
 
 @wp.func
+def _zero_front(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, f: int):
+    """``D | G | C`` of front ``f`` set to zero."""
+    ne = t.front_ne[f]
+    ns = t.front_ns[f]
+    d0 = t.front_d[f]
+    for a in range(ne * ne + ne * ns + ns * ns):
+        work[i, d0 + a] = 0.0
+
+
+@wp.func
+def _zero_rhs(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, f: int):
+    """The right-hand side ``[h; c]`` of front ``f`` set to zero."""
+    r0 = t.front_rhs[f]
+    for a in range(t.front_ne[f] + t.front_ns[f]):
+        work[i, r0 + a] = 0.0
+
+
+@wp.func
+def _add_source_matrix(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
+                       S: wp.array3d(dtype=wp.spatial_vector), i: int, f: int, s: int):
+    """``[[D, G], [G^T, C]] += E_s^T H_s E_s`` for source ``s`` of front ``f`` (one term of eq. 3)."""
+    ne = t.front_ne[f]
+    n = ne + t.front_ns[f]
+    d0 = t.front_d[f]
+    for ea in range(t.src_entry[s], t.src_entry[s + 1]):
+        lo_a, rows_a, ka, col_a, chained_a, Ea = _entry(t, X, S, i, ea)
+        for eb in range(t.src_entry[s], t.src_entry[s + 1]):
+            lo_b, rows_b, kb, col_b, chained_b, Eb = _entry(t, X, S, i, eb)
+            if chained_a and chained_b:  # twist x twist: E_a^T H_ab E_b with 6x6 register products
+                Hab = wp.spatial_matrix()
+                for r in range(rows_a):
+                    for c in range(rows_b):
+                        Hab[r, c] = _h(t, work, i, s, lo_a + r, lo_b + c)
+                Mab = wp.transpose(Ea) @ Hab @ Eb
+                for p in range(ka):
+                    for q in range(kb):
+                        _add_front(work, i, d0, ne, n, col_a + p, col_b + q, Mab[p, q])
+                continue
+            for p in range(ka):
+                for q in range(kb):
+                    acc = float(0.0)
+                    if chained_a:
+                        for r in range(rows_a):
+                            acc += Ea[r, p] * _h(t, work, i, s, lo_a + r, lo_b + q)
+                    elif chained_b:
+                        for c in range(rows_b):
+                            acc += _h(t, work, i, s, lo_a + p, lo_b + c) * Eb[c, q]
+                    else:
+                        acc = _h(t, work, i, s, lo_a + p, lo_b + q)
+                    _add_front(work, i, d0, ne, n, col_a + p, col_b + q, acc)
+
+
+@wp.func
 def _assemble_matrix(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
                      S: wp.array3d(dtype=wp.spatial_vector), i: int, f: int):
     """``[[D, G], [G^T, C]] = sum_s E_s^T H_s E_s`` over the front's sources (eq. 3)."""
-    ne = t.front_ne[f]
-    ns = t.front_ns[f]
-    n = ne + ns
-    d0 = t.front_d[f]
-    for a in range(ne * ne + ne * ns + ns * ns):  # D | G | C
-        work[i, d0 + a] = 0.0
+    _zero_front(t, work, i, f)
     for s in range(t.front_src[f], t.front_src[f + 1]):
-        for ea in range(t.src_entry[s], t.src_entry[s + 1]):
-            lo_a, rows_a, ka, col_a, chained_a, Ea = _entry(t, X, S, i, ea)
-            for eb in range(t.src_entry[s], t.src_entry[s + 1]):
-                lo_b, rows_b, kb, col_b, chained_b, Eb = _entry(t, X, S, i, eb)
-                if chained_a and chained_b:  # twist x twist: E_a^T H_ab E_b with 6x6 register products
-                    Hab = wp.spatial_matrix()
-                    for r in range(rows_a):
-                        for c in range(rows_b):
-                            Hab[r, c] = _h(t, work, i, s, lo_a + r, lo_b + c)
-                    Mab = wp.transpose(Ea) @ Hab @ Eb
-                    for p in range(ka):
-                        for q in range(kb):
-                            _add_front(work, i, d0, ne, n, col_a + p, col_b + q, Mab[p, q])
-                    continue
-                for p in range(ka):
-                    for q in range(kb):
-                        acc = float(0.0)
-                        if chained_a:
-                            for r in range(rows_a):
-                                acc += Ea[r, p] * _h(t, work, i, s, lo_a + r, lo_b + q)
-                        elif chained_b:
-                            for c in range(rows_b):
-                                acc += _h(t, work, i, s, lo_a + p, lo_b + c) * Eb[c, q]
-                        else:
-                            acc = _h(t, work, i, s, lo_a + p, lo_b + q)
-                        _add_front(work, i, d0, ne, n, col_a + p, col_b + q, acc)
+        _add_source_matrix(t, work, X, S, i, f, s)
 
 
 @wp.func
@@ -170,27 +193,33 @@ def _g(t: FrontTables, work: wp.array2d(dtype=wp.float32), inject: wp.array(dtyp
 
 
 @wp.func
+def _add_source_rhs(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
+                    S: wp.array3d(dtype=wp.spatial_vector), inject: wp.array(dtype=wp.int32),
+                    rhs_in: wp.array2d(dtype=wp.float32), i: int, f: int, s: int):
+    """``[h; c] += E_s^T g_s`` for source ``s`` of front ``f``, with ``A^T v`` injected if it carries it."""
+    if t.src_g[s] < 0 and inject[s] < 0:
+        return
+    r0 = t.front_rhs[f]
+    for ea in range(t.src_entry[s], t.src_entry[s + 1]):
+        lo_a, rows_a, ka, col_a, chained_a, Ea = _entry(t, X, S, i, ea)
+        for p in range(ka):
+            acc = float(0.0)
+            if chained_a:
+                for r in range(rows_a):
+                    acc += Ea[r, p] * _g(t, work, inject, rhs_in, i, s, lo_a + r)
+            else:
+                acc = _g(t, work, inject, rhs_in, i, s, lo_a + p)
+            _add_rhs(work, i, r0, col_a + p, acc)
+
+
+@wp.func
 def _assemble_rhs(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
                   S: wp.array3d(dtype=wp.spatial_vector), inject: wp.array(dtype=wp.int32),
                   rhs_in: wp.array2d(dtype=wp.float32), i: int, f: int):
     """``[h; c] = sum_s E_s^T g_s`` (eq. 3), with ``A^T v`` injected into the sources that carry it."""
-    n = t.front_ne[f] + t.front_ns[f]
-    r0 = t.front_rhs[f]
-    for a in range(n):
-        work[i, r0 + a] = 0.0
+    _zero_rhs(t, work, i, f)
     for s in range(t.front_src[f], t.front_src[f + 1]):
-        if t.src_g[s] < 0 and inject[s] < 0:
-            continue
-        for ea in range(t.src_entry[s], t.src_entry[s + 1]):
-            lo_a, rows_a, ka, col_a, chained_a, Ea = _entry(t, X, S, i, ea)
-            for p in range(ka):
-                acc = float(0.0)
-                if chained_a:
-                    for r in range(rows_a):
-                        acc += Ea[r, p] * _g(t, work, inject, rhs_in, i, s, lo_a + r)
-                else:
-                    acc = _g(t, work, inject, rhs_in, i, s, lo_a + p)
-                _add_rhs(work, i, r0, col_a + p, acc)
+        _add_source_rhs(t, work, X, S, inject, rhs_in, i, f, s)
 
 
 @wp.func
@@ -392,3 +421,24 @@ def fused_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.a
         _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor)
     for kk in range(end - start):
         _down(t, work, X, S, i, group_fronts[end - 1 - kk])
+
+
+@wp.kernel
+def gather_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
+                  S: wp.array3d(dtype=wp.spatial_vector), inject: wp.array(dtype=wp.int32),
+                  rhs_in: wp.array2d(dtype=wp.float32), group_start: wp.array(dtype=wp.int32),
+                  group_fronts: wp.array(dtype=wp.int32), skip: wp.array(dtype=wp.int32), first_group: int, refactor: int):
+    """BLOCK schedules' gather (``dim = B x groups``): assemble every front of the launch's groups from
+    its sources (eq. 3; the matrix only if ``refactor``), except the sources with ``skip[s] != 0``:
+    the in-chain messages of ``Schedule.fused``, which its block adds once the previous link is factored."""
+    i, g = _worker(wp.tid(), work.shape[0], first_group)
+    for k in range(group_start[g], group_start[g + 1]):
+        f = group_fronts[k]
+        if refactor != 0:
+            _zero_front(t, work, i, f)
+        _zero_rhs(t, work, i, f)
+        for s in range(t.front_src[f], t.front_src[f + 1]):
+            if skip[s] == 0:
+                if refactor != 0:
+                    _add_source_matrix(t, work, X, S, i, f, s)
+                _add_source_rhs(t, work, X, S, inject, rhs_in, i, f, s)

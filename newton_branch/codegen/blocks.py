@@ -1,0 +1,217 @@
+"""BLOCK workers (``Schedule.cooperative``, ``Schedule.fused``): front operators on shared-memory tiles.
+
+A block of threads per (instance, group) runs each front's dense operators with Warp's tile
+primitives. The front's ``D | G | C`` segments (contiguous in the workspace) and its right-hand side
+``[h; c]`` are loaded as tiles, viewed as ``D`` (``n_e x n_e``), ``G`` (``n_e x n_s``), ``C``
+(``n_s x n_s``), ``y`` and ``m``, and factored in place (eqs. 4-5): ``tile_cholesky_inplace(D)``,
+``tile_lower_solve_inplace(D, G)`` (``Z``), ``tile_matmul(Z^T, Z, C, alpha=-1)`` (``M_f``), then
+``y = L^-1 h`` and ``m = c - Z^T y``; the pivot flag is set from ``L``'s diagonal. Assembly (eq. 3)
+runs before, in a THREAD gather launch per launch (``fronts.gather_kernel``), and the downward sweep
+after, in the THREAD ``fronts.down_kernel`` per launch (``O(n^2)`` per front against the factor's
+``O(n^3)``).
+
+A class whose plain tile factor exceeds the shared-memory budget per block runs as a *split factor*
+(``schedule.tile_layout``): one callee loads ``D | G`` and ``[h; c]`` and produces ``L``, ``Z``,
+``y`` and ``m``; then one callee per contiguous row block of ``C`` loads ``Z`` and those rows and
+applies ``C <- C - Z^T Z``. Warp allocates a function's shared tiles as a stack frame on top of its
+caller's, so a kernel whose only tiles live in callees needs only its widest step.
+
+``Schedule.fused`` walks a chain of fronts in one block: before each link, a block barrier (the
+previous link's stores are visible and its shared tiles free), lane 0 adds the in-chain message (the
+previous link's ``M_f``, ``m_f``; skipped by the gather) through the table recipe, a barrier, then the
+link's tile factor. Chains are loops over runs of equal classes.
+
+Generated text, one module per solver: the table-driven variant reads fronts and offsets from the
+schedule's group tables (its text depends only on the classes, their layouts and the chains' runs,
+so plans with the same structure share it); ``specialize=True`` emits one kernel per (launch, key)
+with every front, offset and in-chain message as a literal.
+"""
+
+from __future__ import annotations
+
+from ..schedule import TileLayout
+from .source import load_module
+
+# module options of every BLOCK module: forward only; Warp's cooperative tile solvers and scalar GEMM
+# (libmathdx's cuSolverDx/cuBLASDx would add LTO compiles of tens of seconds per class)
+_OPTIONS = '{"enable_backward": False, "enable_mathdx_solver": False, "enable_mathdx_gemm": False, "block_dim": %d}'
+_TILE_ARGS = "work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32), i: int, f: int, d0: int, r0: int, refactor: int"
+_LINK_ARGS = ("t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix), "
+              "S: wp.array3d(dtype=wp.spatial_vector), inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32)")
+_LINK_PASS = "t, work, X, S, inject, rhs_in"
+# a fused kernel's arguments: the link's, then the pivot flags
+_CHAIN_ARGS = _LINK_ARGS + ", flags: wp.array2d(dtype=wp.int32)"
+
+
+def _view(tile: str, offset: int, words: int, shape: tuple[int, int]) -> str:
+    """A 2D view of words ``offset .. offset + words`` of a 1D shared tile (no storage of its own)."""
+    return f"wp.tile_reshape(wp.tile_view({tile}, offset=({offset},), shape=({words},)), shape={shape})"
+
+
+def _class_text(lay: TileLayout) -> str:
+    """The tile operator ``_tile_up_{n_e}_{n_s}`` of one class (plain or split, see the module doc)."""
+    ne, ns = lay.n_e, lay.n_s
+    n, c = ne + ns, f"{ne}_{ns}"
+    dg = ne * ne + ne * ns
+    views = [f"    D = {_view('F', 0, ne * ne, (ne, ne))}", f"    y = {_view('h', 0, ne, (ne, 1))}"]
+    if ns:
+        views += [f"    G = {_view('F', ne * ne, ne * ns, (ne, ns))}", f"    m = {_view('h', ne, ns, (ns, 1))}"]
+        if not lay.split:
+            views.append(f"    C = {_view('F', dg, ns * ns, (ns, ns))}")
+    factor = ["        wp.tile_cholesky_inplace(D)"]
+    if ns:
+        factor.append("        wp.tile_lower_solve_inplace(D, G)  # Z = L^-1 G")
+        if not lay.split:
+            factor.append("        wp.tile_matmul(wp.tile_transpose(G), G, C, alpha=-1.0)  # M_f = C - Z^T Z")
+    factor += ["        bad = int(0)", f"        for r in range({ne}):", "            if not (wp.tile_extract(D, r, r) > 0.0):",
+               "                bad = 1", "        flags[i, f] = bad", "        wp.tile_store(row, F, offset=d0)"]
+    up = ["    wp.tile_lower_solve_inplace(D, y)  # y = L^-1 h"]
+    if ns:
+        up.append("    wp.tile_matmul(wp.tile_transpose(G), y, m, alpha=-1.0)  # m_f = c - Z^T y")
+    up.append("    wp.tile_store(row, h, offset=r0)")
+    name = f"_tile_factor_{c}" if lay.split else f"_tile_up_{c}"
+    what = "L, Z, y and m (split: the Schur update follows)" if lay.split else "L | Z | M_f and y | m_f in place"
+    out = [f'''
+
+@wp.func
+def {name}({_TILE_ARGS}):
+    """Class ({ne}; {ns}) on tiles: {what} (refactor: else only the sweep on the stored L, Z)."""
+    row = work[i]
+    F = wp.tile_load(row, shape={dg if lay.split else dg + ns * ns}, offset=d0, storage="shared")
+    h = wp.tile_load(row, shape={n}, offset=r0, storage="shared")''', *views, "    if refactor != 0:", *factor, *up]
+    if not lay.split:
+        return "\n".join(out) + "\n"
+    calls = []
+    for r, rows in lay.row_blocks:
+        out.append(f'''
+
+@wp.func
+def _tile_schur_{c}_{r}(work: wp.array2d(dtype=wp.float32), i: int, d0: int):
+    """Rows {r} .. {r + rows} of C <- C - Z^T Z (class ({ne}; {ns}), split factor)."""
+    row = work[i]
+    Zt = wp.tile_load(row, shape={ne * ns}, offset=d0 + {ne * ne}, storage="shared")
+    Ct = wp.tile_load(row, shape={rows * ns}, offset=d0 + {dg + r * ns}, storage="shared")
+    Z = {_view('Zt', 0, ne * ns, (ne, ns))}
+    Cr = {_view('Ct', 0, rows * ns, (rows, ns))}
+    wp.tile_matmul(wp.tile_transpose(wp.tile_view(Z, offset=(0, {r}), shape=({ne}, {rows}))), Z, Cr, alpha=-1.0)
+    wp.tile_store(row, Ct, offset=d0 + {dg + r * ns})''')
+        calls += ["        block_barrier()  # the previous step's stores are visible, its tiles free",
+                  f"        _tile_schur_{c}_{r}(work, i, d0)"]
+    out.append(f'''
+
+@wp.func
+def _tile_up_{c}({_TILE_ARGS}):
+    """Class ({ne}; {ns}) as a split factor: every step a callee, so the block needs only the widest."""
+    _tile_factor_{c}(work, flags, i, f, d0, r0, refactor)
+    if refactor != 0:''')
+    out += calls
+    return "\n".join(out) + "\n"
+
+
+_LINK = f'''
+
+@wp.func
+def _link({_LINK_ARGS}, i: int, f: int, s: int, lane: int, refactor: int):
+    """Before a chain link: the previous link's stores are visible, then lane 0 adds the in-chain message
+    ``s`` (``-1``: none) to front ``f``; the tile factor reads it after the second barrier."""
+    block_barrier()
+    if s >= 0 and lane == 0:
+        if refactor != 0:
+            _add_source_matrix(t, work, X, S, i, f, s)
+        _add_source_rhs(t, work, X, S, inject, rhs_in, i, f, s)
+    block_barrier()
+'''
+
+
+def kernel_name(key, launch: int | None = None) -> str:
+    """The tile kernel of a key (``Schedule.tile_keys``); with ``launch``, the plan-specialised one."""
+    if isinstance(key[0], tuple):  # fused: runs ((n_e, n_s, count), ...)
+        base = "chain_" + "_".join(f"{ne}x{ns}x{k}" for ne, ns, k in key)
+    else:
+        base = f"up_{key[0]}_{key[1]}"
+    return base if launch is None else f"{base}_launch{launch}"
+
+
+def block_text(schedule, layouts: dict, host_tables: dict | None = None, chain_src=None) -> str:
+    """The BLOCK module of ``schedule``: the class operators and a tile kernel per key (table-driven),
+    or per (launch, key) when ``host_tables`` (``codegen.tables.build_tables``) are given: the
+    plan-specialised variant, with ``chain_src`` (per front, the table source of its in-chain
+    message or -1) for the fused schedule."""
+    fused = schedule.kind == "fused"
+    body = []
+    for shape in sorted(layouts):
+        body.append(_class_text(layouts[shape]))
+    if fused:
+        body.append(_LINK)
+    if host_tables is None:
+        for key in sorted(set(schedule.tile_keys)):
+            body.append(_table_kernel(key, fused))
+    else:
+        T = {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in host_tables.items()}
+        for li, launch in enumerate(schedule.launches):
+            for key, first, count in schedule.tile_runs(launch):
+                groups = [schedule.groups[g] for g in range(first, first + count)]
+                body.append(_special_kernel(key, li, groups, T, chain_src, fused))
+    head = ["import warp as wp", "", "from newton_branch.codegen.fronts import FrontTables, _add_source_matrix, _add_source_rhs",
+            "from newton_branch.codegen.lanes import block_barrier", "",
+            f"wp.set_module_options({_OPTIONS % schedule.threads})"]
+    return "\n".join(head + body) + "\n"
+
+
+def _table_kernel(key, fused: bool) -> str:
+    name = kernel_name(key)
+    if not fused:
+        ne, ns = key
+        return f'''
+
+@wp.kernel
+def {name}(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
+        group_fronts: wp.array(dtype=wp.int32), first: int, refactor: int):
+    """Cooperative schedule, class ({ne}; {ns}): dim (B, fronts), a block per (instance, front)."""
+    i, j = wp.tid()
+    f = group_fronts[first + j]
+    _tile_up_{ne}_{ns}(work, flags, i, f, t.front_d[f], t.front_rhs[f], refactor)
+'''
+    lines = [f'''
+
+@wp.kernel
+def {name}({_CHAIN_ARGS}, chain_src: wp.array(dtype=wp.int32),
+        group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32), first: int, refactor: int):
+    """Fused schedule, chains of runs {key}: dim (B, chains), a block per (instance, chain)."""
+    i, j, lane = wp.tid()
+    k = group_start[first + j]''']
+    for ne, ns, count in key:
+        lines.append(f'''    for _r in range({count}):
+        f = group_fronts[k]
+        _link({_LINK_PASS}, i, f, chain_src[f], lane, refactor)
+        _tile_up_{ne}_{ns}(work, flags, i, f, t.front_d[f], t.front_rhs[f], refactor)
+        k += 1''')
+    return "\n".join(lines) + "\n"
+
+
+def _special_kernel(key, launch: int, groups, T: dict, chain_src, fused: bool) -> str:
+    name = kernel_name(key, launch)
+    if not fused:
+        lines = ["", "", "@wp.kernel", f"def {name}(work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32), refactor: int):",
+                 f'    """Cooperative schedule, launch {launch}, class {key}: dim (B, {len(groups)}), this plan only."""',
+                 "    i, j = wp.tid()"]
+        for slot, (f,) in enumerate(groups):
+            lines += [f"    {'if' if slot == 0 else 'elif'} j == {slot}:",
+                      f"        _tile_up_{key[0]}_{key[1]}(work, flags, i, {f}, {T['front_d'][f]}, {T['front_rhs'][f]}, refactor)"]
+        return "\n".join(lines) + "\n"
+    lines = ["", "", "@wp.kernel", f"def {name}({_CHAIN_ARGS}, refactor: int):",
+             f'    """Fused schedule, launch {launch}, chains of runs {key}: dim (B, {len(groups)}), this plan only."""',
+             "    i, j, lane = wp.tid()"]
+    for slot, chain in enumerate(groups):
+        lines.append(f"    {'if' if slot == 0 else 'elif'} j == {slot}:")
+        for f in chain:
+            ne, ns = T["front_ne"][f], T["front_ns"][f]
+            lines += [f"        _link({_LINK_PASS}, i, {f}, {chain_src[f]}, lane, refactor)",
+                      f"        _tile_up_{ne}_{ns}(work, flags, i, {f}, {T['front_d'][f]}, {T['front_rhs'][f]}, refactor)"]
+    return "\n".join(lines) + "\n"
+
+
+def block_module(schedule, layouts: dict, host_tables: dict | None = None, chain_src=None):
+    """Generate, write and import the BLOCK module (see ``block_text``); returns ``(module, text)``."""
+    text = block_text(schedule, layouts, host_tables, chain_src)
+    return load_module(f"{schedule.kind}{'_specialized' if host_tables is not None else ''}", text), text
