@@ -244,6 +244,7 @@ class Solver:
             "plan": self.plan.report().as_dict(),
             **self.schedule.report(cpu=self.device.is_cpu, shared_memory_budget=self.shared_memory_budget),
             "shared_memory_budget": self.shared_memory_budget,
+            "shared_memory_bytes_per_block_compiled": self._compiled_shared_bytes(),
             "linearize_launches": len(self._residual_launches),
             "specialized": self.specialized,
             "kernels": sorted(set(self._front_kernel_names())  # the kernels launched (generated texts: self.generated)
@@ -286,6 +287,22 @@ class Solver:
                     inputs = ([self.tables, self.work, self._X, self._S, inject, rhs_in, self.flags, self._chain_src, self._group_start]
                               if fused else [self.tables, self.work, self.flags]) + [self._group_fronts, first, int(refactor)]
                 wp.launch_tiled(kernel, dim=(self.B, count), block_dim=self._tile_block_dim, device=self.device, inputs=inputs)
+
+    def _compiled_shared_bytes(self) -> int | None:
+        """The most shared memory per block any tile kernel needs, as Warp's code generator counted it
+        (its module metadata); None without tile kernels or where Warp's private metadata is missing."""
+        if not self._tiles:
+            return None
+        try:
+            from warp._src.codegen import cuda_kernel_forward_name
+
+            found = []
+            for kernel in self._front_kernels()[1:-1]:  # between the gather and the down kernels
+                module_exec = kernel.module.execs[(self.device.context, self._module_block_dim(kernel.module))]
+                found.append(int(module_exec.meta[cuda_kernel_forward_name(kernel) + "_smem_bytes"]))
+            return max(found)
+        except Exception:  # noqa: BLE001 - a private Warp API; the estimate stays in shared_memory_bytes_per_block
+            return None
 
     def _budget(self, requested: int | None) -> int:
         """Shared memory per block for the tile schedules: the device's (CUDA: opt-in maximum; CPU:

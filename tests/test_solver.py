@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 from newton_branch.adapters.problems import limit, reach, smooth
 
 import newton_branch as br
+from newton_branch.schedule import TILE_KINDS, tile_layout
 from newton_branch import oracle
 
 DEVICE = os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu")
@@ -136,11 +137,13 @@ def assert_normwise(got, want, what: str, H, tol: float = 1e-4):
     assert err < tol, f"{what}: relative error {err:.3g} (cond(H) {np.linalg.cond(H):.3g})"
 
 
-def check_against_oracle(prob, u, a, damping, order):
+def check_against_oracle(prob, u, a, damping, order, variants=VARIANTS, **options):
+    """Every (schedule, specialize) of ``variants`` against the float64 oracle, each run twice on the
+    same inputs (bit-identical: a moving result is a race); returns the compiled solvers."""
     plan = br.plan(prob, order)
-    results = {}
-    for kind, specialize in VARIANTS:
-        solver = compile_variant(plan, kind, specialize)
+    results, solvers = {}, {}
+    for kind, specialize in variants:
+        solver = solvers[kind, specialize] = compile_variant(plan, kind, specialize, **options)
         decrement = wp.full(solver.B, float("nan"), dtype=wp.float32, device=DEVICE)
         got = run_poisoned(solver, u, decrement)
         dec = decrement.numpy().copy()
@@ -157,9 +160,10 @@ def check_against_oracle(prob, u, a, damping, order):
             assert abs(dec[i] - want_decs[i]) <= 1e-4 * want_decs[i] + 1e-7, (  # g^T H^-1 g = |L^-1 g|^2
                 f"{kind} (specialize={specialize}): decrement {dec[i]:.6g}, oracle {want_decs[i]:.6g}")
         results[kind, specialize] = got
-    base = results["serial", False]
-    for key in VARIANTS[1:]:  # schedules and variants agree with each other to float32 rounding
+    base = results[variants[0]]
+    for key in variants[1:]:  # schedules and variants agree with each other to float32 rounding
         np.testing.assert_allclose(results[key], base, rtol=1e-5, atol=1e-5 * np.abs(base).max(), err_msg=str(key))
+    return solvers
 
 
 @st.composite
@@ -193,6 +197,68 @@ def test_g1_every_schedule(g1, order):
     ees = [g1.body_index(n) for n in ("left_wrist_yaw_link", "right_wrist_yaw_link", "left_ankle_roll_link", "right_ankle_roll_link")]
     prob, u, x, a = build_problem(g1, 3, None, rng, ees)
     check_against_oracle(prob, u, a, 0.5, getattr(br.order, order)(u))
+
+
+TILE_VARIANTS = tuple(v for v in VARIANTS if v[0] in TILE_KINDS)
+
+
+@pytest.mark.parametrize("time", ["chrono", "cyclic"])
+def test_split_factors_match_the_oracle_within_the_budget(time):
+    """A shared-memory budget below a class's plain tile factor makes it a split factor (L, Z first,
+    then the Schur update over row blocks of C): same solution, and the compiled kernels need no more
+    shared memory per block than the budget (Warp's own count)."""
+    rng = np.random.default_rng()
+    robot = br.Articulation(parent=(-1, 0, 1, 1, 3), dof_width=(6, 1, 2, 1, 3))
+    prob, u, x, a = build_problem(robot, 3, 4, rng, [2, 4])
+    order = br.order.frames(u, time=time)
+    widest = max((f.n_e, f.n_s) for f in br.plan(prob, order).fronts if f.n_s)
+    budget = tile_layout(*widest, 10**9).bytes - 16  # the widest class no longer fits plain
+    lay = tile_layout(*widest, budget)
+    assert lay.split and lay.bytes <= budget
+    solvers = check_against_oracle(prob, u, a, 0.5, order, variants=(("serial", False),) + TILE_VARIANTS, shared_memory_budget=budget)
+    for (kind, specialize), solver in solvers.items():
+        if kind in TILE_KINDS:
+            r = solver.report()
+            assert f"({widest[0]}; {widest[1]})" in r["split_classes"], (kind, r["split_classes"])
+            assert r["shared_memory_bytes_per_block_compiled"] == r["shared_memory_bytes_per_block"] <= budget
+
+
+def test_split_factor_with_several_row_blocks():
+    """The cyclic frames plan's (13; 26) class at the smallest budget that holds its split factor:
+    the Schur update runs over four row blocks of C."""
+    rng = np.random.default_rng()
+    robot = br.Articulation(parent=(-1, 0, 1, 1, 3), dof_width=(6, 1, 2, 1, 3))
+    prob, u, x, a = build_problem(robot, 3, 4, rng, [2, 4])
+    assert tile_layout(13, 26, 2192).row_blocks == ((0, 8), (8, 8), (16, 8), (24, 2))
+    check_against_oracle(prob, u, a, 0.5, br.order.frames(u, time="cyclic"), variants=(("serial", False),) + TILE_VARIANTS,
+                         shared_memory_budget=2192)
+
+
+def test_g1_trajectory_cyclic_front_as_a_split_factor(g1):
+    """The G1 trajectory's widest cyclic front, (35; 70), compiled as a split factor under a 16 KiB
+    budget (its plain tile factor needs 34736 B): 15136 B per block, and the oracle's solution."""
+    rng = np.random.default_rng()
+    ees = [g1.body_index(n) for n in ("left_wrist_yaw_link", "right_wrist_yaw_link")]
+    prob, u, x, a = build_problem(g1, 2, 4, rng, ees)
+    assert tile_layout(35, 70, 10**9).bytes == 34736
+    solvers = check_against_oracle(prob, u, a, 0.5, br.order.frames(u, time="cyclic"),
+                                   variants=(("serial", False), ("fused", False)), shared_memory_budget=16384)
+    r = solvers["fused", False].report()
+    assert r["split_classes"] == ["(35; 70)"] and r["shared_memory_bytes_per_block_compiled"] == 15136
+
+
+def test_tile_schedules_refuse_a_budget_nothing_fits():
+    rng = np.random.default_rng(2)
+    robot = br.Articulation(parent=(-1, 0, 1, 1, 3), dof_width=(6, 1, 2, 1, 3))
+    prob, u, x, a = build_problem(robot, 2, 4, rng, [2, 4])
+    plan = br.plan(prob, br.order.frames(u, time="cyclic"))
+    with pytest.raises(ValueError, match=r"front class \(13; 26\): its tile factor needs 4896 B .* split factor 2192 B, more than the budget of 2000 B"):
+        br.compile(plan, br.Schedule.cooperative(plan), device=DEVICE, shared_memory_budget=2000)
+    if DEVICE == "cpu":  # Warp's CPU arena: beyond it the process would die
+        with pytest.raises(ValueError, match=r"shared_memory_budget=300000 B is more than cpu allows per block \(262144 B\)"):
+            br.compile(plan, br.Schedule.fused(plan), device=DEVICE, shared_memory_budget=300000)
+    with pytest.raises(ValueError, match="shared_memory_budget must be a positive int"):
+        br.compile(plan, br.Schedule.fused(plan), device=DEVICE, shared_memory_budget=0)
 
 
 def test_pivot_flags_mark_exactly_the_singular_instances():
@@ -243,9 +309,17 @@ def test_report_states_the_schedule_before_any_launch():
     plan = br.plan(prob, br.order.tree(u))
     widest = max(len(level) for level in plan.levels)
     assert widest > 1
-    for kind, launches, threads in (("serial", 1, 1), ("levels", 2 * len(plan.levels), widest), ("instance_blocks", 1, widest)):
+    classes = [len({(plan.fronts[f].n_e, plan.fronts[f].n_s) for f in level}) for level in plan.levels]
+    tiles = sum(2 + c for c in classes)  # per level: a gather, a tile launch per (n_e, n_s), a downward launch
+    cases = (("serial", 1, 1), ("levels", 2 * len(plan.levels), widest), ("instance_blocks", 1, widest), ("cooperative", tiles, widest))
+    for kind, launches, threads in cases:
         r = compile_variant(plan, kind, False).report()
         assert (r["launches_per_solve"], r["threads_per_instance"]) == (launches, threads), kind
+        if kind == "cooperative":  # the widest class's D | G | C and [h; c], 16-byte aligned
+            n_e, n_s = max((f.n_e, f.n_s) for f in plan.fronts)
+            assert r["shared_memory_bytes_per_block"] == tile_layout(n_e, n_s, 10**9).bytes == r["shared_memory_bytes_per_block_compiled"]
+            assert r["split_classes"] == [] and r["instances_per_block"] == 1
+            continue
         assert r["shared_memory_bytes_per_block"] == 0
         assert r["instances_per_block"] == (LANES_K if kind == "instance_blocks" else None)
         if DEVICE == "cpu":
