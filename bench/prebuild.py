@@ -26,6 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
 import ik as bench_ik
+import solve_map as bench_map
 
 DEFAULT_BLOCK_DIM = 256  # wp.launch's block size when none is given (a module's hash depends on it)
 
@@ -95,6 +96,36 @@ def modules_of_rows(robots, configs, robots_dir: str, batch: int) -> dict:
     return found
 
 
+def modules_of_solve_map(robots, schedules, robots_dir: str) -> dict:
+    """Every module (with its block size) one cell of ``bench/solve_map.py`` launches per robot, plan
+    and schedule (module hashes do not depend on the batch size)."""
+    from newton_branch.adapters.robots import load_robot
+
+    import newton_branch as br
+    from newton_branch.codegen import lanes
+
+    found = {}
+    for name in robots:
+        rel, floating = bench_map.ROBOTS[name]
+        robot = load_robot(str(Path(robots_dir) / rel), floating=floating, device="cpu").articulation
+        for plan_name in bench_map.PLANS:
+            for schedule in schedules:
+                before = len(found)
+                prob, u, out = bench_map.make_problem(robot, 1, "cpu")
+                plan = br.plan(prob, getattr(br.order, plan_name)(u))
+                kind, specialize = bench_map.schedule_of(schedule)
+                sched = getattr(br.Schedule, kind)(plan)
+                with recorded_launches(found):
+                    solver = br.compile(plan, sched, device="cpu", specialize=specialize)
+                    solver.linearize()
+                    solver.step().dofs(u, out=out)
+                found.pop((id(lanes.lanes_kernel.module), DEFAULT_BLOCK_DIM), None)  # CUDA launches it at the LANES block:
+                if sched.worker == "LANES" and not specialize:
+                    found[id(lanes.lanes_kernel.module), sched.block_dim] = lanes.lanes_kernel.module
+                print(f"{name} {plan_name}/{schedule}: {len(found) - before} new modules", flush=True)
+    return found
+
+
 def compile_all(found: dict, arch: int, cache_dir: str) -> list[dict]:
     import warp as wp
 
@@ -127,6 +158,8 @@ def main(argv=None) -> int:
     parser.add_argument("--robots", nargs="+", choices=list(bench_ik.ROBOTS), default=list(bench_ik.ROBOTS))
     parser.add_argument("--robots-dir", default=str(ROOT.parent / "shared" / "robots"))
     parser.add_argument("--configs", nargs="+", choices=list(bench_ik.ALL_CONFIGS), default=["tree/serial+specialize", "tree/levels"])
+    parser.add_argument("--solve-map", nargs="*", default=None, choices=list(bench_map.SCHEDULES), metavar="SCHEDULE",
+                        help="the modules of bench/solve_map.py's cells instead (these schedules; none given: its 16 candidates)")
     parser.add_argument("--arch", type=int, default=90, help="CUDA SM architecture (90: H100, H200)")
     parser.add_argument("--batch", type=int, default=1, help="problems per solve while recording (module hashes do not depend on it)")
     parser.add_argument("--out", default=str(ROOT / ".gpu" / "kernel-cache.tgz"))
@@ -138,7 +171,10 @@ def main(argv=None) -> int:
 
     wp.config.quiet = True
     wp.init()
-    found = modules_of_rows(args.robots, args.configs, args.robots_dir, args.batch)
+    if args.solve_map is not None:
+        found = modules_of_solve_map(args.robots, args.solve_map or list(bench_map.CANDIDATES), args.robots_dir)
+    else:
+        found = modules_of_rows(args.robots, args.configs, args.robots_dir, args.batch)
     os.makedirs(args.build_dir, exist_ok=True)
     records = compile_all(found, args.arch, args.build_dir)
     size = pack(args.build_dir, Path(args.out), sorted({r["dir"] for r in records}))

@@ -1,7 +1,9 @@
 """Configuration map of single-frame IK solves (paper Fig. 3, T=1 row): which (plan, schedule) wins.
 
-For every robot x batch size B x configuration (plan tree|dense x schedule serial|levels|paths|
-instance_blocks, serial and instance_blocks also plan-specialised), times
+For every robot x batch size B x configuration (by default the paper's 16 single-frame candidates:
+plan tree|dense x schedule serial|levels|paths|instance_blocks|cooperative|fused, the two tile
+schedules cooperative and fused both table-driven and plan-specialised; ``--schedules`` adds the
+plan-specialised serial and instance_blocks), times
 one linearize + factor + solve of the paper's single-frame IK problem (position and rotation
 residuals on the end-effectors, joint limits, damping) on random states, per the protocol of
 DESIGN.md: an eager call (kernels compiled and loaded), then a CUDA graph captured and replayed 3
@@ -46,8 +48,12 @@ ROBOTS = {  # label: (file under the robots folder, free root)
 BATCHES = (1, 4, 16, 64, 256, 1024, 4096, 16384)
 PLANS = ("tree", "dense")
 # X_specialized: Schedule.X with specialize=True
-SCHEDULES = ("serial", "serial_specialized", "levels", "paths", "instance_blocks", "instance_blocks_specialized")
-LETTER = {"serial": "S", "serial_specialized": "S*", "levels": "L", "paths": "P", "instance_blocks": "I", "instance_blocks_specialized": "I*"}
+SCHEDULES = ("serial", "serial_specialized", "levels", "paths", "instance_blocks", "instance_blocks_specialized",
+             "cooperative", "cooperative_specialized", "fused", "fused_specialized")
+CANDIDATES = ("serial", "levels", "paths", "instance_blocks", "cooperative", "cooperative_specialized", "fused",
+              "fused_specialized")  # x PLANS: the paper's 16 single-frame candidates, the default
+LETTER = {"serial": "S", "serial_specialized": "S*", "levels": "L", "paths": "P", "instance_blocks": "I", "instance_blocks_specialized": "I*",
+          "cooperative": "C", "cooperative_specialized": "C*", "fused": "F", "fused_specialized": "F*"}
 
 
 def schedule_of(name: str) -> tuple[str, bool]:
@@ -197,7 +203,7 @@ def summarize(result: dict) -> dict:
     best configuration per robot and batch size."""
     ratios = {}
     for p in PLANS:
-        for s in result.get("schedules", SCHEDULES):
+        for s in result.get("schedules", CANDIDATES):
             rs = []
             for key, win in result["winners"].items():
                 name, B = key.split("/")
@@ -209,6 +215,23 @@ def summarize(result: dict) -> dict:
     result["fixed_configurations"] = ratios
     best = min((k for k, v in ratios.items() if v["geomean"] is not None), key=lambda k: ratios[k]["geomean"], default=None)
     result["best_fixed_configuration"] = best
+    per_robot = {}
+    for name in result["robots"]:  # the best single configuration of each robot's row, and its worst cell
+        cells = {k: w for k, w in result["winners"].items() if k.split("/")[0] == name}
+        fixed = {}
+        for p in PLANS:
+            for s in result.get("schedules", CANDIDATES):
+                rows = [next((r for r in result["rows"] if r["robot"] == name and r["B"] == int(k.split("/")[1])
+                              and r["plan"] == p and r["schedule"] == s), None) for k in cells]
+                if cells and all(r is not None and r["gate"] for r in rows):
+                    rs = [r["ms"] / cells[f"{name}/{r['B']}"]["ms"] for r in rows]
+                    fixed[f"{p}/{s}"] = (float(np.exp(np.mean(np.log(rs)))), float(max(rs)))
+        if fixed:
+            k = min(fixed, key=lambda c: fixed[c][0])
+            per_robot[name] = {"best_fixed_configuration": k, "geomean": fixed[k][0], "worst": fixed[k][1],
+                               "winners": {B: f"{w['plan']}/{w['schedule']}" for B, w in
+                                           ((key.split("/")[1], w) for key, w in cells.items())}}
+    result["per_robot"] = per_robot
     return result
 
 
@@ -219,6 +242,9 @@ def write(result: dict, out: Path):
     plot(result, out / "solve_map.png")
     print(json.dumps(result["fixed_configurations"], indent=1))
     print(f"best fixed configuration: {result['best_fixed_configuration']}")
+    for name, r in result["per_robot"].items():
+        print(f"{name:9s} best fixed {r['best_fixed_configuration']:30s} geomean {r['geomean']:.3f}x worst {r['worst']:.3f}x "
+              f"of the per-cell winner; winners: {r['winners']}")
     print(f"wrote {out / 'solve_map.json'} and {out / 'solve_map.png'}")
 
 
@@ -241,8 +267,8 @@ def plot(result: dict, path: Path):
 
     robots = result["robots"]
     batches = result["batches"]
-    configs = [f"{p}/{s}" for p in PLANS for s in result.get("schedules", SCHEDULES)]
-    cmap = plt.get_cmap("tab10")
+    configs = [f"{p}/{s}" for p in PLANS for s in result.get("schedules", CANDIDATES)]
+    cmap = plt.get_cmap("tab20")
     fig, ax = plt.subplots(figsize=(1.2 * len(batches) + 3, 0.7 * len(robots) + 2))
     grid = np.full((len(robots), len(batches)), np.nan)
     for r, robot in enumerate(robots):
@@ -276,7 +302,7 @@ def main(argv=None) -> int:
     parser.add_argument("--warm", type=int, default=3)
     parser.add_argument("--timed", type=int, default=20)
     parser.add_argument("--check", type=int, default=4, help="instances compared with the float64 oracle per cell")
-    parser.add_argument("--schedules", nargs="+", default=list(SCHEDULES), choices=list(SCHEDULES))
+    parser.add_argument("--schedules", nargs="+", default=list(CANDIDATES), choices=list(SCHEDULES))
     parser.add_argument("--time-limit", type=float, default=None, help="seconds: stop starting new cells after this, write what exists")
     parser.add_argument("--out", default=str(ROOT / "bench" / "results" / "solve_map"))
     parser.add_argument("--merge", nargs="+", default=None, metavar="JSON", help="join earlier runs' JSON into --out and plot")

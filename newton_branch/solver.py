@@ -7,6 +7,7 @@ so ``linearize()``, ``factor()`` and ``step()`` are capturable with ``wp.ScopedC
 
 from __future__ import annotations
 
+import itertools
 import os
 import time
 from dataclasses import dataclass
@@ -319,7 +320,7 @@ class Solver:
             return out
         producer = plan.source_producer
         for chain in schedule.groups:
-            for below, f in zip(chain, chain[1:]):
+            for below, f in itertools.pairwise(chain):
                 out[f] = next(self._source_index[s] for s in plan.fronts[f].sources if producer.get(s) == below)
         return out
 

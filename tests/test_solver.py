@@ -20,8 +20,8 @@ from hypothesis import strategies as st
 from newton_branch.adapters.problems import limit, reach, smooth
 
 import newton_branch as br
-from newton_branch.schedule import TILE_KINDS, tile_layout
 from newton_branch import oracle
+from newton_branch.schedule import TILE_KINDS, tile_layout
 
 DEVICE = os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu")
 SCHEDULES = ("serial", "levels", "paths", "instance_blocks")
