@@ -568,11 +568,12 @@ class IKOptimizerBranch(IKOptimizerLM):
             ``IKObjectiveRotation``, ``IKObjectiveJointLimit``, ``IKObjectivePosture``).
         locked_joints: Joint names or Newton joint indices held fixed: removed from the solve.
         order: Elimination plan, ``"tree"`` or ``"dense"`` (default from ``default_configuration``).
-        schedule: ``"serial"``, ``"levels"``, ``"paths"`` or ``"instance_blocks"`` (default from
+        schedule: ``"serial"``, ``"levels"``, ``"paths"``, ``"instance_blocks"``, ``"cooperative"`` or ``"fused"`` (default from
             ``default_configuration``).
-        schedule_options: Keyword arguments of the ``br.Schedule`` constructor (instance_blocks: ``k``).
-        specialize: Plan-specialised kernels (``br.compile(..., specialize=True)``; serial and
-            instance_blocks schedules).
+        schedule_options: Keyword arguments of the ``br.Schedule`` constructor (instance_blocks: ``k``;
+            cooperative, fused: ``block_dim``).
+        specialize: Plan-specialised kernels (``br.compile(..., specialize=True)``; serial,
+            instance_blocks, cooperative and fused schedules).
             Default: ``default_configuration``'s when no schedule is given, else ``False``.
 
     Raises:
@@ -639,7 +640,7 @@ class IKOptimizerBranch(IKOptimizerLM):
         if schedule not in SCHEDULES:
             raise ValueError(f"IKOptimizerBranch: schedule {schedule!r}; choose one of {', '.join(SCHEDULES)}")
         if specialize and schedule not in SPECIALIZED_SCHEDULES:
-            raise ValueError(f"IKOptimizerBranch: specialize=True needs schedule 'serial' or 'instance_blocks' (got {schedule!r})")
+            raise ValueError(f"IKOptimizerBranch: specialize=True needs one of the schedules {', '.join(SPECIALIZED_SCHEDULES)} (got {schedule!r})")
         self.specialize = bool(specialize)
         super().__init__(model, n_batch, objectives, lambda_initial, IKJacobianType.ANALYTIC, lambda_factor,
                          lambda_min, lambda_max, rho_min, problem_idx=problem_idx)

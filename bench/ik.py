@@ -8,7 +8,8 @@ solver), 24 Levenberg-Marquardt iterations from each, the best start kept by cos
 * ``native``: Newton's ``IKOptimizerLM`` (``registry.get("ik", "native")``), the reference of its cell;
 * ``branch``: ``IKOptimizerBranch`` (``registry.get("ik", "branch")``) for every configuration
   (plan tree|dense x schedule serial|levels|paths|instance_blocks, and tree/serial and
-  tree/instance_blocks with ``specialize=True``); the
+  tree/instance_blocks with ``specialize=True``; ``--configs`` adds the tile schedules
+  cooperative and fused, table-driven and specialised); the
   per-cell winner is the fastest configuration that passes the gate;
 * ``pk`` (``--with-pk``): pytorch_kinematics' damped least squares (``PseudoInverseIK``) where the
   problem is one end-effector of a fixed-root serial chain, from the same 17 starts.
@@ -66,7 +67,8 @@ STARTS = 17
 ITERATIONS = 24
 CONFIGS = ("tree/serial", "tree/levels", "tree/paths", "tree/instance_blocks", "dense/serial", "dense/levels", "dense/paths",
            "dense/instance_blocks", "tree/serial+specialize", "tree/instance_blocks+specialize")
-ALL_CONFIGS = CONFIGS + ("dense/serial+specialize", "dense/instance_blocks+specialize")
+TILE_CONFIGS = tuple(f"{p}/{s}{v}" for p in ("tree", "dense") for s in ("cooperative", "fused") for v in ("", "+specialize"))
+ALL_CONFIGS = CONFIGS + ("dense/serial+specialize", "dense/instance_blocks+specialize") + TILE_CONFIGS
 PK_VERSION = "0.10.0"
 PK_TOLERANCE = 1e-6  # pk freezes a start once it is inside its tolerance; below any gate allowance
 # pk's default regularization (1e-9 on J J^T) is below float32 resolution: a start that converges onto a

@@ -225,6 +225,8 @@ CASES = [
     ("ur10", UR10_LINKS, "dense", "paths"),
     ("g1", G1_LINKS, "tree", "levels"),
     ("g1", G1_LINKS, "tree", "instance_blocks"),  # 34 instances: two blocks of 32, the second partial
+    ("ur10", UR10_LINKS, "dense", "cooperative"),  # the whole arm on one tile per instance
+    ("g1", G1_LINKS, "tree", "fused"),  # the limbs' chains, one block each
 ]
 
 
