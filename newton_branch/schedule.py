@@ -16,8 +16,8 @@ front's dense operators on tiles in shared memory) are built here:
   publishes each level, so factor, up and down are one launch.
 * ``Schedule.cooperative(plan)``: per level one gather launch assembling the level's fronts, then one
   tile launch per front class (a block per instance and front); downward one launch per level.
-* ``Schedule.fused(plan)``: one group per maximal single-child chain of fronts, run by one block as a
-  loop over runs of equal classes; chains of equal height share a launch.
+* ``Schedule.fused(plan)``: one group per maximal single-child chain of fronts, walked by one block,
+  link by link; chains of equal height share a launch.
 
 BLOCK tiles live in shared memory: ``tile_layout`` states, per class and shared-memory budget, whether
 the plain tile factor fits or the class needs a *split factor* (``L`` and ``Z`` first, then the Schur
@@ -111,8 +111,8 @@ class Schedule:
         k: Instances per cooperative block (LANES); 1 for THREAD and BLOCK workers.
         threads: Threads per block of a BLOCK worker (its tile operators); 1 otherwise.
         tile_keys: BLOCK: per group, the tile kernel it runs (cooperative: the front's ``(n_e, n_s)``;
-            fused: the chain's runs ``((n_e, n_s, count), ...)``); the groups of one launch with equal
-            keys are contiguous, one tile launch each.
+            fused: ``"chains"``, one kernel for every chain); the groups of one launch with equal keys
+            are contiguous, one tile launch each.
         front_shapes: BLOCK: ``(n_e, n_s)`` of every front.
     """
 
@@ -307,9 +307,9 @@ class Schedule:
     @staticmethod
     def fused(plan, block_dim: int = DEFAULT_TILE_BLOCK_DIM) -> "Schedule":
         """One group per maximal single-child chain of fronts (a front continues the chain of its only
-        child), run by one block of ``block_dim`` threads per instance as a loop over runs of equal
-        classes; each link adds the previous link's message, then factors and sweeps up on tiles.
-        Chains of equal height (1 + the highest chain below) share a launch, with a gather launch
+        child), run by one block of ``block_dim`` threads per instance as a loop over its links; each
+        link adds the previous link's message, then factors and sweeps up on tiles. Chains of equal
+        height (1 + the highest chain below) share a launch (one tile launch), with a gather launch
         before it for every source except the in-chain messages.
 
         Raises:
@@ -333,17 +333,7 @@ class Schedule:
         for c, chain in enumerate(chains):  # a chain's children chains hang off its bottom front, and come first
             height[c] = 1 + max((height[chain_of[k]] for k in children[chain[0]]), default=-1)
         shape = [(f.n_e, f.n_s) for f in plan.fronts]
-
-        def runs(chain):
-            out = []
-            for f in chain:
-                if out and out[-1][:2] == shape[f]:
-                    out[-1][2] += 1
-                else:
-                    out.append([*shape[f], 1])
-            return tuple(tuple(r) for r in out)
-
-        order = sorted(range(len(chains)), key=lambda c: (height[c], runs(chains[c]), c))
+        order = sorted(range(len(chains)), key=lambda c: (height[c], c))
         groups = tuple(tuple(chains[c]) for c in order)
         launches, start = [], 0
         for h in range(max(height, default=-1) + 1):
@@ -351,7 +341,7 @@ class Schedule:
             launches.append(tuple(range(start, start + count)))
             start += count
         return Schedule("fused", "BLOCK", id(plan), n, groups, tuple(launches), threads=block_dim,
-                        tile_keys=tuple(runs(g) for g in groups), front_shapes=tuple(shape))
+                        tile_keys=("chains",) * len(groups), front_shapes=tuple(shape))
 
 
 def _check_threads(kind: str, block_dim) -> None:

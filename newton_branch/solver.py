@@ -147,6 +147,9 @@ class Solver:
             skip = np.zeros(max(len(self._source_index), 1), np.int32)
             skip[[s for s in chain_src if s >= 0]] = 1
             self._chain_src = wp.array(np.asarray(chain_src, np.int32), dtype=wp.int32, device=self.device)
+            shapes = sorted(self._tile_layouts)  # a front's class: its (n_e, n_s) among them (the module's dispatch)
+            self._front_class = wp.array(np.asarray([shapes.index(sh) for sh in schedule.front_shapes], np.int32),
+                                         dtype=wp.int32, device=self.device)
             self._skip = wp.array(skip, dtype=wp.int32, device=self.device)
             key = f"fronts_{schedule.kind}" + ("_specialized" if self.specialized else "")
             self._blocks, self.generated[key] = blocks.block_module(
@@ -285,8 +288,8 @@ class Solver:
                               else [self.work, self.flags]) + [int(refactor)]
                 else:
                     kernel = getattr(self._blocks, blocks.kernel_name(key))
-                    inputs = ([self.tables, self.work, self._X, self._S, inject, rhs_in, self.flags, self._chain_src, self._group_start]
-                              if fused else [self.tables, self.work, self.flags]) + [self._group_fronts, first, int(refactor)]
+                    inputs = ([self.tables, self.work, self._X, self._S, inject, rhs_in, self.flags, self._chain_src, self._front_class,
+                               self._group_start] if fused else [self.tables, self.work, self.flags]) + [self._group_fronts, first, int(refactor)]
                 wp.launch_tiled(kernel, dim=(self.B, count), block_dim=self._tile_block_dim, device=self.device, inputs=inputs)
 
     def _compiled_shared_bytes(self) -> int | None:

@@ -93,7 +93,7 @@ def _children(plan):
 def test_fused_walks_maximal_single_child_chains(g1, order):
     """Every group is a chain (each link the only child of the next), no chain can be extended
     (its bottom front has 0 or several children, its top's parent several), children's chains run
-    in earlier launches, and a group's key lists its runs of equal classes."""
+    in earlier launches, and one tile kernel serves every chain."""
     ik = ik_problem(g1, frames=None if order == "tree" else 8)
     o = br.order.tree(ik.u) if order == "tree" else br.order.frames(ik.u, time=order)
     plan = br.plan(ik.problem, o)
@@ -109,9 +109,8 @@ def test_fused_walks_maximal_single_child_chains(g1, order):
         assert top < 0 or len(kids[top]) > 1
         for c in kids[chain[0]]:
             assert launch_of[chain_of[c]] < launch_of[g]
-        assert sum(k for *_, k in fused.tile_keys[g]) == len(chain)
-        flat = [(ne, ns) for ne, ns, k in fused.tile_keys[g] for _ in range(k)]
-        assert flat == [(plan.fronts[f].n_e, plan.fronts[f].n_s) for f in chain]
+    assert set(fused.tile_keys) == {"chains"}
+    assert fused.n_launches == 3 * len(fused.launches)  # per launch: gather, the chains' tile launch, downward
     if order == "chrono":  # the chronological frames plan is one chain: one block per instance walks it
         assert len(fused.groups) == 1 and fused.n_launches == 3
     assert fused.block_dim == 32 and "32 threads per block" in fused.describe()

@@ -19,12 +19,13 @@ caller's, so a kernel whose only tiles live in callees needs only its widest ste
 ``Schedule.fused`` walks a chain of fronts in one block: before each link, a block barrier (the
 previous link's stores are visible and its shared tiles free), lane 0 adds the in-chain message (the
 previous link's ``M_f``, ``m_f``; skipped by the gather) through the table recipe, a barrier, then the
-link's tile factor. Chains are loops over runs of equal classes.
+link's tile factor, dispatched on its class (uniform over the block). One kernel serves every chain,
+so each class operator is emitted once (a kernel per chain shape would repeat them, and its compile).
 
 Generated text, one module per solver: the table-driven variant reads fronts and offsets from the
-schedule's group tables (its text depends only on the classes, their layouts and the chains' runs,
-so plans with the same structure share it); ``specialize=True`` emits one kernel per (launch, key)
-with every front, offset and in-chain message as a literal.
+schedule's group tables (its text depends only on the classes and their layouts, so plans with the
+same classes share it); ``specialize=True`` emits one kernel per (launch, key) with every front,
+offset, class and in-chain message as literal vectors, still one call site per class.
 """
 
 from __future__ import annotations
@@ -125,42 +126,48 @@ def _link({_LINK_ARGS}, i: int, f: int, s: int, lane: int, refactor: int):
 
 def kernel_name(key, launch: int | None = None) -> str:
     """The tile kernel of a key (``Schedule.tile_keys``); with ``launch``, the plan-specialised one."""
-    if isinstance(key[0], tuple):  # fused: runs ((n_e, n_s, count), ...)
-        base = "chain_" + "_".join(f"{ne}x{ns}x{k}" for ne, ns, k in key)
-    else:
-        base = f"up_{key[0]}_{key[1]}"
+    base = "chains" if key == "chains" else f"up_{key[0]}_{key[1]}"
     return base if launch is None else f"{base}_launch{launch}"
 
 
 def block_text(schedule, layouts: dict, host_tables: dict | None = None, chain_src=None) -> str:
     """The BLOCK module of ``schedule``: the class operators and a tile kernel per key (table-driven),
     or per (launch, key) when ``host_tables`` (``codegen.tables.build_tables``) are given: the
-    plan-specialised variant, with ``chain_src`` (per front, the table source of its in-chain
-    message or -1) for the fused schedule."""
+    plan-specialised variant, its fronts, offsets and (fused) in-chain messages ``chain_src`` (per
+    front, the table source of its in-chain message or -1) as literal vectors, one call site per class."""
     fused = schedule.kind == "fused"
-    body = []
-    for shape in sorted(layouts):
-        body.append(_class_text(layouts[shape]))
+    shapes = sorted(layouts)
+    body = [_class_text(layouts[shape]) for shape in shapes]
     if fused:
         body.append(_LINK)
     if host_tables is None:
-        for key in sorted(set(schedule.tile_keys)):
-            body.append(_table_kernel(key, fused))
+        for key in sorted(set(schedule.tile_keys), key=str):
+            body.append(_table_kernel(key, shapes))
     else:
         T = {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in host_tables.items()}
         for li, launch in enumerate(schedule.launches):
             for key, first, count in schedule.tile_runs(launch):
                 groups = [schedule.groups[g] for g in range(first, first + count)]
-                body.append(_special_kernel(key, li, groups, T, chain_src, fused))
+                body.append(_special_kernel(key, li, groups, T, chain_src, shapes))
     head = ["import warp as wp", "", "from newton_branch.codegen.fronts import FrontTables, _add_source_matrix, _add_source_rhs",
             "from newton_branch.codegen.lanes import block_barrier", "",
             f"wp.set_module_options({_OPTIONS % schedule.threads})"]
     return "\n".join(head + body) + "\n"
 
 
-def _table_kernel(key, fused: bool) -> str:
+def _dispatch(shapes, cls: str, ind: str) -> list[str]:
+    """Run the link's class operator (``cls``: its index in ``shapes``; block-uniform, no divergence)."""
+    if len(shapes) == 1:
+        return [f"{ind}_tile_up_{shapes[0][0]}_{shapes[0][1]}(work, flags, i, f, d0, r0, refactor)"]
+    lines = []
+    for k, (ne, ns) in enumerate(shapes):
+        lines += [f"{ind}{'if' if k == 0 else 'elif'} {cls} == {k}:", f"{ind}    _tile_up_{ne}_{ns}(work, flags, i, f, d0, r0, refactor)"]
+    return lines
+
+
+def _table_kernel(key, shapes) -> str:
     name = kernel_name(key)
-    if not fused:
+    if key != "chains":
         ne, ns = key
         return f'''
 
@@ -175,39 +182,58 @@ def {name}(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d
     lines = [f'''
 
 @wp.kernel
-def {name}({_CHAIN_ARGS}, chain_src: wp.array(dtype=wp.int32),
+def {name}({_CHAIN_ARGS}, chain_src: wp.array(dtype=wp.int32), front_class: wp.array(dtype=wp.int32),
         group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32), first: int, refactor: int):
-    """Fused schedule, chains of runs {key}: dim (B, chains), a block per (instance, chain)."""
+    """Fused schedule: dim (B, chains), a block per (instance, chain) walks its links, children first."""
     i, j, lane = wp.tid()
-    k = group_start[first + j]''']
-    for ne, ns, count in key:
-        lines.append(f'''    for _r in range({count}):
+    g = first + j
+    for k in range(group_start[g], group_start[g + 1]):
         f = group_fronts[k]
         _link({_LINK_PASS}, i, f, chain_src[f], lane, refactor)
-        _tile_up_{ne}_{ns}(work, flags, i, f, t.front_d[f], t.front_rhs[f], refactor)
-        k += 1''')
+        d0 = t.front_d[f]
+        r0 = t.front_rhs[f]''']
+    lines += _dispatch(shapes, "front_class[f]", "        ")
     return "\n".join(lines) + "\n"
 
 
-def _special_kernel(key, launch: int, groups, T: dict, chain_src, fused: bool) -> str:
+def _literal(name: str, values) -> str:
+    """A module constant: an int32 vector of ``values`` (indexed at run time in the kernels)."""
+    return f"{name} = wp.constant(wp.types.vector(length={len(values)}, dtype=wp.int32)({', '.join(str(v) for v in values)}))"
+
+
+def _special_kernel(key, launch: int, groups, T: dict, chain_src, shapes) -> str:
     name = kernel_name(key, launch)
-    if not fused:
-        lines = ["", "", "@wp.kernel", f"def {name}(work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32), refactor: int):",
-                 f'    """Cooperative schedule, launch {launch}, class {key}: dim (B, {len(groups)}), this plan only."""',
-                 "    i, j = wp.tid()"]
-        for slot, (f,) in enumerate(groups):
-            lines += [f"    {'if' if slot == 0 else 'elif'} j == {slot}:",
-                      f"        _tile_up_{key[0]}_{key[1]}(work, flags, i, {f}, {T['front_d'][f]}, {T['front_rhs'][f]}, refactor)"]
+    if key != "chains":
+        fronts = [g[0] for g in groups]
+        tag = f"_L{launch}_{key[0]}_{key[1]}"
+        lines = ["", "", _literal(f"{tag}_F", fronts), _literal(f"{tag}_D", [T["front_d"][f] for f in fronts]),
+                 _literal(f"{tag}_R", [T["front_rhs"][f] for f in fronts]), "", "",
+                 "@wp.kernel", f"def {name}(work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32), refactor: int):",
+                 f'    """Cooperative schedule, launch {launch}, class {key}: dim (B, {len(fronts)}), this plan only."""',
+                 "    i, j = wp.tid()",
+                 f"    fs, ds, rs = {tag}_F, {tag}_D, {tag}_R",
+                 f"    _tile_up_{key[0]}_{key[1]}(work, flags, i, fs[j], ds[j], rs[j], refactor)"]
         return "\n".join(lines) + "\n"
-    lines = ["", "", "@wp.kernel", f"def {name}({_CHAIN_ARGS}, refactor: int):",
-             f'    """Fused schedule, launch {launch}, chains of runs {key}: dim (B, {len(groups)}), this plan only."""',
-             "    i, j, lane = wp.tid()"]
-    for slot, chain in enumerate(groups):
-        lines.append(f"    {'if' if slot == 0 else 'elif'} j == {slot}:")
-        for f in chain:
-            ne, ns = T["front_ne"][f], T["front_ns"][f]
-            lines += [f"        _link({_LINK_PASS}, i, {f}, {chain_src[f]}, lane, refactor)",
-                      f"        _tile_up_{ne}_{ns}(work, flags, i, {f}, {T['front_d'][f]}, {T['front_rhs'][f]}, refactor)"]
+    links = [f for chain in groups for f in chain]
+    starts = [0]
+    for chain in groups:
+        starts.append(starts[-1] + len(chain))
+    cls = {shape: k for k, shape in enumerate(shapes)}
+    tag = f"_L{launch}"
+    lines = ["", "", _literal(f"{tag}_START", starts), _literal(f"{tag}_F", links),
+             _literal(f"{tag}_D", [T["front_d"][f] for f in links]), _literal(f"{tag}_R", [T["front_rhs"][f] for f in links]),
+             _literal(f"{tag}_M", [chain_src[f] for f in links]),
+             _literal(f"{tag}_C", [cls[(T["front_ne"][f], T["front_ns"][f])] for f in links]), "", "",
+             "@wp.kernel", f"def {name}({_CHAIN_ARGS}, refactor: int):",
+             f'    """Fused schedule, launch {launch}: dim (B, {len(groups)}), a block per (instance, chain), this plan only."""',
+             "    i, j, lane = wp.tid()",
+             f"    starts, fs, ds, rs, ms, cs = {tag}_START, {tag}_F, {tag}_D, {tag}_R, {tag}_M, {tag}_C",
+             "    for k in range(starts[j], starts[j + 1]):",
+             "        f = fs[k]",
+             f"        _link({_LINK_PASS}, i, f, ms[k], lane, refactor)",
+             "        d0 = ds[k]",
+             "        r0 = rs[k]"]
+    lines += _dispatch(shapes, "cs[k]", "        ")
     return "\n".join(lines) + "\n"
 
 
