@@ -25,7 +25,7 @@ from .units import format_bytes
 
 
 def compile(plan, schedule: Schedule, device=None, specialize: bool = False, columns: int = 1,  # noqa: A001 - the paper's name
-            shared_memory_budget: int | None = None) -> "Solver":
+            shared_memory_budget: int | None = None, resolve: bool = True) -> "Solver":
     """Generate and load the kernels of ``plan`` under ``schedule`` on ``device``.
 
     Args:
@@ -41,11 +41,16 @@ def compile(plan, schedule: Schedule, device=None, specialize: bool = False, col
             fused) may use; a class whose plain tile factor exceeds it runs as a split factor.
             Default: the device's opt-in maximum per block on CUDA, Warp's 256 KiB arena on the CPU;
             a larger value is refused.
+        resolve: Recover the substituted twists in every downward sweep (eq. 6, ``x = X x_parent +
+            S u``; read with ``Step.twists``). ``False`` builds a *dofs-only* solver: the recoveries
+            are dropped from every kernel variant, only the unknowns' solutions (``Step.dofs``,
+            ``solve(..., dofs=br.DofRows(...))``) are computed. Only for plans with no twist block
+            as a front column (eliminated or separator): the dense and frames orders.
 
     Raises:
         ValueError: If the schedule was built for another plan, the device cannot hold the
-            workspace, or a front class fits the shared-memory budget in no way (tile schedules);
-            all before any launch.
+            workspace, a front class fits the shared-memory budget in no way (tile schedules), or
+            ``resolve=False`` for a plan with a twist as a front column; all before any launch.
         NotImplementedError: For ``specialize=True`` with the levels or paths schedule.
     """
     if specialize and getattr(schedule, "kind", None) not in SPECIALIZED_KINDS:
@@ -58,7 +63,10 @@ def compile(plan, schedule: Schedule, device=None, specialize: bool = False, col
     if shared_memory_budget is not None and (isinstance(shared_memory_budget, bool)
                                              or not isinstance(shared_memory_budget, (int, np.integer)) or shared_memory_budget < 1):
         raise ValueError(f"br.compile: shared_memory_budget must be a positive int (bytes per block), got {shared_memory_budget!r}")
-    return Solver(plan, schedule, device, specialize=specialize, columns=int(columns), shared_memory_budget=shared_memory_budget)
+    if not isinstance(resolve, (bool, np.bool_)):
+        raise ValueError(f"br.compile: resolve must be a bool (False: a dofs-only solver without twist recoveries), got {resolve!r}")
+    return Solver(plan, schedule, device, specialize=specialize, columns=int(columns), shared_memory_budget=shared_memory_budget,
+                  resolve=bool(resolve))
 
 
 @dataclass
@@ -77,12 +85,13 @@ class Solver:
         work: ``(B, words)`` float32 workspace (fronts, right-hand sides, slots, solutions).
         flags: ``(B, n_fronts)`` int32, 1 where a front's pivot was not positive in the last factor.
         specialized: Whether the fronts run in plan-specialised kernels.
+        resolve: Whether the downward sweeps recover the substituted twists (``False``: dofs-only).
         compile_seconds: Wall time of kernel generation and loading (``load_seconds`` of it loading
             Warp modules: compiled cold, or read from Warp's kernel cache warm).
     """
 
     def __init__(self, plan, schedule: Schedule, device=None, specialize: bool = False, columns: int = 1,
-                 shared_memory_budget: int | None = None):
+                 shared_memory_budget: int | None = None, resolve: bool = True):
         if not isinstance(schedule, Schedule):
             raise TypeError(f"br.compile: schedule must come from br.Schedule.serial/levels/paths/instance_blocks/cooperative/fused, "
                             f"got {type(schedule).__name__}")
@@ -91,8 +100,11 @@ class Solver:
                 f"br.compile: the {schedule.kind} schedule names fronts of another plan ({schedule.n_fronts} fronts); "
                 f"build it from this plan with br.Schedule.{schedule.kind}(plan)"
             )
+        if not resolve:
+            _check_dofs_only(plan)
         t0 = time.perf_counter()
         self.plan, self.schedule = plan, schedule
+        self.resolve = bool(resolve)
         self.device = wp.get_device(device)
         # threads per block of the front launches: LANES blocks are k x width, the front modules' own otherwise;
         # BLOCK schedules launch their tiles at their own block and the THREAD gather and down kernels at the fronts'
@@ -118,7 +130,7 @@ class Solver:
             )
         self._twists = next((r.set for r in sym.ranges.values() if r.set.kind == "twist"), None)
         self._tangents = next((r.set for r in sym.ranges.values() if r.set.kind == "tangent"), None)
-        host, self._source_index = tables.build_tables(plan, ws)
+        host, self._source_index = tables.build_tables(plan, ws, resolve=self.resolve)
         self.tables = fronts.FrontTables()
         for name, arr in host.items():
             setattr(self.tables, name, arr if name == "has_x" else wp.array(arr, dtype=wp.int32, device=self.device))
@@ -248,6 +260,7 @@ class Solver:
             "shared_memory_bytes_per_block_compiled": self._compiled_shared_bytes(),
             "linearize_launches": len(self._residual_launches),
             "specialized": self.specialized,
+            "resolve": self.resolve,
             "kernels": sorted(set(self._front_kernel_names())  # the kernels launched (generated texts: self.generated)
                               | {launch.kernel.key for launch in self._residual_launches + self._coefficient_launches}),
             "workspace_bytes_per_instance": ws.words * 4,
@@ -755,6 +768,9 @@ class Step:
         One right-hand side only.
         """
         s = self.solver
+        if not s.resolve:
+            raise NotImplementedError("Step.twists: this solver was compiled with resolve=False (dofs only: the twists are "
+                                      "not recovered); compile with resolve=True to read them")
         if self.columns:
             raise NotImplementedError("Step.twists: read twists of a one-column solve (columns=1)")
         if x is not s._twists:
@@ -767,6 +783,21 @@ class Step:
             raise ValueError(f"Step.twists: out must be a wp.spatial_vector array of shape {shape}, got {tuple(out.shape)}")
         wp.launch(_gather_twists, dim=(s.B, n), device=s.device, inputs=[s.work, s._twist_table, out.reshape((s.B, n))])
         return out
+
+
+def _check_dofs_only(plan):
+    """``resolve=False`` needs fronts without twist columns: a twist eliminated or in a separator
+    is read back through its recovery (eq. 6), which a dofs-only solver drops."""
+    sym = plan.symbolic
+    for f in plan.fronts:
+        twist = next((b for b in f.eliminated + f.separator if sym.kinds[b] == "twist"), None)
+        if twist is not None:
+            where = "eliminates" if twist in f.eliminated else "has in its separator"
+            raise ValueError(
+                f"br.compile: resolve=False builds a dofs-only solver, but front {f.index} "
+                f"(V = {', '.join(sym.label(b) for b in f.eliminated)}) {where} the twist {sym.label(twist)}; "
+                f"use resolve=True, or the dense or frames order (no twist as a front column)"
+            )
 
 
 def _scalar_count(value) -> int:

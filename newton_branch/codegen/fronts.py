@@ -4,7 +4,8 @@ One thread per (instance, group) runs its group's fronts in order: assemble the 
 sources through their recipes (eq. 3), factor ``L = chol(D)``, ``Z = L^-1 G``, ``M_f = C - Z^T Z``
 in place over ``D | G | C`` (eq. 4), the upward sweep ``y = L^-1 h``, ``m_f = c - Z^T y`` in place
 over the front's right-hand side (eq. 5); the downward sweep ``e = -L^-T (y + Z s)`` and the twist
-recoveries attached to the front (eq. 6) run in reverse. Without ``refactor``, the upward kernels
+recoveries attached to the front (eq. 6) run in reverse (none for a dofs-only solver,
+``br.compile(..., resolve=False)``: its recovery tables are empty). Without ``refactor``, the upward kernels
 re-assemble only the right-hand sides (with a response ``A^T v`` injected into the sources that carry it) and sweeps up
 through the existing factors. All structure comes from ``FrontTables``
 (see ``codegen.tables``): the kernels never decide it. A non-positive pivot sets

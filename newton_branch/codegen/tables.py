@@ -58,9 +58,14 @@ def workspace_layout(plan) -> Workspace:
     return Workspace(rhs, slots, coef, solution, solution + words["solution"], offsets)
 
 
-def build_tables(plan, ws: Workspace) -> tuple[dict, dict]:
+def build_tables(plan, ws: Workspace, resolve: bool = True) -> tuple[dict, dict]:
     """Numpy int32 arrays of every ``FrontTables`` field (see ``codegen.fronts``), and the table index
-    of every plan source (its row in the ``src_*`` tables)."""
+    of every plan source (its row in the ``src_*`` tables).
+
+    ``resolve=False`` (a dofs-only solver, ``br.compile(..., resolve=False)``): the recovery lists
+    ``rec_*`` are empty, so no kernel variant (table-driven or specialised from these tables)
+    recovers a substituted twist (eq. 6) in its downward sweep; the plan must have no twist as a
+    front column (``Solver`` checks)."""
     sym = plan.symbolic
     layout = plan.layout
     widths = sym.widths
@@ -98,7 +103,7 @@ def build_tables(plan, ws: Workspace) -> tuple[dict, dict]:
                          "entry_chain", "entry_frame", "sep_off", "rec_twist", "rec_parent", "rec_tangent", "rec_body",
                          "rec_frame", "rec_dof", "rec_d")}
     recs = {}
-    for r in plan.recoveries:
+    for r in plan.recoveries if resolve else ():
         recs.setdefault(r.front, []).append(r)
     last = len(plan.fronts) - 1
     recs.setdefault(last, [])
