@@ -6,7 +6,8 @@ Used as ``import newton_branch as br``. The three layers of the paper are three 
   ``quadratic``, ``damping``, ``per_instance`` and the sample types ``Body``, ``Dof``, ``Tangent``;
 * plan — ``order`` (``tree``, ``dense``, ``frames``, ``eliminate``) and ``plan`` (symbolic; imports
   no Warp), whose ``Plan.report()`` is a ``PlanReport``;
-* schedule and code generation (later issues).
+* schedule and code generation — ``Schedule``, ``compile`` (a ``Solver``), and ``DofRows``, rows of a
+  caller's dof array that ``Solver.solve`` reads right-hand sides from and writes solutions to.
 
 Attributes load lazily, so ``import newton_branch`` and planning do not import Warp.
 """
@@ -40,6 +41,7 @@ _EXPORTS = {
     "Schedule": ".schedule",
     "compile": ".solver",
     "Solver": ".solver",
+    "DofRows": ".dofrows",
 }
 
 __all__ = sorted(_EXPORTS) + ["order"]

@@ -17,6 +17,7 @@ import warp as wp
 
 from .blocksets import TangentSet, as_slice
 from .codegen import blocks, coefficients, fronts, lanes, linearize, specialized, tables
+from .dofrows import DofRows
 from .problem import value_layouts
 from .schedule import CPU_TILE_ARENA_BYTES, FRONT_BLOCK_DIM, SPECIALIZED_KINDS, Schedule
 from .symbolic import block_term_sources
@@ -171,6 +172,7 @@ class Solver:
         self._no_inject = wp.full(max(len(self._source_index), 1), -1, dtype=wp.int32, device=self.device)
         self._no_rhs = wp.zeros((1, 1), dtype=wp.float32, device=self.device)
         self._injections = {}
+        self._row_buffers, self._all_active = {}, {}  # DofRows solves: right-hand sides per (columns, width); all-active counts
         # per residual term its own kernel, dim and inputs (linearize() launches them fused) and signature
         self._residual_terms, self._residual_signatures = [], []
         self._residual_launches, self._coefficient_launches = [], []
@@ -179,6 +181,7 @@ class Solver:
         self._dof_table = self._build_dof_table()
         self._decrement_table = self._build_decrement_table()
         self._twist_table = self._build_twist_table()
+        self._dof_rhs_table = None  # DofRows solves: where dof k of u lies in a column of injected values (on first use)
         self.module_loads = self._load_modules()
         self.load_seconds = sum(m["seconds"] for m in self.module_loads)
         self.compile_seconds = time.perf_counter() - t0
@@ -208,32 +211,55 @@ class Solver:
             self._down()
         return Step(self)
 
-    def solve(self, rhs, on, columns: int = 1) -> "Step":
+    def solve(self, rhs, on, dofs: DofRows | None = None, active_columns=None, columns: int | None = None) -> "Step":
         """Solve with the current factorization and ``g + A^T v``: the response operator.
 
+        The solution of column ``c`` is ``z_c = -H^-1 (g + A^T v_c)`` (``g = 0`` without residual
+        terms), so ``rhs=br.DofRows(J, rows, scale=-1.0), on=u`` gives ``z_c = H^-1 J_c^T``.
+
         Args:
-            rhs: ``v``, a float32 ``wp.array`` (by reference) with ``B x columns x (coordinates of on)``
-                values: instance-major, then column, then the blocks of ``on`` frame-major, block by
-                block (e.g. ``(B, n_bodies)`` of ``wp.spatial_vector`` for twists, one column).
+            rhs: ``v``: either a float32 ``wp.array`` (by reference) with ``B x columns x
+                (coordinates of on)`` values: instance-major, then column, then the blocks of ``on``
+                frame-major, block by block (e.g. ``(B, n_bodies)`` of ``wp.spatial_vector`` for
+                twists, one column); or a ``br.DofRows`` on the tangents (``on`` must be ``u``):
+                column ``c`` of instance ``b`` is ``scale * rhs.array[b, rhs.rows[b, c], :]``
+                (``n_dofs x frames`` values, frame-major), ``K = rhs.rows.shape[1]`` columns,
+                gathered on the device.
             on: The blocks ``v`` lives on (twists ``x``, tangents ``u``, free blocks, or a slice); each
                 needs a term with a slot exactly on it (``br.quadratic``, ``br.damping``, ...).
+            dofs: With a ``DofRows`` ``rhs``: where to write the solutions, ``dofs.scale * z_c`` on
+                the dofs of ``u`` into ``dofs.array[b, dofs.rows[b, c], :]`` (same ``K``).
+            active_columns: With a ``DofRows`` ``rhs``: int32 ``wp.array`` of shape ``(B,)`` (by
+                reference): instance ``b`` reads and writes only its columns ``c < active_columns[b]``;
+                the rows of the others are neither read nor written and may hold anything (e.g.
+                ``-1``). Default: all ``K``. Every column is still swept (the count is not read on
+                the host), inactive ones with ``v_c = 0``.
             columns: Right-hand sides per instance, at most the ``columns`` the solver was compiled
-                with. Each column is one upward and downward sweep over the stored factors.
+                with (default 1; with a ``DofRows`` ``rhs``: its ``K``, which it must equal). Each
+                column is one upward and downward sweep over the stored factors.
 
         Returns:
             A ``Step``; for ``columns > 1`` its reads have a column axis after the instance axis.
 
         Raises:
-            ValueError: For blocks without such a term, a wrongly sized ``rhs``, or more columns
-                than compiled.
+            ValueError: For blocks without such a term, a wrongly sized ``rhs``, more columns
+                than compiled, or ``DofRows`` / ``active_columns`` of another shape, dtype or device.
+            TypeError: For ``dofs`` that is not a ``br.DofRows``.
+
+        After the first call with given shapes nothing is allocated and nothing synchronizes
+        (capturable with ``wp.ScopedCapture``).
         """
-        if not isinstance(columns, (int, np.integer)) or not 1 <= columns <= self.columns:
-            raise ValueError(f"Solver.solve: columns={columns!r}; this solver was compiled for 1..{self.columns} columns "
-                             f"(pass columns= to br.compile for more)")
-        width = self._injection(on, 0)[1]
-        rhs_in = coefficients.as_instance_rows(rhs, self.B, columns * width, self.device, "Solver.solve: rhs")
-        if rhs_in.shape[0] != self.B:
-            raise ValueError(f"Solver.solve: rhs must hold {columns} x {width} values for each of the {self.B} instances")
+        if isinstance(rhs, DofRows):
+            rhs_in, width, columns, active = self._rows_rhs(rhs, on, dofs, active_columns, columns)
+        else:
+            if dofs is not None or active_columns is not None:
+                raise ValueError("Solver.solve: dofs= and active_columns= go with rhs=br.DofRows(...) (rows of a dof array)")
+            columns = 1 if columns is None else columns
+            self._check_columns(columns)
+            width = self._injection(on, 0)[1]
+            rhs_in = coefficients.as_instance_rows(rhs, self.B, columns * width, self.device, "Solver.solve: rhs")
+            if rhs_in.shape[0] != self.B:
+                raise ValueError(f"Solver.solve: rhs must hold {columns} x {width} values for each of the {self.B} instances")
         for c in range(columns):
             inject = self._injection(on, c * width)[0]  # column c's values start c * width words into a row
             if self.schedule.one_launch:
@@ -245,7 +271,76 @@ class Solver:
                 n = self.workspace.words - self.workspace.solution
                 wp.launch(_copy_solution, dim=(self.B, n), device=self.device,
                           inputs=[self.work, self.workspace.solution, self._column_solutions, c * n])
+        if dofs is not None:
+            self._write_rows(dofs, columns, active)
         return Step(self, columns if columns > 1 else None)
+
+    def _check_columns(self, columns):
+        if not isinstance(columns, (int, np.integer)) or not 1 <= columns <= self.columns:
+            raise ValueError(f"Solver.solve: columns={columns!r}; this solver was compiled for 1..{self.columns} columns "
+                             f"(pass columns= to br.compile for more)")
+
+    def _rows_rhs(self, rhs: DofRows, on, dofs, active_columns, columns):
+        """Validate a ``DofRows`` solve and gather its right-hand sides into the injected layout of
+        ``solve(rhs=..., on=u, columns=K)``: returns ``(rhs_in, width, K, active)``."""
+        u = self._tangents
+        if u is None or on is not u:
+            raise ValueError("Solver.solve: rhs=br.DofRows(...) lives on the tangents; pass on= the tangent set u the problem was built on")
+        K = rhs.columns
+        if columns is not None and columns != K:
+            raise ValueError(f"Solver.solve: columns={columns!r} but rhs.rows selects {K} columns per instance; omit columns=")
+        self._check_columns(K)
+        n = u.n_frames * u.robot.n_dofs
+        self._check_rows(rhs, "rhs", n)
+        if dofs is not None:
+            if not isinstance(dofs, DofRows):
+                raise TypeError(f"Solver.solve: dofs must be a br.DofRows (rows of a dof array to write), got {type(dofs).__name__}")
+            self._check_rows(dofs, "dofs", n)
+            if dofs.columns != K:
+                raise ValueError(f"Solver.solve: dofs.rows selects {dofs.columns} columns per instance but rhs.rows {K}; they must match")
+        if active_columns is None:
+            if K not in self._all_active:
+                self._all_active[K] = wp.full(self.B, K, dtype=wp.int32, device=self.device)
+            active = self._all_active[K]
+        else:
+            if (not isinstance(active_columns, wp.array) or active_columns.dtype != wp.int32
+                    or tuple(active_columns.shape) != (self.B,)):
+                got = (f"{wp.types.type_repr(active_columns.dtype)} of shape {tuple(active_columns.shape)}"
+                       if isinstance(active_columns, wp.array) else type(active_columns).__name__)
+                raise ValueError(f"Solver.solve: active_columns must be an int32 wp.array of shape ({self.B},) "
+                                 f"(active columns per instance), got {got}")
+            if str(active_columns.device) != str(self.device):
+                raise ValueError(f"Solver.solve: active_columns is on {active_columns.device}, the solver on {self.device}; move it with .to()")
+            active = active_columns
+        width = self._injection(on, 0)[1]
+        if self._dof_rhs_table is None:
+            self._dof_rhs_table = self._build_dof_rhs_table()
+        key = (K, width)
+        if key not in self._row_buffers:
+            self._row_buffers[key] = wp.zeros((self.B, K * width), dtype=wp.float32, device=self.device)
+        rhs_in = self._row_buffers[key]
+        wp.launch(_gather_rows, dim=(self.B, K, n), device=self.device,
+                  inputs=[rhs.array, rhs.rows, rhs.scale, active, self._dof_rhs_table, width, rhs_in])
+        return rhs_in, width, K, active
+
+    def _check_rows(self, rows: DofRows, what: str, n: int):
+        if rows.instances != self.B or rows.width != n:
+            raise ValueError(f"Solver.solve: {what}.array must have shape ({self.B}, R, {n}) (R rows of the {n} dofs x frames "
+                             f"of the tangents, frame-major), got {tuple(rows.array.shape)}")
+        if str(rows.device) != str(self.device):
+            raise ValueError(f"Solver.solve: {what} is on {rows.device}, the solver on {self.device}; move it with .to()")
+
+    def _write_rows(self, dofs: DofRows, columns: int, active):
+        """Scatter ``dofs.scale`` x the dofs of every active column's solution into ``dofs``' rows."""
+        u = self._tangents
+        n = u.n_frames * u.robot.n_dofs
+        ws = self.workspace
+        if columns > 1:  # from the column solutions, column c at c * n_solution words
+            cols, first, stride = self._column_solutions, ws.solution, ws.words - ws.solution
+        else:  # from the workspace itself (the table holds absolute words)
+            cols, first, stride = self.work, 0, 0
+        wp.launch(_scatter_rows, dim=(self.B, columns, n), device=self.device,
+                  inputs=[cols, self._dof_table, first, stride, dofs.rows, active, dofs.scale, dofs.array])
 
     def failed(self) -> np.ndarray:
         """``(B, n_fronts)`` bool: fronts whose pivot was not positive in the last factorization."""
@@ -416,7 +511,7 @@ class Solver:
     def _kernels(self) -> list:
         """Every Warp kernel this solver launches."""
         rest = [launch.kernel for launch in self._residual_launches + self._coefficient_launches]
-        return self._front_kernels() + rest + [_gather_dofs, _gather_twists, _copy_solution, _gather_columns]
+        return self._front_kernels() + rest + [_gather_dofs, _gather_twists, _copy_solution, _gather_columns, _gather_rows, _scatter_rows]
 
     def _load_modules(self) -> list[dict]:
         """Load (compile, or read from Warp's kernel cache) every module the solver launches, timed.
@@ -633,6 +728,23 @@ class Solver:
         words = [ws.rhs + layout.rhs_offset[f.index] + r for f in self.plan.fronts for r in range(f.n_e)]
         return wp.array(np.asarray(words, np.int32), dtype=wp.int32, device=self.device)
 
+    def _build_dof_rhs_table(self):
+        """Per (frame, dof) of the tangent set (frame-major, as ``Step.dofs``), its word within one
+        column of the values ``solve(rhs=..., on=u)`` injects (``_injection``'s block order)."""
+        u = self._tangents
+        sym = self.plan.symbolic
+        at, width = {}, 0  # tangent block -> its first word in a column
+        for row in sym.block_ids(as_slice(u)):
+            for blk in row:
+                at[blk] = width
+                width += sym.widths[blk]
+        table = []
+        for t in range(u.n_frames):
+            for d in range(u.robot.n_dofs):
+                b, j = u.robot.dof_body[d]
+                table.append(at[sym.block_id(u, b, t)] + j)
+        return wp.array(np.asarray(table, np.int32), dtype=wp.int32, device=self.device)
+
     def _build_dof_table(self):
         """Solution offset of every (frame, dof) of the tangent set, for ``Step.dofs``."""
         u = self._tangents
@@ -676,6 +788,32 @@ def _gather_columns(cols: wp.array2d(dtype=wp.float32), table: wp.array(dtype=wp
                     out: wp.array3d(dtype=wp.float32)):
     i, c, k = wp.tid()
     out[i, c, k] = cols[i, c * n_solution + table[k] - first]
+
+
+@wp.kernel
+def _gather_rows(src: wp.array3d(dtype=wp.float32), rows: wp.array2d(dtype=wp.int32), scale: float,
+                 active: wp.array(dtype=wp.int32), at: wp.array(dtype=wp.int32), width: int, out: wp.array2d(dtype=wp.float32)):
+    """``dim = (B, K, n)``: ``out[i, c * width + at[k]] = scale * src[i, rows[i, c], k]`` for the active
+    columns ``c < active[i]``, 0 for the others (their rows are not read). ``src``: ``(B, R, n)``
+    dof rows; ``out``: ``(B, K x width)`` injected right-hand sides; ``at``: ``(n,)``."""
+    i, c, k = wp.tid()
+    v = wp.float32(0.0)
+    if c < active[i]:
+        v = scale * src[i, rows[i, c], k]
+    out[i, c * width + at[k]] = v
+
+
+@wp.kernel
+def _scatter_rows(cols: wp.array2d(dtype=wp.float32), table: wp.array(dtype=wp.int32), first: int, n_solution: int,
+                  rows: wp.array2d(dtype=wp.int32), active: wp.array(dtype=wp.int32), scale: float,
+                  out: wp.array3d(dtype=wp.float32)):
+    """``dim = (B, K, n)``: ``out[i, rows[i, c], k] = scale * cols[i, c * n_solution + table[k] - first]``
+    for the active columns ``c < active[i]`` only (the others' rows are neither read nor written).
+    ``cols``: the column solutions ``(B, K x n_solution)`` (or the workspace with ``first = n_solution
+    = 0``); ``table``: ``(n,)`` solution words of the dofs; ``out``: ``(B, R, n)`` dof rows."""
+    i, c, k = wp.tid()
+    if c < active[i]:
+        out[i, rows[i, c], k] = scale * cols[i, c * n_solution + table[k] - first]
 
 
 @wp.kernel
