@@ -537,3 +537,212 @@ def test_instance_blocks_barrier_program_on_cpu_fibers(specialize, monkeypatch):
     np.testing.assert_array_equal(barrier_program(fibers=True), want)
     unordered = barrier_program(fibers=False)
     assert not np.array_equal(unordered, want, equal_nan=True)
+
+
+def inertia_problem(robot, B, T, rng, smoothing=False):
+    """The contact-response problem of Fig. 2c: a quadratic on the twists (inertias, by reference) and
+    per-dof damping (armature) on the tangents; with ``smoothing`` a temporal residual over frames."""
+    u, x, _ = random_blocks(robot, B, T, rng)
+    lead = (B,) + ((T,) if T else ())
+    M = random_inertias(B, (T or 1) * robot.n_bodies, rng).reshape(lead + (robot.n_bodies, 6, 6))
+    prob = br.Problem()
+    prob.add(br.quadratic(x, wp.array(M, dtype=wp.spatial_matrix, device=DEVICE)))
+    prob.add(br.damping(u, weight=wp.array(rng.uniform(0.1, 1.0, lead + (robot.n_dofs,)).astype(np.float32), device=DEVICE)))
+    if smoothing:
+        prob.add(smooth, a=u.dofs[:, :-1], b=u.dofs[:, 1:], inv_dt=4.0, weight=0.5)
+    return prob, u, x
+
+
+def random_dof_rows(B, K, R, rng):
+    """Per instance ``K`` distinct rows of ``R`` and ``active`` counts with 0 and ``K`` among them; the
+    rows of inactive columns hold -1 or out-of-range sentinels (never to be read)."""
+    rows = np.stack([rng.permutation(R)[:K] for _ in range(B)]).astype(np.int32)
+    active = rng.integers(0, K + 1, B).astype(np.int32)
+    active[:2] = (0, K)
+    rng.shuffle(active)
+    for i in range(B):
+        rows[i, active[i]:] = rng.choice([-1, R, R + 1000, -(2**31)], K - active[i])
+    return rows, active
+
+
+def dof_coordinates(d, sym, u):
+    """Oracle coordinate of every (frame, dof) of ``u``, frame-major (as ``Step.dofs``)."""
+    robot = u.robot
+    return np.array([d.offset[sym.block_id(u, robot.dof_body[k][0], t)] + robot.dof_body[k][1]
+                     for t in range(u.n_frames) for k in range(robot.n_dofs)])
+
+
+def check_dof_rows_solve(solver, u, J, rows, active, Y, y_scale=1.0):
+    """``Y`` (NaN-poisoned before the solve) against the oracle: the rows of active columns hold
+    ``y_scale * H^-1 J_c^T`` (``- y_scale * H^-1 g`` with residual terms), every other row is untouched."""
+    sym = solver.plan.symbolic
+    got = Y.numpy()
+    for i in range(solver.B):
+        d = oracle.of_solver(solver, i)
+        at = dof_coordinates(d, sym, u)
+        written = set()
+        for c in range(active[i]):
+            v = np.zeros(len(d.g))
+            v[at] = J[i, rows[i, c]]
+            want = y_scale * np.linalg.solve(d.H, v - d.g)[at]  # -H^-1 (g + v) for v = -J^T
+            r = rows[i, c]
+            assert np.all(np.isfinite(got[i, r])), f"instance {i} column {c}: row {r} unwritten"
+            assert_normwise(got[i, r], want, f"instance {i} column {c} (row {r})", d.H)
+            written.add(r)
+        untouched = [r for r in range(got.shape[1]) if r not in written]
+        assert np.isnan(got[i, untouched]).all(), f"instance {i}: rows {untouched} of inactive columns were written"
+
+
+@pytest.mark.parametrize("kind,specialize", VARIANTS)
+def test_dofs_only_solves_through_dof_rows(kind, specialize):
+    """Fig. 2c: ``solve(rhs=DofRows(J, rows, scale=-1), on=u, dofs=DofRows(Y, rows), active_columns=n)``
+    on a resolve=False solver of the dense plan writes ``Y = H^-1 J^T`` into the caller's rows of the
+    active columns only, reading the caller's arrays by reference; the twists are not recovered."""
+    rng = np.random.default_rng()
+    robot = br.Articulation(parent=(-1, 0, 1, 0), dof_width=(6, 1, 3, 1))
+    B, K, R, n = 5, 4, 7, robot.n_dofs
+    prob, u, x = inertia_problem(robot, B, None, rng)
+    plan = br.plan(prob, br.order.dense(u))
+    solver = compile_variant(plan, kind, specialize, columns=K, resolve=False)
+    assert solver.report()["resolve"] is False and not solver.tables.front_rec.numpy().any()
+    solver.work.fill_(float("nan"))
+    solver.factor()
+    J = wp.array(rng.standard_normal((B, R, n)).astype(np.float32), device=DEVICE)
+    rows_np, active_np = random_dof_rows(B, K, R, rng)
+    rows, active = wp.array(rows_np, device=DEVICE), wp.array(active_np, device=DEVICE)
+    Y = wp.full((B, R, n), float("nan"), dtype=wp.float32, device=DEVICE)
+    rhs, dofs = br.DofRows(J, rows, scale=-1.0), br.DofRows(Y, rows)
+    step = solver.solve(rhs=rhs, on=u, dofs=dofs, active_columns=active)
+    check_dof_rows_solve(solver, u, J.numpy(), rows_np, active_np, Y)
+    # the Step is the multi-column solve's: the active columns read what was written, the others z = 0
+    z = step.dofs(u, out=wp.full((B, K, n), float("nan"), dtype=wp.float32, device=DEVICE)).numpy()
+    for i in range(B):
+        np.testing.assert_array_equal(z[i, : active_np[i]], Y.numpy()[i, rows_np[i, : active_np[i]]])
+        np.testing.assert_array_equal(z[i, active_np[i]:], 0.0)
+    twist_words = [w for w in solver._twist_table.numpy() if w >= 0]
+    assert np.isnan(solver.work.numpy()[:, twist_words]).all(), "resolve=False: no twist recovered"
+    with pytest.raises(NotImplementedError, match="compiled with resolve=False"):
+        solver.step().twists(x)
+    # by reference: new values, rows and counts in the same arrays; another write scale; all columns by default
+    J.assign(rng.standard_normal((B, R, n)).astype(np.float32))
+    rows_np, active_np = random_dof_rows(B, K, R, rng)
+    rows.assign(rows_np)
+    active.assign(active_np)
+    Y.fill_(float("nan"))
+    solver.factor()
+    solver.solve(rhs=rhs, on=u, dofs=br.DofRows(Y, rows, scale=0.5), active_columns=active)
+    check_dof_rows_solve(solver, u, J.numpy(), rows_np, active_np, Y, y_scale=0.5)
+    full = np.stack([rng.permutation(R)[:K] for _ in range(B)]).astype(np.int32)
+    Y.fill_(float("nan"))
+    solver.solve(rhs=br.DofRows(J, wp.array(full, device=DEVICE), scale=-1.0), on=u, dofs=br.DofRows(Y, wp.array(full, device=DEVICE)))
+    check_dof_rows_solve(solver, u, J.numpy(), full, np.full(B, K), Y)
+
+
+@pytest.mark.parametrize("order", ["dense", "cyclic", "chrono"])
+def test_dofs_only_solves_over_frames(order):
+    """Frame-major dof rows (``n = frames x dofs``) on the dense and frames plans of a trajectory
+    problem with a temporal residual: the rows hold ``-H^-1 (g - J^T)`` (``g`` of the residual)."""
+    rng = np.random.default_rng()
+    robot = br.Articulation(parent=(-1, 0, 1), dof_width=(1, 2, 1))
+    B, K, R, T = 3, 3, 5, 3
+    prob, u, _ = inertia_problem(robot, B, T, rng, smoothing=True)
+    sel = br.order.dense(u) if order == "dense" else br.order.frames(u, time=order)
+    plan = br.plan(prob, sel)
+    n = T * robot.n_dofs
+    for kind, specialize in (("serial", False), ("levels", False), ("fused", True)):
+        solver = compile_variant(plan, kind, specialize, columns=K, resolve=False)
+        solver.linearize()
+        solver.factor()
+        J_np = rng.standard_normal((B, R, n)).astype(np.float32)
+        rows_np, active_np = random_dof_rows(B, K, R, rng)
+        Y = wp.full((B, R, n), float("nan"), dtype=wp.float32, device=DEVICE)
+        rows = wp.array(rows_np, device=DEVICE)
+        solver.solve(rhs=br.DofRows(wp.array(J_np, device=DEVICE), rows, scale=-1.0), on=u, dofs=br.DofRows(Y, rows),
+                     active_columns=wp.array(active_np, device=DEVICE))
+        check_dof_rows_solve(solver, u, J_np, rows_np, active_np, Y)
+
+
+def test_dof_rows_solve_is_capturable_and_one_column():
+    """After one eager call the DofRows solve records into a graph (no allocation, no host read);
+    replaying it reads the caller's new values and counts. K = 1 writes from the workspace itself."""
+    rng = np.random.default_rng()
+    robot = br.Articulation(parent=(-1, 0, 1, 0), dof_width=(6, 1, 3, 1))
+    B, R, n = 3, 4, robot.n_dofs
+    prob, u, _ = inertia_problem(robot, B, None, rng)
+    plan = br.plan(prob, br.order.dense(u))
+    for K in (1, 3):
+        solver = compile_variant(plan, "serial", True, columns=3, resolve=False)
+        J = wp.array(rng.standard_normal((B, R, n)).astype(np.float32), device=DEVICE)
+        rows_np, active_np = random_dof_rows(B, K, R, rng)
+        rows, active = wp.array(rows_np, device=DEVICE), wp.array(active_np, device=DEVICE)
+        Y = wp.full((B, R, n), float("nan"), dtype=wp.float32, device=DEVICE)
+        args = {"rhs": br.DofRows(J, rows, scale=-1.0), "on": u, "dofs": br.DofRows(Y, rows), "active_columns": active}
+        solver.factor()
+        solver.solve(**args)
+        with wp.ScopedCapture(device=DEVICE) as capture:
+            solver.factor()
+            solver.solve(**args)
+        J.assign(rng.standard_normal((B, R, n)).astype(np.float32))
+        rows_np, active_np = random_dof_rows(B, K, R, rng)
+        rows.assign(rows_np)
+        active.assign(active_np)
+        Y.fill_(float("nan"))
+        wp.capture_launch(capture.graph)
+        check_dof_rows_solve(solver, u, J.numpy(), rows_np, active_np, Y)
+
+
+def test_dof_rows_and_resolve_refuse_bad_input():
+    rng = np.random.default_rng(6)
+    robot = br.Articulation(parent=(-1, 0, 1, 0), dof_width=(6, 1, 3, 1))
+    B, K, R, n = 2, 2, 3, robot.n_dofs
+    prob, u, x = inertia_problem(robot, B, None, rng)
+    J = wp.zeros((B, R, n), dtype=wp.float32, device=DEVICE)
+    rows = wp.zeros((B, K), dtype=wp.int32, device=DEVICE)
+    with pytest.raises(ValueError, match=r"br.DofRows: array must be a float32 wp.array of shape \(B, R, n\).*got ndarray"):
+        br.DofRows(np.zeros((B, R, n), np.float32), rows)
+    with pytest.raises(ValueError, match=r"array must be a float32 wp.array .* got a float64 wp.array of shape \(2, 3, 11\)"):
+        br.DofRows(wp.zeros((B, R, n), dtype=wp.float64, device=DEVICE), rows)
+    with pytest.raises(ValueError, match=r"array must be .* got a float32 wp.array of shape \(2, 33\)"):
+        br.DofRows(J.reshape((B, R * n)), rows)
+    with pytest.raises(ValueError, match=r"br.DofRows: rows must be an int32 wp.array of shape \(B, K\)"):
+        br.DofRows(J, wp.zeros((B, K), dtype=wp.float32, device=DEVICE))
+    with pytest.raises(ValueError, match=r"rows has shape \(3, 2\) but array has 2 instances"):
+        br.DofRows(J, wp.zeros((3, K), dtype=wp.int32, device=DEVICE))
+    with pytest.raises(ValueError, match="scale must be a real number"):
+        br.DofRows(J, rows, scale="-1")
+    tree = br.plan(prob, br.order.tree(u))
+    with pytest.raises(ValueError, match=r"resolve=False builds a dofs-only solver, but front 0 \(V = u\[body2\]\) has in its "
+                                         r"separator the twist x\[body1\]; use resolve=True, or the dense or frames order"):
+        br.compile(tree, br.Schedule.serial(tree), device=DEVICE, resolve=False)
+    with pytest.raises(ValueError, match="resolve must be a bool"):
+        br.compile(tree, br.Schedule.serial(tree), device=DEVICE, resolve="no")
+    dense = br.plan(prob, br.order.dense(u))
+    solver = br.compile(dense, br.Schedule.serial(dense), device=DEVICE, columns=K, resolve=False)
+    solver.factor()
+    with pytest.raises(ValueError, match="lives on the tangents; pass on= the tangent set u"):
+        solver.solve(rhs=br.DofRows(J, rows), on=x)
+    with pytest.raises(ValueError, match=r"columns=3; this solver was compiled for 1..2 columns"):
+        solver.solve(rhs=br.DofRows(J, wp.zeros((B, 3), dtype=wp.int32, device=DEVICE)), on=u)
+    with pytest.raises(ValueError, match=r"columns=1 but rhs.rows selects 2 columns"):
+        solver.solve(rhs=br.DofRows(J, rows), on=u, columns=1)
+    with pytest.raises(ValueError, match=r"rhs.array must have shape \(2, R, 11\) .* got \(2, 3, 10\)"):
+        solver.solve(rhs=br.DofRows(wp.zeros((B, R, n - 1), dtype=wp.float32, device=DEVICE), rows), on=u)
+    with pytest.raises(ValueError, match=r"dofs.array must have shape \(2, R, 11\)"):
+        solver.solve(rhs=br.DofRows(J, rows), on=u, dofs=br.DofRows(wp.zeros((B, R, 2 * n), dtype=wp.float32, device=DEVICE), rows))
+    with pytest.raises(ValueError, match="dofs.rows selects 1 columns per instance but rhs.rows 2"):
+        solver.solve(rhs=br.DofRows(J, rows), on=u, dofs=br.DofRows(J, rows[:, :1]))
+    with pytest.raises(ValueError, match=r"active_columns must be an int32 wp.array of shape \(2,\) .* got float32 of shape \(2,\)"):
+        solver.solve(rhs=br.DofRows(J, rows), on=u, active_columns=wp.zeros(B, dtype=wp.float32, device=DEVICE))
+    with pytest.raises(ValueError, match=r"active_columns must be .* got ndarray"):
+        solver.solve(rhs=br.DofRows(J, rows), on=u, active_columns=np.zeros(B, np.int32))
+    with pytest.raises(ValueError, match="dofs= and active_columns= go with rhs=br.DofRows"):
+        solver.solve(rhs=wp.zeros((B, n), dtype=wp.float32, device=DEVICE), on=u, dofs=br.DofRows(J, rows))
+    # the plain response solve still works on a dofs-only solver
+    v = rng.standard_normal((B, n)).astype(np.float32)
+    got = solver.solve(rhs=wp.array(v, device=DEVICE), on=u).dofs(u).numpy()
+    for i in range(B):
+        d = oracle.of_solver(solver, i)
+        at = dof_coordinates(d, dense.symbolic, u)
+        w = np.zeros(len(d.g))
+        w[at] = v[i]
+        assert_normwise(got[i], -np.linalg.solve(d.H, d.g + w)[at], f"instance {i}", d.H)
