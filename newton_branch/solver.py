@@ -211,7 +211,7 @@ class Solver:
             self._down()
         return Step(self)
 
-    def solve(self, rhs, on, dofs: DofRows | None = None, active_columns=None, columns: int | None = None) -> "Step":
+    def solve(self, rhs, on, columns: int | None = None, *, dofs: DofRows | None = None, active_columns=None) -> "Step":
         """Solve with the current factorization and ``g + A^T v``: the response operator.
 
         The solution of column ``c`` is ``z_c = -H^-1 (g + A^T v_c)`` (``g = 0`` without residual
