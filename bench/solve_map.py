@@ -94,8 +94,9 @@ def machine_info(device) -> dict:
     return info
 
 
-def make_problem(robot, B: int, device, seed: int = 0):
-    """The single-frame IK problem on random states: returns (problem, u, out array)."""
+def make_problem(robot, B: int, device, seed: int = 0, frames: int | None = None):
+    """The single-frame IK problem on random states (per frame, with ``frames``: every state array
+    gets a frame axis after the instance axis): returns (problem, u, out array)."""
     import warp as wp
 
     import newton_branch as br
@@ -103,18 +104,19 @@ def make_problem(robot, B: int, device, seed: int = 0):
 
     rng = np.random.default_rng(seed)
     n = robot.n_bodies
-    pose = np.zeros((B, n, 7), np.float32)
-    pose[..., :3] = rng.standard_normal((B, n, 3))
-    quat = rng.standard_normal((B, n, 4))
+    lead = (B,) + ((frames,) if frames else ())
+    pose = np.zeros(lead + (n, 7), np.float32)
+    pose[..., :3] = rng.standard_normal(lead + (n, 3))
+    quat = rng.standard_normal(lead + (n, 4))
     pose[..., 3:] = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
-    S = rng.standard_normal((B, robot.n_dofs, 6)).astype(np.float32) * 0.5
-    q = rng.uniform(-1.5, 1.5, (B, robot.n_dofs)).astype(np.float32)
-    u = br.tangents(robot, instances=B, q=wp.array(q, dtype=wp.float32, device=device))
+    S = rng.standard_normal(lead + (robot.n_dofs, 6)).astype(np.float32) * 0.5
+    q = rng.uniform(-1.5, 1.5, lead + (robot.n_dofs,)).astype(np.float32)
+    u = br.tangents(robot, instances=B, frames=frames, q=wp.array(q, dtype=wp.float32, device=device))
     x = br.twists(u, pose=wp.array(pose, dtype=wp.transform, device=device), S=wp.array(S, dtype=wp.spatial_vector, device=device))
     ees = list(default_end_effectors(robot))
     E = len(ees)
-    targets = wp.array(rng.standard_normal((B, E, 3)).astype(np.float32), dtype=wp.vec3, device=device)
-    rot = rng.standard_normal((B, E, 4)).astype(np.float32)
+    targets = wp.array(rng.standard_normal(lead + (E, 3)).astype(np.float32), dtype=wp.vec3, device=device)
+    rot = rng.standard_normal(lead + (E, 4)).astype(np.float32)
     rot /= np.linalg.norm(rot, axis=-1, keepdims=True)
     prob = br.Problem()
     prob.add(reach, b=x[ees], target=targets, offset=(0.0, 0.0, 0.0))
@@ -124,7 +126,7 @@ def make_problem(robot, B: int, device, seed: int = 0):
         prob.add(limit, d=u.dofs[limited], lo=-1.0, hi=1.0, weight=10.0)
     lam = wp.array(np.full(B, 0.5, np.float32), dtype=wp.float32, device=device)
     prob.add(br.damping(u, weight=br.per_instance(lam)))
-    out = wp.zeros((B, robot.n_dofs), dtype=wp.float32, device=device)
+    out = wp.zeros(lead + (robot.n_dofs,), dtype=wp.float32, device=device)
     return prob, u, out
 
 

@@ -1,0 +1,153 @@
+"""Split tile factors on the G1 trajectory's cyclic-frames plan (issue "Kernel generator II").
+
+The cyclic-frames plan of the Unitree G1's trajectory problem (29 revolute joints on a free root, T
+frames, the single-frame IK residuals per frame plus a smoothness residual between frames) has the
+widest front class (35; 70). This script compiles it under the tile schedules (cooperative, fused,
+table-driven and plan-specialised) at the device's own shared-memory budget per block (the plain
+tile factor) and at smaller budgets that force the split factor, and for each row records the
+schedule's shared memory per block, Warp's count of the compiled kernels, the classes that run
+split, the oracle error of a few instances (float64, ``oracle.of_solver``), whether a second run on
+the same inputs is bit-identical (a moving result is a race), and the median time of linearize +
+factor + solve (CUDA graph, 3 warm + 20 timed replays).
+
+Usage::
+
+    python bench/split_factor.py --robots-dir .robots --out bench/results/<gpu>
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))
+
+from solve_map import ROBOTS, machine_info, make_problem  # noqa: E402 - the map's problem and machine record
+
+
+def trajectory_problem(robot, B: int, T: int, device, seed: int = 0):
+    """The single-frame IK problem of ``bench/solve_map.py`` per frame (states drawn per frame) plus a
+    smoothness residual on adjacent frames: returns (problem, u, out array)."""
+    import warp as wp
+
+    import newton_branch as br
+    from newton_branch.adapters.problems import smooth
+
+    prob, u, _ = make_problem(robot, B, device, seed=seed, frames=T)
+    prob.add(smooth, a=u.dofs[:, :-1], b=u.dofs[:, 1:], inv_dt=30.0, weight=0.05)
+    out = wp.zeros((B, T, robot.n_dofs), dtype=wp.float32, device=device)
+    return prob, u, out, br
+
+
+def oracle_error(solver, u, got: np.ndarray, instances) -> float:
+    from newton_branch import oracle
+
+    sym = solver.plan.symbolic
+    robot = u.robot
+    worst = 0.0
+    for i in instances:
+        d = oracle.of_solver(solver, i)
+        z = d.step()
+        want = np.zeros((u.frames, robot.n_dofs))
+        for t in range(u.frames):
+            for b in range(robot.n_bodies):
+                if robot.dof_width[b]:
+                    s0 = robot.dof_start[b]
+                    want[t, s0 : s0 + robot.dof_width[b]] = d.block(z, sym.block_id(u, b, t))
+        worst = max(worst, float(np.abs(got[i] - want).max() / max(np.abs(want).max(), 1e-12)))
+    return worst
+
+
+def row(robot, B: int, T: int, kind: str, specialize: bool, budget, device, check: int) -> dict:
+    import warp as wp
+
+    prob, u, out, br = trajectory_problem(robot, B, T, device)
+    plan = br.plan(prob, br.order.frames(u, time="cyclic"))
+    t0 = time.perf_counter()
+    solver = br.compile(plan, getattr(br.Schedule, kind)(plan), device=device, specialize=specialize, shared_memory_budget=budget)
+    compile_s = time.perf_counter() - t0
+    runs = []
+    for _ in range(2):  # the same inputs twice: a race moves the result
+        solver.work.fill_(float("nan"))
+        out.fill_(float("nan"))
+        solver.linearize()
+        solver.step().dofs(u, out=out)
+        runs.append(out.numpy().copy())
+    err = oracle_error(solver, u, runs[0], range(min(check, B)))
+    times = []
+    if wp.get_device(device).is_cuda:
+        with wp.ScopedCapture(device=device) as capture:
+            solver.linearize()
+            solver.step().dofs(u, out=out)
+        for k in range(23):
+            wp.synchronize_device(device)
+            t = time.perf_counter()
+            wp.capture_launch(capture.graph)
+            wp.synchronize_device(device)
+            if k >= 3:
+                times.append((time.perf_counter() - t) * 1e3)
+    r = solver.report()
+    return {
+        "schedule": kind, "specialize": specialize, "B": B, "T": T, "budget_requested": budget,
+        "shared_memory_budget": r["shared_memory_budget"], "split_classes": r["split_classes"],
+        "shared_memory_bytes_per_block": r["shared_memory_bytes_per_block"],
+        "shared_memory_bytes_per_block_compiled": r["shared_memory_bytes_per_block_compiled"],
+        "classes": r["plan"]["classes"], "launches_per_solve": r["launches_per_solve"],
+        "oracle_rel_err": err, "bit_identical_rerun": bool(np.array_equal(runs[0], runs[1], equal_nan=True)),
+        "finite": bool(np.isfinite(runs[0]).all()), "pivot_failed": bool(solver.failed().any()),
+        "ms": statistics.median(times) if times else None, "compile_s": compile_s,
+        "modules_compiled": r["modules_compiled"], "load_s": r["load_seconds"],
+    }
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--robots-dir", default=str(ROOT.parent / "shared" / "robots"))
+    parser.add_argument("--robot", default="g1", choices=list(ROBOTS))
+    parser.add_argument("--batch", type=int, default=64)
+    parser.add_argument("--frames", type=int, default=16)
+    parser.add_argument("--budgets", nargs="+", type=int, default=[0, 49152, 16384],
+                        help="bytes of shared memory per block; 0: the device's own")
+    parser.add_argument("--device", default=None)
+    parser.add_argument("--check", type=int, default=2)
+    parser.add_argument("--out", default=str(ROOT / "bench" / "results" / "split_factor"))
+    args = parser.parse_args(argv)
+
+    import warp as wp
+
+    wp.config.quiet = True
+    from newton_branch.adapters.robots import load_robot
+
+    device = args.device or ("cuda:0" if wp.is_cuda_available() else "cpu")
+    rel, floating = ROBOTS[args.robot]
+    robot = load_robot(str(Path(args.robots_dir) / rel), floating=floating, device=device).articulation
+    rows = []
+    for budget in args.budgets:
+        for kind in ("cooperative", "fused"):
+            for specialize in (False, True):
+                r = row(robot, args.batch, args.frames, kind, specialize, budget or None, device, args.check)
+                r["robot"] = args.robot
+                rows.append(r)
+                print(f"{kind:11s} specialize={specialize!s:5s} budget {r['shared_memory_budget']:6d} B: split {r['split_classes']} "
+                      f"{r['shared_memory_bytes_per_block']} B/block (Warp: {r['shared_memory_bytes_per_block_compiled']}) "
+                      f"oracle {r['oracle_rel_err']:.2e} rerun identical {r['bit_identical_rerun']} "
+                      f"{'' if r['ms'] is None else f'{r[chr(109) + chr(115)]:.3f} ms'} compile {r['compile_s']:.1f} s", flush=True)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    result = {"benchmark": "split_factor", "machine": machine_info(device), "rows": rows,
+              "protocol": "linearize + factor + solve, CUDA graph: 3 warm + 20 timed replays, median; "
+                          "oracle: float64 dense solve of the same problem; rerun: same inputs, NaN-poisoned outputs"}
+    (out / "split_factor.json").write_text(json.dumps(result, indent=2))
+    print(f"wrote {out / 'split_factor.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
