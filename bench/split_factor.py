@@ -117,6 +117,7 @@ def main(argv=None) -> int:
                         help="bytes of shared memory per block; 0: the device's own")
     parser.add_argument("--device", default=None)
     parser.add_argument("--check", type=int, default=2)
+    parser.add_argument("--time-limit", type=float, default=None, help="seconds: start no new row after this")
     parser.add_argument("--out", default=str(ROOT / "bench" / "results" / "split_factor"))
     args = parser.parse_args(argv)
 
@@ -129,9 +130,13 @@ def main(argv=None) -> int:
     rel, floating = ROBOTS[args.robot]
     robot = load_robot(str(Path(args.robots_dir) / rel), floating=floating, device=device).articulation
     rows = []
+    started = time.perf_counter()
     for budget in args.budgets:
         for kind in ("cooperative", "fused"):
             for specialize in (False, True):
+                if args.time_limit is not None and time.perf_counter() - started > args.time_limit:
+                    print(f"time limit reached: skipping {kind} specialize={specialize} budget {budget}", flush=True)
+                    continue
                 r = row(robot, args.batch, args.frames, kind, specialize, budget or None, device, args.check)
                 r["robot"] = args.robot
                 rows.append(r)
