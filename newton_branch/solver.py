@@ -410,7 +410,8 @@ class Solver:
 
             found = []
             for kernel in self._front_kernels()[1:-1]:  # between the gather and the down kernels
-                module_exec = kernel.module.execs[(self.device.context, self._module_block_dim(kernel.module))]
+                block_dim = self._module_block_dim(kernel.module) or kernel.module.options["block_dim"]  # as loaded
+                module_exec = kernel.module.execs[(self.device.context, block_dim)]
                 found.append(int(module_exec.meta[cuda_kernel_forward_name(kernel) + "_smem_bytes"]))
             return max(found)
         except Exception:  # noqa: BLE001 - a private Warp API; the estimate stays in shared_memory_bytes_per_block

@@ -33,9 +33,11 @@ ROBOT_FILES = {
 
 @functools.lru_cache(maxsize=None)
 def load(path: str, floating: bool):
+    """Newton's model on the device the tests solve on (``NEWTON_BRANCH_TEST_DEVICE``, default the CPU: the
+    GPU machine's kit has no CPU compiler for Newton's CPU kernels)."""
     from newton_branch.adapters.robots import load_robot
 
-    return load_robot(path, floating=floating)
+    return load_robot(path, floating=floating, device=os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu"))
 
 
 def loaded_or_skip(path: Path, floating: bool):

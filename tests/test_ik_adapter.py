@@ -367,8 +367,8 @@ def test_bad_inputs_fail_before_any_launch(monkeypatch):
         ik.solve(model, UR10_LINKS, nan_pos, rot)
     with pytest.raises(ValueError, match="IKObjectivePosture: posture_weights has 3 entries"):
         ik.MultiStartIK(model, 2, good, posture_weights=np.ones(3))
-    with pytest.raises(ValueError, match="schedule 'fused'"):
-        ik.IKOptimizerBranch(model, 2, good, schedule="fused")
+    with pytest.raises(ValueError, match="schedule 'tiled'"):
+        ik.IKOptimizerBranch(model, 2, good, schedule="tiled")
     assert launched == []
 
 

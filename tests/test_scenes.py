@@ -75,7 +75,7 @@ def test_shipped_scenes_cover_every_robot_folder():
         (QUADRUPED + "[posture]\nweight = 1.0\nrest_pose = 'nominal'\n", "unknown key posture.'rest_pose'"),
         (QUADRUPED + 'solver = "fancy"\n', "unknown solver 'fancy'; available: branch, native"),
         (QUADRUPED + '[solver_options]\norder = "tree"\nschedul = "levels"\n', "solver_options.schedul is not an option of solver 'branch'"),
-        (QUADRUPED + '[solver_options]\nschedule = "fused"\n', "solver_options.schedule = 'fused'; choose one of serial, levels, paths"),
+        (QUADRUPED + '[solver_options]\nschedule = "tiled"\n', "solver_options.schedule = 'tiled'; choose one of serial, levels, paths, instance_blocks, cooperative, fused"),
         ('robot = "quadruped.urdf"\nbatch = "8"\n', "batch must be int, got str '8'"),
         ('robot = "quadruped.urdf"\nbatch = 0\n', "batch must be an integer >= 1, got 0"),
         (QUADRUPED + "floating = 1\n", "floating must be bool, got int 1"),
