@@ -147,6 +147,8 @@ def _add_source_matrix(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp
     for ea in range(t.src_entry[s], t.src_entry[s + 1]):
         lo_a, rows_a, ka, col_a, chained_a, Ea = _entry(t, X, S, i, ea)
         for eb in range(t.src_entry[s], t.src_entry[s + 1]):
+            if chained_a and t.entry_chain[eb] >= 0 and eb < ea:
+                continue  # added with pair (eb, ea) as its transpose (H is symmetric): each chain once per pair
             lo_b, rows_b, kb, col_b, chained_b, Eb = _entry(t, X, S, i, eb)
             if chained_a and chained_b:  # twist x twist: E_a^T H_ab E_b with 6x6 register products
                 Hab = wp.spatial_matrix()
@@ -157,6 +159,8 @@ def _add_source_matrix(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp
                 for p in range(ka):
                     for q in range(kb):
                         _add_front(work, i, d0, ne, n, col_a + p, col_b + q, Mab[p, q])
+                        if eb > ea:
+                            _add_front(work, i, d0, ne, n, col_b + q, col_a + p, Mab[p, q])
                 continue
             for p in range(ka):
                 for q in range(kb):
