@@ -29,21 +29,17 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
-from solve_map import ROBOTS, machine_info, make_problem  # noqa: E402 - the map's problem and machine record
+from solve_map import ROBOTS, machine_info, make_problem
 
 
 def trajectory_problem(robot, B: int, T: int, device, seed: int = 0):
     """The single-frame IK problem of ``bench/solve_map.py`` per frame (states drawn per frame) plus a
-    smoothness residual on adjacent frames: returns (problem, u, out array)."""
-    import warp as wp
-
-    import newton_branch as br
+    smoothness residual on adjacent frames: returns (problem, u, out array ``(B, T, n_dofs)``)."""
     from newton_branch.adapters.problems import smooth
 
-    prob, u, _ = make_problem(robot, B, device, seed=seed, frames=T)
+    prob, u, out = make_problem(robot, B, device, seed=seed, frames=T)
     prob.add(smooth, a=u.dofs[:, :-1], b=u.dofs[:, 1:], inv_dt=30.0, weight=0.05)
-    out = wp.zeros((B, T, robot.n_dofs), dtype=wp.float32, device=device)
-    return prob, u, out, br
+    return prob, u, out
 
 
 def oracle_error(solver, u, got: np.ndarray, instances) -> float:
@@ -68,7 +64,9 @@ def oracle_error(solver, u, got: np.ndarray, instances) -> float:
 def row(robot, B: int, T: int, kind: str, specialize: bool, budget, device, check: int) -> dict:
     import warp as wp
 
-    prob, u, out, br = trajectory_problem(robot, B, T, device)
+    import newton_branch as br
+
+    prob, u, out = trajectory_problem(robot, B, T, device)
     plan = br.plan(prob, br.order.frames(u, time="cyclic"))
     t0 = time.perf_counter()
     solver = br.compile(plan, getattr(br.Schedule, kind)(plan), device=device, specialize=specialize, shared_memory_budget=budget)
