@@ -8,8 +8,8 @@ solver), 24 Levenberg-Marquardt iterations from each, the best start kept by cos
 * ``native``: Newton's ``IKOptimizerLM`` (``registry.get("ik", "native")``), the reference of its cell;
 * ``branch``: ``IKOptimizerBranch`` (``registry.get("ik", "branch")``) for every configuration
   (plan tree|dense x schedule serial|levels|paths|instance_blocks, and tree/serial and
-  tree/instance_blocks with ``specialize=True``; ``--configs`` adds the tile schedules
-  cooperative and fused, table-driven and specialised); the
+  tree/instance_blocks with ``specialize=True``, tree/fused with ``specialize=True``; ``--configs``
+  adds the other tile-schedule rows, cooperative and fused, table-driven and specialised); the
   per-cell winner is the fastest configuration that passes the gate;
 * ``pk`` (``--with-pk``): pytorch_kinematics' damped least squares (``PseudoInverseIK``) where the
   problem is one end-effector of a fixed-root serial chain, from the same 17 starts.
@@ -65,10 +65,12 @@ ROBOTS = {
 BATCHES = (1, 16, 256, 1024, 4096, 16384)
 STARTS = 17
 ITERATIONS = 24
-CONFIGS = ("tree/serial", "tree/levels", "tree/paths", "tree/instance_blocks", "dense/serial", "dense/levels", "dense/paths",
-           "dense/instance_blocks", "tree/serial+specialize", "tree/instance_blocks+specialize")
 TILE_CONFIGS = tuple(f"{p}/{s}{v}" for p in ("tree", "dense") for s in ("cooperative", "fused") for v in ("", "+specialize"))
-ALL_CONFIGS = CONFIGS + ("dense/serial+specialize", "dense/instance_blocks+specialize") + TILE_CONFIGS
+# the default rows: every plan x THREAD/LANES schedule, the specialised serial and instance-blocks schedules, and
+# tree/fused+specialize (bench/results/h100/solve_map.json: it wins single solves at B=1 on five of the seven robots)
+CONFIGS = ("tree/serial", "tree/levels", "tree/paths", "tree/instance_blocks", "dense/serial", "dense/levels", "dense/paths",
+           "dense/instance_blocks", "tree/serial+specialize", "tree/instance_blocks+specialize", "tree/fused+specialize")
+ALL_CONFIGS = CONFIGS + ("dense/serial+specialize", "dense/instance_blocks+specialize") + tuple(c for c in TILE_CONFIGS if c not in CONFIGS)
 PK_VERSION = "0.10.0"
 PK_TOLERANCE = 1e-6  # pk freezes a start once it is inside its tolerance; below any gate allowance
 # pk's default regularization (1e-9 on J J^T) is below float32 resolution: a start that converges onto a
