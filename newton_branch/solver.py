@@ -26,7 +26,7 @@ from .units import format_bytes
 
 
 def compile(plan, schedule: Schedule, device=None, specialize: bool = False, columns: int = 1,  # noqa: A001 - the paper's name
-            shared_memory_budget: int | None = None, resolve: bool = True) -> "Solver":
+            shared_memory_budget: int | None = None, resolve: bool = True, rhs_tile: int = 1) -> "Solver":
     """Generate and load the kernels of ``plan`` under ``schedule`` on ``device``.
 
     Args:
@@ -47,12 +47,18 @@ def compile(plan, schedule: Schedule, device=None, specialize: bool = False, col
             are dropped from every kernel variant, only the unknowns' solutions (``Step.dofs``,
             ``solve(..., dofs=br.DofRows(...))``) are computed. Only for plans with no twist block
             as a front column (eliminated or separator): the dense and frames orders.
+        rhs_tile: Right-hand-side columns one sweep of a multi-column ``solve`` carries through the
+            stored factors (1..``columns``): each front's factors are read once per tile of columns
+            (the tile schedules hold them in shared memory across the tile), and the workspace
+            keeps ``rhs_tile`` right-hand-side and solution slabs per instance. Not with the
+            plan-specialised serial and instance-blocks kernels (one column per sweep).
 
     Raises:
         ValueError: If the schedule was built for another plan, the device cannot hold the
             workspace, a front class fits the shared-memory budget in no way (tile schedules), or
             ``resolve=False`` for a plan with a twist as a front column; all before any launch.
-        NotImplementedError: For ``specialize=True`` with the levels or paths schedule.
+        NotImplementedError: For ``specialize=True`` with the levels or paths schedule, or
+            ``rhs_tile > 1`` with the plan-specialised serial or instance-blocks kernels.
     """
     if specialize and getattr(schedule, "kind", None) not in SPECIALIZED_KINDS:
         raise NotImplementedError(
@@ -66,8 +72,14 @@ def compile(plan, schedule: Schedule, device=None, specialize: bool = False, col
         raise ValueError(f"br.compile: shared_memory_budget must be a positive int (bytes per block), got {shared_memory_budget!r}")
     if not isinstance(resolve, (bool, np.bool_)):
         raise ValueError(f"br.compile: resolve must be a bool (False: a dofs-only solver without twist recoveries), got {resolve!r}")
+    if isinstance(rhs_tile, bool) or not isinstance(rhs_tile, (int, np.integer)) or not 1 <= rhs_tile <= columns:
+        raise ValueError(f"br.compile: rhs_tile={rhs_tile!r}; columns per right-hand-side tile must be an int in 1..columns ({columns})")
+    if rhs_tile > 1 and specialize and getattr(schedule, "kind", None) in ("serial", "instance_blocks"):
+        raise NotImplementedError(
+            f"br.compile: rhs_tile={rhs_tile} with the plan-specialised {schedule.kind} kernels (one column per sweep); use "
+            f"specialize=False, or a tile schedule (cooperative, fused), whose specialised kernels take column tiles")
     return Solver(plan, schedule, device, specialize=specialize, columns=int(columns), shared_memory_budget=shared_memory_budget,
-                  resolve=bool(resolve))
+                  resolve=bool(resolve), rhs_tile=int(rhs_tile))
 
 
 @dataclass
@@ -92,7 +104,7 @@ class Solver:
     """
 
     def __init__(self, plan, schedule: Schedule, device=None, specialize: bool = False, columns: int = 1,
-                 shared_memory_budget: int | None = None, resolve: bool = True):
+                 shared_memory_budget: int | None = None, resolve: bool = True, rhs_tile: int = 1):
         if not isinstance(schedule, Schedule):
             raise TypeError(f"br.compile: schedule must come from br.Schedule.serial/levels/paths/instance_blocks/cooperative/fused, "
                             f"got {type(schedule).__name__}")
@@ -121,12 +133,16 @@ class Solver:
         self.B = B = sym.instances
         self.workspace = ws = tables.workspace_layout(plan)
         self.columns = columns
+        self.rhs_tile = rhs_tile
         n_solution = ws.words - ws.solution
-        need = B * ws.words * 4 + B * len(plan.fronts) * 4 + (B * columns * n_solution * 4 if columns > 1 else 0)
+        # columns 1 .. rhs_tile - 1 of a sweep: their own [right-hand sides | solutions] slab after the row's words
+        self._column_slab = (ws.slots - ws.rhs) + n_solution
+        self._words = ws.words + (rhs_tile - 1) * self._column_slab
+        need = B * self._words * 4 + B * len(plan.fronts) * 4 + (B * columns * n_solution * 4 if columns > 1 else 0)
         free = _free_memory(self.device)
         if free is not None and need > free:
             raise ValueError(
-                f"br.compile: the workspace needs {format_bytes(need)} ({format_bytes(ws.words * 4)} per instance x {B}) "
+                f"br.compile: the workspace needs {format_bytes(need)} ({format_bytes(self._words * 4)} per instance x {B}) "
                 f"but {self.device} has {format_bytes(free)} free; use fewer instances or a plan with less storage"
             )
         self._twists = next((r.set for r in sym.ranges.values() if r.set.kind == "twist"), None)
@@ -167,7 +183,9 @@ class Solver:
             key = f"fronts_{schedule.kind}" + ("_specialized" if self.specialized else "")
             self._blocks, self.generated[key] = blocks.block_module(
                 schedule, self._tile_layouts, host if self.specialized else None, chain_src if self.specialized else None)
-        self.work = _instance_minor((B, ws.words), wp.float32, self.device)
+        self.work = _instance_minor((B, self._words), wp.float32, self.device)
+        self._column_tiles = {}  # (columns in the sweep, first column, width) -> fronts.Columns
+        self._one_column = self._columns(1, 0, 0)  # factor() and step(): column 0, nothing injected
         self.flags = _instance_minor((B, len(plan.fronts)), wp.int32, self.device)
         # multi-column solves: column c's solution region is copied to [c * n_solution, (c + 1) * n_solution)
         self._column_solutions = _instance_minor((B, columns * n_solution), wp.float32, self.device) if columns > 1 else None
@@ -263,17 +281,23 @@ class Solver:
             rhs_in = coefficients.as_instance_rows(rhs, self.B, columns * width, self.device, "Solver.solve: rhs")
             if rhs_in.shape[0] != self.B:
                 raise ValueError(f"Solver.solve: rhs must hold {columns} x {width} values for each of the {self.B} instances")
-        for c in range(columns):
-            inject = self._injection(on, c * width)[0]  # column c's values start c * width words into a row
+        n = self.workspace.words - self.workspace.solution
+        if self._special is not None and not self._tiles:  # specialised serial / instance_blocks: a column per sweep
+            tiles = [(c, 1, self._injection(on, c * width)[0], None) for c in range(columns)]
+        else:  # rhs_tile columns per sweep, column c's injected values (first + c) * width words into a row
+            inject = self._injection(on, 0)[0]
+            tiles = [(c0, min(self.rhs_tile, columns - c0), inject, self._columns(min(self.rhs_tile, columns - c0), c0, width))
+                     for c0 in range(0, columns, self.rhs_tile)]
+        for c0, k, inject, cols in tiles:
             if self.schedule.one_launch:
-                self._fused(inject, rhs_in, refactor=False)
+                self._fused(inject, rhs_in, refactor=False, cols=cols)
             else:
-                self._up(inject, rhs_in, refactor=False)
-                self._down()
+                self._up(inject, rhs_in, refactor=False, cols=cols)
+                self._down(cols)
             if columns > 1:
-                n = self.workspace.words - self.workspace.solution
-                wp.launch(_copy_solution, dim=(self.B, n), device=self.device,
-                          inputs=[self.work, self.workspace.solution, self._column_solutions, c * n])
+                for c in range(k):
+                    wp.launch(_copy_solution, dim=(self.B, n), device=self.device,
+                              inputs=[self.work, self.workspace.solution + self._column_shift(c)[1], self._column_solutions, (c0 + c) * n])
         if dofs is not None:
             self._write_rows(dofs, columns, active)
         return Step(self, columns if columns > 1 else None)
@@ -361,8 +385,9 @@ class Solver:
             "resolve": self.resolve,
             "kernels": sorted(set(self._front_kernel_names())  # the kernels launched (generated texts: self.generated)
                               | {launch.kernel.key for launch in self._residual_launches + self._coefficient_launches}),
-            "workspace_bytes_per_instance": ws.words * 4,
-            "workspace_bytes": ws.words * 4 * self.B,
+            "workspace_bytes_per_instance": self._words * 4,
+            "workspace_bytes": self._words * 4 * self.B,
+            "rhs_tile": self.rhs_tile,
             "device": str(self.device),
             "compile_seconds": self.compile_seconds,
             "load_seconds": self.load_seconds,
@@ -372,32 +397,53 @@ class Solver:
         }
 
     # -- internals -----------------------------------------------------------------------------
-    def _up(self, inject, rhs_in, refactor: bool = True):
+    def _column_shift(self, c: int) -> tuple[int, int]:
+        """Words from column 0's right-hand-side and solution regions to column ``c``'s in a sweep."""
+        if c == 0:
+            return 0, 0
+        ws = self.workspace
+        base = ws.words + (c - 1) * self._column_slab
+        return base - ws.rhs, base + (ws.slots - ws.rhs) - ws.solution
+
+    def _columns(self, n: int, first: int, width: int):
+        """The ``fronts.Columns`` of a sweep of ``n`` columns from column ``first`` (cached: capturable)."""
+        key = (n, first, width)
+        if key not in self._column_tiles:
+            cols = fronts.Columns()
+            cols.n, cols.first, cols.width = n, first, width
+            shifts = [self._column_shift(c) for c in range(n)]
+            cols.dr = wp.array(np.asarray([d for d, _ in shifts], np.int32), dtype=wp.int32, device=self.device)
+            cols.ds = wp.array(np.asarray([d for _, d in shifts], np.int32), dtype=wp.int32, device=self.device)
+            self._column_tiles[key] = cols
+        return self._column_tiles[key]
+
+    def _up(self, inject, rhs_in, refactor: bool = True, cols=None):
+        cols = cols if cols is not None else self._one_column
         if self._tiles:
-            self._tile_up(inject, rhs_in, refactor)
+            self._tile_up(inject, rhs_in, refactor, cols)
             return
         for launch in self.schedule.launches:
             wp.launch(fronts.up_kernel, dim=self.B * len(launch), block_dim=self._front_block_dim, device=self.device,
                       inputs=[self.tables, self.work, self.flags, self._X, self._S, inject, rhs_in, self._group_start,
-                              self._group_fronts, launch[0], int(refactor)])
+                              self._group_fronts, launch[0], int(refactor), cols])
 
-    def _tile_up(self, inject, rhs_in, refactor: bool):
+    def _tile_up(self, inject, rhs_in, refactor: bool, cols):
         """BLOCK upward phase: per launch the THREAD gather of its fronts, then one tile launch per
         kernel key (a block of ``threads`` per instance and group)."""
         for li, launch in enumerate(self.schedule.launches):
             wp.launch(fronts.gather_kernel, dim=self.B * len(launch), block_dim=self._front_block_dim, device=self.device,
                       inputs=[self.tables, self.work, self._X, self._S, inject, rhs_in, self._group_start, self._group_fronts,
-                              self._skip, launch[0], int(refactor)])
+                              self._skip, launch[0], int(refactor), cols])
             for key, first, count in self.schedule.tile_runs(launch):
                 fused = self.schedule.kind == "fused"
                 if self.specialized:
                     kernel = getattr(self._blocks, blocks.kernel_name(key, li))
                     inputs = ([self.tables, self.work, self._X, self._S, inject, rhs_in, self.flags] if fused
-                              else [self.work, self.flags]) + [int(refactor)]
+                              else [self.work, self.flags]) + [int(refactor), cols]
                 else:
                     kernel = getattr(self._blocks, blocks.kernel_name(key))
                     inputs = ([self.tables, self.work, self._X, self._S, inject, rhs_in, self.flags, self._chain_src, self._front_class,
-                               self._group_start] if fused else [self.tables, self.work, self.flags]) + [self._group_fronts, first, int(refactor)]
+                               self._group_start] if fused else [self.tables, self.work, self.flags]) + [self._group_fronts, first, int(refactor), cols]
                 wp.launch_tiled(kernel, dim=(self.B, count), block_dim=self._tile_block_dim, device=self.device, inputs=inputs)
 
     def _compiled_shared_bytes(self) -> int | None:
@@ -436,7 +482,7 @@ class Solver:
                 out[f] = next(self._source_index[s] for s in plan.fronts[f].sources if producer.get(s) == below)
         return out
 
-    def _fused(self, inject, rhs_in, refactor: bool, cooperative: bool | None = None):
+    def _fused(self, inject, rhs_in, refactor: bool, cooperative: bool | None = None, cols=None):
         """The one launch of a fused schedule (serial, instance_blocks): factor (if ``refactor``), up
         and down. LANES: ``cooperative`` (default: on CUDA) launches the barrier driver as ``ceil(B / k)``
         blocks of ``k x width`` threads; otherwise the sequential driver, one task per block."""
@@ -456,6 +502,7 @@ class Solver:
                 inputs += [self._level_start, self._group_start, self._group_fronts, self.schedule.k, self.schedule.block_dim, int(refactor)]
             else:
                 inputs += [self._group_start, self._group_fronts, int(refactor)]
+            inputs.append(cols if cols is not None else self._one_column)
         wp.launch(kernel, dim=dim, block_dim=block_dim, device=self.device, inputs=inputs)
 
     def _injection(self, on, shift: int):
@@ -489,10 +536,11 @@ class Solver:
             self._injections[key] = (wp.array(inject, dtype=wp.int32, device=self.device), width)
         return self._injections[key]
 
-    def _down(self):
+    def _down(self, cols=None):
         for launch in reversed(self.schedule.launches):
             wp.launch(fronts.down_kernel, dim=self.B * len(launch), block_dim=self._front_block_dim, device=self.device,
-                      inputs=[self.tables, self.work, self._X, self._S, self._group_start, self._group_fronts, launch[0]])
+                      inputs=[self.tables, self.work, self._X, self._S, self._group_start, self._group_fronts, launch[0],
+                              cols if cols is not None else self._one_column])
 
     def _front_kernel_names(self) -> list[str]:
         return [kernel.key for kernel in self._front_kernels()]

@@ -423,9 +423,11 @@ def test_solve_adds_the_response_right_hand_side(order):
         solver.solve(rhs=v, on=x, columns=2)
 
 
-@pytest.mark.parametrize("order", ["tree", "dense"])
-def test_multi_column_solves_and_step_twists(order):
-    """solve(columns=k) gives each column's -H^-1 (g + A^T v_c); Step.twists(x) gives A z of the step."""
+@pytest.mark.parametrize("order,rhs_tile", [("tree", 1), ("dense", 1), ("tree", 2), ("dense", 3)])
+def test_multi_column_solves_and_step_twists(order, rhs_tile):
+    """solve(columns=k) gives each column's -H^-1 (g + A^T v_c); Step.twists(x) gives A z of the step.
+    With ``rhs_tile`` columns per sweep (tiles of 2 + 1 columns, or all 3 at once) every variant that
+    takes column tiles gives the same; the plan-specialised serial and instance-blocks kernels refuse."""
     rng = np.random.default_rng()
     robot = br.Articulation(parent=(-1, 0, 1, 0), dof_width=(6, 1, 2, 1))
     B, K = 2, 3
@@ -439,7 +441,12 @@ def test_multi_column_solves_and_step_twists(order):
     v_np = rng.standard_normal((B, K, robot.n_bodies, 6)).astype(np.float32)
     v = wp.array(v_np.reshape(B, K * robot.n_bodies, 6), dtype=wp.spatial_vector, device=DEVICE)
     for kind, specialize in VARIANTS:
-        solver = compile_variant(plan, kind, specialize, columns=K)
+        if rhs_tile > 1 and specialize and kind in ("serial", "instance_blocks"):
+            with pytest.raises(NotImplementedError, match=f"rhs_tile={rhs_tile} with the plan-specialised {kind} kernels"):
+                compile_variant(plan, kind, specialize, columns=K, rhs_tile=rhs_tile)
+            continue
+        solver = compile_variant(plan, kind, specialize, columns=K, rhs_tile=rhs_tile)
+        assert solver.report()["rhs_tile"] == rhs_tile
         solver.work.fill_(float("nan"))
         solver.linearize()
         tw = wp.full((B, robot.n_bodies), wp.spatial_vector(*([float("nan")] * 6)), dtype=wp.spatial_vector, device=DEVICE)
@@ -464,6 +471,8 @@ def test_multi_column_solves_and_step_twists(order):
         solver.step().decrement(out=wp.zeros(B + 1, dtype=wp.float32, device=DEVICE))
     with pytest.raises(ValueError, match="columns must be a positive int"):
         br.compile(plan, br.Schedule.serial(plan), device=DEVICE, columns=0)
+    with pytest.raises(ValueError, match=r"rhs_tile=4; columns per right-hand-side tile must be an int in 1..columns \(3\)"):
+        br.compile(plan, br.Schedule.levels(plan), device=DEVICE, columns=K, rhs_tile=4)
 
 
 def test_report_states_cold_and_warm_module_loads(tmp_path, monkeypatch):
@@ -603,7 +612,9 @@ def test_dofs_only_solves_through_dof_rows(kind, specialize):
     B, K, R, n = 5, 4, 7, robot.n_dofs
     prob, u, x = inertia_problem(robot, B, None, rng)
     plan = br.plan(prob, br.order.dense(u))
-    solver = compile_variant(plan, kind, specialize, columns=K, resolve=False)
+    # column tiles of 3 + 1 where the kernels take them (the specialised serial and instance-blocks ones sweep one column)
+    rhs_tile = 1 if specialize and kind in ("serial", "instance_blocks") else 3
+    solver = compile_variant(plan, kind, specialize, columns=K, resolve=False, rhs_tile=rhs_tile)
     assert solver.report()["resolve"] is False and not solver.tables.front_rec.numpy().any()
     solver.work.fill_(float("nan"))
     solver.factor()

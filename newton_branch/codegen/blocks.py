@@ -8,7 +8,8 @@ primitives. The front's ``D | G | C`` segments (contiguous in the workspace) and
 ``y = L^-1 h`` and ``m = c - Z^T y``; the pivot flag is set from ``L``'s diagonal. Assembly (eq. 3)
 runs before, in a THREAD gather launch per launch (``fronts.gather_kernel``), and the downward sweep
 after, in the THREAD ``fronts.down_kernel`` per launch (``O(n^2)`` per front against the factor's
-``O(n^3)``).
+``O(n^3)``). A sweep of several right-hand-side columns (``br.compile(rhs_tile=)``, ``fronts.Columns``)
+loads each column's ``[h; c]`` in turn against the ``L`` and ``Z`` held in shared memory.
 
 A class whose plain tile factor exceeds the shared-memory budget per block runs as a *split factor*
 (``schedule.tile_layout``): one callee loads ``D | G`` and ``[h; c]`` and produces ``L``, ``Z``,
@@ -36,7 +37,8 @@ from .source import load_module
 # module options of every BLOCK module: forward only; Warp's cooperative tile solvers and scalar GEMM
 # (libmathdx's cuSolverDx/cuBLASDx would add LTO compiles of tens of seconds per class)
 _OPTIONS = '{"enable_backward": False, "enable_mathdx_solver": False, "enable_mathdx_gemm": False, "block_dim": %d}'
-_TILE_ARGS = "work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32), i: int, f: int, d0: int, r0: int, refactor: int"
+_TILE_ARGS = ("work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32), i: int, f: int, d0: int, r0: int, "
+              "refactor: int, cols: Columns")
 _LINK_ARGS = ("t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix), "
               "S: wp.array3d(dtype=wp.spatial_vector), inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32)")
 _LINK_PASS = "t, work, X, S, inject, rhs_in"
@@ -54,9 +56,9 @@ def _class_text(lay: TileLayout) -> str:
     ne, ns = lay.n_e, lay.n_s
     n, c = ne + ns, f"{ne}_{ns}"
     dg = ne * ne + ne * ns
-    views = [f"    D = {_view('F', 0, ne * ne, (ne, ne))}", f"    y = {_view('h', 0, ne, (ne, 1))}"]
+    views = [f"    D = {_view('F', 0, ne * ne, (ne, ne))}"]
     if ns:
-        views += [f"    G = {_view('F', ne * ne, ne * ns, (ne, ns))}", f"    m = {_view('h', ne, ns, (ns, 1))}"]
+        views.append(f"    G = {_view('F', ne * ne, ne * ns, (ne, ns))}")
         if not lay.split:
             views.append(f"    C = {_view('F', dg, ns * ns, (ns, ns))}")
     factor = ["        wp.tile_cholesky_inplace(D)"]
@@ -66,10 +68,16 @@ def _class_text(lay: TileLayout) -> str:
             factor.append("        wp.tile_matmul(wp.tile_transpose(G), G, C, alpha=-1.0)  # M_f = C - Z^T Z")
     factor += ["        bad = int(0)", f"        for r in range({ne}):", "            if not (wp.tile_extract(D, r, r) > 0.0):",
                "                bad = 1", "        flags[i, f] = bad", "        wp.tile_store(row, F, offset=d0)"]
-    up = ["    wp.tile_lower_solve_inplace(D, y)  # y = L^-1 h"]
+    # each column's right-hand side through the factors held in shared memory (rhs_tile columns per sweep)
+    up = ["    for c in range(cols.n):",
+          "        block_barrier()  # the previous column's store has read its tile",
+          f"        h = wp.tile_load(row, shape={n}, offset=r0 + cols.dr[c], storage=\"shared\")",
+          f"        y = {_view('h', 0, ne, (ne, 1))}",
+          "        wp.tile_lower_solve_inplace(D, y)  # y = L^-1 h"]
     if ns:
-        up.append("    wp.tile_matmul(wp.tile_transpose(G), y, m, alpha=-1.0)  # m_f = c - Z^T y")
-    up.append("    wp.tile_store(row, h, offset=r0)")
+        up += [f"        m = {_view('h', ne, ns, (ns, 1))}",
+               "        wp.tile_matmul(wp.tile_transpose(G), y, m, alpha=-1.0)  # m_f = c - Z^T y"]
+    up.append("        wp.tile_store(row, h, offset=r0 + cols.dr[c])")
     name = f"_tile_factor_{c}" if lay.split else f"_tile_up_{c}"
     what = "L, Z, y and m (split: the Schur update follows)" if lay.split else "L | Z | M_f and y | m_f in place"
     out = [f'''
@@ -78,8 +86,7 @@ def _class_text(lay: TileLayout) -> str:
 def {name}({_TILE_ARGS}):
     """Class ({ne}; {ns}) on tiles: {what} (refactor: else only the sweep on the stored L, Z)."""
     row = work[i]
-    F = wp.tile_load(row, shape={dg if lay.split else dg + ns * ns}, offset=d0, storage="shared")
-    h = wp.tile_load(row, shape={n}, offset=r0, storage="shared")''', *views, "    if refactor != 0:", *factor, *up]
+    F = wp.tile_load(row, shape={dg if lay.split else dg + ns * ns}, offset=d0, storage="shared")''', *views, "    if refactor != 0:", *factor, *up]
     if not lay.split:
         return "\n".join(out) + "\n"
     calls = []
@@ -103,7 +110,7 @@ def _tile_schur_{c}_{r}(work: wp.array2d(dtype=wp.float32), i: int, d0: int):
 @wp.func
 def _tile_up_{c}({_TILE_ARGS}):
     """Class ({ne}; {ns}) as a split factor: every step a callee, so the block needs only the widest."""
-    _tile_factor_{c}(work, flags, i, f, d0, r0, refactor)
+    _tile_factor_{c}(work, flags, i, f, d0, r0, refactor, cols)
     if refactor != 0:''')
     out += calls
     return "\n".join(out) + "\n"
@@ -112,14 +119,16 @@ def _tile_up_{c}({_TILE_ARGS}):
 _LINK = f'''
 
 @wp.func
-def _link({_LINK_ARGS}, i: int, f: int, s: int, lane: int, refactor: int):
+def _link({_LINK_ARGS}, i: int, f: int, s: int, lane: int, refactor: int, cols: Columns):
     """Before a chain link: the previous link's stores are visible, then lane 0 adds the in-chain message
-    ``s`` (``-1``: none) to front ``f``; the tile factor reads it after the second barrier."""
+    ``s`` (``-1``: none) to front ``f`` (every column's right-hand side); the tile factor reads it after
+    the second barrier."""
     block_barrier()
     if s >= 0 and lane == 0:
         if refactor != 0:
             _add_source_matrix(t, work, X, S, i, f, s)
-        _add_source_rhs(t, work, X, S, inject, rhs_in, i, f, s)
+        for c in range(cols.n):
+            _add_source_rhs(t, work, X, S, inject, rhs_in, i, f, s, cols.dr[c], (cols.first + c) * cols.width)
     block_barrier()
 '''
 
@@ -149,7 +158,7 @@ def block_text(schedule, layouts: dict, host_tables: dict | None = None, chain_s
             for key, first, count in schedule.tile_runs(launch):
                 groups = [schedule.groups[g] for g in range(first, first + count)]
                 body.append(_special_kernel(key, li, groups, T, chain_src, shapes))
-    head = ["import warp as wp", "", "from newton_branch.codegen.fronts import FrontTables, _add_source_matrix, _add_source_rhs",
+    head = ["import warp as wp", "", "from newton_branch.codegen.fronts import Columns, FrontTables, _add_source_matrix, _add_source_rhs",
             "from newton_branch.codegen.lanes import block_barrier", "",
             f"wp.set_module_options({_OPTIONS % schedule.threads})"]
     return "\n".join(head + body) + "\n"
@@ -158,10 +167,10 @@ def block_text(schedule, layouts: dict, host_tables: dict | None = None, chain_s
 def _dispatch(shapes, cls: str, ind: str) -> list[str]:
     """Run the link's class operator (``cls``: its index in ``shapes``; block-uniform, no divergence)."""
     if len(shapes) == 1:
-        return [f"{ind}_tile_up_{shapes[0][0]}_{shapes[0][1]}(work, flags, i, f, d0, r0, refactor)"]
+        return [f"{ind}_tile_up_{shapes[0][0]}_{shapes[0][1]}(work, flags, i, f, d0, r0, refactor, cols)"]
     lines = []
     for k, (ne, ns) in enumerate(shapes):
-        lines += [f"{ind}{'if' if k == 0 else 'elif'} {cls} == {k}:", f"{ind}    _tile_up_{ne}_{ns}(work, flags, i, f, d0, r0, refactor)"]
+        lines += [f"{ind}{'if' if k == 0 else 'elif'} {cls} == {k}:", f"{ind}    _tile_up_{ne}_{ns}(work, flags, i, f, d0, r0, refactor, cols)"]
     return lines
 
 
@@ -173,23 +182,24 @@ def _table_kernel(key, shapes) -> str:
 
 @wp.kernel
 def {name}(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
-        group_fronts: wp.array(dtype=wp.int32), first: int, refactor: int):
+        group_fronts: wp.array(dtype=wp.int32), first: int, refactor: int, cols: Columns):
     """Cooperative schedule, class ({ne}; {ns}): dim (B, fronts), a block per (instance, front)."""
     i, j = wp.tid()
     f = group_fronts[first + j]
-    _tile_up_{ne}_{ns}(work, flags, i, f, t.front_d[f], t.front_rhs[f], refactor)
+    _tile_up_{ne}_{ns}(work, flags, i, f, t.front_d[f], t.front_rhs[f], refactor, cols)
 '''
     lines = [f'''
 
 @wp.kernel
 def {name}({_CHAIN_ARGS}, chain_src: wp.array(dtype=wp.int32), front_class: wp.array(dtype=wp.int32),
-        group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32), first: int, refactor: int):
+        group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32), first: int, refactor: int,
+        cols: Columns):
     """Fused schedule: dim (B, chains), a block per (instance, chain) walks its links, children first."""
     i, j, lane = wp.tid()
     g = first + j
     for k in range(group_start[g], group_start[g + 1]):
         f = group_fronts[k]
-        _link({_LINK_PASS}, i, f, chain_src[f], lane, refactor)
+        _link({_LINK_PASS}, i, f, chain_src[f], lane, refactor, cols)
         d0 = t.front_d[f]
         r0 = t.front_rhs[f]''']
     lines += _dispatch(shapes, "front_class[f]", "        ")
@@ -208,11 +218,11 @@ def _special_kernel(key, launch: int, groups, T: dict, chain_src, shapes) -> str
         tag = f"_L{launch}_{key[0]}_{key[1]}"
         lines = ["", "", _literal(f"{tag}_F", fronts), _literal(f"{tag}_D", [T["front_d"][f] for f in fronts]),
                  _literal(f"{tag}_R", [T["front_rhs"][f] for f in fronts]), "", "",
-                 "@wp.kernel", f"def {name}(work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32), refactor: int):",
+                 "@wp.kernel", f"def {name}(work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32), refactor: int, cols: Columns):",
                  f'    """Cooperative schedule, launch {launch}, class {key}: dim (B, {len(fronts)}), this plan only."""',
                  "    i, j = wp.tid()",
                  f"    fs, ds, rs = {tag}_F, {tag}_D, {tag}_R",
-                 f"    _tile_up_{key[0]}_{key[1]}(work, flags, i, fs[j], ds[j], rs[j], refactor)"]
+                 f"    _tile_up_{key[0]}_{key[1]}(work, flags, i, fs[j], ds[j], rs[j], refactor, cols)"]
         return "\n".join(lines) + "\n"
     links = [f for chain in groups for f in chain]
     starts = [0]
@@ -224,13 +234,13 @@ def _special_kernel(key, launch: int, groups, T: dict, chain_src, shapes) -> str
              _literal(f"{tag}_D", [T["front_d"][f] for f in links]), _literal(f"{tag}_R", [T["front_rhs"][f] for f in links]),
              _literal(f"{tag}_M", [chain_src[f] for f in links]),
              _literal(f"{tag}_C", [cls[(T["front_ne"][f], T["front_ns"][f])] for f in links]), "", "",
-             "@wp.kernel", f"def {name}({_CHAIN_ARGS}, refactor: int):",
+             "@wp.kernel", f"def {name}({_CHAIN_ARGS}, refactor: int, cols: Columns):",
              f'    """Fused schedule, launch {launch}: dim (B, {len(groups)}), a block per (instance, chain), this plan only."""',
              "    i, j, lane = wp.tid()",
              f"    starts, fs, ds, rs, ms, cs = {tag}_START, {tag}_F, {tag}_D, {tag}_R, {tag}_M, {tag}_C",
              "    for k in range(starts[j], starts[j + 1]):",
              "        f = fs[k]",
-             f"        _link({_LINK_PASS}, i, f, ms[k], lane, refactor)",
+             f"        _link({_LINK_PASS}, i, f, ms[k], lane, refactor, cols)",
              "        d0 = ds[k]",
              "        r0 = rs[k]"]
     lines += _dispatch(shapes, "cs[k]", "        ")

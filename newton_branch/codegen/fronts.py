@@ -71,6 +71,20 @@ class FrontTables:
     has_x: wp.int32
 
 
+@wp.struct
+class Columns:
+    """The right-hand-side columns one sweep solves (``br.compile(rhs_tile=)``): column ``c < n`` keeps
+    its right-hand-side slabs ``dr[c]`` words and its solutions ``ds[c]`` words after column 0's (its
+    own slab of the workspace; ``dr[0] = ds[0] = 0``), and reads its injected ``A^T v`` from
+    ``(first + c) * width`` words into the instance's row of ``rhs_in``. The factors are shared."""
+
+    n: wp.int32
+    first: wp.int32
+    width: wp.int32
+    dr: wp.array(dtype=wp.int32)
+    ds: wp.array(dtype=wp.int32)
+
+
 @wp.func
 def _factor_matrix(t: FrontTables, X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
                    i: int, frame: int, k: int) -> wp.spatial_matrix:
@@ -130,9 +144,9 @@ def _zero_front(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, f: i
 
 
 @wp.func
-def _zero_rhs(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, f: int):
-    """The right-hand side ``[h; c]`` of front ``f`` set to zero."""
-    r0 = t.front_rhs[f]
+def _zero_rhs(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, f: int, dr: int):
+    """The right-hand side ``[h; c]`` of front ``f`` (in the column ``dr`` words on) set to zero."""
+    r0 = t.front_rhs[f] + dr
     for a in range(t.front_ne[f] + t.front_ns[f]):
         work[i, r0 + a] = 0.0
 
@@ -187,44 +201,47 @@ def _assemble_matrix(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.a
 
 @wp.func
 def _g(t: FrontTables, work: wp.array2d(dtype=wp.float32), inject: wp.array(dtype=wp.int32),
-       rhs_in: wp.array2d(dtype=wp.float32), i: int, s: int, r: int) -> float:
-    """Row ``r`` of source ``s``'s linear term, plus the response right-hand side injected into it."""
+       rhs_in: wp.array2d(dtype=wp.float32), i: int, s: int, r: int, dr: int, dv: int) -> float:
+    """Row ``r`` of source ``s``'s linear term, plus the response right-hand side injected into it, for
+    the column whose slabs are ``dr`` words on (a child's message lives there; a residual's ``J~^T r~``
+    is every column's) and whose injected values are ``dv`` words into ``rhs_in``'s row."""
     v = float(0.0)
     if t.src_g[s] >= 0:
-        v = work[i, t.src_g[s] + r]
+        v = work[i, t.src_g[s] + wp.where(t.src_kind[s] == SOURCE_MESSAGE, dr, 0) + r]
     if inject[s] >= 0:
-        v += rhs_in[i, inject[s] + r]
+        v += rhs_in[i, inject[s] + dv + r]
     return v
 
 
 @wp.func
 def _add_source_rhs(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
                     S: wp.array3d(dtype=wp.spatial_vector), inject: wp.array(dtype=wp.int32),
-                    rhs_in: wp.array2d(dtype=wp.float32), i: int, f: int, s: int):
-    """``[h; c] += E_s^T g_s`` for source ``s`` of front ``f``, with ``A^T v`` injected if it carries it."""
+                    rhs_in: wp.array2d(dtype=wp.float32), i: int, f: int, s: int, dr: int, dv: int):
+    """``[h; c] += E_s^T g_s`` for source ``s`` of front ``f``, with ``A^T v`` injected if it carries it
+    (one column: see ``_g``)."""
     if t.src_g[s] < 0 and inject[s] < 0:
         return
-    r0 = t.front_rhs[f]
+    r0 = t.front_rhs[f] + dr
     for ea in range(t.src_entry[s], t.src_entry[s + 1]):
         lo_a, rows_a, ka, col_a, chained_a, Ea = _entry(t, X, S, i, ea)
         for p in range(ka):
             acc = float(0.0)
             if chained_a:
                 for r in range(rows_a):
-                    acc += Ea[r, p] * _g(t, work, inject, rhs_in, i, s, lo_a + r)
+                    acc += Ea[r, p] * _g(t, work, inject, rhs_in, i, s, lo_a + r, dr, dv)
             else:
-                acc = _g(t, work, inject, rhs_in, i, s, lo_a + p)
+                acc = _g(t, work, inject, rhs_in, i, s, lo_a + p, dr, dv)
             _add_rhs(work, i, r0, col_a + p, acc)
 
 
 @wp.func
 def _assemble_rhs(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
                   S: wp.array3d(dtype=wp.spatial_vector), inject: wp.array(dtype=wp.int32),
-                  rhs_in: wp.array2d(dtype=wp.float32), i: int, f: int):
-    """``[h; c] = sum_s E_s^T g_s`` (eq. 3), with ``A^T v`` injected into the sources that carry it."""
-    _zero_rhs(t, work, i, f)
+                  rhs_in: wp.array2d(dtype=wp.float32), i: int, f: int, dr: int, dv: int):
+    """``[h; c] = sum_s E_s^T g_s`` (eq. 3), with ``A^T v`` injected into the sources that carry it (one column)."""
+    _zero_rhs(t, work, i, f, dr)
     for s in range(t.front_src[f], t.front_src[f + 1]):
-        _add_source_rhs(t, work, X, S, inject, rhs_in, i, f, s)
+        _add_source_rhs(t, work, X, S, inject, rhs_in, i, f, s, dr, dv)
 
 
 @wp.func
@@ -294,13 +311,13 @@ def _factor(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2
 
 
 @wp.func
-def _up(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, f: int):
-    """Upward sweep (eq. 5): ``y = L^-1 h``, ``m_f = c - Z^T y`` in place over ``[h; c]``."""
+def _up(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, f: int, dr: int):
+    """Upward sweep (eq. 5): ``y = L^-1 h``, ``m_f = c - Z^T y`` in place over ``[h; c]`` (the column ``dr`` words on)."""
     ne = t.front_ne[f]
     ns = t.front_ns[f]
     d0 = t.front_d[f]
     g0 = d0 + ne * ne
-    r0 = t.front_rhs[f]
+    r0 = t.front_rhs[f] + dr
     for r in range(ne):
         v = work[i, r0 + r]
         for k in range(r):
@@ -314,28 +331,30 @@ def _up(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, f: int):
 
 
 @wp.func
-def _separator_value(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, k: int) -> float:
+def _separator_value(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, k: int, ds: int) -> float:
     o = t.sep_off[k]
     if o < 0:
         return 0.0
-    return work[i, o]
+    return work[i, o + ds]
 
 
 @wp.func
 def _down(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
-          S: wp.array3d(dtype=wp.spatial_vector), i: int, f: int):
+          S: wp.array3d(dtype=wp.spatial_vector), i: int, f: int, dr: int, ds: int):
+    """Downward sweep (eq. 6) of one column (slabs ``dr``, solutions ``ds`` words on): ``e = -L^-T (y + Z s)``
+    and the front's twist recoveries ``x = X x_parent + S u``."""
     ne = t.front_ne[f]
     ns = t.front_ns[f]
     d0 = t.front_d[f]
     g0 = d0 + ne * ne
-    r0 = t.front_rhs[f]
-    sol = t.front_sol[f]
+    r0 = t.front_rhs[f] + dr
+    sol = t.front_sol[f] + ds
     s0 = t.front_sep[f]
     # t = y + Z s, then e = -L^-T t (back substitution), written to the solution of V
     for r in range(ne):
         v = work[i, r0 + r]
         for c in range(ns):
-            v += work[i, g0 + r * ns + c] * _separator_value(t, work, i, s0 + c)
+            v += work[i, g0 + r * ns + c] * _separator_value(t, work, i, s0 + c, ds)
         work[i, sol + r] = v
     for jj in range(ne):
         j = ne - 1 - jj
@@ -354,7 +373,7 @@ def _down(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtyp
         if p >= 0:
             xp = wp.spatial_vector()
             for r in range(6):
-                xp[r] = work[i, p + r]
+                xp[r] = work[i, p + ds + r]
             if t.has_x != 0:
                 x = X[i, frame, b] * xp
             else:
@@ -362,21 +381,32 @@ def _down(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtyp
         u = t.rec_tangent[k]
         if u >= 0:
             for j in range(t.rec_d[k]):
-                x = x + S[i, frame, t.rec_dof[k] + j] * work[i, u + j]
+                x = x + S[i, frame, t.rec_dof[k] + j] * work[i, u + ds + j]
         for r in range(6):
-            work[i, t.rec_twist[k] + r] = x[r]
+            work[i, t.rec_twist[k] + ds + r] = x[r]
 
 
 @wp.func
 def _front_up(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
               X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
-              inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32), i: int, f: int, refactor: int):
+              inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32), i: int, f: int, refactor: int,
+              cols: Columns):
+    """Front ``f`` up: assembled and factored (if ``refactor``), then each column's right-hand side
+    assembled and swept up through the factors."""
     if refactor != 0:
         _assemble_matrix(t, work, X, S, i, f)
-    _assemble_rhs(t, work, X, S, inject, rhs_in, i, f)
-    if refactor != 0:
         _factor(t, work, flags, i, f)
-    _up(t, work, i, f)
+    for c in range(cols.n):
+        _assemble_rhs(t, work, X, S, inject, rhs_in, i, f, cols.dr[c], (cols.first + c) * cols.width)
+        _up(t, work, i, f, cols.dr[c])
+
+
+@wp.func
+def _front_down(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
+                S: wp.array3d(dtype=wp.spatial_vector), i: int, f: int, cols: Columns):
+    """Front ``f`` down, column by column (see ``_down``)."""
+    for c in range(cols.n):
+        _down(t, work, X, S, i, f, cols.dr[c], cols.ds[c])
 
 
 @wp.func
@@ -392,58 +422,64 @@ def up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.arra
               X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
               inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
               group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
-              first_group: int, refactor: int):
+              first_group: int, refactor: int, cols: Columns):
     """Upward phase of the launch's groups ``first_group ..`` (``dim = B x groups``): assemble and factor every front (if
-    ``refactor``; else keep its factors), assemble its right-hand side and sweep up."""
+    ``refactor``; else keep its factors), assemble its right-hand sides and sweep up."""
     i, g = _worker(wp.tid(), work.shape[0], first_group)
     for k in range(group_start[g], group_start[g + 1]):
-        _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor)
+        _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor, cols)
 
 
 @wp.kernel
 def down_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32),
                 X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
                 group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
-                first_group: int):
+                first_group: int, cols: Columns):
     """Downward sweep and recoveries of the groups' fronts, parents first."""
     i, g = _worker(wp.tid(), work.shape[0], first_group)
     start = group_start[g]
     end = group_start[g + 1]
     for kk in range(end - start):
-        _down(t, work, X, S, i, group_fronts[end - 1 - kk])
+        _front_down(t, work, X, S, i, group_fronts[end - 1 - kk], cols)
 
 
 @wp.kernel
 def fused_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
                  X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
                  inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
-                 group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32), refactor: int):
+                 group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32), refactor: int,
+                 cols: Columns):
     """Serial schedule: one thread per instance runs every front up (factoring if ``refactor``), then down."""
     i = wp.tid()
     start = group_start[0]
     end = group_start[1]
     for k in range(start, end):
-        _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor)
+        _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor, cols)
     for kk in range(end - start):
-        _down(t, work, X, S, i, group_fronts[end - 1 - kk])
+        _front_down(t, work, X, S, i, group_fronts[end - 1 - kk], cols)
 
 
 @wp.kernel
 def gather_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
                   S: wp.array3d(dtype=wp.spatial_vector), inject: wp.array(dtype=wp.int32),
                   rhs_in: wp.array2d(dtype=wp.float32), group_start: wp.array(dtype=wp.int32),
-                  group_fronts: wp.array(dtype=wp.int32), skip: wp.array(dtype=wp.int32), first_group: int, refactor: int):
+                  group_fronts: wp.array(dtype=wp.int32), skip: wp.array(dtype=wp.int32), first_group: int, refactor: int,
+                  cols: Columns):
     """BLOCK schedules' gather (``dim = B x groups``): assemble every front of the launch's groups from
-    its sources (eq. 3; the matrix only if ``refactor``), except the sources with ``skip[s] != 0``:
-    the in-chain messages of ``Schedule.fused``, which its block adds once the previous link is factored."""
+    its sources (eq. 3; the matrix only if ``refactor``; every column's right-hand side), except the
+    sources with ``skip[s] != 0``: the in-chain messages of ``Schedule.fused``, which its block adds
+    once the previous link is factored."""
     i, g = _worker(wp.tid(), work.shape[0], first_group)
     for k in range(group_start[g], group_start[g + 1]):
         f = group_fronts[k]
         if refactor != 0:
             _zero_front(t, work, i, f)
-        _zero_rhs(t, work, i, f)
-        for s in range(t.front_src[f], t.front_src[f + 1]):
-            if skip[s] == 0:
-                if refactor != 0:
+            for s in range(t.front_src[f], t.front_src[f + 1]):
+                if skip[s] == 0:
                     _add_source_matrix(t, work, X, S, i, f, s)
-                _add_source_rhs(t, work, X, S, inject, rhs_in, i, f, s)
+        for c in range(cols.n):
+            dr = cols.dr[c]
+            _zero_rhs(t, work, i, f, dr)
+            for s in range(t.front_src[f], t.front_src[f + 1]):
+                if skip[s] == 0:
+                    _add_source_rhs(t, work, X, S, inject, rhs_in, i, f, s, dr, (cols.first + c) * cols.width)

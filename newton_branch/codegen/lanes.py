@@ -23,7 +23,7 @@ from __future__ import annotations
 import warp as wp
 
 from ..schedule import MAX_BLOCK_DIM
-from .fronts import FrontTables, _down, _front_up
+from .fronts import Columns, FrontTables, _front_down, _front_up
 
 wp.set_module_options({"enable_backward": False})
 
@@ -50,23 +50,24 @@ def _level_up(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.arra
               X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
               inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
               level_start: wp.array(dtype=wp.int32), group_start: wp.array(dtype=wp.int32),
-              group_fronts: wp.array(dtype=wp.int32), level: int, i: int, j: int, refactor: int):
+              group_fronts: wp.array(dtype=wp.int32), level: int, i: int, j: int, refactor: int, cols: Columns):
     g = level_start[level] + j
     if j >= 0 and g < level_start[level + 1]:
         for kk in range(group_start[g], group_start[g + 1]):
-            _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[kk], refactor)
+            _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[kk], refactor, cols)
 
 
 @wp.func
 def _level_down(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
                 S: wp.array3d(dtype=wp.spatial_vector), level_start: wp.array(dtype=wp.int32),
-                group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32), level: int, i: int, j: int):
+                group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32), level: int, i: int, j: int,
+                cols: Columns):
     g = level_start[level] + j
     if j >= 0 and g < level_start[level + 1]:
         start = group_start[g]
         end = group_start[g + 1]
         for kk in range(end - start):
-            _down(t, work, X, S, i, group_fronts[end - 1 - kk])
+            _front_down(t, work, X, S, i, group_fronts[end - 1 - kk], cols)
 
 
 @wp.kernel(launch_bounds=MAX_BLOCK_DIM)
@@ -74,16 +75,17 @@ def lanes_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.a
                  X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
                  inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
                  level_start: wp.array(dtype=wp.int32), group_start: wp.array(dtype=wp.int32),
-                 group_fronts: wp.array(dtype=wp.int32), k: int, block: int, refactor: int):
+                 group_fronts: wp.array(dtype=wp.int32), k: int, block: int, refactor: int,
+                 cols: Columns):
     """Instance blocks (CUDA, ``dim = blocks x block`` at ``block_dim = block``): every level up
     (factoring if ``refactor``), then every level down, a barrier after each."""
     i, j = lane_work(wp.tid(), k, block, work.shape[0])
     n_levels = level_start.shape[0] - 1
     for level in range(n_levels):
-        _level_up(t, work, flags, X, S, inject, rhs_in, level_start, group_start, group_fronts, level, i, j, refactor)
+        _level_up(t, work, flags, X, S, inject, rhs_in, level_start, group_start, group_fronts, level, i, j, refactor, cols)
         block_barrier()
     for ll in range(n_levels):
-        _level_down(t, work, X, S, level_start, group_start, group_fronts, n_levels - 1 - ll, i, j)
+        _level_down(t, work, X, S, level_start, group_start, group_fronts, n_levels - 1 - ll, i, j, cols)
         block_barrier()
 
 
@@ -92,15 +94,16 @@ def lanes_kernel_sequential(t: FrontTables, work: wp.array2d(dtype=wp.float32), 
                             X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
                             inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
                             level_start: wp.array(dtype=wp.int32), group_start: wp.array(dtype=wp.int32),
-                            group_fronts: wp.array(dtype=wp.int32), k: int, block: int, refactor: int):
+                            group_fronts: wp.array(dtype=wp.int32), k: int, block: int, refactor: int,
+                            cols: Columns):
     """``lanes_kernel`` on the CPU (``dim = blocks``): the lanes of each level in order."""
     b = wp.tid()
     n_levels = level_start.shape[0] - 1
     for level in range(n_levels):
         for lane in range(block):
             i, j = lane_work(b * block + lane, k, block, work.shape[0])
-            _level_up(t, work, flags, X, S, inject, rhs_in, level_start, group_start, group_fronts, level, i, j, refactor)
+            _level_up(t, work, flags, X, S, inject, rhs_in, level_start, group_start, group_fronts, level, i, j, refactor, cols)
     for ll in range(n_levels):
         for lane in range(block):
             i, j = lane_work(b * block + lane, k, block, work.shape[0])
-            _level_down(t, work, X, S, level_start, group_start, group_fronts, n_levels - 1 - ll, i, j)
+            _level_down(t, work, X, S, level_start, group_start, group_fronts, n_levels - 1 - ll, i, j, cols)
