@@ -374,7 +374,6 @@ class Solver:
         return self.flags.numpy().astype(bool)
 
     def report(self) -> dict:
-        ws = self.workspace
         return {
             "plan": self.plan.report().as_dict(),
             **self.schedule.report(cpu=self.device.is_cpu, shared_memory_budget=self.shared_memory_budget),
