@@ -675,14 +675,15 @@ def test_dofs_only_solves_over_frames(order):
 
 def test_dof_rows_solve_is_capturable_and_one_column():
     """After one eager call the DofRows solve records into a graph (no allocation, no host read);
-    replaying it reads the caller's new values and counts. K = 1 writes from the workspace itself."""
+    replaying it reads the caller's new values and counts. K = 1 writes from the workspace itself; the
+    specialised cooperative solver sweeps its columns in tiles of 2 + 1."""
     rng = np.random.default_rng()
     robot = br.Articulation(parent=(-1, 0, 1, 0), dof_width=(6, 1, 3, 1))
     B, R, n = 3, 4, robot.n_dofs
     prob, u, _ = inertia_problem(robot, B, None, rng)
     plan = br.plan(prob, br.order.dense(u))
-    for K in (1, 3):
-        solver = compile_variant(plan, "serial", True, columns=3, resolve=False)
+    for K, kind, specialize, rhs_tile in ((1, "serial", True, 1), (3, "serial", True, 1), (3, "cooperative", True, 2)):
+        solver = compile_variant(plan, kind, specialize, columns=3, resolve=False, rhs_tile=rhs_tile)
         J = wp.array(rng.standard_normal((B, R, n)).astype(np.float32), device=DEVICE)
         rows_np, active_np = random_dof_rows(B, K, R, rng)
         rows, active = wp.array(rows_np, device=DEVICE), wp.array(active_np, device=DEVICE)
