@@ -92,8 +92,21 @@ def modules_of_rows(robots, configs, robots_dir: str, batch: int) -> dict:
                                                 iterations=bench_ik.ITERATIONS, **opts)
                 q = wp.array(q_nom, dtype=wp.float32, device="cpu")
                 ms.step(q, wp.zeros_like(q))
+            if solver == "branch":
+                record_lanes_block(found, ms._impl.solver)
             print(f"{name} {config}: {len(found) - before} new modules", flush=True)
     return found
+
+
+def record_lanes_block(found: dict, solver) -> None:
+    """The table-driven LANES module at the block size CUDA launches it at (``k x width`` of the
+    solver's schedule), where the CPU recording saw it at Warp's default."""
+    from newton_branch.codegen import lanes
+
+    module = lanes.lanes_kernel.module
+    found.pop((id(module), DEFAULT_BLOCK_DIM), None)
+    if solver.schedule.worker == "LANES" and not solver.specialized:
+        found[id(module), solver.schedule.block_dim] = module
 
 
 def modules_of_solve_map(robots, schedules, robots_dir: str) -> dict:
@@ -102,7 +115,6 @@ def modules_of_solve_map(robots, schedules, robots_dir: str) -> dict:
     from newton_branch.adapters.robots import load_robot
 
     import newton_branch as br
-    from newton_branch.codegen import lanes
 
     found = {}
     for name in robots:
@@ -119,9 +131,7 @@ def modules_of_solve_map(robots, schedules, robots_dir: str) -> dict:
                     solver = br.compile(plan, sched, device="cpu", specialize=specialize)
                     solver.linearize()
                     solver.step().dofs(u, out=out)
-                found.pop((id(lanes.lanes_kernel.module), DEFAULT_BLOCK_DIM), None)  # CUDA launches it at the LANES block:
-                if sched.worker == "LANES" and not specialize:
-                    found[id(lanes.lanes_kernel.module), sched.block_dim] = lanes.lanes_kernel.module
+                record_lanes_block(found, solver)
                 print(f"{name} {plan_name}/{schedule}: {len(found) - before} new modules", flush=True)
     return found
 
