@@ -123,10 +123,9 @@ class Solver:
         # BLOCK schedules launch their tiles at their own block and the THREAD gather and down kernels at the fronts'
         self._lanes = schedule.worker == "LANES"
         self._tiles = schedule.worker == "BLOCK"
-        self._front_block_dim = schedule.report(cpu=self.device.is_cpu)["block_dim"]
-        self._tile_block_dim = self._front_block_dim
-        if self._tiles:
-            self._front_block_dim = 1 if self.device.is_cpu else FRONT_BLOCK_DIM
+        cpu = self.device.is_cpu
+        self._front_block_dim = 1 if cpu else (schedule.block_dim if self._lanes else FRONT_BLOCK_DIM)
+        self._tile_block_dim = (1 if cpu else schedule.block_dim) if self._tiles else None
         self.shared_memory_budget = self._budget(shared_memory_budget) if self._tiles else None
         self._tile_layouts = schedule.tile_layouts(self.shared_memory_budget) if self._tiles else {}
         sym = plan.symbolic
@@ -256,8 +255,8 @@ class Solver:
                 ``-1``). Default: all ``K``. Every column is still swept (the count is not read on
                 the host), inactive ones with ``v_c = 0``.
             columns: Right-hand sides per instance, at most the ``columns`` the solver was compiled
-                with (default 1; with a ``DofRows`` ``rhs``: its ``K``, which it must equal). Each
-                column is one upward and downward sweep over the stored factors.
+                with (default 1; with a ``DofRows`` ``rhs``: its ``K``, which it must equal). Every
+                ``rhs_tile`` of them take one upward and downward sweep over the stored factors.
 
         Returns:
             A ``Step``; for ``columns > 1`` its reads have a column axis after the instance axis.
@@ -282,13 +281,13 @@ class Solver:
             if rhs_in.shape[0] != self.B:
                 raise ValueError(f"Solver.solve: rhs must hold {columns} x {width} values for each of the {self.B} instances")
         n = self.workspace.words - self.workspace.solution
-        if self._special is not None and not self._tiles:  # specialised serial / instance_blocks: a column per sweep
-            tiles = [(c, 1, self._injection(on, c * width)[0], None) for c in range(columns)]
-        else:  # rhs_tile columns per sweep, column c's injected values (first + c) * width words into a row
-            inject = self._injection(on, 0)[0]
-            tiles = [(c0, min(self.rhs_tile, columns - c0), inject, self._columns(min(self.rhs_tile, columns - c0), c0, width))
-                     for c0 in range(0, columns, self.rhs_tile)]
-        for c0, k, inject, cols in tiles:
+        one_column = self._special is not None and not self._tiles  # specialised serial / instance_blocks kernels
+        for c0 in range(0, columns, 1 if one_column else self.rhs_tile):
+            if one_column:  # column c0's injected values start c0 * width words into a row
+                k, inject, cols = 1, self._injection(on, c0 * width)[0], None
+            else:  # column c of the sweep reads its values (c0 + c) * width words into a row
+                k = min(self.rhs_tile, columns - c0)
+                inject, cols = self._injection(on, 0)[0], self._columns(k, c0, width)
             if self.schedule.one_launch:
                 self._fused(inject, rhs_in, refactor=False, cols=cols)
             else:
