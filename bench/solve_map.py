@@ -131,6 +131,8 @@ def make_problem(robot, B: int, device, seed: int = 0, frames: int | None = None
 
 
 def oracle_error(solver, u, got: np.ndarray, instances) -> float:
+    """The largest relative error (max-norm) of the step ``got[i]`` (``(n_dofs,)``, or ``(T, n_dofs)``
+    with frames) against the float64 oracle's, over ``instances``."""
     from newton_branch import oracle
 
     sym = solver.plan.symbolic
@@ -139,11 +141,13 @@ def oracle_error(solver, u, got: np.ndarray, instances) -> float:
     for i in instances:
         d = oracle.of_solver(solver, i)
         z = d.step()
-        want = np.zeros(robot.n_dofs)
-        for b in range(robot.n_bodies):
-            if robot.dof_width[b]:
-                s0 = robot.dof_start[b]
-                want[s0 : s0 + robot.dof_width[b]] = d.block(z, sym.block_id(u, b, 0))
+        want = np.zeros((u.n_frames, robot.n_dofs))  # frame-major, as Step.dofs
+        for t in range(u.n_frames):
+            for b in range(robot.n_bodies):
+                if robot.dof_width[b]:
+                    s0 = robot.dof_start[b]
+                    want[t, s0 : s0 + robot.dof_width[b]] = d.block(z, sym.block_id(u, b, t))
+        want = want.reshape(np.shape(got[i]))
         worst = max(worst, float(np.abs(got[i] - want).max() / max(np.abs(want).max(), 1e-12)))
     return worst
 

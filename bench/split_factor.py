@@ -29,7 +29,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
-from solve_map import ROBOTS, machine_info, make_problem
+from solve_map import ROBOTS, machine_info, make_problem, oracle_error
 
 
 def trajectory_problem(robot, B: int, T: int, device, seed: int = 0):
@@ -40,25 +40,6 @@ def trajectory_problem(robot, B: int, T: int, device, seed: int = 0):
     prob, u, out = make_problem(robot, B, device, seed=seed, frames=T)
     prob.add(smooth, a=u.dofs[:, :-1], b=u.dofs[:, 1:], inv_dt=30.0, weight=0.05)
     return prob, u, out
-
-
-def oracle_error(solver, u, got: np.ndarray, instances) -> float:
-    from newton_branch import oracle
-
-    sym = solver.plan.symbolic
-    robot = u.robot
-    worst = 0.0
-    for i in instances:
-        d = oracle.of_solver(solver, i)
-        z = d.step()
-        want = np.zeros((u.frames, robot.n_dofs))
-        for t in range(u.frames):
-            for b in range(robot.n_bodies):
-                if robot.dof_width[b]:
-                    s0 = robot.dof_start[b]
-                    want[t, s0 : s0 + robot.dof_width[b]] = d.block(z, sym.block_id(u, b, t))
-        worst = max(worst, float(np.abs(got[i] - want).max() / max(np.abs(want).max(), 1e-12)))
-    return worst
 
 
 def row(robot, B: int, T: int, kind: str, specialize: bool, budget, device, check: int) -> dict:
