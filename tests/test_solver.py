@@ -130,11 +130,16 @@ def run_poisoned(solver, u, decrement=None):
     return got
 
 
-def assert_normwise(got, want, what: str, H, tol: float = 1e-4):
+FLOAT32_EPS = float(np.finfo(np.float32).eps)
+
+
+def assert_normwise(got, want, what: str, H, tol: float = 1e-4, cond: float | None = None):
     """``max|got - want| / max|want| < tol``: the oracle comparison's relative error (float32 solves
-    lose about cond(H) * 6e-8 of that norm, so single elements near zero are not held to it)."""
+    lose about cond(H) * 6e-8 of that norm, so single elements near zero are not held to it). ``cond``
+    (cond(H)) is computed from ``H`` when not given."""
     err = np.abs(np.asarray(got) - want).max() / max(np.abs(want).max(), 1e-12)
-    assert err < tol, f"{what}: relative error {err:.3g} (cond(H) {np.linalg.cond(H):.3g})"
+    cond = np.linalg.cond(H) if cond is None else cond
+    assert err < tol, f"{what}: relative error {err:.3g} (tolerance {tol:.3g}, cond(H) {cond:.3g})"
 
 
 def check_against_oracle(prob, u, a, damping, order, variants=VARIANTS, **options):
@@ -154,15 +159,16 @@ def check_against_oracle(prob, u, a, damping, order, variants=VARIANTS, **option
         for i, w in enumerate(want):
             assert w is not None, f"oracle H not positive definite (cond {conds[i]:.3g})"
             assert np.all(np.isfinite(got[i])), f"{kind}: unwritten or non-finite output"
-            err = np.abs(got[i] - w).max() / max(np.abs(w).max(), 1e-12)
-            assert err < 1e-4, f"{order.describe()} / {kind} (specialize={specialize}): relative error {err:.3g} (cond(H) {conds[i]:.3g})"
+            assert_normwise(got[i], w, f"{order.describe()} / {kind} (specialize={specialize})", None, cond=conds[i])
             assert not flags[i].any()
             assert abs(dec[i] - want_decs[i]) <= 1e-4 * want_decs[i] + 1e-7, (  # g^T H^-1 g = |L^-1 g|^2
                 f"{kind} (specialize={specialize}): decrement {dec[i]:.6g}, oracle {want_decs[i]:.6g}")
         results[kind, specialize] = got
     base = results[variants[0]]
     for key in variants[1:]:  # schedules and variants agree with each other to float32 rounding
-        np.testing.assert_allclose(results[key], base, rtol=1e-5, atol=1e-5 * np.abs(base).max(), err_msg=str(key))
+        for i, cond in enumerate(conds):
+            assert_normwise(results[key][i], base[i], f"{key} against {variants[0]}, instance {i}", None,
+                            tol=1e-5 + FLOAT32_EPS * cond, cond=cond)
     return solvers
 
 
