@@ -1150,6 +1150,52 @@ def matched_accuracy(ours: dict, reference: dict, cost: float | None = None, ref
     return True, "every quality metric within the gate"
 
 
+# a cost difference that matters problem by problem: that of one residual of the gate's 1 mm (0.5 r^2 at unit
+# weight); converged problems differ by float32 rounding far below it
+COST_ALLOWANCE = 0.5 * GATE_ABSOLUTE["position_max"] ** 2
+
+
+def compare_problems(ours: dict, reference: dict, costs=None, reference_costs=None) -> dict:
+    """Problem by problem, where two solvers' solutions of the same targets differ beyond the gate's
+    allowances: the gate judges a cell by its totals and its single worst problem, so this says whether
+    a failed gate is one problem or many, and which way the rest lean.
+
+    ``ours``/``reference``: ``ik_metrics`` of the same ``n`` problems; ``costs``/``reference_costs``:
+    their best costs ``(n,)`` (optional). Returns ``problems`` (n); ``worse``/``better``: problems whose
+    position error (largest over the end-effectors) [m], rotation error [rad] or joint-limit violation
+    exceeds the other solver's by more than 0.2% plus the gate's absolute allowance (1 mm, 1e-3 rad,
+    1e-5); ``cost_worse``/``cost_better``: problems whose best cost exceeds the other's by more than
+    0.2% and by more than ``COST_ALLOWANCE`` (with costs); ``worst_problem``: the problem where ``ours`` trails most in position error [m]
+    and ``worst_position_excess`` that excess.
+    """
+    def per_problem(m, key):
+        e = m.get(f"{key}_error")
+        return None if e is None else np.asarray(e, np.float64).reshape(len(m["success"]), -1).max(axis=1)
+
+    n = len(ours["success"])
+    if len(reference["success"]) != n:
+        raise ValueError(f"compare_problems: {n} problems against {len(reference['success'])} in the reference")
+    worse = np.zeros(n, bool)
+    better = np.zeros(n, bool)
+    pairs = [(per_problem(ours, "position"), per_problem(reference, "position"), GATE_ABSOLUTE["position_max"]),
+             (per_problem(ours, "rotation"), per_problem(reference, "rotation"), GATE_ABSOLUTE["rotation_max"]),
+             (np.asarray(ours["limit_violation"], np.float64), np.asarray(reference["limit_violation"], np.float64), GATE_ABSOLUTE["limit_max"])]
+    for a, b, tol in pairs:
+        if a is None or b is None:
+            continue
+        worse |= a > b * (1.0 + GATE_RELATIVE) + tol
+        better |= b > a * (1.0 + GATE_RELATIVE) + tol
+    pos, ref_pos = pairs[0][0], pairs[0][1]
+    excess = pos - ref_pos
+    out = {"problems": n, "worse": int(worse.sum()), "better": int(better.sum()),
+           "worst_problem": int(np.argmax(excess)), "worst_position_excess": float(excess.max())}
+    if costs is not None and reference_costs is not None:
+        c, rc = np.asarray(costs, np.float64), np.asarray(reference_costs, np.float64)
+        out["cost_worse"] = int(np.sum(c > rc * (1.0 + GATE_RELATIVE) + COST_ALLOWANCE))
+        out["cost_better"] = int(np.sum(rc > c * (1.0 + GATE_RELATIVE) + COST_ALLOWANCE))
+    return out
+
+
 def _qmul(a, b):
     ax, ay, az, aw = np.moveaxis(a, -1, 0)
     bx, by, bz, bw = np.moveaxis(b, -1, 0)

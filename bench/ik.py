@@ -415,16 +415,27 @@ def pk_row(cell: dict, args, starts: np.ndarray) -> tuple[dict, dict]:
 # -- the run ---------------------------------------------------------------------------------------
 
 
-def gate(row_metrics, ref_metrics, cost, ref_cost) -> dict:
+def gate(row_metrics, ref_metrics, costs=None, ref_costs=None) -> dict:
+    """The matched-accuracy gate of a row against native of its cell (totals of the best costs ``(B,)``
+    when given), with the problem-by-problem comparison (``adapters.ik.compare_problems``) under
+    ``per_problem``: whether a failed gate is one problem or many."""
     from newton_branch.adapters import ik
 
-    passed, reason = ik.matched_accuracy(row_metrics, ref_metrics, cost, ref_cost)
-    return {"passed": bool(passed), "reason": reason}
+    total = None if costs is None else float(np.sum(costs, dtype=np.float64))
+    ref_total = None if ref_costs is None else float(np.sum(ref_costs, dtype=np.float64))
+    passed, reason = ik.matched_accuracy(row_metrics, ref_metrics, total, ref_total)
+    return {"passed": bool(passed), "reason": reason, "per_problem": ik.compare_problems(row_metrics, ref_metrics, costs, ref_costs)}
+
+
+def _per_problem(g: dict) -> str:
+    """`` (worse than native on k of n problems, better on j)`` from a gate entry, or ``""``."""
+    pp = g.get("per_problem")
+    return f" (worse than native on {pp['worse']} of {pp['problems']} problems, better on {pp['better']})" if pp else ""
 
 
 def _fmt(row: dict) -> str:
     g = row.get("gate", {})
-    verdict = "ref" if row["solver"] == "native" else ("ok" if g.get("passed") else "GATE FAILED")
+    verdict = "ref" if row["solver"] == "native" else ("ok" if g.get("passed") else "GATE FAILED" + _per_problem(g))
     if row.get("error"):
         return f"{row['robot']:9s} B={row['B']:6d} {row['config']:24s} ERROR {row['error'][:160]}"
     m = row.get("metrics", {})
@@ -529,7 +540,6 @@ def run(args) -> dict:
                 add(row)
                 _cleanup(args)
                 continue
-            ref_cost = float(np.sum(ref_costs, dtype=np.float64))
             ref.update(robot=name, metrics=summarize_metrics(ref_m, ref_costs), gate={"passed": True, "reason": "reference (native of the cell)"})
             add(ref)
             _cleanup(args)
@@ -540,7 +550,7 @@ def run(args) -> dict:
                 try:
                     row, m, costs, _ = warp_row(cell, "branch", config, args, device)
                     row.update(robot=name, metrics=summarize_metrics(m, costs),
-                               gate=gate(m, ref_m, float(np.sum(costs, dtype=np.float64)), ref_cost))
+                               gate=gate(m, ref_m, costs, ref_costs))
                 except Exception as exc:  # noqa: BLE001
                     row = {"robot": name, "solver": "branch", "config": config, "B": B, "error": f"{type(exc).__name__}: {exc}",
                            "gate": {"passed": False, "reason": "error"}}
@@ -618,7 +628,8 @@ def summarize(result: dict) -> dict:
         c["warm_s"] = statistics.median(c["warm_s"]) if c["warm_s"] else None
         c["cold_B"] = c["cold_B"][0] if c["cold_B"] else None
     result["winners"], result["ratios"], result["compile"] = winners, ratios, compile_
-    result["gate_failures"] = [f"{r['robot']}/{r['B']}/{r['config']}: {r['gate']['reason']}" for r in rows if not r["gate"]["passed"]]
+    result["gate_failures"] = [f"{r['robot']}/{r['B']}/{r['config']}: {r['gate']['reason']}{_per_problem(r['gate'])}"
+                               for r in rows if not r["gate"]["passed"]]
     return result
 
 

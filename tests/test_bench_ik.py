@@ -43,6 +43,9 @@ def test_smoke_run_writes_json_and_png(tmp_path):
     assert {(r["B"], r["config"]) for r in rows} == {(B, c) for B in (1, 2) for c in ("native", "tree/serial")}
     for row in rows:
         assert isinstance(row["gate"]["passed"], bool) and row["gate"]["reason"], row
+        if row["solver"] == "branch":  # the problem-by-problem comparison with native of the cell
+            pp = row["gate"]["per_problem"]
+            assert pp["problems"] == row["B"] and 0 <= pp["worse"] <= row["B"] and 0 <= pp["cost_worse"] <= row["B"], pp
         assert not row.get("error"), row["error"]
         assert row["ms"] > 0 and row["replays"] == 2 and row["timing"] == "eager"
         assert row["compile_state"] in ("cold", "warm")
