@@ -735,10 +735,16 @@ class GateRow:
 
 
 def gate(branch: RunResult, native: RunResult) -> tuple[bool, str]:
-    """``adapters.ik.matched_accuracy`` of ``branch`` against ``native`` (metrics and total cost)."""
-    from .ik import matched_accuracy
+    """``adapters.ik.matched_accuracy`` of ``branch`` against ``native`` (metrics and total cost); a
+    failed verdict also says on how many problems branch trails and leads (``compare_problems``)."""
+    from .ik import compare_problems, matched_accuracy
 
-    return matched_accuracy(branch.metrics, native.metrics, float(branch.costs.sum()), float(native.costs.sum()))
+    passed, reason = matched_accuracy(branch.metrics, native.metrics, float(branch.costs.sum()), float(native.costs.sum()))
+    if not passed:
+        pp = compare_problems(branch.metrics, native.metrics, branch.costs, native.costs)
+        reason += (f" (worse than native on {pp['worse']} of {pp['problems']} problems, better on {pp['better']};"
+                   f" worst: problem {pp['worst_problem']})")
+    return passed, reason
 
 
 def format_table(rows: Sequence[GateRow]) -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -197,6 +198,8 @@ def test_regress_fails_on_a_solver_that_returns_the_start(capsys, tmp_path):
     assert rc == 1
     row = next(line for line in out.splitlines() if line.startswith("a_quad"))
     assert "FAIL" in row and "position_max" in row
+    worse, problems = map(int, re.search(r"worse than native on (\d+) of (\d+) problems", row).groups())
+    assert 0 < worse <= problems  # the start pose trails native's solutions problem by problem
     err_row = next(line for line in out.splitlines() if line.startswith("b_bad"))
     assert "ERROR" in err_row and "no_such_link" in err_row
     assert "0/2 scenes pass" in out and "FAILED: a_quad, b_bad" in out
