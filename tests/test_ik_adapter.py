@@ -46,10 +46,14 @@ def _targets(model, links, q):
     return pose[..., :3].copy(), pose[..., 3:].copy()
 
 
-def _gate(model, links, pos, rot, ours, ref):
-    m_ours = ik.ik_metrics(model, ours.joint_q, links, pos, rot)
-    m_ref = ik.ik_metrics(model, ref.joint_q, links, pos, rot)
-    passed, why = ik.matched_accuracy(m_ours, m_ref, float(ours.costs.sum()), float(ref.costs.sum()))
+def _gate(model, links, pos, rot, ours, ref, rows=None):
+    """The matched-accuracy gate of ``ours`` against ``ref`` (``IKResult``s), on the problems ``rows``
+    (a boolean mask; default all): ``(passed, reason, metrics of ours, metrics of ref)``."""
+    rows = np.ones(len(pos), bool) if rows is None else np.asarray(rows, bool)
+    sub = (lambda a: None if a is None else np.asarray(a)[rows])
+    m_ours = ik.ik_metrics(model, ours.joint_q[rows], links, pos[rows], sub(rot))
+    m_ref = ik.ik_metrics(model, ref.joint_q[rows], links, pos[rows], sub(rot))
+    passed, why = ik.matched_accuracy(m_ours, m_ref, float(ours.costs[rows].sum()), float(ref.costs[rows].sum()))
     return passed, why, m_ours, m_ref
 
 
@@ -234,18 +238,34 @@ CASES = [
 def test_matched_accuracy_against_native(name, links, order, schedule):
     """The paper's multi-start protocol (17 starts, 24 iterations, best by cost) with both solvers on
     fixed- and free-root robots, several end-effectors, joint limits active, targets from a perturbed
-    nominal pose (paper Sec. V-A): the gate passes."""
+    nominal pose (paper Sec. V-A), from the same starts.
+
+    Both LM iterations are correct, but they part after a rejected step (native linearizes at the
+    rejected proposal's poses, we at the current ones) and by rounding, and 24 iterations leave a few
+    problems unsolved, which either solver may then miss (G1, 256 problems on the CPU: 99.6% solved by
+    each, branch trailing native beyond the gate's allowances on none and leading on one). A draw of a
+    few problems therefore fails the gate by chance about as often as a problem is missed. So: branch
+    solves every problem native solves but at most one, and the gate holds on the problems both solve
+    (rotation, joint limits and cost: position is within 1 mm there by definition). A systematic loss
+    fails the count; a chance miss needs two of the ``n`` problems, about ``n^2 p^2 / 2`` with a miss
+    rate ``p`` of a few per thousand."""
     loaded = _robot(name)
     model = loaded.model
     rng = np.random.default_rng()
-    n = 2
+    n = 8
     pos, rot = _targets(model, links, _random_pose(model, rng, n, spread=0.5))
     seed = int(rng.integers(1 << 30))
     branch = ik.solve(model, links, pos, rot, solver="branch", rng_seed=seed, order=order, schedule=schedule)
     native = ik.solve(model, links, pos, rot, solver="native", rng_seed=seed)
     assert branch.solver._impl.order == order and branch.solver._impl.schedule_kind == schedule
-    passed, why, m_b, m_n = _gate(model, links, pos, rot, branch, native)
-    assert passed, f"{why}; branch {m_b['success_rate']:.0%} solved, native {m_n['success_rate']:.0%}"
+    _, _, m_b, m_n = _gate(model, links, pos, rot, branch, native)
+    missed = m_n["success"] & ~m_b["success"]
+    assert missed.sum() <= 1, (f"branch misses problems {np.flatnonzero(missed)} that native solves "
+                               f"({m_b['success_rate']:.0%} against {m_n['success_rate']:.0%}): {ik.compare_problems(m_b, m_n)}")
+    both = m_b["success"] & m_n["success"]
+    assert both.any(), f"neither solver solved any of {n} problems"
+    passed, why, _, _ = _gate(model, links, pos, rot, branch, native, rows=both)
+    assert passed, f"on the {both.sum()} problems both solve: {why}"
 
 
 def test_posture_pulls_redundant_joints_to_rest():
