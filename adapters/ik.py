@@ -1196,6 +1196,12 @@ def compare_problems(ours: dict, reference: dict, costs=None, reference_costs=No
     return out
 
 
+def describe_problems(per_problem: dict, reference: str = "native") -> str:
+    """``compare_problems``'s counts as words: "worse than native on k of n problems, better on j"."""
+    return (f"worse than {reference} on {per_problem['worse']} of {per_problem['problems']} problems, "
+            f"better on {per_problem['better']}")
+
+
 def _qmul(a, b):
     ax, ay, az, aw = np.moveaxis(a, -1, 0)
     bx, by, bz, bw = np.moveaxis(b, -1, 0)

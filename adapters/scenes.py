@@ -737,13 +737,12 @@ class GateRow:
 def gate(branch: RunResult, native: RunResult) -> tuple[bool, str]:
     """``adapters.ik.matched_accuracy`` of ``branch`` against ``native`` (metrics and total cost); a
     failed verdict also says on how many problems branch trails and leads (``compare_problems``)."""
-    from .ik import compare_problems, matched_accuracy
+    from .ik import compare_problems, describe_problems, matched_accuracy
 
     passed, reason = matched_accuracy(branch.metrics, native.metrics, float(branch.costs.sum()), float(native.costs.sum()))
     if not passed:
         pp = compare_problems(branch.metrics, native.metrics, branch.costs, native.costs)
-        reason += (f" (worse than native on {pp['worse']} of {pp['problems']} problems, better on {pp['better']};"
-                   f" worst: problem {pp['worst_problem']})")
+        reason += f" ({describe_problems(pp)}; worst: problem {pp['worst_problem']})"
     return passed, reason
 
 

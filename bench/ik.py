@@ -429,8 +429,10 @@ def gate(row_metrics, ref_metrics, costs=None, ref_costs=None) -> dict:
 
 def _per_problem(g: dict) -> str:
     """`` (worse than native on k of n problems, better on j)`` from a gate entry, or ``""``."""
+    from newton_branch.adapters import ik
+
     pp = g.get("per_problem")
-    return f" (worse than native on {pp['worse']} of {pp['problems']} problems, better on {pp['better']})" if pp else ""
+    return f" ({ik.describe_problems(pp)})" if pp else ""
 
 
 def _fmt(row: dict) -> str:

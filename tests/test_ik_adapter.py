@@ -50,9 +50,9 @@ def _gate(model, links, pos, rot, ours, ref, rows=None):
     """The matched-accuracy gate of ``ours`` against ``ref`` (``IKResult``s), on the problems ``rows``
     (a boolean mask; default all): ``(passed, reason, metrics of ours, metrics of ref)``."""
     rows = np.ones(len(pos), bool) if rows is None else np.asarray(rows, bool)
-    sub = (lambda a: None if a is None else np.asarray(a)[rows])
-    m_ours = ik.ik_metrics(model, ours.joint_q[rows], links, pos[rows], sub(rot))
-    m_ref = ik.ik_metrics(model, ref.joint_q[rows], links, pos[rows], sub(rot))
+    rot = None if rot is None else rot[rows]
+    m_ours = ik.ik_metrics(model, ours.joint_q[rows], links, pos[rows], rot)
+    m_ref = ik.ik_metrics(model, ref.joint_q[rows], links, pos[rows], rot)
     passed, why = ik.matched_accuracy(m_ours, m_ref, float(ours.costs[rows].sum()), float(ref.costs[rows].sum()))
     return passed, why, m_ours, m_ref
 
