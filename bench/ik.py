@@ -26,7 +26,7 @@ or is marked failed. Writes ``ik.json`` and ``ik.png`` under ``--out``.
 
 Usage::
 
-    python bench/ik.py --robots-dir ../shared/robots --out bench/results/<gpu> --with-pk
+    python bench/ik.py --out bench/results/<gpu> --with-pk
     python bench/ik.py --robots ur10 fr3 --batches 1 16 256 --time-limit 420 --out /tmp/part1
     python bench/ik.py --merge /tmp/part1/ik.json /tmp/part2/ik.json --out bench/results/<gpu>
     python bench/ik.py --device cpu --robots ur10 --batches 1 4 --out /tmp/ikbench   # smoke run
@@ -51,17 +51,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# label: (file under the robots folder, free root, end-effectors: body names, or None for the leaves of
-# the body tree). pytorch_kinematics applies where the root is fixed and there is one end-effector.
-ROBOTS = {
-    "ur10": ("ur10/ur10.urdf", False, ("wrist_3_link",)),
-    "fr3": ("franka_fr3/fr3_franka_hand.urdf", False, ("fr3_link7",)),  # the flange; the hand is collapsed into it
-    "allegro": ("allegro_hand/allegro_hand_description_right.urdf", False, None),  # four fingertips
-    "anymal": ("anymal_c/anymal.urdf", True, None),  # four feet
-    "g1": ("unitree_g1/g1_29dof_rev_1_0.urdf", False, ("left_wrist_yaw_link", "right_wrist_yaw_link")),  # fixed pelvis, both hands
-    "g1_hands": ("unitree_g1/g1_29dof_with_hand_rev_1_0.urdf", True, None),  # feet and six finger links
-    "h1": ("unitree_h1_with_hand/h1_with_hand.urdf", True, None),  # feet and ten finger links
-}
+# the paper's seven robots from the project's one robot table (newton_branch.assets.ROBOTS: file, free root,
+# end-effectors). pytorch_kinematics applies where the root is fixed and there is one end-effector.
+ROBOTS = ("ur10", "fr3", "allegro", "anymal", "g1", "g1_hands", "h1")
 BATCHES = (1, 16, 256, 1024, 4096, 16384)
 STARTS = 17
 ITERATIONS = 24
@@ -452,7 +444,8 @@ def run(args) -> dict:
     wp.config.log_level = wp.LOG_WARNING
     wp.config.quiet = True
     wp.init()
-    from newton_branch.adapters.problems import default_end_effectors
+    from newton_branch.apps.problems import default_end_effectors
+    from newton_branch import assets
     from newton_branch.adapters.robots import load_robot
 
     import newton_branch as br
@@ -516,9 +509,9 @@ def run(args) -> dict:
 
     stop = False
     for name in args.robots:
-        rel, floating, ee = ROBOTS[name]
-        path = str(Path(args.robots_dir) / rel)
-        loaded = load_robot(path, floating=floating, device=device)
+        entry = assets.entry(name)
+        rel, floating, ee = entry.file, entry.floating, entry.end_effectors
+        loaded = load_robot(name, device=device)
         model, robot = loaded.model, loaded.articulation
         bodies = [robot.body_index(n) for n in ee] if ee else list(default_end_effectors(robot))
         link_names = [robot.body_names[b].rsplit("/", 1)[-1] for b in bodies]
@@ -529,7 +522,7 @@ def run(args) -> dict:
         for B in args.batches:
             q_nom, _, pos, rot = make_targets(model, robot, bodies, B, args.seed, args.spread)
             cell = {"model": model, "robot": robot, "B": B, "links": bodies, "link_names": link_names, "positions": pos, "rotations": rot,
-                    "q_nominal": q_nom, "urdf": path, "is_cuda": is_cuda}
+                    "q_nominal": q_nom, "urdf": loaded.path, "is_cuda": is_cuda}
             if out_of_time(f"{name} B={B} native"):
                 stop = True
                 break
@@ -727,7 +720,6 @@ def plot(result: dict, path: Path):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
-    parser.add_argument("--robots-dir", default=str(ROOT.parent / "shared" / "robots"))
     parser.add_argument("--batches", nargs="+", type=int, default=list(BATCHES))
     parser.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(ALL_CONFIGS), help="branch configurations (plan/schedule[+specialize])")
     parser.add_argument("--with-pk", action="store_true", help="add pytorch_kinematics rows where it imports and applies")

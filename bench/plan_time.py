@@ -27,15 +27,14 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_ROBOTS = ROOT.parent / "shared" / "robots"
 
-# (label, file under the robots folder, floating, end-effector sets: name -> links or None for every leaf)
+# shipped robots (newton_branch.assets) and their end-effector sets: name -> links, or None for every leaf
 ROBOTS = {
-    "g1": ("unitree_g1/g1_29dof_rev_1_0.urdf", True, {"hands+feet": None}),
-    "h1": ("unitree_h1_with_hand/h1_with_hand.urdf", True, {
+    "g1": {"hands+feet": None},
+    "h1": {
         "hands+feet": ["left_hand_link", "right_hand_link", "left_ankle_link", "right_ankle_link"],
         "all leaves (fingertips+feet)": None,
-    }),
+    },
 }
 SINGLE_FRAME_TARGET_MS = 5.0
 TRAJECTORY_TARGET_MS = 1500.0
@@ -105,7 +104,7 @@ def run(args) -> dict:
 
     wp.config.log_level = wp.LOG_WARNING
     import newton_branch as br
-    from newton_branch.adapters.problems import ik_problem
+    from newton_branch.apps.problems import ik_problem
     from newton_branch.adapters.robots import load_robot
 
     orders = {
@@ -116,8 +115,8 @@ def run(args) -> dict:
     }
     rows = []
     for name in args.robots:
-        rel, floating, ee_sets = ROBOTS[name]
-        robot = load_robot(str(Path(args.robots_dir) / rel), floating=floating).articulation
+        ee_sets = ROBOTS[name]
+        robot = load_robot(name).articulation  # the robot table's free root
         for ee_name, ees in ee_sets.items():
             cases = [("tree", None, args.repeat_single), ("dense", None, args.repeat_single)]
             cases += [(o, T, args.repeat) for T in args.frames for o in ("frames chrono", "frames cyclic")]
@@ -173,7 +172,6 @@ def plot(result: dict, path: Path):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
-    parser.add_argument("--robots-dir", default=str(DEFAULT_ROBOTS), help="folder of the paper's robot files (../shared/robots)")
     parser.add_argument("--frames", nargs="+", type=int, default=[128, 512, 2048])
     parser.add_argument("--repeat", type=int, default=3, help="runs per trajectory case")
     parser.add_argument("--repeat-single", type=int, default=50, help="runs per single-frame case")

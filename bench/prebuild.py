@@ -9,7 +9,7 @@ point ``WARP_CACHE_PATH`` at it: modules whose hash matches load warm; anything 
 usual, so a stale cache costs time, never correctness.
 
 Usage:
-    python bench/prebuild.py --robots-dir .robots --robots g1 h1 --out .gpu/cache.tgz
+    python bench/prebuild.py --robots g1 h1 --out .gpu/cache.tgz
 """
 
 from __future__ import annotations
@@ -60,20 +60,20 @@ def recorded_launches(found: dict):
         wpc.Module.load = real_load
 
 
-def modules_of_rows(robots, configs, robots_dir: str, batch: int) -> dict:
+def modules_of_rows(robots, configs, batch: int) -> dict:
     """Every module (with its block size) that native and each branch configuration launch in a
     multi-start solve of ``batch`` problems on each robot."""
     import warp as wp
     from newton_branch.adapters import ik
-    from newton_branch.adapters.problems import default_end_effectors
+    from newton_branch.apps.problems import default_end_effectors
     from newton_branch.adapters.robots import load_robot
 
-    from newton_branch import registry
+    from newton_branch import assets, registry
 
     found = {}
     for name in robots:
-        rel, floating, ee = bench_ik.ROBOTS[name]
-        loaded = load_robot(str(Path(robots_dir) / rel), floating=floating, device="cpu")
+        ee = assets.entry(name).end_effectors
+        loaded = load_robot(name, device="cpu")
         model, robot = loaded.model, loaded.articulation
         bodies = [robot.body_index(n) for n in ee] if ee else list(default_end_effectors(robot))
         q_nom, _, pos, rot = bench_ik.make_targets(model, robot, bodies, batch, 0, 0.3)
@@ -109,7 +109,7 @@ def record_lanes_block(found: dict, solver) -> None:
         found[id(module), solver.schedule.block_dim] = module
 
 
-def modules_of_solve_map(robots, schedules, robots_dir: str) -> dict:
+def modules_of_solve_map(robots, schedules) -> dict:
     """Every module (with its block size) one cell of ``bench/solve_map.py`` launches per robot, plan
     and schedule (module hashes do not depend on the batch size)."""
     from newton_branch.adapters.robots import load_robot
@@ -118,8 +118,7 @@ def modules_of_solve_map(robots, schedules, robots_dir: str) -> dict:
 
     found = {}
     for name in robots:
-        rel, floating = bench_map.ROBOTS[name]
-        robot = load_robot(str(Path(robots_dir) / rel), floating=floating, device="cpu").articulation
+        robot = load_robot(name, device="cpu").articulation
         for plan_name in bench_map.PLANS:
             for schedule in schedules:
                 before = len(found)
@@ -166,7 +165,6 @@ def pack(cache_dir: str, out: Path, entries=None) -> int:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--robots", nargs="+", choices=list(bench_ik.ROBOTS), default=list(bench_ik.ROBOTS))
-    parser.add_argument("--robots-dir", default=str(ROOT.parent / "shared" / "robots"))
     parser.add_argument("--configs", nargs="+", choices=list(bench_ik.ALL_CONFIGS), default=["tree/serial+specialize", "tree/levels"])
     parser.add_argument("--solve-map", nargs="*", default=None, choices=list(bench_map.SCHEDULES), metavar="SCHEDULE",
                         help="the modules of bench/solve_map.py's cells instead (these schedules; none given: its 16 candidates)")
@@ -182,9 +180,9 @@ def main(argv=None) -> int:
     wp.config.quiet = True
     wp.init()
     if args.solve_map is not None:
-        found = modules_of_solve_map(args.robots, args.solve_map or list(bench_map.CANDIDATES), args.robots_dir)
+        found = modules_of_solve_map(args.robots, args.solve_map or list(bench_map.CANDIDATES))
     else:
-        found = modules_of_rows(args.robots, args.configs, args.robots_dir, args.batch)
+        found = modules_of_rows(args.robots, args.configs, args.batch)
     os.makedirs(args.build_dir, exist_ok=True)
     records = compile_all(found, args.arch, args.build_dir)
     size = pack(args.build_dir, Path(args.out), sorted({r["dir"] for r in records}))

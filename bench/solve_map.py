@@ -15,7 +15,7 @@ Writes ``solve_map.json`` and ``solve_map.png`` (winner per cell) under ``--out`
 
 Usage::
 
-    python bench/solve_map.py --robots-dir .robots --out bench/results/<gpu>
+    python bench/solve_map.py --out bench/results/<gpu>
     python bench/solve_map.py --device cpu --robots ur10 --batches 1 4 --out /tmp/map   # smoke run
 """
 
@@ -36,15 +36,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
-ROBOTS = {  # label: (file under the robots folder, free root)
-    "ur10": ("ur10/ur10.urdf", False),
-    "fr3": ("franka_fr3/fr3_franka_hand.urdf", False),
-    "allegro": ("allegro_hand/allegro_hand_description_right.urdf", False),
-    "anymal": ("anymal_c/anymal.urdf", True),
-    "g1": ("unitree_g1/g1_29dof_rev_1_0.urdf", True),
-    "g1_hands": ("unitree_g1/g1_29dof_with_hand_rev_1_0.urdf", True),
-    "h1": ("unitree_h1_with_hand/h1_with_hand.urdf", True),
-}
+ROBOTS = ("ur10", "fr3", "allegro", "anymal", "g1", "g1_hands", "h1")  # shipped robots (newton_branch.assets), with the robot table's free root
 BATCHES = (1, 4, 16, 64, 256, 1024, 4096, 16384)
 PLANS = ("tree", "dense")
 # X_specialized: Schedule.X with specialize=True
@@ -100,7 +92,7 @@ def make_problem(robot, B: int, device, seed: int = 0, frames: int | None = None
     import warp as wp
 
     import newton_branch as br
-    from newton_branch.adapters.problems import LIMITED_JOINTS, default_end_effectors, limit, orient, reach
+    from newton_branch.apps.problems import LIMITED_JOINTS, default_end_effectors, limit, orient, reach
 
     rng = np.random.default_rng(seed)
     n = robot.n_bodies
@@ -302,7 +294,6 @@ def plot(result: dict, path: Path):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
-    parser.add_argument("--robots-dir", default=str(ROOT.parent / "shared" / "robots"))
     parser.add_argument("--batches", nargs="+", type=int, default=list(BATCHES))
     parser.add_argument("--device", default=None)
     parser.add_argument("--warm", type=int, default=3)
@@ -331,8 +322,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     for name in args.robots:
-        rel, floating = ROBOTS[name]
-        robot = load_robot(str(Path(args.robots_dir) / rel), floating=floating, device=device).articulation
+        robot = load_robot(name, device=device).articulation  # the robot table's free root
         for B in args.batches:
             if args.time_limit is not None and time.perf_counter() - started > args.time_limit:
                 print(f"time limit reached: skipping {name} B={B} and later cells", flush=True)

@@ -12,7 +12,7 @@ factor + solve (CUDA graph, 3 warm + 20 timed replays).
 
 Usage::
 
-    python bench/split_factor.py --robots-dir .robots --out bench/results/<gpu>
+    python bench/split_factor.py --out bench/results/<gpu>
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from solve_map import ROBOTS, machine_info, make_problem, oracle_error
 def trajectory_problem(robot, B: int, T: int, device, seed: int = 0):
     """The single-frame IK problem of ``bench/solve_map.py`` per frame (states drawn per frame) plus a
     smoothness residual on adjacent frames: returns (problem, u, out array ``(B, T, n_dofs)``)."""
-    from newton_branch.adapters.problems import smooth
+    from newton_branch.apps.problems import smooth
 
     prob, u, out = make_problem(robot, B, device, seed=seed, frames=T)
     prob.add(smooth, a=u.dofs[:, :-1], b=u.dofs[:, 1:], inv_dt=30.0, weight=0.05)
@@ -88,7 +88,6 @@ def row(robot, B: int, T: int, kind: str, specialize: bool, budget, device, chec
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--robots-dir", default=str(ROOT.parent / "shared" / "robots"))
     parser.add_argument("--robot", default="g1", choices=list(ROBOTS))
     parser.add_argument("--batch", type=int, default=64)
     parser.add_argument("--frames", type=int, default=16)
@@ -106,8 +105,7 @@ def main(argv=None) -> int:
     from newton_branch.adapters.robots import load_robot
 
     device = args.device or ("cuda:0" if wp.is_cuda_available() else "cpu")
-    rel, floating = ROBOTS[args.robot]
-    robot = load_robot(str(Path(args.robots_dir) / rel), floating=floating, device=device).articulation
+    robot = load_robot(args.robot, device=device).articulation
     rows = []
     started = time.perf_counter()
     for budget in args.budgets:

@@ -1,13 +1,16 @@
 """newton-branch: generated kernels for the structured linear solves of robotics (BRANCH).
 
-Used as ``import newton_branch as br``. The three layers of the paper are three places here:
+Used as ``import newton_branch as br``. The paper's layers are folders, each with one job:
 
-* problem — ``Articulation``, ``tangents``, ``twists``, ``blocks``, ``residual``, ``Problem``,
-  ``quadratic``, ``damping``, ``per_instance`` and the sample types ``Body``, ``Dof``, ``Tangent``;
-* plan — ``order`` (``tree``, ``dense``, ``frames``, ``eliminate``) and ``plan`` (symbolic; imports
-  no Warp), whose ``Plan.report()`` is a ``PlanReport``;
-* schedule and code generation — ``Schedule``, ``compile`` (a ``Solver``), and ``DofRows``, rows of a
-  caller's dof array that ``Solver.solve`` reads right-hand sides from and writes solutions to.
+* ``problem/`` — ``Articulation``, ``tangents``, ``twists``, ``blocks``, ``residual``, ``Problem``,
+  ``quadratic``, ``damping``, ``per_instance``, the sample types ``Body``, ``Dof``, ``Tangent`` and
+  ``DofRows`` (rows of a caller's dof array that ``Solver.solve`` reads and writes);
+* ``plan/`` — ``order`` (``tree``, ``dense``, ``frames``, ``eliminate``) and ``plan`` (symbolic; no
+  Warp), whose ``Plan.report()`` is a ``PlanReport``;
+* ``schedule/`` — ``Schedule`` (no Warp); ``codegen/`` — the kernels and generated modules;
+* ``runtime/`` — ``compile`` (a ``Solver``); ``reference/`` — the float64 ``oracle`` and plan executor;
+* ``assets`` — the paper's robot files; ``registry`` — solvers by name; ``apps/`` and ``adapters/``
+  (``newton_branch.adapters``: Newton's IK as generated kernels) sit on top and are never imported here.
 
 Attributes load lazily, so ``import newton_branch`` and planning do not import Warp.
 """
@@ -16,40 +19,40 @@ from __future__ import annotations
 
 import importlib
 
-__version__ = "0.1.0"
+from .version import __version__  # noqa: F401 - the package's version
 
 _EXPORTS = {
-    "Articulation": ".articulation",
-    "BlockSlice": ".blocksets",
-    "tangents": ".problem",
-    "twists": ".problem",
-    "blocks": ".problem",
-    "Problem": ".problem",
-    "residual": ".terms",
-    "Residual": ".terms",
-    "quadratic": ".terms",
-    "damping": ".terms",
-    "per_instance": ".terms",
-    "Body": ".samples",
-    "Dof": ".samples",
-    "Tangent": ".samples",
-    "position": ".samples",
-    "rotation_error": ".samples",
-    "plan": ".planner",
-    "Plan": ".plan_types",
-    "PlanReport": ".report",
-    "Schedule": ".schedule",
-    "compile": ".solver",
-    "Solver": ".solver",
-    "DofRows": ".dofrows",
+    "Articulation": ".problem.articulation",
+    "BlockSlice": ".problem.blocksets",
+    "tangents": ".problem.problem",
+    "twists": ".problem.problem",
+    "blocks": ".problem.problem",
+    "Problem": ".problem.problem",
+    "residual": ".problem.terms",
+    "Residual": ".problem.terms",
+    "quadratic": ".problem.terms",
+    "damping": ".problem.terms",
+    "per_instance": ".problem.terms",
+    "Body": ".problem.samples",
+    "Dof": ".problem.samples",
+    "Tangent": ".problem.samples",
+    "position": ".problem.samples",
+    "rotation_error": ".problem.samples",
+    "DofRows": ".problem.dofrows",
+    "Plan": ".plan.types",
+    "PlanReport": ".plan.report",
+    "Schedule": ".schedule.schedule",
+    "compile": ".runtime.solver",
+    "Solver": ".runtime.solver",
 }
+_MODULES = {"plan": ".plan", "order": ".plan.order", "oracle": ".reference.oracle", "assets": ".assets", "registry": ".registry"}
 
-__all__ = sorted(_EXPORTS) + ["order"]
+__all__ = sorted(_EXPORTS) + sorted(_MODULES)
 
 
 def __getattr__(name):
-    if name == "order":
-        return importlib.import_module(".order", __name__)
+    if name in _MODULES:  # ``plan`` is a callable package: br.plan(problem, order)
+        return importlib.import_module(_MODULES[name], __name__)
     module = _EXPORTS.get(name)
     if module is None:
         raise AttributeError(f"module 'newton_branch' has no attribute {name!r}")

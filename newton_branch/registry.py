@@ -28,8 +28,9 @@ Another installed package adds solvers without touching this one through the ent
     "ik:my_solver" = "my_package.ik:make_solver"
 
 Entry points are read on the first ``get``/``available`` and a factory is imported only when it is
-asked for. Built-ins are registered the same lazy way (the adapters are not imported with the core);
-``register`` at run time takes precedence over both.
+asked for. The built-in solvers (``ik:branch``, ``ik:native``) are entry points of this package's own
+``pyproject.toml``, like any plug-in (so the core never imports the adapters); ``register`` at run
+time takes precedence over entry points.
 """
 
 from __future__ import annotations
@@ -41,13 +42,8 @@ from collections.abc import Callable
 
 ENTRY_POINT_GROUP = "newton_branch.solvers"
 
-_BUILTIN = {
-    ("ik", "branch"): "newton_branch.adapters.ik:branch_factory",
-    ("ik", "native"): "newton_branch.adapters.ik:native_factory",
-}
-
 _registered: dict[tuple[str, str], Callable] = {}
-_lazy: dict[tuple[str, str], object] = {}  # "module:attr" strings or entry points, loaded on get
+_lazy: dict[tuple[str, str], object] = {}  # entry points, loaded on get
 _entry_points_read = False
 
 
@@ -101,15 +97,11 @@ def available(kind: str) -> tuple[str, ...]:
 def _load(key):
     target = _lazy[key]
     try:
-        if isinstance(target, str):
-            module, _, attr = target.partition(":")
-            factory = getattr(importlib.import_module(module), attr)
-        else:
-            factory = target.load()
+        factory = target.load()
     except Exception as exc:
-        raise ImportError(f"solver {key[0]}:{key[1]} could not be loaded from {getattr(target, 'value', target)}: {exc}") from exc
+        raise ImportError(f"solver {key[0]}:{key[1]} could not be loaded from {target.value}: {exc}") from exc
     if not callable(factory):
-        raise TypeError(f"solver {key[0]}:{key[1]} ({getattr(target, 'value', target)}) is not callable")
+        raise TypeError(f"solver {key[0]}:{key[1]} ({target.value}) is not callable")
     _registered.setdefault(key, factory)
     return _registered[key]
 
@@ -119,7 +111,6 @@ def _read_entry_points() -> None:
     if _entry_points_read:
         return
     _entry_points_read = True
-    _lazy.update(_BUILTIN)
     for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
         kind, sep, name = ep.name.partition(":")
         if not sep or not kind or not name:
@@ -127,8 +118,8 @@ def _read_entry_points() -> None:
             continue
         key = (kind, name)
         current = _lazy.get(key)
-        if current is not None and getattr(current, "value", current).replace(" ", "") != ep.value.replace(" ", ""):
-            warnings.warn(f"entry point {ep.name!r} ({ep.value}) clashes with {getattr(current, 'value', current)}; kept the first", stacklevel=3)
+        if current is not None and current.value.replace(" ", "") != ep.value.replace(" ", ""):
+            warnings.warn(f"entry point {ep.name!r} ({ep.value}) clashes with {current.value}; kept the first", stacklevel=3)
             continue
         _lazy.setdefault(key, ep)
 

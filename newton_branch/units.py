@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import re
 
+FLOAT_BYTES = 4  # device arithmetic is float32: bytes per word of every workspace and plan layout
+
 _UNITS = {"": 1, "b": 1, "kb": 10**3, "mb": 10**6, "gb": 10**9, "tb": 10**12,
           "kib": 2**10, "mib": 2**20, "gib": 2**30, "tib": 2**40}
 

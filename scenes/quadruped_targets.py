@@ -1,8 +1,8 @@
 """Writes ``quadruped_targets.npz``, the targets file of ``quadruped_file.toml``: FK of 16 random poses
 of Newton's bundled quadruped (every joint uniform in +-0.6 rad about the nominal pose, seed 7) at
-its four shanks, in the targets-file format of ``adapters/scenes.py``::
+its four shanks, in the targets-file format of ``newton_branch/apps/scenes.py``::
 
-    python scenes/quadruped_targets.py
+    python -m newton_branch.scenes.quadruped_targets
 """
 
 from pathlib import Path
@@ -16,9 +16,8 @@ def main() -> Path:
     wp.config.quiet = True
     from newton_branch.adapters import ik
     from newton_branch.adapters.robots import load_robot
-    from newton_branch.adapters.scenes import resolve_robot
 
-    loaded = load_robot(str(resolve_robot("quadruped.urdf")), floating=False, device="cpu")
+    loaded = load_robot("quadruped.urdf", floating=False, device="cpu")
     model, robot = loaded.model, loaded.articulation
     links = ["LF_SHANK", "RF_SHANK", "LH_SHANK", "RH_SHANK"]
     rng = np.random.default_rng(7)

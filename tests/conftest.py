@@ -1,4 +1,4 @@
-"""Shared fixtures: robot files from ../shared/robots and their articulations (loaded once)."""
+"""Shared fixtures: the shipped robots (loaded once), Newton's own kinematics, and the seeded ``rng``."""
 
 from __future__ import annotations
 
@@ -14,46 +14,29 @@ import warp as wp
 wp.config.optimization_level = int(os.environ.get("NEWTON_BRANCH_TEST_OPT", "0"))
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED_ROBOTS = Path(os.environ.get("NEWTON_BRANCH_ROBOTS", ROOT.parent / "shared" / "robots"))
-
-G1 = SHARED_ROBOTS / "unitree_g1" / "g1_29dof_rev_1_0.urdf"
-G1_MJCF = SHARED_ROBOTS / "unitree_g1" / "g1_29dof_rev_1_0.xml"
-H1 = SHARED_ROBOTS / "unitree_h1_with_hand" / "h1_with_hand.urdf"
-
-ROBOT_FILES = {
-    "ur10": (SHARED_ROBOTS / "ur10" / "ur10.urdf", False),
-    "fr3": (SHARED_ROBOTS / "franka_fr3" / "fr3_franka_hand.urdf", False),
-    "allegro": (SHARED_ROBOTS / "allegro_hand" / "allegro_hand_description_right.urdf", False),
-    "anymal": (SHARED_ROBOTS / "anymal_c" / "anymal.urdf", True),
-    "g1": (G1, True),
-    "g1_hands": (SHARED_ROBOTS / "unitree_g1" / "g1_29dof_with_hand_rev_1_0.urdf", True),
-    "h1": (H1, True),
-}
+DEVICE = os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu")
+PAPER_ROBOTS = ("ur10", "fr3", "allegro", "anymal", "g1", "g1_hands", "h1")  # the paper's seven (newton_branch.assets)
 
 
 @functools.lru_cache(maxsize=None)
-def load(path: str, floating: bool):
-    """Newton's model on the device the tests solve on (``NEWTON_BRANCH_TEST_DEVICE``, default the CPU: the
-    GPU machine's kit has no CPU compiler for Newton's CPU kernels)."""
+def loaded(name: str, floating: bool | None = None):
+    """The ``LoadedRobot`` (Newton model + articulation) of a shipped robot (``newton_branch.assets``), with
+    the robot table's free root unless ``floating`` says otherwise, on the device the tests solve on
+    (``NEWTON_BRANCH_TEST_DEVICE``, default the CPU: the GPU machine's kit has no CPU compiler for
+    Newton's CPU kernels). Loaded once per session."""
     from newton_branch.adapters.robots import load_robot
 
-    return load_robot(path, floating=floating, device=os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu"))
+    return load_robot(name, floating=floating, device=DEVICE)
 
 
-def loaded_or_skip(path: Path, floating: bool):
-    """The ``LoadedRobot`` (Newton model + articulation) of a robot file, or skip the test without it."""
-    if not path.is_file():
-        pytest.skip(f"robot file {path} not present (../shared/robots)")
-    return load(str(path), floating)
-
-
-def robot_or_skip(path: Path, floating: bool):
-    return loaded_or_skip(path, floating).articulation
+def robot(name: str, floating: bool | None = None):
+    """The ``br.Articulation`` of a shipped robot (see ``loaded``)."""
+    return loaded(name, floating).articulation
 
 
 @pytest.fixture(scope="session")
 def g1():
-    return robot_or_skip(G1, True)
+    return robot("g1")
 
 
 def newton_kinematics(model, q, objectives):

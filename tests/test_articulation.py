@@ -7,7 +7,7 @@ import pytest
 import newton_branch as br
 from newton_branch.adapters.robots import load_robot
 
-from conftest import G1_MJCF, ROBOT_FILES, robot_or_skip
+from conftest import robot
 
 
 def test_g1_topology(g1):
@@ -26,15 +26,14 @@ def test_g1_topology(g1):
 
 
 def test_g1_mjcf_matches_urdf(g1):
-    mj = robot_or_skip(G1_MJCF, False)  # the MJCF has its own <freejoint>
+    mj = robot("g1_mjcf")  # the MJCF has its own <freejoint>
     assert mj.n_bodies == g1.n_bodies and mj.n_dofs == g1.n_dofs
     assert [g1.short_name(b) for b in g1.postorder] == [mj.short_name(b) for b in mj.postorder]
 
 
 @pytest.mark.parametrize("name,dofs", [("ur10", 6), ("fr3", 9), ("allegro", 16), ("anymal", 18), ("g1_hands", 49), ("h1", 51)])
 def test_paper_robot_tangent_sizes(name, dofs):
-    path, floating = ROBOT_FILES[name]
-    assert robot_or_skip(path, floating).n_dofs == dofs
+    assert robot(name).n_dofs == dofs
 
 
 def test_bundled_quadruped_default():
@@ -79,9 +78,19 @@ def test_malformed_robot_file(tmp_path, text, match):
         load_robot(str(path))
 
 
-def test_missing_robot_file():
-    with pytest.raises(ValueError, match="not found"):
+def test_missing_robot_file_and_unknown_name(monkeypatch):
+    """Both fail before Newton imports anything: a path says it does not exist, a name lists the shipped robots."""
+    import newton
+
+    def no_builder(*args, **kwargs):
+        raise AssertionError("a model was built")
+
+    monkeypatch.setattr(newton, "ModelBuilder", no_builder)
+    with pytest.raises(ValueError, match=r"robot file '/nonexistent/robot.urdf' does not exist \(looked at /nonexistent/robot.urdf\)"):
         load_robot("/nonexistent/robot.urdf")
+    with pytest.raises(ValueError, match="no robot named 'g2': the shipped robots are ur10, fr3, allegro, anymal, g1, g1_mjcf, "
+                                         "g1_hands, g1_hands_mjcf, h1"):
+        load_robot("g2")
 
 
 def test_articulation_validation():

@@ -10,7 +10,7 @@ import importlib.util
 import json
 
 import pytest
-from conftest import ROBOT_FILES, ROOT
+from conftest import ROOT
 
 pytest.importorskip("matplotlib")
 
@@ -23,12 +23,9 @@ def _bench():
 
 
 def test_smoke_run_writes_json_and_png(tmp_path):
-    path, _ = ROBOT_FILES["ur10"]
-    if not path.is_file():
-        pytest.skip(f"robot file {path} not present (../shared/robots)")
     bench = _bench()
     out = tmp_path / "ik"
-    argv = ["--device", "cpu", "--robots", "ur10", "--robots-dir", str(path.parents[1]), "--batches", "1", "2",
+    argv = ["--device", "cpu", "--robots", "ur10", "--batches", "1", "2",
             "--configs", "tree/serial", "--warm", "1", "--timed", "2", "--out", str(out)]
     assert bench.main(argv) == 0
     result = json.loads((out / "ik.json").read_text())

@@ -6,9 +6,9 @@ import json
 
 import pytest
 
-from newton_branch.adapters.cli import main
+from newton_branch.apps.cli import main
 
-from conftest import G1, robot_or_skip
+from newton_branch import assets
 
 
 def run(capsys, *argv):
@@ -33,9 +33,9 @@ def test_plan_default_robot_prints_the_report(capsys):
         (["--order", "frames", "--time", "cyclic", "--frames", "128"], (128, 3, 8, 70, 383215)),
     ],
 )
-def test_plan_g1_json(capsys, args, expected):
-    robot_or_skip(G1, True)
-    rc, out, _ = run(capsys, "plan", str(G1), "--floating", *args, "--json")
+@pytest.mark.parametrize("robot", ["g1", assets.robot("g1")], ids=["by name", "by path"])
+def test_plan_g1_json(capsys, args, expected, robot):
+    rc, out, _ = run(capsys, "plan", robot, "--floating", *args, "--json")
     assert rc == 0
     d = json.loads(out)
     assert (d["fronts"], len(d["classes"]), d["depth"], d["max_separator"], d["nnz_L"]) == expected
@@ -49,7 +49,8 @@ def test_plan_g1_json(capsys, args, expected):
         (["--time", "cyclic"], "--time cyclic applies to --order frames only"),
         (["--frames", "1"], "--frames must be at least 2"),
         (["--ee", "no_such_link"], "no body named 'no_such_link'"),
-        (["/no/such/robot.urdf"], "not found"),
+        (["/no/such/robot.urdf"], "robot file '/no/such/robot.urdf' does not exist"),
+        (["g2"], "no robot named 'g2': the shipped robots are ur10, fr3, allegro, anymal, g1, g1_mjcf, g1_hands, g1_hands_mjcf, h1"),
         (["--instances", "1000", "--memory-budget", "1 MiB"], "over the memory_budget of 1.0 MiB"),
     ],
 )

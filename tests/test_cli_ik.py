@@ -7,8 +7,9 @@ import json
 import numpy as np
 import pytest
 import warp as wp
-from newton_branch.adapters import cli, ik, scenes
-from newton_branch.adapters.cli import main
+from newton_branch.adapters import ik
+from newton_branch.apps import cli, scenes
+from newton_branch.apps.cli import main
 from test_scenes import SUMMARY_KEYS, run
 
 
@@ -90,7 +91,8 @@ def _nan_targets(tmp_path):
         (["--targets", "missing.npz"], "--targets 'missing.npz': no such file"),
         (["--solver", "fancy"], "unknown solver 'fancy'; available: branch, native"),
         (["--solver", "native", "--order", "tree"], "--order applies to --solver branch only"),
-        (["/no/such/robot.urdf"], "robot '/no/such/robot.urdf' not found"),
+        (["/no/such/robot.urdf"], "robot file '/no/such/robot.urdf' does not exist"),
+        (["g2"], "no robot named 'g2': the shipped robots are ur10, fr3, allegro, anymal, g1, g1_mjcf, g1_hands, g1_hands_mjcf, h1"),
     ],
 )
 def test_ik_bad_input_fails_before_any_launch(tmp_path, capsys, no_launch, args, message):

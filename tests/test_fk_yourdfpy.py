@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from conftest import ROBOT_FILES, loaded_or_skip
+from conftest import loaded
 
 
 @pytest.mark.parametrize("name", ["ur10", "g1", "allegro"])
@@ -14,10 +14,9 @@ def test_newton_fk_matches_yourdfpy(name):
     import newton
     import yourdfpy
 
-    path, _ = ROBOT_FILES[name]
-    loaded = loaded_or_skip(path, False)  # fixed root: both tools put the root link at the origin
-    model, robot = loaded.model, loaded.articulation
-    urdf = yourdfpy.URDF.load(str(path), build_scene_graph=True, load_meshes=False)
+    shipped = loaded(name, floating=False)  # fixed root: both tools put the root link at the origin
+    model, robot = shipped.model, shipped.articulation
+    urdf = yourdfpy.URDF.load(shipped.path, build_scene_graph=True, load_meshes=False)
     rng = np.random.default_rng()
     lo, hi = model.joint_limit_lower.numpy(), model.joint_limit_upper.numpy()
     q = rng.uniform(np.maximum(lo, -2.0), np.minimum(hi, 2.0)).astype(np.float32)

@@ -1,4 +1,4 @@
-"""IKOptimizerBranch and MultiStartIK (adapters/ik.py) against Newton's own IKOptimizerLM.
+"""IKOptimizerBranch and MultiStartIK (newton_branch.adapters.ik) against Newton's own IKOptimizerLM.
 
 Targets are forward kinematics of fresh random poses within the joint limits, so they are reachable;
 both solvers start from the same 17-start protocol (nominal pose + uniform within the limits) unless
@@ -10,16 +10,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import warp as wp
-from conftest import ROBOT_FILES, loaded_or_skip
+from conftest import loaded
+import newton.ik
 from newton_branch.adapters import ik
+
+import newton_branch as br
 
 UR10_LINKS = ["wrist_3_link", "forearm_link"]
 G1_LINKS = ["left_wrist_yaw_link", "right_wrist_yaw_link", "left_ankle_roll_link", "right_ankle_roll_link"]
 
 
 def _robot(name):
-    path, floating = ROBOT_FILES[name]
-    return loaded_or_skip(path, floating)
+    return loaded(name)
 
 
 def _random_pose(model, rng, n, spread=None):
@@ -41,7 +43,7 @@ def _random_pose(model, rng, n, spread=None):
 
 
 def _targets(model, links, q):
-    robot = ik.br.Articulation.from_newton(model)
+    robot = br.Articulation.from_newton(model)
     pose = ik.forward_kinematics(model, q)[:, [robot.body_index(link) for link in links]]
     return pose[..., :3].copy(), pose[..., 3:].copy()
 
@@ -67,11 +69,11 @@ def test_new_trap_overrides_run(monkeypatch):
     objectives = ik.make_objectives(model, UR10_LINKS, *_targets(model, UR10_LINKS, q))
     opt = ik.IKOptimizerBranch(model, 2, objectives, schedule="serial")
     mro = type(opt).__mro__
-    assert isinstance(opt, ik.IKOptimizerBranch) and mro[1] is ik.IKOptimizerBranch and ik.IKOptimizerLM in mro
+    assert isinstance(opt, ik.IKOptimizerBranch) and mro[1] is ik.IKOptimizerBranch and newton.ik.IKOptimizerLM in mro
     owner = next(c for c in mro if "_solve_tiled" in c.__dict__)
     assert owner is ik.IKOptimizerBranch
     assert type(ik.IKOptimizerBranch(model, 2, objectives, schedule="serial")) is type(opt)  # own cache
-    native_type = type(ik.IKOptimizerLM(model, 2, objectives))
+    native_type = type(newton.ik.IKOptimizerLM(model, 2, objectives))
     assert native_type not in mro
 
     calls = {"_solve_tiled": 0, "_jacobian_at": 0, "_residuals_analytic": 0}
@@ -138,7 +140,7 @@ def test_residuals_and_costs_equal_native():
     ours = ik.IKOptimizerBranch(model, n, objectives, schedule="serial")
     ours_cost = ours.compute_costs(qa).numpy().copy()
     ours_r = ours.residuals.numpy().copy()
-    native = ik.IKOptimizerLM(model, n, objectives, jacobian_mode=ik.IKJacobianType.ANALYTIC)
+    native = newton.ik.IKOptimizerLM(model, n, objectives, jacobian_mode=newton.ik.IKJacobianType.ANALYTIC)
     native_cost = native.compute_costs(qa).numpy()
     native_r = native.residuals.numpy()
     assert np.abs(native_r).max() > 0.1 and ours_r.shape == native_r.shape
@@ -153,7 +155,7 @@ def test_lm_iterations_equal_native(finish, monkeypatch):
     linearizes at the rejected proposal's poses and we at the current ones (the paper's divergence).
     Both predicted-reduction kernels (few rows: one block per row; many: one thread per row)."""
     if finish != "tiled":
-        monkeypatch.setattr(ik, "FINISH_TILED_MAX_ROWS", 0)
+        monkeypatch.setattr(ik.optimizer, "FINISH_TILED_MAX_ROWS", 0)
     loaded = _robot("ur10")
     model = loaded.model
     rng = np.random.default_rng()
@@ -163,7 +165,7 @@ def test_lm_iterations_equal_native(finish, monkeypatch):
     q0 = _random_pose(model, rng, n)
     traces = []
     for opt in (ik.IKOptimizerBranch(model, n, objectives, order="dense", schedule="levels"),
-                ik.IKOptimizerLM(model, n, objectives, jacobian_mode=ik.IKJacobianType.ANALYTIC)):
+                newton.ik.IKOptimizerLM(model, n, objectives, jacobian_mode=newton.ik.IKJacobianType.ANALYTIC)):
         q = wp.array(q0, dtype=wp.float32, device=model.device)
         trace = []
         for it in range(6):
@@ -197,11 +199,11 @@ def test_refreshed_kinematics_are_fk_at_the_current_coordinates():
     pos, rot = _targets(model, G1_LINKS, _random_pose(model, rng, n))
     objectives = ik.make_objectives(model, G1_LINKS, pos, rot)
     opt = ik.IKOptimizerBranch(model, n, objectives, rho_min=0.6, locked_joints=["left_knee_joint"])
-    native = ik.IKOptimizerLM(model, n, objectives, jacobian_mode=ik.IKJacobianType.ANALYTIC)
+    native = newton.ik.IKOptimizerLM(model, n, objectives, jacobian_mode=newton.ik.IKJacobianType.ANALYTIC)
     seen, decisions = [], []
     linearize = opt.solver.linearize
 
-    _, red = ik.reduced_articulation(ik.br.Articulation.from_newton(model), opt.locked_bodies)
+    _, red = ik.reduced_articulation(br.Articulation.from_newton(model), opt.locked_bodies)
 
     def check():  # at every linearization; q (below) is the optimizer's coordinates, updated in place
         native._fk_two_pass(model, q, native.body_q, native.X_local, n)

@@ -1,15 +1,187 @@
-"""Layering: the planner imports no Warp; the core never imports the adapters."""
+"""Layering: each folder of ``newton_branch/`` has one job, and the imports between them say so.
+
+The import graph is read from the source (every ``import`` statement, at module level or inside a
+function), with ``adapters/`` as the installed ``newton_branch.adapters``. Checked here:
+
+* ``plan/`` and ``schedule/`` import no Warp (or Newton), directly or through what they import, and
+  plan and schedule for real in a process where importing Warp fails;
+* nothing in the core (all but ``adapters/`` and ``apps/``) imports ``adapters/`` or ``apps/``;
+  ``adapters/`` (Newton translations) imports no ``apps/``;
+* ``reference/`` imports no ``codegen/`` or ``runtime/``; the lower layers import no higher one
+  (``LAYER_DEPENDS``);
+* no module imports another in a circle.
+"""
 
 from __future__ import annotations
 
 import ast
 import subprocess
 import sys
+from functools import cache
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+import pytest
 
-PLANNER_MODULES = ["articulation", "blocksets", "symbolic", "order", "planner", "plan_types", "report", "units"]
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = "newton_branch"
+# what each layer may import from the project (besides itself); apps and adapters sit on top
+LAYER_DEPENDS = {
+    "problem": {"units", "version"},
+    "plan": {"problem", "units"},
+    "schedule": {"units"},
+    "codegen": {"problem", "plan", "schedule", "units", "version"},
+    "runtime": {"codegen", "problem", "plan", "schedule", "units", "version"},
+    "reference": {"problem", "plan", "units"},
+    "assets": set(),
+    "registry": set(),
+    "units": set(),
+    "version": set(),
+    "": {"version"},  # the package root: lazy attributes only
+}
+CORE = set(LAYER_DEPENDS)
+WARP_FREE = ("plan", "schedule")
+
+
+def _module_files() -> dict[str, Path]:
+    """Module name -> source file, for the core and the adapters (installed as newton_branch.adapters)."""
+    out = {}
+    for base, prefix in ((ROOT / PACKAGE, PACKAGE), (ROOT / "adapters", f"{PACKAGE}.adapters")):
+        for path in base.rglob("*.py"):
+            parts = list(path.relative_to(base).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            out[".".join([prefix, *parts])] = path
+    return out
+
+
+MODULES = _module_files()
+
+
+def _is_package(name: str) -> bool:
+    return MODULES[name].name == "__init__.py"
+
+
+@cache
+def imports_of(name: str) -> frozenset:
+    """Every module ``name`` imports: project modules by full name, others by their top-level name."""
+    tree = ast.parse(MODULES[name].read_text())
+    package = name if _is_package(name) else name.rpartition(".")[0]
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                out.add(_project(alias.name) or alias.name.split(".")[0])
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module
+            for alias in node.names:
+                sub = f"{target}.{alias.name}"
+                out.add(sub if sub in MODULES else (_project(target) or target.split(".")[0]))
+    out.discard(name)
+    return frozenset(out)
+
+
+def _project(name: str) -> str | None:
+    """The project module ``name`` names (itself or its closest enclosing package), or None."""
+    while name:
+        if name in MODULES:
+            return name
+        name = name.rpartition(".")[0]
+    return None
+
+
+def layer(name: str) -> str:
+    """``problem``, ``plan``, ..., ``apps``, ``adapters``; top-level modules by their own name; ``""`` the root."""
+    parts = name.split(".")
+    return parts[1] if len(parts) > 1 else ""
+
+
+def project_imports(name: str) -> set:
+    return {m for m in imports_of(name) if m in MODULES}
+
+
+def test_the_folders_exist_with_one_job_each():
+    for folder in ("problem", "plan", "schedule", "codegen", "runtime", "reference", "apps", "assets"):
+        assert (ROOT / PACKAGE / folder / "__init__.py").is_file(), folder
+        assert ast.get_docstring(ast.parse((ROOT / PACKAGE / folder / "__init__.py").read_text())), f"{folder}/__init__.py states its job"
+    assert (ROOT / "adapters" / "__init__.py").is_file()
+
+
+@pytest.mark.parametrize("name", sorted(MODULES))
+def test_layer_imports_only_what_its_layer_may(name):
+    own = layer(name)
+    bad = []
+    for m in project_imports(name):
+        other = layer(m)
+        if other == own:
+            continue
+        if own in CORE and other not in LAYER_DEPENDS[own]:
+            bad.append(m)
+        elif own == "adapters" and other == "apps":
+            bad.append(m)
+    assert not bad, f"{name} ({own or 'root'}) imports {sorted(bad)}; the {own or 'root'} layer may import {sorted(LAYER_DEPENDS.get(own, CORE))}"
+
+
+def test_core_imports_no_adapters_or_apps():
+    for name in MODULES:
+        if layer(name) in CORE:
+            hits = [m for m in project_imports(name) if layer(m) in ("adapters", "apps")]
+            assert not hits, f"{name} imports {hits}"
+            assert "newton" not in imports_of(name), f"{name} imports newton; only adapters know Newton"
+
+
+def test_reference_imports_no_codegen_or_runtime():
+    for name in MODULES:
+        if layer(name) == "reference":
+            hits = [m for m in project_imports(name) if layer(m) in ("codegen", "runtime")]
+            assert not hits, f"{name} imports {hits}: the oracle must share no code with the generator"
+
+
+def test_plan_and_schedule_import_no_warp_even_indirectly():
+    for name in MODULES:
+        if layer(name) not in WARP_FREE:
+            continue
+        seen, todo = set(), [name]
+        while todo:
+            m = todo.pop()
+            if m in seen:
+                continue
+            seen.add(m)
+            assert not {"warp", "newton"} & imports_of(m), f"{name} reaches {m}, which imports Warp or Newton"
+            todo.extend(project_imports(m))
+
+
+def test_no_import_cycles():
+    graph = {name: project_imports(name) for name in MODULES}
+    state, stack = {}, []
+
+    def visit(m):
+        state[m] = 1
+        stack.append(m)
+        for n in sorted(graph[m]):
+            if state.get(n) == 1:
+                cycle = stack[stack.index(n):] + [n]
+                raise AssertionError("import cycle: " + " -> ".join(cycle))
+            if n not in state:
+                visit(n)
+        stack.pop()
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m)
+
+
+def test_the_graph_sees_relative_and_nested_imports():
+    """The checks above can fail: the reader finds a relative import and one inside a function."""
+    assert f"{PACKAGE}.plan.types" in project_imports(f"{PACKAGE}.plan.planner")
+    assert f"{PACKAGE}.problem.terms" in project_imports(f"{PACKAGE}.reference.oracle")  # imported inside a function
+    assert layer(f"{PACKAGE}.adapters.ik.optimizer") == "adapters"
+
 
 NO_WARP_SCRIPT = r"""
 import sys
@@ -19,48 +191,29 @@ class Block:
             raise ImportError("blocked: " + name)
 sys.meta_path.insert(0, Block())
 import newton_branch as br
-from newton_branch import symbolic
-from newton_branch.blocksets import TangentSet, TwistSet
+from newton_branch.plan import symbolic
+from newton_branch.problem.blocksets import TangentSet, TwistSet
+from newton_branch.problem.termspec import TermSpec
 robot = br.Articulation(parent=(-1, 0, 1, 1), dof_width=(6, 1, 1, 1))
 u = TangentSet(robot, instances=2, frames=None)
 x = TwistSet(u)
-sym = symbolic.build(2, [symbolic.TermSpec("reach", "residual", 3, (x[[2, 3]],)),
-                         symbolic.TermSpec("damping", "damping", 0, (u.all(),), stored=False)])
+sym = symbolic.build(2, [TermSpec("reach", "residual", 3, (x[[2, 3]],)),
+                         TermSpec("damping", "damping", 0, (u.all(),), stored=False)])
 plan = br.plan(sym, br.order.tree(u))
 r = plan.report()
 assert (r.fronts, r.depth, r.nnz_L) == (4, 3, 21 + 3 * 7), (r.fronts, r.depth, r.nnz_L)
+for kind in ("serial", "levels", "paths", "instance_blocks", "cooperative", "fused"):
+    s = getattr(br.Schedule, kind)(plan)
+    s.report()
 assert not any(m == "warp" or m.startswith("warp.") for m in sys.modules)
 print("ok", r.fronts)
 """
 
 
-def test_planner_runs_without_warp():
+def test_planner_and_schedules_run_without_warp():
     res = subprocess.run([sys.executable, "-c", NO_WARP_SCRIPT], capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "ok 4"
-
-
-def _imports(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text())
-    out = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            out.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            out.add(("." * node.level) + (node.module or ""))
-    return out
-
-
-def test_planner_modules_do_not_import_warp():
-    for name in PLANNER_MODULES:
-        imports = _imports(ROOT / "newton_branch" / f"{name}.py")
-        assert not any(i == "warp" or i.startswith("warp.") for i in imports), (name, imports)
-
-
-def test_core_does_not_import_adapters():
-    for path in (ROOT / "newton_branch").glob("*.py"):
-        imports = _imports(path)
-        assert not any("adapters" in i or i.startswith("newton") and not i.startswith("newton_branch") for i in imports), (path.name, imports)
 
 
 def test_ci_runs_the_readme_test_command():

@@ -8,7 +8,9 @@ import pytest
 import warp as wp
 
 import newton_branch as br
-from newton_branch.adapters.problems import limit, orient, reach, smooth
+from newton_branch.codegen import linearize
+from newton_branch.codegen.writer import Provenance
+from newton_branch.apps.problems import limit, orient, reach, smooth
 
 from test_samples import _quat_to_matrix, axis_angle_error
 from test_solver import DEVICE, random_blocks, random_robot_arrays
@@ -185,10 +187,13 @@ def test_fused_linearize_is_one_launch_equal_to_the_per_term_kernels(case, monke
     solver, arrays, robot, T = _fused_case(case, rng)
     sym = solver.plan.symbolic
     residuals = [k for k, t in enumerate(sym.terms) if t.kind == "residual"]
-    assert len(solver._residual_terms) == len(residuals) >= 3
-    assert solver.report()["linearize_launches"] == 1 and "linearize_fused" in solver.generated
-    fused = solver._residual_launches[0]
-    assert fused.dim == (sum(t.dim[0] for t in solver._residual_terms), solver.B)
+    terms = solver.binding.residual_terms
+    assert len(terms) == len(residuals) >= 3
+    assert solver.report()["linearize_launches"] == 1 and "linearize_fused" in solver.generated[solver.binding.file.path.stem]
+    fused = solver.binding.linearize_launch
+    assert fused.dim == (sum(t.dim[0] for t in terms), solver.B)
+    own = linearize.module(solver.binding.configs, Provenance.of("test", "linearize", solver.plan), term_kernels=True).module
+    per_term = [getattr(own, f"linearize_{cfg.tag}") for cfg in solver.binding.configs]
     assert any(m["module"] == fused.kernel.module.name for m in solver.module_loads)
     slot_words = sum(h.size + g.size + r.size for k in residuals for h, g, r in _slots(solver, k))
     real_launch, launched = wp.launch, []
@@ -209,8 +214,8 @@ def test_fused_linearize_is_one_launch_equal_to_the_per_term_kernels(case, monke
         assert launched == [fused.kernel]
         got = solver.work.numpy().copy()  # on the CPU numpy() is a view of the workspace
         solver.work.fill_(float("nan"))
-        for term in solver._residual_terms:
-            real_launch(term.kernel, dim=term.dim, inputs=term.inputs, device=solver.device)
+        for term, kernel in zip(terms, per_term):
+            real_launch(kernel, dim=term.dim, inputs=term.inputs, device=solver.device)
         want = solver.work.numpy()
         assert np.isfinite(want).sum() == slot_words  # the per-term kernels wrote every slot word (of every instance)
         np.testing.assert_array_equal(got, want)  # element by element, NaN where neither wrote

@@ -9,7 +9,8 @@ import warp as wp
 import newton_branch as br
 from newton_branch import oracle
 
-from conftest import ROBOT_FILES, loaded_or_skip, newton_kinematics
+from conftest import loaded, newton_kinematics
+from newton_branch.adapters.robots import robot_xml
 from test_solver import run_poisoned
 
 
@@ -26,9 +27,8 @@ def test_inertia_problem_matches_mujoco_mass_matrix():
     import mujoco
     import newton.ik as ik
 
-    path, _ = ROBOT_FILES["ur10"]
-    loaded = loaded_or_skip(path, False)
-    model, robot = loaded.model, loaded.articulation
+    shipped = loaded("ur10")
+    model, robot = shipped.model, shipped.articulation
     B = 2
     rng = np.random.default_rng()
     q = rng.uniform(-2.0, 2.0, (B, robot.n_dofs)).astype(np.float32)
@@ -51,7 +51,7 @@ def test_inertia_problem_matches_mujoco_mass_matrix():
     prob.add(br.quadratic(x, wp.array(I, dtype=wp.spatial_matrix, device="cpu")))
     prob.add(br.damping(u, weight=1e-9))  # keeps a term on every joint; negligible against M
 
-    mj = mujoco.MjModel.from_xml_path(str(path))
+    mj = mujoco.MjModel.from_xml_string(robot_xml(shipped.path)[0])  # the shipped robots carry no meshes
     data = mujoco.MjData(mj)
     names = [robot.joint_names[b].rsplit("/", 1)[-1] for b in range(robot.n_bodies)]
     for order in (br.order.tree(u), br.order.dense(u)):

@@ -10,18 +10,17 @@ import warp as wp
 
 import newton_branch as br
 from newton_branch import oracle
-from newton_branch.adapters.problems import orient, reach
+from newton_branch.apps.problems import orient, reach
 
-from conftest import ROBOT_FILES, loaded_or_skip, newton_kinematics
+from conftest import loaded, newton_kinematics
 
 
 @pytest.mark.parametrize("name,links", [("ur10", ["wrist_3_link"]), ("g1", ["left_wrist_yaw_link", "right_ankle_roll_link"])])
 def test_rows_match_newton_analytic_objectives(name, links):
     import newton.ik as ik
 
-    path, floating = ROBOT_FILES[name]
-    loaded = loaded_or_skip(path, floating)
-    model, robot = loaded.model, loaded.articulation
+    shipped = loaded(name)
+    model, robot = shipped.model, shipped.articulation
     B = 3
     rng = np.random.default_rng()
     ees = [robot.body_index(link) for link in links]
@@ -35,7 +34,7 @@ def test_rows_match_newton_analytic_objectives(name, links):
         objectives.append(ik.IKObjectiveRotation(b, wp.quat_identity(), wp.array(tq[k], dtype=wp.vec4, device="cpu")))
     q0 = np.tile(model.joint_q.numpy(), (B, 1))
     q0 += 0.3 * rng.standard_normal(q0.shape).astype(np.float32)
-    if floating:  # keep the free root's quaternion normalized
+    if robot.free_roots:  # keep the free root's quaternion normalized
         quat = q0[:, 3:7]
         q0[:, 3:7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
     body_q, motion_subspace, J, r = newton_kinematics(model, q0.astype(np.float32), objectives)

@@ -9,7 +9,7 @@ import pytest
 import warp as wp
 
 import newton_branch as br
-from newton_branch.adapters.problems import reach
+from newton_branch.apps.problems import reach
 
 
 @br.residual
@@ -118,7 +118,7 @@ def test_free_block_eliminated_late_rides_the_tree():
 
 
 def test_report_dict_is_json_and_has_the_keys(g1):
-    from newton_branch.adapters.problems import ik_problem
+    from newton_branch.apps.problems import ik_problem
 
     ik = ik_problem(g1)
     report = br.plan(ik.problem, br.order.tree(ik.u)).report()

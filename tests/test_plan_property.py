@@ -15,8 +15,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import newton_branch as br
-from newton_branch.adapters.problems import reach, smooth
-from newton_branch.order import SUBSTITUTE
+from newton_branch.apps.problems import reach, smooth
+from newton_branch.plan.order import SUBSTITUTE
 
 
 @br.residual

@@ -7,7 +7,7 @@ from collections import Counter
 import pytest
 
 import newton_branch as br
-from newton_branch.adapters.problems import ik_problem
+from newton_branch.apps.problems import ik_problem
 
 
 def _summary(plan):

@@ -7,7 +7,7 @@ import pytest
 import warp as wp
 
 import newton_branch as br
-from newton_branch.adapters.problems import limit, reach, smooth
+from newton_branch.apps.problems import limit, reach, smooth
 
 
 @pytest.fixture

@@ -11,7 +11,9 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 
 import newton_branch as br
-from newton_branch import oracle, reference
+from newton_branch import oracle
+from newton_branch.plan import symbolic
+from newton_branch.reference import executor as reference
 
 from test_plan_property import build, cases
 
@@ -59,7 +61,7 @@ def test_singular_front_is_flagged():
     robot = br.Articulation(parent=(-1, 0, 1), dof_width=(1, 1, 1))
     u = br.tangents(robot)
     x = br.twists(u)
-    from newton_branch.adapters.problems import reach
+    from newton_branch.apps.problems import reach
 
     prob = br.Problem()
     prob.add(reach, b=x[1], target=np.zeros(3, np.float32), offset=(0.0, 0.0, 0.0))
@@ -73,11 +75,11 @@ def test_singular_front_is_flagged():
 
 
 def test_g1_plans_solve_like_the_dense_oracle(g1):
-    from newton_branch.adapters.problems import ik_problem
+    from newton_branch.apps.problems import ik_problem
 
     for frames in (None, 8):
         ik = ik_problem(g1, frames=frames)
-        sym = ik.problem.symbolic()
+        sym = symbolic.of(ik.problem)
         slot_H, slot_g, factor = random_numbers(sym, 11)
         dense = oracle.dense_system(sym, slot_H, slot_g, factor)
         z = dense.step()

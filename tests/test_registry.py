@@ -12,6 +12,7 @@ import uuid
 import numpy as np
 import pytest
 
+import newton_branch as br
 from newton_branch import registry
 
 
@@ -23,9 +24,11 @@ def fresh_registry():
 
 
 def _fake_entry_points(monkeypatch, *entries):
-    """Make ``importlib.metadata.entry_points(group=...)`` return ``entries`` for our group."""
+    """Make ``importlib.metadata.entry_points(group=...)`` return the installed ones (the built-ins of
+    this package's pyproject.toml) followed by ``entries`` for our group."""
     real = importlib.metadata.entry_points
-    eps = [importlib.metadata.EntryPoint(name=n, value=v, group=registry.ENTRY_POINT_GROUP) for n, v in entries]
+    eps = list(real(group=registry.ENTRY_POINT_GROUP))
+    eps += [importlib.metadata.EntryPoint(name=n, value=v, group=registry.ENTRY_POINT_GROUP) for n, v in entries]
 
     def fake(**kw):
         if kw.get("group") == registry.ENTRY_POINT_GROUP:
@@ -115,14 +118,13 @@ def test_core_imports_no_adapter():
 def test_factories_called_identically():
     """A scene runner's call: the same arguments through either name give comparable solvers."""
     import warp as wp
-    from conftest import ROBOT_FILES, loaded_or_skip
+    from conftest import loaded
     from newton_branch.adapters import ik
 
-    path, floating = ROBOT_FILES["ur10"]
-    model = loaded_or_skip(path, floating).model
+    model = loaded("ur10").model
     rng = np.random.default_rng()
     q_t = np.tile(model.joint_q.numpy(), (2, 1)).astype(np.float32) + rng.uniform(-0.5, 0.5, (2, 6)).astype(np.float32)
-    body = ik.br.Articulation.from_newton(model).body_index("wrist_3_link")
+    body = br.Articulation.from_newton(model).body_index("wrist_3_link")
     pose = ik.forward_kinematics(model, q_t)[:, [body]]
     q0 = wp.array(np.tile(model.joint_q.numpy(), (2, 1)), dtype=wp.float32, device=model.device)
     results = {}

@@ -1,4 +1,4 @@
-"""Scene configs (adapters/scenes.py) and the ``newton-branch run`` / ``regress`` commands."""
+"""Scene configs (newton_branch/apps/scenes.py) and the ``newton-branch run`` / ``regress`` commands."""
 
 from __future__ import annotations
 
@@ -9,9 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT, SHARED_ROBOTS
-from newton_branch.adapters import ik, scenes
-from newton_branch.adapters.cli import main
+from conftest import PAPER_ROBOTS, ROOT
+from newton_branch.adapters import ik
+from newton_branch.apps import scenes
+from newton_branch.apps.cli import main
 
 from newton_branch import registry
 
@@ -31,12 +32,6 @@ def run(capsys, *argv):
     return rc, out.out, out.err
 
 
-def _needs_robots(path: Path):
-    text = path.read_text()
-    if "quadruped.urdf" not in text and not SHARED_ROBOTS.is_dir():
-        pytest.skip(f"robot files not present ({SHARED_ROBOTS})")
-
-
 def _scene(tmp_path, text: str, name: str = "s.toml") -> Path:
     path = tmp_path / name
     path.write_text(text)
@@ -50,7 +45,6 @@ QUADRUPED = 'robot = "quadruped.urdf"\nbatch = 2\n'
 def test_every_shipped_scene_parses_and_fits_its_robot(path):
     """Every scene parses, names a solver of the registry, and its links and locked joints exist on its
     robot (prepare builds the targets: finite, one row per problem)."""
-    _needs_robots(path)
     scene = scenes.load_scene(path)
     assert scene.solver in registry.available("ik") and scene.batch <= 16  # small enough for regress on a CPU
     prep = scenes.prepare(scene, "cpu")
@@ -58,14 +52,17 @@ def test_every_shipped_scene_parses_and_fits_its_robot(path):
     assert prep.rotations is None or prep.rotations.shape == (scene.batch, len(prep.links), 4)
 
 
-def test_shipped_scenes_cover_every_robot_folder():
-    if not SHARED_ROBOTS.is_dir():
-        pytest.skip(f"robot files not present ({SHARED_ROBOTS})")
+def test_shipped_scenes_cover_every_paper_robot_by_name():
+    """A scene per robot of the paper, each naming its robot by its shipped name; plus the bundled quadruped."""
+    from newton_branch import assets
+
     named = {scenes.load_scene(p).robot for p in SCENES}
-    folders = {p.name for p in SHARED_ROBOTS.iterdir() if p.is_dir()}
-    covered = {Path(r).parent.name for r in named}
-    assert folders <= covered, f"robot folders without a scene: {sorted(folders - covered)}"
+    assert {assets.robot(name) for name in PAPER_ROBOTS} <= named
     assert any(r.endswith("quadruped.urdf") for r in named)
+    for p in SCENES:
+        robot = next(line for line in p.read_text().splitlines() if line.startswith("robot"))
+        assert robot.split("=")[1].split("#")[0].strip().strip('"') in (*assets.names(), "quadruped.urdf"), p.name
+    assert (ROOT / "scenes") == scenes.shipped_scenes_dir()  # the checkout's scenes are the installed ones
 
 
 @pytest.mark.parametrize(
@@ -84,7 +81,7 @@ def test_shipped_scenes_cover_every_robot_folder():
         (QUADRUPED + "[targets]\nscale = -1.0\n", "targets.scale must be a finite number >= 0"),
         (QUADRUPED + '[targets]\nsource = "missing.npz"\n', "targets.source 'missing.npz': no such file"),
         ("batch = 2\n", "robot is required"),
-        ('robot = "no/such/robot.urdf"\n', "robot 'no/such/robot.urdf' not found"),
+        ('robot = "no/such/robot.urdf"\n', "robot file 'no/such/robot.urdf' does not exist"),
         (QUADRUPED + "batch = 3\n", "not valid TOML"),
     ],
 )
@@ -95,22 +92,36 @@ def test_scene_errors_name_the_file_and_key(tmp_path, text, message):
     assert str(path) in str(err.value) and message in str(err.value)
 
 
-def test_robot_lookup_scene_folder_then_robots_folder(tmp_path, monkeypatch):
-    """A relative robot path is read beside the scene file first, then in $NEWTON_BRANCH_ROBOTS."""
+def test_robot_lookup_scene_folder_then_shipped_names(tmp_path):
+    """A robot is a file beside the scene first, then a shipped robot's name (with its defaults: free root,
+    end-effectors), then a Newton bundled asset; an unknown name lists the shipped ones, a missing path
+    says where it looked; both before any model exists."""
     import newton.examples
 
+    from newton_branch import assets
+
     quad = Path(newton.examples.get_asset("quadruped.urdf"))
-    robots = tmp_path / "robots" / "q"
-    robots.mkdir(parents=True)
-    shutil.copy(quad, robots / "quad.urdf")
-    monkeypatch.setenv("NEWTON_BRANCH_ROBOTS", str(tmp_path / "robots"))
     (tmp_path / "scenes").mkdir()
-    path = _scene(tmp_path / "scenes", 'robot = "q/quad.urdf"\n')
-    assert scenes.load_scene(path).robot == str(robots / "quad.urdf")
-    beside = tmp_path / "scenes" / "q"
-    beside.mkdir()
-    shutil.copy(quad, beside / "quad.urdf")
-    assert scenes.load_scene(path).robot == str(beside / "quad.urdf")
+    path = _scene(tmp_path / "scenes", 'robot = "g1"\n')
+    scene = scenes.load_scene(path)
+    assert scene.robot == assets.robot("g1") and scene.floating and scene.end_effectors == assets.entry("g1").end_effectors
+    assert not scenes.load_scene(_scene(tmp_path / "scenes", 'robot = "g1"\nfloating = false\n', "f.toml")).floating
+    shutil.copy(quad, tmp_path / "scenes" / "g1")  # a file of that name beside the scene wins
+    assert scenes.load_scene(path).robot == str(tmp_path / "scenes" / "g1")
+    bundled = _scene(tmp_path, 'robot = "quadruped.urdf"\n', "b.toml")
+    assert scenes.load_scene(bundled).robot == str(quad)
+    with pytest.raises(scenes.SceneError, match="no robot named 'g2': the shipped robots are ur10, fr3, allegro"):
+        scenes.load_scene(_scene(tmp_path, 'robot = "g2"\n', "u.toml"))
+    with pytest.raises(scenes.SceneError, match="robot file 'robots/quad.urdf' does not exist"):
+        scenes.load_scene(_scene(tmp_path, 'robot = "robots/quad.urdf"\n', "m.toml"))
+
+
+def test_shipped_scenes_run_by_name(tmp_path, capsys):
+    rc, out, err = run(capsys, "run", "quadruped", "--out", tmp_path, "--batch", 2, "--repeats", 1)
+    assert rc == 0, err
+    assert (tmp_path / "quadruped.json").is_file()
+    rc, out, err = run(capsys, "run", "no_such_scene")
+    assert rc == 2 and "no shipped scene of that name (shipped: allegro, anymal, fr3, g1" in err
 
 
 def test_run_writes_npz_and_json(tmp_path, capsys):
@@ -156,8 +167,6 @@ def test_run_targets_file(tmp_path, capsys):
 
 def test_regress_passes_on_a_subset(capsys):
     paths = [ROOT / "scenes" / "quadruped.toml", ROOT / "scenes" / "ur10.toml"]
-    if not SHARED_ROBOTS.is_dir():
-        paths = paths[:1]
     rc, out, err = run(capsys, "regress", *paths, "--batch", 2)
     assert rc == 0, out + err
     lines = out.splitlines()
@@ -170,9 +179,7 @@ def test_regress_passes_on_a_subset(capsys):
 def test_regress_every_shipped_scene(capsys):
     """Every shipped scene (fixed and free roots, several end-effectors, joint limits, locked joints,
     posture) passes the matched-accuracy gate of branch against native."""
-    if not SHARED_ROBOTS.is_dir():
-        pytest.skip(f"robot files not present ({SHARED_ROBOTS})")
-    rc, out, err = run(capsys, "regress", ROOT / "scenes", "--batch", 2)
+    rc, out, err = run(capsys, "regress", "--batch", 2)  # default: every shipped scene
     assert rc == 0, out + err
     n = len(list((ROOT / "scenes").glob("*.toml")))
     assert f"{n}/{n} scenes pass" in out

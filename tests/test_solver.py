@@ -17,7 +17,7 @@ import pytest
 import warp as wp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from newton_branch.adapters.problems import limit, reach, smooth
+from newton_branch.apps.problems import limit, reach, smooth
 
 import newton_branch as br
 from newton_branch import oracle
@@ -382,11 +382,10 @@ def test_inertia_problem_with_by_reference_coefficients(order):
 
 @pytest.mark.parametrize("name", ["ur10", "fr3", "allegro", "anymal", "g1_hands", "h1"])
 def test_paper_robots_every_plan_and_schedule(name):
-    from conftest import ROBOT_FILES, robot_or_skip
-    from newton_branch.adapters.problems import default_end_effectors
+    from conftest import robot as shipped_robot
+    from newton_branch.apps.problems import default_end_effectors
 
-    path, floating = ROBOT_FILES[name]
-    robot = robot_or_skip(path, floating)
+    robot = shipped_robot(name)
     rng = np.random.default_rng()
     prob, u, x, a = build_problem(robot, 2, None, rng, list(default_end_effectors(robot))[:4])
     for order in ("tree", "dense"):
@@ -499,7 +498,7 @@ def test_report_states_cold_and_warm_module_loads(tmp_path, monkeypatch):
 
 def test_vec4_arrays_bind_by_reference_to_quat_arguments():
     """Newton stores quaternion targets as vec4: they bind to a wp.quat argument by reference."""
-    from newton_branch.adapters.problems import orient
+    from newton_branch.apps.problems import orient
 
     rng = np.random.default_rng()
     robot = br.Articulation(parent=(-1, 0, 1), dof_width=(1, 2, 1))
@@ -544,10 +543,12 @@ def test_instance_blocks_barrier_program_on_cpu_fibers(specialize, monkeypatch):
         monkeypatch.setattr(wp.config, "enable_cpu_blocks", fibers)
         solver.work.fill_(float("nan"))
         solver.linearize()
-        solver._coefficients()
-        solver._fused(solver._no_inject, solver._no_rhs, refactor=True, cooperative=True)  # the CUDA driver
+        solver.driver.cooperative = True  # the CUDA driver
         out = wp.full((B, robot.n_dofs), float("nan"), dtype=wp.float32, device=DEVICE)
-        return br.solver.Step(solver).dofs(u, out=out).numpy().reshape(want.shape)
+        try:
+            return solver.step().dofs(u, out=out).numpy().reshape(want.shape)
+        finally:
+            solver.driver.cooperative = None
 
     np.testing.assert_array_equal(barrier_program(fibers=True), want)
     unordered = barrier_program(fibers=False)
@@ -636,7 +637,7 @@ def test_dofs_only_solves_through_dof_rows(kind, specialize):
     for i in range(B):
         np.testing.assert_array_equal(z[i, : active_np[i]], Y.numpy()[i, rows_np[i, : active_np[i]]])
         np.testing.assert_array_equal(z[i, active_np[i]:], 0.0)
-    twist_words = [w for w in solver._twist_table.numpy() if w >= 0]
+    twist_words = [w for w in solver.rows.twists_table.numpy() if w >= 0]
     assert np.isnan(solver.work.numpy()[:, twist_words]).all(), "resolve=False: no twist recovered"
     with pytest.raises(NotImplementedError, match="compiled with resolve=False"):
         solver.step().twists(x)

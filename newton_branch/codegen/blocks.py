@@ -32,7 +32,9 @@ offset, class and in-chain message as literal vectors, still one call site per c
 from __future__ import annotations
 
 from ..schedule import TileLayout
-from .source import load_module
+import dataclasses
+
+from .writer import write_module
 
 # module options of every BLOCK module: forward only; Warp's cooperative tile solvers and scalar GEMM
 # (libmathdx's cuSolverDx/cuBLASDx would add LTO compiles of tens of seconds per class)
@@ -247,7 +249,7 @@ def _special_kernel(key, launch: int, groups, T: dict, chain_src, shapes) -> str
     return "\n".join(lines) + "\n"
 
 
-def block_module(schedule, layouts: dict, host_tables: dict | None = None, chain_src=None):
-    """Generate, write and import the BLOCK module (see ``block_text``); returns ``(module, text)``."""
+def block_module(schedule, layouts: dict, provenance, host_tables: dict | None = None, chain_src=None):
+    """Generate, write and import the BLOCK module (see ``block_text``); returns its ``GeneratedFile``."""
     text = block_text(schedule, layouts, host_tables, chain_src)
-    return load_module(f"{schedule.kind}{'_specialized' if host_tables is not None else ''}", text), text
+    return write_module(dataclasses.replace(provenance, generator=__name__, kind=schedule.kind), text)

@@ -24,7 +24,9 @@ from .fronts import (
     SOURCE_MESSAGE,
     SOURCE_SLOT,
 )
-from .source import load_module
+import dataclasses
+
+from .writer import write_module
 
 _IDENTITY = "wp.identity(n=6, dtype=wp.float32)"
 # parameters of every generated front kernel and function: the arrays, then the step's and the
@@ -604,26 +606,28 @@ def _s{d}(S: wp.array3d(dtype=wp.spatial_vector), i: int, fr: int, dof: int) -> 
         return head
 
 
-def serial_module(host_tables: dict, order, name: str = "serial"):
-    """Generate, write and import the plan-specialised serial module; returns ``(module, text)``.
+def serial_module(host_tables: dict, order, provenance):
+    """Generate, write and import the plan-specialised serial module; returns its ``GeneratedFile``.
 
     Args:
         host_tables: The plan's tables from ``codegen.tables.build_tables`` (numpy int32 arrays).
         order: Front indices in the schedule's (upward) order.
+        provenance: The plan and schedule it is made for (``writer.Provenance``).
     """
     text = _Emitter(host_tables, order).text()
-    return load_module(name, text), text
+    return write_module(dataclasses.replace(provenance, generator=__name__, kind="serial"), text)
 
 
-def lanes_module(host_tables: dict, levels, k: int, block: int, name: str = "lanes"):
-    """Generate, write and import the plan-specialised instance-blocks module; returns ``(module, text)``.
+def lanes_module(host_tables: dict, levels, k: int, block: int, provenance):
+    """Generate, write and import the plan-specialised instance-blocks module; returns its ``GeneratedFile``.
 
     Args:
         host_tables: The plan's tables from ``codegen.tables.build_tables`` (numpy int32 arrays).
         levels: Front indices per level, leaves first (``Schedule.instance_blocks``' launches).
         k: Instances per block.
         block: Threads per block, ``k x`` the widest level.
+        provenance: The plan and schedule it is made for.
     """
     order = [f for level in levels for f in level]
     text = _Emitter(host_tables, order, messages_in_registers=False).lanes_text(levels, k, block)
-    return load_module(name, text), text
+    return write_module(dataclasses.replace(provenance, generator=__name__, kind="instance_blocks"), text)

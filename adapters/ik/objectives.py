@@ -1,0 +1,214 @@
+"""IK objectives: ``IKObjectivePosture`` (for both optimizers), the host-side validation of Newton's
+objectives before any kernel launch, and ``make_objectives`` from target arrays."""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+import newton_branch as br
+
+from ._newton import (
+    IKJacobianType,
+    IKObjective,
+    IKObjectiveJointLimit,
+    IKObjectivePosition,
+    IKObjectiveRotation,
+    limit_jacobian_fill,
+)
+from .model import SCALAR_JOINTS, dof_coordinates, host
+from .residuals import posture_error
+
+
+@wp.kernel
+def _posture_residuals(
+    joint_q: wp.array2d(dtype=wp.float32),
+    rest: wp.array(dtype=wp.float32),
+    weights: wp.array(dtype=wp.float32),
+    dof_coord: wp.array(dtype=wp.int32),
+    start: int,
+    residuals: wp.array2d(dtype=wp.float32),
+):
+    i, d = wp.tid()
+    w = weights[d]
+    if w != 0.0:
+        c = dof_coord[d]
+        residuals[i, start + d] = w * posture_error(joint_q[i, c], 0.0, rest[c])
+
+
+@wp.kernel
+def _posture_jacobian(weights: wp.array(dtype=wp.float32), start: int, jacobian: wp.array3d(dtype=wp.float32)):
+    i, d = wp.tid()
+    jacobian[i, start + d, d] = weights[d]
+
+
+class IKObjectivePosture(IKObjective):
+    """Posture (rest-pose) regularizer: one residual row per dof, ``w_d (q_c(d) - rest_c(d))``.
+
+    Args:
+        rest_pose: Rest joint coordinates [m or rad], shape ``[joint_coord_count]``; change it between
+            solves with ``set_rest_pose`` (both optimizers read it at every solve).
+        weights: Per-dof weights, shape ``[joint_dof_count]`` (copied: which dofs carry a weight is part
+            of the compiled problem); zero leaves a dof free. Only one-coordinate joints (revolute,
+            prismatic, D6 axes) can carry a weight.
+
+    Works with ``IKOptimizerLM`` (analytic and autodiff Jacobians) and ``IKOptimizerBranch``.
+    """
+
+    def __init__(self, rest_pose, weights):
+        super().__init__()
+        self.rest_pose = np.array(host(rest_pose), dtype=np.float32).reshape(-1)
+        self.weights = np.array(host(weights), dtype=np.float32).reshape(-1)
+        if not np.all(np.isfinite(self.rest_pose)):
+            raise ValueError(f"IKObjectivePosture: rest_pose has non-finite entries at coordinates {np.flatnonzero(~np.isfinite(self.rest_pose)).tolist()}")
+        bad = np.flatnonzero(~np.isfinite(self.weights) | (self.weights < 0))
+        if bad.size:
+            raise ValueError(f"IKObjectivePosture: posture_weights must be finite and >= 0; dofs {bad.tolist()} are not")
+        self.n_dofs = len(self.weights)
+        self.e_array = None
+
+    def set_rest_pose(self, rest_pose) -> None:
+        """New rest coordinates (``[joint_coord_count]``, finite), used from the next solve on."""
+        rest = np.array(host(rest_pose), dtype=np.float32).reshape(-1)
+        if rest.shape != self.rest_pose.shape:
+            raise ValueError(f"IKObjectivePosture.set_rest_pose: {rest.size} coordinates; the objective has {self.rest_pose.size}")
+        if not np.all(np.isfinite(rest)):
+            raise ValueError(f"IKObjectivePosture.set_rest_pose: non-finite entries at coordinates {np.flatnonzero(~np.isfinite(rest)).tolist()}")
+        self.rest_pose = rest
+        if getattr(self, "_rest", None) is not None:
+            self._rest.assign(rest)
+
+    def residual_dim(self) -> int:
+        return self.n_dofs
+
+    def supports_analytic(self) -> bool:
+        return True
+
+    def validate(self, model) -> None:
+        """Raise ``ValueError`` (naming the joint) for wrong sizes or a weight on a multi-coordinate joint."""
+        if self.n_dofs != model.joint_dof_count:
+            raise ValueError(f"IKObjectivePosture: posture_weights has {self.n_dofs} entries; the model has {model.joint_dof_count} dofs")
+        if len(self.rest_pose) != model.joint_coord_count:
+            raise ValueError(f"IKObjectivePosture: rest_pose has {len(self.rest_pose)} entries; the model has {model.joint_coord_count} coordinates")
+        full = br.Articulation.from_newton(model)
+        for b in range(full.n_bodies):
+            s, w = full.dof_start[b], full.dof_width[b]
+            if w and full.joint_types[b] not in SCALAR_JOINTS and np.any(self.weights[s : s + w] != 0):
+                raise ValueError(
+                    f"IKObjectivePosture: joint {full.joint_names[b]!r} is a {full.joint_types[b]} joint; posture weights apply to "
+                    f"one-coordinate joints (revolute, prismatic, d6) only, set its dofs {list(range(s, s + w))} to 0"
+                )
+
+    def init_buffers(self, model, jacobian_mode) -> None:
+        self._require_batch_layout()
+        self.validate(model)
+        self._rest = wp.array(self.rest_pose, dtype=wp.float32, device=self.device)
+        self._weights = wp.array(self.weights, dtype=wp.float32, device=self.device)
+        self._dof_coord = wp.array(dof_coordinates(model), dtype=wp.int32, device=self.device)
+        if jacobian_mode == IKJacobianType.AUTODIFF:
+            e = np.zeros((self.n_batch, self.total_residuals), dtype=np.float32)
+            e[:, self.residual_offset : self.residual_offset + self.n_dofs] = 1.0
+            self.e_array = wp.array(e.flatten(), dtype=wp.float32, device=self.device)
+
+    def compute_residuals(self, body_q, joint_q, model, residuals, start_idx, problem_idx) -> None:
+        wp.launch(_posture_residuals, dim=(joint_q.shape[0], self.n_dofs), device=self.device,
+                  inputs=[joint_q, self._rest, self._weights, self._dof_coord, start_idx], outputs=[residuals])
+
+    def compute_jacobian_analytic(self, body_q, joint_q, model, jacobian, joint_S_s, start_idx) -> None:
+        wp.launch(_posture_jacobian, dim=(joint_q.shape[0], self.n_dofs), device=self.device,
+                  inputs=[self._weights, start_idx], outputs=[jacobian])
+
+    def compute_jacobian_autodiff(self, tape, model, jacobian, start_idx, dq_dof) -> None:
+        self._require_batch_layout()
+        tape.backward(grads={tape.outputs[0]: self.e_array})
+        wp.launch(limit_jacobian_fill, dim=(self.n_batch, self.n_dofs), device=self.device,
+                  inputs=[tape.gradients[dq_dof], self.n_dofs, start_idx], outputs=[jacobian])
+
+
+def _objective_label(k: int, obj) -> str:
+    return f"objective {k} ({type(obj).__name__})"
+
+
+def validate_objectives(model, objectives) -> None:
+    """Check every objective's link, targets and parameters on the host, before any kernel launch.
+
+    Raises:
+        ValueError: Naming the objective and the offending link, target (NaN/inf) or parameter.
+    """
+    full = br.Articulation.from_newton(model)
+    for k, obj in enumerate(objectives):
+        what = _objective_label(k, obj)
+        if isinstance(obj, (IKObjectivePosition, IKObjectiveRotation)):
+            link = obj.link_index
+            if isinstance(link, bool) or not isinstance(link, (int, np.integer)) or not 0 <= int(link) < full.n_bodies:
+                raise ValueError(f"{what}: link {link!r} is not a body of this robot (bodies 0..{full.n_bodies - 1})")
+            arr = obj.target_positions if isinstance(obj, IKObjectivePosition) else obj.target_rotations
+            t = host(arr).astype(np.float64)
+            bad = np.flatnonzero(~np.isfinite(t).reshape(len(t), -1).all(axis=1))
+            if bad.size:
+                raise ValueError(f"{what} on link {full.body_names[int(link)]!r}: targets of problems {bad[:8].tolist()} are not finite")
+            if isinstance(obj, IKObjectiveRotation):
+                norms = np.linalg.norm(t, axis=-1)
+                if np.any(np.abs(norms - 1.0) > 1e-3):
+                    raise ValueError(f"{what} on link {full.body_names[int(link)]!r}: target quaternions must be unit (x, y, z, w)")
+                if not obj.canonicalize_quat_err:
+                    raise ValueError(f"{what}: canonicalize_quat_err=False is not supported by IKOptimizerBranch (its rotation residual is the short arc)")
+        elif isinstance(obj, IKObjectiveJointLimit):
+            if obj.n_dofs != model.joint_dof_count:
+                raise ValueError(f"{what}: limits for {obj.n_dofs} dofs; the model has {model.joint_dof_count}")
+        elif isinstance(obj, IKObjectivePosture):
+            obj.validate(model)
+        else:
+            raise TypeError(
+                f"{what}: IKOptimizerBranch states IKObjectivePosition, IKObjectiveRotation, IKObjectiveJointLimit and "
+                f"IKObjectivePosture as residual terms; {type(obj).__name__} has no term"
+            )
+
+
+def make_objectives(model, links, positions, rotations=None, *, offsets=None, rotation_offsets=None, position_weight: float = 1.0,
+                    rotation_weight: float = 1.0, limit_weight: float | None = 10.0):
+    """Newton objectives for ``n`` problems on end-effectors ``links`` (names or body indices).
+
+    Args:
+        positions: Target positions [m], ``(n, E, 3)``.
+        rotations: Target quaternions ``(x, y, z, w)``, ``(n, E, 4)``, or ``None``.
+        offsets: Body-frame points ``(E, 3)`` [m]; rotation_offsets: body-frame rotations ``(E, 4)``.
+        limit_weight: Weight of an ``IKObjectiveJointLimit`` on the model's limits, or ``None``.
+
+    Raises:
+        ValueError: For an unknown link, wrong shapes or non-finite targets (naming the link).
+    """
+    full = br.Articulation.from_newton(model)
+    links = [links] if isinstance(links, (str, int)) else list(links)
+    bodies = []
+    for link in links:
+        try:
+            bodies.append(full.body_index(link))
+        except (ValueError, IndexError, TypeError) as exc:
+            raise ValueError(f"link {link!r}: {exc}") from None
+    E = len(bodies)
+    positions = np.asarray(positions, np.float32)
+    if positions.ndim != 3 or positions.shape[1:] != (E, 3):
+        raise ValueError(f"positions must have shape (n, {E}, 3) for links {links}, got {positions.shape}")
+    n = positions.shape[0]
+    if rotations is not None:
+        rotations = np.asarray(rotations, np.float32)
+        if rotations.shape != (n, E, 4):
+            raise ValueError(f"rotations must have shape ({n}, {E}, 4), got {rotations.shape}")
+    for e, link in enumerate(links):
+        for what, arr in (("position", positions), ("rotation", rotations)):
+            if arr is not None and not np.all(np.isfinite(arr[:, e])):
+                bad = np.flatnonzero(~np.isfinite(arr[:, e]).all(axis=-1))
+                raise ValueError(f"{what} targets of link {link!r} are not finite (problems {bad[:8].tolist()})")
+    offsets = np.zeros((E, 3), np.float32) if offsets is None else np.asarray(offsets, np.float32).reshape(E, 3)
+    rot_off = np.tile(np.float32([0, 0, 0, 1]), (E, 1)) if rotation_offsets is None else np.asarray(rotation_offsets, np.float32).reshape(E, 4)
+    dev = model.device
+    objectives = []
+    for e, b in enumerate(bodies):
+        objectives.append(IKObjectivePosition(b, wp.vec3(*offsets[e]), wp.array(positions[:, e].copy(), dtype=wp.vec3, device=dev), weight=position_weight))
+        if rotations is not None:
+            objectives.append(IKObjectiveRotation(b, wp.quat(*rot_off[e]), wp.array(rotations[:, e].copy(), dtype=wp.vec4, device=dev),
+                                                  weight=rotation_weight))
+    if limit_weight is not None:
+        objectives.append(IKObjectiveJointLimit(model.joint_limit_lower, model.joint_limit_upper, weight=limit_weight))
+    return objectives

@@ -1,0 +1,550 @@
+"""``IKOptimizerBranch``: Newton's Levenberg-Marquardt optimizer with BRANCH's residuals, Jacobian step and
+linear solve (paper Sec. IV-a).
+
+It subclasses ``newton.ik.IKOptimizerLM``, overrides residual evaluation, the Jacobian step and the
+linear solve, and inherits everything else: the damping schedule on its ``lambda_values``, step
+integration, acceptance (``_accept_reject``, ``_update_lm_state``), the objectives API,
+``step(joint_q_in, joint_q_out, iterations=)``, ``reset`` and ``compute_costs``.
+
+* Its problem is stated with the library's public API from the optimizer's own objectives
+  (``IKObjectivePosition``, ``IKObjectiveRotation``, ``IKObjectiveJointLimit``, and the posture
+  objective ``IKObjectivePosture``): ``br.Articulation.from_newton``, ``br.tangents``, ``br.twists`` on
+  Newton's FK poses and motion subspaces, the ``@br.residual`` terms of ``residuals`` (Newton's residual
+  definitions and weights, so costs equal native's), ``br.damping(u, weight=br.per_instance(self.lambda_values))``
+  bound by reference, ``br.plan`` and ``br.compile``.
+* Kinematics (FK poses and motion subspaces) are refreshed before every linearization, so J and r are
+  consistent after a rejected step: the paper's one divergence from native, whose analytic mode reuses
+  the rejected proposal's poses.
+* The predicted reduction is native's ``0.5 dz^T (lambda dz - g)`` with ``g = -(J^T J + lambda I) dz``
+  (the normal equations the step solves), i.e. ``lambda |dz|^2 + 0.5 |J dz|^2``; ``J dz`` is the change
+  of the (affine) residual definitions at the step's body twists.
+* Locked joints are removed from the solve (width 0 in the articulation); the step is scattered into
+  Newton's dof vector with exact zeros there.
+
+Conventions: Newton's. Quaternions ``(x, y, z, w)``; positions [m]; rotations [rad]; ``joint_q`` is
+``(rows, joint_coord_count)``, steps and motion subspaces are per dof (``joint_dof_count``).
+Everything after construction launches kernels only (no host synchronization, no allocation), so a
+whole solve can be captured with ``wp.ScopedCapture``.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+import warp as wp
+
+import newton_branch as br
+from newton_branch import schedule as schedule_kinds
+
+from ._newton import (
+    SPECIALIZED_KERNELS,
+    IKJacobianType,
+    IKObjectiveJointLimit,
+    IKObjectivePosition,
+    IKObjectiveRotation,
+    IKOptimizerLM,
+    JointType,
+    jcalc_motion_subspace,
+    write_free_distance_motion_subspace,
+)
+from .model import NO_LIMIT_SPAN, dof_coordinates, reduced_articulation, resolve_locked_joints
+from .objectives import IKObjectivePosture, validate_objectives
+from .residuals import limit_newton, limit_violation, position_error, posture, posture_error, reach_newton, rotation_newton
+
+ORDERS = ("tree", "dense")
+SCHEDULES = schedule_kinds.KINDS
+SPECIALIZED_SCHEDULES = schedule_kinds.SPECIALIZED_KINDS
+Body = br.Body  # names the kernels below use
+rotation_error = br.rotation_error
+
+
+SPECIALIZE_MAX_DOFS = 32  # on the CPU, above this the plan-specialised serial module takes minutes to compile cold
+
+
+def default_configuration(n_dofs: int, n_batch: int, device=None) -> tuple[str, str, bool]:
+    """``(order, schedule, specialize)`` by default: the tree plan under the plan-specialised serial
+    schedule on CUDA and, on the CPU, up to ``SPECIALIZE_MAX_DOFS`` solved dofs; above that on the CPU
+    the plan-specialised instance-blocks schedule.
+
+    Measured on an NVIDIA H200 (complete 17-start solves, bench/results/h200/ik.json, seven robots,
+    B = 1 .. 16384): the specialised serial kernel is the fastest branch configuration in every cell,
+    3.4-8.7x faster than tree/levels (UR10 to H1). Its one-time cold compile grows with the plan
+    (NVRTC for sm_90 on a 2-core CPU, bench/prebuild.py: UR10 5 s, G1 30 s, G1 with hands 207 s,
+    H1 255 s; then cached). On the CPU (2 cores, LLVM, cold cache, ``newton-branch ik --device cpu
+    --batch 2``) the H1's specialised serial module takes about 2 min; its specialised instance-blocks
+    module, one function per front, 51 s, and solves in 51 ms against 177 ms for tree/levels (18 s
+    cold); on the G1 the two specialised schedules are alike (41 s / 34 ms serial, 35 s / 35 ms
+    instance blocks)."""
+    del n_batch  # one rule for every batch measured so far
+    if n_dofs <= SPECIALIZE_MAX_DOFS or wp.get_device(device).is_cuda:
+        return "tree", "serial", True
+    return "tree", "instance_blocks", True
+
+
+@wp.struct
+class _Items:
+    """Residual items of Newton's residual vector, one per position/rotation objective and per
+    limited or posture-weighted dof (``kind`` 0, 1, 2, 3), and a zero item (4) on every row no other
+    item writes, so that one launch writes the whole residual vector."""
+
+    kind: wp.array(dtype=wp.int32)
+    row: wp.array(dtype=wp.int32)  # first row in Newton's residual vector
+    body: wp.array(dtype=wp.int32)  # position, rotation
+    dof: wp.array(dtype=wp.int32)  # limit, posture: Newton dof
+    coord: wp.array(dtype=wp.int32)  # ... and the coordinate it reads
+    weight: wp.array(dtype=wp.float32)
+    point: wp.array(dtype=wp.vec3)  # position: body-frame point [m]
+    frame: wp.array(dtype=wp.quat)  # rotation: body-frame offset rotation
+    a: wp.array(dtype=wp.float32)  # limit: lower bound; posture: rest coordinate
+    b: wp.array(dtype=wp.float32)  # limit: upper bound
+    target: wp.array(dtype=wp.int32)  # position, rotation: flat target index of row 0
+    stride: wp.array(dtype=wp.int32)  # ... its increment per row
+
+
+@wp.func
+def _item_residual(
+    items: _Items,
+    k: int,
+    i: int,
+    body_q: wp.array2d(dtype=wp.transform),
+    joint_q: wp.array2d(dtype=wp.float32),
+    tgt_pos: wp.array(dtype=wp.vec3),
+    tgt_rot: wp.array(dtype=wp.quat),
+) -> wp.vec3:
+    """Weighted residual of item ``k`` of row ``i`` (rows 1 and 2 zero for limit, posture and zero items)."""
+    kind = items.kind[k]
+    w = items.weight[k]
+    if kind == 4:
+        return wp.vec3(0.0, 0.0, 0.0)
+    if kind >= 2:
+        q = joint_q[i, items.coord[k]]
+        if kind == 2:
+            return wp.vec3(w * limit_violation(q, 0.0, items.a[k], items.b[k]), 0.0, 0.0)
+        return wp.vec3(w * posture_error(q, 0.0, items.a[k]), 0.0, 0.0)
+    s = Body()
+    s.pose = body_q[i, items.body[k]]
+    t = items.target[k] + i * items.stride[k]
+    if kind == 0:
+        return w * position_error(s, tgt_pos[t], items.point[k])
+    return w * rotation_error(s, tgt_rot[t], items.frame[k])
+
+
+@wp.kernel
+def _residuals_kernel(
+    items: _Items,
+    body_q: wp.array2d(dtype=wp.transform),
+    joint_q: wp.array2d(dtype=wp.float32),
+    tgt_pos: wp.array(dtype=wp.vec3),
+    tgt_rot: wp.array(dtype=wp.quat),
+    residuals: wp.array2d(dtype=wp.float32),
+):
+    """Newton's residual vector ``(rows, n_residuals)``: one thread per (row, item)."""
+    i, k = wp.tid()
+    r = _item_residual(items, k, i, body_q, joint_q, tgt_pos, tgt_rot)
+    o = items.row[k]
+    residuals[i, o] = r[0]
+    if items.kind[k] < 2:
+        residuals[i, o + 1] = r[1]
+        residuals[i, o + 2] = r[2]
+
+
+@wp.kernel
+def _refresh_kinematics(
+    select: int,
+    accept: wp.array(dtype=wp.int32),
+    body_q_proposed: wp.array2d(dtype=wp.transform),
+    joint_type: wp.array(dtype=wp.int32),
+    joint_parent: wp.array(dtype=wp.int32),
+    joint_child: wp.array(dtype=wp.int32),
+    joint_q_start: wp.array(dtype=wp.int32),
+    joint_qd_start: wp.array(dtype=wp.int32),
+    joint_axis: wp.array(dtype=wp.vec3),
+    joint_dof_dim: wp.array2d(dtype=wp.int32),
+    joint_X_p: wp.array(dtype=wp.transform),
+    joint_q: wp.array2d(dtype=wp.float32),
+    full_to_red: wp.array(dtype=wp.int32),
+    dof_coord: wp.array(dtype=wp.int32),
+    body_q: wp.array2d(dtype=wp.transform),
+    S: wp.array2d(dtype=wp.spatial_vector),
+    q_red: wp.array2d(dtype=wp.float32),
+    S_red: wp.array2d(dtype=wp.spatial_vector),
+):
+    """The kinematics at the current coordinates, one thread per (row, joint), in one launch.
+
+    Poses: with ``select``, rows whose last step was accepted take the proposed step's FK poses
+    (``joint_q`` is that step's coordinates, bit for bit); other rows keep ``body_q``, the FK of
+    unchanged coordinates. Then Newton's world-frame motion subspaces ``S`` (as
+    ``_compute_motion_subspace_2d``) and the solved dofs' coordinates and subspaces ``q_red``, ``S_red``.
+    Reads of ``body_q`` happen only on rows that no thread writes.
+    """
+    i, j = wp.tid()
+    take = select != 0 and accept[i] != 0
+    child = joint_child[j]
+    if take:
+        body_q[i, child] = body_q_proposed[i, child]
+    parent = joint_parent[j]
+    X_wpj = joint_X_p[j]
+    if parent >= 0:
+        if take:
+            X_wpj = body_q_proposed[i, parent] * X_wpj
+        else:
+            X_wpj = body_q[i, parent] * X_wpj
+    qd_start = joint_qd_start[j]
+    row = S[i]
+    if joint_type[j] == JointType.FREE or joint_type[j] == JointType.DISTANCE:
+        write_free_distance_motion_subspace(X_wpj, wp.transform_get_translation(X_wpj), qd_start, row)
+    else:
+        jcalc_motion_subspace(joint_type[j], joint_axis, joint_q[i], joint_dof_dim[j, 0], joint_dof_dim[j, 1], X_wpj,
+                              wp.transform_identity(), wp.vec3(), joint_q_start[j], qd_start, row)
+    for d in range(qd_start, joint_qd_start[j + 1]):
+        k = full_to_red[d]
+        if k >= 0:
+            q_red[i, k] = joint_q[i, dof_coord[d]]
+            S_red[i, k] = row[d]
+
+
+@wp.kernel
+def _gather_rest(rest_pose: wp.array(dtype=wp.float32), coord: wp.array(dtype=wp.int32), item: wp.array(dtype=wp.int32),
+                 term: wp.array(dtype=wp.int32), item_a: wp.array(dtype=wp.float32), term_rest: wp.array(dtype=wp.float32)):
+    """A posture objective's rest coordinates into its residual items and its term (``term`` -1: locked dof)."""
+    j = wp.tid()
+    r = rest_pose[coord[j]]
+    item_a[item[j]] = r
+    if term[j] >= 0:
+        term_rest[term[j]] = r
+
+
+@wp.kernel
+def _gather_positions(src: wp.array(dtype=wp.vec3), problem: wp.array(dtype=wp.int32), first: int, stride: int,
+                      out: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    out[first + i * stride] = src[problem[i]]
+
+
+@wp.kernel
+def _gather_rotations(src: wp.array(dtype=wp.vec4), problem: wp.array(dtype=wp.int32), first: int, stride: int,
+                      out: wp.array(dtype=wp.quat)):
+    i = wp.tid()
+    v = src[problem[i]]
+    out[first + i * stride] = wp.quat(v[0], v[1], v[2], v[3])
+
+
+FINISH_LANES = 32  # threads per row of _finish_step_tiled (one warp)
+
+
+FINISH_TILED_MAX_ROWS = 8192  # above this, one thread per row is faster (NVIDIA H100, bench/results/h100)
+
+
+@wp.func
+def _finish_row(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dtype=wp.int32), y_word: wp.array(dtype=wp.int32),
+                full_to_red: wp.array(dtype=wp.int32), lam: wp.array(dtype=wp.float32), dq: wp.array2d(dtype=wp.float32),
+                i: int, lane: int, lanes: int) -> float:
+    """Row ``i``, words ``lane, lane + lanes, ..``: scatter the solved step (dof ``k`` at
+    ``work[i, dof_word[k]]``, ``Step.dof_words``) into Newton's dof vector (exact zeros on locked
+    dofs) and return this lane's share of native's predicted reduction ``0.5 dz^T (lambda dz - g)``.
+    With ``(J^T J + lambda I) dz = -g`` that is ``0.5 (lambda |dz|^2 + g^T H^-1 g)``, and
+    ``g^T H^-1 g = |y|^2`` for the factorization's forward-substitution vector ``y`` (at
+    ``work[i, y_word[k]]``, ``Step.decrement_words``)."""
+    sq = wp.float32(0.0)
+    for d in range(lane, full_to_red.shape[0], lanes):
+        k = full_to_red[d]
+        v = wp.float32(0.0)
+        if k >= 0:
+            v = work[i, dof_word[k]]
+        dq[i, d] = v
+        sq += v * v
+    dec = wp.float32(0.0)
+    for k in range(lane, y_word.shape[0], lanes):
+        y = work[i, y_word[k]]
+        dec += y * y
+    return 0.5 * (lam[i] * sq + dec)
+
+
+@wp.kernel
+def _finish_step(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dtype=wp.int32), y_word: wp.array(dtype=wp.int32),
+                 full_to_red: wp.array(dtype=wp.int32), lam: wp.array(dtype=wp.float32), dq: wp.array2d(dtype=wp.float32),
+                 pred: wp.array(dtype=wp.float32)):
+    """One thread per row (``_finish_row``): for many rows."""
+    i = wp.tid()
+    pred[i] = _finish_row(work, dof_word, y_word, full_to_red, lam, dq, i, 0, 1)
+
+
+@wp.kernel(module="unique")  # its own module: launched at block_dim 32, which would compile the whole module again
+def _finish_step_tiled(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dtype=wp.int32), y_word: wp.array(dtype=wp.int32),
+                       full_to_red: wp.array(dtype=wp.int32), lam: wp.array(dtype=wp.float32), dq: wp.array2d(dtype=wp.float32),
+                       pred: wp.array(dtype=wp.float32)):
+    """One block of ``FINISH_LANES`` threads per row (``wp.launch_tiled``), summed by one block
+    reduction: a row waits for about one load instead of one per word. For few rows, where latency
+    is the cost (H100, G1 B = 16: 6 us per call against 19 us for one thread per row)."""
+    i, lane = wp.tid()
+    total = wp.tile_sum(wp.tile(_finish_row(work, dof_word, y_word, full_to_red, lam, dq, i, lane, wp.block_dim())))
+    if lane == 0:
+        pred[i] = wp.tile_extract(total, 0)
+
+
+class IKOptimizerBranch(IKOptimizerLM):
+    """``IKOptimizerLM`` whose residual evaluation, Jacobian step and linear solve are BRANCH's.
+
+    Args:
+        model, n_batch, objectives, lambda_initial, lambda_factor, lambda_min, lambda_max, rho_min,
+        problem_idx: As ``IKOptimizerLM`` (objectives: ``IKObjectivePosition``,
+            ``IKObjectiveRotation``, ``IKObjectiveJointLimit``, ``IKObjectivePosture``).
+        locked_joints: Joint names or Newton joint indices held fixed: removed from the solve.
+        order: Elimination plan, ``"tree"`` or ``"dense"`` (default from ``default_configuration``).
+        schedule: ``"serial"``, ``"levels"``, ``"paths"``, ``"instance_blocks"``, ``"cooperative"`` or ``"fused"`` (default from
+            ``default_configuration``).
+        schedule_options: Keyword arguments of the ``br.Schedule`` constructor (instance_blocks: ``k``;
+            cooperative, fused: ``block_dim``).
+        specialize: Plan-specialised kernels (``br.compile(..., specialize=True)``; serial,
+            instance_blocks, cooperative and fused schedules).
+            Default: ``default_configuration``'s when no schedule is given, else ``False``.
+
+    Raises:
+        ValueError: Before any kernel launch, naming the item: an unknown link or locked joint,
+            non-finite targets, an unknown order or schedule.
+        TypeError: For an objective type without a term (named).
+
+    Attributes:
+        problem, plan, solver: The ``br.Problem``, its plan and the compiled solver.
+        u, x: Tangents (of the solved dofs) and twists of the problem.
+        locked_bodies: Bodies whose joints are locked.
+    """
+
+    _branch_cache: ClassVar[dict] = {}
+
+    def __new__(cls, model, n_batch, objectives, *args, **kwargs):
+        # IKOptimizerLM.__new__ returns an instance of a cached class derived from IKOptimizerLM itself,
+        # which would drop this subclass. Take Newton's specialised kernels from that class (validating
+        # the model as native does) and build our own class on top of ``cls``, with its own cache.
+        base = type(IKOptimizerLM.__new__(IKOptimizerLM, model, n_batch, objectives))
+        key = (cls, base)
+        spec = IKOptimizerBranch._branch_cache.get(key)
+        if spec is None:
+            ns = {name: staticmethod(getattr(base, name)) for name in SPECIALIZED_KERNELS}
+            ns["__module__"] = cls.__module__
+            ns["__doc__"] = cls.__doc__
+            spec = type(f"{cls.__name__}_{base.__name__}", (cls,), ns)
+            IKOptimizerBranch._branch_cache[key] = spec
+        return object.__new__(spec)
+
+    def __init__(
+        self,
+        model,
+        n_batch: int,
+        objectives,
+        lambda_initial: float = 0.1,
+        lambda_factor: float = 2.0,
+        lambda_min: float = 1e-5,
+        lambda_max: float = 1e10,
+        rho_min: float = 1e-3,
+        *,
+        problem_idx=None,
+        locked_joints=None,
+        order: str | None = None,
+        schedule: str | None = None,
+        schedule_options: dict | None = None,
+        specialize: bool | None = None,
+    ):
+        objectives = list(objectives)
+        validate_objectives(model, objectives)
+        self.locked_bodies = resolve_locked_joints(model, locked_joints)
+        full = br.Articulation.from_newton(model)
+        robot, red_to_full = reduced_articulation(full, self.locked_bodies)
+        if robot.n_dofs == 0:
+            raise ValueError("IKOptimizerBranch: every joint is locked; nothing to solve")
+        d_order, d_schedule, d_specialize = default_configuration(robot.n_dofs, n_batch, model.device)
+        if specialize is None:  # the default configuration's, unless a schedule was chosen
+            specialize = d_specialize if schedule is None else False
+        if schedule is None and specialize:
+            schedule = "serial"  # the one schedule with a plan-specialised variant
+        order, schedule = order or d_order, schedule or d_schedule
+        if order not in ORDERS:
+            raise ValueError(f"IKOptimizerBranch: order {order!r}; choose one of {', '.join(ORDERS)}")
+        if schedule not in SCHEDULES:
+            raise ValueError(f"IKOptimizerBranch: schedule {schedule!r}; choose one of {', '.join(SCHEDULES)}")
+        if specialize and schedule not in SPECIALIZED_SCHEDULES:
+            raise ValueError(f"IKOptimizerBranch: specialize=True needs one of the schedules {', '.join(SPECIALIZED_SCHEDULES)} (got {schedule!r})")
+        self.specialize = bool(specialize)
+        super().__init__(model, n_batch, objectives, lambda_initial, IKJacobianType.ANALYTIC, lambda_factor,
+                         lambda_min, lambda_max, rho_min, problem_idx=problem_idx)
+        self.order, self.schedule_kind = order, schedule
+        self._iteration = 0  # of the LM iteration running (_step), for the kinematics refresh
+        self.jacobian = wp.zeros((n_batch, 1, 1), dtype=wp.float32, device=self.device)  # never formed
+        self._build(full, robot, red_to_full, schedule_options or {})
+
+    # -- construction ------------------------------------------------------------------------------
+    def _build(self, full: br.Articulation, robot: br.Articulation, red_to_full: np.ndarray, schedule_options: dict):
+        dev, B = self.device, self.n_batch
+        n_red = robot.n_dofs
+        full_to_red = np.full(full.n_dofs, -1, np.int32)
+        full_to_red[red_to_full] = np.arange(n_red, dtype=np.int32)
+        dof_coord = dof_coordinates(self.model)
+        self._full_to_red = wp.array(full_to_red, dtype=wp.int32, device=dev)
+        self._dof_coord = wp.array(dof_coord, dtype=wp.int32, device=dev)
+        self._q_red = wp.zeros((B, n_red), dtype=wp.float32, device=dev)
+        self._S_red = wp.zeros((B, n_red), dtype=wp.spatial_vector, device=dev)
+        self._body_q_proposed = wp.zeros_like(self.body_q)  # FK of the proposed step (_residuals_analytic)
+
+        u = br.tangents(robot, instances=B, q=self._q_red)
+        x = br.twists(u, pose=self.body_q, S=self._S_red)
+        prob = br.Problem()
+        items = {k: [] for k in ("kind", "row", "body", "dof", "coord", "weight", "point", "frame", "a", "b", "target", "stride")}
+
+        def item(kind, row, weight, body=0, dof=0, point=(0.0, 0.0, 0.0), frame=(0.0, 0.0, 0.0, 1.0), a=0.0, b=0.0, target=0, stride=0):
+            for name, v in (("kind", kind), ("row", row), ("weight", weight), ("body", body), ("dof", dof), ("coord", dof_coord[dof]),
+                            ("point", point), ("frame", frame), ("a", a), ("b", b), ("target", target), ("stride", stride)):
+                items[name].append(v)
+
+        # Position and rotation objectives: one term per group of objectives on distinct links; each
+        # group's targets are a contiguous (B, E) block of one flat array, gathered per step.
+        self._gathers = []
+        self._rest_gathers = []  # posture objectives: (objective, coordinate, item, term index per weighted dof, term rest)
+        flat = {}
+        for kind, cls in ((0, IKObjectivePosition), (1, IKObjectiveRotation)):
+            objs = [(k, o) for k, o in enumerate(self.objectives) if isinstance(o, cls)]
+            groups = []
+            for k, o in objs:
+                g = next((g for g in groups if all(p.link_index != o.link_index for _, p in g)), None)
+                if g is None:
+                    groups.append(g := [])
+                g.append((k, o))
+            dtype = wp.vec3 if kind == 0 else wp.quat
+            store = wp.zeros(max(B * len(objs), 1), dtype=dtype, device=dev)
+            flat[kind] = store
+            base = 0
+            for gi, g in enumerate(groups):
+                E = len(g)
+                block = store[base : base + B * E].reshape((B, E))
+                links = [int(o.link_index) for _, o in g]
+                weights = np.array([o.weight for _, o in g], np.float32)
+                for col, (k, o) in enumerate(g):
+                    first = base + col
+                    if kind == 0:
+                        item(0, self.residual_offsets[k], o.weight, body=int(o.link_index), point=tuple(o.link_offset), target=first, stride=E)
+                        self._gathers.append((_gather_positions, o.target_positions, first, E))
+                    else:
+                        item(1, self.residual_offsets[k], o.weight, body=int(o.link_index), frame=tuple(o.link_offset_rotation), target=first, stride=E)
+                        self._gathers.append((_gather_rotations, o.target_rotations, first, E))
+                if kind == 0:
+                    offsets = np.array([tuple(o.link_offset) for _, o in g], np.float32)
+                    prob.add(reach_newton, b=x[links], target=block, offset=offsets, weight=weights, name=f"position{gi}")
+                else:
+                    offsets = np.array([tuple(o.link_offset_rotation) for _, o in g], np.float32)
+                    prob.add(rotation_newton, b=x[links], target=block, offset=offsets, weight=weights, name=f"rotation{gi}")
+                base += B * E
+        self._tgt_pos, self._tgt_rot = flat[0], flat[1]
+
+        # Joint limits and posture: one term each over the solved dofs they weigh.
+        for k, o in enumerate(self.objectives):
+            if isinstance(o, IKObjectiveJointLimit):
+                lo, hi = o.joint_limit_lower.numpy(), o.joint_limit_upper.numpy()
+                dofs = [d for d in range(full.n_dofs) if dof_coord[d] >= 0 and hi[d] - lo[d] <= NO_LIMIT_SPAN]
+                for d in dofs:
+                    item(2, self.residual_offsets[k] + d, o.weight, dof=d, a=lo[d], b=hi[d])
+                solved = [d for d in dofs if full_to_red[d] >= 0]
+                if solved:
+                    prob.add(limit_newton, d=u.dofs[[int(full_to_red[d]) for d in solved]], lo=lo[solved].astype(np.float32),
+                             hi=hi[solved].astype(np.float32), weight=float(o.weight), name=f"limit{k}")
+            elif isinstance(o, IKObjectivePosture):
+                dofs = [d for d in range(full.n_dofs) if o.weights[d] != 0]
+                item_of = {}
+                for d in dofs:
+                    item_of[d] = len(items["kind"])
+                    item(3, self.residual_offsets[k] + d, o.weights[d], dof=d, a=o.rest_pose[dof_coord[d]])
+                solved = [d for d in dofs if full_to_red[d] >= 0]
+                rest = wp.array(o.rest_pose[dof_coord[solved]] if solved else np.zeros(1, np.float32), dtype=wp.float32, device=dev)
+                if solved:  # the rest pose by reference: gathered from the objective at every solve
+                    prob.add(posture, d=u.dofs[[int(full_to_red[d]) for d in solved]], rest=rest,
+                             weight=o.weights[solved], name=f"posture{k}")
+                if dofs:
+                    term_of = {d: j for j, d in enumerate(solved)}
+                    self._rest_gathers.append((o, *(wp.array(np.asarray(v, np.int32), dtype=wp.int32, device=dev) for v in (
+                        [dof_coord[d] for d in dofs], [item_of[d] for d in dofs], [term_of.get(d, -1) for d in dofs])), rest))
+        prob.add(br.damping(u, weight=br.per_instance(self.lambda_values)), name="damping")
+        # a zero item on every row no objective item writes (unlimited or unweighted dofs), so that the
+        # residual kernel writes Newton's whole vector and needs no zero fill
+        written = {r + j for kind, r in zip(items["kind"], items["row"]) for j in range(3 if kind < 2 else 1)}
+        for r in range(self.n_residuals):
+            if r not in written:
+                item(4, r, 0.0)
+
+        self._items = _Items()
+        for name, dtype in (("kind", wp.int32), ("row", wp.int32), ("body", wp.int32), ("dof", wp.int32), ("coord", wp.int32),
+                            ("weight", wp.float32), ("point", wp.vec3), ("frame", wp.quat), ("a", wp.float32), ("b", wp.float32),
+                            ("target", wp.int32), ("stride", wp.int32)):
+            vals = items[name] or [{"point": (0.0, 0.0, 0.0), "frame": (0.0, 0.0, 0.0, 1.0)}.get(name, 0)]
+            setattr(self._items, name, wp.array(np.asarray(vals, dtype=np.int32 if dtype is wp.int32 else np.float32), dtype=dtype, device=dev))
+        self._n_items = len(items["kind"])
+        self.problem, self.u, self.x = prob, u, x
+        self.plan = br.plan(prob, getattr(br.order, self.order)(u))
+        sched = getattr(br.Schedule, self.schedule_kind)(self.plan, **schedule_options)
+        self.solver = br.compile(self.plan, sched, device=dev, specialize=self.specialize)
+
+    # -- overrides ---------------------------------------------------------------------------------
+    def step(self, joint_q_in, joint_q_out, iterations: int = 10, step_size: float = 1.0) -> None:
+        """``IKOptimizerLM.step``, after gathering the objectives' current targets per row."""
+        self._gather_objective_values()
+        super().step(joint_q_in, joint_q_out, iterations=iterations, step_size=step_size)
+
+    def compute_costs(self, joint_q):
+        """``IKOptimizerLM.compute_costs``, after gathering the objectives' current targets per row."""
+        self._gather_objective_values()
+        return super().compute_costs(joint_q)
+
+    def _step(self, joint_q, step_size: float = 1.0, iteration: int = 0) -> None:
+        """``IKOptimizerLM._step``; remembers the iteration for the kinematics refresh of ``_jacobian_at``."""
+        self._iteration = iteration
+        super()._step(joint_q, step_size=step_size, iteration=iteration)
+
+    def _residuals_analytic(self, ctx) -> None:
+        """Newton's FK, then every residual of Newton's vector in one launch from the terms' definitions.
+        The proposed step's poses go to their own buffer, so the current poses stay valid for rows that
+        reject it (``_jacobian_at``)."""
+        proposed = ctx.residuals.ptr == self.residuals_proposed.ptr
+        body_q = self._body_q_proposed if proposed else self.body_q
+        self._fk_two_pass(self.model, ctx.joint_q, body_q, ctx.fk_X_local, ctx.joint_q.shape[0])
+        if self._n_items:  # the items cover every row
+            wp.launch(_residuals_kernel, dim=(ctx.joint_q.shape[0], self._n_items), device=self.device,
+                      inputs=[self._items, body_q, ctx.joint_q, self._tgt_pos, self._tgt_rot],
+                      outputs=[ctx.residuals])
+
+    _residuals_autodiff = _residuals_analytic
+
+    def _jacobian_at(self, ctx):
+        """Refresh the kinematics at ``ctx.joint_q`` (poses, motion subspaces, dof coordinates; one launch)
+        and linearize every term into the solver's slots; the dense Jacobian is never formed.
+
+        Iteration 0 follows the residual evaluation at ``ctx.joint_q``, so ``body_q`` is current; later
+        iterations take each row's poses from the proposed step's FK where that step was accepted."""
+        m = self.model
+        select = 0 if self._iteration == 0 else 1
+        wp.launch(_refresh_kinematics, dim=(ctx.joint_q.shape[0], m.joint_count), device=self.device,
+                  inputs=[select, self.accept_flags, self._body_q_proposed, m.joint_type, m.joint_parent, m.joint_child,
+                          m.joint_q_start, m.joint_qd_start, m.joint_axis, m.joint_dof_dim, m.joint_X_p, ctx.joint_q,
+                          self._full_to_red, self._dof_coord],
+                  outputs=[self.body_q, self.joint_S_s, self._q_red, self._S_red])
+        self.solver.linearize()
+        return ctx.jacobian_out
+
+    def _solve_tiled(self, jacobian, residuals, lambda_values, dq_dof, pred_reduction) -> None:
+        """The damped step ``dz = -(J^T J + lambda I)^-1 J^T r`` from the compiled (plan, schedule), scattered
+        from the solver's workspace into ``dq_dof``, and native's predicted reduction into ``pred_reduction``."""
+        step = self.solver.step()
+        work, dof_word = step.dof_words(self.u)
+        _, y_word = step.decrement_words()
+        args = {"device": self.device, "inputs": [work, dof_word, y_word, self._full_to_red, lambda_values], "outputs": [dq_dof, pred_reduction]}
+        if self.n_batch <= FINISH_TILED_MAX_ROWS:
+            wp.launch_tiled(_finish_step_tiled, dim=[self.n_batch], block_dim=FINISH_LANES, **args)
+        else:
+            wp.launch(_finish_step, dim=self.n_batch, **args)
+
+    def _gather_objective_values(self) -> None:
+        """The objectives' current targets per row, and posture rest poses, into the arrays the residual
+        kernel and the solver's terms read."""
+        for kernel, src, first, stride in self._gathers:
+            wp.launch(kernel, dim=self.n_batch, device=self.device, inputs=[src, self.problem_idx, first, stride],
+                      outputs=[self._tgt_pos if kernel is _gather_positions else self._tgt_rot])
+        for o, coord, item_index, term_index, rest in self._rest_gathers:
+            wp.launch(_gather_rest, dim=coord.shape[0], device=self.device, inputs=[o._rest, coord, item_index, term_index],
+                      outputs=[self._items.a, rest])

@@ -1,0 +1,357 @@
+"""The ``newton-branch`` command line.
+
+``newton-branch plan [ROBOT] [--floating] --order tree|dense|frames [--time chrono|cyclic]
+[--frames T] [--json]`` prints the plan report of the paper's IK problem on a robot file (URDF or
+MJCF; default: Newton's bundled ``quadruped.urdf``). With ``--frames T`` the problem is trajectory
+IK (per-frame reach residuals plus a velocity smoothness residual between neighbouring frames).
+
+``newton-branch ik [ROBOT] [--batch B] [--ee LINK ...] [--targets perturbed|FILE.npz] [--seed S]
+[--scale S] [--solver branch|native] [--order tree|dense] [--schedule serial|levels|paths|instance_blocks]
+[--device D] [--floating] [--starts K] [--iterations N] [--lock JOINT ...] [--posture-weight W]
+[--out FILE.npz] [--json]`` solves batched multi-start IK with the paper's protocol and prints a
+summary (errors, limit violation, success rate, time per solve, compile time).
+
+``newton-branch run SCENE [--out DIR] [--device D] [--batch B] [--json]`` solves one scene
+(a file or a shipped scene's name, ``scenes/``; format in ``newton_branch/apps/scenes.py``) and writes ``DIR/<name>.npz`` and ``DIR/<name>.json``.
+
+``newton-branch regress [SCENES ...] [--device D] [--batch B]`` solves every scene (default: the
+shipped ones) with ``branch`` and ``native`` and exits 1, after a table, if ``branch`` fails the
+matched-accuracy gate on any of them.
+
+Progress goes to stderr, results to stdout; exit status 2 is an input error (nothing written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+from newton_branch import (
+    schedule as schedule_kinds,  # pure Python: no Warp import before the help text
+)
+
+
+ROBOT_HELP = ("a shipped robot (ur10, fr3, allegro, anymal, g1, g1_mjcf, g1_hands, g1_hands_mjcf, h1), a URDF or MJCF file, "
+              "or a Newton bundled asset name (default: quadruped.urdf)")
+FLOATING_HELP = "give the root a free joint where the file has none (default: a shipped robot's own, e.g. on for g1)"
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="newton-branch", description="Generated kernels for the structured solves of robotics (BRANCH).")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    p = sub.add_parser("plan", help="print the elimination plan report for a robot's IK problem",
+                       description="Plan the paper's IK problem on a robot and print its report (Table II): fronts, classes, "
+                                   "depth, separators, fill, storage and flops, before any kernel exists.")
+    p.add_argument("robot", nargs="?", default=None, metavar="ROBOT", help=ROBOT_HELP)
+    p.add_argument("--floating", action=argparse.BooleanOptionalAction, default=None, help=FLOATING_HELP)
+    p.add_argument("--order", choices=("tree", "dense", "frames"), default="tree", help="elimination order (default: tree)")
+    p.add_argument("--time", choices=("chrono", "cyclic"), default=None, help="frame order for --order frames (default: chrono)")
+    p.add_argument("--frames", type=int, default=None, metavar="T", help="trajectory IK over T frames (T >= 2)")
+    p.add_argument("--instances", type=int, default=1, metavar="B", help="batch size B (storage totals scale with it)")
+    p.add_argument("--ee", action="append", default=None, metavar="LINK",
+                   help="end-effector link (repeatable; default: every leaf of the body tree)")
+    p.add_argument("--memory-budget", default=None, metavar="BYTES", help="refuse plans whose storage for all instances exceeds this (e.g. '2 GiB')")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    _ik_parser(sub)
+    _run_parsers(sub)
+    return parser
+
+
+IK_DEFAULT_BATCH = 64
+JSON_KEYS_HELP = (
+    "JSON keys: scene, scene_file, robot, floating, dofs, end_effectors, locked_joints, targets, seed, scale, batch, starts, iterations, solver, plan, schedule, device, device_name, "
+    "position_error_{median,p95,max} [m], rotation_error_{median,p95,max} [rad], position_rms, rotation_rms, "
+    "limit_violation_max, success_rate (1 mm and 0.01 rad), cost_total, time_per_solve_s, solve_times_s, timing, "
+    "compile_seconds, first_solve_seconds, modules_compiled, kernel_cache, branch_compile, plan_report, versions, date."
+)
+
+
+def _ik_parser(sub) -> None:
+    p = sub.add_parser(
+        "ik", help="batched multi-start IK with the paper's protocol, with a summary of accuracy and time",
+        description="Solve B IK problems with the paper's protocol (17 starts: the nominal pose + 16 uniform within the joint "
+                    "limits; 24 Levenberg-Marquardt iterations; best start by cost) and print position and rotation errors, "
+                    "joint-limit violation, success rate and time per solve. Targets default to forward kinematics of the "
+                    "nominal pose perturbed uniformly by +-scale per joint. Runs on CUDA when present, else on the CPU. "
+                    "The first run compiles Warp kernels (minutes cold); Warp's kernel cache makes later runs fast.",
+        epilog=JSON_KEYS_HELP)
+    p.add_argument("robot", nargs="?", default=None, metavar="ROBOT", help=ROBOT_HELP)
+    p.add_argument("--batch", type=int, default=None, metavar="B",
+                   help=f"problems solved together (default {IK_DEFAULT_BATCH}; with --targets FILE, every row of the file)")
+    p.add_argument("--ee", action="append", default=None, metavar="LINK", help="end-effector link (repeatable; default: the leaf links)")
+    p.add_argument("--targets", default="perturbed", metavar="perturbed|FILE.npz",
+                   help="'perturbed' (FK of a perturbed nominal pose) or a .npz with positions (n,E,3), optional rotations "
+                        "(n,E,4) and links (E,)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the target perturbation and the start sampler (default 0)")
+    p.add_argument("--scale", type=float, default=0.5, metavar="S", help="perturbation half-width per joint [rad or m] (default 0.5)")
+    p.add_argument("--position-only", action="store_true", help="perturbed targets without rotations")
+    p.add_argument("--solver", default="branch", metavar="NAME", help="IK solver from the registry: branch (default), native, ...")
+    p.add_argument("--order", choices=("tree", "dense"), default=None, help="branch: elimination plan (default: chosen per robot and batch)")
+    p.add_argument("--schedule", choices=schedule_kinds.KINDS, default=None,
+                   help="branch: GPU schedule (default: plan-specialised serial; on the CPU above 32 dofs, plan-specialised instance_blocks)")
+    p.add_argument("--specialize", action=argparse.BooleanOptionalAction, default=None,
+                   help="branch: plan-specialised kernels (serial and instance_blocks schedules; on by default without --schedule)")
+    p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
+    p.add_argument("--floating", action=argparse.BooleanOptionalAction, default=None, help=FLOATING_HELP)
+    p.add_argument("--starts", type=int, default=17, metavar="K", help="starts per problem (default 17)")
+    p.add_argument("--iterations", type=int, default=24, metavar="N", help="LM iterations per solve (default 24)")
+    p.add_argument("--lock", action="append", default=None, metavar="JOINT", help="joint held at the nominal pose (repeatable)")
+    p.add_argument("--posture-weight", type=float, default=None, metavar="W", help="posture objective towards the nominal pose")
+    p.add_argument("--repeats", type=int, default=3, metavar="R", help="CPU: timed solves after warm-up (default 3)")
+    p.add_argument("--out", default=None, metavar="FILE.npz", help="write the configurations there and the summary as JSON beside it")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+
+def _run_parsers(sub) -> None:
+    p = sub.add_parser("run", help="solve one scene file and write its configurations (.npz) and metrics (.json)",
+                       description="Solve a scene (TOML; see scenes/ and newton_branch/apps/scenes.py) and write DIR/<name>.npz and "
+                                   "DIR/<name>.json.", epilog=JSON_KEYS_HELP)
+    p.add_argument("scene", metavar="SCENE", help="a scene file (.toml) or the name of a shipped scene (g1, ur10, quadruped, ...)")
+    p.add_argument("--out", default="results", metavar="DIR", help="output folder (default: ./results)")
+    p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
+    p.add_argument("--batch", type=int, default=None, metavar="B", help="override the scene's batch (e.g. larger on a GPU)")
+    p.add_argument("--repeats", type=int, default=3, metavar="R", help="CPU: timed solves after warm-up (default 3)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    r = sub.add_parser("regress", help="solve every scene with branch and native; fail unless branch passes the matched-accuracy gate",
+                       description="Solve each scene with the branch and the native solver (same targets and starts) and check "
+                                   "branch against native with the matched-accuracy gate (DESIGN.md): exit 1 with the table if "
+                                   "any scene fails, 2 on an input error.")
+    r.add_argument("scenes", nargs="*", default=None, metavar="SCENES",
+                   help="scene files, shipped scene names or folders of *.toml (default: every shipped scene)")
+    r.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
+    r.add_argument("--batch", type=int, default=None, metavar="B", help="override every scene's batch")
+    r.add_argument("--json", action="store_true", help="print the rows as JSON instead of the table")
+
+
+def _plan(args) -> int:
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING
+    import newton_branch as br
+
+    from .problems import ik_problem
+    from newton_branch.adapters.robots import load_robot
+
+    if args.order == "frames" and args.frames is None:
+        raise ValueError("--order frames needs a horizon: add --frames T (T >= 2)")
+    if args.time is not None and args.order != "frames":
+        raise ValueError(f"--time {args.time} applies to --order frames only")
+    if args.frames is not None and args.frames < 2:
+        raise ValueError(f"--frames must be at least 2, got {args.frames}")
+    if args.instances < 1:
+        raise ValueError(f"--instances must be at least 1, got {args.instances}")
+    loaded = load_robot(args.robot, floating=args.floating)
+    robot = loaded.articulation
+    ik = ik_problem(robot, instances=args.instances, frames=args.frames, end_effectors=args.ee or loaded.source.end_effectors)
+    if args.order == "tree":
+        order = br.order.tree(ik.u)
+    elif args.order == "dense":
+        order = br.order.dense(ik.u)
+    else:
+        order = br.order.frames(ik.u, time=args.time or "chrono")
+    t0 = time.perf_counter()
+    plan = br.plan(ik.problem, order, memory_budget=args.memory_budget)
+    report = plan.report()
+    planning_ms = (time.perf_counter() - t0) * 1e3
+    free = [robot.short_name(b) for b in robot.free_roots]
+    info = {
+        "robot": loaded.path,
+        "bodies": robot.n_bodies,
+        "dofs": robot.n_dofs,
+        "free_roots": free,
+        "problem": "trajectory IK" if args.frames else "single-frame IK",
+        "frames": args.frames or 1,
+        "end_effectors": [robot.short_name(b) for b in ik.end_effectors],
+        "planning_ms": round(planning_ms, 3),
+    }
+    if args.json:
+        print(json.dumps({**report.as_dict(), **info}, indent=2))
+        return 0
+    root = f"free root {', '.join(free)}" if free else "fixed root"
+    print(f"robot     {loaded.path}")
+    print(f"          {robot.n_bodies} bodies, {robot.n_dofs} dofs, {root}")
+    horizon = f", {args.frames} frames" if args.frames else ""
+    print(f"problem   {info['problem']}{horizon}, {args.instances} instance(s); end-effectors: {', '.join(info['end_effectors'])}")
+    print(f"planned   in {planning_ms:.1f} ms\n")
+    print(report)
+    return 0
+
+
+class _Progress:
+    """Compact progress lines on stderr, each with the seconds since the command started."""
+
+    def __init__(self):
+        self.t0 = time.perf_counter()
+
+    def __call__(self, message: str) -> None:
+        print(f"[{time.perf_counter() - self.t0:6.1f} s] {message}", file=sys.stderr, flush=True)
+
+
+def _quiet_warp():
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING  # no per-module load lines on stdout
+    return wp
+
+
+def _check_positive(value, option: str) -> None:
+    if value is not None and value < 1:
+        raise ValueError(f"{option} must be at least 1, got {value}")
+
+
+def _ik_scene(args):
+    from .scenes import Scene, resolve_robot
+
+    _check_positive(args.batch, "--batch")
+    _check_positive(args.starts, "--starts")
+    _check_positive(args.iterations, "--iterations")
+    _check_positive(args.repeats, "--repeats")
+    options = {k: v for k, v in (("order", args.order), ("schedule", args.schedule), ("specialize", args.specialize)) if v is not None}
+    if options and args.solver != "branch":
+        raise ValueError(f"--{next(iter(options))} applies to --solver branch only")
+    targets = args.targets
+    if targets != "perturbed":
+        if not targets.endswith(".npz"):
+            raise ValueError(f"--targets {targets!r}: give 'perturbed' or a .npz file of poses")
+        if not os.path.isfile(targets):
+            raise ValueError(f"--targets {targets!r}: no such file")
+    if args.out is not None and not args.out.endswith(".npz"):
+        raise ValueError(f"--out {args.out!r}: give a .npz path (the JSON summary goes beside it)")
+    robot = resolve_robot(args.robot)
+    batch = args.batch if args.batch is not None else (None if targets != "perturbed" else IK_DEFAULT_BATCH)
+    return Scene(name=robot.name, robot=robot.path, floating=robot.floating if args.floating is None else args.floating,
+                 end_effectors=tuple(args.ee) if args.ee else robot.end_effectors, batch=batch, starts=args.starts, iterations=args.iterations,
+                 solver=args.solver, solver_options=options, locked_joints=tuple(args.lock or ()), targets=targets, seed=args.seed,
+                 scale=args.scale, rotations=not args.position_only, posture_weight=args.posture_weight)
+
+
+def _solve_scene(scene, device, repeats, log):
+    from . import scenes
+
+    t0 = time.perf_counter()
+    log(f"loading {scene.robot} on {device or scenes.default_device()}")
+    prep = scenes.prepare(scene, device, log=log)
+    log(f"targets ready in {time.perf_counter() - t0:.1f} s: {prep.n} problems, end-effectors {', '.join(prep.links)}")
+    log(f"compiling the {scene.solver} solver ({scene.starts} starts x {prep.n} problems, {scene.iterations} LM iterations) ...")
+    return scenes.solve(prep, repeats=repeats, log=log)
+
+
+def _fmt(v, scale=1.0):
+    return "-" if v is None else f"{v * scale:.3g}"
+
+
+def _print_summary(s: dict) -> None:
+    plan = f" ({s['plan']} plan, {'plan-specialised ' if s.get('specialize') else ''}{s['schedule']} schedule)" if s["plan"] else ""
+    print(f"robot       {s['robot']} ({s['dofs']} dofs{', floating' if s['floating'] else ''})")
+    print(f"solver      {s['solver']}{plan} on {s['device']} ({s['device_name']})")
+    print(f"problems    {s['batch']} x {s['starts']} starts, {s['iterations']} LM iterations; end-effectors {', '.join(s['end_effectors'])}")
+    print(f"targets     {s['targets']}" + (f" nominal pose (seed {s['seed']}, scale {s['scale']:g})" if s["targets"] == "perturbed" else ""))
+    print(f"{'':26}{'median':>10}{'p95':>10}{'max':>10}")
+    print(f"{'position error [mm]':26}" + "".join(f"{_fmt(s['position_error_' + k], 1e3):>10}" for k in ("median", "p95", "max")))
+    print(f"{'rotation error [mrad]':26}" + "".join(f"{_fmt(s['rotation_error_' + k], 1e3):>10}" for k in ("median", "p95", "max")))
+    print(f"joint-limit violation     max {s['limit_violation_max']:.3g} [rad or m]")
+    solved = round(s["success_rate"] * s["batch"])
+    print(f"success (1 mm, 0.01 rad)  {s['success_rate']:.1%} ({solved}/{s['batch']})")
+    print(f"time per solve            {s['time_per_solve_s'] * 1e3:.4g} ms ({s['timing']})")
+    cache = ("every module from Warp's kernel cache" if s["modules_compiled"] == 0
+             else f"{s['modules_compiled']} Warp modules compiled (cold kernel cache)")
+    print(f"compile                   {s['compile_seconds']:.1f} s, {cache}")
+
+
+COLD_NOTE = ("a first run compiles Warp kernels: minutes on a CPU, and on CUDA up to about 5 minutes for a robot of 50 dofs "
+             "(its plan-specialised kernel); Warp's kernel cache makes later runs fast")
+
+
+def _ik(args) -> int:
+    log = _Progress()
+    log(f"starting ({COLD_NOTE})")
+    _quiet_warp()
+    from . import scenes
+
+    scene = _ik_scene(args)
+    result = _solve_scene(scene, args.device, args.repeats, log)
+    s = result.summary()
+    log(f"solved: {s['time_per_solve_s'] * 1e3:.4g} ms per solve")
+    if args.out:
+        npz, js = scenes.write(result, args.out)
+        log(f"wrote {npz} and {js}")
+    if args.json:
+        print(json.dumps(s, indent=2))
+    else:
+        _print_summary(s)
+    return 0
+
+
+def _run(args) -> int:
+    _quiet_warp()
+    from . import scenes
+
+    _check_positive(args.batch, "--batch")
+    _check_positive(args.repeats, "--repeats")
+    log = _Progress()
+    log(f"starting ({COLD_NOTE})")
+    scene = scenes.load_scene(args.scene)
+    if args.batch is not None:
+        scene = scene.replace(batch=args.batch)
+    result = _solve_scene(scene, args.device, args.repeats, log)
+    npz, js = scenes.write(result, os.path.join(args.out, f"{scene.name}.npz"))
+    log(f"wrote {npz} and {js}")
+    s = result.summary()
+    if args.json:
+        print(json.dumps(s, indent=2))
+    else:
+        _print_summary(s)
+    return 0
+
+
+def _regress(args) -> int:
+    _quiet_warp()
+    from . import scenes
+
+    _check_positive(args.batch, "--batch")
+    log = _Progress()
+    log(f"starting ({COLD_NOTE})")
+    paths = scenes.scene_paths(args.scenes or [scenes.shipped_scenes_dir()])
+    loaded = [scenes.load_scene(p) for p in paths]  # every file parses before anything runs
+    if args.batch is not None:
+        loaded = [s.replace(batch=args.batch) for s in loaded]
+    rows = []
+    for scene in loaded:
+        try:
+            prep = scenes.prepare(scene, args.device)
+            runs = {}
+            for name in ("branch", "native"):
+                log(f"{scene.name}: {name}, {prep.n} problems x {scene.starts} starts on {prep.loaded.model.device} ...")
+                runs[name] = scenes.solve(prep, name, repeats=1)
+            passed, reason = scenes.gate(runs["branch"], runs["native"])
+            rows.append(scenes.GateRow(scene.name, passed, reason, runs["branch"].summary(), runs["native"].summary()))
+        except (ValueError, TypeError, NotImplementedError) as exc:
+            rows.append(scenes.GateRow(scene.name, False, str(exc)))
+        log(f"{scene.name}: {'pass' if rows[-1].passed else 'FAIL'} ({rows[-1].reason})")
+    failed = [r.scene for r in rows if not r.passed]
+    if args.json:
+        print(json.dumps([{"scene": r.scene, "passed": r.passed, "reason": r.reason, "branch": r.branch, "native": r.native}
+                          for r in rows], indent=2))
+    else:
+        print(scenes.format_table(rows))
+        print(f"\n{len(rows) - len(failed)}/{len(rows)} scenes pass the matched-accuracy gate" + (f"; FAILED: {', '.join(failed)}" if failed else ""))
+    return 1 if failed else 0
+
+
+COMMANDS = {"plan": _plan, "ik": _ik, "run": _run, "regress": _regress}
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except (ValueError, NotImplementedError, TypeError, IndexError) as exc:
+        print(f"newton-branch {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,38 @@
+"""THREAD workers, table-driven (``Schedule.serial``, ``levels``, ``paths``): ``codegen.fronts`` kernels."""
+
+from __future__ import annotations
+
+import warp as wp
+
+from ...codegen import fronts
+from .base import Driver
+
+
+class ThreadDriver(Driver):
+    """One thread per (instance, group). Serial: one fused launch per solve; levels and paths: one up
+    launch per launch of the schedule, then one down launch each in reverse."""
+
+    def run(self, inject, rhs_in, cols, refactor: bool, down: bool) -> None:
+        fa = self.fa
+        common = dict(block_dim=fa.front_block_dim, device=fa.device)
+        if fa.schedule.one_launch:  # factor, up and down in one launch (always solves)
+            wp.launch(fronts.fused_kernel, dim=fa.B, **common,
+                      inputs=[fa.tables, fa.work, fa.flags, fa.X, fa.S, inject, rhs_in, fa.group_start, fa.group_fronts,
+                              int(refactor), cols])
+            return
+        for launch in fa.schedule.launches:
+            wp.launch(fronts.up_kernel, dim=fa.B * len(launch), **common,
+                      inputs=[fa.tables, fa.work, fa.flags, fa.X, fa.S, inject, rhs_in, fa.group_start, fa.group_fronts,
+                              launch[0], int(refactor), cols])
+        if down:
+            down_sweep(fa, cols)
+
+    def kernels(self) -> list:
+        return [fronts.fused_kernel] if self.fa.schedule.one_launch else [fronts.up_kernel, fronts.down_kernel]
+
+
+def down_sweep(fa, cols) -> None:
+    """The table-driven downward sweep: one launch per launch of the schedule, parents first."""
+    for launch in reversed(fa.schedule.launches):
+        wp.launch(fronts.down_kernel, dim=fa.B * len(launch), block_dim=fa.front_block_dim, device=fa.device,
+                  inputs=[fa.tables, fa.work, fa.X, fa.S, fa.group_start, fa.group_fronts, launch[0], cols])

@@ -1,0 +1,304 @@
+"""``br.compile``: lower a plan under a schedule to Warp kernels bound to a problem's arrays; the ``Solver``.
+
+The solver owns one float32 workspace row per instance (``codegen.tables.Workspace``) and a
+per-instance, per-front pivot flag, and delegates: the problem's arrays to ``binding`` (linearize and
+coefficient gathers), the fronts to one driver per worker kind (``drivers``), the row tables of reads
+and writes to ``rows``, module loading to ``modules``. After ``compile`` nothing is allocated and
+nothing synchronizes, so ``linearize()``, ``factor()`` and ``step()`` are capturable with
+``wp.ScopedCapture`` (``solve`` with given shapes after its first call).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import warp as wp
+
+from ..codegen import coefficients, fronts, tables
+from ..codegen.writer import Provenance
+from ..plan import symbolic
+from ..problem.dofrows import DofRows
+from ..schedule import SPECIALIZED_KINDS, Schedule
+from ..units import FLOAT_BYTES, format_bytes
+from . import drivers, modules, rows
+from .binding import Binding, bound_problem, live_sets
+from .step import Step
+from .storage import free_memory, instance_minor, ints
+
+
+def compile(plan, schedule: Schedule, device=None, specialize: bool = False, columns: int = 1,  # noqa: A001 - the paper's name
+            shared_memory_budget: int | None = None, resolve: bool = True, rhs_tile: int = 1, *, problem=None) -> "Solver":
+    """Generate and load the kernels of ``plan`` under ``schedule`` on ``device``, bound to ``problem``'s arrays.
+
+    Args:
+        plan: A ``Plan`` from ``br.plan`` (symbolic: it holds no arrays).
+        schedule: A ``br.Schedule`` built from that plan.
+        device: Warp device (default: Warp's default device).
+        specialize: For the serial, instance-blocks, cooperative and fused schedules, one kernel per
+            (plan, launch) with literal offsets (``codegen.specialized``, ``codegen.blocks``; serial
+            passes messages in registers); otherwise the table-driven kernels shared by every plan.
+        columns: The most right-hand sides per instance one ``solve(..., columns=k)`` takes; their
+            solutions are kept side by side (``B x columns`` solution vectors, allocated here).
+        shared_memory_budget: Bytes of shared memory per block the tile schedules (cooperative,
+            fused) may use; a class whose plain tile factor exceeds it runs as a split factor.
+            Default: the device's opt-in maximum per block on CUDA, Warp's 256 KiB arena on the CPU;
+            a larger value is refused.
+        resolve: Recover the substituted twists in every downward sweep (eq. 6, ``x = X x_parent +
+            S u``; read with ``Step.twists``). ``False`` builds a *dofs-only* solver: the recoveries
+            are dropped from every kernel variant, only the unknowns' solutions (``Step.dofs``,
+            ``solve(..., dofs=br.DofRows(...))``) are computed. Only for plans with no twist block
+            as a front column (eliminated or separator): the dense and frames orders.
+        rhs_tile: Right-hand-side columns one sweep of a multi-column ``solve`` carries through the
+            stored factors (1..``columns``): each front's factors are read once per tile of columns
+            (the tile schedules hold them in shared memory across the tile), and the workspace
+            keeps ``rhs_tile`` right-hand-side and solution slabs per instance. Not with the
+            plan-specialised serial and instance-blocks kernels (one column per sweep).
+        problem: The bound ``br.Problem`` whose arrays the solver reads by reference: the plan's own
+            (default; a plan holds it weakly) or another of the same structure (its structure hash).
+
+    Raises:
+        ValueError: If the schedule was built for another plan, the device cannot hold the
+            workspace, a front class fits the shared-memory budget in no way (tile schedules), or
+            ``resolve=False`` for a plan with a twist as a front column, or a ``problem`` of another
+            structure; all before any launch.
+        NotImplementedError: For ``specialize=True`` with the levels or paths schedule, or
+            ``rhs_tile > 1`` with the plan-specialised serial or instance-blocks kernels.
+    """
+    if specialize and getattr(schedule, "kind", None) not in SPECIALIZED_KINDS:
+        raise NotImplementedError(
+            f"br.compile: specialize=True is available for the {', '.join(SPECIALIZED_KINDS)} schedules; the "
+            f"{getattr(schedule, 'kind', schedule)!r} schedule runs the table-driven kernels (specialize=False)"
+        )
+    if not isinstance(columns, (int, np.integer)) or columns < 1:
+        raise ValueError(f"br.compile: columns must be a positive int (right-hand sides per instance), got {columns!r}")
+    if shared_memory_budget is not None and (isinstance(shared_memory_budget, bool)
+                                             or not isinstance(shared_memory_budget, (int, np.integer)) or shared_memory_budget < 1):
+        raise ValueError(f"br.compile: shared_memory_budget must be a positive int (bytes per block), got {shared_memory_budget!r}")
+    if not isinstance(resolve, (bool, np.bool_)):
+        raise ValueError(f"br.compile: resolve must be a bool (False: a dofs-only solver without twist recoveries), got {resolve!r}")
+    if isinstance(rhs_tile, bool) or not isinstance(rhs_tile, (int, np.integer)) or not 1 <= rhs_tile <= columns:
+        raise ValueError(f"br.compile: rhs_tile={rhs_tile!r}; columns per right-hand-side tile must be an int in 1..columns ({columns})")
+    if rhs_tile > 1 and specialize and getattr(schedule, "kind", None) in ("serial", "instance_blocks"):
+        raise NotImplementedError(
+            f"br.compile: rhs_tile={rhs_tile} with the plan-specialised {schedule.kind} kernels (one column per sweep); use "
+            f"specialize=False, or a tile schedule (cooperative, fused), whose specialised kernels take column tiles")
+    return Solver(plan, schedule, device, specialize=specialize, columns=int(columns), shared_memory_budget=shared_memory_budget,
+                  resolve=bool(resolve), rhs_tile=int(rhs_tile), problem=problem)
+
+
+class Solver:
+    """A compiled (plan, schedule), bound to a problem's arrays. See ``br.compile``.
+
+    Attributes:
+        plan, schedule: What it was compiled from.
+        problem: The bound ``br.Problem``; symbolic: its ``SymbolicProblem``.
+        device: The Warp device.
+        tangents, twists: The problem's tangent and twist sets (``Step.dofs`` / ``Step.twists`` read them).
+        work: ``(B, words)`` float32 workspace (fronts, right-hand sides, slots, solutions).
+        flags: ``(B, n_fronts)`` int32, 1 where a front's pivot was not positive in the last factor.
+        specialized: Whether the fronts run in plan-specialised kernels.
+        resolve: Whether the downward sweeps recover the substituted twists (``False``: dofs-only).
+        tables: The plan's ``codegen.fronts.FrontTables`` on the device.
+        binding, driver, rows: The problem's bound arrays, the fronts' driver, the row tables.
+        generated: Name -> text of every generated module; generated_files: their paths.
+        compile_seconds: Wall time of kernel generation and loading (``load_seconds`` of it loading
+            Warp modules: compiled cold, or read from Warp's kernel cache warm).
+    """
+
+    def __init__(self, plan, schedule: Schedule, device=None, specialize: bool = False, columns: int = 1,
+                 shared_memory_budget: int | None = None, resolve: bool = True, rhs_tile: int = 1, problem=None):
+        if not isinstance(schedule, Schedule):
+            raise TypeError(f"br.compile: schedule must come from br.Schedule.serial/levels/paths/instance_blocks/cooperative/fused, "
+                            f"got {type(schedule).__name__}")
+        if schedule.plan_id != id(plan) or schedule.n_fronts != len(plan.fronts):
+            raise ValueError(
+                f"br.compile: the {schedule.kind} schedule names fronts of another plan ({schedule.n_fronts} fronts); "
+                f"build it from this plan with br.Schedule.{schedule.kind}(plan)"
+            )
+        if not resolve:
+            _check_dofs_only(plan)
+        t0 = time.perf_counter()
+        self.plan, self.schedule = plan, schedule
+        self.resolve, self.specialized = bool(resolve), bool(specialize)
+        self.device = dev = wp.get_device(device)
+        self.problem = bound_problem(plan, problem)
+        self.symbolic = sym = symbolic.of(self.problem)
+        self.B = B = sym.instances
+        self.columns, self.rhs_tile = columns, rhs_tile
+        self.workspace = ws = tables.workspace_layout(plan)
+        host, source_index = tables.build_tables(plan, ws, resolve=self.resolve)
+        sets = live_sets(self.problem)
+        self.twists = next((s for s in sets.values() if s.kind == "twist"), None)
+        self.tangents = next((s for s in sets.values() if s.kind == "tangent"), None)
+        self.rows = rows.RowTables(plan, sym, ws, self.tangents, self.twists, source_index, rhs_tile, dev)
+        words = self.rows.words
+        need = FLOAT_BYTES * B * (words + len(plan.fronts) + (columns * self.rows.n_solution if columns > 1 else 0))
+        free = free_memory(dev)
+        if free is not None and need > free:
+            raise ValueError(
+                f"br.compile: the workspace needs {format_bytes(need)} ({format_bytes(words * FLOAT_BYTES)} per instance x {B}) "
+                f"but {dev} has {format_bytes(free)} free; use fewer instances or a plan with less storage"
+            )
+        self.work = instance_minor((B, words), wp.float32, dev)
+        self.flags = instance_minor((B, len(plan.fronts)), wp.int32, dev)
+        # multi-column solves: column c's solution region is copied to [c * n_solution, (c + 1) * n_solution)
+        self.column_solutions = instance_minor((B, columns * self.rows.n_solution), wp.float32, dev) if columns > 1 else None
+        provenance = Provenance.of("", schedule.kind, plan, schedule)
+        self.binding = Binding(self.problem, sym, plan, ws, self.work, dev, provenance)
+        self.tables = front_tables = fronts.FrontTables()
+        for name, arr in host.items():
+            setattr(front_tables, name, arr if name == "has_x" else wp.array(arr, dtype=wp.int32, device=dev))
+        starts, members = [0], []
+        for g in schedule.groups:
+            members.extend(g)
+            starts.append(len(members))
+        level_start = None
+        if schedule.worker == "LANES":  # its table-driven kernel walks the levels
+            level_start = ints([launch[0] for launch in schedule.launches] + [len(schedule.groups)], dev)
+        fa = drivers.FrontArrays(schedule, dev, B, front_tables, self.work, self.flags, self.binding.X, self.binding.S,
+                                 ints(starts, dev), ints(members, dev), level_start)
+        block = {"plan": plan, "source_index": source_index, "shared_memory_budget": shared_memory_budget} if schedule.worker == "BLOCK" else {}
+        self.driver = drivers.make(fa, self.specialized, host, provenance, **block)
+        self._io = rows.DofRowsIO(self.rows, B, columns, dev)
+        self._one_column = self.rows.columns(1, 0, 0)  # factor() and step(): column 0, nothing injected
+        self._no_rhs = wp.zeros((1, 1), dtype=wp.float32, device=dev)
+        files = ([self.binding.file] if self.binding.file else []) + self.driver.files
+        self.generated = {f.path.stem: f.text for f in files}
+        self.generated_files = [f.path for f in files]
+        self.module_loads = modules.load(self.kernels(), dev, self.driver.block_dim_of)
+        self.load_seconds = sum(m["seconds"] for m in self.module_loads)
+        self.compile_seconds = time.perf_counter() - t0
+
+    # -- public --------------------------------------------------------------------------------
+    def linearize(self):
+        """Evaluate every residual term into its slots (``J~^T J~``, ``J~^T r~``, ``r~``): one launch of
+        the fused kernel over all terms (none without residual terms)."""
+        self.binding.linearize()
+
+    def factor(self):
+        """Gather the by-reference coefficients, then assemble, factor and sweep up every front (a
+        one-launch schedule, serial or instance_blocks, also solves)."""
+        self.binding.gather_coefficients()
+        self.driver.run(self.rows.no_inject, self._no_rhs, self._one_column, refactor=True, down=False)
+
+    def step(self) -> Step:
+        """Factor and solve: the Gauss-Newton/LM step ``z = -H^-1 g`` over the unknowns."""
+        self.binding.gather_coefficients()
+        self.driver.run(self.rows.no_inject, self._no_rhs, self._one_column, refactor=True, down=True)
+        return Step(self)
+
+    def solve(self, rhs, on, columns: int | None = None, *, dofs: DofRows | None = None, active_columns=None) -> Step:
+        """Solve with the current factorization and ``g + A^T v``: the response operator.
+
+        The solution of column ``c`` is ``z_c = -H^-1 (g + A^T v_c)`` (``g = 0`` without residual
+        terms), so ``rhs=br.DofRows(J, rows, scale=-1.0), on=u`` gives ``z_c = H^-1 J_c^T``.
+
+        Args:
+            rhs: ``v``: either a float32 ``wp.array`` (by reference) with ``B x columns x
+                (coordinates of on)`` values: instance-major, then column, then the blocks of ``on``
+                frame-major, block by block (e.g. ``(B, n_bodies)`` of ``wp.spatial_vector`` for
+                twists, one column); or a ``br.DofRows`` on the tangents (``on`` must be ``u``):
+                column ``c`` of instance ``b`` is ``scale * rhs.array[b, rhs.rows[b, c], :]``
+                (``n_dofs x frames`` values, frame-major), ``K = rhs.rows.shape[1]`` columns,
+                gathered on the device.
+            on: The blocks ``v`` lives on (twists ``x``, tangents ``u``, free blocks, or a slice); each
+                needs a term with a slot exactly on it (``br.quadratic``, ``br.damping``, ...).
+            dofs: With a ``DofRows`` ``rhs``: where to write the solutions, ``dofs.scale * z_c`` on
+                the dofs of ``u`` into ``dofs.array[b, dofs.rows[b, c], :]`` (same ``K``).
+            active_columns: With a ``DofRows`` ``rhs``: int32 ``wp.array`` of shape ``(B,)`` (by
+                reference): instance ``b`` reads and writes only its columns ``c < active_columns[b]``;
+                the rows of the others are neither read nor written and may hold anything (e.g.
+                ``-1``). Default: all ``K``. Every column is still swept (the count is not read on
+                the host), inactive ones with ``v_c = 0``.
+            columns: Right-hand sides per instance, at most the ``columns`` the solver was compiled
+                with (default 1; with a ``DofRows`` ``rhs``: its ``K``, which it must equal). Every
+                ``rhs_tile`` of them take one upward and downward sweep over the stored factors.
+
+        Returns:
+            A ``Step``; for ``columns > 1`` its reads have a column axis after the instance axis.
+
+        Raises:
+            ValueError: For blocks without such a term, a wrongly sized ``rhs``, more columns
+                than compiled, or ``DofRows`` / ``active_columns`` of another shape, dtype or device.
+            TypeError: For ``dofs`` that is not a ``br.DofRows``.
+
+        After the first call with given shapes nothing is allocated and nothing synchronizes
+        (capturable with ``wp.ScopedCapture``).
+        """
+        if isinstance(rhs, DofRows):
+            rhs_in, width, columns, active = self._io.gather(rhs, on, dofs, active_columns, columns)
+        else:
+            if dofs is not None or active_columns is not None:
+                raise ValueError("Solver.solve: dofs= and active_columns= go with rhs=br.DofRows(...) (rows of a dof array)")
+            columns = 1 if columns is None else columns
+            self._io.check_columns(columns)
+            width = self.rows.injection(on, 0)[1]
+            rhs_in = coefficients.as_instance_rows(rhs, self.B, columns * width, self.device, "Solver.solve: rhs")
+            if rhs_in.shape[0] != self.B:
+                raise ValueError(f"Solver.solve: rhs must hold {columns} x {width} values for each of the {self.B} instances")
+        n = self.rows.n_solution
+        one_column = self.driver.one_column
+        for c0 in range(0, columns, 1 if one_column else self.rhs_tile):
+            if one_column:  # column c0's injected values start c0 * width words into a row
+                k, inject, cols = 1, self.rows.injection(on, c0 * width)[0], self._one_column
+            else:  # column c of the sweep reads its values (c0 + c) * width words into a row
+                k = min(self.rhs_tile, columns - c0)
+                inject, cols = self.rows.injection(on, 0)[0], self.rows.columns(k, c0, width)
+            self.driver.run(inject, rhs_in, cols, refactor=False, down=True)
+            if columns > 1:
+                for c in range(k):
+                    wp.launch(rows.copy_solution, dim=(self.B, n), device=self.device,
+                              inputs=[self.work, self.workspace.solution + self.rows.column_shift(c)[1], self.column_solutions, (c0 + c) * n])
+        if dofs is not None:
+            self._io.scatter(dofs, columns, active, self.work, self.column_solutions)
+        return Step(self, columns if columns > 1 else None)
+
+    def failed(self) -> np.ndarray:
+        """``(B, n_fronts)`` bool: fronts whose pivot was not positive in the last factorization."""
+        return self.flags.numpy().astype(bool)
+
+    def kernels(self) -> list:
+        """Every Warp kernel this solver launches."""
+        return self.driver.kernels() + self.binding.kernels() + list(rows.KERNELS)
+
+    def report(self) -> dict:
+        """What the solver is and what its setup cost: the plan and schedule reports, launches,
+        kernels, workspace, generated files, compile and module-load seconds (cold vs. cached)."""
+        driver = {"shared_memory_budget": None, "shared_memory_bytes_per_block_compiled": None, **self.driver.report()}
+        return {
+            "plan": self.plan.report().as_dict(),
+            **self.schedule.report(cpu=self.device.is_cpu, shared_memory_budget=driver["shared_memory_budget"]),
+            **driver,
+            "linearize_launches": int(self.binding.linearize_launch is not None),
+            "specialized": self.specialized,
+            "resolve": self.resolve,
+            "kernels": sorted({k.key for k in self.driver.kernels() + self.binding.kernels()}),
+            "workspace_bytes_per_instance": self.rows.words * FLOAT_BYTES,
+            "workspace_bytes": self.rows.words * FLOAT_BYTES * self.B,
+            "rhs_tile": self.rhs_tile,
+            "device": str(self.device),
+            "structure_hash": self.symbolic.structure_hash(),
+            "generated_files": [str(p) for p in self.generated_files],
+            "generated_bytes": sum(len(t.encode()) for t in self.generated.values()),
+            "compile_seconds": self.compile_seconds,
+            "load_seconds": self.load_seconds,
+            "modules_compiled": sum(1 for m in self.module_loads if m["compiled"]),
+            "modules_cached": sum(1 for m in self.module_loads if not m["compiled"]),
+            "module_loads": self.module_loads,
+        }
+
+
+def _check_dofs_only(plan):
+    """``resolve=False`` needs fronts without twist columns: a twist eliminated or in a separator
+    is read back through its recovery (eq. 6), which a dofs-only solver drops."""
+    sym = plan.symbolic
+    for f in plan.fronts:
+        twist = next((b for b in f.eliminated + f.separator if sym.kinds[b] == "twist"), None)
+        if twist is not None:
+            where = "eliminates" if twist in f.eliminated else "has in its separator"
+            raise ValueError(
+                f"br.compile: resolve=False builds a dofs-only solver, but front {f.index} "
+                f"(V = {', '.join(sym.label(b) for b in f.eliminated)}) {where} the twist {sym.label(twist)}; "
+                f"use resolve=True, or the dense or frames order (no twist as a front column)"
+            )
