@@ -186,38 +186,12 @@ def unload_modules() -> int:
 
 
 def time_warp(ms, q_in, q_out, device, warm: int, timed: int) -> tuple[list, str]:
-    """Milliseconds per whole multi-start solve: CUDA-graph replays on a GPU, eager calls on the CPU."""
-    import warp as wp
+    """Milliseconds per whole multi-start solve under the timing protocol (``newton_branch.apps.timing``):
+    CUDA-graph replays on a GPU, eager calls on the CPU."""
+    from newton_branch.apps import timing
 
-    times = []
-    mode = "eager"
-    if wp.get_device(device).is_cuda:
-        try:
-            with wp.ScopedCapture(device=device) as capture:
-                ms.step(q_in, q_out)
-        except Exception as exc:  # noqa: BLE001 - time eager calls instead, and say why
-            mode = f"eager (CUDA graph capture failed: {type(exc).__name__}: {exc})"
-            capture = None
-    else:
-        capture = None
-    if capture is not None:
-        for k in range(warm + timed):
-            wp.synchronize_device(device)
-            t = time.perf_counter()
-            wp.capture_launch(capture.graph)
-            wp.synchronize_device(device)
-            if k >= warm:
-                times.append((time.perf_counter() - t) * 1e3)
-        del capture
-        return times, "cuda_graph"
-    for k in range(warm + timed):
-        wp.synchronize_device(device)
-        t = time.perf_counter()
-        ms.step(q_in, q_out)
-        wp.synchronize_device(device)
-        if k >= warm:
-            times.append((time.perf_counter() - t) * 1e3)
-    return times, mode
+    measured = timing.measure(lambda: ms.step(q_in, q_out), device, warm=warm, timed=timed)
+    return list(measured.ms), measured.mode
 
 
 def kernel_profile(ms, q_in, q_out, device, top: int = 12) -> dict:

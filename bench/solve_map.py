@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import functools
 import gc
 import json
 import platform
@@ -144,10 +145,17 @@ def oracle_error(solver, u, got: np.ndarray, instances) -> float:
     return worst
 
 
+def solve_once(solver, u, out) -> None:
+    """One linear solve as timed: linearize, factor and solve, the step read into ``out``."""
+    solver.linearize()
+    solver.step().dofs(u, out=out)
+
+
 def time_cell(robot, B: int, plan_name: str, schedule: str, device, warm: int, timed: int, check: int) -> dict:
     import warp as wp
 
     import newton_branch as br
+    from newton_branch.apps import timing
 
     prob, u, out = make_problem(robot, B, device)
     plan = br.plan(prob, getattr(br.order, plan_name)(u))
@@ -155,32 +163,14 @@ def time_cell(robot, B: int, plan_name: str, schedule: str, device, warm: int, t
     t0 = time.perf_counter()
     solver = br.compile(plan, getattr(br.Schedule, kind)(plan), device=device, specialize=specialize)
     compile_s = time.perf_counter() - t0
+    solve = functools.partial(solve_once, solver, u, out)
     t0 = time.perf_counter()
-    solver.linearize()
-    solver.step().dofs(u, out=out)
+    solve()
     wp.synchronize_device(device)
     first_call_s = time.perf_counter() - t0
     err = oracle_error(solver, u, out.numpy(), range(min(check, B)))
     flags = bool(solver.failed().any())
-    times = []
-    if wp.get_device(device).is_cuda:
-        with wp.ScopedCapture(device=device) as capture:
-            solver.linearize()
-            solver.step().dofs(u, out=out)
-        for k in range(warm + timed):
-            wp.synchronize_device(device)
-            t = time.perf_counter()
-            wp.capture_launch(capture.graph)
-            wp.synchronize_device(device)
-            if k >= warm:
-                times.append((time.perf_counter() - t) * 1e3)
-    else:  # CPU smoke runs: eager calls
-        for k in range(warm + timed):
-            t = time.perf_counter()
-            solver.linearize()
-            solver.step().dofs(u, out=out)
-            if k >= warm:
-                times.append((time.perf_counter() - t) * 1e3)
+    times = list(timing.measure(solve, device, warm=warm, timed=timed).ms)
     rep = solver.report()
     row = {
         "plan": plan_name, "schedule": schedule, "B": B,
@@ -191,7 +181,7 @@ def time_cell(robot, B: int, plan_name: str, schedule: str, device, warm: int, t
         "launches_per_solve": rep["launches_per_solve"] + rep["linearize_launches"],
         "workspace_bytes_per_instance": rep["workspace_bytes_per_instance"],
     }
-    del solver, plan, prob
+    del solve, solver, plan, prob
     gc.collect()
     return row
 

@@ -18,6 +18,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import statistics
 import sys
@@ -29,7 +30,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
-from solve_map import ROBOTS, machine_info, make_problem, oracle_error
+from solve_map import ROBOTS, machine_info, make_problem, oracle_error, solve_once
 
 
 def trajectory_problem(robot, B: int, T: int, device, seed: int = 0):
@@ -46,6 +47,7 @@ def row(robot, B: int, T: int, kind: str, specialize: bool, budget, device, chec
     import warp as wp
 
     import newton_branch as br
+    from newton_branch.apps import timing
 
     prob, u, out = trajectory_problem(robot, B, T, device)
     plan = br.plan(prob, br.order.frames(u, time="cyclic"))
@@ -56,22 +58,12 @@ def row(robot, B: int, T: int, kind: str, specialize: bool, budget, device, chec
     for _ in range(2):  # the same inputs twice: a race moves the result
         solver.work.fill_(float("nan"))
         out.fill_(float("nan"))
-        solver.linearize()
-        solver.step().dofs(u, out=out)
+        solve_once(solver, u, out)
         runs.append(out.numpy().copy())
     err = oracle_error(solver, u, runs[0], range(min(check, B)))
     times = []
-    if wp.get_device(device).is_cuda:
-        with wp.ScopedCapture(device=device) as capture:
-            solver.linearize()
-            solver.step().dofs(u, out=out)
-        for k in range(23):
-            wp.synchronize_device(device)
-            t = time.perf_counter()
-            wp.capture_launch(capture.graph)
-            wp.synchronize_device(device)
-            if k >= 3:
-                times.append((time.perf_counter() - t) * 1e3)
+    if wp.get_device(device).is_cuda:  # the CPU runs are smoke runs: not timed
+        times = list(timing.measure(functools.partial(solve_once, solver, u, out), device).ms)
     r = solver.report()
     return {
         "schedule": kind, "specialize": specialize, "B": B, "T": T, "budget_requested": budget,

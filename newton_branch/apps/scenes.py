@@ -73,6 +73,8 @@ from newton_branch.adapters.ik import (
     SUCCESS_ROTATION,
 )
 from newton_branch.adapters.robots import LoadedRobot, RobotSource, load_robot
+
+from . import timing
 from newton_branch.adapters.robots import resolve as resolve_source
 
 SCENE_KEYS = ("name", "robot", "floating", "end_effectors", "batch", "starts", "iterations", "solver", "locked_joints",
@@ -603,28 +605,14 @@ def solve(prep: Prepared, solver: str | None = None, options: dict | None = None
         log("timing: " + ("CUDA graph capture, 3 warm + 20 timed replays" if device.is_cuda else f"{max(repeats, 1)} eager solves"))
 
     if device.is_cuda:
-        with wp.ScopedCapture(device=device) as capture:
-            ms.step(q_in, q_out)
-        for _ in range(3):
-            wp.capture_launch(capture.graph)
-        wp.synchronize_device(device)
-        times = []
-        for _ in range(20):
-            t = time.perf_counter()
-            wp.capture_launch(capture.graph)
-            wp.synchronize_device(device)
-            times.append(time.perf_counter() - t)
-        timing = "CUDA graph replay, median of 20 after 3 warm replays"
-    else:
-        times = [warm]
-        for _ in range(max(repeats, 1) - 1):
-            t = time.perf_counter()
-            ms.step(q_in, q_out)
-            wp.synchronize_device(device)
-            times.append(time.perf_counter() - t)
-        timing = f"CPU wall time, median of {len(times)} eager solves after warm-up"
+        measured = timing.measure(lambda: ms.step(q_in, q_out), device)
+        times, how = [m / 1e3 for m in measured.ms], measured.describe()
+    else:  # the warm-up solve counts: CPU solves take seconds
+        measured = timing.measure(lambda: ms.step(q_in, q_out), device, warm=0, timed=max(repeats, 1) - 1)
+        times = [warm] + [m / 1e3 for m in measured.ms]
+        how = f"CPU wall time, median of {len(times)} eager solves after warm-up"
     metrics = ik_metrics(model, joint_q, prep.links, prep.positions, prep.rotations)
-    return RunResult(prep, name, ms, joint_q, costs, metrics, times, timing, t1 - t0, t2 - t1, warm, compiled)
+    return RunResult(prep, name, ms, joint_q, costs, metrics, times, how, t1 - t0, t2 - t1, warm, compiled)
 
 
 def _stats(values) -> dict:
