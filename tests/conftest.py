@@ -4,14 +4,64 @@ from __future__ import annotations
 
 import functools
 import os
+import secrets
+import zlib
 from pathlib import Path
 
+import numpy as np
 import pytest
 import warp as wp
+from hypothesis import settings
 
 # The tests check numbers, not speed: compile Warp's CPU modules without optimization (a cold
 # plan-specialised G1 kernel takes ~10 s at -O0 against ~45 s at -O2). NEWTON_BRANCH_TEST_OPT=2 restores it.
 wp.config.optimization_level = int(os.environ.get("NEWTON_BRANCH_TEST_OPT", "0"))
+
+# Every random draw is seeded: one seed per run (NEWTON_BRANCH_TEST_SEED, else drawn and printed in the
+# report header), from which each test's ``rng`` is derived by its node id, so one failing test replays
+# alone with the run's seed. Hypothesis: the "ci" profile (NEWTON_BRANCH_HYPOTHESIS=ci, set by .ci/run and
+# the GPU run) is derandomized, so a run's examples, and the modules they compile, are known in advance.
+SEED = int(os.environ.get("NEWTON_BRANCH_TEST_SEED") or secrets.randbelow(2**31))
+settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
+settings.register_profile("dev", deadline=None, print_blob=True)
+HYPOTHESIS_PROFILE = os.environ.get("NEWTON_BRANCH_HYPOTHESIS", "dev")
+settings.load_profile(HYPOTHESIS_PROFILE)
+_SEED_KEY = pytest.StashKey[int]()
+
+
+def seed_of(nodeid: str) -> int:
+    """The seed of one test's draws: the run's seed and the test's node id."""
+    return zlib.crc32(f"{SEED}:{nodeid}".encode())
+
+
+def pytest_report_header(config):
+    return [f"random draws: NEWTON_BRANCH_TEST_SEED={SEED} (set it to replay this run's draws)",
+            f"hypothesis profile: {HYPOTHESIS_PROFILE} (NEWTON_BRANCH_HYPOTHESIS=ci: derandomized)"]
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "slow: robot sweeps, scene regressions and IK gates (the fast tier: -m 'not slow')")
+
+
+@pytest.fixture
+def rng(request):
+    """A ``numpy.random.Generator`` seeded from the run's seed and this test (printed on failure)."""
+    seed = seed_of(request.node.nodeid)
+    request.node.stash[_SEED_KEY] = seed
+    return np.random.default_rng(seed)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    if report.failed:
+        drawn = item.stash.get(_SEED_KEY, None)
+        line = f"replay: NEWTON_BRANCH_TEST_SEED={SEED} python -m pytest '{item.nodeid}'"
+        if drawn is not None:
+            line += f" (its rng: numpy.random.default_rng({drawn}))"
+        report.sections.append(("random seed", line))
+
 
 ROOT = Path(__file__).resolve().parents[1]
 DEVICE = os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu")
