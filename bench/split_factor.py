@@ -30,7 +30,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
-from solve_map import ROBOTS, machine_info, make_problem, oracle_error, solve_once
+from solve_map import ROBOTS, machine_info, make_problem, oracle_error, solve_once  # noqa: E402 - after the path
 
 
 def trajectory_problem(robot, B: int, T: int, device, seed: int = 0):

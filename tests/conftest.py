@@ -68,7 +68,7 @@ DEVICE = os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu")
 PAPER_ROBOTS = ("ur10", "fr3", "allegro", "anymal", "g1", "g1_hands", "h1")  # the paper's seven (newton_branch.assets)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def loaded(name: str, floating: bool | None = None):
     """The ``LoadedRobot`` (Newton model + articulation) of a shipped robot (``newton_branch.assets``), with
     the robot table's free root unless ``floating`` says otherwise, on the device the tests solve on

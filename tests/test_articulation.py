@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import pytest
+from conftest import robot
 
 import newton_branch as br
 from newton_branch.adapters.robots import load_robot
-
-from conftest import robot
 
 
 def test_g1_topology(g1):

@@ -6,9 +6,8 @@ import json
 
 import pytest
 
-from newton_branch.apps.cli import main
-
 from newton_branch import assets
+from newton_branch.apps.cli import main
 
 
 def run(capsys, *argv):

@@ -6,14 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import warp as wp
-
-import newton_branch as br
-from newton_branch.codegen import linearize
-from newton_branch.codegen.writer import Provenance
-from newton_branch.apps.problems import limit, orient, reach, smooth
-
 from test_samples import _quat_to_matrix, axis_angle_error
 from test_solver import DEVICE, random_blocks, random_robot_arrays
+
+import newton_branch as br
+from newton_branch.apps.problems import limit, orient, reach, smooth
+from newton_branch.codegen import linearize
+from newton_branch.codegen.writer import Provenance
 
 
 def _slots(solver, term_index):

@@ -5,22 +5,21 @@ from __future__ import annotations
 
 import numpy as np
 import warp as wp
+from conftest import loaded, newton_kinematics
+from test_solver import run_poisoned
 
 import newton_branch as br
 from newton_branch import oracle
-
-from conftest import loaded, newton_kinematics
 from newton_branch.adapters.robots import robot_xml
-from test_solver import run_poisoned
 
 
 def spatial_inertia(mass, com_world, inertia_world):
-    """6x6 inertia in Newton's twist coordinates (v at the world origin, w): 1/2 x^T I x is the energy."""
+    """6x6 inertia in Newton's twist coordinates (v at the world origin, w): 1/2 x^T M x is the energy."""
     cx = np.array([[0, -com_world[2], com_world[1]], [com_world[2], 0, -com_world[0]], [-com_world[1], com_world[0], 0]])
     A = np.hstack([np.eye(3), -cx])  # velocity of the centre of mass
-    I = mass * A.T @ A
-    I[3:, 3:] += inertia_world
-    return I
+    M = mass * A.T @ A
+    M[3:, 3:] += inertia_world
+    return M
 
 
 def test_inertia_problem_matches_mujoco_mass_matrix():
@@ -37,18 +36,18 @@ def test_inertia_problem_matches_mujoco_mass_matrix():
     pose, motion_subspace, _, _ = newton_kinematics(model, q, dummy)
     body_q = pose.numpy()
     mass, com, inertia = model.body_mass.numpy(), model.body_com.numpy(), model.body_inertia.numpy()
-    I = np.zeros((B, robot.n_bodies, 6, 6), np.float32)
+    inertias = np.zeros((B, robot.n_bodies, 6, 6), np.float32)
     for i in range(B):
         for b in range(robot.n_bodies):
             x, y, z, w = body_q[i, b, 3:]
             R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
                           [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
                           [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-            I[i, b] = spatial_inertia(mass[b], R @ com[b] + body_q[i, b, :3], R @ inertia[b] @ R.T)
+            inertias[i, b] = spatial_inertia(mass[b], R @ com[b] + body_q[i, b, :3], R @ inertia[b] @ R.T)
     u = br.tangents(robot, instances=B, q=wp.array(q, dtype=wp.float32, device="cpu"))
     x = br.twists(u, pose=pose, S=motion_subspace)
     prob = br.Problem()
-    prob.add(br.quadratic(x, wp.array(I, dtype=wp.spatial_matrix, device="cpu")))
+    prob.add(br.quadratic(x, wp.array(inertias, dtype=wp.spatial_matrix, device="cpu")))
     prob.add(br.damping(u, weight=1e-9))  # keeps a term on every joint; negligible against M
 
     mj = mujoco.MjModel.from_xml_string(robot_xml(shipped.path)[0])  # the shipped robots carry no meshes

@@ -7,12 +7,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import warp as wp
+from conftest import loaded, newton_kinematics
 
 import newton_branch as br
 from newton_branch import oracle
 from newton_branch.apps.problems import orient, reach
-
-from conftest import loaded, newton_kinematics
 
 
 @pytest.mark.parametrize("name,links", [("ur10", ["wrist_3_link"]), ("g1", ["left_wrist_yaw_link", "right_ankle_roll_link"])])

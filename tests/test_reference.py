@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 from hypothesis import HealthCheck, given, settings
+from test_plan_property import build, cases
 
 import newton_branch as br
 from newton_branch import oracle
 from newton_branch.plan import symbolic
 from newton_branch.reference import executor as reference
-
-from test_plan_property import build, cases
 
 
 def random_numbers(sym, seed):

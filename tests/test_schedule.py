@@ -6,9 +6,9 @@ import itertools
 import math
 
 import pytest
-from newton_branch.apps.problems import ik_problem
 
 import newton_branch as br
+from newton_branch.apps.problems import ik_problem
 from newton_branch.schedule import tile_layout
 
 

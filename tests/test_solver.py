@@ -17,10 +17,10 @@ import pytest
 import warp as wp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from newton_branch.apps.problems import limit, reach, smooth
 
 import newton_branch as br
 from newton_branch import oracle
+from newton_branch.apps.problems import limit, reach, smooth
 from newton_branch.schedule import TILE_KINDS, tile_layout
 
 DEVICE = os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu")
@@ -222,7 +222,7 @@ def test_split_factors_match_the_oracle_within_the_budget(time):
     lay = tile_layout(*widest, budget)
     assert lay.split and lay.bytes <= budget
     solvers = check_against_oracle(prob, u, a, 0.5, order, variants=(("serial", False),) + TILE_VARIANTS, shared_memory_budget=budget)
-    for (kind, specialize), solver in solvers.items():
+    for (kind, _), solver in solvers.items():
         if kind in TILE_KINDS:
             r = solver.report()
             assert f"({widest[0]}; {widest[1]})" in r["split_classes"], (kind, r["split_classes"])
@@ -383,6 +383,7 @@ def test_inertia_problem_with_by_reference_coefficients(order):
 @pytest.mark.parametrize("name", ["ur10", "fr3", "allegro", "anymal", "g1_hands", "h1"])
 def test_paper_robots_every_plan_and_schedule(name):
     from conftest import robot as shipped_robot
+
     from newton_branch.apps.problems import default_end_effectors
 
     robot = shipped_robot(name)

@@ -56,7 +56,7 @@ class TermConfig:
     widths: tuple
 
     @staticmethod
-    def of(residual, kinds: dict, widths: dict) -> "TermConfig":
+    def of(residual, kinds: dict, widths: dict) -> TermConfig:
         return TermConfig(residual, tuple(sorted(kinds.items())), tuple(sorted(widths.items())))
 
     @functools.cached_property
@@ -217,9 +217,7 @@ def _perturbation(cfg: TermConfig, n: str) -> str:
 
 def _samples(w: Writer, cfg: TermConfig) -> None:
     """Each sample struct from its state and perturbation."""
-    for n, t in cfg.residual.params:
-        if n not in cfg.residual.samples:
-            continue
+    for n in cfg.residual.samples:
         kind = cfg.kind[n]
         w(f"{n} = {'Body' if kind == 'twist' else 'Dof' if kind == 'dof' else f'_S_{cfg.tag}_{n}'}()")
         if kind == "twist":

@@ -40,7 +40,7 @@ class Writer:
         self.lines: list[str] = []
         self.depth = 0
 
-    def __call__(self, *lines: str) -> "Writer":
+    def __call__(self, *lines: str) -> Writer:
         for line in lines:
             self.lines.append(INDENT * self.depth + line if line else "")
         return self
@@ -56,7 +56,7 @@ class Writer:
         finally:
             self.depth -= 1
 
-    def blank(self, n: int = 1) -> "Writer":
+    def blank(self, n: int = 1) -> Writer:
         self.lines.extend([""] * n)
         return self
 
@@ -99,7 +99,7 @@ class Provenance:
     notes: tuple = field(default=())
 
     @staticmethod
-    def of(generator: str, kind: str, plan, schedule=None, notes=()) -> "Provenance":
+    def of(generator: str, kind: str, plan, schedule=None, notes=()) -> Provenance:
         return Provenance(generator, kind, plan.order.describe(), len(plan.fronts),
                           tuple((c.n_e, c.n_s, c.n_own) for c in plan.classes),
                           schedule.describe() if schedule is not None else "", tuple(notes))

@@ -32,12 +32,12 @@ class Order:
     def __init__(self, recipes=()):
         self.recipes: tuple[_Recipe, ...] = tuple(recipes)
 
-    def __add__(self, other) -> "Order":
+    def __add__(self, other) -> Order:
         if not isinstance(other, Order):
             return NotImplemented
         return Order(self.recipes + other.recipes)
 
-    def __radd__(self, other) -> "Order":
+    def __radd__(self, other) -> Order:
         if isinstance(other, int) and other == 0:  # sum([...]) starts at 0
             return self
         return NotImplemented
@@ -45,7 +45,7 @@ class Order:
     def describe(self) -> str:
         return " + ".join(r.describe() for r in self.recipes) or "(empty)"
 
-    def symbolic(self) -> "Order":
+    def symbolic(self) -> Order:
         """The same recipes over ``SetInfo`` slices (structure only, no arrays): what a plan keeps."""
         return Order([_Recipe(r.name, tuple(symbolic_slice(s) for s in r.slices), r.option) for r in self.recipes])
 

@@ -27,12 +27,12 @@ from collections import Counter
 from itertools import accumulate, repeat
 from operator import itemgetter
 
+from ..units import format_bytes, parse_bytes
 from . import symbolic
 from .gc_pause import no_gc
 from .order import ELIMINATE, SUBSTITUTE, Order
 from .symbolic import SymbolicProblem
 from .types import Front, FrontClass, Plan, Recoveries, build_layout
-from ..units import format_bytes, parse_bytes
 
 
 def plan(problem, order: Order, memory_budget=None) -> Plan:

@@ -20,7 +20,6 @@ from operator import itemgetter
 
 from ..units import FLOAT_BYTES, format_bytes
 
-
 _lo_chain = itemgetter(0, 5)
 
 
@@ -132,7 +131,7 @@ class PlanReport:
     warnings: tuple
 
     @classmethod
-    def of(cls, plan) -> "PlanReport":
+    def of(cls, plan) -> PlanReport:
         """The report of a ``Plan`` (``plan.report()`` caches it)."""
         sym = plan.symbolic
         counts = {}

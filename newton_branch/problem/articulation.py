@@ -160,7 +160,7 @@ class Articulation:
 
     # -- construction from Newton -----------------------------------------------------------------
     @classmethod
-    def from_newton(cls, model) -> "Articulation":
+    def from_newton(cls, model) -> Articulation:
         """Topology of a ``newton.Model`` (bodies, tree joints, joint widths; no numbers).
 
         Every body must be the child of exactly one tree joint. A joint that names as child a body

@@ -59,10 +59,10 @@ class BlockSet:
             raise IndexError(f"{self.name}: element {key} out of range 0..{self.n_elements - 1}")
         return key % self.n_elements
 
-    def __getitem__(self, key) -> "BlockSlice":
+    def __getitem__(self, key) -> BlockSlice:
         return _make_slice(self, self, self.sample_kind, key)
 
-    def all(self) -> "BlockSlice":
+    def all(self) -> BlockSlice:
         return self[:]
 
     def __repr__(self):
@@ -88,7 +88,7 @@ class TangentSet(BlockSet):
         super().__init__(name, instances, frames, robot.n_bodies)
         self.robot = robot
         self.q = q
-        self.twists: "TwistSet | None" = None
+        self.twists: TwistSet | None = None
         self.dofs = DofSet(self)
 
     def element_width(self, i: int) -> int:
@@ -124,10 +124,10 @@ class DofSet:
             raise TypeError(f"{self.name}: select dofs by index; to select a body's dofs use {self.tangents.name}[{key!r}]")
         return BlockSet._element_index(self, key)
 
-    def __getitem__(self, key) -> "BlockSlice":
+    def __getitem__(self, key) -> BlockSlice:
         return _make_slice(self, self.tangents, "dof", key)
 
-    def all(self) -> "BlockSlice":
+    def all(self) -> BlockSlice:
         return self[:]
 
     @property
@@ -248,7 +248,7 @@ class SetInfo:
         return self.labels[i]
 
     @staticmethod
-    def of(s) -> "SetInfo":
+    def of(s) -> SetInfo:
         """The snapshot of a ``BlockSet`` or ``DofSet`` (a ``SetInfo`` stays itself)."""
         if isinstance(s, SetInfo):
             return s

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .blocksets import BlockSlice, FreeBlockSet, TangentSet, TwistSet, as_slice
-from .terms import Damping, PerInstance, Quadratic, Residual, type_name, value_type_shape
 from .samples import SAMPLE_TYPES
+from .terms import Damping, PerInstance, Quadratic, Residual, type_name, value_type_shape
 from .termspec import TermSpec
 
 

@@ -39,7 +39,7 @@ class Tangent:
     """Marker for a block sample of any width; ``Tangent.struct(w)`` is the Warp struct of width ``w``."""
 
     @staticmethod
-    @functools.lru_cache(maxsize=None)
+    @functools.cache
     def struct(width: int):
         vec = wp.types.vector(length=width, dtype=wp.float32)
         cls = type(f"Tangent{width}", (), {"__annotations__": {"value": vec}, "__doc__": f"Tangent sample of width {width}."})

@@ -28,7 +28,7 @@ from .storage import free_memory, instance_minor, ints
 
 
 def compile(plan, schedule: Schedule, device=None, specialize: bool = False, columns: int = 1,  # noqa: A001 - the paper's name
-            shared_memory_budget: int | None = None, resolve: bool = True, rhs_tile: int = 1, *, problem=None) -> "Solver":
+            shared_memory_budget: int | None = None, resolve: bool = True, rhs_tile: int = 1, *, problem=None) -> Solver:
     """Generate and load the kernels of ``plan`` under ``schedule`` on ``device``, bound to ``problem``'s arrays.
 
     Args:

@@ -151,12 +151,12 @@ class Schedule:
         return f"{self.kind} ({self.worker}): {len(self.groups)} groups, {self.n_launches} launches per solve{blocks}"
 
     @staticmethod
-    def serial(plan) -> "Schedule":
+    def serial(plan) -> Schedule:
         """One thread per instance runs every front in postorder; one launch per solve."""
         return Schedule("serial", "THREAD", id(plan), len(plan.fronts), (tuple(range(len(plan.fronts))),), ((0,),), one_launch=True)
 
     @staticmethod
-    def levels(plan) -> "Schedule":
+    def levels(plan) -> Schedule:
         """One thread per (instance, front); one launch per level and phase."""
         groups, launches = [], []
         for level in plan.levels:
@@ -165,7 +165,7 @@ class Schedule:
         return Schedule("levels", "THREAD", id(plan), len(plan.fronts), tuple(groups), tuple(launches))
 
     @staticmethod
-    def paths(plan) -> "Schedule":
+    def paths(plan) -> Schedule:
         """One thread per heavy path; paths of equal height share a launch."""
         n = len(plan.fronts)
         size = [1] * n
@@ -207,7 +207,7 @@ class Schedule:
         return Schedule("paths", "THREAD", id(plan), n, groups, tuple(launches))
 
     @staticmethod
-    def instance_blocks(plan, k: int | None = None) -> "Schedule":
+    def instance_blocks(plan, k: int | None = None) -> Schedule:
         """One cooperative block per ``k`` consecutive instances, one lane per (front of the widest
         level, instance): ``k x width`` threads per block; each level is published to the block by a
         barrier, so a whole solve is one launch.
@@ -236,7 +236,7 @@ class Schedule:
         return Schedule("instance_blocks", "LANES", id(plan), len(plan.fronts), levels.groups, levels.launches, one_launch=True, k=k)
 
     @staticmethod
-    def cooperative(plan, block_dim: int = DEFAULT_TILE_BLOCK_DIM) -> "Schedule":
+    def cooperative(plan, block_dim: int = DEFAULT_TILE_BLOCK_DIM) -> Schedule:
         """Per level one gather launch assembling its fronts (eq. 3), then one tile launch per front
         class in the level: a block of ``block_dim`` threads per (instance, front) factors the front in
         shared memory and sweeps it up; the downward sweep runs one launch per level.
@@ -254,7 +254,7 @@ class Schedule:
                         threads=block_dim, tile_keys=tuple(shape[g[0]] for g in groups), front_shapes=tuple(shape))
 
     @staticmethod
-    def fused(plan, block_dim: int = DEFAULT_TILE_BLOCK_DIM) -> "Schedule":
+    def fused(plan, block_dim: int = DEFAULT_TILE_BLOCK_DIM) -> Schedule:
         """One group per maximal single-child chain of fronts (a front continues the chain of its only
         child), run by one block of ``block_dim`` threads per instance as a loop over its links; each
         link adds the previous link's message, then factors and sweeps up on tiles. Chains of equal
