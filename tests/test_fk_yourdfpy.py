@@ -9,14 +9,13 @@ from conftest import loaded
 
 
 @pytest.mark.parametrize("name", ["ur10", "g1", "allegro"])
-def test_newton_fk_matches_yourdfpy(name):
+def test_newton_fk_matches_yourdfpy(name, rng):
     import newton
     import yourdfpy
 
     shipped = loaded(name, floating=False)  # fixed root: both tools put the root link at the origin
     model, robot = shipped.model, shipped.articulation
     urdf = yourdfpy.URDF.load(shipped.path, build_scene_graph=True, load_meshes=False)
-    rng = np.random.default_rng()
     lo, hi = model.joint_limit_lower.numpy(), model.joint_limit_upper.numpy()
     q = rng.uniform(np.maximum(lo, -2.0), np.minimum(hi, 2.0)).astype(np.float32)
     state = model.state()

@@ -44,8 +44,7 @@ def _check_slot(slot, i, J, r):
 
 
 @pytest.mark.parametrize("layout", ["shared", "per_instance_frame"])
-def test_reach_orient_limit_smooth_slots(layout):
-    rng = np.random.default_rng()
+def test_reach_orient_limit_smooth_slots(layout, rng):
     robot = br.Articulation(parent=(-1, 0, 1, 1), dof_width=(6, 1, 2, 1))
     B, T = 3, 2
     u, x, a = random_blocks(robot, B, T, rng)
@@ -179,10 +178,9 @@ def _fused_case(case, rng):
 
 
 @pytest.mark.parametrize("case", ["trajectory", "free_block"])
-def test_fused_linearize_is_one_launch_equal_to_the_per_term_kernels(case, monkeypatch):
+def test_fused_linearize_is_one_launch_equal_to_the_per_term_kernels(case, monkeypatch, rng):
     """``linearize()`` is one launch of the fused kernel, and it writes what the terms' own kernels
     write, word for word (workspace poisoned with NaN before each run, fresh inputs each round)."""
-    rng = np.random.default_rng()
     solver, arrays, robot, T = _fused_case(case, rng)
     sym = solver.plan.symbolic
     residuals = [k for k, t in enumerate(sym.terms) if t.kind == "residual"]

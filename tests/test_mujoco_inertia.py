@@ -22,14 +22,13 @@ def spatial_inertia(mass, com_world, inertia_world):
     return M
 
 
-def test_inertia_problem_matches_mujoco_mass_matrix():
+def test_inertia_problem_matches_mujoco_mass_matrix(rng):
     import mujoco
     import newton.ik as ik
 
     shipped = loaded("ur10")
     model, robot = shipped.model, shipped.articulation
     B = 2
-    rng = np.random.default_rng()
     q = rng.uniform(-2.0, 2.0, (B, robot.n_dofs)).astype(np.float32)
     # Newton's FK poses and world-frame motion subspaces at q (the inputs an adapter passes)
     dummy = [ik.IKObjectivePosition(robot.n_bodies - 1, wp.vec3(0.0), wp.zeros(B, dtype=wp.vec3, device="cpu"))]

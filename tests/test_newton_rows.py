@@ -15,13 +15,12 @@ from newton_branch.apps.problems import orient, reach
 
 
 @pytest.mark.parametrize("name,links", [("ur10", ["wrist_3_link"]), ("g1", ["left_wrist_yaw_link", "right_ankle_roll_link"])])
-def test_rows_match_newton_analytic_objectives(name, links):
+def test_rows_match_newton_analytic_objectives(name, links, rng):
     import newton.ik as ik
 
     shipped = loaded(name)
     model, robot = shipped.model, shipped.articulation
     B = 3
-    rng = np.random.default_rng()
     ees = [robot.body_index(link) for link in links]
     offset = wp.vec3(0.05, -0.02, 0.1)
     tgt_p = rng.standard_normal((len(ees), B, 3)).astype(np.float32)

@@ -185,6 +185,7 @@ def trees(draw):
     return parent, width, frames, ees, order, draw(st.booleans()), draw(st.integers(0, 2**31 - 1))
 
 
+@pytest.mark.slow
 @settings(max_examples=int(os.environ.get("NEWTON_BRANCH_TEST_EXAMPLES", "25")), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(trees())
 def test_random_trees_every_plan_and_schedule(case):
@@ -198,8 +199,7 @@ def test_random_trees_every_plan_and_schedule(case):
 
 
 @pytest.mark.parametrize("order", ["tree", "dense"])
-def test_g1_every_schedule(g1, order):
-    rng = np.random.default_rng()
+def test_g1_every_schedule(g1, order, rng):
     ees = [g1.body_index(n) for n in ("left_wrist_yaw_link", "right_wrist_yaw_link", "left_ankle_roll_link", "right_ankle_roll_link")]
     prob, u, x, a = build_problem(g1, 3, None, rng, ees)
     check_against_oracle(prob, u, a, 0.5, getattr(br.order, order)(u))
@@ -209,11 +209,10 @@ TILE_VARIANTS = tuple(v for v in VARIANTS if v[0] in TILE_KINDS)
 
 
 @pytest.mark.parametrize("time", ["chrono", "cyclic"])
-def test_split_factors_match_the_oracle_within_the_budget(time):
+def test_split_factors_match_the_oracle_within_the_budget(time, rng):
     """A shared-memory budget below a class's plain tile factor makes it a split factor (L, Z first,
     then the Schur update over row blocks of C): same solution, and the compiled kernels need no more
     shared memory per block than the budget (Warp's own count)."""
-    rng = np.random.default_rng()
     robot = br.Articulation(parent=(-1, 0, 1, 1, 3), dof_width=(6, 1, 2, 1, 3))
     prob, u, x, a = build_problem(robot, 3, 4, rng, [2, 4])
     order = br.order.frames(u, time=time)
@@ -229,10 +228,9 @@ def test_split_factors_match_the_oracle_within_the_budget(time):
             assert r["shared_memory_bytes_per_block_compiled"] == r["shared_memory_bytes_per_block"] <= budget
 
 
-def test_split_factor_with_several_row_blocks():
+def test_split_factor_with_several_row_blocks(rng):
     """The cyclic frames plan's (13; 26) class at the smallest budget that holds its split factor:
     the Schur update runs over four row blocks of C."""
-    rng = np.random.default_rng()
     robot = br.Articulation(parent=(-1, 0, 1, 1, 3), dof_width=(6, 1, 2, 1, 3))
     prob, u, x, a = build_problem(robot, 3, 4, rng, [2, 4])
     assert tile_layout(13, 26, 2192).row_blocks == ((0, 8), (8, 8), (16, 8), (24, 2))
@@ -240,10 +238,9 @@ def test_split_factor_with_several_row_blocks():
                          shared_memory_budget=2192)
 
 
-def test_g1_trajectory_cyclic_front_as_a_split_factor(g1):
+def test_g1_trajectory_cyclic_front_as_a_split_factor(g1, rng):
     """The G1 trajectory's widest cyclic front, (35; 70), compiled as a split factor under a 16 KiB
     budget (its plain tile factor needs 34736 B): 15136 B per block, and the oracle's solution."""
-    rng = np.random.default_rng()
     ees = [g1.body_index(n) for n in ("left_wrist_yaw_link", "right_wrist_yaw_link")]
     prob, u, x, a = build_problem(g1, 2, 4, rng, ees)
     assert tile_layout(35, 70, 10**9).bytes == 34736
@@ -356,9 +353,8 @@ def test_compile_refuses_bad_input():
 
 
 @pytest.mark.parametrize("order", ["tree", "dense"])
-def test_inertia_problem_with_by_reference_coefficients(order):
+def test_inertia_problem_with_by_reference_coefficients(order, rng):
     """A quadratic on the twists (an inertia-like problem) plus per-dof damping arrays, read by reference."""
-    rng = np.random.default_rng()
     robot = br.Articulation(parent=(-1, 0, 1, 0), dof_width=(6, 1, 3, 1))
     B = 3
     u, x, a = random_blocks(robot, B, None, rng)
@@ -380,23 +376,22 @@ def test_inertia_problem_with_by_reference_coefficients(order):
     np.testing.assert_allclose(second[:, 0], np.stack(want)[:, 0], rtol=1e-4, atol=1e-5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["ur10", "fr3", "allegro", "anymal", "g1_hands", "h1"])
-def test_paper_robots_every_plan_and_schedule(name):
+def test_paper_robots_every_plan_and_schedule(name, rng):
     from conftest import robot as shipped_robot
 
     from newton_branch.apps.problems import default_end_effectors
 
     robot = shipped_robot(name)
-    rng = np.random.default_rng()
     prob, u, x, a = build_problem(robot, 2, None, rng, list(default_end_effectors(robot))[:4])
     for order in ("tree", "dense"):
         check_against_oracle(prob, u, a, None, getattr(br.order, order)(u))
 
 
 @pytest.mark.parametrize("order", ["tree", "dense"])
-def test_solve_adds_the_response_right_hand_side(order):
+def test_solve_adds_the_response_right_hand_side(order, rng):
     """solve(rhs=v, on=x) reuses the factorization: z = -H^-1 (g + A^T v), A the twists' Jacobian."""
-    rng = np.random.default_rng()
     robot = br.Articulation(parent=(-1, 0, 1, 1), dof_width=(6, 1, 2, 1))
     B = 2
     u, x, a = random_blocks(robot, B, None, rng)
@@ -430,11 +425,10 @@ def test_solve_adds_the_response_right_hand_side(order):
 
 
 @pytest.mark.parametrize("order,rhs_tile", [("tree", 1), ("dense", 1), ("tree", 2), ("dense", 3)])
-def test_multi_column_solves_and_step_twists(order, rhs_tile):
+def test_multi_column_solves_and_step_twists(order, rhs_tile, rng):
     """solve(columns=k) gives each column's -H^-1 (g + A^T v_c); Step.twists(x) gives A z of the step.
     With ``rhs_tile`` columns per sweep (tiles of 2 + 1 columns, or all 3 at once) every variant that
     takes column tiles gives the same; the plan-specialised serial and instance-blocks kernels refuse."""
-    rng = np.random.default_rng()
     robot = br.Articulation(parent=(-1, 0, 1, 0), dof_width=(6, 1, 2, 1))
     B, K = 2, 3
     u, x, a = random_blocks(robot, B, None, rng)
@@ -481,10 +475,9 @@ def test_multi_column_solves_and_step_twists(order, rhs_tile):
         br.compile(plan, br.Schedule.levels(plan), device=DEVICE, columns=K, rhs_tile=4)
 
 
-def test_report_states_cold_and_warm_module_loads(tmp_path, monkeypatch):
+def test_report_states_cold_and_warm_module_loads(tmp_path, monkeypatch, rng):
     """A module built for the first time reports compiled (cold); the same plan again loads warm."""
     monkeypatch.setattr(wp.config, "kernel_cache_dir", str(tmp_path))
-    rng = np.random.default_rng()
     robot = br.Articulation(parent=tuple(range(-1, 8)), dof_width=(2,) * 9)  # a plan no other test builds
     prob, u, x, a = build_problem(robot, 2, None, rng, [8])
     plan = br.plan(prob, br.order.tree(u))
@@ -497,11 +490,10 @@ def test_report_states_cold_and_warm_module_loads(tmp_path, monkeypatch):
     assert warm["specialized"] and "step_kernel" in warm["kernels"]
 
 
-def test_vec4_arrays_bind_by_reference_to_quat_arguments():
+def test_vec4_arrays_bind_by_reference_to_quat_arguments(rng):
     """Newton stores quaternion targets as vec4: they bind to a wp.quat argument by reference."""
     from newton_branch.apps.problems import orient
 
-    rng = np.random.default_rng()
     robot = br.Articulation(parent=(-1, 0, 1), dof_width=(1, 2, 1))
     u, x, a = random_blocks(robot, 2, None, rng)
     q = rng.standard_normal((2, 1, 4)).astype(np.float32)
@@ -611,11 +603,10 @@ def check_dof_rows_solve(solver, u, J, rows, active, Y, y_scale=1.0):
 
 
 @pytest.mark.parametrize("kind,specialize", VARIANTS)
-def test_dofs_only_solves_through_dof_rows(kind, specialize):
+def test_dofs_only_solves_through_dof_rows(kind, specialize, rng):
     """Fig. 2c: ``solve(rhs=DofRows(J, rows, scale=-1), on=u, dofs=DofRows(Y, rows), active_columns=n)``
     on a resolve=False solver of the dense plan writes ``Y = H^-1 J^T`` into the caller's rows of the
     active columns only, reading the caller's arrays by reference; the twists are not recovered."""
-    rng = np.random.default_rng()
     robot = br.Articulation(parent=(-1, 0, 1, 0), dof_width=(6, 1, 3, 1))
     B, K, R, n = 5, 4, 7, robot.n_dofs
     prob, u, x = inertia_problem(robot, B, None, rng)
@@ -658,10 +649,9 @@ def test_dofs_only_solves_through_dof_rows(kind, specialize):
 
 
 @pytest.mark.parametrize("order", ["dense", "cyclic", "chrono"])
-def test_dofs_only_solves_over_frames(order):
+def test_dofs_only_solves_over_frames(order, rng):
     """Frame-major dof rows (``n = frames x dofs``) on the dense and frames plans of a trajectory
     problem with a temporal residual: the rows hold ``-H^-1 (g - J^T)`` (``g`` of the residual)."""
-    rng = np.random.default_rng()
     robot = br.Articulation(parent=(-1, 0, 1), dof_width=(1, 2, 1))
     B, K, R, T = 3, 3, 5, 3
     prob, u, _ = inertia_problem(robot, B, T, rng, smoothing=True)
@@ -681,11 +671,10 @@ def test_dofs_only_solves_over_frames(order):
         check_dof_rows_solve(solver, u, J_np, rows_np, active_np, Y)
 
 
-def test_dof_rows_solve_is_capturable_and_one_column():
+def test_dof_rows_solve_is_capturable_and_one_column(rng):
     """After one eager call the DofRows solve records into a graph (no allocation, no host read);
     replaying it reads the caller's new values and counts. K = 1 writes from the workspace itself; the
     specialised cooperative solver sweeps its columns in tiles of 2 + 1."""
-    rng = np.random.default_rng()
     robot = br.Articulation(parent=(-1, 0, 1, 0), dof_width=(6, 1, 3, 1))
     B, R, n = 3, 4, robot.n_dofs
     prob, u, _ = inertia_problem(robot, B, None, rng)
