@@ -90,7 +90,7 @@ def build_problem(robot, B, T, rng, ees, damping=0.5, frame_change=False):
 def oracle_steps(solver, u):
     """Per instance: the oracle's step as a (frames, n_dofs) array (None if H is not PD), cond(H), and
     the decrement g^T H^-1 g (None if H is not PD)."""
-    sym = solver.plan.symbolic
+    sym = solver.symbolic  # the bound problem's block ids (the plan's may name another problem of its structure)
     robot = u.robot
     out, conds, decs = [], [], []
     for i in range(solver.B):
@@ -170,6 +170,61 @@ def check_against_oracle(prob, u, a, damping, order, variants=VARIANTS, **option
             assert_normwise(results[key][i], base[i], f"{key} against {variants[0]}, instance {i}", None,
                             tol=1e-5 + FLOAT32_EPS * cond, cond=cond)
     return solvers
+
+
+def _reachable(root, limit: int = 200000) -> list:
+    """Every object reachable from ``root`` through references (not through modules, types or functions)."""
+    import gc
+    import types
+
+    seen, out, todo = set(), [], [root]
+    while todo and len(seen) < limit:
+        obj = todo.pop()
+        if id(obj) in seen or isinstance(obj, (type, types.ModuleType, types.FunctionType, types.BuiltinFunctionType)):
+            continue
+        seen.add(id(obj))
+        out.append(obj)
+        todo.extend(gc.get_referents(obj))
+    return out
+
+
+def test_a_plan_holds_no_arrays_and_compiles_against_any_problem_of_its_structure(rng):
+    """The plan is symbolic: no array, block set or problem is reachable from it (it names its problem
+    weakly). ``br.compile(plan, schedule, problem=)`` binds another problem of the same structure (its
+    arrays, its tangents); one of another structure is refused, and without a live problem it says so."""
+    import gc
+
+    from newton_branch.plan import symbolic
+    from newton_branch.problem.blocksets import BlockSet
+
+    robot = br.Articulation(parent=(-1, 0, 1, 1), dof_width=(3, 1, 2, 1))
+    prob_a, u_a, _, _ = build_problem(robot, 3, None, rng, [2, 3])
+    prob_b, u_b, _, _ = build_problem(robot, 3, None, rng, [2, 3])
+    plan = br.plan(prob_a, br.order.tree(u_a))
+    plan.report()
+    held = _reachable(plan)
+    assert not [o for o in held if isinstance(o, (wp.array, np.ndarray, BlockSet, br.Problem))]
+    assert plan.problem is prob_a and symbolic.of(prob_b).structure_hash() == plan.symbolic.structure_hash()
+    schedule = br.Schedule.levels(plan)
+    solver_b = br.compile(plan, schedule, device=DEVICE, problem=prob_b)
+    solver_a = br.compile(plan, schedule, device=DEVICE)
+    assert solver_b.tangents is u_b and solver_a.tangents is u_a and solver_b.problem is prob_b
+    for solver, u in ((solver_a, u_a), (solver_b, u_b)):
+        got = run_poisoned(solver, u)
+        want, conds, _ = oracle_steps(solver, u)
+        for i in range(solver.B):
+            assert_normwise(got[i], want[i], f"instance {i}", None, cond=conds[i])
+    assert not np.allclose(run_poisoned(solver_a, u_a), run_poisoned(solver_b, u_b))  # each its own arrays
+    with pytest.raises(ValueError, match="Step.dofs: pass the tangent set"):
+        solver_b.step().dofs(u_a)
+    prob_c, _, _, _ = build_problem(robot, 3, None, rng, [1, 3])
+    with pytest.raises(ValueError, match="problem= has another structure than the plan"):
+        br.compile(plan, schedule, device=DEVICE, problem=prob_c)
+    del prob_a, solver_a, u_a
+    gc.collect()
+    assert plan.problem is None
+    with pytest.raises(ValueError, match="this plan's problem is no longer alive"):
+        br.compile(plan, schedule, device=DEVICE)
 
 
 @st.composite

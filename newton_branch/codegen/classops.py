@@ -64,7 +64,7 @@ def front_ops(ne: int, ns: int) -> SimpleNamespace:
 
     def factor(A: M):
         """``L = chol(D)``, ``Z = L^-1 G``, ``C - Z^T Z`` in place; returns ``(A, 1 if a pivot was not positive)``."""
-        bad = 0
+        bad = int(0)
         for j in range(ne):
             piv = A[j, j]
             for k in range(j):

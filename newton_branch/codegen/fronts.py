@@ -178,7 +178,7 @@ def _add_source_matrix(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp
                 continue
             for p in range(ka):
                 for q in range(kb):
-                    acc = 0.0
+                    acc = float(0.0)
                     if chained_a:
                         for r in range(rows_a):
                             acc += Ea[r, p] * _h(t, work, i, s, lo_a + r, lo_b + q)
@@ -205,7 +205,7 @@ def _g(t: FrontTables, work: wp.array2d(dtype=wp.float32), inject: wp.array(dtyp
     """Row ``r`` of source ``s``'s linear term, plus the response right-hand side injected into it, for
     the column whose slabs are ``dr`` words on (a child's message lives there; a residual's ``J~^T r~``
     is every column's) and whose injected values are ``dv`` words into ``rhs_in``'s row."""
-    v = 0.0
+    v = float(0.0)
     if t.src_g[s] >= 0:
         v = work[i, t.src_g[s] + wp.where(t.src_kind[s] == SOURCE_MESSAGE, dr, 0) + r]
     if inject[s] >= 0:
@@ -225,7 +225,7 @@ def _add_source_rhs(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.ar
     for ea in range(t.src_entry[s], t.src_entry[s + 1]):
         lo_a, rows_a, ka, col_a, chained_a, Ea = _entry(t, X, S, i, ea)
         for p in range(ka):
-            acc = 0.0
+            acc = float(0.0)
             if chained_a:
                 for r in range(rows_a):
                     acc += Ea[r, p] * _g(t, work, inject, rhs_in, i, s, lo_a + r, dr, dv)

@@ -63,7 +63,7 @@ def _factor(ne: int, ns: int, schur_inside: bool):
                 if wp.static(schur_inside):
                     C = wp.tile_reshape(wp.tile_view(F, offset=(DG,), shape=(NS2,)), shape=(ns, ns))
                     wp.tile_matmul(wp.tile_transpose(G), G, C, alpha=-1.0)  # M_f = C - Z^T Z
-            bad = 0
+            bad = int(0)
             for r in range(ne):
                 if not (wp.tile_extract(D, r, r) > 0.0):
                     bad = 1
