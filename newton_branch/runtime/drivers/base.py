@@ -65,10 +65,15 @@ class Driver:
         """The front kernels this driver launches."""
         raise NotImplementedError
 
-    def block_dim_of(self, module):
+    def block_dim_of(self, module, cuda: bool | None = None):
         """The block size ``module`` is launched at (its hash depends on it): 1 on the CPU, else
-        ``None`` (the module's own ``block_dim`` option, which its launches pass too)."""
-        return 1 if self.fa.device.is_cpu else None
+        ``None`` (the module's own ``block_dim`` option, which its launches pass too). ``cuda``: the
+        answer for a CUDA device (``True``) or the CPU (``False``) instead of the solver's own device
+        (``bench/prebuild.py`` records on the CPU what CUDA will load)."""
+        return None if self.on_cuda(cuda) else 1
+
+    def on_cuda(self, cuda: bool | None = None) -> bool:
+        return self.fa.device.is_cuda if cuda is None else bool(cuda)
 
     def report(self) -> dict:
         """Driver-specific keys of ``Solver.report()``."""

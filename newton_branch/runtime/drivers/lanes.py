@@ -41,8 +41,8 @@ class LanesDriver(Driver):
         cooperative = lanes_dims(self.fa, self.cooperative)[2]
         return [lanes.lanes_kernel if cooperative else lanes.lanes_kernel_sequential]
 
-    def block_dim_of(self, module):
+    def block_dim_of(self, module, cuda: bool | None = None):
         """The table-driven module is shared by every plan and launched at this schedule's block."""
-        if self.fa.device.is_cpu:
+        if not self.on_cuda(cuda):
             return 1
         return self.fa.schedule.block_dim if module is lanes.lanes_kernel.module else None
