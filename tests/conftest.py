@@ -22,7 +22,7 @@ wp.config.optimization_level = int(os.environ.get("NEWTON_BRANCH_TEST_OPT", "0")
 # alone with the run's seed. Hypothesis: the "ci" profile (NEWTON_BRANCH_HYPOTHESIS=ci, set by .ci/run and
 # the GPU run) is derandomized, so a run's examples, and the modules they compile, are known in advance.
 SEED = int(os.environ.get("NEWTON_BRANCH_TEST_SEED") or secrets.randbelow(2**31))
-settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
+settings.register_profile("ci", derandomize=True, database=None, deadline=None, print_blob=True)
 settings.register_profile("dev", deadline=None, print_blob=True)
 HYPOTHESIS_PROFILE = os.environ.get("NEWTON_BRANCH_HYPOTHESIS", "dev")
 settings.load_profile(HYPOTHESIS_PROFILE)
