@@ -7,6 +7,9 @@ Private (no API promise; the exact pin keeps them, and the tests exercise each):
 * ``jcalc_motion_subspace``, ``write_free_distance_motion_subspace``: what Newton's
   ``_compute_motion_subspace_2d`` kernel calls, so the adapter's kinematics refresh is bit-identical;
 * ``limit_jacobian_fill`` (``_limit_jac_fill``): Newton's diagonal row fill of autodiff Jacobians;
+* ``initialize_body_q`` (``_initialize_body_q``): ``IKOptimizerLM._alloc_solver_buffers``' seed of the
+  batched body poses from ``Model.body_q`` (the adapter allocates the optimizer's buffers itself, all
+  but the dense Jacobian);
 * ``pull_seed`` (``_pull_seed``): ``IKSolver``'s per-solve seed draw;
 * ``eval_fk_batched``: Newton's batched forward kinematics;
 * ``SPECIALIZED_KERNELS``: the kernels ``IKOptimizerLM.__new__`` attaches to its cached per-model class.
@@ -14,6 +17,7 @@ Private (no API promise; the exact pin keeps them, and the tests exercise each):
 
 from newton import JointType  # noqa: F401
 from newton._src.sim.articulation import jcalc_motion_subspace, write_free_distance_motion_subspace  # noqa: F401
+from newton._src.sim.ik.ik_common import _initialize_body_q as initialize_body_q  # noqa: F401
 from newton._src.sim.ik.ik_common import eval_fk_batched  # noqa: F401
 from newton._src.sim.ik.ik_objectives import _limit_jac_fill as limit_jacobian_fill  # noqa: F401
 from newton._src.sim.ik.ik_solver import _pull_seed as pull_seed  # noqa: F401
@@ -24,6 +28,7 @@ from newton.ik import (  # noqa: F401
     IKObjectivePosition,
     IKObjectiveRotation,
     IKOptimizer,
+    IKOptimizerLBFGS,
     IKOptimizerLM,
     IKSampler,
     IKSolver,

@@ -1,4 +1,5 @@
-"""Newton model helpers of the IK adapter: dof coordinates, locked joints, the reduced articulation.
+"""Newton model helpers of the IK adapter: dof coordinates, locked joints, Newton's ``joint_dof_mask``,
+the reduced articulation.
 
 Conventions: Newton's. ``joint_q`` coordinates per joint (``joint_q_start``), dofs per joint
 (``joint_qd_start``); a body's joint is the one whose child it is.
@@ -10,6 +11,7 @@ import difflib
 from collections.abc import Sequence
 
 import numpy as np
+import warp as wp
 
 import newton_branch as br
 
@@ -85,19 +87,76 @@ def locked_dof_mask(model, locked_joints) -> np.ndarray:
     return mask
 
 
-def reduced_articulation(full: br.Articulation, locked: Sequence[int]) -> tuple[br.Articulation, np.ndarray]:
-    """The articulation with the joints of bodies ``locked`` made fixed (width 0), and for every dof
-    of its dof vector the Newton dof it stands for (``reduced -> full``, int32)."""
-    if not locked:
+QUATERNION_JOINTS = ("ball", "free", "distance")  # integrated through a quaternion: masked all or nothing
+
+
+def check_joint_dof_mask(model, joint_dof_mask, who: str) -> np.ndarray | None:
+    """The host copy of a Newton ``joint_dof_mask`` (bool ``[joint_dof_count]``, ``True`` = optimized,
+    ``False`` = held: an exactly-zero update), checked as Newton checks it, with messages naming the
+    argument and the joint; ``None`` for no mask.
+
+    Raises:
+        ValueError: Prefixed by ``who``: not a ``wp.array`` of dtype ``wp.bool``, a shape other than
+            ``[joint_dof_count]``, another device than the model's, or a free / ball / distance joint
+            masked partially (its rotation is a quaternion: Newton refuses that too).
+    """
+    if joint_dof_mask is None:
+        return None
+    n = model.joint_dof_count
+    if not isinstance(joint_dof_mask, wp.array):
+        raise ValueError(f"{who}: joint_dof_mask must be a wp.array of dtype wp.bool and shape [joint_dof_count] = [{n}] "
+                         f"(True = optimized), got {type(joint_dof_mask).__name__}")
+    if joint_dof_mask.dtype != wp.bool:
+        raise ValueError(f"{who}: joint_dof_mask has dtype {getattr(joint_dof_mask.dtype, '__name__', joint_dof_mask.dtype)}; "
+                         f"it must be wp.bool (True = optimized, Newton's convention)")
+    if joint_dof_mask.ndim != 1 or joint_dof_mask.shape[0] != n:
+        raise ValueError(f"{who}: joint_dof_mask has shape {tuple(joint_dof_mask.shape)}; it must be [joint_dof_count] = [{n}] "
+                         f"(one entry per dof, in Newton's joint_qd order)")
+    if joint_dof_mask.device != model.device:
+        raise ValueError(f"{who}: joint_dof_mask is on {joint_dof_mask.device}; it must be on the model's device {model.device}")
+    mask = np.asarray(joint_dof_mask.numpy(), bool).copy()
+    full = br.Articulation.from_newton(model)
+    for b in range(full.n_bodies):
+        s, w = full.dof_start[b], full.dof_width[b]
+        part = mask[s : s + w]
+        if w and full.joint_types[b] in QUATERNION_JOINTS and part.any() and not part.all():
+            held = [s + k for k in range(w) if not part[k]]
+            raise ValueError(
+                f"{who}: joint_dof_mask holds dofs {held} of joint {full.joint_names[b]!r} ({full.joint_types[b]}) but not its "
+                f"other dofs: a free, ball or distance joint is masked all or nothing (its rotation is a quaternion); set all "
+                f"of its dofs {s}..{s + w - 1} to False, or none")
+    return mask
+
+
+def held_dofs(model, locked_bodies: Sequence[int] = (), mask: np.ndarray | None = None) -> np.ndarray:
+    """``[joint_dof_count]`` bool, ``True`` for the dofs held out of the solve: those of the joints of
+    ``locked_bodies`` and those ``mask`` (a checked ``joint_dof_mask``, ``True`` = optimized) holds."""
+    full = br.Articulation.from_newton(model)
+    held = np.zeros(model.joint_dof_count, bool) if mask is None else ~np.asarray(mask, bool)
+    for b in locked_bodies:
+        held[full.dof_start[b] : full.dof_start[b] + full.dof_width[b]] = True
+    return held
+
+
+def reduced_articulation(full: br.Articulation, locked: Sequence[int], held: np.ndarray | None = None) -> tuple[br.Articulation, np.ndarray]:
+    """The articulation without the held dofs: the joints of bodies ``locked`` made fixed (width 0),
+    and, with ``held`` (``[n_dofs]`` bool, ``True`` = held), every held dof removed (a joint all of whose
+    dofs are held becomes fixed; a D6 joint keeps its other axes). Also, for every dof of its dof
+    vector, the Newton dof it stands for (``reduced -> full``, int32, in Newton's dof order)."""
+    held = np.zeros(full.n_dofs, bool) if held is None else np.asarray(held, bool).copy()
+    for b in locked:
+        held[full.dof_start[b] : full.dof_start[b] + full.dof_width[b]] = True
+    if not held.any():
         return full, np.arange(full.n_dofs, dtype=np.int32)
-    width = [0 if b in locked else w for b, w in enumerate(full.dof_width)]
+    kept = [[full.dof_start[b] + k for k in range(full.dof_width[b]) if not held[full.dof_start[b] + k]] for b in range(full.n_bodies)]
+    width = [len(k) for k in kept]
     moving = sorted((full.dof_start[b], b) for b in range(full.n_bodies) if width[b])
     start, red_to_full, pos = [0] * full.n_bodies, [], 0
-    for s, b in moving:  # keep Newton's dof order
+    for _, b in moving:  # keep Newton's dof order
         start[b] = pos
-        red_to_full.extend(range(s, s + width[b]))
+        red_to_full.extend(kept[b])
         pos += width[b]
-    types = tuple("fixed" if b in locked else t for b, t in enumerate(full.joint_types))
+    types = tuple("fixed" if full.dof_width[b] and not width[b] else t for b, t in enumerate(full.joint_types))
     robot = br.Articulation(parent=full.parent, dof_width=tuple(width), body_names=full.body_names,
                             joint_names=full.joint_names, joint_types=types, dof_start=tuple(start))
     return robot, np.asarray(red_to_full, np.int32)

@@ -1,9 +1,11 @@
 """``IKOptimizerBranch``: Newton's Levenberg-Marquardt optimizer with BRANCH's residuals, Jacobian step and
 linear solve (paper Sec. IV-a).
 
-It subclasses ``newton.ik.IKOptimizerLM``, overrides residual evaluation, the Jacobian step and the
-linear solve, and inherits everything else: the damping schedule on its ``lambda_values``, step
-integration, acceptance (``_accept_reject``, ``_update_lm_state``), the objectives API,
+It subclasses ``newton.ik.IKOptimizerLM`` with its exact signature (``model, n_batch, objectives,
+lambda_initial, jacobian_mode, lambda_factor, lambda_min, lambda_max, rho_min, *, problem_idx,
+joint_dof_mask``, then the adapter's own keywords), overrides residual evaluation, the Jacobian step
+and the linear solve, and inherits everything else: the damping schedule on its ``lambda_values``,
+step integration, acceptance (``_accept_reject``, ``_update_lm_state``), the objectives API,
 ``step(joint_q_in, joint_q_out, iterations=)``, ``reset`` and ``compute_costs``.
 
 * Its problem is stated with the library's public API from the optimizer's own objectives
@@ -12,17 +14,24 @@ integration, acceptance (``_accept_reject``, ``_update_lm_state``), the objectiv
   Newton's FK poses and motion subspaces, the ``@br.residual`` terms of ``residuals`` (Newton's residual
   definitions and weights, so costs equal native's), ``br.damping(u, weight=br.per_instance(self.lambda_values))``
   bound by reference, ``br.plan`` and ``br.compile``.
+* ``jacobian_mode``: every mode is accepted and gives the same iterates. The generated Jacobian rows
+  are exact (the terms' analytic rows, equal to Newton's analytic Jacobian), so no autodiff tape is
+  recorded and no dense Jacobian is formed: Newton's construction runs in analytic mode, the mode
+  asked for is kept in ``jacobian_mode``, and the methods of ``IKOptimizerLM._step`` that branch on the
+  mode (``_residuals_autodiff`` / ``_residuals_analytic``, ``_jacobian_at``, ``_validate_ctx_for_mode``)
+  are the adapter's in every mode. Reading ``jacobian`` raises ``NoDenseJacobianError``.
 * Kinematics (FK poses and motion subspaces) are refreshed before every linearization, so J and r are
   consistent after a rejected step: the paper's one divergence from native, whose analytic mode reuses
   the rejected proposal's poses.
 * The predicted reduction is native's ``0.5 dz^T (lambda dz - g)`` with ``g = -(J^T J + lambda I) dz``
   (the normal equations the step solves), i.e. ``lambda |dz|^2 + 0.5 |J dz|^2``; ``J dz`` is the change
   of the (affine) residual definitions at the step's body twists.
-* Locked joints are removed from the solve (width 0 in the articulation); the step is scattered into
+* Held dofs (``locked_joints``, and the ``False`` entries of Newton's ``joint_dof_mask``) are removed
+  from the solve (width 0 in the articulation, or fewer axes of a D6 joint); the step is scattered into
   Newton's dof vector with exact zeros there.
 
 Conventions: Newton's. Quaternions ``(x, y, z, w)``; positions [m]; rotations [rad]; ``joint_q`` is
-``(rows, joint_coord_count)``, steps and motion subspaces are per dof (``joint_dof_count``).
+``(rows, joint_coord_count)``, steps, masks and motion subspaces are per dof (``joint_dof_count``).
 Everything after construction launches kernels only (no host synchronization, no allocation), so a
 whole solve can be captured with ``wp.ScopedCapture``.
 """
@@ -45,10 +54,11 @@ from ._newton import (
     IKObjectiveRotation,
     IKOptimizerLM,
     JointType,
+    initialize_body_q,
     jcalc_motion_subspace,
     write_free_distance_motion_subspace,
 )
-from .model import NO_LIMIT_SPAN, dof_coordinates, reduced_articulation, resolve_locked_joints
+from .model import NO_LIMIT_SPAN, check_joint_dof_mask, dof_coordinates, held_dofs, reduced_articulation, resolve_locked_joints
 from .objectives import IKObjectivePosture, validate_objectives
 from .residuals import limit_newton, limit_violation, position_error, posture, posture_error, reach_newton, rotation_newton
 
@@ -57,6 +67,23 @@ SCHEDULES = schedule_kinds.KINDS
 SPECIALIZED_SCHEDULES = schedule_kinds.SPECIALIZED_KINDS
 Body = br.Body  # names the kernels below use
 rotation_error = br.rotation_error
+
+
+JACOBIAN_MODES = tuple(m.value for m in IKJacobianType)  # "autodiff", "analytic", "mixed"
+
+
+def jacobian_mode_of(mode, who: str) -> IKJacobianType:
+    """``mode`` (an ``IKJacobianType`` or its value) as an ``IKJacobianType``.
+
+    Raises:
+        ValueError: Prefixed by ``who``, naming ``jacobian_mode`` and the supported values.
+    """
+    if isinstance(mode, IKJacobianType):
+        return mode
+    try:
+        return IKJacobianType(mode)
+    except (ValueError, TypeError):
+        raise ValueError(f"{who}: jacobian_mode {mode!r}; choose a newton.ik.IKJacobianType ({', '.join(JACOBIAN_MODES)})") from None
 
 
 SPECIALIZE_MAX_DOFS = 32  # on the CPU, above this the plan-specialised serial module takes minutes to compile cold
@@ -283,14 +310,47 @@ def _finish_step_tiled(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dt
         pred[i] = wp.tile_extract(total, 0)
 
 
+class NoDenseJacobianError(AttributeError):
+    """Raised on reading ``IKOptimizerBranch.jacobian``: the adapter forms no dense Jacobian."""
+
+
+NO_DENSE_JACOBIAN = (
+    "IKOptimizerBranch forms no dense Jacobian: its generated kernels linearize every residual term (exact "
+    "analytic rows) straight into the structured factorization of J^T J + lambda I, so there is no "
+    "(n_batch, n_residuals, joint_dof_count) array to read. For the Jacobian itself, build "
+    "newton.ik.IKOptimizerLM with the same arguments; for the solve's inputs, read residuals, costs, "
+    "body_q and joint_S_s."
+)
+
+
 class IKOptimizerBranch(IKOptimizerLM):
     """``IKOptimizerLM`` whose residual evaluation, Jacobian step and linear solve are BRANCH's.
 
+    Takes ``IKOptimizerLM``'s parameters in its positional order, with its defaults, then its
+    keyword-only ones, then the adapter's own keywords: code written for ``IKOptimizerLM`` (positional,
+    keyword, or mixed) runs unchanged::
+
+        IKOptimizerBranch(model, n_batch, objectives, lambda_initial, jacobian_mode, lambda_factor,
+                          lambda_min, lambda_max, rho_min, *, problem_idx=None, joint_dof_mask=None,
+                          locked_joints=None, order=None, schedule=None, schedule_options=None,
+                          specialize=None)
+
     Args:
         model, n_batch, objectives, lambda_initial, lambda_factor, lambda_min, lambda_max, rho_min,
-        problem_idx: As ``IKOptimizerLM`` (objectives: ``IKObjectivePosition``,
+        problem_idx: As ``IKOptimizerLM`` (``n_batch`` rows; objectives: ``IKObjectivePosition``,
             ``IKObjectiveRotation``, ``IKObjectiveJointLimit``, ``IKObjectivePosture``).
-        locked_joints: Joint names or Newton joint indices held fixed: removed from the solve.
+        jacobian_mode: Every ``IKJacobianType`` (or its string) is accepted and kept as
+            ``self.jacobian_mode``, and all give the same iterates: the generated Jacobian rows are
+            exact (the terms' analytic rows, equal to Newton's analytic Jacobian), so no autodiff tape
+            is recorded and no dense Jacobian is formed in any mode. Default ``AUTODIFF``, as
+            ``IKOptimizerLM``'s.
+        joint_dof_mask: Newton's mask, a ``wp.array`` of dtype ``wp.bool`` and shape
+            ``[joint_dof_count]`` (dof order of ``joint_qd_start``; a free joint has 6 entries) on the
+            model's device: ``True`` dofs are optimized, ``False`` dofs get an exactly-zero update (they
+            are removed from the solve, as ``locked_joints``). Free, ball and distance joints are masked
+            all or nothing; D6 joints may be masked per axis. Read once at construction.
+        locked_joints: Joint names or Newton joint indices held fixed: removed from the solve (may be
+            combined with ``joint_dof_mask``: the union is held).
         order: Elimination plan, ``"tree"`` or ``"dense"`` (default from ``default_configuration``).
         schedule: ``"serial"``, ``"levels"``, ``"paths"``, ``"instance_blocks"``, ``"cooperative"`` or ``"fused"`` (default from
             ``default_configuration``).
@@ -302,13 +362,17 @@ class IKOptimizerBranch(IKOptimizerLM):
 
     Raises:
         ValueError: Before any kernel launch, naming the item: an unknown link or locked joint,
-            non-finite targets, an unknown order or schedule.
+            non-finite targets, an unknown order, schedule or ``jacobian_mode``, a ``joint_dof_mask`` of
+            the wrong dtype, shape or device or holding part of a free/ball joint (naming the joint),
+            every dof held.
         TypeError: For an objective type without a term (named).
 
     Attributes:
         problem, plan, solver: The ``br.Problem``, its plan and the compiled solver.
         u, x: Tangents (of the solved dofs) and twists of the problem.
-        locked_bodies: Bodies whose joints are locked.
+        locked_bodies: Bodies whose joints are held whole (``locked_joints``, or every dof masked).
+        solved_dofs: The Newton dofs in the solve (``[u.robot.n_dofs]``, int32, Newton's order).
+        jacobian: Not formed; reading it raises ``NoDenseJacobianError`` (an ``AttributeError``).
     """
 
     _branch_cache: ClassVar[dict] = {}
@@ -334,25 +398,32 @@ class IKOptimizerBranch(IKOptimizerLM):
         n_batch: int,
         objectives,
         lambda_initial: float = 0.1,
+        jacobian_mode: IKJacobianType | str = IKJacobianType.AUTODIFF,
         lambda_factor: float = 2.0,
         lambda_min: float = 1e-5,
         lambda_max: float = 1e10,
         rho_min: float = 1e-3,
         *,
         problem_idx=None,
+        joint_dof_mask=None,
         locked_joints=None,
         order: str | None = None,
         schedule: str | None = None,
         schedule_options: dict | None = None,
         specialize: bool | None = None,
     ):
+        jacobian_mode = jacobian_mode_of(jacobian_mode, "IKOptimizerBranch")
         objectives = list(objectives)
         validate_objectives(model, objectives)
-        self.locked_bodies = resolve_locked_joints(model, locked_joints)
+        mask = check_joint_dof_mask(model, joint_dof_mask, "IKOptimizerBranch")
+        locked = resolve_locked_joints(model, locked_joints)
         full = br.Articulation.from_newton(model)
-        robot, red_to_full = reduced_articulation(full, self.locked_bodies)
+        held = held_dofs(model, locked, mask)
+        robot, red_to_full = reduced_articulation(full, (), held)
         if robot.n_dofs == 0:
-            raise ValueError("IKOptimizerBranch: every joint is locked; nothing to solve")
+            raise ValueError("IKOptimizerBranch: every dof is held (locked_joints, joint_dof_mask); nothing to solve")
+        self.locked_bodies = tuple(b for b in range(full.n_bodies) if full.dof_width[b] and robot.dof_width[b] == 0)
+        self.solved_dofs = red_to_full
         d_order, d_schedule, d_specialize = default_configuration(robot.n_dofs, n_batch, model.device)
         if specialize is None:  # the default configuration's, unless a schedule was chosen
             specialize = d_specialize if schedule is None else False
@@ -366,12 +437,61 @@ class IKOptimizerBranch(IKOptimizerLM):
         if specialize and schedule not in SPECIALIZED_SCHEDULES:
             raise ValueError(f"IKOptimizerBranch: specialize=True needs one of the schedules {', '.join(SPECIALIZED_SCHEDULES)} (got {schedule!r})")
         self.specialize = bool(specialize)
+        self._jacobian_placeholder = None  # what Newton's _ctx_solver hands on as ctx.jacobian_out
+        # Newton's construction in analytic mode (no autodiff buffers or tape: the adapter's rows are
+        # exact in every mode); then the mode asked for is what ``jacobian_mode`` reads.
         super().__init__(model, n_batch, objectives, lambda_initial, IKJacobianType.ANALYTIC, lambda_factor,
-                         lambda_min, lambda_max, rho_min, problem_idx=problem_idx)
+                         lambda_min, lambda_max, rho_min, problem_idx=problem_idx, joint_dof_mask=joint_dof_mask)
+        self.jacobian_mode = jacobian_mode
         self.order, self.schedule_kind = order, schedule
         self._iteration = 0  # of the LM iteration running (_step), for the kinematics refresh
-        self.jacobian = wp.zeros((n_batch, 1, 1), dtype=wp.float32, device=self.device)  # never formed
         self._build(full, robot, red_to_full, schedule_options or {})
+
+    # -- Newton's dense-Jacobian seams -------------------------------------------------------------
+    @property
+    def jacobian(self):
+        """Not formed: raises ``NoDenseJacobianError`` (see ``NO_DENSE_JACOBIAN``)."""
+        raise NoDenseJacobianError(NO_DENSE_JACOBIAN)
+
+    def _alloc_solver_buffers(self, grad: bool) -> None:
+        """``IKOptimizerLM._alloc_solver_buffers`` (Newton 1.8.0) in analytic mode, without the dense
+        ``(n_batch, n_residuals, joint_dof_count)`` Jacobian: the same buffers, names and shapes."""
+        del grad  # no autodiff buffers: the adapter's rows are exact in every mode
+        dev, model, B = self.device, self.model, self.n_batch
+        self.qd_zero = wp.zeros((B, self.n_dofs), dtype=wp.float32, device=dev)
+        self.body_q = wp.empty((B, model.body_count), dtype=wp.transform, device=dev)
+        wp.launch(initialize_body_q, dim=self.body_q.shape, inputs=[model.body_q], outputs=[self.body_q], device=dev)
+        self.body_qd = None
+        self.residuals = wp.zeros((B, self.n_residuals), dtype=wp.float32, device=dev)
+        self.residuals_proposed = wp.zeros((B, self.n_residuals), dtype=wp.float32, device=dev)
+        self.residuals_3d = wp.zeros((B, self.n_residuals, 1), dtype=wp.float32, device=dev)
+        self._jacobian_placeholder = wp.zeros((1, 1, 1), dtype=wp.float32, device=dev)
+        self.dq_dof = wp.zeros((B, self.n_dofs), dtype=wp.float32, device=dev)
+        self.joint_q_proposed = wp.zeros((B, self.n_coords), dtype=wp.float32, device=dev)
+        self.costs = wp.zeros(B, dtype=wp.float32, device=dev)
+        self.costs_proposed = wp.zeros(B, dtype=wp.float32, device=dev)
+        self.lambda_values = wp.zeros(B, dtype=wp.float32, device=dev)
+        self.accept_flags = wp.zeros(B, dtype=wp.int32, device=dev)
+        self.pred_reduction = wp.zeros(B, dtype=wp.float32, device=dev)
+        self.problem_idx_identity = wp.array(np.arange(B, dtype=np.int32), dtype=wp.int32, device=dev)
+        self.X_local = wp.zeros((B, model.joint_count), dtype=wp.transform, device=dev)
+        self.joint_S_s = wp.zeros((B, self.n_dofs), dtype=wp.spatial_vector, device=dev)
+
+    def _ctx_solver(self, joint_q, *, residuals=None, jacobian=None):
+        """``IKOptimizerLM._ctx_solver``; its ``jacobian_out`` is a placeholder (never written or read)."""
+        return super()._ctx_solver(joint_q, residuals=residuals, jacobian=self._jacobian_placeholder if jacobian is None else jacobian)
+
+    def _validate_ctx_for_mode(self, ctx) -> None:
+        """The context the adapter reads, whatever ``jacobian_mode`` says (no autodiff buffers exist)."""
+        missing = [name for name in ("joint_q", "residuals", "fk_body_q", "problem_idx", "motion_subspace", "fk_X_local")
+                   if getattr(ctx, name) is None]
+        if missing:
+            raise RuntimeError(f"solver context missing: {', '.join(missing)}")
+
+    def _no_dense_jacobian(self, *args, **kwargs):
+        raise NoDenseJacobianError(NO_DENSE_JACOBIAN)
+
+    _jacobian_autodiff = _jacobian_analytic = _apply_joint_dof_mask = _no_dense_jacobian
 
     # -- construction ------------------------------------------------------------------------------
     def _build(self, full: br.Articulation, robot: br.Articulation, red_to_full: np.ndarray, schedule_options: dict):
@@ -487,10 +607,11 @@ class IKOptimizerBranch(IKOptimizerLM):
         self._gather_objective_values()
         super().step(joint_q_in, joint_q_out, iterations=iterations, step_size=step_size)
 
-    def compute_costs(self, joint_q):
-        """``IKOptimizerLM.compute_costs``, after gathering the objectives' current targets per row."""
+    def _compute_residuals(self, joint_q, output_residuals=None):
+        """``IKOptimizerLM._compute_residuals`` (behind ``compute_costs``), after gathering the objectives'
+        current targets per row."""
         self._gather_objective_values()
-        return super().compute_costs(joint_q)
+        return super()._compute_residuals(joint_q, output_residuals)
 
     def _step(self, joint_q, step_size: float = 1.0, iteration: int = 0) -> None:
         """``IKOptimizerLM._step``; remembers the iteration for the kinematics refresh of ``_jacobian_at``."""
@@ -509,7 +630,10 @@ class IKOptimizerBranch(IKOptimizerLM):
                       inputs=[self._items, body_q, ctx.joint_q, self._tgt_pos, self._tgt_rot],
                       outputs=[ctx.residuals])
 
-    _residuals_autodiff = _residuals_analytic
+    def _residuals_autodiff(self, ctx) -> None:
+        """What ``IKOptimizerLM`` calls in autodiff and mixed mode: the same evaluation, no tape
+        (``_residuals_analytic``; the adapter's rows are exact in every mode)."""
+        self._residuals_analytic(ctx)
 
     def _jacobian_at(self, ctx):
         """Refresh the kinematics at ``ctx.joint_q`` (poses, motion subspaces, dof coordinates; one launch)
