@@ -190,7 +190,7 @@ def time_warp(ms, q_in, q_out, device, warm: int, timed: int) -> tuple[list, str
     CUDA-graph replays on a GPU, eager calls on the CPU."""
     from newton_branch.apps import timing
 
-    measured = timing.measure(lambda: ms.step(q_in, q_out), device, warm=warm, timed=timed)
+    measured = timing.measure(lambda: ms.step(q_in, q_out, iterations=ITERATIONS), device, warm=warm, timed=timed)
     return list(measured.ms), measured.mode
 
 
@@ -200,7 +200,7 @@ def kernel_profile(ms, q_in, q_out, device, top: int = 12) -> dict:
     import warp as wp
 
     wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
-    ms.step(q_in, q_out)
+    ms.step(q_in, q_out, iterations=ITERATIONS)
     results = wp.timing_end()
     per = {}
     for r in results:
@@ -213,9 +213,9 @@ def kernel_profile(ms, q_in, q_out, device, top: int = 12) -> dict:
 def warp_row(cell: dict, solver: str, config: str | None, args, device, want_starts: bool = False) -> dict:
     """One native or branch row: construct (compile), eager solve, metrics, timed solves."""
     import warp as wp
-    from newton_branch.adapters import ik
 
     from newton_branch import registry
+    from newton_branch.adapters import ik
 
     model = cell["model"]
     B = cell["B"]
@@ -231,7 +231,9 @@ def warp_row(cell: dict, solver: str, config: str | None, args, device, want_sta
     t0 = time.perf_counter()
     if solver == "branch":
         opts["specialize"] = row["specialize"]
-    ms = registry.get("ik", solver)(model, B, objectives, starts=STARTS, iterations=ITERATIONS, rng_seed=args.seed, **opts)
+    # IKSolver's vocabulary, the same call for every solver: the protocol sampler, STARTS seeds; ITERATIONS to step
+    ms = registry.get("ik", solver)(model, B, objectives, n_seeds=STARTS, sampler=ik.PROTOCOL, rng_seed=args.seed,
+                                    jacobian_mode="analytic", **opts)
     rep = None
     if solver == "branch":
         rep = ms._impl.solver.report()
@@ -242,7 +244,7 @@ def warp_row(cell: dict, solver: str, config: str | None, args, device, want_sta
     q_in = wp.array(cell["q_nominal"], dtype=wp.float32, device=device)
     q_out = wp.zeros_like(q_in)
     t0 = time.perf_counter()
-    ms.step(q_in, q_out)
+    ms.step(q_in, q_out, iterations=ITERATIONS)
     wp.synchronize_device(device)
     row["first_call_s"] = time.perf_counter() - t0
     new = _cache_entries() - before
@@ -253,7 +255,7 @@ def warp_row(cell: dict, solver: str, config: str | None, args, device, want_sta
                                         "workspace_bytes_per_instance", "specialized") if k in rep})
         row["launches_per_linear_solve"] = rep.get("launches_per_solve", 0) + rep.get("linearize_launches", 0)
     joint_q = q_out.numpy().copy()
-    costs = ms.best_costs.numpy().copy()
+    costs = ik.best_costs(ms)
     times, mode = time_warp(ms, q_in, q_out, device, args.warm, args.timed)
     row.update(ms=statistics.median(times), ms_min=min(times), ms_max=max(times), replays=len(times), timing=mode)
     if args.profile and wp.get_device(device).is_cuda:
@@ -445,7 +447,7 @@ def run(args) -> dict:
         "batches": list(args.batches),
         "configs": configs,
         "protocol": {
-            "starts": STARTS, "iterations": ITERATIONS, "start_sampler": "nominal pose + 16 uniform within the joint limits (MultiStartIK 'protocol')",
+            "starts": STARTS, "iterations": ITERATIONS, "start_sampler": "nominal pose + 16 uniform within the joint limits (sampler='protocol')",
             "selection": "best start per problem by cost", "targets": f"FK of the nominal pose perturbed by U(-{args.spread}, {args.spread}) per scalar dof, clipped to limits",
             "seed": args.seed, "warm": args.warm, "timed": args.timed, "cuda_graph": is_cuda,
             "timing": "CUDA graph of the whole multi-start solve after one eager call; median of timed replays with sync"

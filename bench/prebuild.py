@@ -64,11 +64,11 @@ def modules_of_rows(robots, configs, batch: int) -> dict:
     """Every module (with its block size) that native and each branch configuration launch in a
     multi-start solve of ``batch`` problems on each robot."""
     import warp as wp
-    from newton_branch.adapters import ik
-    from newton_branch.apps.problems import default_end_effectors
-    from newton_branch.adapters.robots import load_robot
 
     from newton_branch import assets, registry
+    from newton_branch.adapters import ik
+    from newton_branch.adapters.robots import load_robot
+    from newton_branch.apps.problems import default_end_effectors
 
     found = {}
     for name in robots:
@@ -88,10 +88,10 @@ def modules_of_rows(robots, configs, batch: int) -> dict:
             before = len(found)
             with recorded_launches(found):
                 objectives = ik.make_objectives(model, bodies, pos, rot)
-                ms = registry.get("ik", solver)(model, batch, objectives, starts=bench_ik.STARTS,
-                                                iterations=bench_ik.ITERATIONS, **opts)
+                ms = registry.get("ik", solver)(model, batch, objectives, n_seeds=bench_ik.STARTS, sampler=ik.PROTOCOL,
+                                                jacobian_mode="analytic", **opts)
                 q = wp.array(q_nom, dtype=wp.float32, device="cpu")
-                ms.step(q, wp.zeros_like(q))
+                ms.step(q, wp.zeros_like(q), iterations=bench_ik.ITERATIONS)
             if solver == "branch":
                 record_lanes_block(found, ms._impl.solver)
             print(f"{name} {config}: {len(found) - before} new modules", flush=True)

@@ -5,19 +5,26 @@ for any installed solver of a kind, with one call signature per kind.
 
 Kinds and their factory signatures
 ----------------------------------
-``"ik"`` — batched multi-start single-frame IK (built in: ``"branch"``, ``"native"``)::
+``"ik"`` — batched multi-seed single-frame IK (built in: ``"branch"``, ``"native"``); the factory takes
+``newton.ik.IKSolver``'s signature, then its solver-specific keywords::
 
-    factory(model, n_problems, objectives, *, starts=17, iterations=24, sampler="protocol",
-            rng_seed=12345, locked_joints=None, posture_weights=None, rest_pose=None,
-            lambda_initial=0.1, lambda_factor=2.0, lambda_min=1e-5, lambda_max=1e10, rho_min=1e-3,
-            **options) -> solver
+    factory(model, n_problems, objectives, *, optimizer="lm", jacobian_mode=IKJacobianType.AUTODIFF,
+            sampler="none", n_seeds=1, noise_std=0.1, rng_seed=12345, lambda_initial=0.1,
+            lambda_factor=2.0, lambda_min=1e-5, lambda_max=1e10, rho_min=1e-3, joint_dof_mask=None,
+            history_len=10, h0_scale=1.0, line_search_alphas=None, wolfe_c1=1e-4, wolfe_c2=0.9,
+            **solver_specific) -> solver
 
-``model`` is a ``newton.Model``, ``objectives`` a list of ``newton.ik`` objectives whose targets
-have ``n_problems`` entries. The solver has ``solve(joint_q_in, joint_q_out=None)`` (returns
-``joint_q_out``, ``(n_problems, joint_coord_count)``), ``step(joint_q_in, joint_q_out,
-iterations=None)`` (capturable), ``best_costs`` (``(n_problems,)``) and ``costs`` (per start).
-``options`` are solver specific (``"branch"``: ``order``, ``schedule``, ``schedule_options``, ``specialize``;
-``"native"``: ``jacobian_mode``); an unknown option raises ``TypeError``.
+``model`` is a ``newton.Model``, ``objectives`` a list of ``newton.ik`` objectives (built by the
+caller, e.g. ``IKObjectivePosture`` for a posture) whose targets have ``n_problems`` entries. The
+solver is a ``newton.ik.IKSolver``: ``step(joint_q_in, joint_q_out, iterations=50, step_size=1.0)``
+(capturable) writes the best seed per problem (``(n_problems, joint_coord_count)``), ``costs`` holds the
+per-seed costs after it and ``best_indices`` the seeds selected (``adapters.ik.best_costs(solver)``:
+each problem's cost). Both built-ins accept ``sampler="protocol"`` (the paper's benchmark protocol:
+with ``n_seeds=17``, seed 0 the input pose, the others uniform within the joint limits; and
+``iterations=24`` to ``step``), with ``joint_dof_mask``. ``"branch"`` is ``adapters.ik.IKSolverBranch``
+(solver-specific: ``locked_joints``, ``order``, ``schedule``, ``schedule_options``, ``specialize``; it
+refuses ``optimizer="lbfgs"``), ``"native"`` is ``adapters.ik.IKSolverNative`` (Newton's ``IKSolver``
+plus the protocol sampler; nothing solver-specific). An unknown keyword raises ``TypeError``.
 
 Plug-ins
 --------

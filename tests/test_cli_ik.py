@@ -7,20 +7,21 @@ import json
 import numpy as np
 import pytest
 import warp as wp
+from test_scenes import SUMMARY_KEYS, run
+
 from newton_branch.adapters import ik
 from newton_branch.apps import cli, scenes
 from newton_branch.apps.cli import main
-from test_scenes import SUMMARY_KEYS, run
 
 
-def _seed() -> int:
-    return int(np.random.default_rng().integers(1 << 30))
+def _seed(rng) -> int:
+    return int(rng.integers(1 << 30))
 
 
-def test_ik_default_robot_prints_the_summary(capsys):
+def test_ik_default_robot_prints_the_summary(capsys, rng):
     """No robot: Newton's bundled quadruped on the CPU, the paper's protocol, a summary on stdout and
     progress (with the cold-compile note and the compile time) on stderr."""
-    rc, out, err = run(capsys, "ik", "--batch", 2, "--seed", _seed(), "--repeats", 1)
+    rc, out, err = run(capsys, "ik", "--batch", 2, "--seed", _seed(rng), "--repeats", 1)
     assert rc == 0, err
     assert "quadruped.urdf (12 dofs)" in out and "2 x 17 starts, 24 LM iterations" in out
     assert "LF_SHANK, RF_SHANK, LH_SHANK, RH_SHANK" in out and "on cpu" in out
@@ -31,11 +32,11 @@ def test_ik_default_robot_prints_the_summary(capsys):
     assert err.index("compiling the branch solver") < err.index("compiled in") < err.index("solved:")
 
 
-def test_ik_json_and_out_files(tmp_path, capsys):
+def test_ik_json_and_out_files(tmp_path, capsys, rng):
     """``--json`` prints the documented record and ``--out`` writes the configurations with the JSON beside
     them; the numbers are those of the written configurations (recomputed here)."""
     out_path = tmp_path / "sub" / "q.npz"
-    rc, out, err = run(capsys, "ik", "--batch", 3, "--seed", _seed(), "--solver", "native", "--ee", "LF_SHANK", "--ee", "RH_SHANK",
+    rc, out, err = run(capsys, "ik", "--batch", 3, "--seed", _seed(rng), "--solver", "native", "--ee", "LF_SHANK", "--ee", "RH_SHANK",
                        "--out", out_path, "--json", "--repeats", 1)
     assert rc == 0, err
     summary = json.loads(out)
@@ -50,8 +51,8 @@ def test_ik_json_and_out_files(tmp_path, capsys):
     assert summary["success_rate"] == m["success_rate"] and summary["position_error_max"] < 1e-3
 
 
-def test_ik_branch_options_reach_the_solver(capsys):
-    rc, out, err = run(capsys, "ik", "--batch", 2, "--seed", _seed(), "--order", "dense", "--schedule", "paths", "--json",
+def test_ik_branch_options_reach_the_solver(capsys, rng):
+    rc, out, err = run(capsys, "ik", "--batch", 2, "--seed", _seed(rng), "--order", "dense", "--schedule", "paths", "--json",
                        "--lock", "LF_HAA", "--repeats", 1)
     assert rc == 0, err
     s = json.loads(out)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from newton_branch.adapters import ik
 
 
@@ -16,8 +17,7 @@ def metrics(position, rotation, limit):
             "success": (position < 1e-3).all(axis=1) & (rotation < 1e-2).all(axis=1)}
 
 
-def test_gate_judges_a_cell_by_its_worst_problem_and_the_comparison_says_how_many():
-    rng = np.random.default_rng()
+def test_gate_judges_a_cell_by_its_worst_problem_and_the_comparison_says_how_many(rng):
     n = 64
     ref = metrics(rng.uniform(0, 1e-4, (n, 2)), rng.uniform(0, 1e-4, (n, 2)), np.zeros(n))
     pos, rot, lim = ref["position_error"].copy(), ref["rotation_error"].copy(), ref["limit_violation"].copy()

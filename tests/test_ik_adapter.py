@@ -1,4 +1,4 @@
-"""IKOptimizerBranch and MultiStartIK (newton_branch.adapters.ik) against Newton's own IKOptimizerLM.
+"""IKOptimizerBranch and IKSolverBranch (newton_branch.adapters.ik) against Newton's own IKOptimizerLM and IKSolver.
 
 Targets are forward kinematics of fresh random poses within the joint limits, so they are reachable;
 both solvers start from the same 17-start protocol (nominal pose + uniform within the limits) unless
@@ -7,14 +7,14 @@ a test says otherwise, and must pass the matched-accuracy gate of DESIGN.md agai
 
 from __future__ import annotations
 
+import newton.ik
 import numpy as np
 import pytest
 import warp as wp
 from conftest import loaded
-import newton.ik
-from newton_branch.adapters import ik
 
 import newton_branch as br
+from newton_branch.adapters import ik
 
 UR10_LINKS = ["wrist_3_link", "forearm_link"]
 G1_LINKS = ["left_wrist_yaw_link", "right_wrist_yaw_link", "left_ankle_roll_link", "right_ankle_roll_link"]
@@ -59,12 +59,11 @@ def _gate(model, links, pos, rot, ours, ref, rows=None):
     return passed, why, m_ours, m_ref
 
 
-def test_new_trap_overrides_run(monkeypatch):
+def test_new_trap_overrides_run(monkeypatch, rng):
     """IKOptimizerLM.__new__ would return Newton's specialised class; ours must be in the MRO, our
     methods must run and native's tiled solve must not."""
     loaded = _robot("ur10")
     model = loaded.model
-    rng = np.random.default_rng()
     q = _random_pose(model, rng, 2)
     objectives = ik.make_objectives(model, UR10_LINKS, *_targets(model, UR10_LINKS, q))
     opt = ik.IKOptimizerBranch(model, 2, objectives, schedule="serial")
@@ -97,7 +96,7 @@ def test_new_trap_overrides_run(monkeypatch):
     assert np.all(np.isfinite(out.numpy())) and not np.array_equal(out.numpy(), q0.numpy())
 
 
-def test_default_configuration_by_robot_size():
+def test_default_configuration_by_robot_size(rng):
     """Plan-specialised serial on CUDA, and on the CPU up to SPECIALIZE_MAX_DOFS solved dofs (its
     compile time grows with the plan), plan-specialised instance blocks above; specialize=True alone picks
     the serial schedule."""
@@ -106,18 +105,17 @@ def test_default_configuration_by_robot_size():
     assert ik.default_configuration(ik.SPECIALIZE_MAX_DOFS + 1, 1, "cpu") == ("tree", "instance_blocks", True)
     loaded = _robot("ur10")
     model = loaded.model
-    q = _random_pose(model, np.random.default_rng(), 1)
+    q = _random_pose(model, rng, 1)
     objectives = ik.make_objectives(model, UR10_LINKS, *_targets(model, UR10_LINKS, q))
     opt = ik.IKOptimizerBranch(model, 1, objectives, order="dense", specialize=True)
     assert (opt.order, opt.schedule_kind, opt.specialize) == ("dense", "serial", True)
 
 
-def test_residuals_and_costs_equal_native():
+def test_residuals_and_costs_equal_native(rng):
     """Our one-launch residual evaluation reproduces Newton's objective kernels row for row (offsets,
     weights, joint limits, posture), so costs are the same numbers."""
     loaded = _robot("g1")
     model = loaded.model
-    rng = np.random.default_rng()
     n = 3
     q_t = _random_pose(model, rng, n)
     pos, rot = _targets(model, G1_LINKS, q_t)
@@ -149,7 +147,7 @@ def test_residuals_and_costs_equal_native():
 
 
 @pytest.mark.parametrize("finish", ["tiled", "thread per row"])
-def test_lm_iterations_equal_native(finish, monkeypatch):
+def test_lm_iterations_equal_native(finish, monkeypatch, rng):
     """The same LM iteration as native: step, predicted reduction, proposed cost and damping agree with
     IKOptimizerLM (analytic rows) at every iteration up to the first rejected step, after which native
     linearizes at the rejected proposal's poses and we at the current ones (the paper's divergence).
@@ -158,7 +156,6 @@ def test_lm_iterations_equal_native(finish, monkeypatch):
         monkeypatch.setattr(ik.optimizer, "FINISH_TILED_MAX_ROWS", 0)
     loaded = _robot("ur10")
     model = loaded.model
-    rng = np.random.default_rng()
     n = 3
     pos, rot = _targets(model, UR10_LINKS, _random_pose(model, rng, n))
     objectives = ik.make_objectives(model, UR10_LINKS, pos, rot)
@@ -188,13 +185,12 @@ def test_lm_iterations_equal_native(finish, monkeypatch):
     assert compared >= 1
 
 
-def test_refreshed_kinematics_are_fk_at_the_current_coordinates():
+def test_refreshed_kinematics_are_fk_at_the_current_coordinates(rng):
     """At every linearization the poses, motion subspaces and solved-dof coordinates the solver reads
     equal Newton's FK and motion subspaces at the current coordinates, bit for bit, on rows that
     accepted and rows that rejected their last step (one refresh launch selects the proposed poses)."""
     loaded = _robot("g1")
     model = loaded.model
-    rng = np.random.default_rng()
     n = 8
     pos, rot = _targets(model, G1_LINKS, _random_pose(model, rng, n))
     objectives = ik.make_objectives(model, G1_LINKS, pos, rot)
@@ -236,8 +232,9 @@ CASES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name,links,order,schedule", CASES, ids=[f"{c[0]}-{c[2]}-{c[3]}" for c in CASES])
-def test_matched_accuracy_against_native(name, links, order, schedule):
+def test_matched_accuracy_against_native(name, links, order, schedule, rng):
     """The paper's multi-start protocol (17 starts, 24 iterations, best by cost) with both solvers on
     fixed- and free-root robots, several end-effectors, joint limits active, targets from a perturbed
     nominal pose (paper Sec. V-A), from the same starts.
@@ -253,7 +250,6 @@ def test_matched_accuracy_against_native(name, links, order, schedule):
     rate ``p`` of a few per thousand."""
     loaded = _robot(name)
     model = loaded.model
-    rng = np.random.default_rng()
     n = 8
     pos, rot = _targets(model, links, _random_pose(model, rng, n, spread=0.5))
     seed = int(rng.integers(1 << 30))
@@ -270,12 +266,11 @@ def test_matched_accuracy_against_native(name, links, order, schedule):
     assert passed, f"on the {both.sum()} problems both solve: {why}"
 
 
-def test_posture_pulls_redundant_joints_to_rest():
+def test_posture_pulls_redundant_joints_to_rest(rng):
     """Position-only targets leave the UR10's wrist redundant; a posture objective on the wrist joints
     brings them to the rest pose while the end-effector still reaches within 1 mm (both solvers)."""
     loaded = _robot("ur10")
     model = loaded.model
-    rng = np.random.default_rng()
     n = 2
     rest = _random_pose(model, rng, 1)[0]
     wrist = [3, 4, 5]
@@ -298,12 +293,11 @@ def test_posture_pulls_redundant_joints_to_rest():
     assert passed, why
 
 
-def test_posture_rest_pose_is_read_at_every_solve():
+def test_posture_rest_pose_is_read_at_every_solve(rng):
     """set_rest_pose between solves: both solvers then give what a solver built with the new rest pose
     gives (same starts), and the wrist follows the new rest pose."""
     loaded = _robot("ur10")
     model = loaded.model
-    rng = np.random.default_rng()
     n = 2
     wrist = [3, 4, 5]
     rest_a, rest_b = _random_pose(model, rng, 2)
@@ -313,14 +307,16 @@ def test_posture_rest_pose_is_read_at_every_solve():
     weights = np.zeros(model.joint_dof_count, np.float32)
     weights[wrist] = 0.05
     common = {"sampler": "uniform", "rng_seed": int(rng.integers(1 << 30)), "posture_weights": weights}
-    q0 = np.tile(model.joint_q.numpy(), (n, 1))
+    q0 = wp.array(np.tile(model.joint_q.numpy(), (n, 1)), dtype=wp.float32, device=model.device)
     for solver in ("branch", "native"):
         first = ik.solve(model, links, pos, solver=solver, rest_pose=rest_a, **common)
         ms = first.solver
         posture = next(o for o in ms.objectives if isinstance(o, ik.IKObjectivePosture))
         posture.set_rest_pose(rest_b)
         ms.reset()  # the sampler back to rng_seed: the fresh solver's starts
-        again = ms.solve(q0).numpy().copy()
+        out = wp.zeros_like(q0)
+        ms.step(q0, out, iterations=24)  # ik.solve's iterations
+        again = out.numpy().copy()
         fresh = ik.solve(model, links, pos, solver=solver, rest_pose=rest_b, **common).joint_q
         np.testing.assert_allclose(again, fresh, rtol=1e-5, atol=1e-6, err_msg=solver)
         assert np.abs(again[:, wrist] - rest_b[wrist]).max() < np.abs(first.joint_q[:, wrist] - rest_b[wrist]).max(), solver
@@ -328,13 +324,14 @@ def test_posture_rest_pose_is_read_at_every_solve():
         posture.set_rest_pose(np.full_like(rest_b, np.nan))
 
 
-def test_locked_joints_never_move_with_17_starts():
-    """Locked joints (by name and by index) are held exactly through 17-start uniform sampling, for both
-    solvers; the other joints still reach the targets."""
+def test_locked_joints_never_move_with_17_starts(rng):
+    """Locked joints (by name and by Newton joint index) are held exactly through 17-seed sampling, for both
+    solvers; the other joints still reach the targets. Branch: ``locked_joints`` under Newton's uniform
+    sampler, and the same joints as Newton's ``joint_dof_mask`` under the protocol sampler; native: the
+    mask under the protocol sampler (Newton's ``IKSolver`` allows a mask only without sampling)."""
     loaded = _robot("ur10")
     model = loaded.model
     robot = loaded.articulation
-    rng = np.random.default_rng()
     n = 2
     q_in = _random_pose(model, rng, n)
     locked_coords = [2, 4]  # elbow_joint, wrist_2_joint
@@ -344,13 +341,15 @@ def test_locked_joints_never_move_with_17_starts():
     pos, _ = _targets(model, links, q_t)
     wrist_2_joint = int(np.flatnonzero(model.joint_child.numpy() == robot.body_index("wrist_2_link"))[0])
     locked = ["elbow_joint", wrist_2_joint]  # by name and by Newton joint index
-    for solver in ("branch", "native"):
-        res = ik.solve(model, links, pos, solver=solver, joint_q=q_in, locked_joints=locked, sampler="uniform",
-                       rng_seed=int(rng.integers(1 << 30)))
+    mask = wp.array(ik.locked_dof_mask(model, locked), dtype=wp.bool, device=model.device)
+    for solver, held in (("branch", {"sampler": "uniform", "locked_joints": locked}),
+                         ("branch", {"sampler": "protocol", "joint_dof_mask": mask}),
+                         ("native", {"sampler": "protocol", "joint_dof_mask": mask})):
+        res = ik.solve(model, links, pos, solver=solver, joint_q=q_in, rng_seed=int(rng.integers(1 << 30)), **held)
         ms = res.solver
         assert ms.n_seeds == 17
         expanded = ms.joint_q_expanded.numpy()
-        assert np.array_equal(expanded[:, locked_coords], np.repeat(q_in[:, locked_coords], 17, axis=0))
+        assert np.array_equal(expanded[:, locked_coords], np.repeat(q_in[:, locked_coords], 17, axis=0)), (solver, held["sampler"])
         assert np.array_equal(res.joint_q[:, locked_coords], q_in[:, locked_coords])
         free = [c for c in range(6) if c not in locked_coords]
         assert np.unique(expanded[:, free[0]]).size > 17  # the others were sampled
@@ -359,10 +358,9 @@ def test_locked_joints_never_move_with_17_starts():
     assert opt.u.robot.n_dofs == 4 and opt.locked_bodies == tuple(sorted(robot.body_index(b) for b in ("forearm_link", "wrist_2_link")))
 
 
-def test_bad_inputs_fail_before_any_launch(monkeypatch):
+def test_bad_inputs_fail_before_any_launch(monkeypatch, rng):
     loaded = _robot("ur10")
     model = loaded.model
-    rng = np.random.default_rng()
     pos, rot = _targets(model, UR10_LINKS, _random_pose(model, rng, 2))
     good = ik.make_objectives(model, UR10_LINKS, pos, rot)
     nan_pos = pos.copy()
@@ -376,47 +374,48 @@ def test_bad_inputs_fail_before_any_launch(monkeypatch):
     monkeypatch.setattr(wp, "launch", lambda *a, **k: launched.append(a))
     monkeypatch.setattr(wp, "launch_tiled", lambda *a, **k: launched.append(a))
     with pytest.raises(ValueError, match="locked joint 'no_such_joint' does not exist"):
-        ik.MultiStartIK(model, 2, good, locked_joints=["no_such_joint"])
+        ik.IKSolverBranch(model, 2, good, sampler="protocol", n_seeds=17, locked_joints=["no_such_joint"])
     with pytest.raises(ValueError, match="locked joint 17 does not exist"):
         ik.IKOptimizerBranch(model, 2, good, locked_joints=[17])
     with pytest.raises(ValueError, match=r"link 99 is not a body"):
         ik.IKOptimizerBranch(model, 2, bad_link)
     with pytest.raises(ValueError, match=r"objective 0 .*'ur10/wrist_3_link'.*problems \[1\] are not finite"):
-        ik.MultiStartIK(model, 2, nan_objectives, solver="native")
+        ik.IKSolverBranch(model, 2, nan_objectives, sampler="protocol", n_seeds=17)  # native is Newton's IKSolver: no check
     with pytest.raises(ValueError, match="link 'no_such_link'"):
         ik.solve(model, ["no_such_link"], pos[:, :1], rot[:, :1])
     with pytest.raises(ValueError, match="position targets of link 'wrist_3_link' are not finite"):
         ik.solve(model, UR10_LINKS, nan_pos, rot)
     with pytest.raises(ValueError, match="IKObjectivePosture: posture_weights has 3 entries"):
-        ik.MultiStartIK(model, 2, good, posture_weights=np.ones(3))
+        ik.make_objectives(model, UR10_LINKS, pos, rot, posture_weights=np.ones(3))
+    with pytest.raises(ValueError, match="IKObjectivePosture: posture_weights has 3 entries"):
+        ik.IKSolverBranch(model, 2, [*good, ik.IKObjectivePosture(model.joint_q, np.ones(3))])
     with pytest.raises(ValueError, match="schedule 'tiled'"):
         ik.IKOptimizerBranch(model, 2, good, schedule="tiled")
     assert launched == []
 
 
-def test_multistart_solve_captures_and_replays():
+def test_multistart_solve_captures_and_replays(rng):
     """A whole multi-start solve (seed, sample, 24 LM iterations, costs, selection) recorded with
     wp.ScopedCapture replays to the eager result, and re-reads targets changed in place."""
     loaded = _robot("ur10")
     model = loaded.model
-    rng = np.random.default_rng()
     n = 2
     pos, rot = _targets(model, UR10_LINKS, _random_pose(model, rng, n))
     objectives = ik.make_objectives(model, UR10_LINKS, pos, rot)
-    ms = ik.MultiStartIK(model, n, objectives, starts=4, schedule="levels")
+    ms = ik.IKSolverBranch(model, n, objectives, sampler="protocol", n_seeds=4, schedule="levels")
     q_in = wp.array(_random_pose(model, rng, n), dtype=wp.float32, device=model.device)
     eager = wp.zeros_like(q_in)
     ms.reset()
-    ms.step(q_in, eager)
-    eager_q, eager_cost = eager.numpy().copy(), ms.best_costs.numpy().copy()
+    ms.step(q_in, eager, iterations=24)
+    eager_q, eager_cost = eager.numpy().copy(), ik.best_costs(ms)
     replayed = wp.zeros_like(q_in)
     with wp.ScopedCapture(device=model.device) as capture:
         ms.reset()
-        ms.step(q_in, replayed)
+        ms.step(q_in, replayed, iterations=24)
     replayed.zero_()
     wp.capture_launch(capture.graph)
     np.testing.assert_array_equal(replayed.numpy(), eager_q)
-    np.testing.assert_array_equal(ms.best_costs.numpy(), eager_cost)
+    np.testing.assert_array_equal(ik.best_costs(ms), eager_cost)
     pos2, rot2 = _targets(model, UR10_LINKS, _random_pose(model, rng, n))
     for e in range(len(UR10_LINKS)):  # objectives: position, rotation per link, then the limits
         objectives[2 * e].set_target_positions(wp.array(pos2[:, e], dtype=wp.vec3, device=model.device))
@@ -424,5 +423,5 @@ def test_multistart_solve_captures_and_replays():
     wp.capture_launch(capture.graph)
     assert not np.array_equal(replayed.numpy(), eager_q)
     ms.reset()
-    ms.step(q_in, eager)
+    ms.step(q_in, eager, iterations=24)
     np.testing.assert_array_equal(replayed.numpy(), eager.numpy())

@@ -39,12 +39,23 @@ def _fake_entry_points(monkeypatch, *entries):
 
 
 def test_builtin_ik_solvers_share_one_signature():
+    """Both built-ins are newton.ik.IKSolver classes taking IKSolver's exact signature (branch adds its own
+    keywords after it): one call for either."""
+    import newton.ik
+
     assert {"branch", "native"} <= set(registry.available("ik"))
     branch, native = registry.get("ik", "branch"), registry.get("ik", "native")
-    assert inspect.signature(branch) == inspect.signature(native)
+    def params(cls):  # names, kinds, defaults (not annotations)
+        return [(p.name, p.kind, p.default) for p in inspect.signature(cls).parameters.values()]
+
+    newton_params = params(newton.ik.IKSolver)
+    for cls in (branch, native):
+        assert issubclass(cls, newton.ik.IKSolver)
+        assert params(cls)[: len(newton_params)] == newton_params, cls
+    assert params(native) == newton_params
     from newton_branch.adapters import ik
 
-    assert branch is ik.branch_factory and native is ik.native_factory
+    assert branch is ik.IKSolverBranch and native is ik.IKSolverNative
 
 
 def test_unknown_name_lists_available():
@@ -104,7 +115,7 @@ def test_bad_entry_points(monkeypatch):
         registry.get("ik", "broken")
     from newton_branch.adapters import ik
 
-    assert registry.get("ik", "branch") is ik.branch_factory  # the built-in was kept
+    assert registry.get("ik", "branch") is ik.IKSolverBranch  # the built-in was kept
 
 
 def test_core_imports_no_adapter():
@@ -115,14 +126,14 @@ def test_core_imports_no_adapter():
     assert out[1] == "False"
 
 
-def test_factories_called_identically():
-    """A scene runner's call: the same arguments through either name give comparable solvers."""
+def test_factories_called_identically(rng):
+    """A scene runner's call: the same arguments (IKSolver's vocabulary) through either name give comparable solvers."""
     import warp as wp
     from conftest import loaded
+
     from newton_branch.adapters import ik
 
     model = loaded("ur10").model
-    rng = np.random.default_rng()
     q_t = np.tile(model.joint_q.numpy(), (2, 1)).astype(np.float32) + rng.uniform(-0.5, 0.5, (2, 6)).astype(np.float32)
     body = br.Articulation.from_newton(model).body_index("wrist_3_link")
     pose = ik.forward_kinematics(model, q_t)[:, [body]]
@@ -130,9 +141,12 @@ def test_factories_called_identically():
     results = {}
     for name in ("branch", "native"):
         objectives = ik.make_objectives(model, ["wrist_3_link"], pose[..., :3], pose[..., 3:])
-        solver = registry.get("ik", name)(model, 2, objectives, starts=3, iterations=24, rng_seed=7)
-        results[name] = solver.solve(q0).numpy()
-        with pytest.raises(TypeError, match="unknown option"):
+        solver = registry.get("ik", name)(model, 2, objectives, sampler="protocol", n_seeds=3, rng_seed=7,
+                                          jacobian_mode="analytic")
+        out = wp.zeros_like(q0)
+        solver.step(q0, out, iterations=24)
+        results[name] = out.numpy()
+        with pytest.raises(TypeError, match="unexpected keyword argument 'bogus'"):
             registry.get("ik", name)(model, 2, objectives, bogus=1)
     for q in results.values():
         got = ik.forward_kinematics(model, q)[:, body, :3]

@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import PAPER_ROBOTS, ROOT
+
+from newton_branch import registry
 from newton_branch.adapters import ik
 from newton_branch.apps import scenes
 from newton_branch.apps.cli import main
-
-from newton_branch import registry
 
 SCENES = sorted((ROOT / "scenes").glob("*.toml"))
 SUMMARY_KEYS = {
@@ -124,10 +124,10 @@ def test_shipped_scenes_run_by_name(tmp_path, capsys):
     assert rc == 2 and "no shipped scene of that name (shipped: allegro, anymal, fr3, g1" in err
 
 
-def test_run_writes_npz_and_json(tmp_path, capsys):
+def test_run_writes_npz_and_json(tmp_path, capsys, rng):
     """``run`` writes the configurations and the documented metrics; the JSON numbers are those of the
     written configurations, and reachable targets are reached."""
-    seed = int(np.random.default_rng().integers(1 << 30))
+    seed = int(rng.integers(1 << 30))
     path = _scene(tmp_path, QUADRUPED + f'name = "quad"\n[targets]\nseed = {seed}\nscale = 0.3\n'
                                         '[solver_options]\norder = "tree"\nschedule = "serial"\n')
     rc, out, err = run(capsys, "run", path, "--out", tmp_path / "out", "--batch", 3, "--repeats", 1)
@@ -147,9 +147,8 @@ def test_run_writes_npz_and_json(tmp_path, capsys):
     assert summary["position_error_max"] < 1e-3 and summary["success_rate"] == 1.0
 
 
-def test_run_targets_file(tmp_path, capsys):
+def test_run_targets_file(tmp_path, capsys, rng):
     """Targets from a .npz (path relative to the scene): the first ``batch`` rows are solved, with the file's links."""
-    rng = np.random.default_rng()
     loaded = scenes.load_robot("quadruped.urdf")
     links = ["LF_SHANK", "RH_SHANK"]
     q = scenes.perturbed_pose(loaded, rng, 4, 0.3)
@@ -165,6 +164,7 @@ def test_run_targets_file(tmp_path, capsys):
     assert summary["position_error_max"] < 1e-3
 
 
+@pytest.mark.slow
 def test_regress_passes_on_a_subset(capsys):
     paths = [ROOT / "scenes" / "quadruped.toml", ROOT / "scenes" / "ur10.toml"]
     rc, out, err = run(capsys, "regress", *paths, "--batch", 2)
@@ -176,6 +176,7 @@ def test_regress_passes_on_a_subset(capsys):
     assert f"{len(paths)}/{len(paths)} scenes pass" in out
 
 
+@pytest.mark.slow
 def test_regress_every_shipped_scene(capsys):
     """Every shipped scene (fixed and free roots, several end-effectors, joint limits, locked joints,
     posture) passes the matched-accuracy gate of branch against native."""
@@ -185,17 +186,24 @@ def test_regress_every_shipped_scene(capsys):
     assert f"{n}/{n} scenes pass" in out
 
 
-def test_regress_fails_on_a_solver_that_returns_the_start(capsys, tmp_path):
+class _StartPose(ik.IKSolverNative):
+    """Newton's IKSolver doing no LM iteration: each problem's best seed as sampled."""
+
+    def step(self, joint_q_in, joint_q_out, iterations=50, step_size=1.0):
+        super().step(joint_q_in, joint_q_out, iterations=0, step_size=step_size)
+
+
+def test_regress_fails_on_a_solver_that_returns_the_start(capsys, tmp_path, rng):
     """A 'branch' that does no LM iteration (returns the best start pose) fails the gate against native:
     exit 1, a table with FAIL and the reason; a scene with an unknown link is an ERROR row."""
-    seed = int(np.random.default_rng().integers(1 << 30))
+    seed = int(rng.integers(1 << 30))
     _scene(tmp_path, QUADRUPED + f"[targets]\nseed = {seed}\n", "a_quad.toml")
     _scene(tmp_path, QUADRUPED + 'end_effectors = ["no_such_link"]\n', "b_bad.toml")
 
     def start_pose(model, n, objectives, **kwargs):
-        for key in scenes.BRANCH_OPTIONS:
+        for key in ik.BRANCH_KEYWORDS:  # IKSolverBranch's own keywords; the IKSolver ones go on
             kwargs.pop(key, None)
-        return ik.native_factory(model, n, objectives, **{**kwargs, "iterations": 0})
+        return _StartPose(model, n, objectives, **kwargs)
 
     registry.register("ik", "branch", start_pose, replace=True)
     try:
@@ -210,4 +218,4 @@ def test_regress_fails_on_a_solver_that_returns_the_start(capsys, tmp_path):
     err_row = next(line for line in out.splitlines() if line.startswith("b_bad"))
     assert "ERROR" in err_row and "no_such_link" in err_row
     assert "0/2 scenes pass" in out and "FAILED: a_quad, b_bad" in out
-    assert registry.get("ik", "branch") is ik.branch_factory  # the built-in is back
+    assert registry.get("ik", "branch") is ik.IKSolverBranch  # the built-in is back

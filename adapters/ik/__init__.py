@@ -1,13 +1,22 @@
-"""Newton's IK with generated kernels (paper Sec. IV-a): ``IKOptimizerBranch`` (a drop-in
-``newton.ik.IKOptimizerLM``), the multi-start solver, the posture objective, and the quality metrics
-and matched-accuracy gate shared by the benchmarks and scenes.
+"""Newton's IK with generated kernels (paper Sec. IV-a), under Newton's own signatures:
+``IKOptimizerBranch`` (``newton.ik.IKOptimizerLM``'s signature and positional order, plus its own
+keywords), ``IKSolverBranch`` (``newton.ik.IKSolver``'s exact signature, ``IKOptimizerBranch`` inside),
+``IKSolverNative`` (Newton's ``IKSolver`` plus the protocol sampler), the posture objective, and the
+quality metrics and matched-accuracy gate shared by the benchmarks and scenes.
 
-* ``optimizer``: ``IKOptimizerBranch`` and ``default_configuration``;
-* ``solver``: multi-start solving, ``solve`` from target arrays, the registry factories;
+Code written for Newton runs unchanged with the class names swapped: ``IKSolverBranch(model=model,
+n_problems=1, objectives=[...], lambda_initial=0.1, jacobian_mode=ik.IKJacobianType.ANALYTIC)`` then
+``solver.step(joint_q_in, joint_q_out, iterations=24)``. The paper's benchmark protocol is
+``sampler="protocol", n_seeds=17`` and ``iterations=24``; each problem's best cost after ``step`` is
+``best_costs(solver)`` for any ``IKSolver``.
+
+* ``optimizer``: ``IKOptimizerBranch``, ``default_configuration``, ``NoDenseJacobianError``;
+* ``solver``: ``IKSolverBranch``, ``IKSolverNative`` (the registry's ``"branch"`` and ``"native"``),
+  ``solve`` from target arrays;
 * ``objectives``: ``IKObjectivePosture``, ``validate_objectives``, ``make_objectives``;
 * ``residuals``: Newton's objectives as ``@br.residual`` terms;
-* ``metrics``: ``ik_metrics``, ``matched_accuracy``, ``compare_problems``, ``forward_kinematics``;
-* ``model``: dof coordinates, locked joints, the reduced articulation;
+* ``metrics``: ``ik_metrics``, ``best_costs``, ``matched_accuracy``, ``compare_problems``, ``forward_kinematics``;
+* ``model``: dof coordinates, locked joints, ``joint_dof_mask`` checks, the reduced articulation;
 * ``_newton``: every Newton name the adapter relies on, private ones included, imported in one place.
 """
 
@@ -17,6 +26,7 @@ from .metrics import (  # noqa: F401
     GATE_RELATIVE,
     SUCCESS_POSITION,
     SUCCESS_ROTATION,
+    best_costs,
     compare_problems,
     describe_problems,
     forward_kinematics,
@@ -24,12 +34,35 @@ from .metrics import (  # noqa: F401
     matched_accuracy,
 )
 from .model import (  # noqa: F401
+    QUATERNION_JOINTS,
     SCALAR_JOINTS,
+    check_joint_dof_mask,
     dof_coordinates,
+    held_dofs,
     locked_dof_mask,
     reduced_articulation,
     resolve_locked_joints,
 )
 from .objectives import IKObjectivePosture, make_objectives, validate_objectives  # noqa: F401
-from .optimizer import ORDERS, SCHEDULES, SPECIALIZE_MAX_DOFS, SPECIALIZED_SCHEDULES, IKOptimizerBranch, default_configuration  # noqa: F401
-from .solver import BRANCH_OPTIONS, NATIVE_OPTIONS, IKResult, MultiStartIK, branch_factory, native_factory, solve  # noqa: F401
+from .optimizer import (  # noqa: F401
+    JACOBIAN_MODES,
+    NO_DENSE_JACOBIAN,
+    ORDERS,
+    SCHEDULES,
+    SPECIALIZE_MAX_DOFS,
+    SPECIALIZED_SCHEDULES,
+    IKOptimizerBranch,
+    NoDenseJacobianError,
+    default_configuration,
+)
+from .solver import (  # noqa: F401
+    BRANCH_KEYWORDS,
+    BRANCH_OPTIONS,
+    NATIVE_OPTIONS,
+    PROTOCOL,
+    SAMPLERS,
+    IKResult,
+    IKSolverBranch,
+    IKSolverNative,
+    solve,
+)

@@ -27,6 +27,17 @@ def forward_kinematics(model, joint_q) -> np.ndarray:
     return body_q.numpy().copy()
 
 
+def best_costs(solver) -> np.ndarray:
+    """Each problem's cost after ``solver.step`` (any ``newton.ik.IKSolver``, or one with its
+    attributes): the cost of the seed ``IKSolver.step`` selected, read from ``solver.costs`` (per seed,
+    ``[n_problems * n_seeds]``, seeds of a problem adjacent) at ``solver.best_indices`` (one seed:
+    seed 0). Returns ``(n_problems,)`` float64 (numpy; synchronizes)."""
+    n, k = int(solver.n_problems), int(solver.n_seeds)
+    costs = np.asarray(solver.costs.numpy(), np.float64).reshape(n, k)
+    best = np.zeros(n, np.int64) if k == 1 else np.asarray(solver.best_indices.numpy(), np.int64)
+    return costs[np.arange(n), best].copy()
+
+
 def ik_metrics(model, joint_q, links, positions, rotations=None, *, offsets=None, rotation_offsets=None) -> dict:
     """Quality of IK solutions, the same for every solver.
 

@@ -166,17 +166,23 @@ def validate_objectives(model, objectives) -> None:
 
 
 def make_objectives(model, links, positions, rotations=None, *, offsets=None, rotation_offsets=None, position_weight: float = 1.0,
-                    rotation_weight: float = 1.0, limit_weight: float | None = 10.0):
-    """Newton objectives for ``n`` problems on end-effectors ``links`` (names or body indices).
+                    rotation_weight: float = 1.0, limit_weight: float | None = 10.0, posture_weights=None, rest_pose=None):
+    """Newton objectives for ``n`` problems on end-effectors ``links`` (names or body indices), for any
+    ``IKSolver`` or optimizer: per link an ``IKObjectivePosition`` (and an ``IKObjectiveRotation`` with
+    rotations), then the joint limits, then the posture.
 
     Args:
         positions: Target positions [m], ``(n, E, 3)``.
         rotations: Target quaternions ``(x, y, z, w)``, ``(n, E, 4)``, or ``None``.
         offsets: Body-frame points ``(E, 3)`` [m]; rotation_offsets: body-frame rotations ``(E, 4)``.
         limit_weight: Weight of an ``IKObjectiveJointLimit`` on the model's limits, or ``None``.
+        posture_weights: Per-dof weights ``[joint_dof_count]`` of an ``IKObjectivePosture`` appended
+            last, or ``None``; rest_pose: its rest ``joint_q`` ``[joint_coord_count]`` (default
+            ``model.joint_q``).
 
     Raises:
-        ValueError: For an unknown link, wrong shapes or non-finite targets (naming the link).
+        ValueError: For an unknown link, wrong shapes or non-finite targets (naming the link), a
+            ``rest_pose`` without ``posture_weights``, or posture arrays that do not fit the model.
     """
     full = br.Articulation.from_newton(model)
     links = [links] if isinstance(links, (str, int)) else list(links)
@@ -211,4 +217,10 @@ def make_objectives(model, links, positions, rotations=None, *, offsets=None, ro
                                                   weight=rotation_weight))
     if limit_weight is not None:
         objectives.append(IKObjectiveJointLimit(model.joint_limit_lower, model.joint_limit_upper, weight=limit_weight))
+    if posture_weights is not None:
+        posture = IKObjectivePosture(model.joint_q if rest_pose is None else rest_pose, posture_weights)
+        posture.validate(model)
+        objectives.append(posture)
+    elif rest_pose is not None:
+        raise ValueError("make_objectives: rest_pose needs posture_weights (the posture objective's per-dof weights)")
     return objectives

@@ -1,10 +1,22 @@
-"""Batched multi-start IK: Newton's ``IKSolver`` with either optimizer and the paper's protocol sampler,
-the registry's factories, and ``solve`` from target arrays.
+"""Batched multi-seed IK with Newton's ``IKSolver`` signature: ``IKSolverBranch`` (``IKOptimizerBranch``
+inside), ``IKSolverNative`` (Newton's ``IKSolver`` plus the protocol sampler), and ``solve`` from
+target arrays.
 
-``MultiStartIK`` subclasses ``newton.ik.IKSolver`` (its seed pulling, per-problem best-cost selection
-and gather) for the paper's protocol: 17 starts per problem (the nominal pose and 16 uniform within
-the joint limits), 24 LM iterations, best start by cost, with either optimizer (``solver="branch"`` or
-``"native"``).
+Both take ``newton.ik.IKSolver``'s exact signature and run ``IKSolver.step(joint_q_in, joint_q_out,
+iterations=, step_size=)`` (sample, reset, optimize, cost, select the best seed per problem):
+
+    IKSolverBranch(model, n_problems, objectives, *, optimizer="lm", jacobian_mode=IKJacobianType.AUTODIFF,
+                   sampler="none", n_seeds=1, noise_std=0.1, rng_seed=12345, lambda_initial=0.1,
+                   lambda_factor=2.0, lambda_min=1e-5, lambda_max=1e10, rho_min=1e-3, joint_dof_mask=None,
+                   history_len=10, h0_scale=1.0, line_search_alphas=None, wolfe_c1=1e-4, wolfe_c2=0.9,
+                   locked_joints=None, order=None, schedule=None, schedule_options=None, specialize=None)
+
+The paper's benchmark protocol is one more sampler value, ``sampler="protocol"`` with ``n_seeds=17``
+(and ``iterations=24`` to ``step``): seed 0 of each problem is its input pose, the other seeds are
+uniform within the joint limits; held dofs (``joint_dof_mask``, ``locked_joints``), unbounded
+coordinates and multi-coordinate (free, ball) joints keep the input's coordinates (Newton's uniform
+sampler would set a free root's quaternion to zero). Both solvers accept it and draw the same seeds.
+Each problem's best cost after ``step``: ``metrics.best_costs(solver)`` (any ``IKSolver``).
 """
 
 from __future__ import annotations
@@ -16,211 +28,370 @@ import warp as wp
 
 import newton_branch as br
 
-from ._newton import IKJacobianType, IKOptimizer, IKOptimizerLM, IKSolver, pull_seed
-from .model import SAMPLE_SPAN, SCALAR_JOINTS, joint_of, locked_dof_mask, resolve_locked_joints
-from .objectives import IKObjectivePosture, make_objectives, validate_objectives
-from .optimizer import IKOptimizerBranch
+from ._newton import IKJacobianType, IKOptimizer, IKOptimizerLBFGS, IKOptimizerLM, IKSampler, IKSolver, pull_seed
+from .metrics import best_costs
+from .model import SAMPLE_SPAN, SCALAR_JOINTS, check_joint_dof_mask, held_dofs, resolve_locked_joints
+from .objectives import make_objectives, validate_objectives
+from .optimizer import IKOptimizerBranch, jacobian_mode_of
 
-BRANCH_OPTIONS = ("order", "schedule", "schedule_options", "specialize")  # MultiStartIK(solver="branch", **options)
-NATIVE_OPTIONS = ("jacobian_mode",)  # MultiStartIK(solver="native", **options)
+PROTOCOL = "protocol"  # the paper's sampler: the input pose + uniform within the limits
+SAMPLERS = (*(s.value for s in IKSampler), PROTOCOL)  # "none", "gauss", "roberts", "uniform", "protocol"
+BRANCH_KEYWORDS = ("locked_joints", "order", "schedule", "schedule_options", "specialize")  # IKSolverBranch's own, after IKSolver's
+NATIVE_OPTIONS = ("jacobian_mode",)  # the IKSolver keyword a scene's [solver_options] may set, for either solver
+BRANCH_OPTIONS = (*NATIVE_OPTIONS, "order", "schedule", "schedule_options", "specialize")  # ... and branch's own
 
 
 @wp.kernel
 def _sample_starts(
     joint_q_in: wp.array2d(dtype=wp.float32),
     n_seeds: int,
-    keep_first: int,
     lower: wp.array(dtype=wp.float32),
     upper: wp.array(dtype=wp.float32),
     sampled: wp.array(dtype=wp.int32),
     base_seed: wp.array(dtype=wp.uint32),
     joint_q_out: wp.array2d(dtype=wp.float32),
 ):
-    """Starts ``(n_problems * n_seeds, n_coords)``: coordinate ``c`` of seed ``s`` is uniform in
-    ``[lower_c, upper_c)`` where ``sampled[c]`` (and not ``s == 0`` with ``keep_first``), else the input's."""
+    """The protocol's seeds ``(n_problems * n_seeds, n_coords)``: coordinate ``c`` of seed ``s > 0`` is
+    uniform in ``[lower_c, upper_c)`` where ``sampled[c]``; seed 0 and the other coordinates are the input's."""
     e = wp.tid()
     p = e // n_seeds
     s = e - p * n_seeds
     n = joint_q_in.shape[1]
     for c in range(n):
         v = joint_q_in[p, c]
-        if sampled[c] != 0 and (keep_first == 0 or s != 0):
+        if sampled[c] != 0 and s != 0:
             state = wp.rand_init(wp.int32(base_seed[0]), e * n + c)
             v = lower[c] + wp.randf(state) * (upper[c] - lower[c])
         joint_q_out[e, c] = v
 
 
-class MultiStartIK(IKSolver):
-    """Batched multi-start IK: Newton's ``IKSolver`` with either optimizer and the paper's sampler.
+@wp.kernel
+def _keep_input(joint_q_in: wp.array2d(dtype=wp.float32), n_seeds: int, coords: wp.array(dtype=wp.int32),
+                joint_q_out: wp.array2d(dtype=wp.float32)):
+    """The coordinates ``coords`` of every seed back to its problem's input (held dofs after Newton's samplers)."""
+    e, k = wp.tid()
+    c = coords[k]
+    joint_q_out[e, c] = joint_q_in[e // n_seeds, c]
 
-    ``n_problems`` problems x ``starts`` starts run ``iterations`` LM iterations each; the best start
-    per problem by cost is kept (``IKSolver.step``'s selection). The sampler draws, per problem, seed
-    0 as the input pose (``sampler="protocol"``; ``"uniform"`` samples it too) and the others uniform
-    within the joint limits. Locked joints, unbounded and multi-coordinate (free, ball) joints keep the
-    input's coordinates (Newton's uniform sampler would zero a free root's quaternion).
 
-    Args:
-        model: The Newton model.
-        n_problems: Problems solved together (the objectives' targets have this length).
-        objectives: Newton IK objectives (see ``IKOptimizerBranch``).
-        solver: ``"branch"`` (``IKOptimizerBranch``) or ``"native"`` (``IKOptimizerLM``).
-        starts: Starts per problem.
-        iterations: LM iterations per solve.
-        sampler: ``"protocol"`` or ``"uniform"``.
-        rng_seed: Seed of the sampler.
-        locked_joints: Joint names or indices held fixed (branch: removed from the solve; native:
-            Newton's ``joint_dof_mask``).
-        posture_weights, rest_pose: Per-dof weights and rest ``joint_q`` of a posture objective
-            (``IKObjectivePosture``, appended to the objectives); rest defaults to ``model.joint_q``.
-        lambda_initial, lambda_factor, lambda_min, lambda_max, rho_min: LM parameters.
-        **options: Branch: ``order``, ``schedule``, ``schedule_options``, ``specialize``; native: ``jacobian_mode``
-            (default analytic).
+def sampler_of(sampler, who: str):
+    """``sampler`` as an ``IKSampler``, or ``PROTOCOL``.
+
+    Raises:
+        ValueError: Prefixed by ``who``, naming ``sampler`` and the supported values.
     """
+    if isinstance(sampler, IKSampler):
+        return sampler
+    if sampler == PROTOCOL:
+        return PROTOCOL
+    try:
+        return IKSampler(sampler)
+    except (ValueError, TypeError):
+        raise ValueError(f"{who}: sampler {sampler!r}; choose one of 'none', 'gauss', 'roberts', 'uniform' (newton.ik.IKSampler) "
+                         f"or 'protocol' (seed 0 the input pose, the others uniform within the joint limits)") from None
 
-    def __init__(self, model, n_problems: int, objectives, *, solver: str = "branch", starts: int = 17, iterations: int = 24,
-                 sampler: str = "protocol", rng_seed: int = 12345, locked_joints=None, posture_weights=None, rest_pose=None,
-                 lambda_initial: float = 0.1, lambda_factor: float = 2.0, lambda_min: float = 1e-5, lambda_max: float = 1e10,
-                 rho_min: float = 1e-3, **options):
-        self._impl = None  # IKSolver.__getattr__ forwards to it
-        if solver not in ("branch", "native"):
-            raise ValueError(f"MultiStartIK: solver {solver!r}; choose 'branch' or 'native'")
-        if sampler not in ("protocol", "uniform"):
-            raise ValueError(f"MultiStartIK: sampler {sampler!r}; choose 'protocol' (input pose + uniform) or 'uniform'")
-        if isinstance(starts, bool) or not isinstance(starts, int) or starts < 1:
-            raise ValueError(f"MultiStartIK: starts must be a positive int, got {starts!r}")
-        allowed = set({"branch": BRANCH_OPTIONS, "native": NATIVE_OPTIONS}[solver])
-        unknown = sorted(set(options) - allowed)
-        if unknown:
-            raise TypeError(f"MultiStartIK(solver={solver!r}): unknown option(s) {', '.join(unknown)}; it takes {', '.join(sorted(allowed))}")
-        objectives = list(objectives)
-        if posture_weights is not None:
-            objectives.append(IKObjectivePosture(model.joint_q if rest_pose is None else rest_pose, posture_weights))
-        elif rest_pose is not None:
-            raise ValueError("MultiStartIK: rest_pose needs posture_weights")
-        validate_objectives(model, objectives)
-        locked = resolve_locked_joints(model, locked_joints)
 
-        self.model, self.device, self.objectives = model, model.device, objectives
-        self.optimizer_type, self.sampler, self.solver_name = IKOptimizer.LM, sampler, solver
-        self.n_problems, self.n_seeds, self.n_expanded = n_problems, starts, n_problems * starts
-        self.n_coords, self.iterations = model.joint_coord_count, iterations
-        self.noise_std = 0.0
+def _optimizer_of(optimizer, who: str) -> IKOptimizer:
+    if isinstance(optimizer, IKOptimizer):
+        return optimizer
+    try:
+        return IKOptimizer(optimizer)
+    except (ValueError, TypeError):
+        raise ValueError(f"{who}: optimizer {optimizer!r}; choose one of {', '.join(repr(o.value) for o in IKOptimizer)}") from None
+
+
+def _check_counts(n_problems, n_seeds, sampler, who: str) -> None:
+    for name, value in (("n_problems", n_problems), ("n_seeds", n_seeds)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{who}: {name} must be an int >= 1, got {value!r}")
+    if sampler is IKSampler.NONE and n_seeds != 1:
+        raise ValueError(f"{who}: sampler 'none' requires n_seeds == 1 (got n_seeds={n_seeds}); pick a sampler "
+                         f"('gauss', 'roberts', 'uniform', 'protocol') for several seeds")
+
+
+class _Sampling:
+    """What ``IKSolverBranch`` and ``IKSolverNative`` add to ``IKSolver``'s sampling: the protocol sampler,
+    and held dofs kept at the input after Newton's samplers (``IKSolverBranch``)."""
+
+    _keep_coords = None  # coordinates restored to the input after Newton's samplers, or None
+
+    def _init_frontend(self, model, n_problems, objectives, optimizer, sampler, n_seeds, noise_std, rng_seed) -> None:
+        """``IKSolver.__init__`` up to the optimizer (Newton 1.8.0): the same attributes, names and shapes."""
+        self.model = model
+        self.device = model.device
+        self.objectives = objectives
+        self.optimizer_type = optimizer
+        self.sampler = sampler
+        self.n_problems = int(n_problems)
+        self.n_seeds = int(n_seeds)
+        self.n_expanded = self.n_problems * self.n_seeds
+        self.n_coords = model.joint_coord_count
+        self.noise_std = noise_std
         self._rng_seed = np.uint32(rng_seed)
         dev = self.device
         self.joint_q_expanded = wp.zeros((self.n_expanded, self.n_coords), dtype=wp.float32, device=dev)
-        self.best_indices = wp.zeros(n_problems, dtype=wp.int32, device=dev)
+        self.best_indices = wp.zeros(self.n_problems, dtype=wp.int32, device=dev)
         self._seed_state = wp.array(np.array([self._rng_seed], dtype=np.uint32), dtype=wp.uint32, device=dev)
         self._seed_tmp = wp.zeros(1, dtype=wp.uint32, device=dev)
-        self.problem_idx_expanded = wp.array(np.repeat(np.arange(n_problems, dtype=np.int32), starts), dtype=wp.int32, device=dev)
-        self._build_sampler(locked)
+        self.problem_idx_expanded = wp.array(np.repeat(np.arange(self.n_problems, dtype=np.int32), self.n_seeds), dtype=wp.int32, device=dev)
+        lower = model.joint_limit_lower.numpy()[: self.n_coords].astype(np.float32)
+        upper = model.joint_limit_upper.numpy()[: self.n_coords].astype(np.float32)
+        bounded = (np.isfinite(lower) & np.isfinite(upper) & (np.abs(upper - lower) < 1.0e5)).astype(np.int32)
+        self.joint_lower = wp.array(np.where(bounded, lower, 0.0).astype(np.float32), dtype=wp.float32, device=dev)
+        self.joint_upper = wp.array(np.where(bounded, upper, 0.0).astype(np.float32), dtype=wp.float32, device=dev)
+        self.joint_bounded = wp.array(bounded, dtype=wp.int32, device=dev)
+        self.roberts_basis = None
+        if sampler is IKSampler.ROBERTS:
+            self.roberts_basis = wp.array(self._compute_roberts_basis(self.n_coords), dtype=wp.float32, device=dev)
 
-        lm = {"lambda_initial": lambda_initial, "lambda_factor": lambda_factor, "lambda_min": lambda_min, "lambda_max": lambda_max,
-              "rho_min": rho_min}
-        if solver == "branch":
-            self._impl = IKOptimizerBranch(model, self.n_expanded, objectives, problem_idx=self.problem_idx_expanded,
-                                           locked_joints=[joint_of(model, b) for b in locked], **lm, **options)
-        else:
-            mask = None
-            if locked:
-                mask = wp.array(locked_dof_mask(model, [joint_of(model, b) for b in locked]), dtype=wp.bool, device=dev)
-            mode = options.get("jacobian_mode", IKJacobianType.ANALYTIC)
-            self._impl = IKOptimizerLM(model, self.n_expanded, objectives, problem_idx=self.problem_idx_expanded,
-                                       jacobian_mode=IKJacobianType(mode), joint_dof_mask=mask, **lm)
-        self.costs_expanded = self._impl.costs
-        self.best_costs = wp.zeros(n_problems, dtype=wp.float32, device=dev)
-
-    def _build_sampler(self, locked):
-        full = br.Articulation.from_newton(self.model)
-        q_start = self.model.joint_q_start.numpy()
-        body_joint = {int(c): j for j, c in enumerate(self.model.joint_child.numpy())}
-        lo_d, hi_d = self.model.joint_limit_lower.numpy(), self.model.joint_limit_upper.numpy()
+    def _init_holding(self, held: np.ndarray) -> None:
+        """The protocol sampler's ranges (``_protocol_lower``, ``_protocol_upper``, ``_protocol_sampled``, per
+        coordinate) and, after Newton's samplers, the coordinates of held dofs (``held``, ``[joint_dof_count]``)."""
+        model = self.model
+        full = br.Articulation.from_newton(model)
+        q_start = model.joint_q_start.numpy()
+        body_joint = {int(c): j for j, c in enumerate(model.joint_child.numpy())}
+        lo_d, hi_d = model.joint_limit_lower.numpy(), model.joint_limit_upper.numpy()
         lower = np.zeros(self.n_coords, np.float32)
         upper = np.zeros(self.n_coords, np.float32)
         sampled = np.zeros(self.n_coords, np.int32)
+        keep = []
         for b in range(full.n_bodies):
-            if b in locked or full.joint_types[b] not in SCALAR_JOINTS:
+            s, w = full.dof_start[b], full.dof_width[b]
+            if not w:
                 continue
-            c0 = int(q_start[body_joint[b]])
-            for k in range(full.dof_width[b]):
-                d = full.dof_start[b] + k
+            j = body_joint[b]
+            c0 = int(q_start[j])
+            if held[s : s + w].all():
+                keep.extend(range(c0, int(q_start[j + 1])))
+                continue
+            if full.joint_types[b] not in SCALAR_JOINTS:  # free, ball: partial holds are refused
+                continue
+            for k in range(w):
+                d = s + k
+                if held[d]:
+                    keep.append(c0 + k)
+                    continue
                 lo, hi = float(lo_d[d]), float(hi_d[d])
                 if np.isfinite(lo) and np.isfinite(hi) and 0.0 <= hi - lo < SAMPLE_SPAN:
                     lower[c0 + k], upper[c0 + k], sampled[c0 + k] = lo, hi, 1
                 elif full.joint_types[b] == "revolute":  # no limits: one full turn
                     lower[c0 + k], upper[c0 + k], sampled[c0 + k] = -np.pi, np.pi, 1
-        self._lower = wp.array(lower, dtype=wp.float32, device=self.device)
-        self._upper = wp.array(upper, dtype=wp.float32, device=self.device)
-        self._sampled = wp.array(sampled, dtype=wp.int32, device=self.device)
+        dev = self.device
+        self._protocol_lower = wp.array(lower, dtype=wp.float32, device=dev)
+        self._protocol_upper = wp.array(upper, dtype=wp.float32, device=dev)
+        self._protocol_sampled = wp.array(sampled, dtype=wp.int32, device=dev)
+        self._keep_coords = wp.array(np.asarray(keep, np.int32), dtype=wp.int32, device=dev) if keep else None
 
     def _sample(self, joint_q_in) -> None:
-        wp.launch(pull_seed, dim=1, inputs=[self._seed_state], outputs=[self._seed_tmp], device=self.device)
-        wp.launch(_sample_starts, dim=self.n_expanded, device=self.device,
-                  inputs=[joint_q_in, self.n_seeds, int(self.sampler == "protocol"), self._lower, self._upper, self._sampled, self._seed_tmp],
-                  outputs=[self.joint_q_expanded])
-
-    def step(self, joint_q_in, joint_q_out, iterations: int | None = None, step_size: float = 1.0) -> None:
-        """``IKSolver.step`` (sample, reset, optimize, cost, select); ``iterations`` defaults to the constructor's.
-        Also writes each problem's selected cost into ``best_costs``."""
-        super().step(joint_q_in, joint_q_out, iterations=self.iterations if iterations is None else iterations, step_size=step_size)
-        wp.launch(_best_costs, dim=self.n_problems, device=self.device,
-                  inputs=[self.costs_expanded, self.best_indices, self.n_seeds], outputs=[self.best_costs])
-
-    def solve(self, joint_q_in, joint_q_out=None):
-        """Run ``step`` from ``joint_q_in`` (``(n_problems, n_coords)``, array-like); returns ``joint_q_out``."""
-        if not isinstance(joint_q_in, wp.array):
-            joint_q_in = wp.array(np.ascontiguousarray(joint_q_in, dtype=np.float32), dtype=wp.float32, device=self.device)
-        if joint_q_out is None:
-            joint_q_out = wp.zeros((self.n_problems, self.n_coords), dtype=wp.float32, device=self.device)
-        self.step(joint_q_in, joint_q_out)
-        return joint_q_out
+        """``IKSolver._sample``, with the protocol sampler; held dofs keep the input after Newton's samplers."""
+        if self.sampler == PROTOCOL:
+            wp.launch(pull_seed, dim=1, inputs=[self._seed_state], outputs=[self._seed_tmp], device=self.device)
+            wp.launch(_sample_starts, dim=self.n_expanded, device=self.device,
+                      inputs=[joint_q_in, self.n_seeds, self._protocol_lower, self._protocol_upper, self._protocol_sampled,
+                              self._seed_tmp],
+                      outputs=[self.joint_q_expanded])
+            return
+        IKSolver._sample(self, joint_q_in)
+        if self._keep_coords is not None and self.sampler is not IKSampler.NONE:
+            wp.launch(_keep_input, dim=(self.n_expanded, self._keep_coords.shape[0]), device=self.device,
+                      inputs=[joint_q_in, self.n_seeds, self._keep_coords], outputs=[self.joint_q_expanded])
 
 
-@wp.kernel
-def _best_costs(costs: wp.array(dtype=wp.float32), best: wp.array(dtype=wp.int32), n_seeds: int, out: wp.array(dtype=wp.float32)):
-    p = wp.tid()
-    if n_seeds == 1:
-        out[p] = costs[p]
-    else:
-        out[p] = costs[p * n_seeds + best[p]]
+class IKSolverBranch(_Sampling, IKSolver):
+    """``newton.ik.IKSolver`` with ``IKOptimizerBranch`` as its LM optimizer.
+
+    Takes ``IKSolver``'s exact signature and defaults (see the module docstring), then its own
+    keywords, and runs ``IKSolver.step(joint_q_in, joint_q_out, iterations=50, step_size=1.0)``: each of
+    ``n_problems`` problems is expanded into ``n_seeds`` seeds by ``sampler``, every seed runs
+    ``iterations`` LM iterations, and the seed of lowest cost is written to ``joint_q_out``
+    (``(n_problems, joint_coord_count)``, may alias ``joint_q_in``). ``costs`` holds the per-seed costs
+    ``[n_problems * n_seeds]`` after ``step``, ``best_indices`` the selected seed per problem;
+    ``metrics.best_costs(solver)`` gives each problem's best cost. Attributes not found here are read
+    from the optimizer (``IKSolver.__getattr__``): ``order``, ``schedule_kind``, ``solver`` ...
+
+    Args:
+        model, n_problems, objectives, noise_std, rng_seed, lambda_initial, lambda_factor, lambda_min,
+        lambda_max, rho_min: As ``IKSolver``.
+        optimizer: ``"lm"`` only (``IKOptimizer.LM``); ``"lbfgs"`` raises ``NotImplementedError``.
+        jacobian_mode: Any ``IKJacobianType`` (or its value); the iterates are the same in every mode
+            (``IKOptimizerBranch``'s Jacobian rows are exact).
+        sampler: ``"none"`` (``n_seeds`` 1), ``"gauss"``, ``"roberts"``, ``"uniform"`` (Newton's, as in
+            ``IKSolver``) or ``"protocol"`` (seed 0 the input pose, the others uniform within the
+            joint limits; the paper's benchmark protocol with ``n_seeds=17``).
+        n_seeds: Seeds per problem (>= 1).
+        joint_dof_mask: Newton's mask (``wp.array`` of ``wp.bool``, ``[joint_dof_count]``, ``True`` =
+            optimized). Unlike ``IKSolver``, it may be combined with any sampler: the held dofs keep
+            the input's coordinates in every seed.
+        history_len, h0_scale, line_search_alphas, wolfe_c1, wolfe_c2: L-BFGS parameters of
+            ``IKSolver``'s signature; unused (L-BFGS is not supported).
+        locked_joints: Joint names or Newton joint indices held at the input pose (removed from the
+            solve); like ``joint_dof_mask`` (which it may be combined with), also under sampling.
+        order, schedule, schedule_options, specialize: ``IKOptimizerBranch``'s configuration.
+
+    Raises:
+        ValueError: Before any kernel launch, naming the argument: an unknown ``optimizer``,
+            ``jacobian_mode`` or ``sampler``, ``n_seeds`` < 1 or > 1 with sampler ``"none"``, a
+            ``joint_dof_mask`` of the wrong dtype, shape or device or holding part of a free/ball joint
+            (naming the joint), an unknown locked joint, bad objectives (as ``IKOptimizerBranch``).
+        NotImplementedError: For ``optimizer="lbfgs"``.
+    """
+
+    def __init__(
+        self,
+        model,
+        n_problems: int,
+        objectives,
+        *,
+        optimizer: IKOptimizer | str = IKOptimizer.LM,
+        jacobian_mode: IKJacobianType | str = IKJacobianType.AUTODIFF,
+        sampler: IKSampler | str = IKSampler.NONE,
+        n_seeds: int = 1,
+        noise_std: float = 0.1,
+        rng_seed: int = 12345,
+        lambda_initial: float = 0.1,
+        lambda_factor: float = 2.0,
+        lambda_min: float = 1e-5,
+        lambda_max: float = 1e10,
+        rho_min: float = 1e-3,
+        joint_dof_mask=None,
+        history_len: int = 10,
+        h0_scale: float = 1.0,
+        line_search_alphas=None,
+        wolfe_c1: float = 1e-4,
+        wolfe_c2: float = 0.9,
+        locked_joints=None,
+        order: str | None = None,
+        schedule: str | None = None,
+        schedule_options: dict | None = None,
+        specialize: bool | None = None,
+    ) -> None:
+        self._impl = None  # IKSolver.__getattr__ forwards to it
+        who = "IKSolverBranch"
+        optimizer = _optimizer_of(optimizer, who)
+        if optimizer is not IKOptimizer.LM:
+            raise NotImplementedError(f"{who}: optimizer {optimizer.value!r} is not supported: IKSolverBranch runs Levenberg-Marquardt "
+                                      f"(optimizer='lm') with generated kernels; for L-BFGS use newton.ik.IKSolver")
+        jacobian_mode = jacobian_mode_of(jacobian_mode, who)
+        sampler = sampler_of(sampler, who)
+        _check_counts(n_problems, n_seeds, sampler, who)
+        objectives = list(objectives)
+        validate_objectives(model, objectives)
+        mask = check_joint_dof_mask(model, joint_dof_mask, who)
+        held = held_dofs(model, resolve_locked_joints(model, locked_joints), mask)
+        self._init_frontend(model, n_problems, objectives, optimizer, sampler, n_seeds, noise_std, rng_seed)
+        self._init_holding(held)
+        self._impl = IKOptimizerBranch(model, self.n_expanded, objectives, lambda_initial, jacobian_mode, lambda_factor, lambda_min,
+                                       lambda_max, rho_min, problem_idx=self.problem_idx_expanded, joint_dof_mask=joint_dof_mask,
+                                       locked_joints=locked_joints, order=order, schedule=schedule,
+                                       schedule_options=schedule_options, specialize=specialize)
+        self.costs_expanded = self._impl.costs
+
+
+class IKSolverNative(_Sampling, IKSolver):
+    """``newton.ik.IKSolver`` plus the protocol sampler, and nothing else: the registry's ``"native"``.
+
+    Same signature and behaviour as ``IKSolver`` (for Newton's samplers it is ``IKSolver``'s own
+    construction). ``sampler="protocol"`` draws the seeds ``IKSolverBranch`` draws (seed 0 the input,
+    the others uniform within the limits) and, as it keeps masked dofs at the input, may be combined
+    with ``joint_dof_mask`` (``IKSolver`` allows the mask only with sampler ``"none"``).
+
+    Raises:
+        ValueError: For an unknown ``sampler`` (naming it and the supported values) and as ``IKSolver``.
+    """
+
+    def __init__(
+        self,
+        model,
+        n_problems: int,
+        objectives,
+        *,
+        optimizer: IKOptimizer | str = IKOptimizer.LM,
+        jacobian_mode: IKJacobianType | str = IKJacobianType.AUTODIFF,
+        sampler: IKSampler | str = IKSampler.NONE,
+        n_seeds: int = 1,
+        noise_std: float = 0.1,
+        rng_seed: int = 12345,
+        lambda_initial: float = 0.1,
+        lambda_factor: float = 2.0,
+        lambda_min: float = 1e-5,
+        lambda_max: float = 1e10,
+        rho_min: float = 1e-3,
+        joint_dof_mask=None,
+        history_len: int = 10,
+        h0_scale: float = 1.0,
+        line_search_alphas=None,
+        wolfe_c1: float = 1e-4,
+        wolfe_c2: float = 0.9,
+    ) -> None:
+        self._impl = None  # IKSolver.__getattr__ forwards to it
+        sampler = sampler_of(sampler, "IKSolverNative")
+        lm = {"lambda_initial": lambda_initial, "lambda_factor": lambda_factor, "lambda_min": lambda_min, "lambda_max": lambda_max,
+              "rho_min": rho_min}
+        lbfgs = {"history_len": history_len, "h0_scale": h0_scale, "line_search_alphas": line_search_alphas, "wolfe_c1": wolfe_c1,
+                 "wolfe_c2": wolfe_c2}
+        if sampler != PROTOCOL:
+            super().__init__(model, n_problems, objectives, optimizer=optimizer, jacobian_mode=jacobian_mode, sampler=sampler,
+                             n_seeds=n_seeds, noise_std=noise_std, rng_seed=rng_seed, joint_dof_mask=joint_dof_mask, **lm, **lbfgs)
+            return
+        # IKSolver.__init__ with the protocol sampler (Newton 1.8.0's checks, then its construction)
+        if isinstance(optimizer, str):
+            optimizer = IKOptimizer(optimizer)
+        if isinstance(jacobian_mode, str):
+            jacobian_mode = IKJacobianType(jacobian_mode)
+        if n_seeds < 1:
+            raise ValueError("n_seeds must be >= 1")
+        if joint_dof_mask is not None and optimizer is not IKOptimizer.LM:
+            raise ValueError("joint_dof_mask is only supported by the LM optimizer")
+        mask = check_joint_dof_mask(model, joint_dof_mask, "IKSolverNative")  # the sampler keeps the held dofs
+        self._init_frontend(model, n_problems, objectives, optimizer, PROTOCOL, n_seeds, noise_std, rng_seed)
+        self._init_holding(held_dofs(model, (), mask))
+        if optimizer is IKOptimizer.LM:
+            self._impl = IKOptimizerLM(model, self.n_expanded, objectives, problem_idx=self.problem_idx_expanded,
+                                       jacobian_mode=jacobian_mode, joint_dof_mask=joint_dof_mask, **lm)
+        elif optimizer is IKOptimizer.LBFGS:
+            self._impl = IKOptimizerLBFGS(model, self.n_expanded, objectives, problem_idx=self.problem_idx_expanded,
+                                          jacobian_mode=jacobian_mode, **lbfgs)
+        else:
+            raise ValueError(f"Unsupported optimizer: {optimizer}")
+        self.costs_expanded = self._impl.costs
 
 
 @dataclass
 class IKResult:
-    """A multi-start solve: ``joint_q`` ``(n_problems, n_coords)``, best ``costs`` ``(n_problems,)`` (numpy), and the solver."""
+    """A multi-seed solve: ``joint_q`` ``(n_problems, n_coords)``, best ``costs`` ``(n_problems,)`` (numpy), and the solver."""
 
     joint_q: np.ndarray
     costs: np.ndarray
-    solver: MultiStartIK
+    solver: IKSolver
 
 
-def solve(model, links, positions, rotations=None, *, solver: str = "branch", joint_q=None, starts: int = 17, iterations: int = 24,
+def solve(model, links, positions, rotations=None, *, solver: str = "branch", joint_q=None, iterations: int = 24,
           offsets=None, rotation_offsets=None, position_weight: float = 1.0, rotation_weight: float = 1.0,
-          limit_weight: float | None = 10.0, **kwargs) -> IKResult:
-    """Multi-start IK of ``n`` problems (paper protocol): targets as in ``make_objectives``, the
-    solver picked by name from ``newton_branch.registry`` (``"branch"``, ``"native"``, ...).
+          limit_weight: float | None = 10.0, posture_weights=None, rest_pose=None, **kwargs) -> IKResult:
+    """IK of ``n`` problems from target arrays, by the paper's protocol unless told otherwise: the
+    objectives of ``make_objectives`` (targets, limits, optional posture), the solver picked by name from
+    ``newton_branch.registry`` (``"branch"``, ``"native"``, ...) and built with ``IKSolver``'s vocabulary,
+    then one ``step(joint_q, out, iterations=iterations)``.
 
     Args:
-        joint_q: Nominal pose per problem ``(n, n_coords)`` or ``(n_coords,)`` (default ``model.joint_q``).
-        **kwargs: Passed to the factory (``locked_joints``, ``posture_weights``, ``rest_pose``,
-            ``rng_seed``, ``sampler``, solver options).
+        joint_q: Input pose per problem ``(n, n_coords)`` or ``(n_coords,)`` (default ``model.joint_q``).
+        iterations: LM iterations per seed (``step``'s).
+        posture_weights, rest_pose: An ``IKObjectivePosture`` (see ``make_objectives``).
+        **kwargs: ``IKSolver`` keywords and solver-specific ones, passed to the factory; defaults
+            ``n_seeds=17``, ``sampler="protocol"``, ``jacobian_mode="analytic"``.
     """
     from newton_branch import registry
 
     objectives = make_objectives(model, links, positions, rotations, offsets=offsets, rotation_offsets=rotation_offsets,
-                                 position_weight=position_weight, rotation_weight=rotation_weight, limit_weight=limit_weight)
+                                 position_weight=position_weight, rotation_weight=rotation_weight, limit_weight=limit_weight,
+                                 posture_weights=posture_weights, rest_pose=rest_pose)
     n = np.asarray(positions).shape[0]
     q0 = model.joint_q.numpy() if joint_q is None else np.asarray(joint_q, np.float32)
     q0 = np.ascontiguousarray(np.broadcast_to(q0, (n, model.joint_coord_count)), dtype=np.float32)
-    ms = registry.get("ik", solver)(model, n, objectives, starts=starts, iterations=iterations, **kwargs)
-    out = ms.solve(q0)
-    return IKResult(out.numpy().copy(), ms.best_costs.numpy().copy(), ms)
-
-
-def branch_factory(model, n_problems: int, objectives, **kwargs) -> MultiStartIK:
-    """``MultiStartIK(model, n_problems, objectives, solver="branch", **kwargs)``."""
-    return MultiStartIK(model, n_problems, objectives, solver="branch", **kwargs)
-
-
-def native_factory(model, n_problems: int, objectives, **kwargs) -> MultiStartIK:
-    """``MultiStartIK(model, n_problems, objectives, solver="native", **kwargs)``: Newton's ``IKOptimizerLM``."""
-    return MultiStartIK(model, n_problems, objectives, solver="native", **kwargs)
+    kwargs = {"n_seeds": 17, "sampler": PROTOCOL, "jacobian_mode": "analytic", **kwargs}
+    ik_solver = registry.get("ik", solver)(model, n, objectives, **kwargs)
+    q_in = wp.array(q0, dtype=wp.float32, device=model.device)
+    q_out = wp.zeros_like(q_in)
+    ik_solver.step(q_in, q_out, iterations=iterations)
+    return IKResult(q_out.numpy().copy(), best_costs(ik_solver), ik_solver)

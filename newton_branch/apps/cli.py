@@ -6,10 +6,12 @@ MJCF; default: Newton's bundled ``quadruped.urdf``). With ``--frames T`` the pro
 IK (per-frame reach residuals plus a velocity smoothness residual between neighbouring frames).
 
 ``newton-branch ik [ROBOT] [--batch B] [--ee LINK ...] [--targets perturbed|FILE.npz] [--seed S]
-[--scale S] [--solver branch|native] [--order tree|dense] [--schedule serial|levels|paths|instance_blocks]
-[--device D] [--floating] [--starts K] [--iterations N] [--lock JOINT ...] [--posture-weight W]
-[--out FILE.npz] [--json]`` solves batched multi-start IK with the paper's protocol and prints a
-summary (errors, limit violation, success rate, time per solve, compile time).
+[--scale S] [--solver branch|native] [--jacobian-mode analytic|autodiff|mixed] [--order tree|dense]
+[--schedule serial|levels|paths|instance_blocks] [--device D] [--floating] [--starts K] [--iterations N]
+[--lock JOINT ...] [--posture-weight W] [--out FILE.npz] [--json]`` solves batched multi-start IK with
+the paper's protocol (the registry's solver built with ``IKSolver``'s vocabulary: ``n_seeds=K``,
+``sampler="protocol"``, then ``step(..., iterations=N)``) and prints a summary (errors, limit
+violation, success rate, time per solve, compile time).
 
 ``newton-branch run SCENE [--out DIR] [--device D] [--batch B] [--json]`` solves one scene
 (a file or a shipped scene's name, ``scenes/``; format in ``newton_branch/apps/scenes.py``) and writes ``DIR/<name>.npz`` and ``DIR/<name>.json``.
@@ -32,7 +34,6 @@ import time
 from newton_branch import (
     schedule as schedule_kinds,  # pure Python: no Warp import before the help text
 )
-
 
 ROBOT_HELP = ("a shipped robot (ur10, fr3, allegro, anymal, g1, g1_mjcf, g1_hands, g1_hands_mjcf, h1), a URDF or MJCF file, "
               "or a Newton bundled asset name (default: quadruped.urdf)")
@@ -89,6 +90,8 @@ def _ik_parser(sub) -> None:
     p.add_argument("--scale", type=float, default=0.5, metavar="S", help="perturbation half-width per joint [rad or m] (default 0.5)")
     p.add_argument("--position-only", action="store_true", help="perturbed targets without rotations")
     p.add_argument("--solver", default="branch", metavar="NAME", help="IK solver from the registry: branch (default), native, ...")
+    p.add_argument("--jacobian-mode", choices=("analytic", "autodiff", "mixed"), default=None,
+                   help="IKSolver's jacobian_mode (default analytic; branch: the same iterates in every mode, its rows are exact)")
     p.add_argument("--order", choices=("tree", "dense"), default=None, help="branch: elimination plan (default: chosen per robot and batch)")
     p.add_argument("--schedule", choices=schedule_kinds.KINDS, default=None,
                    help="branch: GPU schedule (default: plan-specialised serial; on the CPU above 32 dofs, plan-specialised instance_blocks)")
@@ -96,8 +99,8 @@ def _ik_parser(sub) -> None:
                    help="branch: plan-specialised kernels (serial and instance_blocks schedules; on by default without --schedule)")
     p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
     p.add_argument("--floating", action=argparse.BooleanOptionalAction, default=None, help=FLOATING_HELP)
-    p.add_argument("--starts", type=int, default=17, metavar="K", help="starts per problem (default 17)")
-    p.add_argument("--iterations", type=int, default=24, metavar="N", help="LM iterations per solve (default 24)")
+    p.add_argument("--starts", type=int, default=17, metavar="K", help="starts per problem, IKSolver's n_seeds (default 17)")
+    p.add_argument("--iterations", type=int, default=24, metavar="N", help="LM iterations per solve, step's iterations (default 24)")
     p.add_argument("--lock", action="append", default=None, metavar="JOINT", help="joint held at the nominal pose (repeatable)")
     p.add_argument("--posture-weight", type=float, default=None, metavar="W", help="posture objective towards the nominal pose")
     p.add_argument("--repeats", type=int, default=3, metavar="R", help="CPU: timed solves after warm-up (default 3)")
@@ -212,6 +215,8 @@ def _ik_scene(args):
     options = {k: v for k, v in (("order", args.order), ("schedule", args.schedule), ("specialize", args.specialize)) if v is not None}
     if options and args.solver != "branch":
         raise ValueError(f"--{next(iter(options))} applies to --solver branch only")
+    if args.jacobian_mode is not None:  # an IKSolver keyword: any solver
+        options["jacobian_mode"] = args.jacobian_mode
     targets = args.targets
     if targets != "perturbed":
         if not targets.endswith(".npz"):

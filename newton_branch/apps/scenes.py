@@ -21,8 +21,8 @@ A scene names a robot, its end-effectors, targets, the batch and the solver::
     scale = 0.5                        # [rad] or [m], per joint coordinate
     rotations = true                   # rotation targets too (perturbed targets only)
 
-    [solver_options]                   # options of `solver` (branch: order, schedule, schedule_options,
-    order = "tree"                     # specialize; native: jacobian_mode)
+    [solver_options]                   # options of `solver` (either: jacobian_mode, default "analytic";
+    order = "tree"                     # branch also: order, schedule, schedule_options, specialize)
     schedule = "levels"
 
     [posture]                          # optional rest-pose regularizer on every one-coordinate joint
@@ -73,15 +73,16 @@ from newton_branch.adapters.ik import (
     SUCCESS_ROTATION,
 )
 from newton_branch.adapters.robots import LoadedRobot, RobotSource, load_robot
+from newton_branch.adapters.robots import resolve as resolve_source
 
 from . import timing
-from newton_branch.adapters.robots import resolve as resolve_source
 
 SCENE_KEYS = ("name", "robot", "floating", "end_effectors", "batch", "starts", "iterations", "solver", "locked_joints",
               "targets", "solver_options", "posture")
 TARGET_KEYS = ("source", "seed", "scale", "rotations")
 POSTURE_KEYS = ("weight", "rest")
 JACOBIAN_MODES = ("analytic", "autodiff", "mixed")
+DEFAULT_JACOBIAN_MODE = "analytic"  # the runner's jacobian_mode unless solver_options set one (the benchmark's native reference)
 
 
 
@@ -139,8 +140,8 @@ class Scene:
         batch: Problems ``n`` solved together (>= 1).
         starts, iterations: Multi-start protocol (paper: 17 and 24).
         solver: Name of an ``"ik"`` solver in ``newton_branch.registry``.
-        solver_options: Options of that solver (branch: ``order``, ``schedule``, ``schedule_options``,
-            ``specialize``; native: ``jacobian_mode``).
+        solver_options: Options of that solver (either: ``jacobian_mode``; branch also ``order``,
+            ``schedule``, ``schedule_options``, ``specialize``).
         locked_joints: Joint names or Newton joint indices held at the nominal pose.
         targets: ``"perturbed"`` or a ``.npz`` path (resolved).
         seed: Seeds the target perturbation and the start sampler.
@@ -195,7 +196,9 @@ class Scene:
 
 def check_solver(solver: str, options: dict, where: str = "arguments") -> None:
     """Raise ``SceneError`` for a solver name the registry lacks (listing the available ones) or an
-    option the built-in solvers do not take (naming it)."""
+    option the built-in solvers do not take (naming it). ``options`` are ``IKSolver`` keywords a scene
+    may set (``jacobian_mode``, either built-in) and ``IKSolverBranch``'s own (``order``, ``schedule``,
+    ``schedule_options``, ``specialize``: branch only)."""
     from newton_branch import registry
 
     names = registry.available("ik")
@@ -507,7 +510,8 @@ class RunResult:
 
     Attributes:
         prepared: What was solved.
-        solver: Its name; solver_obj: the solver object (``MultiStartIK`` for the built-ins).
+        solver: Its name; solver_obj: the solver object (a ``newton.ik.IKSolver``: ``IKSolverBranch`` or
+            ``IKSolverNative`` for the built-ins).
         joint_q: Best configuration per problem ``(n, joint_coord_count)``; costs: its cost ``(n,)``.
         metrics: ``adapters.ik.ik_metrics`` of ``joint_q``.
         times: Seconds per timed solve; timing: how they were taken.
@@ -556,6 +560,12 @@ def solve(prep: Prepared, solver: str | None = None, options: dict | None = None
           log: Callable[[str], None] | None = None) -> RunResult:
     """Build the scene's solver (or ``solver`` with ``options``), solve once cold, then time it.
 
+    The scene translates to ``IKSolver``'s vocabulary, the one call of every ``"ik"`` solver of the
+    registry: ``factory(model, n, objectives, n_seeds=starts, sampler="protocol", rng_seed=...,
+    jacobian_mode=..., joint_dof_mask=<locked joints held>, **options)`` with the objectives built here
+    (targets, joint limits, and ``IKObjectivePosture`` for ``[posture]``), then ``step(q_in, q_out,
+    iterations=iterations)``; the costs are ``adapters.ik.best_costs`` of the solver.
+
     Timing follows DESIGN.md's protocol on CUDA: the solve (``step``: sample, 24 LM iterations, select)
     captured in a CUDA graph after eager calls, replayed 3 times warm, then the median of 20 synchronized
     replays. On the CPU: the median wall time of ``repeats`` synchronized eager solves after the warm-up.
@@ -564,8 +574,7 @@ def solve(prep: Prepared, solver: str | None = None, options: dict | None = None
     import warp as wp
 
     from newton_branch import registry
-
-    from newton_branch.adapters.ik import ik_metrics, make_objectives
+    from newton_branch.adapters.ik import PROTOCOL, best_costs, ik_metrics, locked_dof_mask, make_objectives
 
     scene = prep.scene
     name = solver or scene.solver
@@ -574,27 +583,28 @@ def solve(prep: Prepared, solver: str | None = None, options: dict | None = None
     check_solver(name, options, scene._where)
     model = prep.loaded.model
     device = model.device
-    objectives = make_objectives(model, prep.links, prep.positions, prep.rotations)
-    kwargs = {"starts": scene.starts, "iterations": scene.iterations, "rng_seed": prep.rng_seed}
+    objectives = make_objectives(model, prep.links, prep.positions, prep.rotations, posture_weights=prep.posture_weights,
+                                 rest_pose=prep.rest_pose)
+    kwargs = {"n_seeds": scene.starts, "sampler": PROTOCOL, "rng_seed": prep.rng_seed, "jacobian_mode": DEFAULT_JACOBIAN_MODE}
     if scene.locked_joints:
-        kwargs["locked_joints"] = list(scene.locked_joints)
-    if prep.posture_weights is not None:
-        kwargs.update(posture_weights=prep.posture_weights, rest_pose=prep.rest_pose)
+        kwargs["joint_dof_mask"] = wp.array(locked_dof_mask(model, list(scene.locked_joints)), dtype=wp.bool, device=device)
+    kwargs.update(options)
+    iterations = scene.iterations
     factory = registry.get("ik", name)
 
     before = _cache_entries()
     t0 = time.perf_counter()
-    ms = factory(model, prep.n, objectives, **kwargs, **options)
+    ms = factory(model, prep.n, objectives, **kwargs)
     t1 = time.perf_counter()
     q_in = wp.array(prep.joint_q, dtype=wp.float32, device=device)
     q_out = wp.zeros_like(q_in)
-    ms.step(q_in, q_out)
+    ms.step(q_in, q_out, iterations=iterations)
     wp.synchronize_device(device)
     t2 = time.perf_counter()
-    joint_q, costs = q_out.numpy().copy(), np.asarray(ms.best_costs.numpy(), np.float64).copy()
+    joint_q, costs = q_out.numpy().copy(), best_costs(ms)
     compiled = len(_cache_entries() - before)
     t3 = time.perf_counter()
-    ms.step(q_in, q_out)
+    ms.step(q_in, q_out, iterations=iterations)
     wp.synchronize_device(device)
     warm = time.perf_counter() - t3
     if log:
@@ -605,10 +615,10 @@ def solve(prep: Prepared, solver: str | None = None, options: dict | None = None
         log("timing: " + ("CUDA graph capture, 3 warm + 20 timed replays" if device.is_cuda else f"{max(repeats, 1)} eager solves"))
 
     if device.is_cuda:
-        measured = timing.measure(lambda: ms.step(q_in, q_out), device)
+        measured = timing.measure(lambda: ms.step(q_in, q_out, iterations=iterations), device)
         times, how = [m / 1e3 for m in measured.ms], measured.describe()
     else:  # the warm-up solve counts: CPU solves take seconds
-        measured = timing.measure(lambda: ms.step(q_in, q_out), device, warm=0, timed=max(repeats, 1) - 1)
+        measured = timing.measure(lambda: ms.step(q_in, q_out, iterations=iterations), device, warm=0, timed=max(repeats, 1) - 1)
         times = [warm] + [m / 1e3 for m in measured.ms]
         how = f"CPU wall time, median of {len(times)} eager solves after warm-up"
     metrics = ik_metrics(model, joint_q, prep.links, prep.positions, prep.rotations)
