@@ -308,6 +308,7 @@ class PKSolver:
                  regularization: float = PK_REGULARIZATION):
         import pytorch_kinematics as pk
         import torch
+
         from newton_branch.adapters import ik
 
         self.torch = torch
@@ -420,11 +421,10 @@ def run(args) -> dict:
     wp.config.log_level = wp.LOG_WARNING
     wp.config.quiet = True
     wp.init()
-    from newton_branch.apps.problems import default_end_effectors
+    import newton_branch as br
     from newton_branch import assets
     from newton_branch.adapters.robots import load_robot
-
-    import newton_branch as br
+    from newton_branch.apps.problems import default_end_effectors
 
     start = time.perf_counter()
     device = args.device or ("cuda:0" if wp.is_cuda_available() else "cpu")

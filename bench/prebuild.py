@@ -25,8 +25,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
-import ik as bench_ik
-import solve_map as bench_map
+import ik as bench_ik  # noqa: E402 - after the path
+import solve_map as bench_map  # noqa: E402 - after the path
 
 DEFAULT_BLOCK_DIM = 256  # wp.launch's block size when none is given (a module's hash depends on it)
 
@@ -112,9 +112,8 @@ def record_lanes_block(found: dict, solver) -> None:
 def modules_of_solve_map(robots, schedules) -> dict:
     """Every module (with its block size) one cell of ``bench/solve_map.py`` launches per robot, plan
     and schedule (module hashes do not depend on the batch size)."""
-    from newton_branch.adapters.robots import load_robot
-
     import newton_branch as br
+    from newton_branch.adapters.robots import load_robot
 
     found = {}
     for name in robots:

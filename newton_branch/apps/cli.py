@@ -134,9 +134,9 @@ def _plan(args) -> int:
 
     wp.config.log_level = wp.LOG_WARNING
     import newton_branch as br
+    from newton_branch.adapters.robots import load_robot
 
     from .problems import ik_problem
-    from newton_branch.adapters.robots import load_robot
 
     if args.order == "frames" and args.frames is None:
         raise ValueError("--order frames needs a horizon: add --frames T (T >= 2)")

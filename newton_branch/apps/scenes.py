@@ -441,6 +441,7 @@ def prepare(scene: Scene, device: str | None = None, log: Callable[[str], None] 
             file whose links or size do not fit, a posture rest pose of the wrong length.
     """
     from newton_branch.adapters.ik import forward_kinematics, resolve_locked_joints
+
     from .problems import default_end_effectors
 
     where = scene._where
