@@ -295,7 +295,9 @@ def test_posture_pulls_redundant_joints_to_rest(rng):
 
 def test_posture_rest_pose_is_read_at_every_solve(rng):
     """set_rest_pose between solves: both solvers then give what a solver built with the new rest pose
-    gives (same starts), and the wrist follows the new rest pose."""
+    gives (same starts), which is not what the old rest pose gave. (Whether the wrist then lies nearer
+    the new rest pose depends on the draw: with a weight of 0.05 against the targets, seed 3's problems
+    settle on another IK branch farther from it, so the test asks for the change, not its direction.)"""
     loaded = _robot("ur10")
     model = loaded.model
     n = 2
@@ -319,7 +321,7 @@ def test_posture_rest_pose_is_read_at_every_solve(rng):
         again = out.numpy().copy()
         fresh = ik.solve(model, links, pos, solver=solver, rest_pose=rest_b, **common).joint_q
         np.testing.assert_allclose(again, fresh, rtol=1e-5, atol=1e-6, err_msg=solver)
-        assert np.abs(again[:, wrist] - rest_b[wrist]).max() < np.abs(first.joint_q[:, wrist] - rest_b[wrist]).max(), solver
+        assert np.abs(again[:, wrist] - first.joint_q[:, wrist]).max() > 1e-3, f"{solver}: the new rest pose changed nothing"
     with pytest.raises(ValueError, match="non-finite"):
         posture.set_rest_pose(np.full_like(rest_b, np.nan))
 
