@@ -38,9 +38,6 @@ N_PROBLEMS = 4
 # 1 mm, from 0.15 none; 40 iterations from 0.3, one.
 EXAMPLE_ITERATIONS, EXAMPLE_SPREAD = 24, 0.15
 TEST_ITERATIONS, TEST_SPREAD = 40, 0.3
-# the branch's own keyword where the CPU needs it: the H1 (51 dofs) compiles its default configuration
-# (plan-specialised instance blocks) in about 50 s cold on the CPU; table-driven levels compiles faster
-BRANCH_EXTRA = {"h1": {"schedule": "levels"}}
 UR10_LINKS = ["wrist_3_link", "forearm_link"]
 
 
@@ -107,18 +104,17 @@ FORMS = ["solver-keyword-examples", *(f"solver-positional-{m.value}" for m in MO
 def _solve(form, name, model, objectives, q0, branch):
     """Construct as ``form`` says (``IKSolver``/``IKOptimizerLM`` or the branch class) and solve; returns
     ``(joint_q, costs)`` per problem."""
-    extra = BRANCH_EXTRA.get(name, {}) if branch else {}
     n = q0.shape[0]
     kind, _, rest = form.partition("-")
     if kind == "solver":
         cls = ik.IKSolverBranch if branch else nik.IKSolver
         if rest == "keyword-examples":  # example_ik_franka.py / example_ik_h1.py, then step(..., iterations=self.ik_iters)
             mode = nik.IKJacobianType.ANALYTIC
-            solver = cls(model=model, n_problems=n, objectives=objectives, lambda_initial=0.1, jacobian_mode=mode, **extra)
+            solver = cls(model=model, n_problems=n, objectives=objectives, lambda_initial=0.1, jacobian_mode=mode)
             iterations = EXAMPLE_ITERATIONS
         else:  # newton/tests/test_ik.py: IKSolver(model, n_problems, [objectives], lambda_initial=1e-3, jacobian_mode=mode)
             mode = nik.IKJacobianType(rest.split("-")[1])
-            solver = cls(model, n, objectives, lambda_initial=1e-3, jacobian_mode=mode, **extra)
+            solver = cls(model, n, objectives, lambda_initial=1e-3, jacobian_mode=mode)
             iterations = TEST_ITERATIONS
         q = _q(q0, mode)
         solver.step(q, q, iterations=iterations, step_size=1.0)
@@ -128,10 +124,10 @@ def _solve(form, name, model, objectives, q0, branch):
     if rest == "keyword":  # as IKSolver builds its IKOptimizerLM
         mode = nik.IKJacobianType.ANALYTIC
         opt = cls(model=model, n_batch=n, objectives=objectives, lambda_initial=0.1, jacobian_mode=mode, lambda_factor=2.0,
-                  lambda_min=1e-5, lambda_max=1e10, rho_min=1e-3, **extra)
+                  lambda_min=1e-5, lambda_max=1e10, rho_min=1e-3)
     else:  # every parameter positionally, in IKOptimizerLM's order
         mode = nik.IKJacobianType(rest.split("-")[1])
-        opt = cls(model, n, objectives, 0.1, mode, 2.0, 1e-5, 1e10, 1e-3, **extra)
+        opt = cls(model, n, objectives, 0.1, mode, 2.0, 1e-5, 1e10, 1e-3)
         iterations = TEST_ITERATIONS
     assert opt.jacobian_mode is mode and opt.lambda_factor == 2.0
     q = _q(q0, mode)
