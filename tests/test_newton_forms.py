@@ -448,7 +448,7 @@ def test_bad_input_fails_before_any_launch(rng, monkeypatch):
     for name in ("launch", "launch_tiled"):
         monkeypatch.setattr(wp, name, refuse)
     cases = [
-        (ValueError, r"IKSolverBranch: sampler 'sobol'; choose one of 'none', 'gauss', 'roberts', 'uniform' .* or 'protocol'",
+        (ValueError, r"IKSolverBranch: sampler 'sobol'; choose one of 'none', 'gauss', 'roberts', 'uniform', 'protocol' \(newton.ik.IKSampler\)",
          lambda: ik.IKSolverBranch(model, 2, good, sampler="sobol")),
         (ValueError, r"IKSolverNative: sampler 'sobol'", lambda: ik.IKSolverNative(model, 2, good, sampler="sobol")),
         (NotImplementedError, r"optimizer 'lbfgs' is not supported.*optimizer='lm'",
@@ -462,7 +462,7 @@ def test_bad_input_fails_before_any_launch(rng, monkeypatch):
         (ValueError, r"joint_dof_mask must be a wp.array", lambda: ik.IKOptimizerBranch(model, 2, good, joint_dof_mask=np.ones(6, bool))),
         (ValueError, r"joint_dof_mask holds dofs \[0, 1, 2\] of joint .*\(free\)",
          lambda: ik.IKSolverBranch(g1, 2, g1_objectives, joint_dof_mask=partial)),
-        (ValueError, r"jacobian_mode 'numeric'; choose a newton.ik.IKJacobianType \(autodiff, analytic, mixed\)",
+        (ValueError, r"jacobian_mode 'numeric'; choose one of 'autodiff', 'analytic', 'mixed' \(newton.ik.IKJacobianType\)",
          lambda: ik.IKSolverBranch(model, 2, good, jacobian_mode="numeric")),
         (ValueError, r"IKOptimizerBranch: jacobian_mode 'numeric'", lambda: ik.IKOptimizerBranch(model, 2, good, 0.1, "numeric")),
         (ValueError, r"sampler 'none' requires n_seeds == 1 \(got n_seeds=3\)", lambda: ik.IKSolverBranch(model, 2, good, n_seeds=3)),

@@ -35,3 +35,20 @@ from newton.ik import (  # noqa: F401
 )
 
 SPECIALIZED_KERNELS = ("_integrate_dq_dof", "_compute_motion_subspace_2d", "_fk_two_pass")
+
+
+def enum_of(enum, value, who: str, what: str, extra: tuple = ()):
+    """``value`` (a member of the ``str`` enum ``enum`` of ``newton.ik``, or its value) as a member, or as
+    itself where it is one of ``extra`` (the adapter's own values).
+
+    Raises:
+        ValueError: Prefixed by ``who``, naming the argument ``what`` and every supported value.
+    """
+    if isinstance(value, enum) or value in extra:
+        return value
+    try:
+        return enum(value)
+    except (ValueError, TypeError):
+        choices = ", ".join(repr(v) for v in (*(m.value for m in enum), *extra))
+        raise ValueError(f"{who}: {what} {value!r}; choose one of {choices} (newton.ik.{enum.__name__})") from None
+

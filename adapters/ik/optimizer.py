@@ -54,6 +54,7 @@ from ._newton import (
     IKObjectiveRotation,
     IKOptimizerLM,
     JointType,
+    enum_of,
     initialize_body_q,
     jcalc_motion_subspace,
     write_free_distance_motion_subspace,
@@ -73,17 +74,8 @@ JACOBIAN_MODES = tuple(m.value for m in IKJacobianType)  # "autodiff", "analytic
 
 
 def jacobian_mode_of(mode, who: str) -> IKJacobianType:
-    """``mode`` (an ``IKJacobianType`` or its value) as an ``IKJacobianType``.
-
-    Raises:
-        ValueError: Prefixed by ``who``, naming ``jacobian_mode`` and the supported values.
-    """
-    if isinstance(mode, IKJacobianType):
-        return mode
-    try:
-        return IKJacobianType(mode)
-    except (ValueError, TypeError):
-        raise ValueError(f"{who}: jacobian_mode {mode!r}; choose a newton.ik.IKJacobianType ({', '.join(JACOBIAN_MODES)})") from None
+    """``mode`` (an ``IKJacobianType`` or its value) as an ``IKJacobianType``; a ``ValueError`` names the values."""
+    return enum_of(IKJacobianType, mode, who, "jacobian_mode")
 
 
 SPECIALIZE_MAX_DOFS = 32  # on the CPU, above this the plan-specialised serial module takes minutes to compile cold

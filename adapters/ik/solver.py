@@ -28,7 +28,7 @@ import warp as wp
 
 import newton_branch as br
 
-from ._newton import IKJacobianType, IKOptimizer, IKOptimizerLBFGS, IKOptimizerLM, IKSampler, IKSolver, pull_seed
+from ._newton import IKJacobianType, IKOptimizer, IKOptimizerLBFGS, IKOptimizerLM, IKSampler, IKSolver, enum_of, pull_seed
 from .metrics import best_costs
 from .model import SAMPLE_SPAN, SCALAR_JOINTS, check_joint_dof_mask, held_dofs, resolve_locked_joints
 from .objectives import make_objectives, validate_objectives
@@ -75,29 +75,9 @@ def _keep_input(joint_q_in: wp.array2d(dtype=wp.float32), n_seeds: int, coords: 
 
 
 def sampler_of(sampler, who: str):
-    """``sampler`` as an ``IKSampler``, or ``PROTOCOL``.
-
-    Raises:
-        ValueError: Prefixed by ``who``, naming ``sampler`` and the supported values.
-    """
-    if isinstance(sampler, IKSampler):
-        return sampler
-    if sampler == PROTOCOL:
-        return PROTOCOL
-    try:
-        return IKSampler(sampler)
-    except (ValueError, TypeError):
-        raise ValueError(f"{who}: sampler {sampler!r}; choose one of 'none', 'gauss', 'roberts', 'uniform' (newton.ik.IKSampler) "
-                         f"or 'protocol' (seed 0 the input pose, the others uniform within the joint limits)") from None
-
-
-def _optimizer_of(optimizer, who: str) -> IKOptimizer:
-    if isinstance(optimizer, IKOptimizer):
-        return optimizer
-    try:
-        return IKOptimizer(optimizer)
-    except (ValueError, TypeError):
-        raise ValueError(f"{who}: optimizer {optimizer!r}; choose one of {', '.join(repr(o.value) for o in IKOptimizer)}") from None
+    """``sampler`` as an ``IKSampler``, or ``PROTOCOL`` (seed 0 the input pose, the others uniform within
+    the joint limits); a ``ValueError`` names the values."""
+    return enum_of(IKSampler, sampler, who, "sampler", extra=(PROTOCOL,))
 
 
 def _check_counts(n_problems, n_seeds, sampler, who: str) -> None:
@@ -268,7 +248,7 @@ class IKSolverBranch(_Sampling, IKSolver):
     ) -> None:
         self._impl = None  # IKSolver.__getattr__ forwards to it
         who = "IKSolverBranch"
-        optimizer = _optimizer_of(optimizer, who)
+        optimizer = enum_of(IKOptimizer, optimizer, who, "optimizer")
         if optimizer is not IKOptimizer.LM:
             raise NotImplementedError(f"{who}: optimizer {optimizer.value!r} is not supported: IKSolverBranch runs Levenberg-Marquardt "
                                       f"(optimizer='lm') with generated kernels; for L-BFGS use newton.ik.IKSolver")

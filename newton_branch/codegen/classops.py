@@ -125,6 +125,17 @@ def front_ops(ne: int, ns: int) -> SimpleNamespace:
                 A[r, ne + k] = work[i, d0 + ne * ne + r * ns + k]
         return A
 
+    def back(A: M, e: Ve):
+        """``-L^-T e`` (the back substitution of eq. 6) from a stored factorization in registers."""
+        for jj in range(ne):
+            j = ne - 1 - jj
+            v = e[j]
+            for k in range(j + 1, ne):
+                v -= A[k, j] * e[k]
+            e[j] = v / A[j, j]
+        return -e
+
+    back_ne = wp.func(back, name=f"front_back_{tag}")
     ops = {"factor": factor, "up": up, "store": store, "load": load}
     if ns:
         Vs, Ms = vector(ns), matrix(ns)
@@ -137,13 +148,7 @@ def front_ops(ne: int, ns: int) -> SimpleNamespace:
                 for k in range(ns):
                     v += A[r, ne + k] * s[k]
                 e[r] = v
-            for jj in range(ne):
-                j = ne - 1 - jj
-                v = e[j]
-                for k in range(j + 1, ne):
-                    v -= A[k, j] * e[k]
-                e[j] = v / A[j, j]
-            return -e
+            return back_ne(A, e)
 
         def message(A: M, h: V):
             """The front's message ``(M_f, m_f)``: the Schur complement and its right-hand side."""
@@ -160,16 +165,7 @@ def front_ops(ne: int, ns: int) -> SimpleNamespace:
 
         def down(A: M, y: Ve):
             """``e = -L^-T y`` (eq. 6; no separator) from a stored factorization in registers (``load``)."""
-            e = Ve()
-            for r in range(ne):
-                e[r] = y[r]
-            for jj in range(ne):
-                j = ne - 1 - jj
-                v = e[j]
-                for k in range(j + 1, ne):
-                    v -= A[k, j] * e[k]
-                e[j] = v / A[j, j]
-            return -e
+            return back_ne(A, y)
 
         ops["down"] = down
     return SimpleNamespace(**{name: wp.func(fn, name=f"front_{name}_{tag}") for name, fn in ops.items()})
