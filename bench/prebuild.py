@@ -93,20 +93,22 @@ def modules_of_rows(robots, configs, batch: int) -> dict:
                 q = wp.array(q_nom, dtype=wp.float32, device="cpu")
                 ms.step(q, wp.zeros_like(q), iterations=bench_ik.ITERATIONS)
             if solver == "branch":
-                record_lanes_block(found, ms._impl.solver)
+                record_solver(found, ms._impl.solver)
             print(f"{name} {config}: {len(found) - before} new modules", flush=True)
     return found
 
 
-def record_lanes_block(found: dict, solver) -> None:
-    """The table-driven LANES module at the block size CUDA launches it at (``k x width`` of the
-    solver's schedule), where the CPU recording saw it at Warp's default."""
-    from newton_branch.codegen import lanes
-
-    module = lanes.lanes_kernel.module
-    found.pop((id(module), DEFAULT_BLOCK_DIM), None)
-    if solver.schedule.worker == "LANES" and not solver.specialized:
-        found[id(module), solver.schedule.block_dim] = module
+def record_solver(found: dict, solver) -> None:
+    """Every module ``solver`` loads, at the block size CUDA loads it at (``Driver.block_dim_of(module,
+    cuda=True)``: the table-driven LANES module at its schedule's ``k x width``, the others at their own
+    ``block_dim``), where a CPU recording saw each at 1 or Warp's default."""
+    for kernel in solver.kernels():
+        module = kernel.module
+        own = module.options.get("block_dim", DEFAULT_BLOCK_DIM)
+        block_dim = solver.driver.block_dim_of(module, cuda=True)
+        if block_dim is not None and block_dim != own:  # launched at another block size than its own: not at its own
+            found.pop((id(module), own), None)
+        found[id(module), block_dim or own] = module
 
 
 def modules_of_solve_map(robots, schedules) -> dict:
@@ -129,7 +131,7 @@ def modules_of_solve_map(robots, schedules) -> dict:
                     solver = br.compile(plan, sched, device="cpu", specialize=specialize)
                     solver.linearize()
                     solver.step().dofs(u, out=out)
-                record_lanes_block(found, solver)
+                record_solver(found, solver)
                 print(f"{name} {plan_name}/{schedule}: {len(found) - before} new modules", flush=True)
     return found
 

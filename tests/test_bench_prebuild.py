@@ -64,3 +64,28 @@ def test_compile_for_sm90_and_pack(tmp_path):
         names = tar.getnames()
     assert any(n.endswith(".sm90.cubin") for n in names), names
     assert not any(n.startswith("lto") for n in names)
+
+
+def test_a_solver_is_recorded_at_the_block_sizes_cuda_loads(rng):
+    """``record_solver``: every module of a compiled solver at its CUDA block size (the table-driven LANES
+    module at its schedule's ``k x width``, replacing a launch recorder's guess; the others at their own)."""
+    from test_solver import build_problem
+
+    import newton_branch as br
+    from newton_branch.codegen import fronts, lanes
+
+    pre = _prebuild()
+    robot = br.Articulation(parent=(-1, 0, 0, 1), dof_width=(1, 1, 2, 1))
+    prob, u, _, _ = build_problem(robot, 2, None, rng, [2, 3])
+    plan = br.plan(prob, br.order.tree(u))
+    schedule = br.Schedule.instance_blocks(plan, k=4)
+    solver = br.compile(plan, schedule, device="cpu")
+    module = lanes.lanes_kernel.module
+    found = {(id(module), 256): module}  # what a CPU launch recording guesses
+    pre.record_solver(found, solver)
+    assert (id(module), schedule.block_dim) in found and (id(module), 256) not in found
+    assert schedule.block_dim == 4 * schedule.lanes_per_instance
+    levels = br.compile(plan, br.Schedule.levels(plan), device="cpu")
+    pre.record_solver(found, levels)
+    assert (id(fronts.up_kernel.module), 128) in found  # the THREAD front module's own block size
+    assert all(k.module in found.values() for k in levels.kernels())
