@@ -7,7 +7,6 @@ import inspect
 import subprocess
 import sys
 import types
-import uuid
 
 import numpy as np
 import pytest
@@ -58,22 +57,22 @@ def test_builtin_ik_solvers_share_one_signature():
     assert branch is ik.IKSolverBranch and native is ik.IKSolverNative
 
 
-def test_unknown_name_lists_available():
-    name = f"nope_{uuid.uuid4().hex[:6]}"
+def test_unknown_name_lists_available(rng):
+    name = f"nope_{int(rng.integers(1 << 32)):08x}"
     with pytest.raises(ValueError, match=rf"unknown ik solver '{name}'; available: .*branch.*native"):
         registry.get("ik", name)
     with pytest.raises(ValueError, match="no solvers of kind 'contact'; known kinds: ik"):
         registry.get("contact", "steel")
 
 
-def test_register_and_replace():
+def test_register_and_replace(rng):
     calls = []
 
     def factory(model, n_problems, objectives, **kw):
         calls.append((model, n_problems))
         return "made"
 
-    name = f"mine_{uuid.uuid4().hex[:6]}"
+    name = f"mine_{int(rng.integers(1 << 32)):08x}"
     registry.register("ik", name, factory)
     assert name in registry.available("ik")
     assert registry.get("ik", name)(None, 3, []) == "made" and calls == [(None, 3)]
@@ -87,8 +86,8 @@ def test_register_and_replace():
         registry.register("ik", "a:b", factory)
 
 
-def test_entry_points_load_lazily(monkeypatch):
-    module = f"fake_solvers_{uuid.uuid4().hex[:8]}"
+def test_entry_points_load_lazily(monkeypatch, rng):
+    module = f"fake_solvers_{int(rng.integers(1 << 32)):08x}"
     _fake_entry_points(monkeypatch, ("ik:plugged", f"{module}:make"), ("trajectory:plugged", f"{module}:make_traj"))
     # listed without importing the plug-in (its module does not even exist yet)
     assert "plugged" in registry.available("ik") and registry.available("trajectory") == ("plugged",)
@@ -101,8 +100,8 @@ def test_entry_points_load_lazily(monkeypatch):
     assert registry.get("trajectory", "plugged")() == "traj"
 
 
-def test_bad_entry_points(monkeypatch):
-    missing = f"missing_{uuid.uuid4().hex[:8]}"
+def test_bad_entry_points(monkeypatch, rng):
+    missing = f"missing_{int(rng.integers(1 << 32)):08x}"
     _fake_entry_points(monkeypatch, ("no_colon", "x:y"), ("ik:broken", f"{missing}:f"),
                        ("ik:branch", "somewhere.else:factory"))
     with pytest.warns(UserWarning) as record:
