@@ -174,7 +174,7 @@ def _concrete(residual, fn, widths: dict, returns, slot: str):
     return cache[key]
 
 
-def _head(w: Writer, configs: list[TermConfig]) -> list[str]:
+def head(w: Writer, configs: list[TermConfig]) -> list[str]:
     """Imports, the residuals by reference and each configuration's register types; returns the
     header notes (residuals that could not be imported by reference)."""
     w("import warp as wp", "", "from newton_branch.codegen.linearize import jacobian_func, registered, residual_func",
@@ -227,16 +227,23 @@ def _samples(w: Writer, cfg: TermConfig) -> None:
         w(f"{n}.value = v_{n}")
 
 
-def _term(w: Writer, cfg: TermConfig) -> None:
-    """The functions of one term configuration: ``_eval``, a ``_row`` per row, ``_rows`` (analytic) and
-    the body ``linearize_body_{tag}``."""
-    res, tag, widths = cfg.residual, cfg.tag, cfg.width
-    R, W = res.rows, sum(widths[n] for n in res.samples)
+def term_params(cfg: TermConfig) -> tuple[str, list[str]]:
+    """The parameter list of a configuration's ``_eval``/``_row``/``_rows`` functions (perturbations,
+    states, values) and their names in call order."""
+    res = cfg.residual
     params = [f"v_{n}: {_perturbation(cfg, n)}" for n in res.samples]
     params += [f"st_{n}: {_SAMPLE_STATE[cfg.kind[n]]}" for n in res.samples]
     params += [f"{n}: {type_source(res.annotation(n))}" for n in res.values]
-    params = ", ".join(params)
     names = [f"v_{n}" for n in res.samples] + [f"st_{n}" for n in res.samples] + list(res.values)
+    return ", ".join(params), names
+
+
+def eval_functions(w: Writer, cfg: TermConfig) -> None:
+    """The functions of one term configuration: ``_eval_{tag}`` (the residual as a vector), a
+    ``_row{k}_{tag}`` per row (what ``wp.grad`` differentiates) and ``_rows_{tag}`` (analytic rows)."""
+    res, tag, widths = cfg.residual, cfg.tag, cfg.width
+    R, W = res.rows, sum(widths[n] for n in res.samples)
+    params, names = term_params(cfg)
     call = ", ".join(n for n, _ in res.params)
     with w.definition("@wp.func", f"_eval_{tag}({params}) -> _RV_{tag}"):
         _samples(w, cfg)
@@ -254,6 +261,34 @@ def _term(w: Writer, cfg: TermConfig) -> None:
                 w(f"return _J_{tag}(" + ", ".join(f"j[{c}]" for c in range(W)) + ")")
             else:
                 w(f"return _J_{tag}(j)")
+
+
+def jacobian_lines(w: Writer, cfg: TermConfig, values: str) -> None:
+    """``J`` (``R x W``, weighted by ``w``) of a configuration at the arguments ``values``: the
+    ``@jacobian`` rows, or one ``wp.grad`` per row with respect to the perturbations."""
+    res, tag, widths = cfg.residual, cfg.tag, cfg.width
+    if res.analytic is not None:
+        w(f"J = _rows_{tag}({values}) * w")
+        return
+    w(f"J = _J_{tag}()")
+    n_args = len(res.samples) * 2 + len(res.values)
+    for row in range(res.rows):
+        outs = ", ".join(f"a{row}_{j}" for j in range(n_args))
+        w(f"{outs}{',' if n_args == 1 else ''} = wp.grad(_row{row}_{tag})({values})")
+        col = 0
+        for j, n in enumerate(res.samples):
+            if cfg.kind[n] == "dof":
+                w(f"J[{row}, {col}] = a{row}_{j} * w")
+            else:
+                w(*(f"J[{row}, {col + c}] = a{row}_{j}[{c}] * w" for c in range(widths[n])))
+            col += widths[n]
+
+
+def _term(w: Writer, cfg: TermConfig) -> None:
+    """The functions of one term configuration (``eval_functions``) and the body ``linearize_body_{tag}``."""
+    res, tag, widths = cfg.residual, cfg.tag, cfg.width
+    R, W = res.rows, sum(widths[n] for n in res.samples)
+    eval_functions(w, cfg)
     args = ", ".join(f"{a}: {t}" for a, t in cfg.args())
     with w.definition("@wp.func", f"linearize_body_{tag}(i: int, s: int, {args})",
                       f"Term {res.name!r}: instance i, sample s (element s % n_el of frame s // n_el) into its slot."):
@@ -267,21 +302,7 @@ def _term(w: Writer, cfg: TermConfig) -> None:
         w("w = weight[wp.min(i, weight.shape[0] - 1), wp.min(fi, weight.shape[1] - 1), wp.min(e, weight.shape[2] - 1)]")
         values = ", ".join([f"v_{n}" for n in res.samples] + [f"st_{n}" for n in res.samples] + [f"val_{n}" for n in res.values])
         w(f"r = _eval_{tag}({values}) * w")
-        if res.analytic is not None:
-            w(f"J = _rows_{tag}({values}) * w")
-        else:
-            w(f"J = _J_{tag}()")
-            n_args = len(res.samples) * 2 + len(res.values)
-            for row in range(R):
-                outs = ", ".join(f"a{row}_{j}" for j in range(n_args))
-                w(f"{outs}{',' if n_args == 1 else ''} = wp.grad(_row{row}_{tag})({values})")
-                col = 0
-                for j, n in enumerate(res.samples):
-                    if cfg.kind[n] == "dof":
-                        w(f"J[{row}, {col}] = a{row}_{j} * w")
-                    else:
-                        w(*(f"J[{row}, {col + c}] = a{row}_{j}[{c}] * w" for c in range(widths[n])))
-                    col += widths[n]
+        jacobian_lines(w, cfg, values)
         w(f"base = slot0 + s * {W * W + W + R}", "H = wp.transpose(J) @ J", "g = wp.transpose(J) @ r")
         with w.block(f"for a in range({W}):"):
             with w.block(f"for b in range({W}):"):
@@ -328,7 +349,7 @@ def module(configs: list[TermConfig], provenance: Provenance, term_kernels: bool
     if not configs:
         raise ValueError("linearize: a linearize module needs at least one residual term")
     w = Writer()
-    notes = _head(w, configs)
+    notes = head(w, configs)
     unique = list(dict((c.tag, c) for c in configs).values())
     for cfg in unique:
         _term(w, cfg)

@@ -100,3 +100,44 @@ def _position_grad(b: Body, p: wp.vec3, adj_ret: wp.vec3):
 @wp.func_grad(rotation_error)
 def _rotation_error_grad(b: Body, target: wp.quat, offset: wp.quat, adj_ret: wp.vec3):
     wp.adjoint[b.value] += wp.spatial_vector(wp.vec3(0.0), adj_ret)
+
+
+# Samples as differentiable functions of the state (``codegen.evaluate``): a sample built at a detached
+# copy of its state, with the perturbation that takes the copy to the state, has the state's value and,
+# through the residual's rows, the state's derivative. Autodiff through forward kinematics (Newton's
+# autodiff IK) then sees exactly the rows the solver linearizes.
+
+
+@wp.func
+def detached_pose(t: wp.transform) -> wp.transform:
+    """``t``, through which no adjoint flows."""
+    return t
+
+
+@wp.func_grad(detached_pose)
+def _detached_pose_grad(t: wp.transform, adj_ret: wp.transform):
+    wp.adjoint[t] += wp.transform(wp.vec3(0.0), wp.quat(0.0, 0.0, 0.0, 0.0))
+
+
+@wp.func
+def detached_scalar(x: wp.float32) -> wp.float32:
+    """``x``, through which no adjoint flows."""
+    return x
+
+
+@wp.func_grad(detached_scalar)
+def _detached_scalar_grad(x: wp.float32, adj_ret: wp.float32):
+    wp.adjoint[x] += 0.0
+
+
+@wp.func
+def twist_delta(p0: wp.transform, p: wp.transform) -> wp.spatial_vector:
+    """The twist ``(v, w)`` (``Body.value``'s convention) that moves pose ``p0`` to ``p`` to first order.
+
+    ``w = 2 vec(q q0^-1)``, ``v = t - t0 - w x t0``: exactly zero at ``p = p0``, and its derivative
+    there is the map from pose perturbations to twists.
+    """
+    q = wp.transform_get_rotation(p) * wp.quat_inverse(wp.transform_get_rotation(p0))
+    w = wp.vec3(2.0 * q[0], 2.0 * q[1], 2.0 * q[2])
+    t0 = wp.transform_get_translation(p0)
+    return wp.spatial_vector(wp.transform_get_translation(p) - t0 - wp.cross(w, t0), w)
