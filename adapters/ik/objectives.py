@@ -1,5 +1,6 @@
-"""IK objectives: ``IKObjectivePosture`` (for both optimizers), the host-side validation of Newton's
-objectives before any kernel launch, and ``make_objectives`` from target arrays."""
+"""IK objectives: ``IKObjectivePosture`` (a ``BranchObjective``, for both optimizers), Newton's own
+objectives as ``BranchObjective`` (``as_branch_objective``), the host-side validation of every objective
+before any kernel launch, and ``make_objectives`` from target arrays."""
 
 from __future__ import annotations
 
@@ -8,42 +9,15 @@ import warp as wp
 
 import newton_branch as br
 
-from ._newton import (
-    IKJacobianType,
-    IKObjective,
-    IKObjectiveJointLimit,
-    IKObjectivePosition,
-    IKObjectiveRotation,
-    limit_jacobian_fill,
-)
-from .model import SCALAR_JOINTS, dof_coordinates, host
-from .residuals import posture_error
+from ._newton import IKObjectiveJointLimit, IKObjectivePosition, IKObjectiveRotation
+from .model import NO_LIMIT_SPAN, SCALAR_JOINTS, dof_coordinates, host
+from .objective import BranchObjective, Dofs, Links
+from .residuals import limit_newton, posture, reach_newton, rotation_newton
 
 
-@wp.kernel
-def _posture_residuals(
-    joint_q: wp.array2d(dtype=wp.float32),
-    rest: wp.array(dtype=wp.float32),
-    weights: wp.array(dtype=wp.float32),
-    dof_coord: wp.array(dtype=wp.int32),
-    start: int,
-    residuals: wp.array2d(dtype=wp.float32),
-):
-    i, d = wp.tid()
-    w = weights[d]
-    if w != 0.0:
-        c = dof_coord[d]
-        residuals[i, start + d] = w * posture_error(joint_q[i, c], 0.0, rest[c])
-
-
-@wp.kernel
-def _posture_jacobian(weights: wp.array(dtype=wp.float32), start: int, jacobian: wp.array3d(dtype=wp.float32)):
-    i, d = wp.tid()
-    jacobian[i, start + d, d] = weights[d]
-
-
-class IKObjectivePosture(IKObjective):
-    """Posture (rest-pose) regularizer: one residual row per dof, ``w_d (q_c(d) - rest_c(d))``.
+class IKObjectivePosture(BranchObjective):
+    """Posture (rest-pose) regularizer: one residual row per dof, ``w_d (q_c(d) - rest_c(d))``, a
+    ``BranchObjective`` over the weighted dofs (residual ``posture``).
 
     Args:
         rest_pose: Rest joint coordinates [m or rad], shape ``[joint_coord_count]``; change it between
@@ -55,17 +29,20 @@ class IKObjectivePosture(IKObjective):
     Works with ``IKOptimizerLM`` (analytic and autodiff Jacobians) and ``IKOptimizerBranch``.
     """
 
+    residual = posture
+
     def __init__(self, rest_pose, weights):
-        super().__init__()
-        self.rest_pose = np.array(host(rest_pose), dtype=np.float32).reshape(-1)
-        self.weights = np.array(host(weights), dtype=np.float32).reshape(-1)
-        if not np.all(np.isfinite(self.rest_pose)):
-            raise ValueError(f"IKObjectivePosture: rest_pose has non-finite entries at coordinates {np.flatnonzero(~np.isfinite(self.rest_pose)).tolist()}")
-        bad = np.flatnonzero(~np.isfinite(self.weights) | (self.weights < 0))
+        rest = np.array(host(rest_pose), dtype=np.float32).reshape(-1)
+        w = np.array(host(weights), dtype=np.float32).reshape(-1)
+        if not np.all(np.isfinite(rest)):
+            raise ValueError(f"IKObjectivePosture: rest_pose has non-finite entries at coordinates {np.flatnonzero(~np.isfinite(rest)).tolist()}")
+        bad = np.flatnonzero(~np.isfinite(w) | (w < 0))
         if bad.size:
             raise ValueError(f"IKObjectivePosture: posture_weights must be finite and >= 0; dofs {bad.tolist()} are not")
-        self.n_dofs = len(self.weights)
-        self.e_array = None
+        dofs = np.flatnonzero(w != 0).astype(np.int32)
+        self.rest_pose, self.weights, self.n_dofs = rest, w, len(w)
+        self._rest = None  # the weighted dofs' rest coordinates, (E,) on the model's device (bind)
+        super().__init__(d=Dofs(dofs.tolist()), rest=np.zeros(len(dofs), np.float32), weight=w[dofs], rows=dofs, dim=len(w))
 
     def set_rest_pose(self, rest_pose) -> None:
         """New rest coordinates (``[joint_coord_count]``, finite), used from the next solve on."""
@@ -75,14 +52,8 @@ class IKObjectivePosture(IKObjective):
         if not np.all(np.isfinite(rest)):
             raise ValueError(f"IKObjectivePosture.set_rest_pose: non-finite entries at coordinates {np.flatnonzero(~np.isfinite(rest)).tolist()}")
         self.rest_pose = rest
-        if getattr(self, "_rest", None) is not None:
-            self._rest.assign(rest)
-
-    def residual_dim(self) -> int:
-        return self.n_dofs
-
-    def supports_analytic(self) -> bool:
-        return True
+        if self._rest is not None:
+            self._rest.assign(rest[self._coords])
 
     def validate(self, model) -> None:
         """Raise ``ValueError`` (naming the joint) for wrong sizes or a weight on a multi-coordinate joint."""
@@ -99,30 +70,53 @@ class IKObjectivePosture(IKObjective):
                     f"one-coordinate joints (revolute, prismatic, d6) only, set its dofs {list(range(s, s + w))} to 0"
                 )
 
-    def init_buffers(self, model, jacobian_mode) -> None:
-        self._require_batch_layout()
+    def bind(self, model):
+        """``BranchObjective.bind`` with the rest coordinates of the weighted dofs by reference."""
         self.validate(model)
-        self._rest = wp.array(self.rest_pose, dtype=wp.float32, device=self.device)
-        self._weights = wp.array(self.weights, dtype=wp.float32, device=self.device)
-        self._dof_coord = wp.array(dof_coordinates(model), dtype=wp.int32, device=self.device)
-        if jacobian_mode == IKJacobianType.AUTODIFF:
-            e = np.zeros((self.n_batch, self.total_residuals), dtype=np.float32)
-            e[:, self.residual_offset : self.residual_offset + self.n_dofs] = 1.0
-            self.e_array = wp.array(e.flatten(), dtype=wp.float32, device=self.device)
+        dofs = np.asarray(self.bindings["d"], np.int64)
+        coords = dof_coordinates(model)[dofs]
+        if self._rest is None or self._rest.device != wp.get_device(model.device) or not np.array_equal(coords, self._coords):
+            self._coords = coords
+            self._rest = wp.array(self.rest_pose[coords] if len(coords) else np.zeros(0, np.float32), dtype=wp.float32, device=model.device)
+        self.bindings["rest"] = self._rest
+        return super().bind(model)
 
-    def compute_residuals(self, body_q, joint_q, model, residuals, start_idx, problem_idx) -> None:
-        wp.launch(_posture_residuals, dim=(joint_q.shape[0], self.n_dofs), device=self.device,
-                  inputs=[joint_q, self._rest, self._weights, self._dof_coord, start_idx], outputs=[residuals])
 
-    def compute_jacobian_analytic(self, body_q, joint_q, model, jacobian, joint_S_s, start_idx) -> None:
-        wp.launch(_posture_jacobian, dim=(joint_q.shape[0], self.n_dofs), device=self.device,
-                  inputs=[self._weights, start_idx], outputs=[jacobian])
+class _JointLimit(BranchObjective):
+    """Newton's ``IKObjectiveJointLimit`` as a ``BranchObjective``: its limited dofs (span at most
+    ``NO_LIMIT_SPAN``) with Newton's rows (``limit_newton``), each at its dof's row; like Newton, it
+    reads the coordinate ``q_start + k`` for the ``k``-th dof of any joint."""
 
-    def compute_jacobian_autodiff(self, tape, model, jacobian, start_idx, dq_dof) -> None:
-        self._require_batch_layout()
-        tape.backward(grads={tape.outputs[0]: self.e_array})
-        wp.launch(limit_jacobian_fill, dim=(self.n_batch, self.n_dofs), device=self.device,
-                  inputs=[tape.gradients[dq_dof], self.n_dofs, start_idx], outputs=[jacobian])
+    residual = limit_newton
+    any_joint_dofs = True
+
+
+def as_branch_objective(objective, model) -> BranchObjective:
+    """``objective`` as a ``BranchObjective``: itself, or Newton's position, rotation and joint-limit
+    objectives translated (same residual rows, weights and targets, read by reference).
+
+    Raises:
+        TypeError: For an objective type without a residual (naming it and the extension path).
+    """
+    if isinstance(objective, BranchObjective):
+        return objective
+    if isinstance(objective, IKObjectivePosition):
+        return BranchObjective(reach_newton, b=Links(int(objective.link_index)), target=objective.target_positions,
+                               offset=tuple(objective.link_offset), weight=float(objective.weight))
+    if isinstance(objective, IKObjectiveRotation):
+        return BranchObjective(rotation_newton, b=Links(int(objective.link_index)), target=objective.target_rotations,
+                               offset=tuple(objective.link_offset_rotation), weight=float(objective.weight))
+    if isinstance(objective, IKObjectiveJointLimit):
+        lo, hi = host(objective.joint_limit_lower), host(objective.joint_limit_upper)
+        coord = dof_coordinates(model)
+        dofs = [d for d in range(model.joint_dof_count) if coord[d] >= 0 and hi[d] - lo[d] <= NO_LIMIT_SPAN]
+        return _JointLimit(d=Dofs(dofs), lo=lo[dofs].astype(np.float32), hi=hi[dofs].astype(np.float32),
+                           weight=float(objective.weight), rows=dofs, dim=objective.n_dofs)
+    raise TypeError(
+        f"{type(objective).__name__} has no residual term: IKOptimizerBranch states IKObjectivePosition, IKObjectiveRotation and "
+        f"IKObjectiveJointLimit, and any BranchObjective (newton_branch.adapters.ik.BranchObjective: an objective stated as a "
+        f"@br.residual)"
+    )
 
 
 def _objective_label(k: int, obj) -> str:
@@ -156,13 +150,15 @@ def validate_objectives(model, objectives) -> None:
         elif isinstance(obj, IKObjectiveJointLimit):
             if obj.n_dofs != model.joint_dof_count:
                 raise ValueError(f"{what}: limits for {obj.n_dofs} dofs; the model has {model.joint_dof_count}")
-        elif isinstance(obj, IKObjectivePosture):
-            obj.validate(model)
+        elif isinstance(obj, BranchObjective):
+            for name, v in obj.bind(model).values.items():
+                if v.ref is not None and not np.all(np.isfinite(v.ref.numpy())):
+                    raise ValueError(f"{what}: parameter {name!r} has non-finite values")
         else:
-            raise TypeError(
-                f"{what}: IKOptimizerBranch states IKObjectivePosition, IKObjectiveRotation, IKObjectiveJointLimit and "
-                f"IKObjectivePosture as residual terms; {type(obj).__name__} has no term"
-            )
+            try:
+                as_branch_objective(obj, model)
+            except TypeError as exc:
+                raise TypeError(f"{what}: {exc}") from None
 
 
 def make_objectives(model, links, positions, rotations=None, *, offsets=None, rotation_offsets=None, position_weight: float = 1.0,

@@ -49,9 +49,6 @@ from newton_branch import schedule as schedule_kinds
 from ._newton import (
     SPECIALIZED_KERNELS,
     IKJacobianType,
-    IKObjectiveJointLimit,
-    IKObjectivePosition,
-    IKObjectiveRotation,
     IKOptimizerLM,
     JointType,
     enum_of,
@@ -59,15 +56,13 @@ from ._newton import (
     jcalc_motion_subspace,
     write_free_distance_motion_subspace,
 )
-from .model import NO_LIMIT_SPAN, check_joint_dof_mask, dof_coordinates, held_dofs, reduced_articulation, resolve_locked_joints
-from .objectives import IKObjectivePosture, validate_objectives
-from .residuals import limit_newton, limit_violation, position_error, posture, posture_error, reach_newton, rotation_newton
+from .model import check_joint_dof_mask, dof_coordinates, held_dofs, reduced_articulation, resolve_locked_joints
+from .objective import ResidualLaunch, Value, group_terms, warp_dtype
+from .objectives import as_branch_objective, validate_objectives
 
 ORDERS = ("tree", "dense")
 SCHEDULES = schedule_kinds.KINDS
 SPECIALIZED_SCHEDULES = schedule_kinds.SPECIALIZED_KINDS
-Body = br.Body  # names the kernels below use
-rotation_error = br.rotation_error
 
 
 JACOBIAN_MODES = tuple(m.value for m in IKJacobianType)  # "autodiff", "analytic", "mixed"
@@ -99,73 +94,6 @@ def default_configuration(n_dofs: int, n_batch: int, device=None) -> tuple[str, 
     if n_dofs <= SPECIALIZE_MAX_DOFS or wp.get_device(device).is_cuda:
         return "tree", "serial", True
     return "tree", "instance_blocks", True
-
-
-@wp.struct
-class _Items:
-    """Residual items of Newton's residual vector, one per position/rotation objective and per
-    limited or posture-weighted dof (``kind`` 0, 1, 2, 3), and a zero item (4) on every row no other
-    item writes, so that one launch writes the whole residual vector."""
-
-    kind: wp.array(dtype=wp.int32)
-    row: wp.array(dtype=wp.int32)  # first row in Newton's residual vector
-    body: wp.array(dtype=wp.int32)  # position, rotation
-    dof: wp.array(dtype=wp.int32)  # limit, posture: Newton dof
-    coord: wp.array(dtype=wp.int32)  # ... and the coordinate it reads
-    weight: wp.array(dtype=wp.float32)
-    point: wp.array(dtype=wp.vec3)  # position: body-frame point [m]
-    frame: wp.array(dtype=wp.quat)  # rotation: body-frame offset rotation
-    a: wp.array(dtype=wp.float32)  # limit: lower bound; posture: rest coordinate
-    b: wp.array(dtype=wp.float32)  # limit: upper bound
-    target: wp.array(dtype=wp.int32)  # position, rotation: flat target index of row 0
-    stride: wp.array(dtype=wp.int32)  # ... its increment per row
-
-
-@wp.func
-def _item_residual(
-    items: _Items,
-    k: int,
-    i: int,
-    body_q: wp.array2d(dtype=wp.transform),
-    joint_q: wp.array2d(dtype=wp.float32),
-    tgt_pos: wp.array(dtype=wp.vec3),
-    tgt_rot: wp.array(dtype=wp.quat),
-) -> wp.vec3:
-    """Weighted residual of item ``k`` of row ``i`` (rows 1 and 2 zero for limit, posture and zero items)."""
-    kind = items.kind[k]
-    w = items.weight[k]
-    if kind == 4:
-        return wp.vec3(0.0, 0.0, 0.0)
-    if kind >= 2:
-        q = joint_q[i, items.coord[k]]
-        if kind == 2:
-            return wp.vec3(w * limit_violation(q, 0.0, items.a[k], items.b[k]), 0.0, 0.0)
-        return wp.vec3(w * posture_error(q, 0.0, items.a[k]), 0.0, 0.0)
-    s = Body()
-    s.pose = body_q[i, items.body[k]]
-    t = items.target[k] + i * items.stride[k]
-    if kind == 0:
-        return w * position_error(s, tgt_pos[t], items.point[k])
-    return w * rotation_error(s, tgt_rot[t], items.frame[k])
-
-
-@wp.kernel
-def _residuals_kernel(
-    items: _Items,
-    body_q: wp.array2d(dtype=wp.transform),
-    joint_q: wp.array2d(dtype=wp.float32),
-    tgt_pos: wp.array(dtype=wp.vec3),
-    tgt_rot: wp.array(dtype=wp.quat),
-    residuals: wp.array2d(dtype=wp.float32),
-):
-    """Newton's residual vector ``(rows, n_residuals)``: one thread per (row, item)."""
-    i, k = wp.tid()
-    r = _item_residual(items, k, i, body_q, joint_q, tgt_pos, tgt_rot)
-    o = items.row[k]
-    residuals[i, o] = r[0]
-    if items.kind[k] < 2:
-        residuals[i, o + 1] = r[1]
-        residuals[i, o + 2] = r[2]
 
 
 @wp.kernel
@@ -224,29 +152,16 @@ def _refresh_kinematics(
 
 
 @wp.kernel
-def _gather_rest(rest_pose: wp.array(dtype=wp.float32), coord: wp.array(dtype=wp.int32), item: wp.array(dtype=wp.int32),
-                 term: wp.array(dtype=wp.int32), item_a: wp.array(dtype=wp.float32), term_rest: wp.array(dtype=wp.float32)):
-    """A posture objective's rest coordinates into its residual items and its term (``term`` -1: locked dof)."""
-    j = wp.tid()
-    r = rest_pose[coord[j]]
-    item_a[item[j]] = r
-    if term[j] >= 0:
-        term_rest[term[j]] = r
-
-
-@wp.kernel
-def _gather_positions(src: wp.array(dtype=wp.vec3), problem: wp.array(dtype=wp.int32), first: int, stride: int,
-                      out: wp.array(dtype=wp.vec3)):
-    i = wp.tid()
-    out[first + i * stride] = src[problem[i]]
-
-
-@wp.kernel
-def _gather_rotations(src: wp.array(dtype=wp.vec4), problem: wp.array(dtype=wp.int32), first: int, stride: int,
-                      out: wp.array(dtype=wp.quat)):
-    i = wp.tid()
-    v = src[problem[i]]
-    out[first + i * stride] = wp.quat(v[0], v[1], v[2], v[3])
+def _gather_words(src: wp.array2d(dtype=wp.float32), problem: wp.array(dtype=wp.int32), items: wp.array(dtype=wp.int32), words: int,
+                  first: int, dst: wp.array2d(dtype=wp.float32)):
+    """Per row ``i``: the values of items ``items`` of problem ``problem[i]`` (``src`` ``(P|1, (E|1) * words)``,
+    clamped, so one row or item is shared) into columns ``first ..`` of ``dst`` ``(B, E_term * words)``."""
+    i, j = wp.tid()
+    k = j // words
+    c = j - k * words
+    row = wp.min(problem[i], src.shape[0] - 1)
+    col = wp.min(items[k], src.shape[1] // words - 1) * words + c
+    dst[i, first * words + j] = src[row, col]
 
 
 FINISH_LANES = 32  # threads per row of _finish_step_tiled (one warp)
@@ -501,97 +416,58 @@ class IKOptimizerBranch(IKOptimizerLM):
         u = br.tangents(robot, instances=B, q=self._q_red)
         x = br.twists(u, pose=self.body_q, S=self._S_red)
         prob = br.Problem()
-        items = {k: [] for k in ("kind", "row", "body", "dof", "coord", "weight", "point", "frame", "a", "b", "target", "stride")}
-
-        def item(kind, row, weight, body=0, dof=0, point=(0.0, 0.0, 0.0), frame=(0.0, 0.0, 0.0, 1.0), a=0.0, b=0.0, target=0, stride=0):
-            for name, v in (("kind", kind), ("row", row), ("weight", weight), ("body", body), ("dof", dof), ("coord", dof_coord[dof]),
-                            ("point", point), ("frame", frame), ("a", a), ("b", b), ("target", target), ("stride", stride)):
-                items[name].append(v)
-
-        # Position and rotation objectives: one term per group of objectives on distinct links; each
-        # group's targets are a contiguous (B, E) block of one flat array, gathered per step.
-        self._gathers = []
-        self._rest_gathers = []  # posture objectives: (objective, coordinate, item, term index per weighted dof, term rest)
-        flat = {}
-        for kind, cls in ((0, IKObjectivePosition), (1, IKObjectiveRotation)):
-            objs = [(k, o) for k, o in enumerate(self.objectives) if isinstance(o, cls)]
-            groups = []
-            for k, o in objs:
-                g = next((g for g in groups if all(p.link_index != o.link_index for _, p in g)), None)
-                if g is None:
-                    groups.append(g := [])
-                g.append((k, o))
-            dtype = wp.vec3 if kind == 0 else wp.quat
-            store = wp.zeros(max(B * len(objs), 1), dtype=dtype, device=dev)
-            flat[kind] = store
-            base = 0
-            for gi, g in enumerate(groups):
-                E = len(g)
-                block = store[base : base + B * E].reshape((B, E))
-                links = [int(o.link_index) for _, o in g]
-                weights = np.array([o.weight for _, o in g], np.float32)
-                for col, (k, o) in enumerate(g):
-                    first = base + col
-                    if kind == 0:
-                        item(0, self.residual_offsets[k], o.weight, body=int(o.link_index), point=tuple(o.link_offset), target=first, stride=E)
-                        self._gathers.append((_gather_positions, o.target_positions, first, E))
-                    else:
-                        item(1, self.residual_offsets[k], o.weight, body=int(o.link_index), frame=tuple(o.link_offset_rotation), target=first, stride=E)
-                        self._gathers.append((_gather_rotations, o.target_rotations, first, E))
-                if kind == 0:
-                    offsets = np.array([tuple(o.link_offset) for _, o in g], np.float32)
-                    prob.add(reach_newton, b=x[links], target=block, offset=offsets, weight=weights, name=f"position{gi}")
-                else:
-                    offsets = np.array([tuple(o.link_offset_rotation) for _, o in g], np.float32)
-                    prob.add(rotation_newton, b=x[links], target=block, offset=offsets, weight=weights, name=f"rotation{gi}")
-                base += B * E
-        self._tgt_pos, self._tgt_rot = flat[0], flat[1]
-
-        # Joint limits and posture: one term each over the solved dofs they weigh.
-        for k, o in enumerate(self.objectives):
-            if isinstance(o, IKObjectiveJointLimit):
-                lo, hi = o.joint_limit_lower.numpy(), o.joint_limit_upper.numpy()
-                dofs = [d for d in range(full.n_dofs) if dof_coord[d] >= 0 and hi[d] - lo[d] <= NO_LIMIT_SPAN]
-                for d in dofs:
-                    item(2, self.residual_offsets[k] + d, o.weight, dof=d, a=lo[d], b=hi[d])
-                solved = [d for d in dofs if full_to_red[d] >= 0]
-                if solved:
-                    prob.add(limit_newton, d=u.dofs[[int(full_to_red[d]) for d in solved]], lo=lo[solved].astype(np.float32),
-                             hi=hi[solved].astype(np.float32), weight=float(o.weight), name=f"limit{k}")
-            elif isinstance(o, IKObjectivePosture):
-                dofs = [d for d in range(full.n_dofs) if o.weights[d] != 0]
-                item_of = {}
-                for d in dofs:
-                    item_of[d] = len(items["kind"])
-                    item(3, self.residual_offsets[k] + d, o.weights[d], dof=d, a=o.rest_pose[dof_coord[d]])
-                solved = [d for d in dofs if full_to_red[d] >= 0]
-                rest = wp.array(o.rest_pose[dof_coord[solved]] if solved else np.zeros(1, np.float32), dtype=wp.float32, device=dev)
-                if solved:  # the rest pose by reference: gathered from the objective at every solve
-                    prob.add(posture, d=u.dofs[[int(full_to_red[d]) for d in solved]], rest=rest,
-                             weight=o.weights[solved], name=f"posture{k}")
-                if dofs:
-                    term_of = {d: j for j, d in enumerate(solved)}
-                    self._rest_gathers.append((o, *(wp.array(np.asarray(v, np.int32), dtype=wp.int32, device=dev) for v in (
-                        [dof_coord[d] for d in dofs], [item_of[d] for d in dofs], [term_of.get(d, -1) for d in dofs])), rest))
+        # Every objective as a BranchObjective, its items grouped into terms (one per residual where the
+        # samples are distinct, as position objectives on distinct links); values read by reference are
+        # gathered per row into one (B, E) buffer per term and value at every solve.
+        bound = [(as_branch_objective(o, self.model).bind(self.model), self.residual_offsets[k]) for k, o in enumerate(self.objectives)]
+        terms = group_terms(bound, full_to_red >= 0)
+        problem_rows = self.problem_idx.numpy()
+        self._gathers, buffers = [], {}
+        for ti, t in enumerate(terms):
+            bindings = {}
+            for n in t.residual.samples if t.solved else ():
+                el = t.elements(n)
+                bindings[n] = x[el.tolist()] if dict(t.kinds)[n] == "twist" else u.dofs[full_to_red[el].tolist()]
+            for n in t.residual.values:
+                const = t.constant(n)
+                bindings[n] = const if const is not None else self._value_buffer(t, n, problem_rows)
+                if const is None:
+                    buffers[(ti, n)] = bindings[n]
+            if t.solved:
+                prob.add(t.residual, weight=t.weights(), name=f"{t.parts[0][0].label}#{ti}", **bindings)
         prob.add(br.damping(u, weight=br.per_instance(self.lambda_values)), name="damping")
-        # a zero item on every row no objective item writes (unlimited or unweighted dofs), so that the
-        # residual kernel writes Newton's whole vector and needs no zero fill
-        written = {r + j for kind, r in zip(items["kind"], items["row"]) for j in range(3 if kind < 2 else 1)}
-        for r in range(self.n_residuals):
-            if r not in written:
-                item(4, r, 0.0)
-
-        self._items = _Items()
-        for name, dtype in (("kind", wp.int32), ("row", wp.int32), ("body", wp.int32), ("dof", wp.int32), ("coord", wp.int32),
-                            ("weight", wp.float32), ("point", wp.vec3), ("frame", wp.quat), ("a", wp.float32), ("b", wp.float32),
-                            ("target", wp.int32), ("stride", wp.int32)):
-            vals = items[name] or [{"point": (0.0, 0.0, 0.0), "frame": (0.0, 0.0, 0.0, 1.0)}.get(name, 0)]
-            setattr(self._items, name, wp.array(np.asarray(vals, dtype=np.int32 if dtype is wp.int32 else np.float32), dtype=dtype, device=dev))
-        self._n_items = len(items["kind"])
+        self._residual_launch = ResidualLaunch(self.model, terms, dev, values=buffers) if terms else None
+        covered = {int(r) + a for t in terms for r in t.rows() for a in range(t.residual.rows)}
+        self._zero_residuals = len(covered) < self.n_residuals  # rows no item writes (unlimited, unweighted dofs)
+        self.terms = terms
         self.problem, self.u, self.x = prob, u, x
         self.plan = br.plan(prob, getattr(br.order, self.order)(u))
         sched = getattr(br.Schedule, self.schedule_kind)(self.plan, **schedule_options)
         self.solver = br.compile(self.plan, sched, device=dev, specialize=self.specialize)
+
+    def _value_buffer(self, term, name: str, problem_rows: np.ndarray) -> wp.array:
+        """A term's value as a per-row buffer ``(B, E)``: constants written now, arrays read by reference
+        gathered at every solve (``_gather_objective_values``)."""
+        dtype = warp_dtype(term.residual.annotation(name))
+        parts, first = [], 0
+        host_rows = None
+        for items, ix, _ in term.parts:
+            v = items.values[name]
+            if v.const is not None:
+                host_rows = host_rows if host_rows is not None else np.zeros((self.n_batch, term.E) + v.const.shape[2:], np.float32)
+                host_rows[:, first : first + len(ix)] = v.const[np.minimum(problem_rows, v.const.shape[0] - 1)][:, np.minimum(ix, v.const.shape[1] - 1)]
+            else:
+                parts.append((v, ix, first))
+            first += len(ix)
+        words = Value(term.residual.annotation(name)).words
+        if host_rows is None:
+            buf = wp.zeros((self.n_batch, term.E), dtype=dtype, device=self.device)
+        else:
+            buf = wp.array(host_rows.astype(np.float32), dtype=dtype, device=self.device)
+        dst = wp.array(ptr=buf.ptr, dtype=wp.float32, shape=(self.n_batch, term.E * words), device=self.device, copy=False)
+        for v, ix, first in parts:
+            self._gathers.append((v.words_view(), wp.array(ix, dtype=wp.int32, device=self.device), words, first, dst, buf, v.source))
+        return buf
 
     # -- overrides ---------------------------------------------------------------------------------
     def step(self, joint_q_in, joint_q_out, iterations: int = 10, step_size: float = 1.0) -> None:
@@ -611,16 +487,16 @@ class IKOptimizerBranch(IKOptimizerLM):
         super()._step(joint_q, step_size=step_size, iteration=iteration)
 
     def _residuals_analytic(self, ctx) -> None:
-        """Newton's FK, then every residual of Newton's vector in one launch from the terms' definitions.
-        The proposed step's poses go to their own buffer, so the current poses stay valid for rows that
-        reject it (``_jacobian_at``)."""
+        """Newton's FK, then every residual of Newton's vector in one launch from the objectives'
+        residuals (``ResidualLaunch``). The proposed step's poses go to their own buffer, so the current
+        poses stay valid for rows that reject it (``_jacobian_at``)."""
         proposed = ctx.residuals.ptr == self.residuals_proposed.ptr
         body_q = self._body_q_proposed if proposed else self.body_q
         self._fk_two_pass(self.model, ctx.joint_q, body_q, ctx.fk_X_local, ctx.joint_q.shape[0])
-        if self._n_items:  # the items cover every row
-            wp.launch(_residuals_kernel, dim=(ctx.joint_q.shape[0], self._n_items), device=self.device,
-                      inputs=[self._items, body_q, ctx.joint_q, self._tgt_pos, self._tgt_rot],
-                      outputs=[ctx.residuals])
+        if self._zero_residuals:
+            ctx.residuals.zero_()
+        if self._residual_launch is not None:
+            self._residual_launch.evaluate(body_q, ctx.joint_q, ctx.residuals, self.problem_idx_identity)
 
     def _residuals_autodiff(self, ctx) -> None:
         """What ``IKOptimizerLM`` calls in autodiff and mixed mode: the same evaluation, no tape
@@ -656,11 +532,8 @@ class IKOptimizerBranch(IKOptimizerLM):
             wp.launch(_finish_step, dim=self.n_batch, **args)
 
     def _gather_objective_values(self) -> None:
-        """The objectives' current targets per row, and posture rest poses, into the arrays the residual
-        kernel and the solver's terms read."""
-        for kernel, src, first, stride in self._gathers:
-            wp.launch(kernel, dim=self.n_batch, device=self.device, inputs=[src, self.problem_idx, first, stride],
-                      outputs=[self._tgt_pos if kernel is _gather_positions else self._tgt_rot])
-        for o, coord, item_index, term_index, rest in self._rest_gathers:
-            wp.launch(_gather_rest, dim=coord.shape[0], device=self.device, inputs=[o._rest, coord, item_index, term_index],
-                      outputs=[self._items.a, rest])
+        """The objectives' current values read by reference (targets, rest poses) into the per-row
+        buffers the residual evaluation and the solver's terms read."""
+        for src, items, words, first, dst, _, _ in self._gathers:
+            wp.launch(_gather_words, dim=(self.n_batch, items.shape[0] * words), device=self.device,
+                      inputs=[src, self.problem_idx, items, words, first], outputs=[dst])
