@@ -13,13 +13,18 @@ n_problems=1, objectives=[...], lambda_initial=0.1, jacobian_mode=ik.IKJacobianT
 * ``optimizer``: ``IKOptimizerBranch``, ``default_configuration``, ``NoDenseJacobianError``;
 * ``solver``: ``IKSolverBranch``, ``IKSolverNative`` (the registry's ``"branch"`` and ``"native"``),
   ``solve`` from target arrays;
-* ``objectives``: ``IKObjectivePosture``, ``validate_objectives``, ``make_objectives``;
+* ``objective``: ``BranchObjective`` (an objective stated as a ``@br.residual``: the one path every
+  objective takes, user-defined ones included), ``Links``, ``Dofs``;
+* ``objectives``: ``IKObjectivePosture``, Newton's objectives as ``BranchObjective``s
+  (``as_branch_objective``), ``validate_objectives``, ``make_objectives``;
+* ``collision``: ``IKObjectiveSelfCollision``, ``IKObjectiveWorldCollision`` over link spheres;
 * ``residuals``: Newton's objectives as ``@br.residual`` terms;
 * ``metrics``: ``ik_metrics``, ``best_costs``, ``matched_accuracy``, ``compare_problems``, ``forward_kinematics``;
 * ``model``: dof coordinates, locked joints, ``joint_dof_mask`` checks, the reduced articulation;
 * ``_newton``: every Newton name the adapter relies on, private ones included, imported in one place.
 """
 
+from .collision import IKObjectiveSelfCollision, IKObjectiveWorldCollision, link_clearance, link_spheres, obstacle_clearance  # noqa: F401
 from .metrics import (  # noqa: F401
     COST_ALLOWANCE,
     GATE_ABSOLUTE,
@@ -43,7 +48,8 @@ from .model import (  # noqa: F401
     reduced_articulation,
     resolve_locked_joints,
 )
-from .objectives import IKObjectivePosture, make_objectives, validate_objectives  # noqa: F401
+from .objective import BranchObjective, Dofs, Links  # noqa: F401
+from .objectives import IKObjectivePosture, as_branch_objective, make_objectives, validate_objectives  # noqa: F401
 from .optimizer import (  # noqa: F401
     JACOBIAN_MODES,
     NO_DENSE_JACOBIAN,

@@ -348,7 +348,7 @@ class IKResult:
 
 def solve(model, links, positions, rotations=None, *, solver: str = "branch", joint_q=None, iterations: int = 24,
           offsets=None, rotation_offsets=None, position_weight: float = 1.0, rotation_weight: float = 1.0,
-          limit_weight: float | None = 10.0, posture_weights=None, rest_pose=None, **kwargs) -> IKResult:
+          limit_weight: float | None = 10.0, posture_weights=None, rest_pose=None, extra_objectives=(), **kwargs) -> IKResult:
     """IK of ``n`` problems from target arrays, by the paper's protocol unless told otherwise: the
     objectives of ``make_objectives`` (targets, limits, optional posture), the solver picked by name from
     ``newton_branch.registry`` (``"branch"``, ``"native"``, ...) and built with ``IKSolver``'s vocabulary,
@@ -358,6 +358,8 @@ def solve(model, links, positions, rotations=None, *, solver: str = "branch", jo
         joint_q: Input pose per problem ``(n, n_coords)`` or ``(n_coords,)`` (default ``model.joint_q``).
         iterations: LM iterations per seed (``step``'s).
         posture_weights, rest_pose: An ``IKObjectivePosture`` (see ``make_objectives``).
+        extra_objectives: More objectives after those (``BranchObjective``s: user-defined, collision),
+            with per-problem values sized ``n``.
         **kwargs: ``IKSolver`` keywords and solver-specific ones, passed to the factory; defaults
             ``n_seeds=17``, ``sampler="protocol"``, ``jacobian_mode="analytic"``.
     """
@@ -365,7 +367,7 @@ def solve(model, links, positions, rotations=None, *, solver: str = "branch", jo
 
     objectives = make_objectives(model, links, positions, rotations, offsets=offsets, rotation_offsets=rotation_offsets,
                                  position_weight=position_weight, rotation_weight=rotation_weight, limit_weight=limit_weight,
-                                 posture_weights=posture_weights, rest_pose=rest_pose)
+                                 posture_weights=posture_weights, rest_pose=rest_pose) + list(extra_objectives)
     n = np.asarray(positions).shape[0]
     q0 = model.joint_q.numpy() if joint_q is None else np.asarray(joint_q, np.float32)
     q0 = np.ascontiguousarray(np.broadcast_to(q0, (n, model.joint_coord_count)), dtype=np.float32)
