@@ -225,15 +225,17 @@ def warp_row(cell: dict, solver: str, config: str | None, args, device, want_sta
         plan_sched, _, special = config.partition("+")
         opts["order"], opts["schedule"] = plan_sched.split("/")
         row["plan"], row["schedule"], row["specialize"] = opts["order"], opts["schedule"], special == "specialize"
-    objectives = ik.make_objectives(model, cell["links"], cell["positions"], cell["rotations"])
+    objectives = ik.make_objectives(model, cell["links"], cell["positions"], cell["rotations"]) + extra_objectives(model, args)
     before = _cache_entries()
     wp.synchronize_device(device)
     t0 = time.perf_counter()
     if solver == "branch":
         opts["specialize"] = row["specialize"]
     # IKSolver's vocabulary, the same call for every solver: the protocol sampler, STARTS seeds; ITERATIONS to step
+    jacobian_mode = getattr(args, "native_jacobian", "analytic") if solver == "native" else "analytic"
+    row["jacobian_mode"] = jacobian_mode
     ms = registry.get("ik", solver)(model, B, objectives, n_seeds=STARTS, sampler=ik.PROTOCOL, rng_seed=args.seed,
-                                    jacobian_mode="analytic", **opts)
+                                    jacobian_mode=jacobian_mode, **opts)
     rep = None
     if solver == "branch":
         rep = ms._impl.solver.report()
@@ -269,8 +271,27 @@ def warp_row(cell: dict, solver: str, config: str | None, args, device, want_sta
         ms._sample(q_in)
         starts = ms.joint_q_expanded.numpy().copy().reshape(B, STARTS, -1)
     metrics = ik.ik_metrics(model, joint_q, cell["links"], cell["positions"], cell["rotations"])
+    clearance = [o for o in objectives if hasattr(o, "clearances")]
+    if clearance:  # collision objectives: the smallest clearance of the solved poses [m], and how many items end below margin - 1 mm
+        body_q = ik.forward_kinematics(model, joint_q)
+        d = [o.clearances(body_q) for o in clearance]
+        row["clearance_min_m"] = float(min(x.min() for x in d))
+        row["clearance_violations"] = int(sum(int((x < o.margin - 1e-3).sum()) for x, o in zip(d, clearance)))
     del ms, q_in, q_out, objectives
     return row, metrics, costs, starts
+
+
+def extra_objectives(model, args) -> list:
+    """``--collision``: the self- and world-collision objectives of ``examples/g1_obstacle.py`` (G1 robots)."""
+    if not getattr(args, "collision", False):
+        return []
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("g1_obstacle", ROOT / "examples" / "g1_obstacle.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    _, selfc, world = example.collision_objectives(model)
+    return [selfc, world]
 
 
 # -- pytorch_kinematics rows -----------------------------------------------------------------------
@@ -452,6 +473,9 @@ def run(args) -> dict:
             "seed": args.seed, "warm": args.warm, "timed": args.timed, "cuda_graph": is_cuda,
             "timing": "CUDA graph of the whole multi-start solve after one eager call; median of timed replays with sync"
             if is_cuda else "eager calls with synchronization (CPU: no CUDA graph)",
+            "objectives": "position and rotation per end-effector, joint limits" + (", self and world collision (examples/g1_obstacle.py)"
+                                                                                     if args.collision else ""),
+            "native_jacobian": args.native_jacobian,
             "gate": "adapters.ik.matched_accuracy against native of the cell (cost within 0.2%, or every metric within 0.2% + 1 mm / 1e-3 rad / 1e-5)",
         },
         "specialize_supported": "specialize" in __import__("inspect").signature(br.compile).parameters,
@@ -701,6 +725,10 @@ def main(argv=None) -> int:
     parser.add_argument("--with-pk", action="store_true", help="add pytorch_kinematics rows where it imports and applies")
     parser.add_argument("--pk-regularization", type=float, default=PK_REGULARIZATION, help="pytorch_kinematics' regularlization of J J^T")
     parser.add_argument("--device", default=None)
+    parser.add_argument("--collision", action="store_true",
+                        help="add examples/g1_obstacle.py's self- and world-collision objectives to every solver (G1 robots)")
+    parser.add_argument("--native-jacobian", default="analytic", choices=("analytic", "autodiff", "mixed"),
+                        help="native IKOptimizerLM's jacobian_mode (branch rows are exact in every mode)")
     parser.add_argument("--warm", type=int, default=3)
     parser.add_argument("--timed", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0, help="targets and the start sampler")

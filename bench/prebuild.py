@@ -60,9 +60,10 @@ def recorded_launches(found: dict):
         wpc.Module.load = real_load
 
 
-def modules_of_rows(robots, configs, batch: int) -> dict:
+def modules_of_rows(robots, configs, batch: int, args=None) -> dict:
     """Every module (with its block size) that native and each branch configuration launch in a
-    multi-start solve of ``batch`` problems on each robot."""
+    multi-start solve of ``batch`` problems on each robot (``args``: ``bench/ik.py``'s ``--collision`` and
+    ``--native-jacobian``)."""
     import warp as wp
 
     from newton_branch import assets, registry
@@ -87,9 +88,10 @@ def modules_of_rows(robots, configs, batch: int) -> dict:
                 opts["specialize"] = special == "specialize"
             before = len(found)
             with recorded_launches(found):
-                objectives = ik.make_objectives(model, bodies, pos, rot)
+                objectives = ik.make_objectives(model, bodies, pos, rot) + bench_ik.extra_objectives(model, args)
+                mode = getattr(args, "native_jacobian", "analytic") if solver == "native" else "analytic"
                 ms = registry.get("ik", solver)(model, batch, objectives, n_seeds=bench_ik.STARTS, sampler=ik.PROTOCOL,
-                                                jacobian_mode="analytic", **opts)
+                                                jacobian_mode=mode, **opts)
                 q = wp.array(q_nom, dtype=wp.float32, device="cpu")
                 ms.step(q, wp.zeros_like(q), iterations=bench_ik.ITERATIONS)
             if solver == "branch":
@@ -169,6 +171,8 @@ def main(argv=None) -> int:
     parser.add_argument("--configs", nargs="+", choices=list(bench_ik.ALL_CONFIGS), default=["tree/serial+specialize", "tree/levels"])
     parser.add_argument("--solve-map", nargs="*", default=None, choices=list(bench_map.SCHEDULES), metavar="SCHEDULE",
                         help="the modules of bench/solve_map.py's cells instead (these schedules; none given: its 16 candidates)")
+    parser.add_argument("--collision", action="store_true", help="as bench/ik.py --collision")
+    parser.add_argument("--native-jacobian", default="analytic", choices=("analytic", "autodiff", "mixed"), help="as bench/ik.py")
     parser.add_argument("--arch", type=int, default=90, help="CUDA SM architecture (90: H100, H200)")
     parser.add_argument("--batch", type=int, default=1, help="problems per solve while recording (module hashes do not depend on it)")
     parser.add_argument("--out", default=str(ROOT / ".gpu" / "kernel-cache.tgz"))
@@ -183,7 +187,7 @@ def main(argv=None) -> int:
     if args.solve_map is not None:
         found = modules_of_solve_map(args.robots, args.solve_map or list(bench_map.CANDIDATES))
     else:
-        found = modules_of_rows(args.robots, args.configs, args.batch)
+        found = modules_of_rows(args.robots, args.configs, args.batch, args)
     os.makedirs(args.build_dir, exist_ok=True)
     records = compile_all(found, args.arch, args.build_dir)
     size = pack(args.build_dir, Path(args.out), sorted({r["dir"] for r in records}))
