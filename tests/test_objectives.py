@@ -79,14 +79,17 @@ def test_user_objective_rows_equal_finite_differences(rng):
 
 def test_collision_rows_equal_finite_differences(rng):
     """Both collision objectives' rows (autodiff and analytic) equal central differences where active,
-    on the G1's scalar joints (pairs chosen close enough to be active at the drawn poses)."""
+    on the G1's scalar joints (every row active: margin 2 m). One sphere per checked link, off the body
+    origin: with several, the closest pair can change within a difference step (a kink of the min)."""
     model = loaded("g1").model
     n = 2
     q = _random_pose(model, rng, n, spread=0.3)
+    links = ("left_wrist_yaw_link", "right_wrist_yaw_link", "left_elbow_link", "pelvis", "left_wrist_roll_link", "torso_link", "right_elbow_link")
+    one = {link: [(0.05, -0.02, 0.03, 0.04)] for link in links}
     selfc = ik.IKObjectiveSelfCollision(model, [("left_wrist_yaw_link", "right_wrist_yaw_link"), ("left_elbow_link", "pelvis"),
-                                                ("left_wrist_roll_link", "torso_link")], margin=2.0, weight=3.0)
+                                                ("left_wrist_roll_link", "torso_link")], margin=2.0, weight=3.0, spheres=one)
     world = ik.IKObjectiveWorldCollision(model, [(0.3, 0.2, 0.9, 0.1), (0.2, -0.3, 0.6, 0.3, -0.2, 0.9, 0.05)], margin=2.0,
-                                         links=["left_wrist_yaw_link", "right_elbow_link"])
+                                         links=["left_wrist_yaw_link", "right_elbow_link"], spheres=one)
     dofs = _scalar_dofs(model)
     for obj in (selfc, world):
         fd = _fd_rows(model, [obj], q, dofs)

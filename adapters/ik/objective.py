@@ -166,13 +166,7 @@ class BranchObjective(IKObjective):
         if not isinstance(self.residual, Residual):
             raise TypeError(f"{label}: residual must be a @br.residual function, got {type(self.residual).__name__}")
         res = self.residual
-        names = [n for n, _ in res.params]
-        extra = [n for n in bindings if n not in names]
-        missing = [n for n in names if n not in bindings]
-        if extra:
-            raise TypeError(f"{label}: residual {res.name!r} has no parameter {', '.join(map(repr, extra))}; its parameters are {names}")
-        if missing:
-            raise TypeError(f"{label}: missing binding for {', '.join(map(repr, missing))} of residual {res.name!r}")
+        res.check_bindings(label, bindings)
         counts = {}
         for n in res.samples:
             t, v = res.annotation(n), bindings[n]

@@ -123,13 +123,7 @@ class Problem:
             )
 
     def _bind_residual(self, term: Residual, label: str, weight, bindings: dict):
-        params = [n for n, _ in term.params]
-        missing = [n for n in params if n not in bindings]
-        extra = [n for n in bindings if n not in params]
-        if extra:
-            raise TypeError(f"term {label!r}: {term.name}() has no parameter {', '.join(map(repr, extra))}; its parameters are {params}")
-        if missing:
-            raise TypeError(f"term {label!r}: missing binding for {', '.join(map(repr, missing))}")
+        term.check_bindings(f"term {label!r}", bindings)
         slices = []
         for n in term.samples:
             t = term.annotation(n)

@@ -95,6 +95,16 @@ class Residual:
     def annotation(self, pname: str):
         return dict(self.params)[pname]
 
+    def check_bindings(self, where: str, bindings) -> None:
+        """Raise ``TypeError`` (prefixed by ``where``) unless ``bindings`` names every parameter exactly once."""
+        params = [n for n, _ in self.params]
+        extra = [n for n in bindings if n not in params]
+        missing = [n for n in params if n not in bindings]
+        if extra:
+            raise TypeError(f"{where}: {self.name}() has no parameter {', '.join(map(repr, extra))}; its parameters are {params}")
+        if missing:
+            raise TypeError(f"{where}: missing binding for {', '.join(map(repr, missing))} of {self.name}()")
+
     def jacobian(self, fn):
         """Register analytic Jacobian rows: same parameters, returns ``rows x (sum of sample widths)``."""
         try:
