@@ -493,8 +493,8 @@ class IKOptimizerBranch(IKOptimizerLM):
         proposed = ctx.residuals.ptr == self.residuals_proposed.ptr
         body_q = self._body_q_proposed if proposed else self.body_q
         self._fk_two_pass(self.model, ctx.joint_q, body_q, ctx.fk_X_local, ctx.joint_q.shape[0])
-        if self._zero_residuals:
-            ctx.residuals.zero_()
+        if self._zero_residuals and ctx.residuals.ptr not in (self.residuals.ptr, self.residuals_proposed.ptr):
+            ctx.residuals.zero_()  # the optimizer's own buffers were allocated zero, and no launch writes those rows
         if self._residual_launch is not None:
             self._residual_launch.evaluate(body_q, ctx.joint_q, ctx.residuals, self.problem_idx_identity)
 
