@@ -49,15 +49,27 @@ def recorded_launches(found: dict):
     def load(self, device=None, block_dim=None, *args, **kwargs):
         found[id(self), block(self, block_dim)] = self
 
+    class NoGradients(dict):  # a tape that recorded no launch has no gradients: zeros where one is read
+        def __missing__(self, a):
+            return wp.zeros(a.shape, dtype=a.dtype, device=a.device)
+
+    real_backward = wp.Tape.backward
+
+    def backward(self, *args, **kwargs):  # Newton's autodiff Jacobians read tape.gradients after backward
+        real_backward(self, *args, **kwargs)
+        self.gradients = NoGradients(self.gradients)
+
     wpc.launch = wp.launch = launch
     wpc.launch_tiled = wp.launch_tiled = launch
     wpc.Module.load = load
+    wp.Tape.backward = backward
     try:
         yield
     finally:
         wpc.launch = wp.launch = real_launch
         wpc.launch_tiled = wp.launch_tiled = real_tiled
         wpc.Module.load = real_load
+        wp.Tape.backward = real_backward
 
 
 def modules_of_rows(robots, configs, batch: int, args=None) -> dict:
