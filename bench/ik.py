@@ -86,12 +86,17 @@ def log(msg: str) -> None:
 # -- machine, robots, targets ----------------------------------------------------------------------
 
 
+def load_script(path: Path):
+    """Import a script of the checkout by its path (``bench/solve_map.py``, ``examples/g1_obstacle.py``)."""
+    spec = importlib.util.spec_from_file_location(f"_script_{path.parent.name}_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def machine_info(device) -> dict:
     """solve_map's machine record (GPU name, driver, versions, date), plus torch / pytorch_kinematics."""
-    spec = importlib.util.spec_from_file_location("_bench_solve_map", Path(__file__).resolve().parent / "solve_map.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    info = mod.machine_info(device)
+    info = load_script(ROOT / "bench" / "solve_map.py").machine_info(device)
     for name, dist in (("torch", "torch"), ("pytorch_kinematics", "pytorch-kinematics")):
         try:
             info["versions"][name] = importlib.metadata.version(dist)
@@ -285,12 +290,7 @@ def extra_objectives(model, args) -> list:
     """``--collision``: the self- and world-collision objectives of ``examples/g1_obstacle.py`` (G1 robots)."""
     if not getattr(args, "collision", False):
         return []
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("g1_obstacle", ROOT / "examples" / "g1_obstacle.py")
-    example = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(example)
-    _, selfc, world = example.collision_objectives(model)
+    _, selfc, world = load_script(ROOT / "examples" / "g1_obstacle.py").collision_objectives(model)
     return [selfc, world]
 
 

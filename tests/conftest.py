@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import importlib.util
 import os
 import secrets
 import zlib
@@ -64,6 +65,17 @@ def pytest_runtest_makereport(item, call):
 
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_script(relative: str):
+    """Import a script of the checkout that is not a package module (``bench/ik.py``, ``examples/look_at.py``)."""
+    path = ROOT / relative
+    spec = importlib.util.spec_from_file_location(f"script_{path.parent.name}_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 DEVICE = os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu")
 PAPER_ROBOTS = ("ur10", "fr3", "allegro", "anymal", "g1", "g1_hands", "h1")  # the paper's seven (newton_branch.assets)
 

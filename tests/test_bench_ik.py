@@ -6,20 +6,16 @@ numbers themselves are the benchmark's business (GPU), not the tests'.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 
 import pytest
-from conftest import ROOT
+from conftest import load_script
 
 pytest.importorskip("matplotlib")
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_ik", ROOT / "bench" / "ik.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("bench/ik.py")
 
 
 def test_smoke_run_writes_json_and_png(tmp_path):

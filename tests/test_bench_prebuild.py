@@ -3,19 +3,15 @@ CUDA architecture with NVRTC on a machine without a GPU, packed as a kernel cach
 
 from __future__ import annotations
 
-import importlib.util
 import tarfile
 
 import numpy as np
 import warp as wp
-from conftest import ROOT
+from conftest import load_script
 
 
 def _prebuild():
-    spec = importlib.util.spec_from_file_location("bench_prebuild", ROOT / "bench" / "prebuild.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("bench/prebuild.py")
 
 
 @wp.kernel

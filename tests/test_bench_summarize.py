@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
-
-from conftest import ROOT
+from conftest import load_script
 
 JUNIT = """<?xml version="1.0" encoding="utf-8"?>
 <testsuites><testsuite name="pytest" errors="0" failures="1" skipped="1" tests="4" time="12.5">
@@ -23,10 +21,7 @@ test_solver.py ....
 
 
 def _summarize():
-    spec = importlib.util.spec_from_file_location("bench_summarize", ROOT / "bench" / "summarize_tests.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("bench/summarize_tests.py")
 
 
 def test_counts_reasons_and_module_loads(tmp_path):

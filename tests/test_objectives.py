@@ -5,14 +5,13 @@ objectives, and bad input caught before any kernel launch."""
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import newton.ik
 import numpy as np
 import pytest
 import warp as wp
-from conftest import loaded
+from conftest import load_script, loaded
 from test_ik_adapter import G1_LINKS, _gate, _random_pose, _targets
 
 import newton_branch as br
@@ -22,10 +21,7 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
 def _example(name):
-    spec = importlib.util.spec_from_file_location(f"example_{name}", EXAMPLES / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(f"examples/{name}.py")
 
 
 look_at = _example("look_at")

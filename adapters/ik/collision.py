@@ -21,7 +21,8 @@ import warp as wp
 
 import newton_branch as br
 
-from .objective import BranchObjective, Links
+from .metrics import _rotate
+from .objective import BranchObjective, Links, body_index
 
 MAX_SPHERES = 4
 """Spheres per link (one ``wp.mat44``)."""
@@ -112,7 +113,7 @@ def link_spheres(model, radius: float = DEFAULT_RADIUS, spheres: dict | None = N
     full = br.Articulation.from_newton(model)
     given = {}
     for key, value in (spheres or {}).items():
-        b = _body(full, key, "spheres")
+        b = body_index(full, key, "spheres")
         arr = np.asarray(value, np.float64).reshape(-1, 4) if np.size(value) else np.zeros((0, 4))
         if not 1 <= len(arr) <= MAX_SPHERES or np.any(arr[:, 3] <= 0) or not np.all(np.isfinite(arr)):
             raise ValueError(f"spheres of link {full.body_names[b]!r}: give 1..{MAX_SPHERES} spheres (x, y, z, r) with r > 0 [m]")
@@ -185,19 +186,6 @@ def _shape_spheres(model) -> dict[int, np.ndarray]:
     return {b: np.array(v[:MAX_SPHERES]) for b, v in out.items()}
 
 
-def _rotate(q, v):
-    x, y, z, w = q
-    u = np.array([x, y, z])
-    return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
-
-
-def _body(full, key, what: str) -> int:
-    try:
-        return full.body_index(key.item() if isinstance(key, np.generic) else key)
-    except (ValueError, IndexError, TypeError) as exc:
-        raise ValueError(f"{what}: link {key!r}: {exc}") from None
-
-
 def _packed(table: np.ndarray) -> np.ndarray:
     """``(k, 4)`` spheres as a ``(4, 4)`` block (unused rows ``r = -1``)."""
     out = np.zeros((MAX_SPHERES, 4), np.float32)
@@ -208,10 +196,8 @@ def _packed(table: np.ndarray) -> np.ndarray:
 
 def _world(body_q: np.ndarray, table: np.ndarray) -> np.ndarray:
     """World centres ``(n, k, 3)`` of body-frame spheres ``table`` ``(k, 4)`` under poses ``(n, 7)``."""
-    p, q = body_q[:, None, :3], body_q[:, None, 3:]
     c = np.broadcast_to(table[None, :, :3], (len(body_q), len(table), 3))
-    u, w = q[..., :3], q[..., 3:]
-    return p + c + 2.0 * np.cross(u, np.cross(u, c) + w * c)
+    return body_q[:, None, :3] + _rotate(body_q[:, None, 3:], c)
 
 
 # -- objectives -------------------------------------------------------------------------------------
@@ -254,7 +240,7 @@ class IKObjectiveSelfCollision(BranchObjective):
             for k, pair in enumerate(pairs):
                 if len(pair) != 2:
                     raise ValueError(f"IKObjectiveSelfCollision: pair {k} is {pair!r}; give (link_a, link_b)")
-                a, b = (_body(full, key, f"IKObjectiveSelfCollision: pair {k}") for key in pair)
+                a, b = (body_index(full, key, f"IKObjectiveSelfCollision: pair {k}") for key in pair)
                 if a == b:
                     raise ValueError(f"IKObjectiveSelfCollision: pair {k} names link {full.body_names[a]!r} twice")
                 if not (exclude_adjacent and (a, b) in adjacent):
@@ -307,7 +293,7 @@ class IKObjectiveWorldCollision(BranchObjective):
         if not np.isfinite(margin) or margin < 0:
             raise ValueError(f"IKObjectiveWorldCollision: margin must be finite and >= 0 [m], got {margin!r}")
         self.spheres = link_spheres(model, radius, spheres)
-        bodies = list(range(full.n_bodies)) if links is None else [_body(full, key, "IKObjectiveWorldCollision: links") for key in links]
+        bodies = list(range(full.n_bodies)) if links is None else [body_index(full, key, "IKObjectiveWorldCollision: links") for key in links]
         self.obstacles = np.array(caps)
         self.margin = float(margin)
         self.items = tuple((b, k) for b in bodies for k in range(len(caps)))

@@ -35,12 +35,14 @@ import warp as wp
 
 import newton_branch as br
 from newton_branch.codegen import evaluate, linearize
+from newton_branch.problem.samples import SAMPLE_TYPES
 from newton_branch.problem.terms import Residual, type_name, value_type_shape
 
 from ._newton import IKObjective
 from .model import SCALAR_JOINTS, dof_coordinates
 
-SAMPLE_KINDS = {br.Body: "twist", br.Dof: "dof"}
+SAMPLE_KINDS = {t: kind for t, kind in SAMPLE_TYPES.items() if kind in evaluate.SAMPLE_KINDS}
+"""Sample type -> kind, for the samples an IK objective takes (``br.Body``: twist, ``br.Dof``: dof)."""
 
 
 class Links(tuple):
@@ -85,10 +87,6 @@ class Value:
     source: object = None  # the user's array, kept alive while ``ref`` views it
 
     @property
-    def shape(self) -> tuple[int, int]:
-        return tuple(self.ref.shape) if self.ref is not None else tuple(self.const.shape[:2])
-
-    @property
     def words(self) -> int:
         shape, _ = value_type_shape(self.annotation)
         return math.prod(shape)
@@ -97,8 +95,7 @@ class Value:
         """The value as a 2-D ``wp.array`` ``(P|1, E|1)`` of its type on ``device``."""
         if self.ref is not None:
             return self.ref
-        return wp.array(self.const.reshape(self.const.shape[0], self.const.shape[1], -1).squeeze(-1) if self.words == 1 else self.const,
-                        dtype=warp_dtype(self.annotation), device=device)
+        return wp.array(self.const, dtype=warp_dtype(self.annotation), device=device)
 
     def words_view(self) -> wp.array:
         """``ref`` as float32 words ``(P|1, (E|1) * words)``."""
@@ -116,7 +113,7 @@ class Items:
     """A ``BranchObjective`` bound to a model.
 
     Attributes:
-        objective: The objective; label: how errors name it.
+        label: How errors name the objective.
         residual: Its ``br.Residual``; E: item count.
         samples: Sample parameter -> ``(kind, indices)``: ``"twist"`` and Newton body indices, or ``"dof"``
             and Newton dof indices, ``(E,)`` int32.
@@ -125,7 +122,6 @@ class Items:
         dim: The objective's residual rows.
     """
 
-    objective: object
     label: str
     residual: Residual
     E: int
@@ -227,7 +223,7 @@ class BranchObjective(IKObjective):
             keys = _selector(self.bindings[n])
             samples[n] = (kind, np.array([_resolve(full, model, label, n, kind, k, self.any_joint_dofs) for k in keys], np.int32))
         values = {n: _bind_value(label, n, res.annotation(n), self.bindings[n], self.E) for n in res.values}
-        return Items(self, label, res, self.E, samples, values, self._weight_values(), self.rows, self.dim)
+        return Items(label, res, self.E, samples, values, self._weight_values(), self.rows, self.dim)
 
     # -- Newton's IKObjective API --------------------------------------------------------------------
     def residual_dim(self) -> int:
@@ -281,13 +277,19 @@ class BranchObjective(IKObjective):
         return rows
 
 
+def body_index(full, key, where: str) -> int:
+    """Body index of the link ``key`` (index or name) of articulation ``full``; a ``ValueError`` prefixed by
+    ``where`` names the link (and close names)."""
+    try:
+        return full.body_index(key.item() if isinstance(key, np.generic) else key)
+    except (ValueError, IndexError, TypeError) as exc:
+        raise ValueError(f"{where}: link {key!r}: {exc}") from None
+
+
 def _resolve(full, model, label: str, param: str, kind: str, key, any_joint: bool = False) -> int:
     where = f"{label}: parameter {param!r}"
     if kind == "twist":
-        try:
-            return full.body_index(key)
-        except (ValueError, IndexError, TypeError) as exc:
-            raise ValueError(f"{where}: link {key!r}: {exc}") from None
+        return body_index(full, key, where)
     n_dofs = sum(full.dof_width)
     if isinstance(key, str):
         bodies = [b for b in range(full.n_bodies) if key in (full.joint_names[b], full.joint_names[b].rsplit("/", 1)[-1])]
@@ -310,7 +312,12 @@ def _bind_value(label: str, name: str, annotation, value, E: int) -> Value:
     where = f"{label}: parameter {name!r} ({type_name(annotation)})"
     allowed = " or ".join(str(s + shape) for s in ((), (E,), ("n_problems", E)))
 
-    def lead_of(lead):
+    def lead_of(full):
+        """The 2-D view ``(P|1, E|1)`` of a value whose whole shape is ``full``, or ``None``."""
+        n = len(shape)
+        if n and full[len(full) - n:] != shape:
+            return None
+        lead = full[: len(full) - n] if n else full
         if lead == ():
             return (1, 1)
         if lead == (E,):
@@ -331,8 +338,7 @@ def _bind_value(label: str, name: str, annotation, value, E: int) -> Value:
         if kind != "f":
             raise TypeError(f"{where}: integer values are bound as constants (numpy or Python), not by reference")
         full = tuple(value.shape) + dt_shape
-        n = len(shape)
-        lead = lead_of(full[: len(full) - n] if n else full) if (not n or full[len(full) - n:] == shape) else None
+        lead = lead_of(full)
         if lead is None:
             raise ValueError(f"{where}: a wp.array of shape {tuple(value.shape)} and dtype {type_name(dt)} ({full} words) does not fit; allowed: {allowed}")
         if not value.is_contiguous:
@@ -344,9 +350,8 @@ def _bind_value(label: str, name: str, annotation, value, E: int) -> Value:
     arr = np.asarray(value)
     if arr.dtype == object or (kind == "f" and arr.dtype.kind not in "fiu") or (kind == "i" and arr.dtype.kind not in "iu"):
         raise TypeError(f"{where}: cannot read {type(value).__name__} as {'numbers' if kind == 'f' else 'integers'}")
-    n = len(shape)
     full = tuple(arr.shape)
-    lead = lead_of(full[: len(full) - n] if n else full) if (not n or full[len(full) - n:] == shape) else None
+    lead = lead_of(full)
     if lead is None:
         raise ValueError(f"{where}: shape {full} does not fit; allowed: {allowed}")
     if kind == "f" and not np.all(np.isfinite(arr)):
