@@ -468,11 +468,11 @@ class ResidualLaunch:
         self.n_items = sum(t.E for t in terms)
         coord = dof_coordinates(model)
         self._affects = wp.array(affects_table(model), dtype=wp.int32, device=device)
-        self._terms = []  # per term: (kinds, [inputs before states], per sample (index, column), [values])
+        self._terms = []  # per term: ([end, rows, weights], per sample (kind, index, column), [values])
         end = 0
         for k, t in enumerate(terms):
             end += t.E
-            head = [end, t.E, wp.array(t.rows(), dtype=wp.int32, device=device),
+            head = [end, wp.array(t.rows(), dtype=wp.int32, device=device),
                     wp.array(t.weights().reshape(1, -1), dtype=wp.float32, device=device)]
             samples = []
             for n in t.residual.samples:

@@ -16,7 +16,7 @@ the configurations and their order only). Two kernels, thread ``(s, i)``: instan
   ``S[i, d]`` of every dof ``d`` that moves its body (``affects[body, d] != 0``), summed where samples
   share a column. Entries no item touches are left as they are.
 
-Arguments, per term ``k`` (prefix ``t{k}_``): ``end``, ``n_el`` (items ``E``), ``row`` ``(E,)`` (first
+Arguments, per term ``k`` (prefix ``t{k}_``): ``end`` (its item range's end), ``row`` ``(E,)`` (first
 row of each item), ``weight`` ``(P|1, E|1)``; per sample ``state_<n>`` ``(B, n)`` (poses
 ``wp.transform`` or coordinates ``float32``), ``index_<n>`` ``(E,)`` (body or coordinate), and for
 ``jacobian_fused`` ``column_<n>`` ``(E,)`` (body, or dof column); per value ``arr_<n>`` ``(P|1, E|1)``.
@@ -34,7 +34,7 @@ SAMPLE_KINDS = ("twist", "dof")
 def _args(cfg: TermConfig, jacobian: bool) -> list[tuple[str, str]]:
     """``(name, annotation)`` of a configuration's own arguments (the kernel prefixes them ``t{k}_``)."""
     res, kinds = cfg.residual, cfg.kind
-    args = [("end", "int"), ("n_el", "int"), ("row", "wp.array(dtype=wp.int32)"), ("weight", "wp.array2d(dtype=wp.float32)")]
+    args = [("end", "int"), ("row", "wp.array(dtype=wp.int32)"), ("weight", "wp.array2d(dtype=wp.float32)")]
     for n in res.samples:
         args += [(f"state_{n}", f"wp.array2d(dtype={_SAMPLE_STATE[kinds[n]]})"), (f"index_{n}", "wp.array(dtype=wp.int32)")]
         if jacobian:
