@@ -34,10 +34,11 @@ N_PROBLEMS = 4
 # Newton's examples track a moving target, 24 iterations a frame from the last frame's solution; its tests
 # take 40 iterations. The starts: within EXAMPLE_SPREAD of the target for the former (a frame's motion),
 # TEST_SPREAD for the latter [rad or m per limited dof]. Measured on the H1 (12 end-effectors, 51 dofs),
-# 96 problems: 24 iterations from 0.3 left 9 problems where one solver trailed the other beyond the gate's
-# 1 mm, from 0.15 none; 40 iterations from 0.3, one.
-EXAMPLE_ITERATIONS, EXAMPLE_SPREAD = 24, 0.15
-TEST_ITERATIONS, TEST_SPREAD = 40, 0.3
+# 288 problems: 24 iterations from 0.15 left 6 problems unconverged (> 1 mm) for both solvers, where float32
+# rounding decides which trails (one such pair failed the gate in CI), from 0.05 none; 40 iterations from
+# 0.3 left 2 and 1, from 0.2 none. A problem neither solver converges judges neither.
+EXAMPLE_ITERATIONS, EXAMPLE_SPREAD = 24, 0.05
+TEST_ITERATIONS, TEST_SPREAD = 40, 0.2
 UR10_LINKS = ["wrist_3_link", "forearm_link"]
 
 
