@@ -1,0 +1,72 @@
+"""Fit the cost model (``newton_branch/schedule/costmodel.py``) to the committed IK benchmark maps.
+
+    python bench/fit_cost_model.py [MAP.json ...] [--out newton_branch/schedule/cost_model.json]
+
+Default maps: the main map of every card (``bench/results/<gpu>/ik.json``) and the CPU map
+(``bench/results/cpu-2core/ik-map/ik.json``). Rows used: branch and native rows whose gate passed (native
+rows are the reference: always), with the robot's solved dofs from the map's ``robot_info`` and
+``rows = B x starts``. One fit per device class (a map with a ``gpu`` is CUDA) and configuration name;
+a configuration needs 3 measurements. Prints each fit's size and residual.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+from newton_branch.schedule import costmodel
+
+ROOT = Path(__file__).resolve().parents[1]
+
+DEFAULT_MAPS = sorted((ROOT / "bench" / "results").glob("*/ik.json")) + [ROOT / "bench" / "results" / "cpu-2core" / "ik-map" / "ik.json"]
+MIN_ROWS = 3
+
+
+def samples_of(path: Path) -> tuple[str, dict[str, list]]:
+    """``(device_class, {config: [(rows, dofs, ms), ...]})`` of one benchmark map."""
+    data = json.loads(path.read_text())
+    cuda = bool(data.get("machine", {}).get("gpu"))
+    starts = int(data.get("protocol", {}).get("starts", 17))
+    info = data.get("robot_info", {})
+    out = defaultdict(list)
+    for row in data.get("rows", []):
+        dofs = info.get(row.get("robot"), {}).get("n_dofs")
+        ms = row.get("ms")
+        passed = row.get("solver") == "native" or (row.get("gate") or {}).get("passed")
+        if dofs and ms and passed:
+            out[row.get("config", "native")].append((int(row["B"]) * starts, int(dofs), float(ms)))
+    return costmodel.CostModel.device_class(cuda), out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("maps", nargs="*", type=Path, default=[p for p in DEFAULT_MAPS if p.is_file()])
+    parser.add_argument("--out", type=Path, default=costmodel.MODEL_FILE)
+    args = parser.parse_args(argv)
+    pooled: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
+    for path in args.maps:
+        dc, per_config = samples_of(path)
+        for name, rows in per_config.items():
+            pooled[dc][name].extend(rows)
+    fits = {}
+    for dc, per_config in sorted(pooled.items()):
+        fits[dc] = {}
+        for name, rows in sorted(per_config.items()):
+            if len(rows) < MIN_ROWS:
+                print(f"{dc:5} {name:36} skipped: {len(rows)} measurement(s)")
+                continue
+            f = costmodel.fit(rows)
+            fits[dc][name] = f
+            print(f"{dc:5} {name:36} {f.n_rows:4} rows, rms of log(ms) {f.rms_log:.3f}")
+    sources = [str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else str(p) for p in args.maps]
+    model = costmodel.CostModel(fits, tuple(sources))
+    args.out.write_text(json.dumps(model.as_dict(), indent=1) + "\n")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
