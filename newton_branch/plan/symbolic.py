@@ -109,12 +109,15 @@ class SymbolicProblem:
         text = f"{r.set.name}[{r.set.element_label(e)}]"
         return f"{text}@{t}" if r.set.frames is not None else text
 
-    def structure_hash(self) -> str:
+    def structure_hash(self, instances: bool = True) -> str:
         """A hex digest of the structure planning reads: instances, blocks (widths, kinds, frames,
         relations, the articulations' topology, frame changes) and sources (terms' kinds and rows,
         slot widths, recipes). Two problems with equal hashes have the same plans, whatever their
-        arrays, term names or residual functions; block-set identities do not enter it."""
-        if "_hash" not in self.__dict__:
+        arrays, term names or residual functions; block-set identities do not enter it.
+        ``instances=False``: the same without the instance count (one structure at every batch size,
+        the tuning cache's key)."""
+        key = "_hash" if instances else "_hash_any_batch"
+        if key not in self.__dict__:
             sets = {key: i for i, key in enumerate(sorted(self.ranges, key=lambda k: self.ranges[k].base))}
             described = []
             for key, i in sets.items():
@@ -123,12 +126,12 @@ class SymbolicProblem:
                 topology = None if robot is None else (robot.parent, robot.dof_width, robot.dof_start)
                 described.append((i, r.set.kind, r.base, r.n_elements, r.n_frames, r.set.frames is None, topology,
                                   getattr(r.set, "has_frame_change", False)))
-            text = repr((self.instances, tuple(self.widths), tuple(self.kinds), tuple(described), tuple(self.twist_parent),
+            text = repr((self.instances if instances else None, tuple(self.widths), tuple(self.kinds), tuple(described), tuple(self.twist_parent),
                          tuple(self.twist_tangent), tuple(None if b is None else (sets[b[0]], b[1]) for b in self.twist_body),
                          tuple((t.kind, t.rows, t.stored) for t in self.terms), tuple(self.src_term), tuple(self.src_sample),
                          tuple(self.src_width), tuple(self.src_entries), tuple(self.term_sources)))
-            self.__dict__["_hash"] = hashlib.sha256(text.encode()).hexdigest()
-        return self.__dict__["_hash"]
+            self.__dict__[key] = hashlib.sha256(text.encode()).hexdigest()
+        return self.__dict__[key]
 
     def set_name(self, block: int) -> str:
         r = self._range_of(block)
