@@ -10,7 +10,10 @@ solver), 24 Levenberg-Marquardt iterations from each, the best start kept by cos
   (plan tree|dense x schedule serial|levels|paths|instance_blocks, and tree/serial and
   tree/instance_blocks with ``specialize=True``, tree/fused with ``specialize=True``; ``--configs``
   adds the other tile-schedule rows, cooperative and fused, table-driven and specialised); the
-  per-cell winner is the fastest configuration that passes the gate;
+  per-cell winner is the fastest configuration that passes the gate; any configuration name
+  (``newton_branch.schedule.configs``, e.g. ``tree/fused+specialize@128``) and ``auto`` (what
+  ``order="auto"`` / ``schedule="auto"`` choose: the tuning cache's winner, else the cost model's; the
+  row records which and why) may be listed;
 * ``pk`` (``--with-pk``): pytorch_kinematics' damped least squares (``PseudoInverseIK``) where the
   problem is one end-effector of a fixed-root serial chain, from the same 17 starts.
 
@@ -49,6 +52,8 @@ from pathlib import Path
 
 import numpy as np
 
+from newton_branch.schedule import configs
+
 ROOT = Path(__file__).resolve().parents[1]
 
 # the paper's seven robots from the project's one robot table (newton_branch.assets.ROBOTS: file, free root,
@@ -63,6 +68,7 @@ TILE_CONFIGS = tuple(f"{p}/{s}{v}" for p in ("tree", "dense") for s in ("coopera
 CONFIGS = ("tree/serial", "tree/levels", "tree/paths", "tree/instance_blocks", "dense/serial", "dense/levels", "dense/paths",
            "dense/instance_blocks", "tree/serial+specialize", "tree/instance_blocks+specialize", "tree/fused+specialize")
 ALL_CONFIGS = CONFIGS + ("dense/serial+specialize", "dense/instance_blocks+specialize") + tuple(c for c in TILE_CONFIGS if c not in CONFIGS)
+AUTO = "auto"  # the row of order/schedule "auto": the tuning cache's winner (--tuning-cache), else the cost model's pick
 PK_VERSION = "0.10.0"
 PK_TOLERANCE = 1e-6  # pk freezes a start once it is inside its tolerance; below any gate allowance
 # pk's default regularization (1e-9 on J J^T) is below float32 resolution: a start that converges onto a
@@ -226,16 +232,16 @@ def warp_row(cell: dict, solver: str, config: str | None, args, device, want_sta
     B = cell["B"]
     row = {"solver": solver, "config": config or "native", "B": B}
     opts = {}
-    if solver == "branch":
-        plan_sched, _, special = config.partition("+")
-        opts["order"], opts["schedule"] = plan_sched.split("/")
-        row["plan"], row["schedule"], row["specialize"] = opts["order"], opts["schedule"], special == "specialize"
+    if solver == "branch" and config == AUTO:  # what order/schedule "auto" picks: the tuning cache's winner, else the cost model's
+        opts["tuning_cache"] = args.tuning_cache
+    elif solver == "branch":
+        c = configs.parse(config)
+        opts = c.solver_options()
+        row["plan"], row["schedule"], row["specialize"] = c.order, c.schedule, c.specialize
     objectives = ik.make_objectives(model, cell["links"], cell["positions"], cell["rotations"]) + extra_objectives(model, args)
     before = _cache_entries()
     wp.synchronize_device(device)
     t0 = time.perf_counter()
-    if solver == "branch":
-        opts["specialize"] = row["specialize"]
     # IKSolver's vocabulary, the same call for every solver: the protocol sampler, STARTS seeds; ITERATIONS to step
     jacobian_mode = getattr(args, "native_jacobian", "analytic") if solver == "native" else "analytic"
     row["jacobian_mode"] = jacobian_mode
@@ -244,6 +250,9 @@ def warp_row(cell: dict, solver: str, config: str | None, args, device, want_sta
     rep = None
     if solver == "branch":
         rep = ms._impl.solver.report()
+        if config == AUTO:
+            row["plan"], row["schedule"], row["specialize"] = ms.order, ms.schedule_kind, ms.specialize
+            row["configuration"] = ms.configuration
         if row["specialize"] and not rep.get("specialized", False):
             raise RuntimeError("specialize=True gave a table-driven solver")
     wp.synchronize_device(device)
@@ -717,11 +726,22 @@ def plot(result: dict, path: Path):
     plt.close(fig)
 
 
+def _config_name(name: str) -> str:
+    if name != AUTO:
+        try:
+            configs.parse(name)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    return name
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
     parser.add_argument("--batches", nargs="+", type=int, default=list(BATCHES))
-    parser.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(ALL_CONFIGS), help="branch configurations (plan/schedule[+specialize])")
+    parser.add_argument("--configs", nargs="+", default=list(CONFIGS), type=_config_name,
+                        help="branch configurations (plan/schedule[+specialize][@block_dim], e.g. tree/fused+specialize@128) or 'auto'")
+    parser.add_argument("--tuning-cache", default=None, metavar="FILE", help="the tuning cache the 'auto' rows read (default: the user's)")
     parser.add_argument("--with-pk", action="store_true", help="add pytorch_kinematics rows where it imports and applies")
     parser.add_argument("--pk-regularization", type=float, default=PK_REGULARIZATION, help="pytorch_kinematics' regularlization of J J^T")
     parser.add_argument("--device", default=None)

@@ -9,6 +9,8 @@ Used as ``import newton_branch as br``. The paper's layers are folders, each wit
   Warp), whose ``Plan.report()`` is a ``PlanReport``;
 * ``schedule/`` — ``Schedule`` (no Warp); ``codegen/`` — the kernels and generated modules;
 * ``runtime/`` — ``compile`` (a ``Solver``); ``reference/`` — the float64 ``oracle`` and plan executor;
+* ``tune`` — measure the configurations of a robot's IK per batch and record the winners
+  (``apps/tune.py``; ``order="auto"`` reads them);
 * ``assets`` — the paper's robot files; ``registry`` — solvers by name; ``apps/`` and ``adapters/``
   (``newton_branch.adapters``: Newton's IK as generated kernels) sit on top and are never imported here.
 
@@ -44,6 +46,7 @@ _EXPORTS = {
     "Schedule": ".schedule.schedule",
     "compile": ".runtime.solver",
     "Solver": ".runtime.solver",
+    "tune": ".apps.tune",
 }
 _MODULES = {"plan": ".plan", "order": ".plan.order", "oracle": ".reference.oracle", "assets": ".assets", "registry": ".registry"}
 

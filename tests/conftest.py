@@ -6,6 +6,7 @@ import functools
 import importlib.util
 import os
 import secrets
+import tempfile
 import zlib
 from pathlib import Path
 
@@ -17,6 +18,10 @@ from hypothesis import settings
 # The tests check numbers, not speed: compile Warp's CPU modules without optimization (a cold
 # plan-specialised G1 kernel takes ~10 s at -O0 against ~45 s at -O2). NEWTON_BRANCH_TEST_OPT=2 restores it.
 wp.config.optimization_level = int(os.environ.get("NEWTON_BRANCH_TEST_OPT", "0"))
+
+# No test reads the user's tuning cache: "auto" configurations come from the shipped cost model unless a
+# test hands a cache of its own (runtime/tuning.py's NEWTON_BRANCH_TUNING).
+os.environ["NEWTON_BRANCH_TUNING"] = os.path.join(tempfile.mkdtemp(prefix="nb-tuning-"), "tuning.json")
 
 # Every random draw is seeded: one seed per run (NEWTON_BRANCH_TEST_SEED, else drawn and printed in the
 # report header), from which each test's ``rng`` is derived by its node id, so one failing test replays

@@ -10,7 +10,7 @@ n_problems=1, objectives=[...], lambda_initial=0.1, jacobian_mode=ik.IKJacobianT
 ``sampler="protocol", n_seeds=17`` and ``iterations=24``; each problem's best cost after ``step`` is
 ``best_costs(solver)`` for any ``IKSolver``.
 
-* ``optimizer``: ``IKOptimizerBranch``, ``default_configuration``, ``NoDenseJacobianError``;
+* ``optimizer``: ``IKOptimizerBranch``, ``default_configuration``, ``slow_to_compile``, ``NoDenseJacobianError``;
 * ``solver``: ``IKSolverBranch``, ``IKSolverNative`` (the registry's ``"branch"`` and ``"native"``),
   ``solve`` from target arrays;
 * ``objective``: ``BranchObjective`` (an objective stated as a ``@br.residual``: the one path every
@@ -60,6 +60,7 @@ from .optimizer import (  # noqa: F401
     IKOptimizerBranch,
     NoDenseJacobianError,
     default_configuration,
+    slow_to_compile,
 )
 from .solver import (  # noqa: F401
     BRANCH_KEYWORDS,

@@ -45,6 +45,11 @@ import warp as wp
 
 import newton_branch as br
 from newton_branch import schedule as schedule_kinds
+from newton_branch.plan import symbolic
+from newton_branch.runtime import tuning
+from newton_branch.runtime.tuning import AUTO
+from newton_branch.schedule import configs
+from newton_branch.schedule.configs import Configuration
 
 from ._newton import (
     SPECIALIZED_KERNELS,
@@ -94,6 +99,15 @@ def default_configuration(n_dofs: int, n_batch: int, device=None) -> tuple[str, 
     if n_dofs <= SPECIALIZE_MAX_DOFS or wp.get_device(device).is_cuda:
         return "tree", "serial", True
     return "tree", "instance_blocks", True
+
+
+def slow_to_compile(config: Configuration, n_dofs: int, cuda: bool) -> str | None:
+    """Why ``config`` is left out of ``"auto"`` and of the tuner's candidates on this device, or ``None``:
+    on the CPU above ``SPECIALIZE_MAX_DOFS`` solved dofs the plan-specialised serial schedule (one
+    straight-line kernel per plan) takes minutes to compile cold (see ``default_configuration``)."""
+    if not cuda and config.schedule == "serial" and config.specialize and n_dofs > SPECIALIZE_MAX_DOFS:
+        return f"plan-specialised serial above {SPECIALIZE_MAX_DOFS} dofs on the CPU: minutes of cold compile"
+    return None
 
 
 @wp.kernel
@@ -239,7 +253,7 @@ class IKOptimizerBranch(IKOptimizerLM):
 
         IKOptimizerBranch(model, n_batch, objectives, lambda_initial, jacobian_mode, lambda_factor,
                           lambda_min, lambda_max, rho_min, *, problem_idx=None, joint_dof_mask=None,
-                          locked_joints=None, order=None, schedule=None, schedule_options=None,
+                          locked_joints=None, order="auto", schedule="auto", schedule_options=None,
                           specialize=None)
 
     Args:
@@ -258,14 +272,21 @@ class IKOptimizerBranch(IKOptimizerLM):
             all or nothing; D6 joints may be masked per axis. Read once at construction.
         locked_joints: Joint names or Newton joint indices held fixed: removed from the solve (may be
             combined with ``joint_dof_mask``: the union is held).
-        order: Elimination plan, ``"tree"`` or ``"dense"`` (default from ``default_configuration``).
-        schedule: ``"serial"``, ``"levels"``, ``"paths"``, ``"instance_blocks"``, ``"cooperative"`` or ``"fused"`` (default from
-            ``default_configuration``).
+        order: Elimination plan, ``"tree"``, ``"dense"`` or ``"auto"`` (default).
+        schedule: ``"serial"``, ``"levels"``, ``"paths"``, ``"instance_blocks"``, ``"cooperative"``,
+            ``"fused"`` or ``"auto"`` (default). ``"auto"`` (either) takes the tuning cache's winner for
+            this problem at the nearest tuned batch on this device (``newton-branch tune``), else the
+            cost model's fastest prediction (``schedule/costmodel.py``, fitted to the committed maps),
+            else ``default_configuration``, within whatever is fixed; ``configuration`` and
+            ``report()`` say which and why. ``None`` means ``"auto"``.
         schedule_options: Keyword arguments of the ``br.Schedule`` constructor (instance_blocks: ``k``;
             cooperative, fused: ``block_dim``).
         specialize: Plan-specialised kernels (``br.compile(..., specialize=True)``; serial,
-            instance_blocks, cooperative and fused schedules).
-            Default: ``default_configuration``'s when no schedule is given, else ``False``.
+            instance_blocks, cooperative and fused schedules). Default: chosen with the schedule
+            under ``"auto"``, else ``False``.
+        tuning_cache: The tuning cache ``"auto"`` reads: a path, a ``runtime.tuning.TuningCache``, or
+            ``None`` for the default file (``$NEWTON_BRANCH_TUNING`` or
+            ``~/.cache/newton_branch/tuning.json``).
 
     Raises:
         ValueError: Before any kernel launch, naming the item: an unknown link or locked joint,
@@ -276,6 +297,8 @@ class IKOptimizerBranch(IKOptimizerLM):
 
     Attributes:
         problem, plan, solver: The ``br.Problem``, its plan and the compiled solver.
+        order, schedule_kind, specialize: The configuration that runs; configuration: how it was
+            chosen (``source``: given, tuned, cost model or rule; ``why``; ``configuration``: its name).
         u, x: Tangents (of the solved dofs) and twists of the problem.
         locked_bodies: Bodies whose joints are held whole (``locked_joints``, or every dof masked).
         solved_dofs: The Newton dofs in the solve (``[u.robot.n_dofs]``, int32, Newton's order).
@@ -314,10 +337,11 @@ class IKOptimizerBranch(IKOptimizerLM):
         problem_idx=None,
         joint_dof_mask=None,
         locked_joints=None,
-        order: str | None = None,
-        schedule: str | None = None,
+        order: str | None = AUTO,
+        schedule: str | None = AUTO,
         schedule_options: dict | None = None,
         specialize: bool | None = None,
+        tuning_cache=None,
     ):
         jacobian_mode = jacobian_mode_of(jacobian_mode, "IKOptimizerBranch")
         objectives = list(objectives)
@@ -331,26 +355,23 @@ class IKOptimizerBranch(IKOptimizerLM):
             raise ValueError("IKOptimizerBranch: every dof is held (locked_joints, joint_dof_mask); nothing to solve")
         self.locked_bodies = tuple(b for b in range(full.n_bodies) if full.dof_width[b] and robot.dof_width[b] == 0)
         self.solved_dofs = red_to_full
-        d_order, d_schedule, d_specialize = default_configuration(robot.n_dofs, n_batch, model.device)
-        if specialize is None:  # the default configuration's, unless a schedule was chosen
-            specialize = d_specialize if schedule is None else False
-        if schedule is None and specialize:
-            schedule = "serial"  # the one schedule with a plan-specialised variant
-        order, schedule = order or d_order, schedule or d_schedule
-        if order not in ORDERS:
-            raise ValueError(f"IKOptimizerBranch: order {order!r}; choose one of {', '.join(ORDERS)}")
-        if schedule not in SCHEDULES:
-            raise ValueError(f"IKOptimizerBranch: schedule {schedule!r}; choose one of {', '.join(SCHEDULES)}")
-        if specialize and schedule not in SPECIALIZED_SCHEDULES:
+        order = AUTO if order is None else order
+        schedule = AUTO if schedule is None else schedule
+        if order not in (*ORDERS, AUTO):
+            raise ValueError(f"IKOptimizerBranch: order {order!r}; choose one of {', '.join(ORDERS)} or {AUTO!r}")
+        if schedule not in (*SCHEDULES, AUTO):
+            raise ValueError(f"IKOptimizerBranch: schedule {schedule!r}; choose one of {', '.join(SCHEDULES)} or {AUTO!r}")
+        if specialize is None and schedule != AUTO:
+            specialize = False  # a schedule given without specialize: its table-driven kernels, as before "auto"
+        if specialize and schedule != AUTO and schedule not in SPECIALIZED_SCHEDULES:
             raise ValueError(f"IKOptimizerBranch: specialize=True needs one of the schedules {', '.join(SPECIALIZED_SCHEDULES)} (got {schedule!r})")
-        self.specialize = bool(specialize)
+        self._asked = {"order": order, "schedule": schedule, "specialize": specialize, "tuning_cache": tuning_cache}
         self._jacobian_placeholder = None  # what Newton's _ctx_solver hands on as ctx.jacobian_out
         # Newton's construction in analytic mode (no autodiff buffers or tape: the adapter's rows are
         # exact in every mode); then the mode asked for is what ``jacobian_mode`` reads.
         super().__init__(model, n_batch, objectives, lambda_initial, IKJacobianType.ANALYTIC, lambda_factor,
                          lambda_min, lambda_max, rho_min, problem_idx=problem_idx, joint_dof_mask=joint_dof_mask)
         self.jacobian_mode = jacobian_mode
-        self.order, self.schedule_kind = order, schedule
         self._iteration = 0  # of the LM iteration running (_step), for the kinematics refresh
         self._build(full, robot, red_to_full, schedule_options or {})
 
@@ -441,9 +462,35 @@ class IKOptimizerBranch(IKOptimizerLM):
         self._zero_residuals = len(covered) < self.n_residuals  # rows no item writes (unlimited, unweighted dofs)
         self.terms = terms
         self.problem, self.u, self.x = prob, u, x
+        config = self._choose_configuration(robot.n_dofs, schedule_options)
+        self.order, self.schedule_kind, self.specialize = config.order, config.schedule, config.specialize
+        schedule_options = {**config.schedule_options(), **schedule_options}
         self.plan = br.plan(prob, getattr(br.order, self.order)(u))
         sched = getattr(br.Schedule, self.schedule_kind)(self.plan, **schedule_options)
         self.solver = br.compile(self.plan, sched, device=dev, specialize=self.specialize)
+
+    def _choose_configuration(self, n_dofs: int, schedule_options: dict) -> Configuration:
+        """Resolve ``"auto"`` (``runtime.tuning.choose``): the tuning cache's winner for this problem's
+        structure at the nearest tuned number of rows on this device, else the cost model's pick, else
+        ``default_configuration``; never one ``slow_to_compile`` leaves out unless order and schedule
+        are given. Sets ``self.configuration``."""
+        asked = self._asked
+        structure = symbolic.of(self.problem).structure_hash(instances=False)
+        d_order, d_schedule, d_specialize = default_configuration(n_dofs, self.n_batch, self.device)
+        cuda = wp.get_device(self.device).is_cuda
+        slow = tuple(c.name for c in configs.candidates(cuda=cuda) if slow_to_compile(c, n_dofs, cuda))
+        config, info = tuning.choose(structure, self.n_batch, n_dofs, self.device, order=asked["order"], schedule=asked["schedule"],
+                                     specialize=asked["specialize"], block_dim=schedule_options.get("block_dim"),
+                                     exclude=slow,
+                                     fallback=Configuration(d_order, d_schedule, d_specialize), cache=asked["tuning_cache"],
+                                     who="IKOptimizerBranch")
+        self.configuration = {**info, "structure": structure, "rows": self.n_batch}
+        return config
+
+    def report(self) -> dict:
+        """The compiled solver's report (``br.Solver.report``) with ``configuration``: which
+        (plan, schedule) runs and why (``source``: given, tuned, cost model or rule; ``why``)."""
+        return {**self.solver.report(), "configuration": self.configuration}
 
     def _value_buffer(self, term, name: str, problem_rows: np.ndarray) -> wp.array:
         """A term's value as a per-row buffer ``(B, E)``: constants written now, arrays read by reference

@@ -9,7 +9,8 @@ iterations=, step_size=)`` (sample, reset, optimize, cost, select the best seed 
                    sampler="none", n_seeds=1, noise_std=0.1, rng_seed=12345, lambda_initial=0.1,
                    lambda_factor=2.0, lambda_min=1e-5, lambda_max=1e10, rho_min=1e-3, joint_dof_mask=None,
                    history_len=10, h0_scale=1.0, line_search_alphas=None, wolfe_c1=1e-4, wolfe_c2=0.9,
-                   locked_joints=None, order=None, schedule=None, schedule_options=None, specialize=None)
+                   locked_joints=None, order="auto", schedule="auto", schedule_options=None, specialize=None,
+                   tuning_cache=None)
 
 The paper's benchmark protocol is one more sampler value, ``sampler="protocol"`` with ``n_seeds=17``
 (and ``iterations=24`` to ``step``): seed 0 of each problem is its input pose, the other seeds are
@@ -36,9 +37,9 @@ from .optimizer import IKOptimizerBranch, jacobian_mode_of
 
 PROTOCOL = "protocol"  # the paper's sampler: the input pose + uniform within the limits
 SAMPLERS = (*(s.value for s in IKSampler), PROTOCOL)  # "none", "gauss", "roberts", "uniform", "protocol"
-BRANCH_KEYWORDS = ("locked_joints", "order", "schedule", "schedule_options", "specialize")  # IKSolverBranch's own, after IKSolver's
+BRANCH_KEYWORDS = ("locked_joints", "order", "schedule", "schedule_options", "specialize", "tuning_cache")  # IKSolverBranch's own, after IKSolver's
 NATIVE_OPTIONS = ("jacobian_mode",)  # the IKSolver keyword a scene's [solver_options] may set, for either solver
-BRANCH_OPTIONS = (*NATIVE_OPTIONS, "order", "schedule", "schedule_options", "specialize")  # ... and branch's own
+BRANCH_OPTIONS = (*NATIVE_OPTIONS, "order", "schedule", "schedule_options", "specialize", "tuning_cache")  # ... and branch's own
 
 
 @wp.kernel
@@ -207,7 +208,9 @@ class IKSolverBranch(_Sampling, IKSolver):
             ``IKSolver``'s signature; unused (L-BFGS is not supported).
         locked_joints: Joint names or Newton joint indices held at the input pose (removed from the
             solve); like ``joint_dof_mask`` (which it may be combined with), also under sampling.
-        order, schedule, schedule_options, specialize: ``IKOptimizerBranch``'s configuration.
+        order, schedule, schedule_options, specialize, tuning_cache: ``IKOptimizerBranch``'s
+            configuration (``"auto"`` by default: the tuning cache's winner, else the cost model's pick;
+            ``configuration`` says which and why).
 
     Raises:
         ValueError: Before any kernel launch, naming the argument: an unknown ``optimizer``,
@@ -241,10 +244,11 @@ class IKSolverBranch(_Sampling, IKSolver):
         wolfe_c1: float = 1e-4,
         wolfe_c2: float = 0.9,
         locked_joints=None,
-        order: str | None = None,
-        schedule: str | None = None,
+        order: str | None = "auto",
+        schedule: str | None = "auto",
         schedule_options: dict | None = None,
         specialize: bool | None = None,
+        tuning_cache=None,
     ) -> None:
         self._impl = None  # IKSolver.__getattr__ forwards to it
         who = "IKSolverBranch"
@@ -264,7 +268,7 @@ class IKSolverBranch(_Sampling, IKSolver):
         self._impl = IKOptimizerBranch(model, self.n_expanded, objectives, lambda_initial, jacobian_mode, lambda_factor, lambda_min,
                                        lambda_max, rho_min, problem_idx=self.problem_idx_expanded, joint_dof_mask=joint_dof_mask,
                                        locked_joints=locked_joints, order=order, schedule=schedule,
-                                       schedule_options=schedule_options, specialize=specialize)
+                                       schedule_options=schedule_options, specialize=specialize, tuning_cache=tuning_cache)
         self.costs_expanded = self._impl.costs
 
 

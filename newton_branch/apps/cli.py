@@ -13,6 +13,13 @@ the paper's protocol (the registry's solver built with ``IKSolver``'s vocabulary
 ``sampler="protocol"``, then ``step(..., iterations=N)``) and prints a summary (errors, limit
 violation, success rate, time per solve, compile time).
 
+``newton-branch tune [ROBOT] [--floating] [--ee LINK ...] --batch B [B ...] [--frames T ...] [--device D]
+[--budget SECONDS] [--candidates NAME ...] [--cache FILE] [--export FILE] [--import FILE] [--json]`` times
+every configuration (plan x schedule x specialise x block size) of the robot's IK per batch size under the
+benchmark protocol with the matched-accuracy gate against native, and records each cell's winner in the
+tuning cache, where ``order="auto"`` / ``schedule="auto"`` (the default of ``ik``, ``run`` and the solvers)
+find it.
+
 ``newton-branch run SCENE [--out DIR] [--device D] [--batch B] [--json]`` solves one scene
 (a file or a shipped scene's name, ``scenes/``; format in ``newton_branch/apps/scenes.py``) and writes ``DIR/<name>.npz`` and ``DIR/<name>.json``.
 
@@ -57,6 +64,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--memory-budget", default=None, metavar="BYTES", help="refuse plans whose storage for all instances exceeds this (e.g. '2 GiB')")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     _ik_parser(sub)
+    _tune_parser(sub)
     _run_parsers(sub)
     return parser
 
@@ -92,11 +100,14 @@ def _ik_parser(sub) -> None:
     p.add_argument("--solver", default="branch", metavar="NAME", help="IK solver from the registry: branch (default), native, ...")
     p.add_argument("--jacobian-mode", choices=("analytic", "autodiff", "mixed"), default=None,
                    help="IKSolver's jacobian_mode (default analytic; branch: the same iterates in every mode, its rows are exact)")
-    p.add_argument("--order", choices=("tree", "dense"), default=None, help="branch: elimination plan (default: chosen per robot and batch)")
-    p.add_argument("--schedule", choices=schedule_kinds.KINDS, default=None,
-                   help="branch: GPU schedule (default: plan-specialised serial; on the CPU above 32 dofs, plan-specialised instance_blocks)")
+    p.add_argument("--order", choices=("tree", "dense", "auto"), default=None,
+                   help="branch: elimination plan (default auto: the tuned winner, else the cost model's pick; see 'tune')")
+    p.add_argument("--schedule", choices=(*schedule_kinds.KINDS, "auto"), default=None,
+                   help="branch: GPU schedule (default auto: the tuned winner for the nearest tuned batch, else the cost model's pick)")
     p.add_argument("--specialize", action=argparse.BooleanOptionalAction, default=None,
-                   help="branch: plan-specialised kernels (serial and instance_blocks schedules; on by default without --schedule)")
+                   help="branch: plan-specialised kernels (serial, instance_blocks, cooperative, fused; chosen with the schedule under auto)")
+    p.add_argument("--tuning-cache", default=None, metavar="FILE",
+                   help="branch: the tuning cache auto reads (default $NEWTON_BRANCH_TUNING or ~/.cache/newton_branch/tuning.json)")
     p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
     p.add_argument("--floating", action=argparse.BooleanOptionalAction, default=None, help=FLOATING_HELP)
     p.add_argument("--starts", type=int, default=17, metavar="K", help="starts per problem, IKSolver's n_seeds (default 17)")
@@ -106,6 +117,30 @@ def _ik_parser(sub) -> None:
     p.add_argument("--repeats", type=int, default=3, metavar="R", help="CPU: timed solves after warm-up (default 3)")
     p.add_argument("--out", default=None, metavar="FILE.npz", help="write the configurations there and the summary as JSON beside it")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+
+def _tune_parser(sub) -> None:
+    p = sub.add_parser(
+        "tune", help="time every configuration of a robot's IK per batch size and record the winners in the tuning cache",
+        description="For each batch size: solve the 'ik' command's problem with native (the reference), then each candidate "
+                    "configuration (plan x schedule x specialise x block size; pruned by the plan report and compile time, "
+                    "ranked by the cost model) under the benchmark protocol, gate each against native, and record the fastest "
+                    "that passes in the tuning cache (keyed by the problem's structure, rows, device, driver and versions). "
+                    "order='auto' / schedule='auto' then use it. Stops at --budget.")
+    p.add_argument("robot", nargs="?", default=None, metavar="ROBOT", help=ROBOT_HELP)
+    p.add_argument("--floating", action=argparse.BooleanOptionalAction, default=None, help=FLOATING_HELP)
+    p.add_argument("--ee", action="append", default=None, metavar="LINK", help="end-effector link (repeatable; default: the leaf links)")
+    p.add_argument("--batch", type=int, nargs="+", default=None, metavar="B", help="batch sizes to tune, one cell each (required unless --import/--export)")
+    p.add_argument("--frames", type=int, nargs="+", default=None, metavar="T", help="trajectory horizons (not supported yet: no trajectory solver)")
+    p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
+    p.add_argument("--budget", type=float, default=None, metavar="SECONDS", help="stop after this many seconds (each batch an equal share)")
+    p.add_argument("--candidates", nargs="+", default=None, metavar="NAME",
+                   help="configurations to time, e.g. tree/serial+specialize dense/levels tree/fused+specialize@128 (default: all)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the targets and the start sampler (default 0)")
+    p.add_argument("--cache", default=None, metavar="FILE", help="tuning cache file (default $NEWTON_BRANCH_TUNING or ~/.cache/newton_branch/tuning.json)")
+    p.add_argument("--export", default=None, metavar="FILE", help="write this robot's entries on this device to FILE (a file per robot and card)")
+    p.add_argument("--import", dest="import_file", default=None, metavar="FILE", help="add the entries of FILE (an exported cache) to the cache")
+    p.add_argument("--json", action="store_true", help="print the full record as JSON")
 
 
 def _run_parsers(sub) -> None:
@@ -212,7 +247,8 @@ def _ik_scene(args):
     _check_positive(args.starts, "--starts")
     _check_positive(args.iterations, "--iterations")
     _check_positive(args.repeats, "--repeats")
-    options = {k: v for k, v in (("order", args.order), ("schedule", args.schedule), ("specialize", args.specialize)) if v is not None}
+    options = {k: v for k, v in (("order", args.order), ("schedule", args.schedule), ("specialize", args.specialize),
+                                 ("tuning_cache", args.tuning_cache)) if v is not None}
     if options and args.solver != "branch":
         raise ValueError(f"--{next(iter(options))} applies to --solver branch only")
     if args.jacobian_mode is not None:  # an IKSolver keyword: any solver
@@ -252,6 +288,9 @@ def _print_summary(s: dict) -> None:
     plan = f" ({s['plan']} plan, {'plan-specialised ' if s.get('specialize') else ''}{s['schedule']} schedule)" if s["plan"] else ""
     print(f"robot       {s['robot']} ({s['dofs']} dofs{', floating' if s['floating'] else ''})")
     print(f"solver      {s['solver']}{plan} on {s['device']} ({s['device_name']})")
+    conf = s.get("configuration")
+    if conf:
+        print(f"chosen by   {conf['source']}: {conf['why']}")
     print(f"problems    {s['batch']} x {s['starts']} starts, {s['iterations']} LM iterations; end-effectors {', '.join(s['end_effectors'])}")
     print(f"targets     {s['targets']}" + (f" nominal pose (seed {s['seed']}, scale {s['scale']:g})" if s["targets"] == "perturbed" else ""))
     print(f"{'':26}{'median':>10}{'p95':>10}{'max':>10}")
@@ -346,7 +385,38 @@ def _regress(args) -> int:
     return 1 if failed else 0
 
 
-COMMANDS = {"plan": _plan, "ik": _ik, "run": _run, "regress": _regress}
+def _tune(args) -> int:
+    _quiet_warp()
+    from newton_branch.runtime import tuning
+
+    from .tune import format_record, tune
+
+    log = _Progress()
+    if args.batch is None and not (args.import_file or args.export):
+        raise ValueError("tune: give --batch B [B ...] (or --import FILE / --export FILE alone)")
+    cache = tuning.TuningCache(args.cache)
+    if args.import_file:
+        added = cache.merge_file(args.import_file)
+        cache.save()
+        log(f"imported {added} entr{'y' if added == 1 else 'ies'} from {args.import_file} into {cache.path}")
+    record = None
+    if args.batch is not None:
+        log(f"starting ({COLD_NOTE})")
+        record = tune(args.robot, args.batch, frames=args.frames, floating=args.floating, end_effectors=args.ee, device=args.device,
+                      budget=args.budget, candidates=args.candidates, cache=cache, seed=args.seed, log=log)
+    if args.export:
+        from .scenes import default_device, resolve_robot
+
+        robot = resolve_robot(args.robot).name
+        name = tuning.device_identity(args.device or default_device())["device_name"]
+        n = cache.export(args.export, robot=robot, device_name=name)
+        log(f"exported {n} entr{'y' if n == 1 else 'ies'} of {robot} on {name} to {args.export}")
+    if record is not None:
+        print(json.dumps(record, indent=2) if args.json else format_record(record))
+    return 0
+
+
+COMMANDS = {"plan": _plan, "ik": _ik, "tune": _tune, "run": _run, "regress": _regress}
 
 
 def main(argv=None) -> int:

@@ -22,8 +22,9 @@ A scene names a robot, its end-effectors, targets, the batch and the solver::
     rotations = true                   # rotation targets too (perturbed targets only)
 
     [solver_options]                   # options of `solver` (either: jacobian_mode, default "analytic";
-    order = "tree"                     # branch also: order, schedule, schedule_options, specialize)
-    schedule = "levels"
+    order = "tree"                     # branch also: order, schedule, schedule_options, specialize,
+    schedule = "levels"                # tuning_cache; order and schedule default to "auto": the tuned
+                                       # winner, else the cost model's pick, see `newton-branch tune`)
 
     [posture]                          # optional rest-pose regularizer on every one-coordinate joint
     weight = 0.01
@@ -197,8 +198,8 @@ class Scene:
 def check_solver(solver: str, options: dict, where: str = "arguments") -> None:
     """Raise ``SceneError`` for a solver name the registry lacks (listing the available ones) or an
     option the built-in solvers do not take (naming it). ``options`` are ``IKSolver`` keywords a scene
-    may set (``jacobian_mode``, either built-in) and ``IKSolverBranch``'s own (``order``, ``schedule``,
-    ``schedule_options``, ``specialize``: branch only)."""
+    may set (``jacobian_mode``, either built-in) and ``IKSolverBranch``'s own (``order``, ``schedule``
+    (each also ``"auto"``), ``schedule_options``, ``specialize``, ``tuning_cache``: branch only)."""
     from newton_branch import registry
 
     names = registry.available("ik")
@@ -210,11 +211,13 @@ def check_solver(solver: str, options: dict, where: str = "arguments") -> None:
     for key, value in options.items():
         if key not in allowed:
             raise SceneError(f"{where}: solver_options.{key} is not an option of solver {solver!r}; it takes {', '.join(allowed)}")
-        choices = {"order": ("tree", "dense"), "schedule": SCHEDULES, "jacobian_mode": JACOBIAN_MODES}.get(key)
+        choices = {"order": ("tree", "dense", "auto"), "schedule": (*SCHEDULES, "auto"), "jacobian_mode": JACOBIAN_MODES}.get(key)
         if choices and value not in choices:
             raise SceneError(f"{where}: solver_options.{key} = {value!r}; choose one of {', '.join(choices)}")
         if key == "schedule_options" and not isinstance(value, dict):
             raise SceneError(f"{where}: solver_options.schedule_options must be a table, got {type(value).__name__}")
+        if key == "tuning_cache" and not isinstance(value, str):
+            raise SceneError(f"{where}: solver_options.tuning_cache must be a file path (string), got {type(value).__name__}")
         if key == "specialize" and not isinstance(value, bool):
             raise SceneError(f"{where}: solver_options.specialize must be true or false, got {value!r}")
 
@@ -676,6 +679,7 @@ def summary(result: RunResult) -> dict:
         "plan": getattr(ms, "order", None),
         "schedule": getattr(ms, "schedule_kind", None),
         "specialize": getattr(ms, "specialize", None),
+        "configuration": getattr(ms, "configuration", None),
         "device": str(device),
         "device_name": wp.get_device(device).name,
         "position_error_median": _stats(m["position_error"])["median"],

@@ -1,0 +1,204 @@
+"""``newton-branch tune`` / ``newton_branch.tune``: measure the configurations of one robot's IK per batch
+size and record the winner in the tuning cache (``runtime/tuning.py``), where ``order="auto"`` /
+``schedule="auto"`` find it.
+
+Per cell (batch ``B``, ``B x starts`` LM rows on the device):
+
+1. the scene ``newton-branch ik ROBOT --batch B`` would solve (targets, starts, iterations, seed);
+2. native (``IKSolverNative``, the same call) solves it once: the matched-accuracy reference;
+3. the candidates (``schedule.configs.candidates`` or ``candidates=``) are pruned: those
+   ``adapters.ik.slow_to_compile`` leaves out (minutes of cold compile on this device), and any
+   whose plan storage for all rows exceeds the device's memory (the plan report, before any compile);
+4. the rest are ranked by the cost model (predicted fastest first; unpredicted ones after, in the
+   search space's order) and timed one by one under the benchmark protocol (``scenes.solve``: CUDA graph,
+   3 warm + 20 timed replays, median; on the CPU the median of ``repeats`` eager solves), each checked
+   by the matched-accuracy gate against native;
+5. the fastest candidate that passes the gate is the cell's winner, recorded with every candidate's
+   time in the cache, keyed by the problem's structure, the rows, the device, its driver and the versions.
+
+``budget`` [s] bounds the whole run: each cell gets an equal share of what is left, a candidate starts
+only while its cell's share lasts, and the candidates not reached are listed as skipped.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+STARTS, ITERATIONS = 17, 24  # the paper's protocol, as newton-branch ik
+CPU_REPEATS = 10  # timed eager solves per candidate on the CPU (CUDA: the protocol's replays)
+
+
+def _configurations(candidates, cuda: bool):
+    from newton_branch.schedule import configs
+
+    if candidates is None:
+        return configs.candidates(cuda=cuda)
+    out = [configs.parse(c) if isinstance(c, str) else c for c in candidates]
+    if not out:
+        raise ValueError("tune: candidates is empty; name at least one configuration such as 'tree/serial+specialize'")
+    return out
+
+
+def _pruned(config, rows: int, dofs: int, loaded, links, cuda: bool, device) -> str | None:
+    """Why ``config`` is not worth compiling for this cell, or ``None``."""
+    import newton_branch as br
+    from newton_branch.adapters.ik import slow_to_compile
+
+    from .problems import ik_problem
+
+    why = slow_to_compile(config, dofs, cuda)
+    if why:
+        return why
+    if cuda:
+        import warp as wp
+
+        robot = loaded.articulation
+        ik = ik_problem(robot, instances=rows, end_effectors=[robot.body_index(link) for link in links])
+        report = br.plan(ik.problem, getattr(br.order, config.order)(ik.u)).report().as_dict()
+        free = wp.get_device(device).free_memory
+        if report["storage_bytes_total"] > free:
+            return f"plan storage {report['storage_bytes_total'] / 2**30:.2f} GiB for {rows} rows exceeds the device's free {free / 2**30:.2f} GiB"
+    return None
+
+
+def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Sequence[int] | None = None, floating: bool | None = None,
+         end_effectors: Sequence[str] | None = None, device: str | None = None, budget: float | None = None, candidates=None,
+         cache=None, seed: int = 0, starts: int = STARTS, iterations: int = ITERATIONS, repeats: int | None = None,
+         log: Callable[[str], None] | None = None) -> dict:
+    """Tune single-frame IK on ``robot`` for each batch size; see the module docstring.
+
+    Args:
+        robot: A shipped robot name, a URDF/MJCF file or a Newton bundled asset (default ``quadruped.urdf``).
+        batches: Problems solved together, one cell each.
+        frames: Trajectory horizons; trajectory IK has no Newton-style solver yet, so any raises.
+        floating, end_effectors: As ``newton-branch ik`` (default: the shipped robot's).
+        device: Warp device (default ``cuda:0`` where present, else ``cpu``).
+        budget: Seconds for the whole run (default: no limit).
+        candidates: Configuration names (``"tree/fused+specialize@128"``) or ``Configuration`` objects
+            (default: the whole search space of the device).
+        cache: Tuning cache path or ``TuningCache`` (default: ``runtime.tuning.default_path()``).
+        seed: Targets and start sampler; starts, iterations: the protocol's; repeats: CPU timed solves.
+        log: One line per phase and per candidate (progress).
+
+    Returns:
+        The record: ``robot``, ``device``, ``device_name``, ``cache``, ``budget_s``, ``elapsed_s``,
+        ``stopped`` (the budget ran out), ``cells``: per batch ``batch``, ``rows``, ``native_ms``,
+        ``winner``, ``winner_ms``, ``speedup_over_native``, ``candidates`` (each ``configuration``, ``ms``,
+        ``compile_s``, ``gate_passed``, ``gate``, ``predicted_ms``), ``pruned``, ``skipped``, ``seconds``.
+
+    Raises:
+        ValueError: A batch < 1, a budget <= 0, an unknown configuration name, robot or link (before
+            any compile).
+        NotImplementedError: ``frames`` given.
+    """
+    from newton_branch.runtime import tuning
+    from newton_branch.schedule.costmodel import shipped
+
+    from . import scenes
+
+    log = log or (lambda _msg: None)
+    if frames:
+        raise NotImplementedError(f"tune: frames={list(frames)}: trajectory IK has no Newton-style solver to tune yet "
+                                  "(TrajectoryIKBranch is future work); tune single-frame IK (omit --frames)")
+    batches = [int(b) for b in batches]
+    if not batches or min(batches) < 1:
+        raise ValueError(f"tune: batches {batches}; give one or more batch sizes >= 1")
+    if budget is not None and not budget > 0:
+        raise ValueError(f"tune: budget {budget!r}; give a positive number of seconds")
+    t0 = time.perf_counter()
+    source = scenes.resolve_robot(robot)
+    scene = scenes.Scene(name=source.name, robot=source.path, floating=source.floating if floating is None else floating,
+                         end_effectors=tuple(end_effectors) if end_effectors else source.end_effectors, batch=batches[0],
+                         starts=starts, iterations=iterations, seed=seed)
+    tc = cache if isinstance(cache, tuning.TuningCache) else tuning.TuningCache(cache)
+    prep = scenes.prepare(scene, device)  # every name checked before anything compiles
+    model_device = prep.loaded.model.device
+    cuda = model_device.is_cuda
+    space = _configurations(candidates, cuda)
+    ident = tuning.device_identity(model_device)
+    record = {"robot": source.name, "robot_file": prep.loaded.path, "device": str(model_device), **ident, "cache": str(tc.path),
+              "budget_s": budget, "starts": starts, "iterations": iterations, "cells": [], "stopped": False}
+    repeats = repeats or CPU_REPEATS
+    for k, B in enumerate(batches):
+        cell_t0 = time.perf_counter()
+        share = None if budget is None else (budget - (cell_t0 - t0)) / (len(batches) - k)
+        prep = scenes.prepare(scene.replace(batch=B), device) if B != prep.n else prep
+        rows = B * starts
+        dofs = prep.loaded.articulation.n_dofs
+        log(f"B={B} ({rows} rows, {dofs} dofs): native reference ...")
+        native = scenes.solve(prep, "native", {}, repeats=repeats)
+        native_ms = native.time_per_solve * 1e3
+        log(f"B={B}: native {native_ms:.4g} ms per solve")
+        pruned, ranked = [], []
+        for c in space:
+            why = _pruned(c, rows, dofs, prep.loaded, prep.links, cuda, model_device)
+            if why:
+                pruned.append({"configuration": c.name, "why": why})
+            else:
+                ranked.append(c)
+        ranked = shipped().rank(ranked, rows, dofs, cuda=cuda)
+        cell = {"batch": B, "rows": rows, "native_ms": native_ms, "candidates": [], "pruned": pruned, "skipped": []}
+        structure = None
+        for i, (c, predicted) in enumerate(ranked):
+            spent = time.perf_counter() - cell_t0
+            if share is not None and spent >= share:
+                cell["skipped"] = [p[0].name for p in ranked[i:]]
+                record["stopped"] = True
+                log(f"B={B}: budget share of {share:.0f} s spent; {len(ranked) - i} candidate(s) skipped")
+                break
+            log(f"B={B} [{i + 1}/{len(ranked)}] {c.name}" + (f" (predicted {predicted:.3g} ms)" if predicted is not None else "") + " ...")
+            try:
+                run = scenes.solve(prep, "branch", c.solver_options(), repeats=repeats)
+            except (ValueError, NotImplementedError, RuntimeError) as exc:
+                cell["candidates"].append({"configuration": c.name, "error": f"{type(exc).__name__}: {exc}", "predicted_ms": predicted})
+                log(f"B={B} [{i + 1}/{len(ranked)}] {c.name}: failed ({exc})")
+                continue
+            passed, reason = scenes.gate(run, native)
+            structure = structure or run.solver_obj.configuration["structure"]
+            ms = run.time_per_solve * 1e3
+            cell["candidates"].append({"configuration": c.name, "ms": ms, "compile_s": run.compile_seconds, "gate_passed": passed,
+                                       "gate": reason, "predicted_ms": predicted})
+            log(f"B={B} [{i + 1}/{len(ranked)}] {c.name}: {ms:.4g} ms ({native_ms / ms:.2f}x native), compile {run.compile_seconds:.1f} s, "
+                f"gate {'pass' if passed else 'FAIL: ' + reason}")
+            del run
+        passing = [c for c in cell["candidates"] if c.get("gate_passed")]
+        cell["seconds"] = time.perf_counter() - cell_t0
+        if passing:
+            best = min(passing, key=lambda c: c["ms"])
+            cell.update(winner=best["configuration"], winner_ms=best["ms"], speedup_over_native=native_ms / best["ms"])
+            tc.record({"key": tuning.cell_key(structure, rows, None, model_device), "robot": source.name, "batch": B, "starts": starts,
+                       "winner": best["configuration"], "winner_ms": best["ms"], "native_ms": native_ms, "candidates": cell["candidates"],
+                       "skipped": cell["skipped"]})
+            log(f"B={B}: winner {best['configuration']} {best['ms']:.4g} ms ({native_ms / best['ms']:.2f}x native) of "
+                f"{len(passing)} gate-passing candidate(s), {cell['seconds']:.0f} s")
+        else:
+            cell.update(winner=None, winner_ms=None, speedup_over_native=None)
+            log(f"B={B}: no candidate passed the gate within the budget; nothing recorded")
+        record["cells"].append(cell)
+    if any(c["winner"] for c in record["cells"]):
+        tc.save()
+        log(f"wrote the tuning cache {tc.path}")
+    record["elapsed_s"] = time.perf_counter() - t0
+    return record
+
+
+def format_record(record: dict) -> str:
+    """The record as a table per cell: every timed candidate, the winner marked."""
+    lines = [f"robot  {record['robot']} on {record['device']} ({record['device_name']}; {record['driver']})"]
+    for cell in record["cells"]:
+        lines.append(f"\nB = {cell['batch']} ({cell['rows']} rows): native {cell['native_ms']:.4g} ms")
+        lines.append(f"  {'configuration':36}{'ms':>10}{'x native':>10}{'compile s':>11}  gate")
+        for c in sorted(cell["candidates"], key=lambda c: c.get("ms", float("inf"))):
+            if "error" in c:
+                lines.append(f"  {c['configuration']:36}{'-':>10}{'-':>10}{'-':>11}  error: {c['error']}")
+                continue
+            mark = " <- winner" if c["configuration"] == cell["winner"] else ""
+            lines.append(f"  {c['configuration']:36}{c['ms']:>10.4g}{cell['native_ms'] / c['ms']:>10.2f}{c['compile_s']:>11.1f}  "
+                         f"{'pass' if c['gate_passed'] else 'FAIL'}{mark}")
+        if cell["pruned"]:
+            lines.append(f"  pruned: {', '.join(p['configuration'] for p in cell['pruned'])} ({cell['pruned'][0]['why']})")
+        if cell["skipped"]:
+            lines.append(f"  skipped (budget): {', '.join(cell['skipped'])}")
+    lines.append(f"\ncache  {record['cache']}; {record['elapsed_s']:.0f} s" + (" (stopped at the budget)" if record["stopped"] else ""))
+    return "\n".join(lines)

@@ -1,0 +1,263 @@
+"""Measured configuration choice: configuration names, the cost model, the tuning cache, ``auto``, and
+``newton-branch tune``.
+
+The issue's CPU demonstration runs as a slow test: ``newton-branch tune ur10 --batch 2 4 --device cpu
+--budget 120`` completes and writes the cache; ``newton-branch ik ur10 --batch 4 --device cpu`` then says it
+used the cached winner, and that configuration passes the matched-accuracy gate against native. A corrupt
+or foreign cache file is ignored with a ``TuningCacheWarning``, never trusted.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import warnings
+
+import numpy as np
+import pytest
+from conftest import load_script
+
+import newton_branch as br
+from newton_branch.apps import cli, scenes
+from newton_branch.apps.problems import ik_problem
+from newton_branch.plan import symbolic
+from newton_branch.runtime import tuning
+from newton_branch.schedule import configs, costmodel
+
+STRUCTURE = "0" * 64
+
+
+# -- configuration names -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("cuda", [False, True])
+def test_every_candidate_name_parses_back_to_itself(cuda):
+    space = configs.candidates(cuda=cuda)
+    assert len({c.name for c in space}) == len(space)
+    for c in space:
+        assert configs.parse(c.name) == c
+        opts = c.solver_options()
+        assert (opts["order"], opts["schedule"], opts["specialize"]) == (c.order, c.schedule, c.specialize)
+    tile = [c for c in space if c.schedule in ("cooperative", "fused")]
+    assert {c.block_dim for c in tile} == ({64, 128} if cuda else {None})
+
+
+@pytest.mark.parametrize("name, fragment", [("tree", "spell it"), ("tree/levels+specialize", "+specialize needs"),
+                                            ("tree/serial@64", "tile schedules"), ("sparse/serial", "order 'sparse'"),
+                                            ("tree/fused@x", "not a block size"), ("tree/serial+fast", "spell it")])
+def test_bad_configuration_names_say_what_is_wrong(name, fragment):
+    with pytest.raises(ValueError, match=re.escape(fragment)):
+        configs.parse(name)
+
+
+# -- the cost model ----------------------------------------------------------------------------------
+
+
+def test_a_fit_recovers_an_exact_law(rng):
+    c = rng.uniform(-0.5, 0.5, costmodel.N_COEFFICIENTS)
+    samples = []
+    for rows in (17, 68, 272, 1088, 4352):
+        for dofs in (6, 9, 16, 29, 51):
+            r, d = costmodel.features(rows, dofs)
+            samples.append((rows, dofs, math.exp(float(np.dot(c, costmodel.basis(r, d))))))
+    f = costmodel.fit(samples, ridge=0.0)
+    assert np.allclose(f.coefficients, c, atol=1e-8), (f.coefficients, c)
+    assert f.rms_log < 1e-8
+    rows, dofs, ms = samples[7]
+    assert f.predict_ms(rows, dofs) == pytest.approx(ms, rel=1e-8)
+    # outside the fitted range the features are clamped: no extrapolated curve
+    assert f.predict_ms(10**7, 51) == pytest.approx(f.predict_ms(4352, 51), rel=1e-12)
+
+
+def test_the_shipped_model_is_the_fit_of_the_committed_maps(tmp_path):
+    fit_script = load_script("bench/fit_cost_model.py")
+    out = tmp_path / "cost_model.json"
+    assert fit_script.main(["--out", str(out)]) == 0
+    fresh, shipped = json.loads(out.read_text()), json.loads(costmodel.MODEL_FILE.read_text())
+    assert fresh["sources"] == shipped["sources"]
+    assert fresh["fits"].keys() == shipped["fits"].keys()
+    for dc in fresh["fits"]:
+        assert fresh["fits"][dc].keys() == shipped["fits"][dc].keys(), dc
+        for name, f in fresh["fits"][dc].items():
+            assert np.allclose(f["coefficients"], shipped["fits"][dc][name]["coefficients"], rtol=1e-9, atol=1e-12), (dc, name)
+    model = costmodel.shipped()
+    assert model.predict_ms("tree/serial+specialize", 68, 6, cuda=True) > 0
+    assert model.predict_ms("tree/serial+specialize", 68, 6, cuda=False) > 0
+
+
+def test_rank_puts_predicted_configurations_first():
+    model = costmodel.CostModel({"cpu": {"tree/levels": costmodel.Fit((math.log(5.0), 0, 0, 0, 0), (0, 20), (0, 8), 3, 0.0),
+                                         "tree/serial": costmodel.Fit((math.log(2.0), 0, 0, 0, 0), (0, 20), (0, 8), 3, 0.0)}})
+    names = ["dense/levels", "tree/levels", "tree/serial", "dense/serial"]
+    ranked = model.rank([configs.parse(n) for n in names], 68, 6, cuda=False)
+    assert [c.name for c, _ in ranked] == ["tree/serial", "tree/levels", "dense/levels", "dense/serial"]
+    assert [ms for _, ms in ranked][:2] == pytest.approx([2.0, 5.0]) and ranked[2][1] is None
+    with pytest.raises(ValueError, match="not a newton-branch cost model"):
+        costmodel.CostModel.from_dict({"format": "something else"})
+
+
+# -- the tuning cache --------------------------------------------------------------------------------
+
+
+def _entry(rows, winner="tree/levels", structure=STRUCTURE, device="cpu", **key):
+    k = tuning.cell_key(structure, rows, None, device)
+    k.update(key)
+    return {"key": k, "robot": "ur10", "batch": rows // 17, "winner": winner, "winner_ms": 1.0,
+            "candidates": [{"configuration": winner, "ms": 1.0, "gate_passed": True},
+                           {"configuration": "dense/serial", "ms": 2.0, "gate_passed": True},
+                           {"configuration": "tree/serial", "ms": 0.5, "gate_passed": False}]}
+
+
+def test_cache_round_trip_and_nearest_cell(tmp_path):
+    path = tmp_path / "t.json"
+    tc = tuning.TuningCache(path)
+    assert tc.entries == [] and tc.ignored is None
+    for rows, w in ((34, "tree/levels"), (272, "dense/serial"), (4352, "tree/paths")):
+        tc.record(_entry(rows, w))
+    tc.record(_entry(34, "tree/fused"))  # same key: replaces
+    tc.record(_entry(68, "dense/levels", device_name="another CPU"))  # another device: never matched here
+    tc.save()
+    again = tuning.TuningCache(path)
+    assert len(again.entries) == 4
+    pick = lambda rows: again.lookup(tuning.cell_key(STRUCTURE, rows, None, "cpu"))["winner"]  # noqa: E731
+    assert pick(34) == "tree/fused" and pick(68) == "tree/fused" and pick(136) == "dense/serial" and pick(100000) == "tree/paths"
+    assert again.lookup(tuning.cell_key("1" * 64, 34, None, "cpu")) is None
+    assert again.lookup({**tuning.cell_key(STRUCTURE, 34, None, "cpu"), "versions": {"newton_branch": "0.0.0"}}) is None
+    assert again.lookup(tuning.cell_key(STRUCTURE, 34, 8, "cpu")) is None  # frames differ
+    # export one robot's entries on this device, import them into a fresh cache
+    n = again.export(tmp_path / "ur10-cpu.json", robot="ur10", device_name="cpu")
+    assert n == 3
+    fresh = tuning.TuningCache(tmp_path / "fresh.json")
+    assert fresh.merge_file(tmp_path / "ur10-cpu.json") == 3
+    assert sorted(e["winner"] for e in fresh.entries) == ["dense/serial", "tree/fused", "tree/paths"]
+    with pytest.raises(ValueError, match="no such file"):
+        fresh.merge_file(tmp_path / "missing.json")
+
+
+@pytest.mark.parametrize("content, why", [
+    ("{not json", "not readable as JSON"),
+    (json.dumps({"format": "someone else's cache", "version": 1, "entries": []}), "not a newton-branch tuning cache"),
+    (json.dumps([1, 2, 3]), "not a newton-branch tuning cache"),
+    (json.dumps({"format": tuning.FORMAT, "version": 99, "entries": []}), "version 99"),
+    (json.dumps({"format": tuning.FORMAT, "version": 1, "entries": [{"key": {"rows": 3}, "winner": "tree/levels"}]}), "malformed"),
+])
+def test_a_corrupt_or_foreign_cache_is_ignored_with_a_warning(tmp_path, content, why):
+    path = tmp_path / "t.json"
+    path.write_text(content)
+    with pytest.warns(tuning.TuningCacheWarning, match=why):
+        tc = tuning.TuningCache(path)
+    assert tc.entries == [] and why in tc.ignored
+    with pytest.warns(tuning.TuningCacheWarning):
+        config, info = tuning.choose(STRUCTURE, 34, 6, "cpu", cache=path)
+    assert info["source"] in ("cost model", "rule")
+
+
+def test_choose_given_then_tuned_then_cost_model_then_rule(tmp_path):
+    path = tmp_path / "t.json"
+    tc = tuning.TuningCache(path)
+    tc.record(_entry(34, "tree/levels"))
+    tc.save()
+    config, info = tuning.choose(STRUCTURE, 34, 6, "cpu", order="dense", schedule="paths", cache=path)
+    assert (config.name, info["source"]) == ("dense/paths", "given")
+    config, info = tuning.choose(STRUCTURE, 34, 6, "cpu", cache=path)
+    assert (config.name, info["source"]) == ("tree/levels", "tuned") and "this cell" in info["why"]
+    config, info = tuning.choose(STRUCTURE, 272, 6, "cpu", cache=path)
+    assert (config.name, info["source"]) == ("tree/levels", "tuned") and "nearest tuned cell (34 rows" in info["why"]
+    # a fixed order the winner lacks: the fastest gate-passing timed candidate within it
+    config, info = tuning.choose(STRUCTURE, 34, 6, "cpu", order="dense", cache=path)
+    assert (config.name, info["source"]) == ("dense/serial", "tuned")
+    # excluded or filtered out of every timed candidate: the cost model
+    config, info = tuning.choose(STRUCTURE, 34, 6, "cpu", schedule="serial", specialize=True, cache=path)
+    assert info["source"] == "cost model" and config.schedule == "serial" and config.specialize
+    config, info = tuning.choose("1" * 64, 34, 6, "cpu", cache=path, exclude=("tree/serial+specialize",))
+    assert info["source"] == "cost model" and config.name != "tree/serial+specialize"
+    # nothing predicted (the paths schedule has no map rows): the rule
+    fallback = configs.parse("tree/paths")
+    config, info = tuning.choose("1" * 64, 34, 6, "cpu", schedule="paths", fallback=fallback, cache=path)
+    assert (config.name, info["source"]) == ("tree/paths", "rule")
+    with pytest.raises(ValueError, match="no configuration fits"):
+        tuning.choose(STRUCTURE, 34, 6, "cpu", schedule="levels", specialize=True, cache=path)
+
+
+def test_the_structure_key_is_one_for_every_batch():
+    robot = br.Articulation.from_newton(__import__("conftest").loaded("ur10").model)
+    small, large = (symbolic.of(ik_problem(robot, instances=b).problem) for b in (2, 64))
+    assert small.structure_hash() != large.structure_hash()
+    assert small.structure_hash(instances=False) == large.structure_hash(instances=False)
+    other = symbolic.of(ik_problem(robot, instances=2, end_effectors=[robot.n_bodies - 2]).problem)
+    assert other.structure_hash(instances=False) != small.structure_hash(instances=False)
+
+
+# -- the adapter's auto, and the commands ------------------------------------------------------------
+
+
+def test_auto_reads_the_cache_and_says_so(tmp_path, capsys):
+    """``newton-branch ik`` with a cache of another machine's format: warned, ignored, the cost model
+    chooses; with a cache holding this cell: the cached winner runs and the summary says so."""
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "newton-branch tuning cache", "version": 1, "entries": "oops"}')
+    with pytest.warns(tuning.TuningCacheWarning, match="malformed"):
+        assert cli.main(["ik", "ur10", "--batch", "2", "--device", "cpu", "--tuning-cache", str(bad), "--json", "--repeats", "1"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["configuration"]["source"] == "cost model", out["configuration"]
+    good = tmp_path / "good.json"
+    tc = tuning.TuningCache(good)
+    tc.record(_entry(34, "tree/paths", structure=out["configuration"]["structure"]))
+    tc.save()
+    assert cli.main(["ik", "ur10", "--batch", "2", "--device", "cpu", "--tuning-cache", str(good), "--repeats", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "solver      branch (tree plan, paths schedule)" in text and "chosen by   tuned: the tuning cache's winner for this cell" in text
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["tune", "ur10", "--batch", "0"], "batches [0]"),
+    (["tune", "ur10", "--batch", "2", "--budget", "-1"], "budget -1.0"),
+    (["tune", "ur10", "--batch", "2", "--frames", "8"], "trajectory IK has no Newton-style solver"),
+    (["tune", "ur10", "--batch", "2", "--candidates", "tree/levels+specialize"], "+specialize needs"),
+    (["tune", "ur10"], "give --batch"),
+    (["tune", "ur10", "--batch", "2", "--ee", "no_such_link"], "no_such_link"),
+])
+def test_tune_refuses_bad_input_before_compiling(argv, message, capsys, tmp_path):
+    assert cli.main([*argv, "--device", "cpu", "--cache", str(tmp_path / "t.json")]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "t.json").exists()
+
+
+@pytest.mark.slow
+def test_tune_then_ik_uses_the_cached_winner(tmp_path, monkeypatch, capsys):
+    """The issue's demonstration, with the default cache path pointed at a temporary file."""
+    path = tmp_path / "tuning.json"
+    monkeypatch.setenv(tuning.ENV, str(path))
+    assert cli.main(["tune", "ur10", "--batch", "2", "4", "--device", "cpu", "--budget", "120", "--json"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert path.is_file() and record["cache"] == str(path)
+    assert record["elapsed_s"] < 120 + 60, "one candidate may overrun its share, not the budget by minutes"
+    cells = {c["batch"]: c for c in record["cells"]}
+    assert cells[2]["winner"] is not None, cells[2]
+    for c in cells.values():
+        timed = [x for x in c["candidates"] if "ms" in x]
+        if c["winner"]:
+            best = min((x for x in timed if x["gate_passed"]), key=lambda x: x["ms"])
+            assert c["winner"] == best["configuration"] and c["winner_ms"] == best["ms"]
+        assert len(timed) + len(c["pruned"]) + len(c["skipped"]) + sum("error" in x for x in c["candidates"]) == len(configs.candidates(cuda=False))
+    cached = tuning.TuningCache(path)
+    assert {e["batch"] for e in cached.entries} == {b for b, c in cells.items() if c["winner"]}
+
+    assert cli.main(["ik", "ur10", "--batch", "4", "--device", "cpu", "--json", "--repeats", "1"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    conf = summary["configuration"]
+    assert conf["source"] == "tuned", conf
+    entry = cached.lookup(tuning.cell_key(conf["structure"], 68, None, "cpu"))
+    assert conf["configuration"] == entry["winner"]
+    assert f"{summary['plan']}/{summary['schedule']}" in conf["configuration"]
+
+    # the tuned configuration passes the matched-accuracy gate against native on the same problems
+    source = scenes.resolve_robot("ur10")
+    prep = scenes.prepare(scenes.Scene(name="ur10", robot=source.path, end_effectors=source.end_effectors, batch=4, seed=3), "cpu")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", tuning.TuningCacheWarning)
+        tuned = scenes.solve(prep, "branch", {}, repeats=1)
+    assert tuned.solver_obj.configuration["source"] == "tuned"
+    passed, reason = scenes.gate(tuned, scenes.solve(prep, "native", {}, repeats=1))
+    assert passed, reason
