@@ -28,6 +28,8 @@ sys.path.insert(0, str(ROOT / "bench"))
 import ik as bench_ik  # noqa: E402 - after the path
 import solve_map as bench_map  # noqa: E402 - after the path
 
+from newton_branch.schedule import configs  # noqa: E402
+
 DEFAULT_BLOCK_DIM = 256  # wp.launch's block size when none is given (a module's hash depends on it)
 
 
@@ -72,9 +74,9 @@ def recorded_launches(found: dict):
         wp.Tape.backward = real_backward
 
 
-def modules_of_rows(robots, configs, batch: int, args=None) -> dict:
+def modules_of_rows(robots, names, batch: int, args=None) -> dict:
     """Every module (with its block size) that native and each branch configuration launch in a
-    multi-start solve of ``batch`` problems on each robot (``args``: ``bench/ik.py``'s ``--collision`` and
+    multi-start solve of ``batch`` problems on each robot under native and each configuration of ``names`` (``args``: ``bench/ik.py``'s ``--collision`` and
     ``--native-jacobian``)."""
     import warp as wp
 
@@ -90,14 +92,12 @@ def modules_of_rows(robots, configs, batch: int, args=None) -> dict:
         model, robot = loaded.model, loaded.articulation
         bodies = [robot.body_index(n) for n in ee] if ee else list(default_end_effectors(robot))
         q_nom, _, pos, rot = bench_ik.make_targets(model, robot, bodies, batch, 0, 0.3)
-        for config in ["native", *configs]:
+        for config in ["native", *names]:
             opts = {}
             solver = "native"
             if config != "native":
                 solver = "branch"
-                plan_sched, _, special = config.partition("+")
-                opts["order"], opts["schedule"] = plan_sched.split("/")
-                opts["specialize"] = special == "specialize"
+                opts = configs.parse(config).solver_options()
             before = len(found)
             with recorded_launches(found):
                 objectives = ik.make_objectives(model, bodies, pos, rot) + bench_ik.extra_objectives(model, args)
@@ -177,10 +177,19 @@ def pack(cache_dir: str, out: Path, entries=None) -> int:
     return out.stat().st_size
 
 
+def _config_name(name: str) -> str:
+    try:
+        configs.parse(name)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return name
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--robots", nargs="+", choices=list(bench_ik.ROBOTS), default=list(bench_ik.ROBOTS))
-    parser.add_argument("--configs", nargs="+", choices=list(bench_ik.ALL_CONFIGS), default=["tree/serial+specialize", "tree/levels"])
+    parser.add_argument("--configs", nargs="+", type=_config_name, default=["tree/serial+specialize", "tree/levels"],
+                        help="branch configurations (plan/schedule[+specialize][@block_dim]); 'auto' is resolved on the GPU, name its pick")
     parser.add_argument("--solve-map", nargs="*", default=None, choices=list(bench_map.SCHEDULES), metavar="SCHEDULE",
                         help="the modules of bench/solve_map.py's cells instead (these schedules; none given: its 16 candidates)")
     parser.add_argument("--collision", action="store_true", help="as bench/ik.py --collision")

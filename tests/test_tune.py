@@ -153,7 +153,7 @@ def test_a_corrupt_or_foreign_cache_is_ignored_with_a_warning(tmp_path, content,
     assert info["source"] in ("cost model", "rule")
 
 
-def test_choose_given_then_tuned_then_cost_model_then_rule(tmp_path):
+def test_choose_given_then_tuned_then_cost_model_then_rule(tmp_path, monkeypatch):
     path = tmp_path / "t.json"
     tc = tuning.TuningCache(path)
     tc.record(_entry(34, "tree/levels"))
@@ -172,10 +172,13 @@ def test_choose_given_then_tuned_then_cost_model_then_rule(tmp_path):
     assert info["source"] == "cost model" and config.schedule == "serial" and config.specialize
     config, info = tuning.choose("1" * 64, 34, 6, "cpu", cache=path, exclude=("tree/serial+specialize",))
     assert info["source"] == "cost model" and config.name != "tree/serial+specialize"
-    # nothing predicted (the paths schedule has no map rows): the rule
+    # nothing predicted (a model without measurements): the rule
+    monkeypatch.setattr(costmodel, "_SHIPPED", costmodel.CostModel({}))
     fallback = configs.parse("tree/paths")
-    config, info = tuning.choose("1" * 64, 34, 6, "cpu", schedule="paths", fallback=fallback, cache=path)
+    config, info = tuning.choose("1" * 64, 34, 6, "cpu", fallback=fallback, cache=path)
     assert (config.name, info["source"]) == ("tree/paths", "rule")
+    config, info = tuning.choose("1" * 64, 34, 6, "cpu", order="dense", fallback=fallback, cache=path)
+    assert info["source"] == "rule" and config.order == "dense", "a fallback outside what is fixed gives way"
     with pytest.raises(ValueError, match="no configuration fits"):
         tuning.choose(STRUCTURE, 34, 6, "cpu", schedule="levels", specialize=True, cache=path)
 
@@ -261,3 +264,17 @@ def test_tune_then_ik_uses_the_cached_winner(tmp_path, monkeypatch, capsys):
     assert tuned.solver_obj.configuration["source"] == "tuned"
     passed, reason = scenes.gate(tuned, scenes.solve(prep, "native", {}, repeats=1))
     assert passed, reason
+
+
+def test_pruning_by_compile_time_and_plan_storage():
+    from newton_branch.adapters.ik import SPECIALIZE_MAX_DOFS
+    from newton_branch.apps.tune import _pruned
+
+    serial = configs.parse("tree/serial+specialize")
+    big = SPECIALIZE_MAX_DOFS + 1
+    assert "minutes of cold compile" in _pruned(serial, 17, big, None, None, cuda=False)
+    assert _pruned(serial, 17, big, None, None, cuda=True) is None
+    assert _pruned(configs.parse("tree/instance_blocks+specialize"), 17, big, None, None, cuda=False) is None
+    storage = {"tree": 3 * 2**30, "dense": 2**20}.__getitem__
+    assert "exceeds the device's free 1.00 GiB" in _pruned(serial, 17, 6, storage, 2**30, cuda=True)
+    assert _pruned(configs.parse("dense/levels"), 17, 6, storage, 2**30, cuda=True) is None

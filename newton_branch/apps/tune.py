@@ -40,26 +40,38 @@ def _configurations(candidates, cuda: bool):
     return out
 
 
-def _pruned(config, rows: int, dofs: int, loaded, links, cuda: bool, device) -> str | None:
-    """Why ``config`` is not worth compiling for this cell, or ``None``."""
-    import newton_branch as br
+def _pruned(config, rows: int, dofs: int, storage: Callable[[str], int] | None, free_bytes: int | None, cuda: bool) -> str | None:
+    """Why ``config`` is not worth compiling for this cell, or ``None``: too slow to compile on this
+    device (``adapters.ik.slow_to_compile``), or, on CUDA, its plan's storage for all rows
+    (``storage(order)``, bytes, from the plan report) above the device's free memory."""
     from newton_branch.adapters.ik import slow_to_compile
-
-    from .problems import ik_problem
 
     why = slow_to_compile(config, dofs, cuda)
     if why:
         return why
-    if cuda:
-        import warp as wp
-
-        robot = loaded.articulation
-        ik = ik_problem(robot, instances=rows, end_effectors=[robot.body_index(link) for link in links])
-        report = br.plan(ik.problem, getattr(br.order, config.order)(ik.u)).report().as_dict()
-        free = wp.get_device(device).free_memory
-        if report["storage_bytes_total"] > free:
-            return f"plan storage {report['storage_bytes_total'] / 2**30:.2f} GiB for {rows} rows exceeds the device's free {free / 2**30:.2f} GiB"
+    if storage is not None and free_bytes is not None and storage(config.order) > free_bytes:
+        return (f"plan storage {storage(config.order) / 2**30:.2f} GiB for {rows} rows exceeds the device's free "
+                f"{free_bytes / 2**30:.2f} GiB")
     return None
+
+
+def _plan_storage(loaded, links, rows: int) -> Callable[[str], int]:
+    """``order -> bytes``: the plan report's storage for all ``rows`` of the IK problem on the robot
+    (planned once per order; no kernel exists)."""
+    import functools
+
+    import newton_branch as br
+
+    from .problems import ik_problem
+
+    robot = loaded.articulation
+    ik = ik_problem(robot, instances=rows, end_effectors=[robot.body_index(link) for link in links])
+
+    @functools.cache
+    def storage(order: str) -> int:
+        return int(br.plan(ik.problem, getattr(br.order, order)(ik.u)).report().as_dict()["storage_bytes_total"])
+
+    return storage
 
 
 def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Sequence[int] | None = None, floating: bool | None = None,
@@ -92,6 +104,8 @@ def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Se
             any compile).
         NotImplementedError: ``frames`` given.
     """
+    import warp as wp
+
     from newton_branch.runtime import tuning
     from newton_branch.schedule.costmodel import shipped
 
@@ -131,8 +145,10 @@ def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Se
         native_ms = native.time_per_solve * 1e3
         log(f"B={B}: native {native_ms:.4g} ms per solve")
         pruned, ranked = [], []
+        storage = _plan_storage(prep.loaded, prep.links, rows) if cuda else None
+        free = wp.get_device(model_device).free_memory if cuda else None
         for c in space:
-            why = _pruned(c, rows, dofs, prep.loaded, prep.links, cuda, model_device)
+            why = _pruned(c, rows, dofs, storage, free, cuda)
             if why:
                 pruned.append({"configuration": c.name, "why": why})
             else:
