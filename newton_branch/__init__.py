@@ -3,7 +3,7 @@
 Used as ``import newton_branch as br``. The paper's layers are folders, each with one job:
 
 * ``problem/`` — ``Articulation``, ``tangents``, ``twists``, ``blocks``, ``residual``, ``Problem``,
-  ``quadratic``, ``damping``, ``per_instance``, the sample types ``Body``, ``Dof``, ``Tangent`` and
+  ``quadratic``, ``coupling``, ``damping``, ``per_instance``, the sample types ``Body``, ``Dof``, ``Tangent`` and
   ``DofRows`` (rows of a caller's dof array that ``Solver.solve`` reads and writes);
 * ``plan/`` — ``order`` (``tree``, ``dense``, ``frames``, ``eliminate``) and ``plan`` (symbolic; no
   Warp), whose ``Plan.report()`` is a ``PlanReport``;
@@ -33,6 +33,7 @@ _EXPORTS = {
     "residual": ".problem.terms",
     "Residual": ".problem.terms",
     "quadratic": ".problem.terms",
+    "coupling": ".problem.terms",
     "damping": ".problem.terms",
     "per_instance": ".problem.terms",
     "Body": ".problem.samples",

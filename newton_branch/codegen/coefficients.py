@@ -1,9 +1,9 @@
-"""Gather the by-reference coefficients of damping and quadratic terms into their workspace slots.
+"""Gather the by-reference coefficients of damping, quadratic and coupling terms into their workspace slots.
 
 Launched with dim ``(sources, B)``: consecutive threads are consecutive instances of one source,
 whose words are adjacent in the instance-minor workspace. Run at every ``factor()``, so changing the caller's arrays changes the next factorization without
 recompiling. Each term reads one float32 array viewed as ``(B or 1, n_values)``: a damping weight
-per coordinate (or per instance), a quadratic matrix per block.
+per coordinate (or per instance), a quadratic matrix per block, a coupling matrix per pair of blocks.
 """
 
 from __future__ import annotations
@@ -42,6 +42,26 @@ def matrix_kernel(work: wp.array2d(dtype=wp.float32), M: wp.array2d(dtype=wp.flo
     w = width[s]
     for j in range(w * w):
         work[i, slot[s] + j] = M[ii, first[s] + j]
+
+
+@wp.kernel
+def coupling_kernel(work: wp.array2d(dtype=wp.float32), C: wp.array2d(dtype=wp.float32),
+                    slot: wp.array(dtype=wp.int32), wa: int, wb: int, first: wp.array(dtype=wp.int32)):
+    """``work[i, slot[s] : + (wa+wb)^2] = [[0, C], [C^T, 0]]`` (row-major) with ``C = M[i, first[s] : + wa*wb]``
+    (``wa x wb``, row-major): the slot of a two-entry coupling source."""
+    s, i = wp.tid()
+    ii = i
+    if C.shape[0] == 1:
+        ii = 0
+    w = wa + wb
+    for r in range(w):
+        for c in range(w):
+            v = float(0.0)
+            if r < wa and c >= wa:
+                v = C[ii, first[s] + r * wb + (c - wa)]
+            elif r >= wa and c < wa:
+                v = C[ii, first[s] + c * wb + (r - wa)]
+            work[i, slot[s] + r * w + c] = v
 
 
 def as_instance_rows(value, B: int, n_values: int, device, what: str):

@@ -175,7 +175,7 @@ def build(instances: int, terms: list[TermSpec]) -> SymbolicProblem:
             _relate_twists(sym, r)
     for ti, term in enumerate(specs):
         start = sym.n_sources
-        if term.kind == "residual":
+        if term.kind in ("residual", "coupling"):  # a source per sample over the term's slices, one entry each
             _residual_sources(sym, ti, term)
         else:
             _block_sources(sym, ti, term.samples[0])

@@ -19,7 +19,7 @@ import numpy as np
 
 from .blocksets import BlockSlice, FreeBlockSet, TangentSet, TwistSet, as_slice
 from .samples import SAMPLE_TYPES
-from .terms import Damping, PerInstance, Quadratic, Residual, type_name, value_type_shape
+from .terms import Coupling, Damping, PerInstance, Quadratic, Residual, type_name, value_type_shape
 from .termspec import TermSpec
 
 
@@ -68,7 +68,7 @@ class Problem:
         return self._instances
 
     def add(self, term, weight=None, name: str | None = None, **bindings) -> BoundTerm:
-        """Bind ``term`` (a ``@br.residual``, ``br.quadratic(...)`` or ``br.damping(...)``).
+        """Bind ``term`` (a ``@br.residual``, ``br.quadratic(...)``, ``br.coupling(...)`` or ``br.damping(...)``).
 
         Args:
             term: The term.
@@ -87,15 +87,15 @@ class Problem:
             if weight is None:
                 weight = 1.0
             bound, spec = self._bind_residual(term, label, weight, bindings)
-        elif isinstance(term, (Quadratic, Damping)):
+        elif isinstance(term, (Quadratic, Coupling, Damping)):
             if bindings:
                 raise TypeError(f"term {label!r}: {term.name} terms take no bindings; pass the blocks to br.{term.name}(...)")
             if weight is not None:
                 raise TypeError(f"term {label!r}: give a {term.name} term's coefficients to br.{term.name}(...), not weight=")
-            bound, spec = self._bind_block_term(term, label)
+            bound, spec = self._bind_coupling(term, label) if isinstance(term, Coupling) else self._bind_block_term(term, label)
         else:
             raise TypeError(
-                f"prob.add: expected a @br.residual function, br.quadratic(...) or br.damping(...), got {type(term).__name__}"
+                f"prob.add: expected a @br.residual function, br.quadratic(...), br.coupling(...) or br.damping(...), got {type(term).__name__}"
             )
         b = BoundTerm(term, label, weight, bound, spec)
         instances = spec.samples[0].base.instances
@@ -168,6 +168,30 @@ class Problem:
         spec = TermSpec(label, "residual", term.rows, tuple(sl for _, sl in slices), stored=True)
         return bound, spec
 
+    def _bind_coupling(self, term: Coupling, label: str):
+        widths = []
+        for arg, sl in (("a", term.a), ("b", term.b)):
+            self._check_instances(label, arg, sl)
+            if sl.kind not in ("tangent", "free"):
+                raise ValueError(f"term {label!r}: br.coupling argument {arg!r} ({sl.describe()}) is a {sl.kind} slice; it couples whole "
+                                 f"blocks: tangents u[...] or free blocks o[...]")
+            w = {sl.owner.element_width(e) for e in sl.elements}
+            if len(w) != 1 or 0 in w:
+                raise NotImplementedError(f"term {label!r}: br.coupling argument {arg!r} ({sl.describe()}) selects blocks of widths "
+                                          f"{sorted(w)}; it needs blocks of one nonzero width")
+            widths.append(w.pop())
+        a, b = term.a, term.b
+        if (len(a.elements), len(a.frames)) != (len(b.elements), len(b.frames)):
+            raise ValueError(f"term {label!r}: br.coupling pairs block k of 'a' with block k of 'b'; 'a' ({a.describe()}) selects "
+                             f"{len(a.elements)} x {len(a.frames)} elements x frames, 'b' ({b.describe()}) {len(b.elements)} x {len(b.frames)}")
+        if a.base.key == b.base.key and any(fa == fb and ea == eb for fa, fb in zip(a.frames, b.frames)
+                                            for ea, eb in zip(a.elements, b.elements)):
+            raise ValueError(f"term {label!r}: br.coupling couples a block with itself ({a.describe()} and {b.describe()}); "
+                             f"use br.quadratic for a block's own matrix")
+        framed = a.has_frame_axis or b.has_frame_axis
+        _check_array(label, "C", term.C, list(coupling_layouts(a, framed)), tuple(widths), "f", None)
+        return {"a": a, "b": b}, TermSpec(label, "coupling", 0, (a, b), stored=False)
+
     def _bind_block_term(self, term, label: str):
         sl = term.blocks
         self._check_instances(label, "blocks", sl)
@@ -198,6 +222,17 @@ def value_layouts(sl: BlockSlice, framed: bool, count: int | None = None) -> dic
     if framed:
         return {(): (1, 1, 1), (E,): (1, 1, E), (T, E): (1, T, E), (B, T, E): (B, T, E)}
     return {(): (1, 1, 1), (E,): (1, 1, E), (B, E): (B, 1, E)}
+
+
+def coupling_layouts(sl: BlockSlice, framed: bool) -> dict:
+    """``value_layouts`` of a coupling matrix over the pairs of ``sl`` and, where ``sl`` selects one
+    element per frame, also ``(T,)`` and ``(B, T)`` (a matrix per frame pair)."""
+    out = value_layouts(sl, framed)
+    if framed and len(sl.elements) == 1:
+        B, T = sl.base.instances, len(sl.frames)
+        out.setdefault((T,), (1, T, 1))
+        out.setdefault((B, T), (B, T, 1))
+    return out
 
 
 def _leading_shapes(sl: BlockSlice, framed: bool, count: int | None = None) -> list[tuple]:

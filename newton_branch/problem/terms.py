@@ -1,4 +1,4 @@
-"""Typed residual terms (``@br.residual``), quadratic terms and damping (paper Sec. III-A, Fig. 2).
+"""Typed residual terms (``@br.residual``), quadratic and coupling terms and damping (paper Sec. III-A, Fig. 2).
 
 A residual is a Python function whose parameters are annotated either with a sample type
 (``br.Body``, ``br.Dof``, ``br.Tangent``) or with a Warp value type (``float``, ``wp.vec3``,
@@ -180,6 +180,33 @@ class Damping:
         self.weight = weight
 
 
+class Coupling:
+    """``z_a^T C z_b`` (with its transpose: the symmetric ``[[0, C], [C^T, 0]]``) between paired blocks of
+    two slices; ``C`` is read by reference (``br.coupling``).
+
+    Attributes:
+        a, b: ``BlockSlice``s of whole blocks (tangents or free blocks) selecting the same number of
+            elements x frames: block ``k`` of ``a`` is coupled with block ``k`` of ``b``.
+        C: Array of shape ``(w_a, w_b)``, ``(E, w_a, w_b)``, ``(T, E, w_a, w_b)`` or ``(B, T, E, w_a, w_b)``
+            over ``a``'s pairs (unframed slices: ``(B, E, w_a, w_b)``); with one element per frame also
+            ``(T, w_a, w_b)`` or ``(B, T, w_a, w_b)`` (float32).
+    """
+
+    name = "coupling"
+
+    def __init__(self, a, b, C):
+        self.a: BlockSlice = as_slice(a)
+        self.b: BlockSlice = as_slice(b)
+        self.C = C
+
+
+def coupling(a, b, C) -> Coupling:
+    """Coupling term ``z_a^T C z_b`` plus its transpose between block ``k`` of ``a`` and block ``k`` of
+    ``b`` (e.g. adjacent frames: ``br.coupling(o[:, :-1], o[:, 1:], C)`` with ``C`` of shape
+    ``(B, T-1, m, m)``), ``C`` by reference; planned as one two-entry source per pair."""
+    return Coupling(a, b, C)
+
+
 def quadratic(blocks, M) -> Quadratic:
     """Quadratic term ``1/2 z^T M z`` per block, ``M`` by reference."""
     return Quadratic(blocks, M)
@@ -190,4 +217,5 @@ def damping(blocks, weight=1.0) -> Damping:
     return Damping(blocks, weight)
 
 
-__all__ = ["Residual", "residual", "per_instance", "PerInstance", "quadratic", "Quadratic", "damping", "Damping", "Tangent"]
+__all__ = ["Residual", "residual", "per_instance", "PerInstance", "quadratic", "Quadratic", "coupling", "Coupling", "damping", "Damping",
+           "Tangent"]

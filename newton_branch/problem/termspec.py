@@ -17,12 +17,13 @@ class TermSpec:
 
     Attributes:
         name: Term name for reports and errors.
-        kind: ``"residual"``, ``"quadratic"`` or ``"damping"``.
+        kind: ``"residual"``, ``"quadratic"``, ``"coupling"`` or ``"damping"``.
         rows: Residual rows per sample (0 for quadratic and damping terms).
         samples: One ``BlockSlice`` per sample argument, all with the same number of samples; a
-            quadratic or damping term has one, and yields one source per block of it.
+            quadratic or damping term has one, and yields one source per block of it; a coupling
+            term has two (``a``, ``b``) and yields one two-entry source per pair.
         stored: Whether the term keeps a slot of its own (residuals) or reads its coefficients by
-            reference (quadratic, damping).
+            reference (quadratic, coupling, damping).
     """
 
     name: str

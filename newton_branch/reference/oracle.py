@@ -115,11 +115,11 @@ def _host(array) -> np.ndarray:
 def of_solver(solver, instance: int) -> DenseSystem:
     """The dense system of one instance of a compiled solver after ``linearize()``.
 
-    Residual slots are read from the solver's workspace; damping and quadratic coefficients come from
+    Residual slots are read from the solver's workspace; damping, quadratic and coupling coefficients come from
     the bound problem's own arrays (``solver.problem``) and the factors ``X_b``, ``S_b`` from the twist set's arrays, so the
     solver's coefficient gathering, recipes and front kernels are all checked against it.
     """
-    from ..problem.terms import Damping, Quadratic
+    from ..problem.terms import Coupling, Damping, Quadratic
 
     plan, ws = solver.plan, solver.workspace
     sym = solver.symbolic
@@ -133,6 +133,8 @@ def of_solver(solver, instance: int) -> DenseSystem:
                 H[s], g[s] = np.diag(_damping_diagonal(term, solver.B, instance, k, w)), np.zeros(w)
             elif isinstance(term, Quadratic):
                 H[s], g[s] = _quadratic_block(term, solver.B, instance, k, w), np.zeros(w)
+            elif isinstance(term, Coupling):
+                H[s], g[s] = _coupling_block(term, instance, k), np.zeros(w)
             else:
                 o = ws.slots + plan.layout.slot_offset[s]
                 H[s] = work[o : o + w * w].reshape(w, w)
@@ -169,6 +171,24 @@ def _damping_diagonal(term, B: int, instance: int, k: int, w: int) -> np.ndarray
         row = arr[instance, fi]
     vals = row[coords]
     return vals if len(vals) == w else np.full(w, vals[0])
+
+
+def _coupling_block(term, instance: int, k: int) -> np.ndarray:
+    """``[[0, C_k], [C_k^T, 0]]`` of pair ``k`` (frame-major over ``term.a``), ``C`` read as the bound
+    array's leading shape says (``problem.coupling_layouts``)."""
+    from ..problem.problem import coupling_layouts
+
+    a = term.a
+    C = np.asarray(_host(term.C), dtype=np.float64)
+    wa, wb = a.owner.element_width(a.elements[0]), term.b.owner.element_width(term.b.elements[0])
+    Bv, Tv, Ev = coupling_layouts(a, a.has_frame_axis or term.b.has_frame_axis)[C.shape[:-2]]
+    E = len(a.elements)
+    fi, e = divmod(k, E)
+    Ck = C.reshape(Bv, Tv, Ev, wa, wb)[instance if Bv > 1 else 0, fi if Tv > 1 else 0, e if Ev > 1 else 0]
+    out = np.zeros((wa + wb, wa + wb))
+    out[:wa, wa:] = Ck
+    out[wa:, :wa] = Ck.T
+    return out
 
 
 def _quadratic_block(term, B: int, instance: int, k: int, w: int) -> np.ndarray:

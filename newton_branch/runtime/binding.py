@@ -6,7 +6,7 @@ plan was made from) and binds, once:
 * the twists' motion subspaces ``S`` and frame changes ``X`` (``(B, T, n)`` views of the caller's arrays);
 * every residual term: its samples' state arrays, values and weight as 3-D views, and the fused
   linearize kernel over all of them (``codegen.linearize``), one launch per ``linearize()``;
-* every damping and quadratic term: a gather of its coefficients into the workspace at each ``factor()``
+* every damping, quadratic and coupling term: a gather of its coefficients into the workspace at each ``factor()``
   (``codegen.coefficients``).
 
 After this nothing is allocated: a solver only launches.
@@ -23,8 +23,8 @@ from ..codegen import coefficients, linearize
 from ..plan import symbolic
 from ..plan.symbolic import block_term_sources
 from ..problem.blocksets import BlockSlice, TwistSet
-from ..problem.problem import value_layouts
-from ..problem.terms import Damping, PerInstance, Quadratic, Residual, value_type_shape
+from ..problem.problem import coupling_layouts, value_layouts
+from ..problem.terms import Coupling, Damping, PerInstance, Quadratic, Residual, value_type_shape
 from .storage import ints, same_layout, scalar_count
 
 
@@ -85,7 +85,7 @@ class Binding:
             them all; ``linearize.module(configs, ..., term_kernels=True)`` has a kernel per term).
         configs: Per residual term its ``linearize.TermConfig``.
         linearize_launch: The fused launch over every residual term (``None`` without residuals).
-        coefficient_launches: Gathers of the damping and quadratic coefficients.
+        coefficient_launches: Gathers of the damping, quadratic and coupling coefficients.
         file: The linearize module's ``GeneratedFile`` (``None`` without residuals).
     """
 
@@ -108,6 +108,8 @@ class Binding:
                 self._bind_damping(bound, start, end)
             elif isinstance(bound.term, Quadratic):
                 self._bind_quadratic(bound, start, end)
+            elif isinstance(bound.term, Coupling):
+                self._bind_coupling(bound, start, end)
         self.file, self.linearize_launch = None, None
         if configs:
             self.file = linearize.module(configs, provenance)
@@ -246,3 +248,23 @@ class Binding:
         slots = [self.workspace.coefficient_offset[s] for s in range(start, end)]
         self.coefficient_launches.append(Launch(coefficients.matrix_kernel, (end - start, B), [
             self.work, rows, ints(slots, self.device), ints([w] * (end - start), self.device), ints(firsts, self.device)]))
+
+    def _bind_coupling(self, bound, start: int, end: int):
+        a, b, C = bound.term.a, bound.term.b, bound.term.C
+        wa, wb = a.owner.element_width(a.elements[0]), b.owner.element_width(b.elements[0])
+        framed = a.has_frame_axis or b.has_frame_axis
+        lead = coupling_layouts(a, framed)[_shape_of(C)[:-2]]  # checked by Problem.add
+        _, Tv, Ev = lead  # the per-instance view (B|1, T|1, E|1) of C's pairs
+        rows = coefficients.as_instance_rows(C, self.B, Tv * Ev * wa * wb, self.device, f"term {bound.name!r}: C")
+        E = len(a.elements)
+        firsts = [((k // E if Tv > 1 else 0) * Ev + (k % E if Ev > 1 else 0)) * wa * wb for k in range(end - start)]
+        slots = [self.workspace.coefficient_offset[s] for s in range(start, end)]
+        self.coefficient_launches.append(Launch(coefficients.coupling_kernel, (end - start, self.B), [
+            self.work, rows, ints(slots, self.device), wa, wb, ints(firsts, self.device)]))
+
+
+def _shape_of(value) -> tuple:
+    """The full shape of an array (a ``wp.array``'s with its dtype's shape appended)."""
+    if hasattr(value, "ptr") and hasattr(value, "dtype"):
+        return tuple(value.shape) + tuple(getattr(value.dtype, "_shape_", ()))
+    return tuple(np.shape(value))

@@ -128,7 +128,7 @@ class RowTables:
         self.decrement = ints([ws.rhs + layout.rhs_offset[f.index] + r for f in plan.fronts for r in range(f.n_e)], device)
         self.no_inject = wp.full(self.n_sources, -1, dtype=wp.int32, device=device)
         self._dof_rhs = None
-        self._injections, self._columns = {}, {}
+        self._injections, self._columns, self._blocks = {}, {}, {}
 
     # -- right-hand-side columns ----------------------------------------------------------------
     def column_shift(self, c: int) -> tuple[int, int]:
@@ -182,6 +182,23 @@ class RowTables:
                     width += sym.widths[blk]
             self._injections[key] = (wp.array(inject, dtype=wp.int32, device=self.device), width)
         return self._injections[key]
+
+    def block_words(self, blocks):
+        """``(T x count x w,)`` solution word of every coordinate of a free block set's blocks (frame-major,
+        then block, then coordinate), as ``Step.blocks`` writes them (cached)."""
+        key = blocks.key
+        if key not in self._blocks:
+            r = self.sym.ranges.get(key)
+            if r is None:
+                raise ValueError(f"Step.blocks: the free blocks {blocks.name!r} are not in this problem")
+            sol, ws = self.plan.layout.solution_offset, self.workspace
+            words = []
+            for t in range(r.n_frames):
+                for e in range(r.n_elements):
+                    blk = r.base + t * r.n_elements + e
+                    words.extend(ws.solution + sol[blk] + j for j in range(self.sym.widths[blk]))
+            self._blocks[key] = ints(words, self.device)
+        return self._blocks[key]
 
     def dof_rhs(self):
         """Per (frame, dof) of the tangents (frame-major, as ``Step.dofs``), its word within one column

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import warp as wp
 
-from ..problem.blocksets import TangentSet
+from ..problem.blocksets import FreeBlockSet, TangentSet
 from . import rows
 
 
 class Step:
-    """The solution of the last ``step()`` or ``solve()``; read it with ``dofs`` (and ``twists``).
+    """The solution of the last ``step()`` or ``solve()``; read it with ``dofs``, ``blocks`` (free blocks) and ``twists``.
 
     Attributes:
         columns: ``None`` for one right-hand side; else the column count of a multi-column solve.
@@ -43,6 +43,29 @@ class Step:
                       inputs=[s.column_solutions, t.dofs, s.workspace.solution, t.n_solution, out.reshape((s.B, self.columns, n))])
         else:
             wp.launch(rows.gather_dofs, dim=(s.B, n), device=s.device, inputs=[s.work, t.dofs, out.reshape((s.B, n))])
+        return out
+
+    def blocks(self, o, out=None):
+        """Write the step on the free blocks ``o`` (``br.blocks(w, ...)``) into ``out`` and return it.
+
+        ``out``: float32, ``(B, [T,] count, w)``, or ``(B, columns, [T,] count, w)`` after a multi-column solve.
+        """
+        s = self.solver
+        if not isinstance(o, FreeBlockSet):
+            raise ValueError(f"Step.blocks: pass a free block set (br.blocks(...)), got {type(o).__name__}; read tangents with Step.dofs")
+        table = s.rows.block_words(o)
+        per = ((o.frames,) if o.frames else ()) + (o.n_elements, o.width)
+        n = table.shape[0]
+        shape = (s.B,) + ((self.columns,) if self.columns else ()) + per
+        if out is None:
+            out = wp.empty(shape, dtype=wp.float32, device=s.device)
+        if tuple(out.shape) != shape or out.dtype != wp.float32:
+            raise ValueError(f"Step.blocks: out must be a float32 wp.array of shape {shape}, got {tuple(out.shape)}")
+        if self.columns:
+            wp.launch(rows.gather_columns, dim=(s.B, self.columns, n), device=s.device,
+                      inputs=[s.column_solutions, table, s.workspace.solution, s.rows.n_solution, out.reshape((s.B, self.columns, n))])
+        else:
+            wp.launch(rows.gather_dofs, dim=(s.B, n), device=s.device, inputs=[s.work, table, out.reshape((s.B, n))])
         return out
 
     def dof_words(self, u):
