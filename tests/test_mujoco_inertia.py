@@ -1,5 +1,6 @@
 """An inertia problem (a quadratic on the body twists) solved by the generated kernels, against
-MuJoCo's float64 joint-space mass matrix (mj_fullM) of the same robot at the same configuration."""
+MuJoCo's float64 joint-space mass matrix (mj_fullM) of the same robot at the same configuration: the
+assembled ``H`` and the response blocks ``(A H^-1 A^T)_bb`` (``Solver.response_blocks``) with MuJoCo's ``H``."""
 
 from __future__ import annotations
 
@@ -54,14 +55,20 @@ def test_inertia_problem_matches_mujoco_mass_matrix(rng):
     names = [robot.joint_names[b].rsplit("/", 1)[-1] for b in range(robot.n_bodies)]
     for order in (br.order.tree(u), br.order.dense(u)):
         plan = br.plan(prob, order)
-        solver = br.compile(plan, br.Schedule.levels(plan), device="cpu")
+        solver = br.compile(plan, br.Schedule.levels(plan), device="cpu", columns=6)
         run_poisoned(solver, u)
+        response = solver.response_blocks(x).numpy()  # (A H^-1 A^T)_bb from the same factorization
         for i in range(B):
-            H = oracle.of_solver(solver, i).H
+            d = oracle.of_solver(solver, i)
             for j, name in enumerate(names):
                 data.qpos[mj.joint(name).qposadr[0]] = q[i, robot.dof_start[j]]
             mujoco.mj_forward(mj, data)
             M = np.zeros((mj.nv, mj.nv))
             mujoco.mj_fullM(mj, data, M)
             perm = [mj.joint(name).dofadr[0] for name in names]
-            np.testing.assert_allclose(H, M[np.ix_(perm, perm)] + 1e-9 * np.eye(robot.n_dofs), rtol=2e-4, atol=2e-4)
+            H_mj = M[np.ix_(perm, perm)] + 1e-9 * np.eye(robot.n_dofs)
+            np.testing.assert_allclose(d.H, H_mj, rtol=2e-4, atol=2e-4)
+            for b in range(robot.n_bodies):  # the response blocks with MuJoCo's mass matrix
+                A = d.twist_jacobian[plan.symbolic.block_id(x, b, 0)]
+                want = A @ np.linalg.solve(H_mj, A.T)
+                np.testing.assert_allclose(response[i, b], want, rtol=2e-3, atol=2e-3 * np.abs(want).max(), err_msg=f"body {b}")

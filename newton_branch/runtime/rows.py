@@ -169,19 +169,27 @@ class RowTables:
                 if len(es) == 1 and es[0][0] == 0 and es[0][3] == 0 and es[0][1] == sym.widths[es[0][2]] == es[0][4]:
                     carrier.setdefault(es[0][2], s)
             inject = np.full(self.n_sources, -1, np.int32)
-            width = 0
-            for row in sym.block_ids(sl):
-                for blk in row:
-                    if not sym.widths[blk]:
-                        continue
-                    s = carrier.get(blk)
-                    if s is None:
-                        raise ValueError(f"Solver.solve: {sym.label(blk)} has no term whose slot is that block; "
-                                         f"add one on {sl.name} (e.g. br.quadratic or br.damping) to solve on it")
-                    inject[self.source_index[s]] = shift + width
-                    width += sym.widths[blk]
+            offsets, width = self.injection_offsets(sl)
+            for blk, at in offsets.items():
+                s = carrier.get(blk)
+                if s is None:
+                    raise ValueError(f"Solver.solve: {sym.label(blk)} has no term whose slot is that block; "
+                                     f"add one on {sl.name} (e.g. br.quadratic or br.damping) to solve on it")
+                inject[self.source_index[s]] = shift + at
             self._injections[key] = (wp.array(inject, dtype=wp.int32, device=self.device), width)
         return self._injections[key]
+
+    def injection_offsets(self, sl) -> tuple[dict, int]:
+        """``({block: first word}, width)``: where each block of ``sl`` (with coordinates) starts within
+        one column of the values ``solve(rhs=..., on=sl)`` injects, and the column's width."""
+        sym = self.sym
+        offsets, width = {}, 0
+        for row in sym.block_ids(sl):
+            for blk in row:
+                if sym.widths[blk]:
+                    offsets[blk] = width
+                    width += sym.widths[blk]
+        return offsets, width
 
     def block_words(self, blocks):
         """``(T x count x w,)`` solution word of every coordinate of a free block set's blocks (frame-major,
@@ -205,11 +213,7 @@ class RowTables:
         of the values ``solve(rhs=..., on=u)`` injects (``injection``'s block order)."""
         if self._dof_rhs is None:
             u, sym = self.tangents, self.sym
-            at, width = {}, 0  # tangent block -> its first word in a column
-            for row in sym.block_ids(as_slice(u)):
-                for blk in row:
-                    at[blk] = width
-                    width += sym.widths[blk]
+            at, _ = self.injection_offsets(as_slice(u))  # tangent block -> its first word in a column
             self._dof_rhs = ints([at[sym.block_id(u, b, t)] + j for t in range(u.n_frames) for b, j in u.robot.dof_body], self.device)
         return self._dof_rhs
 

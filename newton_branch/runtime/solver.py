@@ -21,7 +21,7 @@ from ..plan import symbolic
 from ..problem.dofrows import DofRows
 from ..schedule import SPECIALIZED_KINDS, Schedule
 from ..units import FLOAT_BYTES, format_bytes
-from . import drivers, modules, rows
+from . import drivers, modules, response, rows
 from .binding import Binding, bound_problem, live_sets
 from .step import Step
 from .storage import free_memory, instance_minor, ints
@@ -161,6 +161,7 @@ class Solver:
         block = {"plan": plan, "source_index": source_index, "shared_memory_budget": shared_memory_budget} if schedule.worker == "BLOCK" else {}
         self.driver = drivers.make(fa, self.specialized, host, provenance, **block)
         self._io = rows.DofRowsIO(self.rows, B, columns, dev)
+        self._response = {}  # body list -> response.ResponseBlocks
         self._one_column = self.rows.columns(1, 0, 0)  # factor() and step(): column 0, nothing injected
         self._no_rhs = wp.zeros((1, 1), dtype=wp.float32, device=dev)
         files = ([self.binding.file] if self.binding.file else []) + self.driver.files
@@ -254,13 +255,23 @@ class Solver:
             self._io.scatter(dofs, columns, active, self.work, self.column_solutions)
         return Step(self, columns if columns > 1 else None)
 
+    def response_blocks(self, x, bodies=None, out=None):
+        """``(A H^-1 A^T)_bb`` per instance for each body of ``bodies`` (names or indices; default every
+        body of ``x``), from the current factorization (``factor()`` first), into ``out`` (float32,
+        ``(B, len(bodies), 6, 6)``) and return it: the twist response of body ``b`` to a unit wrench on
+        ``b`` (with an inertia problem ``H = M(q) + diag(R)``, a contact solver's per-body response
+        blocks). Six right-hand sides per body through ``solve(rhs=, on=x)``, as many per sweep as
+        compiled (``columns=``); the problem must have no residual terms (``g = 0``). See
+        ``runtime.response``. Capturable after the first call with the same bodies."""
+        return response.response_blocks(self, x, bodies, out)
+
     def failed(self) -> np.ndarray:
         """``(B, n_fronts)`` bool: fronts whose pivot was not positive in the last factorization."""
         return self.flags.numpy().astype(bool)
 
     def kernels(self) -> list:
         """Every Warp kernel this solver launches."""
-        return self.driver.kernels() + self.binding.kernels() + list(rows.KERNELS)
+        return self.driver.kernels() + self.binding.kernels() + list(rows.KERNELS) + list(response.KERNELS)
 
     def report(self) -> dict:
         """What the solver is and what its setup cost: the plan and schedule reports, launches,

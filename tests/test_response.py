@@ -1,0 +1,125 @@
+"""``Solver.response_blocks(x, bodies=, out=)``: ``(A H^-1 A^T)_bb`` of an inertia problem against the
+float64 oracle (dense ``H`` and twist Jacobian ``A`` from the problem's own arrays), under every plan,
+schedule and specialised variant and with one, six or eight right-hand sides per sweep; outputs poisoned
+first; symmetric; capturable; bad input refused before any launch. MuJoCo's ``mj_fullM`` as the external
+oracle of ``H``: ``tests/test_mujoco_inertia.py``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import warp as wp
+from test_solver import DEVICE, VARIANTS, compile_variant, random_blocks, random_inertias
+
+import newton_branch as br
+from newton_branch import oracle
+from newton_branch.apps.problems import reach
+
+# a free root, a welded body, ball-like and two-dof joints: every kind of twist a response reads
+ROBOT = br.Articulation(parent=(-1, 0, 1, 1, 0, 4), dof_width=(6, 0, 3, 1, 2, 1))
+
+
+def inertia_problem(rng, robot=ROBOT, B=3):
+    u, x, _ = random_blocks(robot, B, None, rng)
+    prob = br.Problem()
+    prob.add(br.quadratic(x, random_inertias(B, robot.n_bodies, rng)), name="inertia")
+    prob.add(br.damping(u, weight=rng.uniform(0.05, 0.2, robot.n_dofs).astype(np.float32)), name="armature")
+    return prob, u, x
+
+
+def expected(solver, x, bodies):
+    """``(B, len(bodies), 6, 6)``: ``A_b H^-1 A_b^T`` in float64 from the oracle's dense system."""
+    sym = solver.symbolic
+    out = np.zeros((solver.B, len(bodies), 6, 6))
+    for i in range(solver.B):
+        d = oracle.of_solver(solver, i)
+        Hinv = np.linalg.inv(d.H)
+        for k, b in enumerate(bodies):
+            A = d.twist_jacobian[sym.block_id(x, b, 0)]
+            out[i, k] = A @ Hinv @ A.T
+    return out
+
+
+def check(solver, x, bodies=None, what=""):
+    solver.work.fill_(float("nan"))
+    solver.factor()
+    names = list(range(x.robot.n_bodies)) if bodies is None else bodies
+    out = wp.full((solver.B, len(names), 6, 6), float("nan"), dtype=wp.float32, device=DEVICE)
+    got = solver.response_blocks(x, bodies=bodies, out=out).numpy()
+    want = expected(solver, x, [x.robot.body_index(b) for b in names])
+    err = np.abs(got - want).max() / np.abs(want).max()
+    assert err < 1e-4, f"{what}: relative error {err:.3g}"
+    np.testing.assert_allclose(got, np.swapaxes(got, -1, -2), atol=1e-5 * np.abs(want).max(), err_msg=f"{what}: not symmetric")
+    return got
+
+
+@pytest.mark.parametrize("order", ["tree", "dense"])
+def test_response_blocks_fast_variants(order, rng):
+    prob, u, x = inertia_problem(rng)
+    plan = br.plan(prob, getattr(br.order, order)(u))
+    for kind, specialize, columns in (("serial", True, 1), ("levels", False, 8)):
+        check(compile_variant(plan, kind, specialize, columns=columns), x, what=f"{order} {kind} columns={columns}")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("order", ["tree", "dense"])
+def test_response_blocks_every_schedule(order, rng):
+    prob, u, x = inertia_problem(rng)
+    plan = br.plan(prob, getattr(br.order, order)(u))
+    for kind, specialize in VARIANTS:
+        for columns in (1, 6, 8):  # 36 columns: one per sweep, six per body, and chunks that straddle bodies
+            check(compile_variant(plan, kind, specialize, columns=columns), x,
+                  what=f"{order} plan, {kind} (specialize={specialize}), columns={columns}")
+
+
+def test_a_subset_of_bodies_by_name_and_the_welded_body(rng):
+    robot = br.Articulation(parent=ROBOT.parent, dof_width=ROBOT.dof_width, body_names=tuple(f"link{b}" for b in range(6)))
+    prob, u, x = inertia_problem(rng, robot)
+    solver = compile_variant(br.plan(prob, br.order.tree(u)), "serial", False, columns=6)
+    got = check(solver, x, bodies=["link5", "link1", 2], what="subset")
+    assert got.shape == (3, 3, 6, 6)
+
+
+def test_response_blocks_replay_from_a_capture(rng):
+    prob, u, x = inertia_problem(rng)
+    solver = compile_variant(br.plan(prob, br.order.tree(u)), "serial", True, columns=6)
+    solver.factor()
+    out = wp.zeros((3, ROBOT.n_bodies, 6, 6), dtype=wp.float32, device=DEVICE)
+    eager = solver.response_blocks(x, out=out).numpy().copy()
+    with wp.ScopedCapture(device=DEVICE) as capture:
+        solver.factor()
+        solver.response_blocks(x, out=out)
+    out.fill_(float("nan"))
+    solver.work.fill_(float("nan"))
+    wp.capture_launch(capture.graph)
+    np.testing.assert_array_equal(out.numpy(), eager)
+
+
+def test_response_blocks_refuse_bad_input(rng):
+    prob, u, x = inertia_problem(rng)
+    plan = br.plan(prob, br.order.dense(u))
+    solver = compile_variant(plan, "serial", False)
+    solver.factor()
+    with pytest.raises(ValueError, match="pass the twist set the problem was built on"):
+        solver.response_blocks(random_blocks(ROBOT, 3, None, rng)[1])
+    with pytest.raises(ValueError, match=r"out must be a float32 wp.array of shape \(3, 6, 6, 6\)"):
+        solver.response_blocks(x, out=wp.zeros((3, 6, 36), dtype=wp.float32, device=DEVICE))
+    with pytest.raises((ValueError, IndexError), match="no_such_link|out of range|not"):
+        solver.response_blocks(x, bodies=["no_such_link"])
+    with pytest.raises(NotImplementedError, match="resolve=False"):
+        br.compile(plan, br.Schedule.serial(plan), device=DEVICE, resolve=False).response_blocks(x)
+    with_residual = br.Problem()
+    with_residual.add(br.quadratic(x, random_inertias(3, ROBOT.n_bodies, rng)))
+    with_residual.add(br.damping(u, weight=0.1))
+    with_residual.add(reach, b=x[5], target=np.zeros(3, np.float32), offset=(0.0, 0.0, 0.0), name="reach")
+    rp = br.plan(with_residual, br.order.tree(u))
+    with pytest.raises(ValueError, match=r"residual terms \(reach\)"):
+        compile_variant(rp, "serial", False).response_blocks(x)
+    uT, xT, _ = random_blocks(ROBOT, 2, 3, rng)
+    framed = br.Problem()
+    framed.add(br.quadratic(xT, random_inertias(2, ROBOT.n_bodies, rng)[:, None].repeat(3, axis=1)))
+    framed.add(br.damping(uT, weight=0.1))
+    fp = br.plan(framed, br.order.dense(uT))
+    with pytest.raises(NotImplementedError, match="single-frame twists only"):
+        compile_variant(fp, "serial", False).response_blocks(xT)
