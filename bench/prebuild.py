@@ -74,10 +74,11 @@ def recorded_launches(found: dict):
         wp.Tape.backward = real_backward
 
 
-def modules_of_rows(robots, names, batch: int, args=None) -> dict:
+def modules_of_rows(robots, names, batch: int, args=None, owners: dict | None = None) -> dict:
     """Every module (with its block size) that native and each branch configuration launch in a
-    multi-start solve of ``batch`` problems on each robot under native and each configuration of ``names`` (``args``: ``bench/ik.py``'s ``--collision`` and
-    ``--native-jacobian``)."""
+    multi-start solve of ``batch`` problems on each robot under native and each configuration of ``names``
+    (``args``: ``bench/ik.py``'s ``--collision`` and ``--native-jacobian``). ``owners``, if given, receives
+    per ``(robot, configuration)`` the keys of every module it launches."""
     import warp as wp
 
     from newton_branch import assets, registry
@@ -99,7 +100,8 @@ def modules_of_rows(robots, names, batch: int, args=None) -> dict:
                 solver = "branch"
                 opts = configs.parse(config).solver_options()
             before = len(found)
-            with recorded_launches(found):
+            used = {}
+            with recorded_launches(used):
                 objectives = ik.make_objectives(model, bodies, pos, rot) + bench_ik.extra_objectives(model, args)
                 mode = getattr(args, "native_jacobian", "analytic") if solver == "native" else "analytic"
                 ms = registry.get("ik", solver)(model, batch, objectives, n_seeds=bench_ik.STARTS, sampler=ik.PROTOCOL,
@@ -107,7 +109,10 @@ def modules_of_rows(robots, names, batch: int, args=None) -> dict:
                 q = wp.array(q_nom, dtype=wp.float32, device="cpu")
                 ms.step(q, wp.zeros_like(q), iterations=bench_ik.ITERATIONS)
             if solver == "branch":
-                record_solver(found, ms._impl.solver)
+                record_solver(used, ms._impl.solver)
+            found.update(used)
+            if owners is not None:
+                owners[name, config] = set(used)
             print(f"{name} {config}: {len(found) - before} new modules", flush=True)
     return found
 
@@ -166,6 +171,38 @@ def compile_all(found: dict, arch: int, cache_dir: str) -> list[dict]:
     return records
 
 
+def write_timings(path: Path, owners: dict, found: dict, records: list[dict], args) -> None:
+    """``path``: per (robot, configuration) the modules it launches beyond native's and the seconds their
+    cold compile took (``compile_all``'s records, in the order compiled), the largest first."""
+    import datetime
+    import json
+
+    import warp as wp
+
+    seconds = {}  # module key -> seconds
+    for key, module in found.items():
+        rec = next(r for r in records if r["module"] == module.name and r["block_dim"] == key[1])
+        seconds[key] = (rec["seconds"], rec["compiled"], module.name)
+    rows = []
+    for (robot, config), keys in owners.items():
+        if config == "native":
+            continue
+        own = keys - owners[robot, "native"]
+        rows.append({"robot": robot, "config": config, "cold_compile_s": sum(seconds[k][0] for k in own),
+                     "modules": sorted(({"module": seconds[k][2], "block_dim": k[1], "seconds": seconds[k][0], "compiled": seconds[k][1]}
+                                        for k in own), key=lambda m: -m["seconds"])})
+    native = {robot: sum(seconds[k][0] for k in keys) for (robot, config), keys in owners.items() if config == "native"}
+    rows.sort(key=lambda r: -r["cold_compile_s"])
+    out = {"benchmark": "bench/prebuild.py --timings: cold NVRTC compiles per configuration", "arch": f"sm_{args.arch}",
+           "machine": {"cpu": os.cpu_count(), "platform": sys.platform}, "versions": {"warp": wp.config.version},
+           "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"), "native_s": native, "rows": rows}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=1) + "\n")
+    for r in rows:
+        print(f"  {r['robot']:10} {r['config']:36} {r['cold_compile_s']:7.1f} s cold ({len(r['modules'])} modules beyond native's)")
+    print(f"wrote {path}")
+
+
 def pack(cache_dir: str, out: Path, entries=None) -> int:
     """``out``: the cache's module directories (CUBIN, meta, source; ``entries`` only, if given),
     without LTO intermediates."""
@@ -199,18 +236,26 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=str(ROOT / ".gpu" / "kernel-cache.tgz"))
     parser.add_argument("--build-dir", default=str(ROOT / ".gpu" / "kernel-build"),
                         help="kernel cache compiled into (kept: unchanged modules are not compiled again)")
+    parser.add_argument("--timings", default=None, metavar="FILE.json",
+                        help="write per robot and configuration the cold compile seconds of the modules it adds to native's "
+                             "(use a fresh --build-dir: a module found there counts its load, not its compile)")
     args = parser.parse_args(argv)
 
     import warp as wp
 
     wp.config.quiet = True
     wp.init()
+    if args.timings and args.solve_map is not None:
+        parser.error("--timings times bench/ik.py's configurations; leave out --solve-map")
     if args.solve_map is not None:
         found = modules_of_solve_map(args.robots, args.solve_map or list(bench_map.CANDIDATES))
     else:
-        found = modules_of_rows(args.robots, args.configs, args.batch, args)
+        owners = {}
+        found = modules_of_rows(args.robots, args.configs, args.batch, args, owners)
     os.makedirs(args.build_dir, exist_ok=True)
     records = compile_all(found, args.arch, args.build_dir)
+    if args.timings and args.solve_map is None:
+        write_timings(Path(args.timings), owners, found, records, args)
     size = pack(args.build_dir, Path(args.out), sorted({r["dir"] for r in records}))
     total = sum(r["seconds"] for r in records)
     print(f"{sum(r['compiled'] for r in records)} of {len(records)} modules compiled (the rest were in --build-dir);", end=" ")

@@ -85,3 +85,24 @@ def test_a_solver_is_recorded_at_the_block_sizes_cuda_loads(rng):
     pre.record_solver(found, levels)
     assert (id(fronts.up_kernel.module), 128) in found  # the THREAD front module's own block size
     assert all(k.module in found.values() for k in levels.kernels())
+
+
+def test_timings_count_what_a_configuration_adds_to_native(tmp_path):
+    """``--timings``: per (robot, configuration) the cold seconds of the modules it launches beyond native's."""
+    import json
+    from types import SimpleNamespace
+
+    pre = _prebuild()
+    shared, own = SimpleNamespace(name="fk"), SimpleNamespace(name="nb_serial_x")
+    found = {(1, 256): shared, (2, 128): own}
+    records = [{"module": "fk", "block_dim": 256, "seconds": 5.0, "compiled": True},
+               {"module": "nb_serial_x", "block_dim": 128, "seconds": 42.0, "compiled": True}]
+    owners = {("g1", "native"): {(1, 256)}, ("g1", "tree/serial+specialize"): {(1, 256), (2, 128)},
+              ("g1", "tree/levels"): {(1, 256)}}
+    path = tmp_path / "t.json"
+    pre.write_timings(path, owners, found, records, SimpleNamespace(arch=90))
+    out = json.loads(path.read_text())
+    rows = {r["config"]: r for r in out["rows"]}
+    assert rows["tree/serial+specialize"]["cold_compile_s"] == 42.0 and [m["module"] for m in rows["tree/serial+specialize"]["modules"]] == ["nb_serial_x"]
+    assert rows["tree/levels"]["cold_compile_s"] == 0.0 and out["native_s"] == {"g1": 5.0}
+    assert out["rows"][0]["config"] == "tree/serial+specialize", "the largest first"
