@@ -185,6 +185,9 @@ def test_lm_iterations_equal_native(finish, monkeypatch, rng):
     assert compared >= 1
 
 
+MAX_REFRESH_ITERATIONS = 32
+
+
 def test_refreshed_kinematics_are_fk_at_the_current_coordinates(rng):
     """At every linearization the poses, motion subspaces and solved-dof coordinates the solver reads
     equal Newton's FK and motion subspaces at the current coordinates, bit for bit, on rows that
@@ -214,12 +217,16 @@ def test_refreshed_kinematics_are_fk_at_the_current_coordinates(rng):
     opt.solver.linearize = check
     q = wp.array(_random_pose(model, rng, n), dtype=wp.float32, device=model.device)
     opt.step(q, q, iterations=1)
-    for it in range(1, 8):
+    # at least 7 more iterations, and on until rows have both accepted and rejected a step and been
+    # linearized after it (a draw far from its targets can reject for many iterations as lambda grows)
+    for it in range(1, MAX_REFRESH_ITERATIONS):
         opt._step(q, iteration=it)
         decisions.append(opt.accept_flags.numpy().copy())
-    assert len(seen) == 8
-    decided = np.concatenate(decisions[:-1])
-    assert decided.any() and not decided.all(), "the test needs accepted and rejected steps"
+        decided = np.concatenate(decisions[:-1]) if len(decisions) > 1 else np.zeros(0)
+        if it >= 7 and decided.any() and not decided.all():
+            break
+    assert len(seen) == it + 1
+    assert decided.any() and not decided.all(), f"no accepted and rejected steps in {it + 1} iterations"
 
 
 CASES = [

@@ -275,6 +275,11 @@ def test_pruning_by_compile_time_and_plan_storage():
     assert "minutes of cold compile" in _pruned(serial, 17, big, None, None, cuda=False)
     assert _pruned(serial, 17, big, None, None, cuda=True) is None
     assert _pruned(configs.parse("tree/instance_blocks+specialize"), 17, big, None, None, cuda=False) is None
+    for name in ("dense/serial+specialize", "dense/instance_blocks+specialize"):
+        for cuda in (False, True):
+            assert "register front" in _pruned(configs.parse(name), 17, big, None, None, cuda=cuda), (name, cuda)
+            assert _pruned(configs.parse(name), 17, SPECIALIZE_MAX_DOFS, None, None, cuda=cuda) is None
+    assert _pruned(configs.parse("dense/fused+specialize"), 17, big, None, None, cuda=True) is None
     storage = {"tree": 3 * 2**30, "dense": 2**20}.__getitem__
     assert "exceeds the device's free 1.00 GiB" in _pruned(serial, 17, 6, storage, 2**30, cuda=True)
     assert _pruned(configs.parse("dense/levels"), 17, 6, storage, 2**30, cuda=True) is None

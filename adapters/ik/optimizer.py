@@ -102,10 +102,18 @@ def default_configuration(n_dofs: int, n_batch: int, device=None) -> tuple[str, 
 
 
 def slow_to_compile(config: Configuration, n_dofs: int, cuda: bool) -> str | None:
-    """Why ``config`` is left out of ``"auto"`` and of the tuner's candidates on this device, or ``None``:
-    on the CPU above ``SPECIALIZE_MAX_DOFS`` solved dofs the plan-specialised serial schedule (one
-    straight-line kernel per plan) takes minutes to compile cold (see ``default_configuration``)."""
-    if not cuda and config.schedule == "serial" and config.specialize and n_dofs > SPECIALIZE_MAX_DOFS:
+    """Why ``config`` is left out of ``"auto"`` and of the tuner's candidates on this device, or ``None``.
+
+    Above ``SPECIALIZE_MAX_DOFS`` solved dofs: on the CPU the plan-specialised serial schedule (one
+    straight-line kernel per plan) takes minutes to compile cold (see ``default_configuration``); on either
+    device the dense plan's plan-specialised serial and instance-blocks kernels hold its one
+    ``n x n`` front in registers as straight-line code, and NVRTC for sm_90 had not finished the G1's
+    (35 dofs) serial one after 14 minutes on a 2-core CPU (``bench/prebuild.py``)."""
+    if n_dofs <= SPECIALIZE_MAX_DOFS or not config.specialize:
+        return None
+    if config.order == "dense" and config.schedule in ("serial", "instance_blocks"):
+        return f"dense plan, plan-specialised {config.schedule} above {SPECIALIZE_MAX_DOFS} dofs: one {n_dofs} x {n_dofs} register front, compiles for many minutes"
+    if not cuda and config.schedule == "serial":
         return f"plan-specialised serial above {SPECIALIZE_MAX_DOFS} dofs on the CPU: minutes of cold compile"
     return None
 
