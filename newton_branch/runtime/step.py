@@ -28,39 +28,28 @@ class Step:
 
         ``out``: float32, ``(B, [T,] n_dofs)``, or ``(B, columns, [T,] n_dofs)`` after a multi-column solve.
         """
-        s = self.solver
         self._check_tangents(u, "dofs")
-        per = ((u.frames,) if u.frames else ()) + (u.robot.n_dofs,)
-        n = u.n_frames * u.robot.n_dofs
-        shape = (s.B,) + ((self.columns,) if self.columns else ()) + per
-        if out is None:
-            out = wp.empty(shape, dtype=wp.float32, device=s.device)
-        if tuple(out.shape) != shape or out.dtype != wp.float32:
-            raise ValueError(f"Step.dofs: out must be a float32 wp.array of shape {shape}, got {tuple(out.shape)}")
-        t = s.rows
-        if self.columns:
-            wp.launch(rows.gather_columns, dim=(s.B, self.columns, n), device=s.device,
-                      inputs=[s.column_solutions, t.dofs, s.workspace.solution, t.n_solution, out.reshape((s.B, self.columns, n))])
-        else:
-            wp.launch(rows.gather_dofs, dim=(s.B, n), device=s.device, inputs=[s.work, t.dofs, out.reshape((s.B, n))])
-        return out
+        return self._gather("dofs", self.solver.rows.dofs, ((u.frames,) if u.frames else ()) + (u.robot.n_dofs,), out)
 
     def blocks(self, o, out=None):
         """Write the step on the free blocks ``o`` (``br.blocks(w, ...)``) into ``out`` and return it.
 
         ``out``: float32, ``(B, [T,] count, w)``, or ``(B, columns, [T,] count, w)`` after a multi-column solve.
         """
-        s = self.solver
         if not isinstance(o, FreeBlockSet):
             raise ValueError(f"Step.blocks: pass a free block set (br.blocks(...)), got {type(o).__name__}; read tangents with Step.dofs")
-        table = s.rows.block_words(o)
-        per = ((o.frames,) if o.frames else ()) + (o.n_elements, o.width)
+        return self._gather("blocks", self.solver.rows.block_words(o), ((o.frames,) if o.frames else ()) + (o.n_elements, o.width), out)
+
+    def _gather(self, what: str, table, per: tuple, out):
+        """The solution words ``table`` (absolute, ``(n,)``) of every column into ``out`` of shape
+        ``(B, [columns,] *per)`` (allocated when ``None``)."""
+        s = self.solver
         n = table.shape[0]
         shape = (s.B,) + ((self.columns,) if self.columns else ()) + per
         if out is None:
             out = wp.empty(shape, dtype=wp.float32, device=s.device)
         if tuple(out.shape) != shape or out.dtype != wp.float32:
-            raise ValueError(f"Step.blocks: out must be a float32 wp.array of shape {shape}, got {tuple(out.shape)}")
+            raise ValueError(f"Step.{what}: out must be a float32 wp.array of shape {shape}, got {tuple(out.shape)}")
         if self.columns:
             wp.launch(rows.gather_columns, dim=(s.B, self.columns, n), device=s.device,
                       inputs=[s.column_solutions, table, s.workspace.solution, s.rows.n_solution, out.reshape((s.B, self.columns, n))])
