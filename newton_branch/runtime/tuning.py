@@ -21,6 +21,7 @@ a ``TuningCacheWarning``, never trusted; writing replaces the file atomically.
 from __future__ import annotations
 
 import datetime
+import functools
 import json
 import math
 import os
@@ -45,19 +46,30 @@ def default_path() -> Path:
     return Path(env).expanduser() if env else Path.home() / ".cache" / "newton_branch" / "tuning.json"
 
 
-def stack_versions() -> dict:
-    """Versions an entry is valid for: newton-branch, Warp, Newton."""
+@functools.cache
+def _stack_versions() -> tuple:
     import importlib.metadata
 
     from newton_branch.version import __version__
 
-    out = {"newton_branch": __version__}
+    out = [("newton_branch", __version__)]
     for key, dist in (("warp", "warp-lang"), ("newton", "newton")):
         try:
-            out[key] = importlib.metadata.version(dist)
+            out.append((key, importlib.metadata.version(dist)))
         except importlib.metadata.PackageNotFoundError:
-            out[key] = None
-    return out
+            out.append((key, None))
+    return tuple(out)
+
+
+def stack_versions() -> dict:
+    """Versions an entry is valid for: newton-branch, Warp, Newton (read once per process)."""
+    return dict(_stack_versions())
+
+
+@functools.cache
+def _cpu_description() -> str:
+    # platform.processor() may run `uname -p`: once per process, not once per solver
+    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
 
 
 def device_identity(device) -> dict:
@@ -70,8 +82,7 @@ def device_identity(device) -> dict:
         v = wp.context.runtime.driver_version
         driver = ".".join(str(x) for x in v) if isinstance(v, tuple) else str(v)
         return {"device_name": d.name, "driver": f"CUDA driver {driver}"}
-    cpu = platform.processor() or platform.machine()
-    return {"device_name": "cpu", "driver": f"{cpu}, {os.cpu_count()} cores"}
+    return {"device_name": "cpu", "driver": _cpu_description()}
 
 
 def cell_key(structure: str, rows: int, frames: int | None, device) -> dict:
@@ -166,12 +177,10 @@ class TuningCache:
     def merge_file(self, path: str | os.PathLike) -> int:
         """Add the entries of another cache file (validated like this one; a file that is ignored adds
         nothing); returns how many were added. Call ``save`` to keep them."""
-        other = TuningCache.__new__(TuningCache)
-        other.path, other.ignored = Path(path), None
         p = Path(path).expanduser()
         if not p.is_file():
             raise ValueError(f"tuning cache {p}: no such file")
-        other.entries = other._read(p)
+        other = TuningCache(p)
         for e in other.entries:
             self.record(e)
         return len(other.entries)
