@@ -726,12 +726,15 @@ def plot(result: dict, path: Path):
     plt.close(fig)
 
 
-def _config_name(name: str) -> str:
-    if name != AUTO:
-        try:
-            configs.parse(name)
-        except ValueError as exc:
-            raise argparse.ArgumentTypeError(str(exc)) from None
+def config_name(name: str, allow_auto: bool = True) -> str:
+    """``name`` if it spells a configuration (``configs.parse``) or, with ``allow_auto``, is ``"auto"``:
+    the ``--configs`` type of this script and of ``bench/prebuild.py``."""
+    if name == AUTO and allow_auto:
+        return name
+    try:
+        configs.parse(name)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
     return name
 
 
@@ -739,7 +742,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
     parser.add_argument("--batches", nargs="+", type=int, default=list(BATCHES))
-    parser.add_argument("--configs", nargs="+", default=list(CONFIGS), type=_config_name,
+    parser.add_argument("--configs", nargs="+", default=list(CONFIGS), type=config_name,
                         help="branch configurations (plan/schedule[+specialize][@block_dim], e.g. tree/fused+specialize@128) or 'auto'")
     parser.add_argument("--tuning-cache", default=None, metavar="FILE", help="the tuning cache the 'auto' rows read (default: the user's)")
     parser.add_argument("--with-pk", action="store_true", help="add pytorch_kinematics rows where it imports and applies")

@@ -214,18 +214,11 @@ def pack(cache_dir: str, out: Path, entries=None) -> int:
     return out.stat().st_size
 
 
-def _config_name(name: str) -> str:
-    try:
-        configs.parse(name)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return name
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--robots", nargs="+", choices=list(bench_ik.ROBOTS), default=list(bench_ik.ROBOTS))
-    parser.add_argument("--configs", nargs="+", type=_config_name, default=["tree/serial+specialize", "tree/levels"],
+    parser.add_argument("--configs", nargs="+", type=lambda name: bench_ik.config_name(name, allow_auto=False),
+                        default=["tree/serial+specialize", "tree/levels"],
                         help="branch configurations (plan/schedule[+specialize][@block_dim]); 'auto' is resolved on the GPU, name its pick")
     parser.add_argument("--solve-map", nargs="*", default=None, choices=list(bench_map.SCHEDULES), metavar="SCHEDULE",
                         help="the modules of bench/solve_map.py's cells instead (these schedules; none given: its 16 candidates)")
