@@ -373,7 +373,6 @@ class IKOptimizerBranch(IKOptimizerLM):
             specialize = False  # a schedule given without specialize: its table-driven kernels, as before "auto"
         if specialize and schedule != AUTO and schedule not in SPECIALIZED_SCHEDULES:
             raise ValueError(f"IKOptimizerBranch: specialize=True needs one of the schedules {', '.join(SPECIALIZED_SCHEDULES)} (got {schedule!r})")
-        self._asked = {"order": order, "schedule": schedule, "specialize": specialize, "tuning_cache": tuning_cache}
         self._jacobian_placeholder = None  # what Newton's _ctx_solver hands on as ctx.jacobian_out
         # Newton's construction in analytic mode (no autodiff buffers or tape: the adapter's rows are
         # exact in every mode); then the mode asked for is what ``jacobian_mode`` reads.
@@ -381,7 +380,8 @@ class IKOptimizerBranch(IKOptimizerLM):
                          lambda_min, lambda_max, rho_min, problem_idx=problem_idx, joint_dof_mask=joint_dof_mask)
         self.jacobian_mode = jacobian_mode
         self._iteration = 0  # of the LM iteration running (_step), for the kinematics refresh
-        self._build(full, robot, red_to_full, schedule_options or {})
+        asked = {"order": order, "schedule": schedule, "specialize": specialize, "cache": tuning_cache}
+        self._build(full, robot, red_to_full, schedule_options or {}, asked)
 
     # -- Newton's dense-Jacobian seams -------------------------------------------------------------
     @property
@@ -430,7 +430,7 @@ class IKOptimizerBranch(IKOptimizerLM):
     _jacobian_autodiff = _jacobian_analytic = _apply_joint_dof_mask = _no_dense_jacobian
 
     # -- construction ------------------------------------------------------------------------------
-    def _build(self, full: br.Articulation, robot: br.Articulation, red_to_full: np.ndarray, schedule_options: dict):
+    def _build(self, full: br.Articulation, robot: br.Articulation, red_to_full: np.ndarray, schedule_options: dict, asked: dict):
         dev, B = self.device, self.n_batch
         n_red = robot.n_dofs
         full_to_red = np.full(full.n_dofs, -1, np.int32)
@@ -470,28 +470,25 @@ class IKOptimizerBranch(IKOptimizerLM):
         self._zero_residuals = len(covered) < self.n_residuals  # rows no item writes (unlimited, unweighted dofs)
         self.terms = terms
         self.problem, self.u, self.x = prob, u, x
-        config = self._choose_configuration(robot.n_dofs, schedule_options)
+        config = self._choose_configuration(robot.n_dofs, schedule_options, asked)
         self.order, self.schedule_kind, self.specialize = config.order, config.schedule, config.specialize
         schedule_options = {**config.schedule_options(), **schedule_options}
         self.plan = br.plan(prob, getattr(br.order, self.order)(u))
         sched = getattr(br.Schedule, self.schedule_kind)(self.plan, **schedule_options)
         self.solver = br.compile(self.plan, sched, device=dev, specialize=self.specialize)
 
-    def _choose_configuration(self, n_dofs: int, schedule_options: dict) -> Configuration:
+    def _choose_configuration(self, n_dofs: int, schedule_options: dict, asked: dict) -> Configuration:
         """Resolve ``"auto"`` (``runtime.tuning.choose``): the tuning cache's winner for this problem's
         structure at the nearest tuned number of rows on this device, else the cost model's pick, else
         ``default_configuration``; never one ``slow_to_compile`` leaves out unless order and schedule
-        are given. Sets ``self.configuration``."""
-        asked = self._asked
+        are given. ``asked``: the ``order``, ``schedule``, ``specialize`` and tuning ``cache`` the caller
+        gave. Sets ``self.configuration``."""
         structure = symbolic.of(self.problem).structure_hash(instances=False)
         d_order, d_schedule, d_specialize = default_configuration(n_dofs, self.n_batch, self.device)
         cuda = wp.get_device(self.device).is_cuda
         slow = tuple(c.name for c in configs.candidates(cuda=cuda) if slow_to_compile(c, n_dofs, cuda))
-        config, info = tuning.choose(structure, self.n_batch, n_dofs, self.device, order=asked["order"], schedule=asked["schedule"],
-                                     specialize=asked["specialize"], block_dim=schedule_options.get("block_dim"),
-                                     exclude=slow,
-                                     fallback=Configuration(d_order, d_schedule, d_specialize), cache=asked["tuning_cache"],
-                                     who="IKOptimizerBranch")
+        config, info = tuning.choose(structure, self.n_batch, n_dofs, self.device, **asked, block_dim=schedule_options.get("block_dim"),
+                                     exclude=slow, fallback=Configuration(d_order, d_schedule, d_specialize), who="IKOptimizerBranch")
         self.configuration = {**info, "structure": structure, "rows": self.n_batch}
         return config
 
