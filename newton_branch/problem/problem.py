@@ -143,10 +143,10 @@ class Problem:
                     f"({sl.kind} samples); bind it to {hint}"
                 )
             if want == "tangent":
-                widths = {sl.owner.element_width(e) for e in sl.elements}
-                if len(widths) != 1 or 0 in widths:
+                w, widths = _single_width(sl)
+                if w is None:
                     raise ValueError(
-                        f"term {label!r}: argument {n!r} ({sl.describe()}) selects blocks of widths {sorted(widths)}; "
+                        f"term {label!r}: argument {n!r} ({sl.describe()}) selects blocks of widths {widths}; "
                         f"a br.Tangent argument needs blocks of one nonzero width"
                     )
             self._check_instances(label, n, sl)
@@ -175,11 +175,11 @@ class Problem:
             if sl.kind not in ("tangent", "free"):
                 raise ValueError(f"term {label!r}: br.coupling argument {arg!r} ({sl.describe()}) is a {sl.kind} slice; it couples whole "
                                  f"blocks: tangents u[...] or free blocks o[...]")
-            w = {sl.owner.element_width(e) for e in sl.elements}
-            if len(w) != 1 or 0 in w:
+            w, found = _single_width(sl)
+            if w is None:
                 raise NotImplementedError(f"term {label!r}: br.coupling argument {arg!r} ({sl.describe()}) selects blocks of widths "
-                                          f"{sorted(w)}; it needs blocks of one nonzero width")
-            widths.append(w.pop())
+                                          f"{found}; it needs blocks of one nonzero width")
+            widths.append(w)
         a, b = term.a, term.b
         if (len(a.elements), len(a.frames)) != (len(b.elements), len(b.frames)):
             raise ValueError(f"term {label!r}: br.coupling pairs block k of 'a' with block k of 'b'; 'a' ({a.describe()}) selects "
@@ -199,13 +199,12 @@ class Problem:
         if isinstance(term, Quadratic):
             if sl.kind == "dof":
                 raise ValueError(f"term {label!r}: br.quadratic acts on whole blocks; use the tangents u (or br.damping for dofs)")
-            widths = {sl.owner.element_width(e) for e in sl.elements}
-            if len(widths) != 1 or 0 in widths:
+            w, widths = _single_width(sl)
+            if w is None:
                 raise NotImplementedError(
-                    f"term {label!r}: br.quadratic over {sl.describe()} with block widths {sorted(widths)}; "
+                    f"term {label!r}: br.quadratic over {sl.describe()} with block widths {widths}; "
                     f"it needs blocks of one nonzero width (e.g. twists, or free blocks)"
                 )
-            (w,) = widths
             _check_array(label, "M", term.M, _leading_shapes(sl, framed), (w, w), "f", None)
         else:
             _check_weight(label, term.weight, sl, framed, per_dof=sl.kind in ("tangent", "dof"))
@@ -239,6 +238,21 @@ def _leading_shapes(sl: BlockSlice, framed: bool, count: int | None = None) -> l
     return list(value_layouts(sl, framed, count))
 
 
+def _single_width(sl: BlockSlice) -> tuple[int | None, list[int]]:
+    """``(w, widths)``: the one nonzero width of the blocks ``sl`` selects (``None`` where they have
+    several widths or width 0) and their sorted distinct widths (for the error message)."""
+    widths = sorted({sl.owner.element_width(e) for e in sl.elements})
+    return (widths[0] if len(widths) == 1 and widths[0] else None), widths
+
+
+def full_shape(value) -> tuple:
+    """The shape of an array with its element type's shape appended (a ``wp.array`` of ``wp.vec3``:
+    ``shape + (3,)``; numpy arrays and nested sequences: their shape)."""
+    if hasattr(value, "ptr") and hasattr(value, "dtype"):
+        return tuple(value.shape) + tuple(getattr(value.dtype, "_shape_", ()))
+    return tuple(np.shape(value))
+
+
 def _shape_text(shapes) -> str:
     return " or ".join(str(tuple(s)) for s in shapes)
 
@@ -249,13 +263,8 @@ def _check_array(label, arg, value, leading, trailing, kind, wp_dtype):
     if hasattr(value, "ptr") and hasattr(value, "dtype") and hasattr(value, "device"):  # wp.array
         dt = value.dtype
         dt_shape = tuple(getattr(dt, "_shape_", ()))
-        shape = tuple(value.shape)
-        if dt_shape:
-            full = shape + dt_shape
-            scalar = getattr(dt, "_wp_scalar_type_", None)
-        else:
-            full = shape
-            scalar = dt
+        full = full_shape(value)
+        scalar = getattr(dt, "_wp_scalar_type_", None) if dt_shape else dt
         import warp as wp
 
         if kind == "f" and scalar is not wp.float32:
