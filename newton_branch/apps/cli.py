@@ -45,6 +45,8 @@ from newton_branch import (
 ROBOT_HELP = ("a shipped robot (ur10, fr3, allegro, anymal, g1, g1_mjcf, g1_hands, g1_hands_mjcf, h1), a URDF or MJCF file, "
               "or a Newton bundled asset name (default: quadruped.urdf)")
 FLOATING_HELP = "give the root a free joint where the file has none (default: a shipped robot's own, e.g. on for g1)"
+EE_HELP = "end-effector link (repeatable; default: the leaf links)"
+TUNING_CACHE_HELP = "default $NEWTON_BRANCH_TUNING or ~/.cache/newton_branch/tuning.json"
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -90,7 +92,7 @@ def _ik_parser(sub) -> None:
     p.add_argument("robot", nargs="?", default=None, metavar="ROBOT", help=ROBOT_HELP)
     p.add_argument("--batch", type=int, default=None, metavar="B",
                    help=f"problems solved together (default {IK_DEFAULT_BATCH}; with --targets FILE, every row of the file)")
-    p.add_argument("--ee", action="append", default=None, metavar="LINK", help="end-effector link (repeatable; default: the leaf links)")
+    p.add_argument("--ee", action="append", default=None, metavar="LINK", help=EE_HELP)
     p.add_argument("--targets", default="perturbed", metavar="perturbed|FILE.npz",
                    help="'perturbed' (FK of a perturbed nominal pose) or a .npz with positions (n,E,3), optional rotations "
                         "(n,E,4) and links (E,)")
@@ -107,7 +109,7 @@ def _ik_parser(sub) -> None:
     p.add_argument("--specialize", action=argparse.BooleanOptionalAction, default=None,
                    help="branch: plan-specialised kernels (serial, instance_blocks, cooperative, fused; chosen with the schedule under auto)")
     p.add_argument("--tuning-cache", default=None, metavar="FILE",
-                   help="branch: the tuning cache auto reads (default $NEWTON_BRANCH_TUNING or ~/.cache/newton_branch/tuning.json)")
+                   help=f"branch: the tuning cache auto reads ({TUNING_CACHE_HELP})")
     p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
     p.add_argument("--floating", action=argparse.BooleanOptionalAction, default=None, help=FLOATING_HELP)
     p.add_argument("--starts", type=int, default=17, metavar="K", help="starts per problem, IKSolver's n_seeds (default 17)")
@@ -129,7 +131,7 @@ def _tune_parser(sub) -> None:
                     "order='auto' / schedule='auto' then use it. Stops at --budget.")
     p.add_argument("robot", nargs="?", default=None, metavar="ROBOT", help=ROBOT_HELP)
     p.add_argument("--floating", action=argparse.BooleanOptionalAction, default=None, help=FLOATING_HELP)
-    p.add_argument("--ee", action="append", default=None, metavar="LINK", help="end-effector link (repeatable; default: the leaf links)")
+    p.add_argument("--ee", action="append", default=None, metavar="LINK", help=EE_HELP)
     p.add_argument("--batch", type=int, nargs="+", default=None, metavar="B", help="batch sizes to tune, one cell each (required unless --import/--export)")
     p.add_argument("--frames", type=int, nargs="+", default=None, metavar="T", help="trajectory horizons (not supported yet: no trajectory solver)")
     p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
@@ -137,7 +139,7 @@ def _tune_parser(sub) -> None:
     p.add_argument("--candidates", nargs="+", default=None, metavar="NAME",
                    help="configurations to time, e.g. tree/serial+specialize dense/levels tree/fused+specialize@128 (default: all)")
     p.add_argument("--seed", type=int, default=0, help="seed of the targets and the start sampler (default 0)")
-    p.add_argument("--cache", default=None, metavar="FILE", help="tuning cache file (default $NEWTON_BRANCH_TUNING or ~/.cache/newton_branch/tuning.json)")
+    p.add_argument("--cache", default=None, metavar="FILE", help=f"tuning cache file ({TUNING_CACHE_HELP})")
     p.add_argument("--export", default=None, metavar="FILE", help="write this robot's entries on this device to FILE (a file per robot and card)")
     p.add_argument("--import", dest="import_file", default=None, metavar="FILE", help="add the entries of FILE (an exported cache) to the cache")
     p.add_argument("--json", action="store_true", help="print the full record as JSON")
