@@ -12,13 +12,17 @@ Private (no API promise; the exact pin keeps them, and the tests exercise each):
   but the dense Jacobian);
 * ``pull_seed`` (``_pull_seed``): ``IKSolver``'s per-solve seed draw;
 * ``eval_fk_batched``: Newton's batched forward kinematics;
+* ``row_costs`` (``compute_costs``), ``accept_reject`` (``_accept_reject``): Newton's per-row cost and LM
+  ratio test, reused per trajectory by the trajectory optimizers;
 * ``SPECIALIZED_KERNELS``: the kernels ``IKOptimizerLM.__new__`` attaches to its cached per-model class.
 """
 
 from newton import JointType  # noqa: F401
 from newton._src.sim.articulation import jcalc_motion_subspace, write_free_distance_motion_subspace  # noqa: F401
 from newton._src.sim.ik.ik_common import _initialize_body_q as initialize_body_q  # noqa: F401
+from newton._src.sim.ik.ik_common import compute_costs as row_costs  # noqa: F401
 from newton._src.sim.ik.ik_common import eval_fk_batched  # noqa: F401
+from newton._src.sim.ik.ik_lm_optimizer import _accept_reject as accept_reject  # noqa: F401
 from newton._src.sim.ik.ik_objectives import _limit_jac_fill as limit_jacobian_fill  # noqa: F401
 from newton._src.sim.ik.ik_solver import _pull_seed as pull_seed  # noqa: F401
 from newton.ik import (  # noqa: F401
@@ -35,6 +39,27 @@ from newton.ik import (  # noqa: F401
 )
 
 SPECIALIZED_KERNELS = ("_integrate_dq_dof", "_compute_motion_subspace_2d", "_fk_two_pass")
+
+
+def specialized_instance(cls, model, n_batch: int, objectives, cache: dict):
+    """An uninitialised instance of ``cls`` (a subclass of ``IKOptimizerLM``) carrying Newton's
+    specialised kernels for this model, for ``cls.__new__``.
+
+    ``IKOptimizerLM.__new__`` returns an instance of a cached class derived from ``IKOptimizerLM``
+    itself, which would drop the subclass (its overrides and its ``__init__``). This takes Newton's
+    kernels from that class (validating the model as native does) and builds a class on top of ``cls``
+    instead, cached in ``cache`` per ``(cls, Newton's class)``.
+    """
+    base = type(IKOptimizerLM.__new__(IKOptimizerLM, model, n_batch, objectives))
+    key = (cls, base)
+    spec = cache.get(key)
+    if spec is None:
+        ns = {name: staticmethod(getattr(base, name)) for name in SPECIALIZED_KERNELS}
+        ns["__module__"] = cls.__module__
+        ns["__doc__"] = cls.__doc__
+        spec = type(f"{cls.__name__}_{base.__name__}", (cls,), ns)
+        cache[key] = spec
+    return object.__new__(spec)
 
 
 def enum_of(enum, value, who: str, what: str, extra: tuple = ()):

@@ -52,13 +52,13 @@ from newton_branch.schedule import configs
 from newton_branch.schedule.configs import Configuration
 
 from ._newton import (
-    SPECIALIZED_KERNELS,
     IKJacobianType,
     IKOptimizerLM,
     JointType,
     enum_of,
     initialize_body_q,
     jcalc_motion_subspace,
+    specialized_instance,
     write_free_distance_motion_subspace,
 )
 from .model import check_joint_dof_mask, dof_coordinates, held_dofs, reduced_articulation, resolve_locked_joints
@@ -316,19 +316,7 @@ class IKOptimizerBranch(IKOptimizerLM):
     _branch_cache: ClassVar[dict] = {}
 
     def __new__(cls, model, n_batch, objectives, *args, **kwargs):
-        # IKOptimizerLM.__new__ returns an instance of a cached class derived from IKOptimizerLM itself,
-        # which would drop this subclass. Take Newton's specialised kernels from that class (validating
-        # the model as native does) and build our own class on top of ``cls``, with its own cache.
-        base = type(IKOptimizerLM.__new__(IKOptimizerLM, model, n_batch, objectives))
-        key = (cls, base)
-        spec = IKOptimizerBranch._branch_cache.get(key)
-        if spec is None:
-            ns = {name: staticmethod(getattr(base, name)) for name in SPECIALIZED_KERNELS}
-            ns["__module__"] = cls.__module__
-            ns["__doc__"] = cls.__doc__
-            spec = type(f"{cls.__name__}_{base.__name__}", (cls,), ns)
-            IKOptimizerBranch._branch_cache[key] = spec
-        return object.__new__(spec)
+        return specialized_instance(cls, model, n_batch, objectives, IKOptimizerBranch._branch_cache)
 
     def __init__(
         self,

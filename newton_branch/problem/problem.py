@@ -189,7 +189,7 @@ class Problem:
             raise ValueError(f"term {label!r}: br.coupling couples a block with itself ({a.describe()} and {b.describe()}); "
                              f"use br.quadratic for a block's own matrix")
         framed = a.has_frame_axis or b.has_frame_axis
-        _check_array(label, "C", term.C, list(coupling_layouts(a, framed)), tuple(widths), "f", None)
+        _check_array(label, "C", term.C, list(matrix_layouts(a, framed)), tuple(widths), "f", None)
         return {"a": a, "b": b}, TermSpec(label, "coupling", 0, (a, b), stored=False)
 
     def _bind_block_term(self, term, label: str):
@@ -205,7 +205,7 @@ class Problem:
                     f"term {label!r}: br.quadratic over {sl.describe()} with block widths {widths}; "
                     f"it needs blocks of one nonzero width (e.g. twists, or free blocks)"
                 )
-            _check_array(label, "M", term.M, _leading_shapes(sl, framed), (w, w), "f", None)
+            _check_array(label, "M", term.M, list(matrix_layouts(sl, framed)), (w, w), "f", None)
         else:
             _check_weight(label, term.weight, sl, framed, per_dof=sl.kind in ("tangent", "dof"))
         kind = "quadratic" if isinstance(term, Quadratic) else "damping"
@@ -223,9 +223,10 @@ def value_layouts(sl: BlockSlice, framed: bool, count: int | None = None) -> dic
     return {(): (1, 1, 1), (E,): (1, 1, E), (B, E): (B, 1, E)}
 
 
-def coupling_layouts(sl: BlockSlice, framed: bool) -> dict:
-    """``value_layouts`` of a coupling matrix over the pairs of ``sl`` and, where ``sl`` selects one
-    element per frame, also ``(T,)`` and ``(B, T)`` (a matrix per frame pair)."""
+def matrix_layouts(sl: BlockSlice, framed: bool) -> dict:
+    """``value_layouts`` of a matrix per block of ``sl`` (a quadratic term's ``M``) or per pair (a
+    coupling's ``C``) and, where ``sl`` selects one element per frame, also ``(T,)`` and ``(B, T)``
+    (a matrix per frame, without the element axis: a ``wp.array`` has at most 4 dimensions)."""
     out = value_layouts(sl, framed)
     if framed and len(sl.elements) == 1:
         B, T = sl.base.instances, len(sl.frames)

@@ -175,13 +175,13 @@ def _damping_diagonal(term, B: int, instance: int, k: int, w: int) -> np.ndarray
 
 def _coupling_block(term, instance: int, k: int) -> np.ndarray:
     """``[[0, C_k], [C_k^T, 0]]`` of pair ``k`` (frame-major over ``term.a``), ``C`` read as the bound
-    array's leading shape says (``problem.coupling_layouts``)."""
-    from ..problem.problem import coupling_layouts
+    array's leading shape says (``problem.matrix_layouts``)."""
+    from ..problem.problem import matrix_layouts
 
     a = term.a
     C = np.asarray(_host(term.C), dtype=np.float64)
     wa, wb = a.owner.element_width(a.elements[0]), term.b.owner.element_width(term.b.elements[0])
-    Bv, Tv, Ev = coupling_layouts(a, a.has_frame_axis or term.b.has_frame_axis)[C.shape[:-2]]
+    Bv, Tv, Ev = matrix_layouts(a, a.has_frame_axis or term.b.has_frame_axis)[C.shape[:-2]]
     E = len(a.elements)
     fi, e = divmod(k, E)
     Ck = C.reshape(Bv, Tv, Ev, wa, wb)[instance if Bv > 1 else 0, fi if Tv > 1 else 0, e if Ev > 1 else 0]
@@ -192,14 +192,12 @@ def _coupling_block(term, instance: int, k: int) -> np.ndarray:
 
 
 def _quadratic_block(term, B: int, instance: int, k: int, w: int) -> np.ndarray:
+    """Block ``k``'s matrix of a quadratic term, read through the layout its leading shape says
+    (``problem.matrix_layouts``)."""
+    from ..problem.problem import matrix_layouts
+
     M = np.asarray(_host(term.M), dtype=np.float64)
     sources, _ = block_term_sources(term.blocks)
     fi, e, _ = sources[k]
-    framed = term.blocks.has_frame_axis
-    if M.ndim == 2:
-        return M
-    if M.ndim == 3:
-        return M[e]
-    if M.ndim == 4:
-        return M[fi, e] if framed else M[instance, e]
-    return M[instance, fi, e]
+    Bv, Tv, Ev = matrix_layouts(term.blocks, term.blocks.has_frame_axis)[M.shape[:-2]]
+    return M.reshape(Bv, Tv, Ev, w, w)[instance if Bv > 1 else 0, fi if Tv > 1 else 0, e if Ev > 1 else 0]

@@ -23,7 +23,7 @@ from ..codegen import coefficients, linearize
 from ..plan import symbolic
 from ..plan.symbolic import block_term_sources
 from ..problem.blocksets import BlockSlice, TwistSet
-from ..problem.problem import coupling_layouts, full_shape, value_layouts
+from ..problem.problem import full_shape, matrix_layouts, value_layouts
 from ..problem.terms import Coupling, Damping, PerInstance, Quadratic, Residual, value_type_shape
 from .storage import ints, same_layout, scalar_count
 
@@ -253,7 +253,7 @@ class Binding:
         a, b, C = bound.term.a, bound.term.b, bound.term.C
         wa, wb = a.owner.element_width(a.elements[0]), b.owner.element_width(b.elements[0])
         framed = a.has_frame_axis or b.has_frame_axis
-        lead = coupling_layouts(a, framed)[full_shape(C)[:-2]]  # checked by Problem.add
+        lead = matrix_layouts(a, framed)[full_shape(C)[:-2]]  # checked by Problem.add
         _, Tv, Ev = lead  # the per-instance view (B|1, T|1, E|1) of C's pairs
         rows = coefficients.as_instance_rows(C, self.B, Tv * Ev * wa * wb, self.device, f"term {bound.name!r}: C")
         E = len(a.elements)

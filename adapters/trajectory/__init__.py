@@ -1,0 +1,13 @@
+"""Trajectory IK (paper Sec. IV-b): ``TrajectoryIKDense`` (the native reference: block-Thomas Cholesky
+on Warp tiles), ``TrajectoryIKBranch`` (its factor-and-substitute generated on the frames plan), the objectives Newton 1.8 lacks (``IKObjectiveSmoothness``,
+``IKObjectiveJointReference``), and the kernels that assemble the block-tridiagonal superblocks.
+
+* ``branch``: ``TrajectoryIKBranch``, ``auto_configuration``;
+* ``dense``: ``TrajectoryIKDense``, frame layout and target checks;
+* ``objectives``: ``IKObjectiveSmoothness``, ``IKObjectiveJointReference``, ``scalar_dof_coordinates``;
+* ``kernels``: temporal residuals, assembly, reductions, the block-Thomas kernel.
+"""
+
+from .branch import TIMES, TrajectoryIKBranch, auto_configuration  # noqa: F401
+from .dense import DEFAULT_ITERATIONS, TrajectoryIKDense, frame_layout  # noqa: F401
+from .objectives import IKObjectiveJointReference, IKObjectiveSmoothness, scalar_dof_coordinates  # noqa: F401

@@ -1,0 +1,102 @@
+"""``TrajectoryIKBranch``: ``TrajectoryIKDense`` whose factor-and-substitute step is a generated
+BRANCH solver on the frames plan (paper Sec. IV-b).
+
+Only ``_solve_banded`` changes. The assembled superblocks are BRANCH's problem, bound by reference and
+allocated once: free frame blocks ``o = br.blocks(m, instances=P, frames=S)``, ``br.quadratic`` on each
+diagonal superblock ``d_bar`` and ``br.coupling`` on the off-diagonal ones ``l_bar``; the plan is
+``br.order.frames(o, time=...)`` (chronological or cyclic elimination of the frames), compiled dofs-only
+(``resolve=False``); each iteration runs ``factor()`` and ``solve(rhs=b_bar, on=o)`` (``z = -H^-1 b``)
+read with ``Step.blocks`` into ``x_bar``. Where a front exceeds the shared-memory budget the compiler
+splits its factor (the G1's and H1's cyclic fronts).
+"""
+
+from __future__ import annotations
+
+import newton_branch as br
+from newton_branch import schedule as schedule_kinds
+
+from .dense import TrajectoryIKDense
+
+TIMES = ("chrono", "cyclic")
+AUTO = "auto"
+SCHEDULES = schedule_kinds.KINDS
+AUTO_CHRONO_FROM = 256  # problems: chrono from here (the paper's map: cyclic wins at B <= 64, chrono at B = 256)
+AUTO_SCHEDULE = "fused"  # the paper's map: fused wins 113 of 137 trajectory cells
+
+
+def auto_configuration(n_problems: int) -> tuple[str, str]:
+    """``(time, schedule)`` of ``"auto"``: the paper's trajectory map (Fig. 3, T >= 8 rows) as a rule,
+    until a measured map of this project replaces it: cyclic below ``AUTO_CHRONO_FROM`` problems, else
+    chrono; fused."""
+    return ("chrono" if n_problems >= AUTO_CHRONO_FROM else "cyclic"), AUTO_SCHEDULE
+
+
+class TrajectoryIKBranch(TrajectoryIKDense):
+    """``TrajectoryIKDense`` with a generated BRANCH factor-and-substitute on the frames plan.
+
+    ``TrajectoryIKBranch(model, n_frames, objectives, n_problems=1, *, fixed_frames=(0,),
+    frame_counts=None, lambda_initial=0.1, lambda_factor=2.0, lambda_min=1e-5, lambda_max=1e10,
+    rho_min=1e-3, memory_budget=None, time="auto", schedule="auto", schedule_options=None,
+    specialize=False)``
+
+    Args:
+        time: ``"chrono"`` (eliminate frame by frame), ``"cyclic"`` (cyclic reduction of the frames:
+            depth ``log2 S``) or ``"auto"`` (``auto_configuration``).
+        schedule: A ``br.Schedule`` kind (``"fused"``, ``"cooperative"``, ``"serial"``, ``"levels"``,
+            ``"paths"``, ``"instance_blocks"``) or ``"auto"``.
+        schedule_options: Keyword arguments of the ``br.Schedule`` constructor (fused, cooperative:
+            ``block_dim``).
+        specialize: Plan-specialised kernels (``br.compile(..., specialize=True)``).
+        The others: as ``TrajectoryIKDense``.
+
+    Attributes:
+        time, schedule_kind: The configuration that runs; blocks, problem, plan, solver: BRANCH's.
+    """
+
+    def __init__(self, model, n_frames: int, objectives, n_problems: int = 1, *, fixed_frames=(0,), frame_counts=None,
+                 lambda_initial: float = 0.1, lambda_factor: float = 2.0, lambda_min: float = 1e-5, lambda_max: float = 1e10,
+                 rho_min: float = 1e-3, memory_budget: int | None = None, time: str = AUTO, schedule: str = AUTO,
+                 schedule_options: dict | None = None, specialize: bool = False):
+        who = type(self).__mro__[1].__name__
+        if time not in (*TIMES, AUTO):
+            raise ValueError(f"{who}: time {time!r}; choose one of {', '.join(TIMES)} or {AUTO!r}")
+        if schedule not in (*SCHEDULES, AUTO):
+            raise ValueError(f"{who}: schedule {schedule!r}; choose one of {', '.join(SCHEDULES)} or {AUTO!r}")
+        if schedule_options is not None and not isinstance(schedule_options, dict):
+            raise ValueError(f"{who}: schedule_options must be a dict of br.Schedule keywords, got {type(schedule_options).__name__}")
+        auto_time, auto_schedule = auto_configuration(int(n_problems) if isinstance(n_problems, int) else 1)
+        self.time = auto_time if time == AUTO else time
+        self.schedule_kind = auto_schedule if schedule == AUTO else schedule
+        self._schedule_options, self.specialize = dict(schedule_options or {}), bool(specialize)
+        super().__init__(model, n_frames, objectives, n_problems, fixed_frames=fixed_frames, frame_counts=frame_counts,
+                         lambda_initial=lambda_initial, lambda_factor=lambda_factor, lambda_min=lambda_min, lambda_max=lambda_max,
+                         rho_min=rho_min, memory_budget=memory_budget)
+
+    def _extra_storage_bytes(self) -> int:
+        """BRANCH's workspace is checked by ``br.compile`` against the device's free memory (plan report)."""
+        return 0
+
+    def _init_linear_solver(self) -> None:
+        P, S, m = self.n_problems, self.n_super, self.block_width
+        o = br.blocks(m, instances=P, frames=S, name="frames")
+        prob = br.Problem()
+        prob.add(br.quadratic(o, self.d_bar), name="diagonal")
+        if S > 1:
+            prob.add(br.coupling(o[:, 1:], o[:, :-1], self.l_bar), name="neighbours")
+        self.blocks, self.problem = o, prob
+        self.plan = br.plan(prob, br.order.frames(o, time=self.time))
+        sched = getattr(br.Schedule, self.schedule_kind)(self.plan, **self._schedule_options)
+        self.solver = br.compile(self.plan, sched, device=self.device, specialize=self.specialize, resolve=False)
+        self._rhs = self.b_bar.flatten()
+        self._x_blocks = self.x_bar.reshape((P, S, 1, m))
+
+    def _solve_banded(self) -> None:
+        """``x_bar = -H^-1 b_bar`` by the generated solver (factor, then one solve on the frame blocks)."""
+        self.solver.factor()
+        self.solver.solve(rhs=self._rhs, on=self.blocks).blocks(self.blocks, out=self._x_blocks)
+
+    def report(self) -> dict:
+        """The plan report of the BRANCH solver, with the configuration and ``kb``."""
+        out = dict(self.solver.report())
+        out.update(time=self.time, schedule=self.schedule_kind, specialize=self.specialize, kb=self.kb, block_width=self.block_width)
+        return out
