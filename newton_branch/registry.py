@@ -26,6 +26,21 @@ with ``n_seeds=17``, seed 0 the input pose, the others uniform within the joint 
 refuses ``optimizer="lbfgs"``), ``"native"`` is ``adapters.ik.IKSolverNative`` (Newton's ``IKSolver``
 plus the protocol sampler; nothing solver-specific). An unknown keyword raises ``TypeError``.
 
+``"trajectory"`` — LM over whole trajectories (built in: ``"branch"``, ``"native"``); the factory takes
+``TrajectoryIKDense``'s signature, then its solver-specific keywords::
+
+    factory(model, n_frames, objectives, n_problems=1, *, fixed_frames=(0,), frame_counts=None,
+            lambda_initial=0.1, lambda_factor=2.0, lambda_min=1e-5, lambda_max=1e10, rho_min=1e-3,
+            memory_budget=None, **solver_specific) -> solver
+
+``objectives`` are Newton's per-frame objectives with targets sized ``n_problems * n_frames`` (row
+``p * n_frames + t``) and ``adapters.trajectory.IKObjectiveSmoothness`` terms; the solver is a
+``newton.ik.IKOptimizerLM`` over those rows: ``step(joint_q_in, joint_q_out, iterations=32)``
+(capturable), ``compute_costs(joint_q)`` per trajectory. ``"native"`` is
+``adapters.trajectory.TrajectoryIKDense`` (block-Thomas Cholesky on tiles), ``"branch"`` is
+``adapters.trajectory.TrajectoryIKBranch`` (solver-specific: ``time``, ``schedule``,
+``schedule_options``, ``specialize``).
+
 Plug-ins
 --------
 Another installed package adds solvers without touching this one through the entry-point group
@@ -35,7 +50,7 @@ Another installed package adds solvers without touching this one through the ent
     "ik:my_solver" = "my_package.ik:make_solver"
 
 Entry points are read on the first ``get``/``available`` and a factory is imported only when it is
-asked for. The built-in solvers (``ik:branch``, ``ik:native``) are entry points of this package's own
+asked for. The built-in solvers (``ik:branch``, ``ik:native``, ``trajectory:branch``, ``trajectory:native``) are entry points of this package's own
 ``pyproject.toml``, like any plug-in (so the core never imports the adapters); ``register`` at run
 time takes precedence over entry points.
 """

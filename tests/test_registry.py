@@ -57,6 +57,23 @@ def test_builtin_ik_solvers_share_one_signature():
     assert branch is ik.IKSolverBranch and native is ik.IKSolverNative
 
 
+def test_builtin_trajectory_solvers_share_one_signature():
+    """``trajectory:native`` is TrajectoryIKDense, ``trajectory:branch`` TrajectoryIKBranch, which takes the
+    native signature and adds its own keywords after it; both are newton.ik.IKOptimizerLM subclasses."""
+    import newton.ik
+
+    from newton_branch.adapters import trajectory
+
+    branch, native = registry.get("trajectory", "branch"), registry.get("trajectory", "native")
+    assert branch is trajectory.TrajectoryIKBranch and native is trajectory.TrajectoryIKDense
+    assert issubclass(native, newton.ik.IKOptimizerLM) and issubclass(branch, native)
+    def params(cls):  # the constructor's parameters after self: names, kinds, defaults
+        return [(p.name, p.kind, p.default) for p in list(inspect.signature(cls.__init__).parameters.values())[1:]]
+
+    assert params(branch)[: len(params(native))] == params(native)
+    assert [n for n, *_ in params(native)][:4] == ["model", "n_frames", "objectives", "n_problems"]
+
+
 def test_unknown_name_lists_available(rng):
     name = f"nope_{int(rng.integers(1 << 32)):08x}"
     with pytest.raises(ValueError, match=rf"unknown ik solver '{name}'; available: .*branch.*native"):
@@ -90,7 +107,7 @@ def test_entry_points_load_lazily(monkeypatch, rng):
     module = f"fake_solvers_{int(rng.integers(1 << 32)):08x}"
     _fake_entry_points(monkeypatch, ("ik:plugged", f"{module}:make"), ("trajectory:plugged", f"{module}:make_traj"))
     # listed without importing the plug-in (its module does not even exist yet)
-    assert "plugged" in registry.available("ik") and registry.available("trajectory") == ("plugged",)
+    assert "plugged" in registry.available("ik") and "plugged" in registry.available("trajectory")
     assert module not in sys.modules
     fake = types.ModuleType(module)
     fake.make = lambda model, n_problems, objectives, **kw: ("plugged", n_problems)
