@@ -13,6 +13,12 @@ the paper's protocol (the registry's solver built with ``IKSolver``'s vocabulary
 ``sampler="protocol"``, then ``step(..., iterations=N)``) and prints a summary (errors, limit
 violation, success rate, time per solve, compile time).
 
+``newton-branch traj [ROBOT] --frames T [--problems B] [--solver branch|native] [--time chrono|cyclic|auto]
+[--schedule ...] [--block-dim N] [--ee LINK ...] [--waypoints W] [--seed S] [--scale S] [--position-only]
+[--iterations N] [--acceleration-weight W] [--device D] [--out FILE.npz] [--plot FILE.png] [--json]`` solves B
+waypoint-tracking trajectories of T frames (``newton_branch/apps/trajectories.py``) with the registry's
+trajectory solver and prints a summary (tracking error per frame, smoothness, limit violation, time per solve).
+
 ``newton-branch tune [ROBOT] [--floating] [--ee LINK ...] --batch B [B ...] [--frames T ...] [--device D]
 [--budget SECONDS] [--candidates NAME ...] [--cache FILE] [--export FILE] [--import FILE] [--json]`` times
 every configuration (plan x schedule x specialise x block size) of the robot's IK per batch size under the
@@ -66,6 +72,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--memory-budget", default=None, metavar="BYTES", help="refuse plans whose storage for all instances exceeds this (e.g. '2 GiB')")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     _ik_parser(sub)
+    _traj_parser(sub)
     _tune_parser(sub)
     _run_parsers(sub)
     return parser
@@ -118,6 +125,42 @@ def _ik_parser(sub) -> None:
     p.add_argument("--posture-weight", type=float, default=None, metavar="W", help="posture objective towards the nominal pose")
     p.add_argument("--repeats", type=int, default=3, metavar="R", help="CPU: timed solves after warm-up (default 3)")
     p.add_argument("--out", default=None, metavar="FILE.npz", help="write the configurations there and the summary as JSON beside it")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+
+def _traj_parser(sub) -> None:
+    p = sub.add_parser(
+        "traj", help="trajectory IK: track waypoint targets over T frames at 30 Hz, with a summary of tracking, smoothness and time",
+        description="Solve B waypoint-tracking trajectories of T frames (paper Sec. IV-b): per problem the nominal pose and "
+                    "W-1 perturbed poses as waypoints, interpolated to one configuration per frame, their forward kinematics "
+                    "as targets; 32 Levenberg-Marquardt iterations over all frames from the nominal pose (frame 0 fixed), "
+                    "under position, rotation, joint-limit, smoothness and joint-reference objectives. Prints tracking error "
+                    "per frame, smoothness, limit violation and time per solve (the benchmark protocol).",
+        epilog="JSON keys: robot, dofs, frames, problems, dt, waypoints, seed, scale, end_effectors, iterations, solver, time, "
+               "schedule, device, device_name, kb, block_width, weights, position_error / rotation_error {median, p95, max}, "
+               "position_error_per_frame_max, joint_velocity_rms, joint_velocity_max, joint_acceleration_rms, "
+               "limit_violation_max, cost_mean, costs, time_per_solve_s, timing, construct_seconds, first_call_seconds, "
+               "plan, workspace_bytes, compile_seconds, versions, date.")
+    p.add_argument("robot", nargs="?", default=None, metavar="ROBOT", help=ROBOT_HELP)
+    p.add_argument("--frames", type=int, required=True, metavar="T", help="frames per trajectory (>= 2), at 30 Hz")
+    p.add_argument("--problems", type=int, default=1, metavar="B", help="trajectories solved together (default 1)")
+    p.add_argument("--solver", default="branch", metavar="NAME", help="trajectory solver from the registry: branch (default), native, ...")
+    p.add_argument("--time", choices=("chrono", "cyclic", "auto"), default=None, help="branch: frame elimination order (default auto)")
+    p.add_argument("--schedule", choices=(*schedule_kinds.KINDS, "auto"), default=None, help="branch: GPU schedule (default auto: fused)")
+    p.add_argument("--block-dim", type=int, default=None, metavar="N", help="branch: threads per block of the fused or cooperative schedule")
+    p.add_argument("--ee", action="append", default=None, metavar="LINK", help=EE_HELP)
+    p.add_argument("--floating", action=argparse.BooleanOptionalAction, default=None, help=FLOATING_HELP)
+    p.add_argument("--waypoints", type=int, default=None, metavar="W",
+                   help="waypoints per trajectory, the first the nominal pose (default: one per 18 frames, 2 to 6)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the waypoint perturbation (default 0)")
+    p.add_argument("--scale", type=float, default=0.5, metavar="S", help="waypoint perturbation half-width per joint [rad or m] (default 0.5)")
+    p.add_argument("--position-only", action="store_true", help="position targets only")
+    p.add_argument("--iterations", type=int, default=32, metavar="N", help="LM iterations per solve (default 32)")
+    p.add_argument("--acceleration-weight", type=float, default=None, metavar="W",
+                   help="acceleration smoothness weight (default 0.0005; 0 on the velocity-only g1_hands and h1: 0 means velocity only)")
+    p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
+    p.add_argument("--out", default=None, metavar="FILE.npz", help="write the trajectories and targets there and the summary as JSON beside it")
+    p.add_argument("--plot", default=None, metavar="FILE.png", help="plot problem 0's joint curves and tracking error against time")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
@@ -331,6 +374,60 @@ def _ik(args) -> int:
     return 0
 
 
+def _traj(args) -> int:
+    log = _Progress()
+    log(f"starting ({COLD_NOTE})")
+    _quiet_warp()
+    from . import trajectories
+    from .scenes import resolve_robot
+
+    options = {k: v for k, v in (("time", args.time), ("schedule", args.schedule)) if v is not None}
+    if args.block_dim is not None:
+        options["schedule_options"] = {"block_dim": args.block_dim}
+    if options and args.solver != "branch":
+        raise ValueError(f"--{next(iter(options)).replace('_options', '').replace('_', '-')} applies to --solver branch only")
+    for path, ext, option in ((args.out, ".npz", "--out"), (args.plot, ".png", "--plot")):
+        if path is not None and not path.endswith(ext):
+            raise ValueError(f"{option} {path!r}: give a {ext} path")
+    weights = {} if args.acceleration_weight is None else {"acceleration": args.acceleration_weight}
+    task = trajectories.TrajectoryTask(robot=resolve_robot(args.robot), frames=args.frames, problems=args.problems, floating=args.floating,
+                                       end_effectors=tuple(args.ee) if args.ee else None, waypoints=args.waypoints, seed=args.seed,
+                                       scale=args.scale, rotations=not args.position_only, iterations=args.iterations, solver=args.solver,
+                                       options=options, weights=weights)
+    prep = trajectories.prepare(task, args.device, log=log)
+    result = trajectories.solve(prep, log=log)
+    s = trajectories.summary(result)
+    log(f"solved: {s['time_per_solve_s'] * 1e3:.4g} ms per solve")
+    if args.out:
+        npz, js = trajectories.write(result, args.out)
+        log(f"wrote {npz} and {js}")
+    if args.plot:
+        log(f"wrote {trajectories.plot(result, args.plot)}")
+    if args.json:
+        print(json.dumps(s, indent=2))
+    else:
+        _print_traj_summary(s)
+    return 0
+
+
+def _print_traj_summary(s: dict) -> None:
+    conf = f" ({s['time']} frames, {s['schedule']} schedule)" if "time" in s else ""
+    print(f"robot       {s['robot']} ({s['dofs']} dofs); end-effectors {', '.join(s['end_effectors'])}")
+    print(f"solver      {s['solver']}{conf} on {s['device']} ({s['device_name']}); superblocks of {s['kb']} frames, width {s['block_width']}")
+    print(f"problems    {s['problems']} x {s['frames']} frames at {1 / s['dt']:.0f} Hz, {s['waypoints']} waypoints "
+          f"(seed {s['seed']}, scale {s['scale']:g}); {s['iterations']} LM iterations")
+    print(f"{'tracking, per frame':26}{'median':>10}{'p95':>10}{'max':>10}")
+    print(f"{'position error [mm]':26}" + "".join(f"{s['position_error'][k] * 1e3:>10.3g}" for k in ("median", "p95", "max")))
+    if s["rotation_error"]:
+        print(f"{'rotation error [mrad]':26}" + "".join(f"{s['rotation_error'][k] * 1e3:>10.3g}" for k in ("median", "p95", "max")))
+    print(f"smoothness                joint velocity rms {s['joint_velocity_rms']:.3g}, max {s['joint_velocity_max']:.3g} [rad/s or m/s]; "
+          f"acceleration rms {s['joint_acceleration_rms']:.3g}")
+    print(f"joint-limit violation     max {s['limit_violation_max']:.3g} [rad or m]")
+    print(f"cost                      mean {s['cost_mean']:.4g} per trajectory")
+    print(f"time per solve            {s['time_per_solve_s'] * 1e3:.4g} ms ({s['timing']})")
+    print(f"first solve               {s['first_call_seconds']:.1f} s (compiles cold); solver built in {s['construct_seconds']:.1f} s")
+
+
 def _run(args) -> int:
     _quiet_warp()
     from . import scenes
@@ -418,7 +515,7 @@ def _tune(args) -> int:
     return 0
 
 
-COMMANDS = {"plan": _plan, "ik": _ik, "tune": _tune, "run": _run, "regress": _regress}
+COMMANDS = {"plan": _plan, "ik": _ik, "traj": _traj, "tune": _tune, "run": _run, "regress": _regress}
 
 
 def main(argv=None) -> int:

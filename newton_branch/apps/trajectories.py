@@ -1,0 +1,357 @@
+"""The waypoint-tracking trajectory task (paper Sec. IV-b) behind ``newton-branch traj``: targets, the
+solve under the benchmark protocol, its summary, its files and its plot.
+
+The task: ``problems`` trajectories of ``frames`` frames at ``1 / dt`` Hz (30 Hz). Each problem draws
+``waypoints`` joint configurations (default one per 18 frames, 2 to 6: ``default_waypoints``), the first the nominal pose and the others the nominal pose perturbed
+uniformly by ``+-scale`` per one-coordinate joint (clipped to the limits); the configurations are
+interpolated linearly to one per frame, and the targets are their forward kinematics (position and,
+with ``rotations``, orientation of every end-effector), so every frame's target is reachable. The
+solve starts from the nominal pose (clipped to the joint limits) repeated, with frame 0 fixed (it is the first waypoint), and runs
+``iterations`` LM iterations under Newton's per-frame objectives (position 1, rotation 0.5, joint
+limits 10), velocity smoothness (0.05) and, except on the paper's velocity-only robots (the G1 with
+hands, the H1), acceleration smoothness (0.0005), and a joint reference to the nominal pose (1e-3).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from newton_branch.adapters.robots import LoadedRobot, RobotSource, load_robot
+
+from . import timing
+
+VELOCITY_ONLY = ("g1_hands", "g1_hands_mjcf", "h1")  # the paper: smoothness on joint velocities only
+DEFAULT_WEIGHTS = {"position": 1.0, "rotation": 0.5, "limit": 10.0, "velocity": 0.05, "acceleration": 0.0005, "reference": 1e-3}
+TIMED = 10  # the trajectory protocol: 3 warm and 10 timed replays
+
+
+WAYPOINT_SPACING = 18  # frames between waypoints by default (0.6 s at 30 Hz, as Newton's upstream trajectory example)
+MAX_DEFAULT_WAYPOINTS = 6
+
+
+def default_waypoints(frames: int) -> int:
+    """One waypoint per ``WAYPOINT_SPACING`` frames after the first, 2 to ``MAX_DEFAULT_WAYPOINTS``."""
+    return min(MAX_DEFAULT_WAYPOINTS, max(2, 1 + (frames - 1) // WAYPOINT_SPACING))
+
+
+@dataclass(frozen=True)
+class TrajectoryTask:
+    """One trajectory task: robot, horizon, problems, targets and solver.
+
+    Raises:
+        ValueError: On construction, naming the field: fewer than 2 frames, no problem, fewer than 2
+            waypoints or more than frames, a non-positive ``dt``, ``scale`` or iteration count, or a
+            negative or non-finite weight.
+    """
+
+    robot: RobotSource
+    frames: int
+    problems: int = 1
+    floating: bool | None = None
+    end_effectors: tuple[str, ...] | None = None
+    waypoints: int | None = None
+    seed: int = 0
+    scale: float = 0.5
+    rotations: bool = True
+    dt: float = 1.0 / 30.0
+    iterations: int = 32
+    solver: str = "branch"
+    options: dict = field(default_factory=dict)
+    weights: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.frames < 2:
+            raise ValueError(f"--frames must be at least 2 (a trajectory has two frames or more), got {self.frames}")
+        if self.problems < 1:
+            raise ValueError(f"--problems must be at least 1, got {self.problems}")
+        if self.waypoints is None:
+            object.__setattr__(self, "waypoints", default_waypoints(self.frames))
+        if not 2 <= self.waypoints <= self.frames:
+            raise ValueError(f"--waypoints must be in 2 .. frames ({self.frames}), got {self.waypoints}")
+        if self.iterations < 1:
+            raise ValueError(f"--iterations must be at least 1, got {self.iterations}")
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"dt must be a positive time step in seconds, got {self.dt}")
+        if not (math.isfinite(self.scale) and self.scale > 0):
+            raise ValueError(f"--scale must be positive, got {self.scale}")
+        unknown = set(self.weights) - set(DEFAULT_WEIGHTS)
+        if unknown:
+            raise ValueError(f"unknown weights {sorted(unknown)}; the task has {', '.join(DEFAULT_WEIGHTS)}")
+        for k, v in self.weights.items():
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"weight {k!r} must be finite and >= 0, got {v}")
+
+    def weight(self, name: str) -> float:
+        if name in self.weights:
+            return float(self.weights[name])
+        if name == "acceleration" and self.robot.name in VELOCITY_ONLY:
+            return 0.0
+        return DEFAULT_WEIGHTS[name]
+
+
+@dataclass
+class Prepared:
+    """A task's robot and targets, ready to solve (rows ``p * frames + t``).
+
+    Attributes:
+        task, loaded, links: The task, its robot and its end-effector links.
+        bodies: The links' body indices.
+        target_q: ``(P*T, C)`` interpolated waypoint configurations (the targets' source).
+        positions, rotations: ``(P*T, E, 3)`` and ``(P*T, E, 4)`` (``None`` without rotations).
+        start: ``(P*T, C)`` the nominal pose (clipped to the limits) repeated; frame 0 is the first waypoint,
+            that pose.
+    """
+
+    task: TrajectoryTask
+    loaded: LoadedRobot
+    links: list[str]
+    bodies: list[int]
+    target_q: np.ndarray
+    positions: np.ndarray
+    rotations: np.ndarray | None
+    start: np.ndarray
+
+
+def within_limits(model, q) -> np.ndarray:
+    """``q`` (``[joint_coord_count]``) with every one-coordinate joint's coordinate clipped to its limits
+    (a robot file's zero pose may lie outside them, e.g. the FR3's joints 4 and 6)."""
+    from newton_branch.adapters.trajectory import scalar_dof_coordinates
+
+    q = np.array(q, np.float32)
+    coords = scalar_dof_coordinates(model)
+    dofs = np.flatnonzero(coords >= 0)
+    q[coords[dofs]] = np.clip(q[coords[dofs]], model.joint_limit_lower.numpy()[dofs], model.joint_limit_upper.numpy()[dofs])
+    return q
+
+
+def prepare(task: TrajectoryTask, device: str | None = None, log: Callable[[str], None] | None = None) -> Prepared:
+    """Load the robot and build the targets.
+
+    Raises:
+        ValueError: For an end-effector link the robot lacks (naming it).
+    """
+    from newton_branch.adapters.ik import forward_kinematics
+
+    from .problems import default_end_effectors
+    from .scenes import default_device, perturbed_pose
+
+    floating = task.robot.floating if task.floating is None else task.floating
+    loaded = load_robot(task.robot.path, floating=floating, device=device or default_device())
+    model, full = loaded.model, loaded.articulation
+    links = list(task.end_effectors or task.robot.end_effectors or [full.short_name(b) for b in default_end_effectors(full)])
+    bodies = []
+    for link in links:
+        try:
+            bodies.append(full.body_index(link))
+        except (ValueError, IndexError, TypeError) as exc:
+            raise ValueError(f"end-effector link {link!r}: {exc}") from None
+    if log:
+        log(f"robot {loaded.path}: {full.n_dofs} dofs; end-effectors {', '.join(links)}; {task.problems} x {task.frames} frames")
+    rng = np.random.default_rng(task.seed)
+    P, T, W = task.problems, task.frames, task.waypoints
+    nominal = within_limits(model, model.joint_q.numpy())
+    way = perturbed_pose(loaded, rng, P * W, task.scale).reshape(P, W, -1)  # clipped to the limits
+    way[:, 0] = nominal
+    at = np.linspace(0.0, T - 1, W)
+    t = np.arange(T)
+    k = np.minimum(np.searchsorted(at, t, side="right") - 1, W - 2)
+    f = ((t - at[k]) / (at[k + 1] - at[k]))[None, :, None]
+    target_q = ((1.0 - f) * way[:, k] + f * way[:, k + 1]).reshape(P * T, -1).astype(np.float32)
+    pose = forward_kinematics(model, target_q)[:, bodies]
+    start = np.tile(nominal, (P * T, 1))
+    return Prepared(task, loaded, links, bodies, target_q, pose[..., :3].astype(np.float32),
+                    pose[..., 3:].astype(np.float32) if task.rotations else None, start)
+
+
+def objectives(prep: Prepared) -> list:
+    """Newton's per-frame objectives and the trajectory terms of the task (see the module docstring)."""
+    import newton.ik as nik
+    import warp as wp
+
+    from newton_branch.adapters import trajectory as tj
+
+    task, model = prep.task, prep.loaded.model
+    dev = model.device
+    objs = []
+    for e, body in enumerate(prep.bodies):
+        objs.append(nik.IKObjectivePosition(body, wp.vec3(0.0, 0.0, 0.0), wp.array(prep.positions[:, e], dtype=wp.vec3, device=dev),
+                                            weight=task.weight("position")))
+        if prep.rotations is not None:
+            objs.append(nik.IKObjectiveRotation(body, wp.quat_identity(), wp.array(prep.rotations[:, e], dtype=wp.vec4, device=dev),
+                                                weight=task.weight("rotation")))
+    objs.append(nik.IKObjectiveJointLimit(model.joint_limit_lower, model.joint_limit_upper, weight=task.weight("limit")))
+    for d, name in ((1, "velocity"), (2, "acceleration")):
+        if task.weight(name) > 0:
+            objs.append(tj.IKObjectiveSmoothness(model, derivative=d, dt=task.dt, weight=task.weight(name)))
+    if task.weight("reference") > 0:
+        objs.append(tj.IKObjectiveJointReference(model, within_limits(model, model.joint_q.numpy()), weight=task.weight("reference")))
+    return objs
+
+
+@dataclass
+class TrajectoryResult:
+    """A solved task: final coordinates ``joint_q (P*T, C)``, per-trajectory costs, timing and the solver."""
+
+    prep: Prepared
+    joint_q: np.ndarray
+    costs: np.ndarray
+    timing: timing.Timing
+    construct_seconds: float
+    first_call_seconds: float
+    solver: object
+    device: str
+
+
+def solve(prep: Prepared, log: Callable[[str], None] | None = None) -> TrajectoryResult:
+    """Build the registry's trajectory solver, run one eager solve (compiles), then time the whole
+    ``iterations``-iteration solve under the protocol (CUDA graph: 3 warm, 10 timed replays)."""
+    import warp as wp
+
+    from newton_branch import registry
+
+    task, model = prep.task, prep.loaded.model
+    factory = registry.get("trajectory", task.solver)
+    t0 = time.perf_counter()
+    solver = factory(model, task.frames, objectives(prep), task.problems, fixed_frames=(0,), **task.options)
+    construct = time.perf_counter() - t0
+    if log:
+        log(f"{task.solver} solver built in {construct:.1f} s (superblocks of {solver.kb} frames, width {solver.block_width}); first solve compiles ...")
+    q_in = wp.array(prep.start, dtype=wp.float32, device=model.device)
+    out = wp.zeros_like(q_in)
+    t0 = time.perf_counter()
+    solver.step(q_in, out, iterations=task.iterations)
+    wp.synchronize_device(model.device)
+    first = time.perf_counter() - t0
+    if log:
+        log(f"first solve {first:.1f} s; timing {TIMED} solves ...")
+    timed = timing.measure(lambda: solver.step(q_in, out, iterations=task.iterations), model.device, timed=TIMED)
+    joint_q = out.numpy().copy()
+    costs = solver.compute_costs(out).numpy().copy()
+    return TrajectoryResult(prep, joint_q, costs, timed, construct, first, solver, str(model.device))
+
+
+def _stats(v) -> dict:
+    v = np.asarray(v, np.float64).reshape(-1)
+    return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95)), "max": float(v.max())}
+
+
+def tracking_errors(result: TrajectoryResult) -> tuple[np.ndarray, np.ndarray | None]:
+    """Per row and end-effector: position error [m] and rotation error [rad] (``None`` without rotations)."""
+    from newton_branch.adapters.ik import forward_kinematics
+
+    prep = result.prep
+    pose = forward_kinematics(prep.loaded.model, result.joint_q)[:, prep.bodies]
+    pos = np.linalg.norm(pose[..., :3] - prep.positions, axis=-1)
+    if prep.rotations is None:
+        return pos, None
+    dot = np.abs(np.sum(pose[..., 3:].astype(np.float64) * prep.rotations, axis=-1))
+    return pos, 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+
+
+def summary(result: TrajectoryResult) -> dict:
+    """The JSON summary: tracking error per frame (median / p95 / max over frames, problems and
+    end-effectors), smoothness (joint velocity and acceleration of one-coordinate joints), joint-limit
+    violation, cost, time per solve, and the solver's configuration."""
+    import warp as wp
+
+    from newton_branch.adapters.trajectory import scalar_dof_coordinates
+
+    from .scenes import versions
+
+    prep, task = result.prep, result.prep.task
+    model = prep.loaded.model
+    P, T = task.problems, task.frames
+    pos, rot = tracking_errors(result)
+    coords = scalar_dof_coordinates(model)
+    dofs = np.flatnonzero(coords >= 0)
+    q = result.joint_q.reshape(P, T, -1)[:, :, coords[dofs]].astype(np.float64)
+    vel = np.diff(q, axis=1) / task.dt
+    acc = np.diff(q, n=2, axis=1) / task.dt**2 if T > 2 else np.zeros((P, 1, len(dofs)))
+    lo, hi = model.joint_limit_lower.numpy()[dofs], model.joint_limit_upper.numpy()[dofs]
+    violation = np.maximum(0.0, np.maximum(q - hi, lo - q))
+    solver = result.solver
+    out = {
+        "robot": task.robot.name, "dofs": int(model.joint_dof_count), "frames": T, "problems": P, "dt": task.dt,
+        "waypoints": task.waypoints, "seed": task.seed, "scale": task.scale, "end_effectors": prep.links,
+        "iterations": task.iterations, "solver": task.solver, "device": result.device, "device_name": wp.get_device(result.device).name,
+        "kb": int(solver.kb), "block_width": int(solver.block_width), "weights": {k: task.weight(k) for k in DEFAULT_WEIGHTS},
+        "position_error": _stats(pos), "rotation_error": _stats(rot) if rot is not None else None,
+        "position_error_per_frame_max": pos.reshape(P, T, -1).max(axis=(0, 2)).tolist(),
+        "joint_velocity_rms": float(np.sqrt(np.mean(vel**2))) if vel.size else 0.0, "joint_velocity_max": float(np.abs(vel).max()) if vel.size else 0.0,
+        "joint_acceleration_rms": float(np.sqrt(np.mean(acc**2))) if acc.size else 0.0,
+        "limit_violation_max": float(violation.max()) if violation.size else 0.0,
+        "cost_mean": float(np.mean(result.costs)), "costs": result.costs.tolist(),
+        "time_per_solve_s": result.timing.median_ms * 1e-3, "timing": result.timing.describe(),
+        "construct_seconds": result.construct_seconds, "first_call_seconds": result.first_call_seconds,
+        "versions": versions(), "date": time.strftime("%Y-%m-%d"),
+    }
+    if hasattr(solver, "time"):
+        out["time"], out["schedule"] = solver.time, solver.schedule_kind
+        rep = solver.report()
+        out["plan"] = rep["plan"]
+        out.update({k: rep[k] for k in ("workspace_bytes", "compile_seconds", "modules_compiled", "modules_cached")})
+    return out
+
+
+def write(result: TrajectoryResult, npz_path) -> tuple[str, str]:
+    """``npz_path``: ``joint_q (P, T, C)``, ``target_q``, ``target_positions (P, T, E, 3)``, optional
+    ``target_rotations``, ``links``; the JSON summary beside it."""
+    import json
+    from pathlib import Path
+
+    prep, task = result.prep, result.prep.task
+    P, T = task.problems, task.frames
+    path = Path(npz_path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {"joint_q": result.joint_q.reshape(P, T, -1), "target_q": prep.target_q.reshape(P, T, -1),
+              "target_positions": prep.positions.reshape(P, T, len(prep.links), 3), "links": np.array(prep.links)}
+    if prep.rotations is not None:
+        arrays["target_rotations"] = prep.rotations.reshape(P, T, len(prep.links), 4)
+    np.savez(path, **arrays)
+    js = path.with_suffix(".json")
+    js.write_text(json.dumps(summary(result), indent=2) + "\n")
+    return str(path), str(js)
+
+
+def plot(result: TrajectoryResult, png_path, problem: int = 0) -> str:
+    """A PNG of one solved trajectory: its joint coordinates against time (top) and each end-effector's
+    position error against time (bottom).
+
+    Raises:
+        ImportError: Without matplotlib (``pip install "newton-branch[bench]"``).
+    """
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise ImportError('--plot needs matplotlib: pip install "newton-branch[bench]"') from None
+    from newton_branch.adapters.trajectory import scalar_dof_coordinates
+
+    prep, task = result.prep, result.prep.task
+    T = task.frames
+    coords = scalar_dof_coordinates(prep.loaded.model)
+    cols = coords[coords >= 0]
+    t = np.arange(T) * task.dt
+    rows = slice(problem * T, (problem + 1) * T)
+    pos, _ = tracking_errors(result)
+    fig, (a, b) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    a.plot(t, result.joint_q[rows][:, cols], lw=1.0)
+    a.set_ylabel("joint coordinate [rad or m]")
+    a.set_title(f"{task.robot.name}: problem {problem}, {T} frames at {1 / task.dt:.0f} Hz, {task.solver}")
+    for e, link in enumerate(prep.links):
+        b.plot(t, pos[rows, e] * 1e3, lw=1.0, label=link)
+    b.set_ylabel("position error [mm]")
+    b.set_xlabel("time [s]")
+    b.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=120)
+    plt.close(fig)
+    return str(png_path)
+

@@ -1,0 +1,77 @@
+"""The ``newton-branch traj`` command (trajectory IK, paper Sec. IV-b): summary, JSON, files and plot,
+branch against native on the same task, and bad input failing before any solver exists."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from test_scenes import run
+
+from newton_branch.adapters.ik import forward_kinematics
+from newton_branch.apps import trajectories
+from newton_branch.apps.scenes import resolve_robot
+
+TRAJ_KEYS = {"robot", "dofs", "frames", "problems", "dt", "waypoints", "seed", "scale", "end_effectors", "iterations", "solver",
+             "device", "device_name", "kb", "block_width", "weights", "position_error", "rotation_error",
+             "position_error_per_frame_max", "joint_velocity_rms", "joint_velocity_max", "joint_acceleration_rms",
+             "limit_violation_max", "cost_mean", "costs", "time_per_solve_s", "timing", "construct_seconds",
+             "first_call_seconds", "versions", "date"}
+
+
+def _seed(rng) -> int:
+    return int(rng.integers(1 << 30))
+
+
+def test_traj_prints_the_summary_and_writes_its_files(tmp_path, capsys, rng):
+    """A UR10 trajectory task: the summary on stdout, progress on stderr, ``--out`` writes the trajectories
+    and targets with the JSON beside them (its numbers recomputed here from the written trajectories), and
+    ``--plot`` a PNG."""
+    out_path, png = tmp_path / "t.npz", tmp_path / "t.png"
+    rc, out, err = run(capsys, "traj", "ur10", "--frames", 12, "--problems", 2, "--seed", _seed(rng), "--out", out_path, "--plot", png)
+    assert rc == 0, err
+    for label in ("2 x 12 frames at 30 Hz", "position error [mm]", "rotation error [mrad]", "smoothness", "joint-limit violation",
+                  "time per solve", "cyclic frames, fused schedule", "superblocks of 2 frames, width 12"):
+        assert label in out, label
+    assert "first solve compiles" in err and "solved:" in err
+    s = json.loads(out_path.with_suffix(".json").read_text())
+    assert TRAJ_KEYS <= set(s) and s["solver"] == "branch" and s["time"] == "cyclic" and s["kb"] == 2
+    data = np.load(out_path)
+    q, targets = data["joint_q"], data["target_positions"]
+    assert q.shape == (2, 12, 6) and targets.shape == (2, 12, 1, 3)
+    from newton_branch.adapters.robots import load_robot
+
+    model = load_robot("ur10").model
+    ee = model.body_count - 1
+    err_m = np.linalg.norm(forward_kinematics(model, q.reshape(24, 6))[:, ee, :3] - targets.reshape(24, 3), axis=-1)
+    assert s["position_error"]["max"] == pytest.approx(err_m.max(), rel=1e-4, abs=1e-7)
+    assert np.array_equal(q[:, 0], data["target_q"][:, 0]), "frame 0 is fixed at the first waypoint"
+    assert png.stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_branch_and_native_reach_the_same_costs(rng):
+    """The same FR3 task (acceleration smoothness, 2 problems x 20 frames) solved by both registry solvers:
+    per-trajectory costs within 0.2% (the matched-accuracy gate's cost criterion)."""
+    seed = _seed(rng)
+    costs = {}
+    for solver in ("native", "branch"):
+        task = trajectories.TrajectoryTask(robot=resolve_robot("fr3"), frames=20, problems=2, seed=seed, solver=solver)
+        result = trajectories.solve(trajectories.prepare(task, "cpu"))
+        costs[solver] = result.costs
+    np.testing.assert_allclose(costs["branch"], costs["native"], rtol=2e-3)
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (("--frames", 1), "--frames must be at least 2"),
+    (("--frames", 8, "--problems", 0), "--problems must be at least 1"),
+    (("--frames", 8, "--waypoints", 9), "--waypoints must be in 2 .. frames (8)"),
+    (("--frames", 8, "--solver", "native", "--time", "chrono"), "--time applies to --solver branch only"),
+    (("--frames", 8, "--out", "x.txt"), "--out 'x.txt': give a .npz path"),
+    (("--frames", 8, "--ee", "no_such_link"), "end-effector link 'no_such_link'"),
+    (("--frames", 8, "--solver", "nope"), "unknown trajectory solver 'nope'"),
+])
+def test_traj_bad_input_is_an_error_before_any_solve(capsys, args, message):
+    rc, out, err = run(capsys, "traj", "ur10", *args)
+    assert rc == 2 and message in err and "first solve" not in err, err
