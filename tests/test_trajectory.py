@@ -248,6 +248,8 @@ def test_banded_solve_passes_the_linear_solve_gate(kind, rng):
         assert res < RESIDUAL_TOL and err < STEP_TOL, f"{kind_id(kind)} problem {p}: relative residual {res:.3g}, step error {err:.3g}"
         held = np.repeat(np.concatenate([state[p], np.full(S * kb - T, kernels.PADDED)]) != kernels.FREE, D)
         assert np.all(got[p][held] == 0.0), f"{kind_id(kind)} problem {p}: fixed and padded frames must get an exactly-zero step"
+    verdict = tj.gate.linear_solve_gate(d_bar, l_bar, b_bar, opt.x_bar.numpy())  # the benchmark's banded float64 gate agrees
+    assert verdict["passed"], verdict
     first = opt.x_bar.numpy().copy()
     poison(opt)
     opt._solve_banded()

@@ -216,7 +216,7 @@ def test_auto_reads_the_cache_and_says_so(tmp_path, capsys):
 @pytest.mark.parametrize("argv, message", [
     (["tune", "ur10", "--batch", "0"], "batches [0]"),
     (["tune", "ur10", "--batch", "2", "--budget", "-1"], "budget -1.0"),
-    (["tune", "ur10", "--batch", "2", "--frames", "8"], "trajectory IK has no Newton-style solver"),
+    (["tune", "ur10", "--batch", "2", "--frames", "8"], "trajectory configurations are not tuned yet"),
     (["tune", "ur10", "--batch", "2", "--candidates", "tree/levels+specialize"], "+specialize needs"),
     (["tune", "ur10"], "give --batch"),
     (["tune", "ur10", "--batch", "2", "--ee", "no_such_link"], "no_such_link"),

@@ -5,9 +5,11 @@ on Warp tiles), ``TrajectoryIKBranch`` (its factor-and-substitute generated on t
 * ``branch``: ``TrajectoryIKBranch``, ``auto_configuration``;
 * ``dense``: ``TrajectoryIKDense``, frame layout and target checks;
 * ``objectives``: ``IKObjectiveSmoothness``, ``IKObjectiveJointReference``, ``scalar_dof_coordinates``;
+* ``gate``: the linear-solve gate against a float64 block-Thomas solve (``linear_solve_gate``, ``of_solver``);
 * ``kernels``: temporal residuals, assembly, reductions, the block-Thomas kernel.
 """
 
+from . import gate  # noqa: F401
 from .branch import TIMES, TrajectoryIKBranch, auto_configuration  # noqa: F401
 from .dense import DEFAULT_ITERATIONS, TrajectoryIKDense, frame_layout  # noqa: F401
 from .objectives import IKObjectiveJointReference, IKObjectiveSmoothness, scalar_dof_coordinates  # noqa: F401

@@ -176,7 +176,7 @@ def _tune_parser(sub) -> None:
     p.add_argument("--floating", action=argparse.BooleanOptionalAction, default=None, help=FLOATING_HELP)
     p.add_argument("--ee", action="append", default=None, metavar="LINK", help=EE_HELP)
     p.add_argument("--batch", type=int, nargs="+", default=None, metavar="B", help="batch sizes to tune, one cell each (required unless --import/--export)")
-    p.add_argument("--frames", type=int, nargs="+", default=None, metavar="T", help="trajectory horizons (not supported yet: no trajectory solver)")
+    p.add_argument("--frames", type=int, nargs="+", default=None, metavar="T", help="trajectory horizons (not tuned yet: see 'traj' and bench/trajectory.py)")
     p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
     p.add_argument("--budget", type=float, default=None, metavar="SECONDS", help="stop after this many seconds (each batch an equal share)")
     p.add_argument("--candidates", nargs="+", default=None, metavar="NAME",

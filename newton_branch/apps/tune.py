@@ -83,7 +83,7 @@ def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Se
     Args:
         robot: A shipped robot name, a URDF/MJCF file or a Newton bundled asset (default ``quadruped.urdf``).
         batches: Problems solved together, one cell each.
-        frames: Trajectory horizons; trajectory IK has no Newton-style solver yet, so any raises.
+        frames: Trajectory horizons; trajectory configurations are not tuned yet, so any raises.
         floating, end_effectors: As ``newton-branch ik`` (default: the shipped robot's).
         device: Warp device (default ``cuda:0`` where present, else ``cpu``).
         budget: Seconds for the whole run (default: no limit).
@@ -113,8 +113,9 @@ def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Se
 
     log = log or (lambda _msg: None)
     if frames:
-        raise NotImplementedError(f"tune: frames={list(frames)}: trajectory IK has no Newton-style solver to tune yet "
-                                  "(TrajectoryIKBranch is future work); tune single-frame IK (omit --frames)")
+        raise NotImplementedError(f"tune: frames={list(frames)}: trajectory configurations are not tuned yet; choose one with "
+                                  "'newton-branch traj --time chrono|cyclic --schedule ...' or time them with bench/trajectory.py, "
+                                  "and tune single-frame IK here (omit --frames)")
     batches = [int(b) for b in batches]
     if not batches or min(batches) < 1:
         raise ValueError(f"tune: batches {batches}; give one or more batch sizes >= 1")
