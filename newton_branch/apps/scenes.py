@@ -416,14 +416,16 @@ def read_targets(scene: Scene) -> tuple[np.ndarray, np.ndarray | None, tuple[str
     return pos[:batch].astype(np.float32), None if rot is None else rot[:batch].astype(np.float32), links
 
 
-def perturbed_pose(loaded: LoadedRobot, rng: np.random.Generator, n: int, scale: float, locked: Sequence[int] = ()) -> np.ndarray:
-    """``(n, joint_coord_count)``: the nominal pose with every coordinate of a one-coordinate joint
-    (revolute, prismatic, D6 axis) moved uniformly within ``+-scale`` and clipped to its limits;
-    free and ball joints and the joints of bodies ``locked`` stay nominal."""
+def perturbed_pose(loaded: LoadedRobot, rng: np.random.Generator, n: int, scale: float, locked: Sequence[int] = (),
+                   nominal: np.ndarray | None = None) -> np.ndarray:
+    """``(n, joint_coord_count)``: the nominal pose (``model.joint_q`` unless ``nominal`` is given) with
+    every coordinate of a one-coordinate joint (revolute, prismatic, D6 axis) moved uniformly within
+    ``+-scale`` and clipped to its limits; free and ball joints and the joints of bodies ``locked`` stay
+    nominal."""
     from newton_branch.adapters.ik import SCALAR_JOINTS, dof_coordinates
 
     model, full = loaded.model, loaded.articulation
-    q = np.tile(model.joint_q.numpy().astype(np.float64), (n, 1))
+    q = np.tile(np.asarray(model.joint_q.numpy() if nominal is None else nominal, np.float64), (n, 1))
     lo, hi = model.joint_limit_lower.numpy(), model.joint_limit_upper.numpy()
     coord = dof_coordinates(model)
     for b in range(full.n_bodies):

@@ -2,8 +2,9 @@
 solve under the benchmark protocol, its summary, its files and its plot.
 
 The task: ``problems`` trajectories of ``frames`` frames at ``1 / dt`` Hz (30 Hz). Each problem draws
-``waypoints`` joint configurations (default one per 18 frames, 2 to 6: ``default_waypoints``), the first the nominal pose and the others the nominal pose perturbed
-uniformly by ``+-scale`` per one-coordinate joint (clipped to the limits); the configurations are
+``waypoints`` joint configurations (default one per 18 frames, 2 to 6: ``default_waypoints``), the first the nominal pose (the robot file's, clipped to the joint limits)
+and the others that pose perturbed uniformly by ``+-scale`` per one-coordinate joint (clipped to the
+limits); the configurations are
 interpolated linearly to one per frame, and the targets are their forward kinematics (position and,
 with ``rotations``, orientation of every end-effector), so every frame's target is reachable. The
 solve starts from the nominal pose (clipped to the joint limits) repeated, with frame 0 fixed (it is the first waypoint), and runs
@@ -155,7 +156,7 @@ def prepare(task: TrajectoryTask, device: str | None = None, log: Callable[[str]
     rng = np.random.default_rng(task.seed)
     P, T, W = task.problems, task.frames, task.waypoints
     nominal = within_limits(model, model.joint_q.numpy())
-    way = perturbed_pose(loaded, rng, P * W, task.scale).reshape(P, W, -1)  # clipped to the limits
+    way = perturbed_pose(loaded, rng, P * W, task.scale, nominal=nominal).reshape(P, W, -1)  # clipped to the limits
     way[:, 0] = nominal
     at = np.linspace(0.0, T - 1, W)
     t = np.arange(T)
