@@ -32,7 +32,6 @@ ROBOTS = ("ur10", "fr3", "allegro", "anymal", "g1", "g1_hands", "h1")
 PROBLEMS = (1, 16, 64, 256)
 FRAMES = (8, 32, 128, 512, 2048)
 CONFIGS = tuple(f"{t}/{s}@{b}" for t in ("chrono", "cyclic") for s in ("fused", "cooperative") for b in (64, 128))
-COST_GATE = 2e-3  # final cost within 0.2%
 
 
 def log(msg: str) -> None:
@@ -93,10 +92,7 @@ def run_row(prep, solver: str, options: dict, native_costs=None) -> dict:
         if k in s:
             row[k] = s[k]
     if native_costs is not None:
-        rel = np.abs(result.costs - native_costs) / np.maximum(np.abs(native_costs), 1e-12)
-        cost_ok = bool(np.all(rel <= COST_GATE))
-        row["gate"] = {"cost_rel_max": float(rel.max()), "cost_passed": cost_ok, "linear_passed": row["linear_gate"]["passed"],
-                       "passed": cost_ok and row["linear_gate"]["passed"]}
+        row["gate"] = trajectories.gate_verdict(result.costs, native_costs, result.solver)
     return row
 
 
@@ -131,7 +127,7 @@ def run(args) -> dict:
             break
     return {"benchmark": "trajectory", "machine": machine_info(args.device), "protocol": {
         "iterations": args.iterations, "warm": 3, "timed": trajectories.TIMED, "task": trajectories.__doc__.split("\n\n")[1].strip(),
-        "cost_gate": COST_GATE, "linear_gate": {"relative_residual": 1e-4, "step_error": 5e-4}},
+        "cost_gate": trajectories.COST_GATE, "linear_gate": {"relative_residual": 1e-4, "step_error": 5e-4}},
         "robots": list(args.robots), "problems": list(args.problems), "frames": list(args.frames), "configs": list(args.configs),
         "rows": rows, "winners": winners(rows), "stopped": stopped}
 

@@ -75,3 +75,33 @@ def test_branch_and_native_reach_the_same_costs(rng):
 def test_traj_bad_input_is_an_error_before_any_solve(capsys, args, message):
     rc, out, err = run(capsys, "traj", "ur10", *args)
     assert rc == 2 and message in err and "first solve" not in err, err
+
+
+def test_run_a_trajectory_scene_writes_its_files(tmp_path, capsys):
+    """``run`` on a scene with ``frames``: the trajectory task, its summary and files."""
+    scene = tmp_path / "arm.toml"
+    scene.write_text('robot = "ur10"\nframes = 10\nbatch = 2\n[targets]\nseed = 3\n[solver_options]\ntime = "chrono"\nschedule = "serial"\n')
+    rc, out, err = run(capsys, "run", scene, "--out", tmp_path / "out")
+    assert rc == 0, err
+    assert "2 x 10 frames at 30 Hz" in out and "chrono frames, serial schedule" in out
+    s = json.loads((tmp_path / "out" / "arm.json").read_text())
+    assert s["frames"] == 10 and s["problems"] == 2 and s["iterations"] == 32
+    assert np.load(tmp_path / "out" / "arm.npz")["joint_q"].shape == (2, 10, 6)
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ('frames = 1\n', "frames must be an integer >= 2, got 1"),
+    ('frames = 8\nstarts = 4\n', "starts is single-frame only"),
+    ('frames = 8\nlocked_joints = ["shoulder_pan_joint"]\n', "locked_joints is single-frame only"),
+    ('frames = 8\nwaypoints = 9\n', "waypoints must be an integer in 2 .. frames (8)"),
+    ('frames = 8\n[solver_options]\norder = "tree"\n', "solver_options.order is not an option of trajectory solver 'branch'"),
+    ('frames = 8\n[solver_options]\ntime = "sideways"\n', "solver_options.time = 'sideways'; choose one of chrono, cyclic, auto"),
+    ('frames = 8\nsolver = "nope"\n', "unknown trajectory solver 'nope'"),
+])
+def test_bad_trajectory_scenes_name_the_key(tmp_path, text, message):
+    from newton_branch.apps import scenes
+
+    path = tmp_path / "bad.toml"
+    path.write_text('robot = "ur10"\n' + text)
+    with pytest.raises(scenes.SceneError, match=message.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[")):
+        scenes.load_scene(path)

@@ -46,6 +46,14 @@ def test_every_shipped_scene_parses_and_fits_its_robot(path):
     """Every scene parses, names a solver of the registry, and its links and locked joints exist on its
     robot (prepare builds the targets: finite, one row per problem)."""
     scene = scenes.load_scene(path)
+    if scene.frames is not None:  # a trajectory scene: the waypoint task's targets, one row per (problem, frame)
+        from newton_branch.apps import trajectories
+
+        assert scene.solver in registry.available("trajectory") and scene.batch * scene.frames <= 256
+        prep = trajectories.prepare(trajectories.from_scene(scene), "cpu")
+        rows = scene.batch * scene.frames
+        assert prep.positions.shape == (rows, len(prep.links), 3) and np.all(np.isfinite(prep.positions))
+        return
     assert scene.solver in registry.available("ik") and scene.batch <= 16  # small enough for regress on a CPU
     prep = scenes.prepare(scene, "cpu")
     assert prep.positions.shape == (scene.batch, len(prep.links), 3) and np.all(np.isfinite(prep.positions))
@@ -121,7 +129,7 @@ def test_shipped_scenes_run_by_name(tmp_path, capsys):
     assert rc == 0, err
     assert (tmp_path / "quadruped.json").is_file()
     rc, out, err = run(capsys, "run", "no_such_scene")
-    assert rc == 2 and "no shipped scene of that name (shipped: allegro, anymal, fr3, g1" in err
+    assert rc == 2 and "no shipped scene of that name (shipped: allegro, anymal, fr3, fr3_trajectory, g1" in err
 
 
 def test_run_writes_npz_and_json(tmp_path, capsys, rng):

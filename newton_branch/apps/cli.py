@@ -43,6 +43,7 @@ import json
 import os
 import sys
 import time
+from dataclasses import replace
 
 from newton_branch import (
     schedule as schedule_kinds,  # pure Python: no Warp import before the help text
@@ -439,6 +440,8 @@ def _run(args) -> int:
     scene = scenes.load_scene(args.scene)
     if args.batch is not None:
         scene = scene.replace(batch=args.batch)
+    if scene.frames is not None:
+        return _run_trajectory_scene(scene, args, log)
     result = _solve_scene(scene, args.device, args.repeats, log)
     npz, js = scenes.write(result, os.path.join(args.out, f"{scene.name}.npz"))
     log(f"wrote {npz} and {js}")
@@ -448,6 +451,35 @@ def _run(args) -> int:
     else:
         _print_summary(s)
     return 0
+
+
+def _run_trajectory_scene(scene, args, log) -> int:
+    from . import trajectories
+
+    prep = trajectories.prepare(trajectories.from_scene(scene), args.device, log=log)
+    result = trajectories.solve(prep, log=log)
+    npz, js = trajectories.write(result, os.path.join(args.out, f"{scene.name}.npz"))
+    log(f"wrote {npz} and {js}")
+    s = trajectories.summary(result)
+    if args.json:
+        print(json.dumps(s, indent=2))
+    else:
+        _print_traj_summary(s)
+    return 0
+
+
+def _regress_trajectory_scene(scene, device, log):
+    from . import scenes, trajectories
+
+    task = trajectories.from_scene(scene)
+    prep = trajectories.prepare(task, device)
+    runs = {}
+    for name in ("branch", "native"):
+        log(f"{scene.name}: {name}, {task.problems} trajectories x {task.frames} frames on {prep.loaded.model.device} ...")
+        runs[name] = trajectories.solve(trajectories.Prepared(**{**prep.__dict__, "task": replace(task, solver=name,
+                                                                 options=task.options if name == scene.solver else {})}))
+    passed, reason = trajectories.gate(runs["branch"], runs["native"])
+    return scenes.GateRow(scene.name, passed, reason, trajectories.regress_row(runs["branch"]), trajectories.regress_row(runs["native"]))
 
 
 def _regress(args) -> int:
@@ -464,6 +496,10 @@ def _regress(args) -> int:
     rows = []
     for scene in loaded:
         try:
+            if scene.frames is not None:
+                rows.append(_regress_trajectory_scene(scene, args.device, log))
+                log(f"{scene.name}: {'pass' if rows[-1].passed else 'FAIL'} ({rows[-1].reason})")
+                continue
             prep = scenes.prepare(scene, args.device)
             runs = {}
             for name in ("branch", "native"):

@@ -30,6 +30,13 @@ A scene names a robot, its end-effectors, targets, the batch and the solver::
     weight = 0.01
     rest = "nominal"                   # or a list of joint_coord_count numbers
 
+A trajectory scene adds ``frames = T`` (and optionally ``waypoints = W``): the waypoint-tracking task of
+``newton_branch/apps/trajectories.py`` over ``batch`` trajectories of ``T`` frames at 30 Hz (targets from
+perturbed waypoints: ``[targets]`` takes ``seed``, ``scale``, ``rotations``; ``iterations`` defaults to
+32; ``solver`` is a ``"trajectory"`` solver of the registry, ``[solver_options]`` branch's ``time``,
+``schedule``, ``schedule_options``, ``specialize``). ``starts``, ``locked_joints``, ``[posture]`` and a
+targets file are single-frame only.
+
 A targets file holds ``positions`` ``(n, E, 3)`` [m], optionally ``rotations`` ``(n, E, 4)`` (unit
 quaternions ``x, y, z, w``) and ``links`` ``(E,)`` (the end-effector names); ``batch`` takes its
 first rows (default: all of them).
@@ -79,7 +86,9 @@ from newton_branch.adapters.robots import resolve as resolve_source
 from . import timing
 
 SCENE_KEYS = ("name", "robot", "floating", "end_effectors", "batch", "starts", "iterations", "solver", "locked_joints",
-              "targets", "solver_options", "posture")
+              "targets", "solver_options", "posture", "frames", "waypoints")
+TRAJECTORY_OPTIONS = {"branch": ("time", "schedule", "schedule_options", "specialize"), "native": ()}
+TRAJECTORY_ONLY_IK = ("starts", "locked_joints", "posture")  # single-frame keys a trajectory scene (frames = T) refuses
 TARGET_KEYS = ("source", "seed", "scale", "rotations")
 POSTURE_KEYS = ("weight", "rest")
 JACOBIAN_MODES = ("analytic", "autodiff", "mixed")
@@ -169,9 +178,14 @@ class Scene:
     rotations: bool = True
     posture_weight: float | None = None
     posture_rest: str | tuple = "nominal"
+    frames: int | None = None
+    waypoints: int | None = None
 
     def __post_init__(self):
         where = self._where
+        if self.frames is not None:
+            self._check_trajectory(where)
+            return
         for key, minimum in (("batch", 1), ("starts", 1), ("iterations", 1)):
             value = getattr(self, key)
             if key == "batch" and value is None:
@@ -186,6 +200,21 @@ class Scene:
             raise SceneError(f"{where}: targets {self.targets!r}: give 'perturbed' or a .npz file of poses")
         check_solver(self.solver, self.solver_options, where)
 
+    def _check_trajectory(self, where: str) -> None:
+        for key, value in (("frames", self.frames), ("batch", self.batch), ("iterations", self.iterations)):
+            minimum = 2 if key == "frames" else 1
+            if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+                raise SceneError(f"{where}: {key} must be an integer >= {minimum}, got {value!r}")
+        if self.waypoints is not None and (isinstance(self.waypoints, bool) or not isinstance(self.waypoints, int)
+                                           or not 2 <= self.waypoints <= self.frames):
+            raise SceneError(f"{where}: waypoints must be an integer in 2 .. frames ({self.frames}), got {self.waypoints!r}")
+        if self.locked_joints or self.posture_weight is not None or self.targets != "perturbed":
+            what = "locked_joints" if self.locked_joints else ("[posture]" if self.posture_weight is not None else "a targets file")
+            raise SceneError(f"{where}: {what} is single-frame only; a trajectory scene (frames = {self.frames}) tracks perturbed waypoints")
+        if not math.isfinite(self.scale) or self.scale <= 0:
+            raise SceneError(f"{where}: targets.scale must be a finite number > 0, got {self.scale!r}")
+        check_solver(self.solver, self.solver_options, where, kind="trajectory")
+
     @property
     def _where(self) -> str:
         return f"scene {self.source}" if self.source else "arguments"
@@ -195,16 +224,21 @@ class Scene:
         return dataclasses.replace(self, **changes)
 
 
-def check_solver(solver: str, options: dict, where: str = "arguments") -> None:
+def check_solver(solver: str, options: dict, where: str = "arguments", kind: str = "ik") -> None:
     """Raise ``SceneError`` for a solver name the registry lacks (listing the available ones) or an
     option the built-in solvers do not take (naming it). ``options`` are ``IKSolver`` keywords a scene
     may set (``jacobian_mode``, either built-in) and ``IKSolverBranch``'s own (``order``, ``schedule``
-    (each also ``"auto"``), ``schedule_options``, ``specialize``, ``tuning_cache``: branch only)."""
+    (each also ``"auto"``), ``schedule_options``, ``specialize``, ``tuning_cache``: branch only); for
+    ``kind="trajectory"``, ``TrajectoryIKBranch``'s ``time``, ``schedule``, ``schedule_options`` and
+    ``specialize`` (branch only)."""
     from newton_branch import registry
 
-    names = registry.available("ik")
+    names = registry.available(kind)
     if solver not in names:
-        raise SceneError(f"{where}: unknown solver {solver!r}; available: {', '.join(names)}")
+        raise SceneError(f"{where}: unknown {'trajectory ' if kind == 'trajectory' else ''}solver {solver!r}; available: {', '.join(names)}")
+    if kind == "trajectory":
+        _check_trajectory_options(solver, options, where)
+        return
     allowed = {"branch": BRANCH_OPTIONS, "native": NATIVE_OPTIONS}.get(solver)
     if allowed is None:
         return  # a plug-in: its factory checks its own options
@@ -218,6 +252,25 @@ def check_solver(solver: str, options: dict, where: str = "arguments") -> None:
             raise SceneError(f"{where}: solver_options.schedule_options must be a table, got {type(value).__name__}")
         if key == "tuning_cache" and not isinstance(value, str):
             raise SceneError(f"{where}: solver_options.tuning_cache must be a file path (string), got {type(value).__name__}")
+        if key == "specialize" and not isinstance(value, bool):
+            raise SceneError(f"{where}: solver_options.specialize must be true or false, got {value!r}")
+
+
+def _check_trajectory_options(solver: str, options: dict, where: str) -> None:
+    from newton_branch.adapters.trajectory import TIMES
+
+    allowed = TRAJECTORY_OPTIONS.get(solver)
+    if allowed is None:
+        return  # a plug-in: its factory checks its own options
+    for key, value in options.items():
+        if key not in allowed:
+            takes = f"it takes {', '.join(allowed)}" if allowed else "it takes none"
+            raise SceneError(f"{where}: solver_options.{key} is not an option of trajectory solver {solver!r}; {takes}")
+        choices = {"time": (*TIMES, "auto"), "schedule": (*SCHEDULES, "auto")}.get(key)
+        if choices and value not in choices:
+            raise SceneError(f"{where}: solver_options.{key} = {value!r}; choose one of {', '.join(choices)}")
+        if key == "schedule_options" and not isinstance(value, dict):
+            raise SceneError(f"{where}: solver_options.schedule_options must be a table, got {type(value).__name__}")
         if key == "specialize" and not isinstance(value, bool):
             raise SceneError(f"{where}: solver_options.specialize must be true or false, got {value!r}")
 
@@ -292,6 +345,12 @@ def load_scene(path: str | os.PathLike) -> Scene:
             raise SceneError(f"{where}: targets.source {target_source!r}: no such file ({file})")
         target_source = str(file)
     options = _typed(data, "solver_options", dict, where, "", {})
+    frames = _typed(data, "frames", int, where, "", None)
+    if frames is not None:
+        given = [k for k in TRAJECTORY_ONLY_IK if k in data]
+        if given:
+            raise SceneError(f"{where}: {given[0]} is single-frame only; a trajectory scene (frames = {frames}) has one start per "
+                             f"problem and tracks perturbed waypoints")
     posture = _typed(data, "posture", dict, where, "", None)
     weight, rest = None, "nominal"
     if posture is not None:
@@ -315,7 +374,7 @@ def load_scene(path: str | os.PathLike) -> Scene:
         end_effectors=_string_list(data, "end_effectors", where) or source.end_effectors,
         batch=_typed(data, "batch", int, where, "", None if target_source != "perturbed" else 16),
         starts=_typed(data, "starts", int, where, "", 17),
-        iterations=_typed(data, "iterations", int, where, "", 24),
+        iterations=_typed(data, "iterations", int, where, "", 24 if frames is None else 32),
         solver=_typed(data, "solver", str, where, "", "branch"),
         solver_options=dict(options),
         locked_joints=_string_list(data, "locked_joints", where, (str, int)) or (),
@@ -325,6 +384,8 @@ def load_scene(path: str | os.PathLike) -> Scene:
         rotations=_typed(targets, "rotations", bool, where, "targets.", True),
         posture_weight=weight,
         posture_rest=rest,
+        frames=frames,
+        waypoints=_typed(data, "waypoints", int, where, "", None),
     )
 
 
@@ -450,6 +511,9 @@ def prepare(scene: Scene, device: str | None = None, log: Callable[[str], None] 
     from .problems import default_end_effectors
 
     where = scene._where
+    if scene.frames is not None:
+        raise SceneError(f"{where}: a trajectory scene (frames = {scene.frames}); prepare it with newton_branch.apps.trajectories "
+                         f"(trajectories.prepare(trajectories.from_scene(scene)))")
     file_targets = read_targets(scene) if scene.targets != "perturbed" else None  # before loading anything
     loaded = load_robot(scene.robot, floating=scene.floating, device=device or default_device())
     model, full = loaded.model, loaded.articulation

@@ -29,6 +29,7 @@ from . import timing
 VELOCITY_ONLY = ("g1_hands", "g1_hands_mjcf", "h1")  # the paper: smoothness on joint velocities only
 DEFAULT_WEIGHTS = {"position": 1.0, "rotation": 0.5, "limit": 10.0, "velocity": 0.05, "acceleration": 0.0005, "reference": 1e-3}
 TIMED = 10  # the trajectory protocol: 3 warm and 10 timed replays
+COST_GATE = 2e-3  # the matched-accuracy gate's cost criterion: final cost within 0.2%
 
 
 WAYPOINT_SPACING = 18  # frames between waypoints by default (0.6 s at 30 Hz, as Newton's upstream trajectory example)
@@ -356,3 +357,51 @@ def plot(result: TrajectoryResult, png_path, problem: int = 0) -> str:
     plt.close(fig)
     return str(png_path)
 
+
+
+def robot_source(path: str, floating: bool, end_effectors) -> RobotSource:
+    """The ``RobotSource`` of a robot file (a scene's resolved ``robot``): its shipped name where it is one
+    of ``newton_branch.assets`` (so the velocity-only robots keep their rule), else its stem."""
+    from pathlib import Path
+
+    from newton_branch import assets
+
+    shipped = next((n for n in assets.names() if Path(assets.robot(n)).resolve() == Path(path).resolve()), None)
+    return RobotSource(path=path, name=shipped or Path(path).stem, floating=floating,
+                       end_effectors=tuple(end_effectors) if end_effectors else None, shipped=shipped is not None)
+
+
+def from_scene(scene) -> TrajectoryTask:
+    """The trajectory task of a scene with ``frames`` (``apps.scenes.Scene``)."""
+    return TrajectoryTask(robot=robot_source(scene.robot, scene.floating, scene.end_effectors), frames=scene.frames,
+                          problems=scene.batch or 1, floating=scene.floating, end_effectors=scene.end_effectors,
+                          waypoints=scene.waypoints, seed=scene.seed, scale=scene.scale, rotations=scene.rotations,
+                          iterations=scene.iterations, solver=scene.solver, options=dict(scene.solver_options))
+
+
+def regress_row(result: TrajectoryResult) -> dict:
+    """The keys ``scenes.format_table`` prints, from a trajectory result (``success_rate``: not defined)."""
+    pos, rot = tracking_errors(result)
+    return {"batch": result.prep.task.problems, "position_error_max": float(pos.max()),
+            "rotation_error_max": float(rot.max()) if rot is not None else None, "success_rate": None,
+            "cost_total": float(np.sum(result.costs)), "summary": summary(result)}
+
+
+def gate_verdict(costs: np.ndarray, native_costs: np.ndarray, solver) -> dict:
+    """The trajectory rows' gate: every trajectory's final cost within ``COST_GATE`` of native's, and the
+    linear-solve gate of ``solver``'s last iteration (``adapters.trajectory.gate``); with the numbers."""
+    from newton_branch.adapters.trajectory import gate as linear
+
+    rel = np.abs(np.asarray(costs) - native_costs) / np.maximum(np.abs(native_costs), 1e-12)
+    lin = linear.of_solver(solver)
+    cost_ok = bool(np.all(rel <= COST_GATE))
+    return {"cost_rel_max": float(rel.max()), "cost_passed": cost_ok, "linear": lin, "linear_passed": lin["passed"],
+            "passed": cost_ok and lin["passed"]}
+
+
+def gate(branch: TrajectoryResult, native: TrajectoryResult) -> tuple[bool, str]:
+    """``gate_verdict`` of ``branch`` against ``native`` as ``(passed, reason)``."""
+    v = gate_verdict(branch.costs, native.costs, branch.solver)
+    reason = (f"costs within {v['cost_rel_max']:.2%} of native (gate {COST_GATE:.1%}); linear solve: relative residual "
+              f"{v['linear']['relative_residual']:.2g}, step error {v['linear']['step_error']:.2g}")
+    return v["passed"], reason
