@@ -10,6 +10,7 @@ usual, so a stale cache costs time, never correctness.
 
 Usage:
     python bench/prebuild.py --robots g1 h1 --out .gpu/cache.tgz
+    python bench/prebuild.py --robots fr3 --trajectory --frames 128 --timings FILE.json   # bench/trajectory.py's modules
 """
 
 from __future__ import annotations
@@ -130,6 +131,41 @@ def record_solver(found: dict, solver) -> None:
         found[id(module), block_dim or own] = module
 
 
+def modules_of_trajectory(robots, names, frames, problems: int, owners: dict | None = None) -> dict:
+    """Every module (with its block size) that ``bench/trajectory.py``'s rows launch: one solve of the
+    trajectory task per robot and horizon under native ``TrajectoryIKDense`` and each configuration of
+    ``names`` (``TIME/SCHEDULE@BLOCK_DIM``). ``owners`` receives per ``("<robot> T=<T>", configuration)``
+    the keys of every module it launches."""
+    import trajectory as bench_traj
+    import warp as wp
+
+    from newton_branch import registry
+    from newton_branch.apps import trajectories
+    from newton_branch.apps.scenes import resolve_robot
+
+    found = {}
+    for name in robots:
+        for T in frames:
+            task = trajectories.TrajectoryTask(robot=resolve_robot(name), frames=T, problems=problems)
+            prep = trajectories.prepare(task, "cpu")
+            objectives = trajectories.objectives(prep)
+            for config in ["native", *names]:
+                solver_name, opts = ("native", {}) if config == "native" else ("branch", bench_traj.parse_config(config))
+                before = len(found)
+                used = {}
+                with recorded_launches(used):
+                    opt = registry.get("trajectory", solver_name)(prep.loaded.model, T, objectives, problems, fixed_frames=(0,), **opts)
+                    q = wp.array(prep.start, dtype=wp.float32, device="cpu")
+                    opt.step(q, wp.zeros_like(q), iterations=1)
+                if solver_name == "branch":
+                    record_solver(used, opt.solver)
+                found.update(used)
+                if owners is not None:
+                    owners[f"{name} T={T}", config] = set(used)
+                print(f"{name} T={T} {config}: {len(found) - before} new modules", flush=True)
+    return found
+
+
 def modules_of_solve_map(robots, schedules) -> dict:
     """Every module (with its block size) one cell of ``bench/solve_map.py`` launches per robot, plan
     and schedule (module hashes do not depend on the batch size)."""
@@ -222,6 +258,10 @@ def main(argv=None) -> int:
                         help="branch configurations (plan/schedule[+specialize][@block_dim]); 'auto' is resolved on the GPU, name its pick")
     parser.add_argument("--solve-map", nargs="*", default=None, choices=list(bench_map.SCHEDULES), metavar="SCHEDULE",
                         help="the modules of bench/solve_map.py's cells instead (these schedules; none given: its 16 candidates)")
+    parser.add_argument("--trajectory", nargs="*", default=None, metavar="CONFIG",
+                        help="the modules of bench/trajectory.py's rows instead: native and these TIME/SCHEDULE@BLOCK_DIM "
+                             "configurations (none given: its 8)")
+    parser.add_argument("--frames", nargs="+", type=int, default=[128], metavar="T", help="--trajectory: horizons (default 128)")
     parser.add_argument("--collision", action="store_true", help="as bench/ik.py --collision")
     parser.add_argument("--native-jacobian", default="analytic", choices=("analytic", "autodiff", "mixed"), help="as bench/ik.py")
     parser.add_argument("--arch", type=int, default=90, help="CUDA SM architecture (90: H100, H200)")
@@ -242,6 +282,11 @@ def main(argv=None) -> int:
         parser.error("--timings times bench/ik.py's configurations; leave out --solve-map")
     if args.solve_map is not None:
         found = modules_of_solve_map(args.robots, args.solve_map or list(bench_map.CANDIDATES))
+    elif args.trajectory is not None:
+        import trajectory as bench_traj
+
+        owners = {}
+        found = modules_of_trajectory(args.robots, args.trajectory or list(bench_traj.CONFIGS), args.frames, args.batch, owners)
     else:
         owners = {}
         found = modules_of_rows(args.robots, args.configs, args.batch, args, owners)
