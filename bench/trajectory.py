@@ -12,7 +12,8 @@ fit the device's free memory is recorded as out of memory before anything compil
     python bench/trajectory.py [--robots ur10 fr3 ...] [--problems 1 16 64 256] [--frames 8 32 128 512 2048]
                                [--configs cyclic/fused@64 ...] [--device D] [--time-limit S] [--out DIR]
 
-Writes ``DIR/trajectory.json`` (GPU name, driver, versions, date, every row) and ``DIR/trajectory.png``
+Writes ``DIR/trajectory.json`` (GPU name, driver, versions, date, every row; ``trajectory.partial.json`` after
+every cell until the sweep ends) and ``DIR/trajectory.png``
 (ms per solve against T at the smallest B, one panel per robot). Default DIR:
 ``bench/results/<gpu>/trajectory``. PyRoki rows are not part of this script yet.
 """
@@ -96,7 +97,9 @@ def run_row(prep, solver: str, options: dict, native_costs=None) -> dict:
     return row
 
 
-def run(args) -> dict:
+def run(args, checkpoint=None) -> dict:
+    """Every row of the sweep; ``checkpoint(rows)``, if given, after every cell (a GPU machine can be
+    taken back mid-run: what was measured stays on disk)."""
     from newton_branch.apps import trajectories
     from newton_branch.apps.scenes import resolve_robot
 
@@ -121,6 +124,8 @@ def run(args) -> dict:
                     rows.append({**cell, "config": config, **row})
                     verdict = "" if "gate" not in row else ("gate ok" if row["gate"]["passed"] else f"GATE FAIL {row['gate']}")
                     log(f"{robot:9s} B={B:<4d} T={T:<5d} {config:13s} {row.get('ms', float('nan')):9.3f} ms  {row['status']} {verdict}")
+                if checkpoint:
+                    checkpoint(rows)
             if stopped:
                 break
         if stopped:
@@ -201,9 +206,12 @@ def main(argv=None) -> int:
     args.device = args.device or ("cuda:0" if wp.get_cuda_device_count() else "cpu")
     for config in args.configs:
         parse_config(config)
-    result = run(args)
-    out = Path(args.out) if args.out else ROOT / "bench" / "results" / card_folder(result["machine"].get("gpu")) / "trajectory"
+    machine = machine_info(args.device)
+    out = Path(args.out) if args.out else ROOT / "bench" / "results" / card_folder(machine.get("gpu")) / "trajectory"
     out.mkdir(parents=True, exist_ok=True)
+    partial = out / "trajectory.partial.json"
+    result = run(args, checkpoint=lambda rows: partial.write_text(json.dumps({"machine": machine, "rows": rows}, indent=1) + "\n"))
+    partial.unlink(missing_ok=True)
     (out / "trajectory.json").write_text(json.dumps(result, indent=1) + "\n")
     plot(result, out / "trajectory.png")
     failures = [r for r in result["rows"] if r.get("gate") and not r["gate"]["passed"]]
