@@ -28,11 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
+from newton_branch.adapters.trajectory import candidates as trajectory_candidates
+
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ("ur10", "fr3", "allegro", "anymal", "g1", "g1_hands", "h1")
 PROBLEMS = (1, 16, 64, 256)
 FRAMES = (8, 32, 128, 512, 2048)
-CONFIGS = tuple(f"{t}/{s}@{b}" for t in ("chrono", "cyclic") for s in ("fused", "cooperative") for b in (64, 128))
+CONFIGS = tuple(trajectory_candidates(cuda=True))  # the paper's 8: chrono|cyclic x fused|cooperative x block 64|128
 
 
 def log(msg: str) -> None:
@@ -40,25 +42,13 @@ def log(msg: str) -> None:
 
 
 def parse_config(name: str) -> dict:
-    """``"cyclic/fused@64"`` as ``TrajectoryIKBranch`` keywords.
-
-    Raises:
-        ValueError: For a time, schedule or block size that is not one of the supported ones.
-    """
-    from newton_branch import schedule as schedule_kinds
-    from newton_branch.adapters.trajectory import TIMES
+    """``"cyclic/fused@64"`` as ``TrajectoryIKBranch`` keywords (``adapters.trajectory.parse_configuration``)."""
+    from newton_branch.adapters.trajectory import parse_configuration
 
     try:
-        time_, rest = name.split("/")
-        sched, _, block = rest.partition("@")
-        out = {"time": time_, "schedule": sched}
-        if block:
-            out["schedule_options"] = {"block_dim": int(block)}
-    except ValueError:
-        raise ValueError(f"--configs {name!r}: write TIME/SCHEDULE[@BLOCK_DIM], e.g. cyclic/fused@64") from None
-    if time_ not in TIMES or sched not in schedule_kinds.KINDS:
-        raise ValueError(f"--configs {name!r}: time one of {', '.join(TIMES)}, schedule one of {', '.join(schedule_kinds.KINDS)}")
-    return out
+        return parse_configuration(name)
+    except ValueError as exc:
+        raise ValueError(f"--configs: {exc}") from None
 
 
 def machine_info(device) -> dict:

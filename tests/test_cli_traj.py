@@ -105,3 +105,24 @@ def test_bad_trajectory_scenes_name_the_key(tmp_path, text, message):
     path.write_text('robot = "ur10"\n' + text)
     with pytest.raises(scenes.SceneError, match=message.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[")):
         scenes.load_scene(path)
+
+
+def test_tune_frames_then_traj_uses_the_cached_winner(tmp_path, capsys):
+    """``tune ur10 --batch 2 --frames 6`` times the trajectory candidates against native and records the
+    winner; ``traj`` with ``auto`` then runs it and says so; another horizon falls back to the rule."""
+    cache = tmp_path / "tuning.json"
+    rc, out, err = run(capsys, "tune", "ur10", "--batch", 2, "--frames", 6, "--device", "cpu", "--cache", cache,
+                       "--candidates", "chrono/serial", "cyclic/fused", "--json")
+    assert rc == 0, err
+    record = json.loads(out)
+    (cell,) = record["cells"]
+    assert cell["batch"] == 2 and cell["frames"] == 6 and {c["configuration"] for c in cell["candidates"]} == {"chrono/serial", "cyclic/fused"}
+    assert all(c["gate_passed"] for c in cell["candidates"]), cell
+    assert cell["winner"] == min(cell["candidates"], key=lambda c: c["ms"])["configuration"] and cache.exists()
+    rc, out, err = run(capsys, "traj", "ur10", "--frames", 6, "--problems", 2, "--device", "cpu", "--tuning-cache", cache, "--json")
+    assert rc == 0, err
+    s = json.loads(out)
+    assert s["configuration"]["source"] == "tuned" and s["configuration"]["configuration"] == cell["winner"]
+    assert f"{s['time']}/{s['schedule']}" == cell["winner"]
+    rc, out, err = run(capsys, "traj", "ur10", "--frames", 7, "--problems", 2, "--device", "cpu", "--tuning-cache", cache, "--json")
+    assert rc == 0 and json.loads(out)["configuration"]["source"] == "rule", err

@@ -216,7 +216,8 @@ def test_auto_reads_the_cache_and_says_so(tmp_path, capsys):
 @pytest.mark.parametrize("argv, message", [
     (["tune", "ur10", "--batch", "0"], "batches [0]"),
     (["tune", "ur10", "--batch", "2", "--budget", "-1"], "budget -1.0"),
-    (["tune", "ur10", "--batch", "2", "--frames", "8"], "trajectory configurations are not tuned yet"),
+    (["tune", "ur10", "--batch", "2", "--frames", "1"], "a trajectory has at least 2 frames"),
+    (["tune", "ur10", "--batch", "2", "--frames", "8", "--candidates", "tree/serial"], "trajectory configuration 'tree/serial'"),
     (["tune", "ur10", "--batch", "2", "--candidates", "tree/levels+specialize"], "+specialize needs"),
     (["tune", "ur10"], "give --batch"),
     (["tune", "ur10", "--batch", "2", "--ee", "no_such_link"], "no_such_link"),

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import newton_branch as br
 from newton_branch import schedule as schedule_kinds
+from newton_branch.plan import symbolic
 
 from .dense import TrajectoryIKDense
 
@@ -24,11 +25,83 @@ AUTO_CHRONO_FROM = 256  # problems: chrono from here (the paper's map: cyclic wi
 AUTO_SCHEDULE = "fused"  # the paper's map: fused wins 113 of 137 trajectory cells
 
 
+BLOCK_DIMS = (64, 128)  # the tile schedules' block sizes the tuner and the benchmark time on CUDA
+TILE_SCHEDULES = ("fused", "cooperative")
+
+
 def auto_configuration(n_problems: int) -> tuple[str, str]:
-    """``(time, schedule)`` of ``"auto"``: the paper's trajectory map (Fig. 3, T >= 8 rows) as a rule,
-    until a measured map of this project replaces it: cyclic below ``AUTO_CHRONO_FROM`` problems, else
-    chrono; fused."""
+    """``(time, schedule)`` of ``"auto"`` without a tuned cell: the paper's trajectory map (Fig. 3,
+    T >= 8 rows) as a rule: cyclic below ``AUTO_CHRONO_FROM`` problems, else chrono; fused."""
     return ("chrono" if n_problems >= AUTO_CHRONO_FROM else "cyclic"), AUTO_SCHEDULE
+
+
+def configuration_name(time: str, schedule: str, block_dim: int | None = None) -> str:
+    """``"cyclic/fused@64"``: the one spelling of a trajectory configuration (tuner, cache, benchmark)."""
+    return f"{time}/{schedule}" + (f"@{block_dim}" if block_dim else "")
+
+
+def parse_configuration(name: str) -> dict:
+    """``"TIME/SCHEDULE[@BLOCK_DIM]"`` as ``TrajectoryIKBranch`` keywords (``time``, ``schedule``,
+    ``schedule_options``).
+
+    Raises:
+        ValueError: For another form, time or schedule (naming the supported ones).
+    """
+    try:
+        time, rest = name.split("/")
+        schedule, _, block = rest.partition("@")
+        out = {"time": time, "schedule": schedule}
+        if block:
+            out["schedule_options"] = {"block_dim": int(block)}
+    except ValueError:
+        raise ValueError(f"trajectory configuration {name!r}: write TIME/SCHEDULE[@BLOCK_DIM], e.g. cyclic/fused@64") from None
+    if time not in TIMES or schedule not in SCHEDULES:
+        raise ValueError(f"trajectory configuration {name!r}: time one of {', '.join(TIMES)}, schedule one of {', '.join(SCHEDULES)}")
+    return out
+
+
+def candidates(cuda: bool) -> list[str]:
+    """The trajectory search space: chrono and cyclic x fused and cooperative, on CUDA at each of
+    ``BLOCK_DIMS`` (the paper's 8 candidates); on the CPU (tiles run with one thread) without a block size."""
+    return [configuration_name(t, s, b) for t in TIMES for s in TILE_SCHEDULES for b in (BLOCK_DIMS if cuda else (None,))]
+
+
+def choose_configuration(structure: str, n_problems: int, n_frames: int, device, time: str = AUTO, schedule: str = AUTO,
+                         cache=None) -> tuple[dict, dict]:
+    """Resolve ``time`` / ``schedule`` ``"auto"``: the tuning cache's winner (or fastest gate-passing
+    candidate within what is fixed) for the nearest tuned cell of this structure, horizon and device
+    (``newton-branch tune --frames``), else ``auto_configuration``'s rule.
+
+    Returns:
+        ``(keywords, info)``: ``TrajectoryIKBranch`` keywords, and ``source`` (``"given"``, ``"tuned"`` or
+        ``"rule"``), ``configuration`` (its name) and ``why``.
+    """
+    from newton_branch.runtime import tuning
+
+    if time != AUTO and schedule != AUTO:
+        return {"time": time, "schedule": schedule}, {"source": "given", "configuration": configuration_name(time, schedule),
+                                                      "why": "time and schedule given"}
+    tc = cache if isinstance(cache, tuning.TuningCache) else tuning.TuningCache(cache)
+    entry = tc.lookup(tuning.cell_key(structure, n_problems, n_frames, device))
+    if entry is not None:
+        timed = [(c.get("configuration"), c.get("ms")) for c in entry.get("candidates", ()) if c.get("gate_passed")]
+        for name, ms in [(entry["winner"], entry.get("winner_ms"))] + sorted((t for t in timed if isinstance(t[1], (int, float))), key=lambda t: t[1]):
+            try:
+                kw = parse_configuration(name)
+            except (ValueError, TypeError):
+                continue
+            if (time == AUTO or kw["time"] == time) and (schedule == AUTO or kw["schedule"] == schedule):
+                rows = entry["key"]["rows"]
+                near = "this cell" if rows == n_problems else f"the nearest tuned cell ({rows} problems; this one has {n_problems})"
+                at = f", {ms:.4g} ms" if isinstance(ms, (int, float)) else ""
+                return kw, {"source": "tuned", "configuration": name, "cache": str(tc.path),
+                            "why": f"the tuning cache's {'winner' if name == entry['winner'] else 'fastest gate-passing candidate'} "
+                                   f"for {near}{at} ({tc.path})"}
+    rule_time, rule_schedule = auto_configuration(n_problems)
+    kw = {"time": rule_time if time == AUTO else time, "schedule": rule_schedule if schedule == AUTO else schedule}
+    return kw, {"source": "rule", "configuration": configuration_name(kw["time"], kw["schedule"]),
+                "why": f"no tuned cell for {n_problems} problems x {n_frames} frames on this device; the paper's trajectory map as a rule "
+                       f"(cyclic below {AUTO_CHRONO_FROM} problems, else chrono; fused)"}
 
 
 class TrajectoryIKBranch(TrajectoryIKDense):
@@ -43,20 +116,23 @@ class TrajectoryIKBranch(TrajectoryIKDense):
         time: ``"chrono"`` (eliminate frame by frame), ``"cyclic"`` (cyclic reduction of the frames:
             depth ``log2 S``) or ``"auto"`` (``auto_configuration``).
         schedule: A ``br.Schedule`` kind (``"fused"``, ``"cooperative"``, ``"serial"``, ``"levels"``,
-            ``"paths"``, ``"instance_blocks"``) or ``"auto"``.
+            ``"paths"``, ``"instance_blocks"``) or ``"auto"`` (either ``"auto"``: ``choose_configuration``).
         schedule_options: Keyword arguments of the ``br.Schedule`` constructor (fused, cooperative:
             ``block_dim``).
         specialize: Plan-specialised kernels (``br.compile(..., specialize=True)``).
+        tuning_cache: The tuning cache ``"auto"`` reads (a path, a ``runtime.tuning.TuningCache``, or
+            ``None`` for the default file); see ``choose_configuration``.
         The others: as ``TrajectoryIKDense``.
 
     Attributes:
-        time, schedule_kind: The configuration that runs; blocks, problem, plan, solver: BRANCH's.
+        time, schedule_kind: The configuration that runs; configuration: how it was chosen (``source``:
+            given, tuned or rule; ``why``; ``configuration``: its name); blocks, problem, plan, solver: BRANCH's.
     """
 
     def __init__(self, model, n_frames: int, objectives, n_problems: int = 1, *, fixed_frames=(0,), frame_counts=None,
                  lambda_initial: float = 0.1, lambda_factor: float = 2.0, lambda_min: float = 1e-5, lambda_max: float = 1e10,
                  rho_min: float = 1e-3, memory_budget: int | None = None, time: str = AUTO, schedule: str = AUTO,
-                 schedule_options: dict | None = None, specialize: bool = False):
+                 schedule_options: dict | None = None, specialize: bool = False, tuning_cache=None):
         who = type(self).__mro__[1].__name__
         if time not in (*TIMES, AUTO):
             raise ValueError(f"{who}: time {time!r}; choose one of {', '.join(TIMES)} or {AUTO!r}")
@@ -64,9 +140,7 @@ class TrajectoryIKBranch(TrajectoryIKDense):
             raise ValueError(f"{who}: schedule {schedule!r}; choose one of {', '.join(SCHEDULES)} or {AUTO!r}")
         if schedule_options is not None and not isinstance(schedule_options, dict):
             raise ValueError(f"{who}: schedule_options must be a dict of br.Schedule keywords, got {type(schedule_options).__name__}")
-        auto_time, auto_schedule = auto_configuration(int(n_problems) if isinstance(n_problems, int) else 1)
-        self.time = auto_time if time == AUTO else time
-        self.schedule_kind = auto_schedule if schedule == AUTO else schedule
+        self._asked = {"time": time, "schedule": schedule, "cache": tuning_cache}
         self._schedule_options, self.specialize = dict(schedule_options or {}), bool(specialize)
         super().__init__(model, n_frames, objectives, n_problems, fixed_frames=fixed_frames, frame_counts=frame_counts,
                          lambda_initial=lambda_initial, lambda_factor=lambda_factor, lambda_min=lambda_min, lambda_max=lambda_max,
@@ -84,6 +158,13 @@ class TrajectoryIKBranch(TrajectoryIKDense):
         if S > 1:
             prob.add(br.coupling(o[:, 1:], o[:, :-1], self.l_bar), name="neighbours")
         self.blocks, self.problem = o, prob
+        structure = symbolic.of(prob).structure_hash(instances=False)
+        asked = self._asked
+        kw, self.configuration = choose_configuration(structure, P, self.n_frames, self.device, asked["time"], asked["schedule"], asked["cache"])
+        self.configuration["structure"] = structure
+        self.time, self.schedule_kind = kw["time"], kw["schedule"]
+        if "schedule_options" in kw and not self._schedule_options:
+            self._schedule_options = kw["schedule_options"]
         self.plan = br.plan(prob, br.order.frames(o, time=self.time))
         sched = getattr(br.Schedule, self.schedule_kind)(self.plan, **self._schedule_options)
         self.solver = br.compile(self.plan, sched, device=self.device, specialize=self.specialize, resolve=False)
@@ -98,5 +179,6 @@ class TrajectoryIKBranch(TrajectoryIKDense):
     def report(self) -> dict:
         """The plan report of the BRANCH solver, with the configuration and ``kb``."""
         out = dict(self.solver.report())
-        out.update(time=self.time, schedule=self.schedule_kind, specialize=self.specialize, kb=self.kb, block_width=self.block_width)
+        out.update(time=self.time, schedule=self.schedule_kind, specialize=self.specialize, kb=self.kb, block_width=self.block_width,
+                   configuration=self.configuration)
         return out

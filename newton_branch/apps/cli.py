@@ -138,7 +138,7 @@ def _traj_parser(sub) -> None:
                     "under position, rotation, joint-limit, smoothness and joint-reference objectives. Prints tracking error "
                     "per frame, smoothness, limit violation and time per solve (the benchmark protocol).",
         epilog="JSON keys: robot, dofs, frames, problems, dt, waypoints, seed, scale, end_effectors, iterations, solver, time, "
-               "schedule, device, device_name, kb, block_width, weights, position_error / rotation_error {median, p95, max}, "
+               "schedule, configuration (source, configuration, why), device, device_name, kb, block_width, weights, position_error / rotation_error {median, p95, max}, "
                "position_error_per_frame_max, joint_velocity_rms, joint_velocity_max, joint_acceleration_rms, "
                "limit_violation_max, cost_mean, costs, time_per_solve_s, timing, construct_seconds, first_call_seconds, "
                "plan, workspace_bytes, compile_seconds, versions, date.")
@@ -149,6 +149,8 @@ def _traj_parser(sub) -> None:
     p.add_argument("--time", choices=("chrono", "cyclic", "auto"), default=None, help="branch: frame elimination order (default auto)")
     p.add_argument("--schedule", choices=(*schedule_kinds.KINDS, "auto"), default=None, help="branch: GPU schedule (default auto: fused)")
     p.add_argument("--block-dim", type=int, default=None, metavar="N", help="branch: threads per block of the fused or cooperative schedule")
+    p.add_argument("--tuning-cache", default=None, metavar="FILE",
+                   help=f"branch: the tuning cache auto reads ('tune ROBOT --batch B --frames T'; {TUNING_CACHE_HELP})")
     p.add_argument("--ee", action="append", default=None, metavar="LINK", help=EE_HELP)
     p.add_argument("--floating", action=argparse.BooleanOptionalAction, default=None, help=FLOATING_HELP)
     p.add_argument("--waypoints", type=int, default=None, metavar="W",
@@ -177,7 +179,7 @@ def _tune_parser(sub) -> None:
     p.add_argument("--floating", action=argparse.BooleanOptionalAction, default=None, help=FLOATING_HELP)
     p.add_argument("--ee", action="append", default=None, metavar="LINK", help=EE_HELP)
     p.add_argument("--batch", type=int, nargs="+", default=None, metavar="B", help="batch sizes to tune, one cell each (required unless --import/--export)")
-    p.add_argument("--frames", type=int, nargs="+", default=None, metavar="T", help="trajectory horizons (not tuned yet: see 'traj' and bench/trajectory.py)")
+    p.add_argument("--frames", type=int, nargs="+", default=None, metavar="T", help="trajectory horizons: tune the 'traj' task per batch and horizon (candidates TIME/SCHEDULE[@BLOCK_DIM])")
     p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
     p.add_argument("--budget", type=float, default=None, metavar="SECONDS", help="stop after this many seconds (each batch an equal share)")
     p.add_argument("--candidates", nargs="+", default=None, metavar="NAME",
@@ -382,7 +384,7 @@ def _traj(args) -> int:
     from . import trajectories
     from .scenes import resolve_robot
 
-    options = {k: v for k, v in (("time", args.time), ("schedule", args.schedule)) if v is not None}
+    options = {k: v for k, v in (("time", args.time), ("schedule", args.schedule), ("tuning_cache", args.tuning_cache)) if v is not None}
     if args.block_dim is not None:
         options["schedule_options"] = {"block_dim": args.block_dim}
     if options and args.solver != "branch":
@@ -415,6 +417,8 @@ def _print_traj_summary(s: dict) -> None:
     conf = f" ({s['time']} frames, {s['schedule']} schedule)" if "time" in s else ""
     print(f"robot       {s['robot']} ({s['dofs']} dofs); end-effectors {', '.join(s['end_effectors'])}")
     print(f"solver      {s['solver']}{conf} on {s['device']} ({s['device_name']}); superblocks of {s['kb']} frames, width {s['block_width']}")
+    if s.get("configuration"):
+        print(f"chosen by   {s['configuration']['source']}: {s['configuration']['why']}")
     print(f"problems    {s['problems']} x {s['frames']} frames at {1 / s['dt']:.0f} Hz, {s['waypoints']} waypoints "
           f"(seed {s['seed']}, scale {s['scale']:g}); {s['iterations']} LM iterations")
     print(f"{'tracking, per frame':26}{'median':>10}{'p95':>10}{'max':>10}")

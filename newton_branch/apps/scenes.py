@@ -87,7 +87,7 @@ from . import timing
 
 SCENE_KEYS = ("name", "robot", "floating", "end_effectors", "batch", "starts", "iterations", "solver", "locked_joints",
               "targets", "solver_options", "posture", "frames", "waypoints")
-TRAJECTORY_OPTIONS = {"branch": ("time", "schedule", "schedule_options", "specialize"), "native": ()}
+TRAJECTORY_OPTIONS = {"branch": ("time", "schedule", "schedule_options", "specialize", "tuning_cache"), "native": ()}
 TRAJECTORY_ONLY_IK = ("starts", "locked_joints", "posture")  # single-frame keys a trajectory scene (frames = T) refuses
 TARGET_KEYS = ("source", "seed", "scale", "rotations")
 POSTURE_KEYS = ("weight", "rest")
@@ -273,6 +273,8 @@ def _check_trajectory_options(solver: str, options: dict, where: str) -> None:
             raise SceneError(f"{where}: solver_options.schedule_options must be a table, got {type(value).__name__}")
         if key == "specialize" and not isinstance(value, bool):
             raise SceneError(f"{where}: solver_options.specialize must be true or false, got {value!r}")
+        if key == "tuning_cache" and not isinstance(value, str):
+            raise SceneError(f"{where}: solver_options.tuning_cache must be a file path (string), got {type(value).__name__}")
 
 
 # -- parsing --------------------------------------------------------------------------------------

@@ -294,6 +294,7 @@ def summary(result: TrajectoryResult) -> dict:
     }
     if hasattr(solver, "time"):
         out["time"], out["schedule"] = solver.time, solver.schedule_kind
+        out["configuration"] = {k: v for k, v in solver.configuration.items() if k != "structure"}
         rep = solver.report()
         out["plan"] = rep["plan"]
         out.update({k: rep[k] for k in ("workspace_bytes", "compile_seconds", "modules_compiled", "modules_cached")})

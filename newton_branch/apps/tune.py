@@ -78,12 +78,14 @@ def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Se
          end_effectors: Sequence[str] | None = None, device: str | None = None, budget: float | None = None, candidates=None,
          cache=None, seed: int = 0, starts: int = STARTS, iterations: int = ITERATIONS, repeats: int | None = None,
          log: Callable[[str], None] | None = None) -> dict:
-    """Tune single-frame IK on ``robot`` for each batch size; see the module docstring.
+    """Tune single-frame IK on ``robot`` for each batch size (with ``frames``: trajectory IK for each batch
+    size and horizon); see the module docstring.
 
     Args:
         robot: A shipped robot name, a URDF/MJCF file or a Newton bundled asset (default ``quadruped.urdf``).
         batches: Problems solved together, one cell each.
-        frames: Trajectory horizons; trajectory configurations are not tuned yet, so any raises.
+        frames: Trajectory horizons: tune the trajectory task per (batch, horizon) instead
+            (``apps.tune_trajectory``; candidates are then ``TIME/SCHEDULE[@BLOCK_DIM]`` names).
         floating, end_effectors: As ``newton-branch ik`` (default: the shipped robot's).
         device: Warp device (default ``cuda:0`` where present, else ``cpu``).
         budget: Seconds for the whole run (default: no limit).
@@ -100,9 +102,8 @@ def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Se
         ``compile_s``, ``gate_passed``, ``gate``, ``predicted_ms``), ``pruned``, ``skipped``, ``seconds``.
 
     Raises:
-        ValueError: A batch < 1, a budget <= 0, an unknown configuration name, robot or link (before
-            any compile).
-        NotImplementedError: ``frames`` given.
+        ValueError: A batch < 1, a budget <= 0, a horizon < 2, an unknown configuration name, robot or
+            link (before any compile).
     """
     import warp as wp
 
@@ -112,10 +113,6 @@ def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Se
     from . import scenes
 
     log = log or (lambda _msg: None)
-    if frames:
-        raise NotImplementedError(f"tune: frames={list(frames)}: trajectory configurations are not tuned yet; choose one with "
-                                  "'newton-branch traj --time chrono|cyclic --schedule ...' or time them with bench/trajectory.py, "
-                                  "and tune single-frame IK here (omit --frames)")
     batches = [int(b) for b in batches]
     if not batches or min(batches) < 1:
         raise ValueError(f"tune: batches {batches}; give one or more batch sizes >= 1")
@@ -123,6 +120,11 @@ def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Se
         raise ValueError(f"tune: budget {budget!r}; give a positive number of seconds")
     t0 = time.perf_counter()
     source = scenes.resolve_robot(robot)
+    if frames:
+        from .tune_trajectory import tune_trajectories
+
+        return tune_trajectories(source, batches, frames, floating=floating, end_effectors=end_effectors, device=device, budget=budget,
+                                 candidates=candidates, cache=cache, seed=seed, log=log)
     scene = scenes.Scene(name=source.name, robot=source.path, floating=source.floating if floating is None else floating,
                          end_effectors=tuple(end_effectors) if end_effectors else source.end_effectors, batch=batches[0],
                          starts=starts, iterations=iterations, seed=seed)
@@ -204,7 +206,8 @@ def format_record(record: dict) -> str:
     """The record as a table per cell: every timed candidate, the winner marked."""
     lines = [f"robot  {record['robot']} on {record['device']} ({record['device_name']}; {record['driver']})"]
     for cell in record["cells"]:
-        lines.append(f"\nB = {cell['batch']} ({cell['rows']} rows): native {cell['native_ms']:.4g} ms")
+        horizon = f", T = {cell['frames']}" if cell.get("frames") else f" ({cell['rows']} rows)"
+        lines.append(f"\nB = {cell['batch']}{horizon}: native {cell['native_ms']:.4g} ms")
         lines.append(f"  {'configuration':36}{'ms':>10}{'x native':>10}{'compile s':>11}  gate")
         for c in sorted(cell["candidates"], key=lambda c: c.get("ms", float("inf"))):
             if "error" in c:

@@ -1,0 +1,98 @@
+"""``newton-branch tune ROBOT --batch B ... --frames T ...``: measure the trajectory configurations of one
+robot per (problems B, frames T) and record each cell's winner in the tuning cache, where
+``TrajectoryIKBranch(time="auto", schedule="auto")`` finds it (``adapters.trajectory.choose_configuration``).
+
+Per cell: the waypoint task of ``newton-branch traj ROBOT --frames T --problems B`` (``apps/trajectories``);
+native ``TrajectoryIKDense`` solves it (the reference); every candidate (``adapters.trajectory.candidates``:
+chrono and cyclic x fused and cooperative, on CUDA at block sizes 64 and 128) is timed under the protocol
+(one eager solve, then a CUDA graph: 3 warm and 10 timed replays, median; the CPU: eager solves) and gated
+against native (final costs within 0.2%, the linear-solve gate of its last iteration); the fastest that passes
+is recorded with every candidate's time, keyed by the problem's structure hash, B, T, the device, its driver
+and the versions. A candidate whose arrays do not fit the device is recorded with its error, not compiled.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+
+def tune_trajectories(source, batches: Sequence[int], frames: Sequence[int], *, floating=None, end_effectors=None, device=None,
+                      budget: float | None = None, candidates=None, cache=None, seed: int = 0,
+                      log: Callable[[str], None] | None = None) -> dict:
+    """The trajectory half of ``apps.tune.tune`` (which validates ``batches`` and ``budget``); the same
+    record, each cell with ``frames``."""
+    from newton_branch.adapters.trajectory import candidates as space_of
+    from newton_branch.adapters.trajectory import parse_configuration
+    from newton_branch.runtime import tuning
+
+    from . import trajectories
+
+    log = log or (lambda _msg: None)
+    frames = [int(t) for t in frames]
+    if min(frames) < 2:
+        raise ValueError(f"tune: frames {frames}; a trajectory has at least 2 frames")
+    names = list(candidates) if candidates else None
+    for name in names or ():
+        parse_configuration(name)  # every name checked before anything compiles
+    t0 = time.perf_counter()
+    tc = cache if isinstance(cache, tuning.TuningCache) else tuning.TuningCache(cache)
+    cells = [(B, T) for B in batches for T in frames]
+    record, model_device = None, None
+    for k, (B, T) in enumerate(cells):
+        cell_t0 = time.perf_counter()
+        share = None if budget is None else (budget - (cell_t0 - t0)) / (len(cells) - k)
+        task = trajectories.TrajectoryTask(robot=source, frames=T, problems=B, floating=floating,
+                                           end_effectors=tuple(end_effectors) if end_effectors else None, seed=seed, solver="native")
+        prep = trajectories.prepare(task, device)
+        if record is None:
+            model_device = prep.loaded.model.device
+            record = {"robot": source.name, "robot_file": prep.loaded.path, "device": str(model_device), **tuning.device_identity(model_device),
+                      "cache": str(tc.path), "budget_s": budget, "iterations": task.iterations, "cells": [], "stopped": False}
+        space = names or space_of(model_device.is_cuda)
+        log(f"B={B} T={T}: native reference ...")
+        native = trajectories.solve(prep)
+        native_ms = native.timing.median_ms
+        log(f"B={B} T={T}: native {native_ms:.4g} ms per solve")
+        cell = {"batch": B, "frames": T, "rows": B, "native_ms": native_ms, "candidates": [], "pruned": [], "skipped": []}
+        structure = None
+        for i, name in enumerate(space):
+            if share is not None and time.perf_counter() - cell_t0 >= share:
+                cell["skipped"] = list(space[i:])
+                record["stopped"] = True
+                log(f"B={B} T={T}: budget share of {share:.0f} s spent; {len(space) - i} candidate(s) skipped")
+                break
+            log(f"B={B} T={T} [{i + 1}/{len(space)}] {name} ...")
+            branch_task = trajectories.TrajectoryTask(**{**task.__dict__, "solver": "branch", "options": parse_configuration(name)})
+            try:
+                run = trajectories.solve(trajectories.Prepared(**{**prep.__dict__, "task": branch_task}))
+            except (ValueError, NotImplementedError, RuntimeError) as exc:
+                cell["candidates"].append({"configuration": name, "error": f"{type(exc).__name__}: {exc}"})
+                log(f"B={B} T={T} [{i + 1}/{len(space)}] {name}: failed ({exc})")
+                continue
+            verdict = trajectories.gate_verdict(run.costs, native.costs, run.solver)
+            structure = structure or run.solver.configuration["structure"]
+            ms = run.timing.median_ms
+            compile_s = run.solver.solver.report()["compile_seconds"]
+            cell["candidates"].append({"configuration": name, "ms": ms, "compile_s": compile_s, "gate_passed": verdict["passed"],
+                                       "gate": verdict})
+            log(f"B={B} T={T} [{i + 1}/{len(space)}] {name}: {ms:.4g} ms ({native_ms / ms:.2f}x native), "
+                f"gate {'pass' if verdict['passed'] else 'FAIL'}")
+        passing = [c for c in cell["candidates"] if c.get("gate_passed")]
+        cell["seconds"] = time.perf_counter() - cell_t0
+        if passing:
+            best = min(passing, key=lambda c: c["ms"])
+            cell.update(winner=best["configuration"], winner_ms=best["ms"], speedup_over_native=native_ms / best["ms"])
+            tc.record({"key": tuning.cell_key(structure, B, T, model_device), "robot": source.name, "batch": B, "frames": T,
+                       "winner": best["configuration"], "winner_ms": best["ms"], "native_ms": native_ms, "candidates": cell["candidates"],
+                       "skipped": cell["skipped"]})
+            log(f"B={B} T={T}: winner {best['configuration']} {best['ms']:.4g} ms ({native_ms / best['ms']:.2f}x native)")
+        else:
+            cell.update(winner=None, winner_ms=None, speedup_over_native=None)
+            log(f"B={B} T={T}: no candidate passed the gate within the budget; nothing recorded")
+        record["cells"].append(cell)
+    if any(c["winner"] for c in record["cells"]):
+        tc.save()
+        log(f"wrote the tuning cache {tc.path}")
+    record["elapsed_s"] = time.perf_counter() - t0
+    return record
