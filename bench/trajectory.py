@@ -65,9 +65,7 @@ def run_row(prep, solver: str, options: dict, native_costs=None) -> dict:
     from newton_branch.adapters.trajectory import gate
     from newton_branch.apps import trajectories
 
-    task = prep.task
-    task = trajectories.TrajectoryTask(**{**task.__dict__, "solver": solver, "options": options})
-    prep = trajectories.Prepared(**{**prep.__dict__, "task": task})
+    prep = prep.with_solver(solver, options)
     try:
         result = trajectories.solve(prep)
     except ValueError as exc:

@@ -205,7 +205,6 @@ class TrajectoryIKDense(IKOptimizerLM):
         K = len(self.smoothness)
         self.frame_counts = wp.array(counts, dtype=wp.int32, device=dev)
         self.frame_state = wp.array(state, dtype=wp.int32, device=dev)
-        self.frame_state_host = state.reshape(P, T).copy()
         coords = self.smoothness[0].dof_coordinates if K else np.full(D, -1, np.int32)
         self._dof_coord = wp.array(coords, dtype=wp.int32, device=dev)
         coef = np.zeros((max(K, 1), 3), np.float32)

@@ -43,7 +43,6 @@ import json
 import os
 import sys
 import time
-from dataclasses import replace
 
 from newton_branch import (
     schedule as schedule_kinds,  # pure Python: no Warp import before the help text
@@ -480,8 +479,7 @@ def _regress_trajectory_scene(scene, device, log):
     runs = {}
     for name in ("branch", "native"):
         log(f"{scene.name}: {name}, {task.problems} trajectories x {task.frames} frames on {prep.loaded.model.device} ...")
-        runs[name] = trajectories.solve(trajectories.Prepared(**{**prep.__dict__, "task": replace(task, solver=name,
-                                                                 options=task.options if name == scene.solver else {})}))
+        runs[name] = trajectories.solve(prep.with_solver(name, task.options if name == scene.solver else {}))
     passed, reason = trajectories.gate(runs["branch"], runs["native"])
     return scenes.GateRow(scene.name, passed, reason, trajectories.regress_row(runs["branch"]), trajectories.regress_row(runs["native"]))
 

@@ -15,6 +15,7 @@ hands, the H1), acceleration smoothness (0.0005), and a joint reference to the n
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -117,6 +118,10 @@ class Prepared:
     positions: np.ndarray
     rotations: np.ndarray | None
     start: np.ndarray
+
+    def with_solver(self, solver: str, options: dict | None = None) -> Prepared:
+        """The same robot and targets for another registry solver (and its options)."""
+        return dataclasses.replace(self, task=dataclasses.replace(self.task, solver=solver, options=dict(options or {})))
 
 
 def within_limits(model, q) -> np.ndarray:

@@ -63,9 +63,8 @@ def tune_trajectories(source, batches: Sequence[int], frames: Sequence[int], *, 
                 log(f"B={B} T={T}: budget share of {share:.0f} s spent; {len(space) - i} candidate(s) skipped")
                 break
             log(f"B={B} T={T} [{i + 1}/{len(space)}] {name} ...")
-            branch_task = trajectories.TrajectoryTask(**{**task.__dict__, "solver": "branch", "options": parse_configuration(name)})
             try:
-                run = trajectories.solve(trajectories.Prepared(**{**prep.__dict__, "task": branch_task}))
+                run = trajectories.solve(prep.with_solver("branch", parse_configuration(name)))
             except (ValueError, NotImplementedError, RuntimeError) as exc:
                 cell["candidates"].append({"configuration": name, "error": f"{type(exc).__name__}: {exc}"})
                 log(f"B={B} T={T} [{i + 1}/{len(space)}] {name}: failed ({exc})")
