@@ -137,8 +137,8 @@ def _crossed_targets(model, rng, n):
     """Wrist targets with the arms crossed in front of the torso (left hand right of the right hand).
 
     The hands are 10 cm apart (+-2 cm): measured over 100 seeds, the solve without the objective always
-    ends with a pair at least 9 mm inside the 20 mm margin. At 16 cm (+-3 cm) one seed in about 30 let the
-    free solve route the arms around each other (CI seed 1763310359: 37 mm), so the precondition failed."""
+    ends with a pair at least 9 mm inside the 20 mm margin. At 16 cm (+-3 cm) the free solve could route the
+    arms around each other (CI seed 1763310359: 37 mm; at 13 cm, one of 60 seeds), so the precondition failed."""
     pelvis = ik.forward_kinematics(model, model.joint_q.numpy()[None])[0, 0, :3]
     base = pelvis + np.array([0.28, 0.0, 0.2])
     left = base + np.array([0.0, -0.05, 0.0]) + rng.uniform(-0.02, 0.02, (n, 3))
