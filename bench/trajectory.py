@@ -85,8 +85,8 @@ def run_row(prep, solver: str, options: dict, native_costs=None) -> dict:
     return row
 
 
-def run(args, checkpoint=None) -> dict:
-    """Every row of the sweep; ``checkpoint(rows)``, if given, after every cell (a GPU machine can be
+def run(args, machine: dict, checkpoint=None) -> dict:
+    """Every row of the sweep on ``machine`` (``machine_info``); ``checkpoint(rows)``, if given, after every cell (a GPU machine can be
     taken back mid-run: what was measured stays on disk)."""
     from newton_branch.apps import trajectories
     from newton_branch.apps.scenes import resolve_robot
@@ -118,7 +118,7 @@ def run(args, checkpoint=None) -> dict:
                 break
         if stopped:
             break
-    return {"benchmark": "trajectory", "machine": machine_info(args.device), "protocol": {
+    return {"benchmark": "trajectory", "machine": machine, "protocol": {
         "iterations": args.iterations, "warm": 3, "timed": trajectories.TIMED, "task": trajectories.__doc__.split("\n\n")[1].strip(),
         "cost_gate": trajectories.COST_GATE, "linear_gate": {"relative_residual": 1e-4, "step_error": 5e-4}},
         "robots": list(args.robots), "problems": list(args.problems), "frames": list(args.frames), "configs": list(args.configs),
@@ -198,7 +198,7 @@ def main(argv=None) -> int:
     out = Path(args.out) if args.out else ROOT / "bench" / "results" / card_folder(machine.get("gpu")) / "trajectory"
     out.mkdir(parents=True, exist_ok=True)
     partial = out / "trajectory.partial.json"
-    result = run(args, checkpoint=lambda rows: partial.write_text(json.dumps({"machine": machine, "rows": rows}, indent=1) + "\n"))
+    result = run(args, machine, checkpoint=lambda rows: partial.write_text(json.dumps({"machine": machine, "rows": rows}, indent=1) + "\n"))
     partial.unlink(missing_ok=True)
     (out / "trajectory.json").write_text(json.dumps(result, indent=1) + "\n")
     plot(result, out / "trajectory.png")

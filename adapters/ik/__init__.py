@@ -44,6 +44,7 @@ from .model import (  # noqa: F401
     check_joint_dof_mask,
     dof_coordinates,
     held_dofs,
+    link_bodies,
     locked_dof_mask,
     reduced_articulation,
     resolve_locked_joints,

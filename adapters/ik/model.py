@@ -36,6 +36,21 @@ def dof_coordinates(model) -> np.ndarray:
     return out
 
 
+def link_bodies(articulation: br.Articulation, links, what: str = "link") -> list[int]:
+    """Body indices of ``links`` (names or indices) in ``articulation``.
+
+    Raises:
+        ValueError: ``"<what> '<link>': ..."`` for the first link the articulation lacks.
+    """
+    bodies = []
+    for link in links:
+        try:
+            bodies.append(articulation.body_index(link))
+        except (ValueError, IndexError, TypeError) as exc:
+            raise ValueError(f"{what} {link!r}: {exc}") from None
+    return bodies
+
+
 def resolve_locked_joints(model, locked_joints) -> tuple[int, ...]:
     """Bodies (of ``br.Articulation.from_newton(model)``) whose joints are locked.
 

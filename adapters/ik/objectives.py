@@ -10,7 +10,7 @@ import warp as wp
 import newton_branch as br
 
 from ._newton import IKObjectiveJointLimit, IKObjectivePosition, IKObjectiveRotation
-from .model import NO_LIMIT_SPAN, SCALAR_JOINTS, dof_coordinates, host
+from .model import NO_LIMIT_SPAN, SCALAR_JOINTS, dof_coordinates, host, link_bodies
 from .objective import BranchObjective, Dofs, Links
 from .residuals import limit_newton, posture, reach_newton, rotation_newton
 
@@ -182,12 +182,7 @@ def make_objectives(model, links, positions, rotations=None, *, offsets=None, ro
     """
     full = br.Articulation.from_newton(model)
     links = [links] if isinstance(links, (str, int)) else list(links)
-    bodies = []
-    for link in links:
-        try:
-            bodies.append(full.body_index(link))
-        except (ValueError, IndexError, TypeError) as exc:
-            raise ValueError(f"link {link!r}: {exc}") from None
+    bodies = link_bodies(full, links)
     E = len(bodies)
     positions = np.asarray(positions, np.float32)
     if positions.ndim != 3 or positions.shape[1:] != (E, 3):

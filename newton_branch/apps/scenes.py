@@ -229,52 +229,35 @@ def check_solver(solver: str, options: dict, where: str = "arguments", kind: str
     option the built-in solvers do not take (naming it). ``options`` are ``IKSolver`` keywords a scene
     may set (``jacobian_mode``, either built-in) and ``IKSolverBranch``'s own (``order``, ``schedule``
     (each also ``"auto"``), ``schedule_options``, ``specialize``, ``tuning_cache``: branch only); for
-    ``kind="trajectory"``, ``TrajectoryIKBranch``'s ``time``, ``schedule``, ``schedule_options`` and
-    ``specialize`` (branch only)."""
+    ``kind="trajectory"``, ``TrajectoryIKBranch``'s ``time``, ``schedule``, ``schedule_options``,
+    ``specialize`` and ``tuning_cache`` (branch only; native takes none)."""
     from newton_branch import registry
 
     names = registry.available(kind)
+    trajectory = kind == "trajectory"
     if solver not in names:
-        raise SceneError(f"{where}: unknown {'trajectory ' if kind == 'trajectory' else ''}solver {solver!r}; available: {', '.join(names)}")
-    if kind == "trajectory":
-        _check_trajectory_options(solver, options, where)
-        return
-    allowed = {"branch": BRANCH_OPTIONS, "native": NATIVE_OPTIONS}.get(solver)
+        raise SceneError(f"{where}: unknown {'trajectory ' if trajectory else ''}solver {solver!r}; available: {', '.join(names)}")
+    allowed = (TRAJECTORY_OPTIONS if trajectory else {"branch": BRANCH_OPTIONS, "native": NATIVE_OPTIONS}).get(solver)
     if allowed is None:
         return  # a plug-in: its factory checks its own options
-    for key, value in options.items():
-        if key not in allowed:
-            raise SceneError(f"{where}: solver_options.{key} is not an option of solver {solver!r}; it takes {', '.join(allowed)}")
-        choices = {"order": ("tree", "dense", "auto"), "schedule": (*SCHEDULES, "auto"), "jacobian_mode": JACOBIAN_MODES}.get(key)
-        if choices and value not in choices:
-            raise SceneError(f"{where}: solver_options.{key} = {value!r}; choose one of {', '.join(choices)}")
-        if key == "schedule_options" and not isinstance(value, dict):
-            raise SceneError(f"{where}: solver_options.schedule_options must be a table, got {type(value).__name__}")
-        if key == "tuning_cache" and not isinstance(value, str):
-            raise SceneError(f"{where}: solver_options.tuning_cache must be a file path (string), got {type(value).__name__}")
-        if key == "specialize" and not isinstance(value, bool):
-            raise SceneError(f"{where}: solver_options.specialize must be true or false, got {value!r}")
+    if trajectory:
+        from newton_branch.adapters.trajectory import TIMES
 
-
-def _check_trajectory_options(solver: str, options: dict, where: str) -> None:
-    from newton_branch.adapters.trajectory import TIMES
-
-    allowed = TRAJECTORY_OPTIONS.get(solver)
-    if allowed is None:
-        return  # a plug-in: its factory checks its own options
+        choices = {"time": (*TIMES, "auto"), "schedule": (*SCHEDULES, "auto")}
+    else:
+        choices = {"order": ("tree", "dense", "auto"), "schedule": (*SCHEDULES, "auto"), "jacobian_mode": JACOBIAN_MODES}
     for key, value in options.items():
         if key not in allowed:
             takes = f"it takes {', '.join(allowed)}" if allowed else "it takes none"
-            raise SceneError(f"{where}: solver_options.{key} is not an option of trajectory solver {solver!r}; {takes}")
-        choices = {"time": (*TIMES, "auto"), "schedule": (*SCHEDULES, "auto")}.get(key)
-        if choices and value not in choices:
-            raise SceneError(f"{where}: solver_options.{key} = {value!r}; choose one of {', '.join(choices)}")
+            raise SceneError(f"{where}: solver_options.{key} is not an option of {'trajectory ' if trajectory else ''}solver {solver!r}; {takes}")
+        if key in choices and value not in choices[key]:
+            raise SceneError(f"{where}: solver_options.{key} = {value!r}; choose one of {', '.join(choices[key])}")
         if key == "schedule_options" and not isinstance(value, dict):
             raise SceneError(f"{where}: solver_options.schedule_options must be a table, got {type(value).__name__}")
-        if key == "specialize" and not isinstance(value, bool):
-            raise SceneError(f"{where}: solver_options.specialize must be true or false, got {value!r}")
         if key == "tuning_cache" and not isinstance(value, str):
             raise SceneError(f"{where}: solver_options.tuning_cache must be a file path (string), got {type(value).__name__}")
+        if key == "specialize" and not isinstance(value, bool):
+            raise SceneError(f"{where}: solver_options.specialize must be true or false, got {value!r}")
 
 
 # -- parsing --------------------------------------------------------------------------------------
@@ -508,7 +491,7 @@ def prepare(scene: Scene, device: str | None = None, log: Callable[[str], None] 
         SceneError: Naming the item: an end-effector link or locked joint the robot lacks, a targets
             file whose links or size do not fit, a posture rest pose of the wrong length.
     """
-    from newton_branch.adapters.ik import forward_kinematics, resolve_locked_joints
+    from newton_branch.adapters.ik import forward_kinematics, link_bodies, resolve_locked_joints
 
     from .problems import default_end_effectors
 
@@ -529,11 +512,10 @@ def prepare(scene: Scene, device: str | None = None, log: Callable[[str], None] 
         links = list(file_targets[2])
     if links is None:
         links = [full.short_name(b) for b in default_end_effectors(full)]
-    for link in links:
-        try:
-            full.body_index(link)
-        except (ValueError, IndexError, TypeError) as exc:
-            raise SceneError(f"{where}: end-effector link {link!r}: {exc}") from None
+    try:
+        bodies = link_bodies(full, links, "end-effector link")
+    except ValueError as exc:
+        raise SceneError(f"{where}: {exc}") from None
     try:
         locked = resolve_locked_joints(model, list(scene.locked_joints))
     except (ValueError, TypeError) as exc:
@@ -558,7 +540,7 @@ def prepare(scene: Scene, device: str | None = None, log: Callable[[str], None] 
     else:
         n = scene.batch or 16
         q_t = perturbed_pose(loaded, rng, n, scene.scale, locked)
-        pose = forward_kinematics(model, q_t)[:, [full.body_index(link) for link in links]]
+        pose = forward_kinematics(model, q_t)[:, bodies]
         positions = pose[..., :3].copy()
         rotations = pose[..., 3:].copy() if scene.rotations else None
     n = positions.shape[0]

@@ -142,7 +142,7 @@ def prepare(task: TrajectoryTask, device: str | None = None, log: Callable[[str]
     Raises:
         ValueError: For an end-effector link the robot lacks (naming it).
     """
-    from newton_branch.adapters.ik import forward_kinematics
+    from newton_branch.adapters.ik import forward_kinematics, link_bodies
 
     from .problems import default_end_effectors
     from .scenes import default_device, perturbed_pose
@@ -151,12 +151,7 @@ def prepare(task: TrajectoryTask, device: str | None = None, log: Callable[[str]
     loaded = load_robot(task.robot.path, floating=floating, device=device or default_device())
     model, full = loaded.model, loaded.articulation
     links = list(task.end_effectors or task.robot.end_effectors or [full.short_name(b) for b in default_end_effectors(full)])
-    bodies = []
-    for link in links:
-        try:
-            bodies.append(full.body_index(link))
-        except (ValueError, IndexError, TypeError) as exc:
-            raise ValueError(f"end-effector link {link!r}: {exc}") from None
+    bodies = link_bodies(full, links, "end-effector link")
     if log:
         log(f"robot {loaded.path}: {full.n_dofs} dofs; end-effectors {', '.join(links)}; {task.problems} x {task.frames} frames")
     rng = np.random.default_rng(task.seed)

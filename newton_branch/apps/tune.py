@@ -181,20 +181,33 @@ def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Se
             log(f"B={B} [{i + 1}/{len(ranked)}] {c.name}: {ms:.4g} ms ({native_ms / ms:.2f}x native), compile {run.compile_seconds:.1f} s, "
                 f"gate {'pass' if passed else 'FAIL: ' + reason}")
             del run
-        passing = [c for c in cell["candidates"] if c.get("gate_passed")]
-        cell["seconds"] = time.perf_counter() - cell_t0
-        if passing:
-            best = min(passing, key=lambda c: c["ms"])
-            cell.update(winner=best["configuration"], winner_ms=best["ms"], speedup_over_native=native_ms / best["ms"])
-            tc.record({"key": tuning.cell_key(structure, rows, None, model_device), "robot": source.name, "batch": B, "starts": starts,
-                       "winner": best["configuration"], "winner_ms": best["ms"], "native_ms": native_ms, "candidates": cell["candidates"],
-                       "skipped": cell["skipped"]})
-            log(f"B={B}: winner {best['configuration']} {best['ms']:.4g} ms ({native_ms / best['ms']:.2f}x native) of "
-                f"{len(passing)} gate-passing candidate(s), {cell['seconds']:.0f} s")
-        else:
-            cell.update(winner=None, winner_ms=None, speedup_over_native=None)
-            log(f"B={B}: no candidate passed the gate within the budget; nothing recorded")
+        finish_cell(cell, cell_t0, tc, tuning.cell_key(structure, rows, None, model_device),
+                    {"robot": source.name, "batch": B, "starts": starts}, f"B={B}", log)
         record["cells"].append(cell)
+    return finish_record(record, tc, t0, log)
+
+
+def finish_cell(cell: dict, cell_t0: float, tc, key: dict, entry: dict, label: str, log: Callable[[str], None]) -> None:
+    """A timed cell's winner (the fastest gate-passing candidate) into ``cell`` and, with ``entry``'s
+    fields, into the tuning cache under ``key``; ``seconds`` since ``cell_t0``. Nothing is recorded
+    when no candidate passed."""
+    native_ms = cell["native_ms"]
+    passing = [c for c in cell["candidates"] if c.get("gate_passed")]
+    cell["seconds"] = time.perf_counter() - cell_t0
+    if not passing:
+        cell.update(winner=None, winner_ms=None, speedup_over_native=None)
+        log(f"{label}: no candidate passed the gate within the budget; nothing recorded")
+        return
+    best = min(passing, key=lambda c: c["ms"])
+    cell.update(winner=best["configuration"], winner_ms=best["ms"], speedup_over_native=native_ms / best["ms"])
+    tc.record({"key": key, **entry, "winner": best["configuration"], "winner_ms": best["ms"], "native_ms": native_ms,
+               "candidates": cell["candidates"], "skipped": cell["skipped"]})
+    log(f"{label}: winner {best['configuration']} {best['ms']:.4g} ms ({native_ms / best['ms']:.2f}x native) of "
+        f"{len(passing)} gate-passing candidate(s), {cell['seconds']:.0f} s")
+
+
+def finish_record(record: dict, tc, t0: float, log: Callable[[str], None]) -> dict:
+    """Save the cache where a cell has a winner; ``elapsed_s`` since ``t0``."""
     if any(c["winner"] for c in record["cells"]):
         tc.save()
         log(f"wrote the tuning cache {tc.path}")

@@ -27,6 +27,7 @@ def tune_trajectories(source, batches: Sequence[int], frames: Sequence[int], *, 
     from newton_branch.runtime import tuning
 
     from . import trajectories
+    from .tune import finish_cell, finish_record
 
     log = log or (lambda _msg: None)
     frames = [int(t) for t in frames]
@@ -77,21 +78,7 @@ def tune_trajectories(source, batches: Sequence[int], frames: Sequence[int], *, 
                                        "gate": verdict})
             log(f"B={B} T={T} [{i + 1}/{len(space)}] {name}: {ms:.4g} ms ({native_ms / ms:.2f}x native), "
                 f"gate {'pass' if verdict['passed'] else 'FAIL'}")
-        passing = [c for c in cell["candidates"] if c.get("gate_passed")]
-        cell["seconds"] = time.perf_counter() - cell_t0
-        if passing:
-            best = min(passing, key=lambda c: c["ms"])
-            cell.update(winner=best["configuration"], winner_ms=best["ms"], speedup_over_native=native_ms / best["ms"])
-            tc.record({"key": tuning.cell_key(structure, B, T, model_device), "robot": source.name, "batch": B, "frames": T,
-                       "winner": best["configuration"], "winner_ms": best["ms"], "native_ms": native_ms, "candidates": cell["candidates"],
-                       "skipped": cell["skipped"]})
-            log(f"B={B} T={T}: winner {best['configuration']} {best['ms']:.4g} ms ({native_ms / best['ms']:.2f}x native)")
-        else:
-            cell.update(winner=None, winner_ms=None, speedup_over_native=None)
-            log(f"B={B} T={T}: no candidate passed the gate within the budget; nothing recorded")
+        finish_cell(cell, cell_t0, tc, tuning.cell_key(structure, B, T, model_device),
+                    {"robot": source.name, "batch": B, "frames": T}, f"B={B} T={T}", log)
         record["cells"].append(cell)
-    if any(c["winner"] for c in record["cells"]):
-        tc.save()
-        log(f"wrote the tuning cache {tc.path}")
-    record["elapsed_s"] = time.perf_counter() - t0
-    return record
+    return finish_record(record, tc, t0, log)
