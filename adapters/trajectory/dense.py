@@ -234,6 +234,7 @@ class TrajectoryIKDense(IKOptimizerLM):
         self._Wt = wp.zeros((P, max(S - 1, 1), m, m), dtype=wp.float32, device=dev)
         self._y = wp.zeros((P, S, m, 1), dtype=wp.float32, device=dev)
         self._thomas = kernels.thomas_kernel(m)
+        self._b4, self._x4 = self.b_bar.reshape((P, S, m, 1)), self.x_bar.reshape((P, S, m, 1))  # the kernel's (m, 1) tile views
 
     # -- the LM iteration --------------------------------------------------------------------------
     def step(self, joint_q_in, joint_q_out, iterations: int = DEFAULT_ITERATIONS, step_size: float = 1.0) -> None:
@@ -273,9 +274,8 @@ class TrajectoryIKDense(IKOptimizerLM):
 
     def _solve_banded(self) -> None:
         """``x_bar = -(d_bar, l_bar)^-1 b_bar``: block Thomas on tiles, one block per trajectory."""
-        P, S, m = self.n_problems, self.n_super, self.block_width
-        wp.launch_tiled(self._thomas, dim=[P], inputs=[self.d_bar, self.l_bar, self.b_bar.reshape((P, S, m, 1)), S, self._L, self._Wt, self._y],
-                        outputs=[self.x_bar.reshape((P, S, m, 1))], block_dim=THOMAS_BLOCK_DIM, device=self.device)
+        wp.launch_tiled(self._thomas, dim=[self.n_problems], inputs=[self.d_bar, self.l_bar, self._b4, self.n_super, self._L, self._Wt, self._y],
+                        outputs=[self._x4], block_dim=THOMAS_BLOCK_DIM, device=self.device)
 
     def _step(self, joint_q, step_size: float = 1.0, iteration: int = 0) -> None:
         """One LM iteration, per trajectory: linearize at ``joint_q`` (kinematics refreshed, so J and r
