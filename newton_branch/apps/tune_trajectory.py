@@ -27,7 +27,7 @@ def tune_trajectories(source, batches: Sequence[int], frames: Sequence[int], *, 
     from newton_branch.runtime import tuning
 
     from . import trajectories
-    from .tune import finish_cell, finish_record
+    from .tune_cells import finish_cell, finish_record
 
     log = log or (lambda _msg: None)
     frames = [int(t) for t in frames]
