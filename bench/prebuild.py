@@ -141,13 +141,11 @@ def modules_of_trajectory(robots, names, frames, problems: int, owners: dict | N
 
     from newton_branch import registry
     from newton_branch.apps import trajectories
-    from newton_branch.apps.scenes import resolve_robot
 
     found = {}
     for name in robots:
         for T in frames:
-            task = trajectories.TrajectoryTask(robot=resolve_robot(name), frames=T, problems=problems)
-            prep = trajectories.prepare(task, "cpu")
+            prep = trajectories.prepare(bench_traj.task_of(name, T, problems), "cpu")
             objectives = trajectories.objectives(prep)
             for config in ["native", *names]:
                 solver_name, opts = ("native", {}) if config == "native" else ("branch", bench_traj.parse_config(config))
@@ -252,7 +250,8 @@ def pack(cache_dir: str, out: Path, entries=None) -> int:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--robots", nargs="+", choices=list(bench_ik.ROBOTS), default=list(bench_ik.ROBOTS))
+    parser.add_argument("--robots", nargs="+", default=list(bench_ik.ROBOTS),
+                        help=f"{', '.join(bench_ik.ROBOTS)}; with --trajectory also NAME:fixed (root welded, bench/trajectory.py)")
     parser.add_argument("--configs", nargs="+", type=lambda name: bench_ik.config_name(name, allow_auto=False),
                         default=["tree/serial+specialize", "tree/levels"],
                         help="branch configurations (plan/schedule[+specialize][@block_dim]); 'auto' is resolved on the GPU, name its pick")
@@ -273,6 +272,10 @@ def main(argv=None) -> int:
                         help="write per robot and configuration the cold compile seconds of the modules it adds to native's "
                              "(use a fresh --build-dir: a module found there counts its load, not its compile)")
     args = parser.parse_args(argv)
+    for name in args.robots:
+        base, _, suffix = name.partition(":")
+        if base not in bench_ik.ROBOTS or (suffix and (suffix != "fixed" or args.trajectory is None)):
+            parser.error(f"--robots {name!r}: choose from {', '.join(bench_ik.ROBOTS)} (NAME:fixed with --trajectory only)")
 
     import warp as wp
 

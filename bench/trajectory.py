@@ -9,13 +9,24 @@ matched-accuracy gate's cost criterion) and the linear-solve gate of its last it
 residual < 1e-4, step error < 5e-4 against a float64 block-Thomas solve). A cell whose arrays do not
 fit the device's free memory is recorded as out of memory before anything compiles.
 
-    python bench/trajectory.py [--robots ur10 fr3 ...] [--problems 1 16 64 256] [--frames 8 32 128 512 2048]
-                               [--configs cyclic/fused@64 ...] [--device D] [--time-limit S] [--out DIR]
+    python bench/trajectory.py [--robots ur10 fr3 g1:fixed ...] [--problems 1 16 64 256] [--frames 8 32 128 512 2048]
+                               [--configs cyclic/fused@64 ...] [--pyroki [cg dense ...]] [--device D] [--time-limit S] [--out DIR]
+
+A robot is a shipped name, ``NAME:fixed`` for it with its root welded to the world (the paper's
+fixed-pelvis G1 of the PyRoki rows), or a robot file.
+
+``--pyroki`` adds, at B = 1, PyRoki + jaxls rows solving the same residuals (``bench/pyroki_baseline.py``;
+linear solvers ``cg`` (gated, tolerance 1e-6; the default), ``cg_default`` (jaxls' inexact default,
+reported ungated), ``dense`` (``dense_cholesky`` where the dense Jacobian fits)), each gated like a branch
+row: its final trajectory, evaluated by the native solver's ``compute_costs``, within 0.2% of native's,
+and the linear-solve gate of its step at the final iterate. Their time is a host clock around
+``block_until_ready`` (3 warm, 10 timed) and their JIT time is recorded apart. Needs jax and the sources
+of ``bench/pyroki_kit.sh`` on ``PYTHONPATH``.
 
 Writes ``DIR/trajectory.json`` (GPU name, driver, versions, date, every row; ``trajectory.partial.json`` after
 every cell until the sweep ends) and ``DIR/trajectory.png``
 (ms per solve against T at the smallest B, one panel per robot). Default DIR:
-``bench/results/<gpu>/trajectory``. PyRoki rows are not part of this script yet.
+``bench/results/<gpu>/trajectory``.
 """
 
 from __future__ import annotations
@@ -51,6 +62,25 @@ def parse_config(name: str) -> dict:
         raise ValueError(f"--configs: {exc}") from None
 
 
+def robot_spec(spec: str) -> tuple[str, bool | None]:
+    """``"g1:fixed"`` as ``("g1", False)`` (root welded to the world); ``"g1"`` as ``("g1", None)`` (the
+    robot's default root)."""
+    name, _, suffix = spec.partition(":")
+    if suffix not in ("", "fixed"):
+        raise ValueError(f"--robots {spec!r}: the only suffix is ':fixed' (root welded to the world)")
+    return name, (False if suffix else None)
+
+
+def task_of(spec: str, frames: int, problems: int, seed: int = 0, iterations: int = 32):
+    """The cell's ``TrajectoryTask`` (native solver) for robot ``spec`` (``robot_spec``)."""
+    from newton_branch.apps import trajectories
+    from newton_branch.apps.scenes import resolve_robot
+
+    name, floating = robot_spec(spec)
+    return trajectories.TrajectoryTask(robot=resolve_robot(name), frames=frames, problems=problems, seed=seed,
+                                       iterations=iterations, solver="native", floating=floating)
+
+
 def machine_info(device) -> dict:
     import importlib.util
 
@@ -60,8 +90,9 @@ def machine_info(device) -> dict:
     return module.machine_info(device)
 
 
-def run_row(prep, solver: str, options: dict, native_costs=None) -> dict:
-    """One timed solve of ``prep`` with the registry's ``solver``; its row (gated when ``native_costs``)."""
+def run_row(prep, solver: str, options: dict, native_costs=None, keep: list | None = None) -> dict:
+    """One timed solve of ``prep`` with the registry's ``solver``; its row (gated when ``native_costs``).
+    ``keep``, if given, receives the ``TrajectoryResult``."""
     from newton_branch.adapters.trajectory import gate
     from newton_branch.apps import trajectories
 
@@ -72,6 +103,8 @@ def run_row(prep, solver: str, options: dict, native_costs=None) -> dict:
         if "memory budget" in str(exc):
             return {"status": "out_of_memory", "reason": str(exc)}
         raise
+    if keep is not None:
+        keep.append(result)
     s = trajectories.summary(result)
     row = {"status": "ok", "ms": result.timing.median_ms, "times_ms": list(result.timing.ms), "timing": result.timing.describe(),
            "costs": result.costs.tolist(), "position_error": s["position_error"], "kb": s["kb"], "block_width": s["block_width"],
@@ -89,7 +122,6 @@ def run(args, machine: dict, checkpoint=None) -> dict:
     """Every row of the sweep on ``machine`` (``machine_info``); ``checkpoint(rows)``, if given, after every cell (a GPU machine can be
     taken back mid-run: what was measured stays on disk)."""
     from newton_branch.apps import trajectories
-    from newton_branch.apps.scenes import resolve_robot
 
     t_start = time.perf_counter()
     rows, stopped = [], None
@@ -99,19 +131,23 @@ def run(args, machine: dict, checkpoint=None) -> dict:
                 if args.time_limit and time.perf_counter() - t_start > args.time_limit:
                     stopped = f"time limit {args.time_limit} s reached before {robot} B={B} T={T}"
                     break
-                task = trajectories.TrajectoryTask(robot=resolve_robot(robot), frames=T, problems=B, seed=args.seed,
-                                                   iterations=args.iterations, solver="native")
-                prep = trajectories.prepare(task, args.device)
+                prep = trajectories.prepare(task_of(robot, T, B, args.seed, args.iterations), args.device)
                 cell = {"robot": robot, "B": B, "T": T}
-                native = run_row(prep, "native", {})
+                kept = []
+                native = run_row(prep, "native", {}, keep=kept)
                 rows.append({**cell, "config": "native", **native})
                 log(f"{robot:9s} B={B:<4d} T={T:<5d} native        {native.get('ms', float('nan')):9.3f} ms  {native['status']}")
                 ref = np.asarray(native["costs"]) if native["status"] == "ok" else None
+                if B == 1 and getattr(args, "pyroki", None) and kept:
+                    for linear in args.pyroki:
+                        row = pyroki_row(prep, linear, kept[0])
+                        rows.append({**cell, "config": f"pyroki/{linear}", **row})
+                        log(f"{robot:9s} B={B:<4d} T={T:<5d} {'pyroki/' + linear:13s} {row.get('ms', float('nan')):9.3f} ms  {row['status']} "
+                            f"{_verdict(row)}")
                 for config in args.configs:
                     row = run_row(prep, "branch", parse_config(config), ref)
                     rows.append({**cell, "config": config, **row})
-                    verdict = "" if "gate" not in row else ("gate ok" if row["gate"]["passed"] else f"GATE FAIL {row['gate']}")
-                    log(f"{robot:9s} B={B:<4d} T={T:<5d} {config:13s} {row.get('ms', float('nan')):9.3f} ms  {row['status']} {verdict}")
+                    log(f"{robot:9s} B={B:<4d} T={T:<5d} {config:13s} {row.get('ms', float('nan')):9.3f} ms  {row['status']} {_verdict(row)}")
                 if checkpoint:
                     checkpoint(rows)
             if stopped:
@@ -121,8 +157,47 @@ def run(args, machine: dict, checkpoint=None) -> dict:
     return {"benchmark": "trajectory", "machine": machine, "protocol": {
         "iterations": args.iterations, "warm": 3, "timed": trajectories.TIMED, "task": trajectories.__doc__.split("\n\n")[1].strip(),
         "cost_gate": trajectories.COST_GATE, "linear_gate": {"relative_residual": 1e-4, "step_error": 5e-4}},
+        **({"pyroki": pyroki_info()} if getattr(args, "pyroki", None) else {}),
         "robots": list(args.robots), "problems": list(args.problems), "frames": list(args.frames), "configs": list(args.configs),
         "rows": rows, "winners": winners(rows), "stopped": stopped}
+
+
+def _verdict(row: dict) -> str:
+    if "gate" not in row:
+        return ""
+    return "gate ok" if row["gate"]["passed"] else f"GATE FAIL {row['gate']}"
+
+
+def pyroki_row(prep, linear: str, native) -> dict:
+    """The PyRoki + jaxls row of a B = 1 cell (``bench/pyroki_baseline.py``), gated against ``native``
+    (its ``TrajectoryResult``): the final trajectory's cost under the native solver's ``compute_costs``
+    and the linear-solve gate of jaxls' step at the final iterate. ``cg_default`` is reported ungated."""
+    import pyroki_baseline as pb
+    import warp as wp
+
+    from newton_branch.apps import trajectories
+
+    try:
+        res = pb.solve(prep, linear, timed=trajectories.TIMED)
+    except MemoryError as exc:
+        return {"status": "out_of_memory", "reason": str(exc)}
+    q = wp.array(res.joint_q, dtype=wp.float32, device=native.solver.device)
+    costs = native.solver.compute_costs(q).numpy().copy()
+    row = {"status": "ok", "ms": res.timing.median_ms, "times_ms": list(res.timing.ms),
+           "timing": f"{res.timing.mode}, median of {len(res.timing.ms)} after {res.timing.warm} warm", "jit_seconds": res.jit_seconds, "iterations": res.iterations, "costs": costs.tolist(),
+           "jaxls_final_cost": res.cost_history[min(res.iterations, len(res.cost_history) - 1)],
+           "linear_gate": res.linear_gate, "linear_solver": linear}
+    verdict = trajectories.gate_verdict(costs, native.costs, linear=res.linear_gate)
+    row["gate" if linear != "cg_default" else "gate_ungated"] = verdict
+    return row
+
+
+def pyroki_info() -> dict:
+    import jax
+    import pyroki_baseline as pb
+
+    return {"pyroki_commit": pb.PYROKI_COMMIT, "jaxls_commit": pb.JAXLS_COMMIT, "jax": jax.__version__,
+            "jax_devices": [str(d) for d in jax.devices()], "timing": "host clock around block_until_ready, 3 warm, 10 timed"}
 
 
 def winners(rows) -> dict:
@@ -131,11 +206,18 @@ def winners(rows) -> dict:
     for key in sorted({(r["robot"], r["B"], r["T"]) for r in rows}):
         cell = [r for r in rows if (r["robot"], r["B"], r["T"]) == key]
         native = next((r for r in cell if r["config"] == "native" and r["status"] == "ok"), None)
-        passing = [r for r in cell if r["config"] != "native" and r["status"] == "ok" and r.get("gate", {}).get("passed")]
+        passing = [r for r in cell if r["config"] != "native" and not r["config"].startswith("pyroki/") and r["status"] == "ok"
+                   and r.get("gate", {}).get("passed")]
         best = min(passing, key=lambda r: r["ms"]) if passing else None
-        out["/".join(map(str, key))] = {"config": best["config"] if best else None, "branch_ms": best["ms"] if best else None,
-                                        "native_ms": native["ms"] if native else None,
-                                        "native_over_branch": native["ms"] / best["ms"] if best and native else None}
+        entry = {"config": best["config"] if best else None, "branch_ms": best["ms"] if best else None,
+                 "native_ms": native["ms"] if native else None,
+                 "native_over_branch": native["ms"] / best["ms"] if best and native else None}
+        pyroki = [r for r in cell if r["config"].startswith("pyroki/") and r["status"] == "ok" and r.get("gate", {}).get("passed")]
+        if pyroki:
+            fastest = min(pyroki, key=lambda r: r["ms"])
+            entry.update({"pyroki_config": fastest["config"], "pyroki_ms": fastest["ms"],
+                          "pyroki_over_branch": fastest["ms"] / best["ms"] if best else None})
+        out["/".join(map(str, key))] = entry
     return out
 
 
@@ -150,10 +232,17 @@ def plot(result: dict, path: Path) -> None:
     fig, axes = plt.subplots(1, len(robots), figsize=(4 * len(robots), 3.5), squeeze=False)
     for ax, robot in zip(axes[0], robots):
         rows = [r for r in result["rows"] if r["robot"] == robot and r["B"] == B and r["status"] == "ok"]
-        for config in ["native", *result["configs"]]:
+        extra = sorted({r["config"] for r in rows if r["config"].startswith("pyroki/")})
+        for config in ["native", *result["configs"], *extra]:
             pts = sorted((r["T"], r["ms"]) for r in rows if r["config"] == config)
             if pts:
-                ax.plot(*zip(*pts), marker="o", lw=2.0 if config == "native" else 1.0, label=config)
+                style = {"lw": 2.0, "color": "black"} if config == "native" else (
+                    {"lw": 2.0, "ls": "--"} if config.startswith("pyroki/") else {"lw": 0.8, "alpha": 0.6})
+                ax.plot(*zip(*pts), marker="o", ms=3, label=config, **style)
+        best = sorted((int(k.split("/")[-1]), w["branch_ms"]) for k, w in result["winners"].items()
+                      if k.startswith(f"{robot}/{B}/") and w["branch_ms"])
+        if best:
+            ax.plot(*zip(*best), marker="s", lw=2.5, color="tab:red", label="branch, best per T")
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
         ax.set_title(f"{robot}, B = {B}")
@@ -176,18 +265,71 @@ def card_folder(gpu: str | None) -> str:
     return gpu.lower().replace(" ", "-")
 
 
+def merge(paths, out: Path | None) -> int:
+    """``--merge``: one result of the rows of several runs on one machine (the sweep is split into calls of
+    a few minutes); a cell measured twice keeps the later file's rows."""
+    parts = [json.loads(Path(f).read_text()) for f in paths]
+    gpus = {(d["machine"].get("gpu"), d["machine"].get("driver")) for d in parts}
+    if len(gpus) > 1:
+        raise SystemExit(f"--merge: the files come from different machines {sorted(map(str, gpus))}; merge one machine's runs")
+    rows = {}
+    for d in parts:
+        for r in d["rows"]:
+            rows[(r["robot"], r["B"], r["T"], r["config"])] = r
+    rows = list(rows.values())
+    first = next((d for d in parts if "protocol" in d), parts[0])
+    result = {**first, "machine": parts[-1]["machine"], "rows": rows, "winners": winners(rows), "merged_from": [str(f) for f in paths],
+              "robots": list(dict.fromkeys(r["robot"] for r in rows)), "problems": sorted({r["B"] for r in rows}),
+              "frames": sorted({r["T"] for r in rows}),
+              "configs": [c for c in CONFIGS if any(r["config"] == c for r in rows)],
+              "stopped": [d.get("stopped") for d in parts if d.get("stopped")] or None}
+    for d in parts:
+        result.setdefault("pyroki", d.get("pyroki"))
+    out = out or Path(paths[0]).parent
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "trajectory.json").write_text(json.dumps(result, indent=1) + "\n")
+    plot(result, out / "trajectory.png")
+    log(f"{len(rows)} rows from {len(paths)} files -> {out / 'trajectory.json'}")
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--robots", nargs="+", default=list(ROBOTS))
     p.add_argument("--problems", nargs="+", type=int, default=list(PROBLEMS))
     p.add_argument("--frames", nargs="+", type=int, default=list(FRAMES))
-    p.add_argument("--configs", nargs="+", default=list(CONFIGS))
+    p.add_argument("--configs", nargs="*", default=list(CONFIGS), help="branch configurations (none: native and PyRoki rows only)")
+    p.add_argument("--pyroki", nargs="*", default=None, metavar="LINEAR",
+                   help="add PyRoki + jaxls rows at B = 1 with these linear solvers (cg, cg_default, dense; none given: cg)")
     p.add_argument("--iterations", type=int, default=32)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default=None)
     p.add_argument("--time-limit", type=float, default=None, metavar="S", help="start no new cell after S seconds (recorded)")
     p.add_argument("--out", default=None, metavar="DIR")
+    p.add_argument("--merge", nargs="+", default=None, metavar="JSON",
+                   help="instead of running: join the rows of these trajectory.json / trajectory.partial.json files (one machine) "
+                        "into DIR/trajectory.json and its plot")
     args = p.parse_args(argv)
+    if args.merge:
+        return merge(args.merge, Path(args.out) if args.out else None)
+    for spec in args.robots:
+        try:
+            robot_spec(spec)
+        except ValueError as exc:
+            p.error(str(exc))
+    if args.pyroki is not None:
+        import os
+
+        os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")  # Warp and jax share the GPU
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        import pyroki_baseline as pb
+
+        args.pyroki = args.pyroki or ["cg"]
+        bad = [s for s in args.pyroki if s not in pb.LINEAR_SOLVERS]
+        if bad:
+            p.error(f"--pyroki {bad}: linear solvers are {', '.join(pb.LINEAR_SOLVERS)}")
+        if pb.missing():
+            p.error(f"--pyroki: {pb.missing()}")
     import warp as wp
 
     wp.config.log_level = wp.LOG_WARNING

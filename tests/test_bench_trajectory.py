@@ -38,3 +38,45 @@ def test_bad_config_names_the_form():
         bench.parse_config("cyclic")
     with pytest.raises(ValueError, match="time one of chrono, cyclic"):
         bench.parse_config("sideways/fused@64")
+
+
+def test_robot_specs_weld_the_root_on_request():
+    bench = load_script("bench/trajectory.py")
+    assert bench.robot_spec("g1") == ("g1", None) and bench.robot_spec("g1:fixed") == ("g1", False)
+    with pytest.raises(ValueError, match="only suffix is ':fixed'"):
+        bench.robot_spec("g1:floating")
+    assert bench.task_of("g1:fixed", 8, 1).floating is False
+
+
+def test_winners_rank_branch_rows_and_report_pyroki_apart():
+    bench = load_script("bench/trajectory.py")
+    ok = {"status": "ok", "gate": {"passed": True}}
+    cell = {"robot": "ur10", "B": 1, "T": 8}
+    rows = [{**cell, "config": "native", "status": "ok", "ms": 4.0},
+            {**cell, "config": "cyclic/fused@64", **ok, "ms": 2.0},
+            {**cell, "config": "chrono/fused@64", "status": "ok", "gate": {"passed": False}, "ms": 1.0},  # fails its gate
+            {**cell, "config": "pyroki/cg", **ok, "ms": 0.5},  # faster, yet never branch's winner
+            {**cell, "config": "pyroki/cg_default", "status": "ok", "gate_ungated": {"passed": False}, "ms": 0.1}]
+    w = bench.winners(rows)["ur10/1/8"]
+    assert w["config"] == "cyclic/fused@64" and w["native_over_branch"] == 2.0
+    assert w["pyroki_config"] == "pyroki/cg" and w["pyroki_over_branch"] == 0.25
+
+
+def test_pyroki_rows_match_native_costs(tmp_path):
+    """Where jax and the PyRoki sources are importable (bench/pyroki_kit.sh): the PyRoki row solves the
+    same residuals (cost within the gate of native's) and passes its linear-solve gate."""
+    import sys
+
+    sys.path.insert(0, str(load_script("bench/trajectory.py").ROOT / "bench"))
+    import pyroki_baseline as pb
+
+    if pb.missing():
+        pytest.skip(pb.missing())
+    bench = load_script("bench/trajectory.py")
+    out = tmp_path / "trajectory"
+    argv = ["--device", "cpu", "--robots", "ur10", "--problems", "1", "--frames", "6", "--configs", "cyclic/fused@64",
+            "--pyroki", "cg", "--iterations", "8", "--out", str(out)]
+    assert bench.main(argv) == 0
+    rows = {r["config"]: r for r in json.loads((out / "trajectory.json").read_text())["rows"]}
+    row = rows["pyroki/cg"]
+    assert row["iterations"] == 8 and row["gate"]["passed"] and row["linear_gate"]["passed"], row

@@ -400,3 +400,9 @@ def test_a_whole_solve_captures_and_replays(kind, rng):
     opt.reset()
     opt.step(q0, eager, iterations=32)
     np.testing.assert_array_equal(replayed.numpy(), eager.numpy())
+
+
+def test_gated_problems_cover_small_batches_and_sample_large_ones():
+    assert tj.gate.gated_problems(5).tolist() == [0, 1, 2, 3, 4]
+    big = tj.gate.gated_problems(256)
+    assert len(big) == tj.gate.GATED_PROBLEMS and big[0] == 0 and big[-1] == 255 and np.all(np.diff(big) > 0)

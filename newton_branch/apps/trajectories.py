@@ -388,13 +388,14 @@ def regress_row(result: TrajectoryResult) -> dict:
             "cost_total": float(np.sum(result.costs)), "summary": summary(result)}
 
 
-def gate_verdict(costs: np.ndarray, native_costs: np.ndarray, solver) -> dict:
+def gate_verdict(costs: np.ndarray, native_costs: np.ndarray, solver=None, linear: dict | None = None) -> dict:
     """The trajectory rows' gate: every trajectory's final cost within ``COST_GATE`` of native's, and the
-    linear-solve gate of ``solver``'s last iteration (``adapters.trajectory.gate``); with the numbers."""
-    from newton_branch.adapters.trajectory import gate as linear
+    linear-solve gate of ``solver``'s last iteration (``adapters.trajectory.gate``), or ``linear``, a
+    verdict of that form computed elsewhere (an external baseline's); with the numbers."""
+    from newton_branch.adapters.trajectory import gate as linear_gate
 
     rel = np.abs(np.asarray(costs) - native_costs) / np.maximum(np.abs(native_costs), 1e-12)
-    lin = linear.of_solver(solver)
+    lin = linear if linear is not None else linear_gate.of_solver(solver)
     cost_ok = bool(np.all(rel <= COST_GATE))
     return {"cost_rel_max": float(rel.max()), "cost_passed": cost_ok, "linear": lin, "linear_passed": lin["passed"],
             "passed": cost_ok and lin["passed"]}
