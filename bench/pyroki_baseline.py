@@ -85,8 +85,12 @@ def load(prep) -> Kinematics:
 
     import pyroki as pk
     import yourdfpy
+    from loguru import logger
 
     from newton_branch.adapters.trajectory import scalar_dof_coordinates
+
+    logger.disable("jaxls")  # INFO lines per cost group and on reading the URDF
+    logger.disable("pyroki")
 
     model, path, name = prep.loaded.model, prep.loaded.path, prep.task.robot.name
     if not str(path).endswith(".urdf"):
@@ -149,7 +153,6 @@ def build_problem(kin: Kinematics, prep):
     import jax.numpy as jnp
     import jaxlie
     import jaxls
-
     task = prep.task
     if task.problems != 1:
         raise ValueError(f"PyRoki rows: one trajectory per solve (B = 1), got {task.problems}")

@@ -2,6 +2,7 @@
 # bench/ik.py on the GPU machine, after the kit's install-on-device.sh (see bench/README.md, "prebuild.py").
 #   bash bench/run_on_device.sh OUTNAME TIME_LIMIT_S [bench/ik.py args ...]
 #   BENCH_SCRIPT=solve_map.py bash bench/run_on_device.sh OUTNAME TIME_LIMIT_S [bench/solve_map.py args ...]
+#   BENCH_SCRIPT=trajectory.py bash bench/run_on_device.sh OUTNAME TIME_LIMIT_S [bench/trajectory.py args ...]
 # Carries: the package as the wheel .gpu/newton_branch-*.whl (built from HEAD here, so edits in the working
 # tree during the call do not travel into the library) and every .gpu/kc-*.tgz (kernel caches from
 # bench/prebuild.py), unpacked for WARP_CACHE_PATH (bench/device_layout.sh).
