@@ -80,3 +80,24 @@ def test_pyroki_rows_match_native_costs(tmp_path):
     rows = {r["config"]: r for r in json.loads((out / "trajectory.json").read_text())["rows"]}
     row = rows["pyroki/cg"]
     assert row["iterations"] == 8 and row["gate"]["passed"] and row["linear_gate"]["passed"], row
+
+
+def test_merge_joins_split_runs_of_one_machine(tmp_path):
+    bench = load_script("bench/trajectory.py")
+    machine = {"gpu": "NVIDIA H100 80GB HBM3", "driver": "580", "date": "2026-12-18"}
+    cell = {"robot": "ur10", "B": 1, "status": "ok", "gate": {"passed": True}}
+    a = {"machine": machine, "rows": [{**cell, "T": 8, "config": "native", "ms": 2.0}, {**cell, "T": 8, "config": "cyclic/fused@64", "ms": 1.0}]}
+    b = {"machine": machine, "rows": [{**cell, "T": 8, "config": "cyclic/fused@64", "ms": 0.5},  # measured again: the later file wins
+                                      {**cell, "T": 32, "config": "native", "ms": 3.0}]}
+    paths = []
+    for name, d in (("a", a), ("b", b)):
+        paths.append(tmp_path / f"{name}.json")
+        paths[-1].write_text(json.dumps(d))
+    assert bench.main(["--merge", *map(str, paths), "--out", str(tmp_path / "m")]) == 0
+    merged = json.loads((tmp_path / "m" / "trajectory.json").read_text())
+    assert len(merged["rows"]) == 3 and merged["winners"]["ur10/1/8"]["branch_ms"] == 0.5 and merged["frames"] == [8, 32]
+    assert (tmp_path / "m" / "trajectory.png").stat().st_size > 0
+    b["machine"] = {**machine, "gpu": "NVIDIA H200"}
+    paths[1].write_text(json.dumps(b))
+    with pytest.raises(SystemExit, match="different machines"):
+        bench.main(["--merge", *map(str, paths), "--out", str(tmp_path / "m2")])
