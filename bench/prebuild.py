@@ -273,8 +273,14 @@ def main(argv=None) -> int:
                              "(use a fresh --build-dir: a module found there counts its load, not its compile)")
     args = parser.parse_args(argv)
     for name in args.robots:
-        base, _, suffix = name.partition(":")
-        if base not in bench_ik.ROBOTS or (suffix and (suffix != "fixed" or args.trajectory is None)):
+        if args.trajectory is not None:
+            import trajectory as bench_traj
+
+            try:
+                name = bench_traj.robot_spec(name)[0]
+            except ValueError as exc:
+                parser.error(str(exc))
+        if name not in bench_ik.ROBOTS:
             parser.error(f"--robots {name!r}: choose from {', '.join(bench_ik.ROBOTS)} (NAME:fixed with --trajectory only)")
 
     import warp as wp

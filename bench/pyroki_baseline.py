@@ -159,8 +159,8 @@ def build_problem(kin: Kinematics, prep):
     T, dt = task.frames, task.dt
     robot = kin.robot
     Var = robot.joint_var_cls
-    q0 = jnp.asarray(to_pyroki(kin, prep.start[0]), jnp.float32)
-    ref = jnp.asarray(to_pyroki(kin, prep.start[0]), jnp.float32)  # the nominal pose (clipped), as IKObjectiveJointReference's
+    q0 = jnp.asarray(to_pyroki(kin, prep.start[0]), jnp.float32)  # frame 0, the nominal pose (clipped)
+    ref = q0  # IKObjectiveJointReference's reference: that same nominal pose
     lo, hi, limited = (jnp.asarray(a) for a in (kin.lower, kin.upper, kin.limited))
     E = len(kin.links)
     frames = np.repeat(np.arange(1, T), E)  # cost index -> frame
@@ -242,7 +242,7 @@ def linear_gate(problem, vals, lambd: float, options: dict) -> dict:
 
     solvers = importlib.import_module(jaxls.ConjugateGradientConfig.__module__)  # jaxls._solvers, or its _py310 copy
 
-    from newton_branch.adapters.trajectory.gate import RESIDUAL_TOL, STEP_TOL
+    from newton_branch.adapters.trajectory import gate
 
     r, jac_cache = problem.compute_residual_vector(vals, include_jac_cache=True)
     A = problem._compute_jac_values(vals, jac_cache)
@@ -264,9 +264,9 @@ def linear_gate(problem, vals, lambd: float, options: dict) -> dict:
     b = -np.asarray(ATb, np.float64)  # the right-hand side jaxls formed (float32): at convergence J^T r cancels to rounding
     x = np.asarray(x, np.float64)
     want = spla.spsolve(H, -b)
-    res = float(np.linalg.norm(H @ x + b) / max(np.linalg.norm(b), 1e-300))
-    err = float(np.abs(x - want).max() / max(np.abs(want).max(), 1e-300))
-    return {"relative_residual": res, "step_error": err, "lambda": float(lambd), "passed": bool(res < RESIDUAL_TOL and err < STEP_TOL)}
+    out = gate.verdict((H @ x + b)[None], b[None], x[None], want[None])
+    del out["worst_problem"]  # one system
+    return {**out, "lambda": float(lambd)}
 
 
 @dataclass
@@ -282,17 +282,21 @@ class PyRokiResult:
     linear_solver: str
 
 
-def solve(prep, linear_solver: str = "cg", warm: int = 3, timed: int = 10, kin: Kinematics | None = None) -> PyRokiResult:
+def solve(prep, linear_solver: str = "cg", warm: int | None = None, timed: int | None = None,
+          kin: Kinematics | None = None) -> PyRokiResult:
     """Solve the task's trajectory with PyRoki + jaxls: one first call (JIT), then ``warm`` and ``timed``
-    calls on a host clock around ``block_until_ready`` (``apps.timing.Timing``).
+    calls (default: the trajectory protocol's, ``timing.WARM`` and ``trajectories.TIMED``) on a host
+    clock around ``block_until_ready`` (``apps.timing.Timing``).
 
     Raises:
         MemoryError: For ``"dense"`` when the dense Jacobian exceeds ``DENSE_LIMIT_BYTES``.
     """
     import jax
 
-    from newton_branch.apps import timing
+    from newton_branch.apps import timing, trajectories
 
+    warm = timing.WARM if warm is None else warm
+    timed = trajectories.TIMED if timed is None else timed
     kin = kin or load(prep)
     problem, var, start = build_problem(kin, prep)
     options = solver_options(linear_solver, prep.task.iterations)

@@ -178,7 +178,7 @@ def pyroki_row(prep, linear: str, native) -> dict:
     from newton_branch.apps import trajectories
 
     try:
-        res = pb.solve(prep, linear, timed=trajectories.TIMED)
+        res = pb.solve(prep, linear)
     except MemoryError as exc:
         return {"status": "out_of_memory", "reason": str(exc)}
     q = wp.array(res.joint_q, dtype=wp.float32, device=native.solver.device)
@@ -196,8 +196,11 @@ def pyroki_info() -> dict:
     import jax
     import pyroki_baseline as pb
 
+    from newton_branch.apps import timing, trajectories
+
     return {"pyroki_commit": pb.PYROKI_COMMIT, "jaxls_commit": pb.JAXLS_COMMIT, "jax": jax.__version__,
-            "jax_devices": [str(d) for d in jax.devices()], "timing": "host clock around block_until_ready, 3 warm, 10 timed"}
+            "jax_devices": [str(d) for d in jax.devices()],
+            "timing": f"host clock around block_until_ready, {timing.WARM} warm, {trajectories.TIMED} timed"}
 
 
 def winners(rows) -> dict:
@@ -283,8 +286,9 @@ def merge(paths, out: Path | None) -> int:
               "frames": sorted({r["T"] for r in rows}),
               "configs": [c for c in CONFIGS if any(r["config"] == c for r in rows)],
               "stopped": [d.get("stopped") for d in parts if d.get("stopped")] or None}
-    for d in parts:
-        result.setdefault("pyroki", d.get("pyroki"))
+    pyroki = next((d["pyroki"] for d in reversed(parts) if d.get("pyroki")), None)
+    if pyroki:
+        result["pyroki"] = pyroki
     out = out or Path(paths[0]).parent
     out.mkdir(parents=True, exist_ok=True)
     (out / "trajectory.json").write_text(json.dumps(result, indent=1) + "\n")

@@ -52,21 +52,28 @@ def band_solve(d_bar: np.ndarray, l_bar: np.ndarray, b_bar: np.ndarray) -> np.nd
     return x.reshape(*lead, S, m)
 
 
+def verdict(hx_plus_b: np.ndarray, b: np.ndarray, x: np.ndarray, want: np.ndarray) -> dict:
+    """The gate's measures over systems, one per row of ``(P, n)`` arrays (``H x + b``, ``b``, the step
+    ``x`` and the float64 reference ``want = -H^-1 b``): ``relative_residual`` and ``step_error`` of the
+    worst, ``worst_problem`` (its row) and ``passed``. Every caller (the band gate, external baselines)
+    measures through it."""
+    nb = np.linalg.norm(b, axis=1)
+    res = np.where(nb > 0, np.linalg.norm(hx_plus_b, axis=1) / np.where(nb > 0, nb, 1.0), 0.0)
+    scale = np.abs(want).max(axis=1)
+    dx = np.abs(x - want).max(axis=1)
+    err = np.where(scale > 0, dx / np.where(scale > 0, scale, 1.0), np.abs(x).max(axis=1))
+    worst = int(np.argmax(np.maximum(res / RESIDUAL_TOL, err / STEP_TOL)))
+    return {"relative_residual": float(res.max()), "step_error": float(err.max()), "worst_problem": worst,
+            "passed": bool(res.max() < RESIDUAL_TOL and err.max() < STEP_TOL)}
+
+
 def linear_solve_gate(d_bar, l_bar, b_bar, x_bar) -> dict:
     """The gate over every trajectory: ``relative_residual`` and ``step_error`` (the worst trajectory's),
     ``passed``, and ``worst_problem``."""
     d, e, b, x = (np.asarray(a, np.float64) for a in (d_bar, l_bar, b_bar, x_bar))
-    want = band_solve(d, e, b)
     P = d.shape[0]
-    nb = np.linalg.norm(b.reshape(P, -1), axis=1)
-    rn = np.linalg.norm((band_matvec(d, e, x) + b).reshape(P, -1), axis=1)
-    res = np.where(nb > 0, rn / np.where(nb > 0, nb, 1.0), 0.0)
-    scale = np.abs(want).reshape(P, -1).max(axis=1)
-    dx = np.abs(x - want).reshape(P, -1).max(axis=1)
-    err = np.where(scale > 0, dx / np.where(scale > 0, scale, 1.0), np.abs(x).reshape(P, -1).max(axis=1))
-    worst = int(np.argmax(np.maximum(res / RESIDUAL_TOL, err / STEP_TOL)))
-    return {"relative_residual": float(res.max()), "step_error": float(err.max()), "worst_problem": worst,
-            "passed": bool(res.max() < RESIDUAL_TOL and err.max() < STEP_TOL)}
+    rows = lambda a: a.reshape(P, -1)  # noqa: E731
+    return verdict(rows(band_matvec(d, e, x) + b), rows(b), rows(x), rows(band_solve(d, e, b)))
 
 
 GATED_PROBLEMS = 32  # at most this many trajectories per row: evenly spaced, the first and last included
