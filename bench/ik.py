@@ -618,10 +618,18 @@ def summarize(result: dict) -> dict:
                  "pk_gate": pk["gate"]["passed"] if pk else None, "branch_best_ms": winners[key]["ms"] if branch else None}
         ratio["branch_best_over_native"] = ratio["branch_best_ms"] / native["ms"] if branch and native else None
         ratio["branch_best_over_pk"] = ratio["branch_best_ms"] / pk["ms"] if branch and pk else None
+        auto = next((r for r in here if r["config"] == AUTO), None)
+        if auto is not None:  # what order/schedule "auto" ran, against every other gate-passing row of the cell
+            others = [r for r in branch if r is not auto]
+            fastest = min(others, key=lambda r: r["ms"]) if others else None
+            ratio.update(auto_config=auto.get("configuration", {}).get("configuration"), auto_source=auto.get("configuration", {}).get("source"),
+                         auto_ms=auto["ms"], auto_gate=auto["gate"]["passed"], auto_over_native=auto["ms"] / native["ms"] if native else None,
+                         fastest_candidate=fastest["config"] if fastest else None, fastest_candidate_ms=fastest["ms"] if fastest else None,
+                         auto_over_fastest_candidate=auto["ms"] / fastest["ms"] if fastest else None)
         ratios[key] = ratio
     compile_ = {}
     for r in rows:
-        if r.get("error") or "compile_s" not in r or r["solver"] == "pk":
+        if r.get("error") or "compile_s" not in r or r["solver"] == "pk" or r.get("source") == "tuner":  # the tuner's: construction only
             continue
         c = compile_.setdefault(f"{r['robot']}/{r['config']}", {"cold_s": [], "warm_s": [], "cold_B": [], "warm_B": []})
         state = "cold" if r.get("compile_state") == "cold" else "warm"
@@ -646,6 +654,9 @@ def write(result: dict, out: Path):
         w = result["winners"].get(key, {})
         log(f"{key:16s} branch best {w.get('config', '-'):24s} {_num(r['branch_best_ms'])} ms  native {_num(r['native_ms'])} ms  "
             f"pk {_num(r['pk_ms'])} ms  best/native {_num(r['branch_best_over_native'])}  best/pk {_num(r['branch_best_over_pk'])}")
+        if r.get("auto_ms") is not None:
+            log(f"{key:16s} auto -> {r['auto_config']} ({r['auto_source']}) {_num(r['auto_ms'])} ms: {_num(r['auto_over_native'])} x native, "
+                f"{_num(r['auto_over_fastest_candidate'])} x the fastest other gate-passing row ({r['fastest_candidate']})")
     log(f"{len(result['gate_failures'])} gate failures; wrote {out / 'ik.json'} and {out / 'ik.png'}")
 
 
@@ -653,19 +664,58 @@ def _num(x) -> str:
     return "-" if x is None else f"{x:.4g}"
 
 
-def merge(paths, out: Path):
-    """Join the JSON of several runs on one machine (robots or batches split over calls). A later
-    part's row replaces an earlier one of the same (robot, B, config)."""
+def tuner_rows(record: dict) -> list[dict]:
+    """The candidates one ``newton-branch tune ROBOT --json`` record timed, as rows of this benchmark
+    (``source: "tuner"``): each configuration's ms under the same protocol, its compile seconds and the
+    tuner's gate against the tuner's own native reference (same structure, its scene's targets)."""
+    rows = []
+    for cell in record["cells"]:
+        for c in cell["candidates"]:
+            row = {"robot": record["robot"], "solver": "branch", "config": c["configuration"], "B": cell["batch"], "source": "tuner",
+                   "tuner_native_ms": cell["native_ms"]}
+            if "error" in c:
+                row.update(error=c["error"], gate={"passed": False, "reason": "error"})
+            else:
+                row.update(ms=c["ms"], compile_s=c["compile_s"], gate={"passed": bool(c["gate_passed"]), "reason": c["gate"] or "passed"})
+            rows.append(row)
+    return rows
+
+
+def tuning_summary(record: dict) -> dict:
+    """Per robot: the tuner's wall time and, per batch, its winner and what it pruned or skipped."""
+    return {"elapsed_s": record["elapsed_s"], "device_name": record.get("device_name"), "stopped": record.get("stopped"),
+            "cells": {str(c["batch"]): {"winner": c["winner"], "winner_ms": c["winner_ms"], "native_ms": c["native_ms"],
+                                        "seconds": c["seconds"], "timed": len(c["candidates"]),
+                                        "pruned": [p["configuration"] for p in c["pruned"]], "skipped": c["skipped"]}
+                      for c in record["cells"]}}
+
+
+def _row_key(r: dict) -> tuple:
+    return (r["robot"], r["B"], r["config"], r.get("source", "bench"))
+
+
+def merge(paths, out: Path, tuner_records=()):
+    """Join the JSON of several runs on one machine (robots or batches split over calls), and the
+    candidate rows of ``newton-branch tune --json`` records (``tuner_rows``). A later part's row
+    replaces an earlier one of the same (robot, B, config, source)."""
     parts = [json.loads(Path(p).read_text()) for p in paths]
     result = dict(parts[0])
     rows = {}
     for part in parts:
         for r in part["rows"]:
-            rows[(r["robot"], r["B"], r["config"])] = r
+            rows[_row_key(r)] = r
+    tuning = dict(result.get("tuning") or {})
+    for path in tuner_records:
+        record = json.loads(Path(path).read_text())
+        for r in tuner_rows(record):
+            rows[_row_key(r)] = r
+        tuning[record["robot"]] = tuning_summary(record)
+    if tuning:
+        result["tuning"] = tuning
     result["rows"] = list(rows.values())
     result["robots"] = list(dict.fromkeys(n for part in parts for n in part["robots"]))
     result["batches"] = sorted({b for part in parts for b in part["batches"]})
-    result["configs"] = list(dict.fromkeys(c for part in parts for c in part["configs"]))
+    result["configs"] = list(dict.fromkeys([c for part in parts for c in part["configs"]] + [r["config"] for r in result["rows"] if r["solver"] == "branch"]))
     result["robot_info"] = {k: v for part in parts for k, v in part["robot_info"].items()}
     result["notes"] = list(dict.fromkeys(n for part in parts for n in part["notes"]))
     result["runs"] = [{"machine": part["machine"], "robots": part["robots"], "batches": part["batches"], "stopped": part.get("stopped")}
@@ -699,6 +749,9 @@ def plot(result: dict, path: Path):
         best = sorted((int(key.split("/")[1]), w["ms"]) for key, w in result["winners"].items() if key.split("/")[0] == robot)
         if best:
             ax.plot(*zip(*best), color="tab:red", lw=2, marker="o", ms=4, label="branch (best)")
+        auto = sorted((r["B"], r["ms"]) for r in rows if r["config"] == AUTO)
+        if auto:
+            ax.plot(*zip(*auto), color="tab:green", lw=1.5, ls="--", marker="^", ms=4, label="branch auto (tuned)")
         for solver, color, label in (("native", "black", "native (Newton LM)"), ("pk", "tab:blue", "pytorch_kinematics")):
             pts = sorted((r["B"], r["ms"], r["gate"]["passed"]) for r in rows if r["solver"] == solver)
             if pts:
@@ -761,9 +814,13 @@ def main(argv=None) -> int:
     parser.add_argument("--keep-loaded", action="store_true", help="do not unload Warp modules between rows")
     parser.add_argument("--out", default=str(ROOT / "bench" / "results" / "ik"))
     parser.add_argument("--merge", nargs="+", default=None, metavar="JSON", help="join earlier runs' JSON into --out and plot")
+    parser.add_argument("--tuner-records", nargs="+", default=(), metavar="JSON",
+                        help="with --merge: add the candidates each 'newton-branch tune ROBOT --json' record timed as rows (source 'tuner')")
     args = parser.parse_args(argv)
+    if args.tuner_records and not args.merge:
+        parser.error("--tuner-records goes with --merge (the benchmark run(s) whose auto rows the tuner's candidates are compared with)")
     if args.merge:
-        merge(args.merge, Path(args.out))
+        merge(args.merge, Path(args.out), args.tuner_records)
         return 0
     result = run(args)
     write(result, Path(args.out))

@@ -56,3 +56,29 @@ def test_smoke_run_writes_json_and_png(tmp_path):
     assert bench.main(["--merge", str(out / "ik.json"), str(out / "ik.json"), "--out", str(merged)]) == 0
     again = json.loads((merged / "ik.json").read_text())
     assert len(again["rows"]) == len(rows) and (merged / "ik.png").is_file()
+
+    # the tuner's candidates join as rows (source "tuner"); an auto row is compared with the fastest other row
+    base = json.loads((out / "ik.json").read_text())
+    serial = next(r for r in base["rows"] if r["B"] == 1 and r["config"] == "tree/serial")
+    base["rows"].append({**serial, "config": "auto", "ms": 2.0, "configuration": {"configuration": "tree/levels", "source": "tuned"}})
+    (tmp_path / "with_auto.json").write_text(json.dumps(base))
+    record = {"robot": "ur10", "device_name": "cpu", "elapsed_s": 12.5, "stopped": False, "cells": [
+        {"batch": 1, "rows": 17, "native_ms": 9.0, "winner": "tree/levels", "winner_ms": 1.6, "seconds": 6.0, "pruned": [], "skipped": ["tree/paths"],
+         "candidates": [{"configuration": "tree/levels", "ms": 1.6, "compile_s": 1.0, "gate_passed": True, "gate": ""},
+                        {"configuration": "dense/levels", "ms": 1.0, "compile_s": 1.0, "gate_passed": False, "gate": "cost 1% above native"},
+                        {"configuration": "dense/paths", "error": "ValueError: no"}]}]}
+    (tmp_path / "tune-ur10.json").write_text(json.dumps(record))
+    tuned = tmp_path / "tuned"
+    assert bench.main(["--merge", str(tmp_path / "with_auto.json"), "--tuner-records", str(tmp_path / "tune-ur10.json"), "--out", str(tuned)]) == 0
+    res = json.loads((tuned / "ik.json").read_text())
+    from_tuner = [r for r in res["rows"] if r.get("source") == "tuner"]
+    assert {r["config"] for r in from_tuner} == {"tree/levels", "dense/levels", "dense/paths"}
+    assert next(r for r in from_tuner if r["config"] == "dense/paths")["gate"]["passed"] is False
+    assert {"tree/levels", "dense/levels", "auto"} <= set(res["configs"])
+    assert res["tuning"]["ur10"]["elapsed_s"] == 12.5 and res["tuning"]["ur10"]["cells"]["1"]["skipped"] == ["tree/paths"]
+    ratio = res["ratios"]["ur10/1"]
+    fastest = min([1.6, serial["ms"]])  # dense/levels failed its gate, dense/paths errored: not candidates
+    assert ratio["auto_config"] == "tree/levels" and ratio["fastest_candidate_ms"] == pytest.approx(fastest)
+    assert ratio["auto_over_fastest_candidate"] == pytest.approx(2.0 / fastest)
+    assert ratio["auto_over_native"] == pytest.approx(2.0 / ratio["native_ms"])
+    assert "auto_ms" not in res["ratios"]["ur10/2"]
