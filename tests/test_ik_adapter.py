@@ -185,6 +185,56 @@ def test_lm_iterations_equal_native(finish, monkeypatch, rng):
     assert compared >= 1
 
 
+@pytest.mark.parametrize("name,links", [("ur10", UR10_LINKS), ("g1", G1_LINKS)])
+def test_fewer_launch_iteration_equals_newtons_sequence_bitwise(name, links, monkeypatch, rng):
+    """``IKOptimizerBranch._step`` (the current cost only at iteration 0, no residual copy or step zeroing,
+    cost + ratio test + update in one launch) gives the same coordinates, costs, residuals, damping and
+    decisions, bit for bit, as Newton's own ``IKOptimizerLM._step`` sequence run on the same optimizer
+    (its overridden residuals, Jacobian step and solve), over 12 iterations, in fewer launches; costs,
+    steps and proposals poisoned with NaN first. Two ratio thresholds (0.8, and 3.0, which rejects most
+    steps: Newton's ratio is about 2 for an exact quadratic model, its cost being |r|^2) so that accepted
+    and rejected steps both occur."""
+    model = _robot(name).model
+    n = 6
+    pos, rot = _targets(model, links, _random_pose(model, rng, n))
+    q0 = _random_pose(model, rng, n)
+    decisions = []
+    for rho_min in (0.8, 3.0):
+        runs, launches = [], []
+        for step in ("ours", "newton"):
+            opt = ik.IKOptimizerBranch(model, n, ik.make_objectives(model, links, pos, rot), rho_min=rho_min, order="tree", schedule="serial")
+            # (not the residual buffers: rows of unlimited, unweighted dofs are never written, by design zero)
+            for a in (opt.costs, opt.costs_proposed, opt.dq_dof, opt.pred_reduction, opt.joint_q_proposed):
+                a.fill_(float("nan"))
+            q = wp.array(q0, dtype=wp.float32, device=model.device)
+            opt.lambda_values.fill_(opt.lambda_initial)
+            run = newton.ik.IKOptimizerLM._step if step == "newton" else ik.IKOptimizerBranch._step
+            count = [0]
+            real = wp.launch
+
+            def counting(*args, real=real, count=count, **kwargs):
+                count[0] += 1
+                return real(*args, **kwargs)
+
+            trace = []
+            for it in range(12):
+                opt._iteration = it  # what our _step records for the kinematics refresh; Newton's does not
+                monkeypatch.setattr(wp, "launch", counting)
+                run(opt, q, iteration=it)
+                monkeypatch.setattr(wp, "launch", real)
+                trace.append([a.numpy().copy() for a in (q, opt.costs, opt.residuals, opt.lambda_values, opt.accept_flags, opt.dq_dof,
+                                                         opt.pred_reduction)])
+            runs.append(trace)
+            launches.append(count[0])
+        for it, (ours, native) in enumerate(zip(*runs)):
+            for a, b, what in zip(ours, native, ("joint_q", "costs", "residuals", "lambda", "accept", "dq_dof", "pred_reduction")):
+                np.testing.assert_array_equal(a, b, err_msg=f"{what} after iteration {it} (rho_min {rho_min})")
+        assert launches[0] < launches[1], launches
+        decisions += [t[4] for t in runs[0]]
+    decisions = np.concatenate(decisions)
+    assert decisions.any() and not decisions.all(), "no accepted and rejected steps"
+
+
 MAX_REFRESH_ITERATIONS = 32
 
 

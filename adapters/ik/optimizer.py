@@ -5,8 +5,10 @@ It subclasses ``newton.ik.IKOptimizerLM`` with its exact signature (``model, n_b
 lambda_initial, jacobian_mode, lambda_factor, lambda_min, lambda_max, rho_min, *, problem_idx,
 joint_dof_mask``, then the adapter's own keywords), overrides residual evaluation, the Jacobian step
 and the linear solve, and inherits everything else: the damping schedule on its ``lambda_values``,
-step integration, acceptance (``_accept_reject``, ``_update_lm_state``), the objectives API,
-``step(joint_q_in, joint_q_out, iterations=)``, ``reset`` and ``compute_costs``.
+step integration, the objectives API, ``step(joint_q_in, joint_q_out, iterations=)``, ``reset`` and
+``compute_costs``. One LM iteration (``_step``) is Newton's sequence with the same results bit for bit
+in fewer launches: no recomputed current cost, no copy or zeroing native's dense solve needs, and the
+proposed cost, ratio test (``_accept_reject``) and update (``_update_lm_state``) in one launch.
 
 * Its problem is stated with the library's public API from the optimizer's own objectives
   (``IKObjectivePosition``, ``IKObjectiveRotation``, ``IKObjectiveJointLimit``, and the posture
@@ -58,6 +60,7 @@ from ._newton import (
     enum_of,
     initialize_body_q,
     jcalc_motion_subspace,
+    row_costs,
     specialized_instance,
     write_free_distance_motion_subspace,
 )
@@ -237,6 +240,36 @@ def _finish_step_tiled(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dt
     total = wp.tile_sum(wp.tile(_finish_row(work, dof_word, y_word, full_to_red, lam, dq, i, lane, wp.block_dim())))
     if lane == 0:
         pred[i] = wp.tile_extract(total, 0)
+
+
+@wp.kernel(module="unique")  # its own module: the adapter's other kernels keep their cache entries
+def _cost_accept_update(joint_q_proposed: wp.array2d(dtype=wp.float32), residuals_proposed: wp.array2d(dtype=wp.float32),
+                        pred_reduction: wp.array(dtype=wp.float32), rho_min: float, n_coords: int, n_residuals: int,
+                        lambda_factor: float, lambda_min: float, lambda_max: float,
+                        joint_q: wp.array2d(dtype=wp.float32), residuals: wp.array2d(dtype=wp.float32), costs: wp.array(dtype=wp.float32),
+                        costs_proposed: wp.array(dtype=wp.float32), accept: wp.array(dtype=wp.int32), lambda_values: wp.array(dtype=wp.float32)):
+    """One thread per row: the tail of ``IKOptimizerLM._step`` (Newton 1.8.0) in one launch instead of three:
+    the proposed step's cost (``compute_costs``: the same loop, so the same float32 sum), the ratio test
+    (``_accept_reject``) and the state update (``_update_lm_state``), in Newton's arithmetic and order."""
+    row = wp.tid()
+    cost = float(0.0)
+    for i in range(n_residuals):
+        r = residuals_proposed[row, i]
+        cost += r * r
+    costs_proposed[row] = cost
+    rho = (costs[row] - cost) / (pred_reduction[row] + 1.0e-8)
+    if rho >= rho_min:
+        accept[row] = wp.int32(1)
+        for i in range(n_coords):
+            joint_q[row, i] = joint_q_proposed[row, i]
+        for i in range(n_residuals):
+            residuals[row, i] = residuals_proposed[row, i]
+        costs[row] = cost
+        lambda_values[row] = lambda_values[row] / lambda_factor
+    else:
+        accept[row] = wp.int32(0)
+        new_lambda = lambda_values[row] * lambda_factor
+        lambda_values[row] = wp.clamp(new_lambda, lambda_min, lambda_max)
 
 
 class NoDenseJacobianError(AttributeError):
@@ -522,9 +555,30 @@ class IKOptimizerBranch(IKOptimizerLM):
         return super()._compute_residuals(joint_q, output_residuals)
 
     def _step(self, joint_q, step_size: float = 1.0, iteration: int = 0) -> None:
-        """``IKOptimizerLM._step``; remembers the iteration for the kinematics refresh of ``_jacobian_at``."""
+        """One LM iteration: ``IKOptimizerLM._step``'s sequence (Newton 1.8.0) with the same results, bit
+        for bit, in fewer launches (the graph of a solve is a chain of short kernels at small batches):
+
+        * the current cost is computed at iteration 0 only: afterwards ``costs`` already holds the cost
+          of ``residuals`` (``_update_lm_state`` copies the proposed cost on accept, keeps it on reject),
+          which native's launch recomputes from the same values with the same loop;
+        * no ``residuals_3d`` copy and no ``dq_dof.zero_()``: native's dense solve reads the first, and
+          ``_solve_tiled`` here writes every entry of ``dq_dof`` (exact zeros on held dofs);
+        * the proposed cost, the ratio test and the update in one launch (``_cost_accept_update``).
+
+        Remembers the iteration for the kinematics refresh of ``_jacobian_at``."""
         self._iteration = iteration
-        super()._step(joint_q, step_size=step_size, iteration=iteration)
+        ctx = self._ctx_solver(joint_q)
+        if iteration == 0:
+            self._residuals_analytic(ctx)
+            wp.launch(row_costs, dim=self.n_batch, inputs=[ctx.residuals, self.n_residuals], outputs=[self.costs], device=self.device)
+        self._jacobian_at(ctx)
+        self._solve_tiled(ctx.jacobian_out, self.residuals_3d, self.lambda_values, self.dq_dof, self.pred_reduction)
+        self._integrate_dq(joint_q, dq_in=self.dq_dof, joint_q_out=self.joint_q_proposed, joint_qd_out=self.qd_zero, step_size=step_size)
+        self._residuals_analytic(self._ctx_solver(self.joint_q_proposed, residuals=self.residuals_proposed))
+        wp.launch(_cost_accept_update, dim=self.n_batch, device=self.device,
+                  inputs=[self.joint_q_proposed, self.residuals_proposed, self.pred_reduction, self.rho_min, self.n_coords, self.n_residuals,
+                          self.lambda_factor, self.lambda_min, self.lambda_max],
+                  outputs=[joint_q, self.residuals, self.costs, self.costs_proposed, self.accept_flags, self.lambda_values])
 
     def _residuals_analytic(self, ctx) -> None:
         """Newton's FK, then every residual of Newton's vector in one launch from the objectives'
