@@ -242,28 +242,79 @@ def _finish_step_tiled(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dt
         pred[i] = wp.tile_extract(total, 0)
 
 
+@wp.func
+def _sum_of_squares(r: wp.array2d(dtype=wp.float32), row: int, n: int) -> float:
+    """``sum r[row, i]^2`` over ``i < n`` in order (``compute_costs``' sum, the same float32 result), with
+    the loads of eight terms issued together: one thread per row waits for about one load per eight
+    terms instead of one per term."""
+    cost = float(0.0)
+    full = n - n % 8
+    for i in range(0, full, 8):
+        a0 = r[row, i]
+        a1 = r[row, i + 1]
+        a2 = r[row, i + 2]
+        a3 = r[row, i + 3]
+        a4 = r[row, i + 4]
+        a5 = r[row, i + 5]
+        a6 = r[row, i + 6]
+        a7 = r[row, i + 7]
+        cost += a0 * a0
+        cost += a1 * a1
+        cost += a2 * a2
+        cost += a3 * a3
+        cost += a4 * a4
+        cost += a5 * a5
+        cost += a6 * a6
+        cost += a7 * a7
+    for i in range(full, n):
+        a = r[row, i]
+        cost += a * a
+    return cost
+
+
+@wp.func
+def _copy_row(src: wp.array2d(dtype=wp.float32), dst: wp.array2d(dtype=wp.float32), row: int, n: int):
+    """``dst[row, :n] = src[row, :n]``, eight loads issued before their stores."""
+    full = n - n % 8
+    for i in range(0, full, 8):
+        a0 = src[row, i]
+        a1 = src[row, i + 1]
+        a2 = src[row, i + 2]
+        a3 = src[row, i + 3]
+        a4 = src[row, i + 4]
+        a5 = src[row, i + 5]
+        a6 = src[row, i + 6]
+        a7 = src[row, i + 7]
+        dst[row, i] = a0
+        dst[row, i + 1] = a1
+        dst[row, i + 2] = a2
+        dst[row, i + 3] = a3
+        dst[row, i + 4] = a4
+        dst[row, i + 5] = a5
+        dst[row, i + 6] = a6
+        dst[row, i + 7] = a7
+    for i in range(full, n):
+        dst[row, i] = src[row, i]
+
+
 @wp.kernel(module="unique")  # its own module: the adapter's other kernels keep their cache entries
 def _cost_accept_update(joint_q_proposed: wp.array2d(dtype=wp.float32), residuals_proposed: wp.array2d(dtype=wp.float32),
                         pred_reduction: wp.array(dtype=wp.float32), rho_min: float, n_coords: int, n_residuals: int,
                         lambda_factor: float, lambda_min: float, lambda_max: float,
                         joint_q: wp.array2d(dtype=wp.float32), residuals: wp.array2d(dtype=wp.float32), costs: wp.array(dtype=wp.float32),
                         costs_proposed: wp.array(dtype=wp.float32), accept: wp.array(dtype=wp.int32), lambda_values: wp.array(dtype=wp.float32)):
-    """One thread per row: the tail of ``IKOptimizerLM._step`` (Newton 1.8.0) in one launch instead of three:
-    the proposed step's cost (``compute_costs``: the same loop, so the same float32 sum), the ratio test
-    (``_accept_reject``) and the state update (``_update_lm_state``), in Newton's arithmetic and order."""
+    """One thread per row: the tail of ``IKOptimizerLM._step`` (Newton 1.8.0) in one launch instead of three,
+    in Newton's arithmetic and order: the proposed step's cost (``compute_costs``' sum), the ratio test
+    (``_accept_reject``) and the state update (``_update_lm_state``); the row loops issue their loads
+    eight at a time (``_sum_of_squares``, ``_copy_row``)."""
     row = wp.tid()
-    cost = float(0.0)
-    for i in range(n_residuals):
-        r = residuals_proposed[row, i]
-        cost += r * r
+    cost = _sum_of_squares(residuals_proposed, row, n_residuals)
     costs_proposed[row] = cost
     rho = (costs[row] - cost) / (pred_reduction[row] + 1.0e-8)
     if rho >= rho_min:
         accept[row] = wp.int32(1)
-        for i in range(n_coords):
-            joint_q[row, i] = joint_q_proposed[row, i]
-        for i in range(n_residuals):
-            residuals[row, i] = residuals_proposed[row, i]
+        _copy_row(joint_q_proposed, joint_q, row, n_coords)
+        _copy_row(residuals_proposed, residuals, row, n_residuals)
         costs[row] = cost
         lambda_values[row] = lambda_values[row] / lambda_factor
     else:
