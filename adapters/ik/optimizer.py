@@ -68,6 +68,9 @@ from .model import check_joint_dof_mask, dof_coordinates, held_dofs, reduced_art
 from .objective import ResidualLaunch, Value, group_terms, warp_dtype
 from .objectives import as_branch_objective, validate_objectives
 
+# forward-only kernels (the adapter records no tape): no adjoint code to compile
+wp.set_module_options({"enable_backward": False})
+
 ORDERS = ("tree", "dense")
 SCHEDULES = schedule_kinds.KINDS
 SPECIALIZED_SCHEDULES = schedule_kinds.SPECIALIZED_KINDS
@@ -229,7 +232,7 @@ def _finish_step(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dtype=wp
     pred[i] = _finish_row(work, dof_word, y_word, full_to_red, lam, dq, i, 0, 1)
 
 
-@wp.kernel(module="unique")  # its own module: launched at block_dim 32, which would compile the whole module again
+@wp.kernel(module="unique", enable_backward=False)  # its own module: launched at block_dim 32, which would compile the whole module again
 def _finish_step_tiled(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dtype=wp.int32), y_word: wp.array(dtype=wp.int32),
                        full_to_red: wp.array(dtype=wp.int32), lam: wp.array(dtype=wp.float32), dq: wp.array2d(dtype=wp.float32),
                        pred: wp.array(dtype=wp.float32)):
@@ -297,7 +300,7 @@ def _copy_row(src: wp.array2d(dtype=wp.float32), dst: wp.array2d(dtype=wp.float3
         dst[row, i] = src[row, i]
 
 
-@wp.kernel(module="unique")  # its own module: the adapter's other kernels keep their cache entries
+@wp.kernel(module="unique", enable_backward=False)  # its own module: the adapter's other kernels keep their cache entries
 def _cost_accept_update(joint_q_proposed: wp.array2d(dtype=wp.float32), residuals_proposed: wp.array2d(dtype=wp.float32),
                         pred_reduction: wp.array(dtype=wp.float32), rho_min: float, n_coords: int, n_residuals: int,
                         lambda_factor: float, lambda_min: float, lambda_max: float,

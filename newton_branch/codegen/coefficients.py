@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+wp.set_module_options({"enable_backward": False})  # forward-only: no adjoint code to compile
+
 
 @wp.kernel
 def damping_kernel(work: wp.array2d(dtype=wp.float32), weight: wp.array2d(dtype=wp.float32),

@@ -21,7 +21,11 @@ import warp as wp
 from ..schedule import FRONT_BLOCK_DIM  # threads per block of every THREAD front kernel
 
 # forward-only kernels: no adjoint code to compile
-wp.set_module_options({"enable_backward": False, "block_dim": FRONT_BLOCK_DIM})
+OPTIONS = {"enable_backward": False, "block_dim": FRONT_BLOCK_DIM}
+wp.set_module_options(OPTIONS)
+# each kernel in its own Warp module, so a schedule compiles only the kernels it launches (a BLOCK schedule:
+# gather and down, not the THREAD upward sweeps); the cold NVRTC compile of this file was 14 s on a 2-core CPU
+OWN_MODULE = {"module": "unique", "module_options": OPTIONS}
 
 SOURCE_SLOT = 0  # H (w x w) and g (w) stored contiguously
 SOURCE_MESSAGE = 1  # H is a child's C segment, g its right-hand side's separator part
@@ -417,7 +421,7 @@ def _worker(tid: int, n_instances: int, first_group: int):
     return tid % n_instances, first_group + tid // n_instances
 
 
-@wp.kernel
+@wp.kernel(**OWN_MODULE)
 def up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
               X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
               inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
@@ -430,7 +434,7 @@ def up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.arra
         _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor, cols)
 
 
-@wp.kernel
+@wp.kernel(**OWN_MODULE)
 def down_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32),
                 X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
                 group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
@@ -443,7 +447,7 @@ def down_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32),
         _front_down(t, work, X, S, i, group_fronts[end - 1 - kk], cols)
 
 
-@wp.kernel
+@wp.kernel(**OWN_MODULE)
 def fused_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
                  X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
                  inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
@@ -459,7 +463,7 @@ def fused_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.a
         _front_down(t, work, X, S, i, group_fronts[end - 1 - kk], cols)
 
 
-@wp.kernel
+@wp.kernel(**OWN_MODULE)
 def gather_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
                   S: wp.array3d(dtype=wp.spatial_vector), inject: wp.array(dtype=wp.int32),
                   rhs_in: wp.array2d(dtype=wp.float32), group_start: wp.array(dtype=wp.int32),

@@ -18,6 +18,8 @@ from ..problem.blocksets import as_slice
 from ..problem.terms import Residual
 from .storage import ints
 
+wp.set_module_options({"enable_backward": False})  # forward-only: no adjoint code to compile
+
 
 @wp.kernel
 def unit_columns(at: wp.array(dtype=wp.int32), first: int, width: int, out: wp.array2d(dtype=wp.float32)):
