@@ -16,7 +16,7 @@ import warnings
 
 import numpy as np
 import pytest
-from conftest import load_script
+from conftest import load_script, loaded
 
 import newton_branch as br
 from newton_branch.apps import cli, scenes
@@ -281,6 +281,41 @@ def test_pruning_by_compile_time_and_plan_storage():
             assert "register front" in _pruned(configs.parse(name), 17, big, None, None, cuda=cuda), (name, cuda)
             assert _pruned(configs.parse(name), 17, SPECIALIZE_MAX_DOFS, None, None, cuda=cuda) is None
     assert _pruned(configs.parse("dense/fused+specialize"), 17, big, None, None, cuda=True) is None
-    storage = {"tree": 3 * 2**30, "dense": 2**20}.__getitem__
-    assert "exceeds the device's free 1.00 GiB" in _pruned(serial, 17, 6, storage, 2**30, cuda=True)
-    assert _pruned(configs.parse("dense/levels"), 17, 6, storage, 2**30, cuda=True) is None
+
+    class Planned:  # a plan's report, as the pruning reads it
+        def __init__(self, n_bytes):
+            self.n_bytes = n_bytes
+
+        def report(self):
+            return type("Report", (), {"as_dict": lambda _self: {"storage_bytes_total": self.n_bytes}})()
+
+    plans = {"tree": Planned(3 * 2**30), "dense": Planned(2**20)}.__getitem__
+    assert "exceeds the device's free 1.00 GiB" in _pruned(configs.parse("tree/levels"), 17, 6, plans, 2**30, cuda=True)
+    assert _pruned(configs.parse("dense/levels"), 17, 6, plans, 2**30, cuda=True) is None
+
+
+@pytest.mark.parametrize("name,kept", [("ur10", True), ("h1", False)])
+def test_pruning_by_predicted_compile_time_of_the_generated_text(name, kept):
+    """On CUDA the plan-specialised serial and instance-blocks modules are pruned where the text the
+    generator would write predicts a cold NVRTC compile above 30 s (``codegen.specialized``): the UR10's
+    (24 / 37 KB) are kept, the H1's (about 200 / 250 KB) are not; the tile schedules' small modules are
+    kept on both; the CPU is not judged by the CUDA model."""
+    import functools
+
+    import newton_branch as br
+    from newton_branch.apps.problems import default_end_effectors, ik_problem
+    from newton_branch.apps.tune import _pruned
+    from newton_branch.codegen import specialized
+
+    robot = loaded(name).articulation
+    ik = ik_problem(robot, instances=17, end_effectors=list(default_end_effectors(robot)))
+    plan_of = functools.cache(lambda order: br.plan(ik.problem, getattr(br.order, order)(ik.u)))
+    for schedule in ("serial", "instance_blocks"):
+        c = configs.parse(f"tree/{schedule}+specialize")
+        n_bytes = specialized.text_bytes(plan_of("tree"), getattr(br.Schedule, schedule)(plan_of("tree")))
+        why = _pruned(c, 17, robot.n_dofs, plan_of, None, cuda=True)
+        assert (why is None) == kept, (schedule, n_bytes, why)
+        if not kept:
+            assert f"{n_bytes / 1024:.0f} KB of generated text" in why and "cold NVRTC" in why
+        assert _pruned(c, 17, min(robot.n_dofs, 32), plan_of, None, cuda=False) is None
+    assert _pruned(configs.parse("tree/fused+specialize@64"), 17, robot.n_dofs, plan_of, None, cuda=True) is None

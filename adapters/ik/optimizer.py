@@ -107,20 +107,34 @@ def default_configuration(n_dofs: int, n_batch: int, device=None) -> tuple[str, 
     return "tree", "instance_blocks", True
 
 
-def slow_to_compile(config: Configuration, n_dofs: int, cuda: bool) -> str | None:
+COMPILE_BUDGET_S = 30.0  # cold NVRTC seconds a configuration "auto" and the tuner may choose may take (issue: <= 30 s)
+
+
+def slow_to_compile(config: Configuration, n_dofs: int, cuda: bool, plan_of=None) -> str | None:
     """Why ``config`` is left out of ``"auto"`` and of the tuner's candidates on this device, or ``None``.
 
-    Above ``SPECIALIZE_MAX_DOFS`` solved dofs: on the CPU the plan-specialised serial schedule (one
-    straight-line kernel per plan) takes minutes to compile cold (see ``default_configuration``); on either
-    device the dense plan's plan-specialised serial and instance-blocks kernels hold its one
-    ``n x n`` front in registers as straight-line code, and NVRTC for sm_90 had not finished the G1's
-    (35 dofs) serial one after 14 minutes on a 2-core CPU (``bench/prebuild.py``)."""
-    if n_dofs <= SPECIALIZE_MAX_DOFS or not config.specialize:
-        return None
-    if config.order == "dense" and config.schedule in ("serial", "instance_blocks"):
-        return f"dense plan, plan-specialised {config.schedule} above {SPECIALIZE_MAX_DOFS} dofs: one {n_dofs} x {n_dofs} register front, compiles for many minutes"
-    if not cuda and config.schedule == "serial":
-        return f"plan-specialised serial above {SPECIALIZE_MAX_DOFS} dofs on the CPU: minutes of cold compile"
+    * Above ``SPECIALIZE_MAX_DOFS`` solved dofs: on the CPU the plan-specialised serial schedule (one
+      straight-line kernel per plan) takes minutes to compile cold (see ``default_configuration``); on
+      either device the dense plan's plan-specialised serial and instance-blocks kernels hold its one
+      ``n x n`` front in registers as straight-line code, and NVRTC for sm_90 had not finished the G1's
+      (35 dofs) serial one after 14 minutes on a 2-core CPU (``bench/prebuild.py``).
+    * On CUDA, with ``plan_of`` (``order -> plan`` of the problem): a plan-specialised serial or
+      instance-blocks module whose predicted cold NVRTC compile (``codegen.specialized.text_bytes`` and
+      ``predicted_compile_seconds``, fitted to ``bench/prebuild.py`` timings) exceeds ``COMPILE_BUDGET_S``.
+    """
+    if config.specialize and n_dofs > SPECIALIZE_MAX_DOFS:
+        if config.order == "dense" and config.schedule in ("serial", "instance_blocks"):
+            return f"dense plan, plan-specialised {config.schedule} above {SPECIALIZE_MAX_DOFS} dofs: one {n_dofs} x {n_dofs} register front, compiles for many minutes"
+        if not cuda and config.schedule == "serial":
+            return f"plan-specialised serial above {SPECIALIZE_MAX_DOFS} dofs on the CPU: minutes of cold compile"
+    if cuda and plan_of is not None and config.specialize and config.schedule in ("serial", "instance_blocks"):
+        from newton_branch.codegen import specialized
+
+        n_bytes = specialized.text_bytes(plan_of(config.order), getattr(br.Schedule, config.schedule)(plan_of(config.order)))
+        seconds = specialized.predicted_compile_seconds(config.schedule, n_bytes)
+        if seconds > COMPILE_BUDGET_S:
+            return (f"plan-specialised {config.schedule}: {n_bytes / 1024:.0f} KB of generated text, about {seconds:.0f} s of cold NVRTC "
+                    f"compile predicted (over {COMPILE_BUDGET_S:.0f} s)")
     return None
 
 
@@ -545,10 +559,12 @@ class IKOptimizerBranch(IKOptimizerLM):
         self._zero_residuals = len(covered) < self.n_residuals  # rows no item writes (unlimited, unweighted dofs)
         self.terms = terms
         self.problem, self.u, self.x = prob, u, x
+        self._plans = {}
         config = self._choose_configuration(robot.n_dofs, schedule_options, asked)
         self.order, self.schedule_kind, self.specialize = config.order, config.schedule, config.specialize
         schedule_options = {**config.schedule_options(), **schedule_options}
-        self.plan = br.plan(prob, getattr(br.order, self.order)(u))
+        self.plan = self._plan_of(self.order)
+        del self._plans
         sched = getattr(br.Schedule, self.schedule_kind)(self.plan, **schedule_options)
         self.solver = br.compile(self.plan, sched, device=dev, specialize=self.specialize)
 
@@ -561,11 +577,21 @@ class IKOptimizerBranch(IKOptimizerLM):
         structure = symbolic.of(self.problem).structure_hash(instances=False)
         d_order, d_schedule, d_specialize = default_configuration(n_dofs, self.n_batch, self.device)
         cuda = wp.get_device(self.device).is_cuda
-        slow = tuple(c.name for c in configs.candidates(cuda=cuda) if slow_to_compile(c, n_dofs, cuda))
+        given = asked["order"] != AUTO and asked["schedule"] != AUTO
+        slow = () if given else tuple(c.name for c in configs.candidates(cuda=cuda) if slow_to_compile(c, n_dofs, cuda, self._plan_of))
+        fallback = Configuration(d_order, d_schedule, d_specialize)
+        if fallback.name in slow:  # the rule's pick compiles too long here: the plan-specialised fused schedule (a small module)
+            fallback = Configuration("tree", "fused", True)
         config, info = tuning.choose(structure, self.n_batch, n_dofs, self.device, **asked, block_dim=schedule_options.get("block_dim"),
-                                     exclude=slow, fallback=Configuration(d_order, d_schedule, d_specialize), who="IKOptimizerBranch")
+                                     exclude=slow, fallback=fallback, who="IKOptimizerBranch")
         self.configuration = {**info, "structure": structure, "rows": self.n_batch}
         return config
+
+    def _plan_of(self, order: str):
+        """The problem's plan under ``order`` (planned once)."""
+        if order not in self._plans:
+            self._plans[order] = br.plan(self.problem, getattr(br.order, order)(self.u))
+        return self._plans[order]
 
     def report(self) -> dict:
         """The compiled solver's report (``br.Solver.report``) with ``configuration``: which

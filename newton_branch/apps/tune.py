@@ -7,8 +7,9 @@ Per cell (batch ``B``, ``B x starts`` LM rows on the device):
 1. the scene ``newton-branch ik ROBOT --batch B`` would solve (targets, starts, iterations, seed);
 2. native (``IKSolverNative``, the same call) solves it once: the matched-accuracy reference;
 3. the candidates (``schedule.configs.candidates`` or ``candidates=``) are pruned: those
-   ``adapters.ik.slow_to_compile`` leaves out (minutes of cold compile on this device), and any
-   whose plan storage for all rows exceeds the device's memory (the plan report, before any compile);
+   ``adapters.ik.slow_to_compile`` leaves out (on CUDA: a predicted cold compile above 30 s, from the
+   size of the text the generator would write), and any whose plan storage for all rows exceeds the
+   device's memory (the plan report, before any compile);
 4. the rest are ranked by the cost model (predicted fastest first; unpredicted ones after, in the
    search space's order) and timed one by one under the benchmark protocol (``scenes.solve``: CUDA graph,
    3 warm + 20 timed replays, median; on the CPU the median of ``repeats`` eager solves), each checked
@@ -42,24 +43,25 @@ def _configurations(candidates, cuda: bool):
     return out
 
 
-def _pruned(config, rows: int, dofs: int, storage: Callable[[str], int] | None, free_bytes: int | None, cuda: bool) -> str | None:
+def _pruned(config, rows: int, dofs: int, plan_of: Callable | None, free_bytes: int | None, cuda: bool) -> str | None:
     """Why ``config`` is not worth compiling for this cell, or ``None``: too slow to compile on this
-    device (``adapters.ik.slow_to_compile``), or, on CUDA, its plan's storage for all rows
-    (``storage(order)``, bytes, from the plan report) above the device's free memory."""
+    device (``adapters.ik.slow_to_compile``, on CUDA with the plan's predicted compile time), or, on CUDA,
+    its plan's storage for all rows (``plan_of(order)``'s report, bytes) above the device's free memory."""
     from newton_branch.adapters.ik import slow_to_compile
 
-    why = slow_to_compile(config, dofs, cuda)
+    why = slow_to_compile(config, dofs, cuda, plan_of)
     if why:
         return why
-    if storage is not None and free_bytes is not None and storage(config.order) > free_bytes:
-        return (f"plan storage {storage(config.order) / 2**30:.2f} GiB for {rows} rows exceeds the device's free "
-                f"{free_bytes / 2**30:.2f} GiB")
+    if plan_of is not None and free_bytes is not None:
+        storage = int(plan_of(config.order).report().as_dict()["storage_bytes_total"])
+        if storage > free_bytes:
+            return f"plan storage {storage / 2**30:.2f} GiB for {rows} rows exceeds the device's free {free_bytes / 2**30:.2f} GiB"
     return None
 
 
-def _plan_storage(loaded, links, rows: int) -> Callable[[str], int]:
-    """``order -> bytes``: the plan report's storage for all ``rows`` of the IK problem on the robot
-    (planned once per order; no kernel exists)."""
+def _plans(loaded, links, rows: int) -> Callable:
+    """``order -> plan`` of the IK problem of all ``rows`` on the robot (planned once per order; no
+    kernel exists): its report's storage and its generated text's size prune candidates."""
     import functools
 
     import newton_branch as br
@@ -70,10 +72,10 @@ def _plan_storage(loaded, links, rows: int) -> Callable[[str], int]:
     ik = ik_problem(robot, instances=rows, end_effectors=[robot.body_index(link) for link in links])
 
     @functools.cache
-    def storage(order: str) -> int:
-        return int(br.plan(ik.problem, getattr(br.order, order)(ik.u)).report().as_dict()["storage_bytes_total"])
+    def plan_of(order: str):
+        return br.plan(ik.problem, getattr(br.order, order)(ik.u))
 
-    return storage
+    return plan_of
 
 
 def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Sequence[int] | None = None, floating: bool | None = None,
@@ -150,10 +152,10 @@ def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Se
         native_ms = native.time_per_solve * 1e3
         log(f"B={B}: native {native_ms:.4g} ms per solve")
         pruned, ranked = [], []
-        storage = _plan_storage(prep.loaded, prep.links, rows) if cuda else None
+        plan_of = _plans(prep.loaded, prep.links, rows) if cuda else None
         free = wp.get_device(model_device).free_memory if cuda else None
         for c in space:
-            why = _pruned(c, rows, dofs, storage, free, cuda)
+            why = _pruned(c, rows, dofs, plan_of, free, cuda)
             if why:
                 pruned.append({"configuration": c.name, "why": why})
             else:

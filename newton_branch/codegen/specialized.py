@@ -477,3 +477,35 @@ def lanes_module(host_tables: dict, levels, k: int, block: int, provenance):
     order = [f for level in levels for f in level]
     text = _Emitter(host_tables, order, messages_in_registers=False).lanes_text(levels, k, block)
     return write_module(dataclasses.replace(provenance, generator=__name__, kind="instance_blocks"), text)
+
+
+# Cold NVRTC compile (sm_90) of these modules against the size of their text, measured with
+# bench/prebuild.py on the 2-core development CPU, two compiles at once (bench/results/cpu-2core/
+# prebuild-timings.json): the serial kernel is one straight-line body, whose compile grows faster than its
+# text (UR10 24 KB 3.9 s, FR3 31 KB 5.8 s, G1 119 KB 196 s, H1 203 KB 697 s: about bytes^2.4); the
+# instance-blocks module is one function per front, closer to linear (UR10 37 KB 6.0 s, H1 254 KB 62 s:
+# about bytes^1.25).
+COMPILE_MODEL = {"serial": (3.9, 23_823, 2.42), "instance_blocks": (6.0, 37_480, 1.25)}  # seconds = a * (bytes / b0) ** p
+
+
+def text_bytes(plan, schedule, resolve: bool = True) -> int:
+    """Bytes of the plan-specialised module ``br.compile(plan, schedule, specialize=True)`` generates for a
+    serial or instance-blocks ``schedule``, without writing or importing it (pure text)."""
+    from .tables import build_tables, workspace_layout
+
+    host, _ = build_tables(plan, workspace_layout(plan), resolve=resolve)
+    if schedule.kind == "serial":
+        text = _Emitter(host, schedule.groups[0]).text()
+    elif schedule.kind == "instance_blocks":
+        levels = [[schedule.groups[g][0] for g in launch] for launch in schedule.launches]
+        text = _Emitter(host, [f for level in levels for f in level], messages_in_registers=False).lanes_text(levels, schedule.k, schedule.block_dim)
+    else:
+        raise ValueError(f"text_bytes: the {schedule.kind} schedule has no plan-specialised THREAD or LANES module (serial, instance_blocks)")
+    return len(text.encode())
+
+
+def predicted_compile_seconds(kind: str, n_bytes: int) -> float:
+    """Cold NVRTC seconds (sm_90, the 2-core development CPU) of a plan-specialised ``kind`` module of
+    ``n_bytes`` of text (``COMPILE_MODEL``)."""
+    a, b0, power = COMPILE_MODEL[kind]
+    return a * (n_bytes / b0) ** power
