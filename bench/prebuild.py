@@ -119,10 +119,15 @@ def modules_of_rows(robots, names, batch: int, args=None, owners: dict | None = 
 
 
 def record_solver(found: dict, solver) -> None:
-    """Every module ``solver`` loads, at the block size CUDA loads it at (``Driver.block_dim_of(module,
-    cuda=True)``: the table-driven LANES module at its schedule's ``k x width``, the others at their own
-    ``block_dim``), where a CPU recording saw each at 1 or Warp's default."""
-    for kernel in solver.kernels():
+    """Every module ``solver`` loads on CUDA (``Solver.kernels(cuda=True)``; a module only the CPU loads,
+    as the plan-specialised instance blocks' sequential driver, is dropped from ``found``), at the block
+    size CUDA loads it at (``Driver.block_dim_of(module, cuda=True)``: the table-driven LANES module at its
+    schedule's ``k x width``, the others at their own ``block_dim``), where a CPU recording saw each at 1
+    or Warp's default."""
+    cpu_only = {id(k.module) for k in solver.kernels(cuda=False)} - {id(k.module) for k in solver.kernels(cuda=True)}
+    for key in [key for key in found if key[0] in cpu_only]:  # the CPU's own variant (instance blocks' sequential driver)
+        found.pop(key)
+    for kernel in solver.kernels(cuda=True):
         module = kernel.module
         own = module.options.get("block_dim", DEFAULT_BLOCK_DIM)
         block_dim = solver.driver.block_dim_of(module, cuda=True)

@@ -364,34 +364,37 @@ class _Emitter:
         self.held_words = {}
         self._pipelined(list(reversed(self.order)), lambda f: self._down_loads(w, f, has_x), lambda f: self._front_down(w, f, has_x))
 
-    def text(self) -> str:
-        """The serial module: ``step_kernel`` and ``resolve_kernel``."""
+    def text(self, kind: str) -> str:
+        """The serial module of one kernel: ``step_kernel`` (``kind="step"``) or ``resolve_kernel``."""
         has_x = bool(self.T["has_x"])
         w = Writer()
-        with w.definition("@wp.kernel", f"step_kernel({_ARRAYS}{_OWN['step']})",
-                          "Serial schedule, this plan only: every front assembled, factored and swept up, then down."):
-            w("i = wp.tid()")
-            self._up_sweep(w, refactor=True)
-            self._down_sweep(w, has_x)
-        with w.definition("@wp.kernel", f"resolve_kernel({_ARRAYS}{_OWN['resolve']})",
-                          "Right-hand sides only (with A^T v injected) on the stored factors, up then down."):
-            w("i = wp.tid()")
-            self._up_sweep(w, refactor=False)
-            self._down_sweep(w, has_x)
+        if kind == "step":
+            with w.definition("@wp.kernel", f"step_kernel({_ARRAYS}{_OWN['step']})",
+                              "Serial schedule, this plan only: every front assembled, factored and swept up, then down."):
+                w("i = wp.tid()")
+                self._up_sweep(w, refactor=True)
+                self._down_sweep(w, has_x)
+        else:
+            with w.definition("@wp.kernel", f"resolve_kernel({_ARRAYS}{_OWN['resolve']})",
+                              "Right-hand sides only (with A^T v injected) on the stored factors, up then down."):
+                w("i = wp.tid()")
+                self._up_sweep(w, refactor=False)
+                self._down_sweep(w, has_x)
         return self._head().text() + "\n\n" + w.text()
 
-    def lanes_text(self, levels, k: int, block: int) -> str:
-        """The instance-blocks module (``Schedule.instance_blocks``, see ``codegen.lanes``): per front an
-        upward (step and resolve) and a downward function, per level a dispatch on the lane's front
-        slot, and per kernel a CUDA driver (a block barrier after each level) and a CPU driver
-        (``*_sequential``: the lanes of each level in order)."""
+    def lanes_text(self, levels, k: int, block: int, kind: str, barrier: bool) -> str:
+        """The instance-blocks module of one kernel (``Schedule.instance_blocks``, see ``codegen.lanes``):
+        ``kind`` ``"step"`` or ``"resolve"``; ``barrier``: the CUDA driver (a block barrier after each
+        level), else the CPU driver (``*_sequential``: the lanes of each level in order). Per front an
+        upward function of that kind and a downward function, per level a dispatch on the lane's front
+        slot."""
         has_x = bool(self.T["has_x"])
+        refactor = kind == "step"
         w = Writer()
         for f in self.order:
-            for kind, refactor in (("step", True), ("resolve", False)):
-                with w.definition("@wp.func", f"_{kind}_up_{f}({_ARRAYS}{_OWN[kind]}, i: int)"):
-                    self._loads(w, f, refactor)
-                    self._front_up(w, f, refactor)
+            with w.definition("@wp.func", f"_{kind}_up_{f}({_ARRAYS}{_OWN[kind]}, i: int)"):
+                self._loads(w, f, refactor)
+                self._front_up(w, f, refactor)
             with w.definition("@wp.func", f"_down_front_{f}({_ARRAYS}, i: int)"):
                 self.held_words = {}  # words of other fronts may come from other threads: load them
                 self._down_loads(w, f, has_x)
@@ -403,28 +406,25 @@ class _Emitter:
                     with w.block(f"{'if' if slot == 0 else 'elif'} j == {slot}:"):
                         w(call(f))
 
-        downs = []  # the downward levels, parents first: one function each, shared by both kernels
-        for d, level in enumerate(reversed(levels)):
-            downs.append((f"_down_level_{d}", "work, X, S"))
-            level_function(downs[-1][0], _ARRAYS, level, lambda f: f"_down_front_{f}(work, X, S, i)")
-        phases = {}
-        for kind in ("step", "resolve"):
-            ups = []
-            for u, level in enumerate(levels):
-                ups.append((f"_{kind}_up_level_{u}", _PASS[kind]))
-                level_function(ups[-1][0], f"{_ARRAYS}{_OWN[kind]}", level, lambda f, kind=kind: f"_{kind}_up_{f}({_PASS[kind]}, i)")
-            phases[kind] = ups + downs
-        for kind in ("step", "resolve"):
+        phases = []
+        for u, level in enumerate(levels):
+            phases.append((f"_{kind}_up_level_{u}", _PASS[kind]))
+            level_function(phases[-1][0], f"{_ARRAYS}{_OWN[kind]}", level, lambda f: f"_{kind}_up_{f}({_PASS[kind]}, i)")
+        for d, level in enumerate(reversed(levels)):  # the downward levels, parents first
+            phases.append((f"_down_level_{d}", "work, X, S"))
+            level_function(phases[-1][0], _ARRAYS, level, lambda f: f"_down_front_{f}(work, X, S, i)")
+        if barrier:
             with w.definition(f"@wp.kernel(launch_bounds={block})  # at most 65536 / {block} registers per thread",
                               f"{kind}_kernel({_ARRAYS}{_OWN[kind]})",
                               f"Instance blocks (CUDA: dim = blocks x {block}, block_dim {block}): {kind}, a barrier after each level."):
                 w(f"i, j = lane_work(wp.tid(), {k}, {block}, work.shape[0])")
-                for name, args in phases[kind]:
+                for name, args in phases:
                     w(f"{name}({args}, i, j)", "block_barrier()")
+        else:
             with w.definition("@wp.kernel", f"{kind}_kernel_sequential({_ARRAYS}{_OWN[kind]})",
                               f"{kind}_kernel on the CPU (dim = blocks): the lanes of each level in order."):
                 w("b = wp.tid()")
-                for name, args in phases[kind]:
+                for name, args in phases:
                     with w.block(f"for lane in range({block}):"):
                         w(f"i, j = lane_work(b * {block} + lane, {k}, {block}, work.shape[0])", f"{name}({args}, i, j)")
         head = self._head(block_dim=block, imports=["from newton_branch.codegen.lanes import block_barrier, lane_work"])
@@ -452,20 +452,26 @@ class _Emitter:
         return w
 
 
-def serial_module(host_tables: dict, order, provenance):
-    """Generate, write and import the plan-specialised serial module; returns its ``GeneratedFile``.
+KINDS = ("step", "resolve")  # the kernels of a plan: step() / factor(), and solve() on the stored factors
+
+
+def serial_module(host_tables: dict, order, provenance, kind: str = "step"):
+    """Generate, write and import the plan-specialised serial module of one kernel; returns its ``GeneratedFile``.
 
     Args:
         host_tables: The plan's tables from ``codegen.tables.build_tables`` (numpy int32 arrays).
         order: Front indices in the schedule's (upward) order.
         provenance: The plan and schedule it is made for (``writer.Provenance``).
+        kind: ``"step"`` (``step_kernel``: assemble, factor, up, down) or ``"resolve"`` (``resolve_kernel``:
+            right-hand sides on the stored factors). One kernel per module, so a solver compiles only
+            the kernels it launches (NVRTC's time grows faster than a straight-line kernel's length).
     """
-    text = _Emitter(host_tables, order).text()
+    text = _Emitter(host_tables, order).text(kind)
     return write_module(dataclasses.replace(provenance, generator=__name__, kind="serial"), text)
 
 
-def lanes_module(host_tables: dict, levels, k: int, block: int, provenance):
-    """Generate, write and import the plan-specialised instance-blocks module; returns its ``GeneratedFile``.
+def lanes_module(host_tables: dict, levels, k: int, block: int, provenance, kind: str = "step", barrier: bool = True):
+    """Generate, write and import the plan-specialised instance-blocks module of one kernel; returns its ``GeneratedFile``.
 
     Args:
         host_tables: The plan's tables from ``codegen.tables.build_tables`` (numpy int32 arrays).
@@ -473,10 +479,18 @@ def lanes_module(host_tables: dict, levels, k: int, block: int, provenance):
         k: Instances per block.
         block: Threads per block, ``k x`` the widest level.
         provenance: The plan and schedule it is made for.
+        kind: ``"step"`` or ``"resolve"`` (as ``serial_module``).
+        barrier: The CUDA driver (``{kind}_kernel``, a block barrier per level), else the CPU driver
+            (``{kind}_kernel_sequential``).
     """
     order = [f for level in levels for f in level]
-    text = _Emitter(host_tables, order, messages_in_registers=False).lanes_text(levels, k, block)
+    text = _Emitter(host_tables, order, messages_in_registers=False).lanes_text(levels, k, block, kind, barrier)
     return write_module(dataclasses.replace(provenance, generator=__name__, kind="instance_blocks"), text)
+
+
+def _levels(schedule) -> list[list[int]]:
+    """Front indices per level of an instance-blocks schedule, leaves first."""
+    return [[schedule.groups[g][0] for g in launch] for launch in schedule.launches]
 
 
 # Cold NVRTC compile (sm_90) of these modules against the size of their text, measured with
@@ -488,17 +502,19 @@ def lanes_module(host_tables: dict, levels, k: int, block: int, provenance):
 COMPILE_MODEL = {"serial": (3.9, 23_823, 2.42), "instance_blocks": (6.0, 37_480, 1.25)}  # seconds = a * (bytes / b0) ** p
 
 
-def text_bytes(plan, schedule, resolve: bool = True) -> int:
-    """Bytes of the plan-specialised module ``br.compile(plan, schedule, specialize=True)`` generates for a
+def text_bytes(plan, schedule, resolve: bool = True, kind: str = "step") -> int:
+    """Bytes of the plan-specialised module of kernel ``kind`` (``step`` by default: what ``step()`` and
+    ``factor()`` compile) that ``br.compile(plan, schedule, specialize=True)`` generates on CUDA for a
     serial or instance-blocks ``schedule``, without writing or importing it (pure text)."""
     from .tables import build_tables, workspace_layout
 
     host, _ = build_tables(plan, workspace_layout(plan), resolve=resolve)
     if schedule.kind == "serial":
-        text = _Emitter(host, schedule.groups[0]).text()
+        text = _Emitter(host, schedule.groups[0]).text(kind)
     elif schedule.kind == "instance_blocks":
-        levels = [[schedule.groups[g][0] for g in launch] for launch in schedule.launches]
-        text = _Emitter(host, [f for level in levels for f in level], messages_in_registers=False).lanes_text(levels, schedule.k, schedule.block_dim)
+        levels = _levels(schedule)
+        text = _Emitter(host, [f for level in levels for f in level], messages_in_registers=False).lanes_text(
+            levels, schedule.k, schedule.block_dim, kind, barrier=True)
     else:
         raise ValueError(f"text_bytes: the {schedule.kind} schedule has no plan-specialised THREAD or LANES module (serial, instance_blocks)")
     return len(text.encode())

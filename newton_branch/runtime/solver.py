@@ -164,9 +164,6 @@ class Solver:
         self._response = {}  # body list -> response.ResponseBlocks
         self._one_column = self.rows.columns(1, 0, 0)  # factor() and step(): column 0, nothing injected
         self._no_rhs = wp.zeros((1, 1), dtype=wp.float32, device=dev)
-        files = ([self.binding.file] if self.binding.file else []) + self.driver.files
-        self.generated = {f.path.stem: f.text for f in files}
-        self.generated_files = [f.path for f in files]
         self.module_loads = modules.load(self.kernels(), dev, self.driver.block_dim_of)
         self.load_seconds = sum(m["seconds"] for m in self.module_loads)
         self.compile_seconds = time.perf_counter() - t0
@@ -269,9 +266,25 @@ class Solver:
         """``(B, n_fronts)`` bool: fronts whose pivot was not positive in the last factorization."""
         return self.flags.numpy().astype(bool)
 
-    def kernels(self) -> list:
-        """Every Warp kernel this solver launches."""
-        return self.driver.kernels() + self.binding.kernels() + list(rows.KERNELS) + list(response.KERNELS)
+    @property
+    def generated(self) -> dict:
+        """Name -> text of every module generated so far (a plan-specialised resolve kernel appears with
+        the first ``solve()``)."""
+        return {f.path.stem: f.text for f in self._files()}
+
+    @property
+    def generated_files(self) -> list:
+        """The paths of ``generated``."""
+        return [f.path for f in self._files()]
+
+    def _files(self) -> list:
+        return ([self.binding.file] if self.binding.file else []) + self.driver.files
+
+    def kernels(self, cuda: bool | None = None) -> list:
+        """Every Warp kernel this solver launches (with ``cuda``: the front kernels it would launch on
+        CUDA, ``True``, or the CPU, ``False``, where they differ: ``bench/prebuild.py`` records on the
+        CPU what CUDA will load)."""
+        return self.driver.kernels(cuda) + self.binding.kernels() + list(rows.KERNELS) + list(response.KERNELS)
 
     def report(self) -> dict:
         """What the solver is and what its setup cost: the plan and schedule reports, launches,

@@ -61,8 +61,8 @@ class Driver:
     def run(self, inject, rhs_in, cols, refactor: bool, down: bool) -> None:
         raise NotImplementedError
 
-    def kernels(self) -> list:
-        """The front kernels this driver launches."""
+    def kernels(self, cuda: bool | None = None) -> list:
+        """The front kernels this driver launches (with ``cuda``: would launch on CUDA or the CPU)."""
         raise NotImplementedError
 
     def block_dim_of(self, module, cuda: bool | None = None):

@@ -109,7 +109,7 @@ class BlockDriver(Driver):
                 found.setdefault(kernel.key, kernel)
         return [found[k] for k in sorted(found)]
 
-    def kernels(self) -> list:
+    def kernels(self, cuda: bool | None = None) -> list:
         return [fronts.gather_kernel, *self.tile_kernels(), fronts.down_kernel]
 
     def report(self) -> dict:

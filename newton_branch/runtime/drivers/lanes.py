@@ -37,8 +37,8 @@ class LanesDriver(Driver):
                   inputs=[fa.tables, fa.work, fa.flags, fa.X, fa.S, inject, rhs_in, fa.level_start, fa.group_start,
                           fa.group_fronts, fa.schedule.k, fa.schedule.block_dim, int(refactor), cols])
 
-    def kernels(self) -> list:
-        cooperative = lanes_dims(self.fa, self.cooperative)[2]
+    def kernels(self, cuda: bool | None = None) -> list:
+        cooperative = lanes_dims(self.fa, self.cooperative)[2] if cuda is None else (bool(cuda) if self.cooperative is None else self.cooperative)
         return [lanes.lanes_kernel if cooperative else lanes.lanes_kernel_sequential]
 
     def block_dim_of(self, module, cuda: bool | None = None):

@@ -1,7 +1,9 @@
 """Plan-specialised THREAD and LANES kernels (``br.compile(specialize=True)`` with ``Schedule.serial`` or
-``Schedule.instance_blocks``): ``codegen.specialized`` generates one module per plan with two kernels,
+``Schedule.instance_blocks``): ``codegen.specialized`` generates one module per plan and kernel,
 ``step_kernel`` (assemble, factor, up, down) and ``resolve_kernel`` (right-hand sides only, on the
-stored factors), each sweeping one right-hand-side column."""
+stored factors), each sweeping one right-hand-side column; instance blocks have a CUDA (barrier) and a CPU
+(sequential) variant of each. A module is generated and compiled when first needed: a solver that only
+steps (an LM loop) never compiles the resolve kernel, and a device never compiles the other's variant."""
 
 from __future__ import annotations
 
@@ -22,25 +24,47 @@ class SpecializedDriver(Driver):
         super().__init__(fa)
         sched = fa.schedule
         self.lanes = sched.worker == "LANES"
-        if self.lanes:
-            levels = [[sched.groups[g][0] for g in launch] for launch in sched.launches]
-            self.file = specialized.lanes_module(host_tables, levels, sched.k, sched.block_dim, provenance)
-        else:
-            self.file = specialized.serial_module(host_tables, sched.groups[0], provenance)
-        self.files = [self.file]
+        self._host, self._provenance = host_tables, provenance
+        self._files = {}  # (kind, barrier) -> GeneratedFile
+        self.file = self._file("step", self._barrier())  # step() and factor(): generated now, loaded by br.compile
 
-    def _suffix(self) -> str:
-        return "" if not self.lanes or lanes_dims(self.fa, self.cooperative)[2] else "_sequential"
+    def _barrier(self, cuda: bool | None = None) -> bool:
+        """Whether the instance-blocks barrier variant runs (the CUDA driver, or ``cooperative``) on the
+        solver's device (or, with ``cuda``, on CUDA / the CPU); ``False`` for serial."""
+        if not self.lanes:
+            return False
+        if cuda is None:
+            return lanes_dims(self.fa, self.cooperative)[2]
+        return bool(cuda) if self.cooperative is None else bool(self.cooperative)
+
+    def _file(self, kind: str, barrier: bool):
+        key = (kind, barrier)
+        if key not in self._files:
+            sched = self.fa.schedule
+            if self.lanes:
+                self._files[key] = specialized.lanes_module(self._host, specialized._levels(sched), sched.k, sched.block_dim,
+                                                            self._provenance, kind, barrier)
+            else:
+                self._files[key] = specialized.serial_module(self._host, sched.groups[0], self._provenance, kind)
+            self.files = list(self._files.values())
+        return self._files[key]
+
+    def _kernel(self, kind: str, barrier: bool):
+        suffix = "" if not self.lanes or barrier else "_sequential"
+        return getattr(self._file(kind, barrier).module, f"{kind}_kernel{suffix}")
 
     def run(self, inject, rhs_in, cols, refactor: bool, down: bool) -> None:
         fa = self.fa
         dim, block_dim = fa.B, fa.front_block_dim
         if self.lanes:
             dim, block_dim, _ = lanes_dims(fa, self.cooperative)
-        kernel = getattr(self.file.module, ("step_kernel" if refactor else "resolve_kernel") + self._suffix())
+        kernel = self._kernel("step" if refactor else "resolve", self._barrier())
         inputs = [fa.work, fa.X, fa.S] + ([fa.flags] if refactor else [inject, rhs_in])
         wp.launch(kernel, dim=dim, block_dim=block_dim, device=fa.device, inputs=inputs)
 
-    def kernels(self) -> list:
-        suffix = self._suffix()
-        return [getattr(self.file.module, "step_kernel" + suffix), getattr(self.file.module, "resolve_kernel" + suffix)]
+    def kernels(self, cuda: bool | None = None) -> list:
+        """The kernels generated so far for this device (with ``cuda``: for CUDA or the CPU; the step
+        kernel always, the resolve kernel once ``solve()`` ran)."""
+        barrier = self._barrier(cuda)
+        kinds = [kind for kind in specialized.KINDS if kind == "step" or ("resolve", self._barrier()) in self._files]
+        return [self._kernel(kind, barrier) for kind in kinds]

@@ -27,7 +27,7 @@ class ThreadDriver(Driver):
         if down:
             down_sweep(fa, cols)
 
-    def kernels(self) -> list:
+    def kernels(self, cuda: bool | None = None) -> list:
         return [fronts.fused_kernel] if self.fa.schedule.one_launch else [fronts.up_kernel, fronts.down_kernel]
 
 
