@@ -268,7 +268,7 @@ def test_tune_then_ik_uses_the_cached_winner(tmp_path, monkeypatch, capsys):
 
 
 def test_pruning_by_compile_time_and_plan_storage():
-    from newton_branch.adapters.ik import SPECIALIZE_MAX_DOFS
+    from newton_branch.adapters.ik import DENSE_REGISTER_FRONT_MAX_DOFS, SPECIALIZE_MAX_DOFS
     from newton_branch.apps.tune import _pruned
 
     serial = configs.parse("tree/serial+specialize")
@@ -279,7 +279,9 @@ def test_pruning_by_compile_time_and_plan_storage():
     for name in ("dense/serial+specialize", "dense/instance_blocks+specialize"):
         for cuda in (False, True):
             assert "register front" in _pruned(configs.parse(name), 17, big, None, None, cuda=cuda), (name, cuda)
-            assert _pruned(configs.parse(name), 17, SPECIALIZE_MAX_DOFS, None, None, cuda=cuda) is None
+            assert _pruned(configs.parse(name), 17, SPECIALIZE_MAX_DOFS, None, None, cuda=False) is None
+        assert "register front" in _pruned(configs.parse(name), 17, DENSE_REGISTER_FRONT_MAX_DOFS + 1, None, None, cuda=True)
+        assert _pruned(configs.parse(name), 17, DENSE_REGISTER_FRONT_MAX_DOFS, None, None, cuda=True) is None
     assert _pruned(configs.parse("dense/fused+specialize"), 17, big, None, None, cuda=True) is None
 
     class Planned:  # a plan's report, as the pruning reads it

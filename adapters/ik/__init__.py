@@ -52,6 +52,7 @@ from .model import (  # noqa: F401
 from .objective import BranchObjective, Dofs, Links  # noqa: F401
 from .objectives import IKObjectivePosture, as_branch_objective, make_objectives, validate_objectives  # noqa: F401
 from .optimizer import (  # noqa: F401
+    DENSE_REGISTER_FRONT_MAX_DOFS,
     JACOBIAN_MODES,
     NO_DENSE_JACOBIAN,
     ORDERS,

@@ -108,6 +108,10 @@ def default_configuration(n_dofs: int, n_batch: int, device=None) -> tuple[str, 
 
 
 COMPILE_BUDGET_S = 30.0  # cold NVRTC seconds a configuration "auto" and the tuner may choose may take (issue: <= 30 s)
+# the dense plan's one n x n front as a register matrix in a plan-specialised serial or instance-blocks
+# kernel: NVRTC for sm_90 took 2.6-4.0 s at n = 9 (FR3) and 43 s at n = 18 (ANYmal) on the 2-core CPU,
+# about n^3 (bench/prebuild.py --timings)
+DENSE_REGISTER_FRONT_MAX_DOFS = 16
 
 
 def slow_to_compile(config: Configuration, n_dofs: int, cuda: bool, plan_of=None) -> str | None:
@@ -118,6 +122,8 @@ def slow_to_compile(config: Configuration, n_dofs: int, cuda: bool, plan_of=None
       either device the dense plan's plan-specialised serial and instance-blocks kernels hold its one
       ``n x n`` front in registers as straight-line code, and NVRTC for sm_90 had not finished the G1's
       (35 dofs) serial one after 14 minutes on a 2-core CPU (``bench/prebuild.py``).
+    * On CUDA, the dense plan's plan-specialised serial and instance-blocks kernels above
+      ``DENSE_REGISTER_FRONT_MAX_DOFS`` (their compile grows about as the front's size cubed).
     * On CUDA, with ``plan_of`` (``order -> plan`` of the problem): a plan-specialised serial or
       instance-blocks module whose predicted cold NVRTC compile (``codegen.specialized.text_bytes`` and
       ``predicted_compile_seconds``, fitted to ``bench/prebuild.py`` timings) exceeds ``COMPILE_BUDGET_S``.
@@ -127,6 +133,10 @@ def slow_to_compile(config: Configuration, n_dofs: int, cuda: bool, plan_of=None
             return f"dense plan, plan-specialised {config.schedule} above {SPECIALIZE_MAX_DOFS} dofs: one {n_dofs} x {n_dofs} register front, compiles for many minutes"
         if not cuda and config.schedule == "serial":
             return f"plan-specialised serial above {SPECIALIZE_MAX_DOFS} dofs on the CPU: minutes of cold compile"
+    if cuda and config.specialize and config.order == "dense" and config.schedule in ("serial", "instance_blocks") \
+            and n_dofs > DENSE_REGISTER_FRONT_MAX_DOFS:
+        return (f"dense plan, plan-specialised {config.schedule} above {DENSE_REGISTER_FRONT_MAX_DOFS} dofs on CUDA: one {n_dofs} x {n_dofs} "
+                f"register front, over {COMPILE_BUDGET_S:.0f} s of cold NVRTC compile (43 s at 18 dofs)")
     if cuda and plan_of is not None and config.specialize and config.schedule in ("serial", "instance_blocks"):
         from newton_branch.codegen import specialized
 
