@@ -108,6 +108,9 @@ def default_configuration(n_dofs: int, n_batch: int, device=None) -> tuple[str, 
 
 
 COMPILE_BUDGET_S = 30.0  # cold NVRTC seconds a configuration "auto" and the tuner may choose may take (issue: <= 30 s)
+# of which the modules every IK configuration adds besides its front kernels (linearize, evaluate, the
+# optimizer's, row tables, ...): 6-12 s on the 2-core CPU (bench/prebuild.py --timings)
+LIBRARY_COMPILE_S = 8.0
 # the dense plan's one n x n front as a register matrix in a plan-specialised serial or instance-blocks
 # kernel: NVRTC for sm_90 took 2.6-4.0 s at n = 9 (FR3) and 43 s at n = 18 (ANYmal) on the 2-core CPU,
 # about n^3 (bench/prebuild.py --timings)
@@ -126,7 +129,8 @@ def slow_to_compile(config: Configuration, n_dofs: int, cuda: bool, plan_of=None
       ``DENSE_REGISTER_FRONT_MAX_DOFS`` (their compile grows about as the front's size cubed).
     * On CUDA, with ``plan_of`` (``order -> plan`` of the problem): a plan-specialised serial or
       instance-blocks module whose predicted cold NVRTC compile (``codegen.specialized.text_bytes`` and
-      ``predicted_compile_seconds``, fitted to ``bench/prebuild.py`` timings) exceeds ``COMPILE_BUDGET_S``.
+      ``predicted_compile_seconds``, fitted to ``bench/prebuild.py`` timings) plus ``LIBRARY_COMPILE_S``
+      exceeds ``COMPILE_BUDGET_S``.
     """
     if config.specialize and n_dofs > SPECIALIZE_MAX_DOFS:
         if config.order == "dense" and config.schedule in ("serial", "instance_blocks"):
@@ -142,9 +146,9 @@ def slow_to_compile(config: Configuration, n_dofs: int, cuda: bool, plan_of=None
 
         n_bytes = specialized.text_bytes(plan_of(config.order), getattr(br.Schedule, config.schedule)(plan_of(config.order)))
         seconds = specialized.predicted_compile_seconds(config.schedule, n_bytes)
-        if seconds > COMPILE_BUDGET_S:
+        if seconds + LIBRARY_COMPILE_S > COMPILE_BUDGET_S:
             return (f"plan-specialised {config.schedule}: {n_bytes / 1024:.0f} KB of generated text, about {seconds:.0f} s of cold NVRTC "
-                    f"compile predicted (over {COMPILE_BUDGET_S:.0f} s)")
+                    f"compile predicted (with the other modules, over {COMPILE_BUDGET_S:.0f} s)")
     return None
 
 

@@ -493,13 +493,12 @@ def _levels(schedule) -> list[list[int]]:
     return [[schedule.groups[g][0] for g in launch] for launch in schedule.launches]
 
 
-# Cold NVRTC compile (sm_90) of these modules against the size of their text, measured with
-# bench/prebuild.py on the 2-core development CPU, two compiles at once (bench/results/cpu-2core/
-# prebuild-timings.json): the serial kernel is one straight-line body, whose compile grows faster than its
-# text (UR10 24 KB 3.9 s, FR3 31 KB 5.8 s, G1 119 KB 196 s, H1 203 KB 697 s: about bytes^2.4); the
-# instance-blocks module is one function per front, closer to linear (UR10 37 KB 6.0 s, H1 254 KB 62 s:
-# about bytes^1.25).
-COMPILE_MODEL = {"serial": (3.9, 23_823, 2.42), "instance_blocks": (6.0, 37_480, 1.25)}  # seconds = a * (bytes / b0) ** p
+# Cold NVRTC compile (sm_90) of one step-kernel module against the size of its text, measured with
+# bench/prebuild.py --timings on the 2-core development CPU (bench/results/cpu-2core/prebuild-timings.json):
+# the serial kernel is one straight-line body, whose compile grows faster than its text (UR10 15 KB 2.4 s,
+# FR3 19 KB 3.5 s, ANYmal 35 KB 16-27 s, Allegro 39 KB 16 s: about bytes^2.2); the instance-blocks kernel
+# calls one function per front (UR10 23 KB 2.5 s, Allegro 53 KB 5.9 s, G1 105 KB 19-23 s: about bytes^1.45).
+COMPILE_MODEL = {"serial": (2.4, 15_057, 2.2), "instance_blocks": (2.5, 22_895, 1.45)}  # seconds = a * (bytes / b0) ** p
 
 
 def text_bytes(plan, schedule, resolve: bool = True, kind: str = "step") -> int:
