@@ -495,10 +495,11 @@ def _levels(schedule) -> list[list[int]]:
 
 # Cold NVRTC compile (sm_90) of one step-kernel module against the size of its text, measured with
 # bench/prebuild.py --timings on the 2-core development CPU (bench/results/cpu-2core/prebuild-timings.json):
-# the serial kernel is one straight-line body, whose compile grows faster than its text (UR10 15 KB 2.4 s,
-# FR3 19 KB 3.5 s, ANYmal 35 KB 16-27 s, Allegro 39 KB 16 s: about bytes^2.2); the instance-blocks kernel
+# the serial kernel is one straight-line body, whose compile grows faster than its text (UR10 15 KB 2.4-3.9 s,
+# FR3 19 KB 3.5-5.8 s, ANYmal 35 KB 16-37 s, Allegro 39 KB 16 s: about bytes^2.2); the instance-blocks kernel
 # calls one function per front (UR10 23 KB 2.5 s, Allegro 53 KB 5.9 s, G1 105 KB 19-23 s: about bytes^1.45).
-COMPILE_MODEL = {"serial": (2.4, 15_057, 2.2), "instance_blocks": (2.5, 22_895, 1.45)}  # seconds = a * (bytes / b0) ** p
+# The same compile took up to twice as long minutes apart on that machine: the constants follow the slow runs.
+COMPILE_MODEL = {"serial": (5.0, 15_057, 2.2), "instance_blocks": (3.0, 22_895, 1.45)}  # seconds = a * (bytes / b0) ** p
 
 
 def text_bytes(plan, schedule, resolve: bool = True, kind: str = "step") -> int:
