@@ -273,30 +273,26 @@ def _finish_step_tiled(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dt
         pred[i] = wp.tile_extract(total, 0)
 
 
+_vec8 = wp.types.vector(length=8, dtype=wp.float32)
+
+
+@wp.func
+def _load8(r: wp.array2d(dtype=wp.float32), row: int, i: int) -> _vec8:
+    """``r[row, i : i + 8]``, the eight loads issued together (a thread per row then waits for about one
+    load per eight words instead of one per word; the constant loops over it unroll)."""
+    return _vec8(r[row, i], r[row, i + 1], r[row, i + 2], r[row, i + 3], r[row, i + 4], r[row, i + 5], r[row, i + 6], r[row, i + 7])
+
+
 @wp.func
 def _sum_of_squares(r: wp.array2d(dtype=wp.float32), row: int, n: int) -> float:
-    """``sum r[row, i]^2`` over ``i < n`` in order (``compute_costs``' sum, the same float32 result), with
-    the loads of eight terms issued together: one thread per row waits for about one load per eight
-    terms instead of one per term."""
+    """``sum r[row, i]^2`` over ``i < n`` in order (``compute_costs``' sum, the same float32 result), eight
+    loads at a time (``_load8``)."""
     cost = float(0.0)
     full = n - n % 8
     for i in range(0, full, 8):
-        a0 = r[row, i]
-        a1 = r[row, i + 1]
-        a2 = r[row, i + 2]
-        a3 = r[row, i + 3]
-        a4 = r[row, i + 4]
-        a5 = r[row, i + 5]
-        a6 = r[row, i + 6]
-        a7 = r[row, i + 7]
-        cost += a0 * a0
-        cost += a1 * a1
-        cost += a2 * a2
-        cost += a3 * a3
-        cost += a4 * a4
-        cost += a5 * a5
-        cost += a6 * a6
-        cost += a7 * a7
+        v = _load8(r, row, i)
+        for k in range(8):
+            cost += v[k] * v[k]
     for i in range(full, n):
         a = r[row, i]
         cost += a * a
@@ -305,25 +301,12 @@ def _sum_of_squares(r: wp.array2d(dtype=wp.float32), row: int, n: int) -> float:
 
 @wp.func
 def _copy_row(src: wp.array2d(dtype=wp.float32), dst: wp.array2d(dtype=wp.float32), row: int, n: int):
-    """``dst[row, :n] = src[row, :n]``, eight loads issued before their stores."""
+    """``dst[row, :n] = src[row, :n]``, eight loads issued before their stores (``_load8``)."""
     full = n - n % 8
     for i in range(0, full, 8):
-        a0 = src[row, i]
-        a1 = src[row, i + 1]
-        a2 = src[row, i + 2]
-        a3 = src[row, i + 3]
-        a4 = src[row, i + 4]
-        a5 = src[row, i + 5]
-        a6 = src[row, i + 6]
-        a7 = src[row, i + 7]
-        dst[row, i] = a0
-        dst[row, i + 1] = a1
-        dst[row, i + 2] = a2
-        dst[row, i + 3] = a3
-        dst[row, i + 4] = a4
-        dst[row, i + 5] = a5
-        dst[row, i + 6] = a6
-        dst[row, i + 7] = a7
+        v = _load8(src, row, i)
+        for k in range(8):
+            dst[row, i + k] = v[k]
     for i in range(full, n):
         dst[row, i] = src[row, i]
 
