@@ -40,6 +40,7 @@ whole solve can be captured with ``wp.ScopedCapture``.
 
 from __future__ import annotations
 
+import functools
 from typing import ClassVar
 
 import numpy as np
@@ -144,7 +145,8 @@ def slow_to_compile(config: Configuration, n_dofs: int, cuda: bool, plan_of=None
     if cuda and plan_of is not None and config.specialize and config.schedule in ("serial", "instance_blocks"):
         from newton_branch.codegen import specialized
 
-        n_bytes = specialized.text_bytes(plan_of(config.order), getattr(br.Schedule, config.schedule)(plan_of(config.order)))
+        plan = plan_of(config.order)
+        n_bytes = specialized.text_bytes(plan, getattr(br.Schedule, config.schedule)(plan))
         seconds = specialized.predicted_compile_seconds(config.schedule, n_bytes)
         if seconds + LIBRARY_COMPILE_S > COMPILE_BUDGET_S:
             return (f"plan-specialised {config.schedule}: {n_bytes / 1024:.0f} KB of generated text, about {seconds:.0f} s of cold NVRTC "
@@ -556,26 +558,26 @@ class IKOptimizerBranch(IKOptimizerLM):
         self._zero_residuals = len(covered) < self.n_residuals  # rows no item writes (unlimited, unweighted dofs)
         self.terms = terms
         self.problem, self.u, self.x = prob, u, x
-        self._plans = {}
-        config = self._choose_configuration(robot.n_dofs, schedule_options, asked)
+        plan_of = functools.cache(lambda order: br.plan(prob, getattr(br.order, order)(u)))  # the problem's plan per order, planned once
+        config = self._choose_configuration(robot.n_dofs, schedule_options, asked, plan_of)
         self.order, self.schedule_kind, self.specialize = config.order, config.schedule, config.specialize
         schedule_options = {**config.schedule_options(), **schedule_options}
-        self.plan = self._plan_of(self.order)
-        del self._plans
+        self.plan = plan_of(self.order)
         sched = getattr(br.Schedule, self.schedule_kind)(self.plan, **schedule_options)
         self.solver = br.compile(self.plan, sched, device=dev, specialize=self.specialize)
 
-    def _choose_configuration(self, n_dofs: int, schedule_options: dict, asked: dict) -> Configuration:
+    def _choose_configuration(self, n_dofs: int, schedule_options: dict, asked: dict, plan_of) -> Configuration:
         """Resolve ``"auto"`` (``runtime.tuning.choose``): the tuning cache's winner for this problem's
         structure at the nearest tuned number of rows on this device, else the cost model's pick, else
         ``default_configuration``; never one ``slow_to_compile`` leaves out unless order and schedule
         are given. ``asked``: the ``order``, ``schedule``, ``specialize`` and tuning ``cache`` the caller
-        gave. Sets ``self.configuration``."""
+        gave; ``plan_of``: ``order -> plan`` of the problem (the compile-time prediction reads it). Sets
+        ``self.configuration``."""
         structure = symbolic.of(self.problem).structure_hash(instances=False)
         d_order, d_schedule, d_specialize = default_configuration(n_dofs, self.n_batch, self.device)
         cuda = wp.get_device(self.device).is_cuda
         given = asked["order"] != AUTO and asked["schedule"] != AUTO
-        slow = () if given else tuple(c.name for c in configs.candidates(cuda=cuda) if slow_to_compile(c, n_dofs, cuda, self._plan_of))
+        slow = () if given else tuple(c.name for c in configs.candidates(cuda=cuda) if slow_to_compile(c, n_dofs, cuda, plan_of))
         fallback = Configuration(d_order, d_schedule, d_specialize)
         if fallback.name in slow:  # the rule's pick compiles too long here: the plan-specialised fused schedule (a small module)
             fallback = Configuration("tree", "fused", True)
@@ -583,12 +585,6 @@ class IKOptimizerBranch(IKOptimizerLM):
                                      exclude=slow, fallback=fallback, who="IKOptimizerBranch")
         self.configuration = {**info, "structure": structure, "rows": self.n_batch}
         return config
-
-    def _plan_of(self, order: str):
-        """The problem's plan under ``order`` (planned once)."""
-        if order not in self._plans:
-            self._plans[order] = br.plan(self.problem, getattr(br.order, order)(self.u))
-        return self._plans[order]
 
     def report(self) -> dict:
         """The compiled solver's report (``br.Solver.report``) with ``configuration``: which

@@ -15,7 +15,7 @@ so each CUDA driver is compiled under ``__launch_bounds__``: the plan-specialise
 this table-driven one (shared by every plan) at the largest, 1024. Warp's CPU backend runs one thread after another, so there the same level
 functions run under ``*_sequential`` drivers: one task per block, a level's lanes in order, the
 next level after the last lane (sequential order is a valid interleaving of the barrier program).
-The plan-specialised variant (``codegen.specialized.lanes_module``) uses the same helpers.
+The plan-specialised variant (``codegen.specialized.module`` of an instance-blocks schedule) uses the same helpers.
 """
 
 from __future__ import annotations

@@ -455,42 +455,34 @@ class _Emitter:
 KINDS = ("step", "resolve")  # the kernels of a plan: step() / factor(), and solve() on the stored factors
 
 
-def serial_module(host_tables: dict, order, provenance, kind: str = "step"):
-    """Generate, write and import the plan-specialised serial module of one kernel; returns its ``GeneratedFile``.
+def _text(host_tables: dict, schedule, kind: str, barrier: bool) -> str:
+    """The text of the plan-specialised module of kernel ``kind`` for a serial or instance-blocks ``schedule``."""
+    if schedule.kind == "serial":
+        return _Emitter(host_tables, schedule.groups[0]).text(kind)
+    if schedule.kind == "instance_blocks":
+        levels = [[schedule.groups[g][0] for g in launch] for launch in schedule.launches]
+        order = [f for level in levels for f in level]
+        return _Emitter(host_tables, order, messages_in_registers=False).lanes_text(levels, schedule.k, schedule.block_dim, kind, barrier)
+    raise ValueError(f"specialized: the {schedule.kind} schedule has no plan-specialised THREAD or LANES module (serial, instance_blocks)")
+
+
+def module(host_tables: dict, schedule, provenance, kind: str = "step", barrier: bool = True):
+    """Generate, write and import the plan-specialised module of one kernel of a serial or instance-blocks
+    ``schedule``; returns its ``GeneratedFile``.
 
     Args:
         host_tables: The plan's tables from ``codegen.tables.build_tables`` (numpy int32 arrays).
-        order: Front indices in the schedule's (upward) order.
+        schedule: ``Schedule.serial`` (fronts in its upward order) or ``Schedule.instance_blocks`` (its levels,
+            ``k`` instances and ``block_dim`` threads per block).
         provenance: The plan and schedule it is made for (``writer.Provenance``).
         kind: ``"step"`` (``step_kernel``: assemble, factor, up, down) or ``"resolve"`` (``resolve_kernel``:
             right-hand sides on the stored factors). One kernel per module, so a solver compiles only
             the kernels it launches (NVRTC's time grows faster than a straight-line kernel's length).
+        barrier: Instance blocks: the CUDA driver (``{kind}_kernel``, a block barrier per level), else the
+            CPU driver (``{kind}_kernel_sequential``); ignored for serial.
     """
-    text = _Emitter(host_tables, order).text(kind)
-    return write_module(dataclasses.replace(provenance, generator=__name__, kind="serial"), text)
-
-
-def lanes_module(host_tables: dict, levels, k: int, block: int, provenance, kind: str = "step", barrier: bool = True):
-    """Generate, write and import the plan-specialised instance-blocks module of one kernel; returns its ``GeneratedFile``.
-
-    Args:
-        host_tables: The plan's tables from ``codegen.tables.build_tables`` (numpy int32 arrays).
-        levels: Front indices per level, leaves first (``Schedule.instance_blocks``' launches).
-        k: Instances per block.
-        block: Threads per block, ``k x`` the widest level.
-        provenance: The plan and schedule it is made for.
-        kind: ``"step"`` or ``"resolve"`` (as ``serial_module``).
-        barrier: The CUDA driver (``{kind}_kernel``, a block barrier per level), else the CPU driver
-            (``{kind}_kernel_sequential``).
-    """
-    order = [f for level in levels for f in level]
-    text = _Emitter(host_tables, order, messages_in_registers=False).lanes_text(levels, k, block, kind, barrier)
-    return write_module(dataclasses.replace(provenance, generator=__name__, kind="instance_blocks"), text)
-
-
-def _levels(schedule) -> list[list[int]]:
-    """Front indices per level of an instance-blocks schedule, leaves first."""
-    return [[schedule.groups[g][0] for g in launch] for launch in schedule.launches]
+    text = _text(host_tables, schedule, kind, barrier)
+    return write_module(dataclasses.replace(provenance, generator=__name__, kind=schedule.kind), text)
 
 
 # Cold NVRTC compile (sm_90) of one step-kernel module against the size of its text, measured with
@@ -509,15 +501,7 @@ def text_bytes(plan, schedule, resolve: bool = True, kind: str = "step") -> int:
     from .tables import build_tables, workspace_layout
 
     host, _ = build_tables(plan, workspace_layout(plan), resolve=resolve)
-    if schedule.kind == "serial":
-        text = _Emitter(host, schedule.groups[0]).text(kind)
-    elif schedule.kind == "instance_blocks":
-        levels = _levels(schedule)
-        text = _Emitter(host, [f for level in levels for f in level], messages_in_registers=False).lanes_text(
-            levels, schedule.k, schedule.block_dim, kind, barrier=True)
-    else:
-        raise ValueError(f"text_bytes: the {schedule.kind} schedule has no plan-specialised THREAD or LANES module (serial, instance_blocks)")
-    return len(text.encode())
+    return len(_text(host, schedule, kind, barrier=True).encode())
 
 
 def predicted_compile_seconds(kind: str, n_bytes: int) -> float:

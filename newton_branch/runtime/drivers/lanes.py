@@ -8,11 +8,19 @@ from ...codegen import lanes
 from .base import Driver
 
 
+def runs_cooperative(fa, cooperative: bool | None, cuda: bool | None = None) -> bool:
+    """Whether a LANES launch runs the barrier driver: ``cooperative`` where given, else on CUDA (the
+    solver's device, or with ``cuda`` a CUDA device / the CPU)."""
+    if cooperative is not None:
+        return bool(cooperative)
+    return (not fa.device.is_cpu) if cuda is None else bool(cuda)
+
+
 def lanes_dims(fa, cooperative: bool | None) -> tuple[int, int, bool]:
     """``(dim, block_dim, cooperative)`` of a LANES launch: ``ceil(B / k)`` blocks of ``k x width`` threads
     for the barrier driver (``cooperative``, default on CUDA), else one task per block."""
     blocks = -(-fa.B // fa.schedule.k)
-    cooperative = not fa.device.is_cpu if cooperative is None else cooperative
+    cooperative = runs_cooperative(fa, cooperative)
     block = fa.schedule.block_dim
     return (blocks * block, block, True) if cooperative else (blocks, 1, False)
 
@@ -38,8 +46,7 @@ class LanesDriver(Driver):
                           fa.group_fronts, fa.schedule.k, fa.schedule.block_dim, int(refactor), cols])
 
     def kernels(self, cuda: bool | None = None) -> list:
-        cooperative = lanes_dims(self.fa, self.cooperative)[2] if cuda is None else (bool(cuda) if self.cooperative is None else self.cooperative)
-        return [lanes.lanes_kernel if cooperative else lanes.lanes_kernel_sequential]
+        return [lanes.lanes_kernel if runs_cooperative(self.fa, self.cooperative, cuda) else lanes.lanes_kernel_sequential]
 
     def block_dim_of(self, module, cuda: bool | None = None):
         """The table-driven module is shared by every plan and launched at this schedule's block."""

@@ -11,7 +11,7 @@ import warp as wp
 
 from ...codegen import specialized
 from .base import Driver
-from .lanes import lanes_dims
+from .lanes import lanes_dims, runs_cooperative
 
 
 class SpecializedDriver(Driver):
@@ -29,23 +29,14 @@ class SpecializedDriver(Driver):
         self.file = self._file("step", self._barrier())  # step() and factor(): generated now, loaded by br.compile
 
     def _barrier(self, cuda: bool | None = None) -> bool:
-        """Whether the instance-blocks barrier variant runs (the CUDA driver, or ``cooperative``) on the
-        solver's device (or, with ``cuda``, on CUDA / the CPU); ``False`` for serial."""
-        if not self.lanes:
-            return False
-        if cuda is None:
-            return lanes_dims(self.fa, self.cooperative)[2]
-        return bool(cuda) if self.cooperative is None else bool(self.cooperative)
+        """Whether the instance-blocks barrier variant runs (``lanes.runs_cooperative``) on the solver's
+        device (or, with ``cuda``, on CUDA / the CPU); ``False`` for serial."""
+        return self.lanes and runs_cooperative(self.fa, self.cooperative, cuda)
 
     def _file(self, kind: str, barrier: bool):
         key = (kind, barrier)
         if key not in self._files:
-            sched = self.fa.schedule
-            if self.lanes:
-                self._files[key] = specialized.lanes_module(self._host, specialized._levels(sched), sched.k, sched.block_dim,
-                                                            self._provenance, kind, barrier)
-            else:
-                self._files[key] = specialized.serial_module(self._host, sched.groups[0], self._provenance, kind)
+            self._files[key] = specialized.module(self._host, self.fa.schedule, self._provenance, kind, barrier)
             self.files = list(self._files.values())
         return self._files[key]
 
