@@ -117,3 +117,40 @@ def newton_kinematics(model, q, objectives):
     opt._residuals_analytic(ctx)
     jacobian = opt._jacobian_at(ctx)
     return ctx.fk_body_q, ctx.motion_subspace, jacobian, ctx.residuals
+
+
+def assert_gate_against_native(model, links, pos, rot, q_ours, costs_ours, q_native, costs_native, *, chance_misses=1):
+    """The matched-accuracy gate of one draw of IK problems, ours against native from the same starts.
+
+    Both LM iterations are correct, but they part after a rejected step (Newton 1.8's ``IKOptimizerLM``
+    shares ``body_q`` between the current and the proposed FK, so after a rejection it linearizes at the
+    rejected proposal's poses; we at the current ones) and by float32 rounding, and a few problems in a
+    thousand then settle in another local minimum for one solver (the H1 in CI: ours at 1.2 mm, native
+    converged, after native's stale Jacobian happened to help). A draw of a few problems would therefore
+    fail the gate by chance about as often as a problem is missed. So: ours solves every problem native
+    solves (``ik_metrics``' success: 1 mm, 0.01 rad) but at most ``chance_misses``, and the gate holds on
+    the problems both solve. A systematic loss fails the count; a chance failure needs
+    ``chance_misses + 1`` misses in one draw. ``chance_misses=None``: the gate on every problem (a
+    deterministic case, or targets that are not reached exactly). ``pos``/``rot``: ``(n, E, 3|4)`` targets (``rot`` may be
+    None); ``q_*``: ``(n, n_coords)`` solutions; ``costs_*``: ``(n,)`` final or best costs."""
+    from newton_branch.adapters import ik
+
+    def metrics(q, rows=slice(None)):
+        return ik.ik_metrics(model, np.asarray(q)[rows], links, pos[rows], None if rot is None else rot[rows])
+
+    m_ours, m_native = metrics(q_ours), metrics(q_native)
+    per_problem = ik.compare_problems(m_ours, m_native, costs_ours, costs_native)
+    if chance_misses is None:
+        passed, why = ik.matched_accuracy(m_ours, m_native, float(np.sum(costs_ours)), float(np.sum(costs_native)))
+        assert passed, f"{why}; {ik.describe_problems(per_problem)}"
+        return
+    missed = m_native["success"] & ~m_ours["success"]
+    assert missed.sum() <= chance_misses, (
+        f"ours misses problems {np.flatnonzero(missed).tolist()} that native solves ({m_ours['success_rate']:.0%} against "
+        f"{m_native['success_rate']:.0%}); {ik.describe_problems(per_problem)}")
+    both = m_ours["success"] & m_native["success"]
+    assert both.any(), f"neither solver solved any of the {len(both)} problems"
+    m_ours, m_native = metrics(q_ours, both), metrics(q_native, both)
+    passed, why = ik.matched_accuracy(m_ours, m_native, float(np.sum(np.asarray(costs_ours)[both])),
+                                      float(np.sum(np.asarray(costs_native)[both])))
+    assert passed, f"on the {both.sum()} problems both solve: {why}; {ik.describe_problems(per_problem)}"

@@ -11,7 +11,7 @@ import newton.ik
 import numpy as np
 import pytest
 import warp as wp
-from conftest import loaded
+from conftest import assert_gate_against_native, loaded
 
 import newton_branch as br
 from newton_branch.adapters import ik
@@ -46,17 +46,6 @@ def _targets(model, links, q):
     robot = br.Articulation.from_newton(model)
     pose = ik.forward_kinematics(model, q)[:, [robot.body_index(link) for link in links]]
     return pose[..., :3].copy(), pose[..., 3:].copy()
-
-
-def _gate(model, links, pos, rot, ours, ref, rows=None):
-    """The matched-accuracy gate of ``ours`` against ``ref`` (``IKResult``s), on the problems ``rows``
-    (a boolean mask; default all): ``(passed, reason, metrics of ours, metrics of ref)``."""
-    rows = np.ones(len(pos), bool) if rows is None else np.asarray(rows, bool)
-    rot = None if rot is None else rot[rows]
-    m_ours = ik.ik_metrics(model, ours.joint_q[rows], links, pos[rows], rot)
-    m_ref = ik.ik_metrics(model, ref.joint_q[rows], links, pos[rows], rot)
-    passed, why = ik.matched_accuracy(m_ours, m_ref, float(ours.costs[rows].sum()), float(ref.costs[rows].sum()))
-    return passed, why, m_ours, m_ref
 
 
 def test_new_trap_overrides_run(monkeypatch, rng):
@@ -296,15 +285,11 @@ def test_matched_accuracy_against_native(name, links, order, schedule, rng):
     fixed- and free-root robots, several end-effectors, joint limits active, targets from a perturbed
     nominal pose (paper Sec. V-A), from the same starts.
 
-    Both LM iterations are correct, but they part after a rejected step (native linearizes at the
-    rejected proposal's poses, we at the current ones) and by rounding, and 24 iterations leave a few
-    problems unsolved, which either solver may then miss (G1, 256 problems on the CPU: 99.6% solved by
-    each, branch trailing native beyond the gate's allowances on none and leading on one). A draw of a
-    few problems therefore fails the gate by chance about as often as a problem is missed. So: branch
-    solves every problem native solves but at most one, and the gate holds on the problems both solve
-    (rotation, joint limits and cost: position is within 1 mm there by definition). A systematic loss
-    fails the count; a chance miss needs two of the ``n`` problems, about ``n^2 p^2 / 2`` with a miss
-    rate ``p`` of a few per thousand."""
+    24 iterations leave a few problems unsolved, which either solver may then miss (G1, 256 problems on
+    the CPU: 99.6% solved by each, branch trailing native beyond the gate's allowances on none and
+    leading on one), so the gate allows one chance miss (``conftest.assert_gate_against_native``): a
+    chance failure needs two of the ``n`` problems, about ``n^2 p^2 / 2`` with a miss rate ``p`` of a
+    few per thousand."""
     loaded = _robot(name)
     model = loaded.model
     n = 8
@@ -313,14 +298,7 @@ def test_matched_accuracy_against_native(name, links, order, schedule, rng):
     branch = ik.solve(model, links, pos, rot, solver="branch", rng_seed=seed, order=order, schedule=schedule)
     native = ik.solve(model, links, pos, rot, solver="native", rng_seed=seed)
     assert branch.solver._impl.order == order and branch.solver._impl.schedule_kind == schedule
-    _, _, m_b, m_n = _gate(model, links, pos, rot, branch, native)
-    missed = m_n["success"] & ~m_b["success"]
-    assert missed.sum() <= 1, (f"branch misses problems {np.flatnonzero(missed)} that native solves "
-                               f"({m_b['success_rate']:.0%} against {m_n['success_rate']:.0%}): {ik.compare_problems(m_b, m_n)}")
-    both = m_b["success"] & m_n["success"]
-    assert both.any(), f"neither solver solved any of {n} problems"
-    passed, why, _, _ = _gate(model, links, pos, rot, branch, native, rows=both)
-    assert passed, f"on the {both.sum()} problems both solve: {why}"
+    assert_gate_against_native(model, links, pos, rot, branch.joint_q, branch.costs, native.joint_q, native.costs)
 
 
 def test_posture_pulls_redundant_joints_to_rest(rng):
@@ -346,8 +324,7 @@ def test_posture_pulls_redundant_joints_to_rest(rng):
     dist_free = np.abs(free.joint_q[:, wrist] - rest[wrist]).max()
     dist_pulled = np.abs(pulled.joint_q[:, wrist] - rest[wrist]).max()
     assert dist_pulled < 2e-2 < dist_free
-    passed, why, *_ = _gate(model, links, pos, None, pulled, native)
-    assert passed, why
+    assert_gate_against_native(model, links, pos, None, pulled.joint_q, pulled.costs, native.joint_q, native.costs, chance_misses=None)
 
 
 def test_posture_rest_pose_is_read_at_every_solve(rng):

@@ -11,8 +11,8 @@ import newton.ik
 import numpy as np
 import pytest
 import warp as wp
-from conftest import load_script, loaded
-from test_ik_adapter import G1_LINKS, _gate, _random_pose, _targets
+from conftest import assert_gate_against_native, load_script, loaded
+from test_ik_adapter import G1_LINKS, _random_pose, _targets
 
 import newton_branch as br
 from newton_branch.adapters import ik
@@ -120,13 +120,7 @@ def test_user_objective_matched_accuracy_against_native_autodiff(name, links, li
     branch = run("branch")
     native = run("native", jacobian_mode="autodiff")
     assert native.solver.jacobian_mode == newton.ik.IKJacobianType.AUTODIFF
-    _, _, m_b, m_n = _gate(model, links, pos, None, branch, native)
-    missed = m_n["success"] & ~m_b["success"]
-    assert missed.sum() <= 1, f"branch misses problems {np.flatnonzero(missed)} that native solves: {ik.compare_problems(m_b, m_n)}"
-    both = m_b["success"] & m_n["success"]
-    assert both.any()
-    passed, why, _, _ = _gate(model, links, pos, None, branch, native, rows=both)
-    assert passed, f"on the {both.sum()} problems both solve: {why}"
+    assert_gate_against_native(model, links, pos, None, branch.joint_q, branch.costs, native.joint_q, native.costs)
 
 
 ARM_PAIRS = [(f"left_{a}", f"right_{b}") for a in ("elbow_link", "wrist_roll_link", "wrist_pitch_link", "wrist_yaw_link")
