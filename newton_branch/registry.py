@@ -41,6 +41,14 @@ plus the protocol sampler; nothing solver-specific). An unknown keyword raises `
 ``adapters.trajectory.TrajectoryIKBranch`` (solver-specific: ``time``, ``schedule``,
 ``schedule_options``, ``specialize``).
 
+``"contact"`` — articulated contact response in Newton's SolverSteel (built in: ``"branch"``,
+``"native"``); the factory is ``newton.solvers.SolverSteel`` and takes its signature,
+``factory(model, *, solve_mode="serial", iterations=12, ..., articulated_contact_response="immediate", ...)``,
+then the solver-specific keywords; the solver is a ``SolverSteel``: ``step(state_in, state_out, control,
+contacts, dt)``. ``"native"`` is ``SolverSteel`` itself, ``"branch"`` is
+``adapters.contact.SolverSteelBranch`` (solver-specific: ``order``, ``schedule``, ``schedule_options``,
+``specialize``).
+
 Plug-ins
 --------
 Another installed package adds solvers without touching this one through the entry-point group
@@ -50,7 +58,8 @@ Another installed package adds solvers without touching this one through the ent
     "ik:my_solver" = "my_package.ik:make_solver"
 
 Entry points are read on the first ``get``/``available`` and a factory is imported only when it is
-asked for. The built-in solvers (``ik:branch``, ``ik:native``, ``trajectory:branch``, ``trajectory:native``) are entry points of this package's own
+asked for. The built-in solvers (``ik:branch``, ``ik:native``, ``trajectory:branch``, ``trajectory:native``,
+``contact:branch``, ``contact:native``) are entry points of this package's own
 ``pyproject.toml``, like any plug-in (so the core never imports the adapters); ``register`` at run
 time takes precedence over entry points.
 """

@@ -78,8 +78,8 @@ def test_unknown_name_lists_available(rng):
     name = f"nope_{int(rng.integers(1 << 32)):08x}"
     with pytest.raises(ValueError, match=rf"unknown ik solver '{name}'; available: .*branch.*native"):
         registry.get("ik", name)
-    with pytest.raises(ValueError, match="no solvers of kind 'contact'; known kinds: ik"):
-        registry.get("contact", "steel")
+    with pytest.raises(ValueError, match="no solvers of kind 'wrench'; known kinds: contact, ik, trajectory"):
+        registry.get("wrench", "steel")
 
 
 def test_register_and_replace(rng):

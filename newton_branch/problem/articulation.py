@@ -10,7 +10,7 @@ import difflib
 from dataclasses import dataclass, field
 
 # Newton's ``JointType`` values (newton/_src/sim/enums.py, Newton 1.8.0).
-_NEWTON_JOINT_TYPES = {
+NEWTON_JOINT_TYPES = {
     0: "prismatic",
     1: "revolute",
     2: "ball",
@@ -204,7 +204,7 @@ class Articulation:
         parent = [int(jparent[body_joint[b]]) for b in range(n_bodies)]
         width = [int(qd_start[body_joint[b] + 1]) - int(qd_start[body_joint[b]]) for b in range(n_bodies)]
         starts = [int(qd_start[body_joint[b]]) for b in range(n_bodies)]
-        types = [_NEWTON_JOINT_TYPES.get(int(jtype[body_joint[b]]), f"type{int(jtype[body_joint[b]])}") for b in range(n_bodies)]
+        types = [NEWTON_JOINT_TYPES.get(int(jtype[body_joint[b]]), f"type{int(jtype[body_joint[b]])}") for b in range(n_bodies)]
         _check_acyclic(parent, body_labels)
         return cls(
             parent=tuple(parent),

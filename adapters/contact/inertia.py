@@ -1,0 +1,164 @@
+"""The inertia problem of one Steel size group and its generated solver (paper Sec. IV-c, Fig. 2c).
+
+Per instance (articulation) ``H = M(q) + diag(R)``: ``M = sum_b A_b^T I_b A_b`` from Steel's world-frame
+spatial inertias ``I_b`` (``state_aug._body_I_s``, at the articulation origin) and motion subspaces
+(``state_aug._joint_S_s``) as ``br.quadratic`` on the body twists, and ``R`` = Steel's effective armature
+(``_R_by_size``) plus the augmented drive stiffness (``_aug_row_K``) as ``br.damping`` per dof. Steel's CRBA
+builds the same ``M`` from composite inertias; its Cholesky factors ``H_by_size + diag(R)``.
+
+``InertiaGroup.refresh`` gathers those arrays into the group's instance layout (one launch; the maps are
+``groups.SizeGroup``'s), ``factor`` factors, and the solves are ``Solver.solve`` with ``br.DofRows`` on
+Steel's own row tables: ``Y = H^-1 J^T`` from ``_J_by_size`` into ``_Y_by_size`` (columns = the world's
+row count), ``qdd = H^-1 tau`` through a one-row table.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+import newton_branch as br
+from newton_branch.schedule.configs import Configuration
+
+from .groups import SizeGroup
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def _gather_group(
+    body_map: wp.array2d(dtype=wp.int32),
+    dof_map: wp.array2d(dtype=wp.int32),
+    group_to_art: wp.array(dtype=wp.int32),
+    articulation_dof_start: wp.array(dtype=wp.int32),
+    max_dofs: int,
+    row_counts: wp.array(dtype=wp.int32),
+    row_dof_index: wp.array(dtype=wp.int32),
+    row_K: wp.array(dtype=wp.float32),
+    armature: wp.array2d(dtype=wp.float32),
+    body_I_s: wp.array(dtype=wp.spatial_matrix),
+    joint_S_s: wp.array(dtype=wp.spatial_vector),
+    drives: int,
+    inertia: wp.array2d(dtype=wp.spatial_matrix),
+    subspace: wp.array2d(dtype=wp.spatial_vector),
+    diagonal: wp.array2d(dtype=wp.float32),
+):
+    """One thread per (instance, slot): body inertias, dof subspaces and the diagonal ``R + K`` (Steel's
+    ``apply_augmented_mass_diagonal_grouped`` rule: the rows of the articulation's augmented drives with
+    ``K > 0`` on its dofs)."""
+    i, k = wp.tid()
+    art = group_to_art[i]
+    if k < body_map.shape[1]:
+        inertia[i, k] = body_I_s[body_map[i, k]]
+    if k < dof_map.shape[1]:
+        subspace[i, k] = joint_S_s[dof_map[i, k]]
+        d = armature[i, k]
+        if drives != 0:
+            dof = articulation_dof_start[art] + k
+            for r in range(row_counts[art]):
+                row = art * max_dofs + r
+                if row_dof_index[row] == dof and row_K[row] > 0.0:
+                    d += row_K[row]
+        diagonal[i, k] = d
+
+
+@wp.kernel
+def _world_row_counts(group_to_art: wp.array(dtype=wp.int32), art_to_world: wp.array(dtype=wp.int32),
+                      constraint_count: wp.array(dtype=wp.int32), active_rows: wp.array(dtype=wp.int32)):
+    """Each instance's active ``Y`` columns: its world's row count (rows are built after the factor)."""
+    i = wp.tid()
+    active_rows[i] = constraint_count[art_to_world[group_to_art[i]]]
+
+
+@wp.kernel
+def _gather_dofs(dof_map: wp.array2d(dtype=wp.int32), src: wp.array(dtype=wp.float32), out: wp.array3d(dtype=wp.float32)):
+    """``out[i, 0, d] = src[dof_map[i, d]]``: a global dof vector as one row per instance."""
+    i, d = wp.tid()
+    out[i, 0, d] = src[dof_map[i, d]]
+
+
+@wp.kernel
+def _scatter_dofs(dof_map: wp.array2d(dtype=wp.int32), group_to_art: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
+                  rows: wp.array3d(dtype=wp.float32), dst: wp.array(dtype=wp.float32)):
+    """``dst[dof_map[i, d]] = rows[i, 0, d]`` for the articulations whose dynamics are active."""
+    i, d = wp.tid()
+    if active[group_to_art[i]] != 0:
+        dst[dof_map[i, d]] = rows[i, 0, d]
+
+
+class InertiaGroup:
+    """The generated solver of one size group's inertia problem.
+
+    Args:
+        group: The group's ``SizeGroup`` (instances, topology, index maps).
+        config: ``Configuration`` (order ``"dense"`` or ``"tree"``, schedule, specialise, block size).
+        max_rows: Steel's ``articulation_constraint_max`` (``K``: columns per ``Y`` solve).
+        device: The model's device.
+    """
+
+    def __init__(self, group: SizeGroup, config: Configuration, max_rows: int, device):
+        self.group, self.config, self.device = group, config, device
+        n, robot = len(group.articulations), group.robot
+        self.n_instances, self.max_rows = n, max_rows
+        self.body_map = wp.array(group.body_map, dtype=wp.int32, device=device)
+        self.dof_map = wp.array(group.dof_map, dtype=wp.int32, device=device)
+        self.group_to_art = wp.array(group.articulations, dtype=wp.int32, device=device)
+        self.inertia = wp.zeros((n, robot.n_bodies), dtype=wp.spatial_matrix, device=device)
+        self.subspace = wp.zeros((n, robot.n_dofs), dtype=wp.spatial_vector, device=device)
+        self.diagonal = wp.zeros((n, robot.n_dofs), dtype=wp.float32, device=device)
+        self.active_rows = wp.zeros(n, dtype=wp.int32, device=device)
+        self.tau = wp.zeros((n, 1, robot.n_dofs), dtype=wp.float32, device=device)
+        self.qdd = wp.zeros((n, 1, robot.n_dofs), dtype=wp.float32, device=device)
+        self.u = br.tangents(robot, instances=n)
+        self.x = br.twists(self.u, S=self.subspace)
+        problem = br.Problem()
+        problem.add(br.quadratic(self.x, self.inertia))
+        problem.add(br.damping(self.u, weight=self.diagonal))
+        order = br.order.dense(self.u) if config.order == "dense" else br.order.tree(self.u)
+        self.plan = br.plan(problem, order)
+        schedule = getattr(br.Schedule, config.schedule)(self.plan, **config.schedule_options())
+        # dofs only where the order allows it (dense: no twist is a front column); the tree plan
+        # recovers twists, which its response blocks read
+        self.solver = br.compile(self.plan, schedule, device=device, specialize=config.specialize, columns=max_rows,
+                                 resolve=config.order != "dense")
+        self._one_row = wp.zeros((n, 1), dtype=wp.int32, device=device)
+        self._row_ids = wp.array(np.tile(np.arange(max_rows, dtype=np.int32), (n, 1)), dtype=wp.int32, device=device)
+        self._tau_in = br.DofRows(self.tau, self._one_row, scale=-1.0)
+        self._qdd_out = br.DofRows(self.qdd, self._one_row)
+        self._rows = {}
+
+    def refresh(self, steel, state_aug) -> None:
+        """Gather this step's inertias, subspaces, diagonal and row counts from ``steel`` (one launch)."""
+        size = self.group.size
+        n_slots = max(self.group.robot.n_bodies, self.group.robot.n_dofs)
+        wp.launch(_gather_group, dim=(self.n_instances, n_slots), device=self.device,
+                  inputs=[self.body_map, self.dof_map, self.group_to_art, steel._articulation_dof_start, steel._articulation_max_dofs,
+                          steel._aug_row_counts, steel._aug_row_dof_index, steel._aug_row_K, steel._R_by_size[size], state_aug._body_I_s,
+                          state_aug._joint_S_s, int(steel._drive_mode == "augmented")],
+                  outputs=[self.inertia, self.subspace, self.diagonal])
+
+    def factor(self) -> None:
+        self.solver.factor()
+
+    def solve_accelerations(self, tau, qdd, dynamics_active) -> None:
+        """``qdd = H^-1 tau`` on the group's dofs of Steel's global ``tau``/``qdd`` (``joint_dof_count``,)."""
+        wp.launch(_gather_dofs, dim=self.dof_map.shape, device=self.device, inputs=[self.dof_map, tau, self.tau])
+        self.solver.solve(rhs=self._tau_in, on=self.u, dofs=self._qdd_out)
+        wp.launch(_scatter_dofs, dim=self.dof_map.shape, device=self.device,
+                  inputs=[self.dof_map, self.group_to_art, dynamics_active, self.qdd, qdd])
+
+    def solve_responses(self, J, Y, constraint_count, art_to_world) -> None:
+        """``Y[i, c] = H_i^-1 J[i, c]^T`` for the rows ``c`` below the instance's world row count
+        (``J``, ``Y``: Steel's ``(n_s, K, s)`` size-group tables; other rows are left as they are;
+        ``constraint_count``: Steel's rows per world, ``art_to_world`` its articulation -> world)."""
+        wp.launch(_world_row_counts, dim=self.n_instances, device=self.device,
+                  inputs=[self.group_to_art, art_to_world, constraint_count], outputs=[self.active_rows])
+        key = (J.ptr, Y.ptr)
+        if key not in self._rows:  # Steel's double buffer alternates two tables
+            self._rows[key] = (br.DofRows(J, self._row_ids, scale=-1.0), br.DofRows(Y, self._row_ids))
+        rhs, out = self._rows[key]
+        self.solver.solve(rhs=rhs, on=self.u, dofs=out, active_columns=self.active_rows)
+
+    def report(self) -> dict:
+        return {"size": self.group.size, "instances": self.n_instances, "bodies": self.group.robot.n_bodies,
+                "configuration": self.config.name}

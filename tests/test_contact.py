@@ -1,0 +1,199 @@
+"""``SolverSteelBranch`` (Newton's SolverSteel with the factor, the unconstrained solve and the responses
+``Y = H^-1 J^T`` of its articulation groups generated) against native SolverSteel with identical options:
+five substeps from the same state on the smoke scene (Newton's bundled quadruped and a free box) and
+ANYmal-C standing, each substep's responses, diagonals, row counts, impulses and joint velocities within
+2e-4 of native's (relative to max(1, max |native|)), branch bitwise repeatable as native is on the CPU; the
+inertia problem equals Steel's ``H + diag(R)`` and its solves the float64 oracle; the drop-in signature;
+bad input refused before any launch."""
+
+from __future__ import annotations
+
+import functools
+import inspect
+
+import newton
+import numpy as np
+import pytest
+import warp as wp
+from conftest import DEVICE
+
+from newton_branch import registry
+from newton_branch.adapters import contact
+from newton_branch.adapters.contact import SolverSteelBranch, worlds
+
+GATE = 2e-4
+SUBSTEPS, DT = 5, 1.0 / 200.0
+STEEL = newton.solvers.SolverSteel
+ROWS = 64  # articulation_constraint_max: the standing scenes' feet need more than Steel's default 32
+
+
+@functools.cache
+def _scene(name: str):
+    if name == "smoke":
+        return worlds.standing_worlds("quadruped.urdf", 2, boxes=1, device=DEVICE)
+    return worlds.standing_worlds("anymal", 2, device=DEVICE)
+
+
+def _solver(cls, scene, **options):
+    return cls(scene.model, articulation_constraint_max=ROWS, **options)
+
+
+def _grab(solver, state) -> dict:
+    """The arrays the gate compares after a substep (host copies; the rows below each world's count)."""
+    count = solver._constraint_count.numpy().copy()
+    Y = solver._Y_world.numpy()
+    rows = np.arange(Y.shape[1])[None, :] < count[:, None]
+    return {"count": count, "Y": Y[rows], "J": solver._J_world.numpy()[rows], "diag": solver._diag.numpy()[rows],
+            "impulses": solver._impulses.numpy()[rows], "free_impulses": solver._mf_impulses.numpy().copy(),
+            "joint_qd": state.joint_qd.numpy().copy()}
+
+
+def _substeps(scene, **options):
+    """Five substeps of native and branch (``options``), each substep of both from the same state
+    (native's trajectory, from the scene's start): per substep ``(native, branch)`` arrays.
+
+    Both step from one state because the standing contacts are chaotic: free-running, a 1e-7
+    difference of ``Y`` (float32 rounding of another factorization) grows to 1e-4 in the impulses
+    within a few substeps, as it would between any two correct solvers."""
+    model = scene.model
+    native, ours = _solver(STEEL, scene), _solver(SolverSteelBranch, scene, **options)
+    s0, s_native, s_ours = model.state(), model.state(), model.state()
+    s0.assign(scene.state)
+    control = model.control()
+    pipeline = newton.CollisionPipeline(model)
+    contacts = pipeline.contacts()
+    out = []
+    for _ in range(SUBSTEPS):
+        pipeline.collide(s0, contacts)
+        native.step(s0, s_native, control, contacts, DT)
+        ours.step(s0, s_ours, control, contacts, DT)
+        out.append((_grab(native, s_native), _grab(ours, s_ours)))
+        s0.assign(s_native)
+    return native, ours, out
+
+
+def _assert_close(pairs, what):
+    for k, (b, a) in enumerate(pairs):
+        assert np.array_equal(a["count"], b["count"]), f"{what}, substep {k}: row counts {a['count']} against native {b['count']}"
+        for key in ("J", "Y", "diag", "impulses", "free_impulses", "joint_qd"):
+            scale = max(1.0, float(np.abs(b[key]).max(initial=0.0)))
+            err = float(np.abs(a[key] - b[key]).max(initial=0.0)) / scale
+            assert err <= GATE, f"{what}, substep {k}: {key} differs from native's by {err:.2e} (relative to {scale:.3g}) > {GATE}"
+
+
+CONFIGS = [("dense", "levels", False), ("dense", "serial", True), ("tree", "levels", False), ("tree", "fused", False)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene_name", ["smoke", "anymal"])
+@pytest.mark.parametrize("order,schedule,specialize", CONFIGS, ids=[f"{o}-{s}{'+specialize' if p else ''}" for o, s, p in CONFIGS])
+def test_branch_substeps_match_native(scene_name, order, schedule, specialize):
+    scene = _scene(scene_name)
+    options = {"order": order, "schedule": schedule, "specialize": specialize}
+    native, ours, pairs = _substeps(scene, **options)
+    assert ours.replaced == [int(s) for s in native._size_groups if s != 6 or scene_name != "smoke"]
+    assert any(np.abs(n["impulses"]).max(initial=0.0) > 1e-3 for n, _ in pairs), "the scene makes no contact impulses"
+    _assert_close(pairs, f"{scene_name} {order}/{schedule}")
+    again = _substeps(scene, **options)[2]  # both bitwise repeatable on the CPU: the same spread (none)
+    for k, (first, second) in enumerate(zip(pairs, again)):
+        for who, a, b in (("native", first[0], second[0]), ("branch", first[1], second[1])):
+            for key in a:
+                assert np.array_equal(a[key], b[key]), f"{who} run-to-run, substep {k}: {key} differs"
+
+
+@pytest.mark.slow
+def test_free_running_substeps_stay_close_to_native():
+    """Free-running (each solver from its own last state) on the smoke scene, five substeps: what the
+    paper's gate asks of a whole run; the standing ANYmal is chaotic enough to part by 1e-4 (see
+    ``_substeps``)."""
+    scene = _scene("smoke")
+    runs = []
+    for cls, options in ((STEEL, {}), (SolverSteelBranch, {"order": "dense", "schedule": "levels"})):
+        solver = _solver(cls, scene, **options)
+        model = scene.model
+        s0, s1 = model.state(), model.state()
+        s0.assign(scene.state)
+        control, pipeline = model.control(), newton.CollisionPipeline(model)
+        contacts = pipeline.contacts()
+        steps = []
+        for _ in range(SUBSTEPS):
+            pipeline.collide(s0, contacts)
+            solver.step(s0, s1, control, contacts, DT)
+            s0, s1 = s1, s0
+            steps.append(_grab(solver, s0))
+        runs.append(steps)
+    _assert_close(list(zip(*runs)), "smoke free-running")
+
+
+def test_inertia_problem_is_steels_matrix_and_solves_match_the_float64_oracle(rng):
+    """After a substep: the group's ``H`` (assembled in float64 from the gathered inertias, subspaces
+    and diagonal) equals Steel's ``H_by_size + diag(R)`` of a native solver on the same state, and the
+    branch ``Y`` rows and accelerations equal the float64 solves with that ``H`` (poisoned first)."""
+    scene = _scene("smoke")
+    native, solver, _ = _substeps(scene, order="dense", schedule="levels")
+    size = solver.replaced[0]
+    group = solver._branch_groups[size]
+    n, s = group.n_instances, size
+    inertia = group.inertia.numpy().astype(np.float64)  # (n, bodies, 6, 6)
+    S = group.subspace.numpy().astype(np.float64)  # (n, s, 6)
+    robot = group.group.robot
+    H = np.zeros((n, s, s))
+    for i in range(n):
+        for b in range(robot.n_bodies):
+            A = np.zeros((6, s))
+            v = b
+            while v >= 0:
+                lo = robot.dof_start[v]
+                A[:, lo:lo + robot.dof_width[v]] = S[i, lo:lo + robot.dof_width[v]].T
+                v = robot.parent[v]
+            H[i] += A.T @ inertia[i, b] @ A
+        H[i] += np.diag(group.diagonal.numpy()[i].astype(np.float64))
+    steel_H = native._H_by_size[size].numpy().astype(np.float64) + np.stack([np.diag(r) for r in native._R_by_size[size].numpy()])
+    np.testing.assert_allclose(H, steel_H, rtol=1e-5, atol=1e-5 * np.abs(steel_H).max())
+    # the responses of fresh random rows, and accelerations of a random tau, against float64
+    J = rng.standard_normal((n, ROWS, s)).astype(np.float32)
+    J_arr = wp.array(J, dtype=wp.float32, device=DEVICE)
+    Y_arr = wp.full((n, ROWS, s), np.nan, dtype=wp.float32, device=DEVICE)
+    counts = wp.array(np.full(native._constraint_count.shape, ROWS, np.int32), dtype=wp.int32, device=DEVICE)
+    group.solve_responses(J_arr, Y_arr, counts, solver._art_to_world)
+    want = np.linalg.solve(H, np.swapaxes(J, 1, 2).astype(np.float64))  # (n, s, K)
+    np.testing.assert_allclose(Y_arr.numpy(), np.swapaxes(want, 1, 2), rtol=2e-4, atol=2e-4 * np.abs(want).max())
+    tau = rng.standard_normal(scene.model.joint_dof_count).astype(np.float32)
+    qdd = wp.full(scene.model.joint_dof_count, np.nan, dtype=wp.float32, device=DEVICE)
+    group.solve_accelerations(wp.array(tau, dtype=wp.float32, device=DEVICE), qdd, solver._dynamics_art_active)
+    dof_map = group.group.dof_map
+    want = np.linalg.solve(H, tau[dof_map][..., None].astype(np.float64))[..., 0]
+    got = qdd.numpy()[dof_map]
+    np.testing.assert_allclose(got, want, rtol=2e-4, atol=2e-4 * np.abs(want).max())
+    other = np.setdiff1d(np.arange(len(tau)), dof_map.ravel())
+    assert np.isnan(qdd.numpy()[other]).all(), "wrote dofs outside the group"
+
+
+def test_signature_is_steels_then_the_adapters_own():
+    steel = [(p.name, p.kind, p.default) for p in inspect.signature(STEEL.__init__).parameters.values()]
+    ours = [(p.name, p.kind, p.default) for p in inspect.signature(SolverSteelBranch.__init__).parameters.values()]
+    assert ours[: len(steel)] == steel
+    assert [p[0] for p in ours[len(steel):]] == ["order", "schedule", "schedule_options", "specialize"]
+    assert registry.get("contact", "branch") is SolverSteelBranch and registry.get("contact", "native") is STEEL
+
+
+def test_bad_input_fails_before_any_launch(monkeypatch):
+    scene = _scene("smoke")
+    launches = []
+    monkeypatch.setattr(wp, "launch", lambda *a, **k: launches.append(a))
+    with pytest.raises(ValueError, match="order='banded'; choose one of tree, dense"):
+        SolverSteelBranch(scene.model, order="banded")
+    with pytest.raises(ValueError, match="schedule 'warp'"):
+        SolverSteelBranch(scene.model, schedule="warp")
+    with pytest.raises(ValueError, match=r"schedule_options \['tile'\]"):
+        SolverSteelBranch(scene.model, schedule_options={"tile": 4})
+    with pytest.raises(NotImplementedError, match="propagation"):
+        SolverSteelBranch(scene.model, articulated_contact_response="propagation")
+    with pytest.raises(TypeError):
+        SolverSteelBranch(scene.model, no_such_option=1)
+    with pytest.raises(ValueError, match="worlds=0"):
+        worlds.standing_worlds("quadruped.urdf", 0)
+    assert not launches
+    monkeypatch.setattr(contact.steel._newton, "OVERRIDDEN_STAGES", {"_stage2_cholesky_loop": ("self", "size", "stream")})
+    with pytest.raises(RuntimeError, match="SolverSteel._stage2_cholesky_loop is"):
+        SolverSteelBranch(scene.model)
