@@ -19,9 +19,8 @@ from conftest import DEVICE
 
 from newton_branch import registry
 from newton_branch.adapters import contact
-from newton_branch.adapters.contact import SolverSteelBranch, worlds
+from newton_branch.adapters.contact import SolverSteelBranch, gate, worlds
 
-GATE = 2e-4
 SUBSTEPS, DT = 5, 1.0 / 200.0
 STEEL = newton.solvers.SolverSteel
 ROWS = 64  # articulation_constraint_max: the standing scenes' feet need more than Steel's default 32
@@ -36,16 +35,6 @@ def _scene(name: str):
 
 def _solver(cls, scene, **options):
     return cls(scene.model, articulation_constraint_max=ROWS, **options)
-
-
-def _grab(solver, state) -> dict:
-    """The arrays the gate compares after a substep (host copies; the rows below each world's count)."""
-    count = solver._constraint_count.numpy().copy()
-    Y = solver._Y_world.numpy()
-    rows = np.arange(Y.shape[1])[None, :] < count[:, None]
-    return {"count": count, "Y": Y[rows], "J": solver._J_world.numpy()[rows], "diag": solver._diag.numpy()[rows],
-            "impulses": solver._impulses.numpy()[rows], "free_impulses": solver._mf_impulses.numpy().copy(),
-            "joint_qd": state.joint_qd.numpy().copy()}
 
 
 def _substeps(scene, **options):
@@ -67,18 +56,15 @@ def _substeps(scene, **options):
         pipeline.collide(s0, contacts)
         native.step(s0, s_native, control, contacts, DT)
         ours.step(s0, s_ours, control, contacts, DT)
-        out.append((_grab(native, s_native), _grab(ours, s_ours)))
+        out.append((gate.substep_arrays(native, s_native), gate.substep_arrays(ours, s_ours)))
         s0.assign(s_native)
     return native, ours, out
 
 
 def _assert_close(pairs, what):
-    for k, (b, a) in enumerate(pairs):
-        assert np.array_equal(a["count"], b["count"]), f"{what}, substep {k}: row counts {a['count']} against native {b['count']}"
-        for key in ("J", "Y", "diag", "impulses", "free_impulses", "joint_qd"):
-            scale = max(1.0, float(np.abs(b[key]).max(initial=0.0)))
-            err = float(np.abs(a[key] - b[key]).max(initial=0.0)) / scale
-            assert err <= GATE, f"{what}, substep {k}: {key} differs from native's by {err:.2e} (relative to {scale:.3g}) > {GATE}"
+    for k, (native, ours) in enumerate(pairs):
+        passed, why, _ = gate.compare_substep(native, ours)
+        assert passed, f"{what}, substep {k}: {why}"
 
 
 CONFIGS = [("dense", "levels", False), ("dense", "serial", True), ("tree", "levels", False), ("tree", "fused", False)]
@@ -120,7 +106,7 @@ def test_free_running_substeps_stay_close_to_native():
             pipeline.collide(s0, contacts)
             solver.step(s0, s1, control, contacts, DT)
             s0, s1 = s1, s0
-            steps.append(_grab(solver, s0))
+            steps.append(gate.substep_arrays(solver, s0))
         runs.append(steps)
     _assert_close(list(zip(*runs)), "smoke free-running")
 

@@ -3,10 +3,13 @@
 * ``steel``: ``SolverSteelBranch`` (``newton.solvers.SolverSteel``'s signature plus ``order``,
   ``schedule``, ``schedule_options``, ``specialize``), ``check_steel``;
 * ``inertia``: ``InertiaGroup``, the inertia problem ``H = M(q) + diag(R)`` of one size group and its solver;
+* ``gate``: the per-substep comparison with native (``substep_arrays``, ``compare_substep``);
+* ``worlds``: contact worlds (``standing_worlds``: a robot standing on a plane, boxes, replicated);
 * ``groups``: Steel's size groups as instances of one tree (``size_group``, ``articulation_tree``);
 * ``_newton``: every Newton name the adapter relies on, private ones included, imported in one place.
 """
 
+from . import gate, worlds  # noqa: F401
 from .groups import ArticulationTree, SizeGroup, articulation_tree, size_group  # noqa: F401
 from .inertia import InertiaGroup  # noqa: F401
 from .steel import SolverSteelBranch, check_steel  # noqa: F401

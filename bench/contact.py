@@ -1,0 +1,246 @@
+"""Articulated contact response in Newton's SolverSteel (paper Sec. V, Table III): SolverSteelBranch vs native.
+
+For every scene x batch size B (B worlds, ``adapters.contact.worlds.standing_worlds``), one collision +
+solver substep is timed per row:
+
+* ``native/dense``: ``SolverSteel``, immediate response with Steel's sparse and diagonal mass paths off
+  (``kernel_overrides``), the dense plan the branch rows replace, and the gate's reference;
+* ``native/auto``: ``SolverSteel`` with its defaults (on CUDA it may pick its sparse path);
+* ``native/propagation`` and ``native/propagation+cached``: Steel's tree plan, without and with the cached
+  response (for reference: the branch tree plan under propagation is not built yet);
+* ``branch <config>``: ``SolverSteelBranch`` for each configuration (``--configs``, default
+  ``dense/levels``, ``dense/serial+specialize``, ``tree/levels``, ``tree/fused``).
+
+Timing: one eager substep, then ``collide(s0); step(s0 -> s1); collide(s1); step(s1 -> s0)`` captured in
+one CUDA graph, 3 warm and 20 timed replays with synchronization, the median halved (per substep). On
+the CPU there is no graph: eager pairs are timed (the JSON says so). Construction and the first substep
+(compilation and module loading) are timed apart.
+
+Gate: every branch row is stepped next to ``native/dense`` for five substeps from the same state
+(native's trajectory) and compared with ``adapters.contact.gate.compare_substep`` (responses, row
+counts, impulses, joint velocities within 2e-4); ``ratio_to_native_dense`` is native's time over the
+row's (> 1: branch faster). Writes ``contact.json`` and ``contact.png`` (substeps per second vs B, one
+panel per scene) under ``--out``.
+
+Usage::
+
+    python bench/contact.py --out bench/results/<gpu>
+    python bench/contact.py --device cpu --scenes smoke --batches 1 2 --out /tmp/contact   # smoke run
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import statistics
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENES = {"smoke": ("quadruped.urdf", 1), "anymal": ("anymal", 0)}  # robot, free boxes per world
+BATCHES = (1, 16, 64, 256, 1024, 4096, 16384)
+CONFIGS = ("dense/levels", "dense/serial+specialize", "tree/levels", "tree/fused")
+DT = 1.0 / 200.0
+WARM, TIMED, GATE_SUBSTEPS = 3, 20, 5
+ROWS = 64  # articulation_constraint_max (the standing feet need more than Steel's default 32)
+
+
+def machine_info(device) -> dict:
+    spec = importlib.util.spec_from_file_location("_bench_solve_map", ROOT / "bench" / "solve_map.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.machine_info(device)
+
+
+def native_rows():
+    """``(name, constructor options, kernel overrides)`` of the native rows."""
+    return [("native/dense", {}, {"sparse_mass_matrix": False, "diagonal_mass": False}),
+            ("native/auto", {}, {}),
+            ("native/propagation", {"articulated_contact_response": "propagation", "propagation_cached_response": False}, {}),
+            ("native/propagation+cached", {"articulated_contact_response": "propagation", "propagation_cached_response": True}, {})]
+
+
+def make_solver(name: str, scene, options: dict, overrides: dict):
+    from newton_branch import registry
+    from newton_branch.adapters.contact import _newton
+    from newton_branch.schedule import configs
+
+    kind = "native" if name.startswith("native") else "branch"
+    extra = {}
+    if kind == "branch":
+        extra = configs.parse(name.split(" ", 1)[1]).solver_options()
+    with _newton.kernel_overrides(overrides):
+        return registry.get("contact", kind)(scene.model, articulation_constraint_max=ROWS, **options, **extra)
+
+
+def time_substeps(solver, scene, device) -> dict:
+    """Median seconds per collision + solver substep (graph replays on CUDA, eager on the CPU)."""
+    import newton
+    import warp as wp
+
+    model = scene.model
+    s0, s1 = model.state(), model.state()
+    s0.assign(scene.state)
+    control = model.control()
+    pipeline = newton.CollisionPipeline(model)
+    contacts = pipeline.contacts()
+
+    def pair():
+        pipeline.collide(s0, contacts)
+        solver.step(s0, s1, control, contacts, DT)
+        pipeline.collide(s1, contacts)
+        solver.step(s1, s0, control, contacts, DT)
+
+    t = time.perf_counter()
+    pair()  # the eager call before capture
+    wp.synchronize_device(device)
+    first = time.perf_counter() - t
+    run = pair
+    graph = wp.get_device(device).is_cuda
+    if graph:
+        with wp.ScopedCapture(device=device) as capture:
+            pair()
+        run = lambda: wp.capture_launch(capture.graph)  # noqa: E731
+    for _ in range(WARM):
+        run()
+    wp.synchronize_device(device)
+    times = []
+    for _ in range(TIMED):
+        t = time.perf_counter()
+        run()
+        wp.synchronize_device(device)
+        times.append(time.perf_counter() - t)
+    return {"seconds_per_substep": statistics.median(times) / 2.0, "first_pair_seconds": first, "cuda_graph": graph}
+
+
+def gate_row(name: str, scene, reference) -> dict:
+    """Five substeps of this branch row next to ``native/dense`` from the same states."""
+    import newton
+
+    from newton_branch.adapters.contact import gate
+
+    native = make_solver("native/dense", scene, *reference)
+    ours = make_solver(name, scene, {}, {})
+    model = scene.model
+    s0, s_native, s_ours = model.state(), model.state(), model.state()
+    s0.assign(scene.state)
+    control = model.control()
+    pipeline = newton.CollisionPipeline(model)
+    contacts = pipeline.contacts()
+    worst, reason, passed = 0.0, "every array within the gate", True
+    for k in range(GATE_SUBSTEPS):
+        pipeline.collide(s0, contacts)
+        native.step(s0, s_native, control, contacts, DT)
+        ours.step(s0, s_ours, control, contacts, DT)
+        ok, why, err = gate.compare_substep(gate.substep_arrays(native, s_native), gate.substep_arrays(ours, s_ours))
+        worst = max(worst, err)
+        if not ok and passed:
+            passed, reason = False, f"substep {k}: {why}"
+        s0.assign(s_native)
+    return {"passed": passed, "worst_relative_difference": worst, "reason": reason, "replaced_sizes": ours.replaced,
+            "native_sizes": {str(s): r for s, r in ours.native_groups.items()}}
+
+
+def run_cell(scene_name: str, B: int, configs_: list, device, deadline: float, log) -> list:
+    from newton_branch.adapters.contact import worlds
+
+    robot, boxes = SCENES[scene_name]
+    scene = worlds.standing_worlds(robot, B, boxes=boxes, device=device)
+    rows = []
+    reference = None
+    for name, options, overrides in native_rows() + [(f"branch {c}", {}, {}) for c in configs_]:
+        if time.time() > deadline:
+            log(f"  time limit reached before {name}")
+            break
+        t = time.perf_counter()
+        try:
+            solver = make_solver(name, scene, options, overrides)
+        except (NotImplementedError, ValueError) as e:
+            rows.append({"scene": scene_name, "B": B, "row": name, "error": str(e)})
+            log(f"  {name:32s} refused: {e}")
+            continue
+        construct = time.perf_counter() - t
+        row = {"scene": scene_name, "B": B, "row": name, "construct_seconds": construct, **time_substeps(solver, scene, device)}
+        if name == "native/dense":
+            reference = (options, overrides)
+        elif name.startswith("branch") and reference is not None:
+            row["gate"] = gate_row(name, scene, reference)
+            row["report"] = {k: v for k, v in solver.report().items() if k != "solvers"}
+        rows.append(row)
+        log(f"  {name:32s} {row['seconds_per_substep'] * 1e3:9.3f} ms/substep  ({B / row['seconds_per_substep']:,.0f} world-substeps/s)"
+            + (f"  gate {'ok' if row['gate']['passed'] else 'FAILED: ' + row['gate']['reason']}" if "gate" in row else ""))
+    dense = next((r for r in rows if r["row"] == "native/dense" and "seconds_per_substep" in r), None)
+    for r in rows:
+        if dense is not None and "seconds_per_substep" in r:
+            r["ratio_to_native_dense"] = dense["seconds_per_substep"] / r["seconds_per_substep"]
+    return rows
+
+
+def plot(result: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scenes = sorted({r["scene"] for r in result["rows"]})
+    fig, axes = plt.subplots(1, len(scenes), figsize=(5.5 * len(scenes), 4.2), squeeze=False)
+    for ax, scene in zip(axes[0], scenes):
+        rows = [r for r in result["rows"] if r["scene"] == scene and "seconds_per_substep" in r]
+        for name in dict.fromkeys(r["row"] for r in rows):
+            pts = sorted((r["B"], r["B"] / r["seconds_per_substep"], r.get("gate", {}).get("passed", True)) for r in rows if r["row"] == name)
+            style = "--" if name.startswith("native") else "-"
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], style, marker="o", label=name)
+            for B, y, ok in pts:
+                if not ok:
+                    ax.plot([B], [y], "x", color="red", markersize=10)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("worlds B")
+        ax.set_ylabel("world-substeps per second")
+        ax.set_title(f"{scene} ({result['machine'].get('gpu') or result['machine']['device']})")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenes", nargs="+", default=list(SCENES), choices=list(SCENES))
+    parser.add_argument("--batches", nargs="+", type=int, default=list(BATCHES))
+    parser.add_argument("--configs", nargs="+", default=list(CONFIGS), help="branch configurations (newton_branch.schedule.configs names)")
+    parser.add_argument("--device", default=None, help="Warp device (default: Warp's default)")
+    parser.add_argument("--time-limit", type=float, default=None, help="seconds; cells after it are skipped (the JSON says so)")
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args(argv)
+    bad = [b for b in args.batches if b < 1]
+    if bad:
+        parser.error(f"--batches: {bad} are not batch sizes; give B >= 1 worlds")
+    from newton_branch.schedule import configs
+
+    for c in args.configs:
+        configs.parse(c)  # a clear error before any launch
+    import warp as wp
+
+    device = wp.get_device(args.device)
+    deadline = time.time() + (args.time_limit or float("inf"))
+    result = {"machine": machine_info(device), "protocol": {"warm": WARM, "timed": TIMED, "gate_substeps": GATE_SUBSTEPS, "dt": DT,
+                                                              "articulation_constraint_max": ROWS}, "rows": [], "skipped": []}
+    for scene in args.scenes:
+        for B in args.batches:
+            if time.time() > deadline:
+                result["skipped"].append({"scene": scene, "B": B})
+                continue
+            print(f"{scene} B={B}", flush=True)
+            result["rows"] += run_cell(scene, B, args.configs, device, deadline, lambda m: print(m, flush=True))
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "contact.json").write_text(json.dumps(result, indent=1))
+    plot(result, args.out / "contact.png")
+    print(f"wrote {args.out / 'contact.json'} and {args.out / 'contact.png'}")
+    return result
+
+
+if __name__ == "__main__":
+    main()

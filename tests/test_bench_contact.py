@@ -1,0 +1,36 @@
+"""``bench/contact.py`` on the CPU: every row timed, every branch row gated against native/dense,
+ratios, the machine record, JSON and PNG written; a bad batch size refused before any scene is built."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from conftest import load_script
+
+
+@pytest.mark.slow
+def test_contact_bench_smoke_run(tmp_path):
+    bench = load_script("bench/contact.py")
+    result = bench.main(["--device", "cpu", "--scenes", "smoke", "--batches", "2", "--configs", "dense/levels", "--out", str(tmp_path)])
+    saved = json.loads((tmp_path / "contact.json").read_text())
+    assert saved["rows"] == json.loads(json.dumps(result["rows"]))
+    assert (tmp_path / "contact.png").stat().st_size > 0
+    names = [r["row"] for r in saved["rows"]]
+    assert names == ["native/dense", "native/auto", "native/propagation", "native/propagation+cached", "branch dense/levels"]
+    branch = saved["rows"][-1]
+    assert branch["gate"]["passed"], branch["gate"]
+    assert branch["gate"]["replaced_sizes"] == [18] and branch["report"]["configuration"] == "dense/levels"
+    for r in saved["rows"]:
+        assert r["seconds_per_substep"] > 0 and r["cuda_graph"] is False and r["ratio_to_native_dense"] > 0
+    assert saved["machine"]["versions"]["newton"] == "1.8.0"
+
+
+def test_contact_bench_refuses_bad_input(tmp_path, capsys):
+    bench = load_script("bench/contact.py")
+    with pytest.raises(SystemExit):
+        bench.main(["--batches", "0", "--out", str(tmp_path)])
+    assert "B >= 1" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="order 'banded'"):
+        bench.main(["--configs", "banded/levels", "--out", str(tmp_path)])
+    assert not (tmp_path / "contact.json").exists()
