@@ -68,7 +68,8 @@ def test_the_wheel_declares_the_builtin_solvers_as_entry_points(wheel):
     (ep_name,) = [n for n in wheel.namelist() if n.endswith(".dist-info/entry_points.txt")]
     eps = configparser.ConfigParser(delimiters=("=",))
     eps.read_string(wheel.read(ep_name).decode())
-    assert set(eps["newton_branch.solvers"]) == {"ik:branch", "ik:native", "trajectory:branch", "trajectory:native"}
+    assert set(eps["newton_branch.solvers"]) == {"ik:branch", "ik:native", "trajectory:branch", "trajectory:native",
+                                                    "contact:branch", "contact:native"}
     for name, target in eps["newton_branch.solvers"].items():
         assert target.startswith(f"newton_branch.adapters.{name.split(':')[0]}:"), (name, target)
     assert eps["console_scripts"]["newton-branch"] == "newton_branch.apps.cli:main"

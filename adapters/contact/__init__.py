@@ -1,5 +1,6 @@
 """Contact response in Newton's SolverSteel with generated kernels (paper Sec. IV-c).
 
+* ``SolverSteel``: Newton's own solver, re-exported (the registry's ``"native"``);
 * ``steel``: ``SolverSteelBranch`` (``newton.solvers.SolverSteel``'s signature plus ``order``,
   ``schedule``, ``schedule_options``, ``specialize``), ``check_steel``;
 * ``inertia``: ``InertiaGroup``, the inertia problem ``H = M(q) + diag(R)`` of one size group and its solver;
@@ -10,6 +11,7 @@
 """
 
 from . import gate, worlds  # noqa: F401
+from ._newton import SolverSteel  # noqa: F401  (Newton's own class: the registry's contact:native)
 from .groups import ArticulationTree, SizeGroup, articulation_tree, size_group  # noqa: F401
 from .inertia import InertiaGroup  # noqa: F401
 from .steel import SolverSteelBranch, check_steel  # noqa: F401
