@@ -46,6 +46,14 @@ def test_every_shipped_scene_parses_and_fits_its_robot(path):
     """Every scene parses, names a solver of the registry, and its links and locked joints exist on its
     robot (prepare builds the targets: finite, one row per problem)."""
     scene = scenes.load_scene(path)
+    if scene.kind == "contact":  # a SolverSteel scene: its worlds build, the solvers of both names construct
+        from newton_branch.apps import contact
+
+        assert scene.solver in registry.available("contact") and scene.batch <= 4
+        w = contact.build(scene, "cpu")
+        assert w.worlds == scene.batch and w.model.articulation_count == scene.batch * (1 + scene.boxes)
+        assert contact.make_solver(scene, w, "branch").replaced
+        return
     if scene.frames is not None:  # a trajectory scene: the waypoint task's targets, one row per (problem, frame)
         from newton_branch.apps import trajectories
 
@@ -71,6 +79,40 @@ def test_shipped_scenes_cover_every_paper_robot_by_name():
         robot = next(line for line in p.read_text().splitlines() if line.startswith("robot"))
         assert robot.split("=")[1].split("#")[0].strip().strip('"') in (*assets.names(), "quadruped.urdf"), p.name
     assert (ROOT / "scenes") == scenes.shipped_scenes_dir()  # the checkout's scenes are the installed ones
+
+
+CONTACT = 'kind = "contact"\nrobot = "quadruped.urdf"\n'
+
+
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        (CONTACT + "batch = 0\n", "batch must be an integer >= 1, got 0"),
+        (CONTACT + "substepz = 3\n", "unknown key 'substepz' (did you mean 'substeps'?)"),
+        (CONTACT + 'solver = "mujoco"\n', "solver 'mujoco' is not a contact solver; available: branch, native"),
+        (CONTACT + '[solver_options]\norder = "banded"\n', "order 'banded'; choose one of tree, dense"),
+        (CONTACT + 'solver = "native"\n[solver_options]\norder = "dense"\n', "solver_options.order is not an option of contact solver 'native'"),
+        (CONTACT + "[steel_options]\niterationz = 3\n", "steel_options.iterationz is not a SolverSteel keyword"),
+        (CONTACT + "dt = 0\n", "dt must be a finite number > 0"),
+        ('kind = "wrench"\nrobot = "quadruped.urdf"\n', "kind = 'wrench'; give 'ik'"),
+    ],
+)
+def test_contact_scene_errors_name_the_key(tmp_path, text, message):
+    with pytest.raises(scenes.SceneError, match=re.escape(message)):
+        scenes.load_scene(_scene(tmp_path, text))
+
+
+@pytest.mark.slow
+def test_run_a_contact_scene_writes_its_trajectory_and_summary(capsys, tmp_path):
+    rc, out, err = run(capsys, "run", "quadruped_contact", "--out", tmp_path, "--json")
+    assert rc == 0, err
+    s = json.loads(out)
+    assert s["kind"] == "contact" and s["worlds"] == 2 and s["branch"]["replaced"][0]["size"] == 18
+    assert s["branch"]["native"] == [{"size": 6, "reason": "free rigid bodies (Steel's own 6x6 inverse)"}]
+    assert len(s["impulse_max"]) == 5 and max(s["impulse_max"]) > 0
+    saved = np.load(tmp_path / "quadruped_contact.npz")
+    assert saved["joint_qd"].shape[0] == 5 and np.all(np.isfinite(saved["joint_qd"]))
+    assert json.loads((tmp_path / "quadruped_contact.json").read_text())["scene"] == "quadruped_contact"
 
 
 @pytest.mark.parametrize(

@@ -443,6 +443,8 @@ def _run(args) -> int:
     scene = scenes.load_scene(args.scene)
     if args.batch is not None:
         scene = scene.replace(batch=args.batch)
+    if scene.kind == "contact":
+        return _run_contact_scene(scene, args, log)
     if scene.frames is not None:
         return _run_trajectory_scene(scene, args, log)
     result = _solve_scene(scene, args.device, args.repeats, log)
@@ -453,6 +455,26 @@ def _run(args) -> int:
         print(json.dumps(s, indent=2))
     else:
         _print_summary(s)
+    return 0
+
+
+def _run_contact_scene(scene, args, log) -> int:
+    from . import contact
+
+    result = contact.run(scene, args.device, log=log)
+    npz, js = contact.write(result, args.out)
+    log(f"wrote {npz} and {js}")
+    s = {k: v for k, v in result.items() if k != "trajectory"}
+    if args.json:
+        print(json.dumps(s, indent=2, default=str))
+    else:
+        replaced = s.get("branch", {}).get("replaced")
+        print(f"scene                     {s['scene']} ({s['worlds']} worlds, solver {s['solver']}, {s['device']})")
+        if replaced is not None:
+            groups = ", ".join(f"{g['size']} dofs x {g['instances']} ({g['configuration']})" for g in replaced)
+            print(f"branch groups             {groups or 'none'}")
+        print(f"time per substep          {s['seconds_per_substep'] * 1e3:.2f} ms (first {s['first_substep_seconds']:.2f} s, construction {s['construct_seconds']:.2f} s)")
+        print(f"impulse max per substep   {', '.join(f'{v:.3g}' for v in s['impulse_max'])}")
     return 0
 
 
@@ -498,6 +520,12 @@ def _regress(args) -> int:
     rows = []
     for scene in loaded:
         try:
+            if scene.kind == "contact":
+                from . import contact
+
+                rows.append(contact.regress(scene, args.device, log))
+                log(f"{scene.name}: {'pass' if rows[-1].passed else 'FAIL'} ({rows[-1].reason})")
+                continue
             if scene.frames is not None:
                 rows.append(_regress_trajectory_scene(scene, args.device, log))
                 log(f"{scene.name}: {'pass' if rows[-1].passed else 'FAIL'} ({rows[-1].reason})")

@@ -47,6 +47,9 @@ name of a robot shipped with the package (``newton_branch.assets``: ``ur10, fr3,
 g1_mjcf, g1_hands, g1_hands_mjcf, h1``), which brings its free root and end-effectors as defaults;
 else the name of an asset bundled with Newton (``quadruped.urdf``). See ``adapters.robots.resolve``.
 
+A contact scene (``kind = "contact"``) steps Newton's SolverSteel over ``batch`` worlds instead; its keys
+are documented in ``newton_branch/apps/contact.py``.
+
 Shipped scenes (``scenes/`` of the checkout, installed as ``newton_branch.scenes``) are found by
 name too: ``newton-branch run g1`` runs ``g1.toml``; ``regress`` runs them all by default.
 
@@ -219,6 +222,11 @@ class Scene:
     def _where(self) -> str:
         return f"scene {self.source}" if self.source else "arguments"
 
+    @property
+    def kind(self) -> str:
+        """``"trajectory"`` with ``frames``, else ``"ik"`` (a contact scene is ``apps.contact.ContactScene``)."""
+        return "ik" if self.frames is None else "trajectory"
+
     def replace(self, **changes) -> Scene:
         """A copy with ``changes`` (validated again)."""
         return dataclasses.replace(self, **changes)
@@ -315,6 +323,14 @@ def load_scene(path: str | os.PathLike) -> Scene:
         raise SceneError(f"{where}: no such file") from None
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{where}: not valid TOML: {exc}") from None
+    kind = _typed(data, "kind", str, where, "", "ik")
+    if kind == "contact":
+        from . import contact
+
+        return contact.load(data, path)
+    if kind != "ik":
+        raise SceneError(f"{where}: kind = {kind!r}; give 'ik' (the default: single-frame or, with frames, trajectory IK) or 'contact'")
+    data = {k: v for k, v in data.items() if k != "kind"}
     _check_keys(data, SCENE_KEYS, where)
     base = path.resolve().parent
     robot = _typed(data, "robot", str, where, "")
