@@ -11,6 +11,7 @@ usual, so a stale cache costs time, never correctness.
 Usage:
     python bench/prebuild.py --robots g1 h1 --out .gpu/cache.tgz
     python bench/prebuild.py --robots fr3 --trajectory --frames 128 --timings FILE.json   # bench/trajectory.py's modules
+    python bench/prebuild.py --contact --timings FILE.json   # bench/contact.py's modules (SolverSteel and SolverSteelBranch)
 """
 
 from __future__ import annotations
@@ -169,6 +170,46 @@ def modules_of_trajectory(robots, names, frames, problems: int, owners: dict | N
     return found
 
 
+def modules_of_contact(scene_names, names, owners: dict | None = None) -> dict:
+    """Every module (with its block size) ``bench/contact.py``'s rows load: per scene (one world: module
+    hashes do not depend on B) native ``SolverSteel`` and ``SolverSteelBranch`` under each configuration of
+    ``names``, constructed and stepped twice with launches recorded, not run; each branch group's solver
+    at its CUDA variants (``record_solver``). Steel's CUDA-only kernels (tiled, fused, sparse paths) are
+    chosen on CUDA and are not seen here. ``owners`` receives per ``(scene, configuration)`` the keys of
+    every module it loads."""
+    import contact as bench_contact
+    import newton
+
+    from newton_branch.adapters.contact import SolverSteelBranch, worlds
+
+    found = {}
+    for scene_name in scene_names:
+        robot, boxes = bench_contact.SCENES[scene_name]
+        scene = worlds.standing_worlds(robot, 1, boxes=boxes, device="cpu")
+        for config in ["native", *names]:
+            used = {}
+            with recorded_launches(used):
+                if config == "native":
+                    solver = newton.solvers.SolverSteel(scene.model, articulation_constraint_max=bench_contact.ROWS)
+                else:
+                    solver = SolverSteelBranch(scene.model, articulation_constraint_max=bench_contact.ROWS,
+                                               **configs.parse(config).solver_options())
+                s0, s1 = scene.model.state(), scene.model.state()
+                s0.assign(scene.state)
+                pipeline = newton.CollisionPipeline(scene.model)
+                contacts = pipeline.contacts()
+                for _ in range(2):
+                    pipeline.collide(s0, contacts)
+                    solver.step(s0, s1, scene.model.control(), contacts, bench_contact.DT)
+            for group in getattr(solver, "_branch_groups", {}).values():
+                record_solver(used, group.solver)
+            found.update(used)
+            if owners is not None:
+                owners[scene_name, config] = set(used)
+            print(f"{scene_name} {config}: {len(used)} modules", flush=True)
+    return found
+
+
 def modules_of_solve_map(robots, schedules) -> dict:
     """Every module (with its block size) one cell of ``bench/solve_map.py`` launches per robot, plan
     and schedule (module hashes do not depend on the batch size)."""
@@ -266,6 +307,9 @@ def main(argv=None) -> int:
                         help="the modules of bench/trajectory.py's rows instead: native and these TIME/SCHEDULE@BLOCK_DIM "
                              "configurations (none given: its 8)")
     parser.add_argument("--frames", nargs="+", type=int, default=[128], metavar="T", help="--trajectory: horizons (default 128)")
+    parser.add_argument("--contact", nargs="*", default=None, metavar="CONFIG",
+                        help="the modules of bench/contact.py's rows instead: native SolverSteel and SolverSteelBranch under these "
+                             "configurations (none given: its 4), on its scenes (--robots is ignored)")
     parser.add_argument("--collision", action="store_true", help="as bench/ik.py --collision")
     parser.add_argument("--native-jacobian", default="analytic", choices=("analytic", "autodiff", "mixed"), help="as bench/ik.py")
     parser.add_argument("--arch", type=int, default=90, help="CUDA SM architecture (90: H100, H200)")
@@ -296,6 +340,11 @@ def main(argv=None) -> int:
         parser.error("--timings times bench/ik.py's configurations; leave out --solve-map")
     if args.solve_map is not None:
         found = modules_of_solve_map(args.robots, args.solve_map or list(bench_map.CANDIDATES))
+    elif args.contact is not None:
+        import contact as bench_contact
+
+        owners = {}
+        found = modules_of_contact(list(bench_contact.SCENES), args.contact or list(bench_contact.CONFIGS), owners)
     elif args.trajectory is not None:
         import trajectory as bench_traj
 

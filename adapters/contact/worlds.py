@@ -58,9 +58,11 @@ def _lowest_point(builder) -> float:
     return lowest
 
 
-def standing_worlds(robot: str, worlds: int, *, boxes: int = 0, sink: float = 0.005, device="cpu") -> ContactWorlds:
-    """``worlds`` copies of ``robot`` standing (free root) on one ground plane, each with ``boxes`` free
-    0.1 m cubes resting beside it.
+def standing_worlds(robot: str, worlds: int, *, boxes: int = 0, sink: float = 0.005, floating: bool = True,
+                    device="cpu") -> ContactWorlds:
+    """``worlds`` copies of ``robot`` standing on one ground plane (``floating``: a free root, else the
+    root fixed where the file puts it, e.g. an arm on its base), each with ``boxes`` free 0.1 m cubes
+    resting beside it.
 
     Raises:
         ValueError: For ``worlds < 1`` or ``boxes < 0``, or a robot that cannot be loaded.
@@ -80,13 +82,13 @@ def standing_worlds(robot: str, worlds: int, *, boxes: int = 0, sink: float = 0.
     def robot_builder(z: float):
         b = newton.ModelBuilder()
         add = b.add_mjcf if mjcf else b.add_urdf
-        add(source.path, xform=wp.transform((0.0, 0.0, z), wp.quat_identity()), floating=True, collapse_fixed_joints=True,
+        add(source.path, xform=wp.transform((0.0, 0.0, z), wp.quat_identity()), floating=floating, collapse_fixed_joints=True,
             enable_self_collisions=False)
         for i in range(len(b.joint_target_ke)):
             b.joint_target_ke[i], b.joint_target_kd[i] = DRIVE_KE, DRIVE_KD
         return b
 
-    z = -_lowest_point(robot_builder(0.0)) - sink
+    z = -_lowest_point(robot_builder(0.0)) - sink if floating else 0.0
     sub = robot_builder(z)
     for k in range(boxes):
         body = sub.add_body(xform=wp.transform((0.8, 0.3 * k, 0.1 - sink), wp.quat_identity()))

@@ -5,7 +5,8 @@ A contact scene::
 
     kind = "contact"                   # required: the scene is a SolverSteel substep loop, not IK
     name = "anymal_standing"           # default: the file's stem
-    robot = "anymal"                   # a shipped robot, a robot file or a Newton bundled asset (free root)
+    robot = "anymal"                   # a shipped robot, a robot file or a Newton bundled asset
+    floating = true                    # a free root standing on the ground (false: fixed where the file puts it)
     batch = 2                          # worlds B (>= 1; `--batch` overrides)
     boxes = 0                          # free 0.1 m cubes per world beside the robot
     substeps = 5                       # collision + solver substeps per run (>= 1)
@@ -39,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-CONTACT_KEYS = ("kind", "name", "robot", "batch", "boxes", "substeps", "dt", "sink", "solver", "solver_options", "steel_options")
+CONTACT_KEYS = ("kind", "name", "robot", "floating", "batch", "boxes", "substeps", "dt", "sink", "solver", "solver_options", "steel_options")
 BRANCH_OPTIONS = ("order", "schedule", "schedule_options", "specialize")
 
 
@@ -56,6 +57,7 @@ class ContactScene:
     name: str
     robot: str
     source: str | None = None
+    floating: bool = True
     batch: int = 2
     boxes: int = 0
     substeps: int = 5
@@ -124,6 +126,7 @@ def load(data: dict, path: Path) -> ContactScene:
     source = resolve_robot(robot, path.resolve().parent, where)
     return ContactScene(
         name=_typed(data, "name", str, where, "", path.stem), robot=source.path, source=str(path),
+        floating=_typed(data, "floating", bool, where, "", True),
         batch=_typed(data, "batch", int, where, "", 2), boxes=_typed(data, "boxes", int, where, "", 0),
         substeps=_typed(data, "substeps", int, where, "", 5), dt=float(_typed(data, "dt", (int, float), where, "", 0.005)),
         sink=float(_typed(data, "sink", (int, float), where, "", 0.005)), solver=_typed(data, "solver", str, where, "", "branch"),
@@ -135,7 +138,8 @@ def build(scene: ContactScene, device=None):
     """The scene's worlds (``adapters.contact.worlds.standing_worlds``)."""
     from newton_branch.adapters.contact import worlds
 
-    return worlds.standing_worlds(scene.robot, scene.batch, boxes=scene.boxes, sink=scene.sink, device=device or "cpu")
+    return worlds.standing_worlds(scene.robot, scene.batch, boxes=scene.boxes, sink=scene.sink, floating=scene.floating,
+                                  device=device or "cpu")
 
 
 def make_solver(scene: ContactScene, worlds_, solver: str):
