@@ -294,27 +294,45 @@ def g1_problem(rng, P, T):
     return model, objs, q_in
 
 
+def _decisive_iterations(decisive) -> list[int]:
+    """Per trajectory, the iterations before the first one whose ratio test rounding decides."""
+    return [int(np.argmin(d)) if not d.all() else len(d) for d in decisive.T]
+
+
+def _decisive_draw(robot, rng, P, T, need=3, tries=12):
+    """A draw (from ``rng``) whose dense solve has at least ``need`` decisive iterations in every
+    trajectory, with that solver and its ``history``: a UR10 trajectory takes 3 or 4, but about one draw
+    in thirteen has one with only 2 (its second iteration's predicted reduction already near float32
+    resolution of the cost), and the comparison needs 3 where both solvers' tests are decisive."""
+    counts = []
+    for _ in range(tries):
+        model, objs, q_in = ur10_problem(rng, P, T) if robot == "ur10" else g1_problem(rng, P, T)
+        dense = tj.TrajectoryIKDense(model, T, objs, P)
+        want = history(dense, wp.array(q_in, dtype=wp.float32, device=DEVICE))
+        counts.append(_decisive_iterations(want[3]))
+        if min(counts[-1]) >= need:
+            return model, objs, q_in, dense, want
+    pytest.fail(f"{robot}: no draw of {tries} has {need} decisive iterations per trajectory (counts {counts})")
+
+
 @pytest.mark.parametrize("robot", ["ur10", pytest.param("g1", marks=pytest.mark.slow)])
 def test_branch_takes_dense_steps(robot, rng):
     """From the same start, per trajectory, until the first iteration whose ratio test is decided by
     float32 rounding in either solver (predicted reduction below ``ROUNDING_BOUND`` of the cost; then
     each solver's own rounding picks accept or reject): the same accept/reject decisions and damping at
     every iteration, and steps equal within float32 rounding (1e-3 of the step, normwise); at least three
-    such iterations are compared (LM converges quadratically here: 3-4 decisive iterations, then the
-    predicted reductions fall below float32 resolution of the cost). After 32 iterations both reach the
-    same cost (relative 1e-5)."""
+    such iterations are compared (LM converges quadratically here: 2-4 decisive iterations, then the
+    predicted reductions fall below float32 resolution of the cost; the draw is one with at least 3 for
+    dense, ``_decisive_draw``). After 32 iterations both reach the same cost (relative 1e-5)."""
     P, T = 2, 6
-    model, objs, q_in = ur10_problem(rng, P, T) if robot == "ur10" else g1_problem(rng, P, T)
-    dense = tj.TrajectoryIKDense(model, T, objs, P)
-    want = history(dense, wp.array(q_in, dtype=wp.float32, device=DEVICE))
+    model, objs, q_in, dense, want = _decisive_draw(robot, rng, P, T)
     for kind in FAST_BRANCH:
         branch = make(kind, model, T, objs, P)
         got = history(branch, wp.array(q_in, dtype=wp.float32, device=DEVICE))
         np.testing.assert_allclose(branch.trajectory_costs.numpy(), dense.trajectory_costs.numpy(), rtol=1e-5, atol=1e-7,
                                    err_msg=f"{robot} {kind_id(kind)}: final costs")
         for p in range(P):
-            decided = want[3][:, p] & got[3][:, p]
-            n = int(np.argmin(decided)) if not decided.all() else len(decided)
+            n = _decisive_iterations(want[3][:, p:p + 1] & got[3][:, p:p + 1])[0]
             what = f"{robot} {kind_id(kind)} problem {p}"
             assert n >= 3, f"{what}: only {n} iterations before rounding decides the ratio test; the comparison needs a harder start"
             assert np.array_equal(got[0][:n, p], want[0][:n, p]), f"{what}: accept history {got[0][:n, p]} vs dense {want[0][:n, p]}"
