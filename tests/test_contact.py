@@ -113,7 +113,8 @@ def test_free_running_substeps_stay_close_to_native():
 
 def test_inertia_problem_is_steels_matrix_and_solves_match_the_float64_oracle(rng):
     """After a substep: the group's ``H`` (assembled in float64 from the gathered inertias, subspaces
-    and diagonal) equals Steel's ``H_by_size + diag(R)`` of a native solver on the same state, and the
+    and diagonal) equals Steel's ``H_by_size + diag(R)`` of a native solver on the same state (Steel's
+    CRBA skipped the branch group: its own ``H_by_size`` stays zero), and the
     branch ``Y`` rows and accelerations equal the float64 solves with that ``H`` (poisoned first)."""
     scene = _scene("smoke")
     native, solver, _ = _substeps(scene, order="dense", schedule="levels")
@@ -134,6 +135,7 @@ def test_inertia_problem_is_steels_matrix_and_solves_match_the_float64_oracle(rn
                 v = robot.parent[v]
             H[i] += A.T @ inertia[i, b] @ A
         H[i] += np.diag(group.diagonal.numpy()[i].astype(np.float64))
+    assert not solver._H_by_size[size].numpy().any(), "Steel's CRBA filled the branch group's H (it should skip it)"
     steel_H = native._H_by_size[size].numpy().astype(np.float64) + np.stack([np.diag(r) for r in native._R_by_size[size].numpy()])
     np.testing.assert_allclose(H, steel_H, rtol=1e-5, atol=1e-5 * np.abs(steel_H).max())
     # the responses of fresh random rows, and accelerations of a random tau, against float64

@@ -15,7 +15,8 @@ Other groups stay native, and ``replaced`` / ``native_groups`` say which and why
 mixed size groups, loop joints; every group under sleeping or a mass matrix refreshed less often than
 every step, and on CUDA under Steel's paired or local small-world solves. Steel's sparse and diagonal
 mass paths are turned off for the branch groups (``kernel_overrides``), so they take the general dense
-path they replace. Steel's own CRBA still fills ``H_by_size`` (unused for the branch groups).
+path they replace. Steel's CRBA skips the branch groups (their ``H_by_size`` and ``L_by_size`` are not
+written: the generated factor lives in the solver's workspace).
 
 ``articulated_contact_response="propagation"`` (the tree plan of Steel's per-body response blocks) is
 not built yet and is refused at construction.
@@ -88,7 +89,6 @@ class SolverSteelBranch(_newton.SolverSteel):
                                       "response blocks) is not supported yet; use 'immediate' (order='dense' or 'tree'), or "
                                       "newton.solvers.SolverSteel for propagation")
         self._branch_groups: dict[int, InertiaGroup] = {}
-        self._branch_state_aug = None
         with _newton.kernel_overrides({**_newton.current_kernel_overrides(), "sparse_mass_matrix": False, "diagonal_mass": False}):
             super().__init__(model, *args, **kwargs)
         self.native_groups = self._choose_groups(model)
@@ -144,8 +144,14 @@ class SolverSteelBranch(_newton.SolverSteel):
     # -- the overridden stages ---------------------------------------------------------------------
 
     def _stage1_crba(self, state_aug):
-        super()._stage1_crba(state_aug)
-        self._branch_state_aug = state_aug
+        """Steel's stage 1 for its own groups only (its per-size loop fills ``H_by_size`` and adds the drive
+        diagonal, which the branch groups do not read), then the branch groups' gathers."""
+        sizes = self._size_groups
+        self._size_groups = [s for s in sizes if s not in self._branch_groups]  # only the per-size loop reads it here
+        try:
+            super()._stage1_crba(state_aug)
+        finally:
+            self._size_groups = sizes
         for group in self._branch_groups.values():
             group.refresh(self, state_aug)
 
