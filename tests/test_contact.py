@@ -185,3 +185,31 @@ def test_bad_input_fails_before_any_launch(monkeypatch):
     monkeypatch.setattr(contact.steel._newton, "OVERRIDDEN_STAGES", {"_stage2_cholesky_loop": ("self", "size", "stream")})
     with pytest.raises(RuntimeError, match="SolverSteel._stage2_cholesky_loop is"):
         SolverSteelBranch(scene.model)
+
+
+def _two_link_model(second: str):
+    """Two articulations of 2 dofs each: a chain (world - revolute - revolute) and, with ``second="fork"``, a fixed
+    base with two revolute children (another tree), with ``"chain"`` a second chain (the same tree)."""
+    builder = newton.ModelBuilder()
+    for kind in ("chain", second):
+        base = builder.add_link(mass=1.0)
+        joints = [builder.add_joint_revolute(-1, base, axis=(0, 0, 1)) if kind == "chain" else builder.add_joint_fixed(-1, base)]
+        a = builder.add_link(mass=1.0)
+        joints.append(builder.add_joint_revolute(base, a, axis=(0, 1, 0)))
+        if kind == "fork":
+            b = builder.add_link(mass=1.0)
+            joints.append(builder.add_joint_revolute(base, b, axis=(1, 0, 0)))
+        builder.add_articulation(joints)
+    return builder.finalize(device=DEVICE)
+
+
+def test_groups_it_cannot_serve_stay_native_and_say_why():
+    same = SolverSteelBranch(_two_link_model("chain"))
+    assert same.replaced == [2] and same.native_groups == {}
+    mixed = SolverSteelBranch(_two_link_model("fork"))
+    assert mixed.replaced == [] and "mixed size group" in mixed.native_groups[2]
+    smoke = _scene("smoke").model
+    interval = SolverSteelBranch(smoke, update_mass_matrix_interval=2)
+    assert interval.replaced == [] and all("update_mass_matrix_interval=2" in r for r in interval.native_groups.values())
+    report = interval.report()
+    assert report["replaced"] == [] and {g["size"] for g in report["native"]} == {18, 6}
