@@ -72,7 +72,7 @@ class ContactScene:
     def __post_init__(self):
         from newton_branch import registry
 
-        from .scenes import SceneError
+        from .scene_common import SceneError
 
         where = f"scene {self.source}" if self.source else "arguments"
         for key, minimum in (("batch", 1), ("boxes", 0), ("substeps", 1)):
@@ -116,7 +116,7 @@ class ContactScene:
 
 def load(data: dict, path: Path) -> ContactScene:
     """The ``ContactScene`` of a parsed TOML table (``scenes.load_scene`` hands ``kind = "contact"`` here)."""
-    from .scenes import SceneError, _check_keys, _typed, resolve_robot
+    from .scene_common import SceneError, _check_keys, _typed, resolve_robot
 
     where = f"scene {path}"
     _check_keys(data, CONTACT_KEYS, where)
@@ -205,7 +205,7 @@ def regress(scene: ContactScene, device=None, log=print):
 
     from newton_branch.adapters.contact import gate
 
-    from .scenes import GateRow
+    from .scene_common import GateRow
 
     w = build(scene, device)
     log(f"{scene.name}: branch and native, {scene.batch} worlds x {scene.substeps} substeps on {w.model.device} ...")

@@ -83,10 +83,10 @@ from newton_branch.adapters.ik import (
     SUCCESS_POSITION,
     SUCCESS_ROTATION,
 )
-from newton_branch.adapters.robots import LoadedRobot, RobotSource, load_robot
-from newton_branch.adapters.robots import resolve as resolve_source
+from newton_branch.adapters.robots import LoadedRobot, load_robot
 
 from . import timing
+from .scene_common import GateRow, SceneError, _as_tuple, _check_keys, _typed, resolve_robot  # noqa: F401  (scenes.SceneError, ...)
 
 SCENE_KEYS = ("name", "robot", "floating", "end_effectors", "batch", "starts", "iterations", "solver", "locked_joints",
               "targets", "solver_options", "posture", "frames", "waypoints")
@@ -97,10 +97,6 @@ POSTURE_KEYS = ("weight", "rest")
 JACOBIAN_MODES = ("analytic", "autodiff", "mixed")
 DEFAULT_JACOBIAN_MODE = "analytic"  # the runner's jacobian_mode unless solver_options set one (the benchmark's native reference)
 
-
-
-class SceneError(ValueError):
-    """A scene or its inputs are invalid; the message names the file and the key or item."""
 
 
 def shipped_scenes_dir() -> Path:
@@ -124,20 +120,6 @@ def resolve_scene(scene: str | os.PathLike) -> Path:
         return shipped
     names = ", ".join(p.stem for p in sorted(shipped_scenes_dir().glob("*.toml")))
     raise SceneError(f"scene {scene}: no such file, and no shipped scene of that name (shipped: {names})")
-
-
-def resolve_robot(robot: str | None, base: Path | None = None, where: str = "arguments") -> RobotSource:
-    """The robot a scene or command names, by the lookup rule of the module docstring (``None`` is
-    Newton's bundled ``quadruped.urdf``).
-
-    Raises:
-        SceneError: Prefixed by ``where`` (the scene file): the shipped names for an unknown name, the
-            places looked at for a missing file.
-    """
-    try:
-        return resolve_source(robot, base)
-    except ValueError as exc:
-        raise SceneError(f"{where}: {exc}") from None
 
 
 @dataclass(frozen=True)
@@ -269,32 +251,6 @@ def check_solver(solver: str, options: dict, where: str = "arguments", kind: str
 
 
 # -- parsing --------------------------------------------------------------------------------------
-
-
-def _typed(table: dict, key: str, types, where: str, what: str, default=None):
-    if key not in table:
-        return default
-    value = table[key]
-    ok = isinstance(value, types) and not (isinstance(value, bool) and bool not in _as_tuple(types))
-    if not ok:
-        names = " or ".join(t.__name__ for t in _as_tuple(types))
-        raise SceneError(f"{where}: {what}{key} must be {names}, got {type(value).__name__} {value!r}")
-    return value
-
-
-def _as_tuple(types):
-    return types if isinstance(types, tuple) else (types,)
-
-
-def _check_keys(table: dict, allowed: Sequence[str], where: str, what: str = "") -> None:
-    unknown = [k for k in table if k not in allowed]
-    if unknown:
-        import difflib
-
-        hints = [f"{k!r}" + (f" (did you mean {close[0]!r}?)" if (close := difflib.get_close_matches(k, allowed, n=1)) else "")
-                 for k in unknown]
-        raise SceneError(f"{where}: unknown key{'s' if len(unknown) > 1 else ''} {', '.join(what + h for h in hints)}; "
-                         f"the {'[' + what.rstrip('.') + '] table' if what else 'scene'} takes {', '.join(allowed)}")
 
 
 def _string_list(table: dict, key: str, where: str, items=(str,)) -> tuple | None:
@@ -798,17 +754,6 @@ def write(result: RunResult, npz_path: str | os.PathLike) -> tuple[Path, Path]:
 
 
 # -- regression: branch against native under the matched-accuracy gate -------------------------------
-
-
-@dataclass
-class GateRow:
-    """One scene of ``regress``: both runs' summaries (or the error) and the gate's verdict."""
-
-    scene: str
-    passed: bool
-    reason: str
-    branch: dict | None = None
-    native: dict | None = None
 
 
 def gate(branch: RunResult, native: RunResult) -> tuple[bool, str]:
