@@ -213,3 +213,39 @@ def test_groups_it_cannot_serve_stay_native_and_say_why():
     assert interval.replaced == [] and all("update_mass_matrix_interval=2" in r for r in interval.native_groups.values())
     report = interval.report()
     assert report["replaced"] == [] and {g["size"] for g in report["native"]} == {18, 6}
+
+
+def test_response_blocks_are_steels_exact_propagation_responses():
+    """The tree plan's ``Solver.response_blocks`` of the inertia problem, moved from the articulation
+    origin to each body's centre of mass (``T R T^T``, ``T = [[I, -[c]x], [0, I]]``, ``c`` Steel's
+    ``_propagation_body_com_rel``), equal Steel's exact per-body responses ``(A M^-1 A^T)_bb`` of its
+    propagation plan (``_propagation_body_response``) at the active bodies, on the same state (the
+    groundwork of the tree plan under ``articulated_contact_response="propagation"``)."""
+    scene = _scene("smoke")
+    model = scene.model
+    steel = STEEL(model, articulation_constraint_max=ROWS, articulated_contact_response="propagation", propagation_cached_response=False)
+    ours = SolverSteelBranch(model, articulation_constraint_max=ROWS, order="tree", schedule="levels")
+    for solver in (steel, ours):
+        s0, s1 = model.state(), model.state()
+        s0.assign(scene.state)
+        pipeline = newton.CollisionPipeline(model)
+        contacts = pipeline.contacts()
+        pipeline.collide(s0, contacts)
+        solver.step(s0, s1, model.control(), contacts, DT)
+    exact = steel._propagation_body_response.numpy().astype(np.float64)
+    com = steel._propagation_body_com_rel.numpy().astype(np.float64)
+    counts, lists = steel._propagation_body_count.numpy(), steel._propagation_body_list.numpy()
+    group = ours._branch_groups[ours.replaced[0]]
+    checked = 0
+    for i, art in enumerate(group.group.articulations):
+        world = int(ours._art_to_world.numpy()[art])
+        active = [int(b) for b in lists[world, :counts[world]] if b in group.group.body_map[i]]
+        local = [int(np.flatnonzero(group.group.body_map[i] == b)[0]) for b in active]
+        blocks = group.solver.response_blocks(group.x, bodies=local).numpy()[i].astype(np.float64)
+        for b, block in zip(active, blocks):
+            c = com[b]
+            T = np.eye(6)
+            T[:3, 3:] = -np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
+            np.testing.assert_allclose(T @ block @ T.T, exact[b], rtol=2e-4, atol=2e-4 * np.abs(exact[b]).max(), err_msg=f"body {b}")
+            checked += 1
+    assert checked >= 4, f"only {checked} active bodies (the feet of each world should be)"
