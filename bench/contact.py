@@ -25,6 +25,9 @@ panel per scene) under ``--out``.
 Usage::
 
     python bench/contact.py --out bench/results/<gpu>
+    python bench/contact.py --batches 1 16 64 256 1024 --out /tmp/part1   # a sweep in two calls, then joined
+    python bench/contact.py --batches 4096 16384 --out /tmp/part2
+    python bench/contact.py --merge /tmp/part1/contact.json /tmp/part2/contact.json --out bench/results/<gpu>/contact
     python bench/contact.py --device cpu --scenes smoke --batches 1 2 --out /tmp/contact   # smoke run
 """
 
@@ -209,6 +212,26 @@ def plot(result: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def merge(paths, out: Path) -> dict:
+    """``--merge``: one result of the rows of several runs on one machine (a sweep split into calls of a
+    few minutes); a cell measured twice keeps the later file's rows."""
+    parts = [json.loads(Path(f).read_text()) for f in paths]
+    machines = {(d["machine"].get("gpu"), d["machine"].get("driver"), d["machine"]["device"]) for d in parts}
+    if len(machines) > 1:
+        raise SystemExit(f"--merge: the files come from different machines {sorted(map(str, machines))}; merge one machine's runs")
+    rows = {}
+    for d in parts:
+        for r in d["rows"]:
+            rows[(r["scene"], r["B"], r["row"])] = r
+    result = {**parts[0], "machine": parts[-1]["machine"], "rows": list(rows.values()), "merged_from": [str(f) for f in paths],
+              "skipped": [c for d in parts for c in d.get("skipped", []) if not any((r["scene"], r["B"]) == (c["scene"], c["B"]) for r in rows.values())]}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "contact.json").write_text(json.dumps(result, indent=1))
+    plot(result, out / "contact.png")
+    print(f"{len(rows)} rows from {len(paths)} files -> {out / 'contact.json'}")
+    return result
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenes", nargs="+", default=list(SCENES), choices=list(SCENES))
@@ -216,8 +239,11 @@ def main(argv=None) -> dict:
     parser.add_argument("--configs", nargs="+", default=list(CONFIGS), help="branch configurations (newton_branch.schedule.configs names)")
     parser.add_argument("--device", default=None, help="Warp device (default: Warp's default)")
     parser.add_argument("--time-limit", type=float, default=None, help="seconds; cells after it are skipped (the JSON says so)")
+    parser.add_argument("--merge", nargs="+", type=Path, default=None, metavar="RUN.json", help="join runs of one machine into --out")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
+    if args.merge:
+        return merge(args.merge, args.out)
     bad = [b for b in args.batches if b < 1]
     if bad:
         parser.error(f"--batches: {bad} are not batch sizes; give B >= 1 worlds")

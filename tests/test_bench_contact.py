@@ -24,6 +24,13 @@ def test_contact_bench_smoke_run(tmp_path):
     for r in saved["rows"]:
         assert r["seconds_per_substep"] > 0 and r["cuda_graph"] is False and r["ratio_to_native_dense"] > 0
     assert saved["machine"]["versions"]["newton"] == "1.8.0"
+    # a sweep split into two calls: --merge joins them (the second run here is the first at another B)
+    other = dict(saved, rows=[dict(r, B=3) for r in saved["rows"]])
+    (tmp_path / "part2").mkdir()
+    (tmp_path / "part2" / "contact.json").write_text(json.dumps(other))
+    merged = bench.main(["--merge", str(tmp_path / "contact.json"), str(tmp_path / "part2" / "contact.json"), "--out", str(tmp_path / "all")])
+    assert sorted({(r["B"], r["row"]) for r in merged["rows"]}) == sorted({(B, n) for B in (2, 3) for n in names})
+    assert (tmp_path / "all" / "contact.png").stat().st_size > 0
 
 
 def test_contact_bench_refuses_bad_input(tmp_path, capsys):
