@@ -34,13 +34,14 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import statistics
+import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))  # solve_map's machine record
 SCENES = {"smoke": ("quadruped.urdf", 1), "anymal": ("anymal", 0)}  # robot, free boxes per world
 BATCHES = (1, 16, 64, 256, 1024, 4096, 16384)
 CONFIGS = ("dense/levels", "dense/serial+specialize", "tree/levels", "tree/fused")
@@ -50,10 +51,9 @@ ROWS = 64  # articulation_constraint_max (the standing feet need more than Steel
 
 
 def machine_info(device) -> dict:
-    spec = importlib.util.spec_from_file_location("_bench_solve_map", ROOT / "bench" / "solve_map.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.machine_info(device)
+    import solve_map  # bench/ (on the path above)
+
+    return solve_map.machine_info(device)
 
 
 def native_rows():
@@ -79,15 +79,9 @@ def make_solver(name: str, scene, options: dict, overrides: dict):
 
 def time_substeps(solver, scene, device) -> dict:
     """Median seconds per collision + solver substep (graph replays on CUDA, eager on the CPU)."""
-    import newton
     import warp as wp
 
-    model = scene.model
-    s0, s1 = model.state(), model.state()
-    s0.assign(scene.state)
-    control = model.control()
-    pipeline = newton.CollisionPipeline(model)
-    contacts = pipeline.contacts()
+    (s0, s1), control, pipeline, contacts = scene.substep_buffers()
 
     def pair():
         pipeline.collide(s0, contacts)
@@ -118,29 +112,12 @@ def time_substeps(solver, scene, device) -> dict:
 
 
 def gate_row(name: str, scene, reference) -> dict:
-    """Five substeps of this branch row next to ``native/dense`` from the same states."""
-    import newton
-
+    """Five substeps of this branch row next to ``native/dense`` from the same states (``gate.lockstep``)."""
     from newton_branch.adapters.contact import gate
 
     native = make_solver("native/dense", scene, *reference)
     ours = make_solver(name, scene, {}, {})
-    model = scene.model
-    s0, s_native, s_ours = model.state(), model.state(), model.state()
-    s0.assign(scene.state)
-    control = model.control()
-    pipeline = newton.CollisionPipeline(model)
-    contacts = pipeline.contacts()
-    worst, reason, passed = 0.0, "every array within the gate", True
-    for k in range(GATE_SUBSTEPS):
-        pipeline.collide(s0, contacts)
-        native.step(s0, s_native, control, contacts, DT)
-        ours.step(s0, s_ours, control, contacts, DT)
-        ok, why, err = gate.compare_substep(gate.substep_arrays(native, s_native), gate.substep_arrays(ours, s_ours))
-        worst = max(worst, err)
-        if not ok and passed:
-            passed, reason = False, f"substep {k}: {why}"
-        s0.assign(s_native)
+    passed, reason, worst = gate.verdict(gate.lockstep(native, ours, scene, GATE_SUBSTEPS, DT))
     return {"passed": passed, "worst_relative_difference": worst, "reason": reason, "replaced_sizes": ours.replaced,
             "native_sizes": {str(s): r for s, r in ours.native_groups.items()}}
 

@@ -178,10 +178,10 @@ def modules_of_contact(scene_names, names, owners: dict | None = None) -> dict:
     chosen on CUDA and are not seen here. ``owners`` receives per ``(scene, configuration)`` the keys of
     every module it loads."""
     import contact as bench_contact
-    import newton
 
-    from newton_branch.adapters.contact import SolverSteelBranch, worlds
+    from newton_branch.adapters.contact import worlds
 
+    native = next(r for r in bench_contact.native_rows() if r[0] == "native/auto")  # (name, options, overrides): SolverSteel's defaults
     found = {}
     for scene_name in scene_names:
         robot, boxes = bench_contact.SCENES[scene_name]
@@ -189,18 +189,12 @@ def modules_of_contact(scene_names, names, owners: dict | None = None) -> dict:
         for config in ["native", *names]:
             used = {}
             with recorded_launches(used):
-                if config == "native":
-                    solver = newton.solvers.SolverSteel(scene.model, articulation_constraint_max=bench_contact.ROWS)
-                else:
-                    solver = SolverSteelBranch(scene.model, articulation_constraint_max=bench_contact.ROWS,
-                                               **configs.parse(config).solver_options())
-                s0, s1 = scene.model.state(), scene.model.state()
-                s0.assign(scene.state)
-                pipeline = newton.CollisionPipeline(scene.model)
-                contacts = pipeline.contacts()
+                name, options, overrides = native if config == "native" else (f"branch {config}", {}, {})
+                solver = bench_contact.make_solver(name, scene, options, overrides)
+                (s0, s1), control, pipeline, contacts = scene.substep_buffers()
                 for _ in range(2):
                     pipeline.collide(s0, contacts)
-                    solver.step(s0, s1, scene.model.control(), contacts, bench_contact.DT)
+                    solver.step(s0, s1, control, contacts, bench_contact.DT)
             for group in getattr(solver, "_branch_groups", {}).values():
                 record_solver(used, group.solver)
             found.update(used)

@@ -39,26 +39,10 @@ def _solver(cls, scene, **options):
 
 def _substeps(scene, **options):
     """Five substeps of native and branch (``options``), each substep of both from the same state
-    (native's trajectory, from the scene's start): per substep ``(native, branch)`` arrays.
-
-    Both step from one state because the standing contacts are chaotic: free-running, a 1e-7
-    difference of ``Y`` (float32 rounding of another factorization) grows to 1e-4 in the impulses
-    within a few substeps, as it would between any two correct solvers."""
-    model = scene.model
+    (native's trajectory, from the scene's start): per substep ``(native, branch)`` arrays
+    (``gate.lockstep``; see there why from one state)."""
     native, ours = _solver(STEEL, scene), _solver(SolverSteelBranch, scene, **options)
-    s0, s_native, s_ours = model.state(), model.state(), model.state()
-    s0.assign(scene.state)
-    control = model.control()
-    pipeline = newton.CollisionPipeline(model)
-    contacts = pipeline.contacts()
-    out = []
-    for _ in range(SUBSTEPS):
-        pipeline.collide(s0, contacts)
-        native.step(s0, s_native, control, contacts, DT)
-        ours.step(s0, s_ours, control, contacts, DT)
-        out.append((gate.substep_arrays(native, s_native), gate.substep_arrays(ours, s_ours)))
-        s0.assign(s_native)
-    return native, ours, out
+    return native, ours, gate.lockstep(native, ours, scene, SUBSTEPS, DT)
 
 
 def _assert_close(pairs, what):
@@ -91,16 +75,12 @@ def test_branch_substeps_match_native(scene_name, order, schedule, specialize):
 def test_free_running_substeps_stay_close_to_native():
     """Free-running (each solver from its own last state) on the smoke scene, five substeps: what the
     paper's gate asks of a whole run; the standing ANYmal is chaotic enough to part by 1e-4 (see
-    ``_substeps``)."""
+    ``gate.lockstep``)."""
     scene = _scene("smoke")
     runs = []
     for cls, options in ((STEEL, {}), (SolverSteelBranch, {"order": "dense", "schedule": "levels"})):
         solver = _solver(cls, scene, **options)
-        model = scene.model
-        s0, s1 = model.state(), model.state()
-        s0.assign(scene.state)
-        control, pipeline = model.control(), newton.CollisionPipeline(model)
-        contacts = pipeline.contacts()
+        (s0, s1), control, pipeline, contacts = scene.substep_buffers()
         steps = []
         for _ in range(SUBSTEPS):
             pipeline.collide(s0, contacts)
@@ -226,12 +206,9 @@ def test_response_blocks_are_steels_exact_propagation_responses():
     steel = STEEL(model, articulation_constraint_max=ROWS, articulated_contact_response="propagation", propagation_cached_response=False)
     ours = SolverSteelBranch(model, articulation_constraint_max=ROWS, order="tree", schedule="levels")
     for solver in (steel, ours):
-        s0, s1 = model.state(), model.state()
-        s0.assign(scene.state)
-        pipeline = newton.CollisionPipeline(model)
-        contacts = pipeline.contacts()
+        (s0, s1), control, pipeline, contacts = scene.substep_buffers()
         pipeline.collide(s0, contacts)
-        solver.step(s0, s1, model.control(), contacts, DT)
+        solver.step(s0, s1, control, contacts, DT)
     exact = steel._propagation_body_response.numpy().astype(np.float64)
     com = steel._propagation_body_com_rel.numpy().astype(np.float64)
     counts, lists = steel._propagation_body_count.numpy(), steel._propagation_body_list.numpy()

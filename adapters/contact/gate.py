@@ -1,6 +1,7 @@
 """The contact gate (paper Sec. V-A): after a substep from the same state, branch's responses, row counts,
 impulses and joint velocities within 2e-4 of native's, relative to ``max(1, max |native|)``. Shared by
-the tests and ``bench/contact.py``. Host code (reads device arrays back)."""
+the tests, the contact scenes and ``bench/contact.py``: ``lockstep`` steps two solvers side by side,
+``substep_arrays`` reads what is compared back to the host, ``compare_substep`` / ``verdict`` judge it."""
 
 from __future__ import annotations
 
@@ -35,3 +36,33 @@ def compare_substep(native: dict, ours: dict) -> tuple[bool, str, float]:
             if err > GATE:
                 why = f"{key} differs by {err:.2e} (relative to {scale:.3g}) > {GATE}"
     return worst <= GATE, why, worst
+
+
+def lockstep(native, ours, worlds, substeps: int, dt: float) -> list[tuple[dict, dict]]:
+    """``substeps`` substeps of two solvers of ``worlds`` (``ContactWorlds``), each substep of both from the
+    same state (native's trajectory from the start): per substep ``(native, ours)`` ``substep_arrays``.
+
+    Both step from one state because standing contacts are chaotic: free-running, a 1e-7 difference of
+    ``Y`` (float32 rounding of another factorization) grows to 1e-4 in the impulses within a few
+    substeps, as it would between any two correct solvers."""
+    (s0, s_native, s_ours), control, pipeline, contacts = worlds.substep_buffers(3)
+    pairs = []
+    for _ in range(substeps):
+        pipeline.collide(s0, contacts)
+        native.step(s0, s_native, control, contacts, dt)
+        ours.step(s0, s_ours, control, contacts, dt)
+        pairs.append((substep_arrays(native, s_native), substep_arrays(ours, s_ours)))
+        s0.assign(s_native)
+    return pairs
+
+
+def verdict(pairs) -> tuple[bool, str, float]:
+    """``(passed, reason, worst)`` of ``lockstep``'s pairs: every substep within the gate; the reason
+    names the first substep (from 1) that is not; ``worst``: the largest relative difference."""
+    worst, first = 0.0, None
+    for k, (native, ours) in enumerate(pairs):
+        ok, why, err = compare_substep(native, ours)
+        worst = max(worst, err)
+        if not ok and first is None:
+            first = f"substep {k + 1}: {why}"
+    return first is None, first or f"{len(pairs)} substeps within {GATE:g} of native (worst {worst:.1e})", worst

@@ -35,6 +35,7 @@ from .groups import size_group
 from .inertia import InertiaGroup
 
 _STEEL_PARAMETERS = tuple(inspect.signature(_newton.SolverSteel.__init__).parameters.values())
+STEEL_KEYWORDS = tuple(p.name for p in _STEEL_PARAMETERS if p.name not in ("self", "model"))  # SolverSteel's options
 
 
 def check_steel() -> None:
@@ -104,7 +105,7 @@ class SolverSteelBranch(_newton.SolverSteel):
     def _choose_groups(self, model) -> dict:
         """Build an ``InertiaGroup`` per servable size group; returns ``{size: reason}`` for the rest."""
         every = None
-        if self._enable_sleeping_requested():
+        if self._sleeping is not None:
             every = "sleeping (enable_sleeping) keeps Steel's own factor"
         elif self._update_mass_matrix_interval != 1:
             every = f"update_mass_matrix_interval={self._update_mass_matrix_interval} (Steel reuses stale factors between refreshes)"
@@ -130,9 +131,6 @@ class SolverSteelBranch(_newton.SolverSteel):
             self._Linv_by_size.pop(size, None)
         self._hinv_jt_diag_sizes = frozenset(s for s in self._hinv_jt_diag_sizes if s not in self._branch_groups)
         return native
-
-    def _enable_sleeping_requested(self) -> bool:
-        return getattr(self, "_sleeping", None) is not None
 
     def report(self) -> dict:
         """Which groups run generated kernels (configuration, instances) and which stay native (why)."""

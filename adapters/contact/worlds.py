@@ -35,6 +35,16 @@ class ContactWorlds:
     robot: str
     boxes: int
 
+    def substep_buffers(self, states: int = 2):
+        """What stepping these worlds takes: ``(states, control, pipeline, contacts)``, ``states`` fresh
+        ``newton.State``s (the first at the start), a control, a ``newton.CollisionPipeline`` and its contacts."""
+        import newton
+
+        out = [self.model.state() for _ in range(states)]
+        out[0].assign(self.state)
+        pipeline = newton.CollisionPipeline(self.model)
+        return out, self.model.control(), pipeline, pipeline.contacts()
+
 
 def _lowest_point(builder) -> float:
     """Lowest z over the collision shapes of a single-robot builder at its nominal pose (bounding spheres)."""
@@ -77,7 +87,7 @@ def standing_worlds(robot: str, worlds: int, *, boxes: int = 0, sink: float = 0.
     if isinstance(boxes, bool) or not isinstance(boxes, (int, np.integer)) or boxes < 0:
         raise ValueError(f"standing_worlds: boxes={boxes!r}; give a count >= 0")
     source = resolve(robot)
-    text, mjcf = robot_xml(source.path, True)
+    _, mjcf = robot_xml(source.path, True)
 
     def robot_builder(z: float):
         b = newton.ModelBuilder()

@@ -30,7 +30,6 @@ impulse and velocity extremes, which groups branch replaced) and ``<name>.npz`` 
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import json
 import math
 import os
@@ -42,12 +41,6 @@ import numpy as np
 
 CONTACT_KEYS = ("kind", "name", "robot", "floating", "batch", "boxes", "substeps", "dt", "sink", "solver", "solver_options", "steel_options")
 BRANCH_OPTIONS = ("order", "schedule", "schedule_options", "specialize")
-
-
-def _steel_parameters() -> tuple[str, ...]:
-    from newton_branch.adapters.contact import SolverSteel
-
-    return tuple(p for p in inspect.signature(SolverSteel.__init__).parameters if p not in ("self", "model"))
 
 
 @dataclass(frozen=True)
@@ -100,8 +93,9 @@ class ContactScene:
                               (o.get("schedule_options") or {}).get("block_dim"))
             except ValueError as exc:
                 raise SceneError(f"{where}: solver_options: {exc}") from None
-        steel = _steel_parameters()
-        unknown = [k for k in self.steel_options if k not in steel]
+        from newton_branch.adapters.contact.steel import STEEL_KEYWORDS
+
+        unknown = [k for k in self.steel_options if k not in STEEL_KEYWORDS]
         if unknown:
             raise SceneError(f"{where}: steel_options.{unknown[0]} is not a SolverSteel keyword")
 
@@ -151,7 +145,6 @@ def make_solver(scene: ContactScene, worlds_, solver: str):
 def run(scene: ContactScene, device=None, log=print) -> dict:
     """Step ``scene.substeps`` substeps with the scene's solver; returns the summary (and the trajectory
     under ``"trajectory"``: ``joint_q``, ``joint_qd`` per substep)."""
-    import newton
     import warp as wp
 
     w = build(scene, device)
@@ -160,10 +153,7 @@ def run(scene: ContactScene, device=None, log=print) -> dict:
     solver = make_solver(scene, w, scene.solver)
     construct = time.perf_counter() - t
     model = w.model
-    s0, s1 = model.state(), model.state()
-    s0.assign(w.state)
-    control, pipeline = model.control(), newton.CollisionPipeline(model)
-    contacts = pipeline.contacts()
+    (s0, s1), control, pipeline, contacts = w.substep_buffers()
     times, q, qd, rows, impulses = [], [], [], [], []
     for k in range(scene.substeps):
         t = time.perf_counter()
@@ -201,8 +191,6 @@ def write(result: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
 def regress(scene: ContactScene, device=None, log=print):
     """Branch and native side by side from the same state every substep, the contact gate at each:
     ``scenes.GateRow``."""
-    import newton
-
     from newton_branch.adapters.contact import gate
 
     from .scene_common import GateRow
@@ -210,22 +198,8 @@ def regress(scene: ContactScene, device=None, log=print):
     w = build(scene, device)
     log(f"{scene.name}: branch and native, {scene.batch} worlds x {scene.substeps} substeps on {w.model.device} ...")
     native, ours = make_solver(scene, w, "native"), make_solver(scene, w, "branch")
-    model = w.model
-    s0, s_native, s_ours = model.state(), model.state(), model.state()
-    s0.assign(w.state)
-    control, pipeline = model.control(), newton.CollisionPipeline(model)
-    contacts = pipeline.contacts()
-    worst, reason, passed = 0.0, "", True
-    for k in range(scene.substeps):
-        pipeline.collide(s0, contacts)
-        native.step(s0, s_native, control, contacts, scene.dt)
-        ours.step(s0, s_ours, control, contacts, scene.dt)
-        ok, why, err = gate.compare_substep(gate.substep_arrays(native, s_native), gate.substep_arrays(ours, s_ours))
-        worst = max(worst, err)
-        if not ok and passed:
-            passed, reason = False, f"substep {k + 1}: {why}"
-        s0.assign(s_native)
+    passed, reason, worst = gate.verdict(gate.lockstep(native, ours, w, scene.substeps, scene.dt))
     if passed:
-        reason = f"{scene.substeps} substeps within {gate.GATE:g} of native (worst {worst:.1e}); branch replaced sizes {ours.replaced}"
+        reason += f"; branch replaced sizes {ours.replaced}"
     row = {"batch": scene.batch, "position_error_max": None, "rotation_error_max": None, "success_rate": None, "cost_total": None}
     return GateRow(scene.name, passed, reason, {**row, "replaced": ours.replaced, "worst": worst}, dict(row))
