@@ -449,7 +449,6 @@ def run(args) -> dict:
     import warp as wp
 
     wp.config.log_level = wp.LOG_WARNING
-    wp.config.quiet = True
     wp.init()
     import newton_branch as br
     from newton_branch import assets

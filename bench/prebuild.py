@@ -328,7 +328,7 @@ def main(argv=None) -> int:
 
     import warp as wp
 
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     wp.init()
     if args.timings and args.solve_map is not None:
         parser.error("--timings times bench/ik.py's configurations; leave out --solve-map")

@@ -13,7 +13,7 @@ import numpy as np
 def main() -> Path:
     import warp as wp
 
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     from newton_branch.adapters import ik
     from newton_branch.adapters.robots import load_robot
 

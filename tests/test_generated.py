@@ -58,7 +58,7 @@ def test_generated_files_have_provenance_and_names(kind, specialize, rng):
 FRESH = textwrap.dedent("""
     import importlib.util, sys
     import warp as wp
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     wp.config.optimization_level = 0
     wp.config.kernel_cache_dir = sys.argv[2]
     wp.init()

@@ -61,6 +61,7 @@ from .optimizer import (  # noqa: F401
     SPECIALIZED_SCHEDULES,
     IKOptimizerBranch,
     NoDenseJacobianError,
+    choose_configuration,
     default_configuration,
     slow_to_compile,
 )

@@ -154,6 +154,29 @@ def slow_to_compile(config: Configuration, n_dofs: int, cuda: bool, plan_of=None
     return None
 
 
+def choose_configuration(problem, n_dofs: int, n_batch: int, device, asked: dict, plan_of, block_dim: int | None = None) -> tuple:
+    """Resolve ``"auto"`` for one IK problem (``runtime.tuning.choose``): the tuning cache's winner for
+    its structure at the nearest tuned number of rows on ``device``, else the cost model's pick, else
+    ``default_configuration``; never one ``slow_to_compile`` leaves out unless order and schedule are
+    given. ``asked``: the ``order``, ``schedule``, ``specialize`` and tuning ``cache`` the caller gave;
+    ``plan_of``: ``order -> plan`` of the problem (the compile-time prediction reads it).
+
+    Returns:
+        ``(Configuration, info)``: ``info`` as ``tuning.choose``'s, with ``structure`` and ``rows``.
+    """
+    structure = symbolic.of(problem).structure_hash(instances=False)
+    d_order, d_schedule, d_specialize = default_configuration(n_dofs, n_batch, device)
+    cuda = wp.get_device(device).is_cuda
+    given = asked["order"] != AUTO and asked["schedule"] != AUTO
+    slow = () if given else tuple(c.name for c in configs.candidates(cuda=cuda) if slow_to_compile(c, n_dofs, cuda, plan_of))
+    fallback = Configuration(d_order, d_schedule, d_specialize)
+    if fallback.name in slow:  # the rule's pick compiles too long here: the plan-specialised fused schedule (a small module)
+        fallback = Configuration("tree", "fused", True)
+    config, info = tuning.choose(structure, n_batch, n_dofs, device, **asked, block_dim=block_dim, exclude=slow, fallback=fallback,
+                                 who="IKOptimizerBranch")
+    return config, {**info, "structure": structure, "rows": n_batch}
+
+
 @wp.kernel
 def _refresh_kinematics(
     select: int,
@@ -567,23 +590,9 @@ class IKOptimizerBranch(IKOptimizerLM):
         self.solver = br.compile(self.plan, sched, device=dev, specialize=self.specialize)
 
     def _choose_configuration(self, n_dofs: int, schedule_options: dict, asked: dict, plan_of) -> Configuration:
-        """Resolve ``"auto"`` (``runtime.tuning.choose``): the tuning cache's winner for this problem's
-        structure at the nearest tuned number of rows on this device, else the cost model's pick, else
-        ``default_configuration``; never one ``slow_to_compile`` leaves out unless order and schedule
-        are given. ``asked``: the ``order``, ``schedule``, ``specialize`` and tuning ``cache`` the caller
-        gave; ``plan_of``: ``order -> plan`` of the problem (the compile-time prediction reads it). Sets
-        ``self.configuration``."""
-        structure = symbolic.of(self.problem).structure_hash(instances=False)
-        d_order, d_schedule, d_specialize = default_configuration(n_dofs, self.n_batch, self.device)
-        cuda = wp.get_device(self.device).is_cuda
-        given = asked["order"] != AUTO and asked["schedule"] != AUTO
-        slow = () if given else tuple(c.name for c in configs.candidates(cuda=cuda) if slow_to_compile(c, n_dofs, cuda, plan_of))
-        fallback = Configuration(d_order, d_schedule, d_specialize)
-        if fallback.name in slow:  # the rule's pick compiles too long here: the plan-specialised fused schedule (a small module)
-            fallback = Configuration("tree", "fused", True)
-        config, info = tuning.choose(structure, self.n_batch, n_dofs, self.device, **asked, block_dim=schedule_options.get("block_dim"),
-                                     exclude=slow, fallback=fallback, who="IKOptimizerBranch")
-        self.configuration = {**info, "structure": structure, "rows": self.n_batch}
+        """``choose_configuration`` for this optimizer's problem; sets ``self.configuration``."""
+        config, self.configuration = choose_configuration(self.problem, n_dofs, self.n_batch, self.device, asked, plan_of,
+                                                          block_dim=schedule_options.get("block_dim"))
         return config
 
     def report(self) -> dict:

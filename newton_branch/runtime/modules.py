@@ -13,7 +13,10 @@ import warp as wp
 
 
 def is_cached(module, device, block_dim) -> bool:
-    """Whether ``module``'s binary for ``device`` is already loaded or in Warp's kernel cache."""
+    """Whether ``module``'s binary for ``device`` at ``block_dim`` (``None``: the module's own option, as
+    ``Module.load`` resolves it) is already loaded or in Warp's kernel cache."""
+    if block_dim is None:
+        block_dim = module.options["block_dim"]
     if module.execs.get((device.context, block_dim)) is not None:
         return True
     try:

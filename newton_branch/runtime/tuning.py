@@ -79,7 +79,7 @@ def device_identity(device) -> dict:
 
     d = wp.get_device(device)
     if d.is_cuda:
-        v = wp.context.runtime.driver_version
+        v = wp.get_cuda_driver_version()  # (major, minor), or None where no driver is initialized
         driver = ".".join(str(x) for x in v) if isinstance(v, tuple) else str(v)
         return {"device_name": d.name, "driver": f"CUDA driver {driver}"}
     return {"device_name": "cpu", "driver": _cpu_description()}
