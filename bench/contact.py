@@ -16,10 +16,13 @@ one CUDA graph, 3 warm and 20 timed replays with synchronization, the median hal
 the CPU there is no graph: eager pairs are timed (the JSON says so). Construction and the first substep
 (compilation and module loading) are timed apart.
 
-Gate: every branch row is stepped next to ``native/dense`` for five substeps from the same state
-(native's trajectory) and compared with ``adapters.contact.gate.compare_substep`` (responses, row
-counts, impulses, joint velocities within 2e-4); ``ratio_to_native_dense`` is native's time over the
-row's (> 1: branch faster). Writes ``contact.json`` and ``contact.png`` (substeps per second vs B, one
+Gate: every branch row, and ``native/dense`` itself (two ``SolverSteel`` instances: the gate checked on
+identical solvers), is stepped next to a fresh ``native/dense`` for five substeps from the same state
+(native's trajectory) and compared with ``adapters.contact.gate.compare_substep`` (rows matched by
+world, type and Jacobian, whatever their slots; responses, row counts, impulses, impulses per dof and
+per body, joint velocities within 2e-4): ``gate`` with Steel's default row reservation, on CUDA also
+``gate_run_to_run`` with both solvers under ``deterministic=RUN_TO_RUN``. ``ratio_to_native_dense``
+is native's time over the row's (> 1: branch faster). Writes ``contact.json`` and ``contact.png`` (substeps per second vs B, one
 panel per scene) under ``--out``.
 
 Usage::
@@ -111,15 +114,33 @@ def time_substeps(solver, scene, device) -> dict:
     return {"seconds_per_substep": statistics.median(times) / 2.0, "first_pair_seconds": first, "cuda_graph": graph}
 
 
-def gate_row(name: str, scene, reference) -> dict:
-    """Five substeps of this branch row next to ``native/dense`` from the same states (``gate.lockstep``)."""
+def gate_row(name: str, scene, reference, options=None, overrides=None, deterministic: bool = False) -> dict:
+    """Five substeps of this row next to a fresh ``native/dense`` from the same states (``gate.lockstep``):
+    a branch row, or ``native/dense`` itself (two ``SolverSteel`` instances: the gate's own check).
+    ``deterministic``: both with Steel's ordered row reservation (``deterministic=RUN_TO_RUN``)."""
+    import warp as wp
+
     from newton_branch.adapters.contact import gate
 
-    native = make_solver("native/dense", scene, *reference)
-    ours = make_solver(name, scene, {}, {})
+    mode = {"deterministic": wp.DeterministicMode.RUN_TO_RUN} if deterministic else {}
+    native = make_solver("native/dense", scene, {**reference[0], **mode}, reference[1])
+    ours = make_solver(name, scene, {**(options or {}), **mode}, overrides or {})
     passed, reason, worst = gate.verdict(gate.lockstep(native, ours, scene, GATE_SUBSTEPS, DT))
-    return {"passed": passed, "worst_relative_difference": worst, "reason": reason, "replaced_sizes": ours.replaced,
-            "native_sizes": {str(s): r for s, r in ours.native_groups.items()}}
+    out = {"passed": passed, "worst_relative_difference": worst, "reason": reason, "deterministic": deterministic}
+    if name.startswith("branch"):
+        out.update(replaced_sizes=ours.replaced, native_sizes={str(s): r for s, r in ours.native_groups.items()})
+    return out
+
+
+def gates(name: str, scene, reference, options, overrides, device) -> dict:
+    """The row's gate with Steel's default (atomic, on CUDA unordered) row reservation, and on CUDA also
+    with both solvers ordered (``gate_run_to_run``)."""
+    import warp as wp
+
+    out = {"gate": gate_row(name, scene, reference, options, overrides)}
+    if wp.get_device(device).is_cuda:
+        out["gate_run_to_run"] = gate_row(name, scene, reference, options, overrides, deterministic=True)
+    return out
 
 
 def run_cell(scene_name: str, B: int, configs_: list, device, deadline: float, log) -> list:
@@ -144,12 +165,14 @@ def run_cell(scene_name: str, B: int, configs_: list, device, deadline: float, l
         row = {"scene": scene_name, "B": B, "row": name, "construct_seconds": construct, **time_substeps(solver, scene, device)}
         if name == "native/dense":
             reference = (options, overrides)
+            row.update(gates(name, scene, reference, options, overrides, device))  # native against native
         elif name.startswith("branch") and reference is not None:
-            row["gate"] = gate_row(name, scene, reference)
+            row.update(gates(name, scene, reference, options, overrides, device))
             row["report"] = {k: v for k, v in solver.report().items() if k != "solvers"}
         rows.append(row)
-        log(f"  {name:32s} {row['seconds_per_substep'] * 1e3:9.3f} ms/substep  ({B / row['seconds_per_substep']:,.0f} world-substeps/s)"
-            + (f"  gate {'ok' if row['gate']['passed'] else 'FAILED: ' + row['gate']['reason']}" if "gate" in row else ""))
+        verdicts = [f"{key} {'ok' if row[key]['passed'] else 'FAILED: ' + row[key]['reason']}" for key in ("gate", "gate_run_to_run") if key in row]
+        log(f"  {name:32s} {row['seconds_per_substep'] * 1e3:9.3f} ms/substep  ({B / row['seconds_per_substep']:,.0f} world-substeps/s)  "
+            + "  ".join(verdicts))
     dense = next((r for r in rows if r["row"] == "native/dense" and "seconds_per_substep" in r), None)
     for r in rows:
         if dense is not None and "seconds_per_substep" in r:
@@ -213,7 +236,8 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenes", nargs="+", default=list(SCENES), choices=list(SCENES))
     parser.add_argument("--batches", nargs="+", type=int, default=list(BATCHES))
-    parser.add_argument("--configs", nargs="+", default=list(CONFIGS), help="branch configurations (newton_branch.schedule.configs names)")
+    parser.add_argument("--configs", nargs="*", default=list(CONFIGS),
+                        help="branch configurations (newton_branch.schedule.configs names); none: the native rows only")
     parser.add_argument("--device", default=None, help="Warp device (default: Warp's default)")
     parser.add_argument("--time-limit", type=float, default=None, help="seconds; cells after it are skipped (the JSON says so)")
     parser.add_argument("--merge", nargs="+", type=Path, default=None, metavar="RUN.json", help="join runs of one machine into --out")

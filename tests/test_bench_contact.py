@@ -1,4 +1,4 @@
-"""``bench/contact.py`` on the CPU: every row timed, every branch row gated against native/dense,
+"""``bench/contact.py`` on the CPU: every row timed, every branch row and native/dense itself gated against native/dense,
 ratios, the machine record, JSON and PNG written; a bad batch size refused before any scene is built."""
 
 from __future__ import annotations
@@ -21,6 +21,9 @@ def test_contact_bench_smoke_run(tmp_path):
     branch = saved["rows"][-1]
     assert branch["gate"]["passed"], branch["gate"]
     assert branch["gate"]["replaced_sizes"] == [18] and branch["report"]["configuration"] == "dense/levels"
+    native = saved["rows"][0]  # native against native: the gate's own check on two SolverSteel instances
+    assert native["gate"]["passed"] and native["gate"]["worst_relative_difference"] == 0.0, native["gate"]
+    assert "gate_run_to_run" not in native  # the CPU's row order is fixed: only CUDA adds the ordered-reservation gate
     for r in saved["rows"]:
         assert r["seconds_per_substep"] > 0 and r["cuda_graph"] is False and r["ratio_to_native_dense"] > 0
     assert saved["machine"]["versions"]["newton"] == "1.8.0"

@@ -34,6 +34,10 @@ def _scene(name: str):
 
 
 def _solver(cls, scene, **options):
+    """``cls`` on the scene; on CUDA with Steel's ordered row reservation (``deterministic=RUN_TO_RUN``), so
+    that a solver run twice is bit for bit repeatable there too (the CPU's kernels are, by default)."""
+    if wp.get_device(DEVICE).is_cuda:
+        options.setdefault("deterministic", wp.DeterministicMode.RUN_TO_RUN)
     return cls(scene.model, articulation_constraint_max=ROWS, **options)
 
 
@@ -69,6 +73,26 @@ def test_branch_substeps_match_native(scene_name, order, schedule, specialize):
         for who, a, b in (("native", first[0], second[0]), ("branch", first[1], second[1])):
             for key in a:
                 assert np.array_equal(a[key], b[key]), f"{who} run-to-run, substep {k}: {key} differs"
+
+
+@pytest.mark.slow
+def test_two_native_solvers_pass_the_gate_whatever_their_row_order(rng):
+    """Two ``SolverSteel`` instances on the smoke scene, Steel's default (atomic) row reservation: the gate
+    passes them, also with one side's rows permuted within each world, and fails a planted 1e-3 error."""
+    from test_contact_gate import permuted
+
+    scene = _scene("smoke")
+    native, other = (STEEL(scene.model, articulation_constraint_max=ROWS) for _ in range(2))
+    pairs = gate.lockstep(native, other, scene, SUBSTEPS, DT)
+    assert any(n["count"].sum() > 0 for n, _ in pairs) and any(n["free_count"].sum() > 0 for n, _ in pairs)
+    passed, why, _ = gate.verdict(pairs)
+    assert passed, why
+    shuffled = [(n, permuted(o, rng)) for n, o in pairs]
+    assert gate.verdict(shuffled)[0]
+    n, o = shuffled[-1]
+    o["Y"][int(rng.integers(len(o["Y"]))), 0] += np.float32(1e-3 * max(1.0, float(np.abs(n["Y"]).max())))
+    ok, reason, _ = gate.verdict(shuffled)
+    assert not ok and reason.startswith(f"substep {SUBSTEPS}: Y differs"), reason
 
 
 @pytest.mark.slow

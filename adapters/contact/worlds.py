@@ -46,12 +46,13 @@ class ContactWorlds:
         return out, self.model.control(), pipeline, pipeline.contacts()
 
 
-def _lowest_point(builder) -> float:
-    """Lowest z over the collision shapes of a single-robot builder at its nominal pose (bounding spheres)."""
+def _lowest_point(builder, device) -> float:
+    """Lowest z over the collision shapes of a single-robot builder at its nominal pose (bounding spheres),
+    its model finalized on ``device`` (the one the worlds run on: no hidden CPU model, no CPU compile)."""
+    import newton
     import warp as wp
 
-    model = builder.finalize(device="cpu")
-    import newton
+    model = builder.finalize(device=device)
 
     state = model.state()
     newton.eval_fk(model, model.joint_q, model.joint_qd, state)
@@ -98,7 +99,7 @@ def standing_worlds(robot: str, worlds: int, *, boxes: int = 0, sink: float = 0.
             b.joint_target_ke[i], b.joint_target_kd[i] = DRIVE_KE, DRIVE_KD
         return b
 
-    z = -_lowest_point(robot_builder(0.0)) - sink if floating else 0.0
+    z = -_lowest_point(robot_builder(0.0), device) - sink if floating else 0.0
     sub = robot_builder(z)
     for k in range(boxes):
         body = sub.add_body(xform=wp.transform((0.8, 0.3 * k, 0.1 - sink), wp.quat_identity()))

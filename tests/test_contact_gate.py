@@ -1,0 +1,102 @@
+"""The contact gate matches rows by what they are: a permutation of the rows within each world (what
+Steel's atomic slot reservation does on CUDA) passes, a planted error of 1e-3 in any compared quantity
+fails, and a row one side lacks fails with its world and type named."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from newton_branch.adapters.contact import gate
+
+WORLDS, DOFS, BODIES = 3, 7, 4
+
+
+def substep(rng) -> dict:
+    """Synthetic ``gate.substep_arrays``: per world a few dense rows (contact normals and tangents, a
+    drive row) and free-body rows, in slot order; two dense rows alike in type and J (a duplicated contact)."""
+    count = np.array([5, 0, 4], np.int32)
+    free_count = np.array([3, 2, 0], np.int32)
+    n, m = int(count.sum()), int(free_count.sum())
+    J = rng.standard_normal((n, DOFS)).astype(np.float32)
+    J[1] = J[0]  # world 0: two rows alike (the same contact twice)
+    row_type = rng.integers(0, 3, n).astype(np.int32)
+    row_type[1] = row_type[0]
+    bodies = rng.integers(-1, BODIES, (m, 2)).astype(np.int32)
+    return {"count": count, "row_world": np.repeat(np.arange(WORLDS), count).astype(np.int32), "row_type": row_type, "J": J,
+            "Y": rng.standard_normal((n, DOFS)).astype(np.float32), "diag": rng.uniform(0.5, 2.0, n).astype(np.float32),
+            "impulses": rng.uniform(0.0, 3.0, n).astype(np.float32), "joint_qd": rng.standard_normal(DOFS).astype(np.float32),
+            "free_count": free_count, "free_world": np.repeat(np.arange(WORLDS), free_count).astype(np.int32),
+            "free_type": rng.integers(0, 3, m).astype(np.int32), "free_bodies": bodies,
+            "free_J": rng.standard_normal((m, 12)).astype(np.float32), "free_impulses": rng.uniform(0.0, 3.0, m).astype(np.float32)}
+
+
+def permuted(a: dict, rng) -> dict:
+    """The same rows in another slot order within each world (the dense and free-body rows apart)."""
+    out = {k: v.copy() for k, v in a.items()}
+    for world_key, fields in (("row_world", ("row_type", "J", "Y", "diag", "impulses")),
+                              ("free_world", ("free_type", "free_bodies", "free_J", "free_impulses"))):
+        order = np.concatenate([rng.permutation(np.flatnonzero(a[world_key] == w)) for w in range(len(a["count"]))]).astype(np.int64)
+        for f in fields:
+            out[f] = a[f][order]
+    return out
+
+
+def test_a_row_permutation_passes_exactly(rng):
+    native = substep(rng)
+    ours = permuted(native, rng)
+    assert not np.array_equal(ours["J"], native["J"]) and not np.array_equal(ours["free_J"], native["free_J"])
+    assert gate.compare_substep(native, ours) == (True, "every array within the gate", 0.0)
+    assert gate.compare_substep(native, ours, tolerance=0.0)[0]  # bit for bit through the match
+    assert gate.verdict([(native, ours), (native, permuted(native, rng))])[0]
+
+
+@pytest.mark.parametrize("key", ["Y", "diag", "impulses", "free_impulses", "joint_qd"])
+def test_a_planted_error_of_1e_3_fails(key, rng):
+    native = substep(rng)
+    ours = permuted(native, rng)
+    row = int(rng.integers(len(ours[key])))
+    ours[key].reshape(len(ours[key]), -1)[row, 0] += np.float32(1e-3 * max(1.0, float(np.abs(native[key]).max())))
+    passed, why, worst = gate.compare_substep(native, ours)
+    assert not passed and why.startswith(key) and worst == pytest.approx(1e-3, rel=0.02), why
+    ok, reason, _ = gate.verdict([(native, permuted(native, rng)), (native, ours)])
+    assert not ok and reason.startswith("substep 2: " + key), reason
+
+
+def test_a_row_one_side_lacks_fails_naming_it(rng):
+    native = substep(rng)
+    ours = permuted(native, rng)
+    ours["J"][3, 2] += np.float32(1e-3)  # another row than native has: no match by type and J
+    passed, why, worst = gate.compare_substep(native, ours)
+    assert not passed and worst == float("inf") and "dense rows differ" in why and "world" in why, why
+    other = permuted(native, rng)
+    other["free_bodies"][0, 0] = BODIES + 5
+    assert "free rows differ" in gate.compare_substep(native, other)[1]
+    fewer = permuted(native, rng)
+    fewer["count"] = fewer["count"] + np.array([0, 1, 0], np.int32)
+    assert gate.compare_substep(native, fewer)[1].startswith("counts per world")
+
+
+def test_order_independent_sums_see_a_swapped_impulse(rng):
+    """Swapping two rows' impulses (each row then carries the other's) changes ``J^T lambda``: the
+    per-row and the per-dof comparisons both fail, whatever the slot order."""
+    native = substep(rng)
+    ours = permuted(native, rng)
+    rows = np.flatnonzero(ours["row_world"] == 2)[:2]
+    ours["impulses"][rows] = ours["impulses"][rows[::-1]]
+    passed, why, _ = gate.compare_substep(native, ours)
+    assert not passed
+    pairs = gate.compare_substep(native, ours, tolerance=np.inf)
+    assert pairs[0] and pairs[2] > gate.GATE
+
+
+def test_jacobians_alike_within_rounding_still_match(rng):
+    """Free-running solvers build ``J`` from states a rounding apart: rows pair by the nearest ``J`` of
+    their world and type, within the gate, and ``J`` itself is compared through that pairing."""
+    native = substep(rng)
+    ours = permuted(native, rng)
+    ours["J"] += np.float32(3e-6) * rng.standard_normal(ours["J"].shape).astype(np.float32)
+    ours["free_J"] += np.float32(3e-6) * rng.standard_normal(ours["free_J"].shape).astype(np.float32)
+    passed, why, worst = gate.compare_substep(native, ours)
+    assert passed and 0.0 < worst < 1e-4, why
+    assert not gate.compare_substep(native, ours, tolerance=0.0)[0]
