@@ -47,6 +47,22 @@ def pytest_report_header(config):
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "slow: robot sweeps, scene regressions and IK gates (the fast tier: -m 'not slow')")
+    config.addinivalue_line("markers", "device: runs on NEWTON_BRANCH_TEST_DEVICE (set by the collection: the module reads "
+                                       "conftest's DEVICE or loads robots with loaded()/robot()); the GPU run selects -m device")
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        module = getattr(item, "module", None)
+        if module is not None and honours_device(module):
+            item.add_marker(pytest.mark.device)
+
+
+def honours_device(module) -> bool:
+    """Whether a test module runs on the test device: its ``DEVICE`` is the test device (this file's, or
+    its own reading of ``NEWTON_BRANCH_TEST_DEVICE``), or it loads robots with ``loaded`` / ``robot``
+    (which load them on that device)."""
+    return getattr(module, "DEVICE", None) == DEVICE or any(getattr(module, name, None) is fn for name, fn in (("loaded", loaded), ("robot", robot)))
 
 
 @pytest.fixture
@@ -82,6 +98,10 @@ def load_script(relative: str):
 
 
 DEVICE = os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu")
+# Warp launches by default without checking that array arguments live on the launch device (RELAXED):
+# a CPU array handed to a CUDA kernel is an illegal memory access (CUDA error 700) that poisons the
+# process. The tests refuse such a launch with an error naming the argument.
+wp.config.launch_array_access_mode = wp.config.LaunchArrayAccessMode.STRICT
 PAPER_ROBOTS = ("ur10", "fr3", "allegro", "anymal", "g1", "g1_hands", "h1")  # the paper's seven (newton_branch.assets)
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import warp as wp
-from conftest import loaded, newton_kinematics
+from conftest import DEVICE, loaded, newton_kinematics
 from test_solver import run_poisoned
 
 import newton_branch as br
@@ -32,7 +32,7 @@ def test_inertia_problem_matches_mujoco_mass_matrix(rng):
     B = 2
     q = rng.uniform(-2.0, 2.0, (B, robot.n_dofs)).astype(np.float32)
     # Newton's FK poses and world-frame motion subspaces at q (the inputs an adapter passes)
-    dummy = [ik.IKObjectivePosition(robot.n_bodies - 1, wp.vec3(0.0), wp.zeros(B, dtype=wp.vec3, device="cpu"))]
+    dummy = [ik.IKObjectivePosition(robot.n_bodies - 1, wp.vec3(0.0), wp.zeros(B, dtype=wp.vec3, device=DEVICE))]
     pose, motion_subspace, _, _ = newton_kinematics(model, q, dummy)
     body_q = pose.numpy()
     mass, com, inertia = model.body_mass.numpy(), model.body_com.numpy(), model.body_inertia.numpy()
@@ -44,10 +44,10 @@ def test_inertia_problem_matches_mujoco_mass_matrix(rng):
                           [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
                           [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
             inertias[i, b] = spatial_inertia(mass[b], R @ com[b] + body_q[i, b, :3], R @ inertia[b] @ R.T)
-    u = br.tangents(robot, instances=B, q=wp.array(q, dtype=wp.float32, device="cpu"))
+    u = br.tangents(robot, instances=B, q=wp.array(q, dtype=wp.float32, device=DEVICE))
     x = br.twists(u, pose=pose, S=motion_subspace)
     prob = br.Problem()
-    prob.add(br.quadratic(x, wp.array(inertias, dtype=wp.spatial_matrix, device="cpu")))
+    prob.add(br.quadratic(x, wp.array(inertias, dtype=wp.spatial_matrix, device=DEVICE)))
     prob.add(br.damping(u, weight=1e-9))  # keeps a term on every joint; negligible against M
 
     mj = mujoco.MjModel.from_xml_string(robot_xml(shipped.path)[0])  # the shipped robots carry no meshes
@@ -55,7 +55,7 @@ def test_inertia_problem_matches_mujoco_mass_matrix(rng):
     names = [robot.joint_names[b].rsplit("/", 1)[-1] for b in range(robot.n_bodies)]
     for order in (br.order.tree(u), br.order.dense(u)):
         plan = br.plan(prob, order)
-        solver = br.compile(plan, br.Schedule.levels(plan), device="cpu", columns=6)
+        solver = br.compile(plan, br.Schedule.levels(plan), device=DEVICE, columns=6)
         run_poisoned(solver, u)
         response = solver.response_blocks(x).numpy()  # (A H^-1 A^T)_bb from the same factorization
         for i in range(B):

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import warp as wp
-from conftest import loaded, newton_kinematics
+from conftest import DEVICE, loaded, newton_kinematics
 
 import newton_branch as br
 from newton_branch import oracle
@@ -28,8 +28,8 @@ def test_rows_match_newton_analytic_objectives(name, links, rng):
     tq /= np.linalg.norm(tq, axis=-1, keepdims=True)
     objectives = []
     for k, b in enumerate(ees):
-        objectives.append(ik.IKObjectivePosition(b, offset, wp.array(tgt_p[k], dtype=wp.vec3, device="cpu")))
-        objectives.append(ik.IKObjectiveRotation(b, wp.quat_identity(), wp.array(tq[k], dtype=wp.vec4, device="cpu")))
+        objectives.append(ik.IKObjectivePosition(b, offset, wp.array(tgt_p[k], dtype=wp.vec3, device=DEVICE)))
+        objectives.append(ik.IKObjectiveRotation(b, wp.quat_identity(), wp.array(tq[k], dtype=wp.vec4, device=DEVICE)))
     q0 = np.tile(model.joint_q.numpy(), (B, 1))
     q0 += 0.3 * rng.standard_normal(q0.shape).astype(np.float32)
     if robot.free_roots:  # keep the free root's quaternion normalized
@@ -39,7 +39,7 @@ def test_rows_match_newton_analytic_objectives(name, links, rng):
     J_newton = J.numpy().astype(np.float64)
     r_newton = r.numpy().astype(np.float64)
 
-    u = br.tangents(robot, instances=B, q=wp.zeros((B, robot.n_dofs), dtype=wp.float32, device="cpu"))
+    u = br.tangents(robot, instances=B, q=wp.zeros((B, robot.n_dofs), dtype=wp.float32, device=DEVICE))
     x = br.twists(u, pose=body_q, S=motion_subspace)
     prob = br.Problem()
     for k, b in enumerate(ees):  # one term per end-effector, in Newton's residual order
@@ -48,7 +48,7 @@ def test_rows_match_newton_analytic_objectives(name, links, rng):
     lam = 0.25
     prob.add(br.damping(u, weight=lam))
     plan = br.plan(prob, br.order.tree(u))
-    solver = br.compile(plan, br.Schedule.serial(plan), device="cpu")
+    solver = br.compile(plan, br.Schedule.serial(plan), device=DEVICE)
     solver.linearize()
     for i in range(B):
         dense = oracle.of_solver(solver, i)

@@ -11,6 +11,7 @@ result is a race). ``NEWTON_BRANCH_TEST_DEVICE=cuda`` runs the same comparisons 
 from __future__ import annotations
 
 import os
+import re
 
 import numpy as np
 import pytest
@@ -370,8 +371,12 @@ def test_report_states_the_schedule_before_any_launch():
     classes = [len({(plan.fronts[f].n_e, plan.fronts[f].n_s) for f in level}) for level in plan.levels]
     tiles = sum(2 + c for c in classes)  # per level: a gather, a tile launch per (n_e, n_s), a downward launch
     cases = (("serial", 1, 1), ("levels", 2 * len(plan.levels), widest), ("instance_blocks", 1, widest), ("cooperative", tiles, widest))
+    cpu = wp.get_device(DEVICE).is_cpu
     for kind, launches, threads in cases:
-        r = compile_variant(plan, kind, False).report()
+        solver = compile_variant(plan, kind, False)
+        r = solver.report()
+        if kind == "cooperative" and not cpu:  # on CUDA each front's block runs schedule.threads threads
+            threads *= solver.schedule.threads
         assert (r["launches_per_solve"], r["threads_per_instance"]) == (launches, threads), kind
         if kind == "cooperative":  # the widest class's D | G | C and [h; c], 16-byte aligned
             n_e, n_s = max((f.n_e, f.n_s) for f in plan.fronts)
@@ -380,7 +385,7 @@ def test_report_states_the_schedule_before_any_launch():
             continue
         assert r["shared_memory_bytes_per_block"] == 0
         assert r["instances_per_block"] == (LANES_K if kind == "instance_blocks" else None)
-        if DEVICE == "cpu":
+        if cpu:
             assert r["block_dim"] == 1  # the CPU runs one thread per block (LANES: one task per block, lanes in order)
         elif kind == "instance_blocks":
             assert r["block_dim"] == LANES_K * widest
@@ -403,7 +408,7 @@ def test_compile_refuses_bad_input():
     huge.add(br.damping(big))
     huge.add(br.quadratic(bx, np.eye(6, dtype=np.float32)))
     hp = br.plan(huge, br.order.tree(big))
-    with pytest.raises(ValueError, match=r"the workspace needs .* per instance x 1000000000\) but cpu has"):
+    with pytest.raises(ValueError, match=r"the workspace needs .* per instance x 1000000000\) but " + re.escape(str(wp.get_device(DEVICE))) + " has"):
         br.compile(hp, br.Schedule.serial(hp), device=DEVICE)
 
 

@@ -1,5 +1,5 @@
 """Trajectory IK (issue "Trajectory IK"): ``TrajectoryIKDense`` and ``TrajectoryIKBranch`` against float64
-oracles on the CPU.
+oracles, on the test device (``NEWTON_BRANCH_TEST_DEVICE``, default the CPU).
 
 * A linear problem (two prismatic joints, per-frame position targets, a joint reference, velocity and
   acceleration smoothness; odd T, ragged frames) lands on the dense float64 least-squares optimum.
@@ -18,14 +18,13 @@ import newton.ik as nik
 import numpy as np
 import pytest
 import warp as wp
-from conftest import loaded
+from conftest import DEVICE, loaded
 from test_ik_adapter import G1_LINKS
 
 from newton_branch.adapters import trajectory as tj
 from newton_branch.adapters.ik import forward_kinematics
 from newton_branch.adapters.trajectory import kernels
 
-DEVICE = "cpu"
 RESIDUAL_TOL, STEP_TOL = 1e-4, 5e-4  # the linear-solve gate
 W_POS, W_REF, W_VEL, W_ACC, DT = 1.0, 1e-2, 0.05, 0.0005, 1.0 / 30.0
 FAST_BRANCH = [("cyclic", "fused")]

@@ -127,7 +127,8 @@ def validate_objectives(model, objectives) -> None:
     """Check every objective's link, targets and parameters on the host, before any kernel launch.
 
     Raises:
-        ValueError: Naming the objective and the offending link, target (NaN/inf) or parameter.
+        ValueError: Naming the objective and the offending link, target (NaN/inf, or on another device
+            than the model) or parameter.
     """
     full = br.Articulation.from_newton(model)
     for k, obj in enumerate(objectives):
@@ -137,6 +138,9 @@ def validate_objectives(model, objectives) -> None:
             if isinstance(link, bool) or not isinstance(link, (int, np.integer)) or not 0 <= int(link) < full.n_bodies:
                 raise ValueError(f"{what}: link {link!r} is not a body of this robot (bodies 0..{full.n_bodies - 1})")
             arr = obj.target_positions if isinstance(obj, IKObjectivePosition) else obj.target_rotations
+            if hasattr(arr, "device") and str(arr.device) != str(model.device):  # a launch would read another device's pointer
+                raise ValueError(f"{what} on link {full.body_names[int(link)]!r}: its targets are on {arr.device}, the model on "
+                                 f"{model.device}; create them on the model's device (wp.array(..., device=model.device))")
             t = host(arr).astype(np.float64)
             bad = np.flatnonzero(~np.isfinite(t).reshape(len(t), -1).all(axis=1))
             if bad.size:
