@@ -29,6 +29,9 @@ SCHEDULES = ("serial", "levels", "paths", "instance_blocks")
 VARIANTS = (("serial", False), ("serial", True), ("levels", False), ("paths", False),
             ("instance_blocks", False), ("instance_blocks", True), ("cooperative", False), ("cooperative", True),
             ("fused", False), ("fused", True))  # (schedule, specialize): all six schedules, every specialised variant
+# NEWTON_BRANCH_TEST_SCHEDULES=cooperative,fused: only those schedules' variants (a compute-sanitizer run on the GPU)
+_ONLY = os.environ.get("NEWTON_BRANCH_TEST_SCHEDULES")
+VARIANTS = tuple(v for v in VARIANTS if not _ONLY or v[0] in _ONLY.split(","))
 LANES_K = 2  # instances per block in the tests: several blocks, the last one partial at odd B
 
 
