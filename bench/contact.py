@@ -61,7 +61,9 @@ def machine_info(device) -> dict:
 
 def native_rows():
     """``(name, constructor options, kernel overrides)`` of the native rows."""
-    return [("native/dense", {}, {"sparse_mass_matrix": False, "diagonal_mass": False}),
+    from newton_branch.adapters.contact import _newton
+
+    return [("native/dense", {}, dict(_newton.DENSE_PATH)),
             ("native/auto", {}, {}),
             ("native/propagation", {"articulated_contact_response": "propagation", "propagation_cached_response": False}, {}),
             ("native/propagation+cached", {"articulated_contact_response": "propagation", "propagation_cached_response": True}, {})]

@@ -33,12 +33,21 @@ def _scene(name: str):
     return worlds.standing_worlds("anymal", 2, device=DEVICE)
 
 
+CUDA = wp.get_device(DEVICE).is_cuda
+LOCAL = "Steel's paired / local small-world solves own these worlds' rows"
+# the scene whose articulations the adapter replaces on the test device: on CUDA Steel's local small-world
+# solves own the smoke scene's worlds (a 10-dof quadruped and a free box), so there it is the ANYmal
+SERVED = "anymal" if CUDA else "smoke"
+
+
 def _solver(cls, scene, **options):
-    """``cls`` on the scene; on CUDA with Steel's ordered row reservation (``deterministic=RUN_TO_RUN``), so
-    that a solver run twice is bit for bit repeatable there too (the CPU's kernels are, by default)."""
-    if wp.get_device(DEVICE).is_cuda:
+    """``cls`` on the scene (native: ``SolverSteel`` pinned to its dense path, the plan the adapter replaces);
+    on CUDA with Steel's ordered row reservation (``deterministic=RUN_TO_RUN``), so that a solver run twice
+    is bit for bit repeatable there too (the CPU's kernels are, by default)."""
+    if CUDA:
         options.setdefault("deterministic", wp.DeterministicMode.RUN_TO_RUN)
-    return cls(scene.model, articulation_constraint_max=ROWS, **options)
+    make = contact.native_dense if cls is STEEL else cls
+    return make(scene.model, articulation_constraint_max=ROWS, **options)
 
 
 def _substeps(scene, **options):
@@ -64,6 +73,10 @@ CONFIGS = [("dense", "levels", False), ("dense", "serial", True), ("tree", "leve
 def test_branch_substeps_match_native(scene_name, order, schedule, specialize):
     scene = _scene(scene_name)
     options = {"order": order, "schedule": schedule, "specialize": specialize}
+    if scene_name == "smoke" and CUDA:  # Steel's CUDA local solves own these worlds: nothing to replace, and it says so
+        ours = _solver(SolverSteelBranch, scene, **options)
+        assert ours.replaced == [] and set(ours.native_groups.values()) == {LOCAL}, ours.native_groups
+        return
     native, ours, pairs = _substeps(scene, **options)
     assert ours.replaced == [int(s) for s in native._size_groups if s != 6 or scene_name != "smoke"]
     assert any(np.abs(n["impulses"]).max(initial=0.0) > 1e-3 for n, _ in pairs), "the scene makes no contact impulses"
@@ -77,14 +90,16 @@ def test_branch_substeps_match_native(scene_name, order, schedule, specialize):
 
 @pytest.mark.slow
 def test_two_native_solvers_pass_the_gate_whatever_their_row_order(rng):
-    """Two ``SolverSteel`` instances on the smoke scene, Steel's default (atomic) row reservation: the gate
-    passes them, also with one side's rows permuted within each world, and fails a planted 1e-3 error."""
+    """Two ``SolverSteel`` instances (Steel's default, atomic row reservation: on CUDA the rows land in other
+    slots): the gate passes them, also with one side's rows permuted within each world, and fails a planted
+    1e-3 error in the responses."""
     from test_contact_gate import permuted
 
-    scene = _scene("smoke")
-    native, other = (STEEL(scene.model, articulation_constraint_max=ROWS) for _ in range(2))
+    scene = _scene(SERVED)
+    native, other = (contact.native_dense(scene.model, articulation_constraint_max=ROWS) for _ in range(2))
     pairs = gate.lockstep(native, other, scene, SUBSTEPS, DT)
-    assert any(n["count"].sum() > 0 for n, _ in pairs) and any(n["free_count"].sum() > 0 for n, _ in pairs)
+    assert any(n["count"].sum() > 0 for n, _ in pairs)
+    assert SERVED != "smoke" or any(n["free_count"].sum() > 0 for n, _ in pairs), "the smoke scene's box makes free-body rows"
     passed, why, _ = gate.verdict(pairs)
     assert passed, why
     shuffled = [(n, permuted(o, rng)) for n, o in pairs]
@@ -96,6 +111,7 @@ def test_two_native_solvers_pass_the_gate_whatever_their_row_order(rng):
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(CUDA, reason="on CUDA Steel's local solves own the smoke scene (nothing replaced); the standing ANYmal is chaotic free-running")
 def test_free_running_substeps_stay_close_to_native():
     """Free-running (each solver from its own last state) on the smoke scene, five substeps: what the
     paper's gate asks of a whole run; the standing ANYmal is chaotic enough to part by 1e-4 (see
@@ -120,7 +136,7 @@ def test_inertia_problem_is_steels_matrix_and_solves_match_the_float64_oracle(rn
     and diagonal) equals Steel's ``H_by_size + diag(R)`` of a native solver on the same state (Steel's
     CRBA skipped the branch group: its own ``H_by_size`` stays zero), and the
     branch ``Y`` rows and accelerations equal the float64 solves with that ``H`` (poisoned first)."""
-    scene = _scene("smoke")
+    scene = _scene(SERVED)
     native, solver, _ = _substeps(scene, order="dense", schedule="levels")
     size = solver.replaced[0]
     group = solver._branch_groups[size]
@@ -225,7 +241,7 @@ def test_response_blocks_are_steels_exact_propagation_responses():
     ``_propagation_body_com_rel``), equal Steel's exact per-body responses ``(A M^-1 A^T)_bb`` of its
     propagation plan (``_propagation_body_response``) at the active bodies, on the same state (the
     groundwork of the tree plan under ``articulated_contact_response="propagation"``)."""
-    scene = _scene("smoke")
+    scene = _scene(SERVED)
     model = scene.model
     steel = STEEL(model, articulation_constraint_max=ROWS, articulated_contact_response="propagation", propagation_cached_response=False)
     ours = SolverSteelBranch(model, articulation_constraint_max=ROWS, order="tree", schedule="levels")

@@ -23,8 +23,10 @@ def substep(rng) -> dict:
     row_type = rng.integers(0, 3, n).astype(np.int32)
     row_type[1] = row_type[0]
     bodies = rng.integers(-1, BODIES, (m, 2)).astype(np.int32)
+    Y, diag = rng.standard_normal((n, DOFS)).astype(np.float32), rng.uniform(0.5, 2.0, n).astype(np.float32)
+    Y[1], diag[1] = Y[0], diag[0]  # the same row twice has the same response H^-1 J^T
     return {"count": count, "row_world": np.repeat(np.arange(WORLDS), count).astype(np.int32), "row_type": row_type, "J": J,
-            "Y": rng.standard_normal((n, DOFS)).astype(np.float32), "diag": rng.uniform(0.5, 2.0, n).astype(np.float32),
+            "Y": Y, "diag": diag,
             "impulses": rng.uniform(0.0, 3.0, n).astype(np.float32), "joint_qd": rng.standard_normal(DOFS).astype(np.float32),
             "free_count": free_count, "free_world": np.repeat(np.arange(WORLDS), free_count).astype(np.int32),
             "free_type": rng.integers(0, 3, m).astype(np.int32), "free_bodies": bodies,
@@ -32,11 +34,16 @@ def substep(rng) -> dict:
 
 
 def permuted(a: dict, rng) -> dict:
-    """The same rows in another slot order within each world (the dense and free-body rows apart)."""
+    """The same rows in another slot order within each world (the dense and free-body rows apart): a random
+    rotation by 1 .. n - 1 slots of every world with n >= 2 rows, so that no world keeps its order."""
+
+    def rotated(rows):
+        return np.roll(rows, int(rng.integers(1, len(rows)))) if len(rows) > 1 else rows
+
     out = {k: v.copy() for k, v in a.items()}
     for world_key, fields in (("row_world", ("row_type", "J", "Y", "diag", "impulses")),
                               ("free_world", ("free_type", "free_bodies", "free_J", "free_impulses"))):
-        order = np.concatenate([rng.permutation(np.flatnonzero(a[world_key] == w)) for w in range(len(a["count"]))]).astype(np.int64)
+        order = np.concatenate([rotated(np.flatnonzero(a[world_key] == w)) for w in range(len(a["count"]))]).astype(np.int64)
         for f in fields:
             out[f] = a[f][order]
     return out
@@ -46,21 +53,38 @@ def test_a_row_permutation_passes_exactly(rng):
     native = substep(rng)
     ours = permuted(native, rng)
     assert not np.array_equal(ours["J"], native["J"]) and not np.array_equal(ours["free_J"], native["free_J"])
-    assert gate.compare_substep(native, ours) == (True, "every array within the gate", 0.0)
+    passed, why, worst = gate.compare_substep(native, ours)
+    assert passed and worst == 0.0 and why.startswith("every array within the gate; rows in other slots"), why
     assert gate.compare_substep(native, ours, tolerance=0.0)[0]  # bit for bit through the match
     assert gate.verdict([(native, ours), (native, permuted(native, rng))])[0]
+    assert gate.compare_substep(native, {k: v.copy() for k, v in native.items()}) == (True, "every array within the gate", 0.0)
 
 
 @pytest.mark.parametrize("key", ["Y", "diag", "impulses", "free_impulses", "joint_qd"])
 def test_a_planted_error_of_1e_3_fails(key, rng):
+    """The responses are gated whatever the slots; the impulses and joint velocities where both hold the
+    rows in one order (Steel's sweep order moves them)."""
     native = substep(rng)
-    ours = permuted(native, rng)
+    ours = permuted(native, rng) if key in ("Y", "diag") else {k: v.copy() for k, v in native.items()}
     row = int(rng.integers(len(ours[key])))
     ours[key].reshape(len(ours[key]), -1)[row, 0] += np.float32(1e-3 * max(1.0, float(np.abs(native[key]).max())))
     passed, why, worst = gate.compare_substep(native, ours)
-    assert not passed and why.startswith(key) and worst == pytest.approx(1e-3, rel=0.02), why
+    assert not passed and why.startswith(f"{key} differs by 1.0") and worst >= 0.98e-3, why  # and its sums per dof / body
     ok, reason, _ = gate.verdict([(native, permuted(native, rng)), (native, ours)])
     assert not ok and reason.startswith("substep 2: " + key), reason
+
+
+def test_impulses_in_another_sweep_order_are_reported_not_gated(rng):
+    """Rows in other slots: Steel's Gauss-Seidel sweep saw another order, so impulses 5% apart (what two
+    native solvers show on CUDA) pass with the difference named; the responses stay gated."""
+    native = substep(rng)
+    ours = permuted(native, rng)
+    ours["impulses"] *= np.float32(1.05)
+    ours["joint_qd"] += np.float32(0.05)
+    passed, why, worst = gate.compare_substep(native, ours)
+    assert passed and worst == 0.0 and "not gated (" in why, why
+    ours["Y"][0, 0] += np.float32(1e-3 * max(1.0, float(np.abs(native["Y"]).max())))
+    assert gate.compare_substep(native, ours)[1].startswith("Y differs")
 
 
 def test_a_row_one_side_lacks_fails_naming_it(rng):
@@ -79,15 +103,15 @@ def test_a_row_one_side_lacks_fails_naming_it(rng):
 
 def test_order_independent_sums_see_a_swapped_impulse(rng):
     """Swapping two rows' impulses (each row then carries the other's) changes ``J^T lambda``: the
-    per-row and the per-dof comparisons both fail, whatever the slot order."""
+    per-row and the per-dof comparisons both fail."""
     native = substep(rng)
-    ours = permuted(native, rng)
+    ours = {k: v.copy() for k, v in native.items()}
     rows = np.flatnonzero(ours["row_world"] == 2)[:2]
     ours["impulses"][rows] = ours["impulses"][rows[::-1]]
     passed, why, _ = gate.compare_substep(native, ours)
-    assert not passed
-    pairs = gate.compare_substep(native, ours, tolerance=np.inf)
-    assert pairs[0] and pairs[2] > gate.GATE
+    assert not passed, why
+    sums = gate._dof_impulses(native), gate._dof_impulses(ours)
+    assert np.abs(sums[1] - sums[0]).max() / max(1.0, np.abs(sums[0]).max()) > gate.GATE
 
 
 def test_jacobians_alike_within_rounding_still_match(rng):

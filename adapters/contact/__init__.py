@@ -2,7 +2,8 @@
 
 * ``SolverSteel``: Newton's own solver, re-exported (the registry's ``"native"``);
 * ``steel``: ``SolverSteelBranch`` (``newton.solvers.SolverSteel``'s signature plus ``order``,
-  ``schedule``, ``schedule_options``, ``specialize``), ``check_steel``;
+  ``schedule``, ``schedule_options``, ``specialize``), ``check_steel``, ``native_dense`` (Steel pinned to
+  its general dense path: the gate's reference);
 * ``inertia``: ``InertiaGroup``, the inertia problem ``H = M(q) + diag(R)`` of one size group and its solver;
 * ``gate``: the per-substep comparison with native (``substep_arrays``, ``compare_substep``);
 * ``worlds``: contact worlds (``standing_worlds``: a robot standing on a plane, boxes, replicated);
@@ -14,4 +15,4 @@ from . import gate, worlds  # noqa: F401
 from ._newton import SolverSteel  # noqa: F401  (Newton's own class: the registry's contact:native)
 from .groups import ArticulationTree, SizeGroup, articulation_tree, size_group  # noqa: F401
 from .inertia import InertiaGroup  # noqa: F401
-from .steel import SolverSteelBranch, check_steel  # noqa: F401
+from .steel import SolverSteelBranch, check_steel, native_dense  # noqa: F401

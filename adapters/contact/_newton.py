@@ -18,6 +18,10 @@ from newton.solvers import SolverSteel  # noqa: F401
 
 NEWTON_VERSION = "1.8.0"
 
+# Steel's kernel choices that pin its general dense path (no sparse or diagonal mass factor; on CUDA a
+# standing ANYmal or G1 otherwise takes the sparse path, which keeps no world J / Y rows)
+DENSE_PATH = {"sparse_mass_matrix": False, "diagonal_mass": False}
+
 OVERRIDDEN_STAGES = {
     "_stage1_crba": ("self", "state_aug"),
     "_stage2_cholesky_loop": ("self", "size"),

@@ -8,9 +8,11 @@ so on CUDA two solvers (even two native ones) stepped on the same contacts hold 
 different orders. A dense row is its world, row type and Jacobian row ``J`` (Steel's own kernels build
 ``J`` for both solvers: bit for bit alike from one state, within rounding when each runs free); a
 free-body row its world, row type, bodies and their ``J`` blocks (``match_rows``). Per-row quantities
-are compared through that match, beside what does not depend on row order: the per-world row counts,
+are compared through that match, beside what does not depend on the slots: the per-world row counts,
 the joint velocities after the substep, and the impulses summed per dof (``J^T lambda``) and per free
-body.
+body. Steel's Gauss-Seidel sweep runs the rows in slot order, so the impulses and what follows from
+them are gated only where both solvers hold the rows in the same slots (on CUDA: both under
+``deterministic=RUN_TO_RUN``); see ``compare_substep``.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 
 GATE = 2e-4
 COMPARED = ("J", "Y", "diag", "impulses", "free_impulses", "joint_qd", "dof_impulses", "body_impulses")
+ORDER_DEPENDENT = ("impulses", "free_impulses", "joint_qd", "dof_impulses", "body_impulses")  # what the PGS sweep order moves
 
 
 def substep_arrays(solver, state) -> dict:
@@ -27,6 +30,9 @@ def substep_arrays(solver, state) -> dict:
     (``row_world`` their world), ``row_type``, ``J``, ``Y = H^-1 J^T``, the diagonal ``J Y`` and the
     impulses; for the free-body rows ``free_world``, ``free_type``, ``free_bodies`` ``(n, 2)``,
     ``free_J`` ``(n, 12)`` and ``free_impulses``; ``state.joint_qd``."""
+    if getattr(solver, "_sparse_mass_matrix_size", None) is not None:
+        raise ValueError(f"{type(solver).__name__} runs Steel's sparse mass path (CUDA), which keeps no world J / Y rows to compare; "
+                         "gate against Steel pinned to its dense path (adapters.contact.native_dense)")
     count = solver._constraint_count.numpy().copy()
     Y = solver._Y_world.numpy()
     rows = np.arange(Y.shape[1])[None, :] < count[:, None]
@@ -122,7 +128,13 @@ def _body_impulses(a: dict, bodies: int) -> np.ndarray:
 
 def compare_substep(native: dict, ours: dict, tolerance: float = GATE) -> tuple[bool, str, float]:
     """``(passed, reason, worst relative difference)`` of two ``substep_arrays``, rows matched by
-    ``match_rows``; ``tolerance``: the gate (0: bit for bit, for one solver run twice)."""
+    ``match_rows``; ``tolerance``: the gate (0: bit for bit, for one solver run twice).
+
+    The responses (``J``, ``Y``, the diagonal) and the row counts are gated always. The impulses and
+    what follows from them (joint velocities, impulse sums) are gated where both solvers swept the rows
+    in one order (the same slots); Steel's projected Gauss-Seidel sweep depends on the order (two native
+    solvers in other slot orders part by about 5% in the joint velocities on CUDA), so where the orders
+    differ they are reported in ``reason``, not gated: compare those under ``deterministic=RUN_TO_RUN``."""
     for key in ("count", "free_count"):
         if not np.array_equal(native[key], ours[key]):
             return False, f"{key.replace('_', ' ')}s per world {ours[key].tolist()} against native {native[key].tolist()}", float("inf")
@@ -132,6 +144,7 @@ def compare_substep(native: dict, ours: dict, tolerance: float = GATE) -> tuple[
         if isinstance(m, str):
             return False, m, float("inf")
         matched[family] = m
+    same_order = all(np.array_equal(n, o) for n, o in matched.values())
     (dn, do), (fn, fo) = matched["dense"], matched["free"]
     bodies = 1 + int(max(native["free_bodies"].max(initial=-1), ours["free_bodies"].max(initial=-1)))
     pairs = {"J": (native["J"][dn], ours["J"][do]), "Y": (native["Y"][dn], ours["Y"][do]), "diag": (native["diag"][dn], ours["diag"][do]),
@@ -139,15 +152,21 @@ def compare_substep(native: dict, ours: dict, tolerance: float = GATE) -> tuple[
              "free_impulses": (native["free_impulses"][fn], ours["free_impulses"][fo]), "joint_qd": (native["joint_qd"], ours["joint_qd"]),
              "dof_impulses": (_dof_impulses(native), _dof_impulses(ours)),
              "body_impulses": (_body_impulses(native, bodies), _body_impulses(ours, bodies))}
-    worst, why = 0.0, "every array within the gate"
+    worst, beyond, ungated = 0.0, [], 0.0
     for key in COMPARED:
         a, b = pairs[key]
         scale = max(1.0, float(np.abs(a).max(initial=0.0)))
         err = float(np.abs(b.astype(np.float64) - a).max(initial=0.0)) / scale
-        if err > worst:
-            worst = err
-            if err > tolerance:
-                why = f"{key} differs by {err:.2e} (relative to {scale:.3g}) > {tolerance:g}"
+        if key in ORDER_DEPENDENT and not same_order:
+            ungated = max(ungated, err)
+            continue
+        worst = max(worst, err)
+        if err > tolerance:
+            beyond.append(f"{key} differs by {err:.2e} (relative to {scale:.3g}) > {tolerance:g}")
+    why = ", ".join(beyond) or "every array within the gate"
+    if not same_order:
+        why += (f"; rows in other slots (Steel's atomic reservation): impulses and joint velocities, which depend on the sweep order, "
+                f"not gated ({ungated:.1e} apart)")
     return worst <= tolerance, why, worst
 
 

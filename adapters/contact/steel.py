@@ -55,6 +55,13 @@ def check_steel() -> None:
                                f"overrides {params}; this Newton build is not the pinned {_newton.NEWTON_VERSION}")
 
 
+def native_dense(model, *args, **kwargs):
+    """Newton's ``SolverSteel`` (its own signature) pinned to its general dense path
+    (``_newton.DENSE_PATH``): the plan ``SolverSteelBranch`` replaces, and the contact gate's reference."""
+    with _newton.kernel_overrides({**_newton.current_kernel_overrides(), **_newton.DENSE_PATH}):
+        return _newton.SolverSteel(model, *args, **kwargs)
+
+
 class SolverSteelBranch(_newton.SolverSteel):
     """``newton.solvers.SolverSteel`` (its exact signature) plus ``order``, ``schedule``,
     ``schedule_options`` and ``specialize`` for the generated factor and solves.
@@ -90,7 +97,7 @@ class SolverSteelBranch(_newton.SolverSteel):
                                       "response blocks) is not supported yet; use 'immediate' (order='dense' or 'tree'), or "
                                       "newton.solvers.SolverSteel for propagation")
         self._branch_groups: dict[int, InertiaGroup] = {}
-        with _newton.kernel_overrides({**_newton.current_kernel_overrides(), "sparse_mass_matrix": False, "diagonal_mass": False}):
+        with _newton.kernel_overrides({**_newton.current_kernel_overrides(), **_newton.DENSE_PATH}):
             super().__init__(model, *args, **kwargs)
         self.native_groups = self._choose_groups(model)
         self.replaced = sorted(self._branch_groups)
