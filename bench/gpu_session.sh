@@ -4,7 +4,7 @@
 # into one archive under $OUT (the machine returns at most 8 files).
 #
 #   bash bench/gpu_session.sh setup                      # after the kit: the wheel installed, caches unpacked (bench/device_layout.sh)
-#   bash bench/gpu_session.sh parallel LIMIT NAME=CMD ...   # every CMD at once, each under `timeout LIMIT`, log /tmp/res/NAME.log
+#   bash bench/gpu_session.sh parallel LIMIT NAME=CMD ...   # every CMD at once, each under `timeout LIMIT`, log /tmp/res/job-NAME.log
 #   bash bench/gpu_session.sh timed LIMIT NAME CMD ...   # one CMD alone under `timeout LIMIT`, log /tmp/res/NAME.log
 #   bash bench/gpu_session.sh tests LIMIT [pytest args]  # the device tests (-m device) on cuda, JUnit + log + summary in /tmp/res
 #   bash bench/gpu_session.sh sanitize LIMIT NAME TOOL [pytest args]  # pytest under compute-sanitizer --tool TOOL (memcheck, racecheck)
@@ -58,11 +58,11 @@ case "$action" in
     for job in "$@"; do
       name=${job%%=*}; cmd=${job#*=}
       start[$name]=$(date +%s)
-      ( timeout -s INT -k 20 "$limit" bash -c "$cmd" > "$RES/$name.log" 2>&1; echo $? > "$RES/$name.rc" ) &
+      ( timeout -s INT -k 20 "$limit" bash -c "$cmd" > "$RES/job-$name.log" 2>&1; echo $? > "$RES/job-$name.rc" ) &
       pid[$name]=$!
     done
     for name in "${!pid[@]}"; do wait "${pid[$name]}"; done
-    for job in "$@"; do name=${job%%=*}; summary "$name" "$(cat "$RES/$name.rc")" "$(( $(date +%s) - start[$name] ))"; done
+    for job in "$@"; do name=${job%%=*}; summary "job-$name" "$(cat "$RES/job-$name.rc")" "$(( $(date +%s) - start[$name] ))"; done
     ;;
   timed)
     limit=$1; name=$2; shift 2
@@ -80,7 +80,7 @@ case "$action" in
     card=$(nvidia-smi --query-gpu=name --format=csv,noheader | head -n 1)
     t0=$(date +%s)
     (cd /tmp/nbtests && NEWTON_BRANCH_TEST_DEVICE=cuda NEWTON_BRANCH_HYPOTHESIS=ci NEWTON_BRANCH_TEST_SEED=${NEWTON_BRANCH_TEST_SEED:-1} \
-      timeout -s INT -k 30 "$limit" python -m pytest -p no:cacheprovider -q -m device --junitxml="$RES/tests-cuda.xml" --durations=15 "$@" \
+      timeout -s INT -k 30 "$limit" python -m pytest -p no:cacheprovider -q -m device --dist loadgroup --junitxml="$RES/tests-cuda.xml" --durations=15 "$@" \
       > "$RES/tests-cuda.log" 2>&1)
     rc=$?
     echo $rc > "$RES/tests-cuda.rc"

@@ -47,6 +47,7 @@ def pytest_report_header(config):
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "slow: robot sweeps, scene regressions and IK gates (the fast tier: -m 'not slow')")
+    config.addinivalue_line("markers", "xdist_group(name): pytest-xdist runs the group in one worker (--dist loadgroup)")
     config.addinivalue_line("markers", "device: runs on NEWTON_BRANCH_TEST_DEVICE (set by the collection: the module reads "
                                        "conftest's DEVICE or loads robots with loaded()/robot()); the GPU run selects -m device")
 

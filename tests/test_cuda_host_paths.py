@@ -11,11 +11,13 @@ every ``wp.<name>`` the project's code uses and requires it to exist in Warp.
 from __future__ import annotations
 
 import ast
+import functools
+import os
 from pathlib import Path
 
 import pytest
 import warp as wp
-from conftest import ROOT, loaded, robot
+from conftest import ROOT
 
 import newton_branch as br
 from newton_branch.plan import symbolic
@@ -24,6 +26,8 @@ from newton_branch.runtime.drivers.block import tile_budget
 from newton_branch.schedule import configs
 
 H100_SHARED_BYTES = 232448  # opt-in shared memory per block of an sm_90 GPU
+pytestmark = pytest.mark.skipif(os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu") != "cpu",
+                                reason="a fake CUDA device for machines without one (a GPU run has the real one)")
 
 
 class FakeCudaDevice:
@@ -56,6 +60,18 @@ def cuda(monkeypatch) -> FakeCudaDevice:
     monkeypatch.setattr(wp, "get_cuda_driver_version", lambda: (13, 0))
     monkeypatch.setattr(wp, "is_cuda_available", lambda: True)
     return fake
+
+
+@functools.cache
+def cpu_robot(name: str):
+    """A shipped robot loaded on the CPU (whatever the test device: the CUDA device here is the fake)."""
+    from newton_branch.adapters.robots import load_robot
+
+    return load_robot(name, device="cpu")
+
+
+def robot(name: str):
+    return cpu_robot(name).articulation
 
 
 def ik_plans(name: str, rows: int):
@@ -265,7 +281,7 @@ def test_targets_on_another_device_than_the_model_are_refused():
 
     from newton_branch.adapters.ik.objectives import validate_objectives
 
-    model = loaded("ur10").model
+    model = cpu_robot("ur10").model
     obj = ik.IKObjectivePosition(1, wp.vec3(0.0), wp.zeros(2, dtype=wp.vec3, device=model.device))
     validate_objectives(model, [obj])
     obj.target_positions = types.SimpleNamespace(device="cuda:7")

@@ -23,7 +23,7 @@ import newton.ik as nik
 import numpy as np
 import pytest
 import warp as wp
-from conftest import assert_gate_against_native, loaded
+from conftest import DEVICE, assert_gate_against_native, loaded
 
 import newton_branch as br
 from newton_branch import assets, registry
@@ -402,7 +402,7 @@ def _single_d6(device):
 def test_a_d6_joint_masks_per_axis(rng):
     """A D6 joint may be masked axis by axis (Newton allows it): the held axes get exactly-zero updates
     and keep their coordinates; the free axes reach what native reaches with the same mask."""
-    model = _single_d6("cpu")
+    model = _single_d6(DEVICE)
     n = 2
     target_pos = rng.uniform(-0.5, 0.5, (n, 1, 3)).astype(np.float32)
     axis = rng.standard_normal((n, 3))
@@ -415,8 +415,9 @@ def test_a_d6_joint_masks_per_axis(rng):
     results = []
     for cls, extra in ((ik.IKOptimizerBranch, {"schedule": "levels"}), (nik.IKOptimizerLM, {})):
         objectives = ik.make_objectives(model, [0], target_pos, target_rot, limit_weight=None)
-        opt = cls(model, n, objectives, 0.1, nik.IKJacobianType.ANALYTIC, joint_dof_mask=wp.array(mask_np, dtype=wp.bool), **extra)
-        q = wp.array(q0, dtype=wp.float32)
+        opt = cls(model, n, objectives, 0.1, nik.IKJacobianType.ANALYTIC, joint_dof_mask=wp.array(mask_np, dtype=wp.bool, device=model.device),
+                  **extra)
+        q = wp.array(q0, dtype=wp.float32, device=model.device)
         opt.step(q, q, iterations=30)
         got = q.numpy()
         assert np.array_equal(got[:, [1, 5]], q0[:, [1, 5]]) and np.all(opt.dq_dof.numpy()[:, ~mask_np] == 0.0), cls

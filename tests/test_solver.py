@@ -257,6 +257,13 @@ def test_random_trees_every_plan_and_schedule(case):
     check_against_oracle(prob, u, a, 0.5, order)
 
 
+# The plan-specialised serial kernels of the larger robots hold every front in one thread: a CUDA context
+# reserves their local memory for every resident thread of the GPU, so worker processes launching them
+# side by side ran the GPU out of memory (H200, 12 workers). One xdist group runs them in one worker.
+LARGE_SPECIALISED = pytest.mark.xdist_group("large-specialised-kernels")
+
+
+@LARGE_SPECIALISED
 @pytest.mark.parametrize("order", ["tree", "dense"])
 def test_g1_every_schedule(g1, order, rng):
     ees = [g1.body_index(n) for n in ("left_wrist_yaw_link", "right_wrist_yaw_link", "left_ankle_roll_link", "right_ankle_roll_link")]
@@ -440,6 +447,7 @@ def test_inertia_problem_with_by_reference_coefficients(order, rng):
 
 
 @pytest.mark.slow
+@LARGE_SPECIALISED
 @pytest.mark.parametrize("name", ["ur10", "fr3", "allegro", "anymal", "g1_hands", "h1"])
 def test_paper_robots_every_plan_and_schedule(name, rng):
     from conftest import robot as shipped_robot
