@@ -461,7 +461,7 @@ def test_bad_input_fails_before_any_launch(rng, monkeypatch):
         (ValueError, r"jacobian_mode 'numeric'; choose one of 'autodiff', 'analytic', 'mixed' \(newton.ik.IKJacobianType\)",
          lambda: ik.IKSolverBranch(model, 2, good, jacobian_mode="numeric")),
         (ValueError, r"IKOptimizerBranch: jacobian_mode 'numeric'", lambda: ik.IKOptimizerBranch(model, 2, good, 0.1, "numeric")),
-        (ValueError, r"sampler 'none' requires n_seeds == 1 \(got n_seeds=3\)", lambda: ik.IKSolverBranch(model, 2, good, n_seeds=3)),
+        (ValueError, r"sampler 'none' requires n_seeds == 1\nIKSolverBranch: got n_seeds=3", lambda: ik.IKSolverBranch(model, 2, good, n_seeds=3)),
         (ValueError, r"n_seeds must be an int >= 1, got 0", lambda: ik.IKSolverBranch(model, 2, good, sampler="uniform", n_seeds=0)),
         (ValueError, r"every dof is held", lambda: ik.IKOptimizerBranch(model, 2, good, joint_dof_mask=wp.zeros(6, dtype=wp.bool))),
         (ValueError, r"locked joint 'nope' does not exist", lambda: ik.IKSolverBranch(model, 2, good, sampler="uniform", n_seeds=2,
@@ -471,3 +471,52 @@ def test_bad_input_fails_before_any_launch(rng, monkeypatch):
     for error, message, build in cases:
         with pytest.raises(error, match=message):
             build()
+
+
+def _raised(cls, *args, **kwargs) -> BaseException:
+    try:
+        cls(*args, **kwargs)
+    except Exception as exc:  # noqa: BLE001 - any type: the test compares them
+        return exc
+    raise AssertionError(f"{cls.__name__} raised nothing")
+
+
+def test_bad_input_raises_what_newton_raises(rng, monkeypatch):
+    """A drop-in raises Newton's exception for the bad inputs Newton also checks: the same type and the
+    exact message (code and tests written for Newton match on it: newton/tests/test_ik.py looks for
+    "dtype wp.bool"), with the adapter's detail in a note (PEP 678) naming the class and what was given."""
+    import sys
+
+    model, pos, rot, _ = _ur10_problem(rng)
+    good = ik.make_objectives(model, UR10_LINKS, pos, rot)
+    g1 = loaded("g1").model
+    g1_objectives = ik.make_objectives(g1, _links("g1")[:1], np.zeros((2, 1, 3), np.float32))
+    partial = wp.array(np.r_[np.zeros(3, bool), np.ones(g1.joint_dof_count - 3, bool)], dtype=wp.bool)
+    masks = {"dtype": wp.array(np.ones(6, np.int32), dtype=wp.int32), "shape": wp.array(np.ones(5, bool), dtype=wp.bool)}
+    cases = [  # (Newton's class, ours, model, objectives, keywords)
+        *((nik.IKSolver, ik.IKSolverBranch, model, good, {"joint_dof_mask": m}) for m in masks.values()),
+        *((nik.IKOptimizerLM, ik.IKOptimizerBranch, model, good, {"joint_dof_mask": m}) for m in masks.values()),
+        (nik.IKSolver, ik.IKSolverBranch, g1, g1_objectives, {"joint_dof_mask": partial}),
+        (nik.IKOptimizerLM, ik.IKOptimizerBranch, g1, g1_objectives, {"joint_dof_mask": partial}),
+        (nik.IKSolver, ik.IKSolverBranch, model, good, {"sampler": "sobol"}),
+        (nik.IKSolver, ik.IKSolverNative, model, good, {"sampler": "sobol"}),
+        (nik.IKSolver, ik.IKSolverBranch, model, good, {"optimizer": "bfgs"}),
+        (nik.IKSolver, ik.IKSolverBranch, model, good, {"jacobian_mode": "numeric"}),
+        (nik.IKSolver, ik.IKSolverBranch, model, good, {"sampler": "uniform", "n_seeds": 0}),
+        (nik.IKSolver, ik.IKSolverBranch, model, good, {"n_seeds": 3}),
+    ]
+
+    def refuse(*a, **k):
+        raise AssertionError("a kernel was launched")
+
+    for name in ("launch", "launch_tiled"):
+        monkeypatch.setattr(wp, name, refuse)
+    seen = set()
+    for theirs, ours, m, objectives, kwargs in cases:
+        expected, got = _raised(theirs, m, 2, objectives, **kwargs), _raised(ours, m, 2, objectives, **kwargs)
+        assert (type(got), str(got)) == (type(expected), str(expected)), (ours.__name__, kwargs)
+        seen.add(str(got))
+        if sys.version_info >= (3, 11):
+            assert got.__notes__ and got.__notes__[0].startswith(f"{ours.__name__}: "), (ours.__name__, kwargs)
+    assert "joint_dof_mask must have dtype wp.bool" in seen and "n_seeds must be >= 1" in seen
+    assert any(t.startswith("joint_dof_mask partially masks joint 0 (FREE)") for t in seen), seen

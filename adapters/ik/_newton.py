@@ -62,18 +62,33 @@ def specialized_instance(cls, model, n_batch: int, objectives, cache: dict):
     return object.__new__(spec)
 
 
+def newton_error(message: str, detail: str | None = None, cls: type[Exception] = ValueError) -> Exception:
+    """The exception Newton 1.8 raises for the same bad input: its type and its exact message, so that code
+    and tests written for Newton (``pytest.raises(ValueError, match="dtype wp.bool")``) see the same error.
+    ``detail`` (what was given, what to do) is a note on it (PEP 678: printed under the message in a
+    traceback, Python 3.11 and later; ``exc.__notes__``)."""
+    exc = cls(message)
+    if detail and hasattr(exc, "add_note"):
+        exc.add_note(detail)
+    return exc
+
+
 def enum_of(enum, value, who: str, what: str, extra: tuple = ()):
     """``value`` (a member of the ``str`` enum ``enum`` of ``newton.ik``, or its value) as a member, or as
     itself where it is one of ``extra`` (the adapter's own values).
 
     Raises:
-        ValueError: Prefixed by ``who``, naming the argument ``what`` and every supported value.
+        ValueError: Newton's (``IKSolver`` converts its strings with ``enum(value)``):
+            ``"'numeric' is not a valid IKJacobianType"``, with a note prefixed by ``who`` naming the
+            argument ``what`` and every supported value.
     """
     if isinstance(value, enum) or value in extra:
         return value
+    choices = ", ".join(repr(v) for v in (*(m.value for m in enum), *extra))
+    detail = f"{who}: {what} {value!r}; choose one of {choices} (newton.ik.{enum.__name__})"
     try:
         return enum(value)
-    except (ValueError, TypeError):
-        choices = ", ".join(repr(v) for v in (*(m.value for m in enum), *extra))
-        raise ValueError(f"{who}: {what} {value!r}; choose one of {choices} (newton.ik.{enum.__name__})") from None
-
+    except ValueError as exc:
+        raise newton_error(str(exc), detail) from None
+    except TypeError:
+        raise newton_error(f"{value!r} is not a valid {enum.__name__}", detail) from None

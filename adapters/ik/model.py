@@ -107,28 +107,36 @@ QUATERNION_JOINTS = ("ball", "free", "distance")  # integrated through a quatern
 
 def check_joint_dof_mask(model, joint_dof_mask, who: str) -> np.ndarray | None:
     """The host copy of a Newton ``joint_dof_mask`` (bool ``[joint_dof_count]``, ``True`` = optimized,
-    ``False`` = held: an exactly-zero update), checked as Newton checks it, with messages naming the
-    argument and the joint; ``None`` for no mask.
+    ``False`` = held: an exactly-zero update), checked as Newton 1.8's ``IKOptimizerLM`` checks it, with
+    its exception and exact message, so code and tests written for Newton see the same error; a note on
+    the exception (``newton_error``), prefixed by ``who``, says what was given and what to do. ``None``
+    for no mask.
 
     Raises:
-        ValueError: Prefixed by ``who``: not a ``wp.array`` of dtype ``wp.bool``, a shape other than
-            ``[joint_dof_count]``, another device than the model's, or a free / ball / distance joint
-            masked partially (its rotation is a quaternion: Newton refuses that too).
+        ValueError: ``"joint_dof_mask must have dtype wp.bool"``, ``"... must have shape [joint_dof_count]"``, ``"... must be on the model device"``, or
+            ``"joint_dof_mask partially masks joint J (FREE): ..."`` for a free / ball / distance joint
+            masked partially (its rotation is a quaternion); the note names the joint and its dofs. Anything
+            but a ``wp.array`` (which Newton does not check) is refused with the adapter's own message.
     """
+    from ._newton import JointType, newton_error
+
     if joint_dof_mask is None:
         return None
     n = model.joint_dof_count
-    if not isinstance(joint_dof_mask, wp.array):
+    if not isinstance(joint_dof_mask, wp.array):  # Newton does not check this (it fails later, e.g. on .numpy())
         raise ValueError(f"{who}: joint_dof_mask must be a wp.array of dtype wp.bool and shape [joint_dof_count] = [{n}] "
                          f"(True = optimized), got {type(joint_dof_mask).__name__}")
     if joint_dof_mask.dtype != wp.bool:
-        raise ValueError(f"{who}: joint_dof_mask has dtype {getattr(joint_dof_mask.dtype, '__name__', joint_dof_mask.dtype)}; "
-                         f"it must be wp.bool (True = optimized, Newton's convention)")
+        raise newton_error("joint_dof_mask must have dtype wp.bool",
+                           f"{who}: joint_dof_mask has dtype {getattr(joint_dof_mask.dtype, '__name__', joint_dof_mask.dtype)}; "
+                           f"it must be wp.bool (True = optimized, Newton's convention)")
     if joint_dof_mask.ndim != 1 or joint_dof_mask.shape[0] != n:
-        raise ValueError(f"{who}: joint_dof_mask has shape {tuple(joint_dof_mask.shape)}; it must be [joint_dof_count] = [{n}] "
-                         f"(one entry per dof, in Newton's joint_qd order)")
+        raise newton_error("joint_dof_mask must have shape [joint_dof_count]",
+                           f"{who}: joint_dof_mask has shape {tuple(joint_dof_mask.shape)}; it must be [joint_dof_count] = [{n}] "
+                           f"(one entry per dof, in Newton's joint_qd order)")
     if joint_dof_mask.device != model.device:
-        raise ValueError(f"{who}: joint_dof_mask is on {joint_dof_mask.device}; it must be on the model's device {model.device}")
+        raise newton_error("joint_dof_mask must be on the model device",
+                           f"{who}: joint_dof_mask is on {joint_dof_mask.device}; it must be on the model's device {model.device}")
     mask = np.asarray(joint_dof_mask.numpy(), bool).copy()
     full = br.Articulation.from_newton(model)
     for b in range(full.n_bodies):
@@ -136,7 +144,11 @@ def check_joint_dof_mask(model, joint_dof_mask, who: str) -> np.ndarray | None:
         part = mask[s : s + w]
         if w and full.joint_types[b] in QUATERNION_JOINTS and part.any() and not part.all():
             held = [s + k for k in range(w) if not part[k]]
-            raise ValueError(
+            j = joint_of(model, b)
+            kind = JointType(int(model.joint_type.numpy()[j])).name
+            raise newton_error(
+                f"joint_dof_mask partially masks joint {j} ({kind}): quaternion-integrated joints must have all of their DOFs "
+                f"masked together",
                 f"{who}: joint_dof_mask holds dofs {held} of joint {full.joint_names[b]!r} ({full.joint_types[b]}) but not its "
                 f"other dofs: a free, ball or distance joint is masked all or nothing (its rotation is a quaternion); set all "
                 f"of its dofs {s}..{s + w - 1} to False, or none")

@@ -29,7 +29,7 @@ import warp as wp
 
 import newton_branch as br
 
-from ._newton import IKJacobianType, IKOptimizer, IKOptimizerLBFGS, IKOptimizerLM, IKSampler, IKSolver, enum_of, pull_seed
+from ._newton import IKJacobianType, IKOptimizer, IKOptimizerLBFGS, IKOptimizerLM, IKSampler, IKSolver, enum_of, newton_error, pull_seed
 from .metrics import best_costs
 from .model import SAMPLE_SPAN, SCALAR_JOINTS, check_joint_dof_mask, held_dofs, resolve_locked_joints
 from .objectives import make_objectives, validate_objectives
@@ -82,12 +82,18 @@ def sampler_of(sampler, who: str):
 
 
 def _check_counts(n_problems, n_seeds, sampler, who: str) -> None:
+    """``IKSolver``'s checks of ``n_seeds`` with its messages (``newton_error``), and whole numbers for both counts."""
     for name, value in (("n_problems", n_problems), ("n_seeds", n_seeds)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
             raise ValueError(f"{who}: {name} must be an int >= 1, got {value!r}")
+        if value < 1:
+            detail = f"{who}: {name} must be an int >= 1, got {value!r}"
+            if name == "n_seeds":
+                raise newton_error("n_seeds must be >= 1", detail)
+            raise ValueError(detail)
     if sampler is IKSampler.NONE and n_seeds != 1:
-        raise ValueError(f"{who}: sampler 'none' requires n_seeds == 1 (got n_seeds={n_seeds}); pick a sampler "
-                         f"('gauss', 'roberts', 'uniform', 'protocol') for several seeds")
+        raise newton_error("sampler 'none' requires n_seeds == 1",
+                           f"{who}: got n_seeds={n_seeds}; pick a sampler ('gauss', 'roberts', 'uniform', 'protocol') for several seeds")
 
 
 class _Sampling:
