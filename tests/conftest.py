@@ -19,6 +19,13 @@ from hypothesis import settings
 # plan-specialised G1 kernel takes ~10 s at -O0 against ~45 s at -O2). NEWTON_BRANCH_TEST_OPT=2 restores it.
 wp.config.optimization_level = int(os.environ.get("NEWTON_BRANCH_TEST_OPT", "0"))
 
+# The library quiets Warp's module-load lines the first time it is imported (runtime/warp_log.py); the tests
+# keep them (at Warp's default level), since the GPU run's summary reads them from its log
+# (bench/summarize_tests.py). Decided here, before any test imports the library.
+from newton_branch.runtime import warp_log  # noqa: E402
+
+warp_log.set_verbose(True)
+
 # No test reads the user's tuning cache: "auto" configurations come from the shipped cost model unless a
 # test hands a cache of its own (runtime/tuning.py's NEWTON_BRANCH_TUNING).
 os.environ["NEWTON_BRANCH_TUNING"] = os.path.join(tempfile.mkdtemp(prefix="nb-tuning-"), "tuning.json")

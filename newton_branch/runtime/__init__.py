@@ -1,2 +1,9 @@
 """The compiled solver: ``br.compile``, ``Solver`` and its drivers (one per worker kind), binding of the
-problem's arrays to the device, module loading and timing, and the row tables of reads and writes."""
+problem's arrays to the device, module loading and timing, and the row tables of reads and writes.
+
+Importing it lowers Warp's log level from its default so that Warp's per-module load lines stay quiet,
+unless the level was set before (``warp_log``)."""
+
+from .warp_log import quiet_warp_by_default
+
+quiet_warp_by_default()
