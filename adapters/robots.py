@@ -170,13 +170,16 @@ def load_robot(robot: str | None = None, floating: bool | None = None, device: s
         base: Folder for relative paths.
 
     Raises:
-        ValueError: For a missing, unreadable or malformed file (the parser's reason included).
+        ValueError: For a missing, unreadable or malformed file (the parser's reason included), or a
+            ``device`` this machine lacks (listing the ones it has), before the file is read.
         NotImplementedError: For a loop-closing joint.
     """
     import newton
 
     import newton_branch as br
+    from newton_branch.runtime.devices import check_device
 
+    device = check_device(device, "device")
     source = resolve(robot, base)
     path = source.path
     floating = source.floating if floating is None else bool(floating)

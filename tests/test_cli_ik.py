@@ -23,13 +23,15 @@ def test_ik_default_robot_prints_the_summary(capsys, rng):
     progress (with the cold-compile note and the compile time) on stderr."""
     rc, out, err = run(capsys, "ik", "--batch", 2, "--seed", _seed(rng), "--repeats", 1)
     assert rc == 0, err
-    assert "quadruped.urdf (12 dofs)" in out and "2 x 17 starts, 24 LM iterations" in out
+    assert "robot       quadruped (12 dofs)" in out and "2 x 17 starts, 24 LM iterations" in out
+    assert "site-packages" not in out  # the robot's name, not its path
     assert "LF_SHANK, RF_SHANK, LH_SHANK, RH_SHANK" in out and "on cpu" in out
     for label in ("position error [mm]", "rotation error [mrad]", "joint-limit violation", "success (1 mm, 0.01 rad)",
                   "time per solve", "compile"):
         assert label in out
-    assert "minutes" in err and "compiled in" in err and "Warp's kernel cache" in err
-    assert err.index("compiling the branch solver") < err.index("compiled in") < err.index("solved:")
+    assert "minutes" in err and "Warp's kernel cache" in err and "2 problems" in err
+    start = err.index("compiling the branch solver and solving once (17 starts x 2 problems, 24 LM iterations) (a first run compiles")
+    assert start < err.index("compiling the branch solver and solving once (17 starts x 2 problems, 24 LM iterations): done in") < err.index("solved:")
 
 
 def test_ik_json_and_out_files(tmp_path, capsys, rng):
@@ -62,9 +64,10 @@ def test_ik_branch_options_reach_the_solver(capsys, rng):
 
 
 @pytest.fixture
-def no_launch(monkeypatch):
+def no_launch(monkeypatch, capsys):
     """The quadruped model, loaded before the test; afterwards any kernel launch fails the test."""
     loaded = scenes.load_robot("quadruped.urdf")
+    capsys.readouterr()  # Warp's lines of that load (the tests keep Warp's default log level) are not the test's
     monkeypatch.setattr(scenes, "load_robot", lambda *a, **k: loaded)
 
     def refuse(*a, **k):
@@ -103,6 +106,40 @@ def test_ik_bad_input_fails_before_any_launch(tmp_path, capsys, no_launch, args,
     assert rc == 2 and out == ""
     assert "newton-branch ik: error:" in err and message in err
     assert list(tmp_path.iterdir()) in ([], [tmp_path / "nan.npz"])
+    if args[0] not in ("--ee", "--lock"):  # a plain argument error: no "starting (... compiles ...)" banner before it
+        assert "starting" not in err, err
+
+
+def test_a_targets_file_that_is_not_npz_says_so(tmp_path, capsys, no_launch):
+    """A ``.npz`` path holding something else: the error says what a targets file is (it used to be NumPy's
+    ``allow_pickle`` message)."""
+    (tmp_path / "bad.npz").write_text("not an archive")
+    rc, out, err = run(capsys, "ik", "--targets", tmp_path / "bad.npz")
+    assert rc == 2 and "is not a .npz archive (numpy.savez): give arrays 'positions' (n, E, 3)" in err
+    assert "pickle" not in err and "starting" not in err
+
+
+@pytest.mark.parametrize("device", ["cuda:7", "foo"])
+@pytest.mark.parametrize("command", [("ik", "--batch", "4"), ("traj", "ur10", "--frames", "4"), ("run", "anymal_standing"),
+                                     ("regress", "quadruped"), ("tune", "ur10", "--batch", "1")])
+def test_a_device_this_machine_lacks_is_one_input_error_naming_the_devices(capsys, no_launch, command, device):
+    """``--device`` is checked before any work: exit 2 and one line that names the option and the devices
+    this machine has (it used to blame the robot file, or print Warp's bare message; regress exited 1)."""
+    from newton_branch.runtime import devices
+
+    rc, out, err = run(capsys, *command, "--device", device)
+    lines = [line for line in err.splitlines() if not line.startswith("Warp CUDA")]  # Warp's own driver notice
+    assert (rc, out, len(lines)) == (2, "", 1), (rc, out, err)
+    assert lines[0].startswith(f"newton-branch {command[0]}: error: --device '{device}': no such Warp device on this machine; "
+                               f"available: {', '.join(devices.available())}"), lines
+    assert "robot file" not in err
+
+
+def test_load_robot_checks_its_device_first():
+    from newton_branch.adapters.robots import load_robot
+
+    with pytest.raises(ValueError, match=r"^device 'cuda:7': no such Warp device on this machine; available: cpu"):
+        load_robot("ur10", device="cuda:7")
 
 
 @pytest.mark.parametrize(

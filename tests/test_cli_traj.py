@@ -17,7 +17,7 @@ TRAJ_KEYS = {"robot", "dofs", "frames", "problems", "dt", "waypoints", "seed", "
              "device", "device_name", "kb", "block_width", "weights", "position_error", "rotation_error",
              "position_error_per_frame_max", "joint_velocity_rms", "joint_velocity_max", "joint_acceleration_rms",
              "limit_violation_max", "cost_mean", "costs", "time_per_solve_s", "timing", "construct_seconds",
-             "first_call_seconds", "versions", "date"}
+             "first_call_seconds", "warp_modules_compiled", "kernel_cache", "versions", "date"}
 
 
 def _seed(rng) -> int:
@@ -34,8 +34,11 @@ def test_traj_prints_the_summary_and_writes_its_files(tmp_path, capsys, rng):
     for label in ("2 x 12 frames at 30 Hz", "position error [mm]", "rotation error [mrad]", "smoothness", "joint-limit violation",
                   "time per solve", "cyclic frames, fused schedule", "superblocks of 2 frames, width 12"):
         assert label in out, label
-    assert "first solve compiles" in err and "solved:" in err
+    assert "first solve (32 LM iterations) (a first run compiles its kernels: up to minutes) ..." in err and "solved:" in err
+    assert err.index("building the branch trajectory solver: done in") < err.index("first solve (32 LM iterations): done in")
+    assert "2 trajectories x 12 frames" in err and "tracking                  " in out
     s = json.loads(out_path.with_suffix(".json").read_text())
+    assert s["kernel_cache"] == ("warm" if s["warp_modules_compiled"] == 0 else "cold")
     assert TRAJ_KEYS <= set(s) and s["solver"] == "branch" and s["time"] == "cyclic" and s["kb"] == 2
     data = np.load(out_path)
     q, targets = data["joint_q"], data["target_positions"]
@@ -48,6 +51,45 @@ def test_traj_prints_the_summary_and_writes_its_files(tmp_path, capsys, rng):
     assert s["position_error"]["max"] == pytest.approx(err_m.max(), rel=1e-4, abs=1e-7)
     assert np.array_equal(q[:, 0], data["target_q"][:, 0]), "frame 0 is fixed at the first waypoint"
     assert png.stat().st_size > 10_000
+
+
+def test_traj_says_whether_its_kernels_came_from_the_cache(capsys, rng):
+    """The same task twice: the second run compiles nothing, and the summary says every module came from
+    Warp's kernel cache (it used to say "compiles cold" every time)."""
+    args = ("traj", "ur10", "--frames", 6, "--problems", 1, "--seed", _seed(rng), "--iterations", 4)
+    assert run(capsys, *args)[0] == 0
+    rc, out, err = run(capsys, *args, "--json")
+    assert rc == 0, err
+    s = json.loads(out)
+    assert (s["warp_modules_compiled"], s["kernel_cache"]) == (0, "warm")
+    rc, out, err = run(capsys, *args)
+    line = next(x for x in out.splitlines() if x.startswith("first solve"))
+    assert line.endswith("every module from Warp's kernel cache") and "cold" not in line, line
+    assert "first solve (4 LM iterations): done in" in err and "(every module from Warp's kernel cache)" in err
+
+
+def test_traj_plot_without_matplotlib_fails_before_any_work(capsys, monkeypatch):
+    """``--plot`` on an install without matplotlib: one error line and exit 2 before anything is loaded
+    (it used to solve, write, then end in an ImportError traceback)."""
+    import sys
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib fails as on a default install
+    rc, out, err = run(capsys, "traj", "ur10", "--frames", 6, "--plot", "x.png")
+    assert rc == 2 and out == "", (rc, out, err)
+    lines = [x for x in err.splitlines() if "CUDA" not in x]
+    assert lines == ['newton-branch traj: error: --plot needs matplotlib, which is not installed: pip install matplotlib '
+                     '(in a checkout: pip install -e ".[bench]")'], lines
+
+
+def test_tracking_note_gives_a_verdict():
+    """The summary's tracking line: within 1 mm, or the smoothness penalties' price with what to change."""
+    s = {"position_error": {"median": 8e-3}, "position_error_per_frame_max": [0.0, 0.01, 0.05, 0.02],
+         "weights": dict(trajectories.DEFAULT_WEIGHTS)}
+    note = trajectories.tracking_note(s)
+    assert note.startswith("expected: the targets are reachable") and "velocity weight 0.05" in note and "frame 2" in note
+    assert "--velocity-weight" in note
+    s["position_error"]["median"] = 2e-4
+    assert trajectories.tracking_note(s).startswith("tracks the reachable targets within 1 mm")
 
 
 @pytest.mark.slow

@@ -106,6 +106,9 @@ def test_contact_scene_errors_name_the_key(tmp_path, text, message):
 def test_run_a_contact_scene_writes_its_trajectory_and_summary(capsys, tmp_path):
     rc, out, err = run(capsys, "run", "quadruped_contact", "--out", tmp_path, "--json")
     assert rc == 0, err
+    for step in ("quadruped_contact: building 2 worlds of quadruped.urdf with 1 box each", "quadruped_contact: building the branch contact solver",
+                 "  substep 1/5 (collision and solver, first launch)"):  # the long steps say so, before and after
+        assert err.index(f"{step} (a first run compiles its kernels: up to minutes) ...") < err.index(f"{step}: done in"), step
     s = json.loads(out)
     assert s["kind"] == "contact" and s["worlds"] == 2 and s["branch"]["replaced"][0]["size"] == 18
     assert s["branch"]["native"] == [{"size": 6, "reason": "free rigid bodies (Steel's own 6x6 inverse)"}]
@@ -212,6 +215,43 @@ def test_run_targets_file(tmp_path, capsys, rng):
     assert summary["solver"] == "native" and summary["plan"] is None
     np.testing.assert_allclose(np.load(tmp_path / "out" / "s.npz")["positions"], pose[:3, :, :3], atol=1e-6)
     assert summary["position_error_max"] < 1e-3
+
+
+def test_regress_table_gives_contact_scenes_their_own_columns():
+    """Contact rows have no position errors or costs: they get a table of their own (worlds, substeps, the most
+    rows per world, branch's worst difference from native, the sizes replaced), not a row of dashes."""
+    ik_row = scenes.GateRow("ur10", True, "ok", *({"batch": 2, "position_error_max": 1e-4, "rotation_error_max": 2e-4,
+                                                   "success_rate": 1.0, "cost_total": 0.5},) * 2)
+    contact_row = {"batch": 2, "substeps": 5, "rows_max": 42, "position_error_max": None}
+    rows = [ik_row, scenes.GateRow("quadruped_contact", True, "5 substeps within", {**contact_row, "replaced": [18], "worst": 1.4e-6},
+                                   contact_row, kind="contact"),
+            scenes.GateRow("g1_standing", False, "substep 2: Y differs", {**contact_row, "replaced": [], "worst": 3e-3}, contact_row,
+                           kind="contact"),
+            scenes.GateRow("fr3_cubes", False, "robot file broke", kind="contact")]
+    text = scenes.format_table(rows)
+    ik_part, contact_part = text.split("\n\n")
+    assert ik_part.splitlines()[0].startswith("scene") and "ur10" in ik_part and "quadruped_contact" not in ik_part
+    head, _, *lines = contact_part.splitlines()
+    assert head.split() == ["contact", "scene", "worlds", "substeps", "rows", "max", "worst", "diff", "branch", "replaced", "gate"]
+    assert lines[0].split() == ["quadruped_contact", "2", "5", "42", "1.4e-06", "18", "dofs", "pass"]
+    assert lines[1].split()[:7] == ["g1_standing", "2", "5", "42", "3.0e-03", "none", "FAIL"]
+    assert lines[2].split()[:2] == ["fr3_cubes", "-"] and "ERROR robot file broke" in lines[2]
+
+
+def test_regress_with_a_device_this_machine_lacks_is_an_input_error(capsys):
+    """Exit 2 and one error line (it used to exit 1 with a FAILED table), as ``regress --help`` promises."""
+    rc, out, err = run(capsys, "regress", "quadruped", "--device", "foo")
+    assert rc == 2 and out == "" and "newton-branch regress: error: --device 'foo': no such Warp device" in err
+
+
+@pytest.mark.slow
+def test_regress_a_contact_scene_fills_its_columns(capsys):
+    rc, out, err = run(capsys, "regress", "quadruped_contact")
+    assert rc == 0, out + err
+    row = next(line for line in out.splitlines() if line.startswith("quadruped_contact"))
+    name, worlds, substeps, rows_max, worst, *_ = row.split()
+    assert (worlds, substeps) == ("2", "5") and int(rows_max) > 0 and float(worst) < 2e-4 and row.rstrip().endswith("pass")
+    assert "side by side, 5 substeps on cpu (a first run compiles its kernels: up to minutes) ..." in err
 
 
 @pytest.mark.slow

@@ -15,7 +15,7 @@ violation, success rate, time per solve, compile time).
 
 ``newton-branch traj [ROBOT] --frames T [--problems B] [--solver branch|native] [--time chrono|cyclic|auto]
 [--schedule ...] [--block-dim N] [--ee LINK ...] [--waypoints W] [--seed S] [--scale S] [--position-only]
-[--iterations N] [--acceleration-weight W] [--device D] [--out FILE.npz] [--plot FILE.png] [--json]`` solves B
+[--iterations N] [--acceleration-weight W] [--velocity-weight W] [--device D] [--out FILE.npz] [--plot FILE.png] [--json]`` solves B
 waypoint-tracking trajectories of T frames (``newton_branch/apps/trajectories.py``) with the registry's
 trajectory solver and prints a summary (tracking error per frame, smoothness, limit violation, time per solve).
 
@@ -33,7 +33,11 @@ find it.
 shipped ones) with ``branch`` and ``native`` and exits 1, after a table, if ``branch`` fails the
 matched-accuracy gate on any of them.
 
-Progress goes to stderr, results to stdout; exit status 2 is an input error (nothing written).
+Progress goes to stderr (``apps/progress.py``: a line per phase, and a start and an end line for every step
+that can take more than a few seconds), results to stdout; exit status 2 is an input error (nothing written),
+reported as one line ``newton-branch COMMAND: error: ...`` before any work starts (``--device`` is checked
+against this machine's Warp devices, ``--plot`` against matplotlib being installed). Every command takes
+``--verbose`` to show Warp's own lines (init banner, per-module load lines), quiet otherwise.
 """
 
 from __future__ import annotations
@@ -47,6 +51,8 @@ import time
 from newton_branch import (
     schedule as schedule_kinds,  # pure Python: no Warp import before the help text
 )
+
+from .progress import Progress, plural  # pure Python too
 
 ROBOT_HELP = ("a shipped robot (ur10, fr3, allegro, anymal, g1, g1_mjcf, g1_hands, g1_hands_mjcf, h1), a URDF or MJCF file, "
               "or a Newton bundled asset name (default: quadruped.urdf)")
@@ -75,12 +81,15 @@ def _parser() -> argparse.ArgumentParser:
     _traj_parser(sub)
     _tune_parser(sub)
     _run_parsers(sub)
+    for command in sub.choices.values():
+        command.add_argument("--verbose", action="store_true",
+                             help="show Warp's own lines too (its init banner and one 'Module ... load' line per kernel module)")
     return parser
 
 
 IK_DEFAULT_BATCH = 64
 JSON_KEYS_HELP = (
-    "JSON keys: scene, scene_file, robot, floating, dofs, end_effectors, locked_joints, targets, seed, scale, batch, starts, iterations, solver, plan, schedule, device, device_name, "
+    "JSON keys: scene, scene_file, robot, robot_name, floating, dofs, end_effectors, locked_joints, targets, seed, scale, batch, starts, iterations, solver, plan, schedule, device, device_name, "
     "position_error_{median,p95,max} [m], rotation_error_{median,p95,max} [rad], position_rms, rotation_rms, "
     "limit_violation_max, success_rate (1 mm and 0.01 rad), cost_total, time_per_solve_s, solve_times_s, timing, "
     "compile_seconds, first_solve_seconds, modules_compiled, kernel_cache, branch_compile, plan_report, versions, date."
@@ -140,7 +149,7 @@ def _traj_parser(sub) -> None:
                "schedule, configuration (source, configuration, why), device, device_name, kb, block_width, weights, position_error / rotation_error {median, p95, max}, "
                "position_error_per_frame_max, joint_velocity_rms, joint_velocity_max, joint_acceleration_rms, "
                "limit_violation_max, cost_mean, costs, time_per_solve_s, timing, construct_seconds, first_call_seconds, "
-               "plan, workspace_bytes, compile_seconds, versions, date.")
+               "warp_modules_compiled, kernel_cache, plan, workspace_bytes, compile_seconds, versions, date.")
     p.add_argument("robot", nargs="?", default=None, metavar="ROBOT", help=ROBOT_HELP)
     p.add_argument("--frames", type=int, required=True, metavar="T", help="frames per trajectory (>= 2), at 30 Hz")
     p.add_argument("--problems", type=int, default=1, metavar="B", help="trajectories solved together (default 1)")
@@ -160,6 +169,8 @@ def _traj_parser(sub) -> None:
     p.add_argument("--iterations", type=int, default=32, metavar="N", help="LM iterations per solve (default 32)")
     p.add_argument("--acceleration-weight", type=float, default=None, metavar="W",
                    help="acceleration smoothness weight (default 0.0005; 0 on the velocity-only g1_hands and h1: 0 means velocity only)")
+    p.add_argument("--velocity-weight", type=float, default=None, metavar="W",
+                   help="velocity smoothness weight (default 0.05): it trades tracking for slower joints; smaller tracks closer")
     p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
     p.add_argument("--out", default=None, metavar="FILE.npz", help="write the trajectories and targets there and the summary as JSON beside it")
     p.add_argument("--plot", default=None, metavar="FILE.png", help="plot problem 0's joint curves and tracking error against time")
@@ -202,7 +213,7 @@ def _run_parsers(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     r = sub.add_parser("regress", help="solve every scene with branch and native; fail unless branch passes the matched-accuracy gate",
                        description="Solve each scene with the branch and the native solver (same targets and starts) and check "
-                                   "branch against native with the matched-accuracy gate (DESIGN.md): exit 1 with the table if "
+                                   "branch against native with the matched-accuracy gate (docs/design.md in the repository): exit 1 with the table if "
                                    "any scene fails, 2 on an input error.")
     r.add_argument("scenes", nargs="*", default=None, metavar="SCENES",
                    help="scene files, shipped scene names or folders of *.toml (default: every shipped scene)")
@@ -212,9 +223,7 @@ def _run_parsers(sub) -> None:
 
 
 def _plan(args) -> int:
-    import warp as wp
-
-    wp.config.log_level = wp.LOG_WARNING
+    _warp(args)
     import newton_branch as br
     from newton_branch.adapters.robots import load_robot
 
@@ -265,21 +274,23 @@ def _plan(args) -> int:
     return 0
 
 
-class _Progress:
-    """Compact progress lines on stderr, each with the seconds since the command started."""
-
-    def __init__(self):
-        self.t0 = time.perf_counter()
-
-    def __call__(self, message: str) -> None:
-        print(f"[{time.perf_counter() - self.t0:6.1f} s] {message}", file=sys.stderr, flush=True)
-
-
-def _quiet_warp():
+def _warp(args):
+    """Warp, quiet (no per-module load lines, no init banner) unless ``--verbose``."""
     import warp as wp
 
-    wp.config.log_level = wp.LOG_WARNING  # no per-module load lines on stdout
+    from newton_branch.runtime.warp_log import set_verbose
+
+    set_verbose(getattr(args, "verbose", False))
     return wp
+
+
+def _device(args) -> str | None:
+    """``--device`` checked against this machine's Warp devices (``None``: the command's default)."""
+    if args.device is None:
+        return None
+    from newton_branch.runtime.devices import check_device
+
+    return str(check_device(args.device, "--device"))
 
 
 def _check_positive(value, option: str) -> None:
@@ -288,7 +299,7 @@ def _check_positive(value, option: str) -> None:
 
 
 def _ik_scene(args):
-    from .scenes import Scene, resolve_robot
+    from .scenes import Scene, read_targets, resolve_robot
 
     _check_positive(args.batch, "--batch")
     _check_positive(args.starts, "--starts")
@@ -310,20 +321,22 @@ def _ik_scene(args):
         raise ValueError(f"--out {args.out!r}: give a .npz path (the JSON summary goes beside it)")
     robot = resolve_robot(args.robot)
     batch = args.batch if args.batch is not None else (None if targets != "perturbed" else IK_DEFAULT_BATCH)
-    return Scene(name=robot.name, robot=robot.path, floating=robot.floating if args.floating is None else args.floating,
-                 end_effectors=tuple(args.ee) if args.ee else robot.end_effectors, batch=batch, starts=args.starts, iterations=args.iterations,
-                 solver=args.solver, solver_options=options, locked_joints=tuple(args.lock or ()), targets=targets, seed=args.seed,
-                 scale=args.scale, rotations=not args.position_only, posture_weight=args.posture_weight)
+    scene = Scene(name=robot.name, robot=robot.path, floating=robot.floating if args.floating is None else args.floating,
+                  end_effectors=tuple(args.ee) if args.ee else robot.end_effectors, batch=batch, starts=args.starts, iterations=args.iterations,
+                  solver=args.solver, solver_options=options, locked_joints=tuple(args.lock or ()), targets=targets, seed=args.seed,
+                  scale=args.scale, rotations=not args.position_only, posture_weight=args.posture_weight)
+    if targets != "perturbed":
+        read_targets(scene)  # the file's own errors (shapes, NaN) before the command starts any work
+    return scene
 
 
 def _solve_scene(scene, device, repeats, log):
     from . import scenes
 
     t0 = time.perf_counter()
-    log(f"loading {scene.robot} on {device or scenes.default_device()}")
+    log(f"loading {scenes.robot_name(scene.robot)} ({scene.robot}) on {device or scenes.default_device()}")
     prep = scenes.prepare(scene, device, log=log)
-    log(f"targets ready in {time.perf_counter() - t0:.1f} s: {prep.n} problems, end-effectors {', '.join(prep.links)}")
-    log(f"compiling the {scene.solver} solver ({scene.starts} starts x {prep.n} problems, {scene.iterations} LM iterations) ...")
+    log(f"targets ready in {time.perf_counter() - t0:.1f} s: {plural(prep.n, 'problem')}, end-effectors {', '.join(prep.links)}")
     return scenes.solve(prep, repeats=repeats, log=log)
 
 
@@ -333,7 +346,7 @@ def _fmt(v, scale=1.0):
 
 def _print_summary(s: dict) -> None:
     plan = f" ({s['plan']} plan, {'plan-specialised ' if s.get('specialize') else ''}{s['schedule']} schedule)" if s["plan"] else ""
-    print(f"robot       {s['robot']} ({s['dofs']} dofs{', floating' if s['floating'] else ''})")
+    print(f"robot       {s['robot_name']} ({s['dofs']} dofs{', floating' if s['floating'] else ''})")
     print(f"solver      {s['solver']}{plan} on {s['device']} ({s['device_name']})")
     conf = s.get("configuration")
     if conf:
@@ -348,7 +361,7 @@ def _print_summary(s: dict) -> None:
     print(f"success (1 mm, 0.01 rad)  {s['success_rate']:.1%} ({solved}/{s['batch']})")
     print(f"time per solve            {s['time_per_solve_s'] * 1e3:.4g} ms ({s['timing']})")
     cache = ("every module from Warp's kernel cache" if s["modules_compiled"] == 0
-             else f"{s['modules_compiled']} Warp modules compiled (cold kernel cache)")
+             else f"{plural(s['modules_compiled'], 'Warp module')} compiled (cold kernel cache)")
     print(f"compile                   {s['compile_seconds']:.1f} s, {cache}")
 
 
@@ -357,13 +370,14 @@ COLD_NOTE = ("a first run compiles Warp kernels: minutes on a CPU, and on CUDA u
 
 
 def _ik(args) -> int:
-    log = _Progress()
-    log(f"starting ({COLD_NOTE})")
-    _quiet_warp()
+    log = Progress()
+    _warp(args)
     from . import scenes
 
     scene = _ik_scene(args)
-    result = _solve_scene(scene, args.device, args.repeats, log)
+    device = _device(args)
+    log(f"starting ({COLD_NOTE})")
+    result = _solve_scene(scene, device, args.repeats, log)
     s = result.summary()
     log(f"solved: {s['time_per_solve_s'] * 1e3:.4g} ms per solve")
     if args.out:
@@ -377,9 +391,8 @@ def _ik(args) -> int:
 
 
 def _traj(args) -> int:
-    log = _Progress()
-    log(f"starting ({COLD_NOTE})")
-    _quiet_warp()
+    log = Progress()
+    _warp(args)
     from . import trajectories
     from .scenes import resolve_robot
 
@@ -391,12 +404,16 @@ def _traj(args) -> int:
     for path, ext, option in ((args.out, ".npz", "--out"), (args.plot, ".png", "--plot")):
         if path is not None and not path.endswith(ext):
             raise ValueError(f"{option} {path!r}: give a {ext} path")
-    weights = {} if args.acceleration_weight is None else {"acceleration": args.acceleration_weight}
+    if args.plot is not None:
+        trajectories.require_matplotlib("--plot")  # before any work, not after the solve
+    weights = {k: v for k, v in (("acceleration", args.acceleration_weight), ("velocity", args.velocity_weight)) if v is not None}
     task = trajectories.TrajectoryTask(robot=resolve_robot(args.robot), frames=args.frames, problems=args.problems, floating=args.floating,
                                        end_effectors=tuple(args.ee) if args.ee else None, waypoints=args.waypoints, seed=args.seed,
                                        scale=args.scale, rotations=not args.position_only, iterations=args.iterations, solver=args.solver,
                                        options=options, weights=weights)
-    prep = trajectories.prepare(task, args.device, log=log)
+    device = _device(args)
+    log(f"starting ({COLD_NOTE})")
+    prep = trajectories.prepare(task, device, log=log)
     result = trajectories.solve(prep, log=log)
     s = trajectories.summary(result)
     log(f"solved: {s['time_per_solve_s'] * 1e3:.4g} ms per solve")
@@ -413,6 +430,8 @@ def _traj(args) -> int:
 
 
 def _print_traj_summary(s: dict) -> None:
+    from . import trajectories
+
     conf = f" ({s['time']} frames, {s['schedule']} schedule)" if "time" in s else ""
     print(f"robot       {s['robot']} ({s['dofs']} dofs); end-effectors {', '.join(s['end_effectors'])}")
     print(f"solver      {s['solver']}{conf} on {s['device']} ({s['device_name']}); superblocks of {s['kb']} frames, width {s['block_width']}")
@@ -424,25 +443,29 @@ def _print_traj_summary(s: dict) -> None:
     print(f"{'position error [mm]':26}" + "".join(f"{s['position_error'][k] * 1e3:>10.3g}" for k in ("median", "p95", "max")))
     if s["rotation_error"]:
         print(f"{'rotation error [mrad]':26}" + "".join(f"{s['rotation_error'][k] * 1e3:>10.3g}" for k in ("median", "p95", "max")))
+    print(f"{'tracking':26}{trajectories.tracking_note(s)}")
     print(f"smoothness                joint velocity rms {s['joint_velocity_rms']:.3g}, max {s['joint_velocity_max']:.3g} [rad/s or m/s]; "
           f"acceleration rms {s['joint_acceleration_rms']:.3g}")
     print(f"joint-limit violation     max {s['limit_violation_max']:.3g} [rad or m]")
     print(f"cost                      mean {s['cost_mean']:.4g} per trajectory")
     print(f"time per solve            {s['time_per_solve_s'] * 1e3:.4g} ms ({s['timing']})")
-    print(f"first solve               {s['first_call_seconds']:.1f} s (compiles cold); solver built in {s['construct_seconds']:.1f} s")
+    cache = ("every module from Warp's kernel cache" if s["warp_modules_compiled"] == 0
+             else f"{plural(s['warp_modules_compiled'], 'Warp module')} compiled (cold kernel cache)")
+    print(f"first solve               {s['first_call_seconds']:.1f} s; solver built in {s['construct_seconds']:.1f} s; {cache}")
 
 
 def _run(args) -> int:
-    _quiet_warp()
+    _warp(args)
     from . import scenes
 
     _check_positive(args.batch, "--batch")
     _check_positive(args.repeats, "--repeats")
-    log = _Progress()
-    log(f"starting ({COLD_NOTE})")
+    log = Progress()
     scene = scenes.load_scene(args.scene)
     if args.batch is not None:
         scene = scene.replace(batch=args.batch)
+    args.device = _device(args)
+    log(f"starting ({COLD_NOTE})")
     if scene.kind == "contact":
         return _run_contact_scene(scene, args, log)
     if scene.frames is not None:
@@ -500,23 +523,25 @@ def _regress_trajectory_scene(scene, device, log):
     prep = trajectories.prepare(task, device)
     runs = {}
     for name in ("branch", "native"):
-        log(f"{scene.name}: {name}, {task.problems} trajectories x {task.frames} frames on {prep.loaded.model.device} ...")
-        runs[name] = trajectories.solve(prep.with_solver(name, task.options if name == scene.solver else {}))
+        log(f"{scene.name}: {name}, {plural(task.problems, 'trajectory', 'trajectories')} x {task.frames} frames on {prep.loaded.model.device}")
+        runs[name] = trajectories.solve(prep.with_solver(name, task.options if name == scene.solver else {}), log=log)
     passed, reason = trajectories.gate(runs["branch"], runs["native"])
-    return scenes.GateRow(scene.name, passed, reason, trajectories.regress_row(runs["branch"]), trajectories.regress_row(runs["native"]))
+    return scenes.GateRow(scene.name, passed, reason, trajectories.regress_row(runs["branch"]), trajectories.regress_row(runs["native"]),
+                          kind="trajectory")
 
 
 def _regress(args) -> int:
-    _quiet_warp()
+    _warp(args)
     from . import scenes
 
     _check_positive(args.batch, "--batch")
-    log = _Progress()
-    log(f"starting ({COLD_NOTE})")
+    log = Progress()
     paths = scenes.scene_paths(args.scenes or [scenes.shipped_scenes_dir()])
     loaded = [scenes.load_scene(p) for p in paths]  # every file parses before anything runs
     if args.batch is not None:
         loaded = [s.replace(batch=args.batch) for s in loaded]
+    args.device = _device(args)  # an input error (exit 2), not a failed scene
+    log(f"starting ({COLD_NOTE})")
     rows = []
     for scene in loaded:
         try:
@@ -533,16 +558,16 @@ def _regress(args) -> int:
             prep = scenes.prepare(scene, args.device)
             runs = {}
             for name in ("branch", "native"):
-                log(f"{scene.name}: {name}, {prep.n} problems x {scene.starts} starts on {prep.loaded.model.device} ...")
-                runs[name] = scenes.solve(prep, name, repeats=1)
+                log(f"{scene.name}: {name}, {plural(prep.n, 'problem')} x {scene.starts} starts on {prep.loaded.model.device}")
+                runs[name] = scenes.solve(prep, name, repeats=1, log=log)
             passed, reason = scenes.gate(runs["branch"], runs["native"])
             rows.append(scenes.GateRow(scene.name, passed, reason, runs["branch"].summary(), runs["native"].summary()))
         except (ValueError, TypeError, NotImplementedError) as exc:
-            rows.append(scenes.GateRow(scene.name, False, str(exc)))
+            rows.append(scenes.GateRow(scene.name, False, str(exc), kind=scene.kind))
         log(f"{scene.name}: {'pass' if rows[-1].passed else 'FAIL'} ({rows[-1].reason})")
     failed = [r.scene for r in rows if not r.passed]
     if args.json:
-        print(json.dumps([{"scene": r.scene, "passed": r.passed, "reason": r.reason, "branch": r.branch, "native": r.native}
+        print(json.dumps([{"scene": r.scene, "kind": r.kind, "passed": r.passed, "reason": r.reason, "branch": r.branch, "native": r.native}
                           for r in rows], indent=2))
     else:
         print(scenes.format_table(rows))
@@ -551,14 +576,15 @@ def _regress(args) -> int:
 
 
 def _tune(args) -> int:
-    _quiet_warp()
+    _warp(args)
     from newton_branch.runtime import tuning
 
     from .tune import format_record, tune
 
-    log = _Progress()
+    log = Progress()
     if args.batch is None and not (args.import_file or args.export):
         raise ValueError("tune: give --batch B [B ...] (or --import FILE / --export FILE alone)")
+    args.device = _device(args)
     cache = tuning.TuningCache(args.cache)
     if args.import_file:
         added = cache.merge_file(args.import_file)
@@ -589,7 +615,8 @@ def main(argv=None) -> int:
     try:
         return COMMANDS[args.command](args)
     except (ValueError, NotImplementedError, TypeError, IndexError) as exc:
-        print(f"newton-branch {args.command}: error: {exc}", file=sys.stderr)
+        notes = "".join(f" ({n})" for n in getattr(exc, "__notes__", ()))  # the detail of an error worded as Newton's
+        print(f"newton-branch {args.command}: error: {exc}{notes}", file=sys.stderr)
         return 2
 
 

@@ -39,6 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .progress import plural, step
+
 CONTACT_KEYS = ("kind", "name", "robot", "floating", "batch", "boxes", "substeps", "dt", "sink", "solver", "solver_options", "steel_options")
 BRANCH_OPTIONS = ("order", "schedule", "schedule_options", "specialize")
 
@@ -142,24 +144,36 @@ def make_solver(scene: ContactScene, worlds_, solver: str):
     return registry.get("contact", solver)(worlds_.model, **scene.options(solver))
 
 
+def _worlds(scene: ContactScene, device, log):
+    with step(log, f"{scene.name}: building {plural(scene.batch, 'world')} of {os.path.basename(scene.robot)}"
+                   + (f" with {plural(scene.boxes, 'box', 'boxes')} each" if scene.boxes else ""), compiles=True):
+        return build(scene, device)
+
+
 def run(scene: ContactScene, device=None, log=print) -> dict:
     """Step ``scene.substeps`` substeps with the scene's solver; returns the summary (and the trajectory
-    under ``"trajectory"``: ``joint_q``, ``joint_qd`` per substep)."""
+    under ``"trajectory"``: ``joint_q``, ``joint_qd`` per substep). ``log`` gets a start and an end line for
+    each step that can take long (building the worlds and the solver, the first substep: compiles)."""
     import warp as wp
 
-    w = build(scene, device)
-    log(f"{scene.name}: {scene.batch} worlds of {os.path.basename(scene.robot)}, solver {scene.solver} ...")
-    t = time.perf_counter()
-    solver = make_solver(scene, w, scene.solver)
-    construct = time.perf_counter() - t
+    w = _worlds(scene, device, log)
+    with step(log, f"{scene.name}: building the {scene.solver} contact solver", compiles=True) as built:
+        solver = make_solver(scene, w, scene.solver)
+    construct = built.seconds
     model = w.model
     (s0, s1), control, pipeline, contacts = w.substep_buffers()
     times, q, qd, rows, impulses = [], [], [], [], []
     for k in range(scene.substeps):
         t = time.perf_counter()
-        pipeline.collide(s0, contacts)
-        solver.step(s0, s1, control, contacts, scene.dt)
-        wp.synchronize_device(model.device)
+        if k == 0:  # the collision pipeline's and the solver's kernels compile on their first launch
+            with step(log, f"  substep 1/{scene.substeps} (collision and solver, first launch)", compiles=True):
+                pipeline.collide(s0, contacts)
+                solver.step(s0, s1, control, contacts, scene.dt)
+                wp.synchronize_device(model.device)
+        else:
+            pipeline.collide(s0, contacts)
+            solver.step(s0, s1, control, contacts, scene.dt)
+            wp.synchronize_device(model.device)
         times.append(time.perf_counter() - t)
         s0, s1 = s1, s0
         q.append(s0.joint_q.numpy().copy())
@@ -195,11 +209,16 @@ def regress(scene: ContactScene, device=None, log=print):
 
     from .scene_common import GateRow
 
-    w = build(scene, device)
-    log(f"{scene.name}: branch and native, {scene.batch} worlds x {scene.substeps} substeps on {w.model.device} ...")
-    native, ours = make_solver(scene, w, "native"), make_solver(scene, w, "branch")
-    passed, reason, worst = gate.verdict(gate.lockstep(native, ours, w, scene.substeps, scene.dt))
+    w = _worlds(scene, device, log)
+    with step(log, f"{scene.name}: building the native and branch contact solvers", compiles=True):
+        native, ours = make_solver(scene, w, "native"), make_solver(scene, w, "branch")
+    with step(log, f"{scene.name}: branch and native side by side, {plural(scene.substeps, 'substep')} on {w.model.device}", compiles=True):
+        pairs = gate.lockstep(native, ours, w, scene.substeps, scene.dt)
+    passed, reason, worst = gate.verdict(pairs)
     if passed:
         reason += f"; branch replaced sizes {ours.replaced}"
-    row = {"batch": scene.batch, "position_error_max": None, "rotation_error_max": None, "success_rate": None, "cost_total": None}
-    return GateRow(scene.name, passed, reason, {**row, "replaced": ours.replaced, "worst": worst}, dict(row))
+    row = {"batch": scene.batch, "position_error_max": None, "rotation_error_max": None, "success_rate": None, "cost_total": None,
+           "substeps": scene.substeps, "rows_max": max(int(n["count"].max(initial=0)) for n, _ in pairs),
+           "impulse_max": max(float(np.abs(n["impulses"]).max(initial=0.0)) for n, _ in pairs)}
+    branch = {**row, "replaced": ours.replaced, "native_groups": {str(k): v for k, v in ours.native_groups.items()}, "worst": worst}
+    return GateRow(scene.name, passed, reason, branch, dict(row), kind="contact")

@@ -29,6 +29,20 @@ def resolve_robot(robot: str | None, base: Path | None = None, where: str = "arg
         raise SceneError(f"{where}: {exc}") from None
 
 
+def shipped_name(path: str) -> str | None:
+    """The name of the robot of ``newton_branch.assets`` that ``path`` is, or ``None``."""
+    from newton_branch import assets
+
+    resolved = Path(path).resolve()
+    return next((n for n in assets.names() if Path(assets.robot(n)).resolve() == resolved), None)
+
+
+def robot_name(path: str) -> str:
+    """What a robot file is called in summaries: its shipped name (``fr3``), else the file's stem
+    (``quadruped``), never the full site-packages path."""
+    return shipped_name(path) or Path(path).stem
+
+
 def _typed(table: dict, key: str, types, where: str, what: str, default=None):
     if key not in table:
         return default
@@ -57,10 +71,12 @@ def _check_keys(table: dict, allowed: Sequence[str], where: str, what: str = "")
 
 @dataclass
 class GateRow:
-    """One scene of ``regress``: both runs' summaries (or the error) and the gate's verdict."""
+    """One scene of ``regress``: both runs' summaries (or the error) and the gate's verdict; ``kind``: the
+    scene's (``"ik"``, ``"trajectory"``, ``"contact"``), which decides the table it is printed in."""
 
     scene: str
     passed: bool
     reason: str
     branch: dict | None = None
     native: dict | None = None
+    kind: str = "ik"

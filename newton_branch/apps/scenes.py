@@ -86,7 +86,8 @@ from newton_branch.adapters.ik import (
 from newton_branch.adapters.robots import LoadedRobot, load_robot
 
 from . import timing
-from .scene_common import GateRow, SceneError, _as_tuple, _check_keys, _typed, resolve_robot  # noqa: F401  (scenes.SceneError, ...)
+from .progress import plural, step
+from .scene_common import GateRow, SceneError, _as_tuple, _check_keys, _typed, resolve_robot, robot_name  # noqa: F401  (scenes.SceneError, ...)
 
 SCENE_KEYS = ("name", "robot", "floating", "end_effectors", "batch", "starts", "iterations", "solver", "locked_joints",
               "targets", "solver_options", "posture", "frames", "waypoints")
@@ -183,6 +184,8 @@ class Scene:
             raise SceneError(f"{where}: posture.weight must be a finite number > 0, got {self.posture_weight!r}")
         if self.targets != "perturbed" and not self.targets.endswith(".npz"):
             raise SceneError(f"{where}: targets {self.targets!r}: give 'perturbed' or a .npz file of poses")
+        if self.targets != "perturbed":
+            _check_npz(self.targets, f"{where}: targets file {self.targets}")
         check_solver(self.solver, self.solver_options, where)
 
     def _check_trajectory(self, where: str) -> None:
@@ -392,6 +395,15 @@ class Prepared:
         return self.positions.shape[0]
 
 
+def _check_npz(path: str, where: str) -> None:
+    """A targets file must be a ``.npz`` archive: say so (``np.load`` would answer with its ``allow_pickle`` message)."""
+    import zipfile
+
+    if os.path.isfile(path) and not zipfile.is_zipfile(path):
+        raise SceneError(f"{where} is not a .npz archive (numpy.savez): give arrays 'positions' (n, E, 3), optional "
+                         f"'rotations' (n, E, 4) and 'links' (E,)")
+
+
 def read_targets(scene: Scene) -> tuple[np.ndarray, np.ndarray | None, tuple[str, ...] | None]:
     """``positions (n, E, 3)``, ``rotations (n, E, 4)`` or ``None``, ``links`` or ``None`` of a targets
     file, checked (shapes, finite values, unit quaternions, ``batch <= n``) and cut to ``batch`` rows.
@@ -400,6 +412,7 @@ def read_targets(scene: Scene) -> tuple[np.ndarray, np.ndarray | None, tuple[str
         SceneError: Naming the file and the array.
     """
     where = f"{scene._where}: targets file {scene.targets}"
+    _check_npz(scene.targets, where)
     try:
         data = np.load(scene.targets, allow_pickle=False)
     except (OSError, ValueError) as exc:
@@ -476,7 +489,7 @@ def prepare(scene: Scene, device: str | None = None, log: Callable[[str], None] 
     model, full = loaded.model, loaded.articulation
     if log:
         root = f"free root {', '.join(full.short_name(b) for b in full.free_roots)}" if full.free_roots else "fixed root"
-        log(f"robot {loaded.path}: {full.n_bodies} bodies, {full.n_dofs} dofs, {root}")
+        log(f"robot {robot_name(loaded.path)}: {full.n_bodies} bodies, {full.n_dofs} dofs, {root}")
     links = list(scene.end_effectors) if scene.end_effectors else None
     if file_targets is not None and file_targets[2] is not None:
         if links is not None and tuple(links) != file_targets[2]:
@@ -572,16 +585,6 @@ class RunResult:
         return summary(self)
 
 
-def _cache_entries() -> set[str]:
-    import warp as wp
-
-    d = wp.config.kernel_cache_dir
-    try:
-        return {e for e in os.listdir(d) if e.startswith("wp_")} if d else set()
-    except OSError:
-        return set()
-
-
 def solve(prep: Prepared, solver: str | None = None, options: dict | None = None, *, repeats: int = 3,
           log: Callable[[str], None] | None = None) -> RunResult:
     """Build the scene's solver (or ``solver`` with ``options``), solve once cold, then time it.
@@ -592,7 +595,7 @@ def solve(prep: Prepared, solver: str | None = None, options: dict | None = None
     (targets, joint limits, and ``IKObjectivePosture`` for ``[posture]``), then ``step(q_in, q_out,
     iterations=iterations)``; the costs are ``adapters.ik.best_costs`` of the solver.
 
-    Timing follows DESIGN.md's protocol on CUDA: the solve (``step``: sample, 24 LM iterations, select)
+    Timing follows the benchmark protocol of docs/design.md on CUDA: the solve (``step``: sample, 24 LM iterations, select)
     captured in a CUDA graph after eager calls, replayed 3 times warm, then the median of 20 synchronized
     replays. On the CPU: the median wall time of ``repeats`` synchronized eager solves after the warm-up.
     The reported configuration is the first solve's. ``log`` receives one line per phase.
@@ -618,37 +621,33 @@ def solve(prep: Prepared, solver: str | None = None, options: dict | None = None
     iterations = scene.iterations
     factory = registry.get("ik", name)
 
-    before = _cache_entries()
-    t0 = time.perf_counter()
-    ms = factory(model, prep.n, objectives, **kwargs)
-    t1 = time.perf_counter()
-    q_in = wp.array(prep.joint_q, dtype=wp.float32, device=device)
-    q_out = wp.zeros_like(q_in)
-    ms.step(q_in, q_out, iterations=iterations)
-    wp.synchronize_device(device)
-    t2 = time.perf_counter()
+    what = (f"compiling the {name} solver and solving once ({scene.starts} starts x {plural(prep.n, 'problem')}, "
+            f"{iterations} LM iterations)")
+    with step(log, what, compiles=True) as built:
+        t0 = time.perf_counter()
+        ms = factory(model, prep.n, objectives, **kwargs)
+        t1 = time.perf_counter()
+        q_in = wp.array(prep.joint_q, dtype=wp.float32, device=device)
+        q_out = wp.zeros_like(q_in)
+        ms.step(q_in, q_out, iterations=iterations)
+        wp.synchronize_device(device)
+        t2 = time.perf_counter()
     joint_q, costs = q_out.numpy().copy(), best_costs(ms)
-    compiled = len(_cache_entries() - before)
-    t3 = time.perf_counter()
-    ms.step(q_in, q_out, iterations=iterations)
-    wp.synchronize_device(device)
-    warm = time.perf_counter() - t3
-    if log:
-        compile_s = max(t2 - t0 - warm, 0.0)
-        cache = (f"{compiled} Warp module{'s' if compiled != 1 else ''} compiled, the rest read from Warp's kernel cache" if compiled
-                 else "every module read from Warp's kernel cache")
-        log(f"compiled in {compile_s:.1f} s ({cache})")
-        log("timing: " + ("CUDA graph capture, 3 warm + 20 timed replays" if device.is_cuda else f"{max(repeats, 1)} eager solves"))
-
-    if device.is_cuda:
-        measured = timing.measure(lambda: ms.step(q_in, q_out, iterations=iterations), device)
-        times, how = [m / 1e3 for m in measured.ms], measured.describe()
-    else:  # the warm-up solve counts: CPU solves take seconds
-        measured = timing.measure(lambda: ms.step(q_in, q_out, iterations=iterations), device, warm=0, timed=max(repeats, 1) - 1)
-        times = [warm] + [m / 1e3 for m in measured.ms]
-        how = f"CPU wall time, median of {len(times)} eager solves after warm-up"
+    how = "CUDA graph capture, 3 warm + 20 timed replays" if device.is_cuda else f"{plural(max(repeats, 1), 'eager solve')}"
+    with step(log, f"timing: {how}"):
+        t3 = time.perf_counter()
+        ms.step(q_in, q_out, iterations=iterations)
+        wp.synchronize_device(device)
+        warm = time.perf_counter() - t3
+        if device.is_cuda:
+            measured = timing.measure(lambda: ms.step(q_in, q_out, iterations=iterations), device)
+            times, how = [m / 1e3 for m in measured.ms], measured.describe()
+        else:  # the warm-up solve counts: CPU solves take seconds
+            measured = timing.measure(lambda: ms.step(q_in, q_out, iterations=iterations), device, warm=0, timed=max(repeats, 1) - 1)
+            times = [warm] + [m / 1e3 for m in measured.ms]
+            how = f"CPU wall time, median of {plural(len(times), 'eager solve')} after warm-up"
     metrics = ik_metrics(model, joint_q, prep.links, prep.positions, prep.rotations)
-    return RunResult(prep, name, ms, joint_q, costs, metrics, times, how, t1 - t0, t2 - t1, warm, compiled)
+    return RunResult(prep, name, ms, joint_q, costs, metrics, times, how, t1 - t0, t2 - t1, warm, built.compiled)
 
 
 def _stats(values) -> dict:
@@ -687,6 +686,7 @@ def summary(result: RunResult) -> dict:
         "scene": scene.name,
         "scene_file": scene.source,
         "robot": prep.loaded.path,
+        "robot_name": robot_name(prep.loaded.path),
         "floating": scene.floating,
         "dofs": full.n_dofs,
         "end_effectors": prep.links,
@@ -769,23 +769,50 @@ def gate(branch: RunResult, native: RunResult) -> tuple[bool, str]:
 
 
 def format_table(rows: Sequence[GateRow]) -> str:
-    """A fixed-width table: per scene the batch, position / rotation max error and success of both
-    solvers, total costs and the gate."""
-    head = ("scene", "B", "pos max br/nat [mm]", "rot max br/nat [mrad]", "solved br/nat", "cost br/nat", "gate")
-    lines = []
-    for r in rows:
-        if r.branch is None or r.native is None:
-            lines.append((r.scene, "-", "-", "-", "-", "-", f"ERROR {r.reason}"))
-            continue
-        b, n = r.branch, r.native
+    """Fixed-width tables: per IK or trajectory scene the batch, position / rotation max error and success
+    of both solvers, total costs and the gate; then, for contact scenes (``kind == "contact"``), the worlds,
+    substeps, the most contact rows per world, branch's worst relative difference from native (the gate:
+    2e-4), the sizes branch replaced and the gate."""
+    ik_rows = [r for r in rows if r.kind != "contact"]
+    contact_rows = [r for r in rows if r.kind == "contact"]
+    out = []
+    if ik_rows or not contact_rows:
+        out.append(_table(("scene", "B", "pos max br/nat [mm]", "rot max br/nat [mrad]", "solved br/nat", "cost br/nat", "gate"),
+                          [_ik_line(r) for r in ik_rows]))
+    if contact_rows:
+        out.append(_table(("contact scene", "worlds", "substeps", "rows max", "worst diff", "branch replaced", "gate"),
+                          [_contact_line(r) for r in contact_rows]))
+    return "\n\n".join(out)
 
-        def pair(key, s=1.0, fmt="{:.3g}", b=b, n=n):
-            if b[key] is None:
-                return "-"
-            return f"{fmt.format(b[key] * s)} / {fmt.format(n[key] * s)}"
 
-        lines.append((r.scene, str(b["batch"]), pair("position_error_max", 1e3), pair("rotation_error_max", 1e3),
-                      pair("success_rate", 100, "{:.0f}%"), pair("cost_total"), ("pass" if r.passed else "FAIL ") + ("" if r.passed else r.reason)))
+def _verdict(r: GateRow) -> str:
+    return "pass" if r.passed else "FAIL " + r.reason
+
+
+def _ik_line(r: GateRow) -> tuple:
+    if r.branch is None or r.native is None:
+        return (r.scene, "-", "-", "-", "-", "-", f"ERROR {r.reason}")
+    b, n = r.branch, r.native
+
+    def pair(key, s=1.0, fmt="{:.3g}"):
+        if b[key] is None:
+            return "-"
+        return f"{fmt.format(b[key] * s)} / {fmt.format(n[key] * s)}"
+
+    return (r.scene, str(b["batch"]), pair("position_error_max", 1e3), pair("rotation_error_max", 1e3),
+            pair("success_rate", 100, "{:.0f}%"), pair("cost_total"), _verdict(r))
+
+
+def _contact_line(r: GateRow) -> tuple:
+    if r.branch is None:
+        return (r.scene, "-", "-", "-", "-", "-", f"ERROR {r.reason}")
+    b = r.branch
+    replaced = ", ".join(f"{n} dofs" for n in b.get("replaced", ())) or "none"
+    return (r.scene, str(b["batch"]), str(b.get("substeps", "-")), str(b.get("rows_max", "-")), f"{b['worst']:.1e}", replaced,
+            _verdict(r))
+
+
+def _table(head: tuple, lines: list) -> str:
     widths = [max(len(head[i]), *(len(line[i]) for line in lines)) if lines else len(head[i]) for i in range(len(head) - 1)]
     fmt = "  ".join(f"{{:<{w}}}" for w in widths) + "  {}"
     out = [fmt.format(*head), fmt.format(*("-" * w for w in widths), "-" * 4)]

@@ -26,6 +26,7 @@ import numpy as np
 from newton_branch.adapters.robots import LoadedRobot, RobotSource, load_robot
 
 from . import timing
+from .progress import plural, step
 
 VELOCITY_ONLY = ("g1_hands", "g1_hands_mjcf", "h1")  # the paper: smoothness on joint velocities only
 DEFAULT_WEIGHTS = {"position": 1.0, "rotation": 0.5, "limit": 10.0, "velocity": 0.05, "acceleration": 0.0005, "reference": 1e-3}
@@ -153,21 +154,28 @@ def prepare(task: TrajectoryTask, device: str | None = None, log: Callable[[str]
     links = list(task.end_effectors or task.robot.end_effectors or [full.short_name(b) for b in default_end_effectors(full)])
     bodies = link_bodies(full, links, "end-effector link")
     if log:
-        log(f"robot {loaded.path}: {full.n_dofs} dofs; end-effectors {', '.join(links)}; {task.problems} x {task.frames} frames")
+        log(f"robot {task.robot.name} ({loaded.path}): {full.n_dofs} dofs; end-effectors {', '.join(links)}; "
+            f"{plural(task.problems, 'trajectory', 'trajectories')} x {task.frames} frames")
     rng = np.random.default_rng(task.seed)
     P, T, W = task.problems, task.frames, task.waypoints
     nominal = within_limits(model, model.joint_q.numpy())
     way = perturbed_pose(loaded, rng, P * W, task.scale, nominal=nominal).reshape(P, W, -1)  # clipped to the limits
     way[:, 0] = nominal
-    at = np.linspace(0.0, T - 1, W)
+    at = waypoint_frames(T, W)
     t = np.arange(T)
     k = np.minimum(np.searchsorted(at, t, side="right") - 1, W - 2)
     f = ((t - at[k]) / (at[k + 1] - at[k]))[None, :, None]
     target_q = ((1.0 - f) * way[:, k] + f * way[:, k + 1]).reshape(P * T, -1).astype(np.float32)
-    pose = forward_kinematics(model, target_q)[:, bodies]
+    with step(log, "targets: forward kinematics of the waypoint path", compiles=True):
+        pose = forward_kinematics(model, target_q)[:, bodies]
     start = np.tile(nominal, (P * T, 1))
     return Prepared(task, loaded, links, bodies, target_q, pose[..., :3].astype(np.float32),
                     pose[..., 3:].astype(np.float32) if task.rotations else None, start)
+
+
+def waypoint_frames(frames: int, waypoints: int) -> np.ndarray:
+    """The (fractional) frames of the waypoints, evenly spread from frame 0 to the last frame."""
+    return np.linspace(0.0, frames - 1, waypoints)
 
 
 def objectives(prep: Prepared) -> list:
@@ -207,6 +215,7 @@ class TrajectoryResult:
     first_call_seconds: float
     solver: object
     device: str
+    modules_compiled: int = 0
 
 
 def solve(prep: Prepared, log: Callable[[str], None] | None = None) -> TrajectoryResult:
@@ -218,23 +227,21 @@ def solve(prep: Prepared, log: Callable[[str], None] | None = None) -> Trajector
 
     task, model = prep.task, prep.loaded.model
     factory = registry.get("trajectory", task.solver)
-    t0 = time.perf_counter()
-    solver = factory(model, task.frames, objectives(prep), task.problems, fixed_frames=(0,), **task.options)
-    construct = time.perf_counter() - t0
+    with step(log, f"building the {task.solver} trajectory solver", compiles=True) as built:
+        solver = factory(model, task.frames, objectives(prep), task.problems, fixed_frames=(0,), **task.options)
     if log:
-        log(f"{task.solver} solver built in {construct:.1f} s (superblocks of {solver.kb} frames, width {solver.block_width}); first solve compiles ...")
+        log(f"superblocks of {solver.kb} frames, width {solver.block_width}")
     q_in = wp.array(prep.start, dtype=wp.float32, device=model.device)
     out = wp.zeros_like(q_in)
-    t0 = time.perf_counter()
-    solver.step(q_in, out, iterations=task.iterations)
-    wp.synchronize_device(model.device)
-    first = time.perf_counter() - t0
-    if log:
-        log(f"first solve {first:.1f} s; timing {TIMED} solves ...")
-    timed = timing.measure(lambda: solver.step(q_in, out, iterations=task.iterations), model.device, timed=TIMED)
+    with step(log, f"first solve ({task.iterations} LM iterations)", compiles=True) as first:
+        solver.step(q_in, out, iterations=task.iterations)
+        wp.synchronize_device(model.device)
+    with step(log, f"timing {TIMED} solves"):
+        timed = timing.measure(lambda: solver.step(q_in, out, iterations=task.iterations), model.device, timed=TIMED)
     joint_q = out.numpy().copy()
     costs = solver.compute_costs(out).numpy().copy()
-    return TrajectoryResult(prep, joint_q, costs, timed, construct, first, solver, str(model.device))
+    return TrajectoryResult(prep, joint_q, costs, timed, built.seconds, first.seconds, solver, str(model.device),
+                            built.compiled + first.compiled)
 
 
 def _stats(v) -> dict:
@@ -290,6 +297,7 @@ def summary(result: TrajectoryResult) -> dict:
         "cost_mean": float(np.mean(result.costs)), "costs": result.costs.tolist(),
         "time_per_solve_s": result.timing.median_ms * 1e-3, "timing": result.timing.describe(),
         "construct_seconds": result.construct_seconds, "first_call_seconds": result.first_call_seconds,
+        "warp_modules_compiled": result.modules_compiled, "kernel_cache": "warm" if result.modules_compiled == 0 else "cold",
         "versions": versions(), "date": time.strftime("%Y-%m-%d"),
     }
     if hasattr(solver, "time"):
@@ -321,38 +329,63 @@ def write(result: TrajectoryResult, npz_path) -> tuple[str, str]:
     return str(path), str(js)
 
 
-def plot(result: TrajectoryResult, png_path, problem: int = 0) -> str:
-    """A PNG of one solved trajectory: its joint coordinates against time (top) and each end-effector's
-    position error against time (bottom).
+MATPLOTLIB_MISSING = ('{option} needs matplotlib, which is not installed: pip install matplotlib '
+                      '(in a checkout: pip install -e ".[bench]")')
+
+
+def require_matplotlib(option: str = "plot") -> None:
+    """Raise before any work where matplotlib is missing (``newton-branch traj --plot`` checks first).
 
     Raises:
-        ImportError: Without matplotlib (``pip install "newton-branch[bench]"``).
+        ValueError: Naming ``option`` and the install command.
     """
-    try:
-        import matplotlib
+    import importlib.util
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        raise ImportError('--plot needs matplotlib: pip install "newton-branch[bench]"') from None
+    try:
+        found = importlib.util.find_spec("matplotlib") is not None
+    except ValueError:  # a module object without a spec in sys.modules (a stub)
+        found = False
+    if not found:
+        raise ValueError(MATPLOTLIB_MISSING.format(option=option))
+
+
+def plot(result: TrajectoryResult, png_path, problem: int = 0) -> str:
+    """A PNG of one solved trajectory: its joint coordinates against time (top, one labelled curve per
+    one-coordinate joint, the waypoints marked) and each end-effector's position error against time (bottom).
+
+    Raises:
+        ValueError: Without matplotlib (``require_matplotlib``).
+    """
+    require_matplotlib()
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     from newton_branch.adapters.trajectory import scalar_dof_coordinates
 
     prep, task = result.prep, result.prep.task
     T = task.frames
     coords = scalar_dof_coordinates(prep.loaded.model)
-    cols = coords[coords >= 0]
+    dofs = np.flatnonzero(coords >= 0)
+    names = joint_labels(prep.loaded, dofs)
     t = np.arange(T) * task.dt
     rows = slice(problem * T, (problem + 1) * T)
     pos, _ = tracking_errors(result)
-    fig, (a, b) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    a.plot(t, result.joint_q[rows][:, cols], lw=1.0)
+    fig, (a, b) = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
+    for d, name in zip(coords[dofs], names):
+        a.plot(t, result.joint_q[rows][:, d], lw=1.0, label=name)
+    for w in waypoint_frames(T, task.waypoints) * task.dt:
+        a.axvline(w, color="0.8", lw=0.8, zorder=0)
     a.set_ylabel("joint coordinate [rad or m]")
+    a.legend(fontsize=6, ncol=max(1, (len(names) + 11) // 12), loc="center left", bbox_to_anchor=(1.01, 0.5), title="joint",
+             title_fontsize=7)
     a.set_title(f"{task.robot.name}: problem {problem}, {T} frames at {1 / task.dt:.0f} Hz, {task.solver}")
     for e, link in enumerate(prep.links):
         b.plot(t, pos[rows, e] * 1e3, lw=1.0, label=link)
     b.set_ylabel("position error [mm]")
-    b.set_xlabel("time [s]")
-    b.legend(fontsize=7)
+    b.set_xlabel("time [s] (grey: waypoints)")
+    b.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5), title="end-effector", title_fontsize=7)
     fig.tight_layout()
     fig.savefig(png_path, dpi=120)
     plt.close(fig)
@@ -360,14 +393,39 @@ def plot(result: TrajectoryResult, png_path, problem: int = 0) -> str:
 
 
 
+def joint_labels(loaded: LoadedRobot, dofs) -> list[str]:
+    """The joint name of each of ``dofs`` (Newton dof indices): the label's last path component
+    (``fr3_joint1`` for ``fr3/fr3_joint1``), with the axis index for a joint of several dofs."""
+    full = loaded.articulation
+    out = []
+    for d in dofs:
+        b = next(b for b in range(full.n_bodies) if full.dof_start[b] <= d < full.dof_start[b] + full.dof_width[b])
+        name = full.joint_names[b].rsplit("/", 1)[-1]
+        out.append(name if full.dof_width[b] == 1 else f"{name}[{d - full.dof_start[b]}]")
+    return out
+
+
+def tracking_note(s: dict) -> str:
+    """What the tracking error of a summary ``s`` means: the targets are forward kinematics of the
+    waypoint path, so they are reachable and the error is the price of the smoothness penalties (the
+    velocity term slows every joint) for a converged solve; where it is largest, and how to track closer."""
+    med, worst = s["position_error"]["median"], int(np.argmax(s["position_error_per_frame_max"]))
+    w = s["weights"]
+    if med < 1e-3:
+        return f"tracks the reachable targets within 1 mm (median); largest at frame {worst}"
+    return (f"expected: the targets are reachable, so the error is the smoothness penalties' price (velocity weight "
+            f"{w['velocity']:g}, acceleration {w['acceleration']:g}), largest at frame {worst}; "
+            f"a smaller --velocity-weight tracks closer (0 and --acceleration-weight 0: no smoothing)")
+
+
 def robot_source(path: str, floating: bool, end_effectors) -> RobotSource:
     """The ``RobotSource`` of a robot file (a scene's resolved ``robot``): its shipped name where it is one
     of ``newton_branch.assets`` (so the velocity-only robots keep their rule), else its stem."""
     from pathlib import Path
 
-    from newton_branch import assets
+    from .scene_common import shipped_name
 
-    shipped = next((n for n in assets.names() if Path(assets.robot(n)).resolve() == Path(path).resolve()), None)
+    shipped = shipped_name(path)
     return RobotSource(path=path, name=shipped or Path(path).stem, floating=floating,
                        end_effectors=tuple(end_effectors) if end_effectors else None, shipped=shipped is not None)
 
