@@ -1,7 +1,7 @@
 """The package list, derived from the tree (metadata is in pyproject.toml).
 
 ``newton_branch/`` and its subpackages install as themselves; ``adapters/`` installs as
-``newton_branch.adapters`` and ``scenes/`` as ``newton_branch.scenes`` (the design card's top level).
+``newton_branch.adapters`` and ``scenes/`` as ``newton_branch.scenes`` (the top level of docs/design.md).
 A folder with an ``__init__.py`` under any of them is a package of the wheel: none is listed by hand.
 """
 

@@ -1,4 +1,4 @@
-"""The matched-accuracy gate (DESIGN.md) and its problem-by-problem view, on hand-made metrics."""
+"""The matched-accuracy gate (docs/design.md) and its problem-by-problem view, on hand-made metrics."""
 
 from __future__ import annotations
 

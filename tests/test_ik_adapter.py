@@ -2,7 +2,7 @@
 
 Targets are forward kinematics of fresh random poses within the joint limits, so they are reachable;
 both solvers start from the same 17-start protocol (nominal pose + uniform within the limits) unless
-a test says otherwise, and must pass the matched-accuracy gate of DESIGN.md against each other.
+a test says otherwise, and must pass the matched-accuracy gate of docs/design.md against each other.
 """
 
 from __future__ import annotations

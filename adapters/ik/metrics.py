@@ -1,4 +1,4 @@
-"""Quality of IK solutions and the matched-accuracy gate (DESIGN.md, paper Sec. V-A), shared by the
+"""Quality of IK solutions and the matched-accuracy gate (docs/design.md, paper Sec. V-A), shared by the
 benchmarks, the scenes and the tests: the same metrics for every solver, computed on the host in
 float64 from Newton's forward kinematics."""
 
@@ -85,7 +85,7 @@ GATE_ABSOLUTE = {"position_rms": 1e-3, "position_max": 1e-3, "rotation_rms": 1e-
 
 
 def matched_accuracy(ours: dict, reference: dict, cost: float | None = None, reference_cost: float | None = None) -> tuple[bool, str]:
-    """The matched-accuracy gate (DESIGN.md, paper Sec. V-A): the final cost within 0.2% of the
+    """The matched-accuracy gate (docs/design.md, paper Sec. V-A): the final cost within 0.2% of the
     reference's, or every quality metric within 0.2% of the reference's plus 1 mm (position RMS and
     max), 1e-3 rad (rotation), 1e-5 (joint-limit violation). Returns ``(passed, reason)``."""
     if cost is not None and reference_cost is not None and cost <= reference_cost * (1.0 + GATE_RELATIVE):

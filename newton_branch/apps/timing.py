@@ -1,4 +1,4 @@
-"""The one benchmark timing protocol (DESIGN.md, paper Sec. V-A), shared by the scenes and the benchmarks.
+"""The one benchmark timing protocol (docs/design.md, paper Sec. V-A), shared by the scenes and the benchmarks.
 
 The caller makes one eager call first (compilation and module loading stay out of the timed region).
 On CUDA the work is then captured in a CUDA graph (``wp.ScopedCapture``), replayed ``warm`` times,
