@@ -81,6 +81,28 @@ def test_traj_plot_without_matplotlib_fails_before_any_work(capsys, monkeypatch)
                      '(in a checkout: pip install -e ".[bench]")'], lines
 
 
+def test_the_plot_labels_each_joint_curve(tmp_path, monkeypatch):
+    """The plot's joint curves carry a legend of the joints' names (the label's last part)."""
+    from newton_branch.adapters.robots import load_robot
+
+    assert trajectories.joint_labels(load_robot("ur10"), range(6)) == [
+        "shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
+    import matplotlib.figure
+
+    legends = []
+    original = matplotlib.figure.Figure.savefig
+
+    def savefig(fig, *a, **k):
+        legends.extend([t.get_text() for t in ax.get_legend().get_texts()] for ax in fig.axes)
+        return original(fig, *a, **k)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", savefig)
+    task = trajectories.TrajectoryTask(robot=resolve_robot("ur10"), frames=4, problems=1, iterations=2)
+    trajectories.plot(trajectories.solve(trajectories.prepare(task, "cpu")), tmp_path / "p.png")
+    assert legends[0][:2] == ["shoulder_pan_joint", "shoulder_lift_joint"] and len(legends[0]) == 6
+    assert legends[1] == ["wrist_3_link"]
+
+
 def test_tracking_note_gives_a_verdict():
     """The summary's tracking line: within 1 mm, or the smoothness penalties' price with what to change."""
     s = {"position_error": {"median": 8e-3}, "position_error_per_frame_max": [0.0, 0.01, 0.05, 0.02],
