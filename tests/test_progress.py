@@ -17,6 +17,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 def test_a_step_says_what_it_does_then_how_long_it_took_and_what_it_compiled(tmp_path, monkeypatch):
     lines = []
+    wp.init()  # before the cache folder is pointed elsewhere: init would resolve it again
     monkeypatch.setattr(wp.config, "kernel_cache_dir", str(tmp_path))
     (tmp_path / "wp_old").mkdir()
     with progress.step(lines.append, "building the solver", compiles=True) as s:
@@ -96,3 +97,16 @@ def test_the_cli_shows_warps_lines_only_with_verbose():
     verbose = subprocess.run([*cmd, "--verbose"], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert plain.returncode == verbose.returncode == 0, plain.stderr + verbose.stderr
     assert "Module " not in plain.stdout and "Module " in verbose.stdout and "initialized" in verbose.stdout
+
+
+def test_a_step_that_starts_warp_counts_only_what_it_compiled(tmp_path):
+    """The first step of a process may be the one that initializes Warp (a contact scene builds its worlds
+    first): it must not count the whole kernel cache as compiled (it said "226 Warp modules compiled" for a
+    0.2 s step that compiled none)."""
+    run = _python(tmp_path, "from newton_branch.apps import progress\n"
+                            "with progress.step(None, 'first use', compiles=True) as s:\n"
+                            "    import warp as wp\n"
+                            "    wp.zeros(1, device='cpu')\n"
+                            "print('compiled', s.compiled)\n")
+    assert run.returncode == 0, run.stderr
+    assert "compiled 0" in run.stdout, run.stdout

@@ -42,9 +42,12 @@ def plural(n: int, word: str, many: str | None = None) -> str:
 
 
 def kernel_cache_entries() -> set[str]:
-    """The module folders (``wp_*``) in Warp's kernel cache now (empty where there is none yet)."""
+    """The module folders (``wp_*``) in Warp's kernel cache now (empty where there is none yet). Initializes
+    Warp first: before ``wp.init()`` the cache folder is not known yet, and a step that starts Warp would count
+    the whole cache as compiled. Another process compiling into the same cache meanwhile counts too."""
     import warp as wp
 
+    wp.init()
     d = wp.config.kernel_cache_dir
     try:
         return {e for e in os.listdir(d) if e.startswith("wp_")} if d else set()
