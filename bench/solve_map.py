@@ -6,7 +6,7 @@ schedules cooperative and fused both table-driven and plan-specialised; ``--sche
 plan-specialised serial and instance_blocks), times
 one linearize + factor + solve of the paper's single-frame IK problem (position and rotation
 residuals on the end-effectors, joint limits, damping) on random states, per the protocol of
-DESIGN.md: an eager call (kernels compiled and loaded), then a CUDA graph captured and replayed 3
+docs/design.md: an eager call (kernels compiled and loaded), then a CUDA graph captured and replayed 3
 times warm and 20 times timed with synchronization; the median is reported. Every row passes an
 accuracy gate first: the step of a few instances matches the float64 oracle (``oracle.of_solver``)
 to a relative error below 1e-4.

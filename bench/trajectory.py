@@ -2,7 +2,7 @@
 ``TrajectoryIKBranch`` under every (time, schedule, block size) on the waypoint-tracking task.
 
 Per robot, problems B and frames T: the task of ``newton_branch/apps/trajectories.py`` (30 Hz, 32 LM
-iterations, single start, frame 0 fixed), timed under the protocol of DESIGN.md (one eager call, then a
+iterations, single start, frame 0 fixed), timed under the protocol of docs/design.md (one eager call, then a
 CUDA graph: 3 warm and 10 timed replays, median; the whole solve including the native assembly). Every
 branch row is gated against the cell's native row: final costs within 0.2% per trajectory (the
 matched-accuracy gate's cost criterion) and the linear-solve gate of its last iteration (relative
