@@ -48,7 +48,8 @@ case "$action" in
     t0=$(date +%s)
     layout
     nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$RES/gpu.txt"
-    python3 -c "import warp as wp, newton, newton_branch; print('warp', wp.__version__, 'newton', newton.__version__, 'newton_branch', newton_branch.__version__, newton_branch.__file__)" 2>&1 | tail -n 1 | tee -a "$RES/gpu.txt"
+    # from /tmp: the checkout's own newton_branch/ would shadow the installed wheel for `python -c`
+    (cd /tmp && python3 -c "import warp as wp, newton, newton_branch; print('warp', wp.__version__, 'newton', newton.__version__, 'newton_branch', newton_branch.__version__, newton_branch.__file__)") 2>&1 | tail -n 1 | tee -a "$RES/gpu.txt"
     echo "setup in $(( $(date +%s) - t0 )) s"
     ;;
   parallel)
