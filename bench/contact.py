@@ -19,9 +19,10 @@ the CPU there is no graph: eager pairs are timed (the JSON says so). Constructio
 Gate: every branch row, and ``native/dense`` itself (two ``SolverSteel`` instances: the gate checked on
 identical solvers), is stepped next to a fresh ``native/dense`` for five substeps from the same state
 (native's trajectory) and compared with ``adapters.contact.gate.compare_substep`` (rows matched by
-world, type and Jacobian, whatever their slots; responses, row counts, impulses, impulses per dof and
-per body, joint velocities within 2e-4): ``gate`` with Steel's default row reservation, on CUDA also
-``gate_run_to_run`` with both solvers under ``deterministic=RUN_TO_RUN``. ``ratio_to_native_dense``
+world, type and Jacobian, whatever their slots; responses and row counts within 2e-4, and the impulses,
+their sums per dof and per body and the joint velocities where both solvers hold the rows in the same
+slots): ``gate`` with Steel's default row reservation, on CUDA also ``gate_run_to_run`` with both
+solvers under ``deterministic=RUN_TO_RUN`` (the same slots: everything gated). ``ratio_to_native_dense``
 is native's time over the row's (> 1: branch faster). Writes ``contact.json`` and ``contact.png`` (substeps per second vs B, one
 panel per scene) under ``--out``.
 
