@@ -37,26 +37,22 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "bench"))  # solve_map's machine record
+if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the checkout's root makes ``bench`` a package
+    sys.path.append(str(Path(__file__).resolve().parents[1]))
+
+from bench.common import latest_rows, machine_info, pyplot, read_parts, require_one_machine, save_figure, write_json
+
 SCENES = {"smoke": ("quadruped.urdf", 1), "anymal": ("anymal", 0)}  # robot, free boxes per world
 BATCHES = (1, 16, 64, 256, 1024, 4096, 16384)
 CONFIGS = ("dense/levels", "dense/serial+specialize", "tree/levels", "tree/fused")
 DT = 1.0 / 200.0
 WARM, TIMED, GATE_SUBSTEPS = 3, 20, 5
 ROWS = 64  # articulation_constraint_max (the standing feet need more than Steel's default 32)
-
-
-def machine_info(device) -> dict:
-    import solve_map  # bench/ (on the path above)
-
-    return solve_map.machine_info(device)
 
 
 def native_rows():
@@ -183,11 +179,7 @@ def run_cell(scene_name: str, B: int, configs_: list, device, deadline: float, l
 
 
 def plot(result: dict, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     scenes = sorted({r["scene"] for r in result["rows"]})
     fig, axes = plt.subplots(1, len(scenes), figsize=(5.5 * len(scenes), 4.2), squeeze=False)
     for ax, scene in zip(axes[0], scenes):
@@ -209,26 +201,18 @@ def plot(result: dict, path: Path) -> None:
         ax.set_title(f"{scene} ({result['machine'].get('gpu') or result['machine']['device']})")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
 
 
 def merge(paths, out: Path) -> dict:
     """``--merge``: one result of the rows of several runs on one machine (a sweep split into calls of a
     few minutes); a cell measured twice keeps the later file's rows."""
-    parts = [json.loads(Path(f).read_text()) for f in paths]
-    machines = {(d["machine"].get("gpu"), d["machine"].get("driver"), d["machine"]["device"]) for d in parts}
-    if len(machines) > 1:
-        raise SystemExit(f"--merge: the files come from different machines {sorted(map(str, machines))}; merge one machine's runs")
-    rows = {}
-    for d in parts:
-        for r in d["rows"]:
-            rows[(r["scene"], r["B"], r["row"])] = r
+    parts = read_parts(paths)
+    require_one_machine(parts, keys=("gpu", "driver", "device"))
+    rows = latest_rows(parts, key=lambda r: (r["scene"], r["B"], r["row"]))
     result = {**parts[0], "machine": parts[-1]["machine"], "rows": list(rows.values()), "merged_from": [str(f) for f in paths],
               "skipped": [c for d in parts for c in d.get("skipped", []) if not any((r["scene"], r["B"]) == (c["scene"], c["B"]) for r in rows.values())]}
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "contact.json").write_text(json.dumps(result, indent=1))
+    write_json(out / "contact.json", result)
     plot(result, out / "contact.png")
     print(f"{len(rows)} rows from {len(paths)} files -> {out / 'contact.json'}")
     return result
@@ -267,8 +251,7 @@ def main(argv=None) -> dict:
                 continue
             print(f"{scene} B={B}", flush=True)
             result["rows"] += run_cell(scene, B, args.configs, device, deadline, lambda m: print(m, flush=True))
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "contact.json").write_text(json.dumps(result, indent=1))
+    write_json(args.out / "contact.json", result)
     plot(result, args.out / "contact.png")
     print(f"wrote {args.out / 'contact.json'} and {args.out / 'contact.png'}")
     return result

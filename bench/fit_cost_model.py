@@ -17,11 +17,13 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the checkout's root makes ``bench`` a package
+    sys.path.append(str(Path(__file__).resolve().parents[1]))
+
+from bench.common import RESULTS, ROOT, write_json
 from newton_branch.schedule import costmodel
 
-ROOT = Path(__file__).resolve().parents[1]
-
-DEFAULT_MAPS = sorted((ROOT / "bench" / "results").glob("*/ik.json")) + [ROOT / "bench" / "results" / "cpu-2core" / "ik-map" / "ik.json"]
+DEFAULT_MAPS = sorted(RESULTS.glob("*/ik.json")) + [RESULTS / "cpu-2core" / "ik-map" / "ik.json"]
 MIN_ROWS = 3
 
 
@@ -63,7 +65,7 @@ def main(argv=None) -> int:
             print(f"{dc:5} {name:36} {f.n_rows:4} rows, rms of log(ms) {f.rms_log:.3f}")
     sources = [str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else str(p) for p in args.maps]
     model = costmodel.CostModel(fits, tuple(sources))
-    args.out.write_text(json.dumps(model.as_dict(), indent=1) + "\n")
+    write_json(args.out, model.as_dict())
     print(f"wrote {args.out}")
     return 0
 

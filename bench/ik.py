@@ -38,12 +38,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import contextlib
 import gc
-import importlib.metadata
-import importlib.util
-import io
-import json
 import os
 import statistics
 import sys
@@ -52,9 +47,13 @@ from pathlib import Path
 
 import numpy as np
 
-from newton_branch.schedule import configs
+if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the checkout's root makes ``bench`` a package
+    sys.path.append(str(Path(__file__).resolve().parents[1]))
 
-ROOT = Path(__file__).resolve().parents[1]
+from bench import pk_baseline
+from bench.common import RESULTS, latest_rows, load_script, log, machine_info, pyplot, read_parts, save_figure, write_json
+from bench.pk_baseline import pk_applicable, pk_available, pk_row
+from newton_branch.schedule import configs
 
 # the paper's seven robots from the project's one robot table (newton_branch.assets.ROBOTS: file, free root,
 # end-effectors). pytorch_kinematics applies where the root is fixed and there is one end-effector.
@@ -69,11 +68,7 @@ CONFIGS = ("tree/serial", "tree/levels", "tree/paths", "tree/instance_blocks", "
            "dense/instance_blocks", "tree/serial+specialize", "tree/instance_blocks+specialize", "tree/fused+specialize")
 ALL_CONFIGS = CONFIGS + ("dense/serial+specialize", "dense/instance_blocks+specialize") + tuple(c for c in TILE_CONFIGS if c not in CONFIGS)
 AUTO = "auto"  # the row of order/schedule "auto": the tuning cache's winner (--tuning-cache), else the cost model's pick
-PK_VERSION = "0.10.0"
-PK_TOLERANCE = 1e-6  # pk freezes a start once it is inside its tolerance; below any gate allowance
-# pk's default regularization (1e-9 on J J^T) is below float32 resolution: a start that converges onto a
-# singular configuration (UR10 targets near its wrist singularity) makes torch.linalg.solve raise.
-PK_REGULARIZATION = 1e-5
+PK_VERSION, PK_TOLERANCE, PK_REGULARIZATION = pk_baseline.VERSION, pk_baseline.TOLERANCE, pk_baseline.REGULARIZATION
 PK_SETTINGS = {
     "solver": "pytorch_kinematics.PseudoInverseIK (damped least squares)", "max_iterations": ITERATIONS,
     "early_stopping_any_converged": False, "early_stopping_no_improvement": None, "lm_damping": 0.1,
@@ -82,33 +77,11 @@ PK_SETTINGS = {
     "selection": "best start by position^2 + rotation^2 (its own error; the matched cost, limit term zero after clamping)",
     "dtype": "float32",
 }
+TORCH_PACKAGES = {"torch": "torch", "pytorch_kinematics": "pytorch-kinematics"}  # versions in the machine record
 SCALAR_JOINTS = ("revolute", "prismatic", "d6")
 
 
-def log(msg: str) -> None:
-    print(msg, flush=True)
-
-
 # -- machine, robots, targets ----------------------------------------------------------------------
-
-
-def load_script(path: Path):
-    """Import a script of the checkout by its path (``bench/solve_map.py``, ``examples/g1_obstacle.py``)."""
-    spec = importlib.util.spec_from_file_location(f"_script_{path.parent.name}_{path.stem}", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def machine_info(device) -> dict:
-    """solve_map's machine record (GPU name, driver, versions, date), plus torch / pytorch_kinematics."""
-    info = load_script(ROOT / "bench" / "solve_map.py").machine_info(device)
-    for name, dist in (("torch", "torch"), ("pytorch_kinematics", "pytorch-kinematics")):
-        try:
-            info["versions"][name] = importlib.metadata.version(dist)
-        except importlib.metadata.PackageNotFoundError:
-            pass
-    return info
 
 
 def nominal_pose(model) -> np.ndarray:
@@ -299,116 +272,8 @@ def extra_objectives(model, args) -> list:
     """``--collision``: the self- and world-collision objectives of ``examples/g1_obstacle.py`` (G1 robots)."""
     if not getattr(args, "collision", False):
         return []
-    _, selfc, world = load_script(ROOT / "examples" / "g1_obstacle.py").collision_objectives(model)
+    _, selfc, world = load_script("examples/g1_obstacle.py").collision_objectives(model)
     return [selfc, world]
-
-
-# -- pytorch_kinematics rows -----------------------------------------------------------------------
-
-
-def pk_available() -> tuple[bool, str]:
-    try:
-        import pytorch_kinematics  # noqa: F401
-        import torch  # noqa: F401
-    except Exception as exc:  # noqa: BLE001 - any import failure means: skip
-        return False, f"pytorch_kinematics not importable: {type(exc).__name__}: {exc}"
-    return True, "imported"
-
-
-def pk_applicable(floating: bool, links) -> tuple[bool, str]:
-    if floating:
-        return False, "free root: pytorch_kinematics chains have no floating-base joint"
-    if len(links) != 1:
-        return False, f"{len(links)} end-effectors: PseudoInverseIK solves one end-effector of a serial chain"
-    return True, "fixed root, one end-effector"
-
-
-class PKSolver:
-    """pytorch_kinematics' ``PseudoInverseIK`` on the serial chain root -> ``link``, from given starts.
-
-    Settings: 24 iterations with early stopping off (the matched iteration budget), its default damped
-    least squares (``lm_damping=0.1``, ``lr=1``, no line search; ``regularlization`` 1e-5, see
-    ``PK_REGULARIZATION``), joint limits
-    by clamping after every step (``clamp_to_limits=True``; its post-solve limit refinement, 10 more
-    iterations, off), tolerances 1e-6 m / 1e-6 rad (its sticky convergence would otherwise freeze a
-    start at its first iterate inside 1 mm / 0.01 rad). Best start per problem by its own squared error
-    (position^2 + rotation^2: the matched cost, whose limit term is zero after clamping)."""
-
-    def __init__(self, urdf: str, link: str, model, robot, starts: np.ndarray, positions, rotations, device: str,
-                 regularization: float = PK_REGULARIZATION):
-        import pytorch_kinematics as pk
-        import torch
-
-        from newton_branch.adapters import ik
-
-        self.torch = torch
-        self.device = device
-        with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
-            chain = pk.build_serial_chain_from_urdf(Path(urdf).read_bytes(), link)
-        self.chain = chain.to(dtype=torch.float32, device=device)
-        names = self.chain.get_joint_parameter_names(exclude_fixed=True)
-        short = {n.rsplit("/", 1)[-1]: b for b, n in enumerate(robot.joint_names)}
-        coord = ik.dof_coordinates(model)
-        missing = [n for n in names if n not in short]
-        if missing:
-            raise ValueError(f"pytorch_kinematics joints {missing} not in the Newton model")
-        self.coords = np.array([coord[robot.dof_start[short[n]]] for n in names], np.int64)
-        B, M, _ = starts.shape
-        self.B, self.M = B, M
-        retry = torch.tensor(starts[:, :, self.coords], dtype=torch.float32, device=device)
-        # The constructor validates (M, DOF) starts shared by every problem; solve() also takes per-problem
-        # starts (N, M, DOF) in initial_config, which is how each problem gets its own 17.
-        self.ik = pk.PseudoInverseIK(self.chain, retry_configs=retry[0], max_iterations=ITERATIONS, pos_tolerance=PK_TOLERANCE,
-                                     rot_tolerance=PK_TOLERANCE, early_stopping_any_converged=False, regularlization=regularization,
-                                     early_stopping_no_improvement=None, enforce_joint_limits=False, clamp_to_limits=True)
-        self.ik.initial_config = retry
-        pos = torch.tensor(np.asarray(positions)[:, 0], dtype=torch.float32, device=device)
-        xyzw = np.asarray(rotations)[:, 0]
-        wxyz = torch.tensor(xyzw[:, [3, 0, 1, 2]], dtype=torch.float32, device=device)
-        self.target = pk.Transform3d(pos=pos, rot=wxyz, device=device, dtype=torch.float32)
-        self.rows = torch.arange(B, device=device)
-
-    def solve(self):
-        sol = self.ik.solve(self.target)
-        err = sol.err_pos**2 + sol.err_rot**2
-        best = err.argmin(dim=1)
-        return sol.solutions[self.rows, best], err[self.rows, best]
-
-    def sync(self):
-        if str(self.device).startswith("cuda"):
-            self.torch.cuda.synchronize()
-
-
-def pk_row(cell: dict, args, starts: np.ndarray) -> tuple[dict, dict]:
-    model, robot = cell["model"], cell["robot"]
-    device = "cuda" if cell["is_cuda"] else "cpu"
-    row = {"solver": "pk", "config": "pk", "B": cell["B"], "regularization": args.pk_regularization, "timing": "eager (torch.cuda.synchronize)" if device == "cuda" else "eager"}
-    t0 = time.perf_counter()
-    solver = PKSolver(cell["urdf"], cell["link_names"][0], model, robot, starts, cell["positions"], cell["rotations"], device,
-                      regularization=args.pk_regularization)
-    solver.sync()
-    row["compile_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    q, _ = solver.solve()
-    solver.sync()
-    row["first_call_s"] = time.perf_counter() - t0
-    row["compile_state"] = "none (eager torch)"
-    full = np.array(cell["q_nominal"], np.float32, copy=True)
-    full[:, solver.coords] = q.detach().cpu().numpy()
-    times = []
-    for k in range(args.warm + args.timed):
-        solver.sync()
-        t = time.perf_counter()
-        solver.solve()
-        solver.sync()
-        if k >= args.warm:
-            times.append((time.perf_counter() - t) * 1e3)
-    row.update(ms=statistics.median(times), ms_min=min(times), ms_max=max(times), replays=len(times), dofs=len(solver.coords))
-    from newton_branch.adapters import ik
-
-    metrics = ik.ik_metrics(model, full, cell["links"], cell["positions"], cell["rotations"])
-    del solver
-    return row, metrics
 
 
 # -- the run ---------------------------------------------------------------------------------------
@@ -471,7 +336,7 @@ def run(args) -> dict:
         notes.append("CPU run: no CUDA graph; ms are eager calls (3 warm + timed) with synchronization.")
     result = {
         "benchmark": "ik",
-        "machine": machine_info(device),
+        "machine": machine_info(device, packages=TORCH_PACKAGES),
         "robots": list(args.robots),
         "batches": list(args.batches),
         "configs": configs,
@@ -500,7 +365,6 @@ def run(args) -> dict:
                             settings=dict(PK_SETTINGS, regularlization=args.pk_regularization,
                                           regularlization_note="pk's default 1e-9 is below float32 resolution (see PK_REGULARIZATION)"))
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
 
     def out_of_time(what: str) -> bool:
         if args.time_limit is None or time.perf_counter() - start < args.time_limit:
@@ -513,7 +377,7 @@ def run(args) -> dict:
         result["rows"].append(row)
         log(_fmt(row))
         summarize(result)
-        (out / "ik.json").write_text(json.dumps(result, indent=1))
+        write_json(out / "ik.json", result)
 
     stop = False
     for name in args.robots:
@@ -571,7 +435,7 @@ def run(args) -> dict:
                     break
                 else:
                     try:
-                        row, m = pk_row(cell, args, starts)
+                        row, m = pk_row(cell, args, starts, ITERATIONS)
                         row.update(robot=name, metrics=summarize_metrics(m), gate=gate(m, ref_m, None, None))
                     except Exception as exc:  # noqa: BLE001
                         row = {"robot": name, "solver": "pk", "config": "pk", "B": B, "error": f"{type(exc).__name__}: {exc}",
@@ -645,9 +509,8 @@ def summarize(result: dict) -> dict:
 
 
 def write(result: dict, out: Path):
-    out.mkdir(parents=True, exist_ok=True)
     summarize(result)
-    (out / "ik.json").write_text(json.dumps(result, indent=1))
+    write_json(out / "ik.json", result)
     plot(result, out / "ik.png")
     for key, r in result["ratios"].items():
         w = result["winners"].get(key, {})
@@ -697,15 +560,12 @@ def merge(paths, out: Path, tuner_records=()):
     """Join the JSON of several runs on one machine (robots or batches split over calls), and the
     candidate rows of ``newton-branch tune --json`` records (``tuner_rows``). A later part's row
     replaces an earlier one of the same (robot, B, config, source)."""
-    parts = [json.loads(Path(p).read_text()) for p in paths]
+    parts = read_parts(paths)
     result = dict(parts[0])
-    rows = {}
-    for part in parts:
-        for r in part["rows"]:
-            rows[_row_key(r)] = r
+    rows = latest_rows(parts, key=_row_key)
     tuning = dict(result.get("tuning") or {})
     for path in tuner_records:
-        record = json.loads(Path(path).read_text())
+        (record,) = read_parts([path])
         for r in tuner_rows(record):
             rows[_row_key(r)] = r
         tuning[record["robot"]] = tuning_summary(record)
@@ -726,11 +586,7 @@ def merge(paths, out: Path, tuner_records=()):
 
 
 def plot(result: dict, path: Path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     robots = [r for r in result["robots"] if any(row["robot"] == r for row in result["rows"])] or result["robots"]
     n = max(len(robots), 1)
     cols = min(n, 4)
@@ -773,9 +629,7 @@ def plot(result: dict, path: Path):
     timing = "CUDA graph replays" if result["protocol"].get("cuda_graph") else "eager calls (no CUDA graph)"
     fig.suptitle(f"single-frame IK, {STARTS} starts x {ITERATIONS} LM iterations, best by cost; faint: each branch configuration; "
                  f"{timing}\n{m.get('gpu') or m['device']}, {m['date'][:10]}", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    save_figure(fig, path, dpi=130)
 
 
 def config_name(name: str, allow_auto: bool = True) -> str:
@@ -811,7 +665,7 @@ def main(argv=None) -> int:
     parser.add_argument("--time-limit", type=float, default=None, metavar="S", help="stop adding rows after S seconds and write what exists")
     parser.add_argument("--profile", action="store_true", help="CUDA: add each row's GPU time per kernel (one eager solve)")
     parser.add_argument("--keep-loaded", action="store_true", help="do not unload Warp modules between rows")
-    parser.add_argument("--out", default=str(ROOT / "bench" / "results" / "ik"))
+    parser.add_argument("--out", default=str(RESULTS / "ik"))
     parser.add_argument("--merge", nargs="+", default=None, metavar="JSON", help="join earlier runs' JSON into --out and plot")
     parser.add_argument("--tuner-records", nargs="+", default=(), metavar="JSON",
                         help="with --merge: add the candidates each 'newton-branch tune ROBOT --json' record timed as rows (source 'tuner')")

@@ -16,17 +16,16 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import datetime
 import gc
-import json
-import os
-import platform
 import statistics
 import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the checkout's root makes ``bench`` a package
+    sys.path.append(str(Path(__file__).resolve().parents[1]))
+
+from bench.common import ROOT, machine_info, pyplot, save_figure, write_json
 
 # shipped robots (newton_branch.assets) and their end-effector sets: name -> links, or None for every leaf
 ROBOTS = {
@@ -38,33 +37,6 @@ ROBOTS = {
 }
 SINGLE_FRAME_TARGET_MS = 5.0
 TRAJECTORY_TARGET_MS = 1500.0
-
-
-def machine_info() -> dict:
-    import newton
-    import warp
-
-    import newton_branch
-
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "device": "cpu",
-        "gpu": None,
-        "driver": None,
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "versions": {"newton_branch": newton_branch.__version__, "warp": warp.config.version, "newton": newton.__version__},
-    }
 
 
 def time_plan(build, make_order, repeat: int) -> dict:
@@ -129,16 +101,12 @@ def run(args) -> dict:
                 print(f"{name:3s} {ee_name:28s} {order_name:14s} T={T or 1:5d}  plan {row['plan_ms']:9.2f} ms"
                       f"  report {row['report_ms']:8.2f} ms  total {row['total_ms']:9.2f} ms"
                       f"  (target {target:.0f} ms: {'ok' if row['meets_target'] else 'MISSED'})", flush=True)
-    return {"benchmark": "plan_time", "machine": machine_info(), "rows": rows,
+    return {"benchmark": "plan_time", "machine": machine_info("cpu"), "rows": rows,
             "protocol": "median over runs of br.plan (incl. the symbolic view) + plan.report() on a freshly built problem"}
 
 
 def plot(result: dict, path: Path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     rows = result["rows"]
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [2, 1]})
     series = {}
@@ -165,8 +133,7 @@ def plot(result: dict, path: Path):
     ax2.set_title("single-frame IK plans (target 5 ms)")
     m = result["machine"]
     fig.suptitle(f"newton-branch planning time on {m['cpu']} ({m['cores']} cores), {m['date'][:10]}", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
 
 
 def main(argv=None) -> int:
@@ -179,8 +146,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     result = run(args)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "plan_time.json").write_text(json.dumps(result, indent=2))
+    write_json(out / "plan_time.json", result, indent=2)
     plot(result, out / "plan_time.png")
     print(f"wrote {out / 'plan_time.json'} and {out / 'plan_time.png'}")
     missed = [r for r in result["rows"] if not r["meets_target"]]

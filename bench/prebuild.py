@@ -24,13 +24,13 @@ import tarfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "bench"))
+if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the checkout's root makes ``bench`` a package
+    sys.path.append(str(Path(__file__).resolve().parents[1]))
 
-import ik as bench_ik  # noqa: E402 - after the path
-import solve_map as bench_map  # noqa: E402 - after the path
-
-from newton_branch.schedule import configs  # noqa: E402
+from bench import ik as bench_ik
+from bench import solve_map as bench_map
+from bench.common import ROOT, write_json
+from newton_branch.schedule import configs
 
 DEFAULT_BLOCK_DIM = 256  # wp.launch's block size when none is given (a module's hash depends on it)
 
@@ -249,7 +249,6 @@ def write_timings(path: Path, owners: dict, found: dict, records: list[dict], ar
     """``path``: per (robot, configuration) the modules it launches beyond native's and the seconds their
     cold compile took (``compile_all``'s records, in the order compiled), the largest first."""
     import datetime
-    import json
 
     import warp as wp
 
@@ -270,8 +269,7 @@ def write_timings(path: Path, owners: dict, found: dict, records: list[dict], ar
     out = {"benchmark": "bench/prebuild.py --timings: cold NVRTC compiles per configuration", "arch": f"sm_{args.arch}",
            "machine": {"cpu": os.cpu_count(), "platform": sys.platform}, "versions": {"warp": wp.config.version},
            "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"), "native_s": native, "rows": rows}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=1) + "\n")
+    write_json(path, out)
     for r in rows:
         print(f"  {r['robot']:10} {r['config']:36} {r['cold_compile_s']:7.1f} s cold ({len(r['modules'])} modules beyond native's)")
     print(f"wrote {path}")

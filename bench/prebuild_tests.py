@@ -24,10 +24,11 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "bench"))
+if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the checkout's root makes ``bench`` a package
+    sys.path.append(str(Path(__file__).resolve().parents[1]))
 
-import prebuild  # noqa: E402 - after the path
+from bench import prebuild
+from bench.common import ROOT, write_json
 
 
 def modules_of_tests(pytest_args: list[str]) -> tuple[dict, int]:
@@ -74,7 +75,7 @@ def main(argv=None) -> int:
     summary = {"pytest_args": args.pytest_args, "seed": os.environ["NEWTON_BRANCH_TEST_SEED"], "modules": len(records),
                "compiled": sum(r["compiled"] for r in records), "compile_seconds": total, "record_seconds": recorded,
                "archive_bytes": size, "arch": args.arch}
-    Path(args.out).with_suffix(".json").write_text(json.dumps({**summary, "records": records}, indent=1))
+    write_json(Path(args.out).with_suffix(".json"), {**summary, "records": records})
     print(json.dumps(summary))
     return code
 

@@ -22,20 +22,20 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import datetime
 import functools
 import gc
 import json
-import platform
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the checkout's root makes ``bench`` a package
+    sys.path.append(str(Path(__file__).resolve().parents[1]))
+
+from bench.common import ROOT, machine_info, pyplot, read_parts, save_figure, write_json
 
 ROBOTS = ("ur10", "fr3", "allegro", "anymal", "g1", "g1_hands", "h1")  # shipped robots (newton_branch.assets), with the robot table's free root
 BATCHES = (1, 4, 16, 64, 256, 1024, 4096, 16384)
@@ -53,38 +53,6 @@ def schedule_of(name: str) -> tuple[str, bool]:
     """``(br.Schedule constructor, specialize)`` of a configuration's schedule name."""
     kind = name.removesuffix("_specialized")
     return kind, kind != name
-
-
-def machine_info(device) -> dict:
-    import warp as wp
-
-    import newton_branch
-
-    d = wp.get_device(device)
-    info = {
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "device": str(d),
-        "gpu": d.name if d.is_cuda else None,
-        "python": platform.python_version(),
-        "versions": {"newton_branch": newton_branch.__version__, "warp": wp.config.version},
-    }
-    try:
-        import newton
-
-        info["versions"]["newton"] = newton.__version__
-    except ImportError:
-        pass
-    if d.is_cuda:
-        info["sm"] = d.arch
-        info["sm_count"] = getattr(d, "sm_count", None)
-        try:
-            out = subprocess.run(["nvidia-smi", "--query-gpu=name,driver_version,memory.total", "--format=csv,noheader"],
-                                 capture_output=True, text=True, timeout=20).stdout.strip()
-            info["nvidia_smi"] = out
-            info["driver"] = out.split(",")[1].strip() if "," in out else None
-        except (OSError, subprocess.SubprocessError):
-            info["driver"] = None
-    return info
 
 
 def make_problem(robot, B: int, device, seed: int = 0, frames: int | None = None):
@@ -226,7 +194,7 @@ def summarize(result: dict) -> dict:
 def write(result: dict, out: Path):
     out.mkdir(parents=True, exist_ok=True)
     summarize(result)
-    (out / "solve_map.json").write_text(json.dumps(result, indent=2))
+    write_json(out / "solve_map.json", result, indent=2)
     plot(result, out / "solve_map.png")
     print(json.dumps(result["fixed_configurations"], indent=1))
     print(f"best fixed configuration: {result['best_fixed_configuration']}")
@@ -238,7 +206,7 @@ def write(result: dict, out: Path):
 
 def merge(paths, out: Path):
     """Join the JSON of several runs on one machine (e.g. robots split over two calls)."""
-    parts = [json.loads(Path(p).read_text()) for p in paths]
+    parts = read_parts(paths)
     result = dict(parts[0])
     result["robots"] = [r for part in parts for r in part["robots"]]
     result["rows"] = [row for part in parts for row in part["rows"]]
@@ -248,10 +216,8 @@ def merge(paths, out: Path):
 
 
 def plot(result: dict, path: Path):
+    plt = pyplot()
     import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     robots = result["robots"]
     batches = result["batches"]
@@ -277,8 +243,7 @@ def plot(result: dict, path: Path):
     m = result["machine"]
     ax.set_title(f"fastest gate-passing configuration per cell (single-frame IK, linearize+factor+solve)\n"
                  f"{m.get('gpu') or m['device']}, {m['date'][:10]}", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path, dpi=130)
 
 
 def main(argv=None) -> int:
@@ -332,7 +297,7 @@ def main(argv=None) -> int:
             if passing:
                 best = min(passing, key=lambda r: r["ms"])
                 result["winners"][f"{name}/{B}"] = {k: best[k] for k in ("plan", "schedule", "ms")}
-            (out / "solve_map.json").write_text(json.dumps(result, indent=2))
+            write_json(out / "solve_map.json", result, indent=2)
     write(result, out)
     return 0
 

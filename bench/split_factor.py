@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import statistics
 import sys
 import time
@@ -27,10 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "bench"))
+if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the checkout's root makes ``bench`` a package
+    sys.path.append(str(Path(__file__).resolve().parents[1]))
 
-from solve_map import ROBOTS, machine_info, make_problem, oracle_error, solve_once  # noqa: E402 - after the path
+from bench.common import ROOT, machine_info, write_json
+from bench.solve_map import ROBOTS, make_problem, oracle_error, solve_once
 
 
 def trajectory_problem(robot, B: int, T: int, device, seed: int = 0):
@@ -114,11 +114,10 @@ def main(argv=None) -> int:
                       f"oracle {r['oracle_rel_err']:.2e} rerun identical {r['bit_identical_rerun']} "
                       f"{'' if r['ms'] is None else f'{r[chr(109) + chr(115)]:.3f} ms'} compile {r['compile_s']:.1f} s", flush=True)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     result = {"benchmark": "split_factor", "machine": machine_info(device), "rows": rows,
               "protocol": "linearize + factor + solve, CUDA graph: 3 warm + 20 timed replays, median; "
                           "oracle: float64 dense solve of the same problem; rerun: same inputs, NaN-poisoned outputs"}
-    (out / "split_factor.json").write_text(json.dumps(result, indent=2))
+    write_json(out / "split_factor.json", result, indent=2)
     print(f"wrote {out / 'split_factor.json'}")
     return 0
 

@@ -32,24 +32,22 @@ every cell until the sweep ends) and ``DIR/trajectory.png``
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the checkout's root makes ``bench`` a package
+    sys.path.append(str(Path(__file__).resolve().parents[1]))
+
+from bench.common import RESULTS, card_folder, latest_rows, log, machine_info, pyplot, read_parts, require_one_machine, save_figure, write_json
 from newton_branch.adapters.trajectory import candidates as trajectory_candidates
 
-ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ("ur10", "fr3", "allegro", "anymal", "g1", "g1_hands", "h1")
 PROBLEMS = (1, 16, 64, 256)
 FRAMES = (8, 32, 128, 512, 2048)
 CONFIGS = tuple(trajectory_candidates(cuda=True))  # the paper's 8: chrono|cyclic x fused|cooperative x block 64|128
-
-
-def log(msg: str) -> None:
-    print(msg, flush=True)
 
 
 def parse_config(name: str) -> dict:
@@ -79,15 +77,6 @@ def task_of(spec: str, frames: int, problems: int, seed: int = 0, iterations: in
     name, floating = robot_spec(spec)
     return trajectories.TrajectoryTask(robot=resolve_robot(name), frames=frames, problems=problems, seed=seed,
                                        iterations=iterations, solver="native", floating=floating)
-
-
-def machine_info(device) -> dict:
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("_solve_map", ROOT / "bench" / "solve_map.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.machine_info(device)
 
 
 def run_row(prep, solver: str, options: dict, native_costs=None, keep: list | None = None) -> dict:
@@ -172,9 +161,9 @@ def pyroki_row(prep, linear: str, native) -> dict:
     """The PyRoki + jaxls row of a B = 1 cell (``bench/pyroki_baseline.py``), gated against ``native``
     (its ``TrajectoryResult``): the final trajectory's cost under the native solver's ``compute_costs``
     and the linear-solve gate of jaxls' step at the final iterate. ``cg_default`` is reported ungated."""
-    import pyroki_baseline as pb
     import warp as wp
 
+    from bench import pyroki_baseline as pb
     from newton_branch.apps import trajectories
 
     try:
@@ -194,8 +183,8 @@ def pyroki_row(prep, linear: str, native) -> dict:
 
 def pyroki_info() -> dict:
     import jax
-    import pyroki_baseline as pb
 
+    from bench import pyroki_baseline as pb
     from newton_branch.apps import timing, trajectories
 
     return {"pyroki_commit": pb.PYROKI_COMMIT, "jaxls_commit": pb.JAXLS_COMMIT, "jax": jax.__version__,
@@ -225,11 +214,7 @@ def winners(rows) -> dict:
 
 
 def plot(result: dict, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     robots = result["robots"]
     B = min(result["problems"])
     fig, axes = plt.subplots(1, len(robots), figsize=(4 * len(robots), 3.5), squeeze=False)
@@ -253,33 +238,15 @@ def plot(result: dict, path: Path) -> None:
         ax.set_ylabel("ms per 32-iteration solve")
     axes[0][0].legend(fontsize=6)
     fig.suptitle(f"trajectory IK on {result['machine'].get('gpu') or result['machine'].get('device')}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def card_folder(gpu: str | None) -> str:
-    """``bench/results/<folder>``: ``h100``, ``h200`` for those cards, else the name in lower case with dashes."""
-    if not gpu:
-        return "cpu"
-    for card in ("H100", "H200"):
-        if card in gpu:
-            return card.lower()
-    return gpu.lower().replace(" ", "-")
+    save_figure(fig, path, dpi=110)
 
 
 def merge(paths, out: Path | None) -> int:
     """``--merge``: one result of the rows of several runs on one machine (the sweep is split into calls of
     a few minutes); a cell measured twice keeps the later file's rows."""
-    parts = [json.loads(Path(f).read_text()) for f in paths]
-    gpus = {(d["machine"].get("gpu"), d["machine"].get("driver")) for d in parts}
-    if len(gpus) > 1:
-        raise SystemExit(f"--merge: the files come from different machines {sorted(map(str, gpus))}; merge one machine's runs")
-    rows = {}
-    for d in parts:
-        for r in d["rows"]:
-            rows[(r["robot"], r["B"], r["T"], r["config"])] = r
-    rows = list(rows.values())
+    parts = read_parts(paths)
+    require_one_machine(parts)
+    rows = list(latest_rows(parts, key=lambda r: (r["robot"], r["B"], r["T"], r["config"])).values())
     first = next((d for d in parts if "protocol" in d), parts[0])
     result = {**first, "machine": parts[-1]["machine"], "rows": rows, "winners": winners(rows), "merged_from": [str(f) for f in paths],
               "robots": list(dict.fromkeys(r["robot"] for r in rows)), "problems": sorted({r["B"] for r in rows}),
@@ -290,8 +257,7 @@ def merge(paths, out: Path | None) -> int:
     if pyroki:
         result["pyroki"] = pyroki
     out = out or Path(paths[0]).parent
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "trajectory.json").write_text(json.dumps(result, indent=1) + "\n")
+    write_json(out / "trajectory.json", result)
     plot(result, out / "trajectory.png")
     log(f"{len(rows)} rows from {len(paths)} files -> {out / 'trajectory.json'}")
     return 0
@@ -325,8 +291,7 @@ def main(argv=None) -> int:
         import os
 
         os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")  # Warp and jax share the GPU
-        sys.path.insert(0, str(Path(__file__).resolve().parent))
-        import pyroki_baseline as pb
+        from bench import pyroki_baseline as pb
 
         args.pyroki = args.pyroki or ["cg"]
         bad = [s for s in args.pyroki if s not in pb.LINEAR_SOLVERS]
@@ -341,12 +306,11 @@ def main(argv=None) -> int:
     for config in args.configs:
         parse_config(config)
     machine = machine_info(args.device)
-    out = Path(args.out) if args.out else ROOT / "bench" / "results" / card_folder(machine.get("gpu")) / "trajectory"
-    out.mkdir(parents=True, exist_ok=True)
+    out = Path(args.out) if args.out else RESULTS / card_folder(machine.get("gpu")) / "trajectory"
     partial = out / "trajectory.partial.json"
-    result = run(args, machine, checkpoint=lambda rows: partial.write_text(json.dumps({"machine": machine, "rows": rows}, indent=1) + "\n"))
+    result = run(args, machine, checkpoint=lambda rows: write_json(partial, {"machine": machine, "rows": rows}))
     partial.unlink(missing_ok=True)
-    (out / "trajectory.json").write_text(json.dumps(result, indent=1) + "\n")
+    write_json(out / "trajectory.json", result)
     plot(result, out / "trajectory.png")
     failures = [r for r in result["rows"] if r.get("gate") and not r["gate"]["passed"]]
     log(f"{len(result['rows'])} rows, {len(failures)} gate failures; wrote {out / 'trajectory.json'} and {out / 'trajectory.png'}")

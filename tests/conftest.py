@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import functools
-import importlib.util
 import os
 import secrets
 import tempfile
@@ -14,6 +13,8 @@ import numpy as np
 import pytest
 import warp as wp
 from hypothesis import settings
+
+from bench.common import load_script  # noqa: F401 - the tests' import of examples/ (no package)
 
 # The tests check numbers, not speed: compile Warp's CPU modules without optimization (a cold
 # plan-specialised G1 kernel takes ~10 s at -O0 against ~45 s at -O2). NEWTON_BRANCH_TEST_OPT=2 restores it.
@@ -94,15 +95,6 @@ def pytest_runtest_makereport(item, call):
 
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def load_script(relative: str):
-    """Import a script of the checkout that is not a package module (``bench/ik.py``, ``examples/look_at.py``)."""
-    path = ROOT / relative
-    spec = importlib.util.spec_from_file_location(f"script_{path.parent.name}_{path.stem}", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 DEVICE = os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu")

@@ -6,12 +6,12 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import load_script
+
+from bench import contact as bench
 
 
 @pytest.mark.slow
 def test_contact_bench_smoke_run(tmp_path):
-    bench = load_script("bench/contact.py")
     result = bench.main(["--device", "cpu", "--scenes", "smoke", "--batches", "2", "--configs", "dense/levels", "--out", str(tmp_path)])
     saved = json.loads((tmp_path / "contact.json").read_text())
     assert saved["rows"] == json.loads(json.dumps(result["rows"]))
@@ -37,7 +37,6 @@ def test_contact_bench_smoke_run(tmp_path):
 
 
 def test_contact_bench_refuses_bad_input(tmp_path, capsys):
-    bench = load_script("bench/contact.py")
     with pytest.raises(SystemExit):
         bench.main(["--batches", "0", "--out", str(tmp_path)])
     assert "B >= 1" in capsys.readouterr().err

@@ -9,17 +9,13 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import load_script
+
+from bench import ik as bench
 
 pytest.importorskip("matplotlib")
 
 
-def _bench():
-    return load_script("bench/ik.py")
-
-
 def test_smoke_run_writes_json_and_png(tmp_path):
-    bench = _bench()
     out = tmp_path / "ik"
     argv = ["--device", "cpu", "--robots", "ur10", "--batches", "1", "2",
             "--configs", "tree/serial", "--warm", "1", "--timed", "2", "--out", str(out)]

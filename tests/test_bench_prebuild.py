@@ -7,11 +7,8 @@ import tarfile
 
 import numpy as np
 import warp as wp
-from conftest import load_script
 
-
-def _prebuild():
-    return load_script("bench/prebuild.py")
+from bench import prebuild as pre
 
 
 @wp.kernel
@@ -27,7 +24,6 @@ def _tile_sum(a: wp.array(dtype=wp.float32), out: wp.array(dtype=wp.float32)):
 
 
 def test_launches_are_recorded_not_run():
-    pre = _prebuild()
     a = wp.zeros(4, dtype=wp.float32, device="cpu")
     out = wp.zeros(1, dtype=wp.float32, device="cpu")
     found = {}
@@ -42,7 +38,6 @@ def test_launches_are_recorded_not_run():
 
 
 def test_compile_for_sm90_and_pack(tmp_path):
-    pre = _prebuild()
     found = {(id(_add_one.module), 256): _add_one.module}
     cache = tmp_path / "cache"
     cache.mkdir()
@@ -70,7 +65,6 @@ def test_a_solver_is_recorded_at_the_block_sizes_cuda_loads(rng):
     import newton_branch as br
     from newton_branch.codegen import fronts, lanes
 
-    pre = _prebuild()
     robot = br.Articulation(parent=(-1, 0, 0, 1), dof_width=(1, 1, 2, 1))
     prob, u, _, _ = build_problem(robot, 2, None, rng, [2, 3])
     plan = br.plan(prob, br.order.tree(u))
@@ -92,7 +86,6 @@ def test_timings_count_what_a_configuration_adds_to_native(tmp_path):
     import json
     from types import SimpleNamespace
 
-    pre = _prebuild()
     shared, own = SimpleNamespace(name="fk"), SimpleNamespace(name="nb_serial_x")
     found = {(1, 256): shared, (2, 128): own}
     records = [{"module": "fk", "block_dim": 256, "seconds": 5.0, "compiled": True},

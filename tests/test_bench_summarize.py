@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from conftest import load_script
+from bench import summarize_tests as mod
 
 JUNIT = """<?xml version="1.0" encoding="utf-8"?>
 <testsuites><testsuite name="pytest" errors="0" failures="1" skipped="1" tests="4" time="12.5">
@@ -20,12 +20,7 @@ test_solver.py ....
 """
 
 
-def _summarize():
-    return load_script("bench/summarize_tests.py")
-
-
 def test_counts_reasons_and_module_loads(tmp_path):
-    mod = _summarize()
     (tmp_path / "t.xml").write_text(JUNIT)
     (tmp_path / "t.log").write_text(LOG)
     junit = mod.junit_counts(str(tmp_path / "t.xml"))

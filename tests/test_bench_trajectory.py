@@ -6,13 +6,13 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import load_script
+
+from bench import trajectory as bench
 
 pytest.importorskip("matplotlib")
 
 
 def test_smoke_run_writes_json_and_png(tmp_path):
-    bench = load_script("bench/trajectory.py")
     out = tmp_path / "trajectory"
     argv = ["--device", "cpu", "--robots", "ur10", "--problems", "1", "2", "--frames", "6",
             "--configs", "cyclic/fused@64", "chrono/serial", "--iterations", "8", "--out", str(out)]
@@ -33,7 +33,6 @@ def test_smoke_run_writes_json_and_png(tmp_path):
 
 
 def test_bad_config_names_the_form():
-    bench = load_script("bench/trajectory.py")
     with pytest.raises(ValueError, match=r"write TIME/SCHEDULE\[@BLOCK_DIM\]"):
         bench.parse_config("cyclic")
     with pytest.raises(ValueError, match="time one of chrono, cyclic"):
@@ -41,7 +40,6 @@ def test_bad_config_names_the_form():
 
 
 def test_robot_specs_weld_the_root_on_request():
-    bench = load_script("bench/trajectory.py")
     assert bench.robot_spec("g1") == ("g1", None) and bench.robot_spec("g1:fixed") == ("g1", False)
     with pytest.raises(ValueError, match="only suffix is ':fixed'"):
         bench.robot_spec("g1:floating")
@@ -49,7 +47,6 @@ def test_robot_specs_weld_the_root_on_request():
 
 
 def test_winners_rank_branch_rows_and_report_pyroki_apart():
-    bench = load_script("bench/trajectory.py")
     ok = {"status": "ok", "gate": {"passed": True}}
     cell = {"robot": "ur10", "B": 1, "T": 8}
     rows = [{**cell, "config": "native", "status": "ok", "ms": 4.0},
@@ -65,14 +62,10 @@ def test_winners_rank_branch_rows_and_report_pyroki_apart():
 def test_pyroki_rows_match_native_costs(tmp_path):
     """Where jax and the PyRoki sources are importable (bench/pyroki_kit.sh): the PyRoki row solves the
     same residuals (cost within the gate of native's) and passes its linear-solve gate."""
-    import sys
-
-    sys.path.insert(0, str(load_script("bench/trajectory.py").ROOT / "bench"))
-    import pyroki_baseline as pb
+    from bench import pyroki_baseline as pb
 
     if pb.missing():
         pytest.skip(pb.missing())
-    bench = load_script("bench/trajectory.py")
     out = tmp_path / "trajectory"
     argv = ["--device", "cpu", "--robots", "ur10", "--problems", "1", "--frames", "6", "--configs", "cyclic/fused@64",
             "--pyroki", "cg", "--iterations", "8", "--out", str(out)]
@@ -83,7 +76,6 @@ def test_pyroki_rows_match_native_costs(tmp_path):
 
 
 def test_merge_joins_split_runs_of_one_machine(tmp_path):
-    bench = load_script("bench/trajectory.py")
     machine = {"gpu": "NVIDIA H100 80GB HBM3", "driver": "580", "date": "2026-12-18"}
     cell = {"robot": "ur10", "B": 1, "status": "ok", "gate": {"passed": True}}
     a = {"machine": machine, "rows": [{**cell, "T": 8, "config": "native", "ms": 2.0}, {**cell, "T": 8, "config": "cyclic/fused@64", "ms": 1.0}]}

@@ -16,7 +16,7 @@ import warnings
 
 import numpy as np
 import pytest
-from conftest import load_script, loaded
+from conftest import loaded
 
 import newton_branch as br
 from newton_branch.apps import cli, scenes
@@ -71,7 +71,8 @@ def test_a_fit_recovers_an_exact_law(rng):
 
 
 def test_the_shipped_model_is_the_fit_of_the_committed_maps(tmp_path):
-    fit_script = load_script("bench/fit_cost_model.py")
+    from bench import fit_cost_model as fit_script
+
     out = tmp_path / "cost_model.json"
     assert fit_script.main(["--out", str(out)]) == 0
     fresh, shipped = json.loads(out.read_text()), json.loads(costmodel.MODEL_FILE.read_text())
