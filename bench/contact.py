@@ -18,7 +18,7 @@ the CPU there is no graph: eager pairs are timed (the JSON says so). Constructio
 
 Gate: every branch row, and ``native/dense`` itself (two ``SolverSteel`` instances: the gate checked on
 identical solvers), is stepped next to a fresh ``native/dense`` for five substeps from the same state
-(native's trajectory) and compared with ``adapters.contact.gate.compare_substep`` (rows matched by
+(native's trajectory) and compared with ``verify.contact.compare_substep`` (rows matched by
 world, type and Jacobian, whatever their slots; responses, row counts, impulses, impulses per dof and
 per body, joint velocities within 2e-4): ``gate`` with Steel's default row reservation, on CUDA also
 ``gate_run_to_run`` with both solvers under ``deterministic=RUN_TO_RUN``. ``ratio_to_native_dense``
@@ -118,7 +118,7 @@ def gate_row(name: str, scene, reference, options=None, overrides=None, determin
     ``deterministic``: both with Steel's ordered row reservation (``deterministic=RUN_TO_RUN``)."""
     import warp as wp
 
-    from newton_branch.adapters.contact import gate
+    from newton_branch.verify import contact as gate
 
     mode = {"deterministic": wp.DeterministicMode.RUN_TO_RUN} if deterministic else {}
     native = make_solver("native/dense", scene, {**reference[0], **mode}, reference[1])

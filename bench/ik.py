@@ -24,7 +24,7 @@ the median is reported, excluding compilation and transfers. On the CPU there is
 calls are timed (the JSON says so). pytorch_kinematics runs eagerly (a Python loop of torch kernels),
 timed with ``torch.cuda.synchronize``.
 
-Every row passes the matched-accuracy gate against native of its cell (``adapters.ik.matched_accuracy``)
+Every row passes the matched-accuracy gate against native of its cell (``verify.ik.gate``)
 or is marked failed. Writes ``ik.json`` and ``ik.png`` under ``--out``.
 
 Usage::
@@ -54,6 +54,7 @@ from bench import pk_baseline
 from bench.common import RESULTS, latest_rows, load_script, log, machine_info, pyplot, read_parts, save_figure, write_json
 from bench.pk_baseline import pk_applicable, pk_available, pk_row
 from newton_branch.schedule import configs
+from newton_branch.verify import ik as verify_ik
 
 # the paper's seven robots from the project's one robot table (newton_branch.assets.ROBOTS: file, free root,
 # end-effectors). pytorch_kinematics applies where the root is fixed and there is one end-effector.
@@ -279,24 +280,10 @@ def extra_objectives(model, args) -> list:
 # -- the run ---------------------------------------------------------------------------------------
 
 
-def gate(row_metrics, ref_metrics, costs=None, ref_costs=None) -> dict:
-    """The matched-accuracy gate of a row against native of its cell (totals of the best costs ``(B,)``
-    when given), with the problem-by-problem comparison (``adapters.ik.compare_problems``) under
-    ``per_problem``: whether a failed gate is one problem or many."""
-    from newton_branch.adapters import ik
-
-    total = None if costs is None else float(np.sum(costs, dtype=np.float64))
-    ref_total = None if ref_costs is None else float(np.sum(ref_costs, dtype=np.float64))
-    passed, reason = ik.matched_accuracy(row_metrics, ref_metrics, total, ref_total)
-    return {"passed": bool(passed), "reason": reason, "per_problem": ik.compare_problems(row_metrics, ref_metrics, costs, ref_costs)}
-
-
 def _per_problem(g: dict) -> str:
     """`` (worse than native on k of n problems, better on j)`` from a gate entry, or ``""``."""
-    from newton_branch.adapters import ik
-
     pp = g.get("per_problem")
-    return f" ({ik.describe_problems(pp)})" if pp else ""
+    return f" ({verify_ik.describe_problems(pp)})" if pp else ""
 
 
 def _fmt(row: dict) -> str:
@@ -417,7 +404,7 @@ def run(args) -> dict:
                 try:
                     row, m, costs, _ = warp_row(cell, "branch", config, args, device)
                     row.update(robot=name, metrics=summarize_metrics(m, costs),
-                               gate=gate(m, ref_m, costs, ref_costs))
+                               gate=verify_ik.gate(m, ref_m, costs, ref_costs))
                 except Exception as exc:  # noqa: BLE001
                     row = {"robot": name, "solver": "branch", "config": config, "B": B, "error": f"{type(exc).__name__}: {exc}",
                            "gate": {"passed": False, "reason": "error"}}
@@ -436,7 +423,7 @@ def run(args) -> dict:
                 else:
                     try:
                         row, m = pk_row(cell, args, starts, ITERATIONS)
-                        row.update(robot=name, metrics=summarize_metrics(m), gate=gate(m, ref_m, None, None))
+                        row.update(robot=name, metrics=summarize_metrics(m), gate=verify_ik.gate(m, ref_m))
                     except Exception as exc:  # noqa: BLE001
                         row = {"robot": name, "solver": "pk", "config": "pk", "B": B, "error": f"{type(exc).__name__}: {exc}",
                                "gate": {"passed": False, "reason": "error"}}

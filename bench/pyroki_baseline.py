@@ -231,7 +231,7 @@ def linear_gate(problem, vals, lambd: float, options: dict) -> dict:
     """The linear-solve gate of one step at ``vals`` (the final iterate) with damping ``lambd``: the
     step jaxls' linear solver takes, against a float64 sparse direct solve of ``(J^T J + lambd I) x =
     -J^T r`` (``scipy``) with jaxls' own float32 right-hand side (as the band gate takes the solver's
-    ``b_bar``); ``relative_residual`` and ``step_error`` as ``adapters.trajectory.gate``."""
+    ``b_bar``); ``relative_residual`` and ``step_error`` as ``verify.trajectory``."""
     import importlib
 
     import jax
@@ -242,7 +242,7 @@ def linear_gate(problem, vals, lambd: float, options: dict) -> dict:
 
     solvers = importlib.import_module(jaxls.ConjugateGradientConfig.__module__)  # jaxls._solvers, or its _py310 copy
 
-    from newton_branch.adapters.trajectory import gate
+    from newton_branch.verify import trajectory as gate
 
     r, jac_cache = problem.compute_residual_vector(vals, include_jac_cache=True)
     A = problem._compute_jac_values(vals, jac_cache)

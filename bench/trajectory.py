@@ -43,6 +43,7 @@ if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the check
 
 from bench.common import RESULTS, card_folder, latest_rows, log, machine_info, pyplot, read_parts, require_one_machine, save_figure, write_json
 from newton_branch.adapters.trajectory import candidates as trajectory_candidates
+from newton_branch.verify import trajectory as verify_trajectory
 
 ROBOTS = ("ur10", "fr3", "allegro", "anymal", "g1", "g1_hands", "h1")
 PROBLEMS = (1, 16, 64, 256)
@@ -82,7 +83,6 @@ def task_of(spec: str, frames: int, problems: int, seed: int = 0, iterations: in
 def run_row(prep, solver: str, options: dict, native_costs=None, keep: list | None = None) -> dict:
     """One timed solve of ``prep`` with the registry's ``solver``; its row (gated when ``native_costs``).
     ``keep``, if given, receives the ``TrajectoryResult``."""
-    from newton_branch.adapters.trajectory import gate
     from newton_branch.apps import trajectories
 
     prep = prep.with_solver(solver, options)
@@ -98,12 +98,12 @@ def run_row(prep, solver: str, options: dict, native_costs=None, keep: list | No
     row = {"status": "ok", "ms": result.timing.median_ms, "times_ms": list(result.timing.ms), "timing": result.timing.describe(),
            "costs": result.costs.tolist(), "position_error": s["position_error"], "kb": s["kb"], "block_width": s["block_width"],
            "construct_seconds": result.construct_seconds, "first_call_seconds": result.first_call_seconds,
-           "linear_gate": gate.of_solver(result.solver)}
+           "linear_gate": verify_trajectory.of_solver(result.solver)}
     for k in ("plan", "workspace_bytes", "compile_seconds", "modules_compiled"):
         if k in s:
             row[k] = s[k]
     if native_costs is not None:
-        row["gate"] = trajectories.gate_verdict(result.costs, native_costs, result.solver)
+        row["gate"] = verify_trajectory.gate_verdict(result.costs, native_costs, result.solver)
     return row
 
 
@@ -145,7 +145,8 @@ def run(args, machine: dict, checkpoint=None) -> dict:
             break
     return {"benchmark": "trajectory", "machine": machine, "protocol": {
         "iterations": args.iterations, "warm": 3, "timed": trajectories.TIMED, "task": trajectories.__doc__.split("\n\n")[1].strip(),
-        "cost_gate": trajectories.COST_GATE, "linear_gate": {"relative_residual": 1e-4, "step_error": 5e-4}},
+        "cost_gate": verify_trajectory.COST_GATE,
+        "linear_gate": {"relative_residual": verify_trajectory.RESIDUAL_TOL, "step_error": verify_trajectory.STEP_TOL}},
         **({"pyroki": pyroki_info()} if getattr(args, "pyroki", None) else {}),
         "robots": list(args.robots), "problems": list(args.problems), "frames": list(args.frames), "configs": list(args.configs),
         "rows": rows, "winners": winners(rows), "stopped": stopped}
@@ -164,7 +165,6 @@ def pyroki_row(prep, linear: str, native) -> dict:
     import warp as wp
 
     from bench import pyroki_baseline as pb
-    from newton_branch.apps import trajectories
 
     try:
         res = pb.solve(prep, linear)
@@ -176,7 +176,7 @@ def pyroki_row(prep, linear: str, native) -> dict:
            "timing": f"{res.timing.mode}, median of {len(res.timing.ms)} after {res.timing.warm} warm", "jit_seconds": res.jit_seconds, "iterations": res.iterations, "costs": costs.tolist(),
            "jaxls_final_cost": res.cost_history[min(res.iterations, len(res.cost_history) - 1)],
            "linear_gate": res.linear_gate, "linear_solver": linear}
-    verdict = trajectories.gate_verdict(costs, native.costs, linear=res.linear_gate)
+    verdict = verify_trajectory.gate_verdict(costs, native.costs, linear=res.linear_gate)
     row["gate" if linear != "cg_default" else "gate_ungated"] = verdict
     return row
 

@@ -8,7 +8,7 @@ function), with ``adapters/`` as the installed ``newton_branch.adapters``. Check
 * nothing in the core (all but ``adapters/`` and ``apps/``) imports ``adapters/`` or ``apps/``;
   ``adapters/`` (Newton translations) imports no ``apps/``;
 * ``reference/`` imports no ``codegen/`` or ``runtime/``; the lower layers import no higher one
-  (``LAYER_DEPENDS``);
+  (``LAYER_DEPENDS``); ``verify/`` (the gates) imports no ``apps/``, no Warp and no Newton;
 * no module imports another in a circle.
 """
 
@@ -32,6 +32,7 @@ LAYER_DEPENDS = {
     "codegen": {"problem", "plan", "schedule", "units", "version"},
     "runtime": {"codegen", "problem", "plan", "schedule", "units", "version"},
     "reference": {"problem", "plan", "units"},
+    "verify": set(),  # the gates: pure numpy, read solvers through their attributes
     "assets": set(),
     "registry": set(),
     "units": set(),
@@ -39,7 +40,7 @@ LAYER_DEPENDS = {
     "": {"version"},  # the package root: lazy attributes only
 }
 CORE = set(LAYER_DEPENDS)
-WARP_FREE = ("plan", "schedule")
+WARP_FREE = ("plan", "schedule", "verify")
 
 
 def _module_files() -> dict[str, Path]:
@@ -105,7 +106,7 @@ def project_imports(name: str) -> set:
 
 
 def test_the_folders_exist_with_one_job_each():
-    for folder in ("problem", "plan", "schedule", "codegen", "runtime", "reference", "apps", "assets"):
+    for folder in ("problem", "plan", "schedule", "codegen", "runtime", "reference", "verify", "apps", "assets"):
         assert (ROOT / PACKAGE / folder / "__init__.py").is_file(), folder
         assert ast.get_docstring(ast.parse((ROOT / PACKAGE / folder / "__init__.py").read_text())), f"{folder}/__init__.py states its job"
     assert (ROOT / "adapters" / "__init__.py").is_file()
@@ -132,6 +133,27 @@ def test_core_imports_no_adapters_or_apps():
             hits = [m for m in project_imports(name) if layer(m) in ("adapters", "apps")]
             assert not hits, f"{name} imports {hits}"
             assert "newton" not in imports_of(name), f"{name} imports newton; only adapters know Newton"
+
+
+def test_verify_imports_no_apps():
+    for name in MODULES:
+        if layer(name) == "verify":
+            hits = [m for m in project_imports(name) if layer(m) == "apps"]
+            assert not hits, f"{name} imports {hits}: the gates serve the apps, tests and benchmarks alike"
+
+
+def test_the_old_gate_paths_are_the_verify_modules():
+    """``adapters.contact.gate``, ``adapters.trajectory.gate`` and ``adapters.ik``'s gate names re-export
+    ``verify``: one gate, whichever path a caller imports it by."""
+    from newton_branch.adapters import ik
+    from newton_branch.adapters.contact import gate as contact_gate
+    from newton_branch.adapters.trajectory import gate as trajectory_gate
+    from newton_branch.verify import contact, trajectory
+    from newton_branch.verify import ik as verify_ik
+
+    assert contact_gate.lockstep is contact.lockstep and contact_gate._dof_impulses is contact._dof_impulses
+    assert trajectory_gate.of_solver is trajectory.of_solver
+    assert ik.matched_accuracy is verify_ik.matched_accuracy and ik.compare_problems is verify_ik.compare_problems
 
 
 def test_reference_imports_no_codegen_or_runtime():

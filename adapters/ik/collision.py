@@ -20,8 +20,8 @@ import numpy as np
 import warp as wp
 
 import newton_branch as br
+from newton_branch.verify.ik import quat_rotate
 
-from .metrics import _rotate
 from .objective import BranchObjective, Links, body_index
 
 MAX_SPHERES = 4
@@ -165,7 +165,7 @@ def _shape_spheres(model) -> dict[int, np.ndarray]:
         if b < 0:
             continue
         p, q = X[s][:3], X[s][3:]
-        axis = _rotate(q, np.array([0.0, 0.0, 1.0]))
+        axis = quat_rotate(q, np.array([0.0, 0.0, 1.0]))
         t = int(kind[s])
         if t == int(newton.GeoType.SPHERE):
             pts, r = [p], scale[s][0]
@@ -177,7 +177,7 @@ def _shape_spheres(model) -> dict[int, np.ndarray]:
             half = np.asarray(scale[s][:3], np.float64)
             long = int(np.argmax(half))
             r = float(np.sort(half)[1])
-            direction = _rotate(q, np.eye(3)[long])
+            direction = quat_rotate(q, np.eye(3)[long])
             n = min(MAX_SPHERES, max(1, int(np.ceil(half[long] / max(r, 1e-6)))))
             pts = [p + direction * (half[long] - r) * (0.0 if n == 1 else 2 * k / (n - 1) - 1) for k in range(n)]
         else:
@@ -197,7 +197,7 @@ def _packed(table: np.ndarray) -> np.ndarray:
 def _world(body_q: np.ndarray, table: np.ndarray) -> np.ndarray:
     """World centres ``(n, k, 3)`` of body-frame spheres ``table`` ``(k, 4)`` under poses ``(n, 7)``."""
     c = np.broadcast_to(table[None, :, :3], (len(body_q), len(table), 3))
-    return body_q[:, None, :3] + _rotate(body_q[:, None, 3:], c)
+    return body_q[:, None, :3] + quat_rotate(body_q[:, None, 3:], c)
 
 
 # -- objectives -------------------------------------------------------------------------------------

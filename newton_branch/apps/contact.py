@@ -24,7 +24,7 @@ A contact scene::
 ``run`` steps ``substeps`` substeps eagerly and writes ``<name>.json`` (time per substep, row counts,
 impulse and velocity extremes, which groups branch replaced) and ``<name>.npz`` (``joint_q`` and
 ``joint_qd`` per substep). ``regress`` steps branch and native side by side from the same state
-(native's trajectory) and applies ``adapters.contact.gate`` at every substep.
+(native's trajectory) and applies ``verify.contact`` at every substep.
 """
 
 from __future__ import annotations
@@ -205,7 +205,7 @@ def write(result: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
 def regress(scene: ContactScene, device=None, log=print):
     """Branch and native side by side from the same state every substep, the contact gate at each:
     ``scenes.GateRow``."""
-    from newton_branch.adapters.contact import gate
+    from newton_branch.verify import contact as gate
 
     from .scene_common import GateRow
 

@@ -757,15 +757,16 @@ def write(result: RunResult, npz_path: str | os.PathLike) -> tuple[Path, Path]:
 
 
 def gate(branch: RunResult, native: RunResult) -> tuple[bool, str]:
-    """``adapters.ik.matched_accuracy`` of ``branch`` against ``native`` (metrics and total cost); a
+    """``verify.ik.gate`` of ``branch`` against ``native`` (metrics and total cost) as ``(passed, reason)``; a
     failed verdict also says on how many problems branch trails and leads (``compare_problems``)."""
-    from newton_branch.adapters.ik import compare_problems, describe_problems, matched_accuracy
+    from newton_branch.verify import ik as verify_ik
 
-    passed, reason = matched_accuracy(branch.metrics, native.metrics, float(branch.costs.sum()), float(native.costs.sum()))
-    if not passed:
-        pp = compare_problems(branch.metrics, native.metrics, branch.costs, native.costs)
-        reason += f" ({describe_problems(pp)}; worst: problem {pp['worst_problem']})"
-    return passed, reason
+    g = verify_ik.gate(branch.metrics, native.metrics, branch.costs, native.costs)
+    reason = g["reason"]
+    if not g["passed"]:
+        pp = g["per_problem"]
+        reason += f" ({verify_ik.describe_problems(pp)}; worst: problem {pp['worst_problem']})"
+    return g["passed"], reason
 
 
 def format_table(rows: Sequence[GateRow]) -> str:

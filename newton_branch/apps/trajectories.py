@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from newton_branch.adapters.robots import LoadedRobot, RobotSource, load_robot
+from newton_branch.verify.trajectory import COST_GATE, describe, gate_verdict  # noqa: F401 - COST_GATE: part of this module's names
 
 from . import timing
 from .progress import plural, step
@@ -31,7 +32,6 @@ from .progress import plural, step
 VELOCITY_ONLY = ("g1_hands", "g1_hands_mjcf", "h1")  # the paper: smoothness on joint velocities only
 DEFAULT_WEIGHTS = {"position": 1.0, "rotation": 0.5, "limit": 10.0, "velocity": 0.05, "acceleration": 0.0005, "reference": 1e-3}
 TIMED = 10  # the trajectory protocol: 3 warm and 10 timed replays
-COST_GATE = 2e-3  # the matched-accuracy gate's cost criterion: final cost within 0.2%
 
 
 WAYPOINT_SPACING = 18  # frames between waypoints by default (0.6 s at 30 Hz, as Newton's upstream trajectory example)
@@ -446,22 +446,7 @@ def regress_row(result: TrajectoryResult) -> dict:
             "cost_total": float(np.sum(result.costs)), "summary": summary(result)}
 
 
-def gate_verdict(costs: np.ndarray, native_costs: np.ndarray, solver=None, linear: dict | None = None) -> dict:
-    """The trajectory rows' gate: every trajectory's final cost within ``COST_GATE`` of native's, and the
-    linear-solve gate of ``solver``'s last iteration (``adapters.trajectory.gate``), or ``linear``, a
-    verdict of that form computed elsewhere (an external baseline's); with the numbers."""
-    from newton_branch.adapters.trajectory import gate as linear_gate
-
-    rel = np.abs(np.asarray(costs) - native_costs) / np.maximum(np.abs(native_costs), 1e-12)
-    lin = linear if linear is not None else linear_gate.of_solver(solver)
-    cost_ok = bool(np.all(rel <= COST_GATE))
-    return {"cost_rel_max": float(rel.max()), "cost_passed": cost_ok, "linear": lin, "linear_passed": lin["passed"],
-            "passed": cost_ok and lin["passed"]}
-
-
 def gate(branch: TrajectoryResult, native: TrajectoryResult) -> tuple[bool, str]:
     """``gate_verdict`` of ``branch`` against ``native`` as ``(passed, reason)``."""
     v = gate_verdict(branch.costs, native.costs, branch.solver)
-    reason = (f"costs within {v['cost_rel_max']:.2%} of native (gate {COST_GATE:.1%}); linear solve: relative residual "
-              f"{v['linear']['relative_residual']:.2g}, step error {v['linear']['step_error']:.2g}")
-    return v["passed"], reason
+    return v["passed"], describe(v)

@@ -16,6 +16,8 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 
+from newton_branch.verify import trajectory as verify_trajectory
+
 
 def tune_trajectories(source, batches: Sequence[int], frames: Sequence[int], *, floating=None, end_effectors=None, device=None,
                       budget: float | None = None, candidates=None, cache=None, seed: int = 0,
@@ -70,7 +72,7 @@ def tune_trajectories(source, batches: Sequence[int], frames: Sequence[int], *, 
                 cell["candidates"].append({"configuration": name, "error": f"{type(exc).__name__}: {exc}"})
                 log(f"B={B} T={T} [{i + 1}/{len(space)}] {name}: failed ({exc})")
                 continue
-            verdict = trajectories.gate_verdict(run.costs, native.costs, run.solver)
+            verdict = verify_trajectory.gate_verdict(run.costs, native.costs, run.solver)
             structure = structure or run.solver.configuration["structure"]
             ms = run.timing.median_ms
             compile_s = run.solver.solver.report()["compile_seconds"]

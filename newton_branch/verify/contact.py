@@ -1,0 +1,194 @@
+"""The contact gate (paper Sec. V-A): after a substep from the same state, branch's responses, row counts,
+impulses and joint velocities within ``GATE`` (2e-4) of native's, relative to ``max(1, max |native|)``.
+
+``lockstep`` steps two solvers side by side, ``substep_arrays`` reads what is compared back to the host,
+``compare_substep`` / ``verdict`` judge it. Rows are matched by what they are, never by their slot
+(``match_rows``): Steel reserves a world's row slots with atomics, so on CUDA two solvers stepped on the
+same contacts hold the same rows in different orders. What depends on the sweep order
+(``ORDER_DEPENDENT``) is gated only where both solvers hold the rows in the same slots. Pure numpy: the
+solvers are read through their attributes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+GATE = 2e-4
+COMPARED = ("J", "Y", "diag", "impulses", "free_impulses", "joint_qd", "dof_impulses", "body_impulses")
+ORDER_DEPENDENT = ("impulses", "free_impulses", "joint_qd", "dof_impulses", "body_impulses")  # what the PGS sweep order moves
+
+
+def substep_arrays(solver, state) -> dict:
+    """What the gate compares after ``solver.step(..., state, ...)`` (host copies), rows in the solver's
+    slot order: per world the dense and free-body row counts; for the dense rows below the counts
+    (``row_world`` their world), ``row_type``, ``J``, ``Y = H^-1 J^T``, the diagonal ``J Y`` and the
+    impulses; for the free-body rows ``free_world``, ``free_type``, ``free_bodies`` ``(n, 2)``,
+    ``free_J`` ``(n, 12)`` and ``free_impulses``; ``state.joint_qd``."""
+    if getattr(solver, "_sparse_mass_matrix_size", None) is not None:
+        raise ValueError(f"{type(solver).__name__} runs Steel's sparse mass path (CUDA), which keeps no world J / Y rows to compare; "
+                         "gate against Steel pinned to its dense path (adapters.contact.native_dense)")
+    count = solver._constraint_count.numpy().copy()
+    Y = solver._Y_world.numpy()
+    rows = np.arange(Y.shape[1])[None, :] < count[:, None]
+    out = {"count": count, "row_world": np.nonzero(rows)[0].astype(np.int32), "row_type": solver._row_type.numpy()[rows],
+           "Y": Y[rows], "J": solver._J_world.numpy()[rows], "diag": solver._diag.numpy()[rows],
+           "impulses": solver._impulses.numpy()[rows], "joint_qd": state.joint_qd.numpy().copy()}
+    free_count = solver._mf_constraint_count.numpy().copy()
+    imp = solver._mf_impulses.numpy()
+    free = np.arange(imp.shape[1])[None, :] < free_count[:, None] if imp.ndim == 2 else np.zeros((len(free_count), 0), bool)
+    out.update(free_count=free_count, free_world=np.nonzero(free)[0].astype(np.int32), free_type=solver._mf_row_type.numpy()[free],
+               free_bodies=np.stack([solver._mf_body_a.numpy()[free], solver._mf_body_b.numpy()[free]], axis=-1),
+               free_J=np.concatenate([solver._mf_J_a.numpy()[free], solver._mf_J_b.numpy()[free]], axis=-1), free_impulses=imp[free])
+    return out
+
+
+FAMILIES = {  # row family: (world, identity fields, Jacobian field, impulses)
+    "dense": ("row_world", ("row_type",), "J", "impulses"),
+    "free": ("free_world", ("free_type", "free_bodies"), "free_J", "free_impulses"),
+}
+
+
+def _identity(arrays: dict, family: str) -> np.ndarray:
+    """``(rows, fields)`` int64: each row's world and integer identity (type; a free row's bodies)."""
+    world, fields, _, _ = FAMILIES[family]
+    n = len(arrays[world])
+    parts = [arrays[world][:, None]] + [arrays[f].reshape(n, -1 if n else int(np.prod(arrays[f].shape[1:]))) for f in fields]
+    return np.concatenate([np.asarray(p, np.int64) for p in parts], axis=1)
+
+
+def match_rows(native: dict, ours: dict, family: str, tolerance: float = GATE) -> tuple[np.ndarray, np.ndarray] | str:
+    """``(native_order, our_order)``: row ``native_order[i]`` of native is row ``our_order[i]`` of ours, the
+    same world and type (a free row: bodies) and a Jacobian row within ``tolerance`` of native's (relative
+    to ``max(1, max |J|)``), each row of either matched once; or a sentence naming a row of native that
+    has no such row among ours.
+
+    Bit-equal Jacobians (two solvers stepped from one state) pair at once, rows alike in everything in the
+    order of their impulses; the rest pair per world and identity by the nearest Jacobian rows."""
+    _, _, jac, imp = FAMILIES[family]
+    idn, ido = _identity(native, family), _identity(ours, family)
+    if len(idn) != len(ido):
+        return f"{family} rows: {len(ido)} against native's {len(idn)}"
+    if not len(idn):
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    Jn, Jo = (np.ascontiguousarray(a[jac], np.float32).reshape(len(idn), -1) for a in (native, ours))  # rows exist here
+    exact = [np.concatenate([i, J.view(np.int32)], axis=1) for i, J in ((idn, Jn), (ido, Jo))]
+    _, key = np.unique(np.concatenate(exact), axis=0, return_inverse=True)
+    key = key.reshape(-1)
+    order_n, order_o = np.lexsort((native[imp], key[: len(idn)])), np.lexsort((ours[imp], key[len(idn):]))
+    if np.array_equal(key[: len(idn)][order_n], key[len(idn):][order_o]):
+        return order_n, order_o
+    # Jacobians that differ by rounding: pair each identity group's rows by the nearest J, greedily
+    allowed = tolerance * max(1.0, float(np.abs(Jn).max(initial=0.0)))
+    _, group = np.unique(np.concatenate([idn, ido]), axis=0, return_inverse=True)
+    group = group.reshape(-1)
+    gn, go = group[: len(idn)], group[len(idn):]
+    pairs_n, pairs_o = [], []
+    for g in np.unique(gn):
+        rn, ro = np.flatnonzero(gn == g), np.flatnonzero(go == g)
+        cost = np.abs(Jn[rn][:, None, :] - Jo[ro][None, :, :]).max(axis=-1) if len(ro) else np.zeros((len(rn), 0))
+        used_n, used_o = set(), set()
+        for flat in np.argsort(cost, axis=None, kind="stable"):
+            i, j = divmod(int(flat), len(ro))
+            if i in used_n or j in used_o or cost[i, j] > allowed:
+                continue
+            used_n.add(i)
+            used_o.add(j)
+            pairs_n.append(rn[i])
+            pairs_o.append(ro[j])
+        if len(used_n) < len(rn):
+            row = int(rn[min(set(range(len(rn))) - used_n)])
+            return (f"{family} rows differ: native's row {row} (world {int(idn[row, 0])}, type {int(idn[row, 1])}) has no row of ours "
+                    f"with the same identity and J within {tolerance:g}")
+    return np.asarray(pairs_n, np.int64), np.asarray(pairs_o, np.int64)
+
+
+def _dof_impulses(a: dict) -> np.ndarray:
+    """``J^T lambda`` per world and dof of the dense rows: independent of the row order."""
+    out = np.zeros((len(a["count"]), a["J"].shape[1] if a["J"].ndim == 2 else 0), np.float64)
+    np.add.at(out, a["row_world"], a["J"].astype(np.float64) * a["impulses"][:, None])
+    return out
+
+
+def _body_impulses(a: dict, bodies: int) -> np.ndarray:
+    """The free-body rows' impulses summed per body as 6-vectors (``J_a lambda`` on body a, ``J_b lambda``
+    on body b; bodies ``-1`` dropped): independent of the row order."""
+    out = np.zeros((bodies + 1, 6), np.float64)
+    lam = a["free_impulses"].astype(np.float64)[:, None]
+    for side in range(2):
+        body = np.where(a["free_bodies"][:, side] >= 0, a["free_bodies"][:, side], bodies)
+        np.add.at(out, body, a["free_J"][:, 6 * side : 6 * side + 6].astype(np.float64) * lam)
+    return out[:bodies]
+
+
+def compare_substep(native: dict, ours: dict, tolerance: float = GATE) -> tuple[bool, str, float]:
+    """``(passed, reason, worst relative difference)`` of two ``substep_arrays``, rows matched by
+    ``match_rows``; ``tolerance``: the gate (0: bit for bit, for one solver run twice).
+
+    The responses (``J``, ``Y``, the diagonal) and the row counts are gated always. The impulses and
+    what follows from them (joint velocities, impulse sums) are gated where both solvers swept the rows
+    in one order (the same slots); Steel's projected Gauss-Seidel sweep depends on the order (two native
+    solvers in other slot orders part by about 5% in the joint velocities on CUDA), so where the orders
+    differ they are reported in ``reason``, not gated: compare those under ``deterministic=RUN_TO_RUN``."""
+    for key in ("count", "free_count"):
+        if not np.array_equal(native[key], ours[key]):
+            return False, f"{key.replace('_', ' ')}s per world {ours[key].tolist()} against native {native[key].tolist()}", float("inf")
+    matched = {}
+    for family in FAMILIES:
+        m = match_rows(native, ours, family, tolerance)
+        if isinstance(m, str):
+            return False, m, float("inf")
+        matched[family] = m
+    same_order = all(np.array_equal(n, o) for n, o in matched.values())
+    (dn, do), (fn, fo) = matched["dense"], matched["free"]
+    bodies = 1 + int(max(native["free_bodies"].max(initial=-1), ours["free_bodies"].max(initial=-1)))
+    pairs = {"J": (native["J"][dn], ours["J"][do]), "Y": (native["Y"][dn], ours["Y"][do]), "diag": (native["diag"][dn], ours["diag"][do]),
+             "impulses": (native["impulses"][dn], ours["impulses"][do]),
+             "free_impulses": (native["free_impulses"][fn], ours["free_impulses"][fo]), "joint_qd": (native["joint_qd"], ours["joint_qd"]),
+             "dof_impulses": (_dof_impulses(native), _dof_impulses(ours)),
+             "body_impulses": (_body_impulses(native, bodies), _body_impulses(ours, bodies))}
+    worst, beyond, ungated = 0.0, [], 0.0
+    for key in COMPARED:
+        a, b = pairs[key]
+        scale = max(1.0, float(np.abs(a).max(initial=0.0)))
+        err = float(np.abs(b.astype(np.float64) - a).max(initial=0.0)) / scale
+        if key in ORDER_DEPENDENT and not same_order:
+            ungated = max(ungated, err)
+            continue
+        worst = max(worst, err)
+        if err > tolerance:
+            beyond.append(f"{key} differs by {err:.2e} (relative to {scale:.3g}) > {tolerance:g}")
+    why = ", ".join(beyond) or "every array within the gate"
+    if not same_order:
+        why += (f"; rows in other slots (Steel's atomic reservation): impulses and joint velocities, which depend on the sweep order, "
+                f"not gated ({ungated:.1e} apart)")
+    return worst <= tolerance, why, worst
+
+
+def lockstep(native, ours, worlds, substeps: int, dt: float) -> list[tuple[dict, dict]]:
+    """``substeps`` substeps of two solvers of ``worlds`` (``ContactWorlds``), each substep of both from the
+    same state (native's trajectory from the start): per substep ``(native, ours)`` ``substep_arrays``.
+
+    Both step from one state because standing contacts are chaotic: free-running, a 1e-7 difference of
+    ``Y`` (float32 rounding of another factorization) grows to 1e-4 in the impulses within a few
+    substeps, as it would between any two correct solvers."""
+    (s0, s_native, s_ours), control, pipeline, contacts = worlds.substep_buffers(3)
+    pairs = []
+    for _ in range(substeps):
+        pipeline.collide(s0, contacts)
+        native.step(s0, s_native, control, contacts, dt)
+        ours.step(s0, s_ours, control, contacts, dt)
+        pairs.append((substep_arrays(native, s_native), substep_arrays(ours, s_ours)))
+        s0.assign(s_native)
+    return pairs
+
+
+def verdict(pairs, tolerance: float = GATE) -> tuple[bool, str, float]:
+    """``(passed, reason, worst)`` of ``lockstep``'s pairs: every substep within the gate; the reason
+    names the first substep (from 1) that is not; ``worst``: the largest relative difference."""
+    worst, first = 0.0, None
+    for k, (native, ours) in enumerate(pairs):
+        ok, why, err = compare_substep(native, ours, tolerance)
+        worst = max(worst, err)
+        if not ok and first is None:
+            first = f"substep {k + 1}: {why}"
+    return first is None, first or f"{len(pairs)} substeps within {tolerance:g} of native (worst {worst:.1e})", worst
