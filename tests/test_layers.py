@@ -5,8 +5,8 @@ function), with ``adapters/`` as the installed ``newton_branch.adapters``. Check
 
 * ``plan/`` and ``schedule/`` import no Warp (or Newton), directly or through what they import, and
   plan and schedule for real in a process where importing Warp fails;
-* nothing in the core (all but ``adapters/`` and ``apps/``) imports ``adapters/`` or ``apps/``;
-  ``adapters/`` (Newton translations) imports no ``apps/``;
+* nothing in the core (all but ``adapters/``, ``baselines/`` and ``apps/``) imports ``adapters/``,
+  ``baselines/`` or ``apps/``; ``adapters/`` (Newton translations) and ``baselines/`` import no ``apps/``;
 * ``reference/`` imports no ``codegen/`` or ``runtime/``; the lower layers import no higher one
   (``LAYER_DEPENDS``); ``verify/`` (the gates) imports no ``apps/``, no Warp and no Newton;
 * no module imports another in a circle.
@@ -106,7 +106,7 @@ def project_imports(name: str) -> set:
 
 
 def test_the_folders_exist_with_one_job_each():
-    for folder in ("problem", "plan", "schedule", "codegen", "runtime", "reference", "verify", "apps", "assets"):
+    for folder in ("problem", "plan", "schedule", "codegen", "runtime", "reference", "verify", "baselines", "apps", "assets"):
         assert (ROOT / PACKAGE / folder / "__init__.py").is_file(), folder
         assert ast.get_docstring(ast.parse((ROOT / PACKAGE / folder / "__init__.py").read_text())), f"{folder}/__init__.py states its job"
     assert (ROOT / "adapters" / "__init__.py").is_file()
@@ -122,7 +122,7 @@ def test_layer_imports_only_what_its_layer_may(name):
             continue
         if own in CORE and other not in LAYER_DEPENDS[own]:
             bad.append(m)
-        elif own == "adapters" and other == "apps":
+        elif own in ("adapters", "baselines") and other == "apps":
             bad.append(m)
     assert not bad, f"{name} ({own or 'root'}) imports {sorted(bad)}; the {own or 'root'} layer may import {sorted(LAYER_DEPENDS.get(own, CORE))}"
 
@@ -130,7 +130,7 @@ def test_layer_imports_only_what_its_layer_may(name):
 def test_core_imports_no_adapters_or_apps():
     for name in MODULES:
         if layer(name) in CORE:
-            hits = [m for m in project_imports(name) if layer(m) in ("adapters", "apps")]
+            hits = [m for m in project_imports(name) if layer(m) in ("adapters", "baselines", "apps")]
             assert not hits, f"{name} imports {hits}"
             assert "newton" not in imports_of(name), f"{name} imports newton; only adapters know Newton"
 

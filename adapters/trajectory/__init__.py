@@ -1,13 +1,21 @@
-"""Trajectory IK (paper Sec. IV-b): ``TrajectoryIKDense`` (the native reference: block-Thomas Cholesky
-on Warp tiles), ``TrajectoryIKBranch`` (its factor-and-substitute generated on the frames plan), the objectives Newton 1.8 lacks (``IKObjectiveSmoothness``,
-``IKObjectiveJointReference``), and the kernels that assemble the block-tridiagonal superblocks.
+"""Trajectory IK (paper Sec. IV-b): ``TrajectoryIKBranch``, the factor-and-substitute of
+``TrajectoryIKDense`` generated on the frames plan, and its configurations (``branch``: ``candidates``,
+``parse_configuration``, ``choose_configuration``).
 
-* ``branch``: ``TrajectoryIKBranch``, its configurations (``candidates``, ``parse_configuration``, ``choose_configuration``);
-* ``dense``: ``TrajectoryIKDense``, frame layout and target checks;
-* ``objectives``: ``IKObjectiveSmoothness``, ``IKObjectiveJointReference``, ``scalar_dof_coordinates``;
-* ``gate``: the linear-solve gate against a float64 block-Thomas solve (``linear_solve_gate``, ``of_solver``);
-* ``kernels``: temporal residuals, assembly, reductions, the block-Thomas kernel.
+``TrajectoryIKDense`` (the native reference, the registry's ``trajectory:native``), its kernels and the
+objectives Newton 1.8 lacks (``IKObjectiveSmoothness``, ``IKObjectiveJointReference``) are
+``newton_branch.baselines.trajectory``; the linear-solve gate is ``newton_branch.verify.trajectory``. Both
+are re-exported here and under their old module paths (``dense``, ``kernels``, ``objectives``, ``gate``).
 """
+
+from newton_branch.baselines.trajectory import (  # noqa: F401
+    DEFAULT_ITERATIONS,
+    IKObjectiveJointReference,
+    IKObjectiveSmoothness,
+    TrajectoryIKDense,
+    frame_layout,
+    scalar_dof_coordinates,
+)
 
 from . import gate  # noqa: F401
 from .branch import (  # noqa: F401
@@ -19,5 +27,3 @@ from .branch import (  # noqa: F401
     configuration_name,
     parse_configuration,
 )
-from .dense import DEFAULT_ITERATIONS, TrajectoryIKDense, frame_layout  # noqa: F401
-from .objectives import IKObjectiveJointReference, IKObjectiveSmoothness, scalar_dof_coordinates  # noqa: F401

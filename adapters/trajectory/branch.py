@@ -14,9 +14,8 @@ from __future__ import annotations
 
 import newton_branch as br
 from newton_branch import schedule as schedule_kinds
+from newton_branch.baselines.trajectory.dense import TrajectoryIKDense
 from newton_branch.plan import symbolic
-
-from .dense import TrajectoryIKDense
 
 TIMES = ("chrono", "cyclic")
 AUTO = "auto"
