@@ -11,6 +11,7 @@ n_problems=1, objectives=[...], lambda_initial=0.1, jacobian_mode=ik.IKJacobianT
 ``best_costs(solver)`` for any ``IKSolver``.
 
 * ``optimizer``: ``IKOptimizerBranch``, ``default_configuration``, ``slow_to_compile``, ``NoDenseJacobianError``;
+* ``kernels``: the optimizer's Warp kernels (kinematics refresh, gathers, step finish, cost and LM update);
 * ``solver``: ``IKSolverBranch``, ``IKSolverNative`` (the registry's ``"branch"`` and ``"native"``),
   ``solve`` from target arrays;
 * ``objective``: ``BranchObjective`` (an objective stated as a ``@br.residual``: the one path every
@@ -19,7 +20,8 @@ n_problems=1, objectives=[...], lambda_initial=0.1, jacobian_mode=ik.IKJacobianT
   (``as_branch_objective``), ``validate_objectives``, ``make_objectives``;
 * ``collision``: ``IKObjectiveSelfCollision``, ``IKObjectiveWorldCollision`` over link spheres;
 * ``residuals``: Newton's objectives as ``@br.residual`` terms;
-* ``metrics``: ``ik_metrics``, ``best_costs``, ``matched_accuracy``, ``compare_problems``, ``forward_kinematics``;
+* ``metrics``: ``ik_metrics``, ``best_costs``, ``forward_kinematics`` (Newton's FK), and the gate of ``newton_branch.verify.ik``
+  (``matched_accuracy``, ``compare_problems``) re-exported;
 * ``model``: dof coordinates, locked joints, ``joint_dof_mask`` checks, the reduced articulation;
 * ``_newton``: every Newton name the adapter relies on, private ones included, imported in one place.
 """

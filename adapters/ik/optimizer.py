@@ -54,23 +54,18 @@ from newton_branch.runtime.tuning import AUTO
 from newton_branch.schedule import configs
 from newton_branch.schedule.configs import Configuration
 
+from . import kernels
 from ._newton import (
     IKJacobianType,
     IKOptimizerLM,
-    JointType,
     enum_of,
     initialize_body_q,
-    jcalc_motion_subspace,
     row_costs,
     specialized_instance,
-    write_free_distance_motion_subspace,
 )
 from .model import check_joint_dof_mask, dof_coordinates, held_dofs, reduced_articulation, resolve_locked_joints
 from .objective import ResidualLaunch, Value, group_terms, warp_dtype
 from .objectives import as_branch_objective, validate_objectives
-
-# forward-only kernels (the adapter records no tape): no adjoint code to compile
-wp.set_module_options({"enable_backward": False})
 
 ORDERS = ("tree", "dense")
 SCHEDULES = schedule_kinds.KINDS
@@ -177,189 +172,7 @@ def choose_configuration(problem, n_dofs: int, n_batch: int, device, asked: dict
     return config, {**info, "structure": structure, "rows": n_batch}
 
 
-@wp.kernel
-def _refresh_kinematics(
-    select: int,
-    accept: wp.array(dtype=wp.int32),
-    body_q_proposed: wp.array2d(dtype=wp.transform),
-    joint_type: wp.array(dtype=wp.int32),
-    joint_parent: wp.array(dtype=wp.int32),
-    joint_child: wp.array(dtype=wp.int32),
-    joint_q_start: wp.array(dtype=wp.int32),
-    joint_qd_start: wp.array(dtype=wp.int32),
-    joint_axis: wp.array(dtype=wp.vec3),
-    joint_dof_dim: wp.array2d(dtype=wp.int32),
-    joint_X_p: wp.array(dtype=wp.transform),
-    joint_q: wp.array2d(dtype=wp.float32),
-    full_to_red: wp.array(dtype=wp.int32),
-    dof_coord: wp.array(dtype=wp.int32),
-    body_q: wp.array2d(dtype=wp.transform),
-    S: wp.array2d(dtype=wp.spatial_vector),
-    q_red: wp.array2d(dtype=wp.float32),
-    S_red: wp.array2d(dtype=wp.spatial_vector),
-):
-    """The kinematics at the current coordinates, one thread per (row, joint), in one launch.
-
-    Poses: with ``select``, rows whose last step was accepted take the proposed step's FK poses
-    (``joint_q`` is that step's coordinates, bit for bit); other rows keep ``body_q``, the FK of
-    unchanged coordinates. Then Newton's world-frame motion subspaces ``S`` (as
-    ``_compute_motion_subspace_2d``) and the solved dofs' coordinates and subspaces ``q_red``, ``S_red``.
-    Reads of ``body_q`` happen only on rows that no thread writes.
-    """
-    i, j = wp.tid()
-    take = select != 0 and accept[i] != 0
-    child = joint_child[j]
-    if take:
-        body_q[i, child] = body_q_proposed[i, child]
-    parent = joint_parent[j]
-    X_wpj = joint_X_p[j]
-    if parent >= 0:
-        if take:
-            X_wpj = body_q_proposed[i, parent] * X_wpj
-        else:
-            X_wpj = body_q[i, parent] * X_wpj
-    qd_start = joint_qd_start[j]
-    row = S[i]
-    if joint_type[j] == JointType.FREE or joint_type[j] == JointType.DISTANCE:
-        write_free_distance_motion_subspace(X_wpj, wp.transform_get_translation(X_wpj), qd_start, row)
-    else:
-        jcalc_motion_subspace(joint_type[j], joint_axis, joint_q[i], joint_dof_dim[j, 0], joint_dof_dim[j, 1], X_wpj,
-                              wp.transform_identity(), wp.vec3(), joint_q_start[j], qd_start, row)
-    for d in range(qd_start, joint_qd_start[j + 1]):
-        k = full_to_red[d]
-        if k >= 0:
-            q_red[i, k] = joint_q[i, dof_coord[d]]
-            S_red[i, k] = row[d]
-
-
-@wp.kernel
-def _gather_words(src: wp.array2d(dtype=wp.float32), problem: wp.array(dtype=wp.int32), items: wp.array(dtype=wp.int32), words: int,
-                  first: int, dst: wp.array2d(dtype=wp.float32)):
-    """Per row ``i``: the values of items ``items`` of problem ``problem[i]`` (``src`` ``(P|1, (E|1) * words)``,
-    clamped, so one row or item is shared) into columns ``first ..`` of ``dst`` ``(B, E_term * words)``."""
-    i, j = wp.tid()
-    k = j // words
-    c = j - k * words
-    row = wp.min(problem[i], src.shape[0] - 1)
-    col = wp.min(items[k], src.shape[1] // words - 1) * words + c
-    dst[i, first * words + j] = src[row, col]
-
-
-FINISH_LANES = 32  # threads per row of _finish_step_tiled (one warp)
-
-
 FINISH_TILED_MAX_ROWS = 8192  # above this, one thread per row is faster (NVIDIA H100, bench/results/h100)
-
-
-@wp.func
-def _finish_row(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dtype=wp.int32), y_word: wp.array(dtype=wp.int32),
-                full_to_red: wp.array(dtype=wp.int32), lam: wp.array(dtype=wp.float32), dq: wp.array2d(dtype=wp.float32),
-                i: int, lane: int, lanes: int) -> float:
-    """Row ``i``, words ``lane, lane + lanes, ..``: scatter the solved step (dof ``k`` at
-    ``work[i, dof_word[k]]``, ``Step.dof_words``) into Newton's dof vector (exact zeros on locked
-    dofs) and return this lane's share of native's predicted reduction ``0.5 dz^T (lambda dz - g)``.
-    With ``(J^T J + lambda I) dz = -g`` that is ``0.5 (lambda |dz|^2 + g^T H^-1 g)``, and
-    ``g^T H^-1 g = |y|^2`` for the factorization's forward-substitution vector ``y`` (at
-    ``work[i, y_word[k]]``, ``Step.decrement_words``)."""
-    sq = wp.float32(0.0)
-    for d in range(lane, full_to_red.shape[0], lanes):
-        k = full_to_red[d]
-        v = wp.float32(0.0)
-        if k >= 0:
-            v = work[i, dof_word[k]]
-        dq[i, d] = v
-        sq += v * v
-    dec = wp.float32(0.0)
-    for k in range(lane, y_word.shape[0], lanes):
-        y = work[i, y_word[k]]
-        dec += y * y
-    return 0.5 * (lam[i] * sq + dec)
-
-
-@wp.kernel
-def _finish_step(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dtype=wp.int32), y_word: wp.array(dtype=wp.int32),
-                 full_to_red: wp.array(dtype=wp.int32), lam: wp.array(dtype=wp.float32), dq: wp.array2d(dtype=wp.float32),
-                 pred: wp.array(dtype=wp.float32)):
-    """One thread per row (``_finish_row``): for many rows."""
-    i = wp.tid()
-    pred[i] = _finish_row(work, dof_word, y_word, full_to_red, lam, dq, i, 0, 1)
-
-
-@wp.kernel(module="unique", enable_backward=False)  # its own module: launched at block_dim 32, which would compile the whole module again
-def _finish_step_tiled(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dtype=wp.int32), y_word: wp.array(dtype=wp.int32),
-                       full_to_red: wp.array(dtype=wp.int32), lam: wp.array(dtype=wp.float32), dq: wp.array2d(dtype=wp.float32),
-                       pred: wp.array(dtype=wp.float32)):
-    """One block of ``FINISH_LANES`` threads per row (``wp.launch_tiled``), summed by one block
-    reduction: a row waits for about one load instead of one per word. For few rows, where latency
-    is the cost (H100, G1 B = 16: 6 us per call against 19 us for one thread per row)."""
-    i, lane = wp.tid()
-    total = wp.tile_sum(wp.tile(_finish_row(work, dof_word, y_word, full_to_red, lam, dq, i, lane, wp.block_dim())))
-    if lane == 0:
-        pred[i] = wp.tile_extract(total, 0)
-
-
-_vec8 = wp.types.vector(length=8, dtype=wp.float32)
-
-
-@wp.func
-def _load8(r: wp.array2d(dtype=wp.float32), row: int, i: int) -> _vec8:
-    """``r[row, i : i + 8]``, the eight loads issued together (a thread per row then waits for about one
-    load per eight words instead of one per word; the constant loops over it unroll)."""
-    return _vec8(r[row, i], r[row, i + 1], r[row, i + 2], r[row, i + 3], r[row, i + 4], r[row, i + 5], r[row, i + 6], r[row, i + 7])
-
-
-@wp.func
-def _sum_of_squares(r: wp.array2d(dtype=wp.float32), row: int, n: int) -> float:
-    """``sum r[row, i]^2`` over ``i < n`` in order (``compute_costs``' sum, the same float32 result), eight
-    loads at a time (``_load8``)."""
-    cost = float(0.0)
-    full = n - n % 8
-    for i in range(0, full, 8):
-        v = _load8(r, row, i)
-        for k in range(8):
-            cost += v[k] * v[k]
-    for i in range(full, n):
-        a = r[row, i]
-        cost += a * a
-    return cost
-
-
-@wp.func
-def _copy_row(src: wp.array2d(dtype=wp.float32), dst: wp.array2d(dtype=wp.float32), row: int, n: int):
-    """``dst[row, :n] = src[row, :n]``, eight loads issued before their stores (``_load8``)."""
-    full = n - n % 8
-    for i in range(0, full, 8):
-        v = _load8(src, row, i)
-        for k in range(8):
-            dst[row, i + k] = v[k]
-    for i in range(full, n):
-        dst[row, i] = src[row, i]
-
-
-@wp.kernel(module="unique", enable_backward=False)  # its own module: the adapter's other kernels keep their cache entries
-def _cost_accept_update(joint_q_proposed: wp.array2d(dtype=wp.float32), residuals_proposed: wp.array2d(dtype=wp.float32),
-                        pred_reduction: wp.array(dtype=wp.float32), rho_min: float, n_coords: int, n_residuals: int,
-                        lambda_factor: float, lambda_min: float, lambda_max: float,
-                        joint_q: wp.array2d(dtype=wp.float32), residuals: wp.array2d(dtype=wp.float32), costs: wp.array(dtype=wp.float32),
-                        costs_proposed: wp.array(dtype=wp.float32), accept: wp.array(dtype=wp.int32), lambda_values: wp.array(dtype=wp.float32)):
-    """One thread per row: the tail of ``IKOptimizerLM._step`` (Newton 1.8.0) in one launch instead of three,
-    in Newton's arithmetic and order: the proposed step's cost (``compute_costs``' sum), the ratio test
-    (``_accept_reject``) and the state update (``_update_lm_state``); the row loops issue their loads
-    eight at a time (``_sum_of_squares``, ``_copy_row``)."""
-    row = wp.tid()
-    cost = _sum_of_squares(residuals_proposed, row, n_residuals)
-    costs_proposed[row] = cost
-    rho = (costs[row] - cost) / (pred_reduction[row] + 1.0e-8)
-    if rho >= rho_min:
-        accept[row] = wp.int32(1)
-        _copy_row(joint_q_proposed, joint_q, row, n_coords)
-        _copy_row(residuals_proposed, residuals, row, n_residuals)
-        costs[row] = cost
-        lambda_values[row] = lambda_values[row] / lambda_factor
-    else:
-        accept[row] = wp.int32(0)
-        new_lambda = lambda_values[row] * lambda_factor
-        lambda_values[row] = wp.clamp(new_lambda, lambda_min, lambda_max)
 
 
 class NoDenseJacobianError(AttributeError):
@@ -645,7 +458,7 @@ class IKOptimizerBranch(IKOptimizerLM):
           which native's launch recomputes from the same values with the same loop;
         * no ``residuals_3d`` copy and no ``dq_dof.zero_()``: native's dense solve reads the first, and
           ``_solve_tiled`` here writes every entry of ``dq_dof`` (exact zeros on held dofs);
-        * the proposed cost, the ratio test and the update in one launch (``_cost_accept_update``).
+        * the proposed cost, the ratio test and the update in one launch (``kernels.cost_accept_update``).
 
         Remembers the iteration for the kinematics refresh of ``_jacobian_at``."""
         self._iteration = iteration
@@ -657,7 +470,7 @@ class IKOptimizerBranch(IKOptimizerLM):
         self._solve_tiled(ctx.jacobian_out, self.residuals_3d, self.lambda_values, self.dq_dof, self.pred_reduction)
         self._integrate_dq(joint_q, dq_in=self.dq_dof, joint_q_out=self.joint_q_proposed, joint_qd_out=self.qd_zero, step_size=step_size)
         self._residuals_analytic(self._ctx_solver(self.joint_q_proposed, residuals=self.residuals_proposed))
-        wp.launch(_cost_accept_update, dim=self.n_batch, device=self.device,
+        wp.launch(kernels.cost_accept_update, dim=self.n_batch, device=self.device,
                   inputs=[self.joint_q_proposed, self.residuals_proposed, self.pred_reduction, self.rho_min, self.n_coords, self.n_residuals,
                           self.lambda_factor, self.lambda_min, self.lambda_max],
                   outputs=[joint_q, self.residuals, self.costs, self.costs_proposed, self.accept_flags, self.lambda_values])
@@ -687,7 +500,7 @@ class IKOptimizerBranch(IKOptimizerLM):
         iterations take each row's poses from the proposed step's FK where that step was accepted."""
         m = self.model
         select = 0 if self._iteration == 0 else 1
-        wp.launch(_refresh_kinematics, dim=(ctx.joint_q.shape[0], m.joint_count), device=self.device,
+        wp.launch(kernels.refresh_kinematics, dim=(ctx.joint_q.shape[0], m.joint_count), device=self.device,
                   inputs=[select, self.accept_flags, self._body_q_proposed, m.joint_type, m.joint_parent, m.joint_child,
                           m.joint_q_start, m.joint_qd_start, m.joint_axis, m.joint_dof_dim, m.joint_X_p, ctx.joint_q,
                           self._full_to_red, self._dof_coord],
@@ -703,13 +516,13 @@ class IKOptimizerBranch(IKOptimizerLM):
         _, y_word = step.decrement_words()
         args = {"device": self.device, "inputs": [work, dof_word, y_word, self._full_to_red, lambda_values], "outputs": [dq_dof, pred_reduction]}
         if self.n_batch <= FINISH_TILED_MAX_ROWS:
-            wp.launch_tiled(_finish_step_tiled, dim=[self.n_batch], block_dim=FINISH_LANES, **args)
+            wp.launch_tiled(kernels.finish_step_tiled, dim=[self.n_batch], block_dim=kernels.FINISH_LANES, **args)
         else:
-            wp.launch(_finish_step, dim=self.n_batch, **args)
+            wp.launch(kernels.finish_step, dim=self.n_batch, **args)
 
     def _gather_objective_values(self) -> None:
         """The objectives' current values read by reference (targets, rest poses) into the per-row
         buffers the residual evaluation and the solver's terms read."""
         for src, items, words, first, dst, _, _ in self._gathers:
-            wp.launch(_gather_words, dim=(self.n_batch, items.shape[0] * words), device=self.device,
+            wp.launch(kernels.gather_words, dim=(self.n_batch, items.shape[0] * words), device=self.device,
                       inputs=[src, self.problem_idx, items, words, first], outputs=[dst])
