@@ -68,7 +68,7 @@ def native_rows():
 def make_solver(name: str, scene, options: dict, overrides: dict):
     from newton_branch import registry
     from newton_branch.adapters.contact import _newton
-    from newton_branch.schedule import configs
+    from newton_branch.tuning import configs
 
     kind = "native" if name.startswith("native") else "branch"
     extra = {}
@@ -234,7 +234,7 @@ def main(argv=None) -> dict:
     bad = [b for b in args.batches if b < 1]
     if bad:
         parser.error(f"--batches: {bad} are not batch sizes; give B >= 1 worlds")
-    from newton_branch.schedule import configs
+    from newton_branch.tuning import configs
 
     for c in args.configs:
         configs.parse(c)  # a clear error before any launch

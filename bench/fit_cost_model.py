@@ -1,6 +1,6 @@
-"""Fit the cost model (``newton_branch/schedule/costmodel.py``) to the committed IK benchmark maps.
+"""Fit the cost model (``newton_branch/tuning/costmodel.py``) to the committed IK benchmark maps.
 
-    python bench/fit_cost_model.py [MAP.json ...] [--out newton_branch/schedule/cost_model.json]
+    python bench/fit_cost_model.py [MAP.json ...] [--out newton_branch/tuning/cost_model.json]
 
 Default maps: the main map of every card (``bench/results/<gpu>/ik.json``) and the CPU map
 (``bench/results/cpu-2core/ik-map/ik.json``). Rows used: branch and native rows whose gate passed (native
@@ -21,7 +21,7 @@ if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the check
     sys.path.append(str(Path(__file__).resolve().parents[1]))
 
 from bench.common import RESULTS, ROOT, write_json
-from newton_branch.schedule import costmodel
+from newton_branch.tuning import costmodel
 
 DEFAULT_MAPS = sorted(RESULTS.glob("*/ik.json")) + [RESULTS / "cpu-2core" / "ik-map" / "ik.json"]
 MIN_ROWS = 3

@@ -53,7 +53,8 @@ if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the check
 from bench import pk_baseline
 from bench.common import RESULTS, latest_rows, load_script, log, machine_info, pyplot, read_parts, save_figure, write_json
 from bench.pk_baseline import pk_applicable, pk_available, pk_row
-from newton_branch.schedule import configs
+from newton_branch.tuning import configs
+from newton_branch.tuning.configs import AUTO  # the row of order/schedule "auto": the tuning cache's winner, else the cost model's pick
 from newton_branch.verify import ik as verify_ik
 
 # the paper's seven robots from the project's one robot table (newton_branch.assets.ROBOTS: file, free root,
@@ -68,7 +69,6 @@ TILE_CONFIGS = tuple(f"{p}/{s}{v}" for p in ("tree", "dense") for s in ("coopera
 CONFIGS = ("tree/serial", "tree/levels", "tree/paths", "tree/instance_blocks", "dense/serial", "dense/levels", "dense/paths",
            "dense/instance_blocks", "tree/serial+specialize", "tree/instance_blocks+specialize", "tree/fused+specialize")
 ALL_CONFIGS = CONFIGS + ("dense/serial+specialize", "dense/instance_blocks+specialize") + tuple(c for c in TILE_CONFIGS if c not in CONFIGS)
-AUTO = "auto"  # the row of order/schedule "auto": the tuning cache's winner (--tuning-cache), else the cost model's pick
 PK_VERSION, PK_TOLERANCE, PK_REGULARIZATION = pk_baseline.VERSION, pk_baseline.TOLERANCE, pk_baseline.REGULARIZATION
 PK_SETTINGS = {
     "solver": "pytorch_kinematics.PseudoInverseIK (damped least squares)", "max_iterations": ITERATIONS,

@@ -30,7 +30,7 @@ if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the check
 from bench import ik as bench_ik
 from bench import solve_map as bench_map
 from bench.common import ROOT, write_json
-from newton_branch.schedule import configs
+from newton_branch.tuning import configs
 
 DEFAULT_BLOCK_DIM = 256  # wp.launch's block size when none is given (a module's hash depends on it)
 

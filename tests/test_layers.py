@@ -33,6 +33,7 @@ LAYER_DEPENDS = {
     "runtime": {"codegen", "problem", "plan", "schedule", "units", "version"},
     "reference": {"problem", "plan", "units"},
     "verify": set(),  # the gates: pure numpy, read solvers through their attributes
+    "tuning": {"schedule", "plan", "problem", "codegen", "units", "version"},  # below adapters/ and apps/
     "assets": set(),
     "registry": set(),
     "units": set(),
@@ -101,12 +102,21 @@ def layer(name: str) -> str:
     return parts[1] if len(parts) > 1 else ""
 
 
+def is_shim(name: str) -> bool:
+    """A module at an old path that only re-exports its new home: a docstring, then ``from ... import``
+    statements only. It may import its new home in a higher layer; nothing else about it is exempt."""
+    body = ast.parse(MODULES[name].read_text()).body
+    if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+        body = body[1:]
+    return bool(body) and all(isinstance(n, ast.ImportFrom) and n.level == 0 and n.module.startswith(PACKAGE) for n in body)
+
+
 def project_imports(name: str) -> set:
     return {m for m in imports_of(name) if m in MODULES}
 
 
 def test_the_folders_exist_with_one_job_each():
-    for folder in ("problem", "plan", "schedule", "codegen", "runtime", "reference", "verify", "baselines", "apps", "assets"):
+    for folder in ("problem", "plan", "schedule", "codegen", "runtime", "reference", "tuning", "verify", "baselines", "apps", "assets"):
         assert (ROOT / PACKAGE / folder / "__init__.py").is_file(), folder
         assert ast.get_docstring(ast.parse((ROOT / PACKAGE / folder / "__init__.py").read_text())), f"{folder}/__init__.py states its job"
     assert (ROOT / "adapters" / "__init__.py").is_file()
@@ -120,7 +130,7 @@ def test_layer_imports_only_what_its_layer_may(name):
         other = layer(m)
         if other == own:
             continue
-        if own in CORE and other not in LAYER_DEPENDS[own]:
+        if own in CORE and other not in LAYER_DEPENDS[own] and not (is_shim(name) and other in CORE):
             bad.append(m)
         elif own in ("adapters", "baselines") and other == "apps":
             bad.append(m)
@@ -133,6 +143,19 @@ def test_core_imports_no_adapters_or_apps():
             hits = [m for m in project_imports(name) if layer(m) in ("adapters", "baselines", "apps")]
             assert not hits, f"{name} imports {hits}"
             assert "newton" not in imports_of(name), f"{name} imports newton; only adapters know Newton"
+
+
+def test_the_shims_are_few_and_only_re_export():
+    shims = sorted(n for n in MODULES if is_shim(n) and layer(n) in CORE)
+    assert shims == [f"{PACKAGE}.runtime.tuning", f"{PACKAGE}.schedule.configs", f"{PACKAGE}.schedule.costmodel"], shims
+    assert not is_shim(f"{PACKAGE}.tuning.configs")
+
+
+def test_tuning_sits_below_adapters_and_apps():
+    for name in MODULES:
+        if layer(name) == "tuning":
+            hits = [m for m in project_imports(name) if layer(m) in ("adapters", "baselines", "apps")]
+            assert not hits, f"{name} imports {hits}: adapters declare candidates and call tuning, not the other way round"
 
 
 def test_verify_imports_no_apps():

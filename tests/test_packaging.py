@@ -56,7 +56,7 @@ def test_the_wheel_ships_the_robots_and_scenes(wheel):
     for folder in {Path(assets.entry(n).file).parent for n in assets.names()}:
         assert f"newton_branch/assets/robots/{folder.as_posix()}/LICENSE" in names, folder
     assert "newton_branch/assets/robots/README.md" in names
-    assert "newton_branch/schedule/cost_model.json" in names, "the cost model of order/schedule 'auto' ships"
+    assert "newton_branch/tuning/cost_model.json" in names, "the cost model of order/schedule 'auto' ships"
     assert not [n for n in names if n.lower().endswith((".stl", ".dae", ".obj"))], "no meshes are shipped"
     scenes = {p.name for p in (ROOT / "scenes").glob("*.toml")} | {"quadruped_targets.npz", "README.md"}
     assert {f"newton_branch/scenes/{s}" for s in scenes} <= names

@@ -23,7 +23,8 @@ from newton_branch.apps import cli, scenes
 from newton_branch.apps.problems import ik_problem
 from newton_branch.plan import symbolic
 from newton_branch.runtime import tuning
-from newton_branch.schedule import configs, costmodel
+from newton_branch.schedule import configs
+from newton_branch.tuning import costmodel
 
 STRUCTURE = "0" * 64
 

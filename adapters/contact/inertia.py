@@ -18,7 +18,7 @@ import numpy as np
 import warp as wp
 
 import newton_branch as br
-from newton_branch.schedule.configs import Configuration
+from newton_branch.tuning.configs import Configuration
 
 from .groups import SizeGroup
 

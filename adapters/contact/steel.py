@@ -28,7 +28,7 @@ import inspect
 
 import warp as wp
 
-from newton_branch.schedule.configs import ORDERS, Configuration
+from newton_branch.tuning.configs import ORDERS, Configuration
 
 from . import _newton
 from .groups import size_group

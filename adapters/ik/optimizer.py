@@ -48,11 +48,16 @@ import warp as wp
 
 import newton_branch as br
 from newton_branch import schedule as schedule_kinds
-from newton_branch.plan import symbolic
-from newton_branch.runtime import tuning
-from newton_branch.runtime.tuning import AUTO
-from newton_branch.schedule import configs
-from newton_branch.schedule.configs import Configuration
+from newton_branch.tuning.choose import choose_configuration
+from newton_branch.tuning.compile_bound import (  # noqa: F401 - the adapter's names of the compile bound
+    COMPILE_BUDGET_S,
+    DENSE_REGISTER_FRONT_MAX_DOFS,
+    LIBRARY_COMPILE_S,
+    SPECIALIZE_MAX_DOFS,
+    default_configuration,
+    slow_to_compile,
+)
+from newton_branch.tuning.configs import AUTO, ORDERS, Configuration
 
 from . import kernels
 from ._newton import (
@@ -67,7 +72,6 @@ from .model import check_joint_dof_mask, dof_coordinates, held_dofs, reduced_art
 from .objective import ResidualLaunch, Value, group_terms, warp_dtype
 from .objectives import as_branch_objective, validate_objectives
 
-ORDERS = ("tree", "dense")
 SCHEDULES = schedule_kinds.KINDS
 SPECIALIZED_SCHEDULES = schedule_kinds.SPECIALIZED_KINDS
 
@@ -80,99 +84,7 @@ def jacobian_mode_of(mode, who: str) -> IKJacobianType:
     return enum_of(IKJacobianType, mode, who, "jacobian_mode")
 
 
-SPECIALIZE_MAX_DOFS = 32  # on the CPU, above this the plan-specialised serial module takes minutes to compile cold
-
-
-def default_configuration(n_dofs: int, n_batch: int, device=None) -> tuple[str, str, bool]:
-    """``(order, schedule, specialize)`` by default: the tree plan under the plan-specialised serial
-    schedule on CUDA and, on the CPU, up to ``SPECIALIZE_MAX_DOFS`` solved dofs; above that on the CPU
-    the plan-specialised instance-blocks schedule.
-
-    Measured on an NVIDIA H200 (complete 17-start solves, bench/results/h200/ik.json, seven robots,
-    B = 1 .. 16384): the specialised serial kernel is the fastest branch configuration in every cell,
-    3.4-8.7x faster than tree/levels (UR10 to H1). Its one-time cold compile grows with the plan
-    (NVRTC for sm_90 on a 2-core CPU, bench/prebuild.py: UR10 5 s, G1 30 s, G1 with hands 207 s,
-    H1 255 s; then cached). On the CPU (2 cores, LLVM, cold cache, ``newton-branch ik --device cpu
-    --batch 2``) the H1's specialised serial module takes about 2 min; its specialised instance-blocks
-    module, one function per front, 51 s, and solves in 51 ms against 177 ms for tree/levels (18 s
-    cold); on the G1 the two specialised schedules are alike (41 s / 34 ms serial, 35 s / 35 ms
-    instance blocks)."""
-    del n_batch  # one rule for every batch measured so far
-    if n_dofs <= SPECIALIZE_MAX_DOFS or wp.get_device(device).is_cuda:
-        return "tree", "serial", True
-    return "tree", "instance_blocks", True
-
-
-COMPILE_BUDGET_S = 30.0  # cold NVRTC seconds a configuration "auto" and the tuner may choose may take (issue: <= 30 s)
-# of which the modules every IK configuration adds besides its front kernels (linearize, evaluate, the
-# optimizer's, row tables, ...): 6-12 s on the 2-core CPU (bench/prebuild.py --timings)
-LIBRARY_COMPILE_S = 8.0
-# the dense plan's one n x n front as a register matrix in a plan-specialised serial or instance-blocks
-# kernel: NVRTC for sm_90 took 2.6-4.0 s at n = 9 (FR3) and 43 s at n = 18 (ANYmal) on the 2-core CPU,
-# about n^3 (bench/prebuild.py --timings)
-DENSE_REGISTER_FRONT_MAX_DOFS = 16
-
-
-def slow_to_compile(config: Configuration, n_dofs: int, cuda: bool, plan_of=None) -> str | None:
-    """Why ``config`` is left out of ``"auto"`` and of the tuner's candidates on this device, or ``None``.
-
-    * Above ``SPECIALIZE_MAX_DOFS`` solved dofs: on the CPU the plan-specialised serial schedule (one
-      straight-line kernel per plan) takes minutes to compile cold (see ``default_configuration``); on
-      either device the dense plan's plan-specialised serial and instance-blocks kernels hold its one
-      ``n x n`` front in registers as straight-line code, and NVRTC for sm_90 had not finished the G1's
-      (35 dofs) serial one after 14 minutes on a 2-core CPU (``bench/prebuild.py``).
-    * On CUDA, the dense plan's plan-specialised serial and instance-blocks kernels above
-      ``DENSE_REGISTER_FRONT_MAX_DOFS`` (their compile grows about as the front's size cubed).
-    * On CUDA, with ``plan_of`` (``order -> plan`` of the problem): a plan-specialised serial or
-      instance-blocks module whose predicted cold NVRTC compile (``codegen.specialized.text_bytes`` and
-      ``predicted_compile_seconds``, fitted to ``bench/prebuild.py`` timings) plus ``LIBRARY_COMPILE_S``
-      exceeds ``COMPILE_BUDGET_S``.
-    """
-    if config.specialize and n_dofs > SPECIALIZE_MAX_DOFS:
-        if config.order == "dense" and config.schedule in ("serial", "instance_blocks"):
-            return f"dense plan, plan-specialised {config.schedule} above {SPECIALIZE_MAX_DOFS} dofs: one {n_dofs} x {n_dofs} register front, compiles for many minutes"
-        if not cuda and config.schedule == "serial":
-            return f"plan-specialised serial above {SPECIALIZE_MAX_DOFS} dofs on the CPU: minutes of cold compile"
-    if cuda and config.specialize and config.order == "dense" and config.schedule in ("serial", "instance_blocks") \
-            and n_dofs > DENSE_REGISTER_FRONT_MAX_DOFS:
-        return (f"dense plan, plan-specialised {config.schedule} above {DENSE_REGISTER_FRONT_MAX_DOFS} dofs on CUDA: one {n_dofs} x {n_dofs} "
-                f"register front, over {COMPILE_BUDGET_S:.0f} s of cold NVRTC compile (43 s at 18 dofs)")
-    if cuda and plan_of is not None and config.specialize and config.schedule in ("serial", "instance_blocks"):
-        from newton_branch.codegen import specialized
-
-        plan = plan_of(config.order)
-        n_bytes = specialized.text_bytes(plan, getattr(br.Schedule, config.schedule)(plan))
-        seconds = specialized.predicted_compile_seconds(config.schedule, n_bytes)
-        if seconds + LIBRARY_COMPILE_S > COMPILE_BUDGET_S:
-            return (f"plan-specialised {config.schedule}: {n_bytes / 1024:.0f} KB of generated text, about {seconds:.0f} s of cold NVRTC "
-                    f"compile predicted (with the other modules, over {COMPILE_BUDGET_S:.0f} s)")
-    return None
-
-
-def choose_configuration(problem, n_dofs: int, n_batch: int, device, asked: dict, plan_of, block_dim: int | None = None) -> tuple:
-    """Resolve ``"auto"`` for one IK problem (``runtime.tuning.choose``): the tuning cache's winner for
-    its structure at the nearest tuned number of rows on ``device``, else the cost model's pick, else
-    ``default_configuration``; never one ``slow_to_compile`` leaves out unless order and schedule are
-    given. ``asked``: the ``order``, ``schedule``, ``specialize`` and tuning ``cache`` the caller gave;
-    ``plan_of``: ``order -> plan`` of the problem (the compile-time prediction reads it).
-
-    Returns:
-        ``(Configuration, info)``: ``info`` as ``tuning.choose``'s, with ``structure`` and ``rows``.
-    """
-    structure = symbolic.of(problem).structure_hash(instances=False)
-    d_order, d_schedule, d_specialize = default_configuration(n_dofs, n_batch, device)
-    cuda = wp.get_device(device).is_cuda
-    given = asked["order"] != AUTO and asked["schedule"] != AUTO
-    slow = () if given else tuple(c.name for c in configs.candidates(cuda=cuda) if slow_to_compile(c, n_dofs, cuda, plan_of))
-    fallback = Configuration(d_order, d_schedule, d_specialize)
-    if fallback.name in slow:  # the rule's pick compiles too long here: the plan-specialised fused schedule (a small module)
-        fallback = Configuration("tree", "fused", True)
-    config, info = tuning.choose(structure, n_batch, n_dofs, device, **asked, block_dim=block_dim, exclude=slow, fallback=fallback,
-                                 who="IKOptimizerBranch")
-    return config, {**info, "structure": structure, "rows": n_batch}
-
-
-FINISH_TILED_MAX_ROWS = 8192  # above this, one thread per row is faster (NVIDIA H100, bench/results/h100)
+FINISH_TILED_MAX_ROWS = 8192  # above this, one thread per row is faster (docs/decisions.md)
 
 
 class NoDenseJacobianError(AttributeError):

@@ -16,15 +16,15 @@ import newton_branch as br
 from newton_branch import schedule as schedule_kinds
 from newton_branch.baselines.trajectory.dense import TrajectoryIKDense
 from newton_branch.plan import symbolic
+from newton_branch.tuning import configs
+from newton_branch.tuning.configs import AUTO, TILE_BLOCK_DIMS, TIMES
 
-TIMES = ("chrono", "cyclic")
-AUTO = "auto"
 SCHEDULES = schedule_kinds.KINDS
 AUTO_CHRONO_FROM = 256  # problems: chrono from here (the paper's map: cyclic wins at B <= 64, chrono at B = 256)
 AUTO_SCHEDULE = "fused"  # the paper's map: fused wins 113 of 137 trajectory cells
 
 
-BLOCK_DIMS = (64, 128)  # the tile schedules' block sizes the tuner and the benchmark time on CUDA
+BLOCK_DIMS = TILE_BLOCK_DIMS  # the tile schedules' block sizes the tuner and the benchmark time on CUDA
 TILE_SCHEDULES = ("fused", "cooperative")
 
 
@@ -35,28 +35,23 @@ def auto_configuration(n_problems: int) -> tuple[str, str]:
 
 
 def configuration_name(time: str, schedule: str, block_dim: int | None = None) -> str:
-    """``"cyclic/fused@64"``: the one spelling of a trajectory configuration (tuner, cache, benchmark)."""
-    return f"{time}/{schedule}" + (f"@{block_dim}" if block_dim else "")
+    """``"cyclic/fused@64"``: a trajectory configuration in the one spelling (``tuning.configs``)."""
+    return configs.Configuration(configs.FRAMES, schedule, False, block_dim, time=time).name
 
 
 def parse_configuration(name: str) -> dict:
-    """``"TIME/SCHEDULE[@BLOCK_DIM]"`` as ``TrajectoryIKBranch`` keywords (``time``, ``schedule``,
-    ``schedule_options``).
+    """``"TIME/SCHEDULE[+specialize][@BLOCK_DIM]"`` (``tuning.configs.parse``) as ``TrajectoryIKBranch``
+    keywords (``time``, ``schedule``, ``specialize`` where set, ``schedule_options``).
 
     Raises:
         ValueError: For another form, time or schedule (naming the supported ones).
     """
     try:
-        time, rest = name.split("/")
-        schedule, _, block = rest.partition("@")
-        out = {"time": time, "schedule": schedule}
-        if block:
-            out["schedule_options"] = {"block_dim": int(block)}
-    except ValueError:
+        return configs.parse(name, times=True).solver_options()
+    except configs.ConfigurationFormError:
         raise ValueError(f"trajectory configuration {name!r}: write TIME/SCHEDULE[@BLOCK_DIM], e.g. cyclic/fused@64") from None
-    if time not in TIMES or schedule not in SCHEDULES:
-        raise ValueError(f"trajectory configuration {name!r}: time one of {', '.join(TIMES)}, schedule one of {', '.join(SCHEDULES)}")
-    return out
+    except ValueError:
+        raise ValueError(f"trajectory configuration {name!r}: time one of {', '.join(TIMES)}, schedule one of {', '.join(SCHEDULES)}") from None
 
 
 def candidates(cuda: bool) -> list[str]:
@@ -75,7 +70,7 @@ def choose_configuration(structure: str, n_problems: int, n_frames: int, device,
         ``(keywords, info)``: ``TrajectoryIKBranch`` keywords, and ``source`` (``"given"``, ``"tuned"`` or
         ``"rule"``), ``configuration`` (its name) and ``why``.
     """
-    from newton_branch.runtime import tuning
+    from newton_branch.tuning import cache as tuning
 
     if time != AUTO and schedule != AUTO:
         return {"time": time, "schedule": schedule}, {"source": "given", "configuration": configuration_name(time, schedule),

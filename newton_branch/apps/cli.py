@@ -577,7 +577,7 @@ def _regress(args) -> int:
 
 def _tune(args) -> int:
     _warp(args)
-    from newton_branch.runtime import tuning
+    from newton_branch.tuning import cache as tuning
 
     from .tune import format_record, tune
 

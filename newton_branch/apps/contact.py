@@ -87,7 +87,7 @@ class ContactScene:
             raise SceneError(f"{where}: solver_options.{unknown[0]} is not an option of contact solver {self.solver!r}"
                              + (f" (it takes {', '.join(allowed)})" if allowed else " (it takes none)"))
         if self.solver == "branch":
-            from newton_branch.schedule.configs import Configuration
+            from newton_branch.tuning.configs import Configuration
 
             o = self.solver_options
             try:

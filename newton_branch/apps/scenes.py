@@ -78,12 +78,14 @@ else:  # pragma: no cover - Python 3.10
 
 from newton_branch.adapters.ik import (
     BRANCH_OPTIONS,
+    JACOBIAN_MODES,
     NATIVE_OPTIONS,
     SCHEDULES,
     SUCCESS_POSITION,
     SUCCESS_ROTATION,
 )
 from newton_branch.adapters.robots import LoadedRobot, load_robot
+from newton_branch.tuning.configs import AUTO, ORDERS
 
 from . import timing
 from .progress import plural, step
@@ -95,7 +97,6 @@ TRAJECTORY_OPTIONS = {"branch": ("time", "schedule", "schedule_options", "specia
 TRAJECTORY_ONLY_IK = ("starts", "locked_joints", "posture")  # single-frame keys a trajectory scene (frames = T) refuses
 TARGET_KEYS = ("source", "seed", "scale", "rotations")
 POSTURE_KEYS = ("weight", "rest")
-JACOBIAN_MODES = ("analytic", "autodiff", "mixed")
 DEFAULT_JACOBIAN_MODE = "analytic"  # the runner's jacobian_mode unless solver_options set one (the benchmark's native reference)
 
 
@@ -238,7 +239,7 @@ def check_solver(solver: str, options: dict, where: str = "arguments", kind: str
 
         choices = {"time": (*TIMES, "auto"), "schedule": (*SCHEDULES, "auto")}
     else:
-        choices = {"order": ("tree", "dense", "auto"), "schedule": (*SCHEDULES, "auto"), "jacobian_mode": JACOBIAN_MODES}
+        choices = {"order": (*ORDERS, AUTO), "schedule": (*SCHEDULES, "auto"), "jacobian_mode": tuple(sorted(JACOBIAN_MODES))}
     for key, value in options.items():
         if key not in allowed:
             takes = f"it takes {', '.join(allowed)}" if allowed else "it takes none"

@@ -7,7 +7,7 @@ Per cell (batch ``B``, ``B x starts`` LM rows on the device):
 1. the scene ``newton-branch ik ROBOT --batch B`` would solve (targets, starts, iterations, seed);
 2. native (``IKSolverNative``, the same call) solves it once: the matched-accuracy reference;
 3. the candidates (``schedule.configs.candidates`` or ``candidates=``) are pruned: those
-   ``adapters.ik.slow_to_compile`` leaves out (on CUDA: a predicted cold compile above 30 s, from the
+   ``tuning.compile_bound.slow_to_compile`` leaves out (on CUDA: a predicted cold compile above 30 s, from the
    size of the text the generator would write), and any whose plan storage for all rows exceeds the
    device's memory (the plan report, before any compile);
 4. the rest are ranked by the cost model (predicted fastest first; unpredicted ones after, in the
@@ -33,7 +33,7 @@ CPU_REPEATS = 10  # timed eager solves per candidate on the CPU (CUDA: the proto
 
 
 def _configurations(candidates, cuda: bool):
-    from newton_branch.schedule import configs
+    from newton_branch.tuning import configs
 
     if candidates is None:
         return configs.candidates(cuda=cuda)
@@ -45,9 +45,9 @@ def _configurations(candidates, cuda: bool):
 
 def _pruned(config, rows: int, dofs: int, plan_of: Callable | None, free_bytes: int | None, cuda: bool) -> str | None:
     """Why ``config`` is not worth compiling for this cell, or ``None``: too slow to compile on this
-    device (``adapters.ik.slow_to_compile``, on CUDA with the plan's predicted compile time), or, on CUDA,
+    device (``tuning.compile_bound.slow_to_compile``, on CUDA with the plan's predicted compile time), or, on CUDA,
     its plan's storage for all rows (``plan_of(order)``'s report, bytes) above the device's free memory."""
-    from newton_branch.adapters.ik import slow_to_compile
+    from newton_branch.tuning.compile_bound import slow_to_compile
 
     why = slow_to_compile(config, dofs, cuda, plan_of)
     if why:
@@ -111,8 +111,8 @@ def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Se
     """
     import warp as wp
 
-    from newton_branch.runtime import tuning
-    from newton_branch.schedule.costmodel import shipped
+    from newton_branch.tuning import cache as tuning
+    from newton_branch.tuning.costmodel import shipped
 
     from . import scenes
 

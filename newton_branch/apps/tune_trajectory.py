@@ -26,7 +26,7 @@ def tune_trajectories(source, batches: Sequence[int], frames: Sequence[int], *, 
     record, each cell with ``frames``."""
     from newton_branch.adapters.trajectory import candidates as space_of
     from newton_branch.adapters.trajectory import parse_configuration
-    from newton_branch.runtime import tuning
+    from newton_branch.tuning import cache as tuning
 
     from . import trajectories
     from .tune_cells import finish_cell, finish_record
