@@ -9,10 +9,10 @@ Used as ``import newton_branch as br``. The paper's layers are folders, each wit
   Warp), whose ``Plan.report()`` is a ``PlanReport``;
 * ``schedule/`` — ``Schedule`` (no Warp); ``codegen/`` — the kernels and generated modules;
 * ``runtime/`` — ``compile`` (a ``Solver``); ``reference/`` — the float64 ``oracle`` and plan executor;
-* ``tune`` — measure the configurations of a robot's IK per batch and record the winners
-  (``apps/tune.py``; ``order="auto"`` reads them);
 * ``assets`` — the paper's robot files; ``registry`` — solvers by name; ``apps/`` and ``adapters/``
-  (``newton_branch.adapters``: Newton's IK as generated kernels) sit on top and are never imported here.
+  (``newton_branch.adapters``: Newton's IK as generated kernels) sit on top and are never imported here;
+* ``tune`` — the one application entry (``apps.tune.tune``, the ``newton-branch tune`` command), loaded
+  from ``apps/`` on first use only, never by ``import newton_branch`` (``_APPLICATIONS``).
 
 Attributes load lazily, so ``import newton_branch`` and planning do not import Warp.
 """
@@ -47,17 +47,18 @@ _EXPORTS = {
     "Schedule": ".schedule.schedule",
     "compile": ".runtime.solver",
     "Solver": ".runtime.solver",
-    "tune": ".apps.tune",
 }
+# documented entries into the application layer (docs/cli.md): resolved on first use, outside the core's exports
+_APPLICATIONS = {"tune": "newton_branch.apps.tune"}
 _MODULES = {"plan": ".plan", "order": ".plan.order", "oracle": ".reference.oracle", "assets": ".assets", "registry": ".registry"}
 
-__all__ = sorted(_EXPORTS) + sorted(_MODULES)
+__all__ = sorted(_EXPORTS) + sorted(_MODULES) + sorted(_APPLICATIONS)
 
 
 def __getattr__(name):
     if name in _MODULES:  # ``plan`` is a callable package: br.plan(problem, order)
         return importlib.import_module(_MODULES[name], __name__)
-    module = _EXPORTS.get(name)
+    module = _EXPORTS.get(name) or _APPLICATIONS.get(name)
     if module is None:
         raise AttributeError(f"module 'newton_branch' has no attribute {name!r}")
     value = getattr(importlib.import_module(module, __name__), name)

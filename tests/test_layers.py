@@ -158,6 +158,18 @@ def test_tuning_sits_below_adapters_and_apps():
             assert not hits, f"{name} imports {hits}: adapters declare candidates and call tuning, not the other way round"
 
 
+def test_the_root_exports_nothing_from_apps():
+    """The facade's exports are the core's; ``br.tune`` (documented) is the one application entry, and
+    ``import newton_branch`` loads no ``apps/`` module."""
+    import newton_branch as br
+
+    assert not [m for m in (*br._EXPORTS.values(), *br._MODULES.values()) if m.split(".")[1] in ("apps", "adapters", "baselines")]
+    assert set(br._APPLICATIONS) == {"tune"}
+    script = "import sys, newton_branch; print(any(m.startswith('newton_branch.apps') for m in sys.modules))"
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 0 and res.stdout.strip() == "False", res.stderr
+
+
 def test_verify_imports_no_apps():
     for name in MODULES:
         if layer(name) == "verify":
