@@ -18,7 +18,7 @@ the CPU there is no graph: eager pairs are timed (the JSON says so). Constructio
 
 Gate: every branch row, and ``native/dense`` itself (two ``SolverSteel`` instances: the gate checked on
 identical solvers), is stepped next to a fresh ``native/dense`` for five substeps from the same state
-(native's trajectory) and compared with ``adapters.contact.gate.compare_substep`` (rows matched by
+(native's trajectory) and compared with ``verify.contact.compare_substep`` (rows matched by
 world, type and Jacobian, whatever their slots; responses and row counts within 2e-4, and the impulses,
 their sums per dof and per body and the joint velocities where both solvers hold the rows in the same
 slots): ``gate`` with Steel's default row reservation, on CUDA also ``gate_run_to_run`` with both
@@ -38,26 +38,22 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "bench"))  # solve_map's machine record
+if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the checkout's root makes ``bench`` a package
+    sys.path.append(str(Path(__file__).resolve().parents[1]))
+
+from bench.common import latest_rows, machine_info, pyplot, read_parts, require_one_machine, save_figure, write_json
+
 SCENES = {"smoke": ("quadruped.urdf", 1), "anymal": ("anymal", 0)}  # robot, free boxes per world
 BATCHES = (1, 16, 64, 256, 1024, 4096, 16384)
 CONFIGS = ("dense/levels", "dense/serial+specialize", "tree/levels", "tree/fused")
 DT = 1.0 / 200.0
 WARM, TIMED, GATE_SUBSTEPS = 3, 20, 5
 ROWS = 64  # articulation_constraint_max (the standing feet need more than Steel's default 32)
-
-
-def machine_info(device) -> dict:
-    import solve_map  # bench/ (on the path above)
-
-    return solve_map.machine_info(device)
 
 
 def native_rows():
@@ -73,7 +69,7 @@ def native_rows():
 def make_solver(name: str, scene, options: dict, overrides: dict):
     from newton_branch import registry
     from newton_branch.adapters.contact import _newton
-    from newton_branch.schedule import configs
+    from newton_branch.tuning import configs
 
     kind = "native" if name.startswith("native") else "branch"
     extra = {}
@@ -123,7 +119,7 @@ def gate_row(name: str, scene, reference, options=None, overrides=None, determin
     ``deterministic``: both with Steel's ordered row reservation (``deterministic=RUN_TO_RUN``)."""
     import warp as wp
 
-    from newton_branch.adapters.contact import gate
+    from newton_branch.verify import contact as gate
 
     mode = {"deterministic": wp.DeterministicMode.RUN_TO_RUN} if deterministic else {}
     native = make_solver("native/dense", scene, {**reference[0], **mode}, reference[1])
@@ -184,11 +180,7 @@ def run_cell(scene_name: str, B: int, configs_: list, device, deadline: float, l
 
 
 def plot(result: dict, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     scenes = sorted({r["scene"] for r in result["rows"]})
     fig, axes = plt.subplots(1, len(scenes), figsize=(5.5 * len(scenes), 4.2), squeeze=False)
     for ax, scene in zip(axes[0], scenes):
@@ -210,26 +202,18 @@ def plot(result: dict, path: Path) -> None:
         ax.set_title(f"{scene} ({result['machine'].get('gpu') or result['machine']['device']})")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
 
 
 def merge(paths, out: Path) -> dict:
     """``--merge``: one result of the rows of several runs on one machine (a sweep split into calls of a
     few minutes); a cell measured twice keeps the later file's rows."""
-    parts = [json.loads(Path(f).read_text()) for f in paths]
-    machines = {(d["machine"].get("gpu"), d["machine"].get("driver"), d["machine"]["device"]) for d in parts}
-    if len(machines) > 1:
-        raise SystemExit(f"--merge: the files come from different machines {sorted(map(str, machines))}; merge one machine's runs")
-    rows = {}
-    for d in parts:
-        for r in d["rows"]:
-            rows[(r["scene"], r["B"], r["row"])] = r
+    parts = read_parts(paths)
+    require_one_machine(parts, keys=("gpu", "driver", "device"))
+    rows = latest_rows(parts, key=lambda r: (r["scene"], r["B"], r["row"]))
     result = {**parts[0], "machine": parts[-1]["machine"], "rows": list(rows.values()), "merged_from": [str(f) for f in paths],
               "skipped": [c for d in parts for c in d.get("skipped", []) if not any((r["scene"], r["B"]) == (c["scene"], c["B"]) for r in rows.values())]}
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "contact.json").write_text(json.dumps(result, indent=1))
+    write_json(out / "contact.json", result)
     plot(result, out / "contact.png")
     print(f"{len(rows)} rows from {len(paths)} files -> {out / 'contact.json'}")
     return result
@@ -251,7 +235,7 @@ def main(argv=None) -> dict:
     bad = [b for b in args.batches if b < 1]
     if bad:
         parser.error(f"--batches: {bad} are not batch sizes; give B >= 1 worlds")
-    from newton_branch.schedule import configs
+    from newton_branch.tuning import configs
 
     for c in args.configs:
         configs.parse(c)  # a clear error before any launch
@@ -268,8 +252,7 @@ def main(argv=None) -> dict:
                 continue
             print(f"{scene} B={B}", flush=True)
             result["rows"] += run_cell(scene, B, args.configs, device, deadline, lambda m: print(m, flush=True))
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "contact.json").write_text(json.dumps(result, indent=1))
+    write_json(args.out / "contact.json", result)
     plot(result, args.out / "contact.png")
     print(f"wrote {args.out / 'contact.json'} and {args.out / 'contact.png'}")
     return result

@@ -1,6 +1,6 @@
-"""Fit the cost model (``newton_branch/schedule/costmodel.py``) to the committed IK benchmark maps.
+"""Fit the cost model (``newton_branch/tuning/costmodel.py``) to the committed IK benchmark maps.
 
-    python bench/fit_cost_model.py [MAP.json ...] [--out newton_branch/schedule/cost_model.json]
+    python bench/fit_cost_model.py [MAP.json ...] [--out newton_branch/tuning/cost_model.json]
 
 Default maps: the main map of every card (``bench/results/<gpu>/ik.json``) and the CPU map
 (``bench/results/cpu-2core/ik-map/ik.json``). Rows used: branch and native rows whose gate passed (native
@@ -17,11 +17,13 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-from newton_branch.schedule import costmodel
+if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the checkout's root makes ``bench`` a package
+    sys.path.append(str(Path(__file__).resolve().parents[1]))
 
-ROOT = Path(__file__).resolve().parents[1]
+from bench.common import RESULTS, ROOT, write_json
+from newton_branch.tuning import costmodel
 
-DEFAULT_MAPS = sorted((ROOT / "bench" / "results").glob("*/ik.json")) + [ROOT / "bench" / "results" / "cpu-2core" / "ik-map" / "ik.json"]
+DEFAULT_MAPS = sorted(RESULTS.glob("*/ik.json")) + [RESULTS / "cpu-2core" / "ik-map" / "ik.json"]
 MIN_ROWS = 3
 
 
@@ -63,7 +65,7 @@ def main(argv=None) -> int:
             print(f"{dc:5} {name:36} {f.n_rows:4} rows, rms of log(ms) {f.rms_log:.3f}")
     sources = [str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else str(p) for p in args.maps]
     model = costmodel.CostModel(fits, tuple(sources))
-    args.out.write_text(json.dumps(model.as_dict(), indent=1) + "\n")
+    write_json(args.out, model.as_dict())
     print(f"wrote {args.out}")
     return 0
 

@@ -5,10 +5,10 @@ function), with ``adapters/`` as the installed ``newton_branch.adapters``. Check
 
 * ``plan/`` and ``schedule/`` import no Warp (or Newton), directly or through what they import, and
   plan and schedule for real in a process where importing Warp fails;
-* nothing in the core (all but ``adapters/`` and ``apps/``) imports ``adapters/`` or ``apps/``;
-  ``adapters/`` (Newton translations) imports no ``apps/``;
+* nothing in the core (all but ``adapters/``, ``baselines/`` and ``apps/``) imports ``adapters/``,
+  ``baselines/`` or ``apps/``; ``adapters/`` (Newton translations) and ``baselines/`` import no ``apps/``;
 * ``reference/`` imports no ``codegen/`` or ``runtime/``; the lower layers import no higher one
-  (``LAYER_DEPENDS``);
+  (``LAYER_DEPENDS``); ``verify/`` (the gates) imports no ``apps/``, no Warp and no Newton;
 * no module imports another in a circle.
 """
 
@@ -32,6 +32,8 @@ LAYER_DEPENDS = {
     "codegen": {"problem", "plan", "schedule", "units", "version"},
     "runtime": {"codegen", "problem", "plan", "schedule", "units", "version"},
     "reference": {"problem", "plan", "units"},
+    "verify": set(),  # the gates: pure numpy, read solvers through their attributes
+    "tuning": {"schedule", "plan", "problem", "codegen", "units", "version"},  # below adapters/ and apps/
     "assets": set(),
     "registry": set(),
     "units": set(),
@@ -39,7 +41,7 @@ LAYER_DEPENDS = {
     "": {"version"},  # the package root: lazy attributes only
 }
 CORE = set(LAYER_DEPENDS)
-WARP_FREE = ("plan", "schedule")
+WARP_FREE = ("plan", "schedule", "verify")
 
 
 def _module_files() -> dict[str, Path]:
@@ -100,12 +102,21 @@ def layer(name: str) -> str:
     return parts[1] if len(parts) > 1 else ""
 
 
+def is_shim(name: str) -> bool:
+    """A module at an old path that only re-exports its new home: a docstring, then ``from ... import``
+    statements only. It may import its new home in a higher layer; nothing else about it is exempt."""
+    body = ast.parse(MODULES[name].read_text()).body
+    if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+        body = body[1:]
+    return bool(body) and all(isinstance(n, ast.ImportFrom) and n.level == 0 and n.module.startswith(PACKAGE) for n in body)
+
+
 def project_imports(name: str) -> set:
     return {m for m in imports_of(name) if m in MODULES}
 
 
 def test_the_folders_exist_with_one_job_each():
-    for folder in ("problem", "plan", "schedule", "codegen", "runtime", "reference", "apps", "assets"):
+    for folder in ("problem", "plan", "schedule", "codegen", "runtime", "reference", "tuning", "verify", "baselines", "apps", "assets"):
         assert (ROOT / PACKAGE / folder / "__init__.py").is_file(), folder
         assert ast.get_docstring(ast.parse((ROOT / PACKAGE / folder / "__init__.py").read_text())), f"{folder}/__init__.py states its job"
     assert (ROOT / "adapters" / "__init__.py").is_file()
@@ -119,9 +130,9 @@ def test_layer_imports_only_what_its_layer_may(name):
         other = layer(m)
         if other == own:
             continue
-        if own in CORE and other not in LAYER_DEPENDS[own]:
+        if own in CORE and other not in LAYER_DEPENDS[own] and not (is_shim(name) and other in CORE):
             bad.append(m)
-        elif own == "adapters" and other == "apps":
+        elif own in ("adapters", "baselines") and other == "apps":
             bad.append(m)
     assert not bad, f"{name} ({own or 'root'}) imports {sorted(bad)}; the {own or 'root'} layer may import {sorted(LAYER_DEPENDS.get(own, CORE))}"
 
@@ -129,9 +140,55 @@ def test_layer_imports_only_what_its_layer_may(name):
 def test_core_imports_no_adapters_or_apps():
     for name in MODULES:
         if layer(name) in CORE:
-            hits = [m for m in project_imports(name) if layer(m) in ("adapters", "apps")]
+            hits = [m for m in project_imports(name) if layer(m) in ("adapters", "baselines", "apps")]
             assert not hits, f"{name} imports {hits}"
             assert "newton" not in imports_of(name), f"{name} imports newton; only adapters know Newton"
+
+
+def test_the_shims_are_few_and_only_re_export():
+    shims = sorted(n for n in MODULES if is_shim(n) and layer(n) in CORE)
+    assert shims == [f"{PACKAGE}.runtime.tuning", f"{PACKAGE}.schedule.configs", f"{PACKAGE}.schedule.costmodel"], shims
+    assert not is_shim(f"{PACKAGE}.tuning.configs")
+
+
+def test_tuning_sits_below_adapters_and_apps():
+    for name in MODULES:
+        if layer(name) == "tuning":
+            hits = [m for m in project_imports(name) if layer(m) in ("adapters", "baselines", "apps")]
+            assert not hits, f"{name} imports {hits}: adapters declare candidates and call tuning, not the other way round"
+
+
+def test_the_root_exports_nothing_from_apps():
+    """The facade's exports are the core's; ``br.tune`` (documented) is the one application entry, and
+    ``import newton_branch`` loads no ``apps/`` module."""
+    import newton_branch as br
+
+    assert not [m for m in (*br._EXPORTS.values(), *br._MODULES.values()) if m.split(".")[1] in ("apps", "adapters", "baselines")]
+    assert set(br._APPLICATIONS) == {"tune"}
+    script = "import sys, newton_branch; print(any(m.startswith('newton_branch.apps') for m in sys.modules))"
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 0 and res.stdout.strip() == "False", res.stderr
+
+
+def test_verify_imports_no_apps():
+    for name in MODULES:
+        if layer(name) == "verify":
+            hits = [m for m in project_imports(name) if layer(m) == "apps"]
+            assert not hits, f"{name} imports {hits}: the gates serve the apps, tests and benchmarks alike"
+
+
+def test_the_old_gate_paths_are_the_verify_modules():
+    """``adapters.contact.gate``, ``adapters.trajectory.gate`` and ``adapters.ik``'s gate names re-export
+    ``verify``: one gate, whichever path a caller imports it by."""
+    from newton_branch.adapters import ik
+    from newton_branch.adapters.contact import gate as contact_gate
+    from newton_branch.adapters.trajectory import gate as trajectory_gate
+    from newton_branch.verify import contact, trajectory
+    from newton_branch.verify import ik as verify_ik
+
+    assert contact_gate.lockstep is contact.lockstep and contact_gate._dof_impulses is contact._dof_impulses
+    assert trajectory_gate.of_solver is trajectory.of_solver
+    assert ik.matched_accuracy is verify_ik.matched_accuracy and ik.compare_problems is verify_ik.compare_problems
 
 
 def test_reference_imports_no_codegen_or_runtime():

@@ -78,12 +78,14 @@ else:  # pragma: no cover - Python 3.10
 
 from newton_branch.adapters.ik import (
     BRANCH_OPTIONS,
+    JACOBIAN_MODES,
     NATIVE_OPTIONS,
     SCHEDULES,
     SUCCESS_POSITION,
     SUCCESS_ROTATION,
 )
 from newton_branch.adapters.robots import LoadedRobot, load_robot
+from newton_branch.tuning.configs import AUTO, ORDERS
 
 from . import timing
 from .progress import plural, step
@@ -95,7 +97,6 @@ TRAJECTORY_OPTIONS = {"branch": ("time", "schedule", "schedule_options", "specia
 TRAJECTORY_ONLY_IK = ("starts", "locked_joints", "posture")  # single-frame keys a trajectory scene (frames = T) refuses
 TARGET_KEYS = ("source", "seed", "scale", "rotations")
 POSTURE_KEYS = ("weight", "rest")
-JACOBIAN_MODES = ("analytic", "autodiff", "mixed")
 DEFAULT_JACOBIAN_MODE = "analytic"  # the runner's jacobian_mode unless solver_options set one (the benchmark's native reference)
 
 
@@ -238,7 +239,7 @@ def check_solver(solver: str, options: dict, where: str = "arguments", kind: str
 
         choices = {"time": (*TIMES, "auto"), "schedule": (*SCHEDULES, "auto")}
     else:
-        choices = {"order": ("tree", "dense", "auto"), "schedule": (*SCHEDULES, "auto"), "jacobian_mode": JACOBIAN_MODES}
+        choices = {"order": (*ORDERS, AUTO), "schedule": (*SCHEDULES, "auto"), "jacobian_mode": tuple(sorted(JACOBIAN_MODES))}
     for key, value in options.items():
         if key not in allowed:
             takes = f"it takes {', '.join(allowed)}" if allowed else "it takes none"
@@ -757,15 +758,16 @@ def write(result: RunResult, npz_path: str | os.PathLike) -> tuple[Path, Path]:
 
 
 def gate(branch: RunResult, native: RunResult) -> tuple[bool, str]:
-    """``adapters.ik.matched_accuracy`` of ``branch`` against ``native`` (metrics and total cost); a
+    """``verify.ik.gate`` of ``branch`` against ``native`` (metrics and total cost) as ``(passed, reason)``; a
     failed verdict also says on how many problems branch trails and leads (``compare_problems``)."""
-    from newton_branch.adapters.ik import compare_problems, describe_problems, matched_accuracy
+    from newton_branch.verify import ik as verify_ik
 
-    passed, reason = matched_accuracy(branch.metrics, native.metrics, float(branch.costs.sum()), float(native.costs.sum()))
-    if not passed:
-        pp = compare_problems(branch.metrics, native.metrics, branch.costs, native.costs)
-        reason += f" ({describe_problems(pp)}; worst: problem {pp['worst_problem']})"
-    return passed, reason
+    g = verify_ik.gate(branch.metrics, native.metrics, branch.costs, native.costs)
+    reason = g["reason"]
+    if not g["passed"]:
+        pp = g["per_problem"]
+        reason += f" ({verify_ik.describe_problems(pp)}; worst: problem {pp['worst_problem']})"
+    return g["passed"], reason
 
 
 def format_table(rows: Sequence[GateRow]) -> str:
