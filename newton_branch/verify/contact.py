@@ -35,7 +35,7 @@ def substep_arrays(solver, state) -> dict:
            "impulses": solver._impulses.numpy()[rows], "joint_qd": state.joint_qd.numpy().copy()}
     free_count = solver._mf_constraint_count.numpy().copy()
     imp = solver._mf_impulses.numpy()
-    free = np.arange(imp.shape[1])[None, :] < free_count[:, None] if imp.ndim == 2 else np.zeros((len(free_count), 0), bool)
+    free = np.arange(imp.shape[1])[None, :] < free_count[:, None]
     out.update(free_count=free_count, free_world=np.nonzero(free)[0].astype(np.int32), free_type=solver._mf_row_type.numpy()[free],
                free_bodies=np.stack([solver._mf_body_a.numpy()[free], solver._mf_body_b.numpy()[free]], axis=-1),
                free_J=np.concatenate([solver._mf_J_a.numpy()[free], solver._mf_J_b.numpy()[free]], axis=-1), free_impulses=imp[free])
@@ -52,7 +52,7 @@ def _identity(arrays: dict, family: str) -> np.ndarray:
     """``(rows, fields)`` int64: each row's world and integer identity (type; a free row's bodies)."""
     world, fields, _, _ = FAMILIES[family]
     n = len(arrays[world])
-    parts = [arrays[world][:, None]] + [arrays[f].reshape(n, -1 if n else int(np.prod(arrays[f].shape[1:]))) for f in fields]
+    parts = [arrays[world][:, None]] + [arrays[f].reshape(n, int(np.prod(arrays[f].shape[1:]))) for f in fields]
     return np.concatenate([np.asarray(p, np.int64) for p in parts], axis=1)
 
 
@@ -104,7 +104,7 @@ def match_rows(native: dict, ours: dict, family: str, tolerance: float = GATE) -
 
 def _dof_impulses(a: dict) -> np.ndarray:
     """``J^T lambda`` per world and dof of the dense rows: independent of the row order."""
-    out = np.zeros((len(a["count"]), a["J"].shape[1] if a["J"].ndim == 2 else 0), np.float64)
+    out = np.zeros((len(a["count"]), a["J"].shape[1]), np.float64)
     np.add.at(out, a["row_world"], a["J"].astype(np.float64) * a["impulses"][:, None])
     return out
 
