@@ -113,10 +113,12 @@ def test_untuned_auto_on_cuda_picks_a_cuda_candidate(cuda, tmp_path):
 
 
 @pytest.mark.parametrize("name", ["ur10", "h1"])
-def test_ik_auto_on_cuda_leaves_out_what_is_too_slow_to_compile(cuda, name, tmp_path):
-    """``IKOptimizerBranch``'s ``"auto"`` for ``cuda:0``: a CUDA candidate, never one ``slow_to_compile``
-    leaves out there (the H1's plan-specialised serial module is predicted above the compile budget)."""
+def test_ik_auto_on_cuda_picks_by_runtime_within_the_native_compile_bound(cuda, name, tmp_path):
+    """``IKOptimizerBranch``'s ``"auto"`` for ``cuda:0`` untuned: the cost model's fastest CUDA candidate among
+    those ``slow_to_compile`` keeps; compile time is only a bound relative to native's first call, so the
+    plan-specialised serial kernel stays in on the H1 too (the dense plan's register front does not)."""
     from newton_branch.adapters import ik as ik_adapter
+    from newton_branch.tuning import compile_bound, costmodel
 
     ik, plan_of = ik_plans(name, 17)
     n = robot(name).n_dofs
@@ -127,10 +129,32 @@ def test_ik_auto_on_cuda_leaves_out_what_is_too_slow_to_compile(cuda, name, tmp_
     assert info["rows"] == 17 and info["structure"] == symbolic.of(ik.problem).structure_hash(instances=False)
     assert ik_adapter.default_configuration(n, 17, "cuda:0") == ("tree", "serial", True)
     slow = [c.name for c in configs.candidates(cuda=True) if ik_adapter.slow_to_compile(c, n, True, plan_of)]
+    assert "tree/serial+specialize" not in slow and "tree/instance_blocks+specialize" not in slow, slow
+    seconds = compile_bound.predicted_cold_compile_seconds(configs.parse("tree/serial+specialize"), plan_of)
+    assert 0 < seconds <= compile_bound.native_cold_compile_seconds(n)
     if name == "h1":
-        assert "tree/serial+specialize" in slow and "dense/serial+specialize" in slow
-    else:
-        assert "tree/serial+specialize" not in slow
+        assert "dense/serial+specialize" in slow
+    kept = [c for c in configs.candidates(cuda=True) if c.name not in slow]
+    ranked = [(c, ms) for c, ms in costmodel.shipped().rank(kept, 17, n, cuda=True) if ms is not None]
+    assert info["source"] == "cost model" and config == ranked[0][0], info
+
+
+def test_compile_bound_is_natives_first_call(cuda, monkeypatch):
+    """A plan-specialised module predicted to compile cold for longer than native's first call is left out,
+    with a message naming both predictions; the same module is kept when native's is longer."""
+    from newton_branch.tuning import compile_bound
+
+    _, plan_of = ik_plans("ur10", 17)
+    n = robot("ur10").n_dofs
+    c = configs.parse("tree/serial+specialize")
+    seconds = compile_bound.predicted_cold_compile_seconds(c, plan_of)
+    assert compile_bound.slow_to_compile(c, n, True, plan_of) is None
+    monkeypatch.setattr(compile_bound, "NATIVE_COLD_COMPILE_S", (seconds - 1.0, 0.0))
+    why = compile_bound.slow_to_compile(c, n, True, plan_of)
+    assert why and f"about {seconds:.0f} s of cold NVRTC compile" in why and f"over the {seconds - 1.0:.0f} s native" in why
+    assert compile_bound.slow_to_compile(c, n, False, plan_of) is None  # the CPU is not judged by the GPU machine's model
+    assert compile_bound.predicted_cold_compile_seconds(configs.parse("tree/levels"), plan_of) is None
+    assert compile_bound.slow_to_compile(configs.parse("tree/levels"), n, True, plan_of) is None
 
 
 def test_trajectory_auto_and_search_space_on_cuda(cuda, tmp_path):
@@ -148,8 +172,9 @@ def test_tuner_prunes_on_cuda(cuda):
 
     ik, plan_of = ik_plans("h1", 17)
     n = robot("h1").n_dofs
-    why = tune._pruned(configs.parse("tree/serial+specialize"), 17, n, plan_of, cuda.free_memory, cuda=True)
-    assert why and "NVRTC" in why
+    assert tune._pruned(configs.parse("tree/serial+specialize"), 17, n, plan_of, cuda.free_memory, cuda=True) is None
+    why = tune._pruned(configs.parse("dense/serial+specialize"), 17, n, plan_of, cuda.free_memory, cuda=True)
+    assert why and "register front" in why
     assert tune._pruned(configs.parse("tree/levels"), 17, n, plan_of, cuda.free_memory, cuda=True) is None
     assert "exceeds the device's free" in tune._pruned(configs.parse("tree/levels"), 17, n, plan_of, 1, cuda=True)
 

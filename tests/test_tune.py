@@ -298,28 +298,32 @@ def test_pruning_by_compile_time_and_plan_storage():
     assert _pruned(configs.parse("dense/levels"), 17, 6, plans, 2**30, cuda=True) is None
 
 
-@pytest.mark.parametrize("name,kept", [("ur10", True), ("h1", False)])
-def test_pruning_by_predicted_compile_time_of_the_generated_text(name, kept):
+@pytest.mark.parametrize("name", ["ur10", "h1"])
+@pytest.mark.parametrize("native_s", [None, 1.0])
+def test_pruning_by_predicted_compile_time_of_the_generated_text(name, native_s, monkeypatch):
     """On CUDA the plan-specialised serial and instance-blocks modules are pruned where the text the
-    generator would write predicts a cold NVRTC compile above 30 s (``codegen.specialized``): the UR10's
-    (24 / 37 KB) are kept, the H1's (about 200 / 250 KB) are not; the tile schedules' small modules are
-    kept on both; the CPU is not judged by the CUDA model."""
+    generator would write predicts a longer cold NVRTC compile than native's first call
+    (``tuning.compile_bound``): with the measured bound both are kept on the UR10 and the H1; with native
+    predicted at 1 s both are pruned, naming both predictions; the tile schedules' small modules are kept
+    either way; the CPU is not judged by the CUDA model."""
     import functools
 
     import newton_branch as br
     from newton_branch.apps.problems import default_end_effectors, ik_problem
     from newton_branch.apps.tune import _pruned
-    from newton_branch.codegen import specialized
+    from newton_branch.tuning import compile_bound
 
+    if native_s is not None:
+        monkeypatch.setattr(compile_bound, "NATIVE_COLD_COMPILE_S", (native_s, 0.0))
     robot = loaded(name).articulation
     ik = ik_problem(robot, instances=17, end_effectors=list(default_end_effectors(robot)))
     plan_of = functools.cache(lambda order: br.plan(ik.problem, getattr(br.order, order)(ik.u)))
     for schedule in ("serial", "instance_blocks"):
         c = configs.parse(f"tree/{schedule}+specialize")
-        n_bytes = specialized.text_bytes(plan_of("tree"), getattr(br.Schedule, schedule)(plan_of("tree")))
+        seconds = compile_bound.predicted_cold_compile_seconds(c, plan_of)
         why = _pruned(c, 17, robot.n_dofs, plan_of, None, cuda=True)
-        assert (why is None) == kept, (schedule, n_bytes, why)
-        if not kept:
-            assert f"{n_bytes / 1024:.0f} KB of generated text" in why and "cold NVRTC" in why
+        assert (why is None) == (native_s is None), (schedule, seconds, why)
+        if native_s is not None:
+            assert f"about {seconds:.0f} s of cold NVRTC compile" in why and "native's first call" in why
         assert _pruned(c, 17, min(robot.n_dofs, 32), plan_of, None, cuda=False) is None
     assert _pruned(configs.parse("tree/fused+specialize@64"), 17, robot.n_dofs, plan_of, None, cuda=True) is None

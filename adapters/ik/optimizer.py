@@ -50,11 +50,11 @@ import newton_branch as br
 from newton_branch import schedule as schedule_kinds
 from newton_branch.tuning.choose import choose_configuration
 from newton_branch.tuning.compile_bound import (  # noqa: F401 - the adapter's names of the compile bound
-    COMPILE_BUDGET_S,
     DENSE_REGISTER_FRONT_MAX_DOFS,
     LIBRARY_COMPILE_S,
     SPECIALIZE_MAX_DOFS,
     default_configuration,
+    native_cold_compile_seconds,
     slow_to_compile,
 )
 from newton_branch.tuning.configs import AUTO, ORDERS, Configuration
@@ -277,6 +277,8 @@ class IKOptimizerBranch(IKOptimizerLM):
         self._q_red = wp.zeros((B, n_red), dtype=wp.float32, device=dev)
         self._S_red = wp.zeros((B, n_red), dtype=wp.spatial_vector, device=dev)
         self._body_q_proposed = wp.zeros_like(self.body_q)  # FK of the proposed step (_residuals_analytic)
+        self._qd_zero_in = wp.zeros((B, self.n_dofs), dtype=wp.float32, device=dev)  # the integration's zero velocities: never written
+        self._qd_scratch = wp.zeros((B, self.n_dofs), dtype=wp.float32, device=dev)  # the velocities it writes: never read
 
         u = br.tangents(robot, instances=B, q=self._q_red)
         x = br.twists(u, pose=self.body_q, S=self._S_red)
@@ -370,6 +372,9 @@ class IKOptimizerBranch(IKOptimizerLM):
           which native's launch recomputes from the same values with the same loop;
         * no ``residuals_3d`` copy and no ``dq_dof.zero_()``: native's dense solve reads the first, and
           ``_solve_tiled`` here writes every entry of ``dq_dof`` (exact zeros on held dofs);
+        * the step's finish and the integration of the proposal in one launch at up to
+          ``FINISH_TILED_MAX_ROWS`` rows (``kernels.finish_integrate_tiled``), and no zeroing of the
+          velocities Newton's integration writes (they go to a scratch buffer; the zero input stays zero);
         * the proposed cost, the ratio test and the update in one launch (``kernels.cost_accept_update``).
 
         Remembers the iteration for the kinematics refresh of ``_jacobian_at``."""
@@ -379,8 +384,7 @@ class IKOptimizerBranch(IKOptimizerLM):
             self._residuals_analytic(ctx)
             wp.launch(row_costs, dim=self.n_batch, inputs=[ctx.residuals, self.n_residuals], outputs=[self.costs], device=self.device)
         self._jacobian_at(ctx)
-        self._solve_tiled(ctx.jacobian_out, self.residuals_3d, self.lambda_values, self.dq_dof, self.pred_reduction)
-        self._integrate_dq(joint_q, dq_in=self.dq_dof, joint_q_out=self.joint_q_proposed, joint_qd_out=self.qd_zero, step_size=step_size)
+        self._solve_and_integrate(joint_q, step_size)
         self._residuals_analytic(self._ctx_solver(self.joint_q_proposed, residuals=self.residuals_proposed))
         wp.launch(kernels.cost_accept_update, dim=self.n_batch, device=self.device,
                   inputs=[self.joint_q_proposed, self.residuals_proposed, self.pred_reduction, self.rho_min, self.n_coords, self.n_residuals,
@@ -393,11 +397,23 @@ class IKOptimizerBranch(IKOptimizerLM):
         poses stay valid for rows that reject it (``_jacobian_at``)."""
         proposed = ctx.residuals.ptr == self.residuals_proposed.ptr
         body_q = self._body_q_proposed if proposed else self.body_q
-        self._fk_two_pass(self.model, ctx.joint_q, body_q, ctx.fk_X_local, ctx.joint_q.shape[0])
+        self._forward_kinematics(ctx.joint_q, body_q, ctx.fk_X_local)
         if self._zero_residuals and ctx.residuals.ptr not in (self.residuals.ptr, self.residuals_proposed.ptr):
             ctx.residuals.zero_()  # the optimizer's own buffers were allocated zero, and no launch writes those rows
         if self._residual_launch is not None:
             self._residual_launch.evaluate(body_q, ctx.joint_q, ctx.residuals, self.problem_idx_identity)
+
+    def _forward_kinematics(self, joint_q, body_q, X_local) -> None:
+        """Newton's ``_fk_two_pass`` of ``joint_q`` into ``body_q`` (``X_local`` its workspace): in one launch
+        (``kernels.fk_one_pass``, the same poses) up to ``FINISH_TILED_MAX_ROWS`` rows, else Newton's two."""
+        m, rows = self.model, joint_q.shape[0]
+        if rows > FINISH_TILED_MAX_ROWS:
+            self._fk_two_pass(m, joint_q, body_q, X_local, rows)
+            return
+        wp.launch(kernels.fk_one_pass, dim=(rows, m.joint_count), device=self.device,
+                  inputs=[m.joint_type, m.joint_articulation, joint_q, m.joint_q_start, m.joint_qd_start, m.joint_axis, m.joint_dof_dim,
+                          m.joint_X_p, m.joint_X_c, m.joint_parent, m.joint_child, m.joint_ancestor],
+                  outputs=[X_local, body_q])
 
     def _residuals_autodiff(self, ctx) -> None:
         """What ``IKOptimizerLM`` calls in autodiff and mixed mode: the same evaluation, no tape
@@ -431,6 +447,28 @@ class IKOptimizerBranch(IKOptimizerLM):
             wp.launch_tiled(kernels.finish_step_tiled, dim=[self.n_batch], block_dim=kernels.FINISH_LANES, **args)
         else:
             wp.launch(kernels.finish_step, dim=self.n_batch, **args)
+
+    def _solve_and_integrate(self, joint_q, step_size: float) -> None:
+        """``_solve_tiled`` (the damped step into ``dq_dof``, native's predicted reduction), then Newton's
+        ``_integrate_dq`` of ``joint_q + dq_dof`` into ``joint_q_proposed``: one launch at up to
+        ``FINISH_TILED_MAX_ROWS`` rows, else one thread per row and Newton's kernel a thread per (row, joint)."""
+        if self.n_batch > FINISH_TILED_MAX_ROWS:
+            self._solve_tiled(None, self.residuals_3d, self.lambda_values, self.dq_dof, self.pred_reduction)
+            m = self.model
+            wp.launch(self._integrate_dq_dof, dim=[self.n_batch, m.joint_count], device=self.device,
+                      inputs=[m.joint_type, m.joint_parent, m.joint_child, m.joint_q_start, m.joint_qd_start, m.joint_dof_dim,
+                              m.joint_X_c, m.body_com, joint_q, self.dq_dof, self._qd_zero_in, step_size],
+                      outputs=[self.joint_q_proposed, self._qd_scratch])
+            return
+        m = self.model
+        step = self.solver.step()
+        work, dof_word = step.dof_words(self.u)
+        _, y_word = step.decrement_words()
+        wp.launch_tiled(kernels.finish_integrate_tiled, dim=[self.n_batch], block_dim=kernels.FINISH_LANES, device=self.device,
+                        inputs=[work, dof_word, y_word, self._full_to_red, self.lambda_values, m.joint_type, m.joint_parent,
+                                m.joint_child, m.joint_q_start, m.joint_qd_start, m.joint_dof_dim, m.joint_X_c, m.body_com,
+                                joint_q, self._qd_zero_in, step_size],
+                        outputs=[self.dq_dof, self.pred_reduction, self.joint_q_proposed, self._qd_scratch])
 
     def _gather_objective_values(self) -> None:
         """The objectives' current values read by reference (targets, rest poses) into the per-row

@@ -7,8 +7,8 @@ Per cell (batch ``B``, ``B x starts`` LM rows on the device):
 1. the scene ``newton-branch ik ROBOT --batch B`` would solve (targets, starts, iterations, seed);
 2. native (``IKSolverNative``, the same call) solves it once: the matched-accuracy reference;
 3. the candidates (``schedule.configs.candidates`` or ``candidates=``) are pruned: those
-   ``tuning.compile_bound.slow_to_compile`` leaves out (on CUDA: a predicted cold compile above 30 s, from the
-   size of the text the generator would write), and any whose plan storage for all rows exceeds the
+   ``tuning.compile_bound.slow_to_compile`` leaves out (on CUDA: a predicted cold compile longer than
+   native's first call, from the size of the text the generator would write), and any whose plan storage for all rows exceeds the
    device's memory (the plan report, before any compile);
 4. the rest are ranked by the cost model (predicted fastest first; unpredicted ones after, in the
    search space's order) and timed one by one under the benchmark protocol (``scenes.solve``: CUDA graph,

@@ -492,6 +492,11 @@ def module(host_tables: dict, schedule, provenance, kind: str = "step", barrier:
 # calls one function per front (UR10 23 KB 2.5 s, Allegro 53 KB 5.9 s, G1 105 KB 19-23 s: about bytes^1.45).
 # The same compile took up to twice as long minutes apart on that machine: the constants follow the slow runs.
 COMPILE_MODEL = {"serial": (5.0, 15_057, 2.2), "instance_blocks": (3.0, 22_895, 1.45)}  # seconds = a * (bytes / b0) ** p
+# The same on the GPU machine (where a CUDA compile runs; the compile bound compares it with native's first call
+# there): serial fitted to the G1 (74 KB, 71 s) and H1 (127 KB, 161 s) measured on an NVIDIA H200 machine
+# (docs/decisions.md, "The compile bound"; smaller modules compile faster than this curve); instance-blocks not
+# measured there yet, so the 2-core CPU's constants stand (an upper bound).
+GPU_MACHINE_COMPILE_MODEL = {"serial": (71.0, 73_571, 1.49), "instance_blocks": COMPILE_MODEL["instance_blocks"]}
 
 
 def text_bytes(plan, schedule, resolve: bool = True, kind: str = "step") -> int:
@@ -504,8 +509,11 @@ def text_bytes(plan, schedule, resolve: bool = True, kind: str = "step") -> int:
     return len(_text(host, schedule, kind, barrier=True).encode())
 
 
-def predicted_compile_seconds(kind: str, n_bytes: int) -> float:
-    """Cold NVRTC seconds (sm_90, the 2-core development CPU) of a plan-specialised ``kind`` module of
-    ``n_bytes`` of text (``COMPILE_MODEL``)."""
-    a, b0, power = COMPILE_MODEL[kind]
+def predicted_compile_seconds(kind: str, n_bytes: int, machine: str = "gpu") -> float:
+    """Cold NVRTC seconds (sm_90) of a plan-specialised ``kind`` module of ``n_bytes`` of text on the GPU
+    machine (``machine="gpu"``, ``GPU_MACHINE_COMPILE_MODEL``) or the 2-core development CPU
+    (``"cpu-2core"``, ``COMPILE_MODEL``)."""
+    if machine not in ("gpu", "cpu-2core"):
+        raise ValueError(f"predicted_compile_seconds: machine {machine!r}; choose 'gpu' or 'cpu-2core'")
+    a, b0, power = (GPU_MACHINE_COMPILE_MODEL if machine == "gpu" else COMPILE_MODEL)[kind]
     return a * (n_bytes / b0) ** power

@@ -1,6 +1,6 @@
-"""The compile bound: which configurations ``"auto"`` and the tuner leave out because they compile too long
-on a device (``slow_to_compile``, ``COMPILE_BUDGET_S``), and the IK rule where nothing else speaks
-(``default_configuration``). Reasons and measurements: docs/decisions.md."""
+"""The compile bound: which configurations ``"auto"`` and the tuner leave out because they would compile cold
+for longer than native's own first call (``slow_to_compile``, ``native_cold_compile_seconds``), and the IK rule
+where nothing else speaks (``default_configuration``). Reasons and measurements: docs/decisions.md."""
 
 from __future__ import annotations
 
@@ -24,13 +24,36 @@ def default_configuration(n_dofs: int, n_batch: int, device=None) -> tuple[str, 
     return "tree", "instance_blocks", True
 
 
-COMPILE_BUDGET_S = 30.0  # cold NVRTC seconds a configuration "auto" and the tuner may choose may take
-# of which the modules every IK configuration adds besides its front kernels (linearize, evaluate, the
-# optimizer's, row tables, ...): docs/decisions.md, "The compile bound"
-LIBRARY_COMPILE_S = 8.0
+# Newton's IKOptimizerLM compiles cold at its first call in about a + b * dofs seconds on the GPU machine
+# (docs/decisions.md, "The compile bound"): the bound a configuration "auto" and the tuner may choose must stay under
+NATIVE_COLD_COMPILE_S = (109.0, 1.34)
+# of a configuration's cold compile, the modules every IK configuration adds besides its front kernels
+# (linearize, evaluate, the optimizer's, row tables, ...)
+LIBRARY_COMPILE_S = 12.0
 # the dense plan's one n x n front as a register matrix in a plan-specialised serial or instance-blocks
 # kernel compiles in about n^3 (docs/decisions.md, "The compile bound")
 DENSE_REGISTER_FRONT_MAX_DOFS = 16
+
+
+def native_cold_compile_seconds(n_dofs: int) -> float:
+    """Predicted seconds of Newton's ``IKOptimizerLM`` first call compiling cold on the GPU machine for a
+    robot of ``n_dofs`` solved dofs (``NATIVE_COLD_COMPILE_S``): the compile bound."""
+    a, b = NATIVE_COLD_COMPILE_S
+    return a + b * n_dofs
+
+
+def predicted_cold_compile_seconds(config: Configuration, plan_of) -> float | None:
+    """Predicted cold NVRTC seconds of ``config``'s modules on the GPU machine (its plan-specialised
+    serial or instance-blocks front module, ``codegen.specialized``, plus ``LIBRARY_COMPILE_S``), or
+    ``None`` for the configurations the model does not cover (table-driven and tile schedules: small
+    modules shared across plans)."""
+    if not (config.specialize and config.schedule in ("serial", "instance_blocks")):
+        return None
+    from newton_branch.codegen import specialized
+
+    plan = plan_of(config.order)
+    n_bytes = specialized.text_bytes(plan, getattr(Schedule, config.schedule)(plan))
+    return specialized.predicted_compile_seconds(config.schedule, n_bytes) + LIBRARY_COMPILE_S
 
 
 def slow_to_compile(config: Configuration, n_dofs: int, cuda: bool, plan_of=None) -> str | None:
@@ -42,10 +65,9 @@ def slow_to_compile(config: Configuration, n_dofs: int, cuda: bool, plan_of=None
       ``n x n`` front in registers as straight-line code (docs/decisions.md, "The compile bound").
     * On CUDA, the dense plan's plan-specialised serial and instance-blocks kernels above
       ``DENSE_REGISTER_FRONT_MAX_DOFS`` (their compile grows about as the front's size cubed).
-    * On CUDA, with ``plan_of`` (``order -> plan`` of the problem): a plan-specialised serial or
-      instance-blocks module whose predicted cold NVRTC compile (``codegen.specialized.text_bytes`` and
-      ``predicted_compile_seconds``) plus ``LIBRARY_COMPILE_S``
-      exceeds ``COMPILE_BUDGET_S``.
+    * On CUDA, with ``plan_of`` (``order -> plan`` of the problem): a configuration whose predicted cold
+      compile (``predicted_cold_compile_seconds``) exceeds native's (``native_cold_compile_seconds``):
+      compile time is a bound relative to native's, never a reason to run a slower kernel.
     """
     if config.specialize and n_dofs > SPECIALIZE_MAX_DOFS:
         if config.order == "dense" and config.schedule in ("serial", "instance_blocks"):
@@ -55,14 +77,11 @@ def slow_to_compile(config: Configuration, n_dofs: int, cuda: bool, plan_of=None
     if cuda and config.specialize and config.order == "dense" and config.schedule in ("serial", "instance_blocks") \
             and n_dofs > DENSE_REGISTER_FRONT_MAX_DOFS:
         return (f"dense plan, plan-specialised {config.schedule} above {DENSE_REGISTER_FRONT_MAX_DOFS} dofs on CUDA: one {n_dofs} x {n_dofs} "
-                f"register front, over {COMPILE_BUDGET_S:.0f} s of cold NVRTC compile (43 s at 18 dofs)")
-    if cuda and plan_of is not None and config.specialize and config.schedule in ("serial", "instance_blocks"):
-        from newton_branch.codegen import specialized
-
-        plan = plan_of(config.order)
-        n_bytes = specialized.text_bytes(plan, getattr(Schedule, config.schedule)(plan))
-        seconds = specialized.predicted_compile_seconds(config.schedule, n_bytes)
-        if seconds + LIBRARY_COMPILE_S > COMPILE_BUDGET_S:
-            return (f"plan-specialised {config.schedule}: {n_bytes / 1024:.0f} KB of generated text, about {seconds:.0f} s of cold NVRTC "
-                    f"compile predicted (with the other modules, over {COMPILE_BUDGET_S:.0f} s)")
+                f"register front, its cold NVRTC compile grows as the front's size cubed (43 s at 18 dofs on a 2-core CPU)")
+    if cuda and plan_of is not None:
+        seconds = predicted_cold_compile_seconds(config, plan_of)
+        bound = native_cold_compile_seconds(n_dofs)
+        if seconds is not None and seconds > bound:
+            return (f"plan-specialised {config.schedule}: about {seconds:.0f} s of cold NVRTC compile predicted with the other "
+                    f"modules, over the {bound:.0f} s native's first call is predicted to compile cold ({n_dofs} dofs)")
     return None
