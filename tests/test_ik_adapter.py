@@ -64,7 +64,7 @@ def test_new_trap_overrides_run(monkeypatch, rng):
     native_type = type(newton.ik.IKOptimizerLM(model, 2, objectives))
     assert native_type not in mro
 
-    calls = {"_solve_tiled": 0, "_jacobian_at": 0, "_residuals_analytic": 0}
+    calls = {"_solve_and_integrate": 0, "_jacobian_at": 0, "_residuals_analytic": 0}  # the step's solve runs in _solve_and_integrate
     for name in calls:
         original = getattr(ik.IKOptimizerBranch, name)
 
@@ -81,7 +81,7 @@ def test_new_trap_overrides_run(monkeypatch, rng):
     q0 = wp.array(np.tile(model.joint_q.numpy(), (2, 1)), dtype=wp.float32, device=model.device)
     out = wp.zeros_like(q0)
     opt.step(q0, out, iterations=3)
-    assert calls == {"_solve_tiled": 3, "_jacobian_at": 3, "_residuals_analytic": 4}
+    assert calls == {"_solve_and_integrate": 3, "_jacobian_at": 3, "_residuals_analytic": 4}
     assert np.all(np.isfinite(out.numpy())) and not np.array_equal(out.numpy(), q0.numpy())
 
 

@@ -25,6 +25,7 @@ from newton._src.sim.ik.ik_common import eval_fk_batched  # noqa: F401
 from newton._src.sim.ik.ik_lm_optimizer import _accept_reject as accept_reject  # noqa: F401
 from newton._src.sim.ik.ik_objectives import _limit_jac_fill as limit_jacobian_fill  # noqa: F401
 from newton._src.sim.ik.ik_solver import _pull_seed as pull_seed  # noqa: F401
+from newton._src.solvers.featherstone.kernels import jcalc_integrate, jcalc_transform  # noqa: F401
 from newton.ik import (  # noqa: F401
     IKJacobianType,
     IKObjective,

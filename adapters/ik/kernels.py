@@ -1,14 +1,16 @@
 """The IK adapter's Warp kernels (launched by ``optimizer.IKOptimizerBranch``): the kinematics refresh
 before every linearization (Newton's FK poses and motion subspaces), the gather of objective values into
 the problem's words, the step's finish (scatter into Newton's dofs and the predicted reduction, one thread
-or one warp per row) and the fused proposed cost, ratio test and LM update. Forward only: no adjoints.
+or one warp per row; the warp-per-row one also integrates the proposed coordinates), Newton's two-pass
+forward kinematics in one pass for few rows, and the fused proposed cost, ratio test and LM update.
+Forward only: no adjoints.
 """
 
 from __future__ import annotations
 
 import warp as wp
 
-from ._newton import JointType, jcalc_motion_subspace, write_free_distance_motion_subspace
+from ._newton import JointType, jcalc_integrate, jcalc_motion_subspace, jcalc_transform, write_free_distance_motion_subspace
 
 # forward-only kernels (the adapter records no tape): no adjoint code to compile
 wp.set_module_options({"enable_backward": False})
@@ -67,6 +69,43 @@ def refresh_kinematics(
         if k >= 0:
             q_red[i, k] = joint_q[i, dof_coord[d]]
             S_red[i, k] = row[d]
+
+
+@wp.func
+def _joint_local(j: int, joint_type: wp.array(dtype=wp.int32), joint_axis: wp.array(dtype=wp.vec3), joint_qd_start: wp.array(dtype=wp.int32),
+                 joint_dof_dim: wp.array2d(dtype=wp.int32), joint_X_p: wp.array(dtype=wp.transform), joint_X_c: wp.array(dtype=wp.transform),
+                 joint_q_start: wp.array(dtype=wp.int32), q: wp.array(dtype=wp.float32)) -> wp.transform:
+    """Joint ``j``'s parent-to-child transform at coordinates ``q``, as Newton's ``_fk_local`` computes it."""
+    X_j = jcalc_transform(joint_type[j], joint_axis, joint_qd_start[j], joint_dof_dim[j, 0], joint_dof_dim[j, 1], q, joint_q_start[j])
+    return joint_X_p[j] * X_j * wp.transform_inverse(joint_X_c[j])
+
+
+@wp.kernel
+def fk_one_pass(joint_type: wp.array(dtype=wp.int32), joint_articulation: wp.array(dtype=wp.int32), joint_q: wp.array2d(dtype=wp.float32),
+                joint_q_start: wp.array(dtype=wp.int32), joint_qd_start: wp.array(dtype=wp.int32), joint_axis: wp.array(dtype=wp.vec3),
+                joint_dof_dim: wp.array2d(dtype=wp.int32), joint_X_p: wp.array(dtype=wp.transform), joint_X_c: wp.array(dtype=wp.transform),
+                joint_parent: wp.array(dtype=wp.int32), joint_child: wp.array(dtype=wp.int32), joint_ancestor: wp.array(dtype=wp.int32),
+                X_local: wp.array2d(dtype=wp.transform), body_q: wp.array2d(dtype=wp.transform)):
+    """Newton's ``_fk_two_pass`` (``_fk_local`` then ``fk_accum``) in one launch, a thread per (row, joint):
+    each thread forms the local transforms of its joint's ancestors itself, in ``fk_accum``'s order, so
+    the poses are the same products; ``X_local`` gets the thread's own joint's. For few rows, where the
+    launch costs more than the repeated work."""
+    i, j = wp.tid()
+    if joint_articulation[j] < 0:
+        return
+    q = joint_q[i]
+    Xw = _joint_local(j, joint_type, joint_axis, joint_qd_start, joint_dof_dim, joint_X_p, joint_X_c, joint_q_start, q)
+    X_local[i, j] = Xw
+    root = j
+    a = joint_ancestor[root]
+    while a >= 0:
+        Xw = _joint_local(a, joint_type, joint_axis, joint_qd_start, joint_dof_dim, joint_X_p, joint_X_c, joint_q_start, q) * Xw
+        root = a
+        a = joint_ancestor[a]
+    parent = joint_parent[root]
+    if parent >= 0:
+        Xw = body_q[i, parent] * Xw
+    body_q[i, joint_child[j]] = Xw
 
 
 @wp.kernel
@@ -130,6 +169,49 @@ def finish_step_tiled(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dty
     is the cost (H100, G1 B = 16: 6 us per call against 19 us for one thread per row)."""
     i, lane = wp.tid()
     total = wp.tile_sum(wp.tile(_finish_row(work, dof_word, y_word, full_to_red, lam, dq, i, lane, wp.block_dim())))
+    if lane == 0:
+        pred[i] = wp.tile_extract(total, 0)
+
+
+@wp.kernel(module="unique", enable_backward=False)  # its own module: launched at block_dim 32
+def finish_integrate_tiled(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dtype=wp.int32), y_word: wp.array(dtype=wp.int32),
+                           full_to_red: wp.array(dtype=wp.int32), lam: wp.array(dtype=wp.float32),
+                           joint_type: wp.array(dtype=wp.int32), joint_parent: wp.array(dtype=wp.int32), joint_child: wp.array(dtype=wp.int32),
+                           joint_q_start: wp.array(dtype=wp.int32), joint_qd_start: wp.array(dtype=wp.int32),
+                           joint_dof_dim: wp.array2d(dtype=wp.int32), joint_X_c: wp.array(dtype=wp.transform), body_com: wp.array(dtype=wp.vec3),
+                           joint_q: wp.array2d(dtype=wp.float32), qd_zero: wp.array2d(dtype=wp.float32), dt: float,
+                           dq: wp.array2d(dtype=wp.float32), pred: wp.array(dtype=wp.float32), joint_q_out: wp.array2d(dtype=wp.float32),
+                           qd_scratch: wp.array2d(dtype=wp.float32)):
+    """``finish_step_tiled`` and Newton's ``_integrate_dq_dof`` in one launch: one block of ``FINISH_LANES``
+    threads per row, a lane per joint. Each lane scatters its joint's dofs of the solved step into ``dq``
+    (exact zeros on held dofs) and integrates that joint into ``joint_q_out`` as Newton's ``_integrate_dq``
+    calls ``jcalc_integrate``: the step as the joint velocity, zero acceleration (``qd_zero``, never
+    written), time ``dt``; ``qd_scratch`` takes the velocities it writes (read by no one). ``pred``:
+    native's predicted reduction (``_finish_row``'s order)."""
+    i, lane = wp.tid()
+    lanes = wp.block_dim()
+    for j in range(lane, joint_type.shape[0], lanes):
+        first = joint_qd_start[j]
+        for d in range(first, joint_qd_start[j + 1]):
+            k = full_to_red[d]
+            v = wp.float32(0.0)
+            if k >= 0:
+                v = work[i, dof_word[k]]
+            dq[i, d] = v
+        jcalc_integrate(joint_parent[j], joint_X_c[j], body_com[joint_child[j]], joint_type[j], joint_q[i], dq[i], qd_zero[i],
+                        joint_q_start[j], first, joint_dof_dim[j, 0], joint_dof_dim[j, 1], dt, joint_q_out[i], qd_scratch[i])
+    # the predicted reduction in finish_step_tiled's order, bit for bit (its lanes stride over dofs, not joints)
+    sq = wp.float32(0.0)
+    for d in range(lane, full_to_red.shape[0], lanes):
+        k = full_to_red[d]
+        if k >= 0:
+            v = work[i, dof_word[k]]
+            sq += v * v
+    dec = wp.float32(0.0)
+    for k in range(lane, y_word.shape[0], lanes):
+        y = work[i, y_word[k]]
+        dec += y * y
+    total = wp.tile_sum(wp.tile(0.5 * (lam[i] * sq + dec)))
     if lane == 0:
         pred[i] = wp.tile_extract(total, 0)
 
