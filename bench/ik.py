@@ -206,6 +206,9 @@ def warp_row(cell: dict, solver: str, config: str | None, args, device, want_sta
     B = cell["B"]
     row = {"solver": solver, "config": config or "native", "B": B}
     opts = {}
+    twin_mode = twin_jacobian(config)
+    if twin_mode is not None:  # native in another Jacobian mode: the reference's own run-to-run spread
+        row["solver"], solver = NATIVE_TWIN, "native"
     if solver == "branch" and config == AUTO:  # what order/schedule "auto" picks: the tuning cache's winner, else the cost model's
         opts["tuning_cache"] = args.tuning_cache
     elif solver == "branch":
@@ -217,7 +220,7 @@ def warp_row(cell: dict, solver: str, config: str | None, args, device, want_sta
     wp.synchronize_device(device)
     t0 = time.perf_counter()
     # IKSolver's vocabulary, the same call for every solver: the protocol sampler, STARTS seeds; ITERATIONS to step
-    jacobian_mode = getattr(args, "native_jacobian", "analytic") if solver == "native" else "analytic"
+    jacobian_mode = (twin_mode or getattr(args, "native_jacobian", "analytic")) if solver == "native" else "analytic"
     row["jacobian_mode"] = jacobian_mode
     ms = registry.get("ik", solver)(model, B, objectives, n_seeds=STARTS, sampler=ik.PROTOCOL, rng_seed=args.seed,
                                     jacobian_mode=jacobian_mode, **opts)
@@ -619,10 +622,26 @@ def plot(result: dict, path: Path):
     save_figure(fig, path, dpi=130)
 
 
+NATIVE_TWIN = "native_twin"  # the solver of a twin row (not a branch candidate, not the reference)
+TWIN_PREFIX = "native:"  # --configs native:autodiff / native:mixed / native:analytic
+
+
+def twin_jacobian(config: str | None) -> str | None:
+    """The Jacobian mode of a native twin row (``native:MODE``), else ``None``."""
+    return config[len(TWIN_PREFIX):] if config and config.startswith(TWIN_PREFIX) else None
+
+
 def config_name(name: str, allow_auto: bool = True) -> str:
-    """``name`` if it spells a configuration (``configs.parse``) or, with ``allow_auto``, is ``"auto"``:
-    the ``--configs`` type of this script and of ``bench/prebuild.py``."""
+    """``name`` if it spells a configuration (``configs.parse``), a native twin (``native:autodiff``,
+    ``native:mixed``, ``native:analytic``: Newton's solver in that Jacobian mode, gated against the
+    reference like a branch row, which measures how far two float-different runs of the same algorithm
+    part) or, with ``allow_auto``, is ``"auto"``: the ``--configs`` type of this script and of
+    ``bench/prebuild.py``."""
     if name == AUTO and allow_auto:
+        return name
+    if twin_jacobian(name) is not None:
+        if twin_jacobian(name) not in ("autodiff", "mixed", "analytic"):
+            raise argparse.ArgumentTypeError(f"{name!r}: a native twin is native:autodiff, native:mixed or native:analytic")
         return name
     try:
         configs.parse(name)
