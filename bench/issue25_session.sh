@@ -1,0 +1,37 @@
+#!/bin/bash
+# The GPU-machine calls of issue 25 (single-frame IK: auto runs the fastest kernel), after the kit and
+# `bash bench/gpu_session.sh setup` (see bench/README.md, "A GPU session"); results under /tmp/res.
+#   bash bench/issue25_session.sh cold LIMIT     # per robot, cold: native's first call beside each candidate's (9 processes at once)
+#   bash bench/issue25_session.sh tune LIMIT     # newton-branch tune, seven robots x six batches, three candidates
+#   bash bench/issue25_session.sh sweep LIMIT    # bench/ik.py native + auto (reading the tuned cache), then the collision rows
+set -u
+ROBOTS="ur10 fr3 allegro anymal g1 g1_hands h1"
+CANDIDATES="tree/serial+specialize tree/instance_blocks+specialize tree/levels"
+BATCHES="1 16 256 1024 4096 16384"
+action=${1:?cold, tune or sweep}; limit=${2:?LIMIT seconds}
+S=bench/gpu_session.sh
+case "$action" in
+  cold)
+    jobs=()
+    for r in $ROBOTS; do
+      jobs+=("cold-$r=python bench/ik.py --robots $r --batches 1 --configs $CANDIDATES --warm 1 --timed 3 --out /tmp/res/cold-$r")
+    done
+    jobs+=("twin-h1=python bench/ik.py --robots h1 --batches 16 256 --configs native:autodiff tree/serial+specialize --warm 1 --timed 3 --out /tmp/res/twin-h1")
+    jobs+=("cold-collision=python bench/ik.py --robots g1 --batches 1 --configs auto --collision --native-jacobian autodiff --warm 1 --timed 3 --out /tmp/res/cold-collision")
+    bash $S parallel "$limit" "${jobs[@]}"
+    ;;
+  tune)
+    # each robot an equal share of the limit; from /tmp: the checkout's sources must not shadow the wheel
+    share=$(( (limit - 20) / 7 ))
+    # shellcheck disable=SC2086  # word splitting of the batch and candidate lists is meant
+    bash $S timed "$limit" tune bash -c "for r in $ROBOTS; do (cd /tmp && timeout $((share + 15)) python -m newton_branch.apps.cli tune \$r --batch $BATCHES \
+      --candidates $CANDIDATES --cache /tmp/res/tuning.json --budget $share --json > /tmp/res/tune-\$r.json 2> /tmp/res/tune-\$r.log); echo \$r exit \$?; \
+      grep -E 'winner|no candidate' /tmp/res/tune-\$r.log | tail -n 6; done"
+    ;;
+  sweep)
+    bash $S timed "$limit" sweep bash -c "python bench/ik.py --robots g1 --batches 1 256 4096 --configs auto --collision --native-jacobian autodiff --time-limit 100 \
+      --tuning-cache /tmp/res/tuning.json --out /tmp/res/ik-collision; python bench/ik.py --robots $ROBOTS --batches $BATCHES --configs auto \
+      --tuning-cache /tmp/res/tuning.json --profile --time-limit $((limit - 150)) --out /tmp/res/ik-auto"
+    ;;
+  *) echo "unknown action $action: cold, tune or sweep"; exit 2 ;;
+esac
