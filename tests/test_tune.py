@@ -88,6 +88,28 @@ def test_the_shipped_model_is_the_fit_of_the_committed_maps(tmp_path):
     assert model.predict_ms("tree/serial+specialize", 68, 6, cuda=False) > 0
 
 
+def test_check_compares_predictions_with_a_map(tmp_path):
+    """``bench/fit_cost_model.py --check``: predicted / measured per configuration and overall (median, and
+    the ratio farthest from 1 either way) over the rows a fit would use (gate-passing and native rows)."""
+    from bench import fit_cost_model as fit_script
+
+    model = costmodel.CostModel({"cuda": {"native": costmodel.Fit((math.log(2.0), 0, 0, 0, 0), (0, 20), (0, 8), 3, 0.0),
+                                          "tree/levels": costmodel.Fit((math.log(4.0), 0, 0, 0, 0), (0, 20), (0, 8), 3, 0.0)}})
+    rows = [{"robot": "ur10", "solver": "native", "config": "native", "B": 1, "ms": 1.0, "gate": {"passed": True}},
+            {"robot": "ur10", "solver": "native", "config": "native", "B": 16, "ms": 4.0, "gate": {"passed": True}},
+            {"robot": "ur10", "solver": "branch", "config": "tree/levels", "B": 1, "ms": 8.0, "gate": {"passed": True}},
+            {"robot": "ur10", "solver": "branch", "config": "tree/levels", "B": 16, "ms": 1.0, "gate": {"passed": False}},
+            {"robot": "ur10", "solver": "branch", "config": "tree/serial", "B": 1, "ms": 1.0, "gate": {"passed": True}}]
+    path = tmp_path / "ik.json"
+    path.write_text(json.dumps({"machine": {"gpu": "X"}, "protocol": {"starts": 17}, "robot_info": {"ur10": {"n_dofs": 6}}, "rows": rows}))
+    out = fit_script.check(model, [path])
+    assert out["per_config"]["native"] == {"n": 2, "median_ratio": pytest.approx(1.25), "worst_ratio": pytest.approx(2.0)}
+    assert out["per_config"]["tree/levels"] == {"n": 1, "median_ratio": pytest.approx(0.5), "worst_ratio": pytest.approx(0.5)}
+    assert "tree/serial" not in out["per_config"]  # no fit: no prediction
+    assert out["overall"]["n"] == 3 and out["overall"]["median_ratio"] == pytest.approx(0.5)
+    assert out["overall"]["worst_ratio"] == pytest.approx(2.0)  # 2.0 and 0.5 are as far from 1: the first found
+
+
 def test_rank_puts_predicted_configurations_first():
     model = costmodel.CostModel({"cpu": {"tree/levels": costmodel.Fit((math.log(5.0), 0, 0, 0, 0), (0, 20), (0, 8), 3, 0.0),
                                          "tree/serial": costmodel.Fit((math.log(2.0), 0, 0, 0, 0), (0, 20), (0, 8), 3, 0.0)}})
