@@ -461,3 +461,34 @@ def test_multistart_solve_captures_and_replays(rng):
     ms.reset()
     ms.step(q_in, eager, iterations=24)
     np.testing.assert_array_equal(replayed.numpy(), eager.numpy())
+
+
+@pytest.mark.parametrize("name,links", [("ur10", UR10_LINKS), ("g1", G1_LINKS), ("allegro", None)])
+def test_one_pass_forward_kinematics_is_newtons_two_pass_bitwise(name, links, rng):
+    """``kernels.fk_one_pass`` (each thread forms its ancestors' local transforms itself) gives Newton's
+    ``_fk_two_pass`` poses and local transforms bit for bit; outputs poisoned with NaN first."""
+    from newton_branch.adapters.ik import kernels
+
+    model = _robot(name).model
+    n = 5
+    q = wp.array(_random_pose(model, rng, n), dtype=wp.float32, device=model.device)
+    objectives = ik.make_objectives(model, links, *_targets(model, links, _random_pose(model, rng, n))) if links else \
+        [newton.ik.IKObjectiveJointLimit(model.joint_limit_lower, model.joint_limit_upper)]
+    opt = ik.IKOptimizerBranch(model, n, objectives, order="tree", schedule="levels")
+    out = []
+    for one_pass in (True, False):
+        body_q = wp.empty((n, model.body_count), dtype=wp.transform, device=model.device)
+        X_local = wp.empty((n, model.joint_count), dtype=wp.transform, device=model.device)
+        for a in (body_q, X_local):
+            a.fill_(wp.transform(wp.vec3(float("nan")), wp.quat(float("nan"), 0.0, 0.0, 1.0)))
+        if one_pass:
+            m = model
+            wp.launch(kernels.fk_one_pass, dim=(n, m.joint_count), device=m.device,
+                      inputs=[m.joint_type, m.joint_articulation, q, m.joint_q_start, m.joint_qd_start, m.joint_axis, m.joint_dof_dim,
+                              m.joint_X_p, m.joint_X_c, m.joint_parent, m.joint_child, m.joint_ancestor], outputs=[X_local, body_q])
+        else:
+            opt._fk_two_pass(model, q, body_q, X_local, n)
+        out.append((body_q.numpy(), X_local.numpy()))
+    assert np.isfinite(out[1][0]).all()
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])
