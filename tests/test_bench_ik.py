@@ -78,3 +78,29 @@ def test_smoke_run_writes_json_and_png(tmp_path):
     assert ratio["auto_over_fastest_candidate"] == pytest.approx(2.0 / fastest)
     assert ratio["auto_over_native"] == pytest.approx(2.0 / ratio["native_ms"])
     assert "auto_ms" not in res["ratios"]["ur10/2"]
+
+
+def test_cold_compile_table_compares_each_configuration_with_native(tmp_path):
+    """``bench/cold_compile.py``: per robot, the first cold row of native and of each configuration
+    (construction + first call), its ratio to native's, and whether what ``auto`` chose stayed within it."""
+    import json
+
+    from bench import cold_compile
+
+    cold = {"machine": {"gpu": "GPU X"}, "rows": [
+        {"robot": "h1", "solver": "native", "config": "native", "B": 1, "compile_s": 1.0, "first_call_s": 99.0, "compile_state": "cold"},
+        {"robot": "h1", "solver": "branch", "config": "tree/serial+specialize", "B": 1, "compile_s": 40.0, "first_call_s": 10.0, "compile_state": "cold"},
+        {"robot": "h1", "solver": "branch", "config": "tree/levels", "B": 1, "compile_s": 150.0, "first_call_s": 0.0, "compile_state": "cold"},
+        {"robot": "h1", "solver": "branch", "config": "tree/levels", "B": 16, "compile_s": 0.1, "first_call_s": 0.1, "compile_state": "warm"}]}
+    sweep = {"rows": [{"robot": "h1", "solver": "branch", "config": "auto", "B": 1, "configuration": {"configuration": "tree/serial+specialize"}},
+                      {"robot": "h1", "solver": "branch", "config": "auto", "B": 16, "configuration": {"configuration": "tree/serial+specialize"}}]}
+    t = cold_compile.table([cold], sweep)["h1"]
+    assert t["native_s"] == 100.0 and t["configs"]["tree/serial+specialize"] == {"seconds": 50.0, "over_native": 0.5}
+    assert t["configs"]["tree/levels"]["over_native"] == 1.5 and t["chosen"] == ["tree/serial+specialize"]
+    assert t["chosen_within_native"] is True
+    sweep["rows"][1]["configuration"]["configuration"] = "tree/levels"
+    assert cold_compile.table([cold], sweep)["h1"]["chosen_within_native"] is False
+    (tmp_path / "c.json").write_text(json.dumps(cold))
+    (tmp_path / "s.json").write_text(json.dumps(sweep))
+    assert cold_compile.main([str(tmp_path / "c.json"), "--chosen", str(tmp_path / "s.json"), "--out", str(tmp_path / "out")]) == 0
+    assert (tmp_path / "out" / "cold_compile.png").is_file()
