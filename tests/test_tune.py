@@ -185,6 +185,37 @@ def test_choose_given_then_tuned_then_cost_model_then_rule(tmp_path, monkeypatch
         tuning.choose(STRUCTURE, 34, 6, "cpu", schedule="levels", specialize=True, cache=path)
 
 
+def test_trajectory_auto_goes_through_choose_with_the_time_axis(tmp_path, monkeypatch):
+    """``adapters.trajectory.choose_configuration`` is ``tuning.choose`` over the trajectory search space,
+    reading the cache cell of its frames: given, the tuned winner, the fastest gate-passing candidate of a
+    fixed time axis, and else the paper's rule (never the single-frame cost model)."""
+    from newton_branch.adapters import trajectory as tj
+
+    fit = costmodel.Fit((-9.0, 0.0, 0.0, 0.0, 0.0), (0.0, 20.0), (0.0, 10.0), 2, 0.0)  # a prediction that would win
+    monkeypatch.setattr(costmodel, "_SHIPPED", costmodel.CostModel({"cpu": {"chrono/cooperative": fit}}))
+    path = tmp_path / "t.json"
+    tc = tuning.TuningCache(path)
+    tc.record({"key": tuning.cell_key(STRUCTURE, 4, 8, "cpu"), "winner": "cyclic/fused", "winner_ms": 1.0,
+               "candidates": [{"configuration": "cyclic/fused", "ms": 1.0, "gate_passed": True},
+                              {"configuration": "chrono/cooperative", "ms": 3.0, "gate_passed": True},
+                              {"configuration": "chrono/fused", "ms": 2.0, "gate_passed": False}]})
+    tc.record(_entry(4, "tree/paths"))  # a single-frame cell of the same structure: not this horizon's
+    tc.save()
+    kw, info = tj.choose_configuration(STRUCTURE, 4, 8, "cpu", time="chrono", schedule="levels", cache=path)
+    assert (kw, info["source"], info["configuration"]) == ({"time": "chrono", "schedule": "levels"}, "given", "chrono/levels")
+    kw, info = tj.choose_configuration(STRUCTURE, 4, 8, "cpu", cache=path)
+    assert (kw, info["source"]) == ({"time": "cyclic", "schedule": "fused"}, "tuned") and "this cell" in info["why"], info
+    kw, info = tj.choose_configuration(STRUCTURE, 16, 8, "cpu", time="chrono", cache=path)
+    assert (kw, info["source"]) == ({"time": "chrono", "schedule": "cooperative"}, "tuned"), info
+    assert "nearest tuned cell (4 rows" in info["why"] and "time='chrono'" in info["why"]
+    kw, info = tj.choose_configuration(STRUCTURE, 4, 16, "cpu", cache=path)  # another horizon: untuned
+    assert (kw, info["source"]) == ({"time": "cyclic", "schedule": "fused"}, "rule") and "paper's trajectory map" in info["why"]
+    kw, info = tj.choose_configuration(STRUCTURE, 256, 16, "cpu", schedule="serial", cache=path)
+    assert (kw, info["source"]) == ({"time": "chrono", "schedule": "serial"}, "rule")
+    assert tj.candidates(cuda=False) == ["chrono/fused", "chrono/cooperative", "cyclic/fused", "cyclic/cooperative"]
+    assert [configs.parse(c, times=True).name for c in tj.candidates(cuda=True)] == tj.candidates(cuda=True)
+
+
 def test_the_structure_key_is_one_for_every_batch():
     robot = br.Articulation.from_newton(__import__("conftest").loaded("ur10").model)
     small, large = (symbolic.of(ik_problem(robot, instances=b).problem) for b in (2, 64))

@@ -12,11 +12,14 @@ splits its factor (the G1's and H1's cyclic fronts).
 
 from __future__ import annotations
 
+import warp as wp
+
 import newton_branch as br
 from newton_branch import schedule as schedule_kinds
 from newton_branch.baselines.trajectory.dense import TrajectoryIKDense
 from newton_branch.plan import symbolic
 from newton_branch.tuning import configs
+from newton_branch.tuning.choose import choose
 from newton_branch.tuning.configs import AUTO, TILE_BLOCK_DIMS, TIMES
 
 SCHEDULES = schedule_kinds.KINDS
@@ -54,48 +57,40 @@ def parse_configuration(name: str) -> dict:
         raise ValueError(f"trajectory configuration {name!r}: time one of {', '.join(TIMES)}, schedule one of {', '.join(SCHEDULES)}") from None
 
 
+def search_space(cuda: bool, schedules=TILE_SCHEDULES) -> list[configs.Configuration]:
+    """The trajectory configurations of ``schedules``: chrono and cyclic, on CUDA the tile schedules at
+    each of ``BLOCK_DIMS`` (the CPU runs a tile with one thread: no block size there)."""
+    return [configs.Configuration(configs.FRAMES, s, False, b, time=t) for t in TIMES for s in schedules
+            for b in (BLOCK_DIMS if cuda and s in schedule_kinds.TILE_KINDS else (None,))]
+
+
 def candidates(cuda: bool) -> list[str]:
-    """The trajectory search space: chrono and cyclic x fused and cooperative, on CUDA at each of
-    ``BLOCK_DIMS`` (the paper's 8 candidates); on the CPU (tiles run with one thread) without a block size."""
-    return [configuration_name(t, s, b) for t in TIMES for s in TILE_SCHEDULES for b in (BLOCK_DIMS if cuda else (None,))]
+    """The trajectory search space by name (``search_space``): chrono and cyclic x fused and cooperative,
+    the paper's 8 candidates on CUDA."""
+    return [c.name for c in search_space(cuda)]
 
 
 def choose_configuration(structure: str, n_problems: int, n_frames: int, device, time: str = AUTO, schedule: str = AUTO,
                          cache=None) -> tuple[dict, dict]:
-    """Resolve ``time`` / ``schedule`` ``"auto"``: the tuning cache's winner (or fastest gate-passing
-    candidate within what is fixed) for the nearest tuned cell of this structure, horizon and device
-    (``newton-branch tune --frames``), else ``auto_configuration``'s rule.
+    """Resolve ``time`` / ``schedule`` ``"auto"`` through ``tuning.choose`` over ``search_space``: the tuning
+    cache's winner (or fastest gate-passing candidate within what is fixed) for the nearest tuned cell of
+    this structure, horizon and device (``newton-branch tune --frames``), else ``auto_configuration``'s
+    rule (the cost model is fitted to single-frame IK and is not asked).
 
     Returns:
         ``(keywords, info)``: ``TrajectoryIKBranch`` keywords, and ``source`` (``"given"``, ``"tuned"`` or
         ``"rule"``), ``configuration`` (its name) and ``why``.
     """
-    from newton_branch.tuning import cache as tuning
-
-    if time != AUTO and schedule != AUTO:
-        return {"time": time, "schedule": schedule}, {"source": "given", "configuration": configuration_name(time, schedule),
-                                                      "why": "time and schedule given"}
-    tc = cache if isinstance(cache, tuning.TuningCache) else tuning.TuningCache(cache)
-    entry = tc.lookup(tuning.cell_key(structure, n_problems, n_frames, device))
-    if entry is not None:
-        timed = [(c.get("configuration"), c.get("ms")) for c in entry.get("candidates", ()) if c.get("gate_passed")]
-        for name, ms in [(entry["winner"], entry.get("winner_ms"))] + sorted((t for t in timed if isinstance(t[1], (int, float))), key=lambda t: t[1]):
-            try:
-                kw = parse_configuration(name)
-            except (ValueError, TypeError):
-                continue
-            if (time == AUTO or kw["time"] == time) and (schedule == AUTO or kw["schedule"] == schedule):
-                rows = entry["key"]["rows"]
-                near = "this cell" if rows == n_problems else f"the nearest tuned cell ({rows} problems; this one has {n_problems})"
-                at = f", {ms:.4g} ms" if isinstance(ms, (int, float)) else ""
-                return kw, {"source": "tuned", "configuration": name, "cache": str(tc.path),
-                            "why": f"the tuning cache's {'winner' if name == entry['winner'] else 'fastest gate-passing candidate'} "
-                                   f"for {near}{at} ({tc.path})"}
     rule_time, rule_schedule = auto_configuration(n_problems)
-    kw = {"time": rule_time if time == AUTO else time, "schedule": rule_schedule if schedule == AUTO else schedule}
-    return kw, {"source": "rule", "configuration": configuration_name(kw["time"], kw["schedule"]),
-                "why": f"no tuned cell for {n_problems} problems x {n_frames} frames on this device; the paper's trajectory map as a rule "
-                       f"(cyclic below {AUTO_CHRONO_FROM} problems, else chrono; fused)"}
+    fallback = configs.Configuration(configs.FRAMES, rule_schedule if schedule == AUTO else schedule,
+                                     time=rule_time if time == AUTO else time)
+    space = search_space(wp.get_device(device).is_cuda, TILE_SCHEDULES if schedule == AUTO else (schedule,))
+    config, info = choose(structure, n_problems, 0, device, frames=n_frames, time=time, schedule=schedule, fallback=fallback,
+                          cache=cache, candidates=space, costs=False, who="TrajectoryIKBranch")
+    if info["source"] == "rule":
+        info["why"] = (f"no tuned cell for {n_problems} problems x {n_frames} frames on this device; the paper's trajectory map as a "
+                       f"rule (cyclic below {AUTO_CHRONO_FROM} problems, else chrono; fused)")
+    return config.solver_options(), info
 
 
 class TrajectoryIKBranch(TrajectoryIKDense):

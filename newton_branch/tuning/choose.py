@@ -18,7 +18,8 @@ from .costmodel import shipped
 
 def choose(structure: str, rows: int, dofs: int, device, *, frames: int | None = None, order: str = AUTO, schedule: str = AUTO,
            specialize: bool | None = None, block_dim: int | None = None, exclude=(), fallback=None,
-           cache: TuningCache | str | os.PathLike | None = None, who: str = "auto") -> tuple:
+           cache: TuningCache | str | os.PathLike | None = None, who: str = "auto", time: str = AUTO, candidates=None,
+           costs: bool = True) -> tuple:
     """Resolve ``order="auto"`` / ``schedule="auto"`` for one cell: the tuning cache's winner for the
     nearest tuned cell, else the cost model's fastest prediction, else ``fallback``; every choice
     within what the caller fixed (``order``, ``schedule``, ``specialize``, ``block_dim``: ``AUTO`` /
@@ -31,6 +32,10 @@ def choose(structure: str, rows: int, dofs: int, device, *, frames: int | None =
         device: The Warp device.
         fallback: A ``Configuration`` used where neither the cache nor the model speaks (the rule).
         cache: A ``TuningCache``, a cache file path, or ``None`` for the default file.
+        time: A trajectory's time axis (``configs.TIMES``), or ``AUTO``; with ``frames`` the cache's names
+            are read with the time axis first (``configs.parse(..., times=True)``).
+        candidates: The adapter's search space (``Configuration``s); ``None``: ``configs.candidates``.
+        costs: Whether the shipped cost model (fitted to single-frame IK) may rank the candidates.
 
     Returns:
         ``(Configuration, info)``; ``info`` has ``source`` (``"given"``, ``"tuned"``, ``"cost model"`` or
@@ -38,6 +43,9 @@ def choose(structure: str, rows: int, dofs: int, device, *, frames: int | None =
         cache file it came from.
     """
     cuda = wp.get_device(device).is_cuda
+    if time != AUTO and schedule != AUTO:
+        config = configs.Configuration(configs.FRAMES, schedule, bool(specialize), block_dim, time=time)
+        return config, {"source": "given", "configuration": config.name, "why": "time and schedule given"}
     if order != AUTO and schedule != AUTO:
         config = configs.Configuration(order, schedule, bool(specialize), block_dim)
         return config, {"source": "given", "configuration": config.name, "why": "order and schedule given"}
@@ -45,10 +53,10 @@ def choose(structure: str, rows: int, dofs: int, device, *, frames: int | None =
     def allowed(c) -> bool:
         return ((order == AUTO or c.order == order) and (schedule == AUTO or c.schedule == schedule)
                 and (specialize is None or c.specialize == bool(specialize)) and (block_dim is None or c.block_dim in (None, block_dim))
-                and c.name not in exclude)
+                and (time == AUTO or c.time == time) and c.name not in exclude)
 
-    pool = [c for c in configs.candidates(cuda=cuda) if allowed(c)]
-    fixed = ", ".join(f"{k}={v!r}" for k, v in (("order", order), ("schedule", schedule)) if v != AUTO)
+    pool = [c for c in (configs.candidates(cuda=cuda) if candidates is None else candidates) if allowed(c)]
+    fixed = ", ".join(f"{k}={v!r}" for k, v in (("order", order), ("time", time), ("schedule", schedule)) if v != AUTO)
     within = f" among the {len(pool)} candidates with {fixed}" if fixed else ""
     if not pool:
         raise ValueError(f"{who}: no configuration fits order={order!r}, schedule={schedule!r}, specialize={specialize!r}"
@@ -61,7 +69,7 @@ def choose(structure: str, rows: int, dofs: int, device, *, frames: int | None =
         timed = [(entry["winner"], entry.get("winner_ms"))] + sorted((t for t in timed if isinstance(t[1], (int, float))), key=lambda t: t[1])
         for name, ms in timed:
             try:
-                config = configs.parse(name)
+                config = configs.parse(name, times=frames is not None)
             except ValueError:
                 continue
             if not allowed(config):
@@ -72,7 +80,7 @@ def choose(structure: str, rows: int, dofs: int, device, *, frames: int | None =
             at = f", {ms:.4g} ms" if isinstance(ms, (int, float)) else ""
             return config, {"source": "tuned", "configuration": config.name, "cache": str(tc.path), "tuned_rows": cell,
                             "why": f"the tuning cache's {what} for {near}{at} ({tc.path})"}
-    ranked = [(c, ms) for c, ms in shipped().rank(pool, rows, dofs, cuda=cuda) if ms is not None]
+    ranked = [(c, ms) for c, ms in shipped().rank(pool, rows, dofs, cuda=cuda) if ms is not None] if costs else []
     if ranked:
         config, ms = ranked[0]
         return config, {"source": "cost model", "configuration": config.name, "predicted_ms": ms,
