@@ -181,7 +181,7 @@ def test_signature_is_steels_then_the_adapters_own():
     steel = [(p.name, p.kind, p.default) for p in inspect.signature(STEEL.__init__).parameters.values()]
     ours = [(p.name, p.kind, p.default) for p in inspect.signature(SolverSteelBranch.__init__).parameters.values()]
     assert ours[: len(steel)] == steel
-    assert [p[0] for p in ours[len(steel):]] == ["order", "schedule", "schedule_options", "specialize"]
+    assert [p[0] for p in ours[len(steel):]] == ["order", "schedule", "schedule_options", "specialize", "tuning_cache"]
     assert registry.get("contact", "branch") is SolverSteelBranch and registry.get("contact", "native") is STEEL
 
 
@@ -205,6 +205,38 @@ def test_bad_input_fails_before_any_launch(monkeypatch):
     monkeypatch.setattr(contact.steel._newton, "OVERRIDDEN_STAGES", {"_stage2_cholesky_loop": ("self", "size", "stream")})
     with pytest.raises(RuntimeError, match="SolverSteel._stage2_cholesky_loop is"):
         SolverSteelBranch(scene.model)
+
+
+def test_auto_resolves_per_group_through_the_tuning_cache_and_runs(tmp_path):
+    """``order="auto"``/``schedule="auto"``: each replaced group's configuration comes from ``tuning.choose``
+    (the cache's winner for the group's structure, else the rule: dense/levels), the report says which and
+    why, and a substep from the same state passes the gate against native."""
+    from newton_branch.tuning.cache import TuningCache, cell_key
+
+    scene = _scene(SERVED)
+    path = tmp_path / "tuning.json"
+    ruled = _solver(SolverSteelBranch, scene, order="auto", schedule="auto", tuning_cache=path)
+    report = ruled.report()
+    assert ruled.replaced and ruled.configuration.name == report["configuration"] == "dense/levels", report
+    for group in report["replaced"]:
+        assert (group["configuration"], group["source"]) == ("dense/levels", "rule") and "no tuned cell" in group["why"], group
+    group = ruled._branch_groups[ruled.replaced[0]]
+    tc = TuningCache(path)
+    tc.record({"key": cell_key(group.choice["structure"], group.n_instances, None, scene.model.device), "winner": "tree/levels",
+               "winner_ms": 1.0, "candidates": [{"configuration": "tree/levels", "ms": 1.0, "gate_passed": True},
+                                                {"configuration": "dense/paths", "ms": 2.0, "gate_passed": True}]})
+    tc.save()
+    tuned = _solver(SolverSteelBranch, scene, order="auto", schedule="auto", tuning_cache=path)
+    chosen = tuned._branch_groups[ruled.replaced[0]]
+    assert (chosen.config.name, chosen.choice["source"]) == ("tree/levels", "tuned") and str(path) in chosen.choice["why"]
+    within = _solver(SolverSteelBranch, scene, order="dense", schedule="auto", tuning_cache=path)
+    assert within._branch_groups[ruled.replaced[0]].config.name == "dense/paths"
+    pairs = gate.lockstep(_solver(STEEL, scene), tuned, scene, 2, DT)
+    _assert_close(pairs, "auto (tuned tree/levels)")
+    with pytest.raises(ValueError, match="schedule 'warp'"):
+        SolverSteelBranch(scene.model, order="auto", schedule="warp")
+    with pytest.raises(ValueError, match=r"\+specialize needs"):
+        SolverSteelBranch(scene.model, order="auto", schedule="levels", specialize=True)
 
 
 def _two_link_model(second: str):

@@ -14,6 +14,8 @@ row count), ``qdd = H^-1 tau`` through a one-row table.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import warp as wp
 
@@ -91,13 +93,18 @@ class InertiaGroup:
 
     Args:
         group: The group's ``SizeGroup`` (instances, topology, index maps).
-        config: ``Configuration`` (order ``"dense"`` or ``"tree"``, schedule, specialise, block size).
+        config: ``Configuration`` (order ``"dense"`` or ``"tree"``, schedule, specialise, block size), or
+            ``choose(problem, instances, dofs) -> (Configuration, info)`` for ``"auto"``
+            (``steel.choose_configuration``).
         max_rows: Steel's ``articulation_constraint_max`` (``K``: columns per ``Y`` solve).
         device: The model's device.
+
+    Attributes:
+        config: The configuration that runs; choice: how it was chosen (``source``, ``why``, ...).
     """
 
-    def __init__(self, group: SizeGroup, config: Configuration, max_rows: int, device):
-        self.group, self.config, self.device = group, config, device
+    def __init__(self, group: SizeGroup, config: Configuration | Callable, max_rows: int, device):
+        self.group, self.device = group, device
         n, robot = len(group.articulations), group.robot
         self.n_instances, self.max_rows = n, max_rows
         self.body_map = wp.array(group.body_map, dtype=wp.int32, device=device)
@@ -114,6 +121,11 @@ class InertiaGroup:
         problem = br.Problem()
         problem.add(br.quadratic(self.x, self.inertia))
         problem.add(br.damping(self.u, weight=self.diagonal))
+        if isinstance(config, Configuration):
+            self.config, self.choice = config, {"source": "given", "configuration": config.name, "why": "order and schedule given"}
+        else:
+            self.config, self.choice = config(problem, n, robot.n_dofs)
+        config = self.config
         order = br.order.dense(self.u) if config.order == "dense" else br.order.tree(self.u)
         self.plan = br.plan(problem, order)
         schedule = getattr(br.Schedule, config.schedule)(self.plan, **config.schedule_options())
@@ -164,4 +176,4 @@ class InertiaGroup:
 
     def report(self) -> dict:
         return {"size": self.group.size, "instances": self.n_instances, "bodies": self.group.robot.n_bodies,
-                "configuration": self.config.name}
+                "configuration": self.config.name, "source": self.choice["source"], "why": self.choice["why"]}

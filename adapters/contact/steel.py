@@ -24,11 +24,17 @@ not built yet and is refused at construction.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import inspect
 
 import warp as wp
 
-from newton_branch.tuning.configs import ORDERS, Configuration
+from newton_branch.plan import symbolic
+from newton_branch.schedule.schedule import KINDS, TILE_KINDS
+from newton_branch.tuning import configs
+from newton_branch.tuning.choose import choose
+from newton_branch.tuning.configs import AUTO, ORDERS, Configuration
 
 from . import _newton
 from .groups import size_group
@@ -55,6 +61,39 @@ def check_steel() -> None:
                                f"overrides {params}; this Newton build is not the pinned {_newton.NEWTON_VERSION}")
 
 
+def candidates(cuda: bool) -> list[Configuration]:
+    """The contact search space ``"auto"`` may pick from: every order x schedule of ``configs.candidates``
+    (each gives ``H^-1`` exactly under Steel's immediate response)."""
+    return configs.candidates(cuda=cuda)
+
+
+def rule(order: str = AUTO, schedule: str = AUTO, specialize: bool | None = None, block_dim: int | None = None) -> Configuration:
+    """``"auto"`` without a tuned cell: the paper's dense plan under the levels schedule (the adapter's
+    default), plan-specialised serial where ``specialize`` is asked, within what is fixed."""
+    schedule = schedule if schedule != AUTO else ("serial" if specialize else "levels")
+    return Configuration("dense" if order == AUTO else order, schedule, bool(specialize), block_dim if schedule in TILE_KINDS else None)
+
+
+def choose_configuration(problem, instances: int, dofs: int, device, order: str = AUTO, schedule: str = AUTO,
+                         specialize: bool | None = None, block_dim: int | None = None, cache=None) -> tuple[Configuration, dict]:
+    """Resolve ``order`` / ``schedule`` ``"auto"`` for one size group's inertia problem through
+    ``tuning.choose`` over ``candidates``: the tuning cache's winner for its structure at the nearest tuned
+    instance count on ``device``, else ``rule`` (the cost model is fitted to IK solves and is not asked).
+
+    Returns:
+        ``(Configuration, info)``: ``info`` as ``tuning.choose``'s, with ``structure`` and ``rows``.
+    """
+    structure = symbolic.of(problem).structure_hash(instances=False)
+    config, info = choose(structure, instances, dofs, device, order=order, schedule=schedule, specialize=specialize,
+                          block_dim=block_dim, fallback=rule(order, schedule, specialize, block_dim), cache=cache,
+                          candidates=candidates(wp.get_device(device).is_cuda), costs=False, who="SolverSteelBranch")
+    if block_dim is not None and config.schedule in TILE_KINDS and config.block_dim is None:
+        config = dataclasses.replace(config, block_dim=block_dim)  # the block size asked for (schedule_options)
+    if info["source"] == "rule":
+        info["why"] = f"no tuned cell for this group's {instances} instances x {dofs} dofs; the default rule ({config.name})"
+    return config, {**info, "structure": structure, "rows": instances}
+
+
 def native_dense(model, *args, **kwargs):
     """Newton's ``SolverSteel`` (its own signature) pinned to its general dense path
     (``_newton.DENSE_PATH``): the plan ``SolverSteelBranch`` replaces, and the contact gate's reference."""
@@ -63,33 +102,41 @@ def native_dense(model, *args, **kwargs):
 
 
 class SolverSteelBranch(_newton.SolverSteel):
-    """``newton.solvers.SolverSteel`` (its exact signature) plus ``order``, ``schedule``,
-    ``schedule_options`` and ``specialize`` for the generated factor and solves.
+    """``newton.solvers.SolverSteel`` (its exact signature) plus the configuration of the generated factor and solves.
 
     Args:
-        order: The elimination plan of the inertia problem: ``"dense"`` (the paper's dense plan) or
-            ``"tree"``; both give ``H^-1`` exactly under Steel's immediate response.
-        schedule: A ``br.Schedule`` constructor name (``serial``, ``levels``, ``paths``,
-            ``instance_blocks``, ``cooperative``, ``fused``).
-        schedule_options: Keywords of that constructor (``block_dim`` for the tile schedules).
-        specialize: Plan-specialised kernels (serial, instance_blocks, cooperative, fused).
+        order: The inertia problem's plan, ``"dense"`` (the paper's) or ``"tree"`` (both exact under the immediate
+            response), or ``"auto"``; schedule: a ``br.Schedule`` kind or ``"auto"`` (``choose_configuration``, per group).
+        schedule_options: That constructor's keywords (``block_dim``); specialize: plan-specialised kernels
+            (``None``: chosen under ``"auto"``); tuning_cache: the cache ``"auto"`` reads (``None``: the default).
+
+    Attributes:
+        configuration: The ``Configuration`` every replaced group runs (``None`` where ``"auto"`` chose several);
+            ``report()`` has each group's and how it was chosen (``source``, ``why``).
 
     Raises:
-        ValueError: An unknown order or schedule, or options the configuration does not take.
-        NotImplementedError: ``articulated_contact_response="propagation"``.
-        RuntimeError: A Newton other than the pinned one (``check_steel``).
+        ValueError, NotImplementedError, RuntimeError: An unknown order, schedule or option; propagation; another Newton.
     """
 
     def __init__(self, model, *args, order: str = "dense", schedule: str = "levels", schedule_options: dict | None = None,
-                 specialize: bool = False, **kwargs):
+                 specialize: bool | None = False, tuning_cache=None, **kwargs):
         check_steel()
-        if order not in ORDERS:
-            raise ValueError(f"SolverSteelBranch: order={order!r}; choose one of {', '.join(ORDERS)}")
+        if order not in (*ORDERS, AUTO):
+            raise ValueError(f"SolverSteelBranch: order={order!r}; choose one of {', '.join(ORDERS)} or {AUTO!r}")
         options = dict(schedule_options or {})
         unknown = set(options) - {"block_dim"}
         if unknown:
             raise ValueError(f"SolverSteelBranch: schedule_options {sorted(unknown)} are not taken; only block_dim (tile schedules)")
-        self.configuration = Configuration(order, schedule, bool(specialize), options.get("block_dim"))
+        if order == AUTO or schedule == AUTO:
+            if schedule not in (*KINDS, AUTO):
+                raise ValueError(f"SolverSteelBranch: schedule {schedule!r}; choose one of {', '.join(KINDS)} or {AUTO!r}")
+            rule(order, schedule, specialize, options.get("block_dim"))  # what is fixed is a configuration (ValueError)
+            self._asked = {"order": order, "schedule": schedule, "specialize": specialize, "block_dim": options.get("block_dim"),
+                           "cache": tuning_cache}
+            self.configuration = None  # set once the groups have chosen (_choose_groups)
+        else:
+            self._asked = None
+            self.configuration = Configuration(order, schedule, bool(specialize), options.get("block_dim"))
         bound = inspect.Signature(_STEEL_PARAMETERS).bind(self, model, *args, **kwargs)
         response = bound.arguments.get("articulated_contact_response", "immediate")
         if response == "propagation":
@@ -105,7 +152,8 @@ class SolverSteelBranch(_newton.SolverSteel):
     __init__.__signature__ = inspect.Signature([
         *_STEEL_PARAMETERS,
         *(inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=default)
-          for name, default in (("order", "dense"), ("schedule", "levels"), ("schedule_options", None), ("specialize", False)))])
+          for name, default in (("order", "dense"), ("schedule", "levels"), ("schedule_options", None), ("specialize", False),
+                                ("tuning_cache", None)))])
 
     # -- which groups the adapter serves -----------------------------------------------------------
 
@@ -130,18 +178,22 @@ class SolverSteelBranch(_newton.SolverSteel):
             if isinstance(group, str):
                 native[size] = group
                 continue
-            self._branch_groups[size] = InertiaGroup(group, self.configuration, self._articulation_constraint_max, model.device)
+            config = self.configuration or functools.partial(choose_configuration, device=model.device, **self._asked)
+            self._branch_groups[size] = InertiaGroup(group, config, self._articulation_constraint_max, model.device)
             # the branch factor is not Steel's L: no fused CRBA-Cholesky, inverse factor or tiled in-kernel diagonal for it
             self._crba_cholesky_kernels_by_size[size] = None
             self._crba_cholesky_warp_kernels_by_size[size] = None
             self._inverse_cholesky_kernels_by_size[size] = None
             self._Linv_by_size.pop(size, None)
         self._hinv_jt_diag_sizes = frozenset(s for s in self._hinv_jt_diag_sizes if s not in self._branch_groups)
+        chosen = {g.config for g in self._branch_groups.values()}
+        if self.configuration is None and len(chosen) == 1:  # "auto": every replaced group chose one configuration
+            self.configuration = chosen.pop()
         return native
 
     def report(self) -> dict:
         """Which groups run generated kernels (configuration, instances) and which stay native (why)."""
-        return {"configuration": self.configuration.name,
+        return {"configuration": self.configuration.name if self.configuration is not None else AUTO,
                 "replaced": [self._branch_groups[s].report() for s in self.replaced],
                 "native": [{"size": s, "reason": r} for s, r in sorted(self.native_groups.items())],
                 "solvers": {s: g.solver.report() for s, g in self._branch_groups.items()}}

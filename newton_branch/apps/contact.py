@@ -14,7 +14,7 @@ A contact scene::
     sink = 0.005                       # [m] the robot's lowest collision point starts this far in the ground
     solver = "branch"                  # a "contact" solver of newton_branch.registry ("branch", "native")
 
-    [solver_options]                   # branch only: order ("dense" | "tree"), schedule, schedule_options,
+    [solver_options]                   # branch only: order ("dense" | "tree" | "auto"), schedule, schedule_options,
     order = "dense"                    # specialize (adapters.contact.SolverSteelBranch)
     schedule = "levels"
 
@@ -86,10 +86,10 @@ class ContactScene:
         if unknown:
             raise SceneError(f"{where}: solver_options.{unknown[0]} is not an option of contact solver {self.solver!r}"
                              + (f" (it takes {', '.join(allowed)})" if allowed else " (it takes none)"))
-        if self.solver == "branch":
+        o = self.solver_options
+        if self.solver == "branch" and "auto" not in (o.get("order"), o.get("schedule")):  # "auto" is resolved by the solver
             from newton_branch.tuning.configs import Configuration
 
-            o = self.solver_options
             try:
                 Configuration(o.get("order", "dense"), o.get("schedule", "levels"), bool(o.get("specialize", False)),
                               (o.get("schedule_options") or {}).get("block_dim"))
