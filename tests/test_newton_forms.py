@@ -359,6 +359,31 @@ def test_masks_and_locked_joints_combine_with_sampling_in_iksolverbranch(rng):
         assert np.unique(expanded[:, 0]).size > 2, sampler  # the other joints were sampled
 
 
+def test_the_ik_setup_is_checked_once_and_handed_down(rng, monkeypatch):
+    """``IKSolverBranch`` checks its objectives, mask and locked joints once (``IKSetup``) and hands the frozen
+    set-up to its optimizer, which checks nothing again; an ``IKOptimizerBranch`` built with Newton's
+    signature builds its own, and one beside its own mask or locked joints is refused."""
+    from newton_branch.adapters.ik import setup as ik_setup
+
+    model, pos, rot, _ = _ur10_problem(rng)
+    mask = wp.array(np.array([True, False, True, True, True, True]), dtype=wp.bool)
+    calls = []
+    checked = ik_setup.validate_objectives
+    monkeypatch.setattr(ik_setup, "validate_objectives", lambda *a: (calls.append(1), checked(*a)))
+    s = ik.IKSolverBranch(model, 2, ik.make_objectives(model, UR10_LINKS, pos, rot), sampler="uniform", n_seeds=2,
+                          joint_dof_mask=mask, locked_joints=["wrist_2_joint"], schedule="levels")
+    assert len(calls) == 1 and s._impl.setup is not None and isinstance(s._impl.setup, ik.IKSetup)
+    setup = s._impl.setup
+    assert list(setup.solved_dofs) == [0, 2, 3, 5] and setup.joint_dof_mask is mask and setup.locked_bodies == s._impl.locked_bodies
+    assert not setup.held.flags.writeable and list(setup) == list(setup.objectives) and len(setup) == len(s.objectives)
+    with pytest.raises(AttributeError):
+        setup.held = None  # frozen
+    direct = ik.IKOptimizerBranch(model, 2, ik.make_objectives(model, UR10_LINKS, pos, rot), joint_dof_mask=mask, schedule="levels")
+    assert len(calls) == 2 and list(direct.solved_dofs) == [0, 2, 3, 4, 5]
+    with pytest.raises(ValueError, match="an IKSetup carries its model, joint_dof_mask and locked_joints"):
+        ik.IKOptimizerBranch(model, 2, setup, joint_dof_mask=mask, schedule="levels")
+
+
 def test_a_masked_free_root_keeps_its_pose_under_newtons_samplers(rng):
     """G1: a free root masked whole stays at the input (Newton's uniform sampler would set its quaternion
     to zero), with exactly-zero updates on its dofs; a partial mask of it is refused, naming the joint."""

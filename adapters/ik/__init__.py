@@ -23,6 +23,7 @@ n_problems=1, objectives=[...], lambda_initial=0.1, jacobian_mode=ik.IKJacobianT
 * ``metrics``: ``ik_metrics``, ``best_costs``, ``forward_kinematics`` (Newton's FK), and the gate of ``newton_branch.verify.ik``
   (``matched_accuracy``, ``compare_problems``) re-exported;
 * ``model``: dof coordinates, locked joints, ``joint_dof_mask`` checks, the reduced articulation;
+* ``setup``: ``IKSetup``, the set-up checked once and handed down (``IKSolverBranch`` to ``IKOptimizerBranch``);
 * ``_newton``: every Newton name the adapter relies on, private ones included, imported in one place.
 """
 
@@ -67,6 +68,7 @@ from .optimizer import (  # noqa: F401
     default_configuration,
     slow_to_compile,
 )
+from .setup import IKSetup  # noqa: F401
 from .solver import (  # noqa: F401
     BRANCH_KEYWORDS,
     BRANCH_OPTIONS,

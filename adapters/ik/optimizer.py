@@ -68,9 +68,10 @@ from ._newton import (
     row_costs,
     specialized_instance,
 )
-from .model import check_joint_dof_mask, dof_coordinates, held_dofs, reduced_articulation, resolve_locked_joints
+from .model import dof_coordinates
 from .objective import ResidualLaunch, Value, group_terms, warp_dtype
-from .objectives import as_branch_objective, validate_objectives
+from .objectives import as_branch_objective
+from .setup import IKSetup
 
 SCHEDULES = schedule_kinds.KINDS
 SPECIALIZED_SCHEDULES = schedule_kinds.SPECIALIZED_KINDS
@@ -188,17 +189,16 @@ class IKOptimizerBranch(IKOptimizerLM):
         tuning_cache=None,
     ):
         jacobian_mode = jacobian_mode_of(jacobian_mode, "IKOptimizerBranch")
-        objectives = list(objectives)
-        validate_objectives(model, objectives)
-        mask = check_joint_dof_mask(model, joint_dof_mask, "IKOptimizerBranch")
-        locked = resolve_locked_joints(model, locked_joints)
-        full = br.Articulation.from_newton(model)
-        held = held_dofs(model, locked, mask)
-        robot, red_to_full = reduced_articulation(full, (), held)
-        if robot.n_dofs == 0:
-            raise ValueError("IKOptimizerBranch: every dof is held (locked_joints, joint_dof_mask); nothing to solve")
-        self.locked_bodies = tuple(b for b in range(full.n_bodies) if full.dof_width[b] and robot.dof_width[b] == 0)
-        self.solved_dofs = red_to_full
+        if isinstance(objectives, IKSetup):  # checked once by the caller (IKSolverBranch): its mask and locked joints count
+            if objectives.model is not model or joint_dof_mask is not None or locked_joints is not None:
+                raise ValueError("IKOptimizerBranch: an IKSetup carries its model, joint_dof_mask and locked_joints; pass none beside it")
+            setup = objectives
+        else:
+            setup = IKSetup.build(model, objectives, joint_dof_mask, locked_joints, "IKOptimizerBranch")
+        objectives, joint_dof_mask = list(setup.objectives), setup.joint_dof_mask
+        full, robot, red_to_full = setup.full, setup.robot, setup.solved_dofs
+        self.setup = setup
+        self.locked_bodies, self.solved_dofs = setup.locked_bodies, red_to_full
         order = AUTO if order is None else order
         schedule = AUTO if schedule is None else schedule
         if order not in (*ORDERS, AUTO):

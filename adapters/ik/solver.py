@@ -31,9 +31,10 @@ import newton_branch as br
 
 from ._newton import IKJacobianType, IKOptimizer, IKOptimizerLBFGS, IKOptimizerLM, IKSampler, IKSolver, enum_of, newton_error, pull_seed
 from .metrics import best_costs
-from .model import SAMPLE_SPAN, SCALAR_JOINTS, check_joint_dof_mask, held_dofs, resolve_locked_joints
-from .objectives import make_objectives, validate_objectives
+from .model import SAMPLE_SPAN, SCALAR_JOINTS, check_joint_dof_mask, held_dofs
+from .objectives import make_objectives
 from .optimizer import IKOptimizerBranch, jacobian_mode_of
+from .setup import IKSetup
 
 PROTOCOL = "protocol"  # the paper's sampler: the input pose + uniform within the limits
 SAMPLERS = (*(s.value for s in IKSampler), PROTOCOL)  # "none", "gauss", "roberts", "uniform", "protocol"
@@ -265,15 +266,11 @@ class IKSolverBranch(_Sampling, IKSolver):
         jacobian_mode = jacobian_mode_of(jacobian_mode, who)
         sampler = sampler_of(sampler, who)
         _check_counts(n_problems, n_seeds, sampler, who)
-        objectives = list(objectives)
-        validate_objectives(model, objectives)
-        mask = check_joint_dof_mask(model, joint_dof_mask, who)
-        held = held_dofs(model, resolve_locked_joints(model, locked_joints), mask)
-        self._init_frontend(model, n_problems, objectives, optimizer, sampler, n_seeds, noise_std, rng_seed)
-        self._init_holding(held)
-        self._impl = IKOptimizerBranch(model, self.n_expanded, objectives, lambda_initial, jacobian_mode, lambda_factor, lambda_min,
-                                       lambda_max, rho_min, problem_idx=self.problem_idx_expanded, joint_dof_mask=joint_dof_mask,
-                                       locked_joints=locked_joints, order=order, schedule=schedule,
+        setup = IKSetup.build(model, objectives, joint_dof_mask, locked_joints, who)  # checked once, handed down
+        self._init_frontend(model, n_problems, list(setup.objectives), optimizer, sampler, n_seeds, noise_std, rng_seed)
+        self._init_holding(setup.held)
+        self._impl = IKOptimizerBranch(model, self.n_expanded, setup, lambda_initial, jacobian_mode, lambda_factor, lambda_min,
+                                       lambda_max, rho_min, problem_idx=self.problem_idx_expanded, order=order, schedule=schedule,
                                        schedule_options=schedule_options, specialize=specialize, tuning_cache=tuning_cache)
         self.costs_expanded = self._impl.costs
 
