@@ -1,6 +1,6 @@
 """Articulated contact response in Newton's SolverSteel (paper Sec. V, Table III): SolverSteelBranch vs native.
 
-For every scene x batch size B (B worlds, ``adapters.contact.worlds.standing_worlds``), one collision +
+For every scene x batch size B (B worlds, ``apps.worlds.standing_worlds``), one collision +
 solver substep is timed per row:
 
 * ``native/dense``: ``SolverSteel``, immediate response with Steel's sparse and diagonal mass paths off
@@ -143,7 +143,7 @@ def gates(name: str, scene, reference, options, overrides, device) -> dict:
 
 
 def run_cell(scene_name: str, B: int, configs_: list, device, deadline: float, log) -> list:
-    from newton_branch.adapters.contact import worlds
+    from newton_branch.apps import worlds
 
     robot, boxes = SCENES[scene_name]
     scene = worlds.standing_worlds(robot, B, boxes=boxes, device=device)

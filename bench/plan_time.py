@@ -76,8 +76,8 @@ def run(args) -> dict:
 
     wp.config.log_level = wp.LOG_WARNING
     import newton_branch as br
-    from newton_branch.adapters.robots import load_robot
     from newton_branch.apps.problems import ik_problem
+    from newton_branch.apps.robots import load_robot
 
     orders = {
         "tree": br.order.tree,

@@ -94,7 +94,7 @@ def main(argv=None) -> int:
     import warp as wp
 
     wp.config.log_level = wp.LOG_WARNING
-    from newton_branch.adapters.robots import load_robot
+    from newton_branch.apps.robots import load_robot
 
     device = args.device or ("cuda:0" if wp.is_cuda_available() else "cpu")
     robot = load_robot(args.robot, device=device).articulation

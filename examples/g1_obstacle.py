@@ -9,7 +9,8 @@ import argparse
 
 import numpy as np
 
-from newton_branch.adapters import ik, robots
+from newton_branch.adapters import ik
+from newton_branch.apps import robots
 
 ARM = ("elbow_link", "wrist_roll_link", "wrist_pitch_link", "wrist_yaw_link")
 HANDS = ["left_wrist_yaw_link", "right_wrist_yaw_link"]

@@ -9,7 +9,8 @@ import numpy as np
 import warp as wp
 
 import newton_branch as br
-from newton_branch.adapters import ik, robots
+from newton_branch.adapters import ik
+from newton_branch.apps import robots
 
 
 @br.residual

@@ -1,7 +1,8 @@
 # examples/quickstart_contact.py: Newton's SolverSteel with generated contact-response kernels, ANYmal-C standing
 import numpy as np
 
-from newton_branch.adapters.contact import SolverSteelBranch, worlds
+from newton_branch.adapters.contact import SolverSteelBranch
+from newton_branch.apps import worlds
 
 scene = worlds.standing_worlds("anymal", 2, device="cpu")  # 2 worlds, drives holding the pose; or device="cuda:0"
 solver = SolverSteelBranch(scene.model, articulation_constraint_max=64, order="dense", schedule="levels")  # SolverSteel's keywords

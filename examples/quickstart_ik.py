@@ -4,7 +4,7 @@ import numpy as np
 import warp as wp
 
 from newton_branch.adapters.ik import IKSolverBranch, forward_kinematics
-from newton_branch.adapters.robots import load_robot
+from newton_branch.apps.robots import load_robot
 
 device = "cpu"  # or "cuda:0"
 robot = load_robot("ur10", device=device)  # a shipped robot: robot.model is a newton.Model

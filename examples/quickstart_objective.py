@@ -4,7 +4,7 @@ import warp as wp
 
 import newton_branch as br
 from newton_branch.adapters import ik
-from newton_branch.adapters.robots import load_robot
+from newton_branch.apps.robots import load_robot
 
 
 @br.residual

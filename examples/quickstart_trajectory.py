@@ -5,7 +5,7 @@ import warp as wp
 
 from newton_branch.adapters import trajectory as tj
 from newton_branch.adapters.ik import forward_kinematics
-from newton_branch.adapters.robots import load_robot
+from newton_branch.apps.robots import load_robot
 
 device = "cpu"  # or "cuda:0"
 robot = load_robot("ur10", device=device)

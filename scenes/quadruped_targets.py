@@ -15,7 +15,7 @@ def main() -> Path:
 
     wp.config.log_level = wp.LOG_WARNING
     from newton_branch.adapters import ik
-    from newton_branch.adapters.robots import load_robot
+    from newton_branch.apps.robots import load_robot
 
     loaded = load_robot("quadruped.urdf", floating=False, device="cpu")
     model, robot = loaded.model, loaded.articulation

@@ -111,7 +111,7 @@ def loaded(name: str, floating: bool | None = None):
     the robot table's free root unless ``floating`` says otherwise, on the device the tests solve on
     (``NEWTON_BRANCH_TEST_DEVICE``, default the CPU: the GPU machine's kit has no CPU compiler for
     Newton's CPU kernels). Loaded once per session."""
-    from newton_branch.adapters.robots import load_robot
+    from newton_branch.apps.robots import load_robot
 
     return load_robot(name, floating=floating, device=DEVICE)
 

@@ -6,7 +6,7 @@ import pytest
 from conftest import robot
 
 import newton_branch as br
-from newton_branch.adapters.robots import load_robot
+from newton_branch.apps.robots import load_robot
 
 
 def test_g1_topology(g1):

@@ -136,7 +136,7 @@ def test_a_device_this_machine_lacks_is_one_input_error_naming_the_devices(capsy
 
 
 def test_load_robot_checks_its_device_first():
-    from newton_branch.adapters.robots import load_robot
+    from newton_branch.apps.robots import load_robot
 
     with pytest.raises(ValueError, match=r"^device 'cuda:7': no such Warp device on this machine; available: cpu"):
         load_robot("ur10", device="cuda:7")

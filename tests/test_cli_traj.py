@@ -43,7 +43,7 @@ def test_traj_prints_the_summary_and_writes_its_files(tmp_path, capsys, rng):
     data = np.load(out_path)
     q, targets = data["joint_q"], data["target_positions"]
     assert q.shape == (2, 12, 6) and targets.shape == (2, 12, 1, 3)
-    from newton_branch.adapters.robots import load_robot
+    from newton_branch.apps.robots import load_robot
 
     model = load_robot("ur10").model
     ee = model.body_count - 1
@@ -83,7 +83,7 @@ def test_traj_plot_without_matplotlib_fails_before_any_work(capsys, monkeypatch)
 
 def test_the_plot_labels_each_joint_curve(tmp_path, monkeypatch):
     """The plot's joint curves carry a legend of the joints' names (the label's last part)."""
-    from newton_branch.adapters.robots import load_robot
+    from newton_branch.apps.robots import load_robot
 
     assert trajectories.joint_labels(load_robot("ur10"), range(6)) == [
         "shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]

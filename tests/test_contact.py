@@ -19,7 +19,8 @@ from conftest import DEVICE
 
 from newton_branch import registry
 from newton_branch.adapters import contact
-from newton_branch.adapters.contact import SolverSteelBranch, gate, worlds
+from newton_branch.adapters.contact import SolverSteelBranch, gate
+from newton_branch.apps import worlds
 
 SUBSTEPS, DT = 5, 1.0 / 200.0
 STEEL = newton.solvers.SolverSteel

@@ -65,7 +65,7 @@ def cuda(monkeypatch) -> FakeCudaDevice:
 @functools.cache
 def cpu_robot(name: str):
     """A shipped robot loaded on the CPU (whatever the test device: the CUDA device here is the fake)."""
-    from newton_branch.adapters.robots import load_robot
+    from newton_branch.apps.robots import load_robot
 
     return load_robot(name, device="cpu")
 

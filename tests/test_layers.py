@@ -132,7 +132,7 @@ def test_layer_imports_only_what_its_layer_may(name):
             continue
         if own in CORE and other not in LAYER_DEPENDS[own] and not (is_shim(name) and other in CORE):
             bad.append(m)
-        elif own in ("adapters", "baselines") and other == "apps":
+        elif own in ("adapters", "baselines") and other == "apps" and not is_shim(name):
             bad.append(m)
     assert not bad, f"{name} ({own or 'root'}) imports {sorted(bad)}; the {own or 'root'} layer may import {sorted(LAYER_DEPENDS.get(own, CORE))}"
 
@@ -149,6 +149,21 @@ def test_the_shims_are_few_and_only_re_export():
     shims = sorted(n for n in MODULES if is_shim(n) and layer(n) in CORE)
     assert shims == [f"{PACKAGE}.runtime.tuning", f"{PACKAGE}.schedule.configs", f"{PACKAGE}.schedule.costmodel"], shims
     assert not is_shim(f"{PACKAGE}.tuning.configs")
+    upward = sorted(n for n in MODULES if layer(n) in ("adapters", "baselines") and any(layer(m) == "apps" for m in project_imports(n)))
+    assert upward == [f"{PACKAGE}.adapters.contact.worlds", f"{PACKAGE}.adapters.robots"], upward
+    assert all(is_shim(n) for n in upward)
+
+
+def test_robot_loading_and_the_contact_worlds_live_in_apps():
+    """``apps.robots`` and ``apps.worlds`` (they build scenes, they translate nothing); the old adapter paths
+    re-export them, and importing the contact adapter imports neither."""
+    from newton_branch.adapters import robots as old_robots
+    from newton_branch.adapters.contact import worlds as old_worlds
+    from newton_branch.apps import robots, worlds
+
+    assert old_robots.load_robot is robots.load_robot and old_robots.resolve is robots.resolve
+    assert old_worlds.standing_worlds is worlds.standing_worlds and old_worlds.ContactWorlds is worlds.ContactWorlds
+    assert not any(layer(m) == "apps" for m in project_imports(f"{PACKAGE}.adapters.contact"))
 
 
 def test_tuning_sits_below_adapters_and_apps():

@@ -11,7 +11,7 @@ from test_solver import run_poisoned
 
 import newton_branch as br
 from newton_branch import oracle
-from newton_branch.adapters.robots import robot_xml
+from newton_branch.apps.robots import robot_xml
 
 
 def spatial_inertia(mass, com_world, inertia_world):

@@ -6,12 +6,12 @@
   its general dense path: the gate's reference);
 * ``inertia``: ``InertiaGroup``, the inertia problem ``H = M(q) + diag(R)`` of one size group and its solver;
 * ``gate``: the per-substep comparison with native (``substep_arrays``, ``compare_substep``);
-* ``worlds``: contact worlds (``standing_worlds``: a robot standing on a plane, boxes, replicated);
+* ``worlds``: the old path of ``newton_branch.apps.worlds`` (the contact worlds: scene building, not a translation);
 * ``groups``: Steel's size groups as instances of one tree (``size_group``, ``articulation_tree``);
 * ``_newton``: every Newton name the adapter relies on, private ones included, imported in one place.
 """
 
-from . import gate, worlds  # noqa: F401
+from . import gate  # noqa: F401
 from ._newton import SolverSteel  # noqa: F401  (Newton's own class: the registry's contact:native)
 from .groups import ArticulationTree, SizeGroup, articulation_tree, size_group  # noqa: F401
 from .inertia import InertiaGroup  # noqa: F401

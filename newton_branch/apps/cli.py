@@ -225,7 +225,7 @@ def _run_parsers(sub) -> None:
 def _plan(args) -> int:
     _warp(args)
     import newton_branch as br
-    from newton_branch.adapters.robots import load_robot
+    from newton_branch.apps.robots import load_robot
 
     from .problems import ik_problem
 

@@ -131,8 +131,8 @@ def load(data: dict, path: Path) -> ContactScene:
 
 
 def build(scene: ContactScene, device=None):
-    """The scene's worlds (``adapters.contact.worlds.standing_worlds``)."""
-    from newton_branch.adapters.contact import worlds
+    """The scene's worlds (``apps.worlds.standing_worlds``)."""
+    from newton_branch.apps import worlds
 
     return worlds.standing_worlds(scene.robot, scene.batch, boxes=scene.boxes, sink=scene.sink, floating=scene.floating,
                                   device=device or "cpu")

@@ -7,8 +7,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from newton_branch.adapters.robots import RobotSource
-from newton_branch.adapters.robots import resolve as resolve_source
+from newton_branch.apps.robots import RobotSource
+from newton_branch.apps.robots import resolve as resolve_source
 
 
 class SceneError(ValueError):

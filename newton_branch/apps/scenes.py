@@ -45,7 +45,7 @@ Robot lookup (``robot`` in a scene, ``ROBOT`` of ``newton-branch ik`` and ``plan
 (absolute, or relative to the scene file's folder; the working directory for the commands); else the
 name of a robot shipped with the package (``newton_branch.assets``: ``ur10, fr3, allegro, anymal, g1,
 g1_mjcf, g1_hands, g1_hands_mjcf, h1``), which brings its free root and end-effectors as defaults;
-else the name of an asset bundled with Newton (``quadruped.urdf``). See ``adapters.robots.resolve``.
+else the name of an asset bundled with Newton (``quadruped.urdf``). See ``apps.robots.resolve``.
 
 A contact scene (``kind = "contact"``) steps Newton's SolverSteel over ``batch`` worlds instead; its keys
 are documented in ``newton_branch/apps/contact.py``.
@@ -84,7 +84,7 @@ from newton_branch.adapters.ik import (
     SUCCESS_POSITION,
     SUCCESS_ROTATION,
 )
-from newton_branch.adapters.robots import LoadedRobot, load_robot
+from newton_branch.apps.robots import LoadedRobot, load_robot
 from newton_branch.tuning.configs import AUTO, ORDERS
 
 from . import timing

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from newton_branch.adapters.robots import LoadedRobot, RobotSource, load_robot
+from newton_branch.apps.robots import LoadedRobot, RobotSource, load_robot
 from newton_branch.verify.trajectory import COST_GATE, describe, gate_verdict  # noqa: F401 - COST_GATE: part of this module's names
 
 from . import timing
