@@ -85,8 +85,8 @@ def modules_of_rows(robots, names, batch: int, args=None, owners: dict | None = 
 
     from newton_branch import assets, registry
     from newton_branch.adapters import ik
-    from newton_branch.adapters.robots import load_robot
     from newton_branch.apps.problems import default_end_effectors
+    from newton_branch.apps.robots import load_robot
 
     found = {}
     for name in robots:
@@ -179,7 +179,7 @@ def modules_of_contact(scene_names, names, owners: dict | None = None) -> dict:
     every module it loads."""
     import contact as bench_contact
 
-    from newton_branch.adapters.contact import worlds
+    from newton_branch.apps import worlds
 
     native = next(r for r in bench_contact.native_rows() if r[0] == "native/auto")  # (name, options, overrides): SolverSteel's defaults
     found = {}
@@ -208,7 +208,7 @@ def modules_of_solve_map(robots, schedules) -> dict:
     """Every module (with its block size) one cell of ``bench/solve_map.py`` launches per robot, plan
     and schedule (module hashes do not depend on the batch size)."""
     import newton_branch as br
-    from newton_branch.adapters.robots import load_robot
+    from newton_branch.apps.robots import load_robot
 
     found = {}
     for name in robots:
@@ -218,10 +218,10 @@ def modules_of_solve_map(robots, schedules) -> dict:
                 before = len(found)
                 prob, u, out = bench_map.make_problem(robot, 1, "cpu")
                 plan = br.plan(prob, getattr(br.order, plan_name)(u))
-                kind, specialize = bench_map.schedule_of(schedule)
-                sched = getattr(br.Schedule, kind)(plan)
+                config = bench_map.configuration(plan_name, schedule)
+                sched = getattr(br.Schedule, config.schedule)(plan)
                 with recorded_launches(found):
-                    solver = br.compile(plan, sched, device="cpu", specialize=specialize)
+                    solver = br.compile(plan, sched, device="cpu", specialize=config.specialize)
                     solver.linearize()
                     solver.step().dofs(u, out=out)
                 record_solver(found, solver)
@@ -293,7 +293,7 @@ def main(argv=None) -> int:
     parser.add_argument("--configs", nargs="+", type=lambda name: bench_ik.config_name(name, allow_auto=False),
                         default=["tree/serial+specialize", "tree/levels"],
                         help="branch configurations (plan/schedule[+specialize][@block_dim]); 'auto' is resolved on the GPU, name its pick")
-    parser.add_argument("--solve-map", nargs="*", default=None, choices=list(bench_map.SCHEDULES), metavar="SCHEDULE",
+    parser.add_argument("--solve-map", nargs="*", default=None, choices=list(bench_map.SCHEDULES), type=bench_map.schedule_name, metavar="SCHEDULE",
                         help="the modules of bench/solve_map.py's cells instead (these schedules; none given: its 16 candidates)")
     parser.add_argument("--trajectory", nargs="*", default=None, metavar="CONFIG",
                         help="the modules of bench/trajectory.py's rows instead: native and these TIME/SCHEDULE@BLOCK_DIM "

@@ -36,23 +36,41 @@ if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the check
     sys.path.append(str(Path(__file__).resolve().parents[1]))
 
 from bench.common import ROOT, machine_info, pyplot, read_parts, save_figure, write_json
+from newton_branch.tuning import configs
 
 ROBOTS = ("ur10", "fr3", "allegro", "anymal", "g1", "g1_hands", "h1")  # shipped robots (newton_branch.assets), with the robot table's free root
 BATCHES = (1, 4, 16, 64, 256, 1024, 4096, 16384)
 PLANS = ("tree", "dense")
-# X_specialized: Schedule.X with specialize=True
-SCHEDULES = ("serial", "serial_specialized", "levels", "paths", "instance_blocks", "instance_blocks_specialized",
-             "cooperative", "cooperative_specialized", "fused", "fused_specialized")
-CANDIDATES = ("serial", "levels", "paths", "instance_blocks", "cooperative", "cooperative_specialized", "fused",
-              "fused_specialized")  # x PLANS: the paper's 16 single-frame candidates, the default
-LETTER = {"serial": "S", "serial_specialized": "S*", "levels": "L", "paths": "P", "instance_blocks": "I", "instance_blocks_specialized": "I*",
-          "cooperative": "C", "cooperative_specialized": "C*", "fused": "F", "fused_specialized": "F*"}
+# the schedule half of a configuration name (newton_branch.tuning.configs: ORDER/SCHEDULE[+specialize]), crossed with PLANS
+SCHEDULES = ("serial", "serial+specialize", "levels", "paths", "instance_blocks", "instance_blocks+specialize",
+             "cooperative", "cooperative+specialize", "fused", "fused+specialize")
+CANDIDATES = ("serial", "levels", "paths", "instance_blocks", "cooperative", "cooperative+specialize", "fused",
+              "fused+specialize")  # x PLANS: the paper's 16 single-frame candidates, the default
+LETTER = {"serial": "S", "serial+specialize": "S*", "levels": "L", "paths": "P", "instance_blocks": "I", "instance_blocks+specialize": "I*",
+          "cooperative": "C", "cooperative+specialize": "C*", "fused": "F", "fused+specialize": "F*"}
+LEGACY = {s.replace("+specialize", "_specialized"): s for s in SCHEDULES if s.endswith("+specialize")}  # the JSON of earlier runs
 
 
-def schedule_of(name: str) -> tuple[str, bool]:
-    """``(br.Schedule constructor, specialize)`` of a configuration's schedule name."""
-    kind = name.removesuffix("_specialized")
-    return kind, kind != name
+def schedule_name(name: str) -> str:
+    """A schedule in the one spelling (``"fused+specialize"``), also from the earlier ``"fused_specialized"``."""
+    return LEGACY.get(name, name)
+
+
+def configuration(plan: str, schedule: str) -> configs.Configuration:
+    """The ``tuning.configs`` configuration of ``plan`` under ``schedule`` (either spelling)."""
+    return configs.parse(f"{plan}/{schedule_name(schedule)}")
+
+
+def configurations(result: dict) -> list[str]:
+    """The configuration names a run timed: ``PLANS`` x its ``schedules`` (earlier runs without the key:
+    those of its rows)."""
+    schedules = result.get("schedules") or list(dict.fromkeys(r["schedule"] for r in result["rows"]))
+    return [f"{p}/{schedule_name(s)}" for p in PLANS for s in schedules]
+
+
+def configuration_of(row: dict) -> str:
+    """The configuration name of a row or winner, of this run's JSON or an earlier one (``plan`` + ``schedule``)."""
+    return row.get("configuration") or configuration(row["plan"], row["schedule"]).name
 
 
 def make_problem(robot, B: int, device, seed: int = 0, frames: int | None = None):
@@ -125,11 +143,12 @@ def time_cell(robot, B: int, plan_name: str, schedule: str, device, warm: int, t
     import newton_branch as br
     from newton_branch.apps import timing
 
+    config = configuration(plan_name, schedule)
     prob, u, out = make_problem(robot, B, device)
     plan = br.plan(prob, getattr(br.order, plan_name)(u))
-    kind, specialize = schedule_of(schedule)
+    specialize = config.specialize
     t0 = time.perf_counter()
-    solver = br.compile(plan, getattr(br.Schedule, kind)(plan), device=device, specialize=specialize)
+    solver = br.compile(plan, getattr(br.Schedule, config.schedule)(plan), device=device, specialize=specialize)
     compile_s = time.perf_counter() - t0
     solve = functools.partial(solve_once, solver, u, out)
     t0 = time.perf_counter()
@@ -141,7 +160,7 @@ def time_cell(robot, B: int, plan_name: str, schedule: str, device, warm: int, t
     times = list(timing.measure(solve, device, warm=warm, timed=timed).ms)
     rep = solver.report()
     row = {
-        "plan": plan_name, "schedule": schedule, "B": B,
+        "plan": plan_name, "schedule": schedule_name(schedule), "configuration": config.name, "B": B,
         "ms": statistics.median(times), "ms_min": min(times), "replays": len(times),
         "compile_s": compile_s, "first_call_s": first_call_s, "specialize": specialize,
         "load_s": rep["load_seconds"], "modules_compiled": rep["modules_compiled"], "modules_cached": rep["modules_cached"],
@@ -156,37 +175,35 @@ def time_cell(robot, B: int, plan_name: str, schedule: str, device, warm: int, t
 
 def summarize(result: dict) -> dict:
     """Each fixed configuration's ratio to the per-cell winner (geometric mean and worst), and the
-    best configuration per robot and batch size."""
+    best configuration per robot and batch size (configuration names; earlier runs' JSON read too)."""
+    names = configurations(result)
+    rows = {(r["robot"], r["B"], configuration_of(r)): r for r in result["rows"]}
     ratios = {}
-    for p in PLANS:
-        for s in result.get("schedules", CANDIDATES):
-            rs = []
-            for key, win in result["winners"].items():
-                name, B = key.split("/")
-                row = next(r for r in result["rows"] if r["robot"] == name and r["B"] == int(B) and r["plan"] == p and r["schedule"] == s)
-                rs.append(row["ms"] / win["ms"] if row["gate"] else float("inf"))
-            finite = np.isfinite(rs).all() if rs else False
-            ratios[f"{p}/{s}"] = {"geomean": float(np.exp(np.mean(np.log(rs)))) if rs and finite else None,
-                                  "worst": float(max(rs)) if rs else None}
+    for name in names:
+        rs = []
+        for key, win in result["winners"].items():
+            robot, B = key.split("/")
+            row = rows[robot, int(B), name]
+            rs.append(row["ms"] / win["ms"] if row["gate"] else float("inf"))
+        finite = np.isfinite(rs).all() if rs else False
+        ratios[name] = {"geomean": float(np.exp(np.mean(np.log(rs)))) if rs and finite else None,
+                        "worst": float(max(rs)) if rs else None}
     result["fixed_configurations"] = ratios
     best = min((k for k, v in ratios.items() if v["geomean"] is not None), key=lambda k: ratios[k]["geomean"], default=None)
     result["best_fixed_configuration"] = best
     per_robot = {}
-    for name in result["robots"]:  # the best single configuration of each robot's row, and its worst cell
-        cells = {k: w for k, w in result["winners"].items() if k.split("/")[0] == name}
+    for robot in result["robots"]:  # the best single configuration of each robot's row, and its worst cell
+        cells = {k: w for k, w in result["winners"].items() if k.split("/")[0] == robot}
         fixed = {}
-        for p in PLANS:
-            for s in result.get("schedules", CANDIDATES):
-                rows = [next((r for r in result["rows"] if r["robot"] == name and r["B"] == int(k.split("/")[1])
-                              and r["plan"] == p and r["schedule"] == s), None) for k in cells]
-                if cells and all(r is not None and r["gate"] for r in rows):
-                    rs = [r["ms"] / cells[f"{name}/{r['B']}"]["ms"] for r in rows]
-                    fixed[f"{p}/{s}"] = (float(np.exp(np.mean(np.log(rs)))), float(max(rs)))
+        for name in names:
+            found = [rows.get((robot, int(k.split("/")[1]), name)) for k in cells]
+            if cells and all(r is not None and r["gate"] for r in found):
+                rs = [r["ms"] / cells[f"{robot}/{r['B']}"]["ms"] for r in found]
+                fixed[name] = (float(np.exp(np.mean(np.log(rs)))), float(max(rs)))
         if fixed:
             k = min(fixed, key=lambda c: fixed[c][0])
-            per_robot[name] = {"best_fixed_configuration": k, "geomean": fixed[k][0], "worst": fixed[k][1],
-                               "winners": {B: f"{w['plan']}/{w['schedule']}" for B, w in
-                                           ((key.split("/")[1], w) for key, w in cells.items())}}
+            per_robot[robot] = {"best_fixed_configuration": k, "geomean": fixed[k][0], "worst": fixed[k][1],
+                                "winners": {key.split("/")[1]: configuration_of(w) for key, w in cells.items()}}
     result["per_robot"] = per_robot
     return result
 
@@ -221,7 +238,7 @@ def plot(result: dict, path: Path):
 
     robots = result["robots"]
     batches = result["batches"]
-    configs = [f"{p}/{s}" for p in PLANS for s in result.get("schedules", CANDIDATES)]
+    names = configurations(result)
     cmap = plt.get_cmap("tab20")
     fig, ax = plt.subplots(figsize=(1.2 * len(batches) + 3, 0.7 * len(robots) + 2))
     grid = np.full((len(robots), len(batches)), np.nan)
@@ -230,15 +247,15 @@ def plot(result: dict, path: Path):
             win = result["winners"].get(f"{robot}/{B}")
             if win is None:
                 continue
-            k = configs.index(f"{win['plan']}/{win['schedule']}")
-            grid[r, c] = k
-            ax.text(c, r, f"{LETTER[win['schedule']]}\n{win['ms']:.3g} ms", ha="center", va="center", fontsize=7)
-    ax.imshow(grid, cmap=matplotlib.colors.ListedColormap([cmap(i) for i in range(len(configs))]), vmin=-0.5,
-              vmax=len(configs) - 0.5, aspect="auto")
+            name = configuration_of(win)
+            grid[r, c] = names.index(name)
+            ax.text(c, r, f"{LETTER[name.split('/', 1)[1]]}\n{win['ms']:.3g} ms", ha="center", va="center", fontsize=7)
+    ax.imshow(grid, cmap=matplotlib.colors.ListedColormap([cmap(i) for i in range(len(names))]), vmin=-0.5,
+              vmax=len(names) - 0.5, aspect="auto")
     ax.set_xticks(range(len(batches)), [str(b) for b in batches])
     ax.set_yticks(range(len(robots)), robots)
     ax.set_xlabel("batch size B")
-    handles = [matplotlib.patches.Patch(color=cmap(i), label=c) for i, c in enumerate(configs)]
+    handles = [matplotlib.patches.Patch(color=cmap(i), label=c) for i, c in enumerate(names)]
     ax.legend(handles=handles, bbox_to_anchor=(1.01, 1), loc="upper left", fontsize=7, title="plan/schedule")
     m = result["machine"]
     ax.set_title(f"fastest gate-passing configuration per cell (single-frame IK, linearize+factor+solve)\n"
@@ -254,7 +271,8 @@ def main(argv=None) -> int:
     parser.add_argument("--warm", type=int, default=3)
     parser.add_argument("--timed", type=int, default=20)
     parser.add_argument("--check", type=int, default=4, help="instances compared with the float64 oracle per cell")
-    parser.add_argument("--schedules", nargs="+", default=list(CANDIDATES), choices=list(SCHEDULES))
+    parser.add_argument("--schedules", nargs="+", default=list(CANDIDATES), choices=list(SCHEDULES), type=schedule_name,
+                        help="schedule halves of configuration names, crossed with the plans (e.g. fused+specialize)")
     parser.add_argument("--time-limit", type=float, default=None, help="seconds: stop starting new cells after this, write what exists")
     parser.add_argument("--out", default=str(ROOT / "bench" / "results" / "solve_map"))
     parser.add_argument("--merge", nargs="+", default=None, metavar="JSON", help="join earlier runs' JSON into --out and plot")
@@ -266,7 +284,7 @@ def main(argv=None) -> int:
     import warp as wp
 
     wp.config.log_level = wp.LOG_WARNING
-    from newton_branch.adapters.robots import load_robot
+    from newton_branch.apps.robots import load_robot
 
     device = args.device or ("cuda:0" if wp.is_cuda_available() else "cpu")
     result = {"benchmark": "solve_map", "machine": machine_info(device), "robots": args.robots, "batches": args.batches,
@@ -290,13 +308,13 @@ def main(argv=None) -> int:
                     row["robot"] = name
                     result["rows"].append(row)
                     cell.append(row)
-                    print(f"{name:9s} B={B:6d} {plan_name:5s}/{schedule:18s} {row['ms']:10.4f} ms  compile {row['compile_s']:6.2f} s"
+                    print(f"{name:9s} B={B:6d} {row['configuration']:30s} {row['ms']:10.4f} ms  compile {row['compile_s']:6.2f} s"
                           f"  first call {row['first_call_s']:7.3f} s  oracle err {row['oracle_rel_err']:.2e}"
                           f"  {'ok' if row['gate'] else 'GATE FAILED'}", flush=True)
             passing = [r for r in cell if r["gate"]]
             if passing:
                 best = min(passing, key=lambda r: r["ms"])
-                result["winners"][f"{name}/{B}"] = {k: best[k] for k in ("plan", "schedule", "ms")}
+                result["winners"][f"{name}/{B}"] = {k: best[k] for k in ("configuration", "plan", "schedule", "ms")}
             write_json(out / "solve_map.json", result, indent=2)
     write(result, out)
     return 0
