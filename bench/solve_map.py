@@ -40,7 +40,7 @@ from newton_branch.tuning import configs
 
 ROBOTS = ("ur10", "fr3", "allegro", "anymal", "g1", "g1_hands", "h1")  # shipped robots (newton_branch.assets), with the robot table's free root
 BATCHES = (1, 4, 16, 64, 256, 1024, 4096, 16384)
-PLANS = ("tree", "dense")
+PLANS = configs.ORDERS
 # the schedule half of a configuration name (newton_branch.tuning.configs: ORDER/SCHEDULE[+specialize]), crossed with PLANS
 SCHEDULES = ("serial", "serial+specialize", "levels", "paths", "instance_blocks", "instance_blocks+specialize",
              "cooperative", "cooperative+specialize", "fused", "fused+specialize")

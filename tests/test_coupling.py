@@ -20,7 +20,7 @@ from test_solver import DEVICE, VARIANTS, compile_variant
 import newton_branch as br
 from newton_branch import oracle
 
-ORDERS = {"dense": lambda o: br.order.eliminate(o, together=True), "chrono": lambda o: br.order.frames(o, time="chrono"),
+PLAN_ORDERS = {"dense": lambda o: br.order.eliminate(o, together=True), "chrono": lambda o: br.order.frames(o, time="chrono"),
           "cyclic": lambda o: br.order.frames(o, time="cyclic")}
 RESIDUAL_TOL, STEP_TOL = 1e-4, 5e-4  # the linear-solve gate
 
@@ -84,7 +84,7 @@ def build(rng, B, S, m, C_layout="per-instance"):
 
 
 def check(prob, o, D, C, order, variants, rng):
-    plan = br.plan(prob, ORDERS[order](o))
+    plan = br.plan(prob, PLAN_ORDERS[order](o))
     H = dense_matrix(D, C)
     g = rng.standard_normal((D.shape[0], o.frames, o.width)).astype(np.float32)
     for kind, specialize in variants:
@@ -98,14 +98,14 @@ def check(prob, o, D, C, order, variants, rng):
         np.testing.assert_array_equal(solve_poisoned(solver, o, g), got, err_msg=f"{what}: a second run differs")
 
 
-@pytest.mark.parametrize("order", list(ORDERS))
+@pytest.mark.parametrize("order", list(PLAN_ORDERS))
 def test_block_tridiagonal_fast_variants(order, rng):
     prob, o, D, C = build(rng, 3, 6, 3)
     check(prob, o, D, C, order, (("serial", False), ("levels", False)), rng)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("order", list(ORDERS))
+@pytest.mark.parametrize("order", list(PLAN_ORDERS))
 def test_block_tridiagonal_every_schedule(order, rng):
     prob, o, D, C = build(rng, 3, 7, 4)
     check(prob, o, D, C, order, VARIANTS, rng)
@@ -125,7 +125,7 @@ def test_C_is_read_by_reference(rng):
     prob = br.Problem()
     prob.add(br.quadratic(o, D))
     prob.add(br.coupling(o[:, :-1], o[:, 1:], C_dev))
-    solver = compile_variant(br.plan(prob, ORDERS["cyclic"](o)), "serial", True)
+    solver = compile_variant(br.plan(prob, PLAN_ORDERS["cyclic"](o)), "serial", True)
     g = rng.standard_normal((B, S, m)).astype(np.float32)
     gate(solve_poisoned(solver, o, g), dense_matrix(D, C), g, "before")
     C2 = tridiagonal(rng, B, S, m)[1]
@@ -186,7 +186,7 @@ def test_bad_input_names_the_term_and_the_argument():
 
 def test_step_blocks_refuses_what_it_cannot_read(rng):
     prob, o, D, C = build(rng, 2, 4, 2)
-    solver = compile_variant(br.plan(prob, ORDERS["chrono"](o)), "serial", False)
+    solver = compile_variant(br.plan(prob, PLAN_ORDERS["chrono"](o)), "serial", False)
     solver.factor()
     step = solver.solve(rhs=wp.zeros(2 * 4 * 2, dtype=wp.float32, device=DEVICE), on=o)
     with pytest.raises(ValueError, match="pass a free block set"):

@@ -51,6 +51,7 @@ import time
 from newton_branch import (
     schedule as schedule_kinds,  # pure Python: no Warp import before the help text
 )
+from newton_branch.tuning.configs import AUTO, ORDERS, TIMES  # pure Python too
 
 from .progress import Progress, plural  # pure Python too
 
@@ -69,8 +70,8 @@ def _parser() -> argparse.ArgumentParser:
                                    "depth, separators, fill, storage and flops, before any kernel exists.")
     p.add_argument("robot", nargs="?", default=None, metavar="ROBOT", help=ROBOT_HELP)
     p.add_argument("--floating", action=argparse.BooleanOptionalAction, default=None, help=FLOATING_HELP)
-    p.add_argument("--order", choices=("tree", "dense", "frames"), default="tree", help="elimination order (default: tree)")
-    p.add_argument("--time", choices=("chrono", "cyclic"), default=None, help="frame order for --order frames (default: chrono)")
+    p.add_argument("--order", choices=(*ORDERS, "frames"), default="tree", help="elimination order (default: tree)")
+    p.add_argument("--time", choices=TIMES, default=None, help="frame order for --order frames (default: chrono)")
     p.add_argument("--frames", type=int, default=None, metavar="T", help="trajectory IK over T frames (T >= 2)")
     p.add_argument("--instances", type=int, default=1, metavar="B", help="batch size B (storage totals scale with it)")
     p.add_argument("--ee", action="append", default=None, metavar="LINK",
@@ -118,9 +119,9 @@ def _ik_parser(sub) -> None:
     p.add_argument("--solver", default="branch", metavar="NAME", help="IK solver from the registry: branch (default), native, ...")
     p.add_argument("--jacobian-mode", choices=("analytic", "autodiff", "mixed"), default=None,
                    help="IKSolver's jacobian_mode (default analytic; branch: the same iterates in every mode, its rows are exact)")
-    p.add_argument("--order", choices=("tree", "dense", "auto"), default=None,
+    p.add_argument("--order", choices=(*ORDERS, AUTO), default=None,
                    help="branch: elimination plan (default auto: the tuned winner, else the cost model's pick; see 'tune')")
-    p.add_argument("--schedule", choices=(*schedule_kinds.KINDS, "auto"), default=None,
+    p.add_argument("--schedule", choices=(*schedule_kinds.KINDS, AUTO), default=None,
                    help="branch: GPU schedule (default auto: the tuned winner for the nearest tuned batch, else the cost model's pick)")
     p.add_argument("--specialize", action=argparse.BooleanOptionalAction, default=None,
                    help="branch: plan-specialised kernels (serial, instance_blocks, cooperative, fused; chosen with the schedule under auto)")
@@ -154,8 +155,8 @@ def _traj_parser(sub) -> None:
     p.add_argument("--frames", type=int, required=True, metavar="T", help="frames per trajectory (>= 2), at 30 Hz")
     p.add_argument("--problems", type=int, default=1, metavar="B", help="trajectories solved together (default 1)")
     p.add_argument("--solver", default="branch", metavar="NAME", help="trajectory solver from the registry: branch (default), native, ...")
-    p.add_argument("--time", choices=("chrono", "cyclic", "auto"), default=None, help="branch: frame elimination order (default auto)")
-    p.add_argument("--schedule", choices=(*schedule_kinds.KINDS, "auto"), default=None, help="branch: GPU schedule (default auto: fused)")
+    p.add_argument("--time", choices=(*TIMES, AUTO), default=None, help="branch: frame elimination order (default auto)")
+    p.add_argument("--schedule", choices=(*schedule_kinds.KINDS, AUTO), default=None, help="branch: GPU schedule (default auto: fused)")
     p.add_argument("--block-dim", type=int, default=None, metavar="N", help="branch: threads per block of the fused or cooperative schedule")
     p.add_argument("--tuning-cache", default=None, metavar="FILE",
                    help=f"branch: the tuning cache auto reads ('tune ROBOT --batch B --frames T'; {TUNING_CACHE_HELP})")

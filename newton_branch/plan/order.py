@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 from ..problem.blocksets import BlockSlice, as_slice, symbolic_slice
 
+TIMES = ("chrono", "cyclic")  # the time axis of the frames order: frame by frame, or cyclic reduction
+
 SUBSTITUTE = "substitute"
 ELIMINATE = "eliminate"
 
@@ -195,7 +197,7 @@ def frames(sel, time: str = "chrono") -> Order:
             (cyclic reduction: odd frames level by level, fronts ``[U_t; U_t-1, U_t+1]``, depth
             ``ceil(log2 T) + 1``).
     """
-    if time not in ("chrono", "cyclic"):
+    if time not in TIMES:
         raise ValueError(f"br.order.frames: time={time!r} is not supported; use 'chrono' or 'cyclic'")
     sels = sel if isinstance(sel, (list, tuple)) else [sel]
     slices = []

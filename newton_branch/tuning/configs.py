@@ -12,11 +12,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from newton_branch.plan.order import TIMES  # noqa: F401 - the frames order's time axes, a trajectory configuration's first field
 from newton_branch.schedule.schedule import KINDS, MAX_BLOCK_DIM, SPECIALIZED_KINDS, TILE_KINDS
 
 AUTO = "auto"  # an order, schedule or time left to ``choose``
 ORDERS = ("tree", "dense")  # the single-frame plans an application chooses between
-TIMES = ("chrono", "cyclic")  # the time axis of a trajectory's frames plan: frame by frame, or cyclic reduction
 FRAMES = "frames"  # the order of every trajectory configuration
 TILE_BLOCK_DIMS = (64, 128)  # the block sizes the tuner tries for the tile schedules (paper Fig. 3: 64 and 128)
 
