@@ -1,6 +1,6 @@
 """Writes ``quadruped_targets.npz``, the targets file of ``quadruped_file.toml``: FK of 16 random poses
 of Newton's bundled quadruped (every joint uniform in +-0.6 rad about the nominal pose, seed 7) at
-its four shanks, in the targets-file format of ``newton_branch/apps/scenes.py``::
+its four shanks, in the targets-file format of docs/scenes.md::
 
     python -m newton_branch.scenes.quadruped_targets
 """

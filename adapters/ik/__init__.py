@@ -1,29 +1,16 @@
-"""Newton's IK with generated kernels (paper Sec. IV-a), under Newton's own signatures:
-``IKOptimizerBranch`` (``newton.ik.IKOptimizerLM``'s signature and positional order, plus its own
-keywords), ``IKSolverBranch`` (``newton.ik.IKSolver``'s exact signature, ``IKOptimizerBranch`` inside),
-``IKSolverNative`` (Newton's ``IKSolver`` plus the protocol sampler), the posture objective, and the
-quality metrics and matched-accuracy gate shared by the benchmarks and scenes.
+"""Newton's IK with generated kernels (paper Sec. IV-a), under Newton's own signatures: ``IKOptimizerBranch``
+(``IKOptimizerLM``'s), ``IKSolverBranch`` and ``IKSolverNative`` (``IKSolver``'s; the paper's protocol is
+``sampler="protocol", n_seeds=17``, ``iterations=24``): code written for Newton runs with the names swapped.
 
-Code written for Newton runs unchanged with the class names swapped: ``IKSolverBranch(model=model,
-n_problems=1, objectives=[...], lambda_initial=0.1, jacobian_mode=ik.IKJacobianType.ANALYTIC)`` then
-``solver.step(joint_q_in, joint_q_out, iterations=24)``. The paper's benchmark protocol is
-``sampler="protocol", n_seeds=17`` and ``iterations=24``; each problem's best cost after ``step`` is
-``best_costs(solver)`` for any ``IKSolver``.
-
-* ``optimizer``: ``IKOptimizerBranch``, ``default_configuration``, ``slow_to_compile``, ``NoDenseJacobianError``;
-* ``kernels``: the optimizer's Warp kernels (kinematics refresh, gathers, step finish, cost and LM update);
-* ``solver``: ``IKSolverBranch``, ``IKSolverNative`` (the registry's ``"branch"`` and ``"native"``),
-  ``solve`` from target arrays;
-* ``objective``: ``BranchObjective`` (an objective stated as a ``@br.residual``: the one path every
-  objective takes, user-defined ones included), ``Links``, ``Dofs``;
-* ``objectives``: ``IKObjectivePosture``, Newton's objectives as ``BranchObjective``s
-  (``as_branch_objective``), ``validate_objectives``, ``make_objectives``;
+* ``optimizer``: ``IKOptimizerBranch``, ``NoDenseJacobianError``; ``kernels``: the optimizer's Warp kernels;
+* ``setup``: ``IKSetup``, the set-up checked once and handed down (``IKSolverBranch`` to its optimizer);
+* ``solver``: ``IKSolverBranch``, ``IKSolverNative`` (the registry's ``"branch"``, ``"native"``), ``solve``;
+* ``objective``: ``BranchObjective`` (an objective as a ``@br.residual``: the one path of every objective),
+  ``Links``, ``Dofs``; ``objectives``: ``IKObjectivePosture``, Newton's objectives as ``BranchObjective``s,
+  ``validate_objectives``, ``make_objectives``; ``residuals``: Newton's objectives as ``@br.residual`` terms;
 * ``collision``: ``IKObjectiveSelfCollision``, ``IKObjectiveWorldCollision`` over link spheres;
-* ``residuals``: Newton's objectives as ``@br.residual`` terms;
-* ``metrics``: ``ik_metrics``, ``best_costs``, ``forward_kinematics`` (Newton's FK), and the gate of ``newton_branch.verify.ik``
-  (``matched_accuracy``, ``compare_problems``) re-exported;
+* ``metrics``: ``ik_metrics``, ``best_costs``, ``forward_kinematics``, and ``verify.ik``'s gate re-exported;
 * ``model``: dof coordinates, locked joints, ``joint_dof_mask`` checks, the reduced articulation;
-* ``setup``: ``IKSetup``, the set-up checked once and handed down (``IKSolverBranch`` to ``IKOptimizerBranch``);
 * ``_newton``: every Newton name the adapter relies on, private ones included, imported in one place.
 """
 

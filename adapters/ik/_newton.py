@@ -1,17 +1,13 @@
 """Newton's names the IK adapter relies on, imported in one place (Newton is pinned: ``newton==1.8.0``).
 
-Public: ``newton.JointType`` and ``newton.ik``'s objectives, optimizers, solver and enums.
+Public: ``newton.JointType`` and ``newton.ik``'s objectives, optimizers, solver and enums. Private (no API
+promise; the exact pin keeps them, and the tests exercise each):
 
-Private (no API promise; the exact pin keeps them, and the tests exercise each):
-
-* ``jcalc_motion_subspace``, ``write_free_distance_motion_subspace``: what Newton's
-  ``_compute_motion_subspace_2d`` kernel calls, so the adapter's kinematics refresh is bit-identical;
+* ``jcalc_motion_subspace``, ``write_free_distance_motion_subspace``: what Newton's motion-subspace kernel
+  calls, so the adapter's kinematics refresh is bit-identical;
 * ``limit_jacobian_fill`` (``_limit_jac_fill``): Newton's diagonal row fill of autodiff Jacobians;
-* ``initialize_body_q`` (``_initialize_body_q``): ``IKOptimizerLM._alloc_solver_buffers``' seed of the
-  batched body poses from ``Model.body_q`` (the adapter allocates the optimizer's buffers itself, all
-  but the dense Jacobian);
-* ``pull_seed`` (``_pull_seed``): ``IKSolver``'s per-solve seed draw;
-* ``eval_fk_batched``: Newton's batched forward kinematics;
+* ``initialize_body_q``: the seed of the batched body poses (the adapter allocates the optimizer's buffers);
+* ``pull_seed`` (``_pull_seed``): ``IKSolver``'s per-solve seed draw; ``eval_fk_batched``: batched FK;
 * ``row_costs`` (``compute_costs``), ``accept_reject`` (``_accept_reject``): Newton's per-row cost and LM
   ratio test, reused per trajectory by the trajectory optimizers;
 * ``SPECIALIZED_KERNELS``: the kernels ``IKOptimizerLM.__new__`` attaches to its cached per-model class.

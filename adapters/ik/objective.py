@@ -1,28 +1,17 @@
-"""``BranchObjective``: an IK objective stated as a ``@br.residual``, the one path by which objectives
-reach both optimizers (user-defined ones, the posture and collision objectives, and Newton's own
-objectives, translated in ``objectives``).
+"""``BranchObjective``: an IK objective stated as a ``@br.residual``, the one path by which objectives reach
+both optimizers (user-defined ones, posture, collision, and Newton's own, translated in ``objectives``).
 
-An objective names a residual and binds each of its parameters (``BranchObjective(residual, weight=,
-**bindings)``, or a subclass that sets ``residual`` as a class attribute):
+``BranchObjective(residual, weight=, **bindings)`` (or a subclass with ``residual`` as a class attribute):
 
-* a ``br.Body`` parameter: links, as a Newton body index or name, ``Links(...)``, or a sequence of
-  them; a ``br.Dof`` parameter: dofs, as a Newton dof index, the name of a one-dof joint, ``Dofs(...)``,
-  or a sequence of them. Each position of the sequences is one *item*; every sample parameter names the
-  same number ``E`` of items. Dofs must belong to one-coordinate joints (revolute, prismatic, D6 axes).
-* a value parameter (``float``, ``wp.vec3``, ``wp.quat``, ...): shared (the type's shape), per item
-  ``(E, ...)``, or per problem ``(n_problems, E, ...)`` (a ``wp.array`` of shape ``(n_problems,)``
-  with one item). A ``wp.array`` (float32 words, contiguous) is read by reference at every solve, so
-  update it in place as Newton's ``set_target_positions`` does; anything else is copied once.
-* ``weight``: a scalar or one value per item, finite and >= 0; multiplies residual and rows.
+* a ``br.Body`` parameter: links (Newton body index or name, ``Links(...)``, or a sequence); ``br.Dof``: dofs of
+  one-coordinate joints (index, one-dof joint name, ``Dofs(...)``, or a sequence). Each position is an *item*;
+  every sample parameter names the same number ``E`` of items.
+* a value parameter: shared (the type's shape), per item ``(E, ...)`` or per problem ``(n_problems, E, ...)``; a
+  ``wp.array`` (float32 words, contiguous) is read by reference at every solve, anything else copied once.
+* ``weight``: a scalar or one per item, finite and >= 0. Item ``e`` owns ``R`` rows from ``rows[e]`` (default
+  ``e * R``) of ``dim`` (default ``E * R``); rows no item owns stay zero.
 
-Item ``e`` owns the residual's ``R`` rows from ``rows[e]`` (default ``e * R``) of the objective's
-``dim`` rows (default ``E * R``); rows no item owns stay zero.
-
-Both optimizers evaluate it from the same generated code (``newton_branch.codegen.evaluate``):
-``IKOptimizerBranch`` linearizes it into its solve and evaluates Newton's residual vector with it;
-Newton's ``IKOptimizerLM`` calls ``compute_residuals`` and takes its rows by autodiff through forward
-kinematics (``compute_jacobian_autodiff``) or analytically from the motion subspaces
-(``compute_jacobian_analytic``); all three give the residual's own rows.
+Both optimizers evaluate it from the same generated code (``codegen.evaluate``): its rows are the residual's own.
 """
 
 from __future__ import annotations

@@ -172,13 +172,11 @@ def make_objectives(model, links, positions, rotations=None, *, offsets=None, ro
     rotations), then the joint limits, then the posture.
 
     Args:
-        positions: Target positions [m], ``(n, E, 3)``.
-        rotations: Target quaternions ``(x, y, z, w)``, ``(n, E, 4)``, or ``None``.
+        positions: Target positions [m], ``(n, E, 3)``; rotations: quaternions ``(x, y, z, w)``, ``(n, E, 4)``, or ``None``.
         offsets: Body-frame points ``(E, 3)`` [m]; rotation_offsets: body-frame rotations ``(E, 4)``.
         limit_weight: Weight of an ``IKObjectiveJointLimit`` on the model's limits, or ``None``.
-        posture_weights: Per-dof weights ``[joint_dof_count]`` of an ``IKObjectivePosture`` appended
-            last, or ``None``; rest_pose: its rest ``joint_q`` ``[joint_coord_count]`` (default
-            ``model.joint_q``).
+        posture_weights: Per-dof weights ``[joint_dof_count]`` of an ``IKObjectivePosture`` appended last, or
+            ``None``; rest_pose: its rest ``joint_q`` ``[joint_coord_count]`` (default ``model.joint_q``).
 
     Raises:
         ValueError: For an unknown link, wrong shapes or non-finite targets (naming the link), a

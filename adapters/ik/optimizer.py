@@ -1,41 +1,17 @@
 """``IKOptimizerBranch``: Newton's Levenberg-Marquardt optimizer with BRANCH's residuals, Jacobian step and
 linear solve (paper Sec. IV-a).
 
-It subclasses ``newton.ik.IKOptimizerLM`` with its exact signature (``model, n_batch, objectives,
-lambda_initial, jacobian_mode, lambda_factor, lambda_min, lambda_max, rho_min, *, problem_idx,
-joint_dof_mask``, then the adapter's own keywords), overrides residual evaluation, the Jacobian step
-and the linear solve, and inherits everything else: the damping schedule on its ``lambda_values``,
-step integration, the objectives API, ``step(joint_q_in, joint_q_out, iterations=)``, ``reset`` and
-``compute_costs``. One LM iteration (``_step``) is Newton's sequence with the same results bit for bit
-in fewer launches: no recomputed current cost, no copy or zeroing native's dense solve needs, and the
-proposed cost, ratio test (``_accept_reject``) and update (``_update_lm_state``) in one launch.
-
-* Its problem is stated with the library's public API from the optimizer's own objectives
-  (``IKObjectivePosition``, ``IKObjectiveRotation``, ``IKObjectiveJointLimit``, and the posture
-  objective ``IKObjectivePosture``): ``br.Articulation.from_newton``, ``br.tangents``, ``br.twists`` on
-  Newton's FK poses and motion subspaces, the ``@br.residual`` terms of ``residuals`` (Newton's residual
-  definitions and weights, so costs equal native's), ``br.damping(u, weight=br.per_instance(self.lambda_values))``
-  bound by reference, ``br.plan`` and ``br.compile``.
-* ``jacobian_mode``: every mode is accepted and gives the same iterates. The generated Jacobian rows
-  are exact (the terms' analytic rows, equal to Newton's analytic Jacobian), so no autodiff tape is
-  recorded and no dense Jacobian is formed: Newton's construction runs in analytic mode, the mode
-  asked for is kept in ``jacobian_mode``, and the methods of ``IKOptimizerLM._step`` that branch on the
-  mode (``_residuals_autodiff`` / ``_residuals_analytic``, ``_jacobian_at``, ``_validate_ctx_for_mode``)
-  are the adapter's in every mode. Reading ``jacobian`` raises ``NoDenseJacobianError``.
-* Kinematics (FK poses and motion subspaces) are refreshed before every linearization, so J and r are
-  consistent after a rejected step: the paper's one divergence from native, whose analytic mode reuses
-  the rejected proposal's poses.
-* The predicted reduction is native's ``0.5 dz^T (lambda dz - g)`` with ``g = -(J^T J + lambda I) dz``
-  (the normal equations the step solves), i.e. ``lambda |dz|^2 + 0.5 |J dz|^2``; ``J dz`` is the change
-  of the (affine) residual definitions at the step's body twists.
-* Held dofs (``locked_joints``, and the ``False`` entries of Newton's ``joint_dof_mask``) are removed
-  from the solve (width 0 in the articulation, or fewer axes of a D6 joint); the step is scattered into
-  Newton's dof vector with exact zeros there.
+A ``newton.ik.IKOptimizerLM`` with its exact signature: it overrides residual evaluation, the Jacobian step
+and the linear solve and inherits the rest (the damping schedule on ``lambda_values``, step integration,
+``step``, ``reset``, ``compute_costs``). Its problem is stated with the library's public API from the
+objectives: ``@br.residual`` terms (``residuals``: Newton's definitions and weights) on Newton's FK poses
+and motion subspaces, ``br.damping`` on ``lambda_values`` by reference. Every ``jacobian_mode`` gives the
+same iterates, kinematics are refreshed before every linearization and held dofs leave the solve:
+docs/decisions.md ("The IK optimizer") says why, and what differs from native.
 
 Conventions: Newton's. Quaternions ``(x, y, z, w)``; positions [m]; rotations [rad]; ``joint_q`` is
-``(rows, joint_coord_count)``, steps, masks and motion subspaces are per dof (``joint_dof_count``).
-Everything after construction launches kernels only (no host synchronization, no allocation), so a
-whole solve can be captured with ``wp.ScopedCapture``.
+``(rows, joint_coord_count)``; steps, masks and motion subspaces per dof (``joint_dof_count``). Nothing
+allocates or synchronizes after construction: a whole solve captures with ``wp.ScopedCapture``.
 """
 
 from __future__ import annotations
@@ -104,62 +80,18 @@ NO_DENSE_JACOBIAN = (
 class IKOptimizerBranch(IKOptimizerLM):
     """``IKOptimizerLM`` whose residual evaluation, Jacobian step and linear solve are BRANCH's.
 
-    Takes ``IKOptimizerLM``'s parameters in its positional order, with its defaults, then its
-    keyword-only ones, then the adapter's own keywords: code written for ``IKOptimizerLM`` (positional,
-    keyword, or mixed) runs unchanged::
-
-        IKOptimizerBranch(model, n_batch, objectives, lambda_initial, jacobian_mode, lambda_factor,
-                          lambda_min, lambda_max, rho_min, *, problem_idx=None, joint_dof_mask=None,
-                          locked_joints=None, order="auto", schedule="auto", schedule_options=None,
-                          specialize=None)
-
-    Args:
-        model, n_batch, objectives, lambda_initial, lambda_factor, lambda_min, lambda_max, rho_min,
-        problem_idx: As ``IKOptimizerLM`` (``n_batch`` rows; objectives: ``IKObjectivePosition``,
-            ``IKObjectiveRotation``, ``IKObjectiveJointLimit``, ``IKObjectivePosture``).
-        jacobian_mode: Every ``IKJacobianType`` (or its string) is accepted and kept as
-            ``self.jacobian_mode``, and all give the same iterates: the generated Jacobian rows are
-            exact (the terms' analytic rows, equal to Newton's analytic Jacobian), so no autodiff tape
-            is recorded and no dense Jacobian is formed in any mode. Default ``AUTODIFF``, as
-            ``IKOptimizerLM``'s.
-        joint_dof_mask: Newton's mask, a ``wp.array`` of dtype ``wp.bool`` and shape
-            ``[joint_dof_count]`` (dof order of ``joint_qd_start``; a free joint has 6 entries) on the
-            model's device: ``True`` dofs are optimized, ``False`` dofs get an exactly-zero update (they
-            are removed from the solve, as ``locked_joints``). Free, ball and distance joints are masked
-            all or nothing; D6 joints may be masked per axis. Read once at construction.
-        locked_joints: Joint names or Newton joint indices held fixed: removed from the solve (may be
-            combined with ``joint_dof_mask``: the union is held).
-        order: Elimination plan, ``"tree"``, ``"dense"`` or ``"auto"`` (default).
-        schedule: ``"serial"``, ``"levels"``, ``"paths"``, ``"instance_blocks"``, ``"cooperative"``,
-            ``"fused"`` or ``"auto"`` (default). ``"auto"`` (either) takes the tuning cache's winner for
-            this problem at the nearest tuned batch on this device (``newton-branch tune``), else the
-            cost model's fastest prediction (``schedule/costmodel.py``, fitted to the committed maps),
-            else ``default_configuration``, within whatever is fixed; ``configuration`` and
-            ``report()`` say which and why. ``None`` means ``"auto"``.
-        schedule_options: Keyword arguments of the ``br.Schedule`` constructor (instance_blocks: ``k``;
-            cooperative, fused: ``block_dim``).
-        specialize: Plan-specialised kernels (``br.compile(..., specialize=True)``; serial,
-            instance_blocks, cooperative and fused schedules). Default: chosen with the schedule
-            under ``"auto"``, else ``False``.
-        tuning_cache: The tuning cache ``"auto"`` reads: a path, a ``runtime.tuning.TuningCache``, or
-            ``None`` for the default file (``$NEWTON_BRANCH_TUNING`` or
-            ``~/.cache/newton_branch/tuning.json``).
+    Takes ``IKOptimizerLM``'s parameters (positional order, defaults), then ``locked_joints``, ``order``, ``schedule``,
+    ``schedule_options``, ``specialize``, ``tuning_cache``. Every ``jacobian_mode`` is kept and gives the same iterates.
+    ``objectives`` may be an ``IKSetup`` (checked once by the caller, mask included). ``joint_dof_mask`` (Newton's,
+    ``True`` = optimized) and ``locked_joints``: held dofs, removed from the solve. ``order``, ``schedule``: ``"tree"``,
+    ``"dense"``, a ``br.Schedule`` kind or ``"auto"`` (``None`` too: ``tuning.choose``, ``specialize=None`` with it).
 
     Raises:
-        ValueError: Before any kernel launch, naming the item: an unknown link or locked joint,
-            non-finite targets, an unknown order, schedule or ``jacobian_mode``, a ``joint_dof_mask`` of
-            the wrong dtype, shape or device or holding part of a free/ball joint (naming the joint),
-            every dof held.
-        TypeError: For an objective type without a term (named).
+        ValueError, TypeError: Before any launch, naming the item (``IKSetup.build``; order, schedule, mode).
 
     Attributes:
-        problem, plan, solver: The ``br.Problem``, its plan and the compiled solver.
-        order, schedule_kind, specialize: The configuration that runs; configuration: how it was
-            chosen (``source``: given, tuned, cost model or rule; ``why``; ``configuration``: its name).
-        u, x: Tangents (of the solved dofs) and twists of the problem.
-        locked_bodies: Bodies whose joints are held whole (``locked_joints``, or every dof masked).
-        solved_dofs: The Newton dofs in the solve (``[u.robot.n_dofs]``, int32, Newton's order).
-        jacobian: Not formed; reading it raises ``NoDenseJacobianError`` (an ``AttributeError``).
+        problem, plan, solver, u, x: BRANCH's; order, schedule_kind, specialize: what runs; configuration: how it was
+            chosen; setup: the ``IKSetup`` (its solved_dofs, locked_bodies copied here); jacobian: raises.
     """
 
     _branch_cache: ClassVar[dict] = {}

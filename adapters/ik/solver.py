@@ -2,22 +2,13 @@
 inside), ``IKSolverNative`` (Newton's ``IKSolver`` plus the protocol sampler), and ``solve`` from
 target arrays.
 
-Both take ``newton.ik.IKSolver``'s exact signature and run ``IKSolver.step(joint_q_in, joint_q_out,
-iterations=, step_size=)`` (sample, reset, optimize, cost, select the best seed per problem):
-
-    IKSolverBranch(model, n_problems, objectives, *, optimizer="lm", jacobian_mode=IKJacobianType.AUTODIFF,
-                   sampler="none", n_seeds=1, noise_std=0.1, rng_seed=12345, lambda_initial=0.1,
-                   lambda_factor=2.0, lambda_min=1e-5, lambda_max=1e10, rho_min=1e-3, joint_dof_mask=None,
-                   history_len=10, h0_scale=1.0, line_search_alphas=None, wolfe_c1=1e-4, wolfe_c2=0.9,
-                   locked_joints=None, order="auto", schedule="auto", schedule_options=None, specialize=None,
-                   tuning_cache=None)
-
-The paper's benchmark protocol is one more sampler value, ``sampler="protocol"`` with ``n_seeds=17``
-(and ``iterations=24`` to ``step``): seed 0 of each problem is its input pose, the other seeds are
-uniform within the joint limits; held dofs (``joint_dof_mask``, ``locked_joints``), unbounded
-coordinates and multi-coordinate (free, ball) joints keep the input's coordinates (Newton's uniform
-sampler would set a free root's quaternion to zero). Both solvers accept it and draw the same seeds.
-Each problem's best cost after ``step``: ``metrics.best_costs(solver)`` (any ``IKSolver``).
+Both take ``newton.ik.IKSolver``'s exact signature (``IKSolverBranch``: then its own keywords,
+docs/design.md "The registry's kinds") and run ``IKSolver.step(joint_q_in, joint_q_out, iterations=,
+step_size=)``. The paper's benchmark protocol is one more sampler value, ``sampler="protocol"`` with
+``n_seeds=17`` (and ``iterations=24``): seed 0 of each problem is its input pose, the others uniform within
+the joint limits; held dofs, unbounded coordinates and free/ball joints keep the input's coordinates
+(Newton's uniform sampler would zero a free root's quaternion). Both solvers draw the same seeds; each
+problem's best cost after ``step`` is ``metrics.best_costs(solver)``.
 """
 
 from __future__ import annotations
@@ -189,41 +180,16 @@ class _Sampling:
 class IKSolverBranch(_Sampling, IKSolver):
     """``newton.ik.IKSolver`` with ``IKOptimizerBranch`` as its LM optimizer.
 
-    Takes ``IKSolver``'s exact signature and defaults (see the module docstring), then its own
-    keywords, and runs ``IKSolver.step(joint_q_in, joint_q_out, iterations=50, step_size=1.0)``: each of
-    ``n_problems`` problems is expanded into ``n_seeds`` seeds by ``sampler``, every seed runs
-    ``iterations`` LM iterations, and the seed of lowest cost is written to ``joint_q_out``
-    (``(n_problems, joint_coord_count)``, may alias ``joint_q_in``). ``costs`` holds the per-seed costs
-    ``[n_problems * n_seeds]`` after ``step``, ``best_indices`` the selected seed per problem;
-    ``metrics.best_costs(solver)`` gives each problem's best cost. Attributes not found here are read
-    from the optimizer (``IKSolver.__getattr__``): ``order``, ``schedule_kind``, ``solver`` ...
-
-    Args:
-        model, n_problems, objectives, noise_std, rng_seed, lambda_initial, lambda_factor, lambda_min,
-        lambda_max, rho_min: As ``IKSolver``.
-        optimizer: ``"lm"`` only (``IKOptimizer.LM``); ``"lbfgs"`` raises ``NotImplementedError``.
-        jacobian_mode: Any ``IKJacobianType`` (or its value); the iterates are the same in every mode
-            (``IKOptimizerBranch``'s Jacobian rows are exact).
-        sampler: ``"none"`` (``n_seeds`` 1), ``"gauss"``, ``"roberts"``, ``"uniform"`` (Newton's, as in
-            ``IKSolver``) or ``"protocol"`` (seed 0 the input pose, the others uniform within the
-            joint limits; the paper's benchmark protocol with ``n_seeds=17``).
-        n_seeds: Seeds per problem (>= 1).
-        joint_dof_mask: Newton's mask (``wp.array`` of ``wp.bool``, ``[joint_dof_count]``, ``True`` =
-            optimized). Unlike ``IKSolver``, it may be combined with any sampler: the held dofs keep
-            the input's coordinates in every seed.
-        history_len, h0_scale, line_search_alphas, wolfe_c1, wolfe_c2: L-BFGS parameters of
-            ``IKSolver``'s signature; unused (L-BFGS is not supported).
-        locked_joints: Joint names or Newton joint indices held at the input pose (removed from the
-            solve); like ``joint_dof_mask`` (which it may be combined with), also under sampling.
-        order, schedule, schedule_options, specialize, tuning_cache: ``IKOptimizerBranch``'s
-            configuration (``"auto"`` by default: the tuning cache's winner, else the cost model's pick;
-            ``configuration`` says which and why).
+    Takes ``IKSolver``'s exact signature and defaults, then ``locked_joints``, ``order``, ``schedule``,
+    ``schedule_options``, ``specialize``, ``tuning_cache`` (``IKOptimizerBranch``'s: ``"auto"`` by default). ``step``
+    is ``IKSolver``'s: ``n_problems`` x ``n_seeds`` seeds, the best per problem into ``joint_q_out``
+    (``(n_problems, joint_coord_count)``); ``costs`` ``[n_problems * n_seeds]``; other attributes are the optimizer's.
+    ``optimizer``: ``"lm"`` only; ``sampler``: Newton's or ``"protocol"``; ``joint_dof_mask`` (``True`` = optimized)
+    and ``locked_joints`` may go with any sampler (held coordinates stay the input's); L-BFGS parameters unused.
 
     Raises:
-        ValueError: Before any kernel launch, naming the argument: an unknown ``optimizer``,
-            ``jacobian_mode`` or ``sampler``, ``n_seeds`` < 1 or > 1 with sampler ``"none"``, a
-            ``joint_dof_mask`` of the wrong dtype, shape or device or holding part of a free/ball joint
-            (naming the joint), an unknown locked joint, bad objectives (as ``IKOptimizerBranch``).
+        ValueError: Before any kernel launch, naming the argument: an unknown ``optimizer``, ``jacobian_mode`` or
+            ``sampler``, bad ``n_seeds``, a bad ``joint_dof_mask``, locked joint or objective (``IKSetup.build``).
         NotImplementedError: For ``optimizer="lbfgs"``.
     """
 

@@ -1,43 +1,14 @@
-"""The ``newton-branch`` command line.
+"""The ``newton-branch`` command line (docs/cli.md: every command, its options and its output).
 
-``newton-branch plan [ROBOT] [--floating] --order tree|dense|frames [--time chrono|cyclic]
-[--frames T] [--json]`` prints the plan report of the paper's IK problem on a robot file (URDF or
-MJCF; default: Newton's bundled ``quadruped.urdf``). With ``--frames T`` the problem is trajectory
-IK (per-frame reach residuals plus a velocity smoothness residual between neighbouring frames).
+``plan`` prints the plan report of the paper's IK problem on a robot; ``ik`` solves batched multi-start IK
+under the paper's protocol; ``traj`` solves waypoint-tracking trajectories; ``tune`` times the
+configurations and records each cell's winner in the tuning cache that ``"auto"`` reads; ``run`` solves one
+scene (docs/scenes.md) and ``regress`` every scene with branch and native under the matched-accuracy gate.
 
-``newton-branch ik [ROBOT] [--batch B] [--ee LINK ...] [--targets perturbed|FILE.npz] [--seed S]
-[--scale S] [--solver branch|native] [--jacobian-mode analytic|autodiff|mixed] [--order tree|dense]
-[--schedule serial|levels|paths|instance_blocks] [--device D] [--floating] [--starts K] [--iterations N]
-[--lock JOINT ...] [--posture-weight W] [--out FILE.npz] [--json]`` solves batched multi-start IK with
-the paper's protocol (the registry's solver built with ``IKSolver``'s vocabulary: ``n_seeds=K``,
-``sampler="protocol"``, then ``step(..., iterations=N)``) and prints a summary (errors, limit
-violation, success rate, time per solve, compile time).
-
-``newton-branch traj [ROBOT] --frames T [--problems B] [--solver branch|native] [--time chrono|cyclic|auto]
-[--schedule ...] [--block-dim N] [--ee LINK ...] [--waypoints W] [--seed S] [--scale S] [--position-only]
-[--iterations N] [--acceleration-weight W] [--velocity-weight W] [--device D] [--out FILE.npz] [--plot FILE.png] [--json]`` solves B
-waypoint-tracking trajectories of T frames (``newton_branch/apps/trajectories.py``) with the registry's
-trajectory solver and prints a summary (tracking error per frame, smoothness, limit violation, time per solve).
-
-``newton-branch tune [ROBOT] [--floating] [--ee LINK ...] --batch B [B ...] [--frames T ...] [--device D]
-[--budget SECONDS] [--candidates NAME ...] [--cache FILE] [--export FILE] [--import FILE] [--json]`` times
-every configuration (plan x schedule x specialise x block size) of the robot's IK per batch size under the
-benchmark protocol with the matched-accuracy gate against native, and records each cell's winner in the
-tuning cache, where ``order="auto"`` / ``schedule="auto"`` (the default of ``ik``, ``run`` and the solvers)
-find it.
-
-``newton-branch run SCENE [--out DIR] [--device D] [--batch B] [--json]`` solves one scene
-(a file or a shipped scene's name, ``scenes/``; format in ``newton_branch/apps/scenes.py``) and writes ``DIR/<name>.npz`` and ``DIR/<name>.json``.
-
-``newton-branch regress [SCENES ...] [--device D] [--batch B]`` solves every scene (default: the
-shipped ones) with ``branch`` and ``native`` and exits 1, after a table, if ``branch`` fails the
-matched-accuracy gate on any of them.
-
-Progress goes to stderr (``apps/progress.py``: a line per phase, and a start and an end line for every step
-that can take more than a few seconds), results to stdout; exit status 2 is an input error (nothing written),
-reported as one line ``newton-branch COMMAND: error: ...`` before any work starts (``--device`` is checked
-against this machine's Warp devices, ``--plot`` against matplotlib being installed). Every command takes
-``--verbose`` to show Warp's own lines (init banner, per-module load lines), quiet otherwise.
+Progress goes to stderr (``apps/progress.py``), results to stdout; exit status 2 is an input error (nothing
+written), reported as one line ``newton-branch COMMAND: error: ...`` before any work starts (``--device``
+checked against this machine's Warp devices, ``--plot`` against matplotlib); ``regress`` exits 1 after its
+table when a gate fails. ``--verbose`` shows Warp's own lines (init banner, per-module load lines).
 """
 
 from __future__ import annotations
@@ -204,7 +175,7 @@ def _tune_parser(sub) -> None:
 
 def _run_parsers(sub) -> None:
     p = sub.add_parser("run", help="solve one scene file and write its configurations (.npz) and metrics (.json)",
-                       description="Solve a scene (TOML; see scenes/ and newton_branch/apps/scenes.py) and write DIR/<name>.npz and "
+                       description="Solve a scene (TOML; see scenes/ and docs/scenes.md) and write DIR/<name>.npz and "
                                    "DIR/<name>.json.", epilog=JSON_KEYS_HELP)
     p.add_argument("scene", metavar="SCENE", help="a scene file (.toml) or the name of a shipped scene (g1, ur10, quadruped, ...)")
     p.add_argument("--out", default="results", metavar="DIR", help="output folder (default: ./results)")

@@ -1,25 +1,10 @@
 """Contact scenes (``kind = "contact"``): a robot standing in ``batch`` worlds under Newton's SolverSteel,
 behind ``newton-branch run`` and ``regress`` (paper Sec. IV-c).
 
-A contact scene::
-
-    kind = "contact"                   # required: the scene is a SolverSteel substep loop, not IK
-    name = "anymal_standing"           # default: the file's stem
-    robot = "anymal"                   # a shipped robot, a robot file or a Newton bundled asset
-    floating = true                    # a free root standing on the ground (false: fixed where the file puts it)
-    batch = 2                          # worlds B (>= 1; `--batch` overrides)
-    boxes = 0                          # free 0.1 m cubes per world beside the robot
-    substeps = 5                       # collision + solver substeps per run (>= 1)
-    dt = 0.005                         # [s] per substep
-    sink = 0.005                       # [m] the robot's lowest collision point starts this far in the ground
-    solver = "branch"                  # a "contact" solver of newton_branch.registry ("branch", "native")
-
-    [solver_options]                   # branch only: order ("dense" | "tree" | "auto"), schedule, schedule_options,
-    order = "dense"                    # specialize (adapters.contact.SolverSteelBranch)
-    schedule = "levels"
-
-    [steel_options]                    # SolverSteel keywords, the same for branch and native
-    articulation_constraint_max = 64
+The keys (docs/scenes.md, "Contact scenes"): ``robot``, ``floating``, ``batch`` worlds, ``boxes``, ``substeps``,
+``dt`` [s], ``sink`` [m], a ``"contact"`` ``solver`` of the registry with branch's ``[solver_options]``
+(``order``, ``schedule``: ``"auto"`` too; ``schedule_options``, ``specialize``) and ``[steel_options]``
+(SolverSteel keywords, the same for both solvers).
 
 ``run`` steps ``substeps`` substeps eagerly and writes ``<name>.json`` (time per substep, row counts,
 impulse and velocity extremes, which groups branch replaced) and ``<name>.npz`` (``joint_q`` and

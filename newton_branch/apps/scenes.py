@@ -1,57 +1,11 @@
 """Scene configs (TOML) for batched multi-start IK, their validation, and the runner behind
 ``newton-branch ik``, ``run`` and ``regress``.
 
-A scene names a robot, its end-effectors, targets, the batch and the solver::
-
-    name = "ur10"                      # default: the file's stem
-    robot = "ur10"                     # required: a shipped robot's name or a file; see "Robot lookup" below
-    floating = false                   # give the root a free joint where the file has none (default: the
-                                       # shipped robot's, e.g. true for g1; false for a file)
-    end_effectors = ["wrist_3_link"]   # default: the shipped robot's, else the leaves of the body tree
-    batch = 8                          # problems solved together (>= 1; `--batch` overrides)
-    starts = 17                        # starts per problem: nominal pose + (starts - 1) uniform in the limits
-    iterations = 24                    # LM iterations per solve
-    solver = "branch"                  # any "ik" solver of newton_branch.registry ("branch", "native", ...)
-    locked_joints = []                 # joint names (or Newton joint indices) held at the nominal pose
-
-    [targets]
-    source = "perturbed"               # FK of the nominal pose perturbed uniformly by +-scale (clipped
-                                       # to the limits), or a .npz file (path relative to the scene file)
-    seed = 0                           # seeds the perturbation and the start sampler
-    scale = 0.5                        # [rad] or [m], per joint coordinate
-    rotations = true                   # rotation targets too (perturbed targets only)
-
-    [solver_options]                   # options of `solver` (either: jacobian_mode, default "analytic";
-    order = "tree"                     # branch also: order, schedule, schedule_options, specialize,
-    schedule = "levels"                # tuning_cache; order and schedule default to "auto": the tuned
-                                       # winner, else the cost model's pick, see `newton-branch tune`)
-
-    [posture]                          # optional rest-pose regularizer on every one-coordinate joint
-    weight = 0.01
-    rest = "nominal"                   # or a list of joint_coord_count numbers
-
-A trajectory scene adds ``frames = T`` (and optionally ``waypoints = W``): the waypoint-tracking task of
-``newton_branch/apps/trajectories.py`` over ``batch`` trajectories of ``T`` frames at 30 Hz (targets from
-perturbed waypoints: ``[targets]`` takes ``seed``, ``scale``, ``rotations``; ``iterations`` defaults to
-32; ``solver`` is a ``"trajectory"`` solver of the registry, ``[solver_options]`` branch's ``time``,
-``schedule``, ``schedule_options``, ``specialize``). ``starts``, ``locked_joints``, ``[posture]`` and a
-targets file are single-frame only.
-
-A targets file holds ``positions`` ``(n, E, 3)`` [m], optionally ``rotations`` ``(n, E, 4)`` (unit
-quaternions ``x, y, z, w``) and ``links`` ``(E,)`` (the end-effector names); ``batch`` takes its
-first rows (default: all of them).
-
-Robot lookup (``robot`` in a scene, ``ROBOT`` of ``newton-branch ik`` and ``plan``): an existing file
-(absolute, or relative to the scene file's folder; the working directory for the commands); else the
-name of a robot shipped with the package (``newton_branch.assets``: ``ur10, fr3, allegro, anymal, g1,
-g1_mjcf, g1_hands, g1_hands_mjcf, h1``), which brings its free root and end-effectors as defaults;
-else the name of an asset bundled with Newton (``quadruped.urdf``). See ``apps.robots.resolve``.
-
-A contact scene (``kind = "contact"``) steps Newton's SolverSteel over ``batch`` worlds instead; its keys
-are documented in ``newton_branch/apps/contact.py``.
-
-Shipped scenes (``scenes/`` of the checkout, installed as ``newton_branch.scenes``) are found by
-name too: ``newton-branch run g1`` runs ``g1.toml``; ``regress`` runs them all by default.
+A scene names a robot (shipped name, file or Newton asset: ``apps.robots.resolve``), its end-effectors,
+targets (perturbed FK or a ``.npz`` file), the batch, starts, iterations and an ``"ik"`` solver of the
+registry with its ``[solver_options]``; ``frames = T`` makes it a trajectory scene, ``kind = "contact"``
+a contact scene (``apps.contact``). docs/scenes.md lists every key and default. Shipped scenes
+(``newton_branch.scenes``) are found by name too.
 
 Every check that needs no model runs on parsing (:func:`load_scene`, :class:`Scene`), the rest in
 :func:`prepare` right after the robot is loaded: both before any solver kernel exists.
