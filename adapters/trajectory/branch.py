@@ -96,26 +96,18 @@ def choose_configuration(structure: str, n_problems: int, n_frames: int, device,
 class TrajectoryIKBranch(TrajectoryIKDense):
     """``TrajectoryIKDense`` with a generated BRANCH factor-and-substitute on the frames plan.
 
-    ``TrajectoryIKBranch(model, n_frames, objectives, n_problems=1, *, fixed_frames=(0,),
-    frame_counts=None, lambda_initial=0.1, lambda_factor=2.0, lambda_min=1e-5, lambda_max=1e10,
-    rho_min=1e-3, memory_budget=None, time="auto", schedule="auto", schedule_options=None,
-    specialize=False)``
+    ``TrajectoryIKDense``'s signature, then ``time``, ``schedule``, ``schedule_options``, ``specialize``, ``tuning_cache``.
 
     Args:
-        time: ``"chrono"`` (eliminate frame by frame), ``"cyclic"`` (cyclic reduction of the frames:
-            depth ``log2 S``) or ``"auto"`` (``auto_configuration``).
-        schedule: A ``br.Schedule`` kind (``"fused"``, ``"cooperative"``, ``"serial"``, ``"levels"``,
-            ``"paths"``, ``"instance_blocks"``) or ``"auto"`` (either ``"auto"``: ``choose_configuration``).
-        schedule_options: Keyword arguments of the ``br.Schedule`` constructor (fused, cooperative:
-            ``block_dim``).
+        time: ``"chrono"`` (frame by frame), ``"cyclic"`` (cyclic reduction: depth ``log2 S``) or ``"auto"``.
+        schedule: A ``br.Schedule`` kind or ``"auto"`` (either ``"auto"``: ``choose_configuration``).
+        schedule_options: The ``br.Schedule`` constructor's keywords (fused, cooperative: ``block_dim``).
         specialize: Plan-specialised kernels (``br.compile(..., specialize=True)``).
-        tuning_cache: The tuning cache ``"auto"`` reads (a path, a ``runtime.tuning.TuningCache``, or
-            ``None`` for the default file); see ``choose_configuration``.
-        The others: as ``TrajectoryIKDense``.
+        tuning_cache: The cache ``"auto"`` reads (a path, a ``TuningCache``, or ``None``: the default file).
 
     Attributes:
-        time, schedule_kind: The configuration that runs; configuration: how it was chosen (``source``:
-            given, tuned or rule; ``why``; ``configuration``: its name); blocks, problem, plan, solver: BRANCH's.
+        time, schedule_kind: The configuration that runs; configuration: how it was chosen (``source``: given,
+            tuned or rule; ``why``; ``configuration``: its name); blocks, problem, plan, solver: BRANCH's.
     """
 
     def __init__(self, model, n_frames: int, objectives, n_problems: int = 1, *, fixed_frames=(0,), frame_counts=None,

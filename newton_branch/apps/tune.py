@@ -1,24 +1,17 @@
 """``newton-branch tune`` / ``newton_branch.tune``: measure the configurations of one robot's IK per batch
-size and record the winner in the tuning cache (``runtime/tuning.py``), where ``order="auto"`` /
+size and record the winner in the tuning cache (``tuning.cache``), where ``order="auto"`` /
 ``schedule="auto"`` find it.
 
-Per cell (batch ``B``, ``B x starts`` LM rows on the device):
+Per cell (batch ``B``, ``B x starts`` LM rows): native (``IKSolverNative``) solves the scene ``newton-branch ik
+ROBOT --batch B`` would solve, as the matched-accuracy reference; the candidates (``tuning.configs.candidates``
+or ``candidates=``) lose those ``tuning.compile_bound.slow_to_compile`` leaves out and those whose plan storage
+exceeds the device's memory; the rest, the cost model's predicted fastest first, are timed under the
+benchmark protocol (``scenes.solve``; the CPU: the median of ``repeats`` eager solves) and gated against
+native; the fastest that passes is recorded with every candidate's time, keyed by the problem's structure,
+the rows, the device, its driver and the versions.
 
-1. the scene ``newton-branch ik ROBOT --batch B`` would solve (targets, starts, iterations, seed);
-2. native (``IKSolverNative``, the same call) solves it once: the matched-accuracy reference;
-3. the candidates (``schedule.configs.candidates`` or ``candidates=``) are pruned: those
-   ``tuning.compile_bound.slow_to_compile`` leaves out (on CUDA: a predicted cold compile above 30 s, from the
-   size of the text the generator would write), and any whose plan storage for all rows exceeds the
-   device's memory (the plan report, before any compile);
-4. the rest are ranked by the cost model (predicted fastest first; unpredicted ones after, in the
-   search space's order) and timed one by one under the benchmark protocol (``scenes.solve``: CUDA graph,
-   3 warm + 20 timed replays, median; on the CPU the median of ``repeats`` eager solves), each checked
-   by the matched-accuracy gate against native;
-5. the fastest candidate that passes the gate is the cell's winner, recorded with every candidate's
-   time in the cache, keyed by the problem's structure, the rows, the device, its driver and the versions.
-
-``budget`` [s] bounds the whole run: each cell gets an equal share of what is left, a candidate starts
-only while its cell's share lasts, and the candidates not reached are listed as skipped.
+``budget`` [s] bounds the whole run: each cell gets an equal share of what is left, a candidate starts only
+while its cell's share lasts, and the candidates not reached are listed as skipped.
 """
 
 from __future__ import annotations
@@ -82,32 +75,20 @@ def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Se
          end_effectors: Sequence[str] | None = None, device: str | None = None, budget: float | None = None, candidates=None,
          cache=None, seed: int = 0, starts: int = STARTS, iterations: int = ITERATIONS, repeats: int | None = None,
          log: Callable[[str], None] | None = None) -> dict:
-    """Tune single-frame IK on ``robot`` for each batch size (with ``frames``: trajectory IK for each batch
-    size and horizon); see the module docstring.
+    """Tune IK on ``robot`` per batch size (with ``frames``: trajectory IK per batch and horizon, ``apps.tune_trajectory``).
 
     Args:
         robot: A shipped robot name, a URDF/MJCF file or a Newton bundled asset (default ``quadruped.urdf``).
-        batches: Problems solved together, one cell each.
-        frames: Trajectory horizons: tune the trajectory task per (batch, horizon) instead
-            (``apps.tune_trajectory``; candidates are then ``TIME/SCHEDULE[@BLOCK_DIM]`` names).
-        floating, end_effectors: As ``newton-branch ik`` (default: the shipped robot's).
-        device: Warp device (default ``cuda:0`` where present, else ``cpu``).
-        budget: Seconds for the whole run (default: no limit).
-        candidates: Configuration names (``"tree/fused+specialize@128"``) or ``Configuration`` objects
-            (default: the whole search space of the device).
-        cache: Tuning cache path or ``TuningCache`` (default: ``runtime.tuning.default_path()``).
-        seed: Targets and start sampler; starts, iterations: the protocol's; repeats: CPU timed solves.
-        log: One line per phase and per candidate (progress).
+        batches: Problems solved together, one cell each; frames: trajectory horizons (then ``TIME/SCHEDULE`` names).
+        floating, end_effectors, device: As ``newton-branch ik``; budget: seconds for the whole run (default: none).
+        candidates: Configuration names or ``Configuration`` objects (default: the device's whole search space).
+        cache: Tuning cache path or ``TuningCache``; seed, starts, iterations, repeats: the protocol's; log: progress.
 
     Returns:
-        The record: ``robot``, ``device``, ``device_name``, ``cache``, ``budget_s``, ``elapsed_s``,
-        ``stopped`` (the budget ran out), ``cells``: per batch ``batch``, ``rows``, ``native_ms``,
-        ``winner``, ``winner_ms``, ``speedup_over_native``, ``candidates`` (each ``configuration``, ``ms``,
-        ``compile_s``, ``gate_passed``, ``gate``, ``predicted_ms``), ``pruned``, ``skipped``, ``seconds``.
+        The record: robot, device, cache, budget_s, elapsed_s, stopped, cells (each native_ms, winner, candidates, ...).
 
     Raises:
-        ValueError: A batch < 1, a budget <= 0, a horizon < 2, an unknown configuration name, robot or
-            link (before any compile).
+        ValueError: A batch < 1, a budget <= 0, a horizon < 2, an unknown configuration, robot or link (before any compile).
     """
     import warp as wp
 

@@ -32,38 +32,17 @@ def compile(plan, schedule: Schedule, device=None, specialize: bool = False, col
     """Generate and load the kernels of ``plan`` under ``schedule`` on ``device``, bound to ``problem``'s arrays.
 
     Args:
-        plan: A ``Plan`` from ``br.plan`` (symbolic: it holds no arrays).
-        schedule: A ``br.Schedule`` built from that plan.
-        device: Warp device (default: Warp's default device).
-        specialize: For the serial, instance-blocks, cooperative and fused schedules, one kernel per
-            (plan, launch) with literal offsets (``codegen.specialized``, ``codegen.blocks``; serial
-            passes messages in registers); otherwise the table-driven kernels shared by every plan.
-        columns: The most right-hand sides per instance one ``solve(..., columns=k)`` takes; their
-            solutions are kept side by side (``B x columns`` solution vectors, allocated here).
-        shared_memory_budget: Bytes of shared memory per block the tile schedules (cooperative,
-            fused) may use; a class whose plain tile factor exceeds it runs as a split factor.
-            Default: the device's opt-in maximum per block on CUDA, Warp's 256 KiB arena on the CPU;
-            a larger value is refused.
-        resolve: Recover the substituted twists in every downward sweep (eq. 6, ``x = X x_parent +
-            S u``; read with ``Step.twists``). ``False`` builds a *dofs-only* solver: the recoveries
-            are dropped from every kernel variant, only the unknowns' solutions (``Step.dofs``,
-            ``solve(..., dofs=br.DofRows(...))``) are computed. Only for plans with no twist block
-            as a front column (eliminated or separator): the dense and frames orders.
-        rhs_tile: Right-hand-side columns one sweep of a multi-column ``solve`` carries through the
-            stored factors (1..``columns``): each front's factors are read once per tile of columns
-            (the tile schedules hold them in shared memory across the tile), and the workspace
-            keeps ``rhs_tile`` right-hand-side and solution slabs per instance. Not with the
-            plan-specialised serial and instance-blocks kernels (one column per sweep).
-        problem: The bound ``br.Problem`` whose arrays the solver reads by reference: the plan's own
-            (default; a plan holds it weakly) or another of the same structure (its structure hash).
+        plan, schedule: A ``Plan`` (``br.plan``: symbolic) and a ``br.Schedule`` built from it; device: a Warp device.
+        specialize: One kernel per (plan, launch) with literal offsets (serial, instance_blocks, cooperative, fused).
+        columns: The most right-hand sides one ``solve`` takes per instance; rhs_tile: how many (1..``columns``)
+            one sweep carries through the stored factors (1 for plan-specialised serial and instance_blocks).
+        shared_memory_budget: Bytes per block for the tile schedules (default: the device's most); above it, split factors.
+        resolve: Recover the substituted twists in every downward sweep; ``False`` (dense and frames orders
+            only): dofs-only. problem: the bound ``br.Problem`` (default: the plan's; else one of its structure).
 
     Raises:
-        ValueError: If the schedule was built for another plan, the device cannot hold the
-            workspace, a front class fits the shared-memory budget in no way (tile schedules), or
-            ``resolve=False`` for a plan with a twist as a front column, or a ``problem`` of another
-            structure; all before any launch.
-        NotImplementedError: For ``specialize=True`` with the levels or paths schedule, or
-            ``rhs_tile > 1`` with the plan-specialised serial or instance-blocks kernels.
+        ValueError: Before any launch: another plan's schedule, a workspace or a class that does not fit, ``resolve``.
+        NotImplementedError: ``specialize`` with levels or paths; ``rhs_tile > 1`` with one-column kernels (docs/library.md).
     """
     if specialize and getattr(schedule, "kind", None) not in SPECIALIZED_KINDS:
         raise NotImplementedError(
@@ -91,10 +70,8 @@ class Solver:
     """A compiled (plan, schedule), bound to a problem's arrays. See ``br.compile``.
 
     Attributes:
-        plan, schedule: What it was compiled from.
-        problem: The bound ``br.Problem``; symbolic: its ``SymbolicProblem``.
-        device: The Warp device.
-        tangents, twists: The problem's tangent and twist sets (``Step.dofs`` / ``Step.twists`` read them).
+        plan, schedule: What it was compiled from; problem, symbolic: the bound ``br.Problem`` and its view.
+        device: The Warp device; tangents, twists: the problem's sets (``Step.dofs`` / ``Step.twists`` read them).
         work: ``(B, words)`` float32 workspace (fronts, right-hand sides, slots, solutions).
         flags: ``(B, n_fronts)`` int32, 1 where a front's pivot was not positive in the last factor.
         specialized: Whether the fronts run in plan-specialised kernels.
@@ -102,8 +79,7 @@ class Solver:
         tables: The plan's ``codegen.fronts.FrontTables`` on the device.
         binding, driver, rows: The problem's bound arrays, the fronts' driver, the row tables.
         generated: Name -> text of every generated module; generated_files: their paths.
-        compile_seconds: Wall time of kernel generation and loading (``load_seconds`` of it loading
-            Warp modules: compiled cold, or read from Warp's kernel cache warm).
+        compile_seconds: Wall time of generation and loading (``load_seconds`` of it: loading Warp modules).
     """
 
     def __init__(self, plan, schedule: Schedule, device=None, specialize: bool = False, columns: int = 1,
@@ -187,42 +163,20 @@ class Solver:
         return Step(self)
 
     def solve(self, rhs, on, columns: int | None = None, *, dofs: DofRows | None = None, active_columns=None) -> Step:
-        """Solve with the current factorization and ``g + A^T v``: the response operator.
-
-        The solution of column ``c`` is ``z_c = -H^-1 (g + A^T v_c)`` (``g = 0`` without residual
-        terms), so ``rhs=br.DofRows(J, rows, scale=-1.0), on=u`` gives ``z_c = H^-1 J_c^T``.
+        """Solve with the current factorization and ``g + A^T v``: column ``c`` is ``z_c = -H^-1 (g + A^T v_c)``, so
+        ``rhs=br.DofRows(J, rows, scale=-1.0), on=u`` gives ``z_c = H^-1 J_c^T``; returns a ``Step`` (a column axis after
+        the instance axis for ``columns > 1``). Capturable after the first call with given shapes.
 
         Args:
-            rhs: ``v``: either a float32 ``wp.array`` (by reference) with ``B x columns x
-                (coordinates of on)`` values: instance-major, then column, then the blocks of ``on``
-                frame-major, block by block (e.g. ``(B, n_bodies)`` of ``wp.spatial_vector`` for
-                twists, one column); or a ``br.DofRows`` on the tangents (``on`` must be ``u``):
-                column ``c`` of instance ``b`` is ``scale * rhs.array[b, rhs.rows[b, c], :]``
-                (``n_dofs x frames`` values, frame-major), ``K = rhs.rows.shape[1]`` columns,
-                gathered on the device.
-            on: The blocks ``v`` lives on (twists ``x``, tangents ``u``, free blocks, or a slice); each
-                needs a term with a slot exactly on it (``br.quadratic``, ``br.damping``, ...).
-            dofs: With a ``DofRows`` ``rhs``: where to write the solutions, ``dofs.scale * z_c`` on
-                the dofs of ``u`` into ``dofs.array[b, dofs.rows[b, c], :]`` (same ``K``).
-            active_columns: With a ``DofRows`` ``rhs``: int32 ``wp.array`` of shape ``(B,)`` (by
-                reference): instance ``b`` reads and writes only its columns ``c < active_columns[b]``;
-                the rows of the others are neither read nor written and may hold anything (e.g.
-                ``-1``). Default: all ``K``. Every column is still swept (the count is not read on
-                the host), inactive ones with ``v_c = 0``.
-            columns: Right-hand sides per instance, at most the ``columns`` the solver was compiled
-                with (default 1; with a ``DofRows`` ``rhs``: its ``K``, which it must equal). Every
-                ``rhs_tile`` of them take one upward and downward sweep over the stored factors.
-
-        Returns:
-            A ``Step``; for ``columns > 1`` its reads have a column axis after the instance axis.
+            rhs: ``v``: a float32 ``wp.array`` (by reference) of ``B x columns x (coordinates of on)`` values, or a
+                ``br.DofRows`` on the tangents (``on`` is ``u``; ``K = rhs.rows.shape[1]`` columns).
+            on: The blocks ``v`` lives on, each with a term with a slot exactly on it (``br.quadratic``, ``br.damping``).
+            dofs: With a ``DofRows`` ``rhs``: where the solutions go (a ``br.DofRows``, same ``K``).
+            active_columns: int32 ``(B,)`` (by reference): instance ``b`` reads and writes its columns ``c < n_b`` only.
+            columns: Right-hand sides per instance (at most the compiled ``columns``; a ``DofRows``' ``K``).
 
         Raises:
-            ValueError: For blocks without such a term, a wrongly sized ``rhs``, more columns
-                than compiled, or ``DofRows`` / ``active_columns`` of another shape, dtype or device.
-            TypeError: For ``dofs`` that is not a ``br.DofRows``.
-
-        After the first call with given shapes nothing is allocated and nothing synchronizes
-        (capturable with ``wp.ScopedCapture``).
+            ValueError, TypeError: A block without such a term, bad sizes, shapes, dtypes or devices (docs/library.md).
         """
         if isinstance(rhs, DofRows):
             rhs_in, width, columns, active = self._io.gather(rhs, on, dofs, active_columns, columns)

@@ -1,21 +1,15 @@
 """``TrajectoryIKDense``: Levenberg-Marquardt over whole trajectories, the native reference (paper
 Sec. IV-b), written in Newton's style.
 
-``n_problems`` trajectories of ``n_frames`` frames each are ``n_problems * n_frames`` rows of
-``newton.ik.IKOptimizerLM`` (row ``p * n_frames + t``): Newton's own per-frame objectives (position,
-rotation, joint limit, ...) run unchanged on those rows with targets sized ``n_problems * n_frames``,
-and Newton's kinematics, analytic Jacobians and step integration are reused. What is per trajectory:
-the smoothness terms between neighbouring frames (``IKObjectiveSmoothness``), the damping ``lambda``,
-the cost and the accept/reject decision.
+``n_problems`` trajectories of ``n_frames`` frames are ``n_problems * n_frames`` rows of
+``newton.ik.IKOptimizerLM`` (row ``p * n_frames + t``): Newton's per-frame objectives, kinematics, analytic
+Jacobians and step integration run unchanged on them; the smoothness terms (``IKObjectiveSmoothness``), the
+damping ``lambda``, the cost and the ratio test are per trajectory. Every iteration assembles the
+block-tridiagonal normal equations in superblocks of ``kb`` frames (1 with velocity smoothness only, 2 with
+acceleration; fixed, ragged and padded frames are identity rows) and solves them (``_solve_banded``: a
+block-Thomas Cholesky on Warp tiles, one block of threads per trajectory).
 
-Every iteration linearizes at the current coordinates, assembles the block-tridiagonal normal
-equations in superblocks of ``kb`` frames (``kb = 1`` with velocity smoothness only, 2 with
-acceleration; fixed, ragged and padded frames are identity rows with zero gradient), solves them
-(``_solve_banded``: here a block-Thomas Cholesky on Warp tiles, one block of threads per trajectory),
-integrates the step and accepts it per trajectory by Newton's ratio test.
-
-Everything after construction launches kernels only (no host synchronization, no allocation), so a
-whole solve can be captured with ``wp.ScopedCapture``.
+Nothing allocates or synchronizes after construction: a whole solve captures with ``wp.ScopedCapture``.
 """
 
 from __future__ import annotations
@@ -110,40 +104,18 @@ def check_targets(objectives, n_rows: int, who: str) -> None:
 
 class TrajectoryIKDense(IKOptimizerLM):
     """Levenberg-Marquardt over ``n_problems`` trajectories of ``n_frames`` frames, with a block-Thomas
-    Cholesky of the block-tridiagonal normal equations on Warp tiles (the native reference).
-
-    ``TrajectoryIKDense(model, n_frames, objectives, n_problems=1, *, fixed_frames=(0,),
-    frame_counts=None, lambda_initial=0.1, lambda_factor=2.0, lambda_min=1e-5, lambda_max=1e10,
-    rho_min=1e-3)``
+    Cholesky of the block-tridiagonal normal equations on Warp tiles (the native reference). Bad input raises
+    ``ValueError`` / ``TypeError`` before any launch, naming the item (frames, counts, targets, objectives, memory).
 
     Args:
-        model: The Newton model.
-        n_frames: Frames per trajectory ``T`` (>= 2).
-        objectives: Newton per-frame objectives (``IKObjectivePosition``, ``IKObjectiveRotation``,
-            ``IKObjectiveJointLimit``, ``IKObjectiveJointReference``, ``IKObjectivePosture``, any
-            objective with an analytic Jacobian), their targets sized ``n_problems * n_frames`` (row
-            ``p * n_frames + t``), and ``IKObjectiveSmoothness`` terms between frames.
-        n_problems: Trajectories ``P`` solved together.
-        fixed_frames: Frames held at their input coordinates (bit for bit), default frame 0.
-        frame_counts: Frames of each problem (``int[P]``, 1 .. ``n_frames``; default all): frames at or
-            after a problem's count are padding, neither solved nor counted in its cost.
-        lambda_initial, lambda_factor, lambda_min, lambda_max, rho_min: Newton's LM parameters, applied
-            per trajectory.
-        memory_budget: Bytes the solver's arrays may take (default: on CUDA the device's free memory,
-            on the CPU no limit).
+        model, n_frames (``T >= 2``), n_problems (``P``), objectives: the model, frames, trajectories, and Newton per-frame
+            objectives with analytic Jacobians (targets ``P * T``: row ``p * T + t``) plus ``IKObjectiveSmoothness`` terms.
+        fixed_frames: Held at their input (bit for bit); frame_counts: ``int[P]`` frames per problem (padding after);
+            lambda_*, rho_min: Newton's LM parameters per trajectory; memory_budget: bytes (default: CUDA's free memory).
 
     Attributes:
-        n_frames, n_problems, kb, n_super (``S``), block_width (``m = kb * joint_dof_count``).
-        d_bar ``(P, S, m, m)``, l_bar ``(P, max(S-1, 1), m, m)`` (``l_bar[p, s]`` is block ``(s+1, s)``),
-        b_bar ``(P, S, m)``: the assembled system of the last iteration; x_bar ``(P, S, m)``: its step.
-        lambda_values, trajectory_costs, accept_flags, pred_reduction: per trajectory ``(P,)``.
-        costs: per row ``(P*T,)``, as ``IKOptimizerLM`` (not used for acceptance).
-
-    Raises:
-        ValueError: Before any kernel launch, naming the item: ``n_frames < 2``, a fixed frame out of
-            range, frame counts out of range, targets of the wrong count or non-finite, an objective
-            without an analytic Jacobian, or arrays over the memory budget.
-        TypeError: For an objective that is neither a Newton objective nor ``IKObjectiveSmoothness``.
+        kb, n_super (``S``), block_width (``m = kb * joint_dof_count``); d_bar ``(P, S, m, m)``, l_bar ``(P, max(S-1, 1),
+            m, m)`` (block ``(s+1, s)``), b_bar, x_bar ``(P, S, m)``; lambda_values, trajectory_costs ``(P,)``; costs ``(P*T,)``.
     """
 
     _trajectory_cache: ClassVar[dict] = {}

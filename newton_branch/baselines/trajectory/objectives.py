@@ -39,21 +39,18 @@ def scalar_dof_coordinates(model) -> np.ndarray:
 class IKObjectiveSmoothness:
     """Finite-difference smoothness between neighbouring frames of a trajectory.
 
-    For every problem, every frame ``t`` whose stencil lies inside the problem's frames, and every dof of
-    a one-coordinate joint: the residual ``weight * (q_{t+1} - q_t) / dt`` (``derivative=1``, joint
-    velocity) or ``weight * (q_{t+2} - 2 q_{t+1} + q_t) / dt**2`` (``derivative=2``, acceleration).
-    A trajectory optimizer (``TrajectoryIKDense``, ``TrajectoryIKBranch``) evaluates it; it couples
-    frames, so it is not one of Newton's per-row objectives.
+    For every problem, every frame ``t`` whose stencil lies inside the problem's frames, and every dof of a
+    one-coordinate joint: ``weight * (q_{t+1} - q_t) / dt`` (``derivative=1``, joint velocity) or
+    ``weight * (q_{t+2} - 2 q_{t+1} + q_t) / dt**2`` (``derivative=2``, acceleration). A trajectory optimizer
+    (``TrajectoryIKDense``, ``TrajectoryIKBranch``) evaluates it: it couples frames, unlike Newton's objectives.
 
     Args:
-        model: The Newton model.
-        derivative: 1 (velocity) or 2 (acceleration).
+        model: The Newton model; derivative: 1 (velocity) or 2 (acceleration).
         dt: Time between frames [s] (default 1/30, the paper's 30 Hz).
         weight: Scalar weight (default 0.05, the paper's Fig. 2b velocity weight).
 
     Raises:
-        ValueError: For a derivative other than 1 or 2, or a non-positive or non-finite ``dt`` or a
-            negative or non-finite ``weight``.
+        ValueError: A derivative other than 1 or 2, a non-positive or non-finite ``dt``, a negative or non-finite ``weight``.
     """
 
     def __init__(self, model, derivative: int = 1, dt: float = 1.0 / 30.0, weight: float = 0.05):
