@@ -1,38 +1,17 @@
 """Articulated contact response in Newton's SolverSteel (paper Sec. V, Table III): SolverSteelBranch vs native.
 
-For every scene x batch size B (B worlds, ``apps.worlds.standing_worlds``), one collision +
-solver substep is timed per row:
-
-* ``native/dense``: ``SolverSteel``, immediate response with Steel's sparse and diagonal mass paths off
-  (``kernel_overrides``), the dense plan the branch rows replace, and the gate's reference;
-* ``native/auto``: ``SolverSteel`` with its defaults (on CUDA it may pick its sparse path);
-* ``native/propagation`` and ``native/propagation+cached``: Steel's tree plan, without and with the cached
-  response (for reference: the branch tree plan under propagation is not built yet);
-* ``branch <config>``: ``SolverSteelBranch`` for each configuration (``--configs``, default
-  ``dense/levels``, ``dense/serial+specialize``, ``tree/levels``, ``tree/fused``).
-
-Timing: one eager substep, then ``collide(s0); step(s0 -> s1); collide(s1); step(s1 -> s0)`` captured in
-one CUDA graph, 3 warm and 20 timed replays with synchronization, the median halved (per substep). On
-the CPU there is no graph: eager pairs are timed (the JSON says so). Construction and the first substep
-(compilation and module loading) are timed apart.
-
-Gate: every branch row, and ``native/dense`` itself (two ``SolverSteel`` instances: the gate checked on
-identical solvers), is stepped next to a fresh ``native/dense`` for five substeps from the same state
-(native's trajectory) and compared with ``verify.contact.compare_substep`` (rows matched by
-world, type and Jacobian, whatever their slots; responses and row counts within 2e-4, and the impulses,
-their sums per dof and per body and the joint velocities where both solvers hold the rows in the same
-slots): ``gate`` with Steel's default row reservation, on CUDA also ``gate_run_to_run`` with both
-solvers under ``deterministic=RUN_TO_RUN`` (the same slots: everything gated). ``ratio_to_native_dense``
-is native's time over the row's (> 1: branch faster). Writes ``contact.json`` and ``contact.png`` (substeps per second vs B, one
-panel per scene) under ``--out``.
+Per scene x batch size B (B worlds, ``apps.worlds.standing_worlds``) one collision + solver substep is timed
+per row: ``native/dense`` (Steel pinned to its dense path: the plan branch replaces, and the gate's reference),
+``native/auto`` (Steel's defaults), ``native/propagation`` and ``native/propagation+cached``, and ``branch
+<config>`` per ``--configs`` (default ``dense/levels``, ``dense/serial+specialize``, ``tree/levels``, ``tree/fused``),
+under the protocol (a CUDA graph of two substeps, 3 warm + 20 timed replays, median halved; eager on the CPU).
+Every row is gated against a fresh ``native/dense`` over five substeps from the same state (``verify.contact``;
+bench/README.md, "contact.py", in full). Writes ``contact.json`` and ``contact.png`` under ``--out``.
 
 Usage::
 
     python bench/contact.py --out bench/results/<gpu>
-    python bench/contact.py --batches 1 16 64 256 1024 --out /tmp/part1   # a sweep in two calls, then joined
-    python bench/contact.py --batches 4096 16384 --out /tmp/part2
     python bench/contact.py --merge /tmp/part1/contact.json /tmp/part2/contact.json --out bench/results/<gpu>/contact
-    python bench/contact.py --device cpu --scenes smoke --batches 1 2 --out /tmp/contact   # smoke run
 """
 
 from __future__ import annotations

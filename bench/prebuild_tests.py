@@ -1,15 +1,11 @@
 """Compile the CUDA modules a test run on the GPU machine needs, ahead of time, on a machine without a GPU.
 
-A test run on CUDA (``bench/test_on_device.sh``) compiles every solver's modules cold with NVRTC, one
-at a time, which fills a short GPU session. This script runs the same tests here, on the CPU, with the
-same fixed seed (``NEWTON_BRANCH_TEST_SEED``) and the derandomized hypothesis profile
-(``NEWTON_BRANCH_HYPOTHESIS=ci``), so they build the same plans; it records every module each compiled
-solver loads, at the block size CUDA loads it at (``Driver.block_dim_of(module, cuda=True)``), then
-compiles each one for one CUDA architecture (``bench/prebuild.py``'s ``compile_all``) and packs the
-kernel cache as ``.tar.gz``. On the GPU machine ``bench/device_layout.sh`` unpacks every carried
-``.gpu/kc-*.tgz`` into Warp's cache: modules whose hash matches load warm; anything else compiles as
-usual (a stale cache costs time, never correctness). The tests' own Warp options (the CPU optimisation
-level of ``tests/conftest.py``) are in force while compiling, as they will be on the device.
+Runs the same tests here, on the CPU, with the same fixed seed (``NEWTON_BRANCH_TEST_SEED``) and the
+derandomized hypothesis profile (``NEWTON_BRANCH_HYPOTHESIS=ci``), records every module each compiled
+solver loads at the block size CUDA loads it at, compiles each for one CUDA architecture
+(``bench/prebuild.py``'s ``compile_all``) and packs the kernel cache as ``.tar.gz`` for
+``bench/device_layout.sh`` to unpack on the GPU machine (a stale cache costs time, never correctness).
+bench/README.md ("prebuild_tests.py") has the details.
 
 Usage:
     NEWTON_BRANCH_TEST_SEED=1 python bench/prebuild_tests.py --out .gpu/kc-tests.tgz -- tests/test_solver.py

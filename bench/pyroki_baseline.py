@@ -2,28 +2,14 @@
 conventions (the PyRoki rows of ``bench/trajectory.py --pyroki``; paper Fig. 5 h-n).
 
 The residuals are custom jaxls costs on PyRoki's forward kinematics, term for term those of
-``newton_branch.apps.trajectories`` (not PyRoki's ``pose_cost``, an SE(3) log, nor its
-``smoothness_cost``, which has no ``1 / dt``), per frame t >= 1 of the one trajectory (frame 0 is a
-constant, as the fixed frame of ``TrajectoryIKDense``):
+``newton_branch.apps.trajectories`` (position, rotation, joint limits, velocity, acceleration, joint
+reference; frame 0 a constant), under Newton's LM (lambda 0.1, factor 2, [1e-5, 1e10], step quality >= 1e-3,
+no early termination). Linear solvers: ``"cg"`` (block-Jacobi CG at 1e-6, gated), ``"cg_default"`` (jaxls'
+inexact default, ungated) and ``"dense"`` (``dense_cholesky``). Fixed-base robots only; URDF ``<mimic>`` tags
+are dropped (Newton keeps mimicked joints as dofs). bench/README.md ("pyroki_baseline.py") has every term.
 
-* position ``w_p (target - p)`` and rotation ``w_r log(R R_target^-1)`` (Newton's canonicalised
-  axis-angle) of every end-effector link's origin, world frame;
-* joint limits ``w_l (max(0, q - hi) + max(0, lo - q))`` on Newton's limits (none where ``hi - lo > 9.9e5``);
-* velocity ``w_v (q_{t+1} - q_t) / dt`` and acceleration ``w_a (q_{t+2} - 2 q_{t+1} + q_t) / dt^2``
-  between frames (frame 0 entering as a constant), joint reference ``w_ref (q - q_nominal)``.
-
-LM as Newton's and ``TrajectoryIKDense``: lambda 0.1, factor 2, [1e-5, 1e10], step quality >= 1e-3,
-``iterations`` iterations without early termination (jaxls e19f325: one linearisation and one solve per
-iteration). Linear solvers: ``"cg"`` (jaxls' block-Jacobi CG at a fixed tolerance of 1e-6, the gated
-row), ``"cg_default"`` (jaxls' default Eisenstat-Walker tolerances 1e-7 .. 1e-2: inexact by design,
-reported ungated) and ``"dense"`` (``dense_cholesky``, where the dense Jacobian fits).
-
-Joints map to PyRoki's by name; URDF ``<mimic>`` tags are dropped before PyRoki reads the file (Newton
-keeps mimicked joints as independent dofs, e.g. the FR3's second finger). Only fixed-base robots: PyRoki
-has no free root in Newton's tangent convention.
-
-Sources (``bench/pyroki_kit.sh``): PyRoki ``PYROKI_COMMIT`` and jaxls ``JAXLS_COMMIT`` from their
-public repositories, on ``PYTHONPATH`` beside jax (not a dependency of newton-branch).
+Sources (``bench/pyroki_kit.sh``): PyRoki ``PYROKI_COMMIT`` and jaxls ``JAXLS_COMMIT`` on ``PYTHONPATH``
+beside jax (not a dependency of newton-branch).
 """
 
 from __future__ import annotations

@@ -1,17 +1,11 @@
 """Configuration map of single-frame IK solves (paper Fig. 3, T=1 row): which (plan, schedule) wins.
 
-For every robot x batch size B x configuration (by default the paper's 16 single-frame candidates:
-plan tree|dense x schedule serial|levels|paths|instance_blocks|cooperative|fused, the two tile
-schedules cooperative and fused both table-driven and plan-specialised; ``--schedules`` adds the
-plan-specialised serial and instance_blocks), times
-one linearize + factor + solve of the paper's single-frame IK problem (position and rotation
-residuals on the end-effectors, joint limits, damping) on random states, per the protocol of
-docs/design.md: an eager call (kernels compiled and loaded), then a CUDA graph captured and replayed 3
-times warm and 20 times timed with synchronization; the median is reported. Every row passes an
-accuracy gate first: the step of a few instances matches the float64 oracle (``oracle.of_solver``)
-to a relative error below 1e-4.
-
-Writes ``solve_map.json`` and ``solve_map.png`` (winner per cell) under ``--out``.
+For every robot x batch size B x configuration (``tuning.configs`` names; by default the paper's 16
+candidates, ``--schedules`` chooses the schedule halves), times one linearize + factor + solve of the
+paper's single-frame IK problem on random states under the protocol of docs/design.md (an eager call, then
+a CUDA graph: 3 warm + 20 timed replays, median). Every row first passes an accuracy gate: the step of a few
+instances matches the float64 oracle (``oracle.of_solver``) to a relative error below 1e-4. Writes
+``solve_map.json`` and ``solve_map.png`` (winner per cell) under ``--out``; earlier runs' JSON is read too.
 
 Usage::
 

@@ -1,14 +1,10 @@
 """Split tile factors on the G1 trajectory's cyclic-frames plan (issue "Kernel generator II").
 
-The cyclic-frames plan of the Unitree G1's trajectory problem (29 revolute joints on a free root, T
-frames, the single-frame IK residuals per frame plus a smoothness residual between frames) has the
-widest front class (35; 70). This script compiles it under the tile schedules (cooperative, fused,
-table-driven and plan-specialised) at the device's own shared-memory budget per block (the plain
-tile factor) and at smaller budgets that force the split factor, and for each row records the
-schedule's shared memory per block, Warp's count of the compiled kernels, the classes that run
-split, the oracle error of a few instances (float64, ``oracle.of_solver``), whether a second run on
-the same inputs is bit-identical (a moving result is a race), and the median time of linearize +
-factor + solve (CUDA graph, 3 warm + 20 timed replays).
+The plan's widest front class (35; 70) compiled under the tile schedules (cooperative, fused, table-driven
+and plan-specialised) at the device's shared-memory budget (the plain factor) and at smaller budgets that
+force the split factor; per row the shared memory per block, the kernels compiled, the classes that run
+split, the oracle error, whether a second run is bit-identical (a race moves it) and the median time of
+linearize + factor + solve (CUDA graph, 3 warm + 20 timed). bench/README.md ("split_factor.py").
 
 Usage::
 

@@ -1,32 +1,17 @@
 """Trajectory IK benchmark (paper Fig. 3 T >= 8 rows, Fig. 5 h-n): native ``TrajectoryIKDense`` against
 ``TrajectoryIKBranch`` under every (time, schedule, block size) on the waypoint-tracking task.
 
-Per robot, problems B and frames T: the task of ``newton_branch/apps/trajectories.py`` (30 Hz, 32 LM
-iterations, single start, frame 0 fixed), timed under the protocol of docs/design.md (one eager call, then a
-CUDA graph: 3 warm and 10 timed replays, median; the whole solve including the native assembly). Every
-branch row is gated against the cell's native row: final costs within 0.2% per trajectory (the
-matched-accuracy gate's cost criterion) and the linear-solve gate of its last iteration (relative
-residual < 1e-4, step error < 5e-4 against a float64 block-Thomas solve). A cell whose arrays do not
-fit the device's free memory is recorded as out of memory before anything compiles.
+Per robot (a shipped name, ``NAME:fixed`` with its root welded, or a file), problems B and frames T: the task
+of ``newton_branch/apps/trajectories.py`` timed under the protocol of docs/design.md, every branch row gated
+against the cell's native row (final costs within 0.2%, the linear-solve gate of its last iteration); a cell
+over the device's free memory is recorded as out of memory before anything compiles. ``--pyroki`` adds PyRoki
++ jaxls rows at B = 1 (``bench/pyroki_baseline.py``). bench/README.md ("trajectory.py") has it in full.
 
     python bench/trajectory.py [--robots ur10 fr3 g1:fixed ...] [--problems 1 16 64 256] [--frames 8 32 128 512 2048]
                                [--configs cyclic/fused@64 ...] [--pyroki [cg dense ...]] [--device D] [--time-limit S] [--out DIR]
 
-A robot is a shipped name, ``NAME:fixed`` for it with its root welded to the world (the paper's
-fixed-pelvis G1 of the PyRoki rows), or a robot file.
-
-``--pyroki`` adds, at B = 1, PyRoki + jaxls rows solving the same residuals (``bench/pyroki_baseline.py``;
-linear solvers ``cg`` (gated, tolerance 1e-6; the default), ``cg_default`` (jaxls' inexact default,
-reported ungated), ``dense`` (``dense_cholesky`` where the dense Jacobian fits)), each gated like a branch
-row: its final trajectory, evaluated by the native solver's ``compute_costs``, within 0.2% of native's,
-and the linear-solve gate of its step at the final iterate. Their time is a host clock around
-``block_until_ready`` (3 warm, 10 timed) and their JIT time is recorded apart. Needs jax and the sources
-of ``bench/pyroki_kit.sh`` on ``PYTHONPATH``.
-
-Writes ``DIR/trajectory.json`` (GPU name, driver, versions, date, every row; ``trajectory.partial.json`` after
-every cell until the sweep ends) and ``DIR/trajectory.png``
-(ms per solve against T at the smallest B, one panel per robot). Default DIR:
-``bench/results/<gpu>/trajectory``.
+Writes ``DIR/trajectory.json`` (machine, versions, every row; ``trajectory.partial.json`` after every cell) and
+``DIR/trajectory.png`` (ms per solve against T at the smallest B, one panel per robot).
 """
 
 from __future__ import annotations

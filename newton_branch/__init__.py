@@ -1,18 +1,14 @@
 """newton-branch: generated kernels for the structured linear solves of robotics (BRANCH).
 
-Used as ``import newton_branch as br``. The paper's layers are folders, each with one job:
+Used as ``import newton_branch as br``. The paper's layers are folders, each with one job (docs/design.md):
 
-* ``problem/`` — ``Articulation``, ``tangents``, ``twists``, ``blocks``, ``residual``, ``Problem``,
-  ``quadratic``, ``coupling``, ``damping``, ``per_instance``, the sample types ``Body``, ``Dof``, ``Tangent`` and
-  ``DofRows`` (rows of a caller's dof array that ``Solver.solve`` reads and writes);
-* ``plan/`` — ``order`` (``tree``, ``dense``, ``frames``, ``eliminate``) and ``plan`` (symbolic; no
-  Warp), whose ``Plan.report()`` is a ``PlanReport``;
-* ``schedule/`` — ``Schedule`` (no Warp); ``codegen/`` — the kernels and generated modules;
-* ``runtime/`` — ``compile`` (a ``Solver``); ``reference/`` — the float64 ``oracle`` and plan executor;
-* ``assets`` — the paper's robot files; ``registry`` — solvers by name; ``apps/`` and ``adapters/``
-  (``newton_branch.adapters``: Newton's IK as generated kernels) sit on top and are never imported here;
-* ``tune`` — the one application entry (``apps.tune.tune``, the ``newton-branch tune`` command), loaded
-  from ``apps/`` on first use only, never by ``import newton_branch`` (``_APPLICATIONS``).
+* ``problem/``: ``Articulation``, ``tangents``, ``twists``, ``blocks``, ``residual``, ``Problem``, ``quadratic``,
+  ``coupling``, ``damping``, ``per_instance``, the samples ``Body``, ``Dof``, ``Tangent``, and ``DofRows``;
+* ``plan/``: ``order`` (``tree``, ``dense``, ``frames``, ``eliminate``) and ``plan`` (no Warp; ``PlanReport``);
+* ``schedule/``: ``Schedule`` (no Warp); ``codegen/``: the kernels; ``runtime/``: ``compile`` (a ``Solver``);
+* ``reference/``: the float64 ``oracle``; ``assets``: the robot files; ``registry``: solvers by name;
+* ``apps/`` and ``adapters/`` sit on top and are never imported here; ``tune`` (``apps.tune.tune``) is the
+  one application entry, loaded on first use only (``_APPLICATIONS``).
 
 Attributes load lazily, so ``import newton_branch`` and planning do not import Warp.
 """

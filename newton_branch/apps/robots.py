@@ -1,18 +1,13 @@
 """Robots to Newton models and articulations: a shipped robot's name, a URDF or MJCF file, or an asset
 bundled with Newton.
 
-One lookup rule serves the command line, the scenes, the benchmarks and the tests (``resolve``):
-
-1. an existing file: the path as given (absolute, or relative to ``base``: a scene's folder, else the
-   working directory);
-2. a shipped robot's name (``newton_branch.assets``: ``ur10``, ``g1``, ...), which also brings the
-   paper's defaults (free root, end-effectors);
-3. the name of an asset bundled with Newton (``quadruped.urdf``, ``nv_humanoid.xml``, ...).
-
-Otherwise a ``ValueError`` says what was looked for: the shipped names for a name, the places tried
-for a path. Fixed joints are collapsed into their parents (Newton's ``collapse_fixed_joints``), so
-the articulation has one body per moving joint, as in the paper's robots. Geometry is dropped unless
-asked for: planning and IK need none, and the shipped robots carry no meshes.
+One lookup rule serves the command line, the scenes, the benchmarks and the tests (``resolve``): an existing
+file (absolute, or relative to ``base``: a scene's folder, else the working directory); else a shipped
+robot's name (``newton_branch.assets``: ``ur10``, ``g1``, ...; it brings the paper's free root and
+end-effectors); else the name of an asset bundled with Newton (``quadruped.urdf``, ``nv_humanoid.xml``, ...).
+Otherwise a ``ValueError`` says what was looked for. Fixed joints are collapsed into their parents (one body
+per moving joint, as in the paper's robots); geometry is dropped unless asked for (planning and IK need none,
+and the shipped robots carry no meshes).
 """
 
 from __future__ import annotations

@@ -80,24 +80,16 @@ def resolve_scene(scene: str | os.PathLike) -> Path:
 
 @dataclass(frozen=True)
 class Scene:
-    """A validated scene: one batched multi-start IK job.
+    """A validated scene: one batched multi-start IK job (docs/scenes.md has every key and default).
 
     Attributes:
-        name: Label used for output files.
-        robot: The robot file (resolved: a shipped robot's or a Newton bundled asset's path).
-        source: The scene file, or ``None`` for a scene built from command-line options.
-        floating: Free root joint where the file has none (default: the shipped robot's).
-        end_effectors: Link names, or ``None`` for the leaves of the body tree (default: the shipped robot's).
-        batch: Problems ``n`` solved together (>= 1).
-        starts, iterations: Multi-start protocol (paper: 17 and 24).
-        solver: Name of an ``"ik"`` solver in ``newton_branch.registry``.
-        solver_options: Options of that solver (either: ``jacobian_mode``; branch also ``order``,
-            ``schedule``, ``schedule_options``, ``specialize``).
+        name: Label of the output files; robot: the resolved robot file; source: the scene file, or ``None``.
+        floating: Free root joint where the file has none; end_effectors: link names, or ``None`` for the leaves.
+        batch: Problems ``n`` solved together (>= 1); starts, iterations: the multi-start protocol (paper: 17, 24).
+        solver: An ``"ik"`` solver of ``newton_branch.registry``; solver_options: its options.
         locked_joints: Joint names or Newton joint indices held at the nominal pose.
-        targets: ``"perturbed"`` or a ``.npz`` path (resolved).
-        seed: Seeds the target perturbation and the start sampler.
-        scale: Perturbation half-width per joint coordinate [rad or m].
-        rotations: Whether perturbed targets include rotations (files: whether they hold ``rotations``).
+        targets: ``"perturbed"`` or a ``.npz`` path (resolved); seed: seeds the perturbation and the start sampler.
+        scale: Perturbation half-width per joint coordinate [rad or m]; rotations: rotation targets too.
         posture_weight: Weight of the posture objective on every one-coordinate dof, or ``None``.
         posture_rest: ``"nominal"`` or the rest ``joint_q`` (length ``joint_coord_count``).
     """

@@ -1,20 +1,15 @@
 """BLOCK workers (``Schedule.cooperative``, ``Schedule.fused``): the generated tile kernels.
 
-A block of threads per (instance, group) runs each front's dense operators with Warp's tile
-primitives: the class operators of ``codegen.tileops`` (cached factories with the class's sizes,
-plain or split factor per ``schedule.tile_layout``). Assembly (eq. 3) runs before, in a THREAD gather
-launch per launch (``fronts.gather_kernel``), and the downward sweep after, in the THREAD
-``fronts.down_kernel`` per launch (``O(n^2)`` per front against the factor's ``O(n^3)``).
+A block of threads per (instance, group) runs each front's dense operators with Warp's tile primitives: the
+class operators of ``codegen.tileops`` (plain or split factor per ``schedule.tile_layout``). Assembly (eq. 3)
+runs before, in a THREAD gather launch (``fronts.gather_kernel``), and the downward sweep after, in the THREAD
+``fronts.down_kernel`` (``O(n^2)`` per front against the factor's ``O(n^3)``). ``Schedule.fused`` walks a
+chain of fronts in one block: before each link ``tileops.chain_link`` adds the in-chain message between two
+block barriers, then the link's operator runs, dispatched on its class (uniform over the block).
 
-``Schedule.fused`` walks a chain of fronts in one block: before each link ``tileops.chain_link``
-adds the in-chain message (the previous link's ``M_f``, ``m_f``; skipped by the gather) between two
-block barriers, then the link's tile operator runs, dispatched on its class (uniform over the block).
-One kernel serves every chain, so each class operator has one call site.
-
-Generated text, one module per solver, through ``writer.Writer``: the table-driven variant reads
-fronts and offsets from the schedule's group tables (its body depends only on the classes and their
-layouts, so plans with the same classes share its module); ``specialize=True`` emits one kernel per
-(launch, key) with every front, offset, class and in-chain message as literal vectors.
+Generated text, one module per solver (``writer.Writer``): the table-driven variant reads fronts and offsets
+from the schedule's group tables (plans with the same classes share its module); ``specialize=True`` emits one
+kernel per (launch, key) with every front, offset, class and in-chain message as literal vectors.
 """
 
 from __future__ import annotations

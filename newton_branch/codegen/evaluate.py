@@ -1,26 +1,17 @@
 """Generated evaluation code: residual terms' weighted residual vector and their Jacobian rows in a dense
-vector layout, for an optimizer that keeps its own residual vector (Newton's IK: costs, step
-acceptance, its autodiff and analytic Jacobians).
+layout, for an optimizer that keeps its own residual vector (Newton's IK: costs, acceptance, its Jacobians).
 
-One module per list of term configurations (``TermConfig``, twist and dof samples; the text depends on
-the configurations and their order only). Two kernels, thread ``(s, i)``: instance ``i``, item ``s``
-(counted over all terms; term ``k`` owns items below its range end ``t{k}_end``):
+One module per list of term configurations (``TermConfig``; the text depends on them and their order only).
+Thread ``(s, i)``: instance ``i``, item ``s`` over all terms (term ``k`` owns items below ``t{k}_end``).
 
-* ``evaluate_fused(out, problem, ...)``: ``out[i, row[e] + a] = w_e r_a`` for the ``R`` rows of item
-  ``e``. Each sample is built at a detached copy of its state with the perturbation that takes the copy
-  to the state (``samples.twist_delta``, ``state - copy`` for a dof): the values are the residual's,
-  and reverse-mode autodiff of the launch (``wp.Tape``) flows through the perturbations into the state
-  arrays, so their derivative is the residual's rows, exactly what the solver linearizes.
-* ``jacobian_fused(jac, problem, S, affects, ...)``: ``jac[i, row[e] + a, d]`` for every dof column ``d``:
-  a dof sample's rows in its column, a twist sample's rows times the world-frame motion subspace
-  ``S[i, d]`` of every dof ``d`` that moves its body (``affects[body, d] != 0``), summed where samples
-  share a column. Entries no item touches are left as they are.
+* ``evaluate_fused(out, problem, ...)``: ``out[i, row[e] + a] = w_e r_a``; each sample is built at a detached
+  copy of its state plus the perturbation to the state, so ``wp.Tape`` autodiff of the launch gives the rows.
+* ``jacobian_fused(jac, problem, S, affects, ...)``: ``jac[i, row[e] + a, d]`` per dof column ``d`` (a twist
+  sample's rows times the motion subspace ``S[i, d]`` of each dof that moves its body); others left as they are.
 
-Arguments, per term ``k`` (prefix ``t{k}_``): ``end`` (its item range's end), ``row`` ``(E,)`` (first
-row of each item), ``weight`` ``(P|1, E|1)``; per sample ``state_<n>`` ``(B, n)`` (poses
-``wp.transform`` or coordinates ``float32``), ``index_<n>`` ``(E,)`` (body or coordinate), and for
-``jacobian_fused`` ``column_<n>`` ``(E,)`` (body, or dof column); per value ``arr_<n>`` ``(P|1, E|1)``.
-Values and weights are read at row ``problem[i]`` (clamped to the array's rows, so one row is shared).
+Arguments per term ``k`` (prefix ``t{k}_``): ``end``, ``row`` ``(E,)``, ``weight`` ``(P|1, E|1)``; per sample
+``state_<n>`` ``(B, n)`` (poses or coordinates), ``index_<n>``, ``column_<n>`` ``(E,)``; per value ``arr_<n>``
+``(P|1, E|1)``. Values and weights are read at row ``problem[i]`` (clamped: one row is shared).
 """
 
 from __future__ import annotations

@@ -24,7 +24,7 @@ from ..schedule import FRONT_BLOCK_DIM  # threads per block of every THREAD fron
 OPTIONS = {"enable_backward": False, "block_dim": FRONT_BLOCK_DIM}
 wp.set_module_options(OPTIONS)
 # each kernel in its own Warp module, so a schedule compiles only the kernels it launches (a BLOCK schedule:
-# gather and down, not the THREAD upward sweeps); the cold NVRTC compile of this file was 14 s on a 2-core CPU
+# gather and down, not the THREAD upward sweeps; docs/decisions.md, "The compile-time model")
 OWN_MODULE = {"module": "unique", "module_options": OPTIONS}
 
 SOURCE_SLOT = 0  # H (w x w) and g (w) stored contiguously

@@ -1,21 +1,16 @@
 """LANES worker (``Schedule.instance_blocks``): one cooperative block per ``k`` instances, table-driven.
 
-A block of ``k x width`` threads (``width``: the plan's widest level) solves ``k`` consecutive
-instances: in level ``l`` lane ``t`` runs group ``t // k`` of that level for instance
-``first + t % k`` (instances vary fastest, so a warp of a ``k = 32`` block runs one front), and a
-block barrier publishes the level before the next one reads it. Race freedom: fronts of one level
-are independent (none is another's ancestor), a front writes only its own segments (``D | G | C``,
-its right-hand side, its solution words and the twists it recovers), and it reads only what earlier
-levels wrote (its children's messages going up, its ancestors' solution words and twists going
-down), each behind at least one barrier.
+A block of ``k x width`` threads (``width``: the plan's widest level) solves ``k`` consecutive instances: in
+level ``l`` lane ``t`` runs group ``t // k`` of that level for instance ``first + t % k`` (a warp of a ``k = 32``
+block runs one front), and a block barrier publishes the level before the next reads it. Race freedom: fronts
+of one level are independent, a front writes only its own segments and reads only what earlier levels wrote
+(children's messages up, ancestors' solutions down), each behind a barrier.
 
-On CUDA the barrier is ``__syncthreads()``, so the launch must be ``blocks x (k x width)`` threads at
-``block_dim = k x width``. A block of ``b`` threads may use at most ``65536 / b`` registers per thread,
-so each CUDA driver is compiled under ``__launch_bounds__``: the plan-specialised one at its own block,
-this table-driven one (shared by every plan) at the largest, 1024. Warp's CPU backend runs one thread after another, so there the same level
-functions run under ``*_sequential`` drivers: one task per block, a level's lanes in order, the
-next level after the last lane (sequential order is a valid interleaving of the barrier program).
-The plan-specialised variant (``codegen.specialized.module`` of an instance-blocks schedule) uses the same helpers.
+On CUDA the barrier is ``__syncthreads()`` (launch ``blocks x (k x width)`` at ``block_dim = k x width``); each
+driver is compiled under ``__launch_bounds__`` (the plan-specialised one at its block, this shared one at
+1024: a block of ``b`` threads has ``65536 / b`` registers per thread). Warp's CPU backend runs threads one
+after another, so there ``*_sequential`` drivers run a level's lanes in order (a valid interleaving of the
+barrier program). The plan-specialised variant (``codegen.specialized``) uses the same helpers.
 """
 
 from __future__ import annotations

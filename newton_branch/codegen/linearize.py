@@ -1,21 +1,16 @@
 """Generated linearize code: evaluate every residual term and its Jacobian rows into the term's slots.
 
-One module per solver (``module``). For a term with sample widths summing to ``W`` and ``R`` rows, the
-body ``linearize_body_{tag}(i, s, ...)`` (a ``wp.func``) serves instance ``i``, sample ``s``: it builds
-the samples (state from the bound arrays, zero perturbation), evaluates ``r``, takes its rows from
-in-kernel reverse-mode autodiff (``wp.grad`` of each row with respect to the perturbations; loops are
-unrolled, so autodiff is exact) or from the term's ``@jacobian``, applies the weight and writes the
-slot ``J~^T J~ (W x W) | J~^T r~ (W) | r~ (R)``. The term's own kernel ``linearize_{tag}`` (dim
-``(E * Ts, B)``) calls it once per thread; ``linearize_fused`` calls every term's body from one launch
-of dim ``(sum E * Ts, B)``.
+One module per solver (``module``). For a term with sample widths summing to ``W`` and ``R`` rows, the body
+``linearize_body_{tag}(i, s, ...)`` (a ``wp.func``: instance ``i``, sample ``s``) builds the samples (zero
+perturbation), evaluates ``r``, takes its rows from in-kernel reverse-mode autodiff (``wp.grad`` per row; loops
+are unrolled, so autodiff is exact) or the term's ``@jacobian``, applies the weight and writes the slot
+``J~^T J~ (W x W) | J~^T r~ (W) | r~ (R)``. ``linearize_{tag}`` (dim ``(E * Ts, B)``) calls it per thread;
+``linearize_fused`` calls every term's body from one launch of dim ``(sum E * Ts, B)``.
 
-Every value argument and the weight arrive as 3-D arrays ``(B or 1, Ts or 1, E or 1)`` of their type,
-broadcast by ``min(index, shape - 1)``: a ``wp.array`` by reference, anything else copied once.
-
-The module imports each residual from the module that defines it (``import <module>``), so the file
-imports on its own in a fresh process. A residual defined in ``__main__`` or inside a function cannot
-be imported that way: the generator hands it over through ``registered(key)`` instead, and the file's
-header says so (it then imports only in the process that generated it).
+Values and the weight arrive as 3-D arrays ``(B or 1, Ts or 1, E or 1)`` of their type, broadcast by
+``min(index, shape - 1)``: a ``wp.array`` by reference, anything else copied once. The module imports each
+residual from its defining module, so the file imports on its own in a fresh process; a residual of
+``__main__`` or of a function goes through ``registered(key)`` instead (the header says so).
 """
 
 from __future__ import annotations

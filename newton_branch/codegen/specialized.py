@@ -1,19 +1,15 @@
 """Plan-specialised THREAD and LANES kernels (``br.compile(..., specialize=True)``): one module per plan.
 
-The serial schedule's table-driven ``fused_kernel`` (``codegen.fronts``) reads every offset, width
-and recipe from ``FrontTables`` at run time and passes messages through the workspace. Here the
-same tables are lowered once more, into the text of a kernel with the fronts in postorder as
-straight-line code: every offset, width, source and factor chain is a literal, each front lives in
-a register matrix ``A_f`` (``n x n``, ``n = n_e + n_s``) and right-hand side ``h_f``, and a front's
-message ``(M_f, m_f)`` stays in registers until its parent assembles it. Factors ``L | Z`` and the
-upward solutions ``y`` are stored in the workspace for the downward sweep and for later solves.
+The serial schedule's table-driven ``fused_kernel`` (``codegen.fronts``) reads offsets, widths and recipes
+from ``FrontTables`` at run time. Here the same tables are lowered into the text of a kernel with the fronts
+in postorder as straight-line code: every offset, width, source and factor chain a literal, each front a
+register matrix ``A_f`` (``n x n``, ``n = n_e + n_s``) with right-hand side ``h_f``, its message ``(M_f, m_f)``
+in registers until its parent assembles it; ``L | Z`` and ``y`` are stored for the downward sweep and later solves.
 
-Two kernels per plan: ``step_kernel`` (assemble, factor, up, down; ``step()`` and ``factor()``) and
-``resolve_kernel`` (right-hand sides only, with a response ``A^T v`` injected, on the stored factors;
-``solve()``). The per-class operators come from ``codegen.classops`` (cached factories with literal
-sizes); only the plan-unrolled front code is text, written through ``writer.Writer``. Nothing here
-re-decides the plan: the text is a function of the tables of ``codegen.tables.build_tables`` and the
-schedule's front order.
+Two kernels per plan: ``step_kernel`` (assemble, factor, up, down: ``step()``, ``factor()``) and
+``resolve_kernel`` (right-hand sides with an injected ``A^T v`` on the stored factors: ``solve()``). The
+per-class operators come from ``codegen.classops``; only the plan-unrolled front code is text (``writer.Writer``),
+a function of ``codegen.tables.build_tables``' tables and the schedule's front order.
 """
 
 from __future__ import annotations
@@ -485,12 +481,8 @@ def module(host_tables: dict, schedule, provenance, kind: str = "step", barrier:
     return write_module(dataclasses.replace(provenance, generator=__name__, kind=schedule.kind), text)
 
 
-# Cold NVRTC compile (sm_90) of one step-kernel module against the size of its text, measured with
-# bench/prebuild.py --timings on the 2-core development CPU (bench/results/cpu-2core/prebuild-timings.json):
-# the serial kernel is one straight-line body, whose compile grows faster than its text (UR10 15 KB 2.4-3.9 s,
-# FR3 19 KB 3.5-5.8 s, ANYmal 35 KB 16-37 s, Allegro 39 KB 16 s: about bytes^2.2); the instance-blocks kernel
-# calls one function per front (UR10 23 KB 2.5 s, Allegro 53 KB 5.9 s, G1 105 KB 19-23 s: about bytes^1.45).
-# The same compile took up to twice as long minutes apart on that machine: the constants follow the slow runs.
+# Cold NVRTC seconds of one step-kernel module against the bytes of its text; the fit and its measurements:
+# docs/decisions.md ("The compile-time model").
 COMPILE_MODEL = {"serial": (5.0, 15_057, 2.2), "instance_blocks": (3.0, 22_895, 1.45)}  # seconds = a * (bytes / b0) ** p
 
 

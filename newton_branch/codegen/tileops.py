@@ -1,20 +1,16 @@
 """Per-class tile operators of the BLOCK workers (``Schedule.cooperative``, ``Schedule.fused``), eqs. 4-5.
 
-``tile_up(n_e, n_s, rows)`` is a cached factory of the ``wp.func`` that runs one front of class
-``(n_e; n_s)`` on shared-memory tiles, its sizes closure constants (as MuJoCo Warp builds its tile
-Cholesky); the generated BLOCK modules (``codegen.blocks``) bind and call it. The front's
-``D | G | C`` segments (contiguous in the workspace) and right-hand side ``[h; c]`` are loaded as
-tiles, viewed as ``D`` (``n_e x n_e``), ``G`` (``n_e x n_s``), ``C`` (``n_s x n_s``), ``y`` and ``m``,
-and factored in place: ``tile_cholesky_inplace(D)``, ``tile_lower_solve_inplace(D, G)`` (``Z``),
-``tile_matmul(Z^T, Z, C, alpha=-1)`` (``M_f``), then each right-hand-side column ``y = L^-1 h``,
-``m = c - Z^T y`` against the ``L`` and ``Z`` held in shared memory; the pivot flag is set from
-``L``'s diagonal.
+``tile_up(n_e, n_s, rows)`` is a cached factory of the ``wp.func`` that runs one front of class ``(n_e; n_s)``
+on shared-memory tiles, its sizes closure constants (as MuJoCo Warp builds its tile Cholesky); the generated
+BLOCK modules (``codegen.blocks``) call it. The front's ``D | G | C`` segments and right-hand side ``[h; c]``
+load as tiles ``D`` (``n_e x n_e``), ``G`` (``n_e x n_s``), ``C`` (``n_s x n_s``), ``y``, ``m`` and factor in
+place: ``tile_cholesky_inplace(D)``, ``tile_lower_solve_inplace(D, G)`` (``Z``), ``tile_matmul(Z^T, Z, C,
+alpha=-1)`` (``M_f``), then per column ``y = L^-1 h``, ``m = c - Z^T y``; the pivot flag from ``L``'s diagonal.
 
-``rows = 0`` is the plain factor; ``rows > 0`` the *split factor* of a class over the shared-memory
-budget (``schedule.tile_layout``): a callee produces ``L``, ``Z``, ``y`` and ``m`` from ``D | G``
-alone, then callees apply ``C <- C - Z^T Z`` over row blocks of ``rows`` rows of ``C`` (the last one
-shorter). Warp allocates a function's shared tiles as a stack frame on top of its caller's, so a
-kernel whose only tiles live in callees needs only its widest step.
+``rows = 0`` is the plain factor; ``rows > 0`` the *split factor* of a class over the shared-memory budget
+(``schedule.tile_layout``): a callee produces ``L``, ``Z``, ``y``, ``m`` from ``D | G`` alone, then callees
+apply ``C <- C - Z^T Z`` over blocks of ``rows`` rows of ``C``. Warp allocates a function's shared tiles as a
+stack frame on top of its caller's, so a kernel whose tiles live in callees needs only its widest step.
 """
 
 import functools  # no ``from __future__ import annotations``: Warp reads the annotations as types

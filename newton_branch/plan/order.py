@@ -1,19 +1,15 @@
-"""Elimination orders: action lists built by four recipes, concatenated with ``+`` and ``sum``.
+"""Elimination orders: action lists built by four recipes, concatenated with ``+`` and ``sum``. Pure Python.
 
-An order is a sequence of *actions* on the planner's state (paper Sec. III-B):
-``("substitute", x_b)`` applies SUBSTITUTE to a twist block and ``("eliminate", V)`` applies
-ELIMINATE to a tuple of unknown blocks. The recipes:
+An order is a sequence of *actions* on the planner's state (paper Sec. III-B): ``("substitute", x_b)``
+applies SUBSTITUTE to a twist block, ``("eliminate", V)`` ELIMINATE to a tuple of unknown blocks.
 
-* ``tree(u)``: per frame, bodies in postorder: SUBSTITUTE(x_b), then ELIMINATE({u_b}) — the
-  articulated-body recursion.
-* ``dense(u)``: SUBSTITUTE every x, then per frame ELIMINATE all u of the frame as one supernode —
-  the joint-space normal matrix.
-* ``frames(sel, time="chrono"|"cyclic")``: SUBSTITUTE every x of ``sel``, then ELIMINATE the
-  frames ``U_t`` chronologically or by cyclic reduction (odd frames level by level).
-* ``eliminate(o)``: ELIMINATE free blocks (one front per block, or one for all with
-  ``together=True``).
+* ``tree(u)``: per frame, bodies in postorder: SUBSTITUTE(x_b), then ELIMINATE({u_b}) (articulated bodies).
+* ``dense(u)``: SUBSTITUTE every x, then per frame ELIMINATE all u of the frame as one supernode.
+* ``frames(sel, time="chrono"|"cyclic")``: SUBSTITUTE every x of ``sel``, then ELIMINATE the frames ``U_t``
+  chronologically or by cyclic reduction (odd frames level by level).
+* ``eliminate(o)``: ELIMINATE free blocks (one front per block, or one for all with ``together=True``).
 
-Recipes are resolved against a problem's ``SymbolicProblem`` when planned. Pure Python.
+Recipes are resolved against a problem's ``SymbolicProblem`` when planned.
 """
 
 from __future__ import annotations

@@ -1,23 +1,15 @@
-"""The symbolic planner (paper Sec. III-B): SUBSTITUTE and ELIMINATE over live blocks and sources.
+"""The symbolic planner (paper Sec. III-B): SUBSTITUTE and ELIMINATE over live blocks and sources. Pure Python.
 
-State: the *live* blocks and a set of *sources*, each a quadratic in a slot with a *recipe* of
-entries. An entry ``(slot_lo, slot_hi, block, col_lo, col_hi, chain)`` maps slot coordinates onto
-coordinates of a block through ``E = F_1 F_2 ... F_k``, the factor *chain* (``X_b`` / ``S_b``
-factors; chain 0 is the identity), so the source contributes ``E^T H_s E`` and ``E^T g_s``.
+State: the *live* blocks and *sources*, each a quadratic in a slot with a *recipe* of entries ``(slot_lo,
+slot_hi, block, col_lo, col_hi, chain)`` mapping slot coordinates onto a block through ``E = F_1 ... F_k``
+(the factor *chain* of ``X_b`` / ``S_b``; chain 0 the identity): the source adds ``E^T H_s E`` and ``E^T g_s``.
 
-* SUBSTITUTE(x_b): every entry on ``x_b`` becomes one on ``x_pa(b)`` (chain ``. X_b``, unless the
-  parent is the world; ``X_b`` is omitted when the twists have no frame change) and one on ``u_b``
-  (chain ``. S_b``, unless ``d_b = 0``); ``x_b`` leaves the live set and a recovery record is kept.
-* ELIMINATE(V): ``F`` = the sources touching ``V``, ``sep`` = the other blocks they touch; emit the
-  front ``(V, sep, F)``, drop ``F``, and if ``sep`` is not empty add the message ``M_f``, a source on
-  ``sep`` with an identity recipe.
-
-SUBSTITUTE is applied lazily: it re-indexes the sources touching ``x_b`` onto ``x_pa(b)`` and
-``u_b`` and records the rule; an entry on a substituted twist is rewritten when its source is
-assembled, through the memoized *expansion* of the twist over the live blocks at that moment. The
-recipes are those of applying each rule eagerly, at the cost of one rewrite per source.
-
-Pure Python: no Warp, no arrays.
+* SUBSTITUTE(x_b): each entry on ``x_b`` becomes one on ``x_pa(b)`` (chain ``. X_b``, unless the parent is the
+  world or the twists have no frame change) and one on ``u_b`` (chain ``. S_b``, unless ``d_b = 0``); a
+  recovery record is kept. Applied lazily: an entry on a substituted twist is rewritten when its source is
+  assembled, through the memoized expansion of the twist (the recipes of the eager rule, one rewrite per source).
+* ELIMINATE(V): ``F`` = the sources touching ``V``, ``sep`` the other blocks they touch; emit the front
+  ``(V, sep, F)``, drop ``F`` and, if ``sep`` is not empty, add the message ``M_f`` on ``sep`` (identity recipe).
 """
 
 from __future__ import annotations

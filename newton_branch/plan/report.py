@@ -100,12 +100,9 @@ class PlanReport:
     """What a plan costs, before any kernel exists. ``print(report)`` or ``report.as_dict()``.
 
     Attributes:
-        order: The order's description, e.g. ``"tree(u[0..29])"``.
-        instances: Instances ``B``.
-        fronts: Number of fronts.
-        classes: ``[(n_e, n_s, n_own, count), ...]`` in order of first appearance.
-        depth: Levels of the front tree.
-        max_separator: Widest separator ``n_s``.
+        order: The order's description, e.g. ``"tree(u[0..29])"``; instances: ``B``.
+        fronts: Number of fronts; classes: ``[(n_e, n_s, n_own, count), ...]`` in order of first appearance.
+        depth: Levels of the front tree; max_separator: widest separator ``n_s``.
         nnz_L: Entries of the factor ``L`` (per instance).
         storage_bytes: Storage per instance (float32); ``storage`` breaks it down.
         flops: Flops per instance of one assembly + factor + solve; ``flops_by_phase`` breaks it down.

@@ -37,18 +37,14 @@ class SymbolicProblem:
     """Numbered blocks, relations and sources of a problem (see the module docstring).
 
     Attributes:
-        instances: The instance count ``B`` shared by every block set.
-        widths: Coordinates per block.
+        instances: The instance count ``B`` shared by every block set; widths: coordinates per block.
         kinds: ``"tangent"``, ``"twist"`` or ``"free"`` per block.
-        ranges: Id range of every bound block set, keyed by the set's ``key`` (each with the set's
-            ``SetInfo``: structure, no arrays).
+        ranges: Id range of every bound block set, keyed by the set's ``key`` (with its ``SetInfo``: no arrays).
         twist_parent: Per block, the parent twist block of a twist (-1: world, or not a twist).
         twist_tangent: Per block, the tangent block ``u_b`` of a twist (-1: none, ``d_b = 0``).
         twist_body: Per block, ``(twist set key, body)`` of a twist, else ``None``.
         terms: The bound terms' specs, in ``Problem.add`` order, over ``SetInfo`` slices (no arrays).
-        src_term: Term index of every source.
-        src_sample: Sample (or block) index of every source within its term.
-        src_width: Slot width of every source.
+        src_term, src_sample, src_width: Per source, its term, its sample (or block) in the term, its slot width.
         src_entries: Entries of every source, a tuple of 6-tuples (see the module docstring).
         term_sources: ``(start, end)`` source-id range of every term (sources are numbered term by term).
     """

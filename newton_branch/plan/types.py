@@ -173,18 +173,15 @@ class Plan:
     """The elimination plan of a problem under an order (``br.plan``). Immutable.
 
     Attributes:
-        symbolic: The problem's ``SymbolicProblem`` (block ids, widths, relations).
-        order: The ``Order`` it was planned under.
-        fronts: Fronts in elimination order.
-        classes: Front classes ``(n_e; n_s; n_own)`` in order of first appearance.
-        source_entries: Final recipe of every source (original sources, then messages) when its
-            front assembled it: entries ``(slot_lo, slot_hi, block, col_lo, col_hi, chain)``.
+        symbolic: The problem's ``SymbolicProblem`` (block ids, widths, relations); order: the ``Order`` used.
+        fronts: Fronts in elimination order; classes: ``(n_e; n_s; n_own)`` in order of first appearance.
+        source_entries: Final recipe of every source (original sources, then messages) when its front
+            assembled it: entries ``(slot_lo, slot_hi, block, col_lo, col_hi, chain)``.
         source_producer: For every message source, the front that produced it.
-        chains: Factor chains as cons lists: ``chains[c] = (("X"|"S", twist set key, body), rest)``
-            means ``E_c = F E_rest``; chain 0 is the identity.
+        chains: Factor chains as cons lists: ``chains[c] = (("X"|"S", twist set key, body), rest)`` means
+            ``E_c = F E_rest``; chain 0 is the identity.
         recoveries: Recovery records of the substituted twists, parents first.
-        rides: For every block that sat in a separator, the number of fronts it rode before it was
-            eliminated (the plan's *widening*).
+        rides: Per block that sat in a separator, the fronts it rode before elimination (the plan's *widening*).
         layout: Per-instance storage layout.
     """
 

@@ -26,10 +26,8 @@ NEWTON_JOINT_TYPES = {
 class Articulation:
     """Topology of a rooted forest of bodies (paper Sec. III-A).
 
-    Body ``b`` has parent ``parent[b]`` (``-1``: the world) and a joint of width
-    ``dof_width[b]`` in 0..6 (0: fixed joint, 6: free root). The unknowns of the problem are the joint
-    tangents ``u_b`` (``dof_width[b]`` coordinates); the twist ``x_b`` of every body is tied to them
-    by ``x_b = X_b x_pa(b) + S_b u_b``.
+    Body ``b`` has parent ``parent[b]`` (``-1``: the world) and a joint of width ``dof_width[b]`` in 0..6 (0: fixed,
+    6: free root). The unknowns are the joint tangents ``u_b``; every body's twist is ``x_b = X_b x_pa(b) + S_b u_b``.
 
     Attributes:
         parent: Parent body index per body, ``-1`` for a root attached to the world.
@@ -37,8 +35,8 @@ class Articulation:
         body_names: One label per body (Newton's ``body_label`` for ``from_newton``).
         joint_names: Label of each body's joint.
         joint_types: Joint type of each body's joint, e.g. ``"revolute"``, ``"free"``, ``"fixed"``.
-        dof_start: Offset of ``u_b`` in the articulation's tangent (dof) vector, per body; the dof
-            vector has ``n_dofs`` entries in Newton's ``joint_qd`` order for ``from_newton``.
+        dof_start: Offset of ``u_b`` in the tangent (dof) vector per body (Newton's ``joint_qd`` order for
+            ``from_newton``; ``n_dofs`` entries).
     """
 
     parent: tuple[int, ...]

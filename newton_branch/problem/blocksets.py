@@ -1,20 +1,14 @@
 """Blocks of unknowns and their slices (paper Sec. III-A). Pure Python: the planner reads these.
 
-Three kinds of block set carry an instance axis ``B`` and optionally a frame axis ``T``:
+Three kinds of block set carry an instance axis ``B`` and optionally a frame axis ``T``: ``TangentSet``
+(``br.tangents``: the joint tangents ``u_b``, ``d_b`` coordinates per body; ``u.dofs`` one dof at a time),
+``TwistSet`` (``br.twists``: the body twists ``x_b``, tied to the tangents by ``x_b = X_b x_pa(b) + S_b u_b``)
+and ``FreeBlockSet`` (``br.blocks``: free blocks ``o`` of a fixed width).
 
-* ``TangentSet`` (``br.tangents``): the joint tangents ``u_b`` (``d_b`` coordinates per body), the
-  unknowns of an articulation. ``u.dofs`` views the same unknowns one scalar dof at a time.
-* ``TwistSet`` (``br.twists``): the body twists ``x_b`` (6 coordinates), dependent blocks tied to
-  the tangents by ``x_b = X_b x_pa(b) + S_b u_b``.
-* ``FreeBlockSet`` (``br.blocks``): free blocks ``o`` of a fixed width.
-
-Indexing a set gives a ``BlockSlice``: ``x[hands]``, ``x[hands, 5]``, ``u.dofs[:, 1:]`` — the first
-selector picks elements (bodies, dofs or free blocks; ints, names, slices or lists), the second
-frames. Arrays given here (``q``, ``pose``, ``S``, ``X``) are held by reference, never copied.
-
-``SetInfo.of(s)`` and ``symbolic_slice(sl)`` are structure-only snapshots of a set and a slice (no
-arrays): what a plan keeps, so that a plan holds no user data and ``br.compile`` binds the arrays
-of the problem it is given.
+Indexing a set gives a ``BlockSlice``: ``x[hands]``, ``x[hands, 5]``, ``u.dofs[:, 1:]`` (elements first: ints,
+names, slices or lists; then frames). Arrays given here (``q``, ``pose``, ``S``, ``X``) are held by reference.
+``SetInfo.of(s)`` and ``symbolic_slice(sl)`` are structure-only snapshots (no arrays): what a plan keeps, so
+that ``br.compile`` binds the arrays of the problem it is given.
 """
 
 from __future__ import annotations

@@ -1,26 +1,17 @@
 """GPU schedules (paper Sec. III-C): how a plan's fronts are grouped onto workers. Pure Python.
 
-A schedule partitions the fronts into *groups*, each run sequentially by one worker in topological
-order (children first for the upward phase, reversed for the downward phase), and orders the groups
-into *launches*: groups of one launch are independent. A schedule changes speed only, never the
-result. THREAD workers (one thread per instance and group), LANES workers (a cooperative block of
-threads per k instances) and BLOCK workers (a block of threads per instance and group, running each
-front's dense operators on tiles in shared memory) are built here:
+A schedule partitions the fronts into *groups*, each run by one worker in topological order (children first
+upward, reversed downward), and orders the groups into *launches* of independent groups; it changes speed only,
+never the result. Workers: THREAD (a thread per instance and group), LANES (a cooperative block per ``k``
+instances), BLOCK (a block per instance and group, the front's operators on shared-memory tiles).
 
-* ``Schedule.serial(plan)``: one group of all fronts in postorder; factor, up and down in one launch.
-* ``Schedule.levels(plan)``: one group per front, one launch per level of the front tree.
-* ``Schedule.paths(plan)``: one group per heavy path of the front tree; a launch per path height,
-  ``O(log n_fronts)`` launches per phase.
-* ``Schedule.instance_blocks(plan, k=)``: one cooperative block per ``k`` consecutive instances; lane
-  ``i`` runs front ``i // k`` of the current level for instance ``i % k``, and a block barrier
-  publishes each level, so factor, up and down are one launch.
-* ``Schedule.cooperative(plan)``: per level one gather launch assembling the level's fronts, then one
-  tile launch per front class (a block per instance and front); downward one launch per level.
-* ``Schedule.fused(plan)``: one group per maximal single-child chain of fronts, walked by one block,
-  link by link; chains of equal height share a launch.
-
-BLOCK tiles live in shared memory: ``tiles.tile_layout`` states, per class and shared-memory budget,
-whether the plain tile factor fits or the class needs a *split factor*, and the bytes per block.
+* ``serial``: one group of all fronts in postorder, one launch; ``levels``: a group per front, a launch per level;
+* ``paths``: a group per heavy path of the front tree, a launch per path height (``O(log n_fronts)``);
+* ``instance_blocks(k=)``: a block per ``k`` instances, lane ``i`` runs front ``i // k`` of the level for
+  instance ``i % k``, a barrier per level, one launch;
+* ``cooperative``: per level a gather launch, then a tile launch per front class; ``fused``: a group per
+  single-child chain of fronts walked by one block, chains of equal height in one launch. BLOCK tiles:
+  ``tiles.tile_layout`` says per class and budget whether the plain or a *split* factor fits.
 """
 
 from __future__ import annotations
@@ -33,9 +24,7 @@ KINDS = ("serial", "levels", "paths", "instance_blocks", "cooperative", "fused")
 SPECIALIZED_KINDS = ("serial", "instance_blocks", "cooperative", "fused")  # with a plan-specialised variant (br.compile(specialize=True))
 TILE_KINDS = ("cooperative", "fused")  # BLOCK workers: fronts on tiles in shared memory
 # Threads per block of every THREAD front kernel (table-driven in codegen.fronts, plan-specialised in
-# codegen.specialized). A front kernel is one long serial chain per thread, bound by instruction issue:
-# 128 threads are one warp per SM sub-partition, so up to 132 x 128 threads (H100) no two warps share a
-# scheduler, where Warp's default 256 puts two on each and halves every thread's speed at small batches.
+# codegen.specialized): one warp per SM sub-partition (docs/decisions.md, "The front kernels' block size").
 FRONT_BLOCK_DIM = 128
 STORAGE = "global memory, instance-minor (word-major): work[i, w] at w * B + i"  # every schedule's workspace
 MAX_BLOCK_DIM = 1024  # threads per block on every CUDA device (and Warp's CPU block limit)
@@ -49,19 +38,14 @@ class Schedule:
     """A partition of a plan's fronts into groups and launches.
 
     Attributes:
-        kind: ``"serial"``, ``"levels"``, ``"paths"`` or ``"instance_blocks"``.
-        worker: ``"THREAD"`` or ``"LANES"``.
-        plan_id: ``id`` of the plan it was built for (checked by ``br.compile``).
-        n_fronts: Fronts of that plan.
+        kind: A constructor's name (``KINDS``); worker: ``"THREAD"``, ``"LANES"`` or ``"BLOCK"``.
+        plan_id: ``id`` of the plan it was built for (checked by ``br.compile``); n_fronts: that plan's fronts.
         groups: Front indices per group, children before parents.
-        launches: Group indices per launch of the upward phase (a contiguous run each), in order; the
-            downward phase runs them in reverse.
+        launches: Group indices per launch of the upward phase (a contiguous run each); downward in reverse.
         one_launch: Whether factor, up and down run in one launch (serial, instance_blocks).
-        k: Instances per cooperative block (LANES); 1 for THREAD and BLOCK workers.
-        threads: Threads per block of a BLOCK worker (its tile operators); 1 otherwise.
-        tile_keys: BLOCK: per group, the tile kernel it runs (cooperative: the front's ``(n_e, n_s)``;
-            fused: ``"chains"``, one kernel for every chain); the groups of one launch with equal keys
-            are contiguous, one tile launch each.
+        k: Instances per cooperative block (LANES), else 1; threads: threads per block of a BLOCK worker, else 1.
+        tile_keys: BLOCK: per group, the tile kernel it runs (cooperative: the front's ``(n_e, n_s)``; fused:
+            ``"chains"``); the groups of one launch with equal keys are contiguous, one tile launch each.
         front_shapes: BLOCK: ``(n_e, n_s)`` of every front.
     """
 

@@ -1,21 +1,17 @@
 """The tuning cache: measured winners per (problem structure, rows, frames, device, versions).
 
-A JSON file (default ``~/.cache/newton_branch/tuning.json``; ``NEWTON_BRANCH_TUNING`` or a path
-argument overrides it) written by ``newton-branch tune`` and read by ``order="auto"`` /
-``schedule="auto"``::
+A JSON file (default ``~/.cache/newton_branch/tuning.json``; ``NEWTON_BRANCH_TUNING`` or a path argument
+overrides it) written by ``newton-branch tune`` and read by ``"auto"``::
 
     {"format": "newton-branch tuning cache", "version": 1,
-     "entries": [{"key": {"structure": <hash>, "rows": 68, "frames": null, "device_name": "...",
-                          "driver": "...", "versions": {...}},
-                  "robot": "ur10", "batch": 4, "starts": 17, "winner": "tree/serial+specialize",
-                  "winner_ms": 1.2, "native_ms": 1.3, "candidates": [...], "date": "..."}]}
+     "entries": [{"key": {"structure": <hash>, "rows": 68, "frames": null, "device_name": "...", "driver": "...",
+                  "versions": {...}}, "robot": "ur10", "winner": "tree/serial+specialize", "winner_ms": 1.2, ...}]}
 
-``structure`` is the problem's structure hash without its instance count (``SymbolicProblem.
-structure_hash(instances=False)``): one robot with one set of objectives, whatever the batch. An entry
-applies only where the structure, the frames, the device name, the driver and the versions of
-newton-branch, Warp and Newton all match; among those the nearest cell in ``log(rows)`` wins. A file
-that is not valid JSON, not of this format or version, or whose entries are malformed is ignored with
-a ``TuningCacheWarning``, never trusted; writing replaces the file atomically.
+``structure`` is ``SymbolicProblem.structure_hash(instances=False)`` (one problem, whatever the batch). An
+entry applies only where the structure, the frames, the device name, the driver and the versions of
+newton-branch, Warp and Newton all match; among those the nearest cell in ``log(rows)`` wins. A file that is
+not valid JSON, not of this format or version, or malformed is ignored with a ``TuningCacheWarning``, never
+trusted; writing replaces the file atomically.
 """
 
 from __future__ import annotations

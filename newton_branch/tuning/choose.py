@@ -20,27 +20,20 @@ def choose(structure: str, rows: int, dofs: int, device, *, frames: int | None =
            specialize: bool | None = None, block_dim: int | None = None, exclude=(), fallback=None,
            cache: TuningCache | str | os.PathLike | None = None, who: str = "auto", time: str = AUTO, candidates=None,
            costs: bool = True) -> tuple:
-    """Resolve ``order="auto"`` / ``schedule="auto"`` for one cell: the tuning cache's winner for the
-    nearest tuned cell, else the cost model's fastest prediction, else ``fallback``; every choice
-    within what the caller fixed (``order``, ``schedule``, ``specialize``, ``block_dim``: ``AUTO`` /
-    ``None`` leave them free) and outside ``exclude`` (configuration names, e.g. ones too slow to
-    compile on this device).
+    """Resolve ``order="auto"`` / ``schedule="auto"`` for one cell: the tuning cache's winner for the nearest tuned
+    cell, else the cost model's fastest prediction, else ``fallback``; always within what the caller fixed
+    (``order``, ``time``, ``schedule``, ``specialize``, ``block_dim``: ``AUTO`` / ``None`` leave them free) and
+    outside ``exclude`` (configuration names, e.g. too slow to compile here).
 
     Args:
-        structure: ``SymbolicProblem.structure_hash(instances=False)`` of the problem.
-        rows: Instances solved together; dofs: solved dofs (the cost model's features).
-        device: The Warp device.
-        fallback: A ``Configuration`` used where neither the cache nor the model speaks (the rule).
-        cache: A ``TuningCache``, a cache file path, or ``None`` for the default file.
-        time: A trajectory's time axis (``configs.TIMES``), or ``AUTO``; with ``frames`` the cache's names
-            are read with the time axis first (``configs.parse(..., times=True)``).
-        candidates: The adapter's search space (``Configuration``s); ``None``: ``configs.candidates``.
-        costs: Whether the shipped cost model (fitted to single-frame IK) may rank the candidates.
+        structure: ``SymbolicProblem.structure_hash(instances=False)``; rows, dofs: instances solved together and
+            solved dofs (the cost model's features); device: the Warp device; frames: a trajectory's horizon.
+        fallback: The rule's ``Configuration``; cache: a ``TuningCache``, a path, or ``None`` (the default file).
+        candidates: The adapter's search space (default ``configs.candidates``); costs: whether the shipped cost
+            model (fitted to single-frame IK) may rank it. With ``frames``, names are read with the time axis.
 
     Returns:
-        ``(Configuration, info)``; ``info`` has ``source`` (``"given"``, ``"tuned"``, ``"cost model"`` or
-        ``"rule"``), ``why`` (a sentence), ``configuration`` (its name), and for ``"tuned"`` the cell and
-        cache file it came from.
+        ``(Configuration, info)``: ``info`` has ``source`` (given, tuned, cost model, rule), ``why``, ``configuration``.
     """
     cuda = wp.get_device(device).is_cuda
     if time != AUTO and schedule != AUTO:
