@@ -91,6 +91,8 @@ CONTACT = 'kind = "contact"\nrobot = "quadruped.urdf"\n'
         (CONTACT + "substepz = 3\n", "unknown key 'substepz' (did you mean 'substeps'?)"),
         (CONTACT + 'solver = "mujoco"\n', "solver 'mujoco' is not a contact solver; available: branch, native"),
         (CONTACT + '[solver_options]\norder = "banded"\n', "order 'banded'; choose one of tree, dense"),
+        (CONTACT + '[solver_options]\norder = "auto"\nschedule = "warp"\n', "schedule 'warp'; choose one of"),
+        (CONTACT + '[solver_options]\norder = "banded"\nschedule = "auto"\n', "order 'banded'; choose one of tree, dense"),
         (CONTACT + 'solver = "native"\n[solver_options]\norder = "dense"\n', "solver_options.order is not an option of contact solver 'native'"),
         (CONTACT + "[steel_options]\niterationz = 3\n", "steel_options.iterationz is not a SolverSteel keyword"),
         (CONTACT + "dt = 0\n", "dt must be a finite number > 0"),
@@ -100,6 +102,11 @@ CONTACT = 'kind = "contact"\nrobot = "quadruped.urdf"\n'
 def test_contact_scene_errors_name_the_key(tmp_path, text, message):
     with pytest.raises(scenes.SceneError, match=re.escape(message)):
         scenes.load_scene(_scene(tmp_path, text))
+
+
+def test_a_contact_scene_may_leave_its_configuration_to_auto(tmp_path):
+    scene = scenes.load_scene(_scene(tmp_path, CONTACT + '[solver_options]\norder = "auto"\nschedule = "auto"\nspecialize = true\n'))
+    assert scene.options("branch") == {"order": "auto", "schedule": "auto", "specialize": True}
 
 
 @pytest.mark.slow

@@ -71,16 +71,20 @@ class ContactScene:
         if unknown:
             raise SceneError(f"{where}: solver_options.{unknown[0]} is not an option of contact solver {self.solver!r}"
                              + (f" (it takes {', '.join(allowed)})" if allowed else " (it takes none)"))
-        o = self.solver_options
-        if self.solver == "branch" and "auto" not in (o.get("order"), o.get("schedule")):  # "auto" is resolved by the solver
-            from newton_branch.tuning.configs import Configuration
+        from newton_branch.adapters.contact.steel import STEEL_KEYWORDS, rule
+        from newton_branch.tuning.configs import AUTO, Configuration
 
-            try:
-                Configuration(o.get("order", "dense"), o.get("schedule", "levels"), bool(o.get("specialize", False)),
-                              (o.get("schedule_options") or {}).get("block_dim"))
+        o = self.solver_options
+        if self.solver == "branch":
+            order, schedule = o.get("order", "dense"), o.get("schedule", "levels")
+            block_dim = (o.get("schedule_options") or {}).get("block_dim")
+            try:  # what is fixed is a configuration; "auto" is the solver's to resolve (rule: its fallback)
+                if AUTO in (order, schedule):
+                    rule(order, schedule, o.get("specialize", False), block_dim)
+                else:
+                    Configuration(order, schedule, bool(o.get("specialize", False)), block_dim)
             except ValueError as exc:
                 raise SceneError(f"{where}: solver_options: {exc}") from None
-        from newton_branch.adapters.contact.steel import STEEL_KEYWORDS
 
         unknown = [k for k in self.steel_options if k not in STEEL_KEYWORDS]
         if unknown:
