@@ -307,8 +307,8 @@ def run(args) -> dict:
     wp.init()
     import newton_branch as br
     from newton_branch import assets
-    from newton_branch.adapters.robots import load_robot
     from newton_branch.apps.problems import default_end_effectors
+    from newton_branch.apps.robots import load_robot
 
     start = time.perf_counter()
     device = args.device or ("cuda:0" if wp.is_cuda_available() else "cpu")

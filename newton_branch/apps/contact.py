@@ -1,25 +1,10 @@
 """Contact scenes (``kind = "contact"``): a robot standing in ``batch`` worlds under Newton's SolverSteel,
 behind ``newton-branch run`` and ``regress`` (paper Sec. IV-c).
 
-A contact scene::
-
-    kind = "contact"                   # required: the scene is a SolverSteel substep loop, not IK
-    name = "anymal_standing"           # default: the file's stem
-    robot = "anymal"                   # a shipped robot, a robot file or a Newton bundled asset
-    floating = true                    # a free root standing on the ground (false: fixed where the file puts it)
-    batch = 2                          # worlds B (>= 1; `--batch` overrides)
-    boxes = 0                          # free 0.1 m cubes per world beside the robot
-    substeps = 5                       # collision + solver substeps per run (>= 1)
-    dt = 0.005                         # [s] per substep
-    sink = 0.005                       # [m] the robot's lowest collision point starts this far in the ground
-    solver = "branch"                  # a "contact" solver of newton_branch.registry ("branch", "native")
-
-    [solver_options]                   # branch only: order ("dense" | "tree"), schedule, schedule_options,
-    order = "dense"                    # specialize (adapters.contact.SolverSteelBranch)
-    schedule = "levels"
-
-    [steel_options]                    # SolverSteel keywords, the same for branch and native
-    articulation_constraint_max = 64
+The keys (docs/scenes.md, "Contact scenes"): ``robot``, ``floating``, ``batch`` worlds, ``boxes``, ``substeps``,
+``dt`` [s], ``sink`` [m], a ``"contact"`` ``solver`` of the registry with branch's ``[solver_options]``
+(``order``, ``schedule``: ``"auto"`` too; ``schedule_options``, ``specialize``) and ``[steel_options]``
+(SolverSteel keywords, the same for both solvers).
 
 ``run`` steps ``substeps`` substeps eagerly and writes ``<name>.json`` (time per substep, row counts,
 impulse and velocity extremes, which groups branch replaced) and ``<name>.npz`` (``joint_q`` and
@@ -86,16 +71,20 @@ class ContactScene:
         if unknown:
             raise SceneError(f"{where}: solver_options.{unknown[0]} is not an option of contact solver {self.solver!r}"
                              + (f" (it takes {', '.join(allowed)})" if allowed else " (it takes none)"))
-        if self.solver == "branch":
-            from newton_branch.tuning.configs import Configuration
+        from newton_branch.adapters.contact.steel import STEEL_KEYWORDS, rule
+        from newton_branch.tuning.configs import AUTO, Configuration
 
-            o = self.solver_options
-            try:
-                Configuration(o.get("order", "dense"), o.get("schedule", "levels"), bool(o.get("specialize", False)),
-                              (o.get("schedule_options") or {}).get("block_dim"))
+        o = self.solver_options
+        if self.solver == "branch":
+            order, schedule = o.get("order", "dense"), o.get("schedule", "levels")
+            block_dim = (o.get("schedule_options") or {}).get("block_dim")
+            try:  # what is fixed is a configuration; "auto" is the solver's to resolve (rule: its fallback)
+                if AUTO in (order, schedule):
+                    rule(order, schedule, o.get("specialize", False), block_dim)
+                else:
+                    Configuration(order, schedule, bool(o.get("specialize", False)), block_dim)
             except ValueError as exc:
                 raise SceneError(f"{where}: solver_options: {exc}") from None
-        from newton_branch.adapters.contact.steel import STEEL_KEYWORDS
 
         unknown = [k for k in self.steel_options if k not in STEEL_KEYWORDS]
         if unknown:
@@ -131,8 +120,8 @@ def load(data: dict, path: Path) -> ContactScene:
 
 
 def build(scene: ContactScene, device=None):
-    """The scene's worlds (``adapters.contact.worlds.standing_worlds``)."""
-    from newton_branch.adapters.contact import worlds
+    """The scene's worlds (``apps.worlds.standing_worlds``)."""
+    from newton_branch.apps import worlds
 
     return worlds.standing_worlds(scene.robot, scene.batch, boxes=scene.boxes, sink=scene.sink, floating=scene.floating,
                                   device=device or "cpu")

@@ -1,19 +1,15 @@
-"""Elimination orders: action lists built by four recipes, concatenated with ``+`` and ``sum``.
+"""Elimination orders: action lists built by four recipes, concatenated with ``+`` and ``sum``. Pure Python.
 
-An order is a sequence of *actions* on the planner's state (paper Sec. III-B):
-``("substitute", x_b)`` applies SUBSTITUTE to a twist block and ``("eliminate", V)`` applies
-ELIMINATE to a tuple of unknown blocks. The recipes:
+An order is a sequence of *actions* on the planner's state (paper Sec. III-B): ``("substitute", x_b)``
+applies SUBSTITUTE to a twist block, ``("eliminate", V)`` ELIMINATE to a tuple of unknown blocks.
 
-* ``tree(u)``: per frame, bodies in postorder: SUBSTITUTE(x_b), then ELIMINATE({u_b}) — the
-  articulated-body recursion.
-* ``dense(u)``: SUBSTITUTE every x, then per frame ELIMINATE all u of the frame as one supernode —
-  the joint-space normal matrix.
-* ``frames(sel, time="chrono"|"cyclic")``: SUBSTITUTE every x of ``sel``, then ELIMINATE the
-  frames ``U_t`` chronologically or by cyclic reduction (odd frames level by level).
-* ``eliminate(o)``: ELIMINATE free blocks (one front per block, or one for all with
-  ``together=True``).
+* ``tree(u)``: per frame, bodies in postorder: SUBSTITUTE(x_b), then ELIMINATE({u_b}) (articulated bodies).
+* ``dense(u)``: SUBSTITUTE every x, then per frame ELIMINATE all u of the frame as one supernode.
+* ``frames(sel, time="chrono"|"cyclic")``: SUBSTITUTE every x of ``sel``, then ELIMINATE the frames ``U_t``
+  chronologically or by cyclic reduction (odd frames level by level).
+* ``eliminate(o)``: ELIMINATE free blocks (one front per block, or one for all with ``together=True``).
 
-Recipes are resolved against a problem's ``SymbolicProblem`` when planned. Pure Python.
+Recipes are resolved against a problem's ``SymbolicProblem`` when planned.
 """
 
 from __future__ import annotations
@@ -21,6 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..problem.blocksets import BlockSlice, as_slice, symbolic_slice
+
+TIMES = ("chrono", "cyclic")  # the time axis of the frames order: frame by frame, or cyclic reduction
 
 SUBSTITUTE = "substitute"
 ELIMINATE = "eliminate"
@@ -195,7 +193,7 @@ def frames(sel, time: str = "chrono") -> Order:
             (cyclic reduction: odd frames level by level, fronts ``[U_t; U_t-1, U_t+1]``, depth
             ``ceil(log2 T) + 1``).
     """
-    if time not in ("chrono", "cyclic"):
+    if time not in TIMES:
         raise ValueError(f"br.order.frames: time={time!r} is not supported; use 'chrono' or 'cyclic'")
     sels = sel if isinstance(sel, (list, tuple)) else [sel]
     slices = []

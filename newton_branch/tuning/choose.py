@@ -18,26 +18,27 @@ from .costmodel import shipped
 
 def choose(structure: str, rows: int, dofs: int, device, *, frames: int | None = None, order: str = AUTO, schedule: str = AUTO,
            specialize: bool | None = None, block_dim: int | None = None, exclude=(), fallback=None,
-           cache: TuningCache | str | os.PathLike | None = None, who: str = "auto") -> tuple:
-    """Resolve ``order="auto"`` / ``schedule="auto"`` for one cell: the tuning cache's winner for the
-    nearest tuned cell, else the cost model's fastest prediction, else ``fallback``; every choice
-    within what the caller fixed (``order``, ``schedule``, ``specialize``, ``block_dim``: ``AUTO`` /
-    ``None`` leave them free) and outside ``exclude`` (configuration names, e.g. ones too slow to
-    compile on this device).
+           cache: TuningCache | str | os.PathLike | None = None, who: str = "auto", time: str = AUTO, candidates=None,
+           costs: bool = True) -> tuple:
+    """Resolve ``order="auto"`` / ``schedule="auto"`` for one cell: the tuning cache's winner for the nearest tuned
+    cell, else the cost model's fastest prediction, else ``fallback``; always within what the caller fixed
+    (``order``, ``time``, ``schedule``, ``specialize``, ``block_dim``: ``AUTO`` / ``None`` leave them free) and
+    outside ``exclude`` (configuration names, e.g. too slow to compile here).
 
     Args:
-        structure: ``SymbolicProblem.structure_hash(instances=False)`` of the problem.
-        rows: Instances solved together; dofs: solved dofs (the cost model's features).
-        device: The Warp device.
-        fallback: A ``Configuration`` used where neither the cache nor the model speaks (the rule).
-        cache: A ``TuningCache``, a cache file path, or ``None`` for the default file.
+        structure: ``SymbolicProblem.structure_hash(instances=False)``; rows, dofs: instances solved together and
+            solved dofs (the cost model's features); device: the Warp device; frames: a trajectory's horizon.
+        fallback: The rule's ``Configuration``; cache: a ``TuningCache``, a path, or ``None`` (the default file).
+        candidates: The adapter's search space (default ``configs.candidates``); costs: whether the shipped cost
+            model (fitted to single-frame IK) may rank it. With ``frames``, names are read with the time axis.
 
     Returns:
-        ``(Configuration, info)``; ``info`` has ``source`` (``"given"``, ``"tuned"``, ``"cost model"`` or
-        ``"rule"``), ``why`` (a sentence), ``configuration`` (its name), and for ``"tuned"`` the cell and
-        cache file it came from.
+        ``(Configuration, info)``: ``info`` has ``source`` (given, tuned, cost model, rule), ``why``, ``configuration``.
     """
     cuda = wp.get_device(device).is_cuda
+    if time != AUTO and schedule != AUTO:
+        config = configs.Configuration(configs.FRAMES, schedule, bool(specialize), block_dim, time=time)
+        return config, {"source": "given", "configuration": config.name, "why": "time and schedule given"}
     if order != AUTO and schedule != AUTO:
         config = configs.Configuration(order, schedule, bool(specialize), block_dim)
         return config, {"source": "given", "configuration": config.name, "why": "order and schedule given"}
@@ -45,10 +46,10 @@ def choose(structure: str, rows: int, dofs: int, device, *, frames: int | None =
     def allowed(c) -> bool:
         return ((order == AUTO or c.order == order) and (schedule == AUTO or c.schedule == schedule)
                 and (specialize is None or c.specialize == bool(specialize)) and (block_dim is None or c.block_dim in (None, block_dim))
-                and c.name not in exclude)
+                and (time == AUTO or c.time == time) and c.name not in exclude)
 
-    pool = [c for c in configs.candidates(cuda=cuda) if allowed(c)]
-    fixed = ", ".join(f"{k}={v!r}" for k, v in (("order", order), ("schedule", schedule)) if v != AUTO)
+    pool = [c for c in (configs.candidates(cuda=cuda) if candidates is None else candidates) if allowed(c)]
+    fixed = ", ".join(f"{k}={v!r}" for k, v in (("order", order), ("time", time), ("schedule", schedule)) if v != AUTO)
     within = f" among the {len(pool)} candidates with {fixed}" if fixed else ""
     if not pool:
         raise ValueError(f"{who}: no configuration fits order={order!r}, schedule={schedule!r}, specialize={specialize!r}"
@@ -61,7 +62,7 @@ def choose(structure: str, rows: int, dofs: int, device, *, frames: int | None =
         timed = [(entry["winner"], entry.get("winner_ms"))] + sorted((t for t in timed if isinstance(t[1], (int, float))), key=lambda t: t[1])
         for name, ms in timed:
             try:
-                config = configs.parse(name)
+                config = configs.parse(name, times=frames is not None)
             except ValueError:
                 continue
             if not allowed(config):
@@ -72,7 +73,7 @@ def choose(structure: str, rows: int, dofs: int, device, *, frames: int | None =
             at = f", {ms:.4g} ms" if isinstance(ms, (int, float)) else ""
             return config, {"source": "tuned", "configuration": config.name, "cache": str(tc.path), "tuned_rows": cell,
                             "why": f"the tuning cache's {what} for {near}{at} ({tc.path})"}
-    ranked = [(c, ms) for c, ms in shipped().rank(pool, rows, dofs, cuda=cuda) if ms is not None]
+    ranked = [(c, ms) for c, ms in shipped().rank(pool, rows, dofs, cuda=cuda) if ms is not None] if costs else []
     if ranked:
         config, ms = ranked[0]
         return config, {"source": "cost model", "configuration": config.name, "predicted_ms": ms,
