@@ -1,33 +1,12 @@
 """Single-frame multi-start IK at matched accuracy (paper Sec. V-A, Fig. 5 (a)-(g)): BRANCH vs native.
 
-For every robot x batch size B, B problems with forward-kinematics targets of a perturbed nominal
-pose (fixed seed; every solver gets the same targets) are solved by the paper's protocol: 17 starts
-per problem (the nominal pose and 16 uniform within the joint limits, the same starts for every
-solver), 24 Levenberg-Marquardt iterations from each, the best start kept by cost. Rows:
-
-* ``native``: Newton's ``IKOptimizerLM`` (``registry.get("ik", "native")``), the reference of its cell;
-* ``branch``: ``IKOptimizerBranch`` (``registry.get("ik", "branch")``) for every configuration
-  (plan tree|dense x schedule serial|levels|paths|instance_blocks, and tree/serial and
-  tree/instance_blocks with ``specialize=True``, tree/fused with ``specialize=True``; ``--configs``
-  adds the other tile-schedule rows, cooperative and fused, table-driven and specialised); the
-  per-cell winner is the fastest configuration that passes the gate; any configuration name
-  (``newton_branch.schedule.configs``, e.g. ``tree/fused+specialize@128``) and ``auto`` (what
-  ``order="auto"`` / ``schedule="auto"`` choose: the tuning cache's winner, else the cost model's; the
-  row records which and why) may be listed;
-* ``pk`` (``--with-pk``): pytorch_kinematics' damped least squares (``PseudoInverseIK``) where the
-  problem is one end-effector of a fixed-root serial chain, from the same 17 starts.
-
-Timing per row: one eager solve (compilation and module loading are timed apart from it: construction
-and first call, with whether Warp's kernel cache was hit), then the whole multi-start solve captured in
-a CUDA graph (``wp.ScopedCapture``), replayed 3 times warm and 20 times timed with synchronization;
-the median is reported, excluding compilation and transfers. On the CPU there is no CUDA graph: eager
-calls are timed (the JSON says so). pytorch_kinematics runs eagerly (a Python loop of torch kernels),
-timed with ``torch.cuda.synchronize``.
-
-Every row passes the matched-accuracy gate against native of its cell (``verify.ik.gate``)
-or is marked failed. Writes ``ik.json`` and ``ik.png`` under ``--out``.
-
-Usage::
+Per robot x batch B: B forward-kinematics targets of a perturbed nominal pose (fixed seed), 17 starts per
+problem, 24 LM iterations each, the best start kept by cost. Rows: ``native`` (Newton's ``IKOptimizerLM``, the
+cell's reference), ``branch`` per ``--configs`` name (``tuning.configs``, or ``auto``: the row records what
+it chose and why), native twins (``native:autodiff``), ``pk`` (``--with-pk``). Each row: construction and
+first call timed apart (cold or warm kernel cache), then the whole solve as a CUDA graph, 3 warm + 20 timed
+replays, the median (the CPU: eager calls); every row gated against native (``verify.ik.gate``). Writes
+``ik.json`` and ``ik.png`` under ``--out``; bench/README.md, "ik.py", has the protocol in full.
 
     python bench/ik.py --out bench/results/<gpu> --with-pk
     python bench/ik.py --robots ur10 fr3 --batches 1 16 256 --time-limit 420 --out /tmp/part1

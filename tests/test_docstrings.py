@@ -12,7 +12,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 MAX_LINES = 15
 FOLDERS = ("newton_branch", "adapters", "scenes", "bench")
-NOT_YET = {"bench/ik.py": "<module>"}  # shortened with issue 25's work on that file (an owner's change in flight)
+NOT_YET: dict[str, str] = {}  # path -> docstring name still to shorten (none)
 
 
 def long_docstrings(path: Path) -> list[tuple[str, int]]:
