@@ -21,12 +21,17 @@ case "$action" in
     bash $S parallel "$limit" "${jobs[@]}"
     ;;
   tune)
-    # each robot an equal share of the limit; from /tmp: the checkout's sources must not shadow the wheel
-    share=$(( (limit - 20) / 7 ))
-    # shellcheck disable=SC2086  # word splitting of the batch and candidate lists is meant
-    bash $S timed "$limit" tune bash -c "for r in $ROBOTS; do (cd /tmp && timeout $((share + 15)) python -m newton_branch.apps.cli tune \$r --batch $BATCHES \
-      --candidates $CANDIDATES --cache /tmp/res/tuning.json --budget $share --json > /tmp/res/tune-\$r.json 2> /tmp/res/tune-\$r.log); echo \$r exit \$?; \
-      grep -E 'winner|no candidate' /tmp/res/tune-\$r.log | tail -n 6; done"
+    # per robot a share of the limit weighted by its cost (native's large batches dominate: H1 at B=16384
+    # takes 2 s per solve on an H200); from /tmp, so that the checkout's sources do not shadow the wheel
+    weights="ur10:7 fr3:7 allegro:11 anymal:11 g1:15 g1_hands:22 h1:27"
+    cmd=""
+    for rw in $weights; do
+      r=${rw%%:*}; share=$(( (limit - 30) * ${rw##*:} / 100 ))
+      cmd+="(cd /tmp && timeout $((share + 20)) python -m newton_branch.apps.cli tune $r --batch $BATCHES --candidates $CANDIDATES"
+      cmd+=" --cache /tmp/res/tuning.json --budget $share --json > /tmp/res/tune-$r.json 2> /tmp/res/tune-$r.log); echo $r exit \$?;"
+      cmd+=" grep -E 'winner|no candidate' /tmp/res/tune-$r.log | tail -n 6;"
+    done
+    bash $S timed "$limit" tune bash -c "$cmd"
     ;;
   sweep)
     bash $S timed "$limit" sweep bash -c "python bench/ik.py --robots g1 --batches 1 256 4096 --configs auto --collision --native-jacobian autodiff --time-limit 100 \
