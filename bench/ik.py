@@ -368,17 +368,20 @@ def run(args) -> dict:
                 stop = True
                 break
             want_pk = args.with_pk and result["pk"].get("available") and pk_ok
+            ref = ref_m = ref_costs = starts = None  # --no-native (compile or cold-compile runs): branch rows alone, ungated
             try:
-                ref, ref_m, ref_costs, starts = warp_row(cell, "native", None, args, device, want_starts=want_pk)
+                if not args.no_native:
+                    ref, ref_m, ref_costs, starts = warp_row(cell, "native", None, args, device, want_starts=want_pk)
             except Exception as exc:  # noqa: BLE001 - record and go on to the next cell
                 row = {"robot": name, "solver": "native", "config": "native", "B": B, "error": f"{type(exc).__name__}: {exc}",
                        "gate": {"passed": False, "reason": "native failed: no reference for this cell"}}
                 add(row)
                 _cleanup(args)
                 continue
-            ref.update(robot=name, metrics=summarize_metrics(ref_m, ref_costs), gate={"passed": True, "reason": "reference (native of the cell)"})
-            add(ref)
-            _cleanup(args)
+            if ref is not None:
+                ref.update(robot=name, metrics=summarize_metrics(ref_m, ref_costs), gate={"passed": True, "reason": "reference (native of the cell)"})
+                add(ref)
+                _cleanup(args)
             for config in configs:
                 if out_of_time(f"{name} B={B} {config}"):
                     stop = True
@@ -386,7 +389,8 @@ def run(args) -> dict:
                 try:
                     row, m, costs, _ = warp_row(cell, "branch", config, args, device)
                     row.update(robot=name, metrics=summarize_metrics(m, costs),
-                               gate=verify_ik.gate(m, ref_m, costs, ref_costs))
+                               gate=verify_ik.gate(m, ref_m, costs, ref_costs) if ref_m is not None else
+                               {"passed": False, "reason": "not gated: --no-native (no reference)"})
                 except Exception as exc:  # noqa: BLE001
                     row = {"robot": name, "solver": "branch", "config": config, "B": B, "error": f"{type(exc).__name__}: {exc}",
                            "gate": {"passed": False, "reason": "error"}}
@@ -394,7 +398,7 @@ def run(args) -> dict:
                 _cleanup(args)
             if stop:
                 break
-            if args.with_pk:
+            if args.with_pk and ref is not None:
                 if not result["pk"].get("available"):
                     pass  # noted once in result["pk"]
                 elif not pk_ok:
@@ -650,6 +654,8 @@ def main(argv=None) -> int:
     parser.add_argument("--time-limit", type=float, default=None, metavar="S", help="stop adding rows after S seconds and write what exists")
     parser.add_argument("--profile", action="store_true", help="CUDA: add each row's GPU time per kernel (one eager solve)")
     parser.add_argument("--keep-loaded", action="store_true", help="do not unload Warp modules between rows")
+    parser.add_argument("--no-native", action="store_true",
+                        help="no native reference rows (the branch rows go ungated): to compile or time cold compiles in parallel processes")
     parser.add_argument("--out", default=str(RESULTS / "ik"))
     parser.add_argument("--merge", nargs="+", default=None, metavar="JSON", help="join earlier runs' JSON into --out and plot")
     parser.add_argument("--tuner-records", nargs="+", default=(), metavar="JSON",

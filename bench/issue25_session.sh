@@ -1,7 +1,7 @@
 #!/bin/bash
 # The GPU-machine calls of issue 25 (single-frame IK: auto runs the fastest kernel), after the kit and
 # `bash bench/gpu_session.sh setup` (see bench/README.md, "A GPU session"); results under /tmp/res.
-#   bash bench/issue25_session.sh cold LIMIT     # per robot, cold: native's first call beside each candidate's (9 processes at once)
+#   bash bench/issue25_session.sh cold LIMIT     # per robot, cold: native's first call beside each candidate's (15 processes at once)
 #   bash bench/issue25_session.sh tune LIMIT     # newton-branch tune, seven robots x six batches, three candidates
 #   bash bench/issue25_session.sh sweep LIMIT    # bench/ik.py native + auto (reading the tuned cache), then the collision rows
 set -u
@@ -12,12 +12,20 @@ action=${1:?cold, tune or sweep}; limit=${2:?LIMIT seconds}
 S=bench/gpu_session.sh
 case "$action" in
   cold)
+    # every compile at once: a small robot's rows in one process; a large robot's native, serial and
+    # instance-blocks modules in three (--no-native: no reference, ungated), so that no chain of cold
+    # compiles runs one after another; each row records construction and first call, cold or warm
     jobs=()
-    for r in $ROBOTS; do
+    for r in ur10 fr3 allegro anymal; do
       jobs+=("cold-$r=python bench/ik.py --robots $r --batches 1 --configs $CANDIDATES --warm 1 --timed 3 --out /tmp/res/cold-$r")
     done
-    jobs+=("twin-h1=python bench/ik.py --robots h1 --batches 16 256 --configs native:autodiff tree/serial+specialize --warm 1 --timed 3 --out /tmp/res/twin-h1")
-    jobs+=("cold-collision=python bench/ik.py --robots g1 --batches 1 --configs auto --collision --native-jacobian autodiff --warm 1 --timed 3 --out /tmp/res/cold-collision")
+    for r in g1 g1_hands h1; do
+      jobs+=("cold-$r=python bench/ik.py --robots $r --batches 1 --configs tree/levels --warm 1 --timed 3 --out /tmp/res/cold-$r")
+      jobs+=("cold-$r-serial=python bench/ik.py --robots $r --batches 1 --configs tree/serial+specialize --no-native --warm 1 --timed 3 --out /tmp/res/cold-$r-serial")
+      jobs+=("cold-$r-ib=python bench/ik.py --robots $r --batches 1 --configs tree/instance_blocks+specialize --no-native --warm 1 --timed 3 --out /tmp/res/cold-$r-ib")
+    done
+    jobs+=("cold-collision=python bench/ik.py --robots g1 --batches 1 --configs tree/levels --collision --native-jacobian autodiff --warm 1 --timed 3 --out /tmp/res/cold-collision")
+    jobs+=("cold-collision-auto=python bench/ik.py --robots g1 --batches 1 --configs auto --collision --no-native --warm 1 --timed 3 --out /tmp/res/cold-collision-auto")
     bash $S parallel "$limit" "${jobs[@]}"
     ;;
   tune)
