@@ -4,11 +4,12 @@
 #   bash bench/issue25_session.sh cold LIMIT     # per robot, cold: native's first call beside each candidate's (15 processes at once)
 #   bash bench/issue25_session.sh tune LIMIT     # newton-branch tune, seven robots x six batches, three candidates
 #   bash bench/issue25_session.sh sweep LIMIT    # bench/ik.py native + auto (reading the tuned cache), then the collision rows
+#   bash bench/issue25_session.sh both LIMIT     # tune, then sweep, in one call
 set -u
 ROBOTS="ur10 fr3 allegro anymal g1 g1_hands h1"
 CANDIDATES="tree/serial+specialize tree/instance_blocks+specialize tree/levels"
 BATCHES="1 16 256 1024 4096 16384"
-action=${1:?cold, tune or sweep}; limit=${2:?LIMIT seconds}
+action=${1:?cold, tune, sweep or both}; limit=${2:?LIMIT seconds}
 S=bench/gpu_session.sh
 case "$action" in
   cold)
@@ -46,5 +47,9 @@ case "$action" in
       --tuning-cache /tmp/res/tuning.json --out /tmp/res/ik-collision; python bench/ik.py --robots $ROBOTS --batches $BATCHES --configs auto \
       --tuning-cache /tmp/res/tuning.json --profile --time-limit $((limit - 150)) --out /tmp/res/ik-auto"
     ;;
-  *) echo "unknown action $action: cold, tune or sweep"; exit 2 ;;
+  both)  # tune, then sweep, in one call: the limit split 45 / 55
+    bash "$0" tune $(( limit * 45 / 100 ))
+    bash "$0" sweep $(( limit * 55 / 100 - 10 ))
+    ;;
+  *) echo "unknown action $action: cold, tune, sweep or both"; exit 2 ;;
 esac
