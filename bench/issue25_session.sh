@@ -43,9 +43,11 @@ case "$action" in
     bash $S timed "$limit" tune bash -c "$cmd"
     ;;
   sweep)
-    bash $S timed "$limit" sweep bash -c "python bench/ik.py --robots g1 --batches 1 256 4096 --configs auto --collision --native-jacobian autodiff --time-limit 100 \
-      --tuning-cache /tmp/res/tuning.json --out /tmp/res/ik-collision; python bench/ik.py --robots $ROBOTS --batches $BATCHES --configs auto \
-      --tuning-cache /tmp/res/tuning.json --profile --time-limit $((limit - 150)) --out /tmp/res/ik-auto"
+    # the auto sweep first (what the issue shows), then the collision rows in what is left
+    bash $S timed "$limit" sweep bash -c "python bench/ik.py --robots $ROBOTS --batches $BATCHES --configs auto \
+      --tuning-cache /tmp/res/tuning.json --profile --time-limit $((limit - 100)) --out /tmp/res/ik-auto; \
+      python bench/ik.py --robots g1 --batches 1 256 4096 --configs auto --collision --native-jacobian autodiff --time-limit 45 \
+      --tuning-cache /tmp/res/tuning.json --out /tmp/res/ik-collision"
     ;;
   both)  # tune, then sweep, in one call: the limit split 45 / 55
     bash "$0" tune $(( limit * 45 / 100 ))
