@@ -5,6 +5,7 @@
 #   bash bench/issue25_session.sh tune LIMIT     # newton-branch tune, seven robots x six batches, three candidates
 #   bash bench/issue25_session.sh sweep LIMIT    # bench/ik.py native + auto (reading the tuned cache), then the collision rows
 #   bash bench/issue25_session.sh both LIMIT     # tune, then sweep, in one call
+#   bash bench/issue25_session.sh candidates LIMIT  # no tuner: native, auto and the candidates in one sweep
 set -u
 ROBOTS="ur10 fr3 allegro anymal g1 g1_hands h1"
 CANDIDATES="tree/serial+specialize tree/instance_blocks+specialize tree/levels"
@@ -48,6 +49,10 @@ case "$action" in
       --tuning-cache /tmp/res/tuning.json --profile --time-limit $((limit - 100)) --out /tmp/res/ik-auto; \
       python bench/ik.py --robots g1 --batches 1 256 4096 --configs auto --collision --native-jacobian autodiff --time-limit 45 \
       --tuning-cache /tmp/res/tuning.json --out /tmp/res/ik-collision"
+    ;;
+  candidates)  # without the tuner: native, auto (the cost model's pick) and the candidates in one clean sweep
+    bash $S timed "$limit" sweep bash -c "python bench/ik.py --robots $ROBOTS --batches $BATCHES --configs auto tree/serial+specialize \
+      tree/instance_blocks+specialize --profile --time-limit $((limit - 60)) --out /tmp/res/ik-auto"
     ;;
   both)  # tune, then sweep, in one call: the limit split 45 / 55
     bash "$0" tune $(( limit * 45 / 100 ))
