@@ -6,6 +6,7 @@
 #   bash bench/issue25_session.sh sweep LIMIT    # bench/ik.py native + auto (reading the tuned cache), then the collision rows
 #   bash bench/issue25_session.sh both LIMIT     # tune, then sweep, in one call
 #   bash bench/issue25_session.sh candidates LIMIT  # no tuner: native, auto and the candidates in one sweep
+#   bash bench/issue25_session.sh small LIMIT    # one call: the four small robots, cold compiles then a sweep at B = 1, 16, 256
 set -u
 ROBOTS="ur10 fr3 allegro anymal g1 g1_hands h1"
 CANDIDATES="tree/serial+specialize tree/instance_blocks+specialize tree/levels"
@@ -53,6 +54,17 @@ case "$action" in
   candidates)  # without the tuner: native, auto (the cost model's pick) and the candidates in one clean sweep
     bash $S timed "$limit" sweep bash -c "python bench/ik.py --robots $ROBOTS --batches $BATCHES --configs auto tree/serial+specialize \
       tree/instance_blocks+specialize --profile --time-limit $((limit - 60)) --out /tmp/res/ik-auto"
+    ;;
+  small)  # one call, the four small robots: cold compiles in parallel, then native, auto and the candidates at B = 1, 16, 256
+    jobs=()
+    for r in ur10 fr3 allegro anymal; do
+      jobs+=("cold-$r=python bench/ik.py --robots $r --batches 1 --configs tree/serial+specialize tree/instance_blocks+specialize --warm 1 --timed 3 --out /tmp/res/cold-$r")
+    done
+    t0=$(date +%s)
+    bash $S parallel $(( limit / 2 )) "${jobs[@]}"
+    left=$(( limit - $(date +%s) + t0 - 20 ))
+    bash $S timed "$left" sweep python bench/ik.py --robots ur10 fr3 allegro anymal --batches 1 16 256 --configs auto tree/serial+specialize \
+      tree/instance_blocks+specialize --profile --time-limit $(( left - 40 )) --out /tmp/res/ik-small
     ;;
   both)  # tune, then sweep, in one call: the limit split 45 / 55
     bash "$0" tune $(( limit * 45 / 100 ))
