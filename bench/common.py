@@ -151,3 +151,57 @@ def load_script(path):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def profile_activities(results, top: int = 12, repeats: int = 1) -> dict:
+    """Warp's CUDA activity records (``wp.timing_end()``: ``name``, ``filter``, ``elapsed`` ms) summed by
+    name, the largest first, and divided by ``repeats`` (the recorded run repeated one unit that often).
+
+    Returns:
+        ``launches`` (kernel launches, Warp's built-in ones included), ``kernel_ms``, ``memcpy`` / ``memset``
+        (count and ms: copies in a step are host traffic or buffer clears), and ``kernels``: the ``top`` names
+        by GPU time, each ``kernel``, ``calls``, ``ms`` and ``share`` of the profile's total GPU time.
+    """
+    import warp as wp
+
+    per, kinds = {}, {"kernel": [0, 0.0], "memcpy": [0, 0.0], "memset": [0, 0.0]}
+    for r in results:
+        kind = "memcpy" if r.filter == wp.TIMING_MEMCPY else "memset" if r.filter == wp.TIMING_MEMSET else "kernel"
+        kinds[kind][0] += 1 / repeats
+        kinds[kind][1] += r.elapsed / repeats
+        name = r.name.removeprefix("forward kernel ")
+        calls, total = per.get(name, (0, 0.0))
+        per[name] = (calls + 1 / repeats, total + r.elapsed / repeats)
+    total = sum(t for _, t in per.values()) or 1.0
+    entries = sorted(({"kernel": k, "calls": c, "ms": t, "share": t / total} for k, (c, t) in per.items()), key=lambda e: -e["ms"])
+    return {"launches": kinds["kernel"][0], "kernel_ms": kinds["kernel"][1],
+            "memcpy": {"count": kinds["memcpy"][0], "ms": kinds["memcpy"][1]},
+            "memset": {"count": kinds["memset"][0], "ms": kinds["memset"][1]}, "kernels": entries[:top]}
+
+
+def kernel_profile(run, device, top: int = 12, repeats: int = 1) -> dict:
+    """GPU time per kernel of one eager ``run()`` on a CUDA ``device`` (Warp's CUDA activity timing:
+    kernels, Warp's built-in kernels, copies and clears), as ``profile_activities`` (per unit where ``run``
+    repeats one ``repeats`` times). Eager launches: the sum is not a graph replay's time, but the shares and
+    counts are the replay's."""
+    import warp as wp
+
+    wp.synchronize_device(device)
+    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL | wp.TIMING_KERNEL_BUILTIN | wp.TIMING_MEMCPY | wp.TIMING_MEMSET)
+    run()
+    return profile_activities(wp.timing_end(), top, repeats)
+
+
+def profile_line(profile: dict, n: int = 6) -> str:
+    """One log line of a ``kernel_profile``: counts, then the ``n`` largest kernels."""
+    return (f"{profile['launches']:g} launches, {profile['memcpy']['count']:g} copies, {profile['memset']['count']:g} clears, "
+            f"{profile['kernel_ms']:.3f} ms of kernels; "
+            + ", ".join(f"{e['kernel']} x{e['calls']:g} {e['ms']:.3f} ({e['share']:.0%})" for e in profile["kernels"][:n]))
+
+
+def profile_markdown(profile: dict, title: str) -> str:
+    """A ``kernel_profile`` as a Markdown table (bench/README.md's before/after profiles)."""
+    lines = [f"**{title}**: {profile['launches']:g} launches, {profile['memcpy']['count']:g} copies, {profile['memset']['count']:g} clears, "
+             f"{profile['kernel_ms']:.3f} ms of kernels", "", "| kernel | calls | ms | share |", "|---|---|---|---|"]
+    lines += [f"| `{e['kernel']}` | {e['calls']:g} | {e['ms']:.3f} | {e['share']:.1%} |" for e in profile["kernels"]]
+    return "\n".join(lines)

@@ -25,7 +25,7 @@ from pathlib import Path
 if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the checkout's root makes ``bench`` a package
     sys.path.append(str(Path(__file__).resolve().parents[1]))
 
-from bench.common import latest_rows, machine_info, pyplot, read_parts, require_one_machine, save_figure, write_json
+from bench.common import latest_rows, machine_info, profile_line, pyplot, read_parts, require_one_machine, save_figure, write_json
 
 SCENES = {"smoke": ("quadruped.urdf", 1), "anymal": ("anymal", 0)}  # robot, free boxes per world
 BATCHES = (1, 16, 64, 256, 1024, 4096, 16384)
@@ -58,10 +58,9 @@ def make_solver(name: str, scene, options: dict, overrides: dict):
         return registry.get("contact", kind)(scene.model, articulation_constraint_max=ROWS, **options, **extra)
 
 
-def time_substeps(solver, scene, device) -> dict:
-    """Median seconds per collision + solver substep (graph replays on CUDA, eager on the CPU)."""
-    import warp as wp
-
+def substep_pair(solver, scene):
+    """Two collision + solver substeps ``s0 -> s1 -> s0`` on the scene's buffers (a callable): what is
+    captured and timed, and what ``--profile`` records."""
     (s0, s1), control, pipeline, contacts = scene.substep_buffers()
 
     def pair():
@@ -69,6 +68,15 @@ def time_substeps(solver, scene, device) -> dict:
         solver.step(s0, s1, control, contacts, DT)
         pipeline.collide(s1, contacts)
         solver.step(s1, s0, control, contacts, DT)
+
+    return pair
+
+
+def time_substeps(solver, scene, device) -> dict:
+    """Median seconds per collision + solver substep (graph replays on CUDA, eager on the CPU)."""
+    import warp as wp
+
+    pair = substep_pair(solver, scene)
 
     t = time.perf_counter()
     pair()  # the eager call before capture
@@ -121,7 +129,16 @@ def gates(name: str, scene, reference, options, overrides, device) -> dict:
     return out
 
 
-def run_cell(scene_name: str, B: int, configs_: list, device, deadline: float, log) -> list:
+def profile_substep(solver, scene, device) -> dict:
+    """``--profile``: GPU time per kernel of one substep (``bench.common.kernel_profile`` of an eager pair)."""
+    from bench.common import kernel_profile
+
+    return {**kernel_profile(substep_pair(solver, scene), device, top=16, repeats=2), "per": "substep"}
+
+
+def run_cell(scene_name: str, B: int, configs_: list, device, deadline: float, log, profile: bool = False) -> list:
+    import warp as wp
+
     from newton_branch.apps import worlds
 
     robot, boxes = SCENES[scene_name]
@@ -141,6 +158,9 @@ def run_cell(scene_name: str, B: int, configs_: list, device, deadline: float, l
             continue
         construct = time.perf_counter() - t
         row = {"scene": scene_name, "B": B, "row": name, "construct_seconds": construct, **time_substeps(solver, scene, device)}
+        if profile and wp.get_device(device).is_cuda:
+            row["profile"] = profile_substep(solver, scene, device)
+            log(f"  {name:32s} profile: {profile_line(row['profile'])}")
         if name == "native/dense":
             reference = (options, overrides)
             row.update(gates(name, scene, reference, options, overrides, device))  # native against native
@@ -206,6 +226,7 @@ def main(argv=None) -> dict:
                         help="branch configurations (newton_branch.schedule.configs names); none: the native rows only")
     parser.add_argument("--device", default=None, help="Warp device (default: Warp's default)")
     parser.add_argument("--time-limit", type=float, default=None, help="seconds; cells after it are skipped (the JSON says so)")
+    parser.add_argument("--profile", action="store_true", help="CUDA: add each row's GPU time per kernel of one substep")
     parser.add_argument("--merge", nargs="+", type=Path, default=None, metavar="RUN.json", help="join runs of one machine into --out")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
@@ -230,7 +251,7 @@ def main(argv=None) -> dict:
                 result["skipped"].append({"scene": scene, "B": B})
                 continue
             print(f"{scene} B={B}", flush=True)
-            result["rows"] += run_cell(scene, B, args.configs, device, deadline, lambda m: print(m, flush=True))
+            result["rows"] += run_cell(scene, B, args.configs, device, deadline, lambda m: print(m, flush=True), args.profile)
     write_json(args.out / "contact.json", result)
     plot(result, args.out / "contact.png")
     print(f"wrote {args.out / 'contact.json'} and {args.out / 'contact.png'}")

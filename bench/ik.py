@@ -30,7 +30,8 @@ if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the check
     sys.path.append(str(Path(__file__).resolve().parents[1]))
 
 from bench import pk_baseline
-from bench.common import RESULTS, latest_rows, load_script, log, machine_info, pyplot, read_parts, save_figure, write_json
+from bench.common import (RESULTS, kernel_profile, latest_rows, load_script, log, machine_info, profile_line, pyplot, read_parts,
+                          save_figure, write_json)
 from bench.pk_baseline import pk_applicable, pk_available, pk_row
 from newton_branch.tuning import configs
 from newton_branch.tuning.configs import AUTO  # the row of order/schedule "auto": the tuning cache's winner, else the cost model's pick
@@ -158,22 +159,6 @@ def time_warp(ms, q_in, q_out, device, warm: int, timed: int) -> tuple[list, str
     return list(measured.ms), measured.mode
 
 
-def kernel_profile(ms, q_in, q_out, device, top: int = 12) -> dict:
-    """GPU time per kernel of one eager multi-start solve (Warp's CUDA activity timing), summed by kernel
-    name, the largest first. Eager launches: the sum is not the graph replay's time, but the shares are."""
-    import warp as wp
-
-    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
-    ms.step(q_in, q_out, iterations=ITERATIONS)
-    results = wp.timing_end()
-    per = {}
-    for r in results:
-        calls, total = per.get(r.name, (0, 0.0))
-        per[r.name] = (calls + 1, total + r.elapsed)
-    kernels = sorted(({"kernel": k, "calls": c, "ms": t} for k, (c, t) in per.items()), key=lambda e: -e["ms"])
-    return {"launches": sum(c for c, _ in per.values()), "kernel_ms": sum(t for _, t in per.values()), "kernels": kernels[:top]}
-
-
 def warp_row(cell: dict, solver: str, config: str | None, args, device, want_starts: bool = False) -> dict:
     """One native or branch row: construct (compile), eager solve, metrics, timed solves."""
     import warp as wp
@@ -231,10 +216,8 @@ def warp_row(cell: dict, solver: str, config: str | None, args, device, want_sta
     times, mode = time_warp(ms, q_in, q_out, device, args.warm, args.timed)
     row.update(ms=statistics.median(times), ms_min=min(times), ms_max=max(times), replays=len(times), timing=mode)
     if args.profile and wp.get_device(device).is_cuda:
-        row["profile"] = kernel_profile(ms, q_in, q_out, device)
-        prof = row["profile"]
-        log(f"  profile: {prof['launches']} launches, {prof['kernel_ms']:.2f} ms of kernels; "
-            + ", ".join(f"{e['kernel']} x{e['calls']} {e['ms']:.2f}" for e in prof["kernels"][:6]))
+        row["profile"] = kernel_profile(lambda: ms.step(q_in, q_out, iterations=ITERATIONS), device)
+        log(f"  profile: {profile_line(row['profile'])}")
     starts = None
     if want_starts:  # the starts of the first solve (the sampler's seed is reset to rng_seed)
         ms.reset()

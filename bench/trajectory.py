@@ -26,7 +26,8 @@ import numpy as np
 if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the checkout's root makes ``bench`` a package
     sys.path.append(str(Path(__file__).resolve().parents[1]))
 
-from bench.common import RESULTS, card_folder, latest_rows, log, machine_info, pyplot, read_parts, require_one_machine, save_figure, write_json
+from bench.common import (RESULTS, card_folder, kernel_profile, latest_rows, log, machine_info, profile_line, pyplot, read_parts,
+                          require_one_machine, save_figure, write_json)
 from newton_branch.adapters.trajectory import candidates as trajectory_candidates
 from newton_branch.verify import trajectory as verify_trajectory
 
@@ -65,9 +66,11 @@ def task_of(spec: str, frames: int, problems: int, seed: int = 0, iterations: in
                                        iterations=iterations, solver="native", floating=floating)
 
 
-def run_row(prep, solver: str, options: dict, native_costs=None, keep: list | None = None) -> dict:
+def run_row(prep, solver: str, options: dict, native_costs=None, keep: list | None = None, profile: bool = False) -> dict:
     """One timed solve of ``prep`` with the registry's ``solver``; its row (gated when ``native_costs``).
-    ``keep``, if given, receives the ``TrajectoryResult``."""
+    ``keep``, if given, receives the ``TrajectoryResult``; ``profile`` (CUDA) adds ``profile_solve``'s."""
+    import warp as wp
+
     from newton_branch.apps import trajectories
 
     prep = prep.with_solver(solver, options)
@@ -89,7 +92,21 @@ def run_row(prep, solver: str, options: dict, native_costs=None, keep: list | No
             row[k] = s[k]
     if native_costs is not None:
         row["gate"] = verify_trajectory.gate_verdict(result.costs, native_costs, result.solver)
+    if profile and wp.get_device(result.device).is_cuda:
+        row["profile"] = profile_solve(result)
+        log(f"  profile: {profile_line(row['profile'])}")
     return row
+
+
+def profile_solve(result) -> dict:
+    """``--profile``: GPU time per kernel of one more eager solve of ``result``'s solver from the cell's
+    start (``bench.common.kernel_profile``)."""
+    import warp as wp
+
+    solver, prep = result.solver, result.prep
+    q_in = wp.array(prep.start, dtype=wp.float32, device=result.device)
+    out = wp.zeros_like(q_in)
+    return kernel_profile(lambda: solver.step(q_in, out, iterations=prep.task.iterations), result.device, top=16)
 
 
 def run(args, machine: dict, checkpoint=None) -> dict:
@@ -108,7 +125,7 @@ def run(args, machine: dict, checkpoint=None) -> dict:
                 prep = trajectories.prepare(task_of(robot, T, B, args.seed, args.iterations), args.device)
                 cell = {"robot": robot, "B": B, "T": T}
                 kept = []
-                native = run_row(prep, "native", {}, keep=kept)
+                native = run_row(prep, "native", {}, keep=kept, profile=getattr(args, "profile", False))
                 rows.append({**cell, "config": "native", **native})
                 log(f"{robot:9s} B={B:<4d} T={T:<5d} native        {native.get('ms', float('nan')):9.3f} ms  {native['status']}")
                 ref = np.asarray(native["costs"]) if native["status"] == "ok" else None
@@ -119,7 +136,7 @@ def run(args, machine: dict, checkpoint=None) -> dict:
                         log(f"{robot:9s} B={B:<4d} T={T:<5d} {'pyroki/' + linear:13s} {row.get('ms', float('nan')):9.3f} ms  {row['status']} "
                             f"{_verdict(row)}")
                 for config in args.configs:
-                    row = run_row(prep, "branch", parse_config(config), ref)
+                    row = run_row(prep, "branch", parse_config(config), ref, profile=getattr(args, "profile", False))
                     rows.append({**cell, "config": config, **row})
                     log(f"{robot:9s} B={B:<4d} T={T:<5d} {config:13s} {row.get('ms', float('nan')):9.3f} ms  {row['status']} {_verdict(row)}")
                 if checkpoint:
@@ -256,6 +273,7 @@ def main(argv=None) -> int:
     p.add_argument("--configs", nargs="*", default=list(CONFIGS), help="branch configurations (none: native and PyRoki rows only)")
     p.add_argument("--pyroki", nargs="*", default=None, metavar="LINEAR",
                    help="add PyRoki + jaxls rows at B = 1 with these linear solvers (cg, cg_default, dense; none given: cg)")
+    p.add_argument("--profile", action="store_true", help="CUDA: add each row's GPU time per kernel of one solve")
     p.add_argument("--iterations", type=int, default=32)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default=None)

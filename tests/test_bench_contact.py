@@ -12,7 +12,8 @@ from bench import contact as bench
 
 @pytest.mark.slow
 def test_contact_bench_smoke_run(tmp_path):
-    result = bench.main(["--device", "cpu", "--scenes", "smoke", "--batches", "2", "--configs", "dense/levels", "--out", str(tmp_path)])
+    result = bench.main(["--device", "cpu", "--scenes", "smoke", "--batches", "2", "--configs", "dense/levels", "--profile",
+                         "--out", str(tmp_path)])
     saved = json.loads((tmp_path / "contact.json").read_text())
     assert saved["rows"] == json.loads(json.dumps(result["rows"]))
     assert (tmp_path / "contact.png").stat().st_size > 0
@@ -26,6 +27,7 @@ def test_contact_bench_smoke_run(tmp_path):
     assert "gate_run_to_run" not in native  # the CPU's row order is fixed: only CUDA adds the ordered-reservation gate
     for r in saved["rows"]:
         assert r["seconds_per_substep"] > 0 and r["cuda_graph"] is False and r["ratio_to_native_dense"] > 0
+        assert "profile" not in r  # --profile records Warp's CUDA activity: CUDA rows only
     assert saved["machine"]["versions"]["newton"] == "1.8.0"
     # a sweep split into two calls: --merge joins them (the second run here is the first at another B)
     other = dict(saved, rows=[dict(r, B=3) for r in saved["rows"]])

@@ -15,7 +15,7 @@ pytest.importorskip("matplotlib")
 def test_smoke_run_writes_json_and_png(tmp_path):
     out = tmp_path / "trajectory"
     argv = ["--device", "cpu", "--robots", "ur10", "--problems", "1", "2", "--frames", "6",
-            "--configs", "cyclic/fused@64", "chrono/serial", "--iterations", "8", "--out", str(out)]
+            "--configs", "cyclic/fused@64", "chrono/serial", "--iterations", "8", "--profile", "--out", str(out)]
     assert bench.main(argv) == 0
     result = json.loads((out / "trajectory.json").read_text())
     assert (out / "trajectory.png").stat().st_size > 0
@@ -26,6 +26,7 @@ def test_smoke_run_writes_json_and_png(tmp_path):
     assert {(r["B"], r["config"]) for r in rows} == {(B, c) for B in (1, 2) for c in ("native", "cyclic/fused@64", "chrono/serial")}
     for row in rows:
         assert row["status"] == "ok" and row["ms"] > 0 and row["linear_gate"]["passed"], row
+        assert "profile" not in row  # --profile records Warp's CUDA activity: CUDA rows only
         if row["config"] != "native":
             assert row["gate"]["passed"], row
     assert set(result["winners"]) == {"ur10/1/6", "ur10/2/6"}
