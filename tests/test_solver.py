@@ -496,10 +496,16 @@ def test_solve_adds_the_response_right_hand_side(order, rng):
 
 
 @pytest.mark.parametrize("order,rhs_tile", [("tree", 1), ("dense", 1), ("tree", 2), ("dense", 3)])
-def test_multi_column_solves_and_step_twists(order, rhs_tile, rng):
+def test_multi_column_solves_and_step_twists(order, rhs_tile, rng, monkeypatch):
     """solve(columns=k) gives each column's -H^-1 (g + A^T v_c); Step.twists(x) gives A z of the step.
     With ``rhs_tile`` columns per sweep (tiles of 2 + 1 columns, or all 3 at once) every variant that
-    takes column tiles gives the same; the plan-specialised serial and instance-blocks kernels refuse."""
+    takes column tiles gives the same, keeping each sweep's solutions in one launch; the plan-specialised
+    serial and instance-blocks kernels refuse."""
+    from newton_branch.runtime import rows as row_kernels
+
+    launches = []
+    launch = wp.launch
+    monkeypatch.setattr(wp, "launch", lambda kernel, *a, **k: (launches.append(kernel), launch(kernel, *a, **k))[1])
     robot = br.Articulation(parent=(-1, 0, 1, 0), dof_width=(6, 1, 2, 1))
     B, K = 2, 3
     u, x, a = random_blocks(robot, B, None, rng)
@@ -524,7 +530,11 @@ def test_multi_column_solves_and_step_twists(order, rhs_tile, rng):
         step = solver.step()
         step.twists(x, out=tw)
         out = wp.full((B, K, robot.n_dofs), float("nan"), dtype=wp.float32, device=DEVICE)
-        got = solver.solve(rhs=v, on=x, columns=K).dofs(u, out=out).numpy()
+        launches.clear()
+        result = solver.solve(rhs=v, on=x, columns=K)
+        sweeps = K if solver.driver.one_column else -(-K // rhs_tile)
+        assert launches.count(row_kernels.copy_solutions) == sweeps, f"{kind}: {sweeps} sweeps, one copy launch each"
+        got = result.dofs(u, out=out).numpy()
         for i in range(B):
             d = oracle.of_solver(solver, i)
             z = d.step()

@@ -39,10 +39,12 @@ def sum_squares(work: wp.array2d(dtype=wp.float32), table: wp.array(dtype=wp.int
 
 
 @wp.kernel
-def copy_solution(work: wp.array2d(dtype=wp.float32), first: int, out: wp.array2d(dtype=wp.float32), at: int):
-    """``out[i, at + k] = work[i, first + k]`` (dim ``(B, n_solution)``): one column's solutions kept."""
-    i, k = wp.tid()
-    out[i, at + k] = work[i, first + k]
+def copy_solutions(work: wp.array2d(dtype=wp.float32), first: int, shifts: wp.array(dtype=wp.int32), n_solution: int,
+                   out: wp.array2d(dtype=wp.float32), at: int):
+    """``dim = (B, k, n_solution)``: a sweep's ``k`` column solutions kept, ``out[i, at + c * n_solution + w]
+    = work[i, first + shifts[c] + w]`` (``shifts``: the sweep's solution shifts, ``fronts.Columns.ds``)."""
+    i, c, w = wp.tid()
+    out[i, at + c * n_solution + w] = work[i, first + shifts[c] + w]
 
 
 @wp.kernel
@@ -91,7 +93,7 @@ def gather_twists(work: wp.array2d(dtype=wp.float32), table: wp.array(dtype=wp.i
     out[i, k] = x
 
 
-KERNELS = (gather_dofs, sum_squares, copy_solution, gather_columns, gather_rows, scatter_rows, gather_twists)
+KERNELS = (gather_dofs, sum_squares, copy_solutions, gather_columns, gather_rows, scatter_rows, gather_twists)
 
 
 class RowTables:

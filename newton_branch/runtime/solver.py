@@ -198,10 +198,9 @@ class Solver:
                 k = min(self.rhs_tile, columns - c0)
                 inject, cols = self.rows.injection(on, 0)[0], self.rows.columns(k, c0, width)
             self.driver.run(inject, rhs_in, cols, refactor=False, down=True)
-            if columns > 1:
-                for c in range(k):
-                    wp.launch(rows.copy_solution, dim=(self.B, n), device=self.device,
-                              inputs=[self.work, self.workspace.solution + self.rows.column_shift(c)[1], self.column_solutions, (c0 + c) * n])
+            if columns > 1:  # the sweep's columns kept in one launch
+                wp.launch(rows.copy_solutions, dim=(self.B, k, n), device=self.device,
+                          inputs=[self.work, self.workspace.solution, cols.ds, n, self.column_solutions, c0 * n])
         if dofs is not None:
             self._io.scatter(dofs, columns, active, self.work, self.column_solutions)
         return Step(self, columns if columns > 1 else None)
