@@ -5,6 +5,7 @@
 #   bash bench/profile_session.sh compile LIMIT   # every module the profiles need, one process per configuration, untimed
 #   bash bench/profile_session.sh profile LIMIT   # contact ANYmal and trajectory FR3 / UR10 cells with --profile, one quiet process
 #   bash bench/profile_session.sh both LIMIT      # compile, then profile, in one call
+#   bash bench/profile_session.sh before LIMIT    # the contact ANYmal profile on the wheel in .gpu/before/ (the code before a change)
 set -u
 CONTACT_CONFIGS="dense/levels dense/serial+specialize tree/levels tree/fused"
 TRAJ_CONFIGS="chrono/fused@64 chrono/fused@128 chrono/cooperative@64 chrono/cooperative@128 cyclic/fused@64 cyclic/fused@128 cyclic/cooperative@64 cyclic/cooperative@128"
@@ -37,9 +38,23 @@ case "$action" in
     bash $S timed $(( limit * 20 / 100 - 10 )) traj-ur10 python bench/trajectory.py --robots ur10 --problems 256 --frames 128 \
       --configs $UR10_CONFIGS --profile --out /tmp/res/traj-ur10
     ;;
+  before)  # compile (one process per configuration), then the ANYmal B = 1, 16 profile, all on the older wheel
+    rm -rf /tmp/nb-before && python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/nb-before .gpu/before/newton_branch-*.whl || exit 3
+    P="env PYTHONPATH=/tmp/site:/tmp/nb-before"
+    jobs=()
+    i=0
+    for c in $CONTACT_CONFIGS; do
+      jobs+=("warm-before-$i=$P python bench/contact.py --scenes anymal --batches 1 --configs $c --out /tmp/res/warm/before-$i"); i=$((i + 1))
+    done
+    t0=$(date +%s)
+    bash $S parallel $(( limit * 55 / 100 )) "${jobs[@]}"
+    left=$(( limit - $(date +%s) + t0 - 10 ))
+    bash $S timed "$left" contact-before $P python bench/contact.py --scenes anymal --batches 1 16 --profile --time-limit $(( left - 40 )) \
+      --out /tmp/res/contact-before
+    ;;
   both)
     bash "$0" compile $(( limit * 45 / 100 ))
     bash "$0" profile $(( limit * 55 / 100 - 10 ))
     ;;
-  *) echo "unknown action $action: compile, profile or both"; exit 2 ;;
+  *) echo "unknown action $action: compile, profile, both or before"; exit 2 ;;
 esac

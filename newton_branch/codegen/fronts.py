@@ -401,8 +401,16 @@ def _front_up(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.arra
         _assemble_matrix(t, work, X, S, i, f)
         _factor(t, work, flags, i, f)
     for c in range(cols.n):
-        _assemble_rhs(t, work, X, S, inject, rhs_in, i, f, cols.dr[c], (cols.first + c) * cols.width)
-        _up(t, work, i, f, cols.dr[c])
+        _column_up(t, work, X, S, inject, rhs_in, i, f, cols, c)
+
+
+@wp.func
+def _column_up(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
+               S: wp.array3d(dtype=wp.spatial_vector), inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
+               i: int, f: int, cols: Columns, c: int):
+    """Column ``c``'s right-hand side of front ``f`` assembled and swept up through the front's factors."""
+    _assemble_rhs(t, work, X, S, inject, rhs_in, i, f, cols.dr[c], (cols.first + c) * cols.width)
+    _up(t, work, i, f, cols.dr[c])
 
 
 @wp.func
@@ -421,30 +429,52 @@ def _worker(tid: int, n_instances: int, first_group: int):
     return tid % n_instances, first_group + tid // n_instances
 
 
+@wp.func
+def _column_worker(tid: int, n_instances: int, first_group: int, n_groups: int, split: int):
+    """Thread ``tid`` of a launch over groups ``first_group ..`` as (instance, group, column): with ``split``
+    a thread per column of a sweep on the kept factors (``dim = B x groups x columns``; column -1: every
+    column in turn, ``dim = B x groups``). Instances vary fastest, then groups."""
+    i, g = _worker(tid, n_instances, first_group)
+    c = int(-1)
+    if split != 0:
+        rest = tid // n_instances
+        g = first_group + rest % n_groups
+        c = rest // n_groups
+    return i, g, c
+
+
 @wp.kernel(**OWN_MODULE)
 def up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
               X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
               inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
               group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
-              first_group: int, refactor: int, cols: Columns):
-    """Upward phase of the launch's groups ``first_group ..`` (``dim = B x groups``): assemble and factor every front (if
-    ``refactor``; else keep its factors), assemble its right-hand sides and sweep up."""
-    i, g = _worker(wp.tid(), work.shape[0], first_group)
+              first_group: int, refactor: int, cols: Columns, n_groups: int, split: int):
+    """Upward phase of the launch's ``n_groups`` groups ``first_group ..`` (``dim = B x groups``): assemble and factor every
+    front (if ``refactor``; else keep its factors), assemble its right-hand sides and sweep up; with ``split`` (no
+    ``refactor``) a thread per column (``dim = B x groups x cols.n``)."""
+    i, g, c = _column_worker(wp.tid(), work.shape[0], first_group, n_groups, split)
     for k in range(group_start[g], group_start[g + 1]):
-        _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor, cols)
+        if c < 0:
+            _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor, cols)
+        else:
+            _column_up(t, work, X, S, inject, rhs_in, i, group_fronts[k], cols, c)
 
 
 @wp.kernel(**OWN_MODULE)
 def down_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32),
                 X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
                 group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
-                first_group: int, cols: Columns):
-    """Downward sweep and recoveries of the groups' fronts, parents first."""
-    i, g = _worker(wp.tid(), work.shape[0], first_group)
+                first_group: int, cols: Columns, n_groups: int, split: int):
+    """Downward sweep and recoveries of the groups' fronts, parents first (``split``: a thread per column)."""
+    i, g, c = _column_worker(wp.tid(), work.shape[0], first_group, n_groups, split)
     start = group_start[g]
     end = group_start[g + 1]
     for kk in range(end - start):
-        _front_down(t, work, X, S, i, group_fronts[end - 1 - kk], cols)
+        f = group_fronts[end - 1 - kk]
+        if c < 0:
+            _front_down(t, work, X, S, i, f, cols)
+        else:
+            _down(t, work, X, S, i, f, cols.dr[c], cols.ds[c])
 
 
 @wp.kernel(**OWN_MODULE)
@@ -452,15 +482,23 @@ def fused_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.a
                  X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
                  inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
                  group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32), refactor: int,
-                 cols: Columns):
-    """Serial schedule: one thread per instance runs every front up (factoring if ``refactor``), then down."""
-    i = wp.tid()
+                 cols: Columns, split: int):
+    """Serial schedule: one thread per instance runs every front up (factoring if ``refactor``), then down;
+    with ``split`` (no ``refactor``) one thread per (instance, column) (``dim = B x cols.n``)."""
+    i, g, c = _column_worker(wp.tid(), work.shape[0], 0, 1, split)
     start = group_start[0]
     end = group_start[1]
     for k in range(start, end):
-        _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor, cols)
+        if c < 0:
+            _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor, cols)
+        else:
+            _column_up(t, work, X, S, inject, rhs_in, i, group_fronts[k], cols, c)
     for kk in range(end - start):
-        _front_down(t, work, X, S, i, group_fronts[end - 1 - kk], cols)
+        f = group_fronts[end - 1 - kk]
+        if c < 0:
+            _front_down(t, work, X, S, i, f, cols)
+        else:
+            _down(t, work, X, S, i, f, cols.dr[c], cols.ds[c])
 
 
 @wp.kernel(**OWN_MODULE)

@@ -15,15 +15,16 @@ class ThreadDriver(Driver):
     def run(self, inject, rhs_in, cols, refactor: bool, down: bool) -> None:
         fa = self.fa
         common = dict(block_dim=fa.front_block_dim, device=fa.device)
+        split, n = column_axis(cols, refactor)
         if fa.schedule.one_launch:  # factor, up and down in one launch (always solves)
-            wp.launch(fronts.fused_kernel, dim=fa.B, **common,
+            wp.launch(fronts.fused_kernel, dim=fa.B * n, **common,
                       inputs=[fa.tables, fa.work, fa.flags, fa.X, fa.S, inject, rhs_in, fa.group_start, fa.group_fronts,
-                              int(refactor), cols])
+                              int(refactor), cols, split])
             return
         for launch in fa.schedule.launches:
-            wp.launch(fronts.up_kernel, dim=fa.B * len(launch), **common,
+            wp.launch(fronts.up_kernel, dim=fa.B * len(launch) * n, **common,
                       inputs=[fa.tables, fa.work, fa.flags, fa.X, fa.S, inject, rhs_in, fa.group_start, fa.group_fronts,
-                              launch[0], int(refactor), cols])
+                              launch[0], int(refactor), cols, len(launch), split])
         if down:
             down_sweep(fa, cols)
 
@@ -31,8 +32,17 @@ class ThreadDriver(Driver):
         return [fronts.fused_kernel] if self.fa.schedule.one_launch else [fronts.up_kernel, fronts.down_kernel]
 
 
+def column_axis(cols, refactor: bool) -> tuple[int, int]:
+    """``(split, threads per (instance, group))``: a sweep of several columns on kept factors runs a thread
+    per column (the columns are independent); a refactoring sweep runs its columns in the thread that factors."""
+    split = int(not refactor and cols.n > 1)
+    return split, (cols.n if split else 1)
+
+
 def down_sweep(fa, cols) -> None:
-    """The table-driven downward sweep: one launch per launch of the schedule, parents first."""
+    """The table-driven downward sweep: one launch per launch of the schedule, parents first, a thread per
+    column (the factors are complete by now)."""
+    split, n = column_axis(cols, refactor=False)
     for launch in reversed(fa.schedule.launches):
-        wp.launch(fronts.down_kernel, dim=fa.B * len(launch), block_dim=fa.front_block_dim, device=fa.device,
-                  inputs=[fa.tables, fa.work, fa.X, fa.S, fa.group_start, fa.group_fronts, launch[0], cols])
+        wp.launch(fronts.down_kernel, dim=fa.B * len(launch) * n, block_dim=fa.front_block_dim, device=fa.device,
+                  inputs=[fa.tables, fa.work, fa.X, fa.S, fa.group_start, fa.group_fronts, launch[0], cols, len(launch), split])
