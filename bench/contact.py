@@ -27,7 +27,9 @@ if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the check
 
 from bench.common import latest_rows, machine_info, profile_line, pyplot, read_parts, require_one_machine, save_figure, write_json
 
-SCENES = {"smoke": ("quadruped.urdf", 1), "anymal": ("anymal", 0)}  # robot, free boxes per world
+# robot, free boxes per world: the smoke scene (one box: Steel's paired / local solves own those worlds on CUDA),
+# the ANYmal and the G1 standing, and a cube pile (the ANYmal with eight boxes beside it: no paired or local solve)
+SCENES = {"smoke": ("quadruped.urdf", 1), "anymal": ("anymal", 0), "g1": ("g1", 0), "cubes": ("anymal", 8)}
 BATCHES = (1, 16, 64, 256, 1024, 4096, 16384)
 CONFIGS = ("dense/levels", "dense/serial+specialize", "tree/levels", "tree/fused")
 DT = 1.0 / 200.0
@@ -220,7 +222,8 @@ def merge(paths, out: Path) -> dict:
 
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--scenes", nargs="+", default=list(SCENES), choices=list(SCENES))
+    parser.add_argument("--scenes", nargs="+", default=[s for s in SCENES if s != "smoke"], choices=list(SCENES),
+                        help="default: the three benchmark scenes (anymal, g1, cubes); smoke: the bundled quadruped")
     parser.add_argument("--batches", nargs="+", type=int, default=list(BATCHES))
     parser.add_argument("--configs", nargs="*", default=list(CONFIGS),
                         help="branch configurations (newton_branch.schedule.configs names); none: the native rows only")
