@@ -17,6 +17,7 @@ replays, the median (the CPU: eager calls); every row gated against native (``ve
 from __future__ import annotations
 
 import argparse
+import functools
 import gc
 import os
 import statistics
@@ -30,8 +31,7 @@ if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the check
     sys.path.append(str(Path(__file__).resolve().parents[1]))
 
 from bench import pk_baseline
-from bench.common import (RESULTS, kernel_profile, latest_rows, load_script, log, machine_info, profile_line, pyplot, read_parts,
-                          save_figure, write_json)
+from bench.common import RESULTS, kernel_profile, latest_rows, load_script, log, machine_info, profile_line, pyplot, read_parts, save_figure, write_json
 from bench.pk_baseline import pk_applicable, pk_available, pk_row
 from newton_branch.tuning import configs
 from newton_branch.tuning.configs import AUTO  # the row of order/schedule "auto": the tuning cache's winner, else the cost model's pick
@@ -216,7 +216,7 @@ def warp_row(cell: dict, solver: str, config: str | None, args, device, want_sta
     times, mode = time_warp(ms, q_in, q_out, device, args.warm, args.timed)
     row.update(ms=statistics.median(times), ms_min=min(times), ms_max=max(times), replays=len(times), timing=mode)
     if args.profile and wp.get_device(device).is_cuda:
-        row["profile"] = kernel_profile(lambda: ms.step(q_in, q_out, iterations=ITERATIONS), device)
+        row["profile"] = kernel_profile(functools.partial(ms.step, q_in, q_out, iterations=ITERATIONS), device)
         log(f"  profile: {profile_line(row['profile'])}")
     starts = None
     if want_starts:  # the starts of the first solve (the sampler's seed is reset to rng_seed)

@@ -26,8 +26,20 @@ import numpy as np
 if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the checkout's root makes ``bench`` a package
     sys.path.append(str(Path(__file__).resolve().parents[1]))
 
-from bench.common import (RESULTS, card_folder, kernel_profile, latest_rows, log, machine_info, profile_line, pyplot, read_parts,
-                          require_one_machine, save_figure, write_json)
+from bench.common import (
+    RESULTS,
+    card_folder,
+    kernel_profile,
+    latest_rows,
+    log,
+    machine_info,
+    profile_line,
+    pyplot,
+    read_parts,
+    require_one_machine,
+    save_figure,
+    write_json,
+)
 from newton_branch.adapters.trajectory import candidates as trajectory_candidates
 from newton_branch.verify import trajectory as verify_trajectory
 
