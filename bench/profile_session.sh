@@ -6,58 +6,77 @@
 #   bash bench/profile_session.sh profile LIMIT   # contact (ANYmal, cube pile) and trajectory FR3 / UR10 cells with --profile, one quiet process
 #   bash bench/profile_session.sh both LIMIT      # compile, then profile, in one call
 #   bash bench/profile_session.sh before LIMIT    # the contact ANYmal profile on the wheel in .gpu/before/ (the code before a change)
+#   bash bench/profile_session.sh prepare LIMIT   # one call: the compiles of `before` and `compile` at once, then before's profile
 set -u
 CONTACT_CONFIGS="dense/levels dense/serial+specialize tree/levels tree/fused"
 TRAJ_CONFIGS="chrono/fused@64 chrono/fused@128 chrono/cooperative@64 chrono/cooperative@128 cyclic/fused@64 cyclic/fused@128 cyclic/cooperative@64 cyclic/cooperative@128"
 UR10_CONFIGS="cyclic/cooperative@64 cyclic/fused@64 chrono/fused@64"
 CONTACT_BATCHES=${CONTACT_BATCHES:-"1 16 256 1024"}
 CONTACT_SCENES=${CONTACT_SCENES:-"anymal cubes"}  # the G1's 35-dof modules compile apart (dense/serial+specialize: minutes)
-action=${1:?compile, profile or both}; limit=${2:?LIMIT seconds}
+BEFORE="env PYTHONPATH=/tmp/site:/tmp/nb-before"
+action=${1:?compile, profile, both, before or prepare}; limit=${2:?LIMIT seconds}
 S=bench/gpu_session.sh
+jobs=()
+
+compile_jobs() {  # the current wheel's modules: contact per scene and configuration, trajectory per configuration
+  local i=0 scene c
+  for scene in $CONTACT_SCENES; do
+    for c in $CONTACT_CONFIGS; do
+      jobs+=("warm-contact-$i=python bench/contact.py --scenes $scene --batches 1 --configs $c --out /tmp/res/warm/contact-$i"); i=$((i + 1))
+    done
+  done
+  i=0
+  for c in $TRAJ_CONFIGS; do
+    jobs+=("warm-fr3-$i=python bench/trajectory.py --robots fr3 --problems 1 --frames 128 --configs $c --out /tmp/res/warm/fr3-$i"); i=$((i + 1))
+  done
+  i=0
+  for c in $UR10_CONFIGS; do
+    jobs+=("warm-ur10-$i=python bench/trajectory.py --robots ur10 --problems 1 --frames 128 --configs $c --out /tmp/res/warm/ur10-$i"); i=$((i + 1))
+  done
+}
+
+before_jobs() {  # the older wheel (.gpu/before/) installed apart, and its contact modules
+  rm -rf /tmp/nb-before && python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/nb-before .gpu/before/newton_branch-*.whl || exit 3
+  local i=0 c
+  for c in $CONTACT_CONFIGS; do
+    jobs+=("warm-before-$i=$BEFORE python bench/contact.py --scenes anymal --batches 1 --configs $c --out /tmp/res/warm/before-$i"); i=$((i + 1))
+  done
+}
+
+before_profile() {  # LIMIT: the ANYmal B = 1, 16 profile on the older wheel, alone
+  bash $S timed "$1" contact-before $BEFORE python bench/contact.py --scenes anymal --batches 1 16 --profile --time-limit $(( $1 - 40 )) \
+    --out /tmp/res/contact-before
+}
+
 case "$action" in
   compile)
-    jobs=()
-    i=0
-    for scene in $CONTACT_SCENES; do
-      for c in $CONTACT_CONFIGS; do
-        jobs+=("warm-contact-$i=python bench/contact.py --scenes $scene --batches 1 --configs $c --out /tmp/res/warm/contact-$i"); i=$((i + 1))
-      done
-    done
-    i=0
-    for c in $TRAJ_CONFIGS; do
-      jobs+=("warm-fr3-$i=python bench/trajectory.py --robots fr3 --problems 1 --frames 128 --configs $c --out /tmp/res/warm/fr3-$i"); i=$((i + 1))
-    done
-    i=0
-    for c in $UR10_CONFIGS; do
-      jobs+=("warm-ur10-$i=python bench/trajectory.py --robots ur10 --problems 1 --frames 128 --configs $c --out /tmp/res/warm/ur10-$i"); i=$((i + 1))
-    done
+    compile_jobs
     bash $S parallel "$limit" "${jobs[@]}"
     ;;
-  profile)  # the limit split: contact 45%, FR3 35%, UR10 the rest
-    bash $S timed $(( limit * 45 / 100 )) contact python bench/contact.py --scenes $CONTACT_SCENES --batches $CONTACT_BATCHES --profile \
-      --time-limit $(( limit * 45 / 100 - 40 )) --out /tmp/res/contact
-    bash $S timed $(( limit * 35 / 100 )) traj-fr3 python bench/trajectory.py --robots fr3 --problems 1 --frames 128 --configs $TRAJ_CONFIGS \
+  profile)  # the limit split: contact 50%, FR3 30%, UR10 the rest
+    bash $S timed $(( limit * 50 / 100 )) contact python bench/contact.py --scenes $CONTACT_SCENES --batches $CONTACT_BATCHES --profile \
+      --time-limit $(( limit * 50 / 100 - 40 )) --out /tmp/res/contact
+    bash $S timed $(( limit * 30 / 100 )) traj-fr3 python bench/trajectory.py --robots fr3 --problems 1 --frames 128 --configs $TRAJ_CONFIGS \
       --profile --out /tmp/res/traj-fr3
     bash $S timed $(( limit * 20 / 100 - 10 )) traj-ur10 python bench/trajectory.py --robots ur10 --problems 256 --frames 128 \
       --configs $UR10_CONFIGS --profile --out /tmp/res/traj-ur10
-    ;;
-  before)  # compile (one process per configuration), then the ANYmal B = 1, 16 profile, all on the older wheel
-    rm -rf /tmp/nb-before && python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/nb-before .gpu/before/newton_branch-*.whl || exit 3
-    P="env PYTHONPATH=/tmp/site:/tmp/nb-before"
-    jobs=()
-    i=0
-    for c in $CONTACT_CONFIGS; do
-      jobs+=("warm-before-$i=$P python bench/contact.py --scenes anymal --batches 1 --configs $c --out /tmp/res/warm/before-$i"); i=$((i + 1))
-    done
-    t0=$(date +%s)
-    bash $S parallel $(( limit * 55 / 100 )) "${jobs[@]}"
-    left=$(( limit - $(date +%s) + t0 - 10 ))
-    bash $S timed "$left" contact-before $P python bench/contact.py --scenes anymal --batches 1 16 --profile --time-limit $(( left - 40 )) \
-      --out /tmp/res/contact-before
     ;;
   both)
     bash "$0" compile $(( limit * 45 / 100 ))
     bash "$0" profile $(( limit * 55 / 100 - 10 ))
     ;;
-  *) echo "unknown action $action: compile, profile, both or before"; exit 2 ;;
+  before)  # compile (one process per configuration), then the profile, all on the older wheel
+    before_jobs
+    t0=$(date +%s)
+    bash $S parallel $(( limit * 55 / 100 )) "${jobs[@]}"
+    before_profile $(( limit - $(date +%s) + t0 - 10 ))
+    ;;
+  prepare)  # every compile of both wheels at once, then the older wheel's profile alone
+    before_jobs
+    compile_jobs
+    t0=$(date +%s)
+    bash $S parallel $(( limit * 65 / 100 )) "${jobs[@]}"
+    before_profile $(( limit - $(date +%s) + t0 - 10 ))
+    ;;
+  *) echo "unknown action $action: compile, profile, both, before or prepare"; exit 2 ;;
 esac
