@@ -499,8 +499,8 @@ def test_solve_adds_the_response_right_hand_side(order, rng):
 def test_multi_column_solves_and_step_twists(order, rhs_tile, rng, monkeypatch):
     """solve(columns=k) gives each column's -H^-1 (g + A^T v_c); Step.twists(x) gives A z of the step.
     With ``rhs_tile`` columns per sweep (tiles of 2 + 1 columns, or all 3 at once) every variant that
-    takes column tiles gives the same, keeping each sweep's solutions in one launch; the plan-specialised
-    serial and instance-blocks kernels refuse."""
+    takes column tiles gives the same, keeping each sweep's solutions in one launch (the plan-specialised
+    serial resolve kernel too: a thread per column); the plan-specialised instance-blocks kernels refuse."""
     from newton_branch.runtime import rows as row_kernels
 
     launches = []
@@ -518,7 +518,7 @@ def test_multi_column_solves_and_step_twists(order, rhs_tile, rng, monkeypatch):
     v_np = rng.standard_normal((B, K, robot.n_bodies, 6)).astype(np.float32)
     v = wp.array(v_np.reshape(B, K * robot.n_bodies, 6), dtype=wp.spatial_vector, device=DEVICE)
     for kind, specialize in VARIANTS:
-        if rhs_tile > 1 and specialize and kind in ("serial", "instance_blocks"):
+        if rhs_tile > 1 and specialize and kind == "instance_blocks":
             with pytest.raises(NotImplementedError, match=f"rhs_tile={rhs_tile} with the plan-specialised {kind} kernels"):
                 compile_variant(plan, kind, specialize, columns=K, rhs_tile=rhs_tile)
             continue
@@ -692,8 +692,8 @@ def test_dofs_only_solves_through_dof_rows(kind, specialize, rng):
     B, K, R, n = 5, 4, 7, robot.n_dofs
     prob, u, x = inertia_problem(robot, B, None, rng)
     plan = br.plan(prob, br.order.dense(u))
-    # column tiles of 3 + 1 where the kernels take them (the specialised serial and instance-blocks ones sweep one column)
-    rhs_tile = 1 if specialize and kind in ("serial", "instance_blocks") else 3
+    # column tiles of 3 + 1 where the kernels take them (the specialised instance-blocks ones sweep one column)
+    rhs_tile = 1 if specialize and kind == "instance_blocks" else 3
     solver = compile_variant(plan, kind, specialize, columns=K, resolve=False, rhs_tile=rhs_tile)
     assert solver.report()["resolve"] is False and not solver.tables.front_rec.numpy().any()
     solver.work.fill_(float("nan"))
@@ -755,12 +755,14 @@ def test_dofs_only_solves_over_frames(order, rng):
 def test_dof_rows_solve_is_capturable_and_one_column(rng):
     """After one eager call the DofRows solve records into a graph (no allocation, no host read);
     replaying it reads the caller's new values and counts. K = 1 writes from the workspace itself; the
-    specialised cooperative solver sweeps its columns in tiles of 2 + 1."""
+    specialised serial solver sweeps its columns one per sweep and in tiles of 3, the specialised
+    cooperative one in tiles of 2 + 1."""
     robot = br.Articulation(parent=(-1, 0, 1, 0), dof_width=(6, 1, 3, 1))
     B, R, n = 3, 4, robot.n_dofs
     prob, u, _ = inertia_problem(robot, B, None, rng)
     plan = br.plan(prob, br.order.dense(u))
-    for K, kind, specialize, rhs_tile in ((1, "serial", True, 1), (3, "serial", True, 1), (3, "cooperative", True, 2)):
+    for K, kind, specialize, rhs_tile in ((1, "serial", True, 1), (3, "serial", True, 1), (3, "serial", True, 3),
+                                          (3, "cooperative", True, 2)):
         solver = compile_variant(plan, kind, specialize, columns=3, resolve=False, rhs_tile=rhs_tile)
         J = wp.array(rng.standard_normal((B, R, n)).astype(np.float32), device=DEVICE)
         rows_np, active_np = random_dof_rows(B, K, R, rng)

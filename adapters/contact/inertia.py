@@ -131,9 +131,9 @@ class InertiaGroup:
         schedule = getattr(br.Schedule, config.schedule)(self.plan, **config.schedule_options())
         # dofs only where the order allows it (dense: no twist is a front column); the tree plan
         # recovers twists, which its response blocks read
-        # every Y column in one sweep where the kernels take column tiles (the plan-specialised serial and
-        # instance-blocks kernels sweep one column at a time)
-        one_column = config.specialize and config.schedule in ("serial", "instance_blocks")
+        # every Y column in one sweep where the kernels take column tiles (the plan-specialised instance-blocks
+        # kernels sweep one column at a time)
+        one_column = config.specialize and config.schedule == "instance_blocks"
         self.solver = br.compile(self.plan, schedule, device=device, specialize=config.specialize, columns=max_rows,
                                  resolve=config.order != "dense", rhs_tile=1 if one_column else max_rows)
         self._one_row = wp.zeros((n, 1), dtype=wp.int32, device=device)

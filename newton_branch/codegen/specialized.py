@@ -26,6 +26,8 @@ _ARRAYS = "work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_ma
 _OWN = {"step": ", flags: wp.array2d(dtype=wp.int32)",
         "resolve": ", inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32)"}
 _PASS = {"step": "work, X, S, flags", "resolve": "work, X, S, inject, rhs_in"}
+# the serial resolve kernel's column axis (``fronts.Columns``: each column's slab shifts and its injected values)
+_COLUMNS = ", dr: wp.array(dtype=wp.int32), ds: wp.array(dtype=wp.int32), first: int, width: int"
 _OPS = ("factor", "up", "store", "load", "down", "message")
 
 
@@ -55,6 +57,9 @@ class _Emitter:
         self.E = {}  # front -> {entry: register of its chain}, set by _loads
         self.vector_sizes = set()  # lengths of _V{n} the recoveries use beyond the fronts' own
         self.held_words = {}  # solution word -> the register holding it, within one downward sweep
+        # a column's shifts in the text (the serial resolve kernel's column axis): right-hand-side slab words,
+        # solution words, injected values; empty where one column's words are the literal offsets
+        self.rd = self.sd = self.dv = ""
 
     # -- pieces ------------------------------------------------------------------------------
     def _chain(self, e: int) -> str:
@@ -114,7 +119,8 @@ class _Emitter:
         if self._register_message(s):
             return f"m{self.child_of_c[t['src_h'][s]]}[{r}]"
         if kind in (SOURCE_SLOT, SOURCE_MESSAGE):
-            return f"G{s}[{r}]" if self._held(s) else f"work[i, {t['src_g'][s]} + {r}]"
+            shift = self.rd if kind == SOURCE_MESSAGE else ""  # a stored message is the column's, a residual's g every column's
+            return f"G{s}[{r}]" if self._held(s) else f"work[i, {t['src_g'][s]}{shift} + {r}]"
         return None
 
     def _entries(self, s: int):
@@ -155,7 +161,7 @@ class _Emitter:
             if kind in (SOURCE_SLOT, SOURCE_MESSAGE):
                 w(f"G{s} = wp.spatial_vector()")
                 with w.block(f"for r in range({width}):"):
-                    w(f"G{s}[r] = work[i, {t['src_g'][s]} + r]")
+                    w(f"G{s}[r] = work[i, {t['src_g'][s]}{self.rd if kind == SOURCE_MESSAGE else ''} + r]")
 
     def _diagonal(self, w: Writer, s: int, la: int, na: int, lb: int, nb: int, target: str, ra: int, cb: int, op: str):
         """``target[ra + (k - la), cb + (k - lb)] op diag_k`` over the diagonal of a ``SOURCE_DIAGONAL``
@@ -227,14 +233,14 @@ class _Emitter:
                         w(f"gv[r] = {g}")
                 if inj:
                     with w.block(f"if inject[{s}] >= 0:"), w.block(f"for r in range({ra}):"):
-                        w(f"gv[r] += rhs_in[i, inject[{s}] + {la} + r]")
+                        w(f"gv[r] += rhs_in[i, inject[{s}]{self.dv} + {la} + r]")
                 w(f"tv{ka} = wp.transpose({E[ea]}) * gv")
                 with w.block(f"for p in range({ka}):"):
                     w(f"h{f}[{ca} + p] += tv{ka}[p]")
                 continue
             if cha:
                 terms = ([g] if g is not None else []) + (
-                    [f"wp.where(inject[{s}] >= 0, rhs_in[i, wp.max(inject[{s}], 0) + {la} + r], 0.0)"] if inj else [])
+                    [f"wp.where(inject[{s}] >= 0, rhs_in[i, wp.max(inject[{s}], 0){self.dv} + {la} + r], 0.0)"] if inj else [])
                 with w.block(f"for p in range({ka}):"):
                     w("acc = float(0.0)")
                     with w.block(f"for r in range({ra}):"):
@@ -246,7 +252,7 @@ class _Emitter:
                     w(f"h{f}[{ca} + p] += {self._g(s, f'{la} + p')}")
             if inj:
                 with w.block(f"if inject[{s}] >= 0:"), w.block(f"for p in range({ka}):"):
-                    w(f"h{f}[{ca} + p] += rhs_in[i, inject[{s}] + {la} + p]")
+                    w(f"h{f}[{ca} + p] += rhs_in[i, inject[{s}]{self.dv} + {la} + p]")
 
     def _front_up(self, w: Writer, f: int, refactor: bool):
         t = self.T
@@ -271,13 +277,13 @@ class _Emitter:
             w(f"_store_{c}(work, i, {t['front_d'][f]}, A{f}, {t['front_rhs'][f]}, h{f})")
         else:
             with w.block(f"for r in range({ne}):"):
-                w(f"work[i, {t['front_rhs'][f]} + r] = h{f}[r]")
+                w(f"work[i, {t['front_rhs'][f]}{self.rd} + r] = h{f}[r]")
         if f in self.sends and self.in_registers:
             w(f"M{f}, m{f} = _message_{c}(A{f}, h{f})")
         elif f in self.sends:  # stored for the parent: C (refactoring only) and m after y
             c0 = t["front_d"][f] + ne * ne + ne * ns
             with w.block(f"for a in range({ns}):"):
-                w(f"work[i, {t['front_rhs'][f] + ne} + a] = h{f}[{ne} + a]")
+                w(f"work[i, {t['front_rhs'][f] + ne}{self.rd} + a] = h{f}[{ne} + a]")
                 if refactor:
                     with w.block(f"for b in range({ns}):"):
                         w(f"work[i, {c0} + a * {ns} + b] = A{f}[{ne} + a, {ne} + b]")
@@ -289,7 +295,7 @@ class _Emitter:
         ne, ns = self.ne[f], self.ns[f]
         w(f"F{f} = _load_{ne}_{ns}(work, i, {t['front_d'][f]})", f"Y{f} = _V{ne}()")
         with w.block(f"for r in range({ne}):"):
-            w(f"Y{f}[r] = work[i, {t['front_rhs'][f]} + r]")
+            w(f"Y{f}[r] = work[i, {t['front_rhs'][f]}{self.rd} + r]")
         for k in range(t["front_rec"][f], t["front_rec"][f + 1]):
             if has_x and t["rec_parent"][k] >= 0:
                 w(f"XR{k} = X[i, {t['rec_frame'][k]}, {t['rec_body'][k]}]")
@@ -304,7 +310,7 @@ class _Emitter:
 
     def _word(self, o: int, n: int = 1) -> list[str]:
         """Solution words ``o .. o + n``: the registers that computed them in this sweep, else loads."""
-        return [self.held_words.get(o + r, f"work[i, {o + r}]") for r in range(n)]
+        return [self.held_words.get(o + r, f"work[i, {o + r}{self.sd}]") for r in range(n)]
 
     def _front_down(self, w: Writer, f: int, has_x: bool):
         """``e = -L^-T (y + Z s)`` and the recoveries ``x = X x_parent + S u`` of front ``f``, from
@@ -322,7 +328,7 @@ class _Emitter:
         sol = t["front_sol"][f]
         w(f"e{f} = _down_{ne}_{ns}(F{f}, Y{f}{sep})")
         with w.block(f"for r in range({ne}):"):
-            w(f"work[i, {sol} + r] = e{f}[r]")
+            w(f"work[i, {sol}{self.sd} + r] = e{f}[r]")
         self.held_words.update({sol + r: f"e{f}[{r}]" for r in range(ne)})
         for k in range(t["front_rec"][f], t["front_rec"][f + 1]):
             p = t["rec_parent"][k]
@@ -337,7 +343,7 @@ class _Emitter:
                 vals = self._word(u, d)
                 w(f"x{k} = x{k} + SR{k} * {vals[0] if d == 1 else f'_V{d}(' + ', '.join(vals) + ')'}")
             with w.block("for r in range(6):"):
-                w(f"work[i, {t['rec_twist'][k]} + r] = x{k}[r]")
+                w(f"work[i, {t['rec_twist'][k]}{self.sd} + r] = x{k}[r]")
             self.held_words.update({t["rec_twist"][k] + r: f"x{k}[{r}]" for r in range(6)})
 
     # -- module ------------------------------------------------------------------------------
@@ -371,11 +377,16 @@ class _Emitter:
                 self._up_sweep(w, refactor=True)
                 self._down_sweep(w, has_x)
         else:
-            with w.definition("@wp.kernel", f"resolve_kernel({_ARRAYS}{_OWN['resolve']})",
-                              "Right-hand sides only (with A^T v injected) on the stored factors, up then down."):
-                w("i = wp.tid()")
-                self._up_sweep(w, refactor=False)
-                self._down_sweep(w, has_x)
+            with w.definition("@wp.kernel", f"resolve_kernel({_ARRAYS}{_OWN['resolve']}{_COLUMNS})",
+                              "Right-hand sides only (with A^T v injected) on the stored factors, up then down: "
+                              "dim = (B, columns), column col in its slabs (dr, ds), its values (first + col) * width on."):
+                w("i, col = wp.tid()", "rd = dr[col]", "sd = ds[col]", "dv = (first + col) * width")
+                self.rd, self.sd, self.dv = " + rd", " + sd", " + dv"
+                try:
+                    self._up_sweep(w, refactor=False)
+                    self._down_sweep(w, has_x)
+                finally:
+                    self.rd = self.sd = self.dv = ""
         return self._head().text() + "\n\n" + w.text()
 
     def lanes_text(self, levels, k: int, block: int, kind: str, barrier: bool) -> str:

@@ -35,7 +35,7 @@ def compile(plan, schedule: Schedule, device=None, specialize: bool = False, col
         plan, schedule: A ``Plan`` (``br.plan``: symbolic) and a ``br.Schedule`` built from it; device: a Warp device.
         specialize: One kernel per (plan, launch) with literal offsets (serial, instance_blocks, cooperative, fused).
         columns: The most right-hand sides one ``solve`` takes per instance; rhs_tile: how many (1..``columns``)
-            one sweep carries through the stored factors (1 for plan-specialised serial and instance_blocks).
+            one sweep carries through the stored factors (1 for plan-specialised instance_blocks).
         shared_memory_budget: Bytes per block for the tile schedules (default: the device's most); above it, split factors.
         resolve: Recover the substituted twists in every downward sweep; ``False`` (dense and frames orders
             only): dofs-only. problem: the bound ``br.Problem`` (default: the plan's; else one of its structure).
@@ -58,10 +58,10 @@ def compile(plan, schedule: Schedule, device=None, specialize: bool = False, col
         raise ValueError(f"br.compile: resolve must be a bool (False: a dofs-only solver without twist recoveries), got {resolve!r}")
     if isinstance(rhs_tile, bool) or not isinstance(rhs_tile, (int, np.integer)) or not 1 <= rhs_tile <= columns:
         raise ValueError(f"br.compile: rhs_tile={rhs_tile!r}; columns per right-hand-side tile must be an int in 1..columns ({columns})")
-    if rhs_tile > 1 and specialize and getattr(schedule, "kind", None) in ("serial", "instance_blocks"):
+    if rhs_tile > 1 and specialize and getattr(schedule, "kind", None) == "instance_blocks":
         raise NotImplementedError(
             f"br.compile: rhs_tile={rhs_tile} with the plan-specialised {schedule.kind} kernels (one column per sweep); use "
-            f"specialize=False, or a tile schedule (cooperative, fused), whose specialised kernels take column tiles")
+            f"specialize=False, or the serial or a tile schedule (cooperative, fused), whose specialised kernels take column tiles")
     return Solver(plan, schedule, device, specialize=specialize, columns=int(columns), shared_memory_budget=shared_memory_budget,
                   resolve=bool(resolve), rhs_tile=int(rhs_tile), problem=problem)
 

@@ -1,8 +1,8 @@
 """Plan-specialised THREAD and LANES kernels (``br.compile(specialize=True)`` with ``Schedule.serial`` or
 ``Schedule.instance_blocks``): ``codegen.specialized`` generates one module per plan and kernel,
 ``step_kernel`` (assemble, factor, up, down) and ``resolve_kernel`` (right-hand sides only, on the
-stored factors), each sweeping one right-hand-side column; instance blocks have a CUDA (barrier) and a CPU
-(sequential) variant of each. A module is generated and compiled when first needed: a solver that only
+stored factors; serial: a thread per instance and right-hand-side column of a tile, instance blocks: one column
+per sweep); instance blocks have a CUDA (barrier) and a CPU (sequential) variant of each. A module is generated and compiled when first needed: a solver that only
 steps (an LM loop) never compiles the resolve kernel, and a device never compiles the other's variant."""
 
 from __future__ import annotations
@@ -15,15 +15,16 @@ from .lanes import lanes_dims, runs_cooperative
 
 
 class SpecializedDriver(Driver):
-    """One launch per solve; instance blocks as in ``LanesDriver`` (``cooperative`` likewise)."""
+    """One launch per solve; instance blocks as in ``LanesDriver`` (``cooperative`` likewise). The serial
+    resolve kernel takes a tile of columns (a thread per instance and column); instance blocks sweep one."""
 
-    one_column = True
     cooperative = None
 
     def __init__(self, fa, host_tables: dict, provenance):
         super().__init__(fa)
         sched = fa.schedule
         self.lanes = sched.worker == "LANES"
+        self.one_column = self.lanes
         self._host, self._provenance = host_tables, provenance
         self._files = {}  # (kind, barrier) -> GeneratedFile
         self.file = self._file("step", self._barrier())  # step() and factor(): generated now, loaded by br.compile
@@ -51,6 +52,9 @@ class SpecializedDriver(Driver):
             dim, block_dim, _ = lanes_dims(fa, self.cooperative)
         kernel = self._kernel("step" if refactor else "resolve", self._barrier())
         inputs = [fa.work, fa.X, fa.S] + ([fa.flags] if refactor else [inject, rhs_in])
+        if not refactor and not self.lanes:  # the column axis: (instance, column)
+            dim = (fa.B, cols.n)
+            inputs += [cols.dr, cols.ds, cols.first, cols.width]
         wp.launch(kernel, dim=dim, block_dim=block_dim, device=fa.device, inputs=inputs)
 
     def kernels(self, cuda: bool | None = None) -> list:
