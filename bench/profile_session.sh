@@ -7,6 +7,7 @@
 #   bash bench/profile_session.sh both LIMIT      # compile, then profile, in one call
 #   bash bench/profile_session.sh before LIMIT    # the contact ANYmal profile on the wheel in .gpu/before/ (the code before a change)
 #   bash bench/profile_session.sh prepare LIMIT   # one call: the compiles of `before` and `compile` at once, then before's profile
+#   bash bench/profile_session.sh contact LIMIT   # one call, contact only: its compiles, then its profile (CONTACT_BATCHES)
 set -u
 CONTACT_CONFIGS="dense/levels dense/serial+specialize tree/levels tree/fused"
 TRAJ_CONFIGS="chrono/fused@64 chrono/fused@128 chrono/cooperative@64 chrono/cooperative@128 cyclic/fused@64 cyclic/fused@128 cyclic/cooperative@64 cyclic/cooperative@128"
@@ -14,18 +15,27 @@ UR10_CONFIGS="cyclic/cooperative@64 cyclic/fused@64 chrono/fused@64"
 CONTACT_BATCHES=${CONTACT_BATCHES:-"1 16 256 1024"}
 CONTACT_SCENES=${CONTACT_SCENES:-"anymal cubes"}  # the G1's 35-dof modules compile apart (dense/serial+specialize: minutes)
 BEFORE="env PYTHONPATH=/tmp/site:/tmp/nb-before"
-action=${1:?compile, profile, both, before or prepare}; limit=${2:?LIMIT seconds}
+action=${1:?compile, profile, both, before, prepare or contact}; limit=${2:?LIMIT seconds}
 S=bench/gpu_session.sh
 jobs=()
 
-compile_jobs() {  # the current wheel's modules: contact per scene and configuration, trajectory per configuration
+contact_jobs() {  # the current wheel's contact modules, per scene and configuration
   local i=0 scene c
   for scene in $CONTACT_SCENES; do
     for c in $CONTACT_CONFIGS; do
       jobs+=("warm-contact-$i=python bench/contact.py --scenes $scene --batches 1 --configs $c --out /tmp/res/warm/contact-$i"); i=$((i + 1))
     done
   done
-  i=0
+}
+
+contact_profile() {  # LIMIT: the contact cells with --profile, alone
+  bash $S timed "$1" contact python bench/contact.py --scenes $CONTACT_SCENES --batches $CONTACT_BATCHES --profile \
+    --time-limit $(( $1 - 40 )) --out /tmp/res/contact
+}
+
+compile_jobs() {  # the current wheel's modules: contact per scene and configuration, trajectory per configuration
+  contact_jobs
+  local i=0 c
   for c in $TRAJ_CONFIGS; do
     jobs+=("warm-fr3-$i=python bench/trajectory.py --robots fr3 --problems 1 --frames 128 --configs $c --out /tmp/res/warm/fr3-$i"); i=$((i + 1))
   done
@@ -54,8 +64,7 @@ case "$action" in
     bash $S parallel "$limit" "${jobs[@]}"
     ;;
   profile)  # the limit split: contact 50%, FR3 30%, UR10 the rest
-    bash $S timed $(( limit * 50 / 100 )) contact python bench/contact.py --scenes $CONTACT_SCENES --batches $CONTACT_BATCHES --profile \
-      --time-limit $(( limit * 50 / 100 - 40 )) --out /tmp/res/contact
+    contact_profile $(( limit * 50 / 100 ))
     bash $S timed $(( limit * 30 / 100 )) traj-fr3 python bench/trajectory.py --robots fr3 --problems 1 --frames 128 --configs $TRAJ_CONFIGS \
       --profile --out /tmp/res/traj-fr3
     bash $S timed $(( limit * 20 / 100 - 10 )) traj-ur10 python bench/trajectory.py --robots ur10 --problems 256 --frames 128 \
@@ -78,5 +87,11 @@ case "$action" in
     bash $S parallel $(( limit * 65 / 100 )) "${jobs[@]}"
     before_profile $(( limit - $(date +%s) + t0 - 10 ))
     ;;
-  *) echo "unknown action $action: compile, profile, both, before or prepare"; exit 2 ;;
+  contact)
+    contact_jobs
+    t0=$(date +%s)
+    bash $S parallel $(( limit * 50 / 100 )) "${jobs[@]}"
+    contact_profile $(( limit - $(date +%s) + t0 - 10 ))
+    ;;
+  *) echo "unknown action $action: compile, profile, both, before, prepare or contact"; exit 2 ;;
 esac
