@@ -255,6 +255,39 @@ def test_banded_solve_passes_the_linear_solve_gate(kind, rng):
     np.testing.assert_array_equal(opt.x_bar.numpy(), first)
 
 
+def test_linear_gate_reports_the_float32_floor_of_each_system(rng):
+    """``float32_floor``: the relative residual of the float64 step rounded to float32. A well-conditioned
+    band system's floor is far below the gate; one with eigenvalues from 1e-7 to 1 has a floor above it,
+    so even the best float32 step (the rounded float64 one, whose residual the gate then reports as the
+    floor) fails the residual criterion: conditioning, not a solver's error."""
+    P, S, m = 2, 4, 3
+    n = S * m
+    d_bar, l_bar, b_bar = np.zeros((P, S, m, m)), np.zeros((P, S - 1, m, m)), np.zeros((P, S, m))
+    for p, smallest in enumerate((0.5, 1e-7)):
+        blocks = np.arange(n) // m
+        band = np.abs(blocks[:, None] - blocks[None, :]) <= 1
+        q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+        H = q @ np.diag(np.geomspace(smallest, 1.0, n)) @ q.T * band  # masked to the band
+        H = H + np.eye(n) * max(0.0, 2e-7 - np.linalg.eigvalsh(H).min())  # SPD after masking
+        for s in range(S):
+            d_bar[p, s] = H[s * m:(s + 1) * m, s * m:(s + 1) * m]
+            b_bar[p, s] = rng.standard_normal(m)
+        for s in range(S - 1):
+            l_bar[p, s] = H[(s + 1) * m:(s + 2) * m, s * m:(s + 1) * m]
+    floors = []
+    for p in range(P):
+        H, g = dense_band(d_bar, l_bar, p), b_bar[p].reshape(-1)
+        x32 = (-np.linalg.solve(H, g)).astype(np.float32).astype(np.float64)
+        floors.append(np.linalg.norm(H @ x32 + g) / np.linalg.norm(g))
+    assert floors[0] < 1e-6 < tj.gate.RESIDUAL_TOL < floors[1], floors
+    best = tj.gate.band_solve(d_bar, l_bar, b_bar).astype(np.float32)  # the best float32 step
+    verdict = tj.gate.linear_solve_gate(d_bar, l_bar, b_bar, best)
+    assert verdict["worst_problem"] == 1 and not verdict["passed"], verdict
+    assert verdict["float32_floor"]["worst_problem"] == pytest.approx(floors[1], rel=1e-5)
+    assert verdict["float32_floor"]["max"] == pytest.approx(floors[1], rel=1e-5)
+    assert verdict["relative_residual"] == pytest.approx(floors[1], rel=1e-5)
+
+
 ROUNDING_BOUND = 1e-5  # a predicted reduction below this fraction of the cost is decided by float32 rounding
 
 

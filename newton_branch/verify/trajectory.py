@@ -54,13 +54,18 @@ def band_solve(d_bar: np.ndarray, l_bar: np.ndarray, b_bar: np.ndarray) -> np.nd
     return x.reshape(*lead, S, m)
 
 
+def relative_residuals(hx_plus_b: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``|H x + b| / |b|`` per row of ``(P, n)`` arrays (0 where ``b = 0``)."""
+    nb = np.linalg.norm(b, axis=1)
+    return np.where(nb > 0, np.linalg.norm(hx_plus_b, axis=1) / np.where(nb > 0, nb, 1.0), 0.0)
+
+
 def verdict(hx_plus_b: np.ndarray, b: np.ndarray, x: np.ndarray, want: np.ndarray) -> dict:
     """The gate's measures over systems, one per row of ``(P, n)`` arrays (``H x + b``, ``b``, the step
     ``x`` and the float64 reference ``want = -H^-1 b``): ``relative_residual`` and ``step_error`` of the
     worst, ``worst_problem`` (its row) and ``passed``. Every caller (the band gate, external baselines)
     measures through it."""
-    nb = np.linalg.norm(b, axis=1)
-    res = np.where(nb > 0, np.linalg.norm(hx_plus_b, axis=1) / np.where(nb > 0, nb, 1.0), 0.0)
+    res = relative_residuals(hx_plus_b, b)
     scale = np.abs(want).max(axis=1)
     dx = np.abs(x - want).max(axis=1)
     err = np.where(scale > 0, dx / np.where(scale > 0, scale, 1.0), np.abs(x).max(axis=1))
@@ -71,11 +76,18 @@ def verdict(hx_plus_b: np.ndarray, b: np.ndarray, x: np.ndarray, want: np.ndarra
 
 def linear_solve_gate(d_bar, l_bar, b_bar, x_bar) -> dict:
     """The gate over every trajectory: ``relative_residual`` and ``step_error`` (the worst trajectory's),
-    ``passed``, and ``worst_problem``."""
+    ``passed``, and ``worst_problem``; ``float32_floor``: the relative residual of the float64 step rounded
+    to float32 (``worst_problem``: at the gate's worst problem; ``max``: over all), what no float32 step
+    can go much below (the system's conditioning, not a solver's error)."""
     d, e, b, x = (np.asarray(a, np.float64) for a in (d_bar, l_bar, b_bar, x_bar))
     P = d.shape[0]
     rows = lambda a: a.reshape(P, -1)  # noqa: E731
-    return verdict(rows(band_matvec(d, e, x) + b), rows(b), rows(x), rows(band_solve(d, e, b)))
+    want = band_solve(d, e, b)
+    out = verdict(rows(band_matvec(d, e, x) + b), rows(b), rows(x), rows(want))
+    rounded = want.astype(np.float32).astype(np.float64)
+    floor = relative_residuals(rows(band_matvec(d, e, rounded) + b), rows(b))
+    out["float32_floor"] = {"worst_problem": float(floor[out["worst_problem"]]), "max": float(floor.max())}
+    return out
 
 
 GATED_PROBLEMS = 32  # at most this many trajectories per row: evenly spaced, the first and last included
