@@ -8,6 +8,7 @@
 #   bash bench/profile_session.sh before LIMIT    # the contact ANYmal profile on the wheel in .gpu/before/ (the code before a change)
 #   bash bench/profile_session.sh prepare LIMIT   # one call: the compiles of `before` and `compile` at once, then before's profile
 #   bash bench/profile_session.sh contact LIMIT   # one call, contact only: its compiles, then its profile (CONTACT_BATCHES)
+#   bash bench/profile_session.sh quick LIMIT     # one call: contact's and the FR3 cell's compiles, then both profiles
 set -u
 CONTACT_CONFIGS="dense/levels dense/serial+specialize tree/levels tree/fused"
 TRAJ_CONFIGS="chrono/fused@64 chrono/fused@128 chrono/cooperative@64 chrono/cooperative@128 cyclic/fused@64 cyclic/fused@128 cyclic/cooperative@64 cyclic/cooperative@128"
@@ -15,7 +16,7 @@ UR10_CONFIGS="cyclic/cooperative@64 cyclic/fused@64 chrono/fused@64"
 CONTACT_BATCHES=${CONTACT_BATCHES:-"1 16 256 1024"}
 CONTACT_SCENES=${CONTACT_SCENES:-"anymal cubes"}  # the G1's 35-dof modules compile apart (dense/serial+specialize: minutes)
 BEFORE="env PYTHONPATH=/tmp/site:/tmp/nb-before"
-action=${1:?compile, profile, both, before, prepare or contact}; limit=${2:?LIMIT seconds}
+action=${1:?compile, profile, both, before, prepare, contact or quick}; limit=${2:?LIMIT seconds}
 S=bench/gpu_session.sh
 jobs=()
 
@@ -33,13 +34,22 @@ contact_profile() {  # LIMIT: the contact cells with --profile, alone
     --time-limit $(( $1 - 40 )) --out /tmp/res/contact
 }
 
-compile_jobs() {  # the current wheel's modules: contact per scene and configuration, trajectory per configuration
-  contact_jobs
+fr3_jobs() {  # the FR3 B = 1, T = 128 cell's modules, per configuration
   local i=0 c
   for c in $TRAJ_CONFIGS; do
     jobs+=("warm-fr3-$i=python bench/trajectory.py --robots fr3 --problems 1 --frames 128 --configs $c --out /tmp/res/warm/fr3-$i"); i=$((i + 1))
   done
-  i=0
+}
+
+fr3_profile() {  # LIMIT: the FR3 B = 1, T = 128 cell with --profile, alone
+  bash $S timed "$1" traj-fr3 python bench/trajectory.py --robots fr3 --problems 1 --frames 128 --configs $TRAJ_CONFIGS \
+    --profile --out /tmp/res/traj-fr3
+}
+
+compile_jobs() {  # the current wheel's modules: contact per scene and configuration, trajectory per configuration
+  contact_jobs
+  fr3_jobs
+  local i=0 c
   for c in $UR10_CONFIGS; do
     jobs+=("warm-ur10-$i=python bench/trajectory.py --robots ur10 --problems 1 --frames 128 --configs $c --out /tmp/res/warm/ur10-$i"); i=$((i + 1))
   done
@@ -65,8 +75,7 @@ case "$action" in
     ;;
   profile)  # the limit split: contact 50%, FR3 30%, UR10 the rest
     contact_profile $(( limit * 50 / 100 ))
-    bash $S timed $(( limit * 30 / 100 )) traj-fr3 python bench/trajectory.py --robots fr3 --problems 1 --frames 128 --configs $TRAJ_CONFIGS \
-      --profile --out /tmp/res/traj-fr3
+    fr3_profile $(( limit * 30 / 100 ))
     bash $S timed $(( limit * 20 / 100 - 10 )) traj-ur10 python bench/trajectory.py --robots ur10 --problems 256 --frames 128 \
       --configs $UR10_CONFIGS --profile --out /tmp/res/traj-ur10
     ;;
@@ -93,5 +102,13 @@ case "$action" in
     bash $S parallel $(( limit * 50 / 100 )) "${jobs[@]}"
     contact_profile $(( limit - $(date +%s) + t0 - 10 ))
     ;;
-  *) echo "unknown action $action: compile, profile, both, before, prepare or contact"; exit 2 ;;
+  quick)  # the limit split: compiles 45%, contact's profile 35%, the FR3's the rest
+    contact_jobs
+    fr3_jobs
+    t0=$(date +%s)
+    bash $S parallel $(( limit * 45 / 100 )) "${jobs[@]}"
+    contact_profile $(( limit * 35 / 100 ))
+    fr3_profile $(( limit - $(date +%s) + t0 - 10 ))
+    ;;
+  *) echo "unknown action $action: compile, profile, both, before, prepare, contact or quick"; exit 2 ;;
 esac

@@ -124,6 +124,22 @@ def gather_words(src: wp.array2d(dtype=wp.float32), problem: wp.array(dtype=wp.i
 FINISH_LANES = 32  # threads per row of finish_step_tiled (one warp)
 
 
+@wp.func
+def _predicted_share(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dtype=wp.int32), y_word: wp.array(dtype=wp.int32),
+                     full_to_red: wp.array(dtype=wp.int32), lam: wp.array(dtype=wp.float32), i: int, lane: int, lanes: int) -> float:
+    """Row ``i``'s lane ``lane`` of ``lanes``: its share ``0.5 (lambda |dz|^2 + |y|^2)`` of native's predicted
+    reduction over the dofs ``lane, lane + lanes, ..`` and the words of ``y`` likewise (``_finish_row``)."""
+    sq = wp.float32(0.0)
+    for d in range(lane, full_to_red.shape[0], lanes):
+        k = full_to_red[d]
+        if k >= 0:
+            v = work[i, dof_word[k]]
+            sq += v * v
+    dec = wp.float32(0.0)
+    for k in range(lane, y_word.shape[0], lanes):
+        y = work[i, y_word[k]]
+        dec += y * y
+    return 0.5 * (lam[i] * sq + dec)
 
 
 @wp.func
@@ -136,19 +152,13 @@ def _finish_row(work: wp.array2d(dtype=wp.float32), dof_word: wp.array(dtype=wp.
     With ``(J^T J + lambda I) dz = -g`` that is ``0.5 (lambda |dz|^2 + g^T H^-1 g)``, and
     ``g^T H^-1 g = |y|^2`` for the factorization's forward-substitution vector ``y`` (at
     ``work[i, y_word[k]]``, ``Step.decrement_words``)."""
-    sq = wp.float32(0.0)
     for d in range(lane, full_to_red.shape[0], lanes):
         k = full_to_red[d]
         v = wp.float32(0.0)
         if k >= 0:
             v = work[i, dof_word[k]]
         dq[i, d] = v
-        sq += v * v
-    dec = wp.float32(0.0)
-    for k in range(lane, y_word.shape[0], lanes):
-        y = work[i, y_word[k]]
-        dec += y * y
-    return 0.5 * (lam[i] * sq + dec)
+    return _predicted_share(work, dof_word, y_word, full_to_red, lam, i, lane, lanes)
 
 
 @wp.kernel
@@ -201,17 +211,7 @@ def finish_integrate_tiled(work: wp.array2d(dtype=wp.float32), dof_word: wp.arra
         jcalc_integrate(joint_parent[j], joint_X_c[j], body_com[joint_child[j]], joint_type[j], joint_q[i], dq[i], qd_zero[i],
                         joint_q_start[j], first, joint_dof_dim[j, 0], joint_dof_dim[j, 1], dt, joint_q_out[i], qd_scratch[i])
     # the predicted reduction in finish_step_tiled's order, bit for bit (its lanes stride over dofs, not joints)
-    sq = wp.float32(0.0)
-    for d in range(lane, full_to_red.shape[0], lanes):
-        k = full_to_red[d]
-        if k >= 0:
-            v = work[i, dof_word[k]]
-            sq += v * v
-    dec = wp.float32(0.0)
-    for k in range(lane, y_word.shape[0], lanes):
-        y = work[i, y_word[k]]
-        dec += y * y
-    total = wp.tile_sum(wp.tile(0.5 * (lam[i] * sq + dec)))
+    total = wp.tile_sum(wp.tile(_predicted_share(work, dof_word, y_word, full_to_red, lam, i, lane, lanes)))
     if lane == 0:
         pred[i] = wp.tile_extract(total, 0)
 

@@ -368,12 +368,18 @@ class IKOptimizerBranch(IKOptimizerLM):
         self.solver.linearize()
         return ctx.jacobian_out
 
-    def _solve_tiled(self, jacobian, residuals, lambda_values, dq_dof, pred_reduction) -> None:
-        """The damped step ``dz = -(J^T J + lambda I)^-1 J^T r`` from the compiled (plan, schedule), scattered
-        from the solver's workspace into ``dq_dof``, and native's predicted reduction into ``pred_reduction``."""
+    def _step_words(self):
+        """Factor and solve the damped step (``solver.step()``); ``(work, dof_word, y_word)``: the workspace, the
+        words of the step's dofs and of the forward-substitution vector ``y`` (the predicted reduction's)."""
         step = self.solver.step()
         work, dof_word = step.dof_words(self.u)
         _, y_word = step.decrement_words()
+        return work, dof_word, y_word
+
+    def _solve_tiled(self, jacobian, residuals, lambda_values, dq_dof, pred_reduction) -> None:
+        """The damped step ``dz = -(J^T J + lambda I)^-1 J^T r`` from the compiled (plan, schedule), scattered
+        from the solver's workspace into ``dq_dof``, and native's predicted reduction into ``pred_reduction``."""
+        work, dof_word, y_word = self._step_words()
         args = {"device": self.device, "inputs": [work, dof_word, y_word, self._full_to_red, lambda_values], "outputs": [dq_dof, pred_reduction]}
         if self.n_batch <= FINISH_TILED_MAX_ROWS:
             wp.launch_tiled(kernels.finish_step_tiled, dim=[self.n_batch], block_dim=kernels.FINISH_LANES, **args)
@@ -393,9 +399,7 @@ class IKOptimizerBranch(IKOptimizerLM):
                       outputs=[self.joint_q_proposed, self._qd_scratch])
             return
         m = self.model
-        step = self.solver.step()
-        work, dof_word = step.dof_words(self.u)
-        _, y_word = step.decrement_words()
+        work, dof_word, y_word = self._step_words()
         wp.launch_tiled(kernels.finish_integrate_tiled, dim=[self.n_batch], block_dim=kernels.FINISH_LANES, device=self.device,
                         inputs=[work, dof_word, y_word, self._full_to_red, self.lambda_values, m.joint_type, m.joint_parent,
                                 m.joint_child, m.joint_q_start, m.joint_qd_start, m.joint_dof_dim, m.joint_X_c, m.body_com,
