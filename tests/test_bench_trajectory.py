@@ -94,3 +94,19 @@ def test_merge_joins_split_runs_of_one_machine(tmp_path):
     paths[1].write_text(json.dumps(b))
     with pytest.raises(SystemExit, match="different machines"):
         bench.main(["--merge", *map(str, paths), "--out", str(tmp_path / "m2")])
+
+
+def test_linear_gate_tool_gates_every_problem_with_its_float32_floor(tmp_path):
+    """``bench/linear_gate.py``: one eager solve per row, the linear gate over every problem, the floor beside it."""
+    from bench import linear_gate
+
+    result = linear_gate.main(["--device", "cpu", "--robots", "ur10", "--problems", "3", "--frames", "6", "--configs", "cyclic/fused@64",
+                               "--iterations", "4", "--out", str(tmp_path)])
+    saved = json.loads((tmp_path / "linear_gate.json").read_text())
+    assert saved["rows"] == json.loads(json.dumps(result["rows"])) and saved["machine"]["device"] == "cpu"
+    assert [r["config"] for r in saved["rows"]] == ["native", "cyclic/fused@64"]
+    for row in saved["rows"]:
+        gate = row["linear_gate"]
+        assert gate["problems"] == "all" and 0 <= gate["worst_problem"] < 3, gate
+        assert 0.0 <= gate["float32_floor"]["worst_problem"] <= gate["float32_floor"]["max"], gate
+        assert gate["relative_residual"] < 1e-4 and gate["passed"], gate  # a small, well-conditioned cell passes
