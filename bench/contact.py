@@ -25,7 +25,7 @@ from pathlib import Path
 if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the checkout's root makes ``bench`` a package
     sys.path.append(str(Path(__file__).resolve().parents[1]))
 
-from bench.common import latest_rows, machine_info, profile_line, pyplot, read_parts, require_one_machine, save_figure, write_json
+from bench.common import kernel_profile, latest_rows, machine_info, profile_line, pyplot, read_parts, require_one_machine, save_figure, write_json
 
 # robot, free boxes per world: the smoke scene (one box: Steel's paired / local solves own those worlds on CUDA),
 # the ANYmal and the G1 standing, and a cube pile (the ANYmal with eight boxes beside it: no paired or local solve)
@@ -133,8 +133,6 @@ def gates(name: str, scene, reference, options, overrides, device) -> dict:
 
 def profile_substep(solver, scene, device) -> dict:
     """``--profile``: GPU time per kernel of one substep (``bench.common.kernel_profile`` of an eager pair)."""
-    from bench.common import kernel_profile
-
     return {**kernel_profile(substep_pair(solver, scene), device, top=16, repeats=2), "per": "substep"}
 
 

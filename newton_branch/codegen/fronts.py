@@ -394,30 +394,22 @@ def _down(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtyp
 def _front_up(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.array2d(dtype=wp.int32),
               X: wp.array3d(dtype=wp.spatial_matrix), S: wp.array3d(dtype=wp.spatial_vector),
               inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32), i: int, f: int, refactor: int,
-              cols: Columns):
-    """Front ``f`` up: assembled and factored (if ``refactor``), then each column's right-hand side
-    assembled and swept up through the factors."""
+              cols: Columns, c0: int, c1: int):
+    """Front ``f`` up: assembled and factored (if ``refactor``), then the right-hand sides of columns
+    ``c0 .. c1 - 1`` assembled and swept up through the factors."""
     if refactor != 0:
         _assemble_matrix(t, work, X, S, i, f)
         _factor(t, work, flags, i, f)
-    for c in range(cols.n):
-        _column_up(t, work, X, S, inject, rhs_in, i, f, cols, c)
-
-
-@wp.func
-def _column_up(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
-               S: wp.array3d(dtype=wp.spatial_vector), inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32),
-               i: int, f: int, cols: Columns, c: int):
-    """Column ``c``'s right-hand side of front ``f`` assembled and swept up through the front's factors."""
-    _assemble_rhs(t, work, X, S, inject, rhs_in, i, f, cols.dr[c], (cols.first + c) * cols.width)
-    _up(t, work, i, f, cols.dr[c])
+    for c in range(c0, c1):
+        _assemble_rhs(t, work, X, S, inject, rhs_in, i, f, cols.dr[c], (cols.first + c) * cols.width)
+        _up(t, work, i, f, cols.dr[c])
 
 
 @wp.func
 def _front_down(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
-                S: wp.array3d(dtype=wp.spatial_vector), i: int, f: int, cols: Columns):
-    """Front ``f`` down, column by column (see ``_down``)."""
-    for c in range(cols.n):
+                S: wp.array3d(dtype=wp.spatial_vector), i: int, f: int, cols: Columns, c0: int, c1: int):
+    """Front ``f`` down for columns ``c0 .. c1 - 1`` in turn (see ``_down``)."""
+    for c in range(c0, c1):
         _down(t, work, X, S, i, f, cols.dr[c], cols.ds[c])
 
 
@@ -430,17 +422,19 @@ def _worker(tid: int, n_instances: int, first_group: int):
 
 
 @wp.func
-def _column_worker(tid: int, n_instances: int, first_group: int, n_groups: int, split: int):
-    """Thread ``tid`` of a launch over groups ``first_group ..`` as (instance, group, column): with ``split``
-    a thread per column of a sweep on the kept factors (``dim = B x groups x columns``; column -1: every
-    column in turn, ``dim = B x groups``). Instances vary fastest, then groups."""
+def _column_worker(tid: int, n_instances: int, first_group: int, n_groups: int, split: int, n_cols: int):
+    """Thread ``tid`` of a launch over groups ``first_group ..`` as (instance, group, columns ``c0 .. c1 - 1``):
+    with ``split`` a thread per column of a sweep on the kept factors (``dim = B x groups x columns``, one
+    column each); else every column in turn (``dim = B x groups``). Instances vary fastest, then groups."""
     i, g = _worker(tid, n_instances, first_group)
-    c = int(-1)
+    c0 = int(0)
+    c1 = n_cols
     if split != 0:
         rest = tid // n_instances
         g = first_group + rest % n_groups
-        c = rest // n_groups
-    return i, g, c
+        c0 = rest // n_groups
+        c1 = c0 + 1
+    return i, g, c0, c1
 
 
 @wp.kernel(**OWN_MODULE)
@@ -452,12 +446,9 @@ def up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.arra
     """Upward phase of the launch's ``n_groups`` groups ``first_group ..`` (``dim = B x groups``): assemble and factor every
     front (if ``refactor``; else keep its factors), assemble its right-hand sides and sweep up; with ``split`` (no
     ``refactor``) a thread per column (``dim = B x groups x cols.n``)."""
-    i, g, c = _column_worker(wp.tid(), work.shape[0], first_group, n_groups, split)
+    i, g, c0, c1 = _column_worker(wp.tid(), work.shape[0], first_group, n_groups, split, cols.n)
     for k in range(group_start[g], group_start[g + 1]):
-        if c < 0:
-            _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor, cols)
-        else:
-            _column_up(t, work, X, S, inject, rhs_in, i, group_fronts[k], cols, c)
+        _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor, cols, c0, c1)
 
 
 @wp.kernel(**OWN_MODULE)
@@ -466,15 +457,11 @@ def down_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32),
                 group_start: wp.array(dtype=wp.int32), group_fronts: wp.array(dtype=wp.int32),
                 first_group: int, cols: Columns, n_groups: int, split: int):
     """Downward sweep and recoveries of the groups' fronts, parents first (``split``: a thread per column)."""
-    i, g, c = _column_worker(wp.tid(), work.shape[0], first_group, n_groups, split)
+    i, g, c0, c1 = _column_worker(wp.tid(), work.shape[0], first_group, n_groups, split, cols.n)
     start = group_start[g]
     end = group_start[g + 1]
     for kk in range(end - start):
-        f = group_fronts[end - 1 - kk]
-        if c < 0:
-            _front_down(t, work, X, S, i, f, cols)
-        else:
-            _down(t, work, X, S, i, f, cols.dr[c], cols.ds[c])
+        _front_down(t, work, X, S, i, group_fronts[end - 1 - kk], cols, c0, c1)
 
 
 @wp.kernel(**OWN_MODULE)
@@ -485,20 +472,13 @@ def fused_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.a
                  cols: Columns, split: int):
     """Serial schedule: one thread per instance runs every front up (factoring if ``refactor``), then down;
     with ``split`` (no ``refactor``) one thread per (instance, column) (``dim = B x cols.n``)."""
-    i, g, c = _column_worker(wp.tid(), work.shape[0], 0, 1, split)
+    i, g, c0, c1 = _column_worker(wp.tid(), work.shape[0], 0, 1, split, cols.n)
     start = group_start[0]
     end = group_start[1]
     for k in range(start, end):
-        if c < 0:
-            _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor, cols)
-        else:
-            _column_up(t, work, X, S, inject, rhs_in, i, group_fronts[k], cols, c)
+        _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor, cols, c0, c1)
     for kk in range(end - start):
-        f = group_fronts[end - 1 - kk]
-        if c < 0:
-            _front_down(t, work, X, S, i, f, cols)
-        else:
-            _down(t, work, X, S, i, f, cols.dr[c], cols.ds[c])
+        _front_down(t, work, X, S, i, group_fronts[end - 1 - kk], cols, c0, c1)
 
 
 @wp.kernel(**OWN_MODULE)

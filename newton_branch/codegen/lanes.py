@@ -49,7 +49,7 @@ def _level_up(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.arra
     g = level_start[level] + j
     if j >= 0 and g < level_start[level + 1]:
         for kk in range(group_start[g], group_start[g + 1]):
-            _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[kk], refactor, cols)
+            _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[kk], refactor, cols, 0, cols.n)
 
 
 @wp.func
@@ -62,7 +62,7 @@ def _level_down(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3
         start = group_start[g]
         end = group_start[g + 1]
         for kk in range(end - start):
-            _front_down(t, work, X, S, i, group_fronts[end - 1 - kk], cols)
+            _front_down(t, work, X, S, i, group_fronts[end - 1 - kk], cols, 0, cols.n)
 
 
 @wp.kernel(launch_bounds=MAX_BLOCK_DIM)
