@@ -30,15 +30,11 @@ def gate_row(prep, solver: str, options: dict, gated: int | None) -> dict:
     """One eager solve of ``prep`` by the registry's ``solver`` and its linear gate over ``gated`` problems."""
     import warp as wp
 
-    from newton_branch import registry
     from newton_branch.apps import trajectories
 
     prep = prep.with_solver(solver, options)
+    s, q_in, out = trajectories.build(prep)
     model = prep.loaded.model
-    s = registry.get("trajectory", solver)(model, prep.task.frames, trajectories.objectives(prep), prep.task.problems,
-                                           fixed_frames=(0,), **prep.task.options)
-    q_in = wp.array(prep.start, dtype=wp.float32, device=model.device)
-    out = wp.zeros_like(q_in)
     t0 = time.perf_counter()
     s.step(q_in, out, iterations=prep.task.iterations)
     wp.synchronize_device(model.device)

@@ -218,21 +218,30 @@ class TrajectoryResult:
     modules_compiled: int = 0
 
 
-def solve(prep: Prepared, log: Callable[[str], None] | None = None) -> TrajectoryResult:
-    """Build the registry's trajectory solver, run one eager solve (compiles), then time the whole
-    ``iterations``-iteration solve under the protocol (CUDA graph: 3 warm, 10 timed replays)."""
+def build(prep: Prepared):
+    """``(solver, q_in, out)``: the registry's trajectory solver of ``prep`` (frame 0 fixed), the start
+    configurations ``q_in`` and a zeroed output of its shape (``(problems * frames, coords)``, float32)."""
     import warp as wp
 
     from newton_branch import registry
 
     task, model = prep.task, prep.loaded.model
     factory = registry.get("trajectory", task.solver)
+    solver = factory(model, task.frames, objectives(prep), task.problems, fixed_frames=(0,), **task.options)
+    q_in = wp.array(prep.start, dtype=wp.float32, device=model.device)
+    return solver, q_in, wp.zeros_like(q_in)
+
+
+def solve(prep: Prepared, log: Callable[[str], None] | None = None) -> TrajectoryResult:
+    """Build the registry's trajectory solver, run one eager solve (compiles), then time the whole
+    ``iterations``-iteration solve under the protocol (CUDA graph: 3 warm, 10 timed replays)."""
+    import warp as wp
+
+    task, model = prep.task, prep.loaded.model
     with step(log, f"building the {task.solver} trajectory solver", compiles=True) as built:
-        solver = factory(model, task.frames, objectives(prep), task.problems, fixed_frames=(0,), **task.options)
+        solver, q_in, out = build(prep)
     if log:
         log(f"superblocks of {solver.kb} frames, width {solver.block_width}")
-    q_in = wp.array(prep.start, dtype=wp.float32, device=model.device)
-    out = wp.zeros_like(q_in)
     with step(log, f"first solve ({task.iterations} LM iterations)", compiles=True) as first:
         solver.step(q_in, out, iterations=task.iterations)
         wp.synchronize_device(model.device)
