@@ -9,11 +9,15 @@
 #   bash bench/profile_session.sh prepare LIMIT   # one call: the compiles of `before` and `compile` at once, then before's profile
 #   bash bench/profile_session.sh contact LIMIT   # one call, contact only: its compiles, then its profile (CONTACT_BATCHES)
 #   bash bench/profile_session.sh quick LIMIT     # one call: contact's and the FR3 cell's compiles, then both profiles
+#   bash bench/profile_session.sh warm LIMIT      # one call: the compiles of `before`, contact's and the FR3 cell's at once
+#   bash bench/profile_session.sh map LIMIT       # the ANYmal B = 1 profile on both wheels, then the contact map (MAP_BATCHES), no profile
+#   bash bench/profile_session.sh fr3 LIMIT       # the FR3 B = 1, T = 128 cell with --profile, alone
 set -u
 CONTACT_CONFIGS="dense/levels dense/serial+specialize tree/levels tree/fused"
-TRAJ_CONFIGS="chrono/fused@64 chrono/fused@128 chrono/cooperative@64 chrono/cooperative@128 cyclic/fused@64 cyclic/fused@128 cyclic/cooperative@64 cyclic/cooperative@128"
+TRAJ_CONFIGS=${TRAJ_CONFIGS:-"chrono/fused@64 chrono/fused@128 chrono/cooperative@64 chrono/cooperative@128 cyclic/fused@64 cyclic/fused@128 cyclic/cooperative@64 cyclic/cooperative@128"}
 UR10_CONFIGS="cyclic/cooperative@64 cyclic/fused@64 chrono/fused@64"
 CONTACT_BATCHES=${CONTACT_BATCHES:-"1 16 256 1024"}
+MAP_BATCHES=${MAP_BATCHES:-"1 16 256 1024 4096 16384"}
 CONTACT_SCENES=${CONTACT_SCENES:-"anymal cubes"}  # the G1's 35-dof modules compile apart (dense/serial+specialize: minutes)
 BEFORE="env PYTHONPATH=/tmp/site:/tmp/nb-before"
 action=${1:?compile, profile, both, before, prepare, contact or quick}; limit=${2:?LIMIT seconds}
@@ -63,8 +67,8 @@ before_jobs() {  # the older wheel (.gpu/before/) installed apart, and its conta
   done
 }
 
-before_profile() {  # LIMIT: the ANYmal B = 1, 16 profile on the older wheel, alone
-  bash $S timed "$1" contact-before $BEFORE python bench/contact.py --scenes anymal --batches 1 16 --profile --time-limit $(( $1 - 40 )) \
+before_profile() {  # LIMIT: the ANYmal B = 1, 16 (BEFORE_BATCHES) profile on the older wheel, alone
+  bash $S timed "$1" contact-before $BEFORE python bench/contact.py --scenes anymal --batches ${BEFORE_BATCHES:-1 16} --profile --time-limit $(( $1 - 40 )) \
     --out /tmp/res/contact-before
 }
 
@@ -110,5 +114,23 @@ case "$action" in
     contact_profile $(( limit * 35 / 100 ))
     fr3_profile $(( limit - $(date +%s) + t0 - 10 ))
     ;;
-  *) echo "unknown action $action: compile, profile, both, before, prepare, contact or quick"; exit 2 ;;
+  warm)
+    before_jobs
+    contact_jobs
+    fr3_jobs
+    bash $S parallel "$limit" "${jobs[@]}"
+    ;;
+  map)  # the limit split: both wheels' ANYmal B = 1 profiles 30%, the map the rest
+    t0=$(date +%s)
+    BEFORE_BATCHES=1 before_profile $(( limit * 15 / 100 ))
+    bash $S timed $(( limit * 15 / 100 )) contact-after python bench/contact.py --scenes anymal --batches 1 --profile \
+      --out /tmp/res/contact-after
+    rest=$(( limit - $(date +%s) + t0 - 10 ))
+    bash $S timed "$rest" contact-map python bench/contact.py --scenes $CONTACT_SCENES --batches $MAP_BATCHES \
+      --time-limit $(( rest - 60 )) --out /tmp/res/contact-map
+    ;;
+  fr3)
+    fr3_profile "$limit"
+    ;;
+  *) echo "unknown action $action: compile, profile, both, before, prepare, contact, quick, warm, map or fr3"; exit 2 ;;
 esac
