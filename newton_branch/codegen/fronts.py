@@ -156,6 +156,23 @@ def _zero_rhs(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, f: int
 
 
 @wp.func
+def _pair_value(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, s: int, lo_a: int, rows_a: int, chained_a: bool,
+                Ea: wp.spatial_matrix, p: int, lo_b: int, rows_b: int, chained_b: bool, Eb: wp.spatial_matrix, q: int) -> float:
+    """Element ``(p, q)`` of ``E_a^T H_ab E_b`` of source ``s`` for an entry pair of which at most one is
+    chained (the other's ``E`` is the identity on its slot rows)."""
+    acc = float(0.0)
+    if chained_a:
+        for r in range(rows_a):
+            acc += Ea[r, p] * _h(t, work, i, s, lo_a + r, lo_b + q)
+    elif chained_b:
+        for c in range(rows_b):
+            acc += _h(t, work, i, s, lo_a + p, lo_b + c) * Eb[c, q]
+    else:
+        acc = _h(t, work, i, s, lo_a + p, lo_b + q)
+    return acc
+
+
+@wp.func
 def _add_source_matrix(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
                        S: wp.array3d(dtype=wp.spatial_vector), i: int, f: int, s: int):
     """``[[D, G], [G^T, C]] += E_s^T H_s E_s`` for source ``s`` of front ``f`` (one term of eq. 3)."""
@@ -182,15 +199,7 @@ def _add_source_matrix(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp
                 continue
             for p in range(ka):
                 for q in range(kb):
-                    acc = float(0.0)
-                    if chained_a:
-                        for r in range(rows_a):
-                            acc += Ea[r, p] * _h(t, work, i, s, lo_a + r, lo_b + q)
-                    elif chained_b:
-                        for c in range(rows_b):
-                            acc += _h(t, work, i, s, lo_a + p, lo_b + c) * Eb[c, q]
-                    else:
-                        acc = _h(t, work, i, s, lo_a + p, lo_b + q)
+                    acc = _pair_value(t, work, i, s, lo_a, rows_a, chained_a, Ea, p, lo_b, rows_b, chained_b, Eb, q)
                     _add_front(work, i, d0, ne, n, col_a + p, col_b + q, acc)
 
 
@@ -229,13 +238,21 @@ def _add_source_rhs(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.ar
     for ea in range(t.src_entry[s], t.src_entry[s + 1]):
         lo_a, rows_a, ka, col_a, chained_a, Ea = _entry(t, X, S, i, ea)
         for p in range(ka):
-            acc = float(0.0)
-            if chained_a:
-                for r in range(rows_a):
-                    acc += Ea[r, p] * _g(t, work, inject, rhs_in, i, s, lo_a + r, dr, dv)
-            else:
-                acc = _g(t, work, inject, rhs_in, i, s, lo_a + p, dr, dv)
-            _add_rhs(work, i, r0, col_a + p, acc)
+            _add_rhs(work, i, r0, col_a + p, _rhs_value(t, work, inject, rhs_in, i, s, lo_a, rows_a, chained_a, Ea, p, dr, dv))
+
+
+@wp.func
+def _rhs_value(t: FrontTables, work: wp.array2d(dtype=wp.float32), inject: wp.array(dtype=wp.int32),
+               rhs_in: wp.array2d(dtype=wp.float32), i: int, s: int, lo_a: int, rows_a: int, chained_a: bool,
+               Ea: wp.spatial_matrix, p: int, dr: int, dv: int) -> float:
+    """Element ``p`` of ``E_a^T g_s`` for one entry of source ``s`` (one column: see ``_g``)."""
+    acc = float(0.0)
+    if chained_a:
+        for r in range(rows_a):
+            acc += Ea[r, p] * _g(t, work, inject, rhs_in, i, s, lo_a + r, dr, dv)
+    else:
+        acc = _g(t, work, inject, rhs_in, i, s, lo_a + p, dr, dv)
+    return acc
 
 
 @wp.func
@@ -481,27 +498,97 @@ def fused_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.a
         _front_down(t, work, X, S, i, group_fronts[end - 1 - kk], cols, c0, c1)
 
 
+@wp.func
+def _zero_front_row(t: FrontTables, work: wp.array2d(dtype=wp.float32), i: int, f: int, a: int):
+    """The words of row ``a`` of front ``f``'s matrix that ``_add_front`` stores, set to zero."""
+    ne = t.front_ne[f]
+    n = ne + t.front_ns[f]
+    d0 = t.front_d[f]
+    for b in range(n):
+        if a < ne or b >= ne:
+            work[i, _front_offset(d0, ne, n, a, b)] = 0.0
+
+
+@wp.func
+def _add_source_matrix_row(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
+                           S: wp.array3d(dtype=wp.spatial_vector), i: int, f: int, s: int, a: int):
+    """Row ``a`` of ``[[D, G], [G^T, C]] += E_s^T H_s E_s`` (``_add_source_matrix`` restricted to the entries
+    whose target coordinates hold front column ``a``; every block ``E_a^T H_ab E_b`` computed directly, so a
+    thread per row writes only its own words)."""
+    ne = t.front_ne[f]
+    n = ne + t.front_ns[f]
+    d0 = t.front_d[f]
+    for ea in range(t.src_entry[s], t.src_entry[s + 1]):
+        p = a - t.entry_col[ea]
+        if p >= 0 and p < t.entry_k[ea]:
+            lo_a, rows_a, ka, col_a, chained_a, Ea = _entry(t, X, S, i, ea)
+            for eb in range(t.src_entry[s], t.src_entry[s + 1]):
+                lo_b, rows_b, kb, col_b, chained_b, Eb = _entry(t, X, S, i, eb)
+                if chained_a and chained_b:  # row p of E_a^T H_ab, then its products with E_b's columns
+                    v = wp.spatial_vector()
+                    for c in range(rows_b):
+                        w = float(0.0)
+                        for r in range(rows_a):
+                            w += Ea[r, p] * _h(t, work, i, s, lo_a + r, lo_b + c)
+                        v[c] = w
+                    for q in range(kb):
+                        acc = float(0.0)
+                        for c in range(rows_b):
+                            acc += v[c] * Eb[c, q]
+                        _add_front(work, i, d0, ne, n, a, col_b + q, acc)
+                else:
+                    for q in range(kb):
+                        acc = _pair_value(t, work, i, s, lo_a, rows_a, chained_a, Ea, p, lo_b, rows_b, chained_b, Eb, q)
+                        _add_front(work, i, d0, ne, n, a, col_b + q, acc)
+
+
+@wp.func
+def _add_source_rhs_row(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
+                        S: wp.array3d(dtype=wp.spatial_vector), inject: wp.array(dtype=wp.int32),
+                        rhs_in: wp.array2d(dtype=wp.float32), i: int, f: int, s: int, a: int, dr: int, dv: int):
+    """Element ``a`` of ``[h; c] += E_s^T g_s`` (``_add_source_rhs`` restricted to front column ``a``)."""
+    if t.src_g[s] < 0 and inject[s] < 0:
+        return
+    o = t.front_rhs[f] + dr + a
+    for ea in range(t.src_entry[s], t.src_entry[s + 1]):
+        p = a - t.entry_col[ea]
+        if p >= 0 and p < t.entry_k[ea]:
+            lo_a, rows_a, ka, col_a, chained_a, Ea = _entry(t, X, S, i, ea)
+            work[i, o] = work[i, o] + _rhs_value(t, work, inject, rhs_in, i, s, lo_a, rows_a, chained_a, Ea, p, dr, dv)
+
+
 @wp.kernel(**OWN_MODULE)
 def gather_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d(dtype=wp.spatial_matrix),
                   S: wp.array3d(dtype=wp.spatial_vector), inject: wp.array(dtype=wp.int32),
-                  rhs_in: wp.array2d(dtype=wp.float32), group_start: wp.array(dtype=wp.int32),
-                  group_fronts: wp.array(dtype=wp.int32), skip: wp.array(dtype=wp.int32), first_group: int, refactor: int,
-                  cols: Columns):
-    """BLOCK schedules' gather (``dim = B x groups``): assemble every front of the launch's groups from
-    its sources (eq. 3; the matrix only if ``refactor``; every column's right-hand side), except the
-    sources with ``skip[s] != 0``: the in-chain messages of ``Schedule.fused``, which its block adds
-    once the previous link is factored."""
-    i, g = _worker(wp.tid(), work.shape[0], first_group)
-    for k in range(group_start[g], group_start[g + 1]):
-        f = group_fronts[k]
+                  rhs_in: wp.array2d(dtype=wp.float32), group_fronts: wp.array(dtype=wp.int32), skip: wp.array(dtype=wp.int32),
+                  first_front: int, n_fronts: int, n_rows: int, refactor: int, cols: Columns, split: int):
+    """BLOCK schedules' gather: assemble the launch's ``n_fronts`` fronts ``group_fronts[first_front ..]`` from
+    their sources (eq. 3; the matrix only if ``refactor``; every column's right-hand side), a thread per
+    (instance, front row) (``dim = B x n_rows x n_fronts``, ``n_rows`` the widest front's size; with ``split``,
+    no ``refactor``, also a thread per column: ``x cols.n``), each writing only its row's words. Sources with
+    ``skip[s] != 0`` are left out: the in-chain messages of ``Schedule.fused``, which its block adds once the
+    previous link is factored. Instances vary fastest (coalesced), then rows."""
+    tid = wp.tid()
+    n_instances = work.shape[0]
+    i = tid % n_instances
+    rest = tid // n_instances
+    a = rest % n_rows
+    rest = rest // n_rows
+    f = group_fronts[first_front + rest % n_fronts]
+    c0 = int(0)
+    c1 = cols.n
+    if split != 0:
+        c0 = rest // n_fronts
+        c1 = c0 + 1
+    if a < t.front_ne[f] + t.front_ns[f]:
         if refactor != 0:
-            _zero_front(t, work, i, f)
+            _zero_front_row(t, work, i, f, a)
             for s in range(t.front_src[f], t.front_src[f + 1]):
                 if skip[s] == 0:
-                    _add_source_matrix(t, work, X, S, i, f, s)
-        for c in range(cols.n):
+                    _add_source_matrix_row(t, work, X, S, i, f, s, a)
+        for c in range(c0, c1):
             dr = cols.dr[c]
-            _zero_rhs(t, work, i, f, dr)
+            work[i, t.front_rhs[f] + dr + a] = 0.0
             for s in range(t.front_src[f], t.front_src[f + 1]):
                 if skip[s] == 0:
-                    _add_source_rhs(t, work, X, S, inject, rhs_in, i, f, s, dr, (cols.first + c) * cols.width)
+                    _add_source_rhs_row(t, work, X, S, inject, rhs_in, i, f, s, a, dr, (cols.first + c) * cols.width)

@@ -1,6 +1,6 @@
 """BLOCK workers (``Schedule.cooperative``, ``Schedule.fused``): front operators on shared-memory tiles.
 
-Per launch of the schedule: the THREAD gather (``fronts.gather_kernel``) assembles the launch's fronts,
+Per launch of the schedule: the THREAD gather (``fronts.gather_kernel``, a thread per front row) assembles the launch's fronts,
 then one tile launch per kernel key factors them and sweeps up (``codegen.blocks``: table-driven, or
 plan-specialised with literal fronts and offsets); the downward sweep is the THREAD ``down_kernel``.
 """
@@ -16,7 +16,7 @@ from ...codegen import blocks, fronts
 from ...schedule import CPU_TILE_ARENA_BYTES
 from .. import modules
 from .base import Driver
-from .thread import down_sweep
+from .thread import column_axis, down_sweep
 
 
 def tile_budget(device, requested: int | None) -> int:
@@ -30,6 +30,17 @@ def tile_budget(device, requested: int | None) -> int:
     if requested is not None and requested > limit:
         raise ValueError(f"br.compile: shared_memory_budget={requested} B is more than {device} allows per block ({limit} B)")
     return limit if requested is None else int(requested)
+
+
+def gather_runs(schedule) -> list[tuple[int, int, int]]:
+    """Per launch, ``(first, fronts, rows)`` of its gather: the launch's fronts are ``group_fronts[first ..
+    first + fronts]`` (the groups' CSR order), ``rows`` the widest one's size ``n_e + n_s``."""
+    starts = np.cumsum([0] + [len(g) for g in schedule.groups])
+    out = []
+    for launch in schedule.launches:
+        members = [f for g in launch for f in schedule.groups[g]]
+        out.append((int(starts[launch[0]]), len(members), max(sum(schedule.front_shapes[f]) for f in members)))
+    return out
 
 
 def chain_sources(plan, schedule, source_index: dict) -> list[int]:
@@ -66,6 +77,7 @@ class BlockDriver(Driver):
         shapes = sorted(self.layouts)  # a front's class: its (n_e, n_s) among them (the module's dispatch)
         self.front_class = wp.array(np.asarray([shapes.index(sh) for sh in sched.front_shapes], np.int32), dtype=wp.int32, device=dev)
         self.skip = wp.array(skip, dtype=wp.int32, device=dev)
+        self.gathers = gather_runs(sched)
         self.file = blocks.block_module(sched, self.layouts, provenance, host_tables if specialize else None,
                                         chain_src if specialize else None)
         self.files = [self.file]
@@ -85,10 +97,12 @@ class BlockDriver(Driver):
     def run(self, inject, rhs_in, cols, refactor: bool, down: bool) -> None:
         fa = self.fa
         fused = fa.schedule.kind == "fused"
+        split, n_cols = column_axis(cols, refactor)
         for li, launch in enumerate(fa.schedule.launches):
-            wp.launch(fronts.gather_kernel, dim=fa.B * len(launch), block_dim=fa.front_block_dim, device=fa.device,
-                      inputs=[fa.tables, fa.work, fa.X, fa.S, inject, rhs_in, fa.group_start, fa.group_fronts, self.skip,
-                              launch[0], int(refactor), cols])
+            first, n_fronts, n_rows = self.gathers[li]
+            wp.launch(fronts.gather_kernel, dim=fa.B * n_rows * n_fronts * n_cols, block_dim=fa.front_block_dim, device=fa.device,
+                      inputs=[fa.tables, fa.work, fa.X, fa.S, inject, rhs_in, fa.group_fronts, self.skip, first, n_fronts, n_rows,
+                              int(refactor), cols, split])
             for kernel, _, first, count in self._tile_kernels(li, launch):
                 if self.specialize:
                     inputs = ([fa.tables, fa.work, fa.X, fa.S, inject, rhs_in, fa.flags] if fused else [fa.work, fa.flags])
