@@ -274,6 +274,20 @@ def test_g1_every_schedule(g1, order, rng):
 TILE_VARIANTS = tuple(v for v in VARIANTS if v[0] in TILE_KINDS)
 
 
+@pytest.mark.parametrize("row_gather_below", [0, 10**9])
+def test_tile_gather_per_front_and_per_row_match_the_oracle(row_gather_below, rng, monkeypatch):
+    """The tile schedules' gather a thread per front (``ROW_GATHER_BELOW = 0``) or per front row (any
+    size): twist sources chained through frame changes and subspaces, on the tree and frames plans."""
+    from newton_branch.runtime.drivers import block as block_driver
+
+    monkeypatch.setattr(block_driver, "ROW_GATHER_BELOW", row_gather_below)
+    assert block_driver.gather_rows(4, 3, 2, 9) == (9 if row_gather_below else 0)
+    robot = br.Articulation(parent=(-1, 0, 1, 1, 3), dof_width=(6, 1, 2, 1, 3))
+    prob, u, x, a = build_problem(robot, 3, 4, rng, [2, 4], frame_change=True)
+    for order in (br.order.tree(u), br.order.frames(u, time="cyclic")):
+        check_against_oracle(prob, u, a, 0.5, order, variants=(("serial", False),) + TILE_VARIANTS)
+
+
 @pytest.mark.parametrize("time", ["chrono", "cyclic"])
 def test_split_factors_match_the_oracle_within_the_budget(time, rng):
     """A shared-memory budget below a class's plain tile factor makes it a split factor (L, Z first,
@@ -495,13 +509,19 @@ def test_solve_adds_the_response_right_hand_side(order, rng):
         solver.solve(rhs=v, on=x, columns=2)
 
 
-@pytest.mark.parametrize("order,rhs_tile", [("tree", 1), ("dense", 1), ("tree", 2), ("dense", 3)])
-def test_multi_column_solves_and_step_twists(order, rhs_tile, rng, monkeypatch):
+@pytest.mark.parametrize("order,rhs_tile,row_gather_below", [("tree", 1, None), ("dense", 1, None), ("tree", 2, None),
+                                                              ("dense", 3, None), ("tree", 2, 0)])
+def test_multi_column_solves_and_step_twists(order, rhs_tile, row_gather_below, rng, monkeypatch):
     """solve(columns=k) gives each column's -H^-1 (g + A^T v_c); Step.twists(x) gives A z of the step.
     With ``rhs_tile`` columns per sweep (tiles of 2 + 1 columns, or all 3 at once) every variant that
     takes column tiles gives the same, keeping each sweep's solutions in one launch (the plan-specialised
-    serial resolve kernel too: a thread per column); the plan-specialised instance-blocks kernels refuse."""
+    serial resolve kernel too: a thread per column); the plan-specialised instance-blocks kernels refuse.
+    ``row_gather_below=0``: the tile schedules' gather a thread per front (the default here: per front row)."""
     from newton_branch.runtime import rows as row_kernels
+    from newton_branch.runtime.drivers import block as block_driver
+
+    if row_gather_below is not None:
+        monkeypatch.setattr(block_driver, "ROW_GATHER_BELOW", row_gather_below)
 
     launches = []
     launch = wp.launch

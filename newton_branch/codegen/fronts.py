@@ -563,24 +563,39 @@ def gather_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.arra
                   rhs_in: wp.array2d(dtype=wp.float32), group_fronts: wp.array(dtype=wp.int32), skip: wp.array(dtype=wp.int32),
                   first_front: int, n_fronts: int, n_rows: int, refactor: int, cols: Columns, split: int):
     """BLOCK schedules' gather: assemble the launch's ``n_fronts`` fronts ``group_fronts[first_front ..]`` from
-    their sources (eq. 3; the matrix only if ``refactor``; every column's right-hand side), a thread per
-    (instance, front row) (``dim = B x n_rows x n_fronts``, ``n_rows`` the widest front's size; with ``split``,
-    no ``refactor``, also a thread per column: ``x cols.n``), each writing only its row's words. Sources with
-    ``skip[s] != 0`` are left out: the in-chain messages of ``Schedule.fused``, which its block adds once the
-    previous link is factored. Instances vary fastest (coalesced), then rows."""
+    their sources (eq. 3; the matrix only if ``refactor``; every column's right-hand side). With ``n_rows > 0``
+    a thread per (instance, front row) (``dim = B x n_rows x n_fronts``, ``n_rows`` the widest front's size),
+    each writing only its row's words; with ``n_rows = 0`` a thread per (instance, front). With ``split`` (no
+    ``refactor``) also a thread per column (``x cols.n``). Sources with ``skip[s] != 0`` are left out: the
+    in-chain messages of ``Schedule.fused``, which its block adds once the previous link is factored.
+    Instances vary fastest (coalesced), then rows."""
     tid = wp.tid()
     n_instances = work.shape[0]
     i = tid % n_instances
     rest = tid // n_instances
-    a = rest % n_rows
-    rest = rest // n_rows
+    a = int(-1)
+    if n_rows > 0:
+        a = rest % n_rows
+        rest = rest // n_rows
     f = group_fronts[first_front + rest % n_fronts]
     c0 = int(0)
     c1 = cols.n
     if split != 0:
         c0 = rest // n_fronts
         c1 = c0 + 1
-    if a < t.front_ne[f] + t.front_ns[f]:
+    if a < 0:
+        if refactor != 0:
+            _zero_front(t, work, i, f)
+            for s in range(t.front_src[f], t.front_src[f + 1]):
+                if skip[s] == 0:
+                    _add_source_matrix(t, work, X, S, i, f, s)
+        for c in range(c0, c1):
+            dr = cols.dr[c]
+            _zero_rhs(t, work, i, f, dr)
+            for s in range(t.front_src[f], t.front_src[f + 1]):
+                if skip[s] == 0:
+                    _add_source_rhs(t, work, X, S, inject, rhs_in, i, f, s, dr, (cols.first + c) * cols.width)
+    elif a < t.front_ne[f] + t.front_ns[f]:
         if refactor != 0:
             _zero_front_row(t, work, i, f, a)
             for s in range(t.front_src[f], t.front_src[f + 1]):

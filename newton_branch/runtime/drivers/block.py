@@ -1,6 +1,7 @@
 """BLOCK workers (``Schedule.cooperative``, ``Schedule.fused``): front operators on shared-memory tiles.
 
-Per launch of the schedule: the THREAD gather (``fronts.gather_kernel``, a thread per front row) assembles the launch's fronts,
+Per launch of the schedule: the THREAD gather (``fronts.gather_kernel``: a thread per front row where a thread
+per front would leave the device idle, ``ROW_GATHER_BELOW``) assembles the launch's fronts,
 then one tile launch per kernel key factors them and sweeps up (``codegen.blocks``: table-driven, or
 plan-specialised with literal fronts and offsets); the downward sweep is the THREAD ``down_kernel``.
 """
@@ -30,6 +31,18 @@ def tile_budget(device, requested: int | None) -> int:
     if requested is not None and requested > limit:
         raise ValueError(f"br.compile: shared_memory_budget={requested} B is more than {device} allows per block ({limit} B)")
     return limit if requested is None else int(requested)
+
+
+# Below this many (instance, front, column) threads, the gather runs a thread per front row: at B = 1 one thread
+# per front leaves the GPU idle (an H100 holds 132 SMs x 2048 threads); above it a thread per front, since a thread
+# per row recomputes the chained sources' E for each of its entry's rows (up to 6x the 6x6 products).
+ROW_GATHER_BELOW = 16384
+
+
+def gather_rows(B: int, n_fronts: int, n_cols: int, n_rows: int) -> int:
+    """The gather's ``n_rows`` argument: the widest front's size (a thread per row) while ``B x fronts x
+    columns`` is below ``ROW_GATHER_BELOW``, else 0 (a thread per front)."""
+    return n_rows if B * n_fronts * n_cols < ROW_GATHER_BELOW else 0
 
 
 def gather_runs(schedule) -> list[tuple[int, int, int]]:
@@ -99,8 +112,9 @@ class BlockDriver(Driver):
         fused = fa.schedule.kind == "fused"
         split, n_cols = column_axis(cols, refactor)
         for li, launch in enumerate(fa.schedule.launches):
-            first, n_fronts, n_rows = self.gathers[li]
-            wp.launch(fronts.gather_kernel, dim=fa.B * n_rows * n_fronts * n_cols, block_dim=fa.front_block_dim, device=fa.device,
+            first, n_fronts, widest = self.gathers[li]
+            n_rows = gather_rows(fa.B, n_fronts, n_cols, widest)
+            wp.launch(fronts.gather_kernel, dim=fa.B * max(n_rows, 1) * n_fronts * n_cols, block_dim=fa.front_block_dim, device=fa.device,
                       inputs=[fa.tables, fa.work, fa.X, fa.S, inject, rhs_in, fa.group_fronts, self.skip, first, n_fronts, n_rows,
                               int(refactor), cols, split])
             for kernel, _, first, count in self._tile_kernels(li, launch):
