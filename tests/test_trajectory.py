@@ -259,7 +259,9 @@ def test_linear_gate_reports_the_float32_floor_of_each_system(rng):
     """``float32_floor``: the relative residual of the float64 step rounded to float32. A well-conditioned
     band system's floor is far below the gate; one with eigenvalues from 1e-7 to 1 has a floor above it,
     so even the best float32 step (the rounded float64 one, whose residual the gate then reports as the
-    floor) fails the residual criterion: conditioning, not a solver's error."""
+    floor) fails the residual criterion: conditioning, not a solver's error. The ill-conditioned system's
+    right-hand side lies mostly along its smallest eigenvector, so its step is large against ``b`` whatever
+    the draw (a random ``b`` left the floor at 7e-5 for some seeds)."""
     P, S, m = 2, 4, 3
     n = S * m
     d_bar, l_bar, b_bar = np.zeros((P, S, m, m)), np.zeros((P, S - 1, m, m)), np.zeros((P, S, m))
@@ -269,9 +271,12 @@ def test_linear_gate_reports_the_float32_floor_of_each_system(rng):
         q, _ = np.linalg.qr(rng.standard_normal((n, n)))
         H = q @ np.diag(np.geomspace(smallest, 1.0, n)) @ q.T * band  # masked to the band
         H = H + np.eye(n) * max(0.0, 2e-7 - np.linalg.eigvalsh(H).min())  # SPD after masking
+        b = rng.standard_normal(n)
+        if smallest < 1e-3:
+            b = np.linalg.eigh(H)[1][:, 0] + 1e-3 * b / np.linalg.norm(b)
+        b_bar[p] = b.reshape(S, m)
         for s in range(S):
             d_bar[p, s] = H[s * m:(s + 1) * m, s * m:(s + 1) * m]
-            b_bar[p, s] = rng.standard_normal(m)
         for s in range(S - 1):
             l_bar[p, s] = H[(s + 1) * m:(s + 2) * m, s * m:(s + 1) * m]
     floors = []
