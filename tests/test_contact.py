@@ -111,6 +111,51 @@ def test_two_native_solvers_pass_the_gate_whatever_their_row_order(rng):
     assert not ok and reason.startswith(f"substep {SUBSTEPS}: Y differs"), reason
 
 
+def test_lockstep_steps_both_solvers_from_one_history():
+    """``gate.copy_history``: two native solvers whose friction patches and warm starts parted (one ran
+    substeps of its own from a pushed state) step apart from one state; with native's history copied onto
+    the other first (what ``gate.lockstep`` does before every substep) they step bit for bit alike."""
+    scene = _scene(SERVED)
+    native, other = (contact.native_dense(scene.model, articulation_constraint_max=ROWS) for _ in range(2))
+    (s0, s1), control, pipeline, contacts = scene.substep_buffers()
+    pushed = s0.joint_qd.numpy()
+    pushed[:] += 0.5
+    for solver, qd in ((native, None), (other, pushed)):
+        state = scene.substep_buffers()[0][0]
+        if qd is not None:
+            state.joint_qd.assign(qd)
+        for _ in range(3):
+            pipeline.collide(state, contacts)
+            solver.step(state, s1, control, contacts, DT)
+            state.assign(s1)
+    history = {k: a.numpy() for k, a in gate.history_arrays(native).items()}
+    assert any(k.startswith("_friction_patches.") for k in history) and any(k.startswith("_ws_") for k in history), sorted(history)
+    theirs = {k: a.numpy() for k, a in gate.history_arrays(other).items()}
+    assert history.keys() == theirs.keys()
+    assert any(not np.array_equal(history[k], theirs[k]) for k in history), "the pushed substeps left another history"
+
+    def one_substep(copy: bool):
+        if copy:
+            gate.copy_history(native, other)
+        state, out = scene.substep_buffers()[0]
+        pipeline.collide(state, contacts)
+        arrays = []
+        for solver in (native, other):
+            saved = {k: a.numpy() for k, a in gate.history_arrays(solver).items()}
+            solver.step(state, out, control, contacts, DT)
+            arrays.append(gate.substep_arrays(solver, out))
+            for k, a in gate.history_arrays(solver).items():  # back to the history before this substep
+                a.assign(saved[k])
+        return gate.compare_substep(*arrays, tolerance=0.0)
+
+    assert not one_substep(copy=False)[0], "another history, another substep"
+    after = gate.history_arrays(other)
+    gate.copy_history(native, other)
+    assert all(np.array_equal(a.numpy(), history[k]) for k, a in after.items())
+    passed, why, _ = one_substep(copy=True)
+    assert passed, why
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(CUDA, reason="on CUDA Steel's local solves own the smoke scene (nothing replaced); the standing ANYmal is chaotic free-running")
 def test_free_running_substeps_stay_close_to_native():

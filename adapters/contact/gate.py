@@ -9,6 +9,8 @@ from newton_branch.verify.contact import (  # noqa: F401
     _dof_impulses,
     _identity,
     compare_substep,
+    copy_history,
+    history_arrays,
     lockstep,
     match_rows,
     substep_arrays,

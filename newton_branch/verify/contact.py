@@ -1,12 +1,13 @@
 """The contact gate (paper Sec. V-A): after a substep from the same state, branch's responses, row counts,
 impulses and joint velocities within ``GATE`` (2e-4) of native's, relative to ``max(1, max |native|)``.
 
-``lockstep`` steps two solvers side by side, ``substep_arrays`` reads what is compared back to the host,
-``compare_substep`` / ``verdict`` judge it. Rows are matched by what they are, never by their slot
+``lockstep`` steps two solvers side by side, each substep from one state and one step-to-step history
+(``copy_history``), ``substep_arrays`` reads what is compared back to the host, ``compare_substep`` /
+``verdict`` judge it. Rows are matched by what they are, never by their slot
 (``match_rows``): Steel reserves a world's row slots with atomics, so on CUDA two solvers stepped on the
 same contacts hold the same rows in different orders. What depends on the sweep order
-(``ORDER_DEPENDENT``) is gated only where both solvers hold the rows in the same slots. Pure numpy: the
-solvers are read through their attributes.
+(``ORDER_DEPENDENT``) is gated only where both solvers hold the rows in the same slots. Numpy, the
+solvers read through their attributes (``copy_history`` copies arrays on their device).
 """
 
 from __future__ import annotations
@@ -164,9 +165,58 @@ def compare_substep(native: dict, ours: dict, tolerance: float = GATE) -> tuple[
     return worst <= tolerance, why, worst
 
 
+def _fields(obj) -> dict:
+    """An object's attributes by name: a Warp struct instance's fields, else its ``__dict__``."""
+    cls = getattr(obj, "_cls", None)
+    if cls is not None and isinstance(getattr(cls, "vars", None), dict):
+        return {name: getattr(obj, name) for name in cls.vars}
+    return dict(getattr(obj, "__dict__", {}))
+
+
+def _is_device_array(a) -> bool:
+    """A Warp array, told by what it offers (this layer imports no Warp)."""
+    return type(a).__module__.startswith("warp") and all(hasattr(a, k) for k in ("assign", "numpy", "ptr", "shape", "size"))
+
+
+def history_arrays(solver) -> dict:
+    """Steel's step-to-step history of ``solver``, Warp arrays by attribute path: the persistent friction
+    patches (``_friction_patches``, its frames and fields two levels down: anchors carried across steps,
+    released when their region unloads or slides, so they follow the impulses) and the warm start (``_ws_*``)."""
+    out = {}
+
+    def walk(obj, path: str, depth: int) -> None:
+        for name, a in _fields(obj).items():
+            if _is_device_array(a):
+                if a.size:
+                    out[f"{path}.{name}"] = a
+            elif depth > 0 and a is not None and (hasattr(a, "_cls") or type(a).__module__.startswith("newton.")):
+                walk(a, f"{path}.{name}", depth - 1)
+
+    if getattr(solver, "_friction_patches", None) is not None:
+        walk(solver._friction_patches, "_friction_patches", 2)
+    for name, a in vars(solver).items():
+        if name.startswith("_ws_") and _is_device_array(a) and a.size:
+            out[name] = a
+    return out
+
+
+def copy_history(src, dst) -> None:
+    """``history_arrays`` of ``src`` onto ``dst``'s (two Steel solvers of one model and options), in place
+    (kernels and graphs keep their pointers). On CUDA two correct solvers sweep their rows in other orders
+    and part in the impulses (about 5%), so from the second substep their patch anchors, hence their
+    free-body friction rows, differ even from one state; stepping both from one history too gates what each
+    solver does with its inputs."""
+    theirs = history_arrays(dst)
+    for path, a in history_arrays(src).items():
+        b = theirs.get(path)
+        if b is not None and b is not a and b.shape == a.shape:
+            b.assign(a)
+
+
 def lockstep(native, ours, worlds, substeps: int, dt: float) -> list[tuple[dict, dict]]:
     """``substeps`` substeps of two solvers of ``worlds`` (``ContactWorlds``), each substep of both from the
-    same state (native's trajectory from the start): per substep ``(native, ours)`` ``substep_arrays``.
+    same state (native's trajectory from the start) and native's history (``copy_history``): per substep
+    ``(native, ours)`` ``substep_arrays``.
 
     Both step from one state because standing contacts are chaotic: free-running, a 1e-7 difference of
     ``Y`` (float32 rounding of another factorization) grows to 1e-4 in the impulses within a few
@@ -175,6 +225,7 @@ def lockstep(native, ours, worlds, substeps: int, dt: float) -> list[tuple[dict,
     pairs = []
     for _ in range(substeps):
         pipeline.collide(s0, contacts)
+        copy_history(native, ours)
         native.step(s0, s_native, control, contacts, dt)
         ours.step(s0, s_ours, control, contacts, dt)
         pairs.append((substep_arrays(native, s_native), substep_arrays(ours, s_ours)))
