@@ -277,7 +277,8 @@ TILE_VARIANTS = tuple(v for v in VARIANTS if v[0] in TILE_KINDS)
 @pytest.mark.parametrize("row_gather_below", [0, 10**9])
 def test_tile_gather_per_front_and_per_row_match_the_oracle(row_gather_below, rng, monkeypatch):
     """The tile schedules' gather a thread per front (``ROW_GATHER_BELOW = 0``) or per front row (any
-    size): twist sources chained through frame changes and subspaces, on the tree and frames plans."""
+    size): twist sources chained through frame changes and subspaces, on the tree and frames plans (the
+    table-driven tile kernels: the plan-specialised ones share the gather)."""
     from newton_branch.runtime.drivers import block as block_driver
 
     monkeypatch.setattr(block_driver, "ROW_GATHER_BELOW", row_gather_below)
@@ -285,7 +286,7 @@ def test_tile_gather_per_front_and_per_row_match_the_oracle(row_gather_below, rn
     robot = br.Articulation(parent=(-1, 0, 1, 1, 3), dof_width=(6, 1, 2, 1, 3))
     prob, u, x, a = build_problem(robot, 3, 4, rng, [2, 4], frame_change=True)
     for order in (br.order.tree(u), br.order.frames(u, time="cyclic")):
-        check_against_oracle(prob, u, a, 0.5, order, variants=(("serial", False),) + TILE_VARIANTS)
+        check_against_oracle(prob, u, a, 0.5, order, variants=(("serial", False), ("cooperative", False), ("fused", False)))
 
 
 @pytest.mark.parametrize("time", ["chrono", "cyclic"])
@@ -516,7 +517,8 @@ def test_multi_column_solves_and_step_twists(order, rhs_tile, row_gather_below, 
     With ``rhs_tile`` columns per sweep (tiles of 2 + 1 columns, or all 3 at once) every variant that
     takes column tiles gives the same, keeping each sweep's solutions in one launch (the plan-specialised
     serial resolve kernel too: a thread per column); the plan-specialised instance-blocks kernels refuse.
-    ``row_gather_below=0``: the tile schedules' gather a thread per front (the default here: per front row)."""
+    ``row_gather_below=0``: the tile schedules' gather a thread per front (the default here: per front row).
+    ``solve(..., factor=True)`` from a poisoned workspace gives the same as ``step()`` then ``solve()``."""
     from newton_branch.runtime import rows as row_kernels
     from newton_branch.runtime.drivers import block as block_driver
 
@@ -554,7 +556,8 @@ def test_multi_column_solves_and_step_twists(order, rhs_tile, row_gather_below, 
         result = solver.solve(rhs=v, on=x, columns=K)
         sweeps = K if solver.driver.one_column else -(-K // rhs_tile)
         assert launches.count(row_kernels.copy_solutions) == sweeps, f"{kind}: {sweeps} sweeps, one copy launch each"
-        got = result.dofs(u, out=out).numpy()
+        got = result.dofs(u, out=out).numpy().copy()
+        wants = {}
         for i in range(B):
             d = oracle.of_solver(solver, i)
             z = d.step()
@@ -566,6 +569,13 @@ def test_multi_column_solves_and_step_twists(order, rhs_tile, row_gather_below, 
                 zc = -np.linalg.solve(d.H, d.g + Atv)
                 want = np.concatenate([d.block(zc, sym.block_id(u, b, 0)) for b in range(robot.n_bodies)])
                 assert_normwise(got[i, c], want, f"{kind} column {c}", d.H)
+                wants[i, c] = want, d.H
+        # factor=True: factored inside the first sweep (or by factor() first), from a poisoned workspace
+        solver.work.fill_(float("nan"))
+        solver.linearize()
+        again = solver.solve(rhs=v, on=x, columns=K, factor=True).dofs(u, out=out).numpy()
+        for (i, c), (want, H) in wants.items():
+            assert_normwise(again[i, c], want, f"{kind} column {c}, factor=True", H)
     with pytest.raises(NotImplementedError, match="one right-hand side"):
         solver.solve(rhs=v, on=x, columns=K).decrement()
     with pytest.raises(ValueError, match="out must be a float32"):

@@ -153,9 +153,9 @@ class TrajectoryIKBranch(TrajectoryIKDense):
         self._x_blocks = self.x_bar.reshape((P, S, 1, m))
 
     def _solve_banded(self) -> None:
-        """``x_bar = -H^-1 b_bar`` by the generated solver (factor, then one solve on the frame blocks)."""
-        self.solver.factor()
-        self.solver.solve(rhs=self._rhs, on=self.blocks).blocks(self.blocks, out=self._x_blocks)
+        """``x_bar = -H^-1 b_bar`` by the generated solver: factor and solve on the frame blocks in one pass
+        over the fronts (``solve(..., factor=True)``)."""
+        self.solver.solve(rhs=self._rhs, on=self.blocks, factor=True).blocks(self.blocks, out=self._x_blocks)
 
     def report(self) -> dict:
         """The plan report of the BRANCH solver, with the configuration and ``kb``."""

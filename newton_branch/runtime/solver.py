@@ -162,10 +162,10 @@ class Solver:
         self.driver.run(self.rows.no_inject, self._no_rhs, self._one_column, refactor=True, down=True)
         return Step(self)
 
-    def solve(self, rhs, on, columns: int | None = None, *, dofs: DofRows | None = None, active_columns=None) -> Step:
-        """Solve with the current factorization and ``g + A^T v``: column ``c`` is ``z_c = -H^-1 (g + A^T v_c)``, so
-        ``rhs=br.DofRows(J, rows, scale=-1.0), on=u`` gives ``z_c = H^-1 J_c^T``; returns a ``Step`` (a column axis after
-        the instance axis for ``columns > 1``). Capturable after the first call with given shapes.
+    def solve(self, rhs, on, columns: int | None = None, *, dofs: DofRows | None = None, active_columns=None,
+              factor: bool = False) -> Step:
+        """Solve with the current factorization and ``g + A^T v``: column ``c`` is ``z_c = -H^-1 (g + A^T v_c)``
+        (``rhs=br.DofRows(J, rows, scale=-1.0), on=u``: ``H^-1 J_c^T``); a ``Step`` (columns after instances), capturable.
 
         Args:
             rhs: ``v``: a float32 ``wp.array`` (by reference) of ``B x columns x (coordinates of on)`` values, or a
@@ -174,6 +174,7 @@ class Solver:
             dofs: With a ``DofRows`` ``rhs``: where the solutions go (a ``br.DofRows``, same ``K``).
             active_columns: int32 ``(B,)`` (by reference): instance ``b`` reads and writes its columns ``c < n_b`` only.
             columns: Right-hand sides per instance (at most the compiled ``columns``; a ``DofRows``' ``K``).
+            factor: Factor first, inside the first sweep where the kernels allow (docs/library.md).
 
         Raises:
             ValueError, TypeError: A block without such a term, bad sizes, shapes, dtypes or devices (docs/library.md).
@@ -191,13 +192,17 @@ class Solver:
                 raise ValueError(f"Solver.solve: rhs must hold {columns} x {width} values for each of the {self.B} instances")
         n = self.rows.n_solution
         one_column = self.driver.one_column
+        if factor and not self.driver.factors_with_rhs:
+            self.factor()
+        elif factor:
+            self.binding.gather_coefficients()
         for c0 in range(0, columns, 1 if one_column else self.rhs_tile):
             if one_column:  # column c0's injected values start c0 * width words into a row
                 k, inject, cols = 1, self.rows.injection(on, c0 * width)[0], self._one_column
             else:  # column c of the sweep reads its values (c0 + c) * width words into a row
                 k = min(self.rhs_tile, columns - c0)
                 inject, cols = self.rows.injection(on, 0)[0], self.rows.columns(k, c0, width)
-            self.driver.run(inject, rhs_in, cols, refactor=False, down=True)
+            self.driver.run(inject, rhs_in, cols, refactor=factor and self.driver.factors_with_rhs and c0 == 0, down=True)
             if columns > 1:  # the sweep's columns kept in one launch
                 wp.launch(rows.copy_solutions, dim=(self.B, k, n), device=self.device,
                           inputs=[self.work, self.workspace.solution, cols.ds, n, self.column_solutions, c0 * n])

@@ -49,10 +49,13 @@ class Driver:
     Attributes:
         one_column: Whether a sweep carries one right-hand-side column (plan-specialised serial and
             instance-blocks kernels), else a ``fronts.Columns`` tile of them.
+        factors_with_rhs: Whether a refactoring run also takes injected right-hand sides (the table-driven
+            kernels; the plan-specialised step kernel sweeps the problem's own ``g`` only).
         files: The ``GeneratedFile`` of every module generated for the fronts.
     """
 
     one_column = False
+    factors_with_rhs = True
 
     def __init__(self, fa: FrontArrays):
         self.fa = fa

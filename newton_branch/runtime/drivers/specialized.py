@@ -19,6 +19,7 @@ class SpecializedDriver(Driver):
     resolve kernel takes a tile of columns (a thread per instance and column); instance blocks sweep one."""
 
     cooperative = None
+    factors_with_rhs = False  # the step kernel takes no injected right-hand side
 
     def __init__(self, fa, host_tables: dict, provenance):
         super().__init__(fa)
