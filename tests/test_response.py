@@ -1,7 +1,8 @@
 """``Solver.response_blocks(x, bodies=, out=)``: ``(A H^-1 A^T)_bb`` of an inertia problem against the
 float64 oracle (dense ``H`` and twist Jacobian ``A`` from the problem's own arrays), under every plan,
 schedule and specialised variant and with one, six or eight right-hand sides per sweep; outputs poisoned
-first; symmetric; capturable; bad input refused before any launch. MuJoCo's ``mj_fullM`` as the external
+first; symmetric; capturable; bad input refused before any launch. The split blocks (``split=``, Steel's
+mass splitting) against the oracle's weighted children-first elimination, under every schedule. MuJoCo's ``mj_fullM`` as the external
 oracle of ``H``: ``tests/test_mujoco_inertia.py``.
 """
 
@@ -71,6 +72,70 @@ def test_response_blocks_every_schedule(order, rng):
         for columns in (1, 6, 8):  # 36 columns: one per sweep, six per body, and chunks that straddle bodies
             check(compile_variant(plan, kind, specialize, columns=columns), x,
                   what=f"{order} plan, {kind} (specialize={specialize}), columns={columns}")
+
+
+def split_expected(solver, x, u, bodies, weights):
+    """``(B, len(bodies), 6, 6)``: the oracle's ``sum_k w_k y_k y_k^T`` with the joints children first."""
+    sym, robot = solver.symbolic, x.robot
+    joints = [b for b in robot.postorder if robot.dof_width[b] > 0]
+    blocks = [sym.block_id(u, b, 0) for b in joints]
+    out = np.zeros((solver.B, len(bodies), 6, 6))
+    for i in range(solver.B):
+        d = oracle.of_solver(solver, i)
+        w = np.concatenate([weights[i, robot.dof_start[b]:robot.dof_start[b] + robot.dof_width[b]] for b in joints])
+        for k, b in enumerate(bodies):
+            out[i, k] = d.split_response(d.twist_jacobian[sym.block_id(x, b, 0)], blocks, w)
+    return out
+
+
+def check_split(solver, x, u, rng, bodies=None, what=""):
+    solver.work.fill_(float("nan"))
+    solver.factor()
+    names = list(range(x.robot.n_bodies)) if bodies is None else bodies
+    weights = rng.integers(1, 4, size=(solver.B, x.robot.n_dofs)).astype(np.float32)  # Steel's counts: 1, 2, 3 bodies
+    poison = {k: wp.full((solver.B, len(names), 6, 6), float("nan"), dtype=wp.float32, device=DEVICE) for k in ("out", "split")}
+    exact, split = solver.response_blocks(x, bodies=bodies, out=poison["out"], split=wp.array(weights, device=DEVICE),
+                                          split_out=poison["split"])
+    index = [x.robot.body_index(b) for b in names]
+    scale = np.abs(expected(solver, x, index)).max()
+    np.testing.assert_allclose(exact.numpy(), expected(solver, x, index), atol=1e-4 * scale, err_msg=f"{what}: exact")
+    want = split_expected(solver, x, u, index, weights)
+    err = np.abs(split.numpy() - want).max() / np.abs(want).max()
+    assert err < 1e-4, f"{what}: split blocks, relative error {err:.3g}"
+    ones = solver.response_blocks(x, bodies=bodies, split=wp.ones((solver.B, x.robot.n_dofs), dtype=wp.float32, device=DEVICE))[1]
+    np.testing.assert_allclose(ones.numpy(), exact.numpy(), atol=1e-4 * scale, err_msg=f"{what}: unit weights are not the exact blocks")
+    assert np.all(np.linalg.eigvalsh(split.numpy().astype(np.float64) - exact.numpy()) > -1e-4 * scale), f"{what}: split < exact"
+
+
+def test_split_blocks_fast_variants(rng):
+    prob, u, x = inertia_problem(rng)
+    plan = br.plan(prob, br.order.tree(u))
+    for kind, specialize, columns in (("serial", True, 1), ("levels", False, 8)):
+        check_split(compile_variant(plan, kind, specialize, columns=columns), x, u, rng, what=f"{kind} columns={columns}")
+
+
+@pytest.mark.slow
+def test_split_blocks_every_schedule(rng):
+    prob, u, x = inertia_problem(rng)
+    plan = br.plan(prob, br.order.tree(u))
+    for kind, specialize in VARIANTS:
+        for columns in (1, 8):
+            check_split(compile_variant(plan, kind, specialize, columns=columns), x, u, rng, bodies=[5, 1, 3],
+                        what=f"{kind} (specialize={specialize}), columns={columns}")
+
+
+def test_split_blocks_refuse_an_order_without_per_joint_terms(rng):
+    prob, u, x = inertia_problem(rng)
+    solver = compile_variant(br.plan(prob, br.order.dense(u)), "serial", False)
+    solver.factor()
+    weights = wp.ones((3, ROBOT.n_dofs), dtype=wp.float32, device=DEVICE)
+    with pytest.raises(NotImplementedError, match=r"split= needs every joint eliminated after its descendants.*br.order.tree"):
+        solver.response_blocks(x, split=weights)
+    tree = compile_variant(br.plan(prob, br.order.tree(u)), "serial", False)
+    with pytest.raises(ValueError, match=r"split must be a float32 wp.array of shape \(3, 13\)"):
+        tree.response_blocks(x, split=wp.ones((3, 12), dtype=wp.float32, device=DEVICE))
+    with pytest.raises(ValueError, match="split_out= goes with split="):
+        tree.response_blocks(x, split_out=wp.zeros((3, 6, 6, 6), dtype=wp.float32, device=DEVICE))
 
 
 def test_a_subset_of_bodies_by_name_and_the_welded_body(rng):

@@ -51,6 +51,18 @@ class DenseSystem:
             return False
         return bool(np.all(np.isfinite(self.H)))
 
+    def split_response(self, A: np.ndarray, blocks, weights: np.ndarray) -> np.ndarray:
+        """``sum_k w_k y_k y_k^T`` (``k`` over the coordinates of ``blocks``, every unknown block once, in
+        elimination order; ``weights`` in that order) with ``y = L^-1 P A^T``, ``L = chol(P H P^T)``: with
+        unit weights ``A H^-1 A^T`` (``A``: ``(m, n)``, e.g. a twist Jacobian); with the joints children first,
+        each joint's coordinates sum to its articulated-body term ``u_j^T D_j^-1 u_j``."""
+        perm = np.concatenate([np.arange(self.offset[b], self.offset[b] + self._width[b]) for b in blocks])
+        if sorted(perm.tolist()) != list(range(self.H.shape[0])):
+            raise ValueError("DenseSystem.split_response: blocks must name every unknown block exactly once")
+        L = np.linalg.cholesky(self.H[np.ix_(perm, perm)])
+        Y = np.linalg.solve(L, A[:, perm].T)
+        return Y.T @ (np.asarray(weights, dtype=np.float64)[:, None] * Y)
+
     def block(self, z: np.ndarray, blk: int) -> np.ndarray:
         """The part of a solution vector ``z`` on an unknown block, or a twist's value ``J_x z``."""
         if blk in self.twist_jacobian:

@@ -210,15 +210,17 @@ class Solver:
             self._io.scatter(dofs, columns, active, self.work, self.column_solutions)
         return Step(self, columns if columns > 1 else None)
 
-    def response_blocks(self, x, bodies=None, out=None):
+    def response_blocks(self, x, bodies=None, out=None, *, split=None, split_out=None):
         """``(A H^-1 A^T)_bb`` per instance for each body of ``bodies`` (names or indices; default every
         body of ``x``), from the current factorization (``factor()`` first), into ``out`` (float32,
         ``(B, len(bodies), 6, 6)``) and return it: the twist response of body ``b`` to a unit wrench on
         ``b`` (with an inertia problem ``H = M(q) + diag(R)``, a contact solver's per-body response
         blocks). Six right-hand sides per body through ``solve(rhs=, on=x)``, as many per sweep as
-        compiled (``columns=``); the problem must have no residual terms (``g = 0``). See
-        ``runtime.response``. Capturable after the first call with the same bodies."""
-        return response.response_blocks(self, x, bodies, out)
+        compiled (``columns=``); the problem must have no residual terms (``g = 0``). ``split``: per-dof
+        weights ``(B, n_dofs)`` of the joints' terms (tree order; Steel's mass splitting): also the split
+        blocks into ``split_out``, returning ``(out, split_out)``. See ``runtime.response``. Capturable
+        after the first call with the same bodies."""
+        return response.response_blocks(self, x, bodies, out, split, split_out)
 
     def failed(self) -> np.ndarray:
         """``(B, n_fronts)`` bool: fronts whose pivot was not positive in the last factorization."""
