@@ -313,12 +313,17 @@ def test_groups_it_cannot_serve_stay_native_and_say_why():
     assert report["replaced"] == [] and {g["size"] for g in report["native"]} == {18, 6}
 
 
-def test_response_blocks_are_steels_exact_propagation_responses():
-    """The tree plan's ``Solver.response_blocks`` of the inertia problem, moved from the articulation
-    origin to each body's centre of mass (``T R T^T``, ``T = [[I, -[c]x], [0, I]]``, ``c`` Steel's
-    ``_propagation_body_com_rel``), equal Steel's exact per-body responses ``(A M^-1 A^T)_bb`` of its
-    propagation plan (``_propagation_body_response``) at the active bodies, on the same state (the
-    groundwork of the tree plan under ``articulated_contact_response="propagation"``)."""
+def _com_shift(c) -> np.ndarray:
+    """``T`` with ``x_com = T x_origin``: ``[[I, -[c]x], [0, I]]`` (``c`` Steel's ``_propagation_body_com_rel``)."""
+    T = np.eye(6)
+    T[:3, 3:] = -np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
+    return T
+
+
+@functools.cache
+def _propagation_pair():
+    """Steel under ``"propagation"`` (no cached responses: the tree walk) and the adapter's tree plan, each
+    one substep from the served scene's start (so on the same state and ``H``)."""
     scene = _scene(SERVED)
     model = scene.model
     steel = STEEL(model, articulation_constraint_max=ROWS, articulated_contact_response="propagation", propagation_cached_response=False)
@@ -327,20 +332,75 @@ def test_response_blocks_are_steels_exact_propagation_responses():
         (s0, s1), control, pipeline, contacts = scene.substep_buffers()
         pipeline.collide(s0, contacts)
         solver.step(s0, s1, control, contacts, DT)
-    exact = steel._propagation_body_response.numpy().astype(np.float64)
-    com = steel._propagation_body_com_rel.numpy().astype(np.float64)
-    counts, lists = steel._propagation_body_count.numpy(), steel._propagation_body_list.numpy()
+    return steel, ours
+
+
+def _active_bodies(steel, ours):
+    """Per instance of the replaced group: ``(instance, global bodies, local bodies)`` of Steel's active set."""
     group = ours._branch_groups[ours.replaced[0]]
-    checked = 0
+    counts, lists = steel._propagation_body_count.numpy(), steel._propagation_body_list.numpy()
     for i, art in enumerate(group.group.articulations):
         world = int(ours._art_to_world.numpy()[art])
         active = [int(b) for b in lists[world, :counts[world]] if b in group.group.body_map[i]]
-        local = [int(np.flatnonzero(group.group.body_map[i] == b)[0]) for b in active]
-        blocks = group.solver.response_blocks(group.x, bodies=local).numpy()[i].astype(np.float64)
-        for b, block in zip(active, blocks):
-            c = com[b]
-            T = np.eye(6)
-            T[:3, 3:] = -np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
-            np.testing.assert_allclose(T @ block @ T.T, exact[b], rtol=2e-4, atol=2e-4 * np.abs(exact[b]).max(), err_msg=f"body {b}")
+        yield i, active, [int(np.flatnonzero(group.group.body_map[i] == b)[0]) for b in active]
+
+
+def _split_weights(steel, group) -> np.ndarray:
+    """``(instances, dofs)``: Steel's mass-split count of each dof's joint (``_propagation_joint_split``, at least 1)."""
+    split, body_to_joint = steel._propagation_joint_split.numpy(), steel._body_to_joint.numpy()
+    robot = group.group.robot
+    w = np.ones((group.n_instances, robot.n_dofs), dtype=np.float32)
+    for i in range(group.n_instances):
+        for d, (b, _) in enumerate(robot.dof_body):
+            w[i, d] = max(1, int(split[body_to_joint[group.group.body_map[i, b]]]))
+    return w
+
+
+def test_response_blocks_are_steels_exact_and_split_propagation_responses():
+    """The tree plan's ``Solver.response_blocks`` of the inertia problem, moved from the articulation origin
+    to each body's centre of mass (``T R T^T``), equal Steel's exact per-body responses ``(A M^-1 A^T)_bb``
+    of its propagation plan (``_propagation_body_response``) at the active bodies, and with ``split=``
+    Steel's joint split counts its mass-split responses (``_propagation_body_response_split``), on the same
+    state: the tree plan's response blocks under ``articulated_contact_response="propagation"``."""
+    steel, ours = _propagation_pair()
+    group = ours._branch_groups[ours.replaced[0]]
+    exact = steel._propagation_body_response.numpy().astype(np.float64)
+    split = steel._propagation_body_response_split.numpy().astype(np.float64)
+    com = steel._propagation_body_com_rel.numpy().astype(np.float64)
+    weights = wp.array(_split_weights(steel, group), device=DEVICE)
+    assert weights.numpy().max() > 1, "no joint is shared by two row-bearing bodies: the split is the exact response"
+    checked = 0
+    for i, active, local in _active_bodies(steel, ours):
+        blocks, splits = (a.numpy()[i].astype(np.float64) for a in group.solver.response_blocks(group.x, bodies=local, split=weights))
+        for b, block, block_split in zip(active, blocks, splits):
+            T = _com_shift(com[b])
+            for what, got, want in (("exact", block, exact[b]), ("split", block_split, split[b])):
+                np.testing.assert_allclose(T @ got @ T.T, want, rtol=2e-4, atol=2e-4 * np.abs(want).max(), err_msg=f"{what}, body {b}")
             checked += 1
     assert checked >= 4, f"only {checked} active bodies (the feet of each world should be)"
+
+
+def test_impulse_propagation_is_one_column_solve(rng):
+    """Steel's per-iteration impulse propagation (``_propagation_propagate_impulses``: the articulated-body
+    walk ``dqd = M^-1 sum_b A_b^T p_b`` into ``v_out``) equals one ``Solver.solve(rhs=, on=x)`` of the tree
+    plan with the wrenches moved to the articulation origin (``T^T p``), for random impulses on the active
+    bodies (seed printed on failure)."""
+    steel, ours = _propagation_pair()
+    group = ours._branch_groups[ours.replaced[0]]
+    com = steel._propagation_body_com_rel.numpy().astype(np.float64)
+    impulses = np.zeros(steel._propagation_body_impulses.shape, dtype=np.float32)
+    wrenches = np.zeros((group.n_instances, group.group.robot.n_bodies, 6), dtype=np.float32)
+    for i, active, local in _active_bodies(steel, ours):
+        for b, k in zip(active, local):
+            impulses[b] = rng.normal(size=6).astype(np.float32)
+            wrenches[i, k] = _com_shift(com[b]).T @ impulses[b]
+    assert np.abs(impulses).max() > 0
+    before = steel._v_out.numpy().copy()
+    steel._propagation_body_impulses.assign(impulses)
+    steel._propagation_propagate_impulses()
+    dqd = steel._v_out.numpy() - before
+    step = group.solver.solve(rhs=wp.array(wrenches.reshape(group.n_instances, -1), device=DEVICE), on=group.x)
+    ours_dqd = -step.dofs(group.u).numpy()
+    for i in range(group.n_instances):
+        want = dqd[group.group.dof_map[i]]
+        np.testing.assert_allclose(ours_dqd[i], want, rtol=2e-4, atol=2e-4 * max(1.0, np.abs(want).max()), err_msg=f"instance {i}")
