@@ -4,8 +4,9 @@ Per scene x batch size B (B worlds, ``apps.worlds.standing_worlds``) one collisi
 per row: ``native/dense`` (Steel pinned to its dense path: the plan branch replaces, and the gate's reference),
 ``native/auto`` (Steel's defaults), ``native/propagation`` and ``native/propagation+cached``, and ``branch
 <config>`` per ``--configs`` (default ``dense/levels``, ``dense/serial+specialize``, ``tree/levels``, ``tree/fused``),
-under the protocol (a CUDA graph of two substeps, 3 warm + 20 timed replays, median halved; eager on the CPU).
-Every row is gated against a fresh ``native/dense`` over five substeps from the same state (``verify.contact``;
+and per tree configuration ``branch <config> propagation`` (``articulated_contact_response="propagation"``), under the protocol (a CUDA graph of two substeps, 3 warm + 20 timed replays, median halved; eager on the CPU).
+Every row is gated against a fresh ``native/dense`` (propagation rows: ``native/propagation``) over five
+substeps from the same state (``verify.contact``;
 bench/README.md, "contact.py", in full). Writes ``contact.json`` and ``contact.png`` under ``--out``.
 
 Usage::
@@ -37,14 +38,30 @@ WARM, TIMED, GATE_SUBSTEPS = 3, 20, 5
 ROWS = 64  # articulation_constraint_max (the standing feet need more than Steel's default 32)
 
 
+PROPAGATION = {"articulated_contact_response": "propagation", "propagation_cached_response": False}
+
+
 def native_rows():
     """``(name, constructor options, kernel overrides)`` of the native rows."""
     from newton_branch.adapters.contact import _newton
 
     return [("native/dense", {}, dict(_newton.DENSE_PATH)),
             ("native/auto", {}, {}),
-            ("native/propagation", {"articulated_contact_response": "propagation", "propagation_cached_response": False}, {}),
-            ("native/propagation+cached", {"articulated_contact_response": "propagation", "propagation_cached_response": True}, {})]
+            ("native/propagation", dict(PROPAGATION), {}),
+            ("native/propagation+cached", {**PROPAGATION, "propagation_cached_response": True}, {})]
+
+
+def branch_rows(configs_: list) -> list:
+    """``(name, options, overrides)`` of the branch rows: each configuration, then each tree one under propagation."""
+    rows = [(f"branch {c}", {}, {}) for c in configs_]
+    return rows + [(f"branch {c} propagation", dict(PROPAGATION), {}) for c in configs_ if c.startswith("tree/")]
+
+
+def reference_of(name: str) -> tuple[dict, dict]:
+    """The native solver a row is gated against: Steel pinned to its dense path, under the row's response."""
+    from newton_branch.adapters.contact import _newton
+
+    return (dict(PROPAGATION) if name.endswith(" propagation") else {}), dict(_newton.DENSE_PATH)
 
 
 def make_solver(name: str, scene, options: dict, overrides: dict):
@@ -55,7 +72,7 @@ def make_solver(name: str, scene, options: dict, overrides: dict):
     kind = "native" if name.startswith("native") else "branch"
     extra = {}
     if kind == "branch":
-        extra = configs.parse(name.split(" ", 1)[1]).solver_options()
+        extra = configs.parse(name.split(" ")[1]).solver_options()
     with _newton.kernel_overrides(overrides):
         return registry.get("contact", kind)(scene.model, articulation_constraint_max=ROWS, **options, **extra)
 
@@ -103,9 +120,9 @@ def time_substeps(solver, scene, device) -> dict:
 
 
 def gate_row(name: str, scene, reference, options=None, overrides=None, deterministic: bool = False) -> dict:
-    """Five substeps of this row next to a fresh ``native/dense`` from the same states (``gate.lockstep``):
-    a branch row, or ``native/dense`` itself (two ``SolverSteel`` instances: the gate's own check).
-    ``deterministic``: both with Steel's ordered row reservation (``deterministic=RUN_TO_RUN``)."""
+    """Five substeps of this row next to a fresh native ``reference`` (``(options, overrides)``, ``reference_of``)
+    from the same states (``gate.lockstep``): a branch row, or ``native/dense`` itself (two ``SolverSteel``
+    instances: the gate's own check). ``deterministic``: both with Steel's ordered row reservation."""
     import warp as wp
 
     from newton_branch.verify import contact as gate
@@ -145,7 +162,7 @@ def run_cell(scene_name: str, B: int, configs_: list, device, deadline: float, l
     scene = worlds.standing_worlds(robot, B, boxes=boxes, device=device)
     rows = []
     reference = None
-    for name, options, overrides in native_rows() + [(f"branch {c}", {}, {}) for c in configs_]:
+    for name, options, overrides in native_rows() + branch_rows(configs_):
         if time.time() > deadline:
             log(f"  time limit reached before {name}")
             break
@@ -165,7 +182,7 @@ def run_cell(scene_name: str, B: int, configs_: list, device, deadline: float, l
             reference = (options, overrides)
             row.update(gates(name, scene, reference, options, overrides, device))  # native against native
         elif name.startswith("branch") and reference is not None:
-            row.update(gates(name, scene, reference, options, overrides, device))
+            row.update(gates(name, scene, reference_of(name), options, overrides, device))
             row["report"] = {k: v for k, v in solver.report().items() if k != "solvers"}
         rows.append(row)
         verdicts = [f"{key} {'ok' if row[key]['passed'] else 'FAILED: ' + row[key]['reason']}" for key in ("gate", "gate_run_to_run") if key in row]

@@ -12,14 +12,17 @@ from bench import contact as bench
 
 @pytest.mark.slow
 def test_contact_bench_smoke_run(tmp_path):
-    result = bench.main(["--device", "cpu", "--scenes", "smoke", "--batches", "2", "--configs", "dense/levels", "--profile",
-                         "--out", str(tmp_path)])
+    result = bench.main(["--device", "cpu", "--scenes", "smoke", "--batches", "2", "--configs", "dense/levels", "tree/levels",
+                         "--profile", "--out", str(tmp_path)])
     saved = json.loads((tmp_path / "contact.json").read_text())
     assert saved["rows"] == json.loads(json.dumps(result["rows"]))
     assert (tmp_path / "contact.png").stat().st_size > 0
     names = [r["row"] for r in saved["rows"]]
-    assert names == ["native/dense", "native/auto", "native/propagation", "native/propagation+cached", "branch dense/levels"]
-    branch = saved["rows"][-1]
+    assert names == ["native/dense", "native/auto", "native/propagation", "native/propagation+cached", "branch dense/levels",
+                     "branch tree/levels", "branch tree/levels propagation"]
+    propagation = saved["rows"][-1]  # gated against native/propagation
+    assert propagation["gate"]["passed"] and propagation["gate"]["replaced_sizes"] == [18], propagation["gate"]
+    branch = saved["rows"][4]
     assert branch["gate"]["passed"], branch["gate"]
     assert branch["gate"]["replaced_sizes"] == [18] and branch["report"]["configuration"] == "dense/levels"
     native = saved["rows"][0]  # native against native: the gate's own check on two SolverSteel instances

@@ -241,8 +241,8 @@ def test_bad_input_fails_before_any_launch(monkeypatch):
         SolverSteelBranch(scene.model, schedule="warp")
     with pytest.raises(ValueError, match=r"schedule_options \['tile'\]"):
         SolverSteelBranch(scene.model, schedule_options={"tile": 4})
-    with pytest.raises(NotImplementedError, match="propagation"):
-        SolverSteelBranch(scene.model, articulated_contact_response="propagation")
+    with pytest.raises(NotImplementedError, match="'propagation' takes order='tree'"):
+        SolverSteelBranch(scene.model, articulated_contact_response="propagation")  # order="dense", the default
     with pytest.raises(TypeError):
         SolverSteelBranch(scene.model, no_such_option=1)
     with pytest.raises(ValueError, match="worlds=0"):
@@ -311,6 +311,38 @@ def test_groups_it_cannot_serve_stay_native_and_say_why():
     assert interval.replaced == [] and all("update_mass_matrix_interval=2" in r for r in interval.native_groups.values())
     report = interval.report()
     assert report["replaced"] == [] and {g["size"] for g in report["native"]} == {18, 6}
+
+
+PROPAGATION = {"articulated_contact_response": "propagation", "propagation_cached_response": False}
+
+
+@pytest.mark.parametrize("schedule,specialize", [("levels", False), ("serial", True)], ids=["tree-levels", "tree-serial+specialize"])
+def test_branch_substeps_match_native_under_propagation(schedule, specialize):
+    """The tree plan under ``articulated_contact_response="propagation"``: five substeps against native Steel
+    with the same options (its tree walk, no cached responses) pass the gate on the dense and propagation
+    rows, the active bodies and their exact and split responses, the impulses and joint velocities; the
+    replaced group serves the propagation plan (its responses and the impulse propagation)."""
+    scene = _scene(SERVED)
+    native = _solver(STEEL, scene, **PROPAGATION)
+    ours = _solver(SolverSteelBranch, scene, order="tree", schedule=schedule, specialize=specialize, **PROPAGATION)
+    assert ours.replaced and sorted(ours._propagation_groups) == ours.replaced, (ours.replaced, ours.native_groups)
+    pairs = gate.lockstep(native, ours, scene, SUBSTEPS, DT)
+    assert any(len(n["prop_active"]) >= 4 and np.abs(n["prop_impulses"]).max(initial=0.0) > 1e-3 for n, _ in pairs), \
+        "the scene makes no propagation contacts"
+    assert any(not np.array_equal(n["response"], n["response_split"]) for n, _ in pairs), "no joint is split: the split is untested"
+    _assert_close(pairs, f"propagation tree/{schedule}")
+
+
+def test_propagation_refuses_what_reads_steels_own_tree_factor():
+    """Rows refined from Steel's articulated-body factor (``propagation_same_articulation_rows``) keep the
+    groups native and say why; ``order="auto"`` under propagation is the tree plan."""
+    scene = _scene(SERVED)
+    refine = SolverSteelBranch(scene.model, articulation_constraint_max=ROWS, order="tree", propagation_same_articulation_rows=True,
+                               **PROPAGATION)
+    assert refine.replaced == [] and all("same_articulation" in r for r in refine.native_groups.values())
+    auto = SolverSteelBranch(scene.model, articulation_constraint_max=ROWS, order="auto", schedule="levels",
+                             articulated_contact_response="propagation")
+    assert auto.configuration.order == "tree" and auto._propagation_cached_response is False
 
 
 def _com_shift(c) -> np.ndarray:

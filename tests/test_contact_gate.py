@@ -1,6 +1,7 @@
 """The contact gate matches rows by what they are: a permutation of the rows within each world (what
 Steel's atomic slot reservation does on CUDA) passes, a planted error of 1e-3 in any compared quantity
-fails, and a row one side lacks fails with its world and type named."""
+fails, and a row one side lacks fails with its world and type named; the same for the propagation plan's
+rows, active bodies and per-body responses."""
 
 from __future__ import annotations
 
@@ -30,7 +31,22 @@ def substep(rng) -> dict:
             "impulses": rng.uniform(0.0, 3.0, n).astype(np.float32), "joint_qd": rng.standard_normal(DOFS).astype(np.float32),
             "free_count": free_count, "free_world": np.repeat(np.arange(WORLDS), free_count).astype(np.int32),
             "free_type": rng.integers(0, 3, m).astype(np.int32), "free_bodies": bodies,
-            "free_J": rng.standard_normal((m, 12)).astype(np.float32), "free_impulses": rng.uniform(0.0, 3.0, m).astype(np.float32)}
+            "free_J": rng.standard_normal((m, 12)).astype(np.float32), "free_impulses": rng.uniform(0.0, 3.0, m).astype(np.float32),
+            **propagation(rng)}
+
+
+def propagation(rng) -> dict:
+    """Synthetic ``gate.propagation_arrays``: per world a few propagation rows and the active bodies'
+    exact and split responses (split = exact + a positive semi-definite term)."""
+    count, active = np.array([2, 3, 0], np.int32), np.array([(0, 1), (0, 3), (1, 0), (1, 2)], np.int32)
+    p = int(count.sum())
+    exact = rng.standard_normal((len(active), 6, 6)).astype(np.float32)
+    extra = rng.standard_normal((len(active), 6, 2)).astype(np.float32)
+    return {"prop_count": count, "prop_body_count": np.array([2, 2, 0], np.int32),
+            "prop_world": np.repeat(np.arange(WORLDS), count).astype(np.int32), "prop_type": rng.integers(0, 3, p).astype(np.int32),
+            "prop_bodies": rng.integers(-1, BODIES, (p, 2)).astype(np.int32), "prop_J": rng.standard_normal((p, 12)).astype(np.float32),
+            "prop_impulses": rng.uniform(0.0, 3.0, p).astype(np.float32), "prop_eff_mass": rng.uniform(0.5, 2.0, p).astype(np.float32),
+            "prop_active": active, "response": exact, "response_split": exact + extra @ np.swapaxes(extra, 1, 2)}
 
 
 def permuted(a: dict, rng) -> dict:
@@ -42,7 +58,8 @@ def permuted(a: dict, rng) -> dict:
 
     out = {k: v.copy() for k, v in a.items()}
     for world_key, fields in (("row_world", ("row_type", "J", "Y", "diag", "impulses")),
-                              ("free_world", ("free_type", "free_bodies", "free_J", "free_impulses"))):
+                              ("free_world", ("free_type", "free_bodies", "free_J", "free_impulses")),
+                              ("prop_world", ("prop_type", "prop_bodies", "prop_J", "prop_impulses", "prop_eff_mass"))):
         order = np.concatenate([rotated(np.flatnonzero(a[world_key] == w)) for w in range(len(a["count"]))]).astype(np.int64)
         for f in fields:
             out[f] = a[f][order]
@@ -60,12 +77,14 @@ def test_a_row_permutation_passes_exactly(rng):
     assert gate.compare_substep(native, {k: v.copy() for k, v in native.items()}) == (True, "every array within the gate", 0.0)
 
 
-@pytest.mark.parametrize("key", ["Y", "diag", "impulses", "free_impulses", "joint_qd"])
+@pytest.mark.parametrize("key", ["Y", "diag", "impulses", "free_impulses", "joint_qd", "prop_eff_mass", "response", "response_split",
+                                 "prop_impulses"])
 def test_a_planted_error_of_1e_3_fails(key, rng):
     """The responses are gated whatever the slots; the impulses and joint velocities where both hold the
     rows in one order (Steel's sweep order moves them)."""
     native = substep(rng)
-    ours = permuted(native, rng) if key in ("Y", "diag") else {k: v.copy() for k, v in native.items()}
+    ours = permuted(native, rng) if key in ("Y", "diag", "prop_eff_mass", "response", "response_split") else \
+        {k: v.copy() for k, v in native.items()}
     row = int(rng.integers(len(ours[key])))
     ours[key].reshape(len(ours[key]), -1)[row, 0] += np.float32(1e-3 * max(1.0, float(np.abs(native[key]).max())))
     passed, why, worst = gate.compare_substep(native, ours)
@@ -99,6 +118,12 @@ def test_a_row_one_side_lacks_fails_naming_it(rng):
     fewer = permuted(native, rng)
     fewer["count"] = fewer["count"] + np.array([0, 1, 0], np.int32)
     assert gate.compare_substep(native, fewer)[1].startswith("counts per world")
+    prop = permuted(native, rng)
+    prop["prop_bodies"][1, 1] = BODIES + 5
+    assert "propagation rows differ" in gate.compare_substep(native, prop)[1]
+    bodies = permuted(native, rng)
+    bodies["prop_active"] = bodies["prop_active"] + np.array([0, 1], np.int32)
+    assert gate.compare_substep(native, bodies)[1] == "the propagation plan's active bodies differ from native's"
 
 
 def test_order_independent_sums_see_a_swapped_impulse(rng):

@@ -30,6 +30,9 @@ OVERRIDDEN_STAGES = {
     "_stage3_trisolve_tiled": ("self", "size", "state_aug"),
     "_stage4_hinv_jt_par_row": ("self", "size"),
     "_stage4_hinv_jt_tiled": ("self", "size"),
+    "_propagation_setup": ("self", "state_in", "state_aug", "dt"),
+    "_propagation_refresh_twists": ("self", "force"),
+    "_propagation_propagate_impulses": ("self",),
 }
 
 # attributes of a constructed SolverSteel the adapter reads (size groups, row tables, path choices)
@@ -40,7 +43,9 @@ READ_ATTRIBUTES = (
     "_articulation_world_dof_offset", "_J_world", "_Y_world", "_jy_world_aliased", "_sparse_mass_matrix_size",
     "_sparse_diagonal_response_size", "_execution_plan", "_paired_response_primary_size", "_local_internal_fast_path",
     "_crba_cholesky_kernels_by_size", "_crba_cholesky_warp_kernels_by_size", "_inverse_cholesky_kernels_by_size",
-    "_Linv_by_size", "_drive_mode", "_sparse_diagonal_contact_solve",
+    "_Linv_by_size", "_drive_mode", "_sparse_diagonal_contact_solve", "_propagation_active", "_propagation_tree_sizes",
+    "_propagation_same_articulation_rows", "_propagation_joint_split", "_propagation_body_com_rel", "_propagation_body_response",
+    "_propagation_body_response_split", "_propagation_body_impulses", "_body_to_joint", "_v_out",
 )
 
 

@@ -8,9 +8,9 @@ inertia problem ``H = M(q) + diag(R)`` (``inertia.InertiaGroup``), stage 2 (the 
 Steel's gather into the world rows and its diagonal ``J Y``). Other groups stay native, and ``replaced`` /
 ``native_groups`` say which and why (free bodies, mixed groups, loops; sleeping, a stale mass matrix, and on
 CUDA Steel's paired or local small-world solves). Steel's sparse and diagonal mass paths are off for the
-branch groups, and its CRBA skips them (docs/decisions.md, "The contact adapter").
-
-``articulated_contact_response="propagation"`` (the tree plan's per-body response blocks) is refused.
+branch groups, and its CRBA skips them (docs/decisions.md, "The contact adapter"). Under
+``articulated_contact_response="propagation"`` (``order="tree"``) the groups also serve Steel's propagation
+plan (``propagation.PropagationGroup``: per-body responses, impulse propagation); its cached responses are off.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from newton_branch.tuning.configs import AUTO, ORDERS, Configuration
 from . import _newton
 from .groups import size_group
 from .inertia import InertiaGroup
+from .propagation import PropagationGroup
 
 _STEEL_PARAMETERS = tuple(inspect.signature(_newton.SolverSteel.__init__).parameters.values())
 STEEL_KEYWORDS = tuple(p.name for p in _STEEL_PARAMETERS if p.name not in ("self", "model"))  # SolverSteel's options
@@ -106,7 +107,7 @@ class SolverSteelBranch(_newton.SolverSteel):
             ``report()`` has each group's and how it was chosen (``source``, ``why``).
 
     Raises:
-        ValueError, NotImplementedError, RuntimeError: An unknown order, schedule or option; propagation; another Newton.
+        ValueError, NotImplementedError, RuntimeError: Unknown options; propagation with order="dense"; another Newton.
     """
 
     def __init__(self, model, *args, order: str = "dense", schedule: str = "levels", schedule_options: dict | None = None,
@@ -114,6 +115,14 @@ class SolverSteelBranch(_newton.SolverSteel):
         check_steel()
         if order not in (*ORDERS, AUTO):
             raise ValueError(f"SolverSteelBranch: order={order!r}; choose one of {', '.join(ORDERS)} or {AUTO!r}")
+        bound = inspect.Signature(_STEEL_PARAMETERS).bind(self, model, *args, **kwargs)
+        if bound.arguments.get("articulated_contact_response", "immediate") == "propagation":
+            if order == "dense":
+                raise NotImplementedError("SolverSteelBranch: articulated_contact_response='propagation' takes order='tree' (Steel's "
+                                          "mass splitting weighs the tree plan's per-joint terms) or 'auto'; order='dense' serves "
+                                          "'immediate'")
+            order = "tree"
+            bound.arguments["propagation_cached_response"] = False  # the branch groups' responses are solves, not Steel's cache
         options = dict(schedule_options or {})
         unknown = set(options) - {"block_dim"}
         if unknown:
@@ -128,15 +137,11 @@ class SolverSteelBranch(_newton.SolverSteel):
         else:
             self._asked = None
             self.configuration = Configuration(order, schedule, bool(specialize), options.get("block_dim"))
-        bound = inspect.Signature(_STEEL_PARAMETERS).bind(self, model, *args, **kwargs)
-        response = bound.arguments.get("articulated_contact_response", "immediate")
-        if response == "propagation":
-            raise NotImplementedError("SolverSteelBranch: articulated_contact_response='propagation' (the tree plan's per-body "
-                                      "response blocks) is not supported yet; use 'immediate' (order='dense' or 'tree'), or "
-                                      "newton.solvers.SolverSteel for propagation")
         self._branch_groups: dict[int, InertiaGroup] = {}
+        self._propagation_groups: dict[int, PropagationGroup] = {}
+        self._in_propagation_setup = False
         with _newton.kernel_overrides({**_newton.current_kernel_overrides(), **_newton.DENSE_PATH}):
-            super().__init__(model, *args, **kwargs)
+            super().__init__(*bound.args[1:], **bound.kwargs)
         self.native_groups = self._choose_groups(model)
         self.replaced = sorted(self._branch_groups)
 
@@ -157,6 +162,8 @@ class SolverSteelBranch(_newton.SolverSteel):
             every = f"update_mass_matrix_interval={self._update_mass_matrix_interval} (Steel reuses stale factors between refreshes)"
         elif self._paired_response_primary_size is not None or self._local_internal_fast_path:
             every = "Steel's paired / local small-world solves own these worlds' rows"
+        elif self._propagation_active and self._propagation_same_articulation_rows:
+            every = "propagation_same_articulation_rows=True refines rows from Steel's own articulated-body factor"
         if every is not None:
             return {int(s): every for s in self._size_groups}
         native = {}
@@ -176,6 +183,8 @@ class SolverSteelBranch(_newton.SolverSteel):
             self._crba_cholesky_warp_kernels_by_size[size] = None
             self._inverse_cholesky_kernels_by_size[size] = None
             self._Linv_by_size.pop(size, None)
+            if self._propagation_active and size in self._propagation_tree_sizes:
+                self._propagation_groups[size] = PropagationGroup(self._branch_groups[size], model.device)
         self._hinv_jt_diag_sizes = frozenset(s for s in self._hinv_jt_diag_sizes if s not in self._branch_groups)
         chosen = {g.config for g in self._branch_groups.values()}
         if self.configuration is None and len(chosen) == 1:  # "auto": every replaced group chose one configuration
@@ -249,3 +258,50 @@ class SolverSteelBranch(_newton.SolverSteel):
                       inputs=[self._group_to_art[size], self._art_to_world, self._articulation_world_dof_offset, self._constraint_count,
                               self._J_by_size[size], self._Y_by_size[size], size, self._articulation_constraint_max, n],
                       outputs=[self._J_world, self._Y_world])
+
+    # -- the propagation plan (articulated_contact_response="propagation") ---------------------------
+
+    def _propagation_setup(self, state_in, state_aug, dt):
+        """Steel's setup with its factor and response loop over its own trees only; the branch groups'
+        responses are written where Steel refreshes the twists, before it forms the rows' effective masses."""
+        sizes = self._propagation_tree_sizes
+        self._propagation_tree_sizes = [s for s in sizes if s not in self._propagation_groups]
+        self._in_propagation_setup = True
+        try:
+            super()._propagation_setup(state_in, state_aug, dt)
+        finally:
+            self._propagation_tree_sizes, self._in_propagation_setup = sizes, False
+
+    def _propagation_refresh_twists(self, *, force):
+        """Steel's twist refresh over every tree; inside the setup, the branch groups' responses first (the
+        body lists and split counts are this step's by then)."""
+        sizes = self._propagation_tree_sizes
+        if self._in_propagation_setup:
+            self._in_propagation_setup = False
+            for group in self._propagation_groups.values():
+                group.responses(self)
+            sizes = sorted({*sizes, *self._propagation_groups}, reverse=True)
+        previous, self._propagation_tree_sizes = self._propagation_tree_sizes, sizes
+        try:
+            super()._propagation_refresh_twists(force=force)
+        finally:
+            self._propagation_tree_sizes = previous
+
+    def _propagation_propagate_impulses(self):
+        """Steel's propagation for its own trees (and free bodies), then each branch group's one-column solve
+        into ``v_out`` and Steel's refresh of those trees' twists from it."""
+        sizes = self._propagation_tree_sizes
+        self._propagation_tree_sizes = [s for s in sizes if s not in self._propagation_groups]
+        try:
+            super()._propagation_propagate_impulses()
+        finally:
+            self._propagation_tree_sizes = sizes
+        if not self._propagation_groups:
+            return
+        for group in self._propagation_groups.values():
+            group.propagate(self)
+        self._propagation_tree_sizes = list(self._propagation_groups)
+        try:
+            super()._propagation_refresh_twists(force=True)
+        finally:
+            self._propagation_tree_sizes = sizes

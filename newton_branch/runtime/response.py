@@ -5,15 +5,12 @@ response of body ``b`` to a unit wrench on ``b``: with an inertia problem ``H = 
 blocks a contact solver's propagation needs. Column ``j`` of body ``b``'s block is ``-x_b`` of the solve
 ``z = -H^-1 A^T e_bj`` (``g = 0``: the problem has no residual terms), so the blocks come from the
 response operator ``Solver.solve(rhs=, on=x)`` on the stored factors: 6 right-hand sides per body, as many
-per sweep as the solver was compiled for (``columns=``, ``rhs_tile=``), then one gather launch per sweep.
-The unit right-hand sides are written on the device and every buffer is allocated at the first call
-for a body list, so later calls are capturable.
-
-*Split* blocks (``split=``, Steel's mass splitting under ``articulated_contact_response="propagation"``):
-with the joints eliminated children first (the tree order), ``(A H^-1 A^T)_bb = sum_j y_j y_j^T`` over the
-forward-substitution values ``y_f = L_f^-1 h_f`` of each joint's front (Steel's per-joint ``u_j^T D_j^-1
-u_j``). ``y_f = -(L_f^T e_f + Z_f s_f)`` is read back from each column's solution and the stored factors
-(eq. 6 inverted, the same for every schedule), and the split block is ``sum_w weight(w) y_w y_w^T``.
+per sweep as the solver was compiled for (``columns=``, ``rhs_tile=``), then one gather launch per sweep;
+buffers are allocated at the first call for a body list, so later calls are capturable. *Split* blocks
+(``split=``, Steel's mass splitting): with the joints eliminated children first (the tree order),
+``(A H^-1 A^T)_bb = sum_f y_f y_f^T`` over the forward-substitution values ``y_f = L_f^-1 h_f`` of the
+joints' fronts (Steel's per-joint ``u_j^T D_j^-1 u_j``), read back as ``y_f = -(L_f^T e_f + Z_f s_f)`` from
+each column's solution and the stored factors (every schedule); the split block is ``sum_w weight_w y_w y_w^T``.
 """
 
 from __future__ import annotations

@@ -15,8 +15,9 @@ from __future__ import annotations
 import numpy as np
 
 GATE = 2e-4
-COMPARED = ("J", "Y", "diag", "impulses", "free_impulses", "joint_qd", "dof_impulses", "body_impulses")
-ORDER_DEPENDENT = ("impulses", "free_impulses", "joint_qd", "dof_impulses", "body_impulses")  # what the PGS sweep order moves
+COMPARED = ("J", "Y", "diag", "impulses", "free_impulses", "joint_qd", "dof_impulses", "body_impulses",
+            "prop_J", "prop_eff_mass", "response", "response_split", "prop_impulses")
+ORDER_DEPENDENT = ("impulses", "free_impulses", "joint_qd", "dof_impulses", "body_impulses", "prop_impulses")  # the PGS sweep order moves these
 
 
 def substep_arrays(solver, state) -> dict:
@@ -24,7 +25,9 @@ def substep_arrays(solver, state) -> dict:
     slot order: per world the dense and free-body row counts; for the dense rows below the counts
     (``row_world`` their world), ``row_type``, ``J``, ``Y = H^-1 J^T``, the diagonal ``J Y`` and the
     impulses; for the free-body rows ``free_world``, ``free_type``, ``free_bodies`` ``(n, 2)``,
-    ``free_J`` ``(n, 12)`` and ``free_impulses``; ``state.joint_qd``."""
+    ``free_J`` ``(n, 12)`` and ``free_impulses``; ``state.joint_qd``; under ``"propagation"`` the same of the
+    propagation rows (``prop_*``, with each row's inverse effective mass) and the per-world active bodies
+    (``prop_active``: world-sorted global body ids) with their exact and split responses (``propagation_arrays``)."""
     if getattr(solver, "_sparse_mass_matrix_size", None) is not None:
         raise ValueError(f"{type(solver).__name__} runs Steel's sparse mass path (CUDA), which keeps no world J / Y rows to compare; "
                          "gate against Steel pinned to its dense path (adapters.contact.native_dense)")
@@ -40,12 +43,36 @@ def substep_arrays(solver, state) -> dict:
     out.update(free_count=free_count, free_world=np.nonzero(free)[0].astype(np.int32), free_type=solver._mf_row_type.numpy()[free],
                free_bodies=np.stack([solver._mf_body_a.numpy()[free], solver._mf_body_b.numpy()[free]], axis=-1),
                free_J=np.concatenate([solver._mf_J_a.numpy()[free], solver._mf_J_b.numpy()[free]], axis=-1), free_impulses=imp[free])
+    out.update(propagation_arrays(solver, len(count)))
     return out
+
+
+def propagation_arrays(solver, worlds: int) -> dict:
+    """The propagation plan's rows, active bodies and responses (empty without ``"propagation"``)."""
+    if not getattr(solver, "_propagation_active", False):
+        return {"prop_count": np.zeros(worlds, np.int32), "prop_body_count": np.zeros(worlds, np.int32),
+                "prop_world": np.zeros(0, np.int32), "prop_type": np.zeros(0, np.int32), "prop_bodies": np.zeros((0, 2), np.int32),
+                "prop_J": np.zeros((0, 12), np.float32), "prop_impulses": np.zeros(0, np.float32), "prop_eff_mass": np.zeros(0, np.float32),
+                "prop_active": np.zeros((0, 2), np.int32), "response": np.zeros((0, 6, 6), np.float32),
+                "response_split": np.zeros((0, 6, 6), np.float32)}
+    count = solver._propagation_constraint_count.numpy().copy()
+    imp = solver._propagation_impulses.numpy()
+    rows = np.arange(imp.shape[1])[None, :] < count[:, None]
+    body_count, lists = solver._propagation_body_count.numpy().copy(), solver._propagation_body_list.numpy()
+    active = np.array([(w, b) for w in range(len(body_count)) for b in sorted(lists[w, :body_count[w]].tolist())], np.int32).reshape(-1, 2)
+    exact, split = solver._propagation_body_response.numpy(), solver._propagation_body_response_split.numpy()
+    return {"prop_count": count, "prop_body_count": body_count, "prop_world": np.nonzero(rows)[0].astype(np.int32),
+            "prop_type": solver._propagation_row_type.numpy()[rows],
+            "prop_bodies": np.stack([solver._propagation_body_a.numpy()[rows], solver._propagation_body_b.numpy()[rows]], axis=-1),
+            "prop_J": np.concatenate([solver._propagation_J_a.numpy()[rows], solver._propagation_J_b.numpy()[rows]], axis=-1),
+            "prop_impulses": imp[rows], "prop_eff_mass": solver._propagation_eff_mass_inv.numpy()[rows], "prop_active": active,
+            "response": exact[active[:, 1]], "response_split": split[active[:, 1]]}
 
 
 FAMILIES = {  # row family: (world, identity fields, Jacobian field, impulses)
     "dense": ("row_world", ("row_type",), "J", "impulses"),
     "free": ("free_world", ("free_type", "free_bodies"), "free_J", "free_impulses"),
+    "propagation": ("prop_world", ("prop_type", "prop_bodies"), "prop_J", "prop_impulses"),
 }
 
 
@@ -130,9 +157,11 @@ def compare_substep(native: dict, ours: dict, tolerance: float = GATE) -> tuple[
     in one order (the same slots); Steel's projected Gauss-Seidel sweep depends on the order (two native
     solvers in other slot orders part by about 5% in the joint velocities on CUDA), so where the orders
     differ they are reported in ``reason``, not gated: compare those under ``deterministic=RUN_TO_RUN``."""
-    for key in ("count", "free_count"):
+    for key in ("count", "free_count", "prop_count", "prop_body_count"):
         if not np.array_equal(native[key], ours[key]):
             return False, f"{key.replace('_', ' ')}s per world {ours[key].tolist()} against native {native[key].tolist()}", float("inf")
+    if not np.array_equal(native["prop_active"], ours["prop_active"]):
+        return False, "the propagation plan's active bodies differ from native's", float("inf")
     matched = {}
     for family in FAMILIES:
         m = match_rows(native, ours, family, tolerance)
@@ -140,13 +169,15 @@ def compare_substep(native: dict, ours: dict, tolerance: float = GATE) -> tuple[
             return False, m, float("inf")
         matched[family] = m
     same_order = all(np.array_equal(n, o) for n, o in matched.values())
-    (dn, do), (fn, fo) = matched["dense"], matched["free"]
+    (dn, do), (fn, fo), (pn, po) = matched["dense"], matched["free"], matched["propagation"]
     bodies = 1 + int(max(native["free_bodies"].max(initial=-1), ours["free_bodies"].max(initial=-1)))
     pairs = {"J": (native["J"][dn], ours["J"][do]), "Y": (native["Y"][dn], ours["Y"][do]), "diag": (native["diag"][dn], ours["diag"][do]),
              "impulses": (native["impulses"][dn], ours["impulses"][do]),
              "free_impulses": (native["free_impulses"][fn], ours["free_impulses"][fo]), "joint_qd": (native["joint_qd"], ours["joint_qd"]),
              "dof_impulses": (_dof_impulses(native), _dof_impulses(ours)),
-             "body_impulses": (_body_impulses(native, bodies), _body_impulses(ours, bodies))}
+             "body_impulses": (_body_impulses(native, bodies), _body_impulses(ours, bodies)),
+             **{key: (native[key][pn], ours[key][po]) for key in ("prop_J", "prop_eff_mass", "prop_impulses")},
+             "response": (native["response"], ours["response"]), "response_split": (native["response_split"], ours["response_split"])}
     worst, beyond, ungated = 0.0, [], 0.0
     for key in COMPARED:
         a, b = pairs[key]
