@@ -2,12 +2,12 @@
 
 Per scene x batch size B (B worlds, ``apps.worlds.standing_worlds``) one collision + solver substep is timed
 per row: ``native/dense`` (Steel pinned to its dense path: the plan branch replaces, and the gate's reference),
-``native/auto`` (Steel's defaults), ``native/propagation`` and ``native/propagation+cached``, and ``branch
-<config>`` per ``--configs`` (default ``dense/levels``, ``dense/serial+specialize``, ``tree/levels``, ``tree/fused``),
-and per tree configuration ``branch <config> propagation`` (``articulated_contact_response="propagation"``), under the protocol (a CUDA graph of two substeps, 3 warm + 20 timed replays, median halved; eager on the CPU).
-Every row is gated against a fresh ``native/dense`` (propagation rows: ``native/propagation``) over five
-substeps from the same state (``verify.contact``;
-bench/README.md, "contact.py", in full). Writes ``contact.json`` and ``contact.png`` under ``--out``.
+``native/auto``, ``native/propagation`` and ``native/propagation+cached``, ``branch <config>`` per ``--configs``
+(default ``dense/levels``, ``dense/serial+specialize``, ``tree/levels``, ``tree/fused``) and ``branch <config>
+propagation`` per tree one, under the protocol (a CUDA graph of two substeps, 3 warm + 20 timed replays, median
+halved; eager on the CPU). Every row is gated against a fresh ``native/dense`` (propagation rows: native under
+propagation) over five substeps from the same state (``verify.contact``; bench/README.md, "contact.py").
+Writes ``contact.json`` and ``contact.png`` under ``--out``.
 
 Usage::
 
