@@ -6,8 +6,7 @@ per row: ``native/dense`` (Steel pinned to its dense path: the plan branch repla
 (default ``dense/levels``, ``dense/serial+specialize``, ``tree/levels``, ``tree/fused``) and ``branch <config>
 propagation`` per tree one, under the protocol (a CUDA graph of two substeps, 3 warm + 20 timed replays, median
 halved; eager on the CPU). Every row is gated against a fresh ``native/dense`` (propagation rows: native under
-propagation) over five substeps from the same state (``verify.contact``; bench/README.md, "contact.py").
-Writes ``contact.json`` and ``contact.png`` under ``--out``.
+propagation) over five substeps from the same state (``verify.contact``); ``contact.json`` and ``.png`` in ``--out``.
 
 Usage::
 
