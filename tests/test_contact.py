@@ -316,7 +316,8 @@ def test_groups_it_cannot_serve_stay_native_and_say_why():
 PROPAGATION = {"articulated_contact_response": "propagation", "propagation_cached_response": False}
 
 
-@pytest.mark.parametrize("schedule,specialize", [("levels", False), ("serial", True)], ids=["tree-levels", "tree-serial+specialize"])
+@pytest.mark.parametrize("schedule,specialize", [("levels", False), ("serial", True), pytest.param("fused", False, marks=pytest.mark.slow)],
+                         ids=["tree-levels", "tree-serial+specialize", "tree-fused"])
 def test_branch_substeps_match_native_under_propagation(schedule, specialize):
     """The tree plan under ``articulated_contact_response="propagation"``: five substeps against native Steel
     with the same options (its tree walk, no cached responses) pass the gate on the dense and propagation
