@@ -177,19 +177,12 @@ def test_free_running_substeps_stay_close_to_native():
     _assert_close(list(zip(*runs)), "smoke free-running")
 
 
-def test_inertia_problem_is_steels_matrix_and_solves_match_the_float64_oracle(rng):
-    """After a substep: the group's ``H`` (assembled in float64 from the gathered inertias, subspaces
-    and diagonal) equals Steel's ``H_by_size + diag(R)`` of a native solver on the same state (Steel's
-    CRBA skipped the branch group: its own ``H_by_size`` stays zero), and the
-    branch ``Y`` rows and accelerations equal the float64 solves with that ``H`` (poisoned first)."""
-    scene = _scene(SERVED)
-    native, solver, _ = _substeps(scene, order="dense", schedule="levels")
-    size = solver.replaced[0]
-    group = solver._branch_groups[size]
-    n, s = group.n_instances, size
+def _body_inertia_H(group) -> np.ndarray:
+    """``(n, s, s)``: ``sum_b A_b^T I_b A_b + diag(R + K)`` in float64 from the group's gathered arrays."""
     inertia = group.inertia.numpy().astype(np.float64)  # (n, bodies, 6, 6)
     S = group.subspace.numpy().astype(np.float64)  # (n, s, 6)
     robot = group.group.robot
+    n, s = group.n_instances, robot.n_dofs
     H = np.zeros((n, s, s))
     for i in range(n):
         for b in range(robot.n_bodies):
@@ -201,8 +194,28 @@ def test_inertia_problem_is_steels_matrix_and_solves_match_the_float64_oracle(rn
                 v = robot.parent[v]
             H[i] += A.T @ inertia[i, b] @ A
         H[i] += np.diag(group.diagonal.numpy()[i].astype(np.float64))
-    assert not solver._H_by_size[size].numpy().any(), "Steel's CRBA filled the branch group's H (it should skip it)"
+    return H
+
+
+@pytest.mark.parametrize("order", ["dense", "tree"])
+def test_inertia_problem_is_steels_matrix_and_solves_match_the_float64_oracle(order, rng):
+    """After a substep: the group's ``H`` equals Steel's ``H_by_size + diag(R)`` of a native solver on the
+    same state: the dense plan's is Steel's own CRBA ``H`` (filled for the group) plus the armature; the tree
+    plan's, assembled in float64 from the gathered inertias, subspaces and diagonal, matches it while Steel's
+    CRBA skipped the group (its ``H_by_size`` stays zero). The branch ``Y`` rows and accelerations equal the
+    float64 solves with that ``H`` (poisoned first)."""
+    scene = _scene(SERVED)
+    native, solver, _ = _substeps(scene, order=order, schedule="levels")
+    size = solver.replaced[0]
+    group = solver._branch_groups[size]
+    n, s = group.n_instances, size
     steel_H = native._H_by_size[size].numpy().astype(np.float64) + np.stack([np.diag(r) for r in native._R_by_size[size].numpy()])
+    if order == "dense":
+        assert group.steel_mass and solver._H_by_size[size].numpy().any(), "Steel's CRBA should fill the dense-plan group's H"
+        H = group.mass.numpy()[:, 0].astype(np.float64)
+    else:
+        assert not group.steel_mass and not solver._H_by_size[size].numpy().any(), "Steel's CRBA filled the tree-plan group's H"
+        H = _body_inertia_H(group)
     np.testing.assert_allclose(H, steel_H, rtol=1e-5, atol=1e-5 * np.abs(steel_H).max())
     # the responses of fresh random rows, and accelerations of a random tau, against float64
     J = rng.standard_normal((n, ROWS, s)).astype(np.float32)

@@ -782,6 +782,36 @@ def test_dofs_only_solves_over_frames(order, rng):
         check_dof_rows_solve(solver, u, J_np, rows_np, active_np, Y)
 
 
+@pytest.mark.parametrize("kind,specialize", [("serial", False), ("serial", True), ("levels", False), ("fused", False)])
+def test_dof_rows_on_free_blocks(kind, specialize, rng):
+    """``DofRows`` on a free block set (a contact solver's joint-space ``H`` as one dense block): ``Y = H^-1 J^T``
+    into the caller's rows of the active columns, coordinates frames x blocks x width, against the oracle."""
+    B, K, R, w = 5, 3, 4, 7
+    o = br.blocks(w, instances=B, count=2, name="q")
+    A = rng.standard_normal((B, 2, w, w)).astype(np.float32)
+    prob = br.Problem()
+    prob.add(br.quadratic(o, A @ np.swapaxes(A, -1, -2) + 3.0 * np.eye(w, dtype=np.float32)), name="mass")
+    prob.add(br.coupling(o[1:], o[:1], 0.1 * rng.standard_normal((B, 1, w, w)).astype(np.float32)), name="cross")
+    plan = br.plan(prob, br.order.eliminate(o, together=True))
+    solver = compile_variant(plan, kind, specialize, columns=K, resolve=False)
+    J = rng.standard_normal((B, R, 2 * w)).astype(np.float32)
+    rows_np, active_np = random_dof_rows(B, K, R, rng)
+    Y = wp.full((B, R, 2 * w), float("nan"), dtype=wp.float32, device=DEVICE)
+    solver.factor()
+    solver.solve(rhs=br.DofRows(wp.array(J, device=DEVICE), wp.array(rows_np, device=DEVICE), scale=-1.0), on=o,
+                 dofs=br.DofRows(Y, wp.array(rows_np, device=DEVICE)), active_columns=wp.array(active_np, device=DEVICE))
+    got, sym = Y.numpy(), plan.symbolic
+    for i in range(B):
+        d = oracle.of_solver(solver, i)
+        at = np.concatenate([d.offset[sym.block_id(o, e, 0)] + np.arange(w) for e in range(2)])
+        for c in range(active_np[i]):
+            v = np.zeros(len(d.g))
+            v[at] = J[i, rows_np[i, c]]
+            assert_normwise(got[i, rows_np[i, c]], np.linalg.solve(d.H, v)[at], f"instance {i} column {c}", d.H)
+        untouched = [r for r in range(R) if r not in set(rows_np[i, :active_np[i]].tolist())]
+        assert np.isnan(got[i, untouched]).all(), f"instance {i}: rows {untouched} of inactive columns were written"
+
+
 def test_dof_rows_solve_is_capturable_and_one_column(rng):
     """After one eager call the DofRows solve records into a graph (no allocation, no host read);
     replaying it reads the caller's new values and counts. K = 1 writes from the workspace itself; the

@@ -1,15 +1,17 @@
 """The inertia problem of one Steel size group and its generated solver (paper Sec. IV-c, Fig. 2c).
 
-Per instance (articulation) ``H = M(q) + diag(R)``: ``M = sum_b A_b^T I_b A_b`` from Steel's world-frame
-spatial inertias ``I_b`` (``state_aug._body_I_s``, at the articulation origin) and motion subspaces
-(``state_aug._joint_S_s``) as ``br.quadratic`` on the body twists, and ``R`` = Steel's effective armature
-(``_R_by_size``) plus the augmented drive stiffness (``_aug_row_K``) as ``br.damping`` per dof. Steel's CRBA
-builds the same ``M`` from composite inertias; its Cholesky factors ``H_by_size + diag(R)``.
+Per instance (articulation) ``H = M(q) + diag(R)``, ``R`` Steel's effective armature (``_R_by_size``) plus the
+augmented drive stiffness. The dense plan takes Steel's own joint-space ``M`` (its CRBA's ``_H_by_size``, drive
+stiffness included) as one dense block (``br.blocks(s)``, ``br.quadratic``): the factor and solves replaced,
+the assembly Steel's. The tree plan needs the body twists (its response blocks and propagation read them), so
+there ``M = sum_b A_b^T I_b A_b`` comes from Steel's world-frame spatial inertias ``I_b`` (``state_aug._body_I_s``,
+at the articulation origin) and motion subspaces (``state_aug._joint_S_s``) as ``br.quadratic`` on the twists,
+``R`` and the drive stiffness (``_aug_row_K``) as ``br.damping`` per dof, and Steel's CRBA skips the group.
 
 ``InertiaGroup.refresh`` gathers those arrays into the group's instance layout (one launch; the maps are
-``groups.SizeGroup``'s), ``factor`` factors, and the solves are ``Solver.solve`` with ``br.DofRows`` on
-Steel's own row tables: ``Y = H^-1 J^T`` from ``_J_by_size`` into ``_Y_by_size`` (columns = the world's
-row count), ``qdd = H^-1 tau`` through a one-row table.
+``groups.SizeGroup``'s), ``factor`` factors, and the solves are ``Solver.solve`` with ``br.DofRows`` on Steel's
+own row tables: ``Y = H^-1 J^T`` from ``_J_by_size`` into ``_Y_by_size`` (columns = the world's row count),
+``qdd = H^-1 tau`` through a one-row table.
 """
 
 from __future__ import annotations
@@ -65,6 +67,16 @@ def _gather_group(
 
 
 @wp.kernel
+def _gather_mass(H: wp.array3d(dtype=wp.float32), R: wp.array2d(dtype=wp.float32), out: wp.array4d(dtype=wp.float32)):
+    """``dim = (n, s, s)``: ``out[i, 0] = H[i] + diag(R[i])`` (Steel's CRBA ``H_by_size`` and armature)."""
+    i, r, c = wp.tid()
+    v = H[i, r, c]
+    if r == c:
+        v += R[i, r]
+    out[i, 0, r, c] = v
+
+
+@wp.kernel
 def _world_row_counts(group_to_art: wp.array(dtype=wp.int32), art_to_world: wp.array(dtype=wp.int32),
                       constraint_count: wp.array(dtype=wp.int32), active_rows: wp.array(dtype=wp.int32)):
     """Each instance's active ``Y`` columns: its world's row count (rows are built after the factor)."""
@@ -101,6 +113,8 @@ class InertiaGroup:
 
     Attributes:
         config: The configuration that runs; choice: how it was chosen (``source``, ``why``, ...).
+        steel_mass: Whether the problem is Steel's CRBA ``H`` (the dense plan) rather than the body inertias.
+        coordinates: What the solves run on: the dense block ``q`` or the tangents ``u`` (then ``x``: the twists).
     """
 
     def __init__(self, group: SizeGroup, config: Configuration | Callable, max_rows: int, device):
@@ -110,41 +124,59 @@ class InertiaGroup:
         self.body_map = wp.array(group.body_map, dtype=wp.int32, device=device)
         self.dof_map = wp.array(group.dof_map, dtype=wp.int32, device=device)
         self.group_to_art = wp.array(group.articulations, dtype=wp.int32, device=device)
-        self.inertia = wp.zeros((n, robot.n_bodies), dtype=wp.spatial_matrix, device=device)
-        self.subspace = wp.zeros((n, robot.n_dofs), dtype=wp.spatial_vector, device=device)
-        self.diagonal = wp.zeros((n, robot.n_dofs), dtype=wp.float32, device=device)
-        self.active_rows = wp.zeros(n, dtype=wp.int32, device=device)
         self.tau = wp.zeros((n, 1, robot.n_dofs), dtype=wp.float32, device=device)
         self.qdd = wp.zeros((n, 1, robot.n_dofs), dtype=wp.float32, device=device)
-        self.u = br.tangents(robot, instances=n)
-        self.x = br.twists(self.u, S=self.subspace)
-        problem = br.Problem()
-        problem.add(br.quadratic(self.x, self.inertia))
-        problem.add(br.damping(self.u, weight=self.diagonal))
+        self.active_rows = wp.zeros(n, dtype=wp.int32, device=device)
+        self.u = self.x = None  # the tangents and twists of the body-inertia problem (tree plan, or "auto"'s choice)
         if isinstance(config, Configuration):
             self.config, self.choice = config, {"source": "given", "configuration": config.name, "why": "order and schedule given"}
-        else:
-            self.config, self.choice = config(problem, n, robot.n_dofs)
+        else:  # "auto": the choice reads the structure of the body-inertia problem (the tuning cache's key)
+            self.config, self.choice = config(self._body_problem(n, robot, device), n, robot.n_dofs)
         config = self.config
-        order = br.order.dense(self.u) if config.order == "dense" else br.order.tree(self.u)
-        self.plan = br.plan(problem, order)
+        self.steel_mass = config.order == "dense"
+        if self.steel_mass:
+            self.mass = wp.zeros((n, 1, robot.n_dofs, robot.n_dofs), dtype=wp.float32, device=device)
+            self.coordinates = q = br.blocks(robot.n_dofs, instances=n, name="q")
+            problem = br.Problem()
+            problem.add(br.quadratic(q, self.mass), name="mass")
+            self.plan = br.plan(problem, br.order.eliminate(q))
+        else:
+            problem = self._body_problem(n, robot, device)
+            self.coordinates = self.u
+            self.plan = br.plan(problem, br.order.tree(self.u))
         schedule = getattr(br.Schedule, config.schedule)(self.plan, **config.schedule_options())
-        # dofs only where the order allows it (dense: no twist is a front column); the tree plan
-        # recovers twists, which its response blocks read
         # every Y column in one sweep where the kernels take column tiles (the plan-specialised instance-blocks
-        # kernels sweep one column at a time)
+        # kernels sweep one column at a time); the tree plan recovers the twists, which its response blocks read
         one_column = config.specialize and config.schedule == "instance_blocks"
         self.solver = br.compile(self.plan, schedule, device=device, specialize=config.specialize, columns=max_rows,
-                                 resolve=config.order != "dense", rhs_tile=1 if one_column else max_rows)
+                                 resolve=not self.steel_mass, rhs_tile=1 if one_column else max_rows)
         self._one_row = wp.zeros((n, 1), dtype=wp.int32, device=device)
         self._row_ids = wp.array(np.tile(np.arange(max_rows, dtype=np.int32), (n, 1)), dtype=wp.int32, device=device)
         self._tau_in = br.DofRows(self.tau, self._one_row, scale=-1.0)
         self._qdd_out = br.DofRows(self.qdd, self._one_row)
         self._rows = {}
 
+    def _body_problem(self, n: int, robot, device):
+        """``sum_b A_b^T I_b A_b + diag(R + K)`` on the tangents ``u`` and twists ``x`` (built once)."""
+        if self.u is None:
+            self.inertia = wp.zeros((n, robot.n_bodies), dtype=wp.spatial_matrix, device=device)
+            self.subspace = wp.zeros((n, robot.n_dofs), dtype=wp.spatial_vector, device=device)
+            self.diagonal = wp.zeros((n, robot.n_dofs), dtype=wp.float32, device=device)
+            self.u = br.tangents(robot, instances=n)
+            self.x = br.twists(self.u, S=self.subspace)
+            self._problem = br.Problem()
+            self._problem.add(br.quadratic(self.x, self.inertia))
+            self._problem.add(br.damping(self.u, weight=self.diagonal))
+        return self._problem
+
     def refresh(self, steel, state_aug) -> None:
-        """Gather this step's inertias, subspaces, diagonal and row counts from ``steel`` (one launch)."""
+        """Gather this step's ``H`` (dense plan: Steel's CRBA and armature) or inertias, subspaces and
+        diagonal (tree plan) from ``steel`` (one launch)."""
         size = self.group.size
+        if self.steel_mass:
+            wp.launch(_gather_mass, dim=(self.n_instances, size, size), device=self.device,
+                      inputs=[steel._H_by_size[size], steel._R_by_size[size]], outputs=[self.mass])
+            return
         n_slots = max(self.group.robot.n_bodies, self.group.robot.n_dofs)
         wp.launch(_gather_group, dim=(self.n_instances, n_slots), device=self.device,
                   inputs=[self.body_map, self.dof_map, self.group_to_art, steel._articulation_dof_start, steel._articulation_max_dofs,
@@ -158,7 +190,7 @@ class InertiaGroup:
     def solve_accelerations(self, tau, qdd, dynamics_active) -> None:
         """``qdd = H^-1 tau`` on the group's dofs of Steel's global ``tau``/``qdd`` (``joint_dof_count``,)."""
         wp.launch(_gather_dofs, dim=self.dof_map.shape, device=self.device, inputs=[self.dof_map, tau, self.tau])
-        self.solver.solve(rhs=self._tau_in, on=self.u, dofs=self._qdd_out)
+        self.solver.solve(rhs=self._tau_in, on=self.coordinates, dofs=self._qdd_out)
         wp.launch(_scatter_dofs, dim=self.dof_map.shape, device=self.device,
                   inputs=[self.dof_map, self.group_to_art, dynamics_active, self.qdd, qdd])
 
@@ -172,8 +204,8 @@ class InertiaGroup:
         if key not in self._rows:  # Steel's double buffer alternates two tables
             self._rows[key] = (br.DofRows(J, self._row_ids, scale=-1.0), br.DofRows(Y, self._row_ids))
         rhs, out = self._rows[key]
-        self.solver.solve(rhs=rhs, on=self.u, dofs=out, active_columns=self.active_rows)
+        self.solver.solve(rhs=rhs, on=self.coordinates, dofs=out, active_columns=self.active_rows)
 
     def report(self) -> dict:
         return {"size": self.group.size, "instances": self.n_instances, "bodies": self.group.robot.n_bodies,
-                "configuration": self.config.name, "source": self.choice["source"], "why": self.choice["why"]}
+                "inertia": "steel_crba" if self.steel_mass else "body_inertias", "configuration": self.config.name, "source": self.choice["source"], "why": self.choice["why"]}

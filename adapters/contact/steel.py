@@ -5,10 +5,11 @@ Collision rows, friction, the PGS sweeps, integration and the choice of Steel's 
 size group of articulations that are instances of one tree (``groups.size_group``) the adapter owns, from one
 inertia problem ``H = M(q) + diag(R)`` (``inertia.InertiaGroup``), stage 2 (the factor), stage 3
 (``qdd = H^-1 tau``) and stage 4 (``Y = H^-1 J^T`` on Steel's own row tables through ``br.DofRows``, then
-Steel's gather into the world rows and its diagonal ``J Y``). Other groups stay native, and ``replaced`` /
+Steel's gather into the world rows and its diagonal ``J Y``; the dense plan factors Steel's own CRBA ``H``, the
+tree plan assembles it from the bodies). Other groups stay native, and ``replaced`` /
 ``native_groups`` say which and why (free bodies, mixed groups, loops; sleeping, a stale mass matrix, and on
 CUDA Steel's paired or local small-world solves). Steel's sparse and diagonal mass paths are off for the
-branch groups, and its CRBA skips them (docs/decisions.md, "The contact adapter"). Under
+branch groups, and its CRBA skips the tree-plan ones (docs/decisions.md, "The contact adapter"). Under
 ``articulated_contact_response="propagation"`` (``order="tree"``) the groups also serve Steel's propagation
 plan (``propagation.PropagationGroup``: per-body responses, impulse propagation); its cached responses are off.
 """
@@ -201,10 +202,11 @@ class SolverSteelBranch(_newton.SolverSteel):
     # -- the overridden stages ---------------------------------------------------------------------
 
     def _stage1_crba(self, state_aug):
-        """Steel's stage 1 for its own groups only (its per-size loop fills ``H_by_size`` and adds the drive
-        diagonal, which the branch groups do not read), then the branch groups' gathers."""
+        """Steel's stage 1 for its own groups and the dense-plan groups (its per-size loop fills ``H_by_size``
+        and adds the drive diagonal, which the tree-plan groups do not read), then the branch groups' gathers."""
         sizes = self._size_groups
-        self._size_groups = [s for s in sizes if s not in self._branch_groups]  # only the per-size loop reads it here
+        skip = {s for s, g in self._branch_groups.items() if not g.steel_mass}
+        self._size_groups = [s for s in sizes if s not in skip]  # only the per-size loop reads it here
         try:
             super()._stage1_crba(state_aug)
         finally:

@@ -13,7 +13,7 @@ import numpy as np
 import warp as wp
 
 from ..codegen import fronts
-from ..problem.blocksets import as_slice
+from ..problem.blocksets import FreeBlockSet, as_slice
 from ..problem.dofrows import DofRows
 from .storage import ints
 
@@ -225,7 +225,24 @@ class DofRowsIO:
 
     def __init__(self, tables: RowTables, B: int, max_columns: int, device):
         self.tables, self.B, self.max_columns, self.device = tables, B, max_columns, device
-        self._buffers, self._all_active = {}, {}
+        self._buffers, self._all_active, self._free_rhs = {}, {}, {}
+
+    def coordinates(self, on) -> tuple[int, wp.array, wp.array]:
+        """``(n, rhs words, solution words)`` of the coordinates a ``DofRows`` solve on ``on`` reads and writes:
+        the tangents' dofs x frames (frame-major, as ``Step.dofs``), or a free block set's frames x blocks x
+        coordinates (as ``Step.blocks``); the words of each within one injected column, and absolute."""
+        t = self.tables
+        if on is not None and on is t.tangents:
+            return on.n_frames * on.robot.n_dofs, t.dof_rhs(), t.dofs
+        if isinstance(on, FreeBlockSet) and on.key in t.sym.ranges:
+            if on.key not in self._free_rhs:
+                at, _ = t.injection_offsets(as_slice(on))
+                words = [at[blk] + j for row in t.sym.block_ids(as_slice(on)) for blk in row for j in range(t.sym.widths[blk])]
+                self._free_rhs[on.key] = ints(words, self.device)
+            solution = t.block_words(on)
+            return solution.shape[0], self._free_rhs[on.key], solution
+        raise ValueError("Solver.solve: rhs=br.DofRows(...) lives on the tangents; pass on= the tangent set u the problem was built on "
+                         "(or one of its free block sets)")
 
     def check_columns(self, columns) -> None:
         if not isinstance(columns, (int, np.integer)) or not 1 <= columns <= self.max_columns:
@@ -235,14 +252,11 @@ class DofRowsIO:
     def gather(self, rhs: DofRows, on, dofs, active_columns, columns):
         """Validate a ``DofRows`` solve and gather its right-hand sides into the injected layout of
         ``solve(rhs=..., on=u, columns=K)``: returns ``(rhs_in, width, K, active)``."""
-        u = self.tables.tangents
-        if u is None or on is not u:
-            raise ValueError("Solver.solve: rhs=br.DofRows(...) lives on the tangents; pass on= the tangent set u the problem was built on")
+        n, rhs_words, _ = self.coordinates(on)
         K = rhs.columns
         if columns is not None and columns != K:
             raise ValueError(f"Solver.solve: columns={columns!r} but rhs.rows selects {K} columns per instance; omit columns=")
         self.check_columns(K)
-        n = u.n_frames * u.robot.n_dofs
         self._check(rhs, "rhs", n)
         if dofs is not None:
             if not isinstance(dofs, DofRows):
@@ -257,20 +271,19 @@ class DofRowsIO:
             self._buffers[key] = wp.zeros((self.B, K * width), dtype=wp.float32, device=self.device)
         rhs_in = self._buffers[key]
         wp.launch(gather_rows, dim=(self.B, K, n), device=self.device,
-                  inputs=[rhs.array, rhs.rows, rhs.scale, active, self.tables.dof_rhs(), width, rhs_in])
+                  inputs=[rhs.array, rhs.rows, rhs.scale, active, rhs_words, width, rhs_in])
         return rhs_in, width, K, active
 
-    def scatter(self, dofs: DofRows, columns: int, active, work, column_solutions) -> None:
-        """Scatter ``dofs.scale`` x the dofs of every active column's solution into ``dofs``' rows."""
+    def scatter(self, dofs: DofRows, on, columns: int, active, work, column_solutions) -> None:
+        """Scatter ``dofs.scale`` x the coordinates of every active column's solution into ``dofs``' rows."""
         t = self.tables
-        u = t.tangents
-        n = u.n_frames * u.robot.n_dofs
+        n, _, solution_words = self.coordinates(on)
         if columns > 1:  # from the column solutions, column c at c * n_solution words
             cols, first, stride = column_solutions, t.workspace.solution, t.n_solution
         else:  # from the workspace itself (the table holds absolute words)
             cols, first, stride = work, 0, 0
         wp.launch(scatter_rows, dim=(self.B, columns, n), device=self.device,
-                  inputs=[cols, t.dofs, first, stride, dofs.rows, active, dofs.scale, dofs.array])
+                  inputs=[cols, solution_words, first, stride, dofs.rows, active, dofs.scale, dofs.array])
 
     def _active(self, active_columns, K: int):
         if active_columns is None:
@@ -290,6 +303,6 @@ class DofRowsIO:
     def _check(self, rows: DofRows, what: str, n: int) -> None:
         if rows.instances != self.B or rows.width != n:
             raise ValueError(f"Solver.solve: {what}.array must have shape ({self.B}, R, {n}) (R rows of the {n} dofs x frames "
-                             f"of the tangents, frame-major), got {tuple(rows.array.shape)}")
+                             f"of the tangents, frame-major, or coordinates of the free blocks), got {tuple(rows.array.shape)}")
         if str(rows.device) != str(self.device):
             raise ValueError(f"Solver.solve: {what} is on {rows.device}, the solver on {self.device}; move it with .to()")

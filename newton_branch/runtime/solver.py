@@ -169,7 +169,7 @@ class Solver:
 
         Args:
             rhs: ``v``: a float32 ``wp.array`` (by reference) of ``B x columns x (coordinates of on)`` values, or a
-                ``br.DofRows`` on the tangents (``on`` is ``u``; ``K = rhs.rows.shape[1]`` columns).
+                ``br.DofRows`` on the tangents or a free block set (``on``; ``K = rhs.rows.shape[1]`` columns).
             on: The blocks ``v`` lives on, each with a term with a slot exactly on it (``br.quadratic``, ``br.damping``).
             dofs: With a ``DofRows`` ``rhs``: where the solutions go (a ``br.DofRows``, same ``K``).
             active_columns: int32 ``(B,)`` (by reference): instance ``b`` reads and writes its columns ``c < n_b`` only.
@@ -207,7 +207,7 @@ class Solver:
                 wp.launch(rows.copy_solutions, dim=(self.B, k, n), device=self.device,
                           inputs=[self.work, self.workspace.solution, cols.ds, n, self.column_solutions, c0 * n])
         if dofs is not None:
-            self._io.scatter(dofs, columns, active, self.work, self.column_solutions)
+            self._io.scatter(dofs, on, columns, active, self.work, self.column_solutions)
         return Step(self, columns if columns > 1 else None)
 
     def response_blocks(self, x, bodies=None, out=None, *, split=None, split_out=None):
