@@ -3,7 +3,7 @@
 Per scene x batch size B (B worlds, ``apps.worlds.standing_worlds``) one collision + solver substep is timed
 per row: ``native/dense`` (Steel pinned to its dense path: the plan branch replaces, and the gate's reference),
 ``native/auto``, ``native/propagation`` and ``native/propagation+cached``, ``branch <config>`` per ``--configs``
-(default ``dense/levels``, ``dense/serial+specialize``, ``tree/levels``, ``tree/fused``) and ``branch <config>
+(default ``dense/levels``, ``dense/serial+specialize``, ``tree/levels``, ``tree/serial+specialize``, ``tree/fused``) and ``branch <config>
 propagation`` per tree one, under the protocol (a CUDA graph of two substeps, 3 warm + 20 timed replays, median
 halved; eager on the CPU). Every row is gated against a fresh ``native/dense`` (propagation rows: native under
 propagation) over five substeps from the same state (``verify.contact``); ``contact.json`` and ``.png`` in ``--out``.
@@ -31,7 +31,7 @@ from bench.common import kernel_profile, latest_rows, machine_info, profile_line
 # the ANYmal and the G1 standing, and a cube pile (the ANYmal with eight boxes beside it: no paired or local solve)
 SCENES = {"smoke": ("quadruped.urdf", 1), "anymal": ("anymal", 0), "g1": ("g1", 0), "cubes": ("anymal", 8)}
 BATCHES = (1, 16, 64, 256, 1024, 4096, 16384)
-CONFIGS = ("dense/levels", "dense/serial+specialize", "tree/levels", "tree/fused")
+CONFIGS = ("dense/levels", "dense/serial+specialize", "tree/levels", "tree/serial+specialize", "tree/fused")
 DT = 1.0 / 200.0
 WARM, TIMED, GATE_SUBSTEPS = 3, 20, 5
 ROWS = 64  # articulation_constraint_max (the standing feet need more than Steel's default 32)

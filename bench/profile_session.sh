@@ -13,7 +13,7 @@
 #   bash bench/profile_session.sh map LIMIT       # the ANYmal B = 1 profile on both wheels, then the contact map (MAP_BATCHES), no profile
 #   bash bench/profile_session.sh fr3 LIMIT       # the FR3 B = 1, T = 128 cell with --profile, alone
 set -u
-CONTACT_CONFIGS="dense/levels dense/serial+specialize tree/levels tree/fused"
+CONTACT_CONFIGS="dense/levels dense/serial+specialize tree/levels tree/serial+specialize tree/fused"
 TRAJ_CONFIGS=${TRAJ_CONFIGS:-"chrono/fused@64 chrono/fused@128 chrono/cooperative@64 chrono/cooperative@128 cyclic/fused@64 cyclic/fused@128 cyclic/cooperative@64 cyclic/cooperative@128"}
 UR10_CONFIGS="cyclic/cooperative@64 cyclic/fused@64 chrono/fused@64"
 CONTACT_BATCHES=${CONTACT_BATCHES:-"1 16 256 1024"}

@@ -109,7 +109,7 @@ class InertiaGroup:
             ``choose(problem, instances, dofs) -> (Configuration, info)`` for ``"auto"``
             (``steel.choose_configuration``).
         max_rows: Steel's ``articulation_constraint_max`` (``K``: columns per ``Y`` solve).
-        device: The model's device.
+        device: The model's device; response_columns: columns per sweep for the response blocks (if > max_rows).
 
     Attributes:
         config: The configuration that runs; choice: how it was chosen (``source``, ``why``, ...).
@@ -117,7 +117,7 @@ class InertiaGroup:
         coordinates: What the solves run on: the dense block ``q`` or the tangents ``u`` (then ``x``: the twists).
     """
 
-    def __init__(self, group: SizeGroup, config: Configuration | Callable, max_rows: int, device):
+    def __init__(self, group: SizeGroup, config: Configuration | Callable, max_rows: int, device, response_columns: int = 0):
         self.group, self.device = group, device
         n, robot = len(group.articulations), group.robot
         self.n_instances, self.max_rows = n, max_rows
@@ -148,8 +148,9 @@ class InertiaGroup:
         # every Y column in one sweep where the kernels take column tiles (the plan-specialised instance-blocks
         # kernels sweep one column at a time); the tree plan recovers the twists, which its response blocks read
         one_column = config.specialize and config.schedule == "instance_blocks"
-        self.solver = br.compile(self.plan, schedule, device=device, specialize=config.specialize, columns=max_rows,
-                                 resolve=not self.steel_mass, rhs_tile=1 if one_column else max_rows)
+        columns = max(max_rows, response_columns)
+        self.solver = br.compile(self.plan, schedule, device=device, specialize=config.specialize, columns=columns,
+                                 resolve=not self.steel_mass, rhs_tile=1 if one_column else columns)
         self._one_row = wp.zeros((n, 1), dtype=wp.int32, device=device)
         self._row_ids = wp.array(np.tile(np.arange(max_rows, dtype=np.int32), (n, 1)), dtype=wp.int32, device=device)
         self._tau_in = br.DofRows(self.tau, self._one_row, scale=-1.0)

@@ -178,13 +178,15 @@ class SolverSteelBranch(_newton.SolverSteel):
                 native[size] = group
                 continue
             config = self.configuration or functools.partial(choose_configuration, device=model.device, **self._asked)
-            self._branch_groups[size] = InertiaGroup(group, config, self._articulation_constraint_max, model.device)
+            propagation = self._propagation_active and size in self._propagation_tree_sizes
+            self._branch_groups[size] = InertiaGroup(group, config, self._articulation_constraint_max, model.device,
+                                                     response_columns=6 * group.robot.n_bodies if propagation else 0)
             # the branch factor is not Steel's L: no fused CRBA-Cholesky, inverse factor or tiled in-kernel diagonal for it
             self._crba_cholesky_kernels_by_size[size] = None
             self._crba_cholesky_warp_kernels_by_size[size] = None
             self._inverse_cholesky_kernels_by_size[size] = None
             self._Linv_by_size.pop(size, None)
-            if self._propagation_active and size in self._propagation_tree_sizes:
+            if propagation:  # its response blocks in one sweep (six columns per body)
                 self._propagation_groups[size] = PropagationGroup(self._branch_groups[size], model.device)
         self._hinv_jt_diag_sizes = frozenset(s for s in self._hinv_jt_diag_sizes if s not in self._branch_groups)
         chosen = {g.config for g in self._branch_groups.values()}
