@@ -812,6 +812,38 @@ def test_dof_rows_on_free_blocks(kind, specialize, rng):
         assert np.isnan(got[i, untouched]).all(), f"instance {i}: rows {untouched} of inactive columns were written"
 
 
+@pytest.mark.parametrize("kind,specialize", [("serial", False), ("serial", True), ("levels", False), ("fused", False)])
+def test_dof_rows_solve_skips_inactive_columns(kind, specialize, rng):
+    """``active_columns`` reaches the sweeps: an instance's inactive columns are not swept (their slabs keep a
+    planted sentinel) while its active ones match the oracle; the kept solutions of inactive columns read 0."""
+    robot = br.Articulation(parent=(-1, 0, 1, 0), dof_width=(6, 1, 3, 1))
+    B, K, R, n = 4, 4, 6, robot.n_dofs
+    prob, u, x = inertia_problem(robot, B, None, rng)
+    plan = br.plan(prob, br.order.dense(u))
+    solver = compile_variant(plan, kind, specialize, columns=K, resolve=False, rhs_tile=K)
+    solver.factor()
+    rows_np = np.tile(np.arange(K, dtype=np.int32), (B, 1))
+    active_np = np.array([0, 1, 3, K], np.int32)
+    J = rng.standard_normal((B, R, n)).astype(np.float32)
+    Y = wp.full((B, R, n), float("nan"), dtype=wp.float32, device=DEVICE)
+    ws, slab = solver.workspace, solver.rows.column_slab
+    work = solver.work.numpy()
+    work[:, ws.words:] = 7.0  # the slabs of columns 1 .. K - 1
+    solver.work.assign(work)
+    step = solver.solve(rhs=br.DofRows(wp.array(J, device=DEVICE), wp.array(rows_np, device=DEVICE), scale=-1.0), on=u,
+                        dofs=br.DofRows(Y, wp.array(rows_np, device=DEVICE)), active_columns=wp.array(active_np, device=DEVICE))
+    check_dof_rows_solve(solver, u, J, rows_np, active_np, Y)
+    after = solver.work.numpy()
+    for i in range(B):
+        for c in range(1, K):
+            words = after[i, ws.words + (c - 1) * slab : ws.words + c * slab]
+            swept = not np.all(words == 7.0)
+            assert swept == (c < active_np[i]), f"instance {i} column {c}: swept={swept} with {active_np[i]} active columns"
+    z = step.dofs(u).numpy()
+    for i in range(B):
+        np.testing.assert_array_equal(z[i, active_np[i]:], 0.0)
+
+
 def test_dof_rows_solve_is_capturable_and_one_column(rng):
     """After one eager call the DofRows solve records into a graph (no allocation, no host read);
     replaying it reads the caller's new values and counts. K = 1 writes from the workspace itself; the

@@ -87,6 +87,14 @@ class Columns:
     width: wp.int32
     dr: wp.array(dtype=wp.int32)
     ds: wp.array(dtype=wp.int32)
+    active: wp.array(dtype=wp.int32)  # (B,): instance i sweeps its columns first + c < active[i] only
+
+
+@wp.func
+def active_end(cols: Columns, i: int, c1: int) -> int:
+    """``c1`` clipped to instance ``i``'s active columns (``Solver.solve(active_columns=)``): the sweeps skip
+    the rest, whose slabs and solutions keep what they held."""
+    return wp.min(c1, cols.active[i] - cols.first)
 
 
 @wp.func
@@ -464,6 +472,7 @@ def up_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.arra
     front (if ``refactor``; else keep its factors), assemble its right-hand sides and sweep up; with ``split`` (no
     ``refactor``) a thread per column (``dim = B x groups x cols.n``)."""
     i, g, c0, c1 = _column_worker(wp.tid(), work.shape[0], first_group, n_groups, split, cols.n)
+    c1 = active_end(cols, i, c1)
     for k in range(group_start[g], group_start[g + 1]):
         _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[k], refactor, cols, c0, c1)
 
@@ -475,6 +484,7 @@ def down_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32),
                 first_group: int, cols: Columns, n_groups: int, split: int):
     """Downward sweep and recoveries of the groups' fronts, parents first (``split``: a thread per column)."""
     i, g, c0, c1 = _column_worker(wp.tid(), work.shape[0], first_group, n_groups, split, cols.n)
+    c1 = active_end(cols, i, c1)
     start = group_start[g]
     end = group_start[g + 1]
     for kk in range(end - start):
@@ -490,6 +500,7 @@ def fused_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.a
     """Serial schedule: one thread per instance runs every front up (factoring if ``refactor``), then down;
     with ``split`` (no ``refactor``) one thread per (instance, column) (``dim = B x cols.n``)."""
     i, g, c0, c1 = _column_worker(wp.tid(), work.shape[0], 0, 1, split, cols.n)
+    c1 = active_end(cols, i, c1)
     start = group_start[0]
     end = group_start[1]
     for k in range(start, end):
@@ -583,6 +594,7 @@ def gather_kernel(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.arra
     if split != 0:
         c0 = rest // n_fronts
         c1 = c0 + 1
+    c1 = active_end(cols, i, c1)
     if a < 0:
         if refactor != 0:
             _zero_front(t, work, i, f)

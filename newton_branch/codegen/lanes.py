@@ -18,7 +18,7 @@ from __future__ import annotations
 import warp as wp
 
 from ..schedule import MAX_BLOCK_DIM
-from .fronts import Columns, FrontTables, _front_down, _front_up
+from .fronts import Columns, FrontTables, _front_down, _front_up, active_end
 
 wp.set_module_options({"enable_backward": False})
 
@@ -49,7 +49,7 @@ def _level_up(t: FrontTables, work: wp.array2d(dtype=wp.float32), flags: wp.arra
     g = level_start[level] + j
     if j >= 0 and g < level_start[level + 1]:
         for kk in range(group_start[g], group_start[g + 1]):
-            _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[kk], refactor, cols, 0, cols.n)
+            _front_up(t, work, flags, X, S, inject, rhs_in, i, group_fronts[kk], refactor, cols, 0, active_end(cols, i, cols.n))
 
 
 @wp.func
@@ -62,7 +62,7 @@ def _level_down(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3
         start = group_start[g]
         end = group_start[g + 1]
         for kk in range(end - start):
-            _front_down(t, work, X, S, i, group_fronts[end - 1 - kk], cols, 0, cols.n)
+            _front_down(t, work, X, S, i, group_fronts[end - 1 - kk], cols, 0, active_end(cols, i, cols.n))
 
 
 @wp.kernel(launch_bounds=MAX_BLOCK_DIM)

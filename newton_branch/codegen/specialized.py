@@ -27,7 +27,7 @@ _OWN = {"step": ", flags: wp.array2d(dtype=wp.int32)",
         "resolve": ", inject: wp.array(dtype=wp.int32), rhs_in: wp.array2d(dtype=wp.float32)"}
 _PASS = {"step": "work, X, S, flags", "resolve": "work, X, S, inject, rhs_in"}
 # the serial resolve kernel's column axis (``fronts.Columns``: each column's slab shifts and its injected values)
-_COLUMNS = ", dr: wp.array(dtype=wp.int32), ds: wp.array(dtype=wp.int32), first: int, width: int"
+_COLUMNS = ", dr: wp.array(dtype=wp.int32), ds: wp.array(dtype=wp.int32), first: int, width: int, active: wp.array(dtype=wp.int32)"
 _OPS = ("factor", "up", "store", "load", "down", "message")
 
 
@@ -379,8 +379,10 @@ class _Emitter:
         else:
             with w.definition("@wp.kernel", f"resolve_kernel({_ARRAYS}{_OWN['resolve']}{_COLUMNS})",
                               "Right-hand sides only (with A^T v injected) on the stored factors, up then down: "
-                              "dim = (B, columns), column col in its slabs (dr, ds), its values (first + col) * width on."):
-                w("i, col = wp.tid()", "rd = dr[col]", "sd = ds[col]", "dv = (first + col) * width")
+                              "dim = (B, columns), column col in its slabs (dr, ds), its values (first + col) * width on; "
+                              "only instance i's active columns (first + col < active[i])."):
+                w("i, col = wp.tid()", "if first + col >= active[i]:", "    return", "rd = dr[col]", "sd = ds[col]",
+                  "dv = (first + col) * width")
                 self.rd, self.sd, self.dv = " + rd", " + sd", " + dv"
                 try:
                     self._up_sweep(w, refactor=False)

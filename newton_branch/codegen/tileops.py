@@ -17,7 +17,7 @@ import functools  # no ``from __future__ import annotations``: Warp reads the an
 
 import warp as wp
 
-from .fronts import Columns, FrontTables, _add_source_matrix, _add_source_rhs
+from .fronts import Columns, FrontTables, _add_source_matrix, _add_source_rhs, active_end
 from .lanes import block_barrier
 
 
@@ -66,7 +66,7 @@ def _factor(ne: int, ns: int, schur_inside: bool):
             flags[i, f] = bad
             wp.tile_store(row, F, offset=d0)
         # each column's right-hand side through the factors held in shared memory (rhs_tile columns per sweep)
-        for c in range(cols.n):
+        for c in range(active_end(cols, i, cols.n)):
             block_barrier()  # the previous column's store has read its tile
             h = wp.tile_load(row, shape=wp.static(n), offset=r0 + cols.dr[c], storage="shared")
             y = wp.tile_reshape(wp.tile_view(h, offset=(0,), shape=(ne,)), shape=(ne, 1))
@@ -116,6 +116,6 @@ def chain_link(t: FrontTables, work: wp.array2d(dtype=wp.float32), X: wp.array3d
     if s >= 0 and lane == 0:
         if refactor != 0:
             _add_source_matrix(t, work, X, S, i, f, s)
-        for c in range(cols.n):
+        for c in range(active_end(cols, i, cols.n)):
             _add_source_rhs(t, work, X, S, inject, rhs_in, i, f, s, cols.dr[c], (cols.first + c) * cols.width)
     block_barrier()

@@ -40,11 +40,15 @@ def sum_squares(work: wp.array2d(dtype=wp.float32), table: wp.array(dtype=wp.int
 
 @wp.kernel
 def copy_solutions(work: wp.array2d(dtype=wp.float32), first: int, shifts: wp.array(dtype=wp.int32), n_solution: int,
-                   out: wp.array2d(dtype=wp.float32), at: int):
+                   out: wp.array2d(dtype=wp.float32), at: int, first_column: int, active: wp.array(dtype=wp.int32)):
     """``dim = (B, k, n_solution)``: a sweep's ``k`` column solutions kept, ``out[i, at + c * n_solution + w]
-    = work[i, first + shifts[c] + w]`` (``shifts``: the sweep's solution shifts, ``fronts.Columns.ds``)."""
+    = work[i, first + shifts[c] + w]`` (``shifts``: the sweep's solution shifts, ``fronts.Columns.ds``); zero
+    for a column the sweep skipped (``first_column + c >= active[i]``)."""
     i, c, w = wp.tid()
-    out[i, at + c * n_solution + w] = work[i, first + shifts[c] + w]
+    v = wp.float32(0.0)
+    if first_column + c < active[i]:
+        v = work[i, first + shifts[c] + w]
+    out[i, at + c * n_solution + w] = v
 
 
 @wp.kernel
@@ -129,6 +133,7 @@ class RowTables:
             self.twists_table = ints([ws.solution + o if o >= 0 else -1 for o in words], device)
         self.decrement = ints([ws.rhs + layout.rhs_offset[f.index] + r for f in plan.fronts for r in range(f.n_e)], device)
         self.no_inject = wp.full(self.n_sources, -1, dtype=wp.int32, device=device)
+        self.all_active = wp.full(max(sym.instances, 1), 2**30, dtype=wp.int32, device=device)  # Columns.active: every column
         self._dof_rhs = None
         self._injections, self._columns, self._blocks = {}, {}, {}
 
@@ -150,6 +155,7 @@ class RowTables:
             shifts = [self.column_shift(c) for c in range(n)]
             cols.dr = ints([d for d, _ in shifts], self.device)
             cols.ds = ints([d for _, d in shifts], self.device)
+            cols.active = self.all_active
             self._columns[key] = cols
         return self._columns[key]
 

@@ -172,7 +172,7 @@ class Solver:
                 ``br.DofRows`` on the tangents or a free block set (``on``; ``K = rhs.rows.shape[1]`` columns).
             on: The blocks ``v`` lives on, each with a term with a slot exactly on it (``br.quadratic``, ``br.damping``).
             dofs: With a ``DofRows`` ``rhs``: where the solutions go (a ``br.DofRows``, same ``K``).
-            active_columns: int32 ``(B,)`` (by reference): instance ``b`` reads and writes its columns ``c < n_b`` only.
+            active_columns: int32 ``(B,)`` (by reference): instance ``b`` reads, sweeps and writes its columns ``c < n_b`` only.
             columns: Right-hand sides per instance (at most the compiled ``columns``; a ``DofRows``' ``K``).
             factor: Factor first, inside the first sweep where the kernels allow (docs/library.md).
 
@@ -190,6 +190,7 @@ class Solver:
             rhs_in = coefficients.as_instance_rows(rhs, self.B, columns * width, self.device, "Solver.solve: rhs")
             if rhs_in.shape[0] != self.B:
                 raise ValueError(f"Solver.solve: rhs must hold {columns} x {width} values for each of the {self.B} instances")
+            active = self.rows.all_active
         n = self.rows.n_solution
         one_column = self.driver.one_column
         if factor and not self.driver.factors_with_rhs:
@@ -202,10 +203,12 @@ class Solver:
             else:  # column c of the sweep reads its values (c0 + c) * width words into a row
                 k = min(self.rhs_tile, columns - c0)
                 inject, cols = self.rows.injection(on, 0)[0], self.rows.columns(k, c0, width)
+                # a multi-column sweep skips each instance's columns from active[i] on (the structs are cached: set per solve)
+                cols.active = active if columns > 1 else self.rows.all_active
             self.driver.run(inject, rhs_in, cols, refactor=factor and self.driver.factors_with_rhs and c0 == 0, down=True)
             if columns > 1:  # the sweep's columns kept in one launch
                 wp.launch(rows.copy_solutions, dim=(self.B, k, n), device=self.device,
-                          inputs=[self.work, self.workspace.solution, cols.ds, n, self.column_solutions, c0 * n])
+                          inputs=[self.work, self.workspace.solution, cols.ds, n, self.column_solutions, c0 * n, c0, active])
         if dofs is not None:
             self._io.scatter(dofs, on, columns, active, self.work, self.column_solutions)
         return Step(self, columns if columns > 1 else None)

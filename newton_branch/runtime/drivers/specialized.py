@@ -55,7 +55,7 @@ class SpecializedDriver(Driver):
         inputs = [fa.work, fa.X, fa.S] + ([fa.flags] if refactor else [inject, rhs_in])
         if not refactor and not self.lanes:  # the column axis: (instance, column)
             dim = (fa.B, cols.n)
-            inputs += [cols.dr, cols.ds, cols.first, cols.width]
+            inputs += [cols.dr, cols.ds, cols.first, cols.width, cols.active]
         wp.launch(kernel, dim=dim, block_dim=block_dim, device=fa.device, inputs=inputs)
 
     def kernels(self, cuda: bool | None = None) -> list:
