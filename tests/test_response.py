@@ -138,6 +138,38 @@ def test_split_blocks_refuse_an_order_without_per_joint_terms(rng):
         tree.response_blocks(x, split_out=wp.zeros((3, 6, 6, 6), dtype=wp.float32, device=DEVICE))
 
 
+@pytest.mark.parametrize("kind,specialize", [("serial", True), ("levels", False), ("fused", False)])
+def test_response_blocks_of_device_slots(kind, specialize, rng):
+    """Bodies as per-instance device slots with a count (a contact solver's active bodies): each instance's first
+    ``count[i]`` slots hold its bodies' exact and split blocks (other slots untouched, the sweeps skip their
+    columns), against the oracle; a count of 0 and of every slot among them."""
+    prob, u, x = inertia_problem(rng)
+    solver = compile_variant(br.plan(prob, br.order.tree(u)), kind, specialize, columns=8)
+    solver.factor()
+    B, P = solver.B, 4
+    slots = np.stack([rng.permutation(ROBOT.n_bodies)[:P] for _ in range(B)]).astype(np.int32)
+    count = np.array([0, P, 2], np.int32)
+    weights = rng.integers(1, 4, size=(B, ROBOT.n_dofs)).astype(np.float32)
+    out, split_out = (wp.full((B, P, 6, 6), float("nan"), dtype=wp.float32, device=DEVICE) for _ in range(2))
+    solver.response_blocks(x, bodies=wp.array(slots, device=DEVICE), count=wp.array(count, device=DEVICE), out=out,
+                           split=wp.array(weights, device=DEVICE), split_out=split_out)
+    got, got_split = out.numpy(), split_out.numpy()
+    for i in range(B):
+        want = expected(solver, x, slots[i, :count[i]].tolist())[i] if count[i] else np.zeros((0, 6, 6))
+        want_split = split_expected(solver, x, u, slots[i, :count[i]].tolist(), weights)[i] if count[i] else np.zeros((0, 6, 6))
+        scale = max(1.0, np.abs(want).max(initial=0.0))
+        np.testing.assert_allclose(got[i, :count[i]], want, atol=1e-4 * scale, err_msg=f"instance {i}: exact")
+        np.testing.assert_allclose(got_split[i, :count[i]], want_split, atol=1e-4 * max(scale, np.abs(want_split).max(initial=0.0)),
+                                   err_msg=f"instance {i}: split")
+        assert np.isnan(got[i, count[i]:]).all() and np.isnan(got_split[i, count[i]:]).all(), f"instance {i}: slots past its count written"
+    with pytest.raises(ValueError, match="need count="):
+        solver.response_blocks(x, bodies=wp.array(slots, device=DEVICE))
+    with pytest.raises(ValueError, match=r"count must be an int32 wp.array of shape \(3,\)"):
+        solver.response_blocks(x, bodies=wp.array(slots, device=DEVICE), count=wp.zeros(2, dtype=wp.int32, device=DEVICE))
+    with pytest.raises(ValueError, match="count= goes with bodies given as device slots"):
+        solver.response_blocks(x, bodies=[1, 2], count=wp.zeros(B, dtype=wp.int32, device=DEVICE))
+
+
 def test_a_subset_of_bodies_by_name_and_the_welded_body(rng):
     robot = br.Articulation(parent=ROBOT.parent, dof_width=ROBOT.dof_width, body_names=tuple(f"link{b}" for b in range(6)))
     prob, u, x = inertia_problem(rng, robot)

@@ -4,10 +4,10 @@ Steel's propagation plan needs, per step, each contact-touched body's 6x6 respon
 exact ``(A M^-1 A^T)_bb`` and mass-split (each path joint's term weighted by the number of row-bearing
 bodies below it, ``_propagation_joint_split``), and, per PGS iteration, the impulse propagation
 ``dqd = M^-1 sum_b A_b^T p_b`` into ``v_out``. Here both come from the group's generated tree-plan solver
-on the factor the dense stages already made: ``Solver.response_blocks(split=)`` for every body of the
-robot, moved from the articulation origin to the body's centre of mass (``T R T^T``, ``T = [[I, -[c]x],
-[0, I]]``, ``c`` Steel's ``_propagation_body_com_rel``), and one ``Solver.solve(rhs=, on=x)`` of the
-impulses moved to the origin (``T^T p``). Steel refreshes the twists from ``v_out`` and runs everything else.
+on the factor the dense stages already made: ``Solver.response_blocks(split=)`` for the bodies in Steel's
+active lists (device slots: the sweeps skip the rest), moved from the articulation origin to the body's centre
+of mass (``T R T^T``, ``T = [[I, -[c]x], [0, I]]``, ``c`` Steel's ``_propagation_body_com_rel``), and one
+``Solver.solve(rhs=, on=x)`` of the impulses moved to the origin (``T^T p``). Steel refreshes the twists.
 """
 
 from __future__ import annotations
@@ -37,11 +37,33 @@ def _com_of(com_rel: wp.array2d(dtype=wp.float32), body: int) -> wp.vec3:
 
 
 @wp.kernel
-def _scatter_blocks(body_map: wp.array2d(dtype=wp.int32), com_rel: wp.array2d(dtype=wp.float32), exact: wp.array4d(dtype=wp.float32),
-                    split: wp.array4d(dtype=wp.float32), exact_out: wp.array3d(dtype=wp.float32), split_out: wp.array3d(dtype=wp.float32)):
-    """``dim = (n, bodies)``: ``T R T^T`` of both blocks into Steel's per-body (global) responses."""
+def _active_slots(group_to_art: wp.array(dtype=wp.int32), art_to_world: wp.array(dtype=wp.int32), body_count: wp.array(dtype=wp.int32),
+                  body_list: wp.array2d(dtype=wp.int32), body_to_articulation: wp.array(dtype=wp.int32), local_of: wp.array(dtype=wp.int32),
+                  slots: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32)):
+    """``dim = n``: the instance's bodies in its world's active list (Steel's ``_propagation_body_list``), as
+    local body indices in slots ``0 .. count[i] - 1``."""
+    i = wp.tid()
+    art = group_to_art[i]
+    world = art_to_world[art]
+    k = int(0)
+    for m in range(wp.min(body_count[world], body_list.shape[1])):
+        b = body_list[world, m]
+        if b >= 0 and k < slots.shape[1]:
+            if body_to_articulation[b] == art:
+                slots[i, k] = local_of[b]
+                k += 1
+    count[i] = k
+
+
+@wp.kernel
+def _scatter_blocks(body_map: wp.array2d(dtype=wp.int32), slots: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                    com_rel: wp.array2d(dtype=wp.float32), exact: wp.array4d(dtype=wp.float32), split: wp.array4d(dtype=wp.float32),
+                    exact_out: wp.array3d(dtype=wp.float32), split_out: wp.array3d(dtype=wp.float32)):
+    """``dim = (n, slots)``: ``T R T^T`` of both blocks of each active slot into Steel's per-body (global) responses."""
     i, k = wp.tid()
-    body = body_map[i, k]
+    if k >= count[i]:
+        return
+    body = body_map[i, slots[i, k]]
     T = _com_shift(_com_of(com_rel, body))
     E = wp.spatial_matrix()
     S = wp.spatial_matrix()
@@ -92,10 +114,16 @@ def _add_velocity(dof_map: wp.array2d(dtype=wp.int32), group_to_art: wp.array(dt
 class PropagationGroup:
     """The responses and the impulse propagation of one ``InertiaGroup`` (see the module docstring)."""
 
-    def __init__(self, group, device):
+    def __init__(self, group, device, body_count: int):
         self.group, self.device = group, device
         robot, n = group.group.robot, group.n_instances
         self.bodies = tuple(range(robot.n_bodies))
+        local_of = np.full(max(body_count, 1), -1, dtype=np.int32)
+        for i in range(n):
+            local_of[group.group.body_map[i]] = np.arange(robot.n_bodies, dtype=np.int32)
+        self.local_of = wp.array(local_of, dtype=wp.int32, device=device)
+        self.slots = wp.zeros((n, robot.n_bodies), dtype=wp.int32, device=device)
+        self.count = wp.zeros(n, dtype=wp.int32, device=device)
         self.dof_body = wp.array(np.array([b for b, _ in robot.dof_body], dtype=np.int32), dtype=wp.int32, device=device)
         self.exact = wp.zeros((n, robot.n_bodies, 6, 6), dtype=wp.float32, device=device)
         self.split = wp.zeros_like(self.exact)
@@ -104,15 +132,18 @@ class PropagationGroup:
         self.z = wp.zeros((n, robot.n_dofs), dtype=wp.float32, device=device)
 
     def responses(self, steel) -> None:
-        """Exact and split responses of every body of the group into Steel's ``_propagation_body_response``
-        and ``_propagation_body_response_split`` (after Steel counted this step's joint splits)."""
+        """Exact and split responses of the group's active bodies into Steel's ``_propagation_body_response`` and
+        ``_propagation_body_response_split`` (after Steel listed this step's active bodies and counted its splits)."""
         g = self.group
         n, nd = g.n_instances, g.group.robot.n_dofs
         wp.launch(_split_weights, dim=(n, nd), device=self.device,
                   inputs=[g.body_map, self.dof_body, steel._body_to_joint, steel._propagation_joint_split], outputs=[self.weights])
-        g.solver.response_blocks(g.x, bodies=self.bodies, out=self.exact, split=self.weights, split_out=self.split)
+        wp.launch(_active_slots, dim=n, device=self.device,
+                  inputs=[g.group_to_art, steel._art_to_world, steel._propagation_body_count, steel._propagation_body_list,
+                          steel._body_to_articulation, self.local_of], outputs=[self.slots, self.count])
+        g.solver.response_blocks(g.x, bodies=self.slots, count=self.count, out=self.exact, split=self.weights, split_out=self.split)
         wp.launch(_scatter_blocks, dim=(n, len(self.bodies)), device=self.device,
-                  inputs=[g.body_map, steel._propagation_body_com_rel, self.exact, self.split],
+                  inputs=[g.body_map, self.slots, self.count, steel._propagation_body_com_rel, self.exact, self.split],
                   outputs=[steel._propagation_body_response, steel._propagation_body_response_split])
 
     def propagate(self, steel) -> None:

@@ -187,7 +187,7 @@ class SolverSteelBranch(_newton.SolverSteel):
             self._inverse_cholesky_kernels_by_size[size] = None
             self._Linv_by_size.pop(size, None)
             if propagation:  # its response blocks in one sweep (six columns per body)
-                self._propagation_groups[size] = PropagationGroup(self._branch_groups[size], model.device)
+                self._propagation_groups[size] = PropagationGroup(self._branch_groups[size], model.device, model.body_count)
         self._hinv_jt_diag_sizes = frozenset(s for s in self._hinv_jt_diag_sizes if s not in self._branch_groups)
         chosen = {g.config for g in self._branch_groups.values()}
         if self.configuration is None and len(chosen) == 1:  # "auto": every replaced group chose one configuration

@@ -1,16 +1,16 @@
 """Response blocks ``(A H^-1 A^T)_bb`` of a solver's current factorization (``Solver.response_blocks``).
 
 ``A`` maps the unknowns to the body twists (``x = A z``, eq. 1), so ``(A H^-1 A^T)_bb`` is the twist
-response of body ``b`` to a unit wrench on ``b``: with an inertia problem ``H = M(q) + diag(R)`` the 6x6
-blocks a contact solver's propagation needs. Column ``j`` of body ``b``'s block is ``-x_b`` of the solve
-``z = -H^-1 A^T e_bj`` (``g = 0``: the problem has no residual terms), so the blocks come from the
-response operator ``Solver.solve(rhs=, on=x)`` on the stored factors: 6 right-hand sides per body, as many
-per sweep as the solver was compiled for (``columns=``, ``rhs_tile=``), then one gather launch per sweep;
-buffers are allocated at the first call for a body list, so later calls are capturable. *Split* blocks
-(``split=``, Steel's mass splitting): with the joints eliminated children first (the tree order),
-``(A H^-1 A^T)_bb = sum_f y_f y_f^T`` over the forward-substitution values ``y_f = L_f^-1 h_f`` of the
-joints' fronts (Steel's per-joint ``u_j^T D_j^-1 u_j``), read back as ``y_f = -(L_f^T e_f + Z_f s_f)`` from
-each column's solution and the stored factors (every schedule); the split block is ``sum_w weight_w y_w y_w^T``.
+response of body ``b`` to a unit wrench on ``b`` (with ``H = M(q) + diag(R)`` the 6x6 blocks a contact
+solver's propagation needs): column ``j`` is ``-x_b`` of ``z = -H^-1 A^T e_bj`` (``g = 0``), so the blocks
+come from ``Solver.solve``'s sweeps on the stored factors, 6 right-hand sides per body, as many per sweep as
+compiled (``columns=``, ``rhs_tile=``), then one gather launch per sweep; buffers are allocated at the first
+call, so later calls are capturable. The bodies are per-instance slots on the device (a host list: the same
+slots everywhere; ``count=``: instance ``i``'s first ``count[i]``, whose other columns the sweeps skip).
+*Split* blocks (``split=``, Steel's mass splitting): with the joints eliminated children first (the tree
+order), ``(A H^-1 A^T)_bb = sum_f y_f y_f^T`` over the joints' forward-substitution values ``y_f = L_f^-1 h_f``
+(Steel's per-joint ``u_j^T D_j^-1 u_j``), read back as ``y_f = -(L_f^T e_f + Z_f s_f)`` from each column's
+solution and the stored factors (every schedule); the split block is ``sum_w weight_w y_w y_w^T``.
 """
 
 from __future__ import annotations
@@ -26,30 +26,40 @@ wp.set_module_options({"enable_backward": False})  # forward-only: no adjoint co
 
 
 @wp.kernel
-def unit_columns(at: wp.array(dtype=wp.int32), first: int, width: int, out: wp.array2d(dtype=wp.float32)):
-    """``dim = (B, n, width)``: column ``c`` of each instance's ``n`` columns holds 1 at word ``at[first + c]``."""
+def unit_columns(slots: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32), body_word: wp.array(dtype=wp.int32),
+                 first: int, n: int, width: int, out: wp.array2d(dtype=wp.float32), active: wp.array(dtype=wp.int32)):
+    """``dim = (B, n, width)``: column ``c`` (pair ``p = first + c``: slot ``p // 6``, basis ``p % 6``) holds 1 at
+    word ``body_word[slots[i, p // 6]] + p % 6`` where the slot is one of the instance's ``count[i]``;
+    ``active[i]``: how many of the batch's ``n`` columns those are."""
     i, c, w = wp.tid()
+    p = first + c
+    slot = p // 6
     v = wp.float32(0.0)
-    if w == at[first + c]:
-        v = wp.float32(1.0)
+    if slot < count[i]:
+        if w == body_word[slots[i, slot]] + p % 6:
+            v = wp.float32(1.0)
     out[i, c * width + w] = v
+    if c == 0 and w == 0:
+        active[i] = wp.clamp(6 * count[i] - first, 0, n)
 
 
 @wp.kernel
 def gather_response(cols: wp.array2d(dtype=wp.float32), start: int, n_solution: int, twist: wp.array(dtype=wp.int32),
-                    pair_block: wp.array(dtype=wp.int32), pair_col: wp.array(dtype=wp.int32), first: int,
-                    out: wp.array4d(dtype=wp.float32)):
-    """``dim = (B, n)``: ``out[i, pair_block[p], :, pair_col[p]] = -x_b`` of column ``c`` (``p = first + c``),
-    ``x_b`` at words ``twist[p] ..`` of that column's solution (zero where ``twist[p] < 0``: a body fixed to
-    the world). ``cols``: the kept column solutions (or the workspace, with ``start = n_solution = 0``)."""
+                    slots: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32), first: int, out: wp.array4d(dtype=wp.float32)):
+    """``dim = (B, n)``: ``out[i, slot, :, basis] = -x_b`` of column ``c`` (pair ``p = first + c``), ``x_b`` at
+    words ``twist[b] ..`` (``b = slots[i, slot]``) of that column's solution (zero where ``twist[b] < 0``: a body
+    fixed to the world); slots past ``count[i]`` untouched. ``cols``: the kept column solutions (or the
+    workspace, with ``start = n_solution = 0``)."""
     i, c = wp.tid()
     p = first + c
-    o = twist[p]
-    for r in range(6):
-        v = wp.float32(0.0)
-        if o >= 0:
-            v = -cols[i, c * n_solution + o + r - start]
-        out[i, pair_block[p], r, pair_col[p]] = v
+    slot = p // 6
+    if slot < count[i]:
+        o = twist[slots[i, slot]]
+        for r in range(6):
+            v = wp.float32(0.0)
+            if o >= 0:
+                v = -cols[i, c * n_solution + o + r - start]
+            out[i, slot, r, p % 6] = v
 
 
 @wp.kernel
@@ -80,18 +90,20 @@ def forward_values(t: FrontTables, n_fronts: int, work: wp.array2d(dtype=wp.floa
 
 
 @wp.kernel
-def weighted_gram(y: wp.array2d(dtype=wp.float32), n_words: int, word_dof: wp.array(dtype=wp.int32),
-                  weights: wp.array2d(dtype=wp.float32), twist: wp.array(dtype=wp.int32), out: wp.array4d(dtype=wp.float32)):
-    """``dim = (B, bodies, 6, 6)``: ``out[i, k, a, b] = sum_w weights[i, word_dof[w]] y_(6k+a),w y_(6k+b),w``
-    (zero for a body fixed to the world)."""
+def weighted_gram(y: wp.array2d(dtype=wp.float32), n_words: int, word_dof: wp.array(dtype=wp.int32), weights: wp.array2d(dtype=wp.float32),
+                  twist: wp.array(dtype=wp.int32), slots: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                  out: wp.array4d(dtype=wp.float32)):
+    """``dim = (B, slots, 6, 6)``: ``out[i, k, a, b] = sum_w weights[i, word_dof[w]] y_(6k+a),w y_(6k+b),w`` for the
+    instance's ``count[i]`` slots (zero for a body fixed to the world; later slots untouched)."""
     i, k, a, b = wp.tid()
-    v = wp.float32(0.0)
-    if twist[6 * k] >= 0:
-        ra = (6 * k + a) * n_words
-        rb = (6 * k + b) * n_words
-        for w in range(n_words):
-            v += weights[i, word_dof[w]] * y[i, ra + w] * y[i, rb + w]
-    out[i, k, a, b] = v
+    if k < count[i]:
+        v = wp.float32(0.0)
+        if twist[slots[i, k]] >= 0:
+            ra = (6 * k + a) * n_words
+            rb = (6 * k + b) * n_words
+            for w in range(n_words):
+                v += weights[i, word_dof[w]] * y[i, ra + w] * y[i, rb + w]
+        out[i, k, a, b] = v
 
 
 def split_words(solver) -> list[int]:
@@ -124,29 +136,19 @@ def split_words(solver) -> list[int]:
 
 
 class ResponseBlocks:
-    """The tables and buffers of one body list (see the module docstring)."""
+    """The tables and buffers of ``n_slots`` body slots per instance (see the module docstring)."""
 
-    def __init__(self, solver, bodies: tuple[int, ...]):
+    def __init__(self, solver, n_slots: int):
         s = solver
         x = s.twists
-        sym = s.symbolic
+        sym, dev = s.symbolic, s.device
         offsets, self.width = s.rows.injection_offsets(as_slice(x))
-        twist_words = s.rows.twists_table.numpy()
-        at, twist, pair_block, pair_col = [], [], [], []
-        for k, b in enumerate(bodies):
-            blk = sym.block_id(x, b, 0)
-            for j in range(6):
-                at.append(offsets[blk] + j)
-                twist.append(int(twist_words[b]))
-                pair_block.append(k)
-                pair_col.append(j)
-        dev = s.device
-        self.n_pairs = len(at)
-        self.at, self.twist = ints(at, dev), ints(twist, dev)
-        self.pair_block, self.pair_col = ints(pair_block, dev), ints(pair_col, dev)
+        self.body_word = ints([offsets[sym.block_id(x, b, 0)] for b in range(x.robot.n_bodies)], dev)
+        self.twist = ints([int(w) for w in s.rows.twists_table.numpy()], dev)
+        self.n_slots, self.n_pairs = n_slots, 6 * n_slots
         self.per_solve = max(1, min(s.columns, self.n_pairs))
         self.rhs = {}  # columns -> (B, columns x width) buffer of unit columns
-        self.n_bodies = len(bodies)
+        self.active = wp.zeros(s.B, dtype=wp.int32, device=dev)  # a batch's columns per instance (unit_columns)
         self.word_dof = self.y = None  # split=: built at the first call that asks
 
     def split_tables(self, solver):
@@ -163,16 +165,16 @@ class ResponseBlocks:
         return self.rhs[n]
 
 
-def response_blocks(solver, x, bodies=None, out=None, split=None, split_out=None):
-    """``(A H^-1 A^T)_bb`` for each body of ``bodies`` (default: every body of ``x``), per instance, from
-    the current factorization (``factor()`` or ``step()`` first) into ``out`` (float32,
-    ``(B, len(bodies), 6, 6)``, in Newton's twist coordinates) and return it; with ``split`` (float32
-    ``(B, n_dofs)`` per-dof weights, by reference) also the split blocks into ``split_out`` (same shape),
-    returning ``(out, split_out)``; see the module docstring.
+def response_blocks(solver, x, bodies=None, out=None, split=None, split_out=None, count=None):
+    """``(A H^-1 A^T)_bb`` for each body of ``bodies`` (default: every body of ``x``; or int32 ``(B, P)`` slots of
+    body indices on the device, of which ``count[i]`` (int32 ``(B,)``) are instance ``i``'s), per instance, from
+    the current factorization (``factor()`` or ``step()`` first) into ``out`` (float32, ``(B, P, 6, 6)``, in
+    Newton's twist coordinates) and return it; with ``split`` (float32 ``(B, n_dofs)`` per-dof weights, by
+    reference) also the split blocks into ``split_out`` (same shape), returning ``(out, split_out)``.
 
     Raises:
-        ValueError: For twists other than the problem's, a problem with residual terms (``g != 0``), a
-            body that is not in the robot, or ``out``, ``split`` or ``split_out`` of another shape or dtype.
+        ValueError: For twists other than the problem's, a problem with residual terms (``g != 0``), a body
+            not in the robot, slots without ``count`` (or ``count`` without slots), or an array of another shape.
         NotImplementedError: For twists with a frame axis, a solver compiled with ``resolve=False``, or
             ``split`` with a plan that does not eliminate the joints children first (``split_words``).
     """
@@ -189,10 +191,8 @@ def response_blocks(solver, x, bodies=None, out=None, split=None, split_out=None
         raise ValueError(f"Solver.response_blocks: the problem has residual terms ({', '.join(residuals)}), so g != 0 and a solve "
                          f"is not the response operator alone; build the inertia problem from br.quadratic and br.damping terms")
     robot = x.robot
-    bodies = tuple(range(robot.n_bodies)) if bodies is None else tuple(robot.body_index(b) for b in bodies)
-    if not bodies:
-        raise ValueError("Solver.response_blocks: bodies is empty")
-    shape = (s.B, len(bodies), 6, 6)
+    slots, count = _slots(s, robot, bodies, count)
+    shape = (s.B, slots.shape[1], 6, 6)
     if out is None:
         out = wp.empty(shape, dtype=wp.float32, device=s.device)
     if tuple(out.shape) != shape or out.dtype != wp.float32:
@@ -207,27 +207,55 @@ def response_blocks(solver, x, bodies=None, out=None, split=None, split_out=None
             raise ValueError(f"Solver.response_blocks: split_out must be a float32 wp.array of shape {shape}, got {tuple(split_out.shape)}")
     elif split_out is not None:
         raise ValueError("Solver.response_blocks: split_out= goes with split= (the per-dof weights)")
-    tables = s._response.get(bodies)
+    tables = s._response.get(shape[1])
     if tables is None:
-        tables = s._response[bodies] = ResponseBlocks(s, bodies)
+        tables = s._response[shape[1]] = ResponseBlocks(s, shape[1])
     word_dof, y = tables.split_tables(s) if split is not None else (None, None)
     for first in range(0, tables.n_pairs, tables.per_solve):
         n = min(tables.per_solve, tables.n_pairs - first)
         rhs = tables.buffer(s, n)
-        wp.launch(unit_columns, dim=(s.B, n, tables.width), device=s.device, inputs=[tables.at, first, tables.width, rhs])
-        s.solve(rhs=rhs, on=x, columns=n)
+        wp.launch(unit_columns, dim=(s.B, n, tables.width), device=s.device,
+                  inputs=[slots, count, tables.body_word, first, n, tables.width], outputs=[rhs, tables.active])
+        s.sweep(rhs, x, tables.width, n, tables.active)
         cols, start, n_solution = (s.column_solutions, s.workspace.solution, s.rows.n_solution) if n > 1 else (s.work, 0, 0)
         wp.launch(gather_response, dim=(s.B, n), device=s.device,
-                  inputs=[cols, start, n_solution, tables.twist, tables.pair_block, tables.pair_col, first, out])
+                  inputs=[cols, start, n_solution, tables.twist, slots, count, first, out])
         if split is not None:
             wp.launch(forward_values, dim=(s.B, n), device=s.device,
                       inputs=[s.tables, len(s.plan.fronts), s.work, cols, start, n_solution, s.workspace.solution, first,
                               word_dof.shape[0], y])
     if split is None:
         return out
-    wp.launch(weighted_gram, dim=(s.B, len(bodies), 6, 6), device=s.device,
-              inputs=[y, word_dof.shape[0], word_dof, split, tables.twist, split_out])
+    wp.launch(weighted_gram, dim=shape, device=s.device,
+              inputs=[y, word_dof.shape[0], word_dof, split, tables.twist, slots, count, split_out])
     return out, split_out
+
+
+def _slots(s, robot, bodies, count):
+    """``(slots, count)`` on the device: given (validated) or, for a host body list, built once per list."""
+    if isinstance(bodies, wp.array):
+        if count is None:
+            raise ValueError("Solver.response_blocks: bodies given as device slots (B, P) need count= (int32 (B,): slots in use)")
+        for name, a, nd in (("bodies", bodies, 2), ("count", count, 1)):
+            if not isinstance(a, wp.array) or a.dtype != wp.int32 or a.ndim != nd or a.shape[0] != s.B or str(a.device) != str(s.device):
+                raise ValueError(f"Solver.response_blocks: {name} must be an int32 wp.array of shape ({s.B}{', P' if nd == 2 else ''},) "
+                                 f"on {s.device}, got {_describe(a)}")
+        if bodies.shape[1] < 1:
+            raise ValueError("Solver.response_blocks: bodies (device slots) must have at least one slot")
+        return bodies, count
+    if count is not None:
+        raise ValueError("Solver.response_blocks: count= goes with bodies given as device slots (an int32 wp.array (B, P))")
+    key = tuple(range(robot.n_bodies)) if bodies is None else tuple(robot.body_index(b) for b in bodies)
+    if not key:
+        raise ValueError("Solver.response_blocks: bodies is empty")
+    if key not in s._response_slots:
+        s._response_slots[key] = (wp.array([list(key)] * s.B, dtype=wp.int32, device=s.device),
+                                  wp.full(s.B, len(key), dtype=wp.int32, device=s.device))
+    return s._response_slots[key]
+
+
+def _describe(a) -> str:
+    return f"{wp.types.type_repr(a.dtype)} of shape {tuple(a.shape)} on {a.device}" if isinstance(a, wp.array) else type(a).__name__
 
 
 KERNELS = (unit_columns, gather_response, forward_values, weighted_gram)

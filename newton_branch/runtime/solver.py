@@ -137,7 +137,7 @@ class Solver:
         block = {"plan": plan, "source_index": source_index, "shared_memory_budget": shared_memory_budget} if schedule.worker == "BLOCK" else {}
         self.driver = drivers.make(fa, self.specialized, host, provenance, **block)
         self._io = rows.DofRowsIO(self.rows, B, columns, dev)
-        self._response = {}  # body list -> response.ResponseBlocks
+        self._response, self._response_slots = {}, {}  # slots per instance -> ResponseBlocks; body list -> its slots
         self._one_column = self.rows.columns(1, 0, 0)  # factor() and step(): column 0, nothing injected
         self._no_rhs = wp.zeros((1, 1), dtype=wp.float32, device=dev)
         self.module_loads = modules.load(self.kernels(), dev, self.driver.block_dim_of)
@@ -191,6 +191,15 @@ class Solver:
             if rhs_in.shape[0] != self.B:
                 raise ValueError(f"Solver.solve: rhs must hold {columns} x {width} values for each of the {self.B} instances")
             active = self.rows.all_active
+        self.sweep(rhs_in, on, width, columns, active, factor)
+        if dofs is not None:
+            self._io.scatter(dofs, on, columns, active, self.work, self.column_solutions)
+        return Step(self, columns if columns > 1 else None)
+
+    def sweep(self, rhs_in, on, width: int, columns: int, active, factor: bool = False) -> None:
+        """``solve``'s sweeps on validated input: ``rhs_in`` ``(B, >= columns x width)`` injected on ``on``, each
+        instance's columns below ``active[i]`` (int32 ``(B,)``; ``rows.all_active``: every one) swept and kept
+        (``column_solutions``: the skipped ones read 0)."""
         n = self.rows.n_solution
         one_column = self.driver.one_column
         if factor and not self.driver.factors_with_rhs:
@@ -209,11 +218,8 @@ class Solver:
             if columns > 1:  # the sweep's columns kept in one launch
                 wp.launch(rows.copy_solutions, dim=(self.B, k, n), device=self.device,
                           inputs=[self.work, self.workspace.solution, cols.ds, n, self.column_solutions, c0 * n, c0, active])
-        if dofs is not None:
-            self._io.scatter(dofs, on, columns, active, self.work, self.column_solutions)
-        return Step(self, columns if columns > 1 else None)
 
-    def response_blocks(self, x, bodies=None, out=None, *, split=None, split_out=None):
+    def response_blocks(self, x, bodies=None, out=None, *, split=None, split_out=None, count=None):
         """``(A H^-1 A^T)_bb`` per instance for each body of ``bodies`` (names or indices; default every
         body of ``x``), from the current factorization (``factor()`` first), into ``out`` (float32,
         ``(B, len(bodies), 6, 6)``) and return it: the twist response of body ``b`` to a unit wrench on
@@ -221,9 +227,9 @@ class Solver:
         blocks). Six right-hand sides per body through ``solve(rhs=, on=x)``, as many per sweep as
         compiled (``columns=``); the problem must have no residual terms (``g = 0``). ``split``: per-dof
         weights ``(B, n_dofs)`` of the joints' terms (tree order; Steel's mass splitting): also the split
-        blocks into ``split_out``, returning ``(out, split_out)``. See ``runtime.response``. Capturable
-        after the first call with the same bodies."""
-        return response.response_blocks(self, x, bodies, out, split, split_out)
+        blocks into ``split_out``, returning ``(out, split_out)``. ``bodies`` as int32 ``(B, P)`` device slots with
+        ``count``: per instance its first ``count[i]`` (see ``runtime.response``). Capturable after the first call."""
+        return response.response_blocks(self, x, bodies, out, split, split_out, count)
 
     def failed(self) -> np.ndarray:
         """``(B, n_fronts)`` bool: fronts whose pivot was not positive in the last factorization."""
