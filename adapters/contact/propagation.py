@@ -22,12 +22,10 @@ wp.set_module_options({"enable_backward": False})
 def _com_shift(c: wp.vec3) -> wp.spatial_matrix:
     """``T`` with ``x_com = T x_origin`` for a body whose centre of mass is at ``c`` from the origin."""
     T = wp.identity(n=6, dtype=wp.float32)
-    T[0, 4] = c[2]
-    T[0, 5] = -c[1]
-    T[1, 3] = -c[2]
-    T[1, 5] = c[0]
-    T[2, 3] = c[1]
-    T[2, 4] = -c[0]
+    K = wp.skew(c)  # [c]x
+    for r in range(3):
+        for k in range(3):
+            T[r, 3 + k] = -K[r, k]
     return T
 
 
