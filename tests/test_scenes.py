@@ -181,7 +181,7 @@ def test_shipped_scenes_run_by_name(tmp_path, capsys):
     assert rc == 0, err
     assert (tmp_path / "quadruped.json").is_file()
     rc, out, err = run(capsys, "run", "no_such_scene")
-    assert rc == 2 and "no shipped scene of that name (shipped: allegro, anymal, anymal_standing, fr3, fr3_cubes, fr3_trajectory, g1" in err
+    assert rc == 2 and "no shipped scene of that name (shipped: allegro, anymal, anymal_propagation, anymal_standing, fr3, fr3_cubes, fr3_trajectory, g1" in err
 
 
 def test_run_writes_npz_and_json(tmp_path, capsys, rng):

@@ -207,7 +207,8 @@ def regress(scene: ContactScene, device=None, log=print):
     if passed:
         reason += f"; branch replaced sizes {ours.replaced}"
     row = {"batch": scene.batch, "position_error_max": None, "rotation_error_max": None, "success_rate": None, "cost_total": None,
-           "substeps": scene.substeps, "rows_max": max(int(n["count"].max(initial=0)) for n, _ in pairs),
-           "impulse_max": max(float(np.abs(n["impulses"]).max(initial=0.0)) for n, _ in pairs)}
+           "substeps": scene.substeps, "rows_max": max(int((n["count"] + n["prop_count"]).max(initial=0)) for n, _ in pairs),
+           "impulse_max": max(float(max(np.abs(n["impulses"]).max(initial=0.0), np.abs(n["prop_impulses"]).max(initial=0.0)))
+                              for n, _ in pairs)}  # dense and propagation rows per world
     branch = {**row, "replaced": ours.replaced, "native_groups": {str(k): v for k, v in ours.native_groups.items()}, "worst": worst}
     return GateRow(scene.name, passed, reason, branch, dict(row), kind="contact")
