@@ -186,10 +186,10 @@ def modules_of_contact(scene_names, names, owners: dict | None = None) -> dict:
     for scene_name in scene_names:
         robot, boxes = bench_contact.SCENES[scene_name]
         scene = worlds.standing_worlds(robot, 1, boxes=boxes, device="cpu")
-        for config in ["native", *names]:
+        for name, options, overrides in [native, *bench_contact.branch_rows(names)]:  # propagation rows too
+            config = "native" if name == native[0] else name.split(" ", 1)[1]
             used = {}
             with recorded_launches(used):
-                name, options, overrides = native if config == "native" else (f"branch {config}", {}, {})
                 solver = bench_contact.make_solver(name, scene, options, overrides)
                 (s0, s1), control, pipeline, contacts = scene.substep_buffers()
                 for _ in range(2):
