@@ -102,11 +102,12 @@ def _origin_wrenches(body_map: wp.array2d(dtype=wp.int32), com_rel: wp.array2d(d
 
 @wp.kernel
 def _add_velocity(dof_map: wp.array2d(dtype=wp.int32), group_to_art: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
-                  z: wp.array2d(dtype=wp.float32), v_out: wp.array(dtype=wp.float32)):
-    """``dim = (n, dofs)``: ``v_out += dqd = -z`` for the articulations whose dynamics are active."""
+                  work: wp.array2d(dtype=wp.float32), words: wp.array(dtype=wp.int32), v_out: wp.array(dtype=wp.float32)):
+    """``dim = (n, dofs)``: ``v_out += dqd = -z`` for the articulations whose dynamics are active, ``z`` read where
+    the solve left it (``Step.dof_words``: dof ``d`` at ``work[i, words[d]]``)."""
     i, d = wp.tid()
     if active[group_to_art[i]] != 0:
-        v_out[dof_map[i, d]] = v_out[dof_map[i, d]] - z[i, d]
+        v_out[dof_map[i, d]] = v_out[dof_map[i, d]] - work[i, words[d]]
 
 
 class PropagationGroup:
@@ -127,7 +128,6 @@ class PropagationGroup:
         self.split = wp.zeros_like(self.exact)
         self.weights = wp.ones((n, robot.n_dofs), dtype=wp.float32, device=device)
         self.rhs = wp.zeros((n, 6 * robot.n_bodies), dtype=wp.float32, device=device)
-        self.z = wp.zeros((n, robot.n_dofs), dtype=wp.float32, device=device)
 
     def responses(self, steel) -> None:
         """Exact and split responses of the group's active bodies into Steel's ``_propagation_body_response`` and
@@ -150,6 +150,6 @@ class PropagationGroup:
         n = g.n_instances
         wp.launch(_origin_wrenches, dim=(n, len(self.bodies)), device=self.device,
                   inputs=[g.body_map, steel._propagation_body_com_rel, steel._propagation_body_impulses, self.rhs])
-        g.solver.solve(rhs=self.rhs, on=g.x).dofs(g.u, out=self.z)
+        work, words = g.solver.solve(rhs=self.rhs, on=g.x).dof_words(g.u)
         wp.launch(_add_velocity, dim=(n, g.group.robot.n_dofs), device=self.device,
-                  inputs=[g.dof_map, g.group_to_art, steel._dynamics_art_active, self.z], outputs=[steel._v_out])
+                  inputs=[g.dof_map, g.group_to_art, steel._dynamics_art_active, work, words], outputs=[steel._v_out])
