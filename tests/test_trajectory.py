@@ -279,13 +279,18 @@ def test_linear_gate_reports_the_float32_floor_of_each_system(rng):
             d_bar[p, s] = H[s * m:(s + 1) * m, s * m:(s + 1) * m]
         for s in range(S - 1):
             l_bar[p, s] = H[(s + 1) * m:(s + 2) * m, s * m:(s + 1) * m]
-    floors = []
+    # the float64 step rounded to float32: from the gate's block Thomas (what it rounds) and, independently, from a
+    # dense solve; on the ill-conditioned system the two float64 steps differ by ~1e-9, enough to round some of
+    # their components apart, so their floors differ (up to 3x over 500 draws) but both lie above the gate
+    best = tj.gate.band_solve(d_bar, l_bar, b_bar).astype(np.float32)  # the best float32 step
+    floors, dense_floors = [], []
     for p in range(P):
         H, g = dense_band(d_bar, l_bar, p), b_bar[p].reshape(-1)
-        x32 = (-np.linalg.solve(H, g)).astype(np.float32).astype(np.float64)
-        floors.append(np.linalg.norm(H @ x32 + g) / np.linalg.norm(g))
+        for out, x32 in ((floors, best[p].reshape(-1).astype(np.float64)),
+                         (dense_floors, (-np.linalg.solve(H, g)).astype(np.float32).astype(np.float64))):
+            out.append(np.linalg.norm(H @ x32 + g) / np.linalg.norm(g))
     assert floors[0] < 1e-6 < tj.gate.RESIDUAL_TOL < floors[1], floors
-    best = tj.gate.band_solve(d_bar, l_bar, b_bar).astype(np.float32)  # the best float32 step
+    assert dense_floors[0] < 1e-6 < tj.gate.RESIDUAL_TOL < dense_floors[1], dense_floors
     verdict = tj.gate.linear_solve_gate(d_bar, l_bar, b_bar, best)
     assert verdict["worst_problem"] == 1 and not verdict["passed"], verdict
     assert verdict["float32_floor"]["worst_problem"] == pytest.approx(floors[1], rel=1e-5)
