@@ -9,7 +9,7 @@
 #   bash bench/profile_session.sh prepare LIMIT   # one call: the compiles of `before` and `compile` at once, then before's profile
 #   bash bench/profile_session.sh contact LIMIT   # one call, contact only: its compiles, then its profile (CONTACT_BATCHES)
 #   bash bench/profile_session.sh quick LIMIT     # one call: contact's and the FR3 cell's compiles, then both profiles
-#   bash bench/profile_session.sh warm LIMIT      # one call: the compiles of `before`, contact's and the FR3 cell's at once
+#   bash bench/profile_session.sh warm LIMIT      # one call: the compiles of `before` (if .gpu/before/ has a wheel), contact's and the FR3 cell's at once
 #   bash bench/profile_session.sh map LIMIT       # the ANYmal B = 1 profile on both wheels, then the contact map (MAP_BATCHES), no profile
 #   bash bench/profile_session.sh fr3 LIMIT       # the FR3 B = 1, T = 128 cell with --profile, alone
 set -u
@@ -59,7 +59,8 @@ compile_jobs() {  # the current wheel's modules: contact per scene and configura
   done
 }
 
-before_jobs() {  # the older wheel (.gpu/before/) installed apart, and its contact modules
+before_jobs() {  # the older wheel (.gpu/before/) installed apart, and its contact modules; none there: skipped
+  if ! ls .gpu/before/newton_branch-*.whl >/dev/null 2>&1; then echo "no wheel in .gpu/before/: the older wheel's runs are skipped"; return 0; fi
   rm -rf /tmp/nb-before && python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/nb-before .gpu/before/newton_branch-*.whl || exit 3
   local i=0 c
   for c in $CONTACT_CONFIGS; do
@@ -67,7 +68,8 @@ before_jobs() {  # the older wheel (.gpu/before/) installed apart, and its conta
   done
 }
 
-before_profile() {  # LIMIT: the ANYmal B = 1, 16 (BEFORE_BATCHES) profile on the older wheel, alone
+before_profile() {  # LIMIT: the ANYmal B = 1, 16 (BEFORE_BATCHES) profile on the older wheel, alone (if installed)
+  if [ ! -d /tmp/nb-before ]; then echo "no older wheel installed (before_jobs): its profile is skipped"; return 0; fi
   bash $S timed "$1" contact-before $BEFORE python bench/contact.py --scenes anymal --batches ${BEFORE_BATCHES:-1 16} --profile --time-limit $(( $1 - 40 )) \
     --out /tmp/res/contact-before
 }
