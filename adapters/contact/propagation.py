@@ -116,7 +116,6 @@ class PropagationGroup:
     def __init__(self, group, device, body_count: int):
         self.group, self.device = group, device
         robot, n = group.group.robot, group.n_instances
-        self.bodies = tuple(range(robot.n_bodies))
         local_of = np.full(max(body_count, 1), -1, dtype=np.int32)
         for i in range(n):
             local_of[group.group.body_map[i]] = np.arange(robot.n_bodies, dtype=np.int32)
@@ -140,7 +139,7 @@ class PropagationGroup:
                   inputs=[g.group_to_art, steel._art_to_world, steel._propagation_body_count, steel._propagation_body_list,
                           steel._body_to_articulation, self.local_of], outputs=[self.slots, self.count])
         g.solver.response_blocks(g.x, bodies=self.slots, count=self.count, out=self.exact, split=self.weights, split_out=self.split)
-        wp.launch(_scatter_blocks, dim=(n, len(self.bodies)), device=self.device,
+        wp.launch(_scatter_blocks, dim=self.slots.shape, device=self.device,
                   inputs=[g.body_map, self.slots, self.count, steel._propagation_body_com_rel, self.exact, self.split],
                   outputs=[steel._propagation_body_response, steel._propagation_body_response_split])
 
@@ -148,7 +147,7 @@ class PropagationGroup:
         """The group's accumulated impulses into ``v_out`` (and cleared); Steel refreshes the twists after."""
         g = self.group
         n = g.n_instances
-        wp.launch(_origin_wrenches, dim=(n, len(self.bodies)), device=self.device,
+        wp.launch(_origin_wrenches, dim=g.body_map.shape, device=self.device,
                   inputs=[g.body_map, steel._propagation_body_com_rel, steel._propagation_body_impulses, self.rhs])
         work, words = g.solver.solve(rhs=self.rhs, on=g.x).dof_words(g.u)
         wp.launch(_add_velocity, dim=(n, g.group.robot.n_dofs), device=self.device,

@@ -16,6 +16,7 @@ plan (``propagation.PropagationGroup``: per-body responses, impulse propagation)
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import inspect
@@ -140,7 +141,7 @@ class SolverSteelBranch(_newton.SolverSteel):
             self.configuration = Configuration(order, schedule, bool(specialize), options.get("block_dim"))
         self._branch_groups: dict[int, InertiaGroup] = {}
         self._propagation_groups: dict[int, PropagationGroup] = {}
-        self._in_propagation_setup = False
+        self._setup_trees = None  # inside Steel's propagation setup: every tree size (its refresh reads them all)
         with _newton.kernel_overrides({**_newton.current_kernel_overrides(), **_newton.DENSE_PATH}):
             super().__init__(*bound.args[1:], **bound.kwargs)
         self.native_groups = self._choose_groups(model)
@@ -206,13 +207,9 @@ class SolverSteelBranch(_newton.SolverSteel):
     def _stage1_crba(self, state_aug):
         """Steel's stage 1 for its own groups and the dense-plan groups (its per-size loop fills ``H_by_size``
         and adds the drive diagonal, which the tree-plan groups do not read), then the branch groups' gathers."""
-        sizes = self._size_groups
         skip = {s for s, g in self._branch_groups.items() if not g.steel_mass}
-        self._size_groups = [s for s in sizes if s not in skip]  # only the per-size loop reads it here
-        try:
+        with self._swapped("_size_groups", [s for s in self._size_groups if s not in skip]):  # only the per-size loop reads it
             super()._stage1_crba(state_aug)
-        finally:
-            self._size_groups = sizes
         for group in self._branch_groups.values():
             group.refresh(self, state_aug)
 
@@ -265,47 +262,49 @@ class SolverSteelBranch(_newton.SolverSteel):
 
     # -- the propagation plan (articulated_contact_response="propagation") ---------------------------
 
+    @contextlib.contextmanager
+    def _swapped(self, name: str, value):
+        """Steel's attribute ``name`` (a list its stages loop over) set to ``value`` for the ``with`` body."""
+        saved = getattr(self, name)
+        setattr(self, name, value)
+        try:
+            yield
+        finally:
+            setattr(self, name, saved)
+
+    def _steel_trees(self) -> list:
+        """The propagation tree sizes Steel keeps (its own factor, responses and impulse walk)."""
+        return [s for s in self._propagation_tree_sizes if s not in self._propagation_groups]
+
     def _propagation_setup(self, state_in, state_aug, dt):
         """Steel's setup with its factor and response loop over its own trees only; the branch groups'
         responses are written where Steel refreshes the twists, before it forms the rows' effective masses."""
-        sizes = self._propagation_tree_sizes
-        self._propagation_tree_sizes = [s for s in sizes if s not in self._propagation_groups]
-        self._in_propagation_setup = True
+        self._setup_trees = self._propagation_tree_sizes
         try:
-            super()._propagation_setup(state_in, state_aug, dt)
+            with self._swapped("_propagation_tree_sizes", self._steel_trees()):
+                super()._propagation_setup(state_in, state_aug, dt)
         finally:
-            self._propagation_tree_sizes, self._in_propagation_setup = sizes, False
+            self._setup_trees = None
 
     def _propagation_refresh_twists(self, *, force):
         """Steel's twist refresh over every tree; inside the setup, the branch groups' responses first (the
         body lists and split counts are this step's by then)."""
-        sizes = self._propagation_tree_sizes
-        if self._in_propagation_setup:
-            self._in_propagation_setup = False
-            for group in self._propagation_groups.values():
-                group.responses(self)
-            sizes = sorted({*sizes, *self._propagation_groups}, reverse=True)
-        previous, self._propagation_tree_sizes = self._propagation_tree_sizes, sizes
-        try:
+        every, self._setup_trees = self._setup_trees, None
+        if every is None:
+            return super()._propagation_refresh_twists(force=force)
+        for group in self._propagation_groups.values():
+            group.responses(self)
+        with self._swapped("_propagation_tree_sizes", every):
             super()._propagation_refresh_twists(force=force)
-        finally:
-            self._propagation_tree_sizes = previous
 
     def _propagation_propagate_impulses(self):
         """Steel's propagation for its own trees (and free bodies), then each branch group's one-column solve
         into ``v_out`` and Steel's refresh of those trees' twists from it."""
-        sizes = self._propagation_tree_sizes
-        self._propagation_tree_sizes = [s for s in sizes if s not in self._propagation_groups]
-        try:
+        with self._swapped("_propagation_tree_sizes", self._steel_trees()):
             super()._propagation_propagate_impulses()
-        finally:
-            self._propagation_tree_sizes = sizes
         if not self._propagation_groups:
             return
         for group in self._propagation_groups.values():
             group.propagate(self)
-        self._propagation_tree_sizes = list(self._propagation_groups)
-        try:
+        with self._swapped("_propagation_tree_sizes", list(self._propagation_groups)):
             super()._propagation_refresh_twists(force=True)
-        finally:
-            self._propagation_tree_sizes = sizes

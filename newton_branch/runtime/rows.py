@@ -216,6 +216,17 @@ class RowTables:
             self._blocks[key] = ints(words, self.device)
         return self._blocks[key]
 
+    def block_rhs(self, blocks):
+        """Per coordinate of a free block set (``block_words``' order), its word within one column of the values
+        ``solve(rhs=..., on=blocks)`` injects (``injection``'s block order; cached)."""
+        key = ("rhs", blocks.key)
+        if key not in self._blocks:
+            sl = as_slice(blocks)
+            at, _ = self.injection_offsets(sl)
+            words = [at[blk] + j for row in self.sym.block_ids(sl) for blk in row for j in range(self.sym.widths[blk])]
+            self._blocks[key] = ints(words, self.device)
+        return self._blocks[key]
+
     def dof_rhs(self):
         """Per (frame, dof) of the tangents (frame-major, as ``Step.dofs``), its word within one column
         of the values ``solve(rhs=..., on=u)`` injects (``injection``'s block order)."""
@@ -231,7 +242,7 @@ class DofRowsIO:
 
     def __init__(self, tables: RowTables, B: int, max_columns: int, device):
         self.tables, self.B, self.max_columns, self.device = tables, B, max_columns, device
-        self._buffers, self._all_active, self._free_rhs = {}, {}, {}
+        self._buffers = {}
 
     def coordinates(self, on) -> tuple[int, wp.array, wp.array]:
         """``(n, rhs words, solution words)`` of the coordinates a ``DofRows`` solve on ``on`` reads and writes:
@@ -241,12 +252,8 @@ class DofRowsIO:
         if on is not None and on is t.tangents:
             return on.n_frames * on.robot.n_dofs, t.dof_rhs(), t.dofs
         if isinstance(on, FreeBlockSet) and on.key in t.sym.ranges:
-            if on.key not in self._free_rhs:
-                at, _ = t.injection_offsets(as_slice(on))
-                words = [at[blk] + j for row in t.sym.block_ids(as_slice(on)) for blk in row for j in range(t.sym.widths[blk])]
-                self._free_rhs[on.key] = ints(words, self.device)
             solution = t.block_words(on)
-            return solution.shape[0], self._free_rhs[on.key], solution
+            return solution.shape[0], t.block_rhs(on), solution
         raise ValueError("Solver.solve: rhs=br.DofRows(...) lives on the tangents; pass on= the tangent set u the problem was built on "
                          "(or one of its free block sets)")
 
@@ -270,7 +277,7 @@ class DofRowsIO:
             self._check(dofs, "dofs", n)
             if dofs.columns != K:
                 raise ValueError(f"Solver.solve: dofs.rows selects {dofs.columns} columns per instance but rhs.rows {K}; they must match")
-        active = self._active(active_columns, K)
+        active = self._active(active_columns)
         width = self.tables.injection(on, 0)[1]
         key = (K, width)
         if key not in self._buffers:
@@ -291,11 +298,9 @@ class DofRowsIO:
         wp.launch(scatter_rows, dim=(self.B, columns, n), device=self.device,
                   inputs=[cols, solution_words, first, stride, dofs.rows, active, dofs.scale, dofs.array])
 
-    def _active(self, active_columns, K: int):
+    def _active(self, active_columns):
         if active_columns is None:
-            if K not in self._all_active:
-                self._all_active[K] = wp.full(self.B, K, dtype=wp.int32, device=self.device)
-            return self._all_active[K]
+            return self.tables.all_active
         if (not isinstance(active_columns, wp.array) or active_columns.dtype != wp.int32
                 or tuple(active_columns.shape) != (self.B,)):
             got = (f"{wp.types.type_repr(active_columns.dtype)} of shape {tuple(active_columns.shape)}"
