@@ -1,5 +1,5 @@
 """Cold compile of each IK configuration beside native's first call, per robot, from ``bench/ik.py`` runs
-made on a cold Warp kernel cache (one run per robot at B = 1, e.g. ``bench/issue25_session.sh cold``), and
+made on a cold Warp kernel cache (one run per robot at B = 1, e.g. ``bash bench/gpu.sh compile LIMIT ik``), and
 of the configurations ``auto`` chose in a sweep (``--chosen``: a ``bench/ik.py`` map with ``auto`` rows).
 
     python bench/cold_compile.py COLD_MAP.json [...] [--chosen SWEEP.json] --out DIR

@@ -1,4 +1,4 @@
-"""Summarise a device test run (``bench/test_on_device.sh``) from its JUnit report and log.
+"""Summarise a device test run (``bash bench/gpu.sh tests``) from its JUnit report and log.
 
     python bench/summarize_tests.py bench/results/h100/tests-cuda.xml bench/results/h100/tests-cuda.log \
         --card "NVIDIA H100 80GB HBM3" > bench/results/h100/tests-cuda.md
@@ -63,7 +63,7 @@ def main() -> None:
     parser.add_argument("junit")
     parser.add_argument("log")
     parser.add_argument("--card", required=True, help="the GPU's name, as nvidia-smi or Warp reports it")
-    parser.add_argument("--command", default="bash bench/test_on_device.sh 540 tests/test_solver.py")
+    parser.add_argument("--command", default="bash bench/gpu.sh tests 540")
     args = parser.parse_args()
     junit, loads = junit_counts(args.junit), module_loads(args.log)
     t = junit["totals"]

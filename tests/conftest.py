@@ -16,9 +16,14 @@ from hypothesis import settings
 
 from bench.common import load_script  # noqa: F401 - the tests' import of examples/ (no package)
 
-# The tests check numbers, not speed: compile Warp's CPU modules without optimization (a cold
-# plan-specialised G1 kernel takes ~10 s at -O0 against ~45 s at -O2). NEWTON_BRANCH_TEST_OPT=2 restores it.
-wp.config.optimization_level = int(os.environ.get("NEWTON_BRANCH_TEST_OPT", "0"))
+# The tests check numbers, not speed: on the CPU, compile Warp's modules without optimization (a cold
+# plan-specialised G1 kernel takes ~10 s at -O0 against ~45 s at -O2). The level is global, CUDA modules
+# included, where level 0 builds other kernels than users run (NVRTC's fast-compile mode: 93-152 kB stack
+# frames per thread for the G1/H1 plan-specialised kernels, 25-41 GB of device memory reserved per
+# process): so a GPU run (NEWTON_BRANCH_TEST_DEVICE=cuda) keeps Warp's default levels.
+# NEWTON_BRANCH_TEST_OPT=N sets level N either way.
+_LEVEL = os.environ.get("NEWTON_BRANCH_TEST_OPT", "0" if os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu") == "cpu" else "")
+wp.config.optimization_level = int(_LEVEL) if _LEVEL else None
 
 # The library quiets Warp's module-load lines the first time it is imported (runtime/warp_log.py); the tests
 # keep them (at Warp's default level), since the GPU run's summary reads them from its log
