@@ -38,7 +38,7 @@ _EXPORTS = {
     "position": ".problem.samples",
     "rotation_error": ".problem.samples",
     "DofRows": ".problem.dofrows",
-    "Plan": ".plan.types",
+    "Plan": ".plan.program",
     "PlanReport": ".plan.report",
     "Schedule": ".schedule.schedule",
     "compile": ".runtime.solver",

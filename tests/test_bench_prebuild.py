@@ -63,7 +63,7 @@ def test_a_solver_is_recorded_at_the_block_sizes_cuda_loads(rng):
     from test_solver import build_problem
 
     import newton_branch as br
-    from newton_branch.codegen import fronts, lanes
+    from newton_branch.codegen import lanes, thread
 
     robot = br.Articulation(parent=(-1, 0, 0, 1), dof_width=(1, 1, 2, 1))
     prob, u, _, _ = build_problem(robot, 2, None, rng, [2, 3])
@@ -77,7 +77,7 @@ def test_a_solver_is_recorded_at_the_block_sizes_cuda_loads(rng):
     assert schedule.block_dim == 4 * schedule.lanes_per_instance
     levels = br.compile(plan, br.Schedule.levels(plan), device="cpu")
     pre.record_solver(found, levels)
-    assert (id(fronts.up_kernel.module), 128) in found  # the THREAD front module's own block size
+    assert (id(thread.up_kernel.module), 128) in found  # the THREAD front module's own block size
     assert all(k.module in found.values() for k in levels.kernels())
 
 

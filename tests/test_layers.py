@@ -250,7 +250,7 @@ def test_no_import_cycles():
 
 def test_the_graph_sees_relative_and_nested_imports():
     """The checks above can fail: the reader finds a relative import and one inside a function."""
-    assert f"{PACKAGE}.plan.types" in project_imports(f"{PACKAGE}.plan.planner")
+    assert f"{PACKAGE}.plan.program" in project_imports(f"{PACKAGE}.plan.planner")
     assert f"{PACKAGE}.problem.terms" in project_imports(f"{PACKAGE}.reference.oracle")  # imported inside a function
     assert layer(f"{PACKAGE}.adapters.ik.optimizer") == "adapters"
 

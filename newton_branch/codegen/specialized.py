@@ -1,6 +1,6 @@
 """Plan-specialised THREAD and LANES kernels (``br.compile(..., specialize=True)``): one module per plan.
 
-The serial schedule's table-driven ``fused_kernel`` (``codegen.fronts``) reads offsets, widths and recipes
+The serial schedule's table-driven ``fused_kernel`` (``codegen.thread``) reads offsets, widths and recipes
 from ``FrontTables`` at run time. Here the same tables are lowered into the text of a kernel with the fronts
 in postorder as straight-line code: every offset, width, source and factor chain a literal, each front a
 register matrix ``A_f`` (``n x n``, ``n = n_e + n_s``) with right-hand side ``h_f``, its message ``(M_f, m_f)``

@@ -2,7 +2,7 @@
 
 ``tile_up(n_e, n_s, rows)`` is a cached factory of the ``wp.func`` that runs one front of class ``(n_e; n_s)``
 on shared-memory tiles, its sizes closure constants (as MuJoCo Warp builds its tile Cholesky); the generated
-BLOCK modules (``codegen.blocks``) call it. The front's ``D | G | C`` segments and right-hand side ``[h; c]``
+BLOCK modules (``codegen.block``) call it. The front's ``D | G | C`` segments and right-hand side ``[h; c]``
 load as tiles ``D`` (``n_e x n_e``), ``G`` (``n_e x n_s``), ``C`` (``n_s x n_s``), ``y``, ``m`` and factor in
 place: ``tile_cholesky_inplace(D)``, ``tile_lower_solve_inplace(D, G)`` (``Z``), ``tile_matmul(Z^T, Z, C,
 alpha=-1)`` (``M_f``), then per column ``y = L^-1 h``, ``m = c - Z^T y``; the pivot flag from ``L``'s diagonal.

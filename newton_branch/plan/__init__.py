@@ -3,7 +3,7 @@
 * ``symbolic``: the planner's view of a problem (numbered blocks, relations, sources; no arrays);
 * ``order``: the four recipes (``tree``, ``dense``, ``frames``, ``eliminate``) and their concatenation;
 * ``planner``: SUBSTITUTE and ELIMINATE over live blocks and sources, producing a ``Plan``;
-* ``types``: the immutable ``Plan`` (fronts, classes, messages, recipes, recoveries, storage layout);
+* ``program``: the immutable ``Plan``, the front program (fronts, classes, messages, recipes, recoveries, storage layout);
 * ``report``: ``PlanReport`` (paper Table II).
 
 This package is callable: ``br.plan(problem, order, memory_budget=None)`` is ``planner.plan``.
@@ -12,7 +12,7 @@ This package is callable: ``br.plan(problem, order, memory_budget=None)`` is ``p
 from __future__ import annotations
 
 import sys
-from types import ModuleType  # before the submodules: the package's own ``types`` module shadows the name
+from types import ModuleType
 
 from .planner import plan as _plan
 

@@ -23,8 +23,8 @@ from ..units import format_bytes, parse_bytes
 from . import symbolic
 from .gc_pause import no_gc
 from .order import ELIMINATE, SUBSTITUTE, Order
+from .program import Front, FrontClass, Plan, Recoveries, build_layout
 from .symbolic import SymbolicProblem
-from .types import Front, FrontClass, Plan, Recoveries, build_layout
 
 
 def plan(problem, order: Order, memory_budget=None) -> Plan:

@@ -19,7 +19,7 @@ from ..codegen import coefficients, fronts, tables
 from ..codegen.writer import Provenance
 from ..plan import symbolic
 from ..problem.dofrows import DofRows
-from ..schedule import SPECIALIZED_KINDS, Schedule
+from ..schedule import SPECIALIZED_KINDS, Schedule, Worker
 from ..units import FLOAT_BYTES, format_bytes
 from . import drivers, modules, response, rows
 from .binding import Binding, bound_problem, live_sets
@@ -130,11 +130,11 @@ class Solver:
             members.extend(g)
             starts.append(len(members))
         level_start = None
-        if schedule.worker == "LANES":  # its table-driven kernel walks the levels
+        if schedule.worker is Worker.LANES:  # its table-driven kernel walks the levels
             level_start = ints([launch[0] for launch in schedule.launches] + [len(schedule.groups)], dev)
         fa = drivers.FrontArrays(schedule, dev, B, front_tables, self.work, self.flags, self.binding.X, self.binding.S,
                                  ints(starts, dev), ints(members, dev), level_start)
-        block = {"plan": plan, "source_index": source_index, "shared_memory_budget": shared_memory_budget} if schedule.worker == "BLOCK" else {}
+        block = {"plan": plan, "source_index": source_index, "shared_memory_budget": shared_memory_budget} if schedule.worker is Worker.BLOCK else {}
         self.driver = drivers.make(fa, self.specialized, host, provenance, **block)
         self._io = rows.DofRowsIO(self.rows, B, columns, dev)
         self._response, self._response_slots = {}, {}  # slots per instance -> ResponseBlocks; body list -> its slots

@@ -15,5 +15,6 @@ from .schedule import (  # noqa: F401 - the package's public names
     STORAGE,
     TILE_KINDS,
     Schedule,
+    Worker,
 )
 from .tiles import TILE_ALIGN_BYTES, TileLayout, tile_layout  # noqa: F401

@@ -17,13 +17,14 @@ instances), BLOCK (a block per instance and group, the front's operators on shar
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import Enum
 
 from .tiles import TileLayout, tile_layout
 
 KINDS = ("serial", "levels", "paths", "instance_blocks", "cooperative", "fused")  # the Schedule constructors, by name
 SPECIALIZED_KINDS = ("serial", "instance_blocks", "cooperative", "fused")  # with a plan-specialised variant (br.compile(specialize=True))
 TILE_KINDS = ("cooperative", "fused")  # BLOCK workers: fronts on tiles in shared memory
-# Threads per block of every THREAD front kernel (table-driven in codegen.fronts, plan-specialised in
+# Threads per block of every THREAD front kernel (table-driven in codegen.thread, plan-specialised in
 # codegen.specialized): one warp per SM sub-partition (docs/decisions.md, "The front kernels' block size").
 FRONT_BLOCK_DIM = 128
 STORAGE = "global memory, instance-minor (word-major): work[i, w] at w * B + i"  # every schedule's workspace
@@ -33,12 +34,25 @@ DEFAULT_TILE_BLOCK_DIM = 64  # threads of a BLOCK worker's block (one per instan
 CPU_TILE_ARENA_BYTES = 256 * 1024  # Warp's CPU shared-memory arena per block (WP_MAX_CPU_SHARED); beyond it the process dies
 
 
+class Worker(str, Enum):
+    """What runs one group of fronts: a thread (THREAD: serial, levels, paths), a cooperative block of
+    lanes per ``k`` instances (LANES: instance_blocks), or a block on shared-memory tiles (BLOCK:
+    cooperative, fused). Compares and prints as its name (``Worker.LANES == "LANES"``)."""
+
+    THREAD = "THREAD"
+    LANES = "LANES"
+    BLOCK = "BLOCK"
+
+    __str__ = str.__str__
+    __format__ = str.__format__
+
+
 @dataclass(frozen=True)
 class Schedule:
     """A partition of a plan's fronts into groups and launches.
 
     Attributes:
-        kind: A constructor's name (``KINDS``); worker: ``"THREAD"``, ``"LANES"`` or ``"BLOCK"``.
+        kind: A constructor's name (``KINDS``); worker: its ``Worker`` (a name is converted).
         plan_id: ``id`` of the plan it was built for (checked by ``br.compile``); n_fronts: that plan's fronts.
         groups: Front indices per group, children before parents.
         launches: Group indices per launch of the upward phase (a contiguous run each); downward in reverse.
@@ -50,7 +64,7 @@ class Schedule:
     """
 
     kind: str
-    worker: str
+    worker: Worker
     plan_id: int
     n_fronts: int
     groups: tuple[tuple[int, ...], ...]
@@ -62,6 +76,7 @@ class Schedule:
     front_shapes: tuple[tuple[int, int], ...] = ()
 
     def __post_init__(self):
+        object.__setattr__(self, "worker", Worker(self.worker))  # "LANES" or Worker.LANES; anything else raises
         for launch in self.launches:  # the kernels address a launch's groups as one contiguous run
             if list(launch) != list(range(launch[0], launch[0] + len(launch))):
                 raise ValueError(f"Schedule {self.kind}: launch groups {launch} are not contiguous")
@@ -78,9 +93,9 @@ class Schedule:
     def block_dim(self) -> int | None:
         """Threads per cooperative block (LANES: ``k`` x lanes per instance; BLOCK: its tile threads);
         None for THREAD workers."""
-        if self.worker == "LANES":
+        if self.worker is Worker.LANES:
             return self.k * self.lanes_per_instance
-        return self.threads if self.worker == "BLOCK" else None
+        return self.threads if self.worker is Worker.BLOCK else None
 
     def tile_runs(self, launch: tuple[int, ...]) -> list[tuple[object, int, int]]:
         """BLOCK: the tile launches of one launch's upward phase, ``(key, first group, groups)`` each."""
@@ -96,7 +111,7 @@ class Schedule:
     def n_launches(self) -> int:
         """Kernel launches per factor + solve (excluding linearization). BLOCK: per launch a gather,
         one tile launch per kernel key and a downward launch."""
-        if self.worker == "BLOCK":
+        if self.worker is Worker.BLOCK:
             return sum(2 + len(self.tile_runs(launch)) for launch in self.launches)
         return 1 if self.one_launch else 2 * len(self.launches)
 
@@ -112,7 +127,7 @@ class Schedule:
         lanes in order), shared memory per block (BLOCK: the widest class under
         ``shared_memory_budget``, default Warp's CPU arena, with the classes that run split) and where
         the workspace lives."""
-        tiles = self.worker == "BLOCK"
+        tiles = self.worker is Worker.BLOCK
         layouts = self.tile_layouts(shared_memory_budget or CPU_TILE_ARENA_BYTES) if tiles else {}
         return {
             "schedule": self.kind,
@@ -122,7 +137,7 @@ class Schedule:
             # THREAD: one thread per (instance, group), a launch runs its groups side by side; LANES: a
             # lane per front of the widest level, k instances per block; BLOCK: a block per (instance, group)
             "threads_per_instance": self.lanes_per_instance * (1 if cpu or not tiles else self.threads),
-            "instances_per_block": self.k if self.worker == "LANES" else (1 if tiles else None),
+            "instances_per_block": self.k if self.worker is Worker.LANES else (1 if tiles else None),
             "block_dim": 1 if cpu else (self.block_dim or FRONT_BLOCK_DIM),
             "shared_memory_bytes_per_block": max((lay.bytes for lay in layouts.values()), default=0),
             "split_classes": [f"({lay.n_e}; {lay.n_s})" for lay in layouts.values() if lay.split],
@@ -130,14 +145,14 @@ class Schedule:
         }
 
     def describe(self) -> str:
-        blocks = f", {self.k} instances x {self.lanes_per_instance} lanes per block" if self.worker == "LANES" else ""
-        blocks = f", {self.threads} threads per block and group" if self.worker == "BLOCK" else blocks
+        blocks = f", {self.k} instances x {self.lanes_per_instance} lanes per block" if self.worker is Worker.LANES else ""
+        blocks = f", {self.threads} threads per block and group" if self.worker is Worker.BLOCK else blocks
         return f"{self.kind} ({self.worker}): {len(self.groups)} groups, {self.n_launches} launches per solve{blocks}"
 
     @staticmethod
     def serial(plan) -> Schedule:
         """One thread per instance runs every front in postorder; one launch per solve."""
-        return Schedule("serial", "THREAD", id(plan), len(plan.fronts), (tuple(range(len(plan.fronts))),), ((0,),), one_launch=True)
+        return Schedule("serial", Worker.THREAD, id(plan), len(plan.fronts), (tuple(range(len(plan.fronts))),), ((0,),), one_launch=True)
 
     @staticmethod
     def levels(plan) -> Schedule:
@@ -146,7 +161,7 @@ class Schedule:
         for level in plan.levels:
             launches.append(tuple(range(len(groups), len(groups) + len(level))))
             groups.extend((f,) for f in level)
-        return Schedule("levels", "THREAD", id(plan), len(plan.fronts), tuple(groups), tuple(launches))
+        return Schedule("levels", Worker.THREAD, id(plan), len(plan.fronts), tuple(groups), tuple(launches))
 
     @staticmethod
     def paths(plan) -> Schedule:
@@ -188,7 +203,7 @@ class Schedule:
             count = sum(1 for k in order if height[k] == h)
             launches.append(tuple(range(start, start + count)))
             start += count
-        return Schedule("paths", "THREAD", id(plan), n, groups, tuple(launches))
+        return Schedule("paths", Worker.THREAD, id(plan), n, groups, tuple(launches))
 
     @staticmethod
     def instance_blocks(plan, k: int | None = None) -> Schedule:
@@ -217,7 +232,7 @@ class Schedule:
                 f"Schedule.instance_blocks: k={k} instances x {width} lanes (the plan's widest level) = {k * width} "
                 f"threads per block, more than {MAX_BLOCK_DIM}; use k <= {max(1, MAX_BLOCK_DIM // width)}"
             )
-        return Schedule("instance_blocks", "LANES", id(plan), len(plan.fronts), levels.groups, levels.launches, one_launch=True, k=k)
+        return Schedule("instance_blocks", Worker.LANES, id(plan), len(plan.fronts), levels.groups, levels.launches, one_launch=True, k=k)
 
     @staticmethod
     def cooperative(plan, block_dim: int = DEFAULT_TILE_BLOCK_DIM) -> Schedule:
@@ -234,7 +249,7 @@ class Schedule:
         for level in plan.levels:
             launches.append(tuple(range(len(groups), len(groups) + len(level))))
             groups.extend((f,) for f in sorted(level, key=lambda f: (shape[f], f)))  # a class's fronts contiguous
-        return Schedule("cooperative", "BLOCK", id(plan), len(plan.fronts), tuple(groups), tuple(launches),
+        return Schedule("cooperative", Worker.BLOCK, id(plan), len(plan.fronts), tuple(groups), tuple(launches),
                         threads=block_dim, tile_keys=tuple(shape[g[0]] for g in groups), front_shapes=tuple(shape))
 
     @staticmethod
@@ -273,7 +288,7 @@ class Schedule:
             count = sum(1 for c in order if height[c] == h)
             launches.append(tuple(range(start, start + count)))
             start += count
-        return Schedule("fused", "BLOCK", id(plan), n, groups, tuple(launches), threads=block_dim,
+        return Schedule("fused", Worker.BLOCK, id(plan), n, groups, tuple(launches), threads=block_dim,
                         tile_keys=("chains",) * len(groups), front_shapes=tuple(shape))
 
 

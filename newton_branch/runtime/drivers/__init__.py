@@ -13,13 +13,14 @@ solve), with responses ``A^T v`` injected from ``rhs_in``. ``make`` picks the dr
 
 from __future__ import annotations
 
+from ...schedule import Worker
 from .base import Driver, FrontArrays
 
 
 def make(fa: FrontArrays, specialize: bool, host_tables: dict, provenance, **block_options) -> Driver:
     """The driver of ``fa.schedule`` (plan-specialised where ``specialize``)."""
     worker = fa.schedule.worker
-    if worker == "BLOCK":
+    if worker is Worker.BLOCK:
         from .block import BlockDriver
 
         return BlockDriver(fa, specialize, host_tables, provenance, **block_options)
@@ -27,7 +28,7 @@ def make(fa: FrontArrays, specialize: bool, host_tables: dict, provenance, **blo
         from .specialized import SpecializedDriver
 
         return SpecializedDriver(fa, host_tables, provenance)
-    if worker == "LANES":
+    if worker is Worker.LANES:
         from .lanes import LanesDriver
 
         return LanesDriver(fa)

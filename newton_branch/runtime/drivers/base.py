@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ...schedule import FRONT_BLOCK_DIM
+from ...schedule import FRONT_BLOCK_DIM, Worker
 
 
 @dataclass
@@ -40,7 +40,7 @@ class FrontArrays:
         """Threads per block of the THREAD front launches (1 on the CPU; LANES: its cooperative block)."""
         if self.device.is_cpu:
             return 1
-        return self.schedule.block_dim if self.schedule.worker == "LANES" else FRONT_BLOCK_DIM
+        return self.schedule.block_dim if self.schedule.worker is Worker.LANES else FRONT_BLOCK_DIM
 
 
 class Driver:

@@ -1,8 +1,8 @@
 """BLOCK workers (``Schedule.cooperative``, ``Schedule.fused``): front operators on shared-memory tiles.
 
-Per launch of the schedule: the THREAD gather (``fronts.gather_kernel``: a thread per front row where a thread
+Per launch of the schedule: the THREAD gather (``thread.gather_kernel``: a thread per front row where a thread
 per front would leave the device idle, ``ROW_GATHER_BELOW``) assembles the launch's fronts,
-then one tile launch per kernel key factors them and sweeps up (``codegen.blocks``: table-driven, or
+then one tile launch per kernel key factors them and sweeps up (``codegen.block``: table-driven, or
 plan-specialised with literal fronts and offsets); the downward sweep is the THREAD ``down_kernel``.
 """
 
@@ -13,7 +13,7 @@ import itertools
 import numpy as np
 import warp as wp
 
-from ...codegen import blocks, fronts
+from ...codegen import block, thread
 from ...schedule import CPU_TILE_ARENA_BYTES
 from .. import modules
 from .base import Driver
@@ -91,7 +91,7 @@ class BlockDriver(Driver):
         self.front_class = wp.array(np.asarray([shapes.index(sh) for sh in sched.front_shapes], np.int32), dtype=wp.int32, device=dev)
         self.skip = wp.array(skip, dtype=wp.int32, device=dev)
         self.gathers = gather_runs(sched)
-        self.file = blocks.block_module(sched, self.layouts, provenance, host_tables if specialize else None,
+        self.file = block.block_module(sched, self.layouts, provenance, host_tables if specialize else None,
                                         chain_src if specialize else None)
         self.files = [self.file]
 
@@ -103,7 +103,7 @@ class BlockDriver(Driver):
         sched = self.fa.schedule
         out = []
         for key, first, count in sched.tile_runs(launch):
-            name = blocks.kernel_name(key, launch_index if self.specialize else None)
+            name = block.kernel_name(key, launch_index if self.specialize else None)
             out.append((getattr(self.file.module, name), key, first, count))
         return out
 
@@ -114,7 +114,7 @@ class BlockDriver(Driver):
         for li, launch in enumerate(fa.schedule.launches):
             first, n_fronts, widest = self.gathers[li]
             n_rows = gather_rows(fa.B, n_fronts, n_cols, widest)
-            wp.launch(fronts.gather_kernel, dim=fa.B * max(n_rows, 1) * n_fronts * n_cols, block_dim=fa.front_block_dim, device=fa.device,
+            wp.launch(thread.gather_kernel, dim=fa.B * max(n_rows, 1) * n_fronts * n_cols, block_dim=fa.front_block_dim, device=fa.device,
                       inputs=[fa.tables, fa.work, fa.X, fa.S, inject, rhs_in, fa.group_fronts, self.skip, first, n_fronts, n_rows,
                               int(refactor), cols, split])
             for kernel, _, first, count in self._tile_kernels(li, launch):
@@ -138,7 +138,7 @@ class BlockDriver(Driver):
         return [found[k] for k in sorted(found)]
 
     def kernels(self, cuda: bool | None = None) -> list:
-        return [fronts.gather_kernel, *self.tile_kernels(), fronts.down_kernel]
+        return [thread.gather_kernel, *self.tile_kernels(), thread.down_kernel]
 
     def report(self) -> dict:
         """The budget and the shared memory per block Warp's code generator counted for the tile kernels."""

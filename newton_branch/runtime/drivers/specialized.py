@@ -10,6 +10,7 @@ from __future__ import annotations
 import warp as wp
 
 from ...codegen import specialized
+from ...schedule import Worker
 from .base import Driver
 from .lanes import lanes_dims, runs_cooperative
 
@@ -24,7 +25,7 @@ class SpecializedDriver(Driver):
     def __init__(self, fa, host_tables: dict, provenance):
         super().__init__(fa)
         sched = fa.schedule
-        self.lanes = sched.worker == "LANES"
+        self.lanes = sched.worker is Worker.LANES
         self.one_column = self.lanes
         self._host, self._provenance = host_tables, provenance
         self._files = {}  # (kind, barrier) -> GeneratedFile

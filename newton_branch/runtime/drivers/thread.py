@@ -1,10 +1,10 @@
-"""THREAD workers, table-driven (``Schedule.serial``, ``levels``, ``paths``): ``codegen.fronts`` kernels."""
+"""THREAD workers, table-driven (``Schedule.serial``, ``levels``, ``paths``): ``codegen.thread`` kernels."""
 
 from __future__ import annotations
 
 import warp as wp
 
-from ...codegen import fronts
+from ...codegen import thread
 from .base import Driver
 
 
@@ -17,19 +17,19 @@ class ThreadDriver(Driver):
         common = dict(block_dim=fa.front_block_dim, device=fa.device)
         split, n = column_axis(cols, refactor)
         if fa.schedule.one_launch:  # factor, up and down in one launch (always solves)
-            wp.launch(fronts.fused_kernel, dim=fa.B * n, **common,
+            wp.launch(thread.fused_kernel, dim=fa.B * n, **common,
                       inputs=[fa.tables, fa.work, fa.flags, fa.X, fa.S, inject, rhs_in, fa.group_start, fa.group_fronts,
                               int(refactor), cols, split])
             return
         for launch in fa.schedule.launches:
-            wp.launch(fronts.up_kernel, dim=fa.B * len(launch) * n, **common,
+            wp.launch(thread.up_kernel, dim=fa.B * len(launch) * n, **common,
                       inputs=[fa.tables, fa.work, fa.flags, fa.X, fa.S, inject, rhs_in, fa.group_start, fa.group_fronts,
                               launch[0], int(refactor), cols, len(launch), split])
         if down:
             down_sweep(fa, cols)
 
     def kernels(self, cuda: bool | None = None) -> list:
-        return [fronts.fused_kernel] if self.fa.schedule.one_launch else [fronts.up_kernel, fronts.down_kernel]
+        return [thread.fused_kernel] if self.fa.schedule.one_launch else [thread.up_kernel, thread.down_kernel]
 
 
 def column_axis(cols, refactor: bool) -> tuple[int, int]:
@@ -44,5 +44,5 @@ def down_sweep(fa, cols) -> None:
     column (the factors are complete by now)."""
     split, n = column_axis(cols, refactor=False)
     for launch in reversed(fa.schedule.launches):
-        wp.launch(fronts.down_kernel, dim=fa.B * len(launch) * n, block_dim=fa.front_block_dim, device=fa.device,
+        wp.launch(thread.down_kernel, dim=fa.B * len(launch) * n, block_dim=fa.front_block_dim, device=fa.device,
                   inputs=[fa.tables, fa.work, fa.X, fa.S, fa.group_start, fa.group_fronts, launch[0], cols, len(launch), split])

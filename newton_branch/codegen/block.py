@@ -2,8 +2,8 @@
 
 A block of threads per (instance, group) runs each front's dense operators with Warp's tile primitives: the
 class operators of ``codegen.tileops`` (plain or split factor per ``schedule.tile_layout``). Assembly (eq. 3)
-runs before, in a THREAD gather launch (``fronts.gather_kernel``), and the downward sweep after, in the THREAD
-``fronts.down_kernel`` (``O(n^2)`` per front against the factor's ``O(n^3)``). ``Schedule.fused`` walks a
+runs before, in a THREAD gather launch (``thread.gather_kernel``), and the downward sweep after, in the THREAD
+``thread.down_kernel`` (``O(n^2)`` per front against the factor's ``O(n^3)``). ``Schedule.fused`` walks a
 chain of fronts in one block: before each link ``tileops.chain_link`` adds the in-chain message between two
 block barriers, then the link's operator runs, dispatched on its class (uniform over the block).
 
