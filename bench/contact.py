@@ -240,7 +240,7 @@ def main(argv=None) -> dict:
                         help="default: the three benchmark scenes (anymal, g1, cubes); smoke: the bundled quadruped")
     parser.add_argument("--batches", nargs="+", type=int, default=list(BATCHES))
     parser.add_argument("--configs", nargs="*", default=list(CONFIGS),
-                        help="branch configurations (newton_branch.schedule.configs names); none: the native rows only")
+                        help="branch configurations (newton_branch.tuning.configs names); none: the native rows only")
     parser.add_argument("--device", default=None, help="Warp device (default: Warp's default)")
     parser.add_argument("--time-limit", type=float, default=None, help="seconds; cells after it are skipped (the JSON says so)")
     parser.add_argument("--profile", action="store_true", help="CUDA: add each row's GPU time per kernel of one substep")

@@ -33,7 +33,7 @@ from newton_branch.runtime import warp_log  # noqa: E402
 warp_log.set_verbose(True)
 
 # No test reads the user's tuning cache: "auto" configurations come from the shipped cost model unless a
-# test hands a cache of its own (runtime/tuning.py's NEWTON_BRANCH_TUNING).
+# test hands a cache of its own (tuning/cache.py's NEWTON_BRANCH_TUNING).
 os.environ["NEWTON_BRANCH_TUNING"] = os.path.join(tempfile.mkdtemp(prefix="nb-tuning-"), "tuning.json")
 
 # Every random draw is seeded: one seed per run (NEWTON_BRANCH_TEST_SEED, else drawn and printed in the

@@ -21,9 +21,11 @@ from conftest import ROOT
 
 import newton_branch as br
 from newton_branch.plan import symbolic
-from newton_branch.runtime import modules, storage, tuning
+from newton_branch.runtime import modules, storage
 from newton_branch.runtime.drivers.block import tile_budget
-from newton_branch.schedule import configs
+from newton_branch.tuning import cache as tuning
+from newton_branch.tuning import configs
+from newton_branch.tuning.choose import choose
 
 H100_SHARED_BYTES = 232448  # opt-in shared memory per block of an sm_90 GPU
 pytestmark = pytest.mark.skipif(os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu") != "cpu",
@@ -99,13 +101,13 @@ def test_device_identity_and_cache_key_name_the_gpu_and_driver(cuda, tmp_path):
     tc = tuning.TuningCache(tmp_path / "t.json")
     tc.record({"key": key, "winner": "tree/levels", "winner_ms": 1.0, "candidates": []})
     tc.record({"key": tuning.cell_key("s", 68, None, "cpu"), "winner": "dense/serial", "candidates": []})
-    config, info = tuning.choose("s", 68, 6, "cuda:0", cache=tc)
+    config, info = choose("s", 68, 6, "cuda:0", cache=tc)
     assert (config.name, info["source"]) == ("tree/levels", "tuned"), info
     assert tc.lookup(tuning.cell_key("s", 68, None, "cpu"))["winner"] == "dense/serial"
 
 
 def test_untuned_auto_on_cuda_picks_a_cuda_candidate(cuda, tmp_path):
-    config, info = tuning.choose("untuned", 16 * 17, 35, "cuda:0", cache=tmp_path / "none.json")
+    config, info = choose("untuned", 16 * 17, 35, "cuda:0", cache=tmp_path / "none.json")
     assert info["source"] in ("cost model", "rule"), info
     assert config in configs.candidates(cuda=True)
     if info["source"] == "cost model":
@@ -304,7 +306,7 @@ def test_targets_on_another_device_than_the_model_are_refused():
 
     import newton.ik as ik
 
-    from newton_branch.adapters.ik.objectives import validate_objectives
+    from newton_branch.newton_ik.objectives import validate_objectives
 
     model = cpu_robot("ur10").model
     obj = ik.IKObjectivePosition(1, wp.vec3(0.0), wp.zeros(2, dtype=wp.vec3, device=model.device))

@@ -5,10 +5,13 @@ function), with ``adapters/`` as the installed ``newton_branch.adapters``. Check
 
 * ``plan/`` and ``schedule/`` import no Warp (or Newton), directly or through what they import, and
   plan and schedule for real in a process where importing Warp fails;
-* nothing in the core (all but ``adapters/``, ``baselines/`` and ``apps/``) imports ``adapters/``,
-  ``baselines/`` or ``apps/``; ``adapters/`` (Newton translations) and ``baselines/`` import no ``apps/``;
-* ``reference/`` imports no ``codegen/`` or ``runtime/``; the lower layers import no higher one
-  (``LAYER_DEPENDS``); ``verify/`` (the gates) imports no ``apps/``, no Warp and no Newton;
+* the layers stack: the core (``LAYER_DEPENDS``), then ``newton_ik/`` (Newton's IK plumbing), then
+  ``baselines/``, then ``adapters/`` (Newton translations), then ``apps/``; every import goes down or
+  sideways within its own layer (``ALLOWED``), never up: the core imports no Newton, ``baselines/``
+  imports no ``adapters/`` or ``apps/``;
+* ``reference/`` imports no ``codegen/`` or ``runtime/``; ``verify/`` (the gates) imports no ``apps/``, no
+  Warp and no Newton;
+* no module only re-exports names from another (package ``__init__.py`` files aside);
 * no module imports another in a circle.
 """
 
@@ -41,6 +44,9 @@ LAYER_DEPENDS = {
     "": {"version"},  # the package root: lazy attributes only
 }
 CORE = set(LAYER_DEPENDS)
+# the layers that know Newton, bottom to top: each may import the core and the layers below it
+STACK = ("newton_ik", "baselines", "adapters", "apps")
+ALLOWED = {**LAYER_DEPENDS, **{top: CORE | set(STACK[:i]) for i, top in enumerate(STACK)}}
 WARP_FREE = ("plan", "schedule", "verify")
 
 
@@ -102,13 +108,18 @@ def layer(name: str) -> str:
     return parts[1] if len(parts) > 1 else ""
 
 
-def is_shim(name: str) -> bool:
-    """A module at an old path that only re-exports its new home: a docstring, then ``from ... import``
-    statements only. It may import its new home in a higher layer; nothing else about it is exempt."""
+def only_reexports(name: str) -> bool:
+    """A module whose body (after its docstring) is import statements and ``__all__`` only: a path that
+    re-exports another's names. Package ``__init__.py`` files gather their package's names and are not asked."""
     body = ast.parse(MODULES[name].read_text()).body
     if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
         body = body[1:]
-    return bool(body) and all(isinstance(n, ast.ImportFrom) and n.level == 0 and n.module.startswith(PACKAGE) for n in body)
+
+    def exporting(n) -> bool:
+        return isinstance(n, (ast.Import, ast.ImportFrom)) or (
+            isinstance(n, (ast.Assign, ast.AnnAssign)) and any(getattr(t, "id", None) == "__all__" for t in getattr(n, "targets", [n.target] if hasattr(n, "target") else [])))
+
+    return bool(body) and all(exporting(n) for n in body)
 
 
 def project_imports(name: str) -> set:
@@ -125,44 +136,47 @@ def test_the_folders_exist_with_one_job_each():
 @pytest.mark.parametrize("name", sorted(MODULES))
 def test_layer_imports_only_what_its_layer_may(name):
     own = layer(name)
-    bad = []
-    for m in project_imports(name):
-        other = layer(m)
-        if other == own:
-            continue
-        if own in CORE and other not in LAYER_DEPENDS[own] and not (is_shim(name) and other in CORE):
-            bad.append(m)
-        elif own in ("adapters", "baselines") and other == "apps" and not is_shim(name):
-            bad.append(m)
-    assert not bad, f"{name} ({own or 'root'}) imports {sorted(bad)}; the {own or 'root'} layer may import {sorted(LAYER_DEPENDS.get(own, CORE))}"
+    bad = sorted(m for m in project_imports(name) if layer(m) != own and layer(m) not in ALLOWED[own])
+    assert not bad, f"{name} ({own or 'root'}) imports {bad}; the {own or 'root'} layer may import {sorted(ALLOWED[own])}"
+
+
+def test_every_module_has_a_layer():
+    assert {layer(n) for n in MODULES} <= set(ALLOWED), sorted({layer(n) for n in MODULES} - set(ALLOWED))
+
+
+def test_the_layer_check_can_fail():
+    """The rule above refuses what it must: an upward import in each direction the issue names."""
+    assert "adapters" not in ALLOWED["baselines"] and "apps" not in ALLOWED["baselines"]
+    assert not {"newton_ik", "baselines", "adapters", "apps"} & ALLOWED["runtime"]
+    assert "baselines" in ALLOWED["adapters"] and "adapters" not in ALLOWED["newton_ik"]
 
 
 def test_core_imports_no_adapters_or_apps():
     for name in MODULES:
         if layer(name) in CORE:
-            hits = [m for m in project_imports(name) if layer(m) in ("adapters", "baselines", "apps")]
+            hits = [m for m in project_imports(name) if layer(m) in STACK]
             assert not hits, f"{name} imports {hits}"
-            assert "newton" not in imports_of(name), f"{name} imports newton; only adapters know Newton"
+            assert "newton" not in imports_of(name), f"{name} imports newton; only {', '.join(STACK)} know Newton"
 
 
-def test_the_shims_are_few_and_only_re_export():
-    shims = sorted(n for n in MODULES if is_shim(n) and layer(n) in CORE)
-    assert shims == [f"{PACKAGE}.runtime.tuning", f"{PACKAGE}.schedule.configs", f"{PACKAGE}.schedule.costmodel"], shims
-    assert not is_shim(f"{PACKAGE}.tuning.configs")
-    upward = sorted(n for n in MODULES if layer(n) in ("adapters", "baselines") and any(layer(m) == "apps" for m in project_imports(n)))
-    assert upward == [f"{PACKAGE}.adapters.contact.worlds", f"{PACKAGE}.adapters.robots"], upward
-    assert all(is_shim(n) for n in upward)
+def test_no_module_only_re_exports():
+    """Code that moved leaves no module behind at its old path; importers use the new one."""
+    reexports = sorted(n for n in MODULES if not _is_package(n) and only_reexports(n))
+    assert not reexports, f"modules that only re-export names: {reexports}"
+
+
+def test_the_re_export_check_can_fail(tmp_path, monkeypatch):
+    mod = tmp_path / "shim.py"
+    mod.write_text('"""A shim."""\n\nfrom newton_branch.tuning.configs import AUTO  # noqa: F401\n\n__all__ = ["AUTO"]\n')
+    monkeypatch.setitem(MODULES, f"{PACKAGE}.shim", mod)
+    assert only_reexports(f"{PACKAGE}.shim")
+    mod.write_text('"""Not a shim."""\n\nfrom newton_branch.tuning.configs import AUTO\n\nDEFAULT = AUTO\n')
+    assert not only_reexports(f"{PACKAGE}.shim")
 
 
 def test_robot_loading_and_the_contact_worlds_live_in_apps():
-    """``apps.robots`` and ``apps.worlds`` (they build scenes, they translate nothing); the old adapter paths
-    re-export them, and importing the contact adapter imports neither."""
-    from newton_branch.adapters import robots as old_robots
-    from newton_branch.adapters.contact import worlds as old_worlds
-    from newton_branch.apps import robots, worlds
-
-    assert old_robots.load_robot is robots.load_robot and old_robots.resolve is robots.resolve
-    assert old_worlds.standing_worlds is worlds.standing_worlds and old_worlds.ContactWorlds is worlds.ContactWorlds
+    """``apps.robots`` and ``apps.worlds`` build scenes, they translate nothing: importing the contact adapter
+    imports neither."""
     assert not any(layer(m) == "apps" for m in project_imports(f"{PACKAGE}.adapters.contact"))
 
 
@@ -192,9 +206,9 @@ def test_verify_imports_no_apps():
             assert not hits, f"{name} imports {hits}: the gates serve the apps, tests and benchmarks alike"
 
 
-def test_the_old_gate_paths_are_the_verify_modules():
-    """``adapters.contact.gate``, ``adapters.trajectory.gate`` and ``adapters.ik``'s gate names re-export
-    ``verify``: one gate, whichever path a caller imports it by."""
+def test_the_adapters_gate_names_are_the_verify_modules():
+    """``adapters.contact.gate``, ``adapters.trajectory.gate`` and ``adapters.ik``'s gate names are
+    ``verify``'s: one gate, whichever package a caller reaches it through."""
     from newton_branch.adapters import ik
     from newton_branch.adapters.contact import gate as contact_gate
     from newton_branch.adapters.trajectory import gate as trajectory_gate

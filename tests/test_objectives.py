@@ -16,6 +16,7 @@ from test_ik_adapter import G1_LINKS, _random_pose, _targets
 
 import newton_branch as br
 from newton_branch.adapters import ik
+from newton_branch.newton_ik import objective
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -227,7 +228,7 @@ def test_objectives_group_into_terms_on_distinct_samples():
     model = loaded("g1").model
     selfc = ik.IKObjectiveSelfCollision(model, ARM_PAIRS[:6], margin=0.02)
     items = selfc.bind(model)
-    terms = ik.objective.group_terms([(items, 0)], np.ones(model.joint_dof_count, bool))
+    terms = objective.group_terms([(items, 0)], np.ones(model.joint_dof_count, bool))
     for t in terms:
         for name in ("a", "b"):
             el = t.elements(name)
@@ -237,7 +238,7 @@ def test_objectives_group_into_terms_on_distinct_samples():
     pos = np.zeros((2, 4, 3), np.float32)
     objs = ik.make_objectives(model, G1_LINKS, pos, limit_weight=None)
     bound = [(ik.as_branch_objective(o, model).bind(model), 3 * k) for k, o in enumerate(objs)]
-    (term,) = ik.objective.group_terms(bound, np.ones(model.joint_dof_count, bool))
+    (term,) = objective.group_terms(bound, np.ones(model.joint_dof_count, bool))
     assert term.E == 4 and term.rows().tolist() == [0, 3, 6, 9]
 
 

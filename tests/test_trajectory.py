@@ -23,7 +23,7 @@ from test_ik_adapter import G1_LINKS
 
 from newton_branch.adapters import trajectory as tj
 from newton_branch.adapters.ik import forward_kinematics
-from newton_branch.adapters.trajectory import kernels
+from newton_branch.baselines.trajectory import kernels
 
 RESIDUAL_TOL, STEP_TOL = 1e-4, 5e-4  # the linear-solve gate
 W_POS, W_REF, W_VEL, W_ACC, DT = 1.0, 1e-2, 0.05, 0.0005, 1.0 / 30.0

@@ -22,9 +22,9 @@ import newton_branch as br
 from newton_branch.apps import cli, scenes
 from newton_branch.apps.problems import ik_problem
 from newton_branch.plan import symbolic
-from newton_branch.runtime import tuning
-from newton_branch.schedule import configs
-from newton_branch.tuning import costmodel
+from newton_branch.tuning import cache as tuning
+from newton_branch.tuning import configs, costmodel
+from newton_branch.tuning.choose import choose
 
 STRUCTURE = "0" * 64
 
@@ -173,7 +173,7 @@ def test_a_corrupt_or_foreign_cache_is_ignored_with_a_warning(tmp_path, content,
         tc = tuning.TuningCache(path)
     assert tc.entries == [] and why in tc.ignored
     with pytest.warns(tuning.TuningCacheWarning):
-        config, info = tuning.choose(STRUCTURE, 34, 6, "cpu", cache=path)
+        config, info = choose(STRUCTURE, 34, 6, "cpu", cache=path)
     assert info["source"] in ("cost model", "rule")
 
 
@@ -182,29 +182,29 @@ def test_choose_given_then_tuned_then_cost_model_then_rule(tmp_path, monkeypatch
     tc = tuning.TuningCache(path)
     tc.record(_entry(34, "tree/levels"))
     tc.save()
-    config, info = tuning.choose(STRUCTURE, 34, 6, "cpu", order="dense", schedule="paths", cache=path)
+    config, info = choose(STRUCTURE, 34, 6, "cpu", order="dense", schedule="paths", cache=path)
     assert (config.name, info["source"]) == ("dense/paths", "given")
-    config, info = tuning.choose(STRUCTURE, 34, 6, "cpu", cache=path)
+    config, info = choose(STRUCTURE, 34, 6, "cpu", cache=path)
     assert (config.name, info["source"]) == ("tree/levels", "tuned") and "this cell" in info["why"]
-    config, info = tuning.choose(STRUCTURE, 272, 6, "cpu", cache=path)
+    config, info = choose(STRUCTURE, 272, 6, "cpu", cache=path)
     assert (config.name, info["source"]) == ("tree/levels", "tuned") and "nearest tuned cell (34 rows" in info["why"]
     # a fixed order the winner lacks: the fastest gate-passing timed candidate within it
-    config, info = tuning.choose(STRUCTURE, 34, 6, "cpu", order="dense", cache=path)
+    config, info = choose(STRUCTURE, 34, 6, "cpu", order="dense", cache=path)
     assert (config.name, info["source"]) == ("dense/serial", "tuned")
     # excluded or filtered out of every timed candidate: the cost model
-    config, info = tuning.choose(STRUCTURE, 34, 6, "cpu", schedule="serial", specialize=True, cache=path)
+    config, info = choose(STRUCTURE, 34, 6, "cpu", schedule="serial", specialize=True, cache=path)
     assert info["source"] == "cost model" and config.schedule == "serial" and config.specialize
-    config, info = tuning.choose("1" * 64, 34, 6, "cpu", cache=path, exclude=("tree/serial+specialize",))
+    config, info = choose("1" * 64, 34, 6, "cpu", cache=path, exclude=("tree/serial+specialize",))
     assert info["source"] == "cost model" and config.name != "tree/serial+specialize"
     # nothing predicted (a model without measurements): the rule
     monkeypatch.setattr(costmodel, "_SHIPPED", costmodel.CostModel({}))
     fallback = configs.parse("tree/paths")
-    config, info = tuning.choose("1" * 64, 34, 6, "cpu", fallback=fallback, cache=path)
+    config, info = choose("1" * 64, 34, 6, "cpu", fallback=fallback, cache=path)
     assert (config.name, info["source"]) == ("tree/paths", "rule")
-    config, info = tuning.choose("1" * 64, 34, 6, "cpu", order="dense", fallback=fallback, cache=path)
+    config, info = choose("1" * 64, 34, 6, "cpu", order="dense", fallback=fallback, cache=path)
     assert info["source"] == "rule" and config.order == "dense", "a fallback outside what is fixed gives way"
     with pytest.raises(ValueError, match="no configuration fits"):
-        tuning.choose(STRUCTURE, 34, 6, "cpu", schedule="levels", specialize=True, cache=path)
+        choose(STRUCTURE, 34, 6, "cpu", schedule="levels", specialize=True, cache=path)
 
 
 def test_trajectory_auto_goes_through_choose_with_the_time_axis(tmp_path, monkeypatch):

@@ -5,13 +5,13 @@
   ``schedule``, ``schedule_options``, ``specialize``), ``check_steel``, ``native_dense`` (Steel pinned to
   its general dense path: the gate's reference);
 * ``inertia``: ``InertiaGroup``, the inertia problem ``H = M(q) + diag(R)`` of one size group and its solver;
-* ``gate``: the per-substep comparison with native (``substep_arrays``, ``compare_substep``);
-* ``worlds``: the old path of ``newton_branch.apps.worlds`` (the contact worlds: scene building, not a translation);
+* ``gate``: ``newton_branch.verify.contact``, the per-substep comparison with native (``lockstep``, ``verdict``);
 * ``groups``: Steel's size groups as instances of one tree (``size_group``, ``articulation_tree``);
 * ``_newton``: every Newton name the adapter relies on, private ones included, imported in one place.
 """
 
-from . import gate  # noqa: F401
+from newton_branch.verify import contact as gate  # noqa: F401
+
 from ._newton import SolverSteel  # noqa: F401  (Newton's own class: the registry's contact:native)
 from .groups import ArticulationTree, SizeGroup, articulation_tree, size_group  # noqa: F401
 from .inertia import InertiaGroup  # noqa: F401

@@ -5,30 +5,16 @@
 * ``optimizer``: ``IKOptimizerBranch``, ``NoDenseJacobianError``; ``kernels``: the optimizer's Warp kernels;
 * ``setup``: ``IKSetup``, the set-up checked once and handed down (``IKSolverBranch`` to its optimizer);
 * ``solver``: ``IKSolverBranch``, ``IKSolverNative`` (the registry's ``"branch"``, ``"native"``), ``solve``;
-* ``objective``: ``BranchObjective`` (an objective as a ``@br.residual``: the one path of every objective),
-  ``Links``, ``Dofs``; ``objectives``: ``IKObjectivePosture``, Newton's objectives as ``BranchObjective``s,
-  ``validate_objectives``, ``make_objectives``; ``residuals``: Newton's objectives as ``@br.residual`` terms;
 * ``collision``: ``IKObjectiveSelfCollision``, ``IKObjectiveWorldCollision`` over link spheres;
-* ``metrics``: ``ik_metrics``, ``best_costs``, ``forward_kinematics``, and ``verify.ik``'s gate re-exported;
-* ``model``: dof coordinates, locked joints, ``joint_dof_mask`` checks, the reduced articulation;
-* ``_newton``: every Newton name the adapter relies on, private ones included, imported in one place.
+* ``metrics``: ``ik_metrics``, ``best_costs``, ``forward_kinematics``.
+
+The objectives (``BranchObjective``, ``Links``, ``Dofs``, ``IKObjectivePosture``, Newton's objectives as
+``BranchObjective``s), the model's coordinates and Newton's names live a layer down, in
+``newton_branch.newton_ik`` (the trajectory baseline builds on them too); this package exports them, with
+``verify.ik``'s gate, under the names users import from here.
 """
 
-from .collision import IKObjectiveSelfCollision, IKObjectiveWorldCollision, link_clearance, link_spheres, obstacle_clearance  # noqa: F401
-from .metrics import (  # noqa: F401
-    COST_ALLOWANCE,
-    GATE_ABSOLUTE,
-    GATE_RELATIVE,
-    SUCCESS_POSITION,
-    SUCCESS_ROTATION,
-    best_costs,
-    compare_problems,
-    describe_problems,
-    forward_kinematics,
-    ik_metrics,
-    matched_accuracy,
-)
-from .model import (  # noqa: F401
+from newton_branch.newton_ik.model import (  # noqa: F401
     QUATERNION_JOINTS,
     SCALAR_JOINTS,
     check_joint_dof_mask,
@@ -39,8 +25,21 @@ from .model import (  # noqa: F401
     reduced_articulation,
     resolve_locked_joints,
 )
-from .objective import BranchObjective, Dofs, Links  # noqa: F401
-from .objectives import IKObjectivePosture, as_branch_objective, make_objectives, validate_objectives  # noqa: F401
+from newton_branch.newton_ik.objective import BranchObjective, Dofs, Links  # noqa: F401
+from newton_branch.newton_ik.objectives import IKObjectivePosture, as_branch_objective, make_objectives, validate_objectives  # noqa: F401
+from newton_branch.verify.ik import (  # noqa: F401
+    COST_ALLOWANCE,
+    GATE_ABSOLUTE,
+    GATE_RELATIVE,
+    SUCCESS_POSITION,
+    SUCCESS_ROTATION,
+    compare_problems,
+    describe_problems,
+    matched_accuracy,
+)
+
+from .collision import IKObjectiveSelfCollision, IKObjectiveWorldCollision, link_clearance, link_spheres, obstacle_clearance  # noqa: F401
+from .metrics import best_costs, forward_kinematics, ik_metrics  # noqa: F401
 from .optimizer import (  # noqa: F401
     DENSE_REGISTER_FRONT_MAX_DOFS,
     JACOBIAN_MODES,

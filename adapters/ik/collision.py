@@ -20,9 +20,8 @@ import numpy as np
 import warp as wp
 
 import newton_branch as br
+from newton_branch.newton_ik.objective import BranchObjective, Links, body_index
 from newton_branch.verify.ik import quat_rotate
-
-from .objective import BranchObjective, Links, body_index
 
 MAX_SPHERES = 4
 """Spheres per link (one ``wp.mat44``)."""

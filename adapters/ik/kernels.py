@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from ._newton import JointType, jcalc_integrate, jcalc_motion_subspace, jcalc_transform, write_free_distance_motion_subspace
+from newton_branch.newton_ik._newton import JointType, jcalc_integrate, jcalc_motion_subspace, jcalc_transform, write_free_distance_motion_subspace
 
 # forward-only kernels (the adapter records no tape): no adjoint code to compile
 wp.set_module_options({"enable_backward": False})

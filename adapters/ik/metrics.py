@@ -1,5 +1,5 @@
 """IK solutions measured through Newton: its forward kinematics (``forward_kinematics``), each problem's
-best cost (``best_costs``) and ``ik_metrics``; the verdicts are ``newton_branch.verify.ik`` (re-exported here)."""
+best cost (``best_costs``) and ``ik_metrics``; the verdicts are ``newton_branch.verify.ik``."""
 
 from __future__ import annotations
 
@@ -7,21 +7,9 @@ import numpy as np
 import warp as wp
 
 import newton_branch as br
-from newton_branch.verify.ik import (  # noqa: F401
-    COST_ALLOWANCE,
-    GATE_ABSOLUTE,
-    GATE_RELATIVE,
-    SUCCESS_POSITION,
-    SUCCESS_ROTATION,
-    compare_problems,
-    describe_problems,
-    gate,
-    matched_accuracy,
-    quality,
-)
-
-from ._newton import eval_fk_batched
-from .model import NO_LIMIT_SPAN, dof_coordinates
+from newton_branch.newton_ik._newton import eval_fk_batched
+from newton_branch.newton_ik.model import NO_LIMIT_SPAN, dof_coordinates
+from newton_branch.verify.ik import quality
 
 
 def forward_kinematics(model, joint_q) -> np.ndarray:

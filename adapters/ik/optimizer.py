@@ -24,6 +24,17 @@ import warp as wp
 
 import newton_branch as br
 from newton_branch import schedule as schedule_kinds
+from newton_branch.newton_ik._newton import (
+    IKJacobianType,
+    IKOptimizerLM,
+    enum_of,
+    initialize_body_q,
+    row_costs,
+    specialized_instance,
+)
+from newton_branch.newton_ik.model import dof_coordinates
+from newton_branch.newton_ik.objective import ResidualLaunch, Value, group_terms, warp_dtype
+from newton_branch.newton_ik.objectives import as_branch_objective
 from newton_branch.tuning.choose import choose_configuration
 from newton_branch.tuning.compile_bound import (  # noqa: F401 - the adapter's names of the compile bound
     DENSE_REGISTER_FRONT_MAX_DOFS,
@@ -36,17 +47,6 @@ from newton_branch.tuning.compile_bound import (  # noqa: F401 - the adapter's n
 from newton_branch.tuning.configs import AUTO, ORDERS, Configuration
 
 from . import kernels
-from ._newton import (
-    IKJacobianType,
-    IKOptimizerLM,
-    enum_of,
-    initialize_body_q,
-    row_costs,
-    specialized_instance,
-)
-from .model import dof_coordinates
-from .objective import ResidualLaunch, Value, group_terms, warp_dtype
-from .objectives import as_branch_objective
 from .setup import IKSetup
 
 SCHEDULES = schedule_kinds.KINDS

@@ -9,9 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 
 import newton_branch as br
-
-from .model import check_joint_dof_mask, held_dofs, reduced_articulation, resolve_locked_joints
-from .objectives import validate_objectives
+from newton_branch.newton_ik.model import check_joint_dof_mask, held_dofs, reduced_articulation, resolve_locked_joints
+from newton_branch.newton_ik.objectives import validate_objectives
 
 
 def _frozen(a: np.ndarray | None) -> np.ndarray | None:

@@ -19,11 +19,11 @@ import numpy as np
 import warp as wp
 
 import newton_branch as br
+from newton_branch.newton_ik._newton import IKJacobianType, IKOptimizer, IKOptimizerLBFGS, IKOptimizerLM, IKSampler, IKSolver, enum_of, newton_error, pull_seed
+from newton_branch.newton_ik.model import SAMPLE_SPAN, SCALAR_JOINTS, check_joint_dof_mask, held_dofs
+from newton_branch.newton_ik.objectives import make_objectives
 
-from ._newton import IKJacobianType, IKOptimizer, IKOptimizerLBFGS, IKOptimizerLM, IKSampler, IKSolver, enum_of, newton_error, pull_seed
 from .metrics import best_costs
-from .model import SAMPLE_SPAN, SCALAR_JOINTS, check_joint_dof_mask, held_dofs
-from .objectives import make_objectives
 from .optimizer import IKOptimizerBranch, jacobian_mode_of
 from .setup import IKSetup
 

@@ -4,8 +4,8 @@
 
 ``TrajectoryIKDense`` (the native reference, the registry's ``trajectory:native``), its kernels and the
 objectives Newton 1.8 lacks (``IKObjectiveSmoothness``, ``IKObjectiveJointReference``) are
-``newton_branch.baselines.trajectory``; the linear-solve gate is ``newton_branch.verify.trajectory``. Both
-are re-exported here and under their old module paths (``dense``, ``kernels``, ``objectives``, ``gate``).
+``newton_branch.baselines.trajectory``, exported here; the linear-solve gate is ``newton_branch.verify.trajectory``,
+here as ``gate``.
 """
 
 from newton_branch.baselines.trajectory import (  # noqa: F401
@@ -16,8 +16,8 @@ from newton_branch.baselines.trajectory import (  # noqa: F401
     frame_layout,
     scalar_dof_coordinates,
 )
+from newton_branch.verify import trajectory as gate  # noqa: F401
 
-from . import gate  # noqa: F401
 from .branch import (  # noqa: F401
     TIMES,
     TrajectoryIKBranch,

@@ -19,7 +19,7 @@ from typing import ClassVar
 import numpy as np
 import warp as wp
 
-from newton_branch.adapters.ik._newton import (
+from newton_branch.newton_ik._newton import (
     IKJacobianType,
     IKObjective,
     IKObjectivePosition,
@@ -29,8 +29,8 @@ from newton_branch.adapters.ik._newton import (
     row_costs,
     specialized_instance,
 )
-from newton_branch.adapters.ik.model import host
-from newton_branch.adapters.ik.objectives import validate_objectives
+from newton_branch.newton_ik.model import host
+from newton_branch.newton_ik.objectives import validate_objectives
 
 from . import kernels
 from .objectives import IKObjectiveSmoothness

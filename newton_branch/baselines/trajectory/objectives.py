@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 
 import newton_branch as br
-from newton_branch.adapters.ik.model import SCALAR_JOINTS, dof_coordinates, host
-from newton_branch.adapters.ik.objectives import IKObjectivePosture
+from newton_branch.newton_ik.model import SCALAR_JOINTS, dof_coordinates, host
+from newton_branch.newton_ik.objectives import IKObjectivePosture
 
 DERIVATIVES = (1, 2)
 # Finite-difference stencils over frames t, t+1, t+2 (unscaled): velocity q_{t+1} - q_t, acceleration
