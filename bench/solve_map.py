@@ -30,18 +30,18 @@ if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the check
     sys.path.append(str(Path(__file__).resolve().parents[1]))
 
 from bench.common import ROOT, machine_info, pyplot, read_parts, save_figure, write_json
+from newton_branch.schedule import TILE_KINDS
 from newton_branch.tuning import configs
 
 ROBOTS = ("ur10", "fr3", "allegro", "anymal", "g1", "g1_hands", "h1")  # shipped robots (newton_branch.assets), with the robot table's free root
 BATCHES = (1, 4, 16, 64, 256, 1024, 4096, 16384)
 PLANS = configs.ORDERS
-# the schedule half of a configuration name (newton_branch.tuning.configs: ORDER/SCHEDULE[+specialize]), crossed with PLANS
-SCHEDULES = ("serial", "serial+specialize", "levels", "paths", "instance_blocks", "instance_blocks+specialize",
-             "cooperative", "cooperative+specialize", "fused", "fused+specialize")
-CANDIDATES = ("serial", "levels", "paths", "instance_blocks", "cooperative", "cooperative+specialize", "fused",
-              "fused+specialize")  # x PLANS: the paper's 16 single-frame candidates, the default
-LETTER = {"serial": "S", "serial+specialize": "S*", "levels": "L", "paths": "P", "instance_blocks": "I", "instance_blocks+specialize": "I*",
-          "cooperative": "C", "cooperative+specialize": "C*", "fused": "F", "fused+specialize": "F*"}
+# the schedule half of a configuration name (newton_branch.tuning.configs: ORDER/SCHEDULE[+specialize]), crossed with
+# PLANS: every one of the candidates', in their order
+SCHEDULES = tuple(dict.fromkeys(c.name.split("/", 1)[1] for c in configs.candidates(cuda=False)))
+# x PLANS: the paper's 16 single-frame candidates, the default (plan-specialised only the tile schedules)
+CANDIDATES = tuple(s for s in SCHEDULES if not s.endswith("+specialize") or s.split("+")[0] in TILE_KINDS)
+LETTER = {s: s[0].upper() + ("*" if s.endswith("+specialize") else "") for s in SCHEDULES}  # the map's cell labels
 LEGACY = {s.replace("+specialize", "_specialized"): s for s in SCHEDULES if s.endswith("+specialize")}  # the JSON of earlier runs
 
 
