@@ -81,7 +81,7 @@ def standing_worlds(robot: str, worlds: int, *, boxes: int = 0, sink: float = 0.
     import newton
     import warp as wp
 
-    from newton_branch.apps.robots import resolve, robot_xml
+    from newton_branch.apps.robots import add_robot, resolve, robot_xml
 
     if isinstance(worlds, bool) or not isinstance(worlds, (int, np.integer)) or worlds < 1:
         raise ValueError(f"standing_worlds: worlds={worlds!r}; give at least 1 world (the batch B)")
@@ -92,9 +92,8 @@ def standing_worlds(robot: str, worlds: int, *, boxes: int = 0, sink: float = 0.
 
     def robot_builder(z: float):
         b = newton.ModelBuilder()
-        add = b.add_mjcf if mjcf else b.add_urdf
-        add(source.path, xform=wp.transform((0.0, 0.0, z), wp.quat_identity()), floating=floating, collapse_fixed_joints=True,
-            enable_self_collisions=False)
+        add_robot(b, source.path, mjcf, xform=wp.transform((0.0, 0.0, z), wp.quat_identity()), floating=floating,
+                  collapse_fixed_joints=True, enable_self_collisions=False)  # one MissingMeshWarning, not one per mesh
         for i in range(len(b.joint_target_ke)):
             b.joint_target_ke[i], b.joint_target_kd[i] = DRIVE_KE, DRIVE_KD
         return b
