@@ -8,10 +8,10 @@ or ``None`` for silence)::
     with step(log, "building the contact solver", compiles=True) as s:
         solver = make_solver(...)
     # [   1.5 s] building the contact solver (a first run compiles its kernels: up to minutes) ...
-    # [  39.6 s] building the contact solver: done in 38.1 s (3 Warp modules compiled, the rest from Warp's kernel cache)
+    # [  39.6 s] building the contact solver: done in 38.1 s (3 of 9 Warp modules compiled, the others read from Warp's kernel cache)
 
-With ``compiles=True`` the step counts the modules Warp adds to its kernel cache meanwhile (``s.compiled``),
-so the end line says whether the kernels were compiled or read from the cache; ``s.seconds`` is its wall time.
+With ``compiles=True`` the step counts the Warp modules it loads (``s.loaded``) and of those the ones added to
+the kernel cache meanwhile (``s.compiled``); ``s.seconds`` is its wall time; ``count_modules()`` counts any block.
 """
 
 from __future__ import annotations
@@ -55,8 +55,21 @@ def kernel_cache_entries() -> set[str]:
         return set()
 
 
-def describe_cache(compiled: int) -> str:
-    """What a step's module count says about Warp's kernel cache."""
+def loaded_modules() -> set[tuple] | None:
+    """The Warp modules loaded in this process, one ``(name, device context, block size)`` per binary;
+    ``None`` where Warp's private module table is missing (then only compiled modules are counted)."""
+    try:
+        from warp._src import context as wpc  # private Warp API: the table of modules and their loaded binaries
+    except ImportError:
+        return None
+    return {(m.name, *key) for m in list(wpc.user_modules.values()) for key in list(m.execs)}
+
+
+def describe_cache(compiled: int, loaded: int | None = None) -> str:
+    """What a step's module counts say about Warp's kernel cache: ``compiled`` modules added to it, of
+    ``loaded`` modules loaded (``None``/0: not counted)."""
+    if loaded and loaded >= compiled:  # one wording, warm or cold: a summary's form does not depend on the cache
+        return f"{compiled} of {plural(loaded, 'Warp module')} compiled, the others read from Warp's kernel cache"
     if compiled == 0:
         return "every module from Warp's kernel cache"
     return f"{plural(compiled, 'Warp module')} compiled, the rest from Warp's kernel cache"
@@ -65,10 +78,28 @@ def describe_cache(compiled: int) -> str:
 @dataclass
 class Step:
     """A finished (or running) step: its wall ``seconds`` and, for ``compiles=True``, the Warp modules
-    ``compiled`` into the kernel cache meanwhile (``None`` otherwise)."""
+    ``compiled`` into the kernel cache meanwhile and ``loaded`` in all (``None`` otherwise)."""
 
     seconds: float = 0.0
     compiled: int | None = None
+    loaded: int | None = None
+
+    def describe(self) -> str:
+        """``describe_cache`` of the counts."""
+        return describe_cache(self.compiled or 0, self.loaded)
+
+
+@contextmanager
+def count_modules() -> Iterator[Step]:
+    """Count, around a block, the Warp modules compiled into the kernel cache and loaded (a ``Step``)."""
+    out = Step()
+    before, loaded = kernel_cache_entries(), loaded_modules()
+    t0 = time.perf_counter()
+    yield out
+    out.seconds = time.perf_counter() - t0
+    out.compiled = len(kernel_cache_entries() - before)
+    after = loaded_modules()
+    out.loaded = None if loaded is None or after is None else len(after - loaded)
 
 
 @contextmanager
@@ -82,15 +113,16 @@ def step(log: Callable[[str], None] | None, what: str, *, compiles: bool = False
         compiles: The step may compile Warp modules: say so up front (``COLD_STEP``) and count them.
         note: Said in parentheses on the start line instead of ``COLD_STEP``.
     """
-    out = Step()
-    before = kernel_cache_entries() if compiles else None
     if log:
         extra = note if note is not None else (COLD_STEP if compiles else None)
         log(f"{what}{f' ({extra})' if extra else ''} ...")
-    t0 = time.perf_counter()
-    yield out
-    out.seconds = time.perf_counter() - t0
-    if before is not None:
-        out.compiled = len(kernel_cache_entries() - before)
+    if compiles:
+        with count_modules() as out:
+            yield out
+    else:
+        out = Step()
+        t0 = time.perf_counter()
+        yield out
+        out.seconds = time.perf_counter() - t0
     if log:
-        log(f"{what}: done in {out.seconds:.1f} s" + (f" ({describe_cache(out.compiled)})" if out.compiled is not None else ""))
+        log(f"{what}: done in {out.seconds:.1f} s" + (f" ({out.describe()})" if out.compiled is not None else ""))
