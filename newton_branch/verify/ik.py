@@ -66,16 +66,16 @@ GATE_ABSOLUTE = {"position_rms": 1e-3, "position_max": 1e-3, "rotation_rms": 1e-
 
 
 def matched_accuracy(ours: dict, reference: dict, cost: float | None = None, reference_cost: float | None = None) -> tuple[bool, str]:
-    """The matched-accuracy gate (docs/design.md, paper Sec. V-A): the final cost within 0.2% of the
-    reference's, or every quality metric within 0.2% of the reference's plus 1 mm (position RMS and
+    """The matched-accuracy gate (docs/design.md, paper Sec. V-A): the final cost at most 0.2% above the
+    reference's, or every quality metric at most 0.2% above the reference's plus 1 mm (position RMS and
     max), 1e-3 rad (rotation), 1e-5 (joint-limit violation). Returns ``(passed, reason)``."""
     if cost is not None and reference_cost is not None and cost <= reference_cost * (1.0 + GATE_RELATIVE):
-        return True, f"cost {cost:.6g} within 0.2% of the reference's {reference_cost:.6g}"
+        return True, f"cost {cost:.6g}, at most {GATE_RELATIVE:.1%} above the reference's {reference_cost:.6g}"
     failed = [f"{k} {ours[k]:.3g} > {reference[k]:.3g} (+0.2% +{tol:g})" for k, tol in GATE_ABSOLUTE.items()
               if k in reference and ours[k] > reference[k] * (1.0 + GATE_RELATIVE) + tol]
     if failed:
         return False, "; ".join(failed)
-    return True, "every quality metric within the gate"
+    return True, f"every quality metric at most {GATE_RELATIVE:.1%} (plus its allowance) above the reference's"
 
 
 # a cost difference that matters problem by problem: that of one residual of the gate's 1 mm (0.5 r^2 at unit
