@@ -47,7 +47,8 @@ def test_plan_g1_json(capsys, args, expected, robot):
         (["--order", "frames"], "--order frames needs a horizon"),
         (["--time", "cyclic"], "--time cyclic applies to --order frames only"),
         (["--frames", "1"], "--frames must be at least 2"),
-        (["--ee", "no_such_link"], "no body named 'no_such_link'"),
+        (["--ee", "no_such_link"], "end-effector link 'no_such_link': quadruped has no link of that name; its links (fixed-joint "
+                                   "links merged into their parents): LF_HAA, LF_THIGH, LF_SHANK,"),
         (["/no/such/robot.urdf"], "robot file '/no/such/robot.urdf' does not exist"),
         (["g2"], "no robot named 'g2': the shipped robots are ur10, fr3, allegro, anymal, g1, g1_mjcf, g1_hands, g1_hands_mjcf, h1"),
         (["--instances", "1000", "--memory-budget", "1 MiB"], "over the memory_budget of 1.0 MiB"),

@@ -88,7 +88,7 @@ def _nan_targets(tmp_path):
 @pytest.mark.parametrize(
     "args,message",
     [
-        (["--ee", "no_such_link"], "end-effector link 'no_such_link': no body named 'no_such_link'"),
+        (["--ee", "no_such_link"], "end-effector link 'no_such_link': quadruped has no link of that name; its links"),
         (["--lock", "no_such_joint"], "locked joint 'no_such_joint' does not exist"),
         (["--batch", "0"], "--batch must be at least 1, got 0"),
         (["--targets", "NAN"], "positions of problems [2] are not finite"),
@@ -106,7 +106,7 @@ def test_ik_bad_input_fails_before_any_launch(tmp_path, capsys, no_launch, args,
     assert rc == 2 and out == ""
     assert "newton-branch ik: error:" in err and message in err
     assert list(tmp_path.iterdir()) in ([], [tmp_path / "nan.npz"])
-    if args[0] not in ("--ee", "--lock"):  # a plain argument error: no "starting (... compiles ...)" banner before it
+    if args[0] != "--lock":  # an argument error (the --ee links read from the robot's file): no "starting" banner before it
         assert "starting" not in err, err
 
 

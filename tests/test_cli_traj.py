@@ -4,6 +4,7 @@ branch against native on the same task, and bad input failing before any solver 
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -64,8 +65,9 @@ def test_traj_says_whether_its_kernels_came_from_the_cache(capsys, rng):
     assert (s["warp_modules_compiled"], s["kernel_cache"]) == (0, "warm")
     rc, out, err = run(capsys, *args)
     line = next(x for x in out.splitlines() if x.startswith("first solve"))
-    assert line.endswith("every module from Warp's kernel cache") and "cold" not in line, line
-    assert "first solve (4 LM iterations): done in" in err and "(every module from Warp's kernel cache)" in err
+    warm = r"(every module from Warp's kernel cache|0 of \d+ Warp modules? compiled, the others read from Warp's kernel cache)"
+    assert re.search(f"; {warm}$", line) and "cold" not in line, line  # "0 of N": N modules newly loaded by this process
+    assert re.search(rf"first solve \(4 LM iterations\): done in [\d.]+ s \({warm}\)", err), err
 
 
 def test_traj_plot_without_matplotlib_fails_before_any_work(capsys, monkeypatch):

@@ -6,9 +6,12 @@ configurations and records each cell's winner in the tuning cache that ``"auto"`
 scene (docs/scenes.md) and ``regress`` every scene with branch and native under the matched-accuracy gate.
 
 Progress goes to stderr (``apps/progress.py``), results to stdout; exit status 2 is an input error (nothing
-written), reported as one line ``newton-branch COMMAND: error: ...`` before any work starts (``--device``
-checked against this machine's Warp devices, ``--plot`` against matplotlib); ``regress`` exits 1 after its
-table when a gate fails. ``--verbose`` shows Warp's own lines (init banner, per-module load lines).
+written), reported as one line ``newton-branch COMMAND: error: ...`` before any work starts: the robot, its
+``--ee`` links (read from the file's text), the solver name and the files are checked before Newton is imported
+(well under a second), ``--device`` against this machine's Warp devices, ``--plot`` against matplotlib;
+``regress`` exits 1 after its table when a gate fails. ``--verbose`` shows Warp's own lines (init banner,
+per-module load lines). ``--compare native`` (``ik``, ``traj``) adds native's time, the ratio and the gate
+(``apps/compare.py``). A robot file without its meshes is one ``note:`` line (``robots.MissingMeshWarning``).
 """
 
 from __future__ import annotations
@@ -18,18 +21,23 @@ import json
 import os
 import sys
 import time
+import warnings
 
 from newton_branch import (
     schedule as schedule_kinds,  # pure Python: no Warp import before the help text
 )
 from newton_branch.tuning.configs import AUTO, ORDERS, TIMES  # pure Python too
 
-from .progress import Progress, plural  # pure Python too
+from . import compare  # pure Python too
+from .compare import CHOICES as COMPARE_CHOICES
+from .progress import Progress, count_modules, describe_cache, plural  # pure Python too
 
 ROBOT_HELP = ("a shipped robot (ur10, fr3, allegro, anymal, g1, g1_mjcf, g1_hands, g1_hands_mjcf, h1), a URDF or MJCF file, "
               "or a Newton bundled asset name (default: quadruped.urdf)")
 FLOATING_HELP = "give the root a free joint where the file has none (default: a shipped robot's own, e.g. on for g1)"
-EE_HELP = "end-effector link (repeatable; default: the leaf links)"
+EE_HELP = "end-effector link (repeatable; default: the leaf links; a wrong name is refused with the list of links)"
+COMPARE_HELP = ("also solve with Newton's native solver, timed the same way in this process: the summary adds native's time, "
+                "ours / native, both success rates and the matched-accuracy gate (JSON: native_ms, ratio_to_native, native_success)")
 TUNING_CACHE_HELP = "default $NEWTON_BRANCH_TUNING or ~/.cache/newton_branch/tuning.json"
 
 
@@ -64,7 +72,8 @@ JSON_KEYS_HELP = (
     "JSON keys: scene, scene_file, robot, robot_name, floating, dofs, end_effectors, locked_joints, targets, seed, scale, batch, starts, iterations, solver, plan, schedule, device, device_name, "
     "position_error_{median,p95,max} [m], rotation_error_{median,p95,max} [rad], position_rms, rotation_rms, "
     "limit_violation_max, success_rate (1 mm and 0.01 rad), cost_total, time_per_solve_s, solve_times_s, timing, "
-    "compile_seconds, first_solve_seconds, modules_compiled, kernel_cache, branch_compile, plan_report, versions, date."
+    "compile_seconds, first_solve_seconds, modules_compiled, kernel_cache, warp_modules (compiled, loaded), branch_compile, plan_report, "
+    "versions, date; with --compare native: native_ms, ratio_to_native (ours / native), native_success, compare."
 )
 
 
@@ -106,6 +115,7 @@ def _ik_parser(sub) -> None:
     p.add_argument("--posture-weight", type=float, default=None, metavar="W", help="posture objective towards the nominal pose")
     p.add_argument("--repeats", type=int, default=3, metavar="R", help="CPU: timed solves after warm-up (default 3)")
     p.add_argument("--out", default=None, metavar="FILE.npz", help="write the configurations there and the summary as JSON beside it")
+    p.add_argument("--compare", choices=COMPARE_CHOICES, default=None, help=COMPARE_HELP)
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
@@ -121,7 +131,8 @@ def _traj_parser(sub) -> None:
                "schedule, configuration (source, configuration, why), device, device_name, kb, block_width, weights, position_error / rotation_error {median, p95, max}, "
                "position_error_per_frame_max, joint_velocity_rms, joint_velocity_max, joint_acceleration_rms, "
                "limit_violation_max, cost_mean, costs, time_per_solve_s, timing, construct_seconds, first_call_seconds, "
-               "warp_modules_compiled, kernel_cache, plan, workspace_bytes, compile_seconds, versions, date.")
+               "warp_modules_compiled, kernel_cache, warp_modules, plan, workspace_bytes, compile_seconds, versions, date; with --compare native: "
+               "native_ms, ratio_to_native (ours / native), native_success, success_rate (frames within 1 mm and 0.01 rad), compare.")
     p.add_argument("robot", nargs="?", default=None, metavar="ROBOT", help=ROBOT_HELP)
     p.add_argument("--frames", type=int, required=True, metavar="T", help="frames per trajectory (>= 2), at 30 Hz")
     p.add_argument("--problems", type=int, default=1, metavar="B", help="trajectories solved together (default 1)")
@@ -146,6 +157,7 @@ def _traj_parser(sub) -> None:
     p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
     p.add_argument("--out", default=None, metavar="FILE.npz", help="write the trajectories and targets there and the summary as JSON beside it")
     p.add_argument("--plot", default=None, metavar="FILE.png", help="plot problem 0's joint curves and tracking error against time")
+    p.add_argument("--compare", choices=COMPARE_CHOICES, default=None, help=COMPARE_HELP + "; success: frames within 1 mm and 0.01 rad")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
@@ -195,6 +207,7 @@ def _run_parsers(sub) -> None:
 
 
 def _plan(args) -> int:
+    _robot(args)
     _warp(args)
     import newton_branch as br
     from newton_branch.apps.robots import load_robot
@@ -270,9 +283,37 @@ def _check_positive(value, option: str) -> None:
         raise ValueError(f"{option} must be at least 1, got {value}")
 
 
-def _ik_scene(args):
-    from .scenes import Scene, read_targets, resolve_robot
+def _robot(args):
+    """The robot ``args.robot`` names (``robots.resolve``) with its ``--ee`` links checked against the file's
+    text (``robots.check_links``): both before Newton is imported, so a wrong name is refused at once."""
+    from .robots import check_links
+    from .scene_common import resolve_robot
 
+    source = resolve_robot(args.robot)
+    check_links(source, getattr(args, "ee", None), getattr(args, "floating", None))
+    return source
+
+
+def _check_solver(args, kind: str) -> None:
+    """``--solver`` against the registry's solvers of ``kind``, and ``--compare native`` against it."""
+    from newton_branch import registry
+
+    names = registry.available(kind)
+    if args.solver not in names:
+        what = "trajectory solver" if kind == "trajectory" else "solver"
+        raise ValueError(f"--solver: unknown {what} {args.solver!r}; available: {', '.join(names)}")
+    if getattr(args, "compare", None) == args.solver:
+        raise ValueError(f"--compare {args.compare} with --solver {args.solver}: the solver is the one compared with; "
+                         f"drop one (e.g. --solver branch, the default)")
+
+
+def _write_summary(s: dict, json_path) -> None:
+    """The command's summary (with what the command added to the run's own) as the JSON beside ``--out``."""
+    with open(json_path, "w") as f:
+        f.write(json.dumps(s, indent=2) + "\n")
+
+
+def _ik_scene(args, robot):
     _check_positive(args.batch, "--batch")
     _check_positive(args.starts, "--starts")
     _check_positive(args.iterations, "--iterations")
@@ -291,7 +332,9 @@ def _ik_scene(args):
             raise ValueError(f"--targets {targets!r}: no such file")
     if args.out is not None and not args.out.endswith(".npz"):
         raise ValueError(f"--out {args.out!r}: give a .npz path (the JSON summary goes beside it)")
-    robot = resolve_robot(args.robot)
+    _warp(args)
+    from .scenes import Scene, read_targets  # Newton and the adapters: after every check above
+
     batch = args.batch if args.batch is not None else (None if targets != "perturbed" else IK_DEFAULT_BATCH)
     scene = Scene(name=robot.name, robot=robot.path, floating=robot.floating if args.floating is None else args.floating,
                   end_effectors=tuple(args.ee) if args.ee else robot.end_effectors, batch=batch, starts=args.starts, iterations=args.iterations,
@@ -303,13 +346,19 @@ def _ik_scene(args):
 
 
 def _solve_scene(scene, device, repeats, log):
+    """``(prepared, result, summary)`` of a single-frame IK scene; the summary's ``warp_modules`` counts the
+    Warp modules loaded and compiled from loading the robot to the end of the timed solves."""
     from . import scenes
 
     t0 = time.perf_counter()
-    log(f"loading {scenes.robot_name(scene.robot)} ({scene.robot}) on {device or scenes.default_device()}")
-    prep = scenes.prepare(scene, device, log=log)
-    log(f"targets ready in {time.perf_counter() - t0:.1f} s: {plural(prep.n, 'problem')}, end-effectors {', '.join(prep.links)}")
-    return scenes.solve(prep, repeats=repeats, log=log)
+    with count_modules() as counted:
+        log(f"loading {scenes.robot_name(scene.robot)} ({scene.robot}) on {device or scenes.default_device()}")
+        prep = scenes.prepare(scene, device, log=log)
+        log(f"targets ready in {time.perf_counter() - t0:.1f} s: {plural(prep.n, 'problem')}, end-effectors {', '.join(prep.links)}")
+        result = scenes.solve(prep, repeats=repeats, log=log)
+    s = result.summary()
+    s["warp_modules"] = {"compiled": counted.compiled, "loaded": counted.loaded}
+    return prep, result, s
 
 
 def _fmt(v, scale=1.0):
@@ -329,12 +378,22 @@ def _print_summary(s: dict) -> None:
     print(f"{'position error [mm]':26}" + "".join(f"{_fmt(s['position_error_' + k], 1e3):>10}" for k in ("median", "p95", "max")))
     print(f"{'rotation error [mrad]':26}" + "".join(f"{_fmt(s['rotation_error_' + k], 1e3):>10}" for k in ("median", "p95", "max")))
     print(f"joint-limit violation     max {s['limit_violation_max']:.3g} [rad or m]")
-    solved = round(s["success_rate"] * s["batch"])
-    print(f"success (1 mm, 0.01 rad)  {s['success_rate']:.1%} ({solved}/{s['batch']})")
+    def solved(rate: float) -> str:
+        return f"{rate:.1%} ({round(rate * s['batch'])}/{s['batch']})"
+
+    native = f"; native {solved(s['native_success'])}" if "native_success" in s else ""
+    print(f"success (1 mm, 0.01 rad)  {solved(s['success_rate'])}{native}")
     print(f"time per solve            {s['time_per_solve_s'] * 1e3:.4g} ms ({s['timing']})")
-    cache = ("every module from Warp's kernel cache" if s["modules_compiled"] == 0
-             else f"{plural(s['modules_compiled'], 'Warp module')} compiled (cold kernel cache)")
-    print(f"compile                   {s['compile_seconds']:.1f} s, {cache}")
+    if "compare" in s:
+        print("\n".join(compare.describe(s)))
+    print(f"compile                   {s['compile_seconds']:.1f} s, {_modules(s, s['modules_compiled'])}")
+
+
+def _modules(s: dict, compiled: int) -> str:
+    """What the summary ``s`` says about Warp's kernel cache: ``N of M Warp modules compiled`` where the
+    command counted the modules (``warp_modules``), else the run's own count of compiled modules."""
+    counted = s.get("warp_modules")
+    return describe_cache(counted["compiled"], counted["loaded"]) if counted else describe_cache(compiled)
 
 
 COLD_NOTE = ("a first run compiles Warp kernels: minutes on a CPU, and on CUDA up to about 5 minutes for a robot of 50 dofs "
@@ -343,17 +402,21 @@ COLD_NOTE = ("a first run compiles Warp kernels: minutes on a CPU, and on CUDA u
 
 def _ik(args) -> int:
     log = Progress()
-    _warp(args)
+    robot = _robot(args)
+    _check_solver(args, "ik")
+    scene = _ik_scene(args, robot)
     from . import scenes
 
-    scene = _ik_scene(args)
     device = _device(args)
     log(f"starting ({COLD_NOTE})")
-    result = _solve_scene(scene, device, args.repeats, log)
-    s = result.summary()
+    prep, result, s = _solve_scene(scene, device, args.repeats, log)
     log(f"solved: {s['time_per_solve_s'] * 1e3:.4g} ms per solve")
+    if args.compare:
+        s.update(compare.ik(prep, result, args.repeats, log))
+        log(f"compared: ours {s['time_per_solve_s'] * 1e3:.4g} ms, native {s['native_ms']:.4g} ms per solve")
     if args.out:
         npz, js = scenes.write(result, args.out)
+        _write_summary(s, js)
         log(f"wrote {npz} and {js}")
     if args.json:
         print(json.dumps(s, indent=2))
@@ -364,9 +427,10 @@ def _ik(args) -> int:
 
 def _traj(args) -> int:
     log = Progress()
+    robot = _robot(args)
+    _check_solver(args, "trajectory")
     _warp(args)
     from . import trajectories
-    from .scenes import resolve_robot
 
     options = {k: v for k, v in (("time", args.time), ("schedule", args.schedule), ("tuning_cache", args.tuning_cache)) if v is not None}
     if args.block_dim is not None:
@@ -379,18 +443,20 @@ def _traj(args) -> int:
     if args.plot is not None:
         trajectories.require_matplotlib("--plot")  # before any work, not after the solve
     weights = {k: v for k, v in (("acceleration", args.acceleration_weight), ("velocity", args.velocity_weight)) if v is not None}
-    task = trajectories.TrajectoryTask(robot=resolve_robot(args.robot), frames=args.frames, problems=args.problems, floating=args.floating,
+    task = trajectories.TrajectoryTask(robot=robot, frames=args.frames, problems=args.problems, floating=args.floating,
                                        end_effectors=tuple(args.ee) if args.ee else None, waypoints=args.waypoints, seed=args.seed,
                                        scale=args.scale, rotations=not args.position_only, iterations=args.iterations, solver=args.solver,
                                        options=options, weights=weights)
     device = _device(args)
     log(f"starting ({COLD_NOTE})")
-    prep = trajectories.prepare(task, device, log=log)
-    result = trajectories.solve(prep, log=log)
-    s = trajectories.summary(result)
+    prep, result, s = _solve_trajectory(task, device, log)
     log(f"solved: {s['time_per_solve_s'] * 1e3:.4g} ms per solve")
+    if args.compare:
+        s.update(compare.trajectory(prep, result, log))
+        log(f"compared: ours {s['time_per_solve_s'] * 1e3:.4g} ms, native {s['native_ms']:.4g} ms per solve")
     if args.out:
         npz, js = trajectories.write(result, args.out)
+        _write_summary(s, js)
         log(f"wrote {npz} and {js}")
     if args.plot:
         log(f"wrote {trajectories.plot(result, args.plot)}")
@@ -399,6 +465,18 @@ def _traj(args) -> int:
     else:
         _print_traj_summary(s)
     return 0
+
+
+def _solve_trajectory(task, device, log):
+    """``(prepared, result, summary)`` of a trajectory task; ``warp_modules`` as ``_solve_scene``'s."""
+    from . import trajectories
+
+    with count_modules() as counted:
+        prep = trajectories.prepare(task, device, log=log)
+        result = trajectories.solve(prep, log=log)
+    s = trajectories.summary(result)
+    s["warp_modules"] = {"compiled": counted.compiled, "loaded": counted.loaded}
+    return prep, result, s
 
 
 def _print_traj_summary(s: dict) -> None:
@@ -420,10 +498,13 @@ def _print_traj_summary(s: dict) -> None:
           f"acceleration rms {s['joint_acceleration_rms']:.3g}")
     print(f"joint-limit violation     max {s['limit_violation_max']:.3g} [rad or m]")
     print(f"cost                      mean {s['cost_mean']:.4g} per trajectory")
+    if "compare" in s:
+        print(f"success (1 mm, 0.01 rad)  {s['success_rate']:.1%} of frames; native {s['native_success']:.1%}")
     print(f"time per solve            {s['time_per_solve_s'] * 1e3:.4g} ms ({s['timing']})")
-    cache = ("every module from Warp's kernel cache" if s["warp_modules_compiled"] == 0
-             else f"{plural(s['warp_modules_compiled'], 'Warp module')} compiled (cold kernel cache)")
-    print(f"first solve               {s['first_call_seconds']:.1f} s; solver built in {s['construct_seconds']:.1f} s; {cache}")
+    if "compare" in s:
+        print("\n".join(compare.describe(s)))
+    print(f"first solve               {s['first_call_seconds']:.1f} s; solver built in {s['construct_seconds']:.1f} s; "
+          f"{_modules(s, s['warp_modules_compiled'])}")
 
 
 def _run(args) -> int:
@@ -442,10 +523,10 @@ def _run(args) -> int:
         return _run_contact_scene(scene, args, log)
     if scene.frames is not None:
         return _run_trajectory_scene(scene, args, log)
-    result = _solve_scene(scene, args.device, args.repeats, log)
+    _, result, s = _solve_scene(scene, args.device, args.repeats, log)
     npz, js = scenes.write(result, os.path.join(args.out, f"{scene.name}.npz"))
+    _write_summary(s, js)
     log(f"wrote {npz} and {js}")
-    s = result.summary()
     if args.json:
         print(json.dumps(s, indent=2))
     else:
@@ -476,11 +557,10 @@ def _run_contact_scene(scene, args, log) -> int:
 def _run_trajectory_scene(scene, args, log) -> int:
     from . import trajectories
 
-    prep = trajectories.prepare(trajectories.from_scene(scene), args.device, log=log)
-    result = trajectories.solve(prep, log=log)
+    _, result, s = _solve_trajectory(trajectories.from_scene(scene), args.device, log)
     npz, js = trajectories.write(result, os.path.join(args.out, f"{scene.name}.npz"))
+    _write_summary(s, js)
     log(f"wrote {npz} and {js}")
-    s = trajectories.summary(result)
     if args.json:
         print(json.dumps(s, indent=2))
     else:
@@ -556,6 +636,8 @@ def _tune(args) -> int:
     log = Progress()
     if args.batch is None and not (args.import_file or args.export):
         raise ValueError("tune: give --batch B [B ...] (or --import FILE / --export FILE alone)")
+    if args.batch is not None:
+        _robot(args)
     args.device = _device(args)
     cache = tuning.TuningCache(args.cache)
     if args.import_file:
@@ -582,14 +664,34 @@ def _tune(args) -> int:
 COMMANDS = {"plan": _plan, "ik": _ik, "traj": _traj, "tune": _tune, "run": _run, "regress": _regress}
 
 
+def _one_line_notes(command: str):
+    """``warnings.showwarning`` that prints a ``robots.MissingMeshWarning`` as one line
+    ``newton-branch COMMAND: note: ...`` and every other warning as Python does."""
+    shown = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        from .robots import MissingMeshWarning
+
+        if issubclass(category, MissingMeshWarning):
+            print(f"newton-branch {command}: note: {message}", file=sys.stderr, flush=True)
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    return show
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    shown = warnings.showwarning
+    warnings.showwarning = _one_line_notes(args.command)
     try:
         return COMMANDS[args.command](args)
     except (ValueError, NotImplementedError, TypeError, IndexError) as exc:
         notes = "".join(f" ({n})" for n in getattr(exc, "__notes__", ()))  # the detail of an error worded as Newton's
         print(f"newton-branch {args.command}: error: {exc}{notes}", file=sys.stderr)
         return 2
+    finally:
+        warnings.showwarning = shown
 
 
 if __name__ == "__main__":

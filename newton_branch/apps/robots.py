@@ -165,7 +165,7 @@ def link_names(path: str, floating: bool) -> list[str]:
     """The links of a robot file that stay bodies once Newton collapses its fixed joints, read from the text
     (no Newton import): a URDF's links whose joint from the parent moves, an MJCF's bodies with a joint or a
     ``<freejoint>``, and the root where ``floating`` gives it a free joint. The names ``--ee`` and
-    ``end_effectors`` accept (their labels' last part); ``tests/test_robots.py`` checks them against Newton.
+    ``end_effectors`` accept (their labels' last part); ``tests/test_cli_input.py`` checks them against Newton.
 
     Raises:
         ValueError: As ``robot_xml`` for a file that cannot be read.
