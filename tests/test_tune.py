@@ -71,6 +71,30 @@ def test_a_fit_recovers_an_exact_law(rng):
     assert f.predict_ms(10**7, 51) == pytest.approx(f.predict_ms(4352, 51), rel=1e-12)
 
 
+def test_the_cpu_form_recovers_its_law_and_extrapolates_rows_not_dofs(rng):
+    """``OVERHEAD_ROWS`` (the CPU's: launches plus a time per row): a fit recovers an exact law, predicts more
+    rows along it (a solve on Warp's CPU backend costs its rows one after another; the log-quadratic form
+    clamps and predicted 132 ms for a 9.8 s G1 solve at B = 1024), and has no prediction for dofs outside
+    its range."""
+    c = (math.log(rng.uniform(5.0, 15.0)), rng.uniform(-0.2, 0.2), math.log(rng.uniform(0.001, 0.01)), rng.uniform(0.5, 1.5),
+         rng.uniform(0.0, 0.05))
+
+    def law(rows, dofs):
+        r, d = costmodel.features(rows, dofs)
+        return math.exp(c[0] + c[1] * d) + rows * math.exp(c[2] + c[3] * d + c[4] * r)
+
+    samples = [(rows, dofs, law(rows, dofs)) for rows in (17, 68, 272, 1088, 4352) for dofs in (6, 9, 16, 35)]
+    f = costmodel.fit(samples, ridge=0.0, form=costmodel.OVERHEAD_ROWS)
+    assert f.form == costmodel.OVERHEAD_ROWS and f.rms_log < 1e-6, (f.coefficients, c)
+    assert f.predict_ms(17408, 12) == pytest.approx(law(17408, 12), rel=1e-4)  # 4x the fitted rows, dofs within range
+    assert f.predict_ms(68, 51) is None and f.predict_ms(68, 3) is None  # outside 6 .. 35 dofs (and the margin)
+    assert f.predict_ms(68, 40) == pytest.approx(f.predict_ms(68, 35))  # within the margin: clamped
+    round_trip = costmodel.CostModel.from_dict(costmodel.CostModel({"cpu": {"tree/serial": f}}).as_dict())
+    assert round_trip.predict_ms("tree/serial", 17408, 12, cuda=False) == pytest.approx(law(17408, 12), rel=1e-4)
+    slower = [(rows, dofs, 20.0 * 0.5 ** math.log2(rows)) for rows, dofs, _ in samples]  # a time per row that falls
+    assert costmodel.fit(slower, form=costmodel.OVERHEAD_ROWS).coefficients[4] == 0.0
+
+
 def test_the_shipped_model_is_the_fit_of_the_committed_maps(tmp_path):
     from bench import fit_cost_model as fit_script
 
