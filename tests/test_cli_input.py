@@ -69,9 +69,11 @@ def test_a_robot_without_its_meshes_is_one_warning_naming_what_collides():
     import newton
 
     source = robots.resolve("g1")
+    robots._NOTED.discard(source.path)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        robots.add_robot(newton.ModelBuilder(), source.path, False, floating=True, collapse_fixed_joints=True)
+        for _ in range(2):  # a contact scene imports its robot twice (placing it, then the worlds): one note
+            robots.add_robot(newton.ModelBuilder(), source.path, False, floating=True, collapse_fixed_joints=True)
     assert not [w for w in caught if "does not exist" in str(w.message)], [str(w.message) for w in caught][:3]
     (note,) = [str(w.message) for w in caught if w.category is robots.MissingMeshWarning]
     assert note.startswith("g1_29dof_rev_1_0.urdf: its 35 mesh files are not shipped")

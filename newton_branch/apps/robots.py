@@ -208,6 +208,7 @@ class MissingMeshWarning(UserWarning):
 
 MISSING_ASSET = "Asset file "  # Newton's warning per mesh file it cannot find: "Asset file PATH does not exist"
 _PASSED_ON: dict = {}  # the registry of the warnings add_robot passes on: each shown once per place, as Python's default does
+_NOTED: set[str] = set()  # the robot files whose MissingMeshWarning was given
 
 
 def _shapes_per_link(path: str, mjcf: bool) -> dict[str, list[tuple[str, str | None]]]:
@@ -246,7 +247,8 @@ def missing_mesh_note(path: str, mjcf: bool, missing: set[str]) -> str:
 def add_robot(builder, path: str, mjcf: bool, **kwargs) -> None:
     """``builder.add_mjcf`` or ``builder.add_urdf`` of the file ``path`` (its meshes resolve beside it), with
     Newton's ``Asset file ... does not exist`` warning per missing mesh file folded into one
-    ``MissingMeshWarning`` (``missing_mesh_note``); every other warning passes through unchanged."""
+    ``MissingMeshWarning`` (``missing_mesh_note``), given once per file and process; every other warning
+    passes through unchanged."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         (builder.add_mjcf if mjcf else builder.add_urdf)(path, **kwargs)
@@ -257,7 +259,8 @@ def add_robot(builder, path: str, mjcf: bool, **kwargs) -> None:
             missing.add(text[len(MISSING_ASSET) : -len(" does not exist")])
         else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, registry=_PASSED_ON, source=w.source)
-    if missing:
+    if missing and path not in _NOTED:  # once per file and process: a scene imports its robot more than once
+        _NOTED.add(path)
         warnings.warn(missing_mesh_note(path, mjcf, missing), MissingMeshWarning, stacklevel=2)
 
 
