@@ -429,8 +429,8 @@ def test_bad_input_fails_before_any_launch(rng, monkeypatch):
         with pytest.raises(exc, match=message.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[").replace("]", r"\]")):
             cls(model, args["n_frames"], args["objectives"], P, **kw)
         assert not launched, f"{message}: a kernel was launched before the error"
-    with pytest.raises(ValueError, match="derivative 3"):
-        tj.IKObjectiveSmoothness(model, 3)
+    with pytest.raises(ValueError, match="derivative 4; choose 1 .velocity., 2 .acceleration. or 3 .jerk."):
+        tj.IKObjectiveSmoothness(model, 4)
 
 
 @pytest.mark.parametrize("kind", ["dense", *FAST_BRANCH], ids=kind_id)

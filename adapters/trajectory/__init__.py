@@ -3,18 +3,25 @@
 ``parse_configuration``, ``choose_configuration``).
 
 ``TrajectoryIKDense`` (the native reference, the registry's ``trajectory:native``), its kernels and the
-objectives Newton 1.8 lacks (``IKObjectiveSmoothness``, ``IKObjectiveJointReference``) are
+objectives Newton 1.8 lacks (``IKObjectiveSmoothness``, ``IKObjectiveVelocityLimit``, ``IKObjectiveFrameAnchor``,
+``IKObjectiveGravityTorque``, ``IKObjectiveJointReference``) are
 ``newton_branch.baselines.trajectory``; the linear-solve gate is ``newton_branch.verify.trajectory``. Both
 are re-exported here and under their old module paths (``dense``, ``kernels``, ``objectives``, ``gate``).
 """
 
 from newton_branch.baselines.trajectory import (  # noqa: F401
     DEFAULT_ITERATIONS,
+    IKObjectiveFrameAnchor,
+    IKObjectiveGravityTorque,
     IKObjectiveJointReference,
     IKObjectiveSmoothness,
+    IKObjectiveVelocityLimit,
+    TemporalObjective,
     TrajectoryIKDense,
     frame_layout,
+    gravity_torques,
     scalar_dof_coordinates,
+    velocity_limits,
 )
 
 from . import gate  # noqa: F401

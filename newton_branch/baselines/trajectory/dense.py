@@ -3,11 +3,12 @@ Sec. IV-b), written in Newton's style.
 
 ``n_problems`` trajectories of ``n_frames`` frames are ``n_problems * n_frames`` rows of
 ``newton.ik.IKOptimizerLM`` (row ``p * n_frames + t``): Newton's per-frame objectives, kinematics, analytic
-Jacobians and step integration run unchanged on them; the smoothness terms (``IKObjectiveSmoothness``), the
-damping ``lambda``, the cost and the ratio test are per trajectory. Every iteration assembles the
-block-tridiagonal normal equations in superblocks of ``kb`` frames (1 with velocity smoothness only, 2 with
-acceleration; fixed, ragged and padded frames are identity rows) and solves them (``_solve_banded``: a
-block-Thomas Cholesky on Warp tiles, one block of threads per trajectory).
+Jacobians and step integration run unchanged on them; the temporal terms (``objectives.TemporalObjective``:
+smoothness, velocity limits, frame anchors), the damping ``lambda``, the cost and the ratio test are per
+trajectory. Every iteration assembles the block-tridiagonal normal equations in superblocks of ``kb`` frames
+(the widest temporal stencil's span: 1 with velocity terms only, 2 with acceleration, 3 with jerk; fixed,
+ragged and padded frames are identity rows) and solves them (``_solve_banded``: a block-Thomas Cholesky on
+Warp tiles, one block of threads per trajectory).
 
 Nothing allocates or synchronizes after construction: a whole solve captures with ``wp.ScopedCapture``.
 """
@@ -33,7 +34,8 @@ from newton_branch.adapters.ik.model import host
 from newton_branch.adapters.ik.objectives import validate_objectives
 
 from . import kernels
-from .objectives import IKObjectiveSmoothness
+from .gravity import IKObjectiveGravityTorque
+from .objectives import MAX_WIDTH, IKObjectiveSmoothness, TemporalObjective, scalar_dof_coordinates
 
 DEFAULT_ITERATIONS = 32  # the paper's trajectory protocol
 THOMAS_BLOCK_DIM = 64
@@ -41,20 +43,20 @@ REDUCE_BLOCK_DIM = 64
 
 
 def split_objectives(objectives, who: str) -> tuple[list, list]:
-    """``(per_frame, smoothness)``: Newton objectives that run per row, and the smoothness terms.
+    """``(per_frame, temporal)``: Newton objectives that run per row, and the temporal terms.
 
     Raises:
         TypeError: For an entry that is neither (naming its position and type).
     """
     per_frame, temporal = [], []
     for k, obj in enumerate(objectives):
-        if isinstance(obj, IKObjectiveSmoothness):
+        if isinstance(obj, TemporalObjective):
             temporal.append(obj)
         elif isinstance(obj, IKObjective):
             per_frame.append(obj)
         else:
             raise TypeError(f"{who}: objective {k} is a {type(obj).__name__}; pass newton.ik objectives (per frame) and "
-                            f"IKObjectiveSmoothness (between frames)")
+                            f"IKObjectiveSmoothness, IKObjectiveVelocityLimit, IKObjectiveFrameAnchor (between frames)")
     return per_frame, temporal
 
 
@@ -109,12 +111,12 @@ class TrajectoryIKDense(IKOptimizerLM):
 
     Args:
         model, n_frames (``T >= 2``), n_problems (``P``), objectives: the model, frames, trajectories, and Newton per-frame
-            objectives with analytic Jacobians (targets ``P * T``: row ``p * T + t``) plus ``IKObjectiveSmoothness`` terms.
+            objectives with analytic Jacobians (targets ``P * T``: row ``p * T + t``) plus temporal ones (``TemporalObjective``).
         fixed_frames: Held at their input (bit for bit); frame_counts: ``int[P]`` frames per problem (padding after);
             lambda_*, rho_min: Newton's LM parameters per trajectory; memory_budget: bytes (default: CUDA's free memory).
 
     Attributes:
-        kb, n_super (``S``), block_width (``m = kb * joint_dof_count``); d_bar ``(P, S, m, m)``, l_bar ``(P, max(S-1, 1),
+        kb (``max(1, largest temporal span)``), n_super (``S``), block_width (``m = kb * joint_dof_count``); d_bar ``(P, S, m, m)``, l_bar ``(P, max(S-1, 1),
             m, m)`` (block ``(s+1, s)``), b_bar, x_bar ``(P, S, m)``; lambda_values, trajectory_costs ``(P,)``; costs ``(P*T,)``.
     """
 
@@ -138,12 +140,18 @@ class TrajectoryIKDense(IKOptimizerLM):
                 raise ValueError(f"{who}: {type(obj).__name__} (objective {k}) has no analytic Jacobian; the trajectory solver uses Newton's analytic mode")
         for obj in temporal:
             if obj.model is not model:
-                raise ValueError(f"{who}: an IKObjectiveSmoothness was built for another model")
+                raise ValueError(f"{who}: an {obj.name} was built for another model")
         check_targets(per_frame, P * T, who)
-        validate_objectives(model, per_frame)
+        for obj in per_frame:
+            if isinstance(obj, IKObjectiveGravityTorque) and obj.model is not model:
+                raise ValueError(f"{who}: an {obj.name} was built for another model")
+        validate_objectives(model, [o for o in per_frame if not isinstance(o, IKObjectiveGravityTorque)])  # it checks itself when built
+        for obj in temporal:
+            obj.bind(T, P, fixed_frames, model.device, who)
         self.n_frames, self.n_problems = T, P
-        self.all_objectives, self.smoothness = objectives, temporal
-        self.kb = max([o.derivative for o in temporal], default=1)
+        self.all_objectives, self.temporal_objectives = objectives, temporal
+        self.smoothness = [o for o in temporal if isinstance(o, IKObjectiveSmoothness)]
+        self.kb = max([o.span for o in temporal] + [1])
         self.n_super = -(-T // self.kb)
         self.block_width = self.kb * model.joint_dof_count
         self._check_memory(model, per_frame, memory_budget, who)
@@ -153,10 +161,10 @@ class TrajectoryIKDense(IKOptimizerLM):
     # -- construction ------------------------------------------------------------------------------
     def storage_bytes(self, n_residuals: int, n_dofs: int) -> int:
         """Bytes of the largest arrays the trajectory solve allocates: the dense per-row Jacobian, the
-        superblocks, the step vectors and the temporal residuals (plus ``_extra_storage_bytes``)."""
+        superblocks, the step vectors and the temporal residuals and slopes (plus ``_extra_storage_bytes``)."""
         P, T, S, m, D = self.n_problems, self.n_frames, self.n_super, self.block_width, n_dofs
         blocks = P * (S + max(S - 1, 1)) * m * m
-        return 4 * (P * T * n_residuals * D + 2 * blocks + 5 * P * S * m + 2 * P * len(self.smoothness) * T * D)
+        return 4 * (P * T * n_residuals * D + 2 * blocks + 5 * P * S * m + 4 * P * len(self.temporal_objectives) * T * D)
 
     def _check_memory(self, model, per_frame, memory_budget, who: str) -> None:
         need = self.storage_bytes(sum(o.residual_dim() for o in per_frame), model.joint_dof_count) + self._extra_storage_bytes()
@@ -175,20 +183,21 @@ class TrajectoryIKDense(IKOptimizerLM):
 
     def _alloc_trajectory_buffers(self, counts: np.ndarray, state: np.ndarray) -> None:
         dev, P, T, S, m, D = self.device, self.n_problems, self.n_frames, self.n_super, self.block_width, self.n_dofs
-        K = len(self.smoothness)
+        K = len(self.temporal_objectives)
         self.frame_counts = wp.array(counts, dtype=wp.int32, device=dev)
         self.frame_state = wp.array(state, dtype=wp.int32, device=dev)
-        coords = self.smoothness[0].dof_coordinates if K else np.full(D, -1, np.int32)
-        self._dof_coord = wp.array(coords, dtype=wp.int32, device=dev)
-        coef = np.zeros((max(K, 1), 3), np.float32)
+        self._dof_coord = wp.array(scalar_dof_coordinates(self.model) if K else np.full(D, -1, np.int32), dtype=wp.int32, device=dev)
+        coef = np.zeros((max(K, 1), MAX_WIDTH), np.float32)
         width = np.zeros(max(K, 1), np.int32)
-        for k, obj in enumerate(self.smoothness):
+        for k, obj in enumerate(self.temporal_objectives):
             coef[k, : obj.width] = obj.coefficients()
             width[k] = obj.width
         self._coef = wp.array(coef, dtype=wp.float32, device=dev)
         self._width = wp.array(width, dtype=wp.int32, device=dev)
         self.temporal = wp.zeros((P, max(K, 1), T, D), dtype=wp.float32, device=dev)
         self.temporal_proposed = wp.zeros_like(self.temporal)
+        self.temporal_slope = wp.zeros_like(self.temporal)  # Jacobian of temporal[p, k, t, d] on frame t + i: slope * coef[k, i]
+        self._slope_proposed = wp.zeros_like(self.temporal)
         self.d_bar = wp.zeros((P, S, m, m), dtype=wp.float32, device=dev)
         self.l_bar = wp.zeros((P, max(S - 1, 1), m, m), dtype=wp.float32, device=dev)
         self.b_bar = wp.zeros((P, S, m), dtype=wp.float32, device=dev)
@@ -215,20 +224,20 @@ class TrajectoryIKDense(IKOptimizerLM):
         into ``joint_q_out`` (may alias it); fixed and padded rows are copied unchanged."""
         super().step(joint_q_in, joint_q_out, iterations=iterations, step_size=step_size)
 
-    def _temporal_residuals(self, joint_q, out) -> None:
-        if self.smoothness:
-            wp.launch(kernels.temporal_residuals, dim=out.shape, inputs=[joint_q, self.frame_counts, self._dof_coord, self._coef, self._width,
-                                                                          self.n_frames], outputs=[out], device=self.device)
+    def _temporal_residuals(self, joint_q, out, slope) -> None:
+        for k, obj in enumerate(self.temporal_objectives):
+            obj.launch(joint_q, self.frame_counts, self.n_frames, k, out, slope, self.device)
 
     def _costs(self, residuals, temporal, out) -> None:
         wp.launch_tiled(kernels.trajectory_costs, dim=[self.n_problems], inputs=[residuals, temporal, self.frame_state, self.n_frames,
                                                                                    self.n_residuals], outputs=[out],
                         block_dim=REDUCE_BLOCK_DIM, device=self.device)
 
-    def _evaluate(self, joint_q, residuals, temporal, costs) -> None:
-        """Kinematics, per-frame and temporal residuals, and the trajectory costs at ``joint_q``."""
+    def _evaluate(self, joint_q, residuals, temporal, costs, slope=None) -> None:
+        """Kinematics, per-frame and temporal residuals (and slopes: ``temporal_slope`` unless given), and
+        the trajectory costs at ``joint_q``."""
         self._residuals_analytic(self._ctx_solver(joint_q, residuals=residuals))
-        self._temporal_residuals(joint_q, temporal)
+        self._temporal_residuals(joint_q, temporal, self.temporal_slope if slope is None else slope)
         self._costs(residuals, temporal, costs)
 
     def assemble(self) -> None:
@@ -240,9 +249,10 @@ class TrajectoryIKDense(IKOptimizerLM):
         wp.launch(kernels.frame_blocks, dim=(P, S * kb, D, D), inputs=[self.jacobian, self.residuals, self.frame_state, self.lambda_values,
                                                                        self.n_frames, kb, D, self.n_residuals],
                   outputs=[self.d_bar, self.b_bar], device=self.device)
-        if self.smoothness:
+        if self.temporal_objectives:
             wp.launch(kernels.temporal_blocks, dim=(P, self.n_frames, D),
-                      inputs=[self.temporal, self._coef, self._width, len(self.smoothness), self.frame_counts, self.frame_state,
+                      inputs=[self.temporal, self.temporal_slope, self._coef, self._width, len(self.temporal_objectives), self.frame_counts,
+                              self.frame_state,
                               self._dof_coord, self.n_frames, kb, D], outputs=[self.d_bar, self.l_bar, self.b_bar], device=self.device)
 
     def _solve_banded(self) -> None:
@@ -267,7 +277,8 @@ class TrajectoryIKDense(IKOptimizerLM):
         self._integrate_dq(joint_q, dq_in=self.dq_dof, joint_q_out=self.joint_q_proposed, joint_qd_out=self.qd_zero, step_size=step_size)
         wp.launch(kernels.keep_held_rows, dim=(self.n_batch, self.n_coords), inputs=[self.frame_state, joint_q], outputs=[self.joint_q_proposed],
                   device=dev)
-        self._evaluate(self.joint_q_proposed, self.residuals_proposed, self.temporal_proposed, self.trajectory_costs_proposed)
+        self._evaluate(self.joint_q_proposed, self.residuals_proposed, self.temporal_proposed, self.trajectory_costs_proposed,
+                       slope=self._slope_proposed)
         wp.launch(accept_reject, dim=self.n_problems, inputs=[self.trajectory_costs, self.trajectory_costs_proposed, self.pred_reduction,
                                                               self.rho_min], outputs=[self.accept_flags], device=dev)
         wp.launch(kernels.accept_rows, dim=self.n_batch, inputs=[self.accept_flags, self.n_frames, self.joint_q_proposed, self.residuals_proposed,
@@ -278,7 +289,7 @@ class TrajectoryIKDense(IKOptimizerLM):
 
     def compute_costs(self, joint_q):
         """Each trajectory's cost at ``joint_q`` ``(n_problems * n_frames, joint_coord_count)``: Newton's
-        ``sum r^2`` over its frames (before its count) plus its smoothness residuals; ``(n_problems,)``.
+        ``sum r^2`` over its frames (before its count) plus its temporal residuals; ``(n_problems,)``.
         ``costs`` holds the per-row part, as ``IKOptimizerLM.compute_costs`` returns it."""
         self._evaluate(joint_q, self.residuals, self.temporal, self.trajectory_costs)
         wp.launch(row_costs, dim=self.n_batch, inputs=[self.residuals, self.n_residuals], outputs=[self.costs], device=self.device)

@@ -1,17 +1,17 @@
 """Kernels of the trajectory optimizers: temporal residuals, the assembly of the block-tridiagonal
-superblocks, per-trajectory reductions, the masks of fixed and padded frames, and the native
-block-Thomas Cholesky on tiles.
+superblocks, per-trajectory reductions, fixed and padded frames' masks, the native block-Thomas Cholesky.
 
 Shapes (``P`` problems, ``T`` frames, ``D`` dofs, ``C`` coordinates, ``R`` per-frame residuals, ``K``
-smoothness objectives, ``kb`` frames per superblock, ``S = ceil(T / kb)`` superblocks, ``m = kb * D``):
+temporal objectives, ``kb`` frames per superblock, ``S = ceil(T / kb)`` superblocks, ``m = kb * D``):
 
 * rows: ``p * T + t``; ``joint_q (P*T, C)``, residuals ``(P*T, R)``, Jacobian ``(P*T, R, D)``;
 * ``frame_state (P*T,)``: ``FREE``, ``FIXED`` or ``PADDED`` (at or after the problem's frame count);
-* ``temporal (P, K, T, D)``: smoothness residual of stencil start ``t`` (zero where it does not fit);
+* ``temporal``, ``slope (P, K, T, D)``: objective ``k``'s residual at stencil start ``t`` (0 where it does not
+  fit) and its Jacobian on frame ``t + i``, ``slope * coef[k, i]``;
 * ``d_bar (P, S, m, m)``: diagonal superblocks; ``l_bar (P, max(S-1, 1), m, m)``: ``l_bar[p, s]`` is the
-  block ``(s + 1, s)`` (rows of superblock ``s + 1``); ``b_bar (P, S, m)``: the gradient ``J^T r``.
-  Frame ``t`` is entry ``(t % kb) * D + d`` of superblock ``t // kb``; frames ``t >= T`` of the last
-  superblock are padding. Fixed and padded frames are identity rows and columns with zero gradient.
+  block ``(s + 1, s)``; ``b_bar (P, S, m)``: the gradient ``J^T r``. Frame ``t`` is entry ``(t % kb) * D + d``
+  of superblock ``t // kb``; frames ``t >= T`` are padding. Fixed and padded frames are identity rows and
+  columns with zero gradient.
 """
 
 from __future__ import annotations
@@ -24,18 +24,60 @@ FREE, FIXED, PADDED = 0, 1, 2
 
 
 @wp.kernel
-def temporal_residuals(joint_q: wp.array2d(dtype=wp.float32), frame_count: wp.array(dtype=wp.int32),
-                       dof_coord: wp.array(dtype=wp.int32), coef: wp.array2d(dtype=wp.float32), width: wp.array(dtype=wp.int32),
-                       n_frames: int, out: wp.array4d(dtype=wp.float32)):
-    """``out[p, k, t, d] = sum_i coef[k, i] q[p*T + t + i, coord(d)]`` where the stencil fits the problem's frames."""
-    p, k, t, d = wp.tid()
+def stencil_residuals(joint_q: wp.array2d(dtype=wp.float32), frame_count: wp.array(dtype=wp.int32), dof_coord: wp.array(dtype=wp.int32),
+                      coef: wp.array(dtype=wp.float32), width: int, n_frames: int, k: int,
+                      out: wp.array4d(dtype=wp.float32), slope: wp.array4d(dtype=wp.float32)):
+    """A linear stencil (smoothness): ``out[p, k, t, d] = sum_i coef[i] q[p*T + t + i, coord(d)]`` and
+    slope 1 where the stencil fits the problem's frames, else 0."""
+    p, t, d = wp.tid()
     c = dof_coord[d]
-    w = width[k]
     v = float(0.0)
-    if c >= 0 and t + w <= frame_count[p]:
-        for i in range(w):
-            v += coef[k, i] * joint_q[p * n_frames + t + i, c]
+    s = float(0.0)
+    if c >= 0 and t + width <= frame_count[p]:
+        for i in range(width):
+            v += coef[i] * joint_q[p * n_frames + t + i, c]
+        s = 1.0
     out[p, k, t, d] = v
+    slope[p, k, t, d] = s
+
+
+@wp.kernel
+def velocity_hinge_residuals(joint_q: wp.array2d(dtype=wp.float32), frame_count: wp.array(dtype=wp.int32), dof_coord: wp.array(dtype=wp.int32),
+                             limit: wp.array(dtype=wp.float32), inv_dt: float, weight: float, n_frames: int, k: int,
+                             out: wp.array4d(dtype=wp.float32), slope: wp.array4d(dtype=wp.float32)):
+    """The velocity-limit hinge of frames ``(t, t+1)``: ``v = (q_{t+1} - q_t) / dt``; above the limit
+    ``weight (|v| - limit)`` with slope ``weight sign(v)`` (on ``x = v``), else exactly 0 and 0."""
+    p, t, d = wp.tid()
+    c = dof_coord[d]
+    r = float(0.0)
+    s = float(0.0)
+    if c >= 0 and t + 2 <= frame_count[p]:
+        row = p * n_frames + t
+        v = (joint_q[row + 1, c] - joint_q[row, c]) * inv_dt
+        excess = wp.abs(v) - limit[d]
+        if excess > 0.0:
+            r = weight * excess
+            s = wp.where(v > 0.0, weight, -weight)
+    out[p, k, t, d] = r
+    slope[p, k, t, d] = s
+
+
+@wp.kernel
+def anchor_residuals(joint_q: wp.array2d(dtype=wp.float32), frame_count: wp.array(dtype=wp.int32), dof_coord: wp.array(dtype=wp.int32),
+                     slot: wp.array(dtype=wp.int32), anchor: wp.array3d(dtype=wp.float32), weight: float, n_frames: int, k: int,
+                     out: wp.array4d(dtype=wp.float32), slope: wp.array4d(dtype=wp.float32)):
+    """A frame anchor: ``weight (q - anchor[p, slot[t], d])`` and slope ``weight`` on the listed frames
+    (``slot[t] >= 0``) before the problem's count, else 0."""
+    p, t, d = wp.tid()
+    c = dof_coord[d]
+    i = slot[t]
+    r = float(0.0)
+    s = float(0.0)
+    if c >= 0 and i >= 0 and t < frame_count[p]:
+        r = weight * (joint_q[p * n_frames + t, c] - anchor[p, i, d])
+        s = weight
+    out[p, k, t, d] = r
+    slope[p, k, t, d] = s
 
 
 @wp.kernel
@@ -71,13 +113,13 @@ def frame_blocks(jacobian: wp.array3d(dtype=wp.float32), residuals: wp.array2d(d
 
 
 @wp.kernel
-def temporal_blocks(temporal: wp.array4d(dtype=wp.float32), coef: wp.array2d(dtype=wp.float32), width: wp.array(dtype=wp.int32),
-                    n_objectives: int, frame_count: wp.array(dtype=wp.int32), frame_state: wp.array(dtype=wp.int32),
-                    dof_coord: wp.array(dtype=wp.int32), n_frames: int, kb: int, n_dofs: int,
+def temporal_blocks(temporal: wp.array4d(dtype=wp.float32), slope: wp.array4d(dtype=wp.float32), coef: wp.array2d(dtype=wp.float32),
+                    width: wp.array(dtype=wp.int32), n_objectives: int, frame_count: wp.array(dtype=wp.int32),
+                    frame_state: wp.array(dtype=wp.int32), dof_coord: wp.array(dtype=wp.int32), n_frames: int, kb: int, n_dofs: int,
                     d_bar: wp.array4d(dtype=wp.float32), l_bar: wp.array4d(dtype=wp.float32), b_bar: wp.array3d(dtype=wp.float32)):
-    """The smoothness terms of free frame ``t``, dof ``d``: its diagonal entry, its couplings to the free
+    """The temporal terms of free frame ``t``, dof ``d``: its diagonal entry, its couplings to the free
     frames ``t + 1 .. t + kb`` (in its superblock or the next) and its gradient, gathered over every
-    stencil that reads it. Each entry has one writer (the earlier frame of a pair)."""
+    stencil that reads it (Jacobian ``slope * coef``). Each entry has one writer (the earlier frame of a pair)."""
     p, t, d = wp.tid()
     if frame_state[p * n_frames + t] != FREE or dof_coord[d] < 0:
         return
@@ -89,9 +131,9 @@ def temporal_blocks(temporal: wp.array4d(dtype=wp.float32), coef: wp.array2d(dty
         for i in range(w):
             start = t - i
             if start >= 0 and start + w <= count:
-                c = coef[k, i]
-                diag += c * c
-                grad += c * temporal[p, k, start, d]
+                j = coef[k, i] * slope[p, k, start, d]
+                diag += j * j
+                grad += j * temporal[p, k, start, d]
     s = t // kb
     o = (t - s * kb) * n_dofs + d
     d_bar[p, s, o, o] += diag
@@ -106,7 +148,8 @@ def temporal_blocks(temporal: wp.array4d(dtype=wp.float32), coef: wp.array2d(dty
                     for i in range(w - delta):
                         start = t - i
                         if start >= 0 and start + w <= count:
-                            h += coef[k, i] * coef[k, i + delta]
+                            g = slope[p, k, start, d]
+                            h += coef[k, i] * coef[k, i + delta] * g * g
                 s2 = t2 // kb
                 o2 = (t2 - s2 * kb) * n_dofs + d
                 if s2 == s:
