@@ -143,6 +143,17 @@ def _traj_parser(sub) -> None:
                    help="acceleration smoothness weight (default 0.0005; 0 on the velocity-only g1_hands and h1: 0 means velocity only)")
     p.add_argument("--velocity-weight", type=float, default=None, metavar="W",
                    help="velocity smoothness weight (default 0.05): it trades tracking for slower joints; smaller tracks closer")
+    p.add_argument("--jerk", type=float, default=None, metavar="W", help="jerk smoothness weight (default 0: off; superblocks of 3 frames)")
+    p.add_argument("--velocity-limit", type=float, default=None, metavar="W",
+                   help="turn on the velocity-limit hinge W*max(0, |v| - limit) with weight W (default 0: off). W is a weight, not a "
+                        "velocity: the limits are --max-velocity, else the robot file's joint velocity limits [rad/s or m/s]")
+    p.add_argument("--max-velocity", default=None, metavar="V[,V...]",
+                   help="the limits --velocity-limit uses [rad/s or m/s]: one for every joint, or one per dof (default: the robot file's)")
+    p.add_argument("--anchor", action="append", type=int, default=None, metavar="FRAME",
+                   help="pull FRAME to its waypoint-path configuration, a soft waypoint (repeatable; weight --anchor-weight)")
+    p.add_argument("--anchor-weight", type=float, default=None, metavar="W", help="frame-anchor weight (default 1)")
+    p.add_argument("--gravity-torque", type=float, default=None, metavar="W",
+                   help="weight of the gravity torques that hold each frame's pose, squared (default 0: off; [1/(N m)])")
     p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
     p.add_argument("--out", default=None, metavar="FILE.npz", help="write the trajectories and targets there and the summary as JSON beside it")
     p.add_argument("--plot", default=None, metavar="FILE.png", help="plot problem 0's joint curves and tracking error against time")
@@ -378,11 +389,14 @@ def _traj(args) -> int:
             raise ValueError(f"{option} {path!r}: give a {ext} path")
     if args.plot is not None:
         trajectories.require_matplotlib("--plot")  # before any work, not after the solve
-    weights = {k: v for k, v in (("acceleration", args.acceleration_weight), ("velocity", args.velocity_weight)) if v is not None}
+    weights = {k: v for k, v in (("acceleration", args.acceleration_weight), ("velocity", args.velocity_weight), ("jerk", args.jerk),
+                                 ("velocity_limit", args.velocity_limit), ("anchor", args.anchor_weight),
+                                 ("gravity_torque", args.gravity_torque)) if v is not None}
     task = trajectories.TrajectoryTask(robot=resolve_robot(args.robot), frames=args.frames, problems=args.problems, floating=args.floating,
                                        end_effectors=tuple(args.ee) if args.ee else None, waypoints=args.waypoints, seed=args.seed,
                                        scale=args.scale, rotations=not args.position_only, iterations=args.iterations, solver=args.solver,
-                                       options=options, weights=weights)
+                                       options=options, weights=weights, anchors=tuple(args.anchor or ()),
+                                       velocity_limits=trajectories.parse_limits(args.max_velocity, "--max-velocity"))
     device = _device(args)
     log(f"starting ({COLD_NOTE})")
     prep = trajectories.prepare(task, device, log=log)
@@ -419,6 +433,8 @@ def _print_traj_summary(s: dict) -> None:
     print(f"smoothness                joint velocity rms {s['joint_velocity_rms']:.3g}, max {s['joint_velocity_max']:.3g} [rad/s or m/s]; "
           f"acceleration rms {s['joint_acceleration_rms']:.3g}")
     print(f"joint-limit violation     max {s['limit_violation_max']:.3g} [rad or m]")
+    for line in trajectories.objective_lines(s):
+        print(line)
     print(f"cost                      mean {s['cost_mean']:.4g} per trajectory")
     print(f"time per solve            {s['time_per_solve_s'] * 1e3:.4g} ms ({s['timing']})")
     cache = ("every module from Warp's kernel cache" if s["warp_modules_compiled"] == 0

@@ -44,13 +44,15 @@ from newton_branch.tuning.configs import AUTO, ORDERS
 from . import timing
 from .progress import plural, step
 from .scene_common import GateRow, SceneError, _as_tuple, _check_keys, _typed, resolve_robot, robot_name  # noqa: F401  (scenes.SceneError, ...)
+from .trajectory_terms import DEFAULT_WEIGHTS, check_terms
 
 SCENE_KEYS = ("name", "robot", "floating", "end_effectors", "batch", "starts", "iterations", "solver", "locked_joints",
-              "targets", "solver_options", "posture", "frames", "waypoints")
+              "targets", "solver_options", "posture", "frames", "waypoints", "objectives")
 TRAJECTORY_OPTIONS = {"branch": ("time", "schedule", "schedule_options", "specialize", "tuning_cache"), "native": ()}
 TRAJECTORY_ONLY_IK = ("starts", "locked_joints", "posture")  # single-frame keys a trajectory scene (frames = T) refuses
 TARGET_KEYS = ("source", "seed", "scale", "rotations")
 POSTURE_KEYS = ("weight", "rest")
+OBJECTIVE_DATA = ("anchors", "velocity_limits")  # the [objectives] keys that are not weights
 DEFAULT_JACOBIAN_MODE = "analytic"  # the runner's jacobian_mode unless solver_options set one (the benchmark's native reference)
 
 
@@ -92,6 +94,8 @@ class Scene:
         scale: Perturbation half-width per joint coordinate [rad or m]; rotations: rotation targets too.
         posture_weight: Weight of the posture objective on every one-coordinate dof, or ``None``.
         posture_rest: ``"nominal"`` or the rest ``joint_q`` (length ``joint_coord_count``).
+        objectives: Trajectory scenes: the ``[objectives]`` table (``apps.trajectories.DEFAULT_WEIGHTS`` keys, ``anchors``,
+            ``velocity_limits``).
     """
 
     name: str
@@ -113,12 +117,15 @@ class Scene:
     posture_rest: str | tuple = "nominal"
     frames: int | None = None
     waypoints: int | None = None
+    objectives: dict = field(default_factory=dict)
 
     def __post_init__(self):
         where = self._where
         if self.frames is not None:
             self._check_trajectory(where)
             return
+        if self.objectives:
+            raise SceneError(f"{where}: [objectives] is for trajectory scenes (frames = T); single-frame IK takes [posture]")
         for key, minimum in (("batch", 1), ("starts", 1), ("iterations", 1)):
             value = getattr(self, key)
             if key == "batch" and value is None:
@@ -149,6 +156,11 @@ class Scene:
         if not math.isfinite(self.scale) or self.scale <= 0:
             raise SceneError(f"{where}: targets.scale must be a finite number > 0, got {self.scale!r}")
         check_solver(self.solver, self.solver_options, where, kind="trajectory")
+        terms = {k: v for k, v in self.objectives.items() if k not in OBJECTIVE_DATA}
+        try:
+            check_terms(self.frames, terms, self.objectives.get("anchors", ()), self.objectives.get("velocity_limits"))
+        except ValueError as exc:
+            raise SceneError(f"{where}: objectives: {exc}") from None
 
     @property
     def _where(self) -> str:
@@ -293,7 +305,26 @@ def load_scene(path: str | os.PathLike) -> Scene:
         posture_rest=rest,
         frames=frames,
         waypoints=_typed(data, "waypoints", int, where, "", None),
+        objectives=_objectives(data, where),
     )
+
+
+def _objectives(data: dict, where: str) -> dict:
+    """The ``[objectives]`` table, typed: weights (numbers), ``anchors`` (frame ints), ``velocity_limits`` (a number or numbers)."""
+    table = _typed(data, "objectives", dict, where, "", {})
+    _check_keys(table, (*DEFAULT_WEIGHTS, *OBJECTIVE_DATA), where, "objectives.")
+    out = {k: float(_typed(table, k, (int, float), where, "objectives.")) for k in table if k not in OBJECTIVE_DATA}
+    if "anchors" in table:
+        anchors = _typed(table, "anchors", list, where, "objectives.")
+        if not all(isinstance(f, int) and not isinstance(f, bool) for f in anchors):
+            raise SceneError(f"{where}: objectives.anchors must hold frame indices (ints), got {anchors!r}")
+        out["anchors"] = tuple(anchors)
+    if "velocity_limits" in table:
+        v = _typed(table, "velocity_limits", (int, float, list), where, "objectives.")
+        if isinstance(v, list) and not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+            raise SceneError(f"{where}: objectives.velocity_limits must hold numbers only")
+        out["velocity_limits"] = tuple(float(x) for x in v) if isinstance(v, list) else float(v)
+    return out
 
 
 def scene_paths(paths: Sequence[str | os.PathLike]) -> list[Path]:

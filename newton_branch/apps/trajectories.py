@@ -2,15 +2,16 @@
 solve under the benchmark protocol, its summary, its files and its plot.
 
 The task: ``problems`` trajectories of ``frames`` frames at ``1 / dt`` Hz (30 Hz). Each problem draws
-``waypoints`` joint configurations (default one per 18 frames, 2 to 6: ``default_waypoints``), the first the nominal pose (the robot file's, clipped to the joint limits)
-and the others that pose perturbed uniformly by ``+-scale`` per one-coordinate joint (clipped to the
-limits); the configurations are
-interpolated linearly to one per frame, and the targets are their forward kinematics (position and,
-with ``rotations``, orientation of every end-effector), so every frame's target is reachable. The
-solve starts from the nominal pose (clipped to the joint limits) repeated, with frame 0 fixed (it is the first waypoint), and runs
-``iterations`` LM iterations under Newton's per-frame objectives (position 1, rotation 0.5, joint
-limits 10), velocity smoothness (0.05) and, except on the paper's velocity-only robots (the G1 with
-hands, the H1), acceleration smoothness (0.0005), and a joint reference to the nominal pose (1e-3).
+``waypoints`` joint configurations (default one per 18 frames, 2 to 6: ``default_waypoints``), the first the
+nominal pose (the robot file's, clipped to the joint limits), the others that pose perturbed uniformly by
+``+-scale`` per one-coordinate joint (clipped to the limits), interpolated linearly to one per frame; the
+targets are their forward kinematics (position and, with ``rotations``, orientation of every end-effector),
+so every frame's target is reachable. The solve starts from the nominal pose repeated, frame 0 fixed (the
+first waypoint), and runs ``iterations`` LM iterations under Newton's per-frame objectives (position 1,
+rotation 0.5, joint limits 10), velocity smoothness (0.05), acceleration smoothness (0.0005; 0 on the paper's
+velocity-only robots, the G1 with hands and the H1) and a joint reference to the nominal pose (1e-3); off
+unless weighted: jerk, the velocity-limit hinge, frame anchors (each pulled to its waypoint-path
+configuration) and gravity torques (``trajectory_terms``, docs/trajectory.md).
 """
 
 from __future__ import annotations
@@ -28,14 +29,28 @@ from newton_branch.verify.trajectory import COST_GATE, describe, gate_verdict  #
 
 from . import timing
 from .progress import plural, step
+from .trajectory_terms import DEFAULT_WEIGHTS, check_terms  # noqa: F401 - DEFAULT_WEIGHTS: part of this module's names
 
 VELOCITY_ONLY = ("g1_hands", "g1_hands_mjcf", "h1")  # the paper: smoothness on joint velocities only
-DEFAULT_WEIGHTS = {"position": 1.0, "rotation": 0.5, "limit": 10.0, "velocity": 0.05, "acceleration": 0.0005, "reference": 1e-3}
 TIMED = 10  # the trajectory protocol: 3 warm and 10 timed replays
 
 
 WAYPOINT_SPACING = 18  # frames between waypoints by default (0.6 s at 30 Hz, as Newton's upstream trajectory example)
 MAX_DEFAULT_WAYPOINTS = 6
+
+
+def parse_limits(text: str | None, option: str) -> tuple[float, ...] | None:
+    """``"2.5"`` or ``"2.6,2.6,5.3"`` as floats (``None`` for ``None``).
+
+    Raises:
+        ValueError: Naming ``option`` for a value that is not a comma-separated list of numbers.
+    """
+    if text is None:
+        return None
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"{option} {text!r}: give one velocity or comma-separated velocities [rad/s or m/s], e.g. 2.5 or 2.6,2.6,5.3") from None
 
 
 def default_waypoints(frames: int) -> int:
@@ -47,10 +62,13 @@ def default_waypoints(frames: int) -> int:
 class TrajectoryTask:
     """One trajectory task: robot, horizon, problems, targets and solver.
 
+    ``anchors``: frames (1 .. frames - 1; frame 0 is fixed) pulled to the waypoint path; ``velocity_limits``:
+    the hinge's limits [rad/s or m/s], one number or one per dof (``None``: the robot file's).
+
     Raises:
         ValueError: On construction, naming the field: fewer than 2 frames, no problem, fewer than 2
-            waypoints or more than frames, a non-positive ``dt``, ``scale`` or iteration count, or a
-            negative or non-finite weight.
+            waypoints or more than frames, a non-positive ``dt``, ``scale``, iteration count or velocity
+            limit, an anchor frame out of range, fixed or repeated, or a negative or non-finite weight.
     """
 
     robot: RobotSource
@@ -67,6 +85,8 @@ class TrajectoryTask:
     solver: str = "branch"
     options: dict = field(default_factory=dict)
     weights: dict = field(default_factory=dict)
+    anchors: tuple[int, ...] = ()
+    velocity_limits: float | tuple[float, ...] | None = None
 
     def __post_init__(self):
         if self.frames < 2:
@@ -83,12 +103,8 @@ class TrajectoryTask:
             raise ValueError(f"dt must be a positive time step in seconds, got {self.dt}")
         if not (math.isfinite(self.scale) and self.scale > 0):
             raise ValueError(f"--scale must be positive, got {self.scale}")
-        unknown = set(self.weights) - set(DEFAULT_WEIGHTS)
-        if unknown:
-            raise ValueError(f"unknown weights {sorted(unknown)}; the task has {', '.join(DEFAULT_WEIGHTS)}")
-        for k, v in self.weights.items():
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"weight {k!r} must be finite and >= 0, got {v}")
+        object.__setattr__(self, "anchors", tuple(self.anchors))
+        check_terms(self.frames, self.weights, self.anchors, self.velocity_limits)
 
     def weight(self, name: str) -> float:
         if name in self.weights:
@@ -153,6 +169,10 @@ def prepare(task: TrajectoryTask, device: str | None = None, log: Callable[[str]
     model, full = loaded.model, loaded.articulation
     links = list(task.end_effectors or task.robot.end_effectors or [full.short_name(b) for b in default_end_effectors(full)])
     bodies = link_bodies(full, links, "end-effector link")
+    if task.velocity_limits is not None:
+        from newton_branch.adapters.trajectory import velocity_limits
+
+        velocity_limits(model, task.velocity_limits)  # its size, before any kernel
     if log:
         log(f"robot {task.robot.name} ({loaded.path}): {full.n_dofs} dofs; end-effectors {', '.join(links)}; "
             f"{plural(task.problems, 'trajectory', 'trajectories')} x {task.frames} frames")
@@ -195,11 +215,18 @@ def objectives(prep: Prepared) -> list:
             objs.append(nik.IKObjectiveRotation(body, wp.quat_identity(), wp.array(prep.rotations[:, e], dtype=wp.vec4, device=dev),
                                                 weight=task.weight("rotation")))
     objs.append(nik.IKObjectiveJointLimit(model.joint_limit_lower, model.joint_limit_upper, weight=task.weight("limit")))
-    for d, name in ((1, "velocity"), (2, "acceleration")):
+    for d, name in ((1, "velocity"), (2, "acceleration"), (3, "jerk")):
         if task.weight(name) > 0:
             objs.append(tj.IKObjectiveSmoothness(model, derivative=d, dt=task.dt, weight=task.weight(name)))
     if task.weight("reference") > 0:
         objs.append(tj.IKObjectiveJointReference(model, within_limits(model, model.joint_q.numpy()), weight=task.weight("reference")))
+    if task.weight("velocity_limit") > 0:
+        objs.append(tj.IKObjectiveVelocityLimit(model, task.velocity_limits, dt=task.dt, weight=task.weight("velocity_limit")))
+    if task.anchors and task.weight("anchor") > 0:
+        path = prep.target_q.reshape(task.problems, task.frames, -1)
+        objs.append(tj.IKObjectiveFrameAnchor(model, task.anchors, path[:, list(task.anchors)], weight=task.weight("anchor")))
+    if task.weight("gravity_torque") > 0:
+        objs.append(tj.IKObjectiveGravityTorque(model, weight=task.weight("gravity_torque")))
     return objs
 
 
@@ -309,6 +336,7 @@ def summary(result: TrajectoryResult) -> dict:
         "warp_modules_compiled": result.modules_compiled, "kernel_cache": "warm" if result.modules_compiled == 0 else "cold",
         "versions": versions(), "date": time.strftime("%Y-%m-%d"),
     }
+    out.update(objective_summary(result, vel))
     if hasattr(solver, "time"):
         out["time"], out["schedule"] = solver.time, solver.schedule_kind
         out["configuration"] = {k: v for k, v in solver.configuration.items() if k != "structure"}
@@ -316,6 +344,68 @@ def summary(result: TrajectoryResult) -> dict:
         out["plan"] = rep["plan"]
         out.update({k: rep[k] for k in ("workspace_bytes", "compile_seconds", "modules_compiled", "modules_cached")})
     return out
+
+
+def velocity_limit_report(prep: Prepared, vel: np.ndarray) -> list[dict]:
+    """Per one-coordinate dof with a velocity limit (the hinge's: ``task.velocity_limits``, else the robot
+    file's; none when neither sets one): ``joint``, ``limit``, ``max`` (of ``|v|`` over frames and problems),
+    ``ratio`` (max / limit) and ``margin`` (limit - max) [rad/s or m/s]; ``vel (P, T-1, scalar dofs)``."""
+    from newton_branch.adapters.trajectory import scalar_dof_coordinates, velocity_limits
+
+    model = prep.loaded.model
+    try:
+        limits = velocity_limits(model, prep.task.velocity_limits)
+    except ValueError:
+        return []
+    dofs = np.flatnonzero(scalar_dof_coordinates(model) >= 0)
+    peak = np.abs(vel).max(axis=(0, 1)) if vel.size else np.zeros(len(dofs))
+    return [{"joint": name, "limit": float(limits[d]), "max": float(m), "ratio": float(m / limits[d]), "margin": float(limits[d] - m)}
+            for d, name, m in zip(dofs, joint_labels(prep.loaded, dofs), peak) if np.isfinite(limits[d])]
+
+
+def objective_summary(result: TrajectoryResult, vel: np.ndarray) -> dict:
+    """The summary keys of the optional terms: ``velocity_limits`` (``velocity_limit_report``) and
+    ``velocity_limit_ratio_max``, ``joint_jerk_rms`` [rad/s^3 or m/s^3], ``anchor_error_max`` [rad or m]
+    (anchored frames against the waypoint path) and ``gravity_torque`` {rms, max} [N m or N] (with that term)."""
+    from newton_branch.adapters.trajectory import gravity_torques, scalar_dof_coordinates
+
+    prep, task = result.prep, result.prep.task
+    model = prep.loaded.model
+    P, T = task.problems, task.frames
+    report = velocity_limit_report(prep, vel)
+    coords = scalar_dof_coordinates(model)
+    q = result.joint_q.reshape(P, T, -1)[:, :, coords[coords >= 0]].astype(np.float64)
+    jerk = np.diff(q, n=3, axis=1) / task.dt**3 if T > 3 else np.zeros(0)
+    out = {"anchors": list(task.anchors), "velocity_limits": report, "velocity_limit_ratio_max": max((r["ratio"] for r in report), default=None),
+           "joint_jerk_rms": float(np.sqrt(np.mean(jerk**2))) if jerk.size else 0.0}
+    if task.anchors:
+        path = prep.target_q.reshape(P, T, -1)[:, :, coords[coords >= 0]]
+        out["anchor_error_max"] = float(np.abs(q[:, list(task.anchors)] - path[:, list(task.anchors)]).max())
+    if task.weight("gravity_torque") > 0:
+        tau = gravity_torques(model, result.joint_q)
+        out["gravity_torque"] = {"rms": float(np.sqrt(np.mean(tau[:, coords >= 0] ** 2))), "max": float(np.abs(tau).max())}
+    return out
+
+
+def objective_lines(s: dict) -> list[str]:
+    """The summary's lines for the optional terms that are on (``objective_summary``): how far the result is
+    from each velocity limit, the jerk, the anchors' deviation and the gravity torques."""
+    w, lines = s["weights"], []
+    if w["velocity_limit"] > 0:
+        lines.append(f"{'velocity limits':26}{'joint':<22}{'limit':>8}{'max |v|':>10}{'max/limit':>11}{'margin':>9}  "
+                     f"[rad/s or m/s]; hinge weight {w['velocity_limit']:g}")
+        lines += [f"{'':26}{r['joint']:<22}{r['limit']:>8.3g}{r['max']:>10.4g}{r['ratio']:>11.4f}{r['margin']:>9.3g}" for r in s["velocity_limits"]]
+        worst = max(s["velocity_limits"], key=lambda r: r["ratio"])
+        verdict = "every joint within its limit" if worst["ratio"] <= 1.0 else f"over by up to {100 * (worst['ratio'] - 1):.2f}%"
+        lines.append(f"{'':26}{verdict} (closest: {worst['joint']} at {100 * worst['ratio']:.2f}% of {worst['limit']:g})")
+    if w["jerk"] > 0:
+        lines.append(f"{'jerk':26}rms {s['joint_jerk_rms']:.3g} [rad/s^3 or m/s^3]; weight {w['jerk']:g}")
+    if "anchor_error_max" in s:
+        lines.append(f"{'anchors':26}max {s['anchor_error_max']:.3g} [rad or m] from the waypoint path; weight {w['anchor']:g}")
+    if "gravity_torque" in s:
+        g = s["gravity_torque"]
+        lines.append(f"{'gravity torque':26}rms {g['rms']:.3g}, max {g['max']:.3g} [N m or N]; weight {w['gravity_torque']:g}")
+    return lines
 
 
 def write(result: TrajectoryResult, npz_path) -> tuple[str, str]:
@@ -360,7 +450,9 @@ def require_matplotlib(option: str = "plot") -> None:
 
 def plot(result: TrajectoryResult, png_path, problem: int = 0) -> str:
     """A PNG of one solved trajectory: its joint coordinates against time (top, one labelled curve per
-    one-coordinate joint, the waypoints marked) and each end-effector's position error against time (bottom).
+    one-coordinate joint, the waypoints marked), with the velocity-limit hinge on each limited joint's
+    velocity as a fraction of its limit (middle, the limits at +-1), and each end-effector's position error
+    against time (bottom).
 
     Raises:
         ValueError: Without matplotlib (``require_matplotlib``).
@@ -381,9 +473,21 @@ def plot(result: TrajectoryResult, png_path, problem: int = 0) -> str:
     t = np.arange(T) * task.dt
     rows = slice(problem * T, (problem + 1) * T)
     pos, _ = tracking_errors(result)
-    fig, (a, b) = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
+    limited = velocity_limit_report(prep, np.zeros((1, 1, len(dofs)))) if task.weight("velocity_limit") > 0 else []
+    fig, axes = plt.subplots(3 if limited else 2, 1, figsize=(10, 9.5 if limited else 6.5), sharex=True)
+    a, b = axes[0], axes[-1]
+    colors = {}
     for d, name in zip(coords[dofs], names):
-        a.plot(t, result.joint_q[rows][:, d], lw=1.0, label=name)
+        colors[name] = a.plot(t, result.joint_q[rows][:, d], lw=1.0, label=name)[0].get_color()
+    if limited:
+        v_ax, by_name = axes[1], dict(zip(names, coords[dofs]))
+        for r in limited:
+            q = result.joint_q[rows][:, by_name[r["joint"]]].astype(np.float64)
+            v_ax.plot(t[:-1] + 0.5 * task.dt, np.diff(q) / task.dt / r["limit"], lw=1.0, color=colors[r["joint"]])
+        for y in (-1.0, 1.0):
+            v_ax.axhline(y, color="k", ls="--", lw=0.8)
+        v_ax.set_ylabel("joint velocity / its limit")
+        v_ax.set_title(f"velocity limits (hinge weight {task.weight('velocity_limit'):g}; dashed: the limits)", fontsize=9)
     for w in waypoint_frames(T, task.waypoints) * task.dt:
         a.axvline(w, color="0.8", lw=0.8, zorder=0)
     a.set_ylabel("joint coordinate [rad or m]")
@@ -444,7 +548,9 @@ def from_scene(scene) -> TrajectoryTask:
     return TrajectoryTask(robot=robot_source(scene.robot, scene.floating, scene.end_effectors), frames=scene.frames,
                           problems=scene.batch or 1, floating=scene.floating, end_effectors=scene.end_effectors,
                           waypoints=scene.waypoints, seed=scene.seed, scale=scene.scale, rotations=scene.rotations,
-                          iterations=scene.iterations, solver=scene.solver, options=dict(scene.solver_options))
+                          iterations=scene.iterations, solver=scene.solver, options=dict(scene.solver_options),
+                          weights={k: v for k, v in scene.objectives.items() if k in DEFAULT_WEIGHTS},
+                          anchors=scene.objectives.get("anchors", ()), velocity_limits=scene.objectives.get("velocity_limits"))
 
 
 def regress_row(result: TrajectoryResult) -> dict:
