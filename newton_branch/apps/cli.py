@@ -120,8 +120,10 @@ def _traj_parser(sub) -> None:
         epilog="JSON keys: robot, dofs, frames, problems, dt, waypoints, seed, scale, end_effectors, iterations, solver, time, "
                "schedule, configuration (source, configuration, why), device, device_name, kb, block_width, weights, position_error / rotation_error {median, p95, max}, "
                "position_error_per_frame_max, joint_velocity_rms, joint_velocity_max, joint_acceleration_rms, "
-               "limit_violation_max, cost_mean, costs, time_per_solve_s, timing, construct_seconds, first_call_seconds, "
-               "warp_modules_compiled, kernel_cache, plan, workspace_bytes, compile_seconds, versions, date.")
+               "limit_violation_max, anchors, velocity_limits [{joint, limit, max, ratio, margin}], velocity_limit_ratio_max, "
+               "joint_jerk_rms, anchor_error_max, gravity_torque {rms, max}, cost_mean, costs, time_per_solve_s, timing, "
+               "construct_seconds, first_call_seconds, warp_modules_compiled, kernel_cache, plan, workspace_bytes, compile_seconds, "
+               "versions, date.")
     p.add_argument("robot", nargs="?", default=None, metavar="ROBOT", help=ROBOT_HELP)
     p.add_argument("--frames", type=int, required=True, metavar="T", help="frames per trajectory (>= 2), at 30 Hz")
     p.add_argument("--problems", type=int, default=1, metavar="B", help="trajectories solved together (default 1)")
