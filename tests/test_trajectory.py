@@ -156,6 +156,33 @@ def linearize(opt, q):
     opt.assemble()
 
 
+def frame_normal_equations(opt, p):
+    """Problem ``p``'s float64 ``(H, g)`` over ``S * kb`` frames from the optimizer's per-row Jacobian and
+    residuals: ``J^T J + lambda_initial I`` and ``J^T r`` per frame (the temporal rows are the caller's)."""
+    J, r = opt.jacobian.numpy().astype(np.float64), opt.residuals.numpy().astype(np.float64)
+    T, D = opt.n_frames, opt.n_dofs
+    n = opt.n_super * opt.kb * D
+    H, g = np.zeros((n, n)), np.zeros(n)
+    for t in range(T):
+        row, sl = p * T + t, slice(t * D, (t + 1) * D)
+        H[sl, sl] += J[row].T @ J[row] + opt.lambda_initial * np.eye(D)
+        g[sl] += J[row].T @ r[row]
+    return H, g
+
+
+def check_superblocks(opt, p, H, g, state, atol=1e-4):
+    """``H``, ``g`` with problem ``p``'s fixed and padded frames as identity rows (``state (T,)``) equal the
+    assembled ``d_bar``, ``l_bar`` and ``b_bar``."""
+    S, kb, D, T = opt.n_super, opt.kb, opt.n_dofs, opt.n_frames
+    held = np.repeat(np.concatenate([state, np.full(S * kb - T, kernels.PADDED)]) != kernels.FREE, D)
+    H, g = H.copy(), g.copy()
+    H[held, :], H[:, held], g[held] = 0.0, 0.0, 0.0
+    H[held, held] = 1.0
+    np.testing.assert_allclose(dense_band(opt.d_bar.numpy(), opt.l_bar.numpy(), p), H, rtol=1e-5, atol=atol, err_msg=f"problem {p}: superblocks")
+    np.testing.assert_allclose(opt.b_bar.numpy()[p].reshape(-1), g, rtol=1e-5, atol=1e-5 * max(1.0, atol / 1e-4),
+                               err_msg=f"problem {p}: gradient")
+
+
 def test_assembly_matches_a_float64_assembly(rng):
     """``d_bar``, ``l_bar``, ``b_bar`` equal the normal equations assembled in float64 from the same
     per-row Jacobian, residuals and smoothness stencils (fixed frames 0 and 4, a ragged problem, odd T)."""
@@ -166,18 +193,11 @@ def test_assembly_matches_a_float64_assembly(rng):
     q_in += rng.uniform(-0.1, 0.1, q_in.shape).astype(np.float32)
     q = wp.array(q_in, dtype=wp.float32, device=DEVICE)
     linearize(opt, q)
-    J, r = opt.jacobian.numpy().astype(np.float64), opt.residuals.numpy().astype(np.float64)
-    D, kb, S = model.joint_dof_count, opt.kb, opt.n_super
+    D = model.joint_dof_count
     state = tj.frame_layout(T, P, fixed, counts, "test")[3].reshape(P, T)
     coord = tj.scalar_dof_coordinates(model)
     for p in range(P):
-        n = S * kb * D
-        H, g = np.zeros((n, n)), np.zeros(n)
-        for t in range(T):
-            row = p * T + t
-            sl = slice(t * D, (t + 1) * D)
-            H[sl, sl] += J[row].T @ J[row] + opt.lambda_initial * np.eye(D)
-            g[sl] += J[row].T @ r[row]
+        H, g = frame_normal_equations(opt, p)
         qp = q_in[p * T : (p + 1) * T].astype(np.float64)
         for obj in opt.smoothness:
             c = obj.coefficients().astype(np.float64)
@@ -187,12 +207,7 @@ def test_assembly_matches_a_float64_assembly(rng):
                     idx = [(t + i) * D + d for i in range(obj.width)]
                     H[np.ix_(idx, idx)] += np.outer(c, c)
                     g[idx] += c * res
-        held = np.repeat(np.concatenate([state[p], np.full(S * kb - T, kernels.PADDED)]) != kernels.FREE, D)
-        H[held, :], H[:, held], g[held] = 0.0, 0.0, 0.0
-        H[held, held] = 1.0
-        got = dense_band(opt.d_bar.numpy(), opt.l_bar.numpy(), p)
-        np.testing.assert_allclose(got, H, rtol=1e-5, atol=1e-4, err_msg=f"problem {p}: superblocks")
-        np.testing.assert_allclose(opt.b_bar.numpy()[p].reshape(-1), g, rtol=1e-5, atol=1e-5, err_msg=f"problem {p}: gradient")
+        check_superblocks(opt, p, H, g, state[p])
 
 
 def poison(opt):

@@ -50,8 +50,17 @@ def test_traj_with_every_term_reports_each_limit(tmp_path, capsys, monkeypatch, 
     assert labels == ["joint coordinate [rad or m]", "joint velocity / its limit", "position error [mm]"]
 
 
-def test_traj_without_a_limit_keeps_its_summary_and_plot(capsys, tmp_path, monkeypatch):
-    """No new term: no limit table, two plot panels, superblocks of 2 frames (the defaults are unchanged)."""
+def test_tracking_note_says_when_a_velocity_limit_binds():
+    s = {"position_error": {"median": 8e-3}, "position_error_per_frame_max": [0.0, 0.01, 0.05], "velocity_limit_ratio_max": 1.0001,
+         "weights": {**trajectories.DEFAULT_WEIGHTS, "velocity_limit": 10.0}}
+    assert trajectories.tracking_note(s).startswith("a velocity limit binds (max |v| at 100.0% of its limit)")
+    s["velocity_limit_ratio_max"] = 0.5
+    assert trajectories.tracking_note(s).startswith("expected: the targets are reachable")
+
+
+def test_traj_without_the_terms_keeps_its_summary(capsys):
+    """No new term: no limit table or term lines, superblocks of 2 frames (the defaults are unchanged); the robot
+    file's limits are reported in the JSON all the same."""
     rc, out, err = run(capsys, "traj", "ur10", "--frames", 6, "--iterations", 4, "--json")
     assert rc == 0, err
     s = json.loads(out)

@@ -18,7 +18,21 @@ import numpy as np
 import pytest
 import warp as wp
 from conftest import DEVICE, loaded
-from test_trajectory import DT, EVERY_BRANCH, FAST_BRANCH, W_ACC, W_POS, W_REF, W_VEL, dense_band, kind_id, make, xy_model
+from test_trajectory import (
+    DT,
+    EVERY_BRANCH,
+    FAST_BRANCH,
+    W_ACC,
+    W_POS,
+    W_REF,
+    W_VEL,
+    check_superblocks,
+    frame_normal_equations,
+    kind_id,
+    linearize,
+    make,
+    xy_model,
+)
 
 from newton_branch.adapters import trajectory as tj
 from newton_branch.adapters.trajectory import kernels
@@ -212,24 +226,13 @@ def test_superblocks_with_jerk_match_a_float64_assembly(rng):
     fixed, counts = (0, 4), np.array([10, 7], np.int32)
     opt = tj.TrajectoryIKDense(model, Tn, objs, Pn, fixed_frames=fixed, frame_counts=counts)
     assert (opt.kb, opt.n_super, opt.block_width) == (3, 4, 18)
-    q = random_walk(model, rng, Pn * Tn, 0.08)
-    qa = wp.array(q, dtype=wp.float32, device=DEVICE)
-    opt.lambda_values.fill_(opt.lambda_initial)
-    opt._evaluate(qa, opt.residuals, opt.temporal, opt.trajectory_costs)
-    opt._jacobian_at(opt._ctx_solver(qa))
-    opt.assemble()
-    J, r = opt.jacobian.numpy().astype(np.float64), opt.residuals.numpy().astype(np.float64)
+    linearize(opt, wp.array(random_walk(model, rng, Pn * Tn, 0.08), dtype=wp.float32, device=DEVICE))
     temporal, slope, coef = opt.temporal.numpy().astype(np.float64), opt.temporal_slope.numpy(), opt._coef.numpy().astype(np.float64)
-    D, S, kb = model.joint_dof_count, opt.n_super, opt.kb
+    D = model.joint_dof_count
     state = tj.frame_layout(Tn, Pn, fixed, counts, "test")[3].reshape(Pn, Tn)
     coords = tj.scalar_dof_coordinates(model)
     for p in range(Pn):
-        n = S * kb * D
-        H, g = np.zeros((n, n)), np.zeros(n)
-        for t in range(Tn):
-            sl = slice(t * D, (t + 1) * D)
-            H[sl, sl] += J[p * Tn + t].T @ J[p * Tn + t] + opt.lambda_initial * np.eye(D)
-            g[sl] += J[p * Tn + t].T @ r[p * Tn + t]
+        H, g = frame_normal_equations(opt, p)
         for k, obj in enumerate(terms):
             for start in range(int(counts[p]) - obj.width + 1):
                 for d in np.flatnonzero(coords >= 0):
@@ -237,11 +240,7 @@ def test_superblocks_with_jerk_match_a_float64_assembly(rng):
                     idx = [(start + i) * D + d for i in range(obj.width)]
                     H[np.ix_(idx, idx)] += np.outer(jac, jac)
                     g[idx] += jac * temporal[p, k, start, d]
-        held = np.repeat(np.concatenate([state[p], np.full(S * kb - Tn, kernels.PADDED)]) != kernels.FREE, D)
-        H[held, :], H[:, held], g[held] = 0.0, 0.0, 0.0
-        H[held, held] = 1.0
-        np.testing.assert_allclose(dense_band(opt.d_bar.numpy(), opt.l_bar.numpy(), p), H, rtol=1e-5, atol=1e-3, err_msg=f"problem {p}")
-        np.testing.assert_allclose(opt.b_bar.numpy()[p].reshape(-1), g, rtol=1e-5, atol=1e-4, err_msg=f"problem {p}: gradient")
+        check_superblocks(opt, p, H, g, state[p], atol=1e-3)
 
 
 def test_the_hinge_is_exactly_zero_inside_the_limits(rng):
@@ -256,10 +255,7 @@ def test_the_hinge_is_exactly_zero_inside_the_limits(rng):
     qa = wp.array(q, dtype=wp.float32, device=DEVICE)
     with_hinge, without = tj.TrajectoryIKDense(model, Tn, objs, Pn), tj.TrajectoryIKDense(model, Tn, [o for o in objs if o is not hinge], Pn)
     for opt in (with_hinge, without):
-        opt.lambda_values.fill_(opt.lambda_initial)
-        opt._evaluate(qa, opt.residuals, opt.temporal, opt.trajectory_costs)
-        opt._jacobian_at(opt._ctx_solver(qa))
-        opt.assemble()
+        linearize(opt, qa)
     assert np.all(with_hinge.temporal.numpy()[:, k] == 0.0) and np.all(with_hinge.temporal_slope.numpy()[:, k] == 0.0)
     for name in ("d_bar", "l_bar", "b_bar"):
         assert np.array_equal(getattr(with_hinge, name).numpy(), getattr(without, name).numpy()), f"{name} differs with an inactive hinge"

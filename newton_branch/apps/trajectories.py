@@ -521,11 +521,16 @@ def joint_labels(loaded: LoadedRobot, dofs) -> list[str]:
 def tracking_note(s: dict) -> str:
     """What the tracking error of a summary ``s`` means: the targets are forward kinematics of the
     waypoint path, so they are reachable and the error is the price of the smoothness penalties (the
-    velocity term slows every joint) for a converged solve; where it is largest, and how to track closer."""
+    velocity term slows every joint) or of a binding velocity limit for a converged solve; where it is largest,
+    and how to track closer."""
     med, worst = s["position_error"]["median"], int(np.argmax(s["position_error_per_frame_max"]))
     w = s["weights"]
     if med < 1e-3:
         return f"tracks the reachable targets within 1 mm (median); largest at frame {worst}"
+    if w.get("velocity_limit", 0.0) > 0 and (s.get("velocity_limit_ratio_max") or 0.0) >= 0.99:
+        return (f"a velocity limit binds (max |v| at {100 * s['velocity_limit_ratio_max']:.1f}% of its limit): the error is the limits' "
+                f"price and a binding hinge converges slowly (docs/trajectory.md), largest at frame {worst}; more --iterations or "
+                f"a smaller --velocity-limit weight track closer")
     return (f"expected: the targets are reachable, so the error is the smoothness penalties' price (velocity weight "
             f"{w['velocity']:g}, acceleration {w['acceleration']:g}), largest at frame {worst}; "
             f"a smaller --velocity-weight tracks closer (0 and --acceleration-weight 0: no smoothing)")
