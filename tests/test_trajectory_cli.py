@@ -125,30 +125,31 @@ def test_bad_objective_tables_name_the_key(tmp_path, text, message):
     assert message in str(info.value), str(info.value)
 
 
-def test_branch_takes_natives_steps_with_every_term(rng):
-    """FR3, 2 problems x 12 frames, jerk, a binding velocity limit (0.5 rad/s), an anchor and gravity torques:
-    the registry's branch solver takes native's first three steps (equal within float32 rounding, 1e-3 of the
-    step) with the same accept/reject decisions while both ratio tests are decisive (``test_trajectory.history``).
-    Later iterates part by rounding, which a binding hinge amplifies (it converges slowly): after 32 iterations
-    two correct solvers' costs may differ by percents, so they are not compared."""
+def test_branch_and_native_solve_a_binding_system_alike(rng):
+    """FR3, 2 problems x 12 frames linearized on the waypoint path, jerk, a binding velocity limit (0.5 rad/s), an
+    anchor and gravity torques: the registry's branch and native solvers assemble the same superblocks
+    (``kb = 3``) and each step passes the linear-solve gate against the float64 band solve. (Their later
+    iterates part by rounding, which a binding hinge amplifies, since a dof at its limit may flip in or out of
+    the Gauss-Newton model: after 32 iterations two correct solvers' costs may differ by percents.)"""
     import warp as wp
-    from test_trajectory import _decisive_iterations, history
+    from test_trajectory import linearize
+
+    from newton_branch.adapters import trajectory as tj
 
     task = trajectories.TrajectoryTask(robot=resolve_robot("fr3"), frames=12, problems=2, seed=int(rng.integers(1 << 30)), anchors=(6,),
                                        velocity_limits=0.5, weights={"jerk": 1e-6, "velocity_limit": 10.0, "gravity_torque": 1e-3})
-    runs = {}
+    systems = {}
     for solver in ("native", "branch"):
         prep = trajectories.prepare(dataclasses.replace(task, solver=solver), "cpu")
-        opt, q_in, _ = trajectories.build(prep)
+        opt, _, _ = trajectories.build(prep)
         assert opt.kb == 3
-        runs[solver] = history(opt, wp.clone(q_in), iterations=6)
-        (k,) = [k for k, o in enumerate(opt.temporal_objectives) if type(o).__name__ == "IKObjectiveVelocityLimit"]
+        linearize(opt, wp.array(prep.target_q, dtype=wp.float32, device=opt.device))  # the path is faster than the limits
+        (k,) = [k for k, o in enumerate(opt.temporal_objectives) if isinstance(o, tj.IKObjectiveVelocityLimit)]
         assert np.count_nonzero(opt.temporal_slope.numpy()[:, k]) > 0, "the hinge binds"
-    (acc_n, lam_n, steps_n, dec_n), (acc_b, lam_b, steps_b, dec_b) = runs["native"], runs["branch"]
-    for p in range(task.problems):
-        n = min(3, _decisive_iterations(dec_n[:, p:p + 1] & dec_b[:, p:p + 1])[0])
-        assert n >= 2, f"problem {p}: only {n} decisive iterations"
-        assert np.array_equal(acc_b[:n, p], acc_n[:n, p]) and np.array_equal(lam_b[:n, p], lam_n[:n, p])
-        for i in range(n):
-            diff = np.linalg.norm(steps_b[i, p] - steps_n[i, p])
-            assert diff <= 1e-3 * np.linalg.norm(steps_n[i, p]) + 1e-7, f"problem {p}, iteration {i}: the step differs by {diff:.3g}"
+        opt.x_bar.fill_(float("nan"))
+        opt._solve_banded()
+        systems[solver] = [a.numpy() for a in (opt.d_bar, opt.l_bar, opt.b_bar, opt.x_bar)]
+        verdict = tj.gate.linear_solve_gate(*systems[solver])
+        assert verdict["passed"], (solver, verdict)
+    for a, b in zip(systems["native"][:3], systems["branch"][:3]):
+        assert np.array_equal(a, b), "the same assembly"
