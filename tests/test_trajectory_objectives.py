@@ -243,6 +243,45 @@ def test_superblocks_with_jerk_match_a_float64_assembly(rng):
         check_superblocks(opt, p, H, g, state[p], atol=1e-3)
 
 
+@pytest.mark.parametrize("kind", ["dense", *FAST_BRANCH], ids=kind_id)
+def test_a_solve_with_every_term_captures_and_replays(kind, rng):
+    """Jerk, hinge, anchors and gravity torques allocate nothing after construction: a 32-iteration solve
+    recorded with wp.ScopedCapture replays to the eager result bit for bit."""
+    model, objs, _, Pn, Tn = temporal_setup(rng)
+    opt = make(kind, model, Tn, [*objs, tj.IKObjectiveGravityTorque(model, weight=1e-3)], Pn)
+    q0 = wp.array(random_walk(model, rng, Pn * Tn, 0.08), dtype=wp.float32, device=DEVICE)
+    eager, replayed = wp.zeros_like(q0), wp.zeros_like(q0)
+    opt.reset()
+    opt.step(q0, eager, iterations=32)
+    want = eager.numpy().copy()
+    with wp.ScopedCapture(device=DEVICE) as capture:
+        opt.reset()
+        opt.step(q0, replayed, iterations=32)
+    replayed.zero_()
+    wp.capture_launch(capture.graph)
+    np.testing.assert_array_equal(replayed.numpy(), want)
+
+
+def test_one_anchor_serves_solvers_of_different_batches(rng):
+    """The solver keeps what ``bind`` returns: the same anchor objective in a batch of 2 and in each problem
+    alone gives the batch's result, problem by problem, bit for bit."""
+    model, objs, _, Pn, Tn = temporal_setup(rng)
+    anchor = tj.IKObjectiveFrameAnchor(model, (2, 5), random_walk(model, rng, 2, 0.3), weight=0.5)  # one anchor per frame, every problem
+    pos = objs[0]
+    q = random_walk(model, rng, Pn * Tn, 0.08)
+    targets = pos.target_positions.numpy()
+    batch_solver = tj.TrajectoryIKDense(model, Tn, [pos, anchor], Pn)
+    singles = [tj.TrajectoryIKDense(model, Tn, [nik.IKObjectivePosition(pos.link_index, wp.vec3(0.0, 0.0, 0.0),
+                                                                        wp.array(targets[p * Tn:(p + 1) * Tn], dtype=wp.vec3, device=DEVICE)),
+                                                anchor], 1) for p in range(Pn)]  # built before the batch solves
+    batch = wp.array(q, dtype=wp.float32, device=DEVICE)
+    batch_solver.step(batch, batch, iterations=8)
+    for p, single in enumerate(singles):
+        alone = wp.array(q[p * Tn:(p + 1) * Tn], dtype=wp.float32, device=DEVICE)
+        single.step(alone, alone, iterations=8)
+        np.testing.assert_array_equal(alone.numpy(), batch.numpy()[p * Tn:(p + 1) * Tn], err_msg=f"problem {p} alone")
+
+
 def test_the_hinge_is_exactly_zero_inside_the_limits(rng):
     """Joint velocities below their limits: the hinge's residuals and slopes are exactly 0 and the
     superblocks are bit for bit those of the same problem without it; one velocity 1% above its limit

@@ -146,8 +146,7 @@ class TrajectoryIKDense(IKOptimizerLM):
             if isinstance(obj, IKObjectiveGravityTorque) and obj.model is not model:
                 raise ValueError(f"{who}: an {obj.name} was built for another model")
         validate_objectives(model, [o for o in per_frame if not isinstance(o, IKObjectiveGravityTorque)])  # it checks itself when built
-        for obj in temporal:
-            obj.bind(T, P, fixed_frames, model.device, who)
+        self._temporal_data = [obj.bind(T, P, fixed_frames, model.device, who) for obj in temporal]  # the arrays each launch reads
         self.n_frames, self.n_problems = T, P
         self.all_objectives, self.temporal_objectives = objectives, temporal
         self.smoothness = [o for o in temporal if isinstance(o, IKObjectiveSmoothness)]
@@ -225,8 +224,8 @@ class TrajectoryIKDense(IKOptimizerLM):
         super().step(joint_q_in, joint_q_out, iterations=iterations, step_size=step_size)
 
     def _temporal_residuals(self, joint_q, out, slope) -> None:
-        for k, obj in enumerate(self.temporal_objectives):
-            obj.launch(joint_q, self.frame_counts, self.n_frames, k, out, slope, self.device)
+        for k, (obj, data) in enumerate(zip(self.temporal_objectives, self._temporal_data)):
+            obj.launch(data, joint_q, self.frame_counts, self.n_frames, k, out, slope, self.device)
 
     def _costs(self, residuals, temporal, out) -> None:
         wp.launch_tiled(kernels.trajectory_costs, dim=[self.n_problems], inputs=[residuals, temporal, self.frame_state, self.n_frames,

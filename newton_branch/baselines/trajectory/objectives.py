@@ -85,16 +85,18 @@ class TemporalObjective:
         """``c``: ``float32[width]``."""
         raise NotImplementedError
 
-    def bind(self, n_frames: int, n_problems: int, fixed_frames, device, who: str) -> None:
-        """Check the objective against the solver's frames and allocate its device data (before any launch).
+    def bind(self, n_frames: int, n_problems: int, fixed_frames, device, who: str) -> dict:
+        """Check the objective against a solver's frames and return the device arrays its ``launch`` reads
+        (the solver keeps them: one objective may serve several solvers). Called at construction.
 
         Raises:
             ValueError: Naming the objective and the field.
         """
+        return {"coords": wp.array(self.dof_coordinates, dtype=wp.int32, device=device)}
 
-    def launch(self, joint_q, frame_counts, n_frames: int, k: int, out, slope, device) -> None:
+    def launch(self, data: dict, joint_q, frame_counts, n_frames: int, k: int, out, slope, device) -> None:
         """Write ``r`` and ``slope`` into slot ``k`` of ``out`` and ``slope`` ``(P, K, T, D)`` (zero where
-        the stencil does not fit or the dof has no coordinate) from ``joint_q`` ``(P*T, C)``."""
+        the stencil does not fit or the dof has no coordinate) from ``joint_q`` ``(P*T, C)``; ``data``: ``bind``'s."""
         raise NotImplementedError
 
     def _scalar_q(self, joint_q, n_frames: int):
@@ -102,14 +104,6 @@ class TemporalObjective:
         q = np.asarray(host(joint_q), np.float64).reshape(-1, n_frames, self.model.joint_coord_count)
         dofs = np.flatnonzero(self.dof_coordinates >= 0)
         return q[:, :, self.dof_coordinates[dofs]], dofs
-
-    def _coords_on(self, device) -> wp.array:
-        """``dof_coordinates`` on ``device`` (allocated once per device)."""
-        if self._coords_dev is None or self._coords_dev.device != wp.get_device(device):
-            self._coords_dev = wp.array(self.dof_coordinates, dtype=wp.int32, device=device)
-        return self._coords_dev
-
-    _coords_dev = None
 
 
 class IKObjectiveSmoothness(TemporalObjective):
@@ -147,14 +141,13 @@ class IKObjectiveSmoothness(TemporalObjective):
         """The stencil scaled by ``weight / dt**derivative``: ``float32[width]``."""
         return self._exact.astype(np.float32)
 
-    def launch(self, joint_q, frame_counts, n_frames, k, out, slope, device) -> None:
-        if self._coef is None or self._coef.device != wp.get_device(device):
-            self._coef = wp.array(self.coefficients(), dtype=wp.float32, device=device)
-        wp.launch(kernels.stencil_residuals, dim=(out.shape[0], n_frames, out.shape[3]),
-                  inputs=[joint_q, frame_counts, self._coords_on(device), self._coef, self.width, n_frames, k], outputs=[out, slope],
-                  device=device)
+    def bind(self, n_frames, n_problems, fixed_frames, device, who) -> dict:
+        return {**super().bind(n_frames, n_problems, fixed_frames, device, who),
+                "coef": wp.array(self.coefficients(), dtype=wp.float32, device=device)}
 
-    _coef = None
+    def launch(self, data, joint_q, frame_counts, n_frames, k, out, slope, device) -> None:
+        wp.launch(kernels.stencil_residuals, dim=(out.shape[0], n_frames, out.shape[3]),
+                  inputs=[joint_q, frame_counts, data["coords"], data["coef"], self.width, n_frames, k], outputs=[out, slope], device=device)
 
     def residuals(self, joint_q, n_frames: int) -> np.ndarray:
         """The residuals on the host (float64), ``(n_problems, n_frames - derivative, joint_dof_count)``,
@@ -220,17 +213,18 @@ class IKObjectiveVelocityLimit(TemporalObjective):
         self.dt, self.weight = check_dt(dt, self.name), check_weight(weight, self.name)
         super().__init__(model)
         self.limits = velocity_limits(model, limits, self.name)
-        self._limits = None
 
     def coefficients(self) -> np.ndarray:
         """``(-1, 1) / dt``: ``x`` is the joint velocity."""
         return np.array([-1.0, 1.0], np.float32) / np.float32(self.dt)
 
-    def launch(self, joint_q, frame_counts, n_frames, k, out, slope, device) -> None:
-        if self._limits is None or self._limits.device != wp.get_device(device):
-            self._limits = wp.array(self.limits.astype(np.float32), dtype=wp.float32, device=device)
+    def bind(self, n_frames, n_problems, fixed_frames, device, who) -> dict:
+        return {**super().bind(n_frames, n_problems, fixed_frames, device, who),
+                "limits": wp.array(self.limits.astype(np.float32), dtype=wp.float32, device=device)}
+
+    def launch(self, data, joint_q, frame_counts, n_frames, k, out, slope, device) -> None:
         wp.launch(kernels.velocity_hinge_residuals, dim=(out.shape[0], n_frames, out.shape[3]),
-                  inputs=[joint_q, frame_counts, self._coords_on(device), self._limits, float(self.coefficients()[1]), self.weight, n_frames, k],
+                  inputs=[joint_q, frame_counts, data["coords"], data["limits"], float(self.coefficients()[1]), self.weight, n_frames, k],
                   outputs=[out, slope], device=device)
 
     def velocities(self, joint_q, n_frames: int) -> np.ndarray:
@@ -288,12 +282,11 @@ class IKObjectiveFrameAnchor(TemporalObjective):
         if not np.all(np.isfinite(a)):
             raise ValueError(f"{self.name}: q_anchor is not finite")
         self.q_anchor = np.array(a)
-        self._slots = None
 
     def coefficients(self) -> np.ndarray:
         return np.ones(1, np.float32)
 
-    def bind(self, n_frames, n_problems, fixed_frames, device, who) -> None:
+    def bind(self, n_frames, n_problems, fixed_frames, device, who) -> dict:
         fixed = {int(f) for f in ([fixed_frames] if isinstance(fixed_frames, (int, np.integer)) else (fixed_frames or ()))}
         for f in self.frames:
             if f >= n_frames:
@@ -308,12 +301,12 @@ class IKObjectiveFrameAnchor(TemporalObjective):
         values[:, :, dofs] = np.broadcast_to(self.q_anchor, (n_problems, *self.q_anchor.shape[1:]))[:, :, coords[dofs]]
         slots = np.full(n_frames, -1, np.int32)
         slots[list(self.frames)] = np.arange(len(self.frames), dtype=np.int32)
-        self._values = wp.array(values, dtype=wp.float32, device=device)
-        self._slots = wp.array(slots, dtype=wp.int32, device=device)
+        return {**super().bind(n_frames, n_problems, fixed_frames, device, who), "values": wp.array(values, dtype=wp.float32, device=device),
+                "slots": wp.array(slots, dtype=wp.int32, device=device)}
 
-    def launch(self, joint_q, frame_counts, n_frames, k, out, slope, device) -> None:
+    def launch(self, data, joint_q, frame_counts, n_frames, k, out, slope, device) -> None:
         wp.launch(kernels.anchor_residuals, dim=(out.shape[0], n_frames, out.shape[3]),
-                  inputs=[joint_q, frame_counts, self._coords_on(device), self._slots, self._values, self.weight, n_frames, k],
+                  inputs=[joint_q, frame_counts, data["coords"], data["slots"], data["values"], self.weight, n_frames, k],
                   outputs=[out, slope], device=device)
 
     def residuals(self, joint_q, n_frames: int) -> np.ndarray:
