@@ -448,6 +448,23 @@ def test_bad_input_fails_before_any_launch(rng, monkeypatch):
         tj.IKObjectiveSmoothness(model, 4)
 
 
+def replays_as_eager(opt, q0, iterations=32):
+    """Solve from ``q0`` eagerly, record the same solve with wp.ScopedCapture, replay it into a zeroed output
+    and check it equals the eager result and cost bit for bit; returns ``(eager, replayed, capture)``."""
+    eager, replayed = wp.zeros_like(q0), wp.zeros_like(q0)
+    opt.reset()
+    opt.step(q0, eager, iterations=iterations)
+    cost = opt.trajectory_costs.numpy().copy()
+    with wp.ScopedCapture(device=DEVICE) as capture:
+        opt.reset()
+        opt.step(q0, replayed, iterations=iterations)
+    replayed.zero_()
+    wp.capture_launch(capture.graph)
+    np.testing.assert_array_equal(replayed.numpy(), eager.numpy())
+    np.testing.assert_array_equal(opt.trajectory_costs.numpy(), cost)
+    return eager, replayed, capture
+
+
 @pytest.mark.parametrize("kind", ["dense", *FAST_BRANCH], ids=kind_id)
 def test_a_whole_solve_captures_and_replays(kind, rng):
     """A 32-iteration solve recorded with wp.ScopedCapture replays to the eager result, and re-reads
@@ -456,18 +473,8 @@ def test_a_whole_solve_captures_and_replays(kind, rng):
     model, objs, q_in = ur10_problem(rng, P, T)
     opt = make(kind, model, T, objs, P)
     q0 = wp.array(q_in, dtype=wp.float32, device=DEVICE)
-    eager = wp.zeros_like(q0)
-    opt.reset()
-    opt.step(q0, eager, iterations=32)
-    want, want_cost = eager.numpy().copy(), opt.trajectory_costs.numpy().copy()
-    replayed = wp.zeros_like(q0)
-    with wp.ScopedCapture(device=DEVICE) as capture:
-        opt.reset()
-        opt.step(q0, replayed, iterations=32)
-    replayed.zero_()
-    wp.capture_launch(capture.graph)
-    np.testing.assert_array_equal(replayed.numpy(), want)
-    np.testing.assert_array_equal(opt.trajectory_costs.numpy(), want_cost)
+    eager, replayed, capture = replays_as_eager(opt, q0)
+    want = eager.numpy().copy()
     pos = objs[0].target_positions.numpy()
     objs[0].set_target_positions(wp.array(pos + np.float32(0.05), dtype=wp.vec3, device=DEVICE))
     wp.capture_launch(capture.graph)

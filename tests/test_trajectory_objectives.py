@@ -31,6 +31,7 @@ from test_trajectory import (
     kind_id,
     linearize,
     make,
+    replays_as_eager,
     xy_model,
 )
 
@@ -249,17 +250,7 @@ def test_a_solve_with_every_term_captures_and_replays(kind, rng):
     recorded with wp.ScopedCapture replays to the eager result bit for bit."""
     model, objs, _, Pn, Tn = temporal_setup(rng)
     opt = make(kind, model, Tn, [*objs, tj.IKObjectiveGravityTorque(model, weight=1e-3)], Pn)
-    q0 = wp.array(random_walk(model, rng, Pn * Tn, 0.08), dtype=wp.float32, device=DEVICE)
-    eager, replayed = wp.zeros_like(q0), wp.zeros_like(q0)
-    opt.reset()
-    opt.step(q0, eager, iterations=32)
-    want = eager.numpy().copy()
-    with wp.ScopedCapture(device=DEVICE) as capture:
-        opt.reset()
-        opt.step(q0, replayed, iterations=32)
-    replayed.zero_()
-    wp.capture_launch(capture.graph)
-    np.testing.assert_array_equal(replayed.numpy(), want)
+    replays_as_eager(opt, wp.array(random_walk(model, rng, Pn * Tn, 0.08), dtype=wp.float32, device=DEVICE))
 
 
 def test_one_anchor_serves_solvers_of_different_batches(rng):
