@@ -156,6 +156,33 @@ def linearize(opt, q):
     opt.assemble()
 
 
+def frame_normal_equations(opt, p):
+    """Problem ``p``'s float64 ``(H, g)`` over ``S * kb`` frames from the optimizer's per-row Jacobian and
+    residuals: ``J^T J + lambda_initial I`` and ``J^T r`` per frame (the temporal rows are the caller's)."""
+    J, r = opt.jacobian.numpy().astype(np.float64), opt.residuals.numpy().astype(np.float64)
+    T, D = opt.n_frames, opt.n_dofs
+    n = opt.n_super * opt.kb * D
+    H, g = np.zeros((n, n)), np.zeros(n)
+    for t in range(T):
+        row, sl = p * T + t, slice(t * D, (t + 1) * D)
+        H[sl, sl] += J[row].T @ J[row] + opt.lambda_initial * np.eye(D)
+        g[sl] += J[row].T @ r[row]
+    return H, g
+
+
+def check_superblocks(opt, p, H, g, state, atol=1e-4):
+    """``H``, ``g`` with problem ``p``'s fixed and padded frames as identity rows (``state (T,)``) equal the
+    assembled ``d_bar``, ``l_bar`` and ``b_bar``."""
+    S, kb, D, T = opt.n_super, opt.kb, opt.n_dofs, opt.n_frames
+    held = np.repeat(np.concatenate([state, np.full(S * kb - T, kernels.PADDED)]) != kernels.FREE, D)
+    H, g = H.copy(), g.copy()
+    H[held, :], H[:, held], g[held] = 0.0, 0.0, 0.0
+    H[held, held] = 1.0
+    np.testing.assert_allclose(dense_band(opt.d_bar.numpy(), opt.l_bar.numpy(), p), H, rtol=1e-5, atol=atol, err_msg=f"problem {p}: superblocks")
+    np.testing.assert_allclose(opt.b_bar.numpy()[p].reshape(-1), g, rtol=1e-5, atol=1e-5 * max(1.0, atol / 1e-4),
+                               err_msg=f"problem {p}: gradient")
+
+
 def test_assembly_matches_a_float64_assembly(rng):
     """``d_bar``, ``l_bar``, ``b_bar`` equal the normal equations assembled in float64 from the same
     per-row Jacobian, residuals and smoothness stencils (fixed frames 0 and 4, a ragged problem, odd T)."""
@@ -166,18 +193,11 @@ def test_assembly_matches_a_float64_assembly(rng):
     q_in += rng.uniform(-0.1, 0.1, q_in.shape).astype(np.float32)
     q = wp.array(q_in, dtype=wp.float32, device=DEVICE)
     linearize(opt, q)
-    J, r = opt.jacobian.numpy().astype(np.float64), opt.residuals.numpy().astype(np.float64)
-    D, kb, S = model.joint_dof_count, opt.kb, opt.n_super
+    D = model.joint_dof_count
     state = tj.frame_layout(T, P, fixed, counts, "test")[3].reshape(P, T)
     coord = tj.scalar_dof_coordinates(model)
     for p in range(P):
-        n = S * kb * D
-        H, g = np.zeros((n, n)), np.zeros(n)
-        for t in range(T):
-            row = p * T + t
-            sl = slice(t * D, (t + 1) * D)
-            H[sl, sl] += J[row].T @ J[row] + opt.lambda_initial * np.eye(D)
-            g[sl] += J[row].T @ r[row]
+        H, g = frame_normal_equations(opt, p)
         qp = q_in[p * T : (p + 1) * T].astype(np.float64)
         for obj in opt.smoothness:
             c = obj.coefficients().astype(np.float64)
@@ -187,12 +207,7 @@ def test_assembly_matches_a_float64_assembly(rng):
                     idx = [(t + i) * D + d for i in range(obj.width)]
                     H[np.ix_(idx, idx)] += np.outer(c, c)
                     g[idx] += c * res
-        held = np.repeat(np.concatenate([state[p], np.full(S * kb - T, kernels.PADDED)]) != kernels.FREE, D)
-        H[held, :], H[:, held], g[held] = 0.0, 0.0, 0.0
-        H[held, held] = 1.0
-        got = dense_band(opt.d_bar.numpy(), opt.l_bar.numpy(), p)
-        np.testing.assert_allclose(got, H, rtol=1e-5, atol=1e-4, err_msg=f"problem {p}: superblocks")
-        np.testing.assert_allclose(opt.b_bar.numpy()[p].reshape(-1), g, rtol=1e-5, atol=1e-5, err_msg=f"problem {p}: gradient")
+        check_superblocks(opt, p, H, g, state[p])
 
 
 def poison(opt):
@@ -429,8 +444,25 @@ def test_bad_input_fails_before_any_launch(rng, monkeypatch):
         with pytest.raises(exc, match=message.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[").replace("]", r"\]")):
             cls(model, args["n_frames"], args["objectives"], P, **kw)
         assert not launched, f"{message}: a kernel was launched before the error"
-    with pytest.raises(ValueError, match="derivative 3"):
-        tj.IKObjectiveSmoothness(model, 3)
+    with pytest.raises(ValueError, match="derivative 4; choose 1 .velocity., 2 .acceleration. or 3 .jerk."):
+        tj.IKObjectiveSmoothness(model, 4)
+
+
+def replays_as_eager(opt, q0, iterations=32):
+    """Solve from ``q0`` eagerly, record the same solve with wp.ScopedCapture, replay it into a zeroed output
+    and check it equals the eager result and cost bit for bit; returns ``(eager, replayed, capture)``."""
+    eager, replayed = wp.zeros_like(q0), wp.zeros_like(q0)
+    opt.reset()
+    opt.step(q0, eager, iterations=iterations)
+    cost = opt.trajectory_costs.numpy().copy()
+    with wp.ScopedCapture(device=DEVICE) as capture:
+        opt.reset()
+        opt.step(q0, replayed, iterations=iterations)
+    replayed.zero_()
+    wp.capture_launch(capture.graph)
+    np.testing.assert_array_equal(replayed.numpy(), eager.numpy())
+    np.testing.assert_array_equal(opt.trajectory_costs.numpy(), cost)
+    return eager, replayed, capture
 
 
 @pytest.mark.parametrize("kind", ["dense", *FAST_BRANCH], ids=kind_id)
@@ -441,18 +473,8 @@ def test_a_whole_solve_captures_and_replays(kind, rng):
     model, objs, q_in = ur10_problem(rng, P, T)
     opt = make(kind, model, T, objs, P)
     q0 = wp.array(q_in, dtype=wp.float32, device=DEVICE)
-    eager = wp.zeros_like(q0)
-    opt.reset()
-    opt.step(q0, eager, iterations=32)
-    want, want_cost = eager.numpy().copy(), opt.trajectory_costs.numpy().copy()
-    replayed = wp.zeros_like(q0)
-    with wp.ScopedCapture(device=DEVICE) as capture:
-        opt.reset()
-        opt.step(q0, replayed, iterations=32)
-    replayed.zero_()
-    wp.capture_launch(capture.graph)
-    np.testing.assert_array_equal(replayed.numpy(), want)
-    np.testing.assert_array_equal(opt.trajectory_costs.numpy(), want_cost)
+    eager, replayed, capture = replays_as_eager(opt, q0)
+    want = eager.numpy().copy()
     pos = objs[0].target_positions.numpy()
     objs[0].set_target_positions(wp.array(pos + np.float32(0.05), dtype=wp.vec3, device=DEVICE))
     wp.capture_launch(capture.graph)

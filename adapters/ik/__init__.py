@@ -19,6 +19,7 @@ from newton_branch.newton_ik.model import (  # noqa: F401
     SCALAR_JOINTS,
     check_joint_dof_mask,
     dof_coordinates,
+    forward_kinematics,  # noqa: F401
     held_dofs,
     link_bodies,
     locked_dof_mask,
@@ -39,7 +40,7 @@ from newton_branch.verify.ik import (  # noqa: F401
 )
 
 from .collision import IKObjectiveSelfCollision, IKObjectiveWorldCollision, link_clearance, link_spheres, obstacle_clearance  # noqa: F401
-from .metrics import best_costs, forward_kinematics, ik_metrics  # noqa: F401
+from .metrics import best_costs, ik_metrics  # noqa: F401
 from .optimizer import (  # noqa: F401
     DENSE_REGISTER_FRONT_MAX_DOFS,
     JACOBIAN_MODES,

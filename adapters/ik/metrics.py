@@ -1,26 +1,13 @@
-"""IK solutions measured through Newton: its forward kinematics (``forward_kinematics``), each problem's
+"""IK solutions measured through Newton: its forward kinematics (``newton_ik.model.forward_kinematics``), each problem's
 best cost (``best_costs``) and ``ik_metrics``; the verdicts are ``newton_branch.verify.ik``."""
 
 from __future__ import annotations
 
 import numpy as np
-import warp as wp
 
 import newton_branch as br
-from newton_branch.newton_ik._newton import eval_fk_batched
-from newton_branch.newton_ik.model import NO_LIMIT_SPAN, dof_coordinates
+from newton_branch.newton_ik.model import NO_LIMIT_SPAN, dof_coordinates, forward_kinematics
 from newton_branch.verify.ik import quality
-
-
-def forward_kinematics(model, joint_q) -> np.ndarray:
-    """Newton's FK of ``joint_q`` ``(n, n_coords)``: body poses ``(n, n_bodies, 7)`` (numpy)."""
-    q = wp.array(np.ascontiguousarray(joint_q, dtype=np.float32), dtype=wp.float32, device=model.device)
-    n = q.shape[0]
-    body_q = wp.zeros((n, model.body_count), dtype=wp.transform, device=model.device)
-    body_qd = wp.zeros((n, model.body_count), dtype=wp.spatial_vector, device=model.device)
-    qd = wp.zeros((n, model.joint_dof_count), dtype=wp.float32, device=model.device)
-    eval_fk_batched(model, q, qd, body_q, body_qd)
-    return body_q.numpy().copy()
 
 
 def best_costs(solver) -> np.ndarray:

@@ -1,5 +1,5 @@
-"""Newton model helpers of the IK adapter: dof coordinates, locked joints, Newton's ``joint_dof_mask``,
-the reduced articulation.
+"""Newton model helpers of the IK adapter and the trajectory baseline: dof coordinates, locked joints, Newton's
+``joint_dof_mask``, the reduced articulation, Newton's forward kinematics of a batch (``forward_kinematics``).
 
 Conventions: Newton's. ``joint_q`` coordinates per joint (``joint_q_start``), dofs per joint
 (``joint_qd_start``); a body's joint is the one whose child it is.
@@ -193,3 +193,16 @@ def joint_of(model, body: int) -> int:
     """The Newton joint whose child is ``body``."""
     child = model.joint_child.numpy()
     return int(np.flatnonzero(child == body)[0])
+
+
+def forward_kinematics(model, joint_q) -> np.ndarray:
+    """Newton's FK of ``joint_q`` ``(n, n_coords)``: body poses ``(n, n_bodies, 7)`` (numpy)."""
+    q = wp.array(np.ascontiguousarray(joint_q, dtype=np.float32), dtype=wp.float32, device=model.device)
+    n = q.shape[0]
+    body_q = wp.zeros((n, model.body_count), dtype=wp.transform, device=model.device)
+    body_qd = wp.zeros((n, model.body_count), dtype=wp.spatial_vector, device=model.device)
+    qd = wp.zeros((n, model.joint_dof_count), dtype=wp.float32, device=model.device)
+    from ._newton import eval_fk_batched
+
+    eval_fk_batched(model, q, qd, body_q, body_qd)
+    return body_q.numpy().copy()
