@@ -36,6 +36,10 @@ warp_log.set_verbose(True)
 # test hands a cache of its own (tuning/cache.py's NEWTON_BRANCH_TUNING).
 os.environ["NEWTON_BRANCH_TUNING"] = os.path.join(tempfile.mkdtemp(prefix="nb-tuning-"), "tuning.json")
 
+# The tests check the configuration they ask for: every solver compiles it at construction (compile="background"
+# served as "wait", runtime/background.py); the tests of the background compile unset this.
+os.environ.setdefault("NEWTON_BRANCH_COMPILE", "wait")
+
 # Every random draw is seeded: one seed per run (NEWTON_BRANCH_TEST_SEED, else drawn and printed in the
 # report header), from which each test's ``rng`` is derived by its node id, so one failing test replays
 # alone with the run's seed. Hypothesis: the "ci" profile (NEWTON_BRANCH_HYPOTHESIS=ci, set by .ci/run and

@@ -35,6 +35,10 @@ from newton_branch.newton_ik._newton import (
 from newton_branch.newton_ik.model import dof_coordinates
 from newton_branch.newton_ik.objective import ResidualLaunch, Value, group_terms, warp_dtype
 from newton_branch.newton_ik.objectives import as_branch_objective
+from newton_branch.runtime import background
+from newton_branch.runtime.background import Build
+from newton_branch.runtime.staged import Staged
+from newton_branch.tuning import configs
 from newton_branch.tuning.choose import choose_configuration
 from newton_branch.tuning.compile_bound import (  # noqa: F401 - the adapter's names of the compile bound
     DENSE_REGISTER_FRONT_MAX_DOFS,
@@ -42,9 +46,11 @@ from newton_branch.tuning.compile_bound import (  # noqa: F401 - the adapter's n
     SPECIALIZE_MAX_DOFS,
     default_configuration,
     native_cold_compile_seconds,
+    quick_configuration,
     slow_to_compile,
 )
 from newton_branch.tuning.configs import AUTO, ORDERS, Configuration
+from newton_branch.tuning.costmodel import shipped
 
 from . import kernels
 from .setup import IKSetup
@@ -81,17 +87,17 @@ class IKOptimizerBranch(IKOptimizerLM):
     """``IKOptimizerLM`` whose residual evaluation, Jacobian step and linear solve are BRANCH's.
 
     Takes ``IKOptimizerLM``'s parameters (positional order, defaults), then ``locked_joints``, ``order``, ``schedule``,
-    ``schedule_options``, ``specialize``, ``tuning_cache``. Every ``jacobian_mode`` is kept and gives the same iterates.
-    ``objectives`` may be an ``IKSetup`` (checked once by the caller, mask included). ``joint_dof_mask`` (Newton's,
-    ``True`` = optimized) and ``locked_joints``: held dofs, removed from the solve. ``order``, ``schedule``: ``"tree"``,
-    ``"dense"``, a ``br.Schedule`` kind or ``"auto"`` (``None`` too: ``tuning.choose``, ``specialize=None`` with it).
+    ``schedule_options``, ``specialize``, ``tuning_cache``, ``compile``. Every ``jacobian_mode`` gives the same iterates.
+    ``objectives`` may be an ``IKSetup``. ``joint_dof_mask`` (``True`` = optimized), ``locked_joints``: held dofs. ``order``,
+    ``schedule``: ``"tree"``, ``"dense"``, a ``br.Schedule`` kind or ``"auto"`` (``tuning.choose``).
+    ``compile``: ``"background"`` (default; ``runtime.staged``: solve at once on a configuration ready in seconds,
+    switch at the first ``step`` after the chosen one compiled in another process) or ``"wait"`` (compile it now).
 
     Raises:
-        ValueError, TypeError: Before any launch, naming the item (``IKSetup.build``; order, schedule, mode).
-
+        ValueError, TypeError: Before any launch, naming the item (``IKSetup.build``; order, schedule, mode, compile).
     Attributes:
-        problem, plan, solver, u, x: BRANCH's; order, schedule_kind, specialize: what runs; configuration: how it was
-            chosen; setup: the ``IKSetup`` (its solved_dofs, locked_bodies copied here); jacobian: raises.
+        problem, plan, solver, u, x: BRANCH's; order, schedule_kind, specialize: what runs now; configuration: how it
+            was chosen; pending: the configuration compiling, or ``None``; setup: the ``IKSetup``; jacobian: raises.
     """
 
     _branch_cache: ClassVar[dict] = {}
@@ -119,8 +125,10 @@ class IKOptimizerBranch(IKOptimizerLM):
         schedule_options: dict | None = None,
         specialize: bool | None = None,
         tuning_cache=None,
+        compile: str = "background",  # noqa: A002 - the issue's keyword
     ):
         jacobian_mode = jacobian_mode_of(jacobian_mode, "IKOptimizerBranch")
+        mode = background.mode_of(compile, "IKOptimizerBranch")
         if isinstance(objectives, IKSetup):  # checked once by the caller (IKSolverBranch): its mask and locked joints count
             if objectives.model is not model or joint_dof_mask is not None or locked_joints is not None:
                 raise ValueError("IKOptimizerBranch: an IKSetup carries its model, joint_dof_mask and locked_joints; pass none beside it")
@@ -149,7 +157,7 @@ class IKOptimizerBranch(IKOptimizerLM):
         self.jacobian_mode = jacobian_mode
         self._iteration = 0  # of the LM iteration running (_step), for the kinematics refresh
         asked = {"order": order, "schedule": schedule, "specialize": specialize, "cache": tuning_cache}
-        self._build(full, robot, red_to_full, schedule_options or {}, asked)
+        self._build(full, robot, red_to_full, schedule_options or {}, asked, mode)
 
     # -- Newton's dense-Jacobian seams -------------------------------------------------------------
     @property
@@ -198,7 +206,8 @@ class IKOptimizerBranch(IKOptimizerLM):
     _jacobian_autodiff = _jacobian_analytic = _apply_joint_dof_mask = _no_dense_jacobian
 
     # -- construction ------------------------------------------------------------------------------
-    def _build(self, full: br.Articulation, robot: br.Articulation, red_to_full: np.ndarray, schedule_options: dict, asked: dict):
+    def _build(self, full: br.Articulation, robot: br.Articulation, red_to_full: np.ndarray, schedule_options: dict, asked: dict,
+               mode: str):
         dev, B = self.device, self.n_batch
         n_red = robot.n_dofs
         full_to_red = np.full(full.n_dofs, -1, np.int32)
@@ -242,22 +251,78 @@ class IKOptimizerBranch(IKOptimizerLM):
         self.problem, self.u, self.x = prob, u, x
         plan_of = functools.cache(lambda order: br.plan(prob, getattr(br.order, order)(u)))  # the problem's plan per order, planned once
         config = self._choose_configuration(robot.n_dofs, schedule_options, asked, plan_of)
-        self.order, self.schedule_kind, self.specialize = config.order, config.schedule, config.specialize
-        schedule_options = {**config.schedule_options(), **schedule_options}
-        self.plan = plan_of(self.order)
-        sched = getattr(br.Schedule, self.schedule_kind)(self.plan, **schedule_options)
-        self.solver = br.compile(self.plan, sched, device=dev, specialize=self.specialize)
+        final = Build(config.name, plan_of(config.order), config.schedule, {**config.schedule_options(), **schedule_options}, config.specialize)
+        quick = functools.partial(self._quick, config, plan_of, asked["order"], robot.n_dofs)
+        self._staged = Staged("IKOptimizerBranch", prob, dev, final, mode, quick)
+        self._switch_callbacks = []
+        self._staged.on_switch(self._switched)
+        self._adopt()
 
     def _choose_configuration(self, n_dofs: int, schedule_options: dict, asked: dict, plan_of) -> Configuration:
-        """``choose_configuration`` for this optimizer's problem; sets ``self.configuration``."""
-        config, self.configuration = choose_configuration(self.problem, n_dofs, self.n_batch, self.device, asked, plan_of,
-                                                          block_dim=schedule_options.get("block_dim"))
+        """``choose_configuration`` for this optimizer's problem (what ``compile="wait"`` compiles); keeps its info."""
+        config, self._chosen = choose_configuration(self.problem, n_dofs, self.n_batch, self.device, asked, plan_of,
+                                                    block_dim=schedule_options.get("block_dim"))
         return config
 
+    def _quick(self, final: Configuration, plan_of, order: str, n_dofs: int, cached) -> tuple[Build | None, str]:
+        """The configuration to solve on while ``final`` compiles (``compile_bound.quick_configuration``): the IK
+        candidates of ``order`` (every order for ``"auto"``) that the compile bound's rules keep, the cost model's
+        fastest first (the rules' exclusions would take a minute to compile: not worth asking the cache about)."""
+        cuda = self.device.is_cuda
+        pool = [c for c in configs.candidates(cuda=cuda) if (order == AUTO or c.order == order) and not slow_to_compile(c, n_dofs, cuda)]
+        ranked = [c for c, _ in shipped().rank(pool, self.n_batch, n_dofs, cuda=cuda)]
+
+        def build(c: Configuration) -> Build:
+            return Build(c.name, plan_of(c.order), c.schedule, c.schedule_options(), c.specialize)
+
+        chosen, why = quick_configuration(final, ranked, plan_of, lambda c: cached(build(c)), cuda)
+        return (None if chosen is None else build(chosen)), why
+
+    def _adopt(self) -> None:
+        """Take the solver in use (``self._staged``) and its configuration's attributes."""
+        self.solver = self._staged.solver
+        self.plan = self.solver.plan
+        config = configs.parse(self._staged.configuration)
+        self.order, self.schedule_kind, self.specialize = config.order, config.schedule, config.specialize
+
+    def _switched(self, old: str, new: str) -> None:
+        self._adopt()
+        for callback in list(self._switch_callbacks):
+            callback(self)
+
+    # -- the background compile (runtime.staged) ---------------------------------------------------
+    @property
+    def configuration(self) -> dict:
+        """How the configuration in use was chosen: ``configuration`` (its name), ``source`` (given, tuned, cost
+        model, rule; ``"quick"`` while one serves until the chosen one compiles: ``final`` says which), ``why``,
+        ``structure``, ``rows``."""
+        staged = self._staged
+        if staged.configuration == staged.final.name:
+            return self._chosen
+        return {"source": "quick", "configuration": staged.configuration, "why": staged.why, "final": self._chosen["configuration"],
+                **{k: self._chosen[k] for k in ("structure", "rows")}}
+
+    @property
+    def pending(self) -> str | None:
+        """The configuration compiling in another process (its name), or ``None``."""
+        return self._staged.pending
+
+    def wait_compiled(self, timeout: float | None = None) -> bool:
+        """Wait up to ``timeout`` seconds (``None``: as long as it takes) for the background compile, and switch
+        to the chosen configuration when it has landed; whether that configuration runs now or can (``False``:
+        timed out, or the compile failed and the quick one stays). A graph captured before keeps its kernels."""
+        return self._staged.wait(timeout)
+
+    def on_switch(self, callback):
+        """Call ``callback(self)`` right after the switch to the chosen configuration, e.g. to recapture a CUDA
+        graph (one captured before keeps launching the quick configuration's kernels). Returns ``callback``."""
+        self._switch_callbacks.append(callback)
+        return callback
+
     def report(self) -> dict:
-        """The compiled solver's report (``br.Solver.report``) with ``configuration``: which
-        (plan, schedule) runs and why (``source``: given, tuned, cost model or rule; ``why``)."""
-        return {**self.solver.report(), "configuration": self.configuration}
+        """The compiled solver's report (``br.Solver.report``) with ``configuration`` (which runs and why) and
+        ``compile`` (``Staged.report``: first, final, pending, state, why, background_compile_s, error)."""
+        return {**self.solver.report(), "configuration": self.configuration, "compile": self._staged.report()}
 
     def _value_buffer(self, term, name: str, problem_rows: np.ndarray) -> wp.array:
         """A term's value as a per-row buffer ``(B, E)``: constants written now, arrays read by reference
@@ -285,7 +350,9 @@ class IKOptimizerBranch(IKOptimizerLM):
 
     # -- overrides ---------------------------------------------------------------------------------
     def step(self, joint_q_in, joint_q_out, iterations: int = 10, step_size: float = 1.0) -> None:
-        """``IKOptimizerLM.step``, after gathering the objectives' current targets per row."""
+        """``IKOptimizerLM.step``, after the switch to the chosen configuration where its background compile has
+        landed (``Staged.poll``: never inside a graph capture) and gathering the objectives' current targets per row."""
+        self._staged.poll()
         self._gather_objective_values()
         super().step(joint_q_in, joint_q_out, iterations=iterations, step_size=step_size)
 

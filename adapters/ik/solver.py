@@ -22,6 +22,7 @@ import newton_branch as br
 from newton_branch.newton_ik._newton import IKJacobianType, IKOptimizer, IKOptimizerLBFGS, IKOptimizerLM, IKSampler, IKSolver, enum_of, newton_error, pull_seed
 from newton_branch.newton_ik.model import SAMPLE_SPAN, SCALAR_JOINTS, check_joint_dof_mask, held_dofs
 from newton_branch.newton_ik.objectives import make_objectives
+from newton_branch.runtime import background
 
 from .metrics import best_costs
 from .optimizer import IKOptimizerBranch, jacobian_mode_of
@@ -29,9 +30,9 @@ from .setup import IKSetup
 
 PROTOCOL = "protocol"  # the paper's sampler: the input pose + uniform within the limits
 SAMPLERS = (*(s.value for s in IKSampler), PROTOCOL)  # "none", "gauss", "roberts", "uniform", "protocol"
-BRANCH_KEYWORDS = ("locked_joints", "order", "schedule", "schedule_options", "specialize", "tuning_cache")  # IKSolverBranch's own, after IKSolver's
+BRANCH_KEYWORDS = ("locked_joints", "order", "schedule", "schedule_options", "specialize", "tuning_cache", "compile")  # IKSolverBranch's own
 NATIVE_OPTIONS = ("jacobian_mode",)  # the IKSolver keyword a scene's [solver_options] may set, for either solver
-BRANCH_OPTIONS = (*NATIVE_OPTIONS, "order", "schedule", "schedule_options", "specialize", "tuning_cache")  # ... and branch's own
+BRANCH_OPTIONS = (*NATIVE_OPTIONS, "order", "schedule", "schedule_options", "specialize", "tuning_cache", "compile")  # ... and branch's own
 
 
 @wp.kernel
@@ -180,8 +181,9 @@ class _Sampling:
 class IKSolverBranch(_Sampling, IKSolver):
     """``newton.ik.IKSolver`` with ``IKOptimizerBranch`` as its LM optimizer.
 
-    Takes ``IKSolver``'s exact signature and defaults, then ``locked_joints``, ``order``, ``schedule``,
-    ``schedule_options``, ``specialize``, ``tuning_cache`` (``IKOptimizerBranch``'s: ``"auto"`` by default). ``step``
+    Takes ``IKSolver``'s exact signature and defaults, then ``locked_joints``, ``order``, ``schedule``, ``schedule_options``,
+    ``specialize``, ``tuning_cache``, ``compile`` (``IKOptimizerBranch``'s; ``configuration``, ``pending``, ``wait_compiled``,
+    ``on_switch`` and ``report`` are its too: the background compile). ``step``
     is ``IKSolver``'s: ``n_problems`` x ``n_seeds`` seeds, the best per problem into ``joint_q_out``
     (``(n_problems, joint_coord_count)``); ``costs`` ``[n_problems * n_seeds]``; other attributes are the optimizer's.
     ``optimizer``: ``"lm"`` only; ``sampler``: Newton's or ``"protocol"``; ``joint_dof_mask`` (``True`` = optimized)
@@ -222,9 +224,11 @@ class IKSolverBranch(_Sampling, IKSolver):
         schedule_options: dict | None = None,
         specialize: bool | None = None,
         tuning_cache=None,
+        compile: str = "background",  # noqa: A002 - the issue's keyword
     ) -> None:
         self._impl = None  # IKSolver.__getattr__ forwards to it
         who = "IKSolverBranch"
+        background.mode_of(compile, who)
         optimizer = enum_of(IKOptimizer, optimizer, who, "optimizer")
         if optimizer is not IKOptimizer.LM:
             raise NotImplementedError(f"{who}: optimizer {optimizer.value!r} is not supported: IKSolverBranch runs Levenberg-Marquardt "
@@ -237,8 +241,15 @@ class IKSolverBranch(_Sampling, IKSolver):
         self._init_holding(setup.held)
         self._impl = IKOptimizerBranch(model, self.n_expanded, setup, lambda_initial, jacobian_mode, lambda_factor, lambda_min,
                                        lambda_max, rho_min, problem_idx=self.problem_idx_expanded, order=order, schedule=schedule,
-                                       schedule_options=schedule_options, specialize=specialize, tuning_cache=tuning_cache)
+                                       schedule_options=schedule_options, specialize=specialize, tuning_cache=tuning_cache,
+                                       compile=compile)
         self.costs_expanded = self._impl.costs
+
+    def on_switch(self, callback):
+        """Call ``callback(self)`` right after the switch to the chosen configuration (``IKOptimizerBranch.on_switch``:
+        e.g. to recapture a CUDA graph, which keeps the kernels it captured). Returns ``callback``."""
+        self._impl.on_switch(lambda _optimizer: callback(self))
+        return callback
 
 
 class IKSolverNative(_Sampling, IKSolver):

@@ -1,0 +1,359 @@
+"""The background compile (runtime/background.py, runtime/staged.py, tuning.compile_bound.quick_configuration):
+no first solve waits for a slow cold compile; the chosen configuration takes over once another process has
+compiled it into Warp's kernel cache; a failed or killed compile keeps the quick one, warns once, and leaves
+no half-written cache entry.
+
+The H1 tests run ``tests/background_h1.py`` in processes of their own on fresh kernel caches (the timing needs
+a cold compile, which this process, sharing modules with the other tests, cannot give). The others use a plan
+no other test builds, in a fresh kernel cache folder of this process.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import warnings
+
+import newton.ik
+import numpy as np
+import pytest
+import warp as wp
+from conftest import DEVICE, ROOT, assert_gate_against_native, loaded
+
+import newton_branch as br
+from newton_branch.adapters import ik
+from newton_branch.apps.problems import reach
+from newton_branch.runtime import background, modules
+from newton_branch.runtime.background import Build, Unsendable
+from newton_branch.runtime.staged import Staged
+from newton_branch.tuning import compile_bound
+from newton_branch.tuning.configs import Configuration
+
+SCRIPT = ROOT / "tests" / "background_h1.py"
+ATTEMPTS = 3  # timing runs of each mode at most: a loaded machine slows one run, rarely three
+
+
+@pytest.fixture
+def fresh_cache(tmp_path, monkeypatch):
+    """This process's kernel cache moved to an empty folder, and compile="background" served as asked."""
+    cache = tmp_path / "kernels"
+    cache.mkdir()
+    monkeypatch.setattr(wp.config, "kernel_cache_dir", str(cache))
+    monkeypatch.delenv(background.ENV, raising=False)
+    return cache
+
+
+def _problem(rng, widths):
+    """A reach + limit + damping problem on a chain of ``widths`` (a plan no other test compiles) at B = 3."""
+    from test_solver import build_problem
+
+    robot = br.Articulation(parent=tuple(range(-1, len(widths) - 1)), dof_width=tuple(widths))
+    prob, u, x, a = build_problem(robot, 3, None, rng, [len(widths) - 1])
+    return prob, u, br.plan(prob, br.order.tree(u))
+
+
+def _steps(solver, u) -> np.ndarray:
+    out = wp.zeros((solver.B, u.robot.n_dofs), dtype=wp.float32, device=DEVICE)
+    solver.linearize()
+    solver.step().dofs(u, out=out)
+    return out.numpy()
+
+
+def _builds(plan):
+    final = Build("tree/serial+specialize", plan, "serial", specialize=True)
+    quick = Build("tree/levels", plan, "levels")
+    return final, quick
+
+
+# -- the mechanism, on a small plan -------------------------------------------------------------------------
+
+
+def test_compile_keyword_is_checked_before_anything_compiles(monkeypatch):
+    monkeypatch.delenv(background.ENV, raising=False)
+    with pytest.raises(ValueError, match=r"compile='later'; choose 'background'.*or 'wait'"):
+        background.mode_of("later", "IKOptimizerBranch")
+    assert background.mode_of("background", "x") == "background" and background.mode_of("wait", "x") == "wait"
+    monkeypatch.setenv(background.ENV, "wait")
+    assert background.mode_of("background", "x") == "wait"
+    monkeypatch.setenv(background.ENV, "sometimes")
+    with pytest.raises(ValueError, match="NEWTON_BRANCH_COMPILE='sometimes'"):
+        background.mode_of("background", "x")
+    model = loaded("ur10").model
+    objectives = ik.make_objectives(model, ["wrist_3_link"], np.zeros((1, 1, 3), np.float32))
+
+    def refuse(*a, **k):
+        raise AssertionError("a kernel launched before the keyword was checked")
+
+    monkeypatch.setattr(wp, "launch", refuse)
+    monkeypatch.delenv(background.ENV)
+    for cls, n in ((ik.IKOptimizerBranch, 1), (ik.IKSolverBranch, 1)):
+        with pytest.raises(ValueError, match="compile='later'"):
+            cls(model, n, objectives, compile="later")
+
+
+def test_a_problem_goes_to_another_process_by_value_and_by_name(rng):
+    """Arrays by value (dtype, shape, device), residual terms by module and name; a term that cannot be imported
+    by name is refused, naming it."""
+    prob, u, plan = _problem(rng, (1, 2, 1))
+    again_prob, again_plan = __import__("pickle").loads(background.dumps((prob, plan)))
+    assert again_plan.fronts == plan.fronts and again_plan.layout == plan.layout
+    term = again_prob.terms[0]
+    assert term.term is reach and term.bindings["target"].shape == prob.terms[0].bindings["target"].shape
+    pose_a, pose_b = again_prob.terms[0].bindings["b"].base.pose, prob.terms[0].bindings["b"].base.pose
+    assert pose_a.dtype == pose_b.dtype == wp.transform and str(pose_a.device) == str(pose_b.device)
+    np.testing.assert_array_equal(pose_a.numpy(), pose_b.numpy())
+
+    @br.residual
+    def local(d: br.Dof, lo: float) -> float:
+        return d.q + d.value - lo
+
+    prob.add(local, d=u.dofs[:1], lo=0.0)
+    with pytest.raises(Unsendable, match=r"residual 'local' \(test_background_compile\..*local\) cannot be imported by name"):
+        background.dumps(prob)
+
+
+def test_quick_configuration_by_the_compile_model():
+    """The first of the pool (fastest first) that compiles within QUICK_COMPILE_S or is cached; none where the
+    final one compiles that fast itself or nothing qualifies."""
+    serial = Configuration("tree", "serial", True)
+    levels, fused = Configuration("tree", "levels"), Configuration("tree", "fused", True)
+    never = lambda c: False  # noqa: E731
+    assert compile_bound.front_compile_seconds(levels, None, True) == compile_bound.TABLE_DRIVEN_COMPILE_S
+    assert compile_bound.front_compile_seconds(fused, None, True) is None  # tile schedules: not modelled
+    big = lambda order: br.plan(*_chain_problem(60))  # noqa: E731 - a long chain: its serial kernel compiles for minutes
+    small = lambda order: br.plan(*_chain_problem(2))  # noqa: E731
+    assert compile_bound.front_compile_seconds(serial, big, True) > compile_bound.QUICK_COMPILE_S
+    got, why = compile_bound.quick_configuration(serial, [serial, fused, levels], big, never, cuda=True)
+    assert got == levels and "compile cold in about 5 s" in why
+    got, why = compile_bound.quick_configuration(serial, [serial, fused, levels], big, lambda c: c == fused, cuda=True)
+    assert got == fused and "kernel cache" in why
+    assert compile_bound.quick_configuration(serial, [fused], big, never, cuda=True)[0] is None
+    got, why = compile_bound.quick_configuration(serial, [levels], small, never, cuda=True)
+    assert got is None and "compiled at construction" in why
+
+
+def _chain_problem(n):
+    robot = br.Articulation(parent=tuple(range(-1, n - 1)), dof_width=(1,) * n)
+    u = br.tangents(robot, instances=1)
+    x = br.twists(u)
+    prob = br.Problem()
+    prob.add(reach, b=x[[n - 1]], target=np.zeros((1, 1, 3), np.float32), offset=(0.0, 0.0, 0.0))
+    prob.add(br.damping(u, weight=1.0))
+    return prob, br.order.tree(u)
+
+
+def test_staged_solves_at_once_then_switches_to_the_compiled_configuration(fresh_cache, rng):
+    """The quick configuration serves while another process compiles the final one's own module; the first poll
+    after it lands switches (callbacks told once), and both give the oracle's steps (same factorization)."""
+    prob, u, plan = _problem(rng, (1, 2, 1, 2, 1, 2, 1))
+    final, quick = _builds(plan)
+    seen = []
+    staged = Staged("test", prob, DEVICE, final, "background", lambda cached: (quick, "table-driven"))
+    staged.on_switch(lambda old, new: seen.append((old, new)))
+    assert (staged.configuration, staged.pending, staged.state) == ("tree/levels", "tree/serial+specialize", "compiling")
+    assert staged.job is not None and not any(m.name.startswith("nb_serial_") for m, _ in modules.solver_modules(staged.solver))
+    first = _steps(staged.solver, u)
+    assert staged.wait(timeout=300), staged.report()
+    assert (staged.configuration, staged.pending, staged.state, seen) == ("tree/serial+specialize", None, "switched", [("tree/levels", "tree/serial+specialize")])
+    report = staged.report()
+    assert report["first"] == "tree/levels" and report["final"] == "tree/serial+specialize" and report["error"] is None
+    assert 0 < report["background_compile_s"] <= report["switched_after_s"], report
+    assert staged.solver.specialized and all(not m["compiled"] for m in staged.solver.module_loads)  # read from the cache
+    np.testing.assert_allclose(_steps(staged.solver, u), first, rtol=2e-4, atol=2e-5)
+    from test_solver import oracle_steps
+
+    want, _, _ = oracle_steps(staged.solver, u)
+    np.testing.assert_allclose(first, np.stack([w[0] for w in want]), rtol=2e-3, atol=2e-4)
+    assert not staged.poll() and seen == [("tree/levels", "tree/serial+specialize")]  # once
+
+
+def test_staged_uses_cached_modules_at_once(fresh_cache, rng):
+    """A final configuration whose modules are in the kernel cache is loaded at once: nothing compiles elsewhere."""
+    prob, u, plan = _problem(rng, (2, 1, 2, 1, 2))
+    final, quick = _builds(plan)
+    final.compile(prob, DEVICE)  # its modules into the (fresh) cache, and loaded here
+    staged = Staged("test", prob, DEVICE, final, "background", lambda cached: pytest.fail("no quick configuration needed"))
+    assert (staged.configuration, staged.state, staged.job, staged.first) == ("tree/serial+specialize", "cached", None, "tree/serial+specialize")
+    assert staged.wait(0) and staged.report()["background_compile_s"] is None
+
+
+def test_a_failed_background_compile_keeps_the_quick_configuration_and_warns_once(fresh_cache, monkeypatch, rng):
+    """A planted compile error in the other process (a compiler flag clang refuses): the quick configuration stays,
+    one warning, the reason in the report, every step still solved."""
+    real = background.warp_settings
+    monkeypatch.setattr(background, "warp_settings", lambda: {**real(), "cpu_compiler_flags": "-mllvm=-no-such-option"})
+    prob, u, plan = _problem(rng, (1, 1, 2, 2, 1, 1))
+    final, quick = _builds(plan)
+    staged = Staged("test", prob, DEVICE, final, "background", lambda cached: (quick, "table-driven"))
+    first = _steps(staged.solver, u)
+    with pytest.warns(RuntimeWarning, match=r"background compile of tree/serial\+specialize failed .*CPU kernel build failed") as caught:
+        assert not staged.wait(timeout=300)
+        assert not staged.poll()
+    assert len([w for w in caught if issubclass(w.category, RuntimeWarning)]) == 1
+    report = staged.report()
+    assert (report["state"], report["configuration"], report["pending"]) == ("failed", "tree/levels", None)
+    assert "CPU kernel build failed" in report["error"] and "failed, so it stays" in report["why"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert not staged.poll()  # warned once
+    np.testing.assert_allclose(_steps(staged.solver, u), first, rtol=1e-6, atol=1e-7)
+
+
+def test_a_killed_background_compile_leaves_no_cache_entry(fresh_cache, rng):
+    """The other process killed while it compiles: no cache folder of that module (Warp moves a module in whole),
+    its build folder removed, the quick configuration kept; compiling the final one here afterwards works."""
+    prob, u, plan = _problem(rng, (1, 2, 2, 1, 1, 2))
+    final, quick = _builds(plan)
+    staged = Staged("test", prob, DEVICE, final, "background", lambda cached: (quick, "table-driven"))
+    mark = f"_p{staged.job.process.pid}_t"
+    job = staged.job
+    for _ in range(30000):  # until its build folder appears (a compile under way), at most ~5 minutes
+        building = [e for e in os.listdir(fresh_cache) if mark in e]
+        if building or job.process.poll() is not None:
+            break
+        __import__("time").sleep(0.01)
+    assert building, f"the other process never started compiling: {job.log_tail()}"
+    job.process.kill()
+    job.process.wait()
+    entry = building[0].split(mark)[0]  # the module's cache folder: wp_<module>_<hash>
+    assert not (fresh_cache / entry).exists(), sorted(os.listdir(fresh_cache))
+    with pytest.warns(RuntimeWarning, match="was killed"):
+        assert not staged.poll()
+    assert staged.state == "failed" and staged.configuration == "tree/levels"
+    assert not [e for e in os.listdir(fresh_cache) if mark in e]
+    solver = final.compile(prob, DEVICE)  # the cache is whole: the module compiles here and loads
+    np.testing.assert_allclose(_steps(solver, u), _steps(staged.solver, u), rtol=2e-4, atol=2e-5)
+
+
+def test_an_unsendable_problem_compiles_at_construction_with_a_warning(fresh_cache, rng):
+    prob, u, plan = _problem(rng, (2, 2, 1, 1, 1))
+
+    @br.residual
+    def local(d: br.Dof, lo: float) -> float:
+        return d.q + d.value - lo
+
+    prob.add(local, d=u.dofs[:1], lo=0.0)
+    final, quick = _builds(br.plan(prob, br.order.tree(u)))
+    with pytest.warns(RuntimeWarning, match="compiled at construction instead of in another process: residual 'local'"):
+        staged = Staged("test", prob, DEVICE, final, "background", lambda cached: (quick, "table-driven"))
+    assert (staged.configuration, staged.state, staged.job) == ("tree/serial+specialize", "compiled", None)
+
+
+def test_ik_solver_solves_at_once_and_switches_to_the_wait_configuration(fresh_cache, monkeypatch, rng):
+    """IKSolverBranch (IKOptimizerBranch inside): configuration, pending, wait_compiled, on_switch (called with the
+    solver) and report() of a background compile; what takes over is what compile="wait" builds, and both
+    configurations' solutions pass the gate against native. The compile model's thresholds are lowered so that
+    the UR10's plan-specialised kernel (seconds) counts as slow here."""
+    monkeypatch.setattr(compile_bound, "QUICK_COMPILE_S", 1.0)
+    monkeypatch.setattr(compile_bound, "TABLE_DRIVEN_COMPILE_S", 0.5)
+    model = loaded("ur10").model
+    links = ["wrist_3_link", "forearm_link"]
+    mask = ik.locked_dof_mask(model, ["wrist_2_joint", "shoulder_pan_joint"])  # held: a plan no other test builds
+    from test_ik_adapter import _random_pose, _targets
+
+    q_t = _random_pose(model, rng, 3, spread=0.3)
+    q_t[:, ik.dof_coordinates(model)[~mask]] = model.joint_q.numpy()[ik.dof_coordinates(model)[~mask]]  # reachable with them held
+    pos, rot = _targets(model, links, q_t)
+    objectives = ik.make_objectives(model, links, pos, rot)
+    seed = int(rng.integers(1 << 30))
+    held = wp.array(mask, dtype=wp.bool, device=model.device)
+    kwargs = {"n_seeds": 17, "sampler": "protocol", "rng_seed": seed, "jacobian_mode": "analytic", "joint_dof_mask": held,
+              "order": "tree", "schedule": "serial", "specialize": True}
+    solver = ik.IKSolverBranch(model, 3, objectives, **kwargs)
+    assert solver.configuration["source"] == "quick" and solver.configuration["final"] == "tree/serial+specialize", solver.configuration
+    assert solver.pending == "tree/serial+specialize" and solver.report()["compile"]["state"] == "compiling"
+    switched = []
+    solver.on_switch(switched.append)
+    q0 = wp.array(np.tile(model.joint_q.numpy(), (3, 1)), dtype=wp.float32, device=model.device)
+    native = ik.solve(model, links, pos, rot, solver="native", rng_seed=seed, joint_dof_mask=held)
+    out = wp.zeros_like(q0)
+    solver.step(q0, out, iterations=24)
+    first = (out.numpy().copy(), ik.best_costs(solver))
+    assert solver.wait_compiled(timeout=300), solver.report()["compile"]
+    assert switched == [solver] and solver.pending is None
+    waited = ik.IKSolverBranch(model, 3, objectives, **kwargs, compile="wait")
+    assert solver.configuration == waited.configuration and solver.configuration["configuration"] == "tree/serial+specialize"
+    assert (solver.order, solver.schedule_kind, solver.specialize) == ("tree", "serial", True) and solver.solver.specialized
+    solver.step(q0, out, iterations=24)
+    report = solver.report()["compile"]
+    assert report["first"] != report["final"] == "tree/serial+specialize" and report["state"] == "switched", report
+    assert report["background_compile_s"] > 0
+    for q, costs in (first, (out.numpy(), ik.best_costs(solver))):
+        assert_gate_against_native(model, links, pos, rot, q, costs, native.joint_q, native.costs)
+
+
+# -- the H1 on a fresh kernel cache, in processes of their own ----------------------------------------------
+
+
+def _run_h1(tmp_path, mode: str, name: str, *options, seed: int = 0) -> dict:
+    cache, out = tmp_path / f"cache-{name}", tmp_path / f"{name}.json"
+    env = {k: v for k, v in os.environ.items() if k != background.ENV}
+    env["WARP_CACHE_PATH"] = str(cache)
+    done = subprocess.run([sys.executable, str(SCRIPT), mode, str(out), "--seed", str(seed), *options], env=env, cwd=ROOT,
+                          capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    return json.loads(out.read_text())
+
+
+def _native(run: dict):
+    """Newton's IKOptimizerLM from the run's start on its targets, 24 iterations: ``(joint_q, costs)``."""
+    model = loaded("h1").model
+    objectives = ik.make_objectives(model, run["links"], np.asarray(run["positions"], np.float32), np.asarray(run["rotations"], np.float32))
+    opt = newton.ik.IKOptimizerLM(model, 4, objectives, jacobian_mode=newton.ik.IKJacobianType.ANALYTIC)
+    q = wp.array(np.asarray(run["q0"], np.float32), dtype=wp.float32, device=model.device)
+    out = wp.zeros_like(q)
+    opt.step(q, out, iterations=24)
+    return out.numpy(), opt.costs.numpy()
+
+
+def _gate_every_step(run: dict, native) -> None:
+    model = loaded("h1").model
+    pos, rot = np.asarray(run["positions"]), np.asarray(run["rotations"])
+    for k, s in enumerate(run["steps"]):
+        try:
+            assert_gate_against_native(model, run["links"], pos, rot, np.asarray(s["q"]), np.asarray(s["costs"]), *native)
+        except AssertionError as exc:
+            raise AssertionError(f"{run['mode']} step {k} ({s['configuration']}): {exc}") from None
+
+
+@pytest.mark.slow
+def test_h1_first_step_at_once_then_the_wait_configuration(tmp_path, rng):
+    """Fresh kernel caches, the H1 at B = 4: with compile="background" the first step returns at most half as long
+    after construction begins as with compile="wait" (both measured here, each mode's best of up to ATTEMPTS runs
+    on a loaded machine); then the configuration becomes the one "wait" compiles; every step passes the gate."""
+    seed = int(rng.integers(1 << 30))
+    waits, quicks = [], []
+    for attempt in range(ATTEMPTS):
+        waits.append(_run_h1(tmp_path, "wait", f"wait{attempt}", seed=seed))
+        quicks.append(_run_h1(tmp_path, "background", f"background{attempt}", seed=seed))
+        if min(r["first_step_s"] for r in quicks) <= 0.5 * min(r["first_step_s"] for r in waits):
+            break
+    times = {"wait": [round(r["first_step_s"], 2) for r in waits], "background": [round(r["first_step_s"], 2) for r in quicks]}
+    assert min(times["background"]) <= 0.5 * min(times["wait"]), times
+    native = _native(waits[0])
+    final = waits[0]["steps"][0]["configuration"]
+    for wait in waits:
+        assert wait["report"]["state"] == "compiled" and wait["steps"][0]["configuration"] == final
+        _gate_every_step(wait, native)
+    for run in quicks:
+        configs = [s["configuration"] for s in run["steps"]]
+        assert configs[0] != final and configs[-1] == final and run["report"]["final"] == final, (configs, run["report"])
+        assert run["report"]["state"] == "switched" and 0 < run["report"]["background_compile_s"] <= run["steps"][-1]["t"]
+        assert not run["warnings"], run["warnings"]
+        _gate_every_step(run, native)
+
+
+@pytest.mark.slow
+def test_h1_planted_compile_error_keeps_solving_and_warns(tmp_path, rng):
+    """The other process's compile fails (a compiler flag clang refuses, planted there only): every step runs on the
+    quick configuration and passes the gate, one RuntimeWarning says why, so does the report."""
+    run = _run_h1(tmp_path, "background", "planted", "--plant", seed=int(rng.integers(1 << 30)))
+    configs = {s["configuration"] for s in run["steps"]}
+    assert configs == {run["report"]["first"]} and run["report"]["first"] != run["report"]["final"], run["report"]
+    assert run["report"]["state"] == "failed" and "CPU kernel build failed" in run["report"]["error"], run["report"]
+    warned = [w for w in run["warnings"] if w["category"] == "RuntimeWarning" and "background compile" in w["message"]]
+    assert len(warned) == 1 and len(run["steps"]) >= 3, run["warnings"]
+    _gate_every_step(run, _native(run))
+
