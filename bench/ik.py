@@ -186,6 +186,8 @@ def warp_row(cell: dict, solver: str, config: str | None, args, device, want_sta
     # IKSolver's vocabulary, the same call for every solver: the protocol sampler, STARTS seeds; ITERATIONS to step
     jacobian_mode = (twin_mode or getattr(args, "native_jacobian", "analytic")) if solver == "native" else "analytic"
     row["jacobian_mode"] = jacobian_mode
+    if solver == "branch":  # the configuration's own compile and first call are measured, not a quick one's
+        opts = {"compile": "wait", **opts}
     ms = registry.get("ik", solver)(model, B, objectives, n_seeds=STARTS, sampler=ik.PROTOCOL, rng_seed=args.seed,
                                     jacobian_mode=jacobian_mode, **opts)
     rep = None

@@ -100,7 +100,7 @@ def modules_of_rows(robots, names, batch: int, args=None, owners: dict | None = 
             solver = "native"
             if config != "native":
                 solver = "branch"
-                opts = configs.parse(config).solver_options()
+                opts = {**configs.parse(config).solver_options(), "compile": "wait"}  # its modules recorded here, not a quick one's
             before = len(found)
             used = {}
             with recorded_launches(used):
@@ -154,7 +154,7 @@ def modules_of_trajectory(robots, names, frames, problems: int, owners: dict | N
             prep = trajectories.prepare(bench_traj.task_of(name, T, problems), "cpu")
             objectives = trajectories.objectives(prep)
             for config in ["native", *names]:
-                solver_name, opts = ("native", {}) if config == "native" else ("branch", bench_traj.parse_config(config))
+                solver_name, opts = ("native", {}) if config == "native" else ("branch", {**bench_traj.parse_config(config), "compile": "wait"})
                 before = len(found)
                 used = {}
                 with recorded_launches(used):

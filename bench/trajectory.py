@@ -85,7 +85,7 @@ def run_row(prep, solver: str, options: dict, native_costs=None, keep: list | No
 
     from newton_branch.apps import trajectories
 
-    prep = prep.with_solver(solver, options)
+    prep = prep.with_solver(solver, {"compile": "wait", **options} if solver == "branch" else options)  # its own compile timed
     try:
         result = trajectories.solve(prep)
     except ValueError as exc:

@@ -357,3 +357,115 @@ def test_h1_planted_compile_error_keeps_solving_and_warns(tmp_path, rng):
     assert len(warned) == 1 and len(run["steps"]) >= 3, run["warnings"]
     _gate_every_step(run, _native(run))
 
+
+
+def test_trajectory_solves_at_once_then_switches(fresh_cache, rng):
+    """TrajectoryIKBranch: the table-driven levels schedule solves while the chosen fused one compiles in another
+    process, then takes over; both land where TrajectoryIKDense lands (a linear problem: one optimum)."""
+    import newton
+    import newton.ik as nik
+
+    from newton_branch.adapters import trajectory as tj
+
+    builder = newton.ModelBuilder()  # x, y, z prismatic joints carrying one link: a block width no other test has
+    links = [builder.add_link(xform=wp.transform_identity(), mass=1.0) for _ in range(3)]
+    joints = [builder.add_joint_prismatic(-1 if k == 0 else links[k - 1], links[k], axis=tuple(float(i == k) for i in range(3)),
+                                          limit_lower=-10.0, limit_upper=10.0) for k in range(3)]
+    builder.add_articulation(joints)
+    model = builder.finalize(device=DEVICE)
+    P, T = 2, 7
+    targets = rng.uniform(-1.0, 1.0, (P * T, 3)).astype(np.float32)
+    objectives = [nik.IKObjectivePosition(2, wp.vec3(0.0, 0.0, 0.0), wp.array(targets, dtype=wp.vec3, device=DEVICE)),
+                  tj.IKObjectiveJointReference(model, np.zeros(3, np.float32), weight=1e-2),
+                  tj.IKObjectiveSmoothness(model, 1, weight=0.05), tj.IKObjectiveSmoothness(model, 2, weight=0.0005)]
+    q_in = wp.array(rng.uniform(-1.0, 1.0, (P * T, 3)).astype(np.float32), dtype=wp.float32, device=DEVICE)
+    dense = tj.TrajectoryIKDense(model, T, objectives, P)
+    want = wp.zeros_like(q_in)
+    dense.step(q_in, want, iterations=32)
+    opt = tj.TrajectoryIKBranch(model, T, objectives, P, time="cyclic", schedule="fused")
+    assert (opt.schedule_kind, opt.time, opt.pending, opt.configuration["source"]) == ("levels", "cyclic", "cyclic/fused", "quick")
+    switched = []
+    opt.on_switch(switched.append)
+    out = wp.zeros_like(q_in)
+    opt.step(q_in, out, iterations=32)
+    np.testing.assert_allclose(out.numpy(), want.numpy(), atol=1e-4, err_msg="levels, while fused compiles")
+    assert opt.wait_compiled(timeout=300) and switched == [opt], opt.report()["compile"]
+    assert (opt.schedule_kind, opt.pending, opt.configuration["configuration"]) == ("fused", None, "cyclic/fused")
+    assert opt.report()["compile"]["first"] == "cyclic/levels" and opt.report()["compile"]["state"] == "switched"
+    opt.step(q_in, out, iterations=32)
+    np.testing.assert_allclose(out.numpy(), want.numpy(), atol=1e-4, err_msg="fused, after the switch")
+
+
+def test_cli_ik_json_records_the_first_and_the_final_configuration(fresh_cache, capsys, monkeypatch, rng):
+    """``newton-branch ik --json``: first_solve_s, configurations {first, final}, background_compile_s; with
+    --compile background a progress line while the fast kernels compile and the chosen configuration timed; with
+    --compile wait one configuration throughout. The compile model's thresholds are lowered so that the quadruped's
+    plan-specialised kernel (seconds) counts as slow here."""
+    from test_scenes import run
+
+    monkeypatch.setattr(compile_bound, "QUICK_COMPILE_S", 1.0)
+    monkeypatch.setattr(compile_bound, "TABLE_DRIVEN_COMPILE_S", 0.5)
+    args = ["ik", "--batch", 2, "--seed", int(rng.integers(1 << 30)), "--repeats", 1, "--order", "tree", "--schedule", "serial",
+            "--specialize", "--lock", "RH_HFE", "--json"]  # the held joint: a plan no other test builds
+    rc, out, err = run(capsys, *args, "--compile", "background")
+    assert rc == 0, err
+    s = json.loads(out)
+    assert s["configurations"]["final"] == "tree/serial+specialize" != s["configurations"]["first"], s["configurations"]
+    assert 0 < s["first_solve_s"] and 0 < s["background_compile_s"], s
+    assert "compiling the fast kernels (tree/serial+specialize) in another process" in err
+    assert err.index("compiling the fast kernels") < err.index("compiled in another process in") < err.index("timing:")
+    assert (s["plan"], s["schedule"], s["specialize"]) == ("tree", "serial", True)  # what was timed
+    rc, out, err = run(capsys, *args, "--compile", "wait")
+    assert rc == 0, err
+    s = json.loads(out)
+    assert s["configurations"] == {"first": "tree/serial+specialize", "final": "tree/serial+specialize"} and s["background_compile_s"] is None
+    assert "compiling the fast kernels" not in err
+    rc, out, err = run(capsys, "ik", "--solver", "native", "--compile", "wait")
+    assert rc == 2 and "--compile applies to --solver branch only" in err
+
+
+def test_a_captured_graph_keeps_its_kernels_and_on_switch_captures_again(fresh_cache, monkeypatch, rng):
+    """A graph captured while the quick configuration serves (a step inside a capture never switches) replays the
+    quick kernels on their own workspace after the switch; on_switch captures the chosen one, which replays to its
+    eager result."""
+    monkeypatch.setattr(compile_bound, "QUICK_COMPILE_S", 1.0)
+    monkeypatch.setattr(compile_bound, "TABLE_DRIVEN_COMPILE_S", 0.5)
+    model = loaded("ur10").model
+    mask = ik.locked_dof_mask(model, ["elbow_joint", "wrist_1_joint"])  # held: a plan no other test builds
+    from test_ik_adapter import UR10_LINKS, _random_pose, _targets
+
+    pos, rot = _targets(model, UR10_LINKS, _random_pose(model, rng, 2, spread=0.3))
+    opt = ik.IKOptimizerBranch(model, 2, ik.make_objectives(model, UR10_LINKS, pos, rot), joint_dof_mask=wp.array(mask, dtype=wp.bool),
+                               order="tree", schedule="serial", specialize=True)
+    quick = opt.configuration["configuration"]
+    assert opt.pending == "tree/serial+specialize" != quick
+    q_in = wp.array(_random_pose(model, rng, 2, spread=0.3), dtype=wp.float32, device=model.device)
+    out = wp.zeros_like(q_in)
+
+    def solve():
+        opt.reset()
+        opt.step(q_in, out, iterations=12)
+
+    solve()
+    eager_quick = out.numpy().copy()
+    with wp.ScopedCapture(device=model.device) as capture:
+        solve()
+    graphs = {quick: capture.graph}
+
+    def recapture(solver):
+        with wp.ScopedCapture(device=model.device) as again:
+            solve()
+        graphs[solver.configuration["configuration"]] = again.graph
+
+    opt.on_switch(recapture)
+    assert opt.configuration["configuration"] == quick  # the step inside the capture did not switch
+    assert opt.wait_compiled(timeout=300) and set(graphs) == {quick, "tree/serial+specialize"}
+    out.zero_()
+    wp.capture_launch(graphs[quick])
+    np.testing.assert_array_equal(out.numpy(), eager_quick)  # the quick kernels on their own workspace
+    solve()
+    eager_final = out.numpy().copy()
+    out.zero_()
+    wp.capture_launch(graphs["tree/serial+specialize"])
+    np.testing.assert_array_equal(out.numpy(), eager_final)
+    np.testing.assert_allclose(eager_final, eager_quick, atol=2e-3)  # the same LM solve, float32 rounding apart

@@ -52,6 +52,7 @@ from newton_branch.tuning.compile_bound import (  # noqa: F401 - the adapter's n
 from newton_branch.tuning.configs import AUTO, ORDERS, Configuration
 from newton_branch.tuning.costmodel import shipped
 
+from ..staging import BackgroundCompiled
 from . import kernels
 from .setup import IKSetup
 
@@ -83,7 +84,7 @@ NO_DENSE_JACOBIAN = (
 )
 
 
-class IKOptimizerBranch(IKOptimizerLM):
+class IKOptimizerBranch(BackgroundCompiled, IKOptimizerLM):
     """``IKOptimizerLM`` whose residual evaluation, Jacobian step and linear solve are BRANCH's.
 
     Takes ``IKOptimizerLM``'s parameters (positional order, defaults), then ``locked_joints``, ``order``, ``schedule``,
@@ -253,10 +254,7 @@ class IKOptimizerBranch(IKOptimizerLM):
         config = self._choose_configuration(robot.n_dofs, schedule_options, asked, plan_of)
         final = Build(config.name, plan_of(config.order), config.schedule, {**config.schedule_options(), **schedule_options}, config.specialize)
         quick = functools.partial(self._quick, config, plan_of, asked["order"], robot.n_dofs)
-        self._staged = Staged("IKOptimizerBranch", prob, dev, final, mode, quick)
-        self._switch_callbacks = []
-        self._staged.on_switch(self._switched)
-        self._adopt()
+        self._stage(Staged("IKOptimizerBranch", prob, dev, final, mode, quick))
 
     def _choose_configuration(self, n_dofs: int, schedule_options: dict, asked: dict, plan_of) -> Configuration:
         """``choose_configuration`` for this optimizer's problem (what ``compile="wait"`` compiles); keeps its info."""
@@ -284,40 +282,6 @@ class IKOptimizerBranch(IKOptimizerLM):
         self.plan = self.solver.plan
         config = configs.parse(self._staged.configuration)
         self.order, self.schedule_kind, self.specialize = config.order, config.schedule, config.specialize
-
-    def _switched(self, old: str, new: str) -> None:
-        self._adopt()
-        for callback in list(self._switch_callbacks):
-            callback(self)
-
-    # -- the background compile (runtime.staged) ---------------------------------------------------
-    @property
-    def configuration(self) -> dict:
-        """How the configuration in use was chosen: ``configuration`` (its name), ``source`` (given, tuned, cost
-        model, rule; ``"quick"`` while one serves until the chosen one compiles: ``final`` says which), ``why``,
-        ``structure``, ``rows``."""
-        staged = self._staged
-        if staged.configuration == staged.final.name:
-            return self._chosen
-        return {"source": "quick", "configuration": staged.configuration, "why": staged.why, "final": self._chosen["configuration"],
-                **{k: self._chosen[k] for k in ("structure", "rows")}}
-
-    @property
-    def pending(self) -> str | None:
-        """The configuration compiling in another process (its name), or ``None``."""
-        return self._staged.pending
-
-    def wait_compiled(self, timeout: float | None = None) -> bool:
-        """Wait up to ``timeout`` seconds (``None``: as long as it takes) for the background compile, and switch
-        to the chosen configuration when it has landed; whether that configuration runs now or can (``False``:
-        timed out, or the compile failed and the quick one stays). A graph captured before keeps its kernels."""
-        return self._staged.wait(timeout)
-
-    def on_switch(self, callback):
-        """Call ``callback(self)`` right after the switch to the chosen configuration, e.g. to recapture a CUDA
-        graph (one captured before keeps launching the quick configuration's kernels). Returns ``callback``."""
-        self._switch_callbacks.append(callback)
-        return callback
 
     def report(self) -> dict:
         """The compiled solver's report (``br.Solver.report``) with ``configuration`` (which runs and why) and

@@ -12,15 +12,23 @@ splits its factor (the G1's and H1's cyclic fronts).
 
 from __future__ import annotations
 
+import functools
+
 import warp as wp
 
 import newton_branch as br
 from newton_branch import schedule as schedule_kinds
-from newton_branch.baselines.trajectory.dense import TrajectoryIKDense
+from newton_branch.baselines.trajectory.dense import DEFAULT_ITERATIONS, TrajectoryIKDense
 from newton_branch.plan import symbolic
+from newton_branch.runtime import background
+from newton_branch.runtime.background import Build
+from newton_branch.runtime.staged import Staged
 from newton_branch.tuning import configs
 from newton_branch.tuning.choose import choose
+from newton_branch.tuning.compile_bound import quick_configuration
 from newton_branch.tuning.configs import AUTO, TILE_BLOCK_DIMS, TIMES
+
+from ..staging import BackgroundCompiled
 
 SCHEDULES = schedule_kinds.KINDS
 AUTO_CHRONO_FROM = 256  # problems: chrono from here (the paper's map: cyclic wins at B <= 64, chrono at B = 256)
@@ -93,10 +101,11 @@ def choose_configuration(structure: str, n_problems: int, n_frames: int, device,
     return config.solver_options(), info
 
 
-class TrajectoryIKBranch(TrajectoryIKDense):
+class TrajectoryIKBranch(BackgroundCompiled, TrajectoryIKDense):
     """``TrajectoryIKDense`` with a generated BRANCH factor-and-substitute on the frames plan.
 
-    ``TrajectoryIKDense``'s signature, then ``time``, ``schedule``, ``schedule_options``, ``specialize``, ``tuning_cache``.
+    ``TrajectoryIKDense``'s signature, then ``time``, ``schedule``, ``schedule_options``, ``specialize``, ``tuning_cache``,
+    ``compile`` (``IKOptimizerBranch``'s; ``pending``, ``wait_compiled``, ``on_switch``: ``adapters.staging``).
 
     Args:
         time: ``"chrono"`` (frame by frame), ``"cyclic"`` (cyclic reduction: depth ``log2 S``) or ``"auto"``.
@@ -104,7 +113,6 @@ class TrajectoryIKBranch(TrajectoryIKDense):
         schedule_options: The ``br.Schedule`` constructor's keywords (fused, cooperative: ``block_dim``).
         specialize: Plan-specialised kernels (``br.compile(..., specialize=True)``).
         tuning_cache: The cache ``"auto"`` reads (a path, a ``TuningCache``, or ``None``: the default file).
-
     Attributes:
         time, schedule_kind: The configuration that runs; configuration: how it was chosen (``source``: given,
             tuned or rule; ``why``; ``configuration``: its name); blocks, problem, plan, solver: BRANCH's.
@@ -113,8 +121,10 @@ class TrajectoryIKBranch(TrajectoryIKDense):
     def __init__(self, model, n_frames: int, objectives, n_problems: int = 1, *, fixed_frames=(0,), frame_counts=None,
                  lambda_initial: float = 0.1, lambda_factor: float = 2.0, lambda_min: float = 1e-5, lambda_max: float = 1e10,
                  rho_min: float = 1e-3, memory_budget: int | None = None, time: str = AUTO, schedule: str = AUTO,
-                 schedule_options: dict | None = None, specialize: bool = False, tuning_cache=None):
+                 schedule_options: dict | None = None, specialize: bool = False, tuning_cache=None,
+                 compile: str = "background"):  # noqa: A002 - the IK adapter's keyword
         who = type(self).__mro__[1].__name__
+        self._mode = background.mode_of(compile, who)
         if time not in (*TIMES, AUTO):
             raise ValueError(f"{who}: time {time!r}; choose one of {', '.join(TIMES)} or {AUTO!r}")
         if schedule not in (*SCHEDULES, AUTO):
@@ -141,16 +151,42 @@ class TrajectoryIKBranch(TrajectoryIKDense):
         self.blocks, self.problem = o, prob
         structure = symbolic.of(prob).structure_hash(instances=False)
         asked = self._asked
-        kw, self.configuration = choose_configuration(structure, P, self.n_frames, self.device, asked["time"], asked["schedule"], asked["cache"])
-        self.configuration["structure"] = structure
-        self.time, self.schedule_kind = kw["time"], kw["schedule"]
+        kw, self._chosen = choose_configuration(structure, P, self.n_frames, self.device, asked["time"], asked["schedule"], asked["cache"])
+        self._chosen["structure"] = structure
         if "schedule_options" in kw and not self._schedule_options:
             self._schedule_options = kw["schedule_options"]
-        self.plan = br.plan(prob, br.order.frames(o, time=self.time))
-        sched = getattr(br.Schedule, self.schedule_kind)(self.plan, **self._schedule_options)
-        self.solver = br.compile(self.plan, sched, device=self.device, specialize=self.specialize, resolve=False)
+        plan = br.plan(prob, br.order.frames(o, time=kw["time"]))
+        name = configs.Configuration(configs.FRAMES, kw["schedule"], self.specialize, self._schedule_options.get("block_dim"), time=kw["time"]).name
+        final = Build(name, plan, kw["schedule"], self._schedule_options, self.specialize, {"resolve": False})
+        self._stage(Staged(type(self).__mro__[1].__name__, prob, self.device, final, self._mode, functools.partial(self._quick, final)))
         self._rhs = self.b_bar.flatten()
         self._x_blocks = self.x_bar.reshape((P, S, 1, m))
+
+    def _quick(self, final: Build, cached) -> tuple[Build | None, str]:
+        """The configuration to solve on while ``final`` compiles (``compile_bound.quick_configuration``): the
+        search space's tile schedules where cached, else the table-driven levels schedule on the same plan."""
+        cuda, plan = self.device.is_cuda, final.plan
+        pool = [c for c in search_space(cuda) if c.time == configs.parse(final.name, times=True).time]
+        pool.append(configs.Configuration(configs.FRAMES, "levels", time=pool[0].time))
+
+        def build(c):
+            return Build(c.name, plan, c.schedule, c.schedule_options(), c.specialize, {"resolve": False})
+
+        chosen, why = quick_configuration(configs.parse(final.name, times=True), pool, lambda order: plan, lambda c: cached(build(c)), cuda)
+        return (None if chosen is None else build(chosen)), why
+
+    def _adopt(self) -> None:
+        """Take the solver in use (``self._staged``) and its configuration's attributes."""
+        self.solver = self._staged.solver
+        self.plan = self.solver.plan
+        config = configs.parse(self._staged.configuration, times=True)
+        self.time, self.schedule_kind, self.specialize = config.time, config.schedule, config.specialize
+
+    def step(self, joint_q_in, joint_q_out, iterations: int = DEFAULT_ITERATIONS, step_size: float = 1.0) -> None:
+        """``TrajectoryIKDense.step``, after the switch to the chosen configuration where its background compile
+        has landed (``Staged.poll``: never inside a graph capture)."""
+        self._staged.poll()
+        super().step(joint_q_in, joint_q_out, iterations=iterations, step_size=step_size)
 
     def _solve_banded(self) -> None:
         """``x_bar = -H^-1 b_bar`` by the generated solver: factor and solve on the frame blocks in one pass
@@ -161,5 +197,5 @@ class TrajectoryIKBranch(TrajectoryIKDense):
         """The plan report of the BRANCH solver, with the configuration and ``kb``."""
         out = dict(self.solver.report())
         out.update(time=self.time, schedule=self.schedule_kind, specialize=self.specialize, kb=self.kb, block_width=self.block_width,
-                   configuration=self.configuration)
+                   configuration=self.configuration, compile=self._staged.report())
         return out

@@ -26,6 +26,10 @@ from newton_branch.tuning.configs import AUTO, ORDERS, TIMES  # pure Python too
 
 from .progress import Progress, plural  # pure Python too
 
+STARTED = time.time()  # the command's start: newton-branch ik --json's first_solve_s counts from here
+COMPILE_HELP = ("branch: 'background' (default) solves at once on a configuration ready in seconds while the chosen one compiles "
+                "in another process, then times the chosen one; 'wait' compiles the chosen one first")
+
 ROBOT_HELP = ("a shipped robot (ur10, fr3, allegro, anymal, g1, g1_mjcf, g1_hands, g1_hands_mjcf, h1), a URDF or MJCF file, "
               "or a Newton bundled asset name (default: quadruped.urdf)")
 FLOATING_HELP = "give the root a free joint where the file has none (default: a shipped robot's own, e.g. on for g1)"
@@ -64,7 +68,8 @@ JSON_KEYS_HELP = (
     "JSON keys: scene, scene_file, robot, robot_name, floating, dofs, end_effectors, locked_joints, targets, seed, scale, batch, starts, iterations, solver, plan, schedule, device, device_name, "
     "position_error_{median,p95,max} [m], rotation_error_{median,p95,max} [rad], position_rms, rotation_rms, "
     "limit_violation_max, success_rate (1 mm and 0.01 rad), cost_total, time_per_solve_s, solve_times_s, timing, "
-    "compile_seconds, first_solve_seconds, modules_compiled, kernel_cache, branch_compile, plan_report, versions, date."
+    "compile_seconds, first_solve_seconds, modules_compiled, kernel_cache, branch_compile, plan_report, versions, date; "
+    "first_solve_s (from the command's start), configurations {first, final}, background_compile_s."
 )
 
 
@@ -98,6 +103,7 @@ def _ik_parser(sub) -> None:
                    help="branch: plan-specialised kernels (serial, instance_blocks, cooperative, fused; chosen with the schedule under auto)")
     p.add_argument("--tuning-cache", default=None, metavar="FILE",
                    help=f"branch: the tuning cache auto reads ({TUNING_CACHE_HELP})")
+    p.add_argument("--compile", choices=("wait", "background"), default=None, help=COMPILE_HELP)
     p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
     p.add_argument("--floating", action=argparse.BooleanOptionalAction, default=None, help=FLOATING_HELP)
     p.add_argument("--starts", type=int, default=17, metavar="K", help="starts per problem, IKSolver's n_seeds (default 17)")
@@ -131,6 +137,7 @@ def _traj_parser(sub) -> None:
     p.add_argument("--block-dim", type=int, default=None, metavar="N", help="branch: threads per block of the fused or cooperative schedule")
     p.add_argument("--tuning-cache", default=None, metavar="FILE",
                    help=f"branch: the tuning cache auto reads ('tune ROBOT --batch B --frames T'; {TUNING_CACHE_HELP})")
+    p.add_argument("--compile", choices=("wait", "background"), default=None, help=COMPILE_HELP)
     p.add_argument("--ee", action="append", default=None, metavar="LINK", help=EE_HELP)
     p.add_argument("--floating", action=argparse.BooleanOptionalAction, default=None, help=FLOATING_HELP)
     p.add_argument("--waypoints", type=int, default=None, metavar="W",
@@ -278,7 +285,7 @@ def _ik_scene(args):
     _check_positive(args.iterations, "--iterations")
     _check_positive(args.repeats, "--repeats")
     options = {k: v for k, v in (("order", args.order), ("schedule", args.schedule), ("specialize", args.specialize),
-                                 ("tuning_cache", args.tuning_cache)) if v is not None}
+                                 ("tuning_cache", args.tuning_cache), ("compile", args.compile)) if v is not None}
     if options and args.solver != "branch":
         raise ValueError(f"--{next(iter(options))} applies to --solver branch only")
     if args.jacobian_mode is not None:  # an IKSolver keyword: any solver
@@ -335,6 +342,10 @@ def _print_summary(s: dict) -> None:
     cache = ("every module from Warp's kernel cache" if s["modules_compiled"] == 0
              else f"{plural(s['modules_compiled'], 'Warp module')} compiled (cold kernel cache)")
     print(f"compile                   {s['compile_seconds']:.1f} s, {cache}")
+    first, final = (s.get("configurations") or {}).get("first"), (s.get("configurations") or {}).get("final")
+    if first != final:
+        print(f"first solve               {s['first_solve_s']:.1f} s after the start, on {first}; {final} compiled in the background "
+              f"({s['background_compile_s'] or float('nan'):.1f} s) and was timed")
 
 
 COLD_NOTE = ("a first run compiles Warp kernels: minutes on a CPU, and on CUDA up to about 5 minutes for a robot of 50 dofs "
@@ -344,13 +355,13 @@ COLD_NOTE = ("a first run compiles Warp kernels: minutes on a CPU, and on CUDA u
 def _ik(args) -> int:
     log = Progress()
     _warp(args)
-    from . import scenes
+    from . import compiling, scenes
 
     scene = _ik_scene(args)
     device = _device(args)
     log(f"starting ({COLD_NOTE})")
     result = _solve_scene(scene, device, args.repeats, log)
-    s = result.summary()
+    s = {**result.summary(), **compiling.record(result.solver_obj, result.first_solution_time - STARTED)}
     log(f"solved: {s['time_per_solve_s'] * 1e3:.4g} ms per solve")
     if args.out:
         npz, js = scenes.write(result, args.out)
@@ -368,7 +379,8 @@ def _traj(args) -> int:
     from . import trajectories
     from .scenes import resolve_robot
 
-    options = {k: v for k, v in (("time", args.time), ("schedule", args.schedule), ("tuning_cache", args.tuning_cache)) if v is not None}
+    options = {k: v for k, v in (("time", args.time), ("schedule", args.schedule), ("tuning_cache", args.tuning_cache),
+                                 ("compile", args.compile)) if v is not None}
     if args.block_dim is not None:
         options["schedule_options"] = {"block_dim": args.block_dim}
     if options and args.solver != "branch":

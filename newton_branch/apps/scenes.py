@@ -42,12 +42,13 @@ from newton_branch.apps.robots import LoadedRobot, load_robot
 from newton_branch.tuning.configs import AUTO, ORDERS
 
 from . import timing
+from .compiling import settle
 from .progress import plural, step
 from .scene_common import GateRow, SceneError, _as_tuple, _check_keys, _typed, resolve_robot, robot_name  # noqa: F401  (scenes.SceneError, ...)
 
 SCENE_KEYS = ("name", "robot", "floating", "end_effectors", "batch", "starts", "iterations", "solver", "locked_joints",
               "targets", "solver_options", "posture", "frames", "waypoints")
-TRAJECTORY_OPTIONS = {"branch": ("time", "schedule", "schedule_options", "specialize", "tuning_cache"), "native": ()}
+TRAJECTORY_OPTIONS = {"branch": ("time", "schedule", "schedule_options", "specialize", "tuning_cache", "compile"), "native": ()}
 TRAJECTORY_ONLY_IK = ("starts", "locked_joints", "posture")  # single-frame keys a trajectory scene (frames = T) refuses
 TARGET_KEYS = ("source", "seed", "scale", "rotations")
 POSTURE_KEYS = ("weight", "rest")
@@ -503,6 +504,7 @@ class RunResult:
         times: Seconds per timed solve; timing: how they were taken.
         construct_seconds, first_solve_seconds: Solver construction and its first (cold) solve.
         modules_compiled: Warp modules compiled (added to the kernel cache) during construction and the first solve.
+        first_solution_time: ``time.time()`` when the first solve returned (its solution: ``joint_q``).
     """
 
     prepared: Prepared
@@ -517,6 +519,7 @@ class RunResult:
     first_solve_seconds: float
     warm_solve_seconds: float
     modules_compiled: int
+    first_solution_time: float | None = None
 
     @property
     def time_per_solve(self) -> float:
@@ -579,7 +582,9 @@ def solve(prep: Prepared, solver: str | None = None, options: dict | None = None
         ms.step(q_in, q_out, iterations=iterations)
         wp.synchronize_device(device)
         t2 = time.perf_counter()
+    first_solution_time = time.time()
     joint_q, costs = q_out.numpy().copy(), best_costs(ms)
+    settle(ms, log)  # a background compile lands first: the timed solves run the configuration chosen
     how = "CUDA graph capture, 3 warm + 20 timed replays" if device.is_cuda else f"{plural(max(repeats, 1), 'eager solve')}"
     with step(log, f"timing: {how}"):
         t3 = time.perf_counter()
@@ -594,7 +599,7 @@ def solve(prep: Prepared, solver: str | None = None, options: dict | None = None
             times = [warm] + [m / 1e3 for m in measured.ms]
             how = f"CPU wall time, median of {plural(len(times), 'eager solve')} after warm-up"
     metrics = ik_metrics(model, joint_q, prep.links, prep.positions, prep.rotations)
-    return RunResult(prep, name, ms, joint_q, costs, metrics, times, how, t1 - t0, t2 - t1, warm, built.compiled)
+    return RunResult(prep, name, ms, joint_q, costs, metrics, times, how, t1 - t0, t2 - t1, warm, built.compiled, first_solution_time)
 
 
 def _stats(values) -> dict:

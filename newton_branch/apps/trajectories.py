@@ -27,6 +27,7 @@ from newton_branch.apps.robots import LoadedRobot, RobotSource, load_robot
 from newton_branch.verify.trajectory import COST_GATE, describe, gate_verdict  # noqa: F401 - COST_GATE: part of this module's names
 
 from . import timing
+from .compiling import settle
 from .progress import plural, step
 
 VELOCITY_ONLY = ("g1_hands", "g1_hands_mjcf", "h1")  # the paper: smoothness on joint velocities only
@@ -245,6 +246,7 @@ def solve(prep: Prepared, log: Callable[[str], None] | None = None) -> Trajector
     with step(log, f"first solve ({task.iterations} LM iterations)", compiles=True) as first:
         solver.step(q_in, out, iterations=task.iterations)
         wp.synchronize_device(model.device)
+    settle(solver, log)  # a background compile lands first: the timed solves run the configuration chosen
     with step(log, f"timing {TIMED} solves"):
         timed = timing.measure(lambda: solver.step(q_in, out, iterations=task.iterations), model.device, timed=TIMED)
     joint_q = out.numpy().copy()

@@ -153,7 +153,7 @@ def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Se
                 break
             log(f"B={B} [{i + 1}/{len(ranked)}] {c.name}" + (f" (predicted {predicted:.3g} ms)" if predicted is not None else "") + " ...")
             try:
-                run = scenes.solve(prep, "branch", c.solver_options(), repeats=repeats)
+                run = scenes.solve(prep, "branch", {**c.solver_options(), "compile": "wait"}, repeats=repeats)  # its own compile timed
             except (ValueError, NotImplementedError, RuntimeError) as exc:
                 cell["candidates"].append({"configuration": c.name, "error": f"{type(exc).__name__}: {exc}", "predicted_ms": predicted})
                 log(f"B={B} [{i + 1}/{len(ranked)}] {c.name}: failed ({exc})")

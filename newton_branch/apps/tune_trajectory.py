@@ -67,7 +67,7 @@ def tune_trajectories(source, batches: Sequence[int], frames: Sequence[int], *, 
                 break
             log(f"B={B} T={T} [{i + 1}/{len(space)}] {name} ...")
             try:
-                run = trajectories.solve(prep.with_solver("branch", parse_configuration(name)))
+                run = trajectories.solve(prep.with_solver("branch", {**parse_configuration(name), "compile": "wait"}))
             except (ValueError, NotImplementedError, RuntimeError) as exc:
                 cell["candidates"].append({"configuration": name, "error": f"{type(exc).__name__}: {exc}"})
                 log(f"B={B} T={T} [{i + 1}/{len(space)}] {name}: failed ({exc})")

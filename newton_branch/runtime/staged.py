@@ -24,11 +24,7 @@ from .background import BackgroundCompile, Build, Unsendable
 
 def capturing(device) -> bool:
     """Whether a graph capture is open on ``device`` (CUDA's stream capture, or Warp's CPU capture)."""
-    if getattr(device, "is_cuda", False):
-        return bool(device.is_capturing)
-    from warp._src import context
-
-    return getattr(context.runtime, "_apic_capture", None) is not None
+    return bool(device.is_capturing)
 
 
 class Staged:
