@@ -96,7 +96,7 @@ def slow_to_compile(config: Configuration, n_dofs: int, cuda: bool, plan_of=None
 
 # A configuration whose front modules are predicted to compile cold within this many seconds (on the GPU
 # machine for CUDA, on the 2-core CPU otherwise) is compiled at construction; a slower one compiles in another
-# process while a quicker one serves the first solves (``quick_configuration``; docs/decisions.md, "The first solve")
+# process while a quicker one serves the first solves (``quick_configuration``; docs/newton.md, "The first solve")
 QUICK_COMPILE_S = 10.0
 # the table-driven thread and lane schedules' front modules (serial, levels, paths, instance_blocks without
 # specialize): robot-independent kernels, read from the kernel cache once any plan compiled them; cold, 0.1-5 s
