@@ -469,3 +469,20 @@ def test_a_captured_graph_keeps_its_kernels_and_on_switch_captures_again(fresh_c
     wp.capture_launch(graphs["tree/serial+specialize"])
     np.testing.assert_array_equal(out.numpy(), eager_final)
     np.testing.assert_allclose(eager_final, eager_quick, atol=2e-3)  # the same LM solve, float32 rounding apart
+
+
+def test_cli_traj_solves_first_on_levels_and_times_the_chosen_schedule(fresh_cache, capsys, rng):
+    """``newton-branch traj --compile background``: the progress line while the fused kernels compile, then the
+    fused schedule timed; --compile with the native solver is an input error."""
+    from test_scenes import run
+
+    args = ["traj", "fr3", "--frames", 5, "--problems", 3, "--seed", int(rng.integers(1 << 30)), "--time", "chrono", "--schedule", "fused",
+            "--json"]  # 3 problems of 5 frames on the FR3: a plan no other test builds
+    rc, out, err = run(capsys, *args, "--compile", "background")
+    assert rc == 0, err
+    s = json.loads(out)
+    assert "compiling the fast kernels (chrono/fused) in another process; solving meanwhile runs chrono/levels" in err
+    assert err.index("compiled in another process in") < err.index("timing")
+    assert (s["time"], s["schedule"], s["configuration"]["configuration"]) == ("chrono", "fused", "chrono/fused")
+    rc, out, err = run(capsys, "traj", "fr3", "--frames", 5, "--solver", "native", "--compile", "wait")
+    assert rc == 2 and "--compile applies to --solver branch only" in err

@@ -39,6 +39,9 @@ from .solver import compile as compile_solver
 MODES = ("background", "wait")
 ENV = "NEWTON_BRANCH_COMPILE"  # "wait": every compile="background" compiles at construction (test suites, timing harnesses)
 NICE = 10  # the compiling process's priority below this one's: the first solves keep the CPU
+# the other process lowers its priority before it imports anything (its start-up yields to this process too)
+CHILD = (f"import os, runpy\ntry:\n    os.nice({NICE})\nexcept (AttributeError, OSError):\n    pass\n"
+         "runpy.run_module('newton_branch.runtime.background', run_name='__main__')")
 _NOT_COPIED = ("version", "kernel_cache_dir", "log_level", "print_launches")  # Warp settings the other process keeps its own of
 
 
@@ -192,8 +195,8 @@ class BackgroundCompile:
         env.pop(ENV, None)
         self.started = time.time()
         with open(self.log_path, "wb") as log:
-            self.process = subprocess.Popen([sys.executable, "-m", "newton_branch.runtime.background", self.recipe], stdin=subprocess.DEVNULL,
-                                            stdout=log, stderr=subprocess.STDOUT, env=env, preexec_fn=_lower_priority if os.name == "posix" else None)
+            self.process = subprocess.Popen([sys.executable, "-c", CHILD, self.recipe], stdin=subprocess.DEVNULL, stdout=log,
+                                            stderr=subprocess.STDOUT, env=env)
         _LIVE.add(self)
 
     def poll(self) -> int | None:
@@ -234,12 +237,13 @@ class BackgroundCompile:
 
     def stop(self) -> None:
         """Kill it if it runs, then remove the build folders it left in the kernel cache (``wp_*_p<pid>_t*``:
-        Warp's unfinished compiles, never read as cache entries)."""
+        Warp's unfinished compiles, never read as cache entries) and its own folder."""
         if self.process.poll() is None:
             self.process.kill()
             self.process.wait()
         _LIVE.discard(self)
         self.remove_leftovers()
+        self.remove()
 
     def remove_leftovers(self) -> list[str]:
         """Remove the build folders of this process left in the kernel cache; their names."""
@@ -251,13 +255,6 @@ class BackgroundCompile:
         for name in names:
             shutil.rmtree(os.path.join(self.cache_dir, name), ignore_errors=True)
         return names
-
-
-def _lower_priority() -> None:  # in the child before it runs Python: its start-up yields to this process too
-    try:
-        os.nice(NICE)
-    except OSError:
-        pass
 
 
 def _write_json(path: str, data: dict) -> None:
@@ -272,7 +269,7 @@ def main(argv=None) -> int:
     recipe names; write the result JSON (``ok``, ``seconds``, ``finished``, ``modules``, ``error``; ``init_s``,
     ``rebuild_s``: Warp's start, the rebuild). Exit 0 or 1."""
     t0, started = time.perf_counter(), time.time()
-    recipe = (argv if argv is not None else sys.argv[1:])[0]
+    recipe = (argv if argv is not None else sys.argv[1:])[-1]
     with open(recipe, "rb") as f:
         header = pickle.load(f)
         sys.path[:0] = [p for p in header["sys_path"] if p not in sys.path]
