@@ -331,6 +331,7 @@ def test_h1_first_step_at_once_then_the_wait_configuration(tmp_path, rng):
         if min(r["first_step_s"] for r in quicks) <= 0.5 * min(r["first_step_s"] for r in waits):
             break
     times = {"wait": [round(r["first_step_s"], 2) for r in waits], "background": [round(r["first_step_s"], 2) for r in quicks]}
+    print(f"seconds from the start of construction to the first step's return: {times}")
     assert min(times["background"]) <= 0.5 * min(times["wait"]), times
     native = _native(waits[0])
     final = waits[0]["steps"][0]["configuration"]

@@ -1,7 +1,7 @@
 """No wait for a cold compile: a solver's slow modules compile in another process while a quick configuration
 solves, and the solver switches at the first step after they land in Warp's kernel cache (``Staged``).
 
-The other process (``python -m newton_branch.runtime.background RECIPE``) rebuilds the same ``br.Solver``
+The other process (this module run as a program on a RECIPE file, ``main``) rebuilds the same ``br.Solver``
 from a pickle of the problem (arrays by value, ``@br.residual`` terms by module and name, the plan without
 its caches) with this process's Warp settings and kernel cache, on the same device, and loads only the
 modules named in the recipe; a module it cannot reproduce fails it. It runs at a lower priority, so this

@@ -67,20 +67,22 @@ class Staged:
         quick_solver = chosen.compile(problem, self.device, load=False)
         own = {(m.name, bd) for m, bd in modules.solver_modules(quick_solver)}
         names = [(m.name, bd) for m, bd in modules.missing(solver) if (m.name, bd) not in own]
-        if names:
-            try:
-                self.job = BackgroundCompile(problem, final, self.device, names)
-            except Unsendable as exc:
-                self._warn(f"{who}: {final.name} is compiled at construction instead of in another process: {exc}")
-                modules.finish(solver)
-                self._use(solver, final.name, "compiled", f"compiled at construction: {exc}")
-                return
+        if not names:  # what the cache lacks, the quick configuration would compile too: nothing to gain
+            modules.finish(solver)
+            self._use(solver, final.name, "compiled", "the modules the kernel cache lacks are the quick configuration's too: compiled here")
+            return
+        try:
+            self.job = BackgroundCompile(problem, final, self.device, names)
+        except Unsendable as exc:
+            self._warn(f"{who}: {final.name} is compiled at construction instead of in another process: {exc} "
+                       f"(compile='wait' says so without this warning)")
+            modules.finish(solver)
+            self._use(solver, final.name, "compiled", f"compiled at construction: {exc}")
+            return
         modules.finish(quick_solver)
         self._quick_why = why
         self._use(quick_solver, chosen.name, "compiling", f"{why}; {final.name} compiles in another process")
         self._final_solver, self.pending = solver, final.name
-        if not names:  # the quick configuration's own loads compiled everything the final one lacked
-            self.poll()
 
     def _use(self, solver, name: str, state: str, why: str) -> None:
         self.solver, self.configuration, self.state, self.why = solver, name, state, why
@@ -101,11 +103,9 @@ class Staged:
         a compile found failed or killed keeps the quick one and warns once. Returns whether it switched now."""
         if self.state != "compiling":
             return False
-        if self.job is not None:
+        if self.job is not None:  # None: landed, the switch waiting for a capture to end
             code = self.job.poll()
-            if code is None:
-                return False
-            if not self._landed(code):
+            if code is None or not self._landed(code):
                 return False
         return self._switch()
 
@@ -115,7 +115,7 @@ class Staged:
         if self.state == "compiling" and self.job is not None and self.job.wait(timeout) is None:
             return False
         self.poll()
-        return self.state in ("compiled", "cached", "switched") or (self.state == "compiling" and self.job is None)
+        return self.state in ("compiled", "cached", "switched") or (self.state == "compiling" and self.job is None)  # landed, in a capture
 
     def _landed(self, code: int) -> bool:
         """Whether the process that ended with ``code`` compiled everything; else fail with its reason."""
