@@ -45,12 +45,12 @@ def fresh_cache(tmp_path, monkeypatch):
     return cache
 
 
-def _problem(rng, widths):
-    """A reach + limit + damping problem on a chain of ``widths`` (a plan no other test compiles) at B = 3."""
+def _problem(rng, widths, B=3):
+    """A reach + limit + damping problem on a chain of ``widths`` (a plan no other test compiles) at ``B`` instances."""
     from test_solver import build_problem
 
     robot = br.Articulation(parent=tuple(range(-1, len(widths) - 1)), dof_width=tuple(widths))
-    prob, u, x, a = build_problem(robot, 3, None, rng, [len(widths) - 1])
+    prob, u, x, a = build_problem(robot, B, None, rng, [len(widths) - 1])
     return prob, u, br.plan(prob, br.order.tree(u))
 
 
@@ -167,6 +167,18 @@ def test_staged_solves_at_once_then_switches_to_the_compiled_configuration(fresh
     want, _, _ = oracle_steps(staged.solver, u)
     np.testing.assert_allclose(first, np.stack([w[0] for w in want]), rtol=2e-3, atol=2e-4)
     assert not staged.poll() and seen == [("tree/levels", "tree/serial+specialize")]  # once
+
+
+def test_two_solvers_of_one_structure_share_one_compiling_process(fresh_cache, rng):
+    """Module hashes do not depend on the batch: a second solver of the same structure at another batch size waits
+    for the process already compiling its modules, and both switch when it lands."""
+    stageds = []
+    for B in (2, 5):
+        prob, u, plan = _problem(rng, (2, 1, 1, 2, 1, 1, 2), B=B)
+        final, quick = _builds(plan)
+        stageds.append(Staged("test", prob, DEVICE, final, "background", lambda cached, q=quick: (q, "table-driven")))
+    assert stageds[0].job is stageds[1].job is not None
+    assert all(s.wait(timeout=300) for s in stageds) and [s.state for s in stageds] == ["switched", "switched"]
 
 
 def test_staged_uses_cached_modules_at_once(fresh_cache, rng):

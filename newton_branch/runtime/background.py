@@ -160,14 +160,30 @@ def _cache_env(cache_dir: str) -> dict:
 
 # -- the other process ------------------------------------------------------------------------------------------
 
-_LIVE: set = set()  # the compiles still running
+_LIVE: dict = {}  # the compiles still running, by (kernel cache, device, modules)
 
 
 @atexit.register
 def _stop_all() -> None:
     """At exit, stop every compile still running (Warp's cache stays whole, ``BackgroundCompile.stop``)."""
-    for job in list(_LIVE):
+    for job in list(_LIVE.values()):
         job.stop()
+
+
+def start(problem, build: Build, device, names: list[tuple]) -> BackgroundCompile:
+    """A process compiling ``names`` of ``build`` on ``device``: the one already running for the same modules (two
+    solvers of one robot at different batch sizes share their modules), else a new ``BackgroundCompile``.
+
+    Raises:
+        Unsendable: The problem cannot be rebuilt in another process (``dumps``).
+    """
+    wp.init()
+    key = (wp.config.kernel_cache_dir, wp.get_device(device).alias, frozenset(map(tuple, names)))
+    job = _LIVE.get(key)
+    if job is None or job.poll() is not None:
+        job = BackgroundCompile(problem, build, device, names)
+        _LIVE[key] = job
+    return job
 
 
 class BackgroundCompile:
@@ -180,7 +196,7 @@ class BackgroundCompile:
 
     def __init__(self, problem, build: Build, device, names: list[tuple]):
         wp.init()
-        self.cache_dir = wp.config.kernel_cache_dir
+        self.cache_dir, self._result = wp.config.kernel_cache_dir, None
         payload = dumps((problem, build))  # Unsendable before any process starts
         self.folder = tempfile.mkdtemp(prefix="newton-branch-compile-")
         self.recipe = os.path.join(self.folder, "recipe.pkl")
@@ -197,7 +213,6 @@ class BackgroundCompile:
         with open(self.log_path, "wb") as log:
             self.process = subprocess.Popen([sys.executable, "-c", CHILD, self.recipe], stdin=subprocess.DEVNULL, stdout=log,
                                             stderr=subprocess.STDOUT, env=env)
-        _LIVE.add(self)
 
     def poll(self) -> int | None:
         """Its exit code, or ``None`` while it runs."""
@@ -212,7 +227,8 @@ class BackgroundCompile:
 
     def _ended(self, code: int | None) -> int | None:
         if code is not None:
-            _LIVE.discard(self)
+            for key in [k for k, job in _LIVE.items() if job is self]:
+                del _LIVE[key]
         return code
 
     def remove(self) -> None:
@@ -220,12 +236,15 @@ class BackgroundCompile:
         shutil.rmtree(self.folder, ignore_errors=True)
 
     def result(self) -> dict | None:
-        """What the process wrote at its end (``ok``, ``seconds``, ``finished``, ``modules``, ``error``), or ``None``."""
-        try:
-            with open(self.result_path) as f:
-                return json.load(f)
-        except (OSError, ValueError):
-            return None
+        """What the process wrote at its end (``ok``, ``seconds``, ``finished``, ``modules``, ``error``), or ``None``;
+        read once after it ended (the solvers sharing it read the same)."""
+        if self._result is None and self.poll() is not None:
+            try:
+                with open(self.result_path) as f:
+                    self._result = json.load(f)
+            except (OSError, ValueError):
+                pass
+        return self._result
 
     def log_tail(self, n: int = 2000) -> str:
         """The last ``n`` characters of its output."""
@@ -240,8 +259,7 @@ class BackgroundCompile:
         Warp's unfinished compiles, never read as cache entries) and its own folder."""
         if self.process.poll() is None:
             self.process.kill()
-            self.process.wait()
-        _LIVE.discard(self)
+        self._ended(self.process.wait())
         self.remove_leftovers()
         self.remove()
 

@@ -18,8 +18,8 @@ from collections.abc import Callable
 
 import warp as wp
 
-from . import modules
-from .background import BackgroundCompile, Build, Unsendable
+from . import background, modules
+from .background import Build, Unsendable
 
 
 def capturing(device) -> bool:
@@ -56,15 +56,22 @@ class Staged:
 
         def cached(build: Build) -> bool:  # each candidate's deferred solver is dropped at once: its workspace is not kept
             if build.name not in seen:
-                seen[build.name] = not modules.missing(build.compile(problem, self.device, load=False))
+                try:
+                    seen[build.name] = not modules.missing(build.compile(problem, self.device, load=False))
+                except (ValueError, NotImplementedError):  # a candidate this problem or device refuses (memory, tiles)
+                    seen[build.name] = False
             return seen[build.name]
 
-        chosen, why = quick(cached) if quick is not None else (None, "no quick configuration offered: compiled at construction")
+        try:
+            chosen, why = quick(cached) if quick is not None else (None, "no quick configuration offered: compiled at construction")
+            quick_solver = None if chosen is None else chosen.compile(problem, self.device, load=False)
+        except Exception as exc:  # noqa: BLE001 - the quick configuration is a help: without one, compile the chosen one here
+            self._warn(f"{who}: no quick configuration ({type(exc).__name__}: {exc}); {final.name} is compiled at construction")
+            chosen, why = None, f"no quick configuration ({type(exc).__name__}: {exc}): compiled at construction"
         if chosen is None:
             modules.finish(solver)
             self._use(solver, final.name, "compiled", why)
             return
-        quick_solver = chosen.compile(problem, self.device, load=False)
         own = {(m.name, bd) for m, bd in modules.solver_modules(quick_solver)}
         names = [(m.name, bd) for m, bd in modules.missing(solver) if (m.name, bd) not in own]
         if not names:  # what the cache lacks, the quick configuration would compile too: nothing to gain
@@ -72,8 +79,8 @@ class Staged:
             self._use(solver, final.name, "compiled", "the modules the kernel cache lacks are the quick configuration's too: compiled here")
             return
         try:
-            self.job = BackgroundCompile(problem, final, self.device, names)
-        except Unsendable as exc:
+            self.job = background.start(problem, final, self.device, names)
+        except (Unsendable, OSError) as exc:
             self._warn(f"{who}: {final.name} is compiled at construction instead of in another process: {exc} "
                        f"(compile='wait' says so without this warning)")
             modules.finish(solver)
