@@ -7,8 +7,9 @@ each on a fresh kernel cache of its own (nothing compiled is shared between them
 Writes ``DIR/first_solve.json`` (machine, the commands, per robot: branch's ``first_solve_s``, ``configurations``
 ``{first, final}``, ``background_compile_s``, how the final configuration was chosen, native's ``first_solve_s``,
 their ratio) and ``DIR/first_solve.md`` (the table); each command's output goes to ``DIR/logs/``. A command
-that fails or runs past ``--timeout`` is a row with its error. Exit 1 unless every robot's first solve came
-within ``--max-ratio`` (a quarter) of native's first call and the final configuration is ``auto``'s choice.
+that fails or runs past ``--timeout`` is a row with its error and what its progress lines say (``from_log``).
+Exit 1 unless every robot's first solve came within ``--max-ratio`` (a quarter) of native's first call and the
+final configuration is ``auto``'s choice.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -53,31 +55,60 @@ def launch(robot: str, solver: str, args, caches: Path, logs: Path) -> dict:
 
 
 def finish(job: dict, deadline: float) -> dict:
-    """Wait for ``job`` until ``deadline`` (``time.time()``), then its JSON summary or ``{"error": ...}``."""
+    """Wait for ``job`` until ``deadline`` (``time.time()``), then its JSON summary, or ``{"error": ...}`` with what
+    its progress lines say (``from_log``) when it timed out or failed after its first solution."""
     try:
         code = job["process"].wait(max(deadline - time.time(), 0.0))
     except subprocess.TimeoutExpired:
         job["process"].kill()
         job["process"].wait()
-        return {"error": f"timed out after {time.time() - job['started']:.0f} s"}
+        ran = time.time() - job["started"]
+        return {"error": f"timed out after {ran:.0f} s", "ran_s": ran, **from_log(Path(job["log"]).read_text())}
     if code != 0:
-        return {"error": f"exit {code}: {Path(job['log']).read_text()[-600:].strip()}"}
+        text = Path(job["log"]).read_text()
+        return {"error": f"exit {code}: {text[-600:].strip()}", **from_log(text)}
     return json.loads(Path(job["out"]).read_text())
+
+
+def from_log(text: str) -> dict:
+    """What a command's progress lines (``[  T s] ...``, seconds since its start) say of its first solution: the
+    ``first_solve_s`` its solve line ended at, the ``configurations`` its background-compile line names and, once
+    that line says so, ``background_compile_s``; ``{}`` where it never solved."""
+    solved = re.search(r"^\[\s*([\d.]+) s\] compiling the \w+ solver and solving once .*: done in", text, re.M)
+    if solved is None:
+        return {}
+    out = {"first_solve_s": float(solved.group(1)), "from_log": True}
+    pending = re.search(r"compiling the fast kernels \((\S+)\) in another process; solving meanwhile runs (\S+) ", text)
+    if pending:
+        out["configurations"] = {"first": pending.group(2), "final": None}
+        landed = re.search(re.escape(pending.group(1)) + r" compiled in another process in ([\d.]+) s", text)
+        if landed:
+            out["configurations"]["final"], out["background_compile_s"] = pending.group(1), float(landed.group(1))
+    return out
 
 
 def row(robot: str, branch: dict, native: dict, max_ratio: float) -> dict:
     """One robot's row: branch's first solve and configurations, native's first call, their ratio and the verdict."""
     out = {"robot": robot, "branch_error": branch.get("error"), "native_error": native.get("error")}
+    if "error" in branch and "first_solve_s" in branch:  # the progress lines of a command cut short
+        out.update(first_solve_s=branch["first_solve_s"], configurations=branch.get("configurations"),
+                   background_compile_s=branch.get("background_compile_s"), from_log=True)
     if "error" not in branch:
         chosen = branch.get("configuration") or {}
         out.update(first_solve_s=branch["first_solve_s"], configurations=branch["configurations"],
                    background_compile_s=branch["background_compile_s"], final_source=chosen.get("source"), final_why=chosen.get("why"),
                    time_per_solve_s=branch["time_per_solve_s"], device_name=branch["device_name"], dofs=branch["dofs"], batch=branch["batch"])
-    if "error" not in native:
+    if "first_solve_s" in native:
         out["native_first_solve_s"] = native["first_solve_s"]
-    if "first_solve_s" in out and "native_first_solve_s" in out:
-        out["ratio"] = out["first_solve_s"] / out["native_first_solve_s"]
-        out["passed"] = out["ratio"] <= max_ratio and out["final_source"] in CHOSEN
+    elif "ran_s" in native:  # native had not solved when it was stopped: its first call takes longer than that
+        out["native_first_solve_s_min"] = native["ran_s"]
+    native_s = out.get("native_first_solve_s", out.get("native_first_solve_s_min"))
+    final = (out.get("configurations") or {}).get("final")
+    # auto's choice: the JSON says how the final configuration was chosen; a log names it only once it has landed
+    chosen = out.get("final_source") in CHOSEN if not out.get("from_log") else final is not None
+    if "first_solve_s" in out and native_s:
+        out["ratio"] = out["first_solve_s"] / native_s  # at most this where native never solved
+        out["passed"] = out["ratio"] <= max_ratio and chosen
     else:
         out["passed"] = False
     return out
@@ -94,8 +125,9 @@ def table(rows: list[dict]) -> str:
     for r in rows:
         conf = r.get("configurations") or {}
         ratio = f"{r['ratio']:.2f}" if "ratio" in r else (r.get("branch_error") or r.get("native_error") or "-")[:60]
+        native = _s(r.get("native_first_solve_s")) if "native_first_solve_s_min" not in r else f"> {r['native_first_solve_s_min']:.0f}"
         lines.append(f"| {r['robot']} | {_s(r.get('first_solve_s'))} | {conf.get('first') or '-'} | {conf.get('final') or '-'} | "
-                     f"{_s(r.get('background_compile_s'))} | {_s(r.get('native_first_solve_s'))} | {ratio} |")
+                     f"{_s(r.get('background_compile_s'))} | {native} | {ratio} |")
     return "\n".join(lines) + "\n"
 
 
@@ -105,7 +137,8 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--batch", type=int, default=None, help="problems per solve (default: the ik command's)")
     parser.add_argument("--device", default=None, help="Warp device (default: the ik command's, cuda:0 when present)")
-    parser.add_argument("--timeout", type=float, default=1500.0, help="seconds for all the commands together (default 1500)")
+    parser.add_argument("--timeout", type=float, default=540.0,
+                        help="seconds for all the commands together (default 540: one call of the GPU machine, 600 s, with set-up)")
     parser.add_argument("--max-ratio", type=float, default=0.25, help="the first solve within this fraction of native's first call")
     args = parser.parse_args(argv)
     logs, caches = args.out / "logs", args.out / "caches"

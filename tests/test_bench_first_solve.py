@@ -45,3 +45,24 @@ def test_commands_are_the_ik_command_for_branch_and_native():
 
     parsed = _parser().parse_args(bench.command("h1", "branch", SimpleNamespace(batch=4, device="cpu"))[3:])
     assert (parsed.command, parsed.robot, parsed.json, parsed.solver, parsed.batch) == ("ik", "h1", True, "branch", 4)
+
+
+LOG = """[   0.4 s] starting (a first run compiles Warp kernels: ...)
+[  20.3 s] compiling the branch solver and solving once (17 starts x 64 problems, 24 LM iterations): done in 12.1 s (9 Warp modules compiled)
+[  20.3 s] compiling the fast kernels (tree/serial+specialize) in another process; solving meanwhile runs tree/levels ...
+[  35.3 s] still compiling tree/serial+specialize: 15 s
+"""
+
+
+def test_a_command_cut_short_is_read_from_its_progress_lines():
+    """A branch command stopped while the chosen configuration compiles: its first solve from the solve's end line;
+    the final configuration only once it has landed; native stopped before solving bounds its first call."""
+    got = bench.from_log(LOG)
+    assert got == {"first_solve_s": 20.3, "from_log": True, "configurations": {"first": "tree/levels", "final": None}}
+    landed = bench.from_log(LOG + "[ 300.1 s] tree/serial+specialize compiled in another process in 281.5 s; it runs from now on\n")
+    assert landed["configurations"]["final"] == "tree/serial+specialize" and landed["background_compile_s"] == 281.5
+    assert bench.from_log("[   0.4 s] starting\n") == {}
+    r = bench.row("h1", {"error": "timed out after 540 s", **landed}, {"error": "timed out after 540 s", "ran_s": 540.0}, 0.25)
+    assert r["passed"] and r["native_first_solve_s_min"] == 540.0 and r["ratio"] == 20.3 / 540.0
+    assert "| > 540 |" in bench.table([r])
+    assert not bench.row("h1", {"error": "timed out", **got}, {"first_solve_s": 300.0}, 0.25)["passed"]  # the final one never landed
