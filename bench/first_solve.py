@@ -18,6 +18,7 @@ import argparse
 import json
 import os
 import re
+import signal
 import subprocess
 import sys
 import tempfile
@@ -49,7 +50,7 @@ def launch(robot: str, solver: str, args, caches: Path, logs: Path) -> dict:
     env["WARP_CACHE_PATH"] = str(cache)
     words = command(robot, solver, args)
     with open(out, "w") as o, open(err, "w") as e:
-        process = subprocess.Popen(words, stdout=o, stderr=e, env=env, cwd=ROOT)
+        process = subprocess.Popen(words, stdout=o, stderr=e, env=env, cwd=ROOT, start_new_session=True)  # its compiling process too
     return {"robot": robot, "solver": solver, "process": process, "out": out, "log": err, "cache": str(cache), "started": time.time(),
             "command": " ".join(words[1:])}
 
@@ -60,7 +61,7 @@ def finish(job: dict, deadline: float) -> dict:
     try:
         code = job["process"].wait(max(deadline - time.time(), 0.0))
     except subprocess.TimeoutExpired:
-        job["process"].kill()
+        os.killpg(job["process"].pid, signal.SIGKILL)  # the command and the process compiling for it
         job["process"].wait()
         ran = time.time() - job["started"]
         return {"error": f"timed out after {ran:.0f} s", "ran_s": ran, **from_log(Path(job["log"]).read_text())}
