@@ -14,6 +14,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 import warnings
 
 import newton.ik
@@ -40,6 +41,7 @@ def fresh_cache(tmp_path, monkeypatch):
     """This process's kernel cache moved to an empty folder, and compile="background" served as asked."""
     cache = tmp_path / "kernels"
     cache.mkdir()
+    wp.init()  # first: Warp's start would put its version below a folder set before it
     monkeypatch.setattr(wp.config, "kernel_cache_dir", str(cache))
     monkeypatch.delenv(background.ENV, raising=False)
     return cache
@@ -170,15 +172,21 @@ def test_staged_solves_at_once_then_switches_to_the_compiled_configuration(fresh
 
 
 def test_two_solvers_of_one_structure_share_one_compiling_process(fresh_cache, rng):
-    """Module hashes do not depend on the batch: a second solver of the same structure at another batch size waits
-    for the process already compiling its modules, and both switch when it lands."""
-    stageds = []
+    """Module hashes do not depend on the batch: a second solver of the same structure at another batch size, started
+    while the first one's process runs, gets that process; once it has ended, a new one starts."""
+    builds = []
     for B in (2, 5):
         prob, u, plan = _problem(rng, (2, 1, 1, 2, 1, 1, 2), B=B)
-        final, quick = _builds(plan)
-        stageds.append(Staged("test", prob, DEVICE, final, "background", lambda cached, q=quick: (q, "table-driven")))
-    assert stageds[0].job is stageds[1].job is not None
-    assert all(s.wait(timeout=300) for s in stageds) and [s.state for s in stageds] == ["switched", "switched"]
+        solver = _builds(plan)[0].compile(prob, DEVICE, load=False)
+        builds.append((prob, _builds(plan)[0], [(m.name, bd) for m, bd in modules.missing(solver)]))
+    assert builds[0][2] == builds[1][2] and builds[0][2]
+    first = background.start(*builds[0][:2], DEVICE, builds[0][2])
+    second = background.start(*builds[1][:2], DEVICE, builds[1][2])
+    assert second is first and first.poll() is None
+    assert first.wait(300) == 0 and first.result()["ok"] and second.result() is first.result()
+    again = background.start(*builds[1][:2], DEVICE, builds[1][2])
+    assert again is not first
+    again.stop()
 
 
 def test_staged_uses_cached_modules_at_once(fresh_cache, rng):
@@ -213,28 +221,37 @@ def test_a_failed_background_compile_keeps_the_quick_configuration_and_warns_onc
     np.testing.assert_allclose(_steps(staged.solver, u), first, rtol=1e-6, atol=1e-7)
 
 
-def test_a_killed_background_compile_leaves_no_cache_entry(fresh_cache, rng):
-    """The other process killed while it compiles: no cache folder of that module (Warp moves a module in whole),
-    its build folder removed, the quick configuration kept; compiling the final one here afterwards works."""
-    prob, u, plan = _problem(rng, (1, 2, 2, 1, 1, 2))
+def test_a_killed_background_compile_leaves_no_cache_entry(fresh_cache, monkeypatch, rng):
+    """The other process killed while it compiles (as soon as its build folder appears, before the quick
+    configuration is built): no cache folder of that module (Warp moves a module in whole), its build folder
+    removed, the quick configuration kept; compiling the final one here afterwards works."""
+    seen = {}
+    real = background.start
+
+    def start_then_kill(*args, **kwargs):
+        job = real(*args, **kwargs)
+        mark = f"_p{job.process.pid}_t"
+        for _ in range(30000):  # until its build folder appears (a compile under way), at most ~5 minutes
+            seen["building"] = [e for e in os.listdir(fresh_cache) if mark in e]
+            if seen["building"] or job.process.poll() is not None:
+                break
+            time.sleep(0.01)
+        job.process.kill()
+        job.process.wait()
+        seen["after"], seen["mark"] = sorted(os.listdir(fresh_cache)), mark
+        return job
+
+    monkeypatch.setattr(background, "start", start_then_kill)
+    prob, u, plan = _problem(rng, (1, 2, 2, 1, 1, 2) * 3)
     final, quick = _builds(plan)
     staged = Staged("test", prob, DEVICE, final, "background", lambda cached: (quick, "table-driven"))
-    mark = f"_p{staged.job.process.pid}_t"
-    job = staged.job
-    for _ in range(30000):  # until its build folder appears (a compile under way), at most ~5 minutes
-        building = [e for e in os.listdir(fresh_cache) if mark in e]
-        if building or job.process.poll() is not None:
-            break
-        __import__("time").sleep(0.01)
-    assert building, f"the other process never started compiling: {job.log_tail()}"
-    job.process.kill()
-    job.process.wait()
-    entry = building[0].split(mark)[0]  # the module's cache folder: wp_<module>_<hash>
-    assert not (fresh_cache / entry).exists(), sorted(os.listdir(fresh_cache))
+    assert seen["building"], f"the other process never started compiling: {staged.job.log_tail()}"
+    entry = seen["building"][0].split(seen["mark"])[0]  # the module's cache folder: wp_<module>_<hash>
+    assert entry not in seen["after"] and not (fresh_cache / entry).exists(), seen
     with pytest.warns(RuntimeWarning, match="was killed"):
         assert not staged.poll()
-    assert staged.state == "failed" and staged.configuration == "tree/levels"
-    assert not [e for e in os.listdir(fresh_cache) if mark in e]
+    assert staged.state == "failed" and staged.configuration == "tree/levels" and "killed" in staged.report()["error"]
+    assert not [e for e in os.listdir(fresh_cache) if seen["mark"] in e]  # its build folder removed
     solver = final.compile(prob, DEVICE)  # the cache is whole: the module compiles here and loads
     np.testing.assert_allclose(_steps(solver, u), _steps(staged.solver, u), rtol=2e-4, atol=2e-5)
 
