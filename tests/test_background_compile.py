@@ -47,6 +47,12 @@ def fresh_cache(tmp_path, monkeypatch):
     return cache
 
 
+@pytest.fixture
+def late_landing(monkeypatch):
+    """The compiling process starts 3 s late: a test that reads what happens before the switch sees it."""
+    monkeypatch.setattr(background, "CHILD", "import time\ntime.sleep(3)\n" + background.CHILD)
+
+
 def _problem(rng, widths, B=3):
     """A reach + limit + damping problem on a chain of ``widths`` (a plan no other test compiles) at ``B`` instances."""
     from test_solver import build_problem
@@ -426,7 +432,7 @@ def test_trajectory_solves_at_once_then_switches(fresh_cache, rng):
     np.testing.assert_allclose(out.numpy(), want.numpy(), atol=1e-4, err_msg="fused, after the switch")
 
 
-def test_cli_ik_json_records_the_first_and_the_final_configuration(fresh_cache, capsys, monkeypatch, rng):
+def test_cli_ik_json_records_the_first_and_the_final_configuration(fresh_cache, late_landing, capsys, monkeypatch, rng):
     """``newton-branch ik --json``: first_solve_s, configurations {first, final}, background_compile_s; with
     --compile background a progress line while the fast kernels compile and the chosen configuration timed; with
     --compile wait one configuration throughout. The compile model's thresholds are lowered so that the quadruped's
@@ -454,7 +460,7 @@ def test_cli_ik_json_records_the_first_and_the_final_configuration(fresh_cache, 
     assert rc == 2 and "--compile applies to --solver branch only" in err
 
 
-def test_a_captured_graph_keeps_its_kernels_and_on_switch_captures_again(fresh_cache, monkeypatch, rng):
+def test_a_captured_graph_keeps_its_kernels_and_on_switch_captures_again(fresh_cache, late_landing, monkeypatch, rng):
     """A graph captured while the quick configuration serves (a step inside a capture never switches) replays the
     quick kernels on their own workspace after the switch; on_switch captures the chosen one, which replays to its
     eager result."""
@@ -501,7 +507,7 @@ def test_a_captured_graph_keeps_its_kernels_and_on_switch_captures_again(fresh_c
     np.testing.assert_allclose(eager_final, eager_quick, atol=2e-3)  # the same LM solve, float32 rounding apart
 
 
-def test_cli_traj_solves_first_on_levels_and_times_the_chosen_schedule(fresh_cache, capsys, rng):
+def test_cli_traj_solves_first_on_levels_and_times_the_chosen_schedule(fresh_cache, late_landing, capsys, rng):
     """``newton-branch traj --compile background``: the progress line while the fused kernels compile, then the
     fused schedule timed; --compile with the native solver is an input error."""
     from test_scenes import run
