@@ -449,6 +449,11 @@ def test_cli_ik_json_records_the_first_and_the_final_configuration(fresh_cache, 
     assert s["configurations"]["final"] == "tree/serial+specialize" != s["configurations"]["first"], s["configurations"]
     assert 0 < s["first_solve_s"] and 0 < s["background_compile_s"], s
     assert "compiling the fast kernels (tree/serial+specialize) in another process" in err
+    from bench.first_solve import from_log  # what bench/first_solve.py reads of a command cut short: the same numbers
+
+    logged = from_log(err)
+    assert abs(logged["first_solve_s"] - s["first_solve_s"]) < 0.5 and logged["configurations"] == s["configurations"], (logged, s)
+    assert logged["background_compile_s"] == pytest.approx(s["background_compile_s"], abs=0.1)
     assert err.index("compiling the fast kernels") < err.index("compiled in another process in") < err.index("timing:")
     assert (s["plan"], s["schedule"], s["specialize"]) == ("tree", "serial", True)  # what was timed
     rc, out, err = run(capsys, *args, "--compile", "wait")

@@ -26,7 +26,6 @@ from newton_branch.tuning.configs import AUTO, ORDERS, TIMES  # pure Python too
 
 from .progress import Progress, plural  # pure Python too
 
-STARTED = time.time()  # the command's start: newton-branch ik --json's first_solve_s counts from here
 COMPILE_HELP = ("branch: 'background' (default) solves at once on a configuration ready in seconds while the chosen one compiles "
                 "in another process, then times the chosen one; 'wait' compiles the chosen one first")
 
@@ -353,7 +352,7 @@ COLD_NOTE = ("a first run compiles Warp kernels: minutes on a CPU, and on CUDA u
 
 
 def _ik(args) -> int:
-    log = Progress()
+    log, started = Progress(), time.time()  # first_solve_s counts from here, as the progress lines do
     _warp(args)
     from . import compiling, scenes
 
@@ -361,7 +360,7 @@ def _ik(args) -> int:
     device = _device(args)
     log(f"starting ({COLD_NOTE})")
     result = _solve_scene(scene, device, args.repeats, log)
-    s = {**result.summary(), **compiling.record(result.solver_obj, result.first_solution_time - STARTED)}
+    s = {**result.summary(), **compiling.record(result.solver_obj, result.first_solution_time - started)}
     log(f"solved: {s['time_per_solve_s'] * 1e3:.4g} ms per solve")
     if args.out:
         npz, js = scenes.write(result, args.out)
