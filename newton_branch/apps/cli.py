@@ -32,6 +32,9 @@ from . import compare  # pure Python too
 from .compare import CHOICES as COMPARE_CHOICES
 from .progress import Progress, count_modules, describe_cache, plural  # pure Python too
 
+COMPILE_HELP = ("branch: 'background' (default) solves at once on a configuration ready in seconds while the chosen one compiles "
+                "in another process, then times the chosen one; 'wait' compiles the chosen one first")
+
 ROBOT_HELP = ("a shipped robot (ur10, fr3, allegro, anymal, g1, g1_mjcf, g1_hands, g1_hands_mjcf, h1), a URDF or MJCF file, "
               "or a Newton bundled asset name (default: quadruped.urdf)")
 FLOATING_HELP = "give the root a free joint where the file has none (default: a shipped robot's own, e.g. on for g1)"
@@ -73,7 +76,8 @@ JSON_KEYS_HELP = (
     "position_error_{median,p95,max} [m], rotation_error_{median,p95,max} [rad], position_rms, rotation_rms, "
     "limit_violation_max, success_rate (1 mm and 0.01 rad), cost_total, time_per_solve_s, solve_times_s, timing, "
     "compile_seconds, first_solve_seconds, modules_compiled, kernel_cache, warp_modules (compiled, loaded), branch_compile, plan_report, "
-    "versions, date; with --compare native: native_ms, ratio_to_native (ours / native), native_success, compare."
+    "versions, date; first_solve_s (from the command's start), configurations {first, final}, background_compile_s; with --compare "
+    "native: native_ms, ratio_to_native (ours / native), native_success, compare."
 )
 
 
@@ -107,6 +111,7 @@ def _ik_parser(sub) -> None:
                    help="branch: plan-specialised kernels (serial, instance_blocks, cooperative, fused; chosen with the schedule under auto)")
     p.add_argument("--tuning-cache", default=None, metavar="FILE",
                    help=f"branch: the tuning cache auto reads ({TUNING_CACHE_HELP})")
+    p.add_argument("--compile", choices=("wait", "background"), default=None, help=COMPILE_HELP)
     p.add_argument("--device", default=None, help="Warp device (default: cuda:0 when present, else cpu)")
     p.add_argument("--floating", action=argparse.BooleanOptionalAction, default=None, help=FLOATING_HELP)
     p.add_argument("--starts", type=int, default=17, metavar="K", help="starts per problem, IKSolver's n_seeds (default 17)")
@@ -144,6 +149,7 @@ def _traj_parser(sub) -> None:
     p.add_argument("--block-dim", type=int, default=None, metavar="N", help="branch: threads per block of the fused or cooperative schedule")
     p.add_argument("--tuning-cache", default=None, metavar="FILE",
                    help=f"branch: the tuning cache auto reads ('tune ROBOT --batch B --frames T'; {TUNING_CACHE_HELP})")
+    p.add_argument("--compile", choices=("wait", "background"), default=None, help=COMPILE_HELP)
     p.add_argument("--ee", action="append", default=None, metavar="LINK", help=EE_HELP)
     p.add_argument("--floating", action=argparse.BooleanOptionalAction, default=None, help=FLOATING_HELP)
     p.add_argument("--waypoints", type=int, default=None, metavar="W",
@@ -332,7 +338,7 @@ def _ik_scene(args, robot):
     _check_positive(args.iterations, "--iterations")
     _check_positive(args.repeats, "--repeats")
     options = {k: v for k, v in (("order", args.order), ("schedule", args.schedule), ("specialize", args.specialize),
-                                 ("tuning_cache", args.tuning_cache)) if v is not None}
+                                 ("tuning_cache", args.tuning_cache), ("compile", args.compile)) if v is not None}
     if options and args.solver != "branch":
         raise ValueError(f"--{next(iter(options))} applies to --solver branch only")
     if args.jacobian_mode is not None:  # an IKSolver keyword: any solver
@@ -400,6 +406,10 @@ def _print_summary(s: dict) -> None:
     if "compare" in s:
         print("\n".join(compare.describe(s)))
     print(f"compile                   {s['compile_seconds']:.1f} s, {_modules(s, s['modules_compiled'])}")
+    first, final = (s.get("configurations") or {}).get("first"), (s.get("configurations") or {}).get("final")
+    if first != final:
+        print(f"first solve               {s['first_solve_s']:.1f} s after the start, on {first}; {final} compiled in the background "
+              f"({s['background_compile_s'] or float('nan'):.1f} s) and was timed")
 
 
 def _modules(s: dict, compiled: int) -> str:
@@ -414,15 +424,16 @@ COLD_NOTE = ("a first run compiles Warp kernels: minutes on a CPU, and on CUDA u
 
 
 def _ik(args) -> int:
-    log = Progress()
+    log, started = Progress(), time.time()  # first_solve_s counts from here, as the progress lines do
     robot = _robot(args)
     _check_solver(args, "ik")
     scene = _ik_scene(args, robot)
-    from . import scenes
+    from . import compiling, scenes
 
     device = _device(args)
     log(f"starting ({COLD_NOTE})")
     prep, result, s = _solve_scene(scene, device, args.repeats, log)
+    s.update(compiling.record(result.solver_obj, result.first_solution_time - started))
     log(f"solved: {s['time_per_solve_s'] * 1e3:.4g} ms per solve")
     if args.compare:
         s.update(compare.ik(prep, result, args.repeats, log))
@@ -445,7 +456,8 @@ def _traj(args) -> int:
     _warp(args)
     from . import trajectories
 
-    options = {k: v for k, v in (("time", args.time), ("schedule", args.schedule), ("tuning_cache", args.tuning_cache)) if v is not None}
+    options = {k: v for k, v in (("time", args.time), ("schedule", args.schedule), ("tuning_cache", args.tuning_cache),
+                                 ("compile", args.compile)) if v is not None}
     if args.block_dim is not None:
         options["schedule_options"] = {"block_dim": args.block_dim}
     if options and args.solver != "branch":

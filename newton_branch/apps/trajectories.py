@@ -28,6 +28,7 @@ from newton_branch.apps.robots import LoadedRobot, RobotSource, load_robot
 from newton_branch.verify.trajectory import COST_GATE, describe, gate_verdict  # noqa: F401 - COST_GATE: part of this module's names
 
 from . import timing
+from .compiling import settle
 from .progress import plural, step
 from .trajectory_terms import DEFAULT_WEIGHTS, check_terms  # noqa: F401 - DEFAULT_WEIGHTS: part of this module's names
 
@@ -272,6 +273,7 @@ def solve(prep: Prepared, log: Callable[[str], None] | None = None) -> Trajector
     with step(log, f"first solve ({task.iterations} LM iterations)", compiles=True) as first:
         solver.step(q_in, out, iterations=task.iterations)
         wp.synchronize_device(model.device)
+    settle(solver, log)  # a background compile lands first: the timed solves run the configuration chosen
     with step(log, f"timing {TIMED} solves"):
         timed = timing.measure(lambda: solver.step(q_in, out, iterations=task.iterations), model.device, timed=TIMED)
     joint_q = out.numpy().copy()
