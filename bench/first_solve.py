@@ -28,7 +28,7 @@ from pathlib import Path
 if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the checkout's root makes ``bench`` a package
     sys.path.append(str(Path(__file__).resolve().parents[1]))
 
-from bench.common import ROOT, log, machine_info, write_json
+from bench.common import log, machine_info, write_json
 
 ROBOTS = ("ur10", "fr3", "allegro", "anymal", "g1", "g1_hands", "h1")
 CHOSEN = ("tuned", "cost model", "rule")  # the sources of auto's choice (tuning.choose)
@@ -50,7 +50,8 @@ def launch(robot: str, solver: str, args, caches: Path, logs: Path) -> dict:
     env["WARP_CACHE_PATH"] = str(cache)
     words = command(robot, solver, args)
     with open(out, "w") as o, open(err, "w") as e:
-        process = subprocess.Popen(words, stdout=o, stderr=e, env=env, cwd=ROOT, start_new_session=True)  # its compiling process too
+        # not from the checkout's root: `python -m` would import its newton_branch/ before an installed wheel's
+        process = subprocess.Popen(words, stdout=o, stderr=e, env=env, cwd=logs, start_new_session=True)  # its compiling process too
     return {"robot": robot, "solver": solver, "process": process, "out": out, "log": err, "cache": str(cache), "started": time.time(),
             "command": " ".join(words[1:])}
 
