@@ -347,6 +347,31 @@ def test_branch_substeps_match_native_under_propagation(schedule, specialize):
     _assert_close(pairs, f"propagation tree/{schedule}")
 
 
+def _without_steels_body_list(solver):
+    """``solver`` as Steel builds it on CUDA, planted on the CPU: its tiled tree kernels need no list of active
+    bodies and the adapter turns the cached responses off, so ``_propagation_needs_body_map`` is unset and Steel
+    never fills ``_propagation_body_count`` / ``_propagation_body_list`` (under ordered rows neither its
+    per-world body index, ``_propagation_world_bodies``)."""
+    solver._propagation_needs_body_map = False
+    solver._propagation_world_bodies = None
+    return solver
+
+
+def test_propagation_without_steels_body_list_passes_the_gate():
+    """The branch groups under ``"propagation"`` with Steel's active-body list never filled (what Steel does
+    on CUDA, ``_without_steels_body_list``): the responses come from the propagation rows themselves, and five
+    substeps pass the gate against native (whose list the CPU fills). At 89bb7c0 the adapter read Steel's
+    empty list, computed no response and the effective masses became ``1 / cfm`` (CUDA: ``prop_eff_mass
+    differs by 2.67e+05``)."""
+    scene = _scene(SERVED)
+    native = _solver(STEEL, scene, **PROPAGATION)
+    ours = _without_steels_body_list(_solver(SolverSteelBranch, scene, order="tree", schedule="levels", **PROPAGATION))
+    pairs = gate.lockstep(native, ours, scene, SUBSTEPS, DT)
+    assert not ours._propagation_body_count.numpy().any(), "the plant left Steel's body list filled"
+    assert all(len(n["prop_active"]) >= 4 for n, _ in pairs), "the scene makes no propagation contacts"
+    _assert_close(pairs, "propagation without Steel's body list")
+
+
 def test_propagation_refuses_what_reads_steels_own_tree_factor():
     """Rows refined from Steel's articulated-body factor (``propagation_same_articulation_rows``) keep the
     groups native and say why; ``order="auto"`` under propagation is the tree plan."""
@@ -382,13 +407,14 @@ def _propagation_pair():
 
 
 def _active_bodies(steel, ours):
-    """Per instance of the replaced group: ``(instance, global bodies, local bodies)`` of Steel's active set."""
+    """Per instance of the replaced group: ``(instance, global bodies, local bodies)`` of the bodies on Steel's
+    propagation rows (``gate.active_bodies``: Steel's own list is not filled on CUDA)."""
     group = ours._branch_groups[ours.replaced[0]]
-    counts, lists = steel._propagation_body_count.numpy(), steel._propagation_body_list.numpy()
+    active = gate.propagation_arrays(steel, len(steel._constraint_count.numpy()))["prop_active"]
     for i, art in enumerate(group.group.articulations):
         world = int(ours._art_to_world.numpy()[art])
-        active = [int(b) for b in lists[world, :counts[world]] if b in group.group.body_map[i]]
-        yield i, active, [int(np.flatnonzero(group.group.body_map[i] == b)[0]) for b in active]
+        bodies = [int(b) for w, b in active if w == world and b in group.group.body_map[i]]
+        yield i, bodies, [int(np.flatnonzero(group.group.body_map[i] == b)[0]) for b in bodies]
 
 
 def _split_weights(steel, group) -> np.ndarray:

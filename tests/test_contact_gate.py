@@ -36,15 +36,19 @@ def substep(rng) -> dict:
 
 
 def propagation(rng) -> dict:
-    """Synthetic ``gate.propagation_arrays``: per world a few propagation rows and the active bodies'
-    exact and split responses (split = exact + a positive semi-definite term)."""
-    count, active = np.array([2, 3, 0], np.int32), np.array([(0, 1), (0, 3), (1, 0), (1, 2)], np.int32)
+    """Synthetic ``gate.propagation_arrays``: per world a few propagation rows and the active bodies (those on
+    the rows, ``gate.active_bodies``) with their exact and split responses (split = exact + a positive
+    semi-definite term)."""
+    count = np.array([2, 3, 0], np.int32)
     p = int(count.sum())
+    world = np.repeat(np.arange(WORLDS), count).astype(np.int32)
+    bodies = rng.integers(-1, BODIES, (p, 2)).astype(np.int32)
+    bodies[:, 0] = rng.integers(0, BODIES, p)  # every row on a body (a row on two static sides is not made)
+    active, body_count = gate.active_bodies(world, bodies, WORLDS)
     exact = rng.standard_normal((len(active), 6, 6)).astype(np.float32)
     extra = rng.standard_normal((len(active), 6, 2)).astype(np.float32)
-    return {"prop_count": count, "prop_body_count": np.array([2, 2, 0], np.int32),
-            "prop_world": np.repeat(np.arange(WORLDS), count).astype(np.int32), "prop_type": rng.integers(0, 3, p).astype(np.int32),
-            "prop_bodies": rng.integers(-1, BODIES, (p, 2)).astype(np.int32), "prop_J": rng.standard_normal((p, 12)).astype(np.float32),
+    return {"prop_count": count, "prop_body_count": body_count, "prop_world": world, "prop_type": rng.integers(0, 3, p).astype(np.int32),
+            "prop_bodies": bodies, "prop_J": rng.standard_normal((p, 12)).astype(np.float32),
             "prop_impulses": rng.uniform(0.0, 3.0, p).astype(np.float32), "prop_eff_mass": rng.uniform(0.5, 2.0, p).astype(np.float32),
             "prop_active": active, "response": exact, "response_split": exact + extra @ np.swapaxes(extra, 1, 2)}
 
@@ -124,6 +128,34 @@ def test_a_row_one_side_lacks_fails_naming_it(rng):
     bodies = permuted(native, rng)
     bodies["prop_active"] = bodies["prop_active"] + np.array([0, 1], np.int32)
     assert gate.compare_substep(native, bodies)[1] == "the propagation plan's active bodies differ from native's"
+
+
+def test_the_active_bodies_are_the_rows_bodies_and_no_response_is_no_verdict(rng):
+    """``gate.active_bodies``: each world's bodies on either side of its propagation rows, sorted, ``-1``
+    dropped. Where both solvers left an active body's response zero (what an empty active-body list does: on
+    CUDA Steel fills none, and at 89bb7c0 the adapter read it) the gate gives no verdict and says why, rather
+    than passing two equal wrong effective masses; a world with rows but no active body is refused too."""
+    world = np.array([0, 0, 2], np.int32)
+    bodies = np.array([[3, -1], [1, 3], [-1, 0]], np.int32)
+    active, count = gate.active_bodies(world, bodies, WORLDS)
+    assert active.tolist() == [[0, 1], [0, 3], [2, 0]] and count.tolist() == [2, 0, 1]
+    native = substep(rng)
+    assert gate.compare_substep(native, permuted(native, rng))[0]
+    both = [{k: v.copy() for k, v in native.items()} for _ in range(2)]
+    for a in both:
+        a["response"][1] = 0.0
+    w, b = native["prop_active"][1]
+    passed, why, worst = gate.compare_substep(*both)
+    assert not passed and worst == float("inf") and why.startswith(f"no verdict: both solvers left the propagation response of body {b} "
+                                                                      f"(world {w}"), why
+    one = {k: v.copy() for k, v in native.items()}
+    one["response"][1] = 0.0
+    assert gate.compare_substep(native, one)[1].startswith("response differs"), "one side's zero response is an error, not a refusal"
+    empty = [{k: v.copy() for k, v in native.items()} for _ in range(2)]
+    for a in empty:
+        a["prop_body_count"] = np.zeros(WORLDS, np.int32)
+    assert gate.compare_substep(*empty)[1].startswith("no verdict: native's world 0 has 2 propagation rows but an empty list"), \
+        gate.compare_substep(*empty)[1]
 
 
 def test_order_independent_sums_see_a_swapped_impulse(rng):

@@ -45,8 +45,8 @@ READ_ATTRIBUTES = (
     "_crba_cholesky_kernels_by_size", "_crba_cholesky_warp_kernels_by_size", "_inverse_cholesky_kernels_by_size",
     "_Linv_by_size", "_drive_mode", "_sparse_diagonal_contact_solve", "_propagation_active", "_propagation_tree_sizes",
     "_propagation_same_articulation_rows", "_propagation_joint_split", "_propagation_body_com_rel", "_propagation_body_response",
-    "_propagation_body_response_split", "_propagation_body_impulses", "_body_to_joint", "_v_out", "_propagation_body_count",
-    "_propagation_body_list", "_body_to_articulation",
+    "_propagation_body_response_split", "_propagation_body_impulses", "_body_to_joint", "_v_out", "_propagation_constraint_count",
+    "_propagation_body_a", "_propagation_body_b", "_body_to_articulation",
 )
 
 

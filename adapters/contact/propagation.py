@@ -4,8 +4,10 @@ Steel's propagation plan needs, per step, each contact-touched body's 6x6 respon
 exact ``(A M^-1 A^T)_bb`` and mass-split (each path joint's term weighted by the number of row-bearing
 bodies below it, ``_propagation_joint_split``), and, per PGS iteration, the impulse propagation
 ``dqd = M^-1 sum_b A_b^T p_b`` into ``v_out``. Here both come from the group's generated tree-plan solver
-on the factor the dense stages already made: ``Solver.response_blocks(split=)`` for the bodies in Steel's
-active lists (device slots: the sweeps skip the rest), moved from the articulation origin to the body's centre
+on the factor the dense stages already made: ``Solver.response_blocks(split=)`` for the bodies that carry
+this step's propagation rows (device slots read from the rows themselves: Steel keeps its own active-body list,
+``_propagation_body_list``, only where its CPU, colored or cached kernels need it, never on CUDA's tiled tree
+kernels; the sweeps skip the other bodies), moved from the articulation origin to the body's centre
 of mass (``T R T^T``, ``T = [[I, -[c]x], [0, I]]``, ``c`` Steel's ``_propagation_body_com_rel``), and one
 ``Solver.solve(rhs=, on=x)`` of the impulses moved to the origin (``T^T p``). Steel refreshes the twists.
 """
@@ -35,21 +37,30 @@ def _com_of(com_rel: wp.array2d(dtype=wp.float32), body: int) -> wp.vec3:
 
 
 @wp.kernel
-def _active_slots(group_to_art: wp.array(dtype=wp.int32), art_to_world: wp.array(dtype=wp.int32), body_count: wp.array(dtype=wp.int32),
-                  body_list: wp.array2d(dtype=wp.int32), body_to_articulation: wp.array(dtype=wp.int32), local_of: wp.array(dtype=wp.int32),
-                  slots: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32)):
-    """``dim = n``: the instance's bodies in its world's active list (Steel's ``_propagation_body_list``), as
-    local body indices in slots ``0 .. count[i] - 1``."""
+def _active_slots(group_to_art: wp.array(dtype=wp.int32), art_to_world: wp.array(dtype=wp.int32), row_count: wp.array(dtype=wp.int32),
+                  body_a: wp.array2d(dtype=wp.int32), body_b: wp.array2d(dtype=wp.int32), body_to_articulation: wp.array(dtype=wp.int32),
+                  local_of: wp.array(dtype=wp.int32), seen: wp.array2d(dtype=wp.int32), slots: wp.array2d(dtype=wp.int32),
+                  count: wp.array(dtype=wp.int32)):
+    """``dim = n``: the instance's bodies that carry a propagation row of its world (the rows below Steel's
+    ``_propagation_constraint_count``, either side), as local body indices in ascending order in slots
+    ``0 .. count[i] - 1`` (``seen``: ``(n, bodies)`` scratch, left cleared)."""
     i = wp.tid()
     art = group_to_art[i]
     world = art_to_world[art]
+    for r in range(wp.min(row_count[world], body_a.shape[1])):
+        for side in range(2):
+            b = body_a[world, r]
+            if side == 1:
+                b = body_b[world, r]
+            if b >= 0:
+                if body_to_articulation[b] == art:
+                    seen[i, local_of[b]] = 1
     k = int(0)
-    for m in range(wp.min(body_count[world], body_list.shape[1])):
-        b = body_list[world, m]
-        if b >= 0 and k < slots.shape[1]:
-            if body_to_articulation[b] == art:
-                slots[i, k] = local_of[b]
-                k += 1
+    for local in range(seen.shape[1]):
+        if seen[i, local] != 0:
+            slots[i, k] = local
+            k += 1
+            seen[i, local] = 0
     count[i] = k
 
 
@@ -121,6 +132,7 @@ class PropagationGroup:
             local_of[group.group.body_map[i]] = np.arange(robot.n_bodies, dtype=np.int32)
         self.local_of = wp.array(local_of, dtype=wp.int32, device=device)
         self.slots = wp.zeros((n, robot.n_bodies), dtype=wp.int32, device=device)
+        self.seen = wp.zeros((n, robot.n_bodies), dtype=wp.int32, device=device)
         self.count = wp.zeros(n, dtype=wp.int32, device=device)
         self.dof_body = wp.array(np.array([b for b, _ in robot.dof_body], dtype=np.int32), dtype=wp.int32, device=device)
         self.exact = wp.zeros((n, robot.n_bodies, 6, 6), dtype=wp.float32, device=device)
@@ -129,15 +141,18 @@ class PropagationGroup:
         self.rhs = wp.zeros((n, 6 * robot.n_bodies), dtype=wp.float32, device=device)
 
     def responses(self, steel) -> None:
-        """Exact and split responses of the group's active bodies into Steel's ``_propagation_body_response`` and
-        ``_propagation_body_response_split`` (after Steel listed this step's active bodies and counted its splits)."""
+        """Exact and split responses of the group's active bodies (those with a propagation row this step, read
+        from the rows: Steel lists them in ``_propagation_body_list`` only on some paths, not on CUDA) into Steel's
+        ``_propagation_body_response`` and ``_propagation_body_response_split`` (after Steel built the rows and
+        counted its splits)."""
         g = self.group
         n, nd = g.n_instances, g.group.robot.n_dofs
         wp.launch(_split_weights, dim=(n, nd), device=self.device,
                   inputs=[g.body_map, self.dof_body, steel._body_to_joint, steel._propagation_joint_split], outputs=[self.weights])
         wp.launch(_active_slots, dim=n, device=self.device,
-                  inputs=[g.group_to_art, steel._art_to_world, steel._propagation_body_count, steel._propagation_body_list,
-                          steel._body_to_articulation, self.local_of], outputs=[self.slots, self.count])
+                  inputs=[g.group_to_art, steel._art_to_world, steel._propagation_constraint_count, steel._propagation_body_a,
+                          steel._propagation_body_b, steel._body_to_articulation, self.local_of, self.seen],
+                  outputs=[self.slots, self.count])
         g.solver.response_blocks(g.x, bodies=self.slots, count=self.count, out=self.exact, split=self.weights, split_out=self.split)
         wp.launch(_scatter_blocks, dim=self.slots.shape, device=self.device,
                   inputs=[g.body_map, self.slots, self.count, steel._propagation_body_com_rel, self.exact, self.split],

@@ -27,7 +27,7 @@ def substep_arrays(solver, state) -> dict:
     impulses; for the free-body rows ``free_world``, ``free_type``, ``free_bodies`` ``(n, 2)``,
     ``free_J`` ``(n, 12)`` and ``free_impulses``; ``state.joint_qd``; under ``"propagation"`` the same of the
     propagation rows (``prop_*``, with each row's inverse effective mass) and the per-world active bodies
-    (``prop_active``: world-sorted global body ids) with their exact and split responses (``propagation_arrays``)."""
+    (``prop_active``: ``(world, body)`` read from those rows) with their exact and split responses (``propagation_arrays``)."""
     if getattr(solver, "_sparse_mass_matrix_size", None) is not None:
         raise ValueError(f"{type(solver).__name__} runs Steel's sparse mass path (CUDA), which keeps no world J / Y rows to compare; "
                          "gate against Steel pinned to its dense path (adapters.contact.native_dense)")
@@ -47,8 +47,20 @@ def substep_arrays(solver, state) -> dict:
     return out
 
 
+def active_bodies(world: np.ndarray, bodies: np.ndarray, worlds: int) -> tuple[np.ndarray, np.ndarray]:
+    """The propagation plan's active bodies read from its rows: ``(active, count)``, ``active`` ``(n, 2)`` int32
+    ``(world, body)`` of every body on either side of a row (``world``: ``(rows,)``, ``bodies``: ``(rows, 2)``,
+    ``-1`` none), sorted by world then body, and ``count`` ``(worlds,)`` of them per world. Steel's own list
+    (``_propagation_body_list``) exists only where its CPU, colored or cached kernels need it, so the gate
+    derives the set the same way on both sides."""
+    pairs = np.stack([np.repeat(np.asarray(world, np.int64), 2), np.asarray(bodies, np.int64).reshape(-1)], axis=1)
+    active = np.unique(pairs[pairs[:, 1] >= 0], axis=0).astype(np.int32).reshape(-1, 2)
+    return active, np.bincount(active[:, 0], minlength=worlds).astype(np.int32)
+
+
 def propagation_arrays(solver, worlds: int) -> dict:
-    """The propagation plan's rows, active bodies and responses (empty without ``"propagation"``)."""
+    """The propagation plan's rows, active bodies (``active_bodies``) and their responses (empty without
+    ``"propagation"``)."""
     if not getattr(solver, "_propagation_active", False):
         return {"prop_count": np.zeros(worlds, np.int32), "prop_body_count": np.zeros(worlds, np.int32),
                 "prop_world": np.zeros(0, np.int32), "prop_type": np.zeros(0, np.int32), "prop_bodies": np.zeros((0, 2), np.int32),
@@ -58,15 +70,34 @@ def propagation_arrays(solver, worlds: int) -> dict:
     count = solver._propagation_constraint_count.numpy().copy()
     imp = solver._propagation_impulses.numpy()
     rows = np.arange(imp.shape[1])[None, :] < count[:, None]
-    body_count, lists = solver._propagation_body_count.numpy().copy(), solver._propagation_body_list.numpy()
-    active = np.array([(w, b) for w in range(len(body_count)) for b in sorted(lists[w, :body_count[w]].tolist())], np.int32).reshape(-1, 2)
+    world = np.nonzero(rows)[0].astype(np.int32)
+    bodies = np.stack([solver._propagation_body_a.numpy()[rows], solver._propagation_body_b.numpy()[rows]], axis=-1)
+    active, body_count = active_bodies(world, bodies, len(count))
     exact, split = solver._propagation_body_response.numpy(), solver._propagation_body_response_split.numpy()
-    return {"prop_count": count, "prop_body_count": body_count, "prop_world": np.nonzero(rows)[0].astype(np.int32),
-            "prop_type": solver._propagation_row_type.numpy()[rows],
-            "prop_bodies": np.stack([solver._propagation_body_a.numpy()[rows], solver._propagation_body_b.numpy()[rows]], axis=-1),
+    return {"prop_count": count, "prop_body_count": body_count, "prop_world": world, "prop_type": solver._propagation_row_type.numpy()[rows],
+            "prop_bodies": bodies,
             "prop_J": np.concatenate([solver._propagation_J_a.numpy()[rows], solver._propagation_J_b.numpy()[rows]], axis=-1),
             "prop_impulses": imp[rows], "prop_eff_mass": solver._propagation_eff_mass_inv.numpy()[rows], "prop_active": active,
             "response": exact[active[:, 1]], "response_split": split[active[:, 1]]}
+
+
+def propagation_refusal(native: dict, ours: dict) -> str | None:
+    """Why the propagation plan cannot be judged, or ``None``: a world with rows but no active body, or an
+    active body whose response both sides left zero (a body that carries a row has mass, so its response
+    ``(A M^-1 A^T)_bb`` is positive definite: zero on both sides means neither solver computed it, and the
+    effective masses would agree at ``1 / cfm`` while both are wrong)."""
+    for who, a in (("native", native), ("ours", ours)):
+        empty = np.flatnonzero((a["prop_count"] > 0) & (a["prop_body_count"] == 0))
+        if len(empty):
+            w = int(empty[0])
+            return f"no verdict: {who}'s world {w} has {int(a['prop_count'][w])} propagation rows but an empty list of active bodies"
+    zero = [k for k in range(len(native["prop_active"]))
+            if not np.abs(native["response"][k]).any() and not np.abs(ours["response"][k]).any()]
+    if zero:
+        w, b = (int(v) for v in native["prop_active"][zero[0]])
+        return (f"no verdict: both solvers left the propagation response of body {b} (world {w}, one of {len(zero)} active bodies) "
+                f"zero; neither computed it")
+    return None
 
 
 FAMILIES = {  # row family: (world, identity fields, Jacobian field, impulses)
@@ -162,6 +193,9 @@ def compare_substep(native: dict, ours: dict, tolerance: float = GATE) -> tuple[
             return False, f"{key.replace('_', ' ')}s per world {ours[key].tolist()} against native {native[key].tolist()}", float("inf")
     if not np.array_equal(native["prop_active"], ours["prop_active"]):
         return False, "the propagation plan's active bodies differ from native's", float("inf")
+    refusal = propagation_refusal(native, ours)
+    if refusal is not None:
+        return False, refusal, float("inf")
     matched = {}
     for family in FAMILIES:
         m = match_rows(native, ours, family, tolerance)
