@@ -92,9 +92,10 @@ def test_branch_substeps_match_native(scene_name, order, schedule, specialize):
 @pytest.mark.slow
 def test_two_native_solvers_pass_the_gate_whatever_their_row_order(rng):
     """Two ``SolverSteel`` instances (Steel's default, atomic row reservation: on CUDA the rows land in other
-    slots): the gate passes them, also with one side's rows permuted within each world, and fails a planted
-    1e-3 error in the responses."""
-    from test_contact_gate import permuted
+    slots): the gate passes them, also bit for bit with one side's rows permuted within each world and other
+    values in the free-body rows' absent halves (Steel leaves a slot's previous row there), and fails a
+    planted 1e-3 error in the responses."""
+    from test_contact_gate import permuted, stale
 
     scene = _scene(SERVED)
     native, other = (contact.native_dense(scene.model, articulation_constraint_max=ROWS) for _ in range(2))
@@ -103,8 +104,11 @@ def test_two_native_solvers_pass_the_gate_whatever_their_row_order(rng):
     assert SERVED != "smoke" or any(n["free_count"].sum() > 0 for n, _ in pairs), "the smoke scene's box makes free-body rows"
     passed, why, _ = gate.verdict(pairs)
     assert passed, why
-    shuffled = [(n, permuted(o, rng)) for n, o in pairs]
+    assert any((n["free_bodies"] < 0).any() for n, _ in pairs) or SERVED != "smoke", "the box makes no ground rows"
+    shuffled = [(n, stale(permuted(o, rng), rng)) for n, o in pairs]
     assert gate.verdict(shuffled)[0]
+    if not CUDA:  # the CPU's two solvers hold their rows in one order: bit for bit through the pairing
+        assert gate.verdict(shuffled, tolerance=0.0)[0], gate.verdict(shuffled, tolerance=0.0)[1]
     n, o = shuffled[-1]
     o["Y"][int(rng.integers(len(o["Y"]))), 0] += np.float32(1e-3 * max(1.0, float(np.abs(n["Y"]).max())))
     ok, reason, _ = gate.verdict(shuffled)
@@ -143,7 +147,7 @@ def test_lockstep_steps_both_solvers_from_one_history():
         for solver in (native, other):
             saved = {k: a.numpy() for k, a in gate.history_arrays(solver).items()}
             solver.step(state, out, control, contacts, DT)
-            arrays.append(gate.substep_arrays(solver, out))
+            arrays.append(gate.substep_arrays(solver, out, contacts))
             for k, a in gate.history_arrays(solver).items():  # back to the history before this substep
                 a.assign(saved[k])
         return gate.compare_substep(*arrays, tolerance=0.0)
@@ -172,7 +176,7 @@ def test_free_running_substeps_stay_close_to_native():
             pipeline.collide(s0, contacts)
             solver.step(s0, s1, control, contacts, DT)
             s0, s1 = s1, s0
-            steps.append(gate.substep_arrays(solver, s0))
+            steps.append(gate.substep_arrays(solver, s0, contacts))
         runs.append(steps)
     _assert_close(list(zip(*runs)), "smoke free-running")
 

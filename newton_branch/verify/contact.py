@@ -3,9 +3,10 @@ impulses and joint velocities within ``GATE`` (2e-4) of native's, relative to ``
 
 ``lockstep`` steps two solvers side by side, each substep from one state and one step-to-step history
 (``copy_history``), ``substep_arrays`` reads what is compared back to the host, ``compare_substep`` /
-``verdict`` judge it. Rows are matched by what they are, never by their slot
-(``match_rows``): Steel reserves a world's row slots with atomics, so on CUDA two solvers stepped on the
-same contacts hold the same rows in different orders. What depends on the sweep order
+``verdict`` judge it. Rows are paired one to one by what they are, never by their slot
+(``row_keys``, ``match_rows``: a contact's rows by contact and row within it, Steel's ``_contact_slot[c] + r``;
+the others by type, element and ordinal): Steel reserves a world's row slots with atomics, so on CUDA two
+solvers stepped on the same contacts hold the same rows in different orders. What depends on the sweep order
 (``ORDER_DEPENDENT``) is gated only where both solvers hold the rows in the same slots. Numpy, the
 solvers read through their attributes (``copy_history`` copies arrays on their device).
 """
@@ -16,35 +17,96 @@ import numpy as np
 
 GATE = 2e-4
 COMPARED = ("J", "Y", "diag", "impulses", "free_impulses", "joint_qd", "dof_impulses", "body_impulses",
-            "prop_J", "prop_eff_mass", "response", "response_split", "prop_impulses")
+            "free_J", "prop_J", "prop_eff_mass", "response", "response_split", "prop_impulses")
 ORDER_DEPENDENT = ("impulses", "free_impulses", "joint_qd", "dof_impulses", "body_impulses", "prop_impulses")  # the PGS sweep order moves these
 
 
-def substep_arrays(solver, state) -> dict:
-    """What the gate compares after ``solver.step(..., state, ...)`` (host copies), rows in the solver's
+def substep_arrays(solver, state, contacts=None) -> dict:
+    """What the gate compares after ``solver.step(..., state, contacts, ...)`` (host copies), rows in the solver's
     slot order: per world the dense and free-body row counts; for the dense rows below the counts
-    (``row_world`` their world), ``row_type``, ``J``, ``Y = H^-1 J^T``, the diagonal ``J Y`` and the
-    impulses; for the free-body rows ``free_world``, ``free_type``, ``free_bodies`` ``(n, 2)``,
-    ``free_J`` ``(n, 12)`` and ``free_impulses``; ``state.joint_qd``; under ``"propagation"`` the same of the
-    propagation rows (``prop_*``, with each row's inverse effective mass) and the per-world active bodies
-    (``prop_active``: ``(world, body)`` read from those rows) with their exact and split responses (``propagation_arrays``)."""
+    (``row_world`` their world, ``row_key`` their identity: ``row_keys``), ``row_type``, ``J``, ``Y = H^-1 J^T``,
+    the diagonal ``J Y`` and the impulses; for the free-body rows ``free_world``, ``free_key``, ``free_type``,
+    ``free_bodies`` ``(n, 2)``, ``free_J`` ``(n, 12)`` and ``free_impulses``; ``state.joint_qd``; under
+    ``"propagation"`` the same of the propagation rows (``prop_*``, with each row's inverse effective mass) and the
+    per-world active bodies (``prop_active``: ``(world, body)`` read from those rows) with their exact and split
+    responses (``propagation_arrays``). ``contacts``: the step's ``newton.Contacts`` (its count), which keys each
+    contact's rows by the contact; without it every row is keyed as a non-contact row."""
     if getattr(solver, "_sparse_mass_matrix_size", None) is not None:
         raise ValueError(f"{type(solver).__name__} runs Steel's sparse mass path (CUDA), which keeps no world J / Y rows to compare; "
                          "gate against Steel pinned to its dense path (adapters.contact.native_dense)")
+    routed = contact_rows(solver, contacts)
     count = solver._constraint_count.numpy().copy()
     Y = solver._Y_world.numpy()
     rows = np.arange(Y.shape[1])[None, :] < count[:, None]
-    out = {"count": count, "row_world": np.nonzero(rows)[0].astype(np.int32), "row_type": solver._row_type.numpy()[rows],
-           "Y": Y[rows], "J": solver._J_world.numpy()[rows], "diag": solver._diag.numpy()[rows],
+    J, row_type = solver._J_world.numpy()[rows], solver._row_type.numpy()[rows]
+    nonzero = J != 0
+    element = np.where(nonzero.any(axis=1), nonzero.argmax(axis=1), -1)  # a drive, limit or friction row's dof
+    out = {"count": count, "row_world": np.nonzero(rows)[0].astype(np.int32), "row_type": row_type,
+           "row_key": row_keys(rows, routed["dense"], row_type, element), "Y": Y[rows], "J": J, "diag": solver._diag.numpy()[rows],
            "impulses": solver._impulses.numpy()[rows], "joint_qd": state.joint_qd.numpy().copy()}
     free_count = solver._mf_constraint_count.numpy().copy()
     imp = solver._mf_impulses.numpy()
     free = np.arange(imp.shape[1])[None, :] < free_count[:, None]
-    out.update(free_count=free_count, free_world=np.nonzero(free)[0].astype(np.int32), free_type=solver._mf_row_type.numpy()[free],
-               free_bodies=np.stack([solver._mf_body_a.numpy()[free], solver._mf_body_b.numpy()[free]], axis=-1),
+    free_type = solver._mf_row_type.numpy()[free]
+    free_bodies = np.stack([solver._mf_body_a.numpy()[free], solver._mf_body_b.numpy()[free]], axis=-1)
+    out.update(free_count=free_count, free_world=np.nonzero(free)[0].astype(np.int32), free_type=free_type, free_bodies=free_bodies,
+               free_key=row_keys(free, routed["free"], free_type, free_bodies[:, 0]),
                free_J=np.concatenate([solver._mf_J_a.numpy()[free], solver._mf_J_b.numpy()[free]], axis=-1), free_impulses=imp[free])
-    out.update(propagation_arrays(solver, len(count)))
+    out.update(propagation_arrays(solver, len(count), routed["propagation"]))
     return out
+
+
+CONTACT_PATH = {"dense": 0, "free": 1, "propagation": 2}  # Steel's ``_contact_path``: the row family a contact is routed to
+
+
+def contact_rows(solver, contacts) -> dict:
+    """Per row family, ``(worlds, slots, 2)`` int64: the ``(contact, row within it)`` that owns each row slot, ``-1``
+    where no contact does. Steel gives contact ``c`` of the step (below ``contacts.rigid_contact_count``) routed to
+    family ``_contact_path[c]`` the rows ``_contact_slot[c] + r``, ``r < _contact_slots_needed[c]`` (the normal, then
+    its friction and torsion rows), of its world ``_contact_world[c]``; every family empty without ``contacts``."""
+    tables = {"dense": solver._row_type, "free": solver._mf_row_type,
+              "propagation": getattr(solver, "_propagation_row_type", None) if getattr(solver, "_propagation_active", False) else None}
+    out = {f: np.full((*(t.shape if t is not None else (1, 1)), 2), -1, np.int64) for f, t in tables.items()}
+    if contacts is None:
+        return out
+    path, slot = solver._contact_path.numpy(), solver._contact_slot.numpy()
+    n = min(int(contacts.rigid_contact_count.numpy()[0]), len(path))
+    needed, world = solver._contact_slots_needed.numpy()[:n].astype(np.int64), solver._contact_world.numpy()[:n]
+    for family, code in CONTACT_PATH.items():
+        c = np.flatnonzero((path[:n] == code) & (slot[:n] >= 0))
+        if tables[family] is None or not len(c):
+            continue
+        k = needed[c]
+        c, r = np.repeat(c, k), np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)
+        at = slot[c] + r
+        keep = at < out[family].shape[1]
+        out[family][world[c][keep], at[keep]] = np.stack([c[keep], r[keep]], axis=1)
+    return out
+
+
+def row_keys(rows: np.ndarray, routed: np.ndarray, row_type: np.ndarray, element: np.ndarray) -> np.ndarray:
+    """``(n, 4)`` int64: the identity of each row below the counts (``rows``: ``(worlds, slots)`` bool), whatever
+    slot it sits in. A contact's row is ``(0, contact, row within it, 0)`` (``routed``: ``contact_rows``);
+    another row ``(1, type, element, ordinal)``: its element (a dense row's first dof with ``J != 0``, a
+    free-body or propagation row's first body) and how many rows of its world with that type and element come
+    before it (one articulation's or body's rows of one kind are reserved by one thread, in one order)."""
+    world, _ = np.nonzero(rows)
+    mine = routed[rows]
+    key = np.zeros((len(world), 4), np.int64)
+    contact = mine[:, 0] >= 0
+    key[contact, 1:3] = mine[contact]
+    other = np.flatnonzero(~contact)
+    key[other, 0], key[other, 1], key[other, 2] = 1, row_type[other], element[other]
+    if len(other):
+        group = np.stack([world[other], row_type[other], element[other]], axis=1)
+        _, inverse = np.unique(group, axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        order = np.argsort(inverse, kind="stable")  # slot order within each (world, type, element)
+        first = np.searchsorted(inverse[order], inverse[order])
+        ordinal = np.empty(len(other), np.int64)
+        ordinal[order] = np.arange(len(other)) - first
+        key[other, 3] = ordinal
+    return key
 
 
 def active_bodies(world: np.ndarray, bodies: np.ndarray, worlds: int) -> tuple[np.ndarray, np.ndarray]:
@@ -58,12 +120,13 @@ def active_bodies(world: np.ndarray, bodies: np.ndarray, worlds: int) -> tuple[n
     return active, np.bincount(active[:, 0], minlength=worlds).astype(np.int32)
 
 
-def propagation_arrays(solver, worlds: int) -> dict:
-    """The propagation plan's rows, active bodies (``active_bodies``) and their responses (empty without
-    ``"propagation"``)."""
+def propagation_arrays(solver, worlds: int, routed: np.ndarray | None = None) -> dict:
+    """The propagation plan's rows (``prop_key``: ``row_keys`` with ``routed``, ``contact_rows``' propagation
+    table), active bodies (``active_bodies``) and their responses (empty without ``"propagation"``)."""
     if not getattr(solver, "_propagation_active", False):
         return {"prop_count": np.zeros(worlds, np.int32), "prop_body_count": np.zeros(worlds, np.int32),
-                "prop_world": np.zeros(0, np.int32), "prop_type": np.zeros(0, np.int32), "prop_bodies": np.zeros((0, 2), np.int32),
+                "prop_world": np.zeros(0, np.int32), "prop_key": np.zeros((0, 4), np.int64), "prop_type": np.zeros(0, np.int32),
+                "prop_bodies": np.zeros((0, 2), np.int32),
                 "prop_J": np.zeros((0, 12), np.float32), "prop_impulses": np.zeros(0, np.float32), "prop_eff_mass": np.zeros(0, np.float32),
                 "prop_active": np.zeros((0, 2), np.int32), "response": np.zeros((0, 6, 6), np.float32),
                 "response_split": np.zeros((0, 6, 6), np.float32)}
@@ -74,8 +137,10 @@ def propagation_arrays(solver, worlds: int) -> dict:
     bodies = np.stack([solver._propagation_body_a.numpy()[rows], solver._propagation_body_b.numpy()[rows]], axis=-1)
     active, body_count = active_bodies(world, bodies, len(count))
     exact, split = solver._propagation_body_response.numpy(), solver._propagation_body_response_split.numpy()
-    return {"prop_count": count, "prop_body_count": body_count, "prop_world": world, "prop_type": solver._propagation_row_type.numpy()[rows],
-            "prop_bodies": bodies,
+    prop_type = solver._propagation_row_type.numpy()[rows]
+    routed = np.full((*rows.shape, 2), -1, np.int64) if routed is None else routed
+    return {"prop_count": count, "prop_body_count": body_count, "prop_world": world, "prop_type": prop_type,
+            "prop_key": row_keys(rows, routed, prop_type, bodies[:, 0]), "prop_bodies": bodies,
             "prop_J": np.concatenate([solver._propagation_J_a.numpy()[rows], solver._propagation_J_b.numpy()[rows]], axis=-1),
             "prop_impulses": imp[rows], "prop_eff_mass": solver._propagation_eff_mass_inv.numpy()[rows], "prop_active": active,
             "response": exact[active[:, 1]], "response_split": split[active[:, 1]]}
@@ -100,65 +165,64 @@ def propagation_refusal(native: dict, ours: dict) -> str | None:
     return None
 
 
-FAMILIES = {  # row family: (world, identity fields, Jacobian field, impulses)
-    "dense": ("row_world", ("row_type",), "J", "impulses"),
-    "free": ("free_world", ("free_type", "free_bodies"), "free_J", "free_impulses"),
-    "propagation": ("prop_world", ("prop_type", "prop_bodies"), "prop_J", "prop_impulses"),
+FAMILIES = {  # row family: (world, key, fields equal once paired, Jacobian, the Jacobian's bodies (6 columns each), impulses)
+    "dense": ("row_world", "row_key", ("row_type",), "J", None, "impulses"),
+    "free": ("free_world", "free_key", ("free_type", "free_bodies"), "free_J", "free_bodies", "free_impulses"),
+    "propagation": ("prop_world", "prop_key", ("prop_type", "prop_bodies"), "prop_J", "prop_bodies", "prop_impulses"),
 }
 
 
 def _identity(arrays: dict, family: str) -> np.ndarray:
-    """``(rows, fields)`` int64: each row's world and integer identity (type; a free row's bodies)."""
-    world, fields, _, _ = FAMILIES[family]
-    n = len(arrays[world])
-    parts = [arrays[world][:, None]] + [arrays[f].reshape(n, int(np.prod(arrays[f].shape[1:]))) for f in fields]
-    return np.concatenate([np.asarray(p, np.int64) for p in parts], axis=1)
+    """``(rows, 5)`` int64: each row's world and key (``row_keys``)."""
+    world, key = FAMILIES[family][:2]
+    return np.concatenate([np.asarray(arrays[world], np.int64)[:, None], np.asarray(arrays[key], np.int64).reshape(-1, 4)], axis=1)
 
 
-def match_rows(native: dict, ours: dict, family: str, tolerance: float = GATE) -> tuple[np.ndarray, np.ndarray] | str:
-    """``(native_order, our_order)``: row ``native_order[i]`` of native is row ``our_order[i]`` of ours, the
-    same world and type (a free row: bodies) and a Jacobian row within ``tolerance`` of native's (relative
-    to ``max(1, max |J|)``), each row of either matched once; or a sentence naming a row of native that
-    has no such row among ours.
+def _describe(identity: np.ndarray) -> str:
+    world, kind, a, b, c = (int(v) for v in identity)
+    return f"world {world}, contact {a} row {b}" if kind == 0 else f"world {world}, type {a} on element {b} #{c}"
 
-    Bit-equal Jacobians (two solvers stepped from one state) pair at once, rows alike in everything in the
-    order of their impulses; the rest pair per world and identity by the nearest Jacobian rows."""
-    _, _, jac, imp = FAMILIES[family]
+
+def match_rows(native: dict, ours: dict, family: str) -> tuple[np.ndarray, np.ndarray] | str:
+    """``(native_order, our_order)``: row ``native_order[i]`` of native is row ``our_order[i]`` of ours, one to one
+    by identity (world and ``row_keys``: a contact's rows by contact and row within it, others by type, element
+    and ordinal), whatever slots they sit in, with the same type (and bodies); or a sentence naming a row of
+    native that has no such row among ours. The Jacobians are not used to pair: they are compared after."""
+    fields = FAMILIES[family][2]
     idn, ido = _identity(native, family), _identity(ours, family)
     if len(idn) != len(ido):
         return f"{family} rows: {len(ido)} against native's {len(idn)}"
     if not len(idn):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    Jn, Jo = (np.ascontiguousarray(a[jac], np.float32).reshape(len(idn), -1) for a in (native, ours))  # rows exist here
-    exact = [np.concatenate([i, J.view(np.int32)], axis=1) for i, J in ((idn, Jn), (ido, Jo))]
-    _, key = np.unique(np.concatenate(exact), axis=0, return_inverse=True)
-    key = key.reshape(-1)
-    order_n, order_o = np.lexsort((native[imp], key[: len(idn)])), np.lexsort((ours[imp], key[len(idn):]))
-    if np.array_equal(key[: len(idn)][order_n], key[len(idn):][order_o]):
-        return order_n, order_o
-    # Jacobians that differ by rounding: pair each identity group's rows by the nearest J, greedily
-    allowed = tolerance * max(1.0, float(np.abs(Jn).max(initial=0.0)))
-    _, group = np.unique(np.concatenate([idn, ido]), axis=0, return_inverse=True)
-    group = group.reshape(-1)
-    gn, go = group[: len(idn)], group[len(idn):]
-    pairs_n, pairs_o = [], []
-    for g in np.unique(gn):
-        rn, ro = np.flatnonzero(gn == g), np.flatnonzero(go == g)
-        cost = np.abs(Jn[rn][:, None, :] - Jo[ro][None, :, :]).max(axis=-1) if len(ro) else np.zeros((len(rn), 0))
-        used_n, used_o = set(), set()
-        for flat in np.argsort(cost, axis=None, kind="stable"):
-            i, j = divmod(int(flat), len(ro))
-            if i in used_n or j in used_o or cost[i, j] > allowed:
-                continue
-            used_n.add(i)
-            used_o.add(j)
-            pairs_n.append(rn[i])
-            pairs_o.append(ro[j])
-        if len(used_n) < len(rn):
-            row = int(rn[min(set(range(len(rn))) - used_n)])
-            return (f"{family} rows differ: native's row {row} (world {int(idn[row, 0])}, type {int(idn[row, 1])}) has no row of ours "
-                    f"with the same identity and J within {tolerance:g}")
-    return np.asarray(pairs_n, np.int64), np.asarray(pairs_o, np.int64)
+    for who, ids in (("native", idn), ("ours", ido)):
+        if len(np.unique(ids, axis=0)) != len(ids):
+            return f"{family} rows: two rows of {who} have one identity"
+    order_n, order_o = np.lexsort(idn.T[::-1]), np.lexsort(ido.T[::-1])
+    missing = np.flatnonzero((idn[order_n] != ido[order_o]).any(axis=1))
+    if len(missing):
+        theirs = {tuple(r) for r in ido.tolist()}
+        row = next(int(i) for i in order_n if tuple(idn[i].tolist()) not in theirs)
+        return f"{family} rows differ: native's row {row} ({_describe(idn[row])}) has no row of ours with the same identity"
+    for f in fields:
+        n, o = (np.asarray(a[f]).reshape(len(idn), -1) for a in (native, ours))
+        bad = np.flatnonzero((n[order_n] != o[order_o]).any(axis=1))
+        if len(bad):
+            i, j = int(order_n[bad[0]]), int(order_o[bad[0]])
+            return (f"{family} rows differ: native's row {i} ({_describe(idn[i])}) has {f} {n[i].tolist()}, "
+                    f"ours (row {j}) {o[j].tolist()}")
+    return order_n, order_o
+
+
+def present_J(a: dict, family: str) -> np.ndarray:
+    """A family's Jacobian rows with the halves of absent bodies (``-1``) zeroed: Steel writes a free-body or
+    propagation row's side only where it has a body, so an absent half holds what the slot held before (its
+    physics never reads it)."""
+    _, _, _, jac, bodies, _ = FAMILIES[family]
+    J = np.array(a[jac], np.float32, copy=True)
+    if bodies is not None and len(J):
+        for side in range(2):
+            J[a[bodies][:, side] < 0, 6 * side : 6 * side + 6] = 0.0
+    return J
 
 
 def _dof_impulses(a: dict) -> np.ndarray:
@@ -180,10 +244,11 @@ def _body_impulses(a: dict, bodies: int) -> np.ndarray:
 
 
 def compare_substep(native: dict, ours: dict, tolerance: float = GATE) -> tuple[bool, str, float]:
-    """``(passed, reason, worst relative difference)`` of two ``substep_arrays``, rows matched by
+    """``(passed, reason, worst relative difference)`` of two ``substep_arrays``, rows paired by
     ``match_rows``; ``tolerance``: the gate (0: bit for bit, for one solver run twice).
 
-    The responses (``J``, ``Y``, the diagonal) and the row counts are gated always. The impulses and
+    The responses (``J``, a free-body or propagation row's only on the sides with a body: ``present_J``;
+    ``Y``, the diagonal) and the row counts are gated always. The impulses and
     what follows from them (joint velocities, impulse sums) are gated where both solvers swept the rows
     in one order (the same slots); Steel's projected Gauss-Seidel sweep depends on the order (two native
     solvers in other slot orders part by about 5% in the joint velocities on CUDA), so where the orders
@@ -191,17 +256,17 @@ def compare_substep(native: dict, ours: dict, tolerance: float = GATE) -> tuple[
     for key in ("count", "free_count", "prop_count", "prop_body_count"):
         if not np.array_equal(native[key], ours[key]):
             return False, f"{key.replace('_', ' ')}s per world {ours[key].tolist()} against native {native[key].tolist()}", float("inf")
+    matched = {}
+    for family in FAMILIES:
+        m = match_rows(native, ours, family)
+        if isinstance(m, str):
+            return False, m, float("inf")
+        matched[family] = m
     if not np.array_equal(native["prop_active"], ours["prop_active"]):
         return False, "the propagation plan's active bodies differ from native's", float("inf")
     refusal = propagation_refusal(native, ours)
     if refusal is not None:
         return False, refusal, float("inf")
-    matched = {}
-    for family in FAMILIES:
-        m = match_rows(native, ours, family, tolerance)
-        if isinstance(m, str):
-            return False, m, float("inf")
-        matched[family] = m
     same_order = all(np.array_equal(n, o) for n, o in matched.values())
     (dn, do), (fn, fo), (pn, po) = matched["dense"], matched["free"], matched["propagation"]
     bodies = 1 + int(max(native["free_bodies"].max(initial=-1), ours["free_bodies"].max(initial=-1)))
@@ -210,7 +275,9 @@ def compare_substep(native: dict, ours: dict, tolerance: float = GATE) -> tuple[
              "free_impulses": (native["free_impulses"][fn], ours["free_impulses"][fo]), "joint_qd": (native["joint_qd"], ours["joint_qd"]),
              "dof_impulses": (_dof_impulses(native), _dof_impulses(ours)),
              "body_impulses": (_body_impulses(native, bodies), _body_impulses(ours, bodies)),
-             **{key: (native[key][pn], ours[key][po]) for key in ("prop_J", "prop_eff_mass", "prop_impulses")},
+             "free_J": (present_J(native, "free")[fn], present_J(ours, "free")[fo]),
+             "prop_J": (present_J(native, "propagation")[pn], present_J(ours, "propagation")[po]),
+             **{key: (native[key][pn], ours[key][po]) for key in ("prop_eff_mass", "prop_impulses")},
              "response": (native["response"], ours["response"]), "response_split": (native["response_split"], ours["response_split"])}
     worst, beyond, ungated = 0.0, [], 0.0
     for key in COMPARED:
@@ -293,7 +360,7 @@ def lockstep(native, ours, worlds, substeps: int, dt: float) -> list[tuple[dict,
         copy_history(native, ours)
         native.step(s0, s_native, control, contacts, dt)
         ours.step(s0, s_ours, control, contacts, dt)
-        pairs.append((substep_arrays(native, s_native), substep_arrays(ours, s_ours)))
+        pairs.append((substep_arrays(native, s_native, contacts), substep_arrays(ours, s_ours, contacts)))
         s0.assign(s_native)
     return pairs
 
