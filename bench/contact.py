@@ -121,7 +121,8 @@ def time_substeps(solver, scene, device) -> dict:
 def gate_row(name: str, scene, reference, options=None, overrides=None, deterministic: bool = False) -> dict:
     """Five substeps of this row next to a fresh native ``reference`` (``(options, overrides)``, ``reference_of``)
     from the same states (``gate.lockstep``): a branch row, or ``native/dense`` itself (two ``SolverSteel``
-    instances: the gate's own check). ``deterministic``: both with Steel's ordered row reservation."""
+    instances: the gate's own check). ``deterministic``: both with Steel's ordered row reservation, on the contacts
+    of a deterministic collision pipeline (the rows in the same slots: the impulses gated too)."""
     import warp as wp
 
     from newton_branch.verify import contact as gate
@@ -129,7 +130,7 @@ def gate_row(name: str, scene, reference, options=None, overrides=None, determin
     mode = {"deterministic": wp.DeterministicMode.RUN_TO_RUN} if deterministic else {}
     native = make_solver("native/dense", scene, {**reference[0], **mode}, reference[1])
     ours = make_solver(name, scene, {**(options or {}), **mode}, overrides or {})
-    passed, reason, worst = gate.verdict(gate.lockstep(native, ours, scene, GATE_SUBSTEPS, DT))
+    passed, reason, worst = gate.verdict(gate.lockstep(native, ours, scene, GATE_SUBSTEPS, DT, deterministic=deterministic))
     out = {"passed": passed, "worst_relative_difference": worst, "reason": reason, "deterministic": deterministic}
     if name.startswith("branch"):
         out.update(replaced_sizes=ours.replaced, native_sizes={str(s): r for s, r in ours.native_groups.items()})

@@ -42,21 +42,30 @@ SERVED = "anymal" if CUDA else "smoke"
 
 
 def _solver(cls, scene, **options):
-    """``cls`` on the scene (native: ``SolverSteel`` pinned to its dense path, the plan the adapter replaces);
-    on CUDA with Steel's ordered row reservation (``deterministic=RUN_TO_RUN``), so that a solver run twice
-    is bit for bit repeatable there too (the CPU's kernels are, by default)."""
-    if CUDA:
-        options.setdefault("deterministic", wp.DeterministicMode.RUN_TO_RUN)
+    """``cls`` on the scene (native: ``SolverSteel`` pinned to its dense path, the plan the adapter replaces)
+    with Steel's ordered row reservation (``deterministic=RUN_TO_RUN``): with a deterministic collision pipeline
+    a solver run twice is bit for bit repeatable on CUDA too, and two solvers on the same contacts hold their
+    rows in the same slots, so the gate compares the impulses and joint velocities as well (on the CPU, where
+    Steel's atomics run in order anyway, the same ordered path runs)."""
+    options.setdefault("deterministic", wp.DeterministicMode.RUN_TO_RUN)
     make = contact.native_dense if cls is STEEL else cls
     return make(scene.model, articulation_constraint_max=ROWS, **options)
 
 
 def _substeps(scene, **options):
     """Five substeps of native and branch (``options``), each substep of both from the same state
-    (native's trajectory, from the scene's start): per substep ``(native, branch)`` arrays
-    (``gate.lockstep``; see there why from one state)."""
+    (native's trajectory, from the scene's start) and contacts of the deterministic pipeline: per substep
+    ``(native, branch)`` arrays (``gate.lockstep``; see there why from one state)."""
     native, ours = _solver(STEEL, scene), _solver(SolverSteelBranch, scene, **options)
-    return native, ours, gate.lockstep(native, ours, scene, SUBSTEPS, DT)
+    return native, ours, gate.lockstep(native, ours, scene, SUBSTEPS, DT, deterministic=True)
+
+
+def _assert_gated(pairs, what):
+    """Every substep within the gate with the rows in the same slots on both sides (``RUN_TO_RUN``): the
+    impulses and joint velocities, which depend on Steel's sweep order and history, gated too."""
+    for k, (native, ours) in enumerate(pairs):
+        passed, why, _ = gate.compare_substep(native, ours)
+        assert passed and why == "every array within the gate", f"{what}, substep {k}: {why}"
 
 
 def _assert_close(pairs, what):
@@ -81,8 +90,8 @@ def test_branch_substeps_match_native(scene_name, order, schedule, specialize):
     native, ours, pairs = _substeps(scene, **options)
     assert ours.replaced == [int(s) for s in native._size_groups if s != 6 or scene_name != "smoke"]
     assert any(np.abs(n["impulses"]).max(initial=0.0) > 1e-3 for n, _ in pairs), "the scene makes no contact impulses"
-    _assert_close(pairs, f"{scene_name} {order}/{schedule}")
-    again = _substeps(scene, **options)[2]  # both bitwise repeatable on the CPU: the same spread (none)
+    _assert_gated(pairs, f"{scene_name} {order}/{schedule}")
+    again = _substeps(scene, **options)[2]  # both bitwise repeatable (RUN_TO_RUN, a deterministic pipeline)
     for k, (first, second) in enumerate(zip(pairs, again)):
         for who, a, b in (("native", first[0], second[0]), ("branch", first[1], second[1])):
             for key in a:
@@ -118,10 +127,13 @@ def test_two_native_solvers_pass_the_gate_whatever_their_row_order(rng):
 def test_lockstep_steps_both_solvers_from_one_history():
     """``gate.copy_history``: two native solvers whose friction patches and warm starts parted (one ran
     substeps of its own from a pushed state) step apart from one state; with native's history copied onto
-    the other first (what ``gate.lockstep`` does before every substep) they step bit for bit alike."""
+    the other first (what ``gate.lockstep`` does before every substep) they step bit for bit alike. Both
+    reserve their rows in order (``RUN_TO_RUN``), so the rows sit in the same slots and the gate compares the
+    impulses, joint velocities and impulse sums, which the history moves (with atomic reservation on CUDA the
+    rows land in other slots and those go ungated: the history would pass unseen)."""
     scene = _scene(SERVED)
-    native, other = (contact.native_dense(scene.model, articulation_constraint_max=ROWS) for _ in range(2))
-    (s0, s1), control, pipeline, contacts = scene.substep_buffers()
+    native, other = (_solver(STEEL, scene) for _ in range(2))
+    (s0, s1), control, pipeline, contacts = scene.substep_buffers(deterministic=True)
     pushed = s0.joint_qd.numpy()
     pushed[:] += 0.5
     for solver, qd in ((native, None), (other, pushed)):
@@ -152,12 +164,13 @@ def test_lockstep_steps_both_solvers_from_one_history():
                 a.assign(saved[k])
         return gate.compare_substep(*arrays, tolerance=0.0)
 
-    assert not one_substep(copy=False)[0], "another history, another substep"
+    passed, why, _ = one_substep(copy=False)
+    assert not passed and "not gated" not in why, f"another history, another substep (the impulses gated): {why}"
     after = gate.history_arrays(other)
     gate.copy_history(native, other)
     assert all(np.array_equal(a.numpy(), history[k]) for k, a in after.items())
     passed, why, _ = one_substep(copy=True)
-    assert passed, why
+    assert passed and why == "every array within the gate", why
 
 
 @pytest.mark.slow
@@ -295,7 +308,7 @@ def test_auto_resolves_per_group_through_the_tuning_cache_and_runs(tmp_path):
     within = _solver(SolverSteelBranch, scene, order="dense", schedule="auto", tuning_cache=path)
     assert within._branch_groups[ruled.replaced[0]].config.name == "dense/paths"
     pairs = gate.lockstep(_solver(STEEL, scene), tuned, scene, 2, DT)
-    _assert_close(pairs, "auto (tuned tree/levels)")
+    _assert_gated(pairs, "auto (tuned tree/levels)")
     with pytest.raises(ValueError, match="schedule 'warp'"):
         SolverSteelBranch(scene.model, order="auto", schedule="warp")
     with pytest.raises(ValueError, match=r"\+specialize needs"):
@@ -348,7 +361,7 @@ def test_branch_substeps_match_native_under_propagation(schedule, specialize):
     assert any(len(n["prop_active"]) >= 4 and np.abs(n["prop_impulses"]).max(initial=0.0) > 1e-3 for n, _ in pairs), \
         "the scene makes no propagation contacts"
     assert any(not np.array_equal(n["response"], n["response_split"]) for n, _ in pairs), "no joint is split: the split is untested"
-    _assert_close(pairs, f"propagation tree/{schedule}")
+    _assert_gated(pairs, f"propagation tree/{schedule}")
 
 
 def _without_steels_body_list(solver):
@@ -373,7 +386,7 @@ def test_propagation_without_steels_body_list_passes_the_gate():
     pairs = gate.lockstep(native, ours, scene, SUBSTEPS, DT)
     assert not ours._propagation_body_count.numpy().any(), "the plant left Steel's body list filled"
     assert all(len(n["prop_active"]) >= 4 for n, _ in pairs), "the scene makes no propagation contacts"
-    _assert_close(pairs, "propagation without Steel's body list")
+    _assert_gated(pairs, "propagation without Steel's body list")
 
 
 def test_propagation_refuses_what_reads_steels_own_tree_factor():

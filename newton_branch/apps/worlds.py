@@ -35,14 +35,17 @@ class ContactWorlds:
     robot: str
     boxes: int
 
-    def substep_buffers(self, states: int = 2):
+    def substep_buffers(self, states: int = 2, deterministic: bool = False):
         """What stepping these worlds takes: ``(states, control, pipeline, contacts)``, ``states`` fresh
-        ``newton.State``s (the first at the start), a control, a ``newton.CollisionPipeline`` and its contacts."""
+        ``newton.State``s (the first at the start), a control, a ``newton.CollisionPipeline`` and its contacts.
+        ``deterministic``: the pipeline sorts its contacts (``CollisionPipeline(deterministic=True)``), so that
+        two runs hold the same contacts in the same order on CUDA (and so, under Steel's
+        ``deterministic=RUN_TO_RUN``, the same rows in the same slots)."""
         import newton
 
         out = [self.model.state() for _ in range(states)]
         out[0].assign(self.state)
-        pipeline = newton.CollisionPipeline(self.model)
+        pipeline = newton.CollisionPipeline(self.model, deterministic=deterministic)
         return out, self.model.control(), pipeline, pipeline.contacts()
 
 

@@ -345,15 +345,16 @@ def copy_history(src, dst) -> None:
             b.assign(a)
 
 
-def lockstep(native, ours, worlds, substeps: int, dt: float) -> list[tuple[dict, dict]]:
+def lockstep(native, ours, worlds, substeps: int, dt: float, deterministic: bool = False) -> list[tuple[dict, dict]]:
     """``substeps`` substeps of two solvers of ``worlds`` (``ContactWorlds``), each substep of both from the
-    same state (native's trajectory from the start) and native's history (``copy_history``): per substep
-    ``(native, ours)`` ``substep_arrays``.
+    same state (native's trajectory from the start), the same contacts and native's history (``copy_history``):
+    per substep ``(native, ours)`` ``substep_arrays``. ``deterministic``: a collision pipeline that sorts its
+    contacts (what comparing two lockstep runs slot by slot needs on CUDA, with Steel's ``RUN_TO_RUN``).
 
     Both step from one state because standing contacts are chaotic: free-running, a 1e-7 difference of
     ``Y`` (float32 rounding of another factorization) grows to 1e-4 in the impulses within a few
     substeps, as it would between any two correct solvers."""
-    (s0, s_native, s_ours), control, pipeline, contacts = worlds.substep_buffers(3)
+    (s0, s_native, s_ours), control, pipeline, contacts = worlds.substep_buffers(3, deterministic=deterministic)
     pairs = []
     for _ in range(substeps):
         pipeline.collide(s0, contacts)
