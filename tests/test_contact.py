@@ -272,7 +272,7 @@ def test_bad_input_fails_before_any_launch(monkeypatch):
     with pytest.raises(ValueError, match=r"schedule_options \['tile'\]"):
         SolverSteelBranch(scene.model, schedule_options={"tile": 4})
     with pytest.raises(NotImplementedError, match="'propagation' takes order='tree'"):
-        SolverSteelBranch(scene.model, articulated_contact_response="propagation")  # order="dense", the default
+        SolverSteelBranch(scene.model, order="dense", articulated_contact_response="propagation")  # asked for: refused
     with pytest.raises(TypeError):
         SolverSteelBranch(scene.model, no_such_option=1)
     with pytest.raises(ValueError, match="worlds=0"):
@@ -387,6 +387,20 @@ def test_propagation_without_steels_body_list_passes_the_gate():
     assert not ours._propagation_body_count.numpy().any(), "the plant left Steel's body list filled"
     assert all(len(n["prop_active"]) >= 4 for n, _ in pairs), "the scene makes no propagation contacts"
     _assert_gated(pairs, "propagation without Steel's body list")
+
+
+def test_the_default_order_is_auto_so_code_written_for_steel_runs_unchanged():
+    """``SolverSteelBranch(model, **steel_options)`` with no option of its own (how Newton's code and tests call
+    ``SolverSteel``): ``order="auto"``, the dense plan under ``"immediate"`` (no tuned cell: the rule's
+    dense/levels) and the tree plan serving the propagation plan under ``"propagation"``."""
+    scene = _scene(SERVED)
+    assert inspect.signature(SolverSteelBranch.__init__).parameters["order"].default == "auto"
+    immediate = SolverSteelBranch(scene.model, articulation_constraint_max=ROWS)
+    assert immediate.replaced and immediate.configuration.name == "dense/levels", immediate.report()
+    assert all(g["source"] == "rule" for g in immediate.report()["replaced"])
+    propagation = SolverSteelBranch(scene.model, articulation_constraint_max=ROWS, articulated_contact_response="propagation")
+    assert propagation.configuration.order == "tree" and sorted(propagation._propagation_groups) == propagation.replaced
+    assert propagation._propagation_cached_response is False
 
 
 def test_propagation_refuses_what_reads_steels_own_tree_factor():

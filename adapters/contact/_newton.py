@@ -7,6 +7,8 @@ signature below, refusing to run otherwise):
 * ``gather_JY_to_world``: Steel's copy of the size-grouped ``J``/``Y`` rows into the per-world rows;
 * ``kernel_overrides``: Steel's construction-time seam that pins its kernel choices (the branch groups
   need the general dense path: no sparse or diagonal mass factor);
+* ``normalize_solve_mode``: Steel's map of its 1.8-prerelease ``solve_mode`` / ``articulated_contact_response``
+  spellings; ``ConstructionOption``: the descriptor class of Steel's constructor options;
 * ``OVERRIDDEN_STAGES``: the private ``SolverSteel`` methods the adapter overrides, with their
   parameters (``self`` first), as in ``newton/_src/solvers/steel/solver_steel.py`` of 1.8.0.
 """
@@ -14,6 +16,8 @@ signature below, refusing to run otherwise):
 import newton
 from newton._src.solvers.steel._testing import current_kernel_overrides, kernel_overrides  # noqa: F401
 from newton._src.solvers.steel.kernels import gather_JY_to_world  # noqa: F401
+from newton._src.solvers.steel.solver_steel import _ConstructionOption as ConstructionOption  # noqa: F401
+from newton._src.solvers.steel.solver_steel import _normalize_solve_mode as normalize_solve_mode  # noqa: F401
 from newton.solvers import SolverSteel  # noqa: F401
 
 NEWTON_VERSION = "1.8.0"

@@ -34,7 +34,9 @@ from .groups import size_group
 from .inertia import InertiaGroup
 from .propagation import PropagationGroup
 
+DEFAULT_ORDER, DEFAULT_SCHEDULE = AUTO, "levels"  # SolverSteelBranch's defaults: code written for SolverSteel runs unchanged
 _STEEL_PARAMETERS = tuple(inspect.signature(_newton.SolverSteel.__init__).parameters.values())
+_STEEL_DEFAULTS = {p.name: p.default for p in _STEEL_PARAMETERS}
 STEEL_KEYWORDS = tuple(p.name for p in _STEEL_PARAMETERS if p.name not in ("self", "model"))  # SolverSteel's options
 
 
@@ -98,31 +100,41 @@ def native_dense(model, *args, **kwargs):
 class SolverSteelBranch(_newton.SolverSteel):
     """``newton.solvers.SolverSteel`` (its exact signature) plus the configuration of the generated factor and solves.
 
+    .. experimental:: As ``SolverSteel``, whose options and private stages it follows (``check_steel``).
+
     Args:
-        order: The inertia problem's plan, ``"dense"`` (the paper's) or ``"tree"`` (both exact under the immediate
-            response), or ``"auto"``; schedule: a ``br.Schedule`` kind or ``"auto"`` (``choose_configuration``, per group).
-        schedule_options: That constructor's keywords (``block_dim``); specialize: plan-specialised kernels
-            (``None``: chosen under ``"auto"``); tuning_cache: the cache ``"auto"`` reads (``None``: the default).
+        order: ``"dense"`` (the paper's plan) or ``"tree"`` (both exact under ``"immediate"``), or ``"auto"`` (the
+            default: per group under ``"immediate"``, ``choose_configuration``, else dense; tree under ``"propagation"``);
+            schedule: a ``br.Schedule`` kind or ``"auto"``; schedule_options: its keywords (``block_dim``); specialize:
+            plan-specialised kernels (``None``: chosen under ``"auto"``); tuning_cache: what ``"auto"`` reads.
 
     Attributes:
-        configuration: The ``Configuration`` every replaced group runs (``None`` where ``"auto"`` chose several);
-            ``report()`` has each group's and how it was chosen (``source``, ``why``).
-
+        configuration: The ``Configuration`` every replaced group runs (``None`` where ``"auto"`` chose several).
     Raises:
         ValueError, NotImplementedError, RuntimeError: Unknown options; propagation with order="dense"; another Newton.
     """
 
-    def __init__(self, model, *args, order: str = "dense", schedule: str = "levels", schedule_options: dict | None = None,
+    # the adapter's constructor options, read-only as Steel's are (``_ConstructionOption``: stored as ``_<name>``)
+    order, schedule, schedule_options = _newton.ConstructionOption(), _newton.ConstructionOption(), _newton.ConstructionOption()
+    specialize, tuning_cache = _newton.ConstructionOption(), _newton.ConstructionOption()
+
+    def __init__(self, model, *args, order: str = DEFAULT_ORDER, schedule: str = DEFAULT_SCHEDULE, schedule_options: dict | None = None,
                  specialize: bool | None = False, tuning_cache=None, **kwargs):
         check_steel()
         if order not in (*ORDERS, AUTO):
             raise ValueError(f"SolverSteelBranch: order={order!r}; choose one of {', '.join(ORDERS)} or {AUTO!r}")
         bound = inspect.Signature(_STEEL_PARAMETERS).bind(self, model, *args, **kwargs)
-        if bound.arguments.get("articulated_contact_response", "immediate") == "propagation":
-            if order == "dense":
+        given = bound.arguments
+        # Steel's 1.8-prerelease spellings (articulated_contact_response="propagation_colored", ...): mapped here, with
+        # Steel's own warning attributed to the caller (called from this frame), so the response below is the real one
+        given["solve_mode"], given["articulated_contact_response"] = _newton.normalize_solve_mode(
+            given.get("solve_mode", _STEEL_DEFAULTS["solve_mode"]),
+            given.get("articulated_contact_response", _STEEL_DEFAULTS["articulated_contact_response"]))
+        if given["articulated_contact_response"] == "propagation":
+            if order == "dense":  # only where asked for: the default "auto" is the tree plan here
                 raise NotImplementedError("SolverSteelBranch: articulated_contact_response='propagation' takes order='tree' (Steel's "
-                                          "mass splitting weighs the tree plan's per-joint terms) or 'auto'; order='dense' serves "
-                                          "'immediate'")
+                                          "mass splitting weighs the tree plan's per-joint terms) or 'auto' (the default); "
+                                          "order='dense' serves 'immediate'")
             order = "tree"
             bound.arguments["propagation_cached_response"] = False  # the branch groups' responses are solves, not Steel's cache
         options = dict(schedule_options or {})
@@ -139,18 +151,23 @@ class SolverSteelBranch(_newton.SolverSteel):
         else:
             self._asked = None
             self.configuration = Configuration(order, schedule, bool(specialize), options.get("block_dim"))
+        self._order, self._schedule, self._schedule_options = order, schedule, options  # order: "tree" under propagation
+        self._specialize, self._tuning_cache = specialize, tuning_cache
         self._branch_groups: dict[int, InertiaGroup] = {}
         self._propagation_groups: dict[int, PropagationGroup] = {}
         self._setup_trees = None  # inside Steel's propagation setup: every tree size (its refresh reads them all)
-        with _newton.kernel_overrides({**_newton.current_kernel_overrides(), **_newton.DENSE_PATH}):
+        asked = _newton.current_kernel_overrides()
+        with _newton.kernel_overrides({**asked, **_newton.DENSE_PATH}):
             super().__init__(*bound.args[1:], **bound.kwargs)
+        # Steel reads its overrides during construction only; it keeps the caller's, not the adapter's dense-path pin
+        self._kernel_overrides = asked
         self.native_groups = self._choose_groups(model)
         self.replaced = sorted(self._branch_groups)
 
     __init__.__signature__ = inspect.Signature([
         *_STEEL_PARAMETERS,
         *(inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=default)
-          for name, default in (("order", "dense"), ("schedule", "levels"), ("schedule_options", None), ("specialize", False),
+          for name, default in (("order", DEFAULT_ORDER), ("schedule", DEFAULT_SCHEDULE), ("schedule_options", None), ("specialize", False),
                                 ("tuning_cache", None)))])
 
     # -- which groups the adapter serves -----------------------------------------------------------
@@ -308,3 +325,10 @@ class SolverSteelBranch(_newton.SolverSteel):
             group.propagate(self)
         with self._swapped("_propagation_tree_sizes", list(self._propagation_groups)):
             super()._propagation_refresh_twists(force=True)
+
+
+# Steel's option descriptors (read-only construction options, options read at every step) in the adapter's own
+# namespace too, the same objects: ``vars(SolverSteelBranch)`` lists the options Steel declares, as ``vars(SolverSteel)`` does
+for _name, _option in vars(_newton.SolverSteel).items():
+    if isinstance(_option, _newton.ConstructionOption):
+        setattr(SolverSteelBranch, _name, _option)

@@ -71,12 +71,12 @@ class ContactScene:
         if unknown:
             raise SceneError(f"{where}: solver_options.{unknown[0]} is not an option of contact solver {self.solver!r}"
                              + (f" (it takes {', '.join(allowed)})" if allowed else " (it takes none)"))
-        from newton_branch.adapters.contact.steel import STEEL_KEYWORDS, rule
+        from newton_branch.adapters.contact.steel import DEFAULT_ORDER, DEFAULT_SCHEDULE, STEEL_KEYWORDS, rule
         from newton_branch.tuning.configs import AUTO, Configuration
 
         o = self.solver_options
         if self.solver == "branch":
-            order, schedule = o.get("order", "dense"), o.get("schedule", "levels")
+            order, schedule = o.get("order", DEFAULT_ORDER), o.get("schedule", DEFAULT_SCHEDULE)
             block_dim = (o.get("schedule_options") or {}).get("block_dim")
             try:  # what is fixed is a configuration; "auto" is the solver's to resolve (rule: its fallback)
                 if AUTO in (order, schedule):
