@@ -401,6 +401,11 @@ def test_the_default_order_is_auto_so_code_written_for_steel_runs_unchanged():
     propagation = SolverSteelBranch(scene.model, articulation_constraint_max=ROWS, articulated_contact_response="propagation")
     assert propagation.configuration.order == "tree" and sorted(propagation._propagation_groups) == propagation.replaced
     assert propagation._propagation_cached_response is False
+    assert (propagation.order, propagation.schedule, propagation.specialize) == ("tree", "levels", False)
+    with pytest.warns(newton.NewtonDeprecationWarning, match="propagation_colored") as caught:  # Steel's prerelease spelling
+        colored = SolverSteelBranch(scene.model, articulation_constraint_max=ROWS, articulated_contact_response="propagation_colored")
+    assert caught[0].filename == __file__, caught[0].filename  # Steel's warning, attributed to the caller
+    assert colored.articulated_contact_response == "propagation" and colored.configuration.order == "tree" and colored._propagation_groups
 
 
 def test_propagation_refuses_what_reads_steels_own_tree_factor():
