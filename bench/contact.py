@@ -5,7 +5,7 @@ per row: ``native/dense`` (Steel pinned to its dense path: the plan branch repla
 ``native/auto``, ``native/propagation`` and ``native/propagation+cached``, ``branch <config>`` per ``--configs``
 (default ``dense/levels``, ``dense/serial+specialize``, ``tree/levels``, ``tree/serial+specialize``, ``tree/fused``) and ``branch <config>
 propagation`` per tree one, under the protocol (a CUDA graph of two substeps, 3 warm + 20 timed replays, median
-halved; eager on the CPU). Every row is gated against a fresh ``native/dense`` (propagation rows: native under
+halved; eager on the CPU), with its kernel launches per solver step (``count_launches``). Every row is gated against a fresh ``native/dense`` (propagation rows: native under
 propagation) over five substeps from the same state (``verify.contact``); ``contact.json`` and ``.png`` in ``--out``.
 
 Usage::
@@ -148,6 +148,32 @@ def gates(name: str, scene, reference, options, overrides, device) -> dict:
     return out
 
 
+def count_launches(solver, scene) -> dict:
+    """Kernel launches (``wp.launch`` and ``wp.launch_tiled``, by kernel) of one solver step after a collision,
+    on any device (the CPU count of the issue tables): ``{"launches", "kernels": {name: calls}}``."""
+    import warp as wp
+
+    (s0, s1), control, pipeline, contacts = scene.substep_buffers()
+    pipeline.collide(s0, contacts)
+    solver.step(s0, s1, control, contacts, DT)  # the first step builds what later steps reuse
+    pipeline.collide(s1, contacts)
+    kernels, real = {}, (wp.launch, wp.launch_tiled)
+
+    def counted(launch):
+        def call(kernel, *args, **kwargs):
+            name = getattr(kernel, "key", str(kernel))
+            kernels[name] = kernels.get(name, 0) + 1
+            return launch(kernel, *args, **kwargs)
+        return call
+
+    wp.launch, wp.launch_tiled = counted(real[0]), counted(real[1])
+    try:
+        solver.step(s1, s0, control, contacts, DT)
+    finally:
+        wp.launch, wp.launch_tiled = real
+    return {"launches": sum(kernels.values()), "kernels": kernels}
+
+
 def profile_substep(solver, scene, device) -> dict:
     """``--profile``: GPU time per kernel of one substep (``bench.common.kernel_profile`` of an eager pair)."""
     return {**kernel_profile(substep_pair(solver, scene), device, top=16, repeats=2), "per": "substep"}
@@ -175,6 +201,7 @@ def run_cell(scene_name: str, B: int, configs_: list, device, deadline: float, l
             continue
         construct = time.perf_counter() - t
         row = {"scene": scene_name, "B": B, "row": name, "construct_seconds": construct, **time_substeps(solver, scene, device)}
+        row["launches_per_step"] = count_launches(solver, scene)
         if profile and wp.get_device(device).is_cuda:
             row["profile"] = profile_substep(solver, scene, device)
             log(f"  {name:32s} profile: {profile_line(row['profile'])}")
@@ -187,7 +214,7 @@ def run_cell(scene_name: str, B: int, configs_: list, device, deadline: float, l
         rows.append(row)
         verdicts = [f"{key} {'ok' if row[key]['passed'] else 'FAILED: ' + row[key]['reason']}" for key in ("gate", "gate_run_to_run") if key in row]
         log(f"  {name:32s} {row['seconds_per_substep'] * 1e3:9.3f} ms/substep  ({B / row['seconds_per_substep']:,.0f} world-substeps/s)  "
-            + "  ".join(verdicts))
+            f"{row['launches_per_step']['launches']} launches/step  " + "  ".join(verdicts))
     dense = next((r for r in rows if r["row"] == "native/dense" and "seconds_per_substep" in r), None)
     for r in rows:
         if dense is not None and "seconds_per_substep" in r:

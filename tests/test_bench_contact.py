@@ -1,5 +1,5 @@
-"""``bench/contact.py`` on the CPU: every row timed, every branch row and native/dense itself gated against native/dense,
-ratios, the machine record, JSON and PNG written; a bad batch size refused before any scene is built."""
+"""``bench/contact.py`` on the CPU: every row timed and its launches per step counted, every branch row and native/dense
+itself gated against native/dense, ratios, the machine record, JSON and PNG written; a bad batch size refused before any scene is built."""
 
 from __future__ import annotations
 
@@ -30,6 +30,10 @@ def test_contact_bench_smoke_run(tmp_path):
     assert "gate_run_to_run" not in native  # the CPU's row order is fixed: only CUDA adds the ordered-reservation gate
     for r in saved["rows"]:
         assert r["seconds_per_substep"] > 0 and r["cuda_graph"] is False and r["ratio_to_native_dense"] > 0
+        launches = r["launches_per_step"]
+        assert launches["launches"] == sum(launches["kernels"].values()) > 0, launches
+        if r["row"].startswith("branch"):  # Steel's tau, qdd and row counts read in place: no gather or scatter around them
+            assert not {"_gather_dofs", "_scatter_dofs", "_world_row_counts"} & set(launches["kernels"]), launches
         assert "profile" not in r  # --profile records Warp's CUDA activity: CUDA rows only
     assert saved["machine"]["versions"]["newton"] == "1.8.0"
     # a sweep split into two calls: --merge joins them (the second run here is the first at another B)

@@ -253,6 +253,37 @@ def test_inertia_problem_is_steels_matrix_and_solves_match_the_float64_oracle(or
     assert np.isnan(qdd.numpy()[other]).all(), "wrote dofs outside the group"
 
 
+def test_in_place_dof_views_and_world_row_counts_equal_the_gathered_paths(rng):
+    """The group reads Steel's ``tau`` and writes its ``qdd`` through strided views where its dofs lie at one
+    stride per instance (the smoke scene: the quadruped's 18 of each world's 24), and takes Steel's per-world row
+    counts as its own where instance ``i`` is alone in world ``i``; bit for bit what the gather and scatter
+    launches they replace give (forced here), and the other dofs untouched."""
+    scene = _scene(SERVED)
+    solver = _substeps(scene, order="dense", schedule="levels")[1]
+    group = solver._branch_groups[solver.replaced[0]]
+    assert group.dof_stride == (int(group.group.dof_map[0, 0]), int(scene.model.joint_dof_count // group.n_instances))
+    assert group.one_per_world
+    n, s = group.n_instances, group.group.robot.n_dofs
+    tau = wp.array(rng.standard_normal(scene.model.joint_dof_count).astype(np.float32), device=DEVICE)
+    J = wp.array(rng.standard_normal((n, ROWS, s)).astype(np.float32), device=DEVICE)
+    counts = wp.array(rng.integers(1, ROWS, n).astype(np.int32), device=DEVICE)
+    results = []
+    for stride, alone in ((group.dof_stride, True), (None, False)):
+        group.dof_stride, group.one_per_world = stride, alone
+        qdd = wp.full(scene.model.joint_dof_count, np.nan, dtype=wp.float32, device=DEVICE)
+        Y = wp.full((n, ROWS, s), np.nan, dtype=wp.float32, device=DEVICE)
+        group.solve_accelerations(tau, qdd, solver._dynamics_art_active)
+        group.solve_responses(J, Y, counts, solver._art_to_world)
+        results.append((qdd.numpy(), Y.numpy()))
+    (qdd_view, Y_view), (qdd_gather, Y_gather) = results
+    np.testing.assert_array_equal(qdd_view, qdd_gather)
+    np.testing.assert_array_equal(Y_view, Y_gather)
+    other = np.setdiff1d(np.arange(scene.model.joint_dof_count), group.group.dof_map.ravel())
+    assert len(other) and np.isnan(qdd_view[other]).all() and not np.isnan(qdd_view[group.group.dof_map]).any()
+    assert contact.inertia._dof_stride(np.array([[0, 1], [3, 4], [5, 6]])) is None  # not one stride: the gather path
+    assert contact.inertia._dof_stride(np.array([[2, 3], [6, 7], [10, 11]])) == (2, 4)
+
+
 def test_signature_is_steels_then_the_adapters_own():
     steel = [(p.name, p.kind, p.default) for p in inspect.signature(STEEL.__init__).parameters.values()]
     ours = [(p.name, p.kind, p.default) for p in inspect.signature(SolverSteelBranch.__init__).parameters.values()]

@@ -100,16 +100,26 @@ def _scatter_dofs(dof_map: wp.array2d(dtype=wp.int32), group_to_art: wp.array(dt
         dst[dof_map[i, d]] = rows[i, 0, d]
 
 
+def _dof_stride(dof_map: np.ndarray) -> tuple[int, int] | None:
+    """``(first, stride)`` where instance ``i``'s dofs are ``first + i * stride + 0 .. s - 1`` (``dof_map``: ``(n, s)``;
+    e.g. one robot per world, the worlds alike), else ``None``."""
+    n, s = dof_map.shape
+    first = int(dof_map[0, 0])
+    stride = int(dof_map[1, 0]) - first if n > 1 else s
+    want = first + stride * np.arange(n)[:, None] + np.arange(s)[None, :]
+    return (first, stride) if stride >= s and np.array_equal(dof_map, want) else None
+
+
 class InertiaGroup:
     """The generated solver of one size group's inertia problem.
 
     Args:
         group: The group's ``SizeGroup`` (instances, topology, index maps).
         config: ``Configuration`` (order ``"dense"`` or ``"tree"``, schedule, specialise, block size), or
-            ``choose(problem, instances, dofs) -> (Configuration, info)`` for ``"auto"``
-            (``steel.choose_configuration``).
+            ``choose(problem, instances, dofs) -> (Configuration, info)`` for ``"auto"`` (``steel.choose_configuration``).
         max_rows: Steel's ``articulation_constraint_max`` (``K``: columns per ``Y`` solve).
-        device: The model's device; response_columns: columns per sweep for the response blocks (if > max_rows).
+        device: The model's device; response_columns: columns per sweep for the response blocks (if > max_rows);
+            worlds: Steel's world of each instance (host ``(n,)``; ``None``: not known).
 
     Attributes:
         config: The configuration that runs; choice: how it was chosen (``source``, ``why``, ...).
@@ -117,8 +127,13 @@ class InertiaGroup:
         coordinates: What the solves run on: the dense block ``q`` or the tangents ``u`` (then ``x``: the twists).
     """
 
-    def __init__(self, group: SizeGroup, config: Configuration | Callable, max_rows: int, device, response_columns: int = 0):
+    def __init__(self, group: SizeGroup, config: Configuration | Callable, max_rows: int, device, response_columns: int = 0,
+                 worlds: np.ndarray | None = None):
         self.group, self.device = group, device
+        # instance i alone in world i (one articulation of the group per world, in order): the instances' row counts
+        # are Steel's per-world counts themselves (no gather launch)
+        self.one_per_world = worlds is not None and np.array_equal(worlds, np.arange(len(group.articulations)))
+        self.dof_stride = _dof_stride(group.dof_map)
         n, robot = len(group.articulations), group.robot
         self.n_instances, self.max_rows = n, max_rows
         self.body_map = wp.array(group.body_map, dtype=wp.int32, device=device)
@@ -156,6 +171,7 @@ class InertiaGroup:
         self._tau_in = br.DofRows(self.tau, self._one_row, scale=-1.0)
         self._qdd_out = br.DofRows(self.qdd, self._one_row)
         self._rows = {}
+        self._dof_views = {}
 
     def _body_problem(self, n: int, robot, device):
         """``sum_b A_b^T I_b A_b + diag(R + K)`` on the tangents ``u`` and twists ``x`` (built once)."""
@@ -189,23 +205,43 @@ class InertiaGroup:
         self.solver.factor()
 
     def solve_accelerations(self, tau, qdd, dynamics_active) -> None:
-        """``qdd = H^-1 tau`` on the group's dofs of Steel's global ``tau``/``qdd`` (``joint_dof_count``,)."""
+        """``qdd = H^-1 tau`` on the group's dofs of Steel's global ``tau``/``qdd`` (``joint_dof_count``,), for the
+        articulations whose dynamics are active (``dynamics_active``: Steel's per-articulation mask, which only its
+        sleeping writes, and every group stays native under sleeping). Where the group's dofs lie at one stride per
+        instance (``dof_stride``) the solve reads and writes Steel's arrays in place through strided views."""
+        if self.dof_stride is not None and tau.is_contiguous and qdd.is_contiguous:
+            rhs, out = self._dof_view(tau, -1.0), self._dof_view(qdd, 1.0)
+            self.solver.solve(rhs=rhs, on=self.coordinates, dofs=out)
+            return
         wp.launch(_gather_dofs, dim=self.dof_map.shape, device=self.device, inputs=[self.dof_map, tau, self.tau])
         self.solver.solve(rhs=self._tau_in, on=self.coordinates, dofs=self._qdd_out)
         wp.launch(_scatter_dofs, dim=self.dof_map.shape, device=self.device,
                   inputs=[self.dof_map, self.group_to_art, dynamics_active, self.qdd, qdd])
 
+    def _dof_view(self, a, scale: float):
+        """``br.DofRows`` on a ``(n, 1, s)`` strided view of the global dof array ``a`` (kept per pointer)."""
+        key = (a.ptr, scale)
+        if key not in self._dof_views:
+            first, stride = self.dof_stride
+            n, s = self.dof_map.shape
+            view = wp.array(ptr=a.ptr + 4 * first, dtype=wp.float32, shape=(n, 1, s), strides=(4 * stride, 4 * s, 4), device=a.device)
+            self._dof_views[key] = (br.DofRows(view, self._one_row, scale=scale), a)  # a: keeps the memory alive
+        return self._dof_views[key][0]
+
     def solve_responses(self, J, Y, constraint_count, art_to_world) -> None:
         """``Y[i, c] = H_i^-1 J[i, c]^T`` for the rows ``c`` below the instance's world row count
         (``J``, ``Y``: Steel's ``(n_s, K, s)`` size-group tables; other rows are left as they are;
         ``constraint_count``: Steel's rows per world, ``art_to_world`` its articulation -> world)."""
-        wp.launch(_world_row_counts, dim=self.n_instances, device=self.device,
-                  inputs=[self.group_to_art, art_to_world, constraint_count], outputs=[self.active_rows])
+        active = constraint_count
+        if not self.one_per_world or constraint_count.shape != (self.n_instances,):
+            wp.launch(_world_row_counts, dim=self.n_instances, device=self.device,
+                      inputs=[self.group_to_art, art_to_world, constraint_count], outputs=[self.active_rows])
+            active = self.active_rows
         key = (J.ptr, Y.ptr)
         if key not in self._rows:  # Steel's double buffer alternates two tables
             self._rows[key] = (br.DofRows(J, self._row_ids, scale=-1.0), br.DofRows(Y, self._row_ids))
         rhs, out = self._rows[key]
-        self.solver.solve(rhs=rhs, on=self.coordinates, dofs=out, active_columns=self.active_rows)
+        self.solver.solve(rhs=rhs, on=self.coordinates, dofs=out, active_columns=active)
 
     def report(self) -> dict:
         return {"size": self.group.size, "instances": self.n_instances, "bodies": self.group.robot.n_bodies,

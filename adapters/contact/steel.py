@@ -198,7 +198,8 @@ class SolverSteelBranch(_newton.SolverSteel):
             config = self.configuration or functools.partial(choose_configuration, device=model.device, **self._asked)
             propagation = self._propagation_active and size in self._propagation_tree_sizes
             self._branch_groups[size] = InertiaGroup(group, config, self._articulation_constraint_max, model.device,
-                                                     response_columns=6 * group.robot.n_bodies if propagation else 0)
+                                                     response_columns=6 * group.robot.n_bodies if propagation else 0,
+                                                     worlds=self._art_to_world.numpy()[group.articulations])  # host, here
             # the branch factor is not Steel's L: no fused CRBA-Cholesky, inverse factor or tiled in-kernel diagonal for it
             self._crba_cholesky_kernels_by_size[size] = None
             self._crba_cholesky_warp_kernels_by_size[size] = None
