@@ -42,21 +42,30 @@ SERVED = "anymal" if CUDA else "smoke"
 
 
 def _solver(cls, scene, **options):
-    """``cls`` on the scene (native: ``SolverSteel`` pinned to its dense path, the plan the adapter replaces);
-    on CUDA with Steel's ordered row reservation (``deterministic=RUN_TO_RUN``), so that a solver run twice
-    is bit for bit repeatable there too (the CPU's kernels are, by default)."""
-    if CUDA:
-        options.setdefault("deterministic", wp.DeterministicMode.RUN_TO_RUN)
+    """``cls`` on the scene (native: ``SolverSteel`` pinned to its dense path, the plan the adapter replaces)
+    with Steel's ordered row reservation (``deterministic=RUN_TO_RUN``): with a deterministic collision pipeline
+    a solver run twice is bit for bit repeatable on CUDA too, and two solvers on the same contacts hold their
+    rows in the same slots, so the gate compares the impulses and joint velocities as well (on the CPU, where
+    Steel's atomics run in order anyway, the same ordered path runs)."""
+    options.setdefault("deterministic", wp.DeterministicMode.RUN_TO_RUN)
     make = contact.native_dense if cls is STEEL else cls
     return make(scene.model, articulation_constraint_max=ROWS, **options)
 
 
 def _substeps(scene, **options):
     """Five substeps of native and branch (``options``), each substep of both from the same state
-    (native's trajectory, from the scene's start): per substep ``(native, branch)`` arrays
-    (``gate.lockstep``; see there why from one state)."""
+    (native's trajectory, from the scene's start) and contacts of the deterministic pipeline: per substep
+    ``(native, branch)`` arrays (``gate.lockstep``; see there why from one state)."""
     native, ours = _solver(STEEL, scene), _solver(SolverSteelBranch, scene, **options)
-    return native, ours, gate.lockstep(native, ours, scene, SUBSTEPS, DT)
+    return native, ours, gate.lockstep(native, ours, scene, SUBSTEPS, DT, deterministic=True)
+
+
+def _assert_gated(pairs, what):
+    """Every substep within the gate with the rows in the same slots on both sides (``RUN_TO_RUN``): the
+    impulses and joint velocities, which depend on Steel's sweep order and history, gated too."""
+    for k, (native, ours) in enumerate(pairs):
+        passed, why, _ = gate.compare_substep(native, ours)
+        assert passed and why == "every array within the gate", f"{what}, substep {k}: {why}"
 
 
 def _assert_close(pairs, what):
@@ -81,8 +90,8 @@ def test_branch_substeps_match_native(scene_name, order, schedule, specialize):
     native, ours, pairs = _substeps(scene, **options)
     assert ours.replaced == [int(s) for s in native._size_groups if s != 6 or scene_name != "smoke"]
     assert any(np.abs(n["impulses"]).max(initial=0.0) > 1e-3 for n, _ in pairs), "the scene makes no contact impulses"
-    _assert_close(pairs, f"{scene_name} {order}/{schedule}")
-    again = _substeps(scene, **options)[2]  # both bitwise repeatable on the CPU: the same spread (none)
+    _assert_gated(pairs, f"{scene_name} {order}/{schedule}")
+    again = _substeps(scene, **options)[2]  # both bitwise repeatable (RUN_TO_RUN, a deterministic pipeline)
     for k, (first, second) in enumerate(zip(pairs, again)):
         for who, a, b in (("native", first[0], second[0]), ("branch", first[1], second[1])):
             for key in a:
@@ -92,9 +101,10 @@ def test_branch_substeps_match_native(scene_name, order, schedule, specialize):
 @pytest.mark.slow
 def test_two_native_solvers_pass_the_gate_whatever_their_row_order(rng):
     """Two ``SolverSteel`` instances (Steel's default, atomic row reservation: on CUDA the rows land in other
-    slots): the gate passes them, also with one side's rows permuted within each world, and fails a planted
-    1e-3 error in the responses."""
-    from test_contact_gate import permuted
+    slots): the gate passes them, also bit for bit with one side's rows permuted within each world and other
+    values in the free-body rows' absent halves (Steel leaves a slot's previous row there), and fails a
+    planted 1e-3 error in the responses."""
+    from test_contact_gate import permuted, stale
 
     scene = _scene(SERVED)
     native, other = (contact.native_dense(scene.model, articulation_constraint_max=ROWS) for _ in range(2))
@@ -103,8 +113,11 @@ def test_two_native_solvers_pass_the_gate_whatever_their_row_order(rng):
     assert SERVED != "smoke" or any(n["free_count"].sum() > 0 for n, _ in pairs), "the smoke scene's box makes free-body rows"
     passed, why, _ = gate.verdict(pairs)
     assert passed, why
-    shuffled = [(n, permuted(o, rng)) for n, o in pairs]
+    assert any((n["free_bodies"] < 0).any() for n, _ in pairs) or SERVED != "smoke", "the box makes no ground rows"
+    shuffled = [(n, stale(permuted(o, rng), rng)) for n, o in pairs]
     assert gate.verdict(shuffled)[0]
+    if not CUDA:  # the CPU's two solvers hold their rows in one order: bit for bit through the pairing
+        assert gate.verdict(shuffled, tolerance=0.0)[0], gate.verdict(shuffled, tolerance=0.0)[1]
     n, o = shuffled[-1]
     o["Y"][int(rng.integers(len(o["Y"]))), 0] += np.float32(1e-3 * max(1.0, float(np.abs(n["Y"]).max())))
     ok, reason, _ = gate.verdict(shuffled)
@@ -114,10 +127,13 @@ def test_two_native_solvers_pass_the_gate_whatever_their_row_order(rng):
 def test_lockstep_steps_both_solvers_from_one_history():
     """``gate.copy_history``: two native solvers whose friction patches and warm starts parted (one ran
     substeps of its own from a pushed state) step apart from one state; with native's history copied onto
-    the other first (what ``gate.lockstep`` does before every substep) they step bit for bit alike."""
+    the other first (what ``gate.lockstep`` does before every substep) they step bit for bit alike. Both
+    reserve their rows in order (``RUN_TO_RUN``), so the rows sit in the same slots and the gate compares the
+    impulses, joint velocities and impulse sums, which the history moves (with atomic reservation on CUDA the
+    rows land in other slots and those go ungated: the history would pass unseen)."""
     scene = _scene(SERVED)
-    native, other = (contact.native_dense(scene.model, articulation_constraint_max=ROWS) for _ in range(2))
-    (s0, s1), control, pipeline, contacts = scene.substep_buffers()
+    native, other = (_solver(STEEL, scene) for _ in range(2))
+    (s0, s1), control, pipeline, contacts = scene.substep_buffers(deterministic=True)
     pushed = s0.joint_qd.numpy()
     pushed[:] += 0.5
     for solver, qd in ((native, None), (other, pushed)):
@@ -143,17 +159,18 @@ def test_lockstep_steps_both_solvers_from_one_history():
         for solver in (native, other):
             saved = {k: a.numpy() for k, a in gate.history_arrays(solver).items()}
             solver.step(state, out, control, contacts, DT)
-            arrays.append(gate.substep_arrays(solver, out))
+            arrays.append(gate.substep_arrays(solver, out, contacts))
             for k, a in gate.history_arrays(solver).items():  # back to the history before this substep
                 a.assign(saved[k])
         return gate.compare_substep(*arrays, tolerance=0.0)
 
-    assert not one_substep(copy=False)[0], "another history, another substep"
+    passed, why, _ = one_substep(copy=False)
+    assert not passed and "not gated" not in why, f"another history, another substep (the impulses gated): {why}"
     after = gate.history_arrays(other)
     gate.copy_history(native, other)
     assert all(np.array_equal(a.numpy(), history[k]) for k, a in after.items())
     passed, why, _ = one_substep(copy=True)
-    assert passed, why
+    assert passed and why == "every array within the gate", why
 
 
 @pytest.mark.slow
@@ -172,7 +189,7 @@ def test_free_running_substeps_stay_close_to_native():
             pipeline.collide(s0, contacts)
             solver.step(s0, s1, control, contacts, DT)
             s0, s1 = s1, s0
-            steps.append(gate.substep_arrays(solver, s0))
+            steps.append(gate.substep_arrays(solver, s0, contacts))
         runs.append(steps)
     _assert_close(list(zip(*runs)), "smoke free-running")
 
@@ -236,6 +253,37 @@ def test_inertia_problem_is_steels_matrix_and_solves_match_the_float64_oracle(or
     assert np.isnan(qdd.numpy()[other]).all(), "wrote dofs outside the group"
 
 
+def test_in_place_dof_views_and_world_row_counts_equal_the_gathered_paths(rng):
+    """The group reads Steel's ``tau`` and writes its ``qdd`` through strided views where its dofs lie at one
+    stride per instance (the smoke scene: the quadruped's 18 of each world's 24), and takes Steel's per-world row
+    counts as its own where instance ``i`` is alone in world ``i``; bit for bit what the gather and scatter
+    launches they replace give (forced here), and the other dofs untouched."""
+    scene = _scene(SERVED)
+    solver = _substeps(scene, order="dense", schedule="levels")[1]
+    group = solver._branch_groups[solver.replaced[0]]
+    assert group.dof_stride == (int(group.group.dof_map[0, 0]), int(scene.model.joint_dof_count // group.n_instances))
+    assert group.one_per_world
+    n, s = group.n_instances, group.group.robot.n_dofs
+    tau = wp.array(rng.standard_normal(scene.model.joint_dof_count).astype(np.float32), device=DEVICE)
+    J = wp.array(rng.standard_normal((n, ROWS, s)).astype(np.float32), device=DEVICE)
+    counts = wp.array(rng.integers(1, ROWS, n).astype(np.int32), device=DEVICE)
+    results = []
+    for stride, alone in ((group.dof_stride, True), (None, False)):
+        group.dof_stride, group.one_per_world = stride, alone
+        qdd = wp.full(scene.model.joint_dof_count, np.nan, dtype=wp.float32, device=DEVICE)
+        Y = wp.full((n, ROWS, s), np.nan, dtype=wp.float32, device=DEVICE)
+        group.solve_accelerations(tau, qdd, solver._dynamics_art_active)
+        group.solve_responses(J, Y, counts, solver._art_to_world)
+        results.append((qdd.numpy(), Y.numpy()))
+    (qdd_view, Y_view), (qdd_gather, Y_gather) = results
+    np.testing.assert_array_equal(qdd_view, qdd_gather)
+    np.testing.assert_array_equal(Y_view, Y_gather)
+    other = np.setdiff1d(np.arange(scene.model.joint_dof_count), group.group.dof_map.ravel())
+    assert len(other) and np.isnan(qdd_view[other]).all() and not np.isnan(qdd_view[group.group.dof_map]).any()
+    assert contact.inertia._dof_stride(np.array([[0, 1], [3, 4], [5, 6]])) is None  # not one stride: the gather path
+    assert contact.inertia._dof_stride(np.array([[2, 3], [6, 7], [10, 11]])) == (2, 4)
+
+
 def test_signature_is_steels_then_the_adapters_own():
     steel = [(p.name, p.kind, p.default) for p in inspect.signature(STEEL.__init__).parameters.values()]
     ours = [(p.name, p.kind, p.default) for p in inspect.signature(SolverSteelBranch.__init__).parameters.values()]
@@ -255,7 +303,7 @@ def test_bad_input_fails_before_any_launch(monkeypatch):
     with pytest.raises(ValueError, match=r"schedule_options \['tile'\]"):
         SolverSteelBranch(scene.model, schedule_options={"tile": 4})
     with pytest.raises(NotImplementedError, match="'propagation' takes order='tree'"):
-        SolverSteelBranch(scene.model, articulated_contact_response="propagation")  # order="dense", the default
+        SolverSteelBranch(scene.model, order="dense", articulated_contact_response="propagation")  # asked for: refused
     with pytest.raises(TypeError):
         SolverSteelBranch(scene.model, no_such_option=1)
     with pytest.raises(ValueError, match="worlds=0"):
@@ -291,7 +339,7 @@ def test_auto_resolves_per_group_through_the_tuning_cache_and_runs(tmp_path):
     within = _solver(SolverSteelBranch, scene, order="dense", schedule="auto", tuning_cache=path)
     assert within._branch_groups[ruled.replaced[0]].config.name == "dense/paths"
     pairs = gate.lockstep(_solver(STEEL, scene), tuned, scene, 2, DT)
-    _assert_close(pairs, "auto (tuned tree/levels)")
+    _assert_gated(pairs, "auto (tuned tree/levels)")
     with pytest.raises(ValueError, match="schedule 'warp'"):
         SolverSteelBranch(scene.model, order="auto", schedule="warp")
     with pytest.raises(ValueError, match=r"\+specialize needs"):
@@ -344,7 +392,51 @@ def test_branch_substeps_match_native_under_propagation(schedule, specialize):
     assert any(len(n["prop_active"]) >= 4 and np.abs(n["prop_impulses"]).max(initial=0.0) > 1e-3 for n, _ in pairs), \
         "the scene makes no propagation contacts"
     assert any(not np.array_equal(n["response"], n["response_split"]) for n, _ in pairs), "no joint is split: the split is untested"
-    _assert_close(pairs, f"propagation tree/{schedule}")
+    _assert_gated(pairs, f"propagation tree/{schedule}")
+
+
+def _without_steels_body_list(solver):
+    """``solver`` as Steel builds it on CUDA, planted on the CPU: its tiled tree kernels need no list of active
+    bodies and the adapter turns the cached responses off, so ``_propagation_needs_body_map`` is unset and Steel
+    never fills ``_propagation_body_count`` / ``_propagation_body_list`` (under ordered rows neither its
+    per-world body index, ``_propagation_world_bodies``)."""
+    solver._propagation_needs_body_map = False
+    solver._propagation_world_bodies = None
+    return solver
+
+
+def test_propagation_without_steels_body_list_passes_the_gate():
+    """The branch groups under ``"propagation"`` with Steel's active-body list never filled (what Steel does
+    on CUDA, ``_without_steels_body_list``): the responses come from the propagation rows themselves, and five
+    substeps pass the gate against native (whose list the CPU fills). At 89bb7c0 the adapter read Steel's
+    empty list, computed no response and the effective masses became ``1 / cfm`` (CUDA: ``prop_eff_mass
+    differs by 2.67e+05``)."""
+    scene = _scene(SERVED)
+    native = _solver(STEEL, scene, **PROPAGATION)
+    ours = _without_steels_body_list(_solver(SolverSteelBranch, scene, order="tree", schedule="levels", **PROPAGATION))
+    pairs = gate.lockstep(native, ours, scene, SUBSTEPS, DT)
+    assert not ours._propagation_body_count.numpy().any(), "the plant left Steel's body list filled"
+    assert all(len(n["prop_active"]) >= 4 for n, _ in pairs), "the scene makes no propagation contacts"
+    _assert_gated(pairs, "propagation without Steel's body list")
+
+
+def test_the_default_order_is_auto_so_code_written_for_steel_runs_unchanged():
+    """``SolverSteelBranch(model, **steel_options)`` with no option of its own (how Newton's code and tests call
+    ``SolverSteel``): ``order="auto"``, the dense plan under ``"immediate"`` (no tuned cell: the rule's
+    dense/levels) and the tree plan serving the propagation plan under ``"propagation"``."""
+    scene = _scene(SERVED)
+    assert inspect.signature(SolverSteelBranch.__init__).parameters["order"].default == "auto"
+    immediate = SolverSteelBranch(scene.model, articulation_constraint_max=ROWS)
+    assert immediate.replaced and immediate.configuration.name == "dense/levels", immediate.report()
+    assert all(g["source"] == "rule" for g in immediate.report()["replaced"])
+    propagation = SolverSteelBranch(scene.model, articulation_constraint_max=ROWS, articulated_contact_response="propagation")
+    assert propagation.configuration.order == "tree" and sorted(propagation._propagation_groups) == propagation.replaced
+    assert propagation._propagation_cached_response is False
+    assert (propagation.order, propagation.schedule, propagation.specialize) == ("tree", "levels", False)
+    with pytest.warns(newton.NewtonDeprecationWarning, match="propagation_colored") as caught:  # Steel's prerelease spelling
+        colored = SolverSteelBranch(scene.model, articulation_constraint_max=ROWS, articulated_contact_response="propagation_colored")
+    assert caught[0].filename == __file__, caught[0].filename  # Steel's warning, attributed to the caller
+    assert colored.articulated_contact_response == "propagation" and colored.configuration.order == "tree" and colored._propagation_groups
 
 
 def test_propagation_refuses_what_reads_steels_own_tree_factor():
@@ -382,13 +474,14 @@ def _propagation_pair():
 
 
 def _active_bodies(steel, ours):
-    """Per instance of the replaced group: ``(instance, global bodies, local bodies)`` of Steel's active set."""
+    """Per instance of the replaced group: ``(instance, global bodies, local bodies)`` of the bodies on Steel's
+    propagation rows (``gate.active_bodies``: Steel's own list is not filled on CUDA)."""
     group = ours._branch_groups[ours.replaced[0]]
-    counts, lists = steel._propagation_body_count.numpy(), steel._propagation_body_list.numpy()
+    active = gate.propagation_arrays(steel, len(steel._constraint_count.numpy()))["prop_active"]
     for i, art in enumerate(group.group.articulations):
         world = int(ours._art_to_world.numpy()[art])
-        active = [int(b) for b in lists[world, :counts[world]] if b in group.group.body_map[i]]
-        yield i, active, [int(np.flatnonzero(group.group.body_map[i] == b)[0]) for b in active]
+        bodies = [int(b) for w, b in active if w == world and b in group.group.body_map[i]]
+        yield i, bodies, [int(np.flatnonzero(group.group.body_map[i] == b)[0]) for b in bodies]
 
 
 def _split_weights(steel, group) -> np.ndarray:
