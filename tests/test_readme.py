@@ -270,10 +270,10 @@ def prose(text: str) -> list[tuple[int, str]]:
 
 
 def _ik_defaults():
-    from newton_branch.apps import cli
+    from newton_branch.apps import cli, cli_ik
 
     args = cli._parser().parse_args(["ik"])
-    return cli.IK_DEFAULT_BATCH, args.starts, args.iterations
+    return cli_ik.IK_DEFAULT_BATCH, args.starts, args.iterations
 
 
 def _cpu_check_worst() -> float:
