@@ -7,6 +7,7 @@
 #   bash bench/gpu.sh setup                         # the carried wheel installed, the card recorded
 #   bash bench/gpu.sh compile LIMIT [GROUP ...]     # the recipe's compile jobs (ik contact trajectory), all at once
 #   bash bench/gpu.sh tests LIMIT [pytest args]     # every device test on cuda, workers sized to the card; JUnit, log, summary
+#                                                   # (NB_TESTS_NAME: the outputs' base name, default tests-cuda)
 #   bash bench/gpu.sh ik|contact|trajectory LIMIT [ARG ...]  # the recipe's timed map, alone (ARGs appended: they override)
 #   bash bench/gpu.sh sanitize LIMIT NAME TOOL [pytest args] # pytest under compute-sanitizer --tool TOOL (memcheck, racecheck)
 #   bash bench/gpu.sh run LIMIT NAME CMD ...        # any one command alone, logged as NAME
@@ -126,17 +127,18 @@ case "$action" in
   tests)
     limit=${1:?tests LIMIT [pytest args]}; shift
     layout
+    name=${NB_TESTS_NAME:-tests-cuda}  # the outputs' base name (two runs in one session: another name for the second)
     card=$(nvidia-smi --query-gpu=name --format=csv,noheader | head -n 1)
     n=$(test_workers)
-    echo "tests: -m device on cuda, $n workers (NB_TEST_WORKER_GIB=${NB_TEST_WORKER_GIB:-10} GiB each)"
+    echo "tests: -m device on cuda, $n workers (NB_TEST_WORKER_GIB=${NB_TEST_WORKER_GIB:-10} GiB each), as $name"
     t0=$(date +%s)
-    pytest_cuda /tmp/nbtests "$RES/tests-cuda.log" "$RES/tests-cuda.xml" \
+    pytest_cuda "/tmp/nbtests-$name" "$RES/$name.log" "$RES/$name.xml" \
       timeout -s INT -k 30 "$limit" python -m pytest -p no:cacheprovider -q -m device -n "$n" --dist loadgroup --durations=15 "$@"
     rc=$?
-    echo $rc > "$RES/tests-cuda.rc"
-    python3 bench/summarize_tests.py "$RES/tests-cuda.xml" "$RES/tests-cuda.log" --card "$card" > "$RES/tests-cuda.md" 2>&1
-    summary tests-cuda "$rc" "$(( $(date +%s) - t0 ))"
-    head -n 12 "$RES/tests-cuda.md"
+    echo $rc > "$RES/$name.rc"
+    python3 bench/summarize_tests.py "$RES/$name.xml" "$RES/$name.log" --card "$card" > "$RES/$name.md" 2>&1
+    summary "$name" "$rc" "$(( $(date +%s) - t0 ))"
+    head -n 12 "$RES/$name.md"
     ;;
   sanitize)
     limit=${1:?sanitize LIMIT NAME TOOL [pytest args]}; name=${2:?NAME}; tool=${3:?TOOL}; shift 3
