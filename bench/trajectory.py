@@ -71,7 +71,7 @@ def robot_spec(spec: str) -> tuple[str, bool | None]:
 def task_of(spec: str, frames: int, problems: int, seed: int = 0, iterations: int = 32):
     """The cell's ``TrajectoryTask`` (native solver) for robot ``spec`` (``robot_spec``)."""
     from newton_branch.apps import trajectories
-    from newton_branch.apps.scenes import resolve_robot
+    from newton_branch.apps.scene_common import resolve_robot
 
     name, floating = robot_spec(spec)
     return trajectories.TrajectoryTask(robot=resolve_robot(name), frames=frames, problems=problems, seed=seed,

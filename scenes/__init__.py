@@ -1,1 +1,1 @@
-"""The shipped scene configs (TOML; see ``newton_branch.apps.scenes``), installed as ``newton_branch.scenes``."""
+"""The shipped scene configs (TOML; see ``newton_branch.apps.scene_files``), installed as ``newton_branch.scenes``."""

@@ -12,6 +12,7 @@ from test_scenes import SUMMARY_KEYS, run
 from newton_branch.adapters import ik
 from newton_branch.apps import cli, scenes
 from newton_branch.apps.cli import main
+from newton_branch.apps.robots import load_robot
 
 
 def _seed(rng) -> int:
@@ -46,7 +47,7 @@ def test_ik_json_and_out_files(tmp_path, capsys, rng):
     assert json.loads((tmp_path / "sub" / "q.json").read_text())["cost_total"] == summary["cost_total"]
     assert summary["solver"] == "native" and summary["end_effectors"] == ["LF_SHANK", "RH_SHANK"] and summary["batch"] == 3
     data = np.load(out_path)
-    loaded = scenes.load_robot("quadruped.urdf")
+    loaded = load_robot("quadruped.urdf")
     m = ik.ik_metrics(loaded.model, data["joint_q"], ["LF_SHANK", "RH_SHANK"], data["positions"], data["rotations"])
     assert data["joint_q"].shape == (3, 12)
     assert summary["position_error_median"] == pytest.approx(np.median(m["position_error"]), rel=1e-5, abs=1e-9)
@@ -66,7 +67,7 @@ def test_ik_branch_options_reach_the_solver(capsys, rng):
 @pytest.fixture
 def no_launch(monkeypatch, capsys):
     """The quadruped model, loaded before the test; afterwards any kernel launch fails the test."""
-    loaded = scenes.load_robot("quadruped.urdf")
+    loaded = load_robot("quadruped.urdf")
     capsys.readouterr()  # Warp's lines of that load (the tests keep Warp's default log level) are not the test's
     monkeypatch.setattr(scenes, "load_robot", lambda *a, **k: loaded)
 

@@ -12,7 +12,7 @@ from test_scenes import run
 
 from newton_branch.adapters.ik import forward_kinematics
 from newton_branch.apps import trajectories
-from newton_branch.apps.scenes import resolve_robot
+from newton_branch.apps.scene_common import resolve_robot
 
 TRAJ_KEYS = {"robot", "dofs", "frames", "problems", "dt", "waypoints", "seed", "scale", "end_effectors", "iterations", "solver",
              "device", "device_name", "kb", "block_width", "weights", "position_error", "rotation_error",
@@ -165,12 +165,13 @@ def test_run_a_trajectory_scene_writes_its_files(tmp_path, capsys):
     ('frames = 8\nsolver = "nope"\n', "unknown trajectory solver 'nope'"),
 ])
 def test_bad_trajectory_scenes_name_the_key(tmp_path, text, message):
-    from newton_branch.apps import scenes
+    from newton_branch.apps.scene_common import SceneError
+    from newton_branch.apps.scene_files import load_scene
 
     path = tmp_path / "bad.toml"
     path.write_text('robot = "ur10"\n' + text)
-    with pytest.raises(scenes.SceneError, match=message.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[")):
-        scenes.load_scene(path)
+    with pytest.raises(SceneError, match=message.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[")):
+        load_scene(path)
 
 
 def test_tune_frames_then_traj_uses_the_cached_winner(tmp_path, capsys):

@@ -1,4 +1,4 @@
-"""Scene configs (newton_branch/apps/scenes.py) and the ``newton-branch run`` / ``regress`` commands."""
+"""Scene configs (newton_branch/apps/scene_files.py), their runner (apps/scenes.py) and the ``newton-branch run`` / ``regress`` commands."""
 
 from __future__ import annotations
 
@@ -13,8 +13,11 @@ from conftest import PAPER_ROBOTS, ROOT
 
 from newton_branch import registry
 from newton_branch.adapters import ik
-from newton_branch.apps import scenes
+from newton_branch.apps import scene_files, scenes
 from newton_branch.apps.cli import main
+from newton_branch.apps.robots import load_robot
+from newton_branch.apps.scene_common import GateRow, SceneError
+from newton_branch.apps.scene_gate import format_table
 
 SCENES = sorted((ROOT / "scenes").glob("*.toml"))
 SUMMARY_KEYS = {
@@ -45,7 +48,7 @@ QUADRUPED = 'robot = "quadruped.urdf"\nbatch = 2\n'
 def test_every_shipped_scene_parses_and_fits_its_robot(path):
     """Every scene parses, names a solver of the registry, and its links and locked joints exist on its
     robot (prepare builds the targets: finite, one row per problem)."""
-    scene = scenes.load_scene(path)
+    scene = scene_files.load_scene(path)
     if scene.kind == "contact":  # a SolverSteel scene: its worlds build, the solvers of both names construct
         from newton_branch.apps import contact
 
@@ -72,13 +75,13 @@ def test_shipped_scenes_cover_every_paper_robot_by_name():
     """A scene per robot of the paper, each naming its robot by its shipped name; plus the bundled quadruped."""
     from newton_branch import assets
 
-    named = {scenes.load_scene(p).robot for p in SCENES}
+    named = {scene_files.load_scene(p).robot for p in SCENES}
     assert {assets.robot(name) for name in PAPER_ROBOTS} <= named
     assert any(r.endswith("quadruped.urdf") for r in named)
     for p in SCENES:
         robot = next(line for line in p.read_text().splitlines() if line.startswith("robot"))
         assert robot.split("=")[1].split("#")[0].strip().strip('"') in (*assets.names(), "quadruped.urdf"), p.name
-    assert (ROOT / "scenes") == scenes.shipped_scenes_dir()  # the checkout's scenes are the installed ones
+    assert (ROOT / "scenes") == scene_files.shipped_scenes_dir()  # the checkout's scenes are the installed ones
 
 
 CONTACT = 'kind = "contact"\nrobot = "quadruped.urdf"\n'
@@ -100,12 +103,12 @@ CONTACT = 'kind = "contact"\nrobot = "quadruped.urdf"\n'
     ],
 )
 def test_contact_scene_errors_name_the_key(tmp_path, text, message):
-    with pytest.raises(scenes.SceneError, match=re.escape(message)):
-        scenes.load_scene(_scene(tmp_path, text))
+    with pytest.raises(SceneError, match=re.escape(message)):
+        scene_files.load_scene(_scene(tmp_path, text))
 
 
 def test_a_contact_scene_may_leave_its_configuration_to_auto(tmp_path):
-    scene = scenes.load_scene(_scene(tmp_path, CONTACT + '[solver_options]\norder = "auto"\nschedule = "auto"\nspecialize = true\n'))
+    scene = scene_files.load_scene(_scene(tmp_path, CONTACT + '[solver_options]\norder = "auto"\nschedule = "auto"\nspecialize = true\n'))
     assert scene.options("branch") == {"order": "auto", "schedule": "auto", "specialize": True}
 
 
@@ -147,8 +150,8 @@ def test_run_a_contact_scene_writes_its_trajectory_and_summary(capsys, tmp_path)
 )
 def test_scene_errors_name_the_file_and_key(tmp_path, text, message):
     path = _scene(tmp_path, text)
-    with pytest.raises(scenes.SceneError) as err:
-        scenes.load_scene(path)
+    with pytest.raises(SceneError) as err:
+        scene_files.load_scene(path)
     assert str(path) in str(err.value) and message in str(err.value)
 
 
@@ -163,17 +166,17 @@ def test_robot_lookup_scene_folder_then_shipped_names(tmp_path):
     quad = Path(newton.examples.get_asset("quadruped.urdf"))
     (tmp_path / "scenes").mkdir()
     path = _scene(tmp_path / "scenes", 'robot = "g1"\n')
-    scene = scenes.load_scene(path)
+    scene = scene_files.load_scene(path)
     assert scene.robot == assets.robot("g1") and scene.floating and scene.end_effectors == assets.entry("g1").end_effectors
-    assert not scenes.load_scene(_scene(tmp_path / "scenes", 'robot = "g1"\nfloating = false\n', "f.toml")).floating
+    assert not scene_files.load_scene(_scene(tmp_path / "scenes", 'robot = "g1"\nfloating = false\n', "f.toml")).floating
     shutil.copy(quad, tmp_path / "scenes" / "g1")  # a file of that name beside the scene wins
-    assert scenes.load_scene(path).robot == str(tmp_path / "scenes" / "g1")
+    assert scene_files.load_scene(path).robot == str(tmp_path / "scenes" / "g1")
     bundled = _scene(tmp_path, 'robot = "quadruped.urdf"\n', "b.toml")
-    assert scenes.load_scene(bundled).robot == str(quad)
-    with pytest.raises(scenes.SceneError, match="no robot named 'g2': the shipped robots are ur10, fr3, allegro"):
-        scenes.load_scene(_scene(tmp_path, 'robot = "g2"\n', "u.toml"))
-    with pytest.raises(scenes.SceneError, match="robot file 'robots/quad.urdf' does not exist"):
-        scenes.load_scene(_scene(tmp_path, 'robot = "robots/quad.urdf"\n', "m.toml"))
+    assert scene_files.load_scene(bundled).robot == str(quad)
+    with pytest.raises(SceneError, match="no robot named 'g2': the shipped robots are ur10, fr3, allegro"):
+        scene_files.load_scene(_scene(tmp_path, 'robot = "g2"\n', "u.toml"))
+    with pytest.raises(SceneError, match="robot file 'robots/quad.urdf' does not exist"):
+        scene_files.load_scene(_scene(tmp_path, 'robot = "robots/quad.urdf"\n', "m.toml"))
 
 
 def test_shipped_scenes_run_by_name(tmp_path, capsys):
@@ -200,7 +203,7 @@ def test_run_writes_npz_and_json(tmp_path, capsys, rng):
     assert set(summary["versions"]) >= {"newton-branch", "newton", "warp-lang"}
     data = np.load(tmp_path / "out" / "quad.npz")
     assert data["joint_q"].shape == (3, 12) and data["position_error"].shape == (3, 4) and data["rotation_error"].shape == (3, 4)
-    loaded = scenes.load_robot("quadruped.urdf")
+    loaded = load_robot("quadruped.urdf")
     m = ik.ik_metrics(loaded.model, data["joint_q"], list(data["links"]), data["positions"], data["rotations"])
     assert summary["position_error_max"] == pytest.approx(m["position_max"], rel=1e-5, abs=1e-9)
     assert summary["rotation_error_p95"] == pytest.approx(np.percentile(m["rotation_error"], 95), rel=1e-5, abs=1e-9)
@@ -209,7 +212,7 @@ def test_run_writes_npz_and_json(tmp_path, capsys, rng):
 
 def test_run_targets_file(tmp_path, capsys, rng):
     """Targets from a .npz (path relative to the scene): the first ``batch`` rows are solved, with the file's links."""
-    loaded = scenes.load_robot("quadruped.urdf")
+    loaded = load_robot("quadruped.urdf")
     links = ["LF_SHANK", "RH_SHANK"]
     q = scenes.perturbed_pose(loaded, rng, 4, 0.3)
     pose = ik.forward_kinematics(loaded.model, q)[:, [loaded.articulation.body_index(n) for n in links]]
@@ -227,15 +230,15 @@ def test_run_targets_file(tmp_path, capsys, rng):
 def test_regress_table_gives_contact_scenes_their_own_columns():
     """Contact rows have no position errors or costs: they get a table of their own (worlds, substeps, the most
     rows per world, branch's worst difference from native, the sizes replaced), not a row of dashes."""
-    ik_row = scenes.GateRow("ur10", True, "ok", *({"batch": 2, "position_error_max": 1e-4, "rotation_error_max": 2e-4,
+    ik_row = GateRow("ur10", True, "ok", *({"batch": 2, "position_error_max": 1e-4, "rotation_error_max": 2e-4,
                                                    "success_rate": 1.0, "cost_total": 0.5},) * 2)
     contact_row = {"batch": 2, "substeps": 5, "rows_max": 42, "position_error_max": None}
-    rows = [ik_row, scenes.GateRow("quadruped_contact", True, "5 substeps within", {**contact_row, "replaced": [18], "worst": 1.4e-6},
+    rows = [ik_row, GateRow("quadruped_contact", True, "5 substeps within", {**contact_row, "replaced": [18], "worst": 1.4e-6},
                                    contact_row, kind="contact"),
-            scenes.GateRow("g1_standing", False, "substep 2: Y differs", {**contact_row, "replaced": [], "worst": 3e-3}, contact_row,
+            GateRow("g1_standing", False, "substep 2: Y differs", {**contact_row, "replaced": [], "worst": 3e-3}, contact_row,
                            kind="contact"),
-            scenes.GateRow("fr3_cubes", False, "robot file broke", kind="contact")]
-    text = scenes.format_table(rows)
+            GateRow("fr3_cubes", False, "robot file broke", kind="contact")]
+    text = format_table(rows)
     ik_part, contact_part = text.split("\n\n")
     assert ik_part.splitlines()[0].startswith("scene") and "ur10" in ik_part and "quadruped_contact" not in ik_part
     head, _, *lines = contact_part.splitlines()

@@ -13,7 +13,8 @@ import pytest
 from test_scenes import run
 
 from newton_branch.apps import trajectories
-from newton_branch.apps.scenes import SceneError, load_scene, resolve_robot
+from newton_branch.apps.scene_common import SceneError, resolve_robot
+from newton_branch.apps.scene_files import load_scene
 
 TERMS = ("--jerk", "1e-6", "--velocity-limit", "10", "--max-velocity", "1.0", "--anchor", "4", "--gravity-torque", "1e-3")
 

@@ -315,7 +315,7 @@ def test_velocity_limit_holds_an_fr3_task_within_one_percent(rng):
     velocity is within 1% of its limit. Task: 30 frames, 3 waypoints of scale 1 rad, no velocity
     smoothing (acceleration only); draws seeds until one exceeds the limits by 5%."""
     from newton_branch.apps import trajectories
-    from newton_branch.apps.scenes import resolve_robot
+    from newton_branch.apps.scene_common import resolve_robot
 
     def solve(seed, weight):
         task = trajectories.TrajectoryTask(robot=resolve_robot("fr3"), frames=30, waypoints=3, scale=1.0, seed=seed, solver="branch",

@@ -21,6 +21,9 @@ from conftest import loaded
 import newton_branch as br
 from newton_branch.apps import cli, scenes
 from newton_branch.apps.problems import ik_problem
+from newton_branch.apps.scene_common import resolve_robot
+from newton_branch.apps.scene_files import Scene
+from newton_branch.apps.scene_gate import gate
 from newton_branch.plan import symbolic
 from newton_branch.tuning import cache as tuning
 from newton_branch.tuning import configs, costmodel
@@ -336,13 +339,13 @@ def test_tune_then_ik_uses_the_cached_winner(tmp_path, monkeypatch, capsys):
     assert f"{summary['plan']}/{summary['schedule']}" in conf["configuration"]
 
     # the tuned configuration passes the matched-accuracy gate against native on the same problems
-    source = scenes.resolve_robot("ur10")
-    prep = scenes.prepare(scenes.Scene(name="ur10", robot=source.path, end_effectors=source.end_effectors, batch=4, seed=3), "cpu")
+    source = resolve_robot("ur10")
+    prep = scenes.prepare(Scene(name="ur10", robot=source.path, end_effectors=source.end_effectors, batch=4, seed=3), "cpu")
     with warnings.catch_warnings():
         warnings.simplefilter("error", tuning.TuningCacheWarning)
         tuned = scenes.solve(prep, "branch", {}, repeats=1)
     assert tuned.solver_obj.configuration["source"] == "tuned"
-    passed, reason = scenes.gate(tuned, scenes.solve(prep, "native", {}, repeats=1))
+    passed, reason = gate(tuned, scenes.solve(prep, "native", {}, repeats=1))
     assert passed, reason
 
 

@@ -168,7 +168,8 @@ def _tune(args) -> int:
         record = tune(args.robot, args.batch, frames=args.frames, floating=args.floating, end_effectors=args.ee, device=args.device,
                       budget=args.budget, candidates=args.candidates, cache=cache, seed=args.seed, log=log)
     if args.export:
-        from .scenes import default_device, resolve_robot
+        from .scene_common import resolve_robot
+        from .scenes import default_device
 
         robot = resolve_robot(args.robot).name
         name = tuning.device_identity(args.device or default_device())["device_name"]

@@ -109,7 +109,8 @@ def _ik_scene(args, robot):
     if args.out is not None and not args.out.endswith(".npz"):
         raise ValueError(f"--out {args.out!r}: give a .npz path (the JSON summary goes beside it)")
     warp_setup(args)
-    from .scenes import Scene, read_targets  # Newton and the adapters: after every check above
+    from .scene_files import Scene  # Newton and the adapters: after every check above
+    from .scenes import read_targets
 
     batch = args.batch if args.batch is not None else (None if targets != "perturbed" else IK_DEFAULT_BATCH)
     scene = Scene(name=robot.name, robot=robot.path, floating=robot.floating if args.floating is None else args.floating,
@@ -125,10 +126,11 @@ def solve_scene(scene, device, repeats, log):
     """``(prepared, result, summary)`` of a single-frame IK scene; the summary's ``warp_modules`` counts the
     Warp modules loaded and compiled from loading the robot to the end of the timed solves."""
     from . import scenes
+    from .scene_common import robot_name
 
     t0 = time.perf_counter()
     with count_modules() as counted:
-        log(f"loading {scenes.robot_name(scene.robot)} ({scene.robot}) on {device or scenes.default_device()}")
+        log(f"loading {robot_name(scene.robot)} ({scene.robot}) on {device or scenes.default_device()}")
         prep = scenes.prepare(scene, device, log=log)
         log(f"targets ready in {time.perf_counter() - t0:.1f} s: {plural(prep.n, 'problem')}, end-effectors {', '.join(prep.links)}")
         result = scenes.solve(prep, repeats=repeats, log=log)

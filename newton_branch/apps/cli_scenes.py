@@ -40,11 +40,12 @@ def add_parsers(sub) -> None:
 def run(args) -> int:
     warp_setup(args)
     from . import scenes
+    from .scene_files import load_scene
 
     check_positive(args.batch, "--batch")
     check_positive(args.repeats, "--repeats")
     log = Progress()
-    scene = scenes.load_scene(args.scene)
+    scene = load_scene(args.scene)
     if args.batch is not None:
         scene = scene.replace(batch=args.batch)
     args.device = device_of(args)
@@ -99,7 +100,8 @@ def _run_trajectory_scene(scene, args, log) -> int:
 
 
 def _regress_trajectory_scene(scene, device, log):
-    from . import scenes, trajectories
+    from . import trajectories
+    from .scene_common import GateRow
 
     task = trajectories.from_scene(scene)
     prep = trajectories.prepare(task, device)
@@ -108,18 +110,21 @@ def _regress_trajectory_scene(scene, device, log):
         log(f"{scene.name}: {name}, {plural(task.problems, 'trajectory', 'trajectories')} x {task.frames} frames on {prep.loaded.model.device}")
         runs[name] = trajectories.solve(prep.with_solver(name, task.options if name == scene.solver else {}), log=log)
     passed, reason = trajectories.gate(runs["branch"], runs["native"])
-    return scenes.GateRow(scene.name, passed, reason, trajectories.regress_row(runs["branch"]), trajectories.regress_row(runs["native"]),
-                          kind="trajectory")
+    return GateRow(scene.name, passed, reason, trajectories.regress_row(runs["branch"]), trajectories.regress_row(runs["native"]),
+                   kind="trajectory")
 
 
 def regress(args) -> int:
     warp_setup(args)
     from . import scenes
+    from .scene_common import GateRow
+    from .scene_files import load_scene, scene_paths, shipped_scenes_dir
+    from .scene_gate import format_table, gate
 
     check_positive(args.batch, "--batch")
     log = Progress()
-    paths = scenes.scene_paths(args.scenes or [scenes.shipped_scenes_dir()])
-    loaded = [scenes.load_scene(p) for p in paths]  # every file parses before anything runs
+    paths = scene_paths(args.scenes or [shipped_scenes_dir()])
+    loaded = [load_scene(p) for p in paths]  # every file parses before anything runs
     if args.batch is not None:
         loaded = [s.replace(batch=args.batch) for s in loaded]
     args.device = device_of(args)  # an input error (exit 2), not a failed scene
@@ -142,16 +147,16 @@ def regress(args) -> int:
             for name in ("branch", "native"):
                 log(f"{scene.name}: {name}, {plural(prep.n, 'problem')} x {scene.starts} starts on {prep.loaded.model.device}")
                 runs[name] = scenes.solve(prep, name, repeats=1, log=log)
-            passed, reason = scenes.gate(runs["branch"], runs["native"])
-            rows.append(scenes.GateRow(scene.name, passed, reason, runs["branch"].summary(), runs["native"].summary()))
+            passed, reason = gate(runs["branch"], runs["native"])
+            rows.append(GateRow(scene.name, passed, reason, runs["branch"].summary(), runs["native"].summary()))
         except (ValueError, TypeError, NotImplementedError) as exc:
-            rows.append(scenes.GateRow(scene.name, False, str(exc), kind=scene.kind))
+            rows.append(GateRow(scene.name, False, str(exc), kind=scene.kind))
         log(f"{scene.name}: {'pass' if rows[-1].passed else 'FAIL'} ({rows[-1].reason})")
     failed = [r.scene for r in rows if not r.passed]
     if args.json:
         print(json.dumps([{"scene": r.scene, "kind": r.kind, "passed": r.passed, "reason": r.reason, "branch": r.branch, "native": r.native}
                           for r in rows], indent=2))
     else:
-        print(scenes.format_table(rows))
+        print(format_table(rows))
         print(f"\n{len(rows) - len(failed)}/{len(rows)} scenes pass the matched-accuracy gate" + (f"; FAILED: {', '.join(failed)}" if failed else ""))
     return 1 if failed else 0

@@ -26,12 +26,13 @@ def _fields(ours_s: float, native_s: float, native_success: float, passed: bool,
 
 def ik(prep, ours, repeats: int, log: Callable[[str], None] | None = None) -> dict:
     """Solve ``prep`` (``scenes.Prepared``) with native as ``ours`` (``scenes.RunResult``) was solved, gate
-    ``ours`` against it (``scenes.gate``) and return the comparison's summary keys."""
+    ``ours`` against it (``scene_gate.gate``) and return the comparison's summary keys."""
     from . import scenes
+    from .scene_gate import gate
 
     options = {k: v for k, v in prep.scene.solver_options.items() if k == "jacobian_mode"}  # an IKSolver keyword: both take it
     native = scenes.solve(prep, NATIVE, options, repeats=repeats, log=log)
-    passed, reason = scenes.gate(ours, native)
+    passed, reason = gate(ours, native)
     m = native.metrics
     return _fields(ours.time_per_solve, native.time_per_solve, float(m["success_rate"]), passed, reason, native.timing,
                    native_position_error_max=float(np.max(m["position_error"])), native_cost_total=float(native.costs.sum()),

@@ -100,7 +100,7 @@ class ContactScene:
 
 
 def load(data: dict, path: Path) -> ContactScene:
-    """The ``ContactScene`` of a parsed TOML table (``scenes.load_scene`` hands ``kind = "contact"`` here)."""
+    """The ``ContactScene`` of a parsed TOML table (``scene_files.load_scene`` hands ``kind = "contact"`` here)."""
     from .scene_common import SceneError, _check_keys, _typed, resolve_robot
 
     where = f"scene {path}"
@@ -193,7 +193,7 @@ def write(result: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
 
 def regress(scene: ContactScene, device=None, log=print):
     """Branch and native side by side from the same state every substep, the contact gate at each:
-    ``scenes.GateRow``."""
+    ``scene_common.GateRow``."""
     from newton_branch.verify import contact as gate
 
     from .scene_common import GateRow

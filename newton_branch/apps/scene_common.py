@@ -1,5 +1,5 @@
 """What every scene kind shares: the error type, typed key reads with the key named, the robot lookup and
-``regress``'s row (``scenes`` for IK and trajectory scenes, ``contact`` for contact scenes)."""
+``regress``'s row (``scene_files`` and ``scenes`` for IK and trajectory scenes, ``contact`` for contact scenes)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ class SceneError(ValueError):
 
 
 def resolve_robot(robot: str | None, base: Path | None = None, where: str = "arguments") -> RobotSource:
-    """The robot a scene or command names, by the lookup rule of ``scenes``' module docstring (``None`` is
+    """The robot a scene or command names, by the lookup rule of ``scene_files``' module docstring (``None`` is
     Newton's bundled ``quadruped.urdf``).
 
     Raises:

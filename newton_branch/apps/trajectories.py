@@ -551,7 +551,7 @@ def robot_source(path: str, floating: bool, end_effectors) -> RobotSource:
 
 
 def from_scene(scene) -> TrajectoryTask:
-    """The trajectory task of a scene with ``frames`` (``apps.scenes.Scene``)."""
+    """The trajectory task of a scene with ``frames`` (``apps.scene_files.Scene``)."""
     return TrajectoryTask(robot=robot_source(scene.robot, scene.floating, scene.end_effectors), frames=scene.frames,
                           problems=scene.batch or 1, floating=scene.floating, end_effectors=scene.end_effectors,
                           waypoints=scene.waypoints, seed=scene.seed, scale=scene.scale, rotations=scene.rotations,
@@ -561,7 +561,7 @@ def from_scene(scene) -> TrajectoryTask:
 
 
 def regress_row(result: TrajectoryResult) -> dict:
-    """The keys ``scenes.format_table`` prints, from a trajectory result (``success_rate``: not defined)."""
+    """The keys ``scene_gate.format_table`` prints, from a trajectory result (``success_rate``: not defined)."""
     pos, rot = tracking_errors(result)
     return {"batch": result.prep.task.problems, "position_error_max": float(pos.max()),
             "rotation_error_max": float(rot.max()) if rot is not None else None, "success_rate": None,

@@ -1,5 +1,5 @@
 """The terms of the waypoint-tracking trajectory task (``apps.trajectories``): their default weights and the
-checks that need no model, shared by the task, the ``traj`` command and trajectory scenes (``apps.scenes``)."""
+checks that need no model, shared by the task, the ``traj`` command and trajectory scenes (``apps.scene_files``)."""
 
 from __future__ import annotations
 

@@ -96,6 +96,9 @@ def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Se
     from newton_branch.tuning.costmodel import shipped
 
     from . import scenes
+    from .scene_common import resolve_robot
+    from .scene_files import Scene
+    from .scene_gate import gate
 
     log = log or (lambda _msg: None)
     batches = [int(b) for b in batches]
@@ -104,15 +107,15 @@ def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Se
     if budget is not None and not budget > 0:
         raise ValueError(f"tune: budget {budget!r}; give a positive number of seconds")
     t0 = time.perf_counter()
-    source = scenes.resolve_robot(robot)
+    source = resolve_robot(robot)
     if frames:
         from .tune_trajectory import tune_trajectories
 
         return tune_trajectories(source, batches, frames, floating=floating, end_effectors=end_effectors, device=device, budget=budget,
                                  candidates=candidates, cache=cache, seed=seed, log=log)
-    scene = scenes.Scene(name=source.name, robot=source.path, floating=source.floating if floating is None else floating,
-                         end_effectors=tuple(end_effectors) if end_effectors else source.end_effectors, batch=batches[0],
-                         starts=starts, iterations=iterations, seed=seed)
+    scene = Scene(name=source.name, robot=source.path, floating=source.floating if floating is None else floating,
+                  end_effectors=tuple(end_effectors) if end_effectors else source.end_effectors, batch=batches[0],
+                  starts=starts, iterations=iterations, seed=seed)
     tc = cache if isinstance(cache, tuning.TuningCache) else tuning.TuningCache(cache)
     prep = scenes.prepare(scene, device)  # every name checked before anything compiles
     model_device = prep.loaded.model.device
@@ -158,7 +161,7 @@ def tune(robot: str | None = None, batches: Sequence[int] = (64,), *, frames: Se
                 cell["candidates"].append({"configuration": c.name, "error": f"{type(exc).__name__}: {exc}", "predicted_ms": predicted})
                 log(f"B={B} [{i + 1}/{len(ranked)}] {c.name}: failed ({exc})")
                 continue
-            passed, reason = scenes.gate(run, native)
+            passed, reason = gate(run, native)
             structure = structure or run.solver_obj.configuration["structure"]
             ms = run.time_per_solve * 1e3
             cell["candidates"].append({"configuration": c.name, "ms": ms, "compile_s": run.compile_seconds, "gate_passed": passed,
