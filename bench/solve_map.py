@@ -32,13 +32,14 @@ if __package__ in (None, ""):  # run as a file (python bench/NAME.py): the check
 from bench.common import ROOT, machine_info, pyplot, read_parts, save_figure, write_json
 from newton_branch.schedule import TILE_KINDS
 from newton_branch.tuning import configs
+from newton_branch.tuning.ik import candidates
 
 ROBOTS = ("ur10", "fr3", "allegro", "anymal", "g1", "g1_hands", "h1")  # shipped robots (newton_branch.assets), with the robot table's free root
 BATCHES = (1, 4, 16, 64, 256, 1024, 4096, 16384)
 PLANS = configs.ORDERS
 # the schedule half of a configuration name (newton_branch.tuning.configs: ORDER/SCHEDULE[+specialize]), crossed with
-# PLANS: every one of the candidates', in their order
-SCHEDULES = tuple(dict.fromkeys(c.name.split("/", 1)[1] for c in configs.candidates(cuda=False)))
+# PLANS: every one of the IK candidates' (tuning.ik), in their order
+SCHEDULES = tuple(dict.fromkeys(c.name.split("/", 1)[1] for c in candidates(cuda=False)))
 # x PLANS: the paper's 16 single-frame candidates, the default (plan-specialised only the tile schedules)
 CANDIDATES = tuple(s for s in SCHEDULES if not s.endswith("+specialize") or s.split("+")[0] in TILE_KINDS)
 LETTER = {s: s[0].upper() + ("*" if s.endswith("+specialize") else "") for s in SCHEDULES}  # the map's cell labels

@@ -40,7 +40,7 @@ from bench.common import (
     save_figure,
     write_json,
 )
-from newton_branch.adapters.trajectory import candidates as trajectory_candidates
+from newton_branch.tuning.trajectory import candidates as trajectory_candidates
 from newton_branch.verify import trajectory as verify_trajectory
 
 ROBOTS = ("ur10", "fr3", "allegro", "anymal", "g1", "g1_hands", "h1")
@@ -50,8 +50,8 @@ CONFIGS = tuple(trajectory_candidates(cuda=True))  # the paper's 8: chrono|cycli
 
 
 def parse_config(name: str) -> dict:
-    """``"cyclic/fused@64"`` as ``TrajectoryIKBranch`` keywords (``adapters.trajectory.parse_configuration``)."""
-    from newton_branch.adapters.trajectory import parse_configuration
+    """``"cyclic/fused@64"`` as ``TrajectoryIKBranch`` keywords (``tuning.trajectory.parse_configuration``)."""
+    from newton_branch.tuning.trajectory import parse_configuration
 
     try:
         return parse_configuration(name)

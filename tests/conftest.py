@@ -135,6 +135,18 @@ def g1():
     return robot("g1")
 
 
+def frames_problem(problems: int, superblocks: int = 4, width: int = 3):
+    """A trajectory's linear problem as ``TrajectoryIKBranch`` states it: free frame blocks, ``br.quadratic`` on
+    each diagonal superblock and ``br.coupling`` between neighbours (host arrays: never solved)."""
+    import newton_branch as br
+
+    o = br.blocks(width, instances=problems, frames=superblocks, name="frames")
+    prob = br.Problem()
+    prob.add(br.quadratic(o, np.zeros((problems, superblocks, width, width), np.float32)), name="diagonal")
+    prob.add(br.coupling(o[:, 1:], o[:, :-1], np.zeros((problems, superblocks - 1, width, width), np.float32)), name="neighbours")
+    return prob
+
+
 def newton_kinematics(model, q, objectives):
     """Newton's own FK poses, motion subspaces, analytic Jacobian and residuals at joint coordinates ``q``
     (``(B, n_coords)``), through ``IKOptimizerLM`` in analytic mode: the inputs an adapter hands over."""

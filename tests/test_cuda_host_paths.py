@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 import warp as wp
-from conftest import ROOT
+from conftest import ROOT, frames_problem
 
 import newton_branch as br
 from newton_branch.plan import symbolic
@@ -25,7 +25,7 @@ from newton_branch.runtime import modules, storage
 from newton_branch.runtime.drivers.block import tile_budget
 from newton_branch.tuning import cache as tuning
 from newton_branch.tuning import configs
-from newton_branch.tuning.choose import choose
+from newton_branch.tuning.choose import Asked, Request, choose
 
 H100_SHARED_BYTES = 232448  # opt-in shared memory per block of an sm_90 GPU
 pytestmark = pytest.mark.skipif(os.environ.get("NEWTON_BRANCH_TEST_DEVICE", "cpu") != "cpu",
@@ -101,13 +101,13 @@ def test_device_identity_and_cache_key_name_the_gpu_and_driver(cuda, tmp_path):
     tc = tuning.TuningCache(tmp_path / "t.json")
     tc.record({"key": key, "winner": "tree/levels", "winner_ms": 1.0, "candidates": []})
     tc.record({"key": tuning.cell_key("s", 68, None, "cpu"), "winner": "dense/serial", "candidates": []})
-    config, info = choose("s", 68, 6, "cuda:0", cache=tc)
+    config, info = choose(Request("s", 68, 6, "cuda:0", Asked(cache=tc)))
     assert (config.name, info["source"]) == ("tree/levels", "tuned"), info
     assert tc.lookup(tuning.cell_key("s", 68, None, "cpu"))["winner"] == "dense/serial"
 
 
 def test_untuned_auto_on_cuda_picks_a_cuda_candidate(cuda, tmp_path):
-    config, info = choose("untuned", 16 * 17, 35, "cuda:0", cache=tmp_path / "none.json")
+    config, info = choose(Request("untuned", 16 * 17, 35, "cuda:0", Asked(cache=tmp_path / "none.json")))
     assert info["source"] in ("cost model", "rule"), info
     assert config in configs.candidates(cuda=True)
     if info["source"] == "cost model":
@@ -124,8 +124,7 @@ def test_ik_auto_on_cuda_picks_by_runtime_within_the_native_compile_bound(cuda, 
 
     ik, plan_of = ik_plans(name, 17)
     n = robot(name).n_dofs
-    asked = {"order": "auto", "schedule": "auto", "specialize": None, "cache": tmp_path / "none.json"}
-    config, info = ik_adapter.choose_configuration(ik.problem, n, 17, "cuda:0", asked, plan_of)
+    config, info = ik_adapter.choose_configuration(ik.problem, 17, "cuda:0", Asked(cache=tmp_path / "none.json", plan_of=plan_of))
     assert config in configs.candidates(cuda=True)
     assert ik_adapter.slow_to_compile(config, n, True, plan_of) is None, info
     assert info["rows"] == 17 and info["structure"] == symbolic.of(ik.problem).structure_hash(instances=False)
@@ -162,8 +161,8 @@ def test_compile_bound_is_natives_first_call(cuda, monkeypatch):
 def test_trajectory_auto_and_search_space_on_cuda(cuda, tmp_path):
     from newton_branch.adapters import trajectory as tj
 
-    kw, info = tj.choose_configuration("untuned", 1, 128, "cuda:0", cache=tmp_path / "none.json")
-    assert (kw, info["source"]) == ({"time": "cyclic", "schedule": "fused"}, "rule")
+    config, info = tj.choose_configuration(frames_problem(1), 1, "cuda:0", Asked(cache=tmp_path / "none.json", frames=128))
+    assert (config.solver_options(), info["source"]) == ({"time": "cyclic", "schedule": "fused"}, "rule")
     space = tj.candidates(cuda=True)
     assert len(space) == 8 and all("@" in c for c in space) and "cyclic/fused@64" in space
     assert all("@" not in c for c in tj.candidates(cuda=False))

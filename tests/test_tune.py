@@ -16,7 +16,7 @@ import warnings
 
 import numpy as np
 import pytest
-from conftest import loaded
+from conftest import frames_problem, loaded
 
 import newton_branch as br
 from newton_branch.apps import cli, scenes
@@ -27,7 +27,7 @@ from newton_branch.apps.scene_gate import gate
 from newton_branch.plan import symbolic
 from newton_branch.tuning import cache as tuning
 from newton_branch.tuning import configs, costmodel
-from newton_branch.tuning.choose import choose
+from newton_branch.tuning.choose import Asked, Request, choose
 
 STRUCTURE = "0" * 64
 
@@ -200,7 +200,7 @@ def test_a_corrupt_or_foreign_cache_is_ignored_with_a_warning(tmp_path, content,
         tc = tuning.TuningCache(path)
     assert tc.entries == [] and why in tc.ignored
     with pytest.warns(tuning.TuningCacheWarning):
-        config, info = choose(STRUCTURE, 34, 6, "cpu", cache=path)
+        config, info = choose(Request(STRUCTURE, 34, 6, "cpu", Asked(cache=path)))
     assert info["source"] in ("cost model", "rule")
 
 
@@ -209,60 +209,102 @@ def test_choose_given_then_tuned_then_cost_model_then_rule(tmp_path, monkeypatch
     tc = tuning.TuningCache(path)
     tc.record(_entry(34, "tree/levels"))
     tc.save()
-    config, info = choose(STRUCTURE, 34, 6, "cpu", order="dense", schedule="paths", cache=path)
+    config, info = choose(Request(STRUCTURE, 34, 6, "cpu", Asked(order="dense", schedule="paths", cache=path)))
     assert (config.name, info["source"]) == ("dense/paths", "given")
-    config, info = choose(STRUCTURE, 34, 6, "cpu", cache=path)
+    config, info = choose(Request(STRUCTURE, 34, 6, "cpu", Asked(cache=path)))
     assert (config.name, info["source"]) == ("tree/levels", "tuned") and "this cell" in info["why"]
-    config, info = choose(STRUCTURE, 272, 6, "cpu", cache=path)
+    config, info = choose(Request(STRUCTURE, 272, 6, "cpu", Asked(cache=path)))
     assert (config.name, info["source"]) == ("tree/levels", "tuned") and "nearest tuned cell (34 rows" in info["why"]
     # a fixed order the winner lacks: the fastest gate-passing timed candidate within it
-    config, info = choose(STRUCTURE, 34, 6, "cpu", order="dense", cache=path)
+    config, info = choose(Request(STRUCTURE, 34, 6, "cpu", Asked(order="dense", cache=path)))
     assert (config.name, info["source"]) == ("dense/serial", "tuned")
     # excluded or filtered out of every timed candidate: the cost model
-    config, info = choose(STRUCTURE, 34, 6, "cpu", schedule="serial", specialize=True, cache=path)
+    config, info = choose(Request(STRUCTURE, 34, 6, "cpu", Asked(schedule="serial", specialize=True, cache=path)))
     assert info["source"] == "cost model" and config.schedule == "serial" and config.specialize
-    config, info = choose("1" * 64, 34, 6, "cpu", cache=path, exclude=("tree/serial+specialize",))
+    config, info = choose(Request("1" * 64, 34, 6, "cpu", Asked(cache=path), exclude=("tree/serial+specialize",)))
     assert info["source"] == "cost model" and config.name != "tree/serial+specialize"
     # nothing predicted (a model without measurements): the rule
     monkeypatch.setattr(costmodel, "_SHIPPED", costmodel.CostModel({}))
     fallback = configs.parse("tree/paths")
-    config, info = choose("1" * 64, 34, 6, "cpu", fallback=fallback, cache=path)
+    config, info = choose(Request("1" * 64, 34, 6, "cpu", Asked(cache=path), fallback=fallback))
     assert (config.name, info["source"]) == ("tree/paths", "rule")
-    config, info = choose("1" * 64, 34, 6, "cpu", order="dense", fallback=fallback, cache=path)
+    config, info = choose(Request("1" * 64, 34, 6, "cpu", Asked(order="dense", cache=path), fallback=fallback))
     assert info["source"] == "rule" and config.order == "dense", "a fallback outside what is fixed gives way"
     with pytest.raises(ValueError, match="no configuration fits"):
-        choose(STRUCTURE, 34, 6, "cpu", schedule="levels", specialize=True, cache=path)
+        choose(Request(STRUCTURE, 34, 6, "cpu", Asked(schedule="levels", specialize=True, cache=path)))
 
 
 def test_trajectory_auto_goes_through_choose_with_the_time_axis(tmp_path, monkeypatch):
-    """``adapters.trajectory.choose_configuration`` is ``tuning.choose`` over the trajectory search space,
-    reading the cache cell of its frames: given, the tuned winner, the fastest gate-passing candidate of a
-    fixed time axis, and else the paper's rule (never the single-frame cost model)."""
+    """``adapters.trajectory.choose_configuration`` (``tuning.trajectory``'s) is ``tuning.choose`` over the
+    trajectory search space, reading the cache cell of its frames: given, the tuned winner, the fastest
+    gate-passing candidate of a fixed time axis, and else the paper's rule (never the single-frame cost model)."""
     from newton_branch.adapters import trajectory as tj
 
     fit = costmodel.Fit((-9.0, 0.0, 0.0, 0.0, 0.0), (0.0, 20.0), (0.0, 10.0), 2, 0.0)  # a prediction that would win
     monkeypatch.setattr(costmodel, "_SHIPPED", costmodel.CostModel({"cpu": {"chrono/cooperative": fit}}))
     path = tmp_path / "t.json"
+    problem = frames_problem(4)
+    structure = symbolic.of(problem).structure_hash(instances=False)
+
+    def chosen(batch, frames, **asked):
+        config, info = tj.choose_configuration(problem, batch, "cpu", Asked(cache=path, frames=frames, **asked))
+        return config.solver_options(), info
+
     tc = tuning.TuningCache(path)
-    tc.record({"key": tuning.cell_key(STRUCTURE, 4, 8, "cpu"), "winner": "cyclic/fused", "winner_ms": 1.0,
+    tc.record({"key": tuning.cell_key(structure, 4, 8, "cpu"), "winner": "cyclic/fused", "winner_ms": 1.0,
                "candidates": [{"configuration": "cyclic/fused", "ms": 1.0, "gate_passed": True},
                               {"configuration": "chrono/cooperative", "ms": 3.0, "gate_passed": True},
                               {"configuration": "chrono/fused", "ms": 2.0, "gate_passed": False}]})
-    tc.record(_entry(4, "tree/paths"))  # a single-frame cell of the same structure: not this horizon's
+    tc.record(_entry(4, "tree/paths", structure=structure))  # a single-frame cell of the same structure: not this horizon's
     tc.save()
-    kw, info = tj.choose_configuration(STRUCTURE, 4, 8, "cpu", time="chrono", schedule="levels", cache=path)
+    kw, info = chosen(4, 8, time="chrono", schedule="levels")
     assert (kw, info["source"], info["configuration"]) == ({"time": "chrono", "schedule": "levels"}, "given", "chrono/levels")
-    kw, info = tj.choose_configuration(STRUCTURE, 4, 8, "cpu", cache=path)
+    kw, info = chosen(4, 8)
     assert (kw, info["source"]) == ({"time": "cyclic", "schedule": "fused"}, "tuned") and "this cell" in info["why"], info
-    kw, info = tj.choose_configuration(STRUCTURE, 16, 8, "cpu", time="chrono", cache=path)
+    kw, info = chosen(16, 8, time="chrono")
     assert (kw, info["source"]) == ({"time": "chrono", "schedule": "cooperative"}, "tuned"), info
     assert "nearest tuned cell (4 rows" in info["why"] and "time='chrono'" in info["why"]
-    kw, info = tj.choose_configuration(STRUCTURE, 4, 16, "cpu", cache=path)  # another horizon: untuned
+    kw, info = chosen(4, 16)  # another horizon: untuned
     assert (kw, info["source"]) == ({"time": "cyclic", "schedule": "fused"}, "rule") and "paper's trajectory map" in info["why"]
-    kw, info = tj.choose_configuration(STRUCTURE, 256, 16, "cpu", schedule="serial", cache=path)
+    kw, info = chosen(256, 16, schedule="serial")
     assert (kw, info["source"]) == ({"time": "chrono", "schedule": "serial"}, "rule")
     assert tj.candidates(cuda=False) == ["chrono/fused", "chrono/cooperative", "cyclic/fused", "cyclic/cooperative"]
     assert [configs.parse(c, times=True).name for c in tj.candidates(cuda=True)] == tj.candidates(cuda=True)
+
+
+def test_one_policy_per_application_one_signature_one_configuration_type(tmp_path):
+    """``tuning.ik``, ``tuning.contact`` and ``tuning.trajectory``: one ``choose_configuration(problem, batch, device,
+    asked)`` each, returning a ``Configuration`` and its info (with ``structure`` and ``rows``); the dofs and the
+    structure are read from the problem, a trajectory's horizon from ``Asked``; what may be asked is checked."""
+    import inspect
+
+    from newton_branch.tuning import contact, ik, trajectory
+
+    robot = br.Articulation.from_newton(loaded("ur10").model)
+    problem = ik_problem(robot, instances=2).problem
+    structure = symbolic.of(problem).structure_hash(instances=False)
+    untuned = Asked(cache=tmp_path / "none.json")
+    for policy, prob, asked in ((ik, problem, untuned), (contact, problem, untuned),
+                                (trajectory, frames_problem(2), Asked(cache=tmp_path / "none.json", frames=8))):
+        assert list(inspect.signature(policy.choose_configuration).parameters) == ["problem", "batch", "device", "asked"]
+        config, info = policy.choose_configuration(prob, 2, "cpu", asked)
+        assert isinstance(config, configs.Configuration) and info["configuration"] == config.name and info["rows"] == 2, info
+        assert info["structure"] == symbolic.of(prob).structure_hash(instances=False)
+    config, info = ik.choose_configuration(problem, 2, "cpu", untuned)
+    assert info["structure"] == structure and f"2 rows x {robot.n_dofs} dofs" in info["why"], info
+    config, info = contact.choose_configuration(problem, 2, "cpu", untuned)
+    assert (config.name, info["source"]) == ("dense/levels", "rule") and f"2 instances x {robot.n_dofs} dofs" in info["why"], info
+    with pytest.raises(ValueError, match="needs the horizon"):
+        trajectory.choose_configuration(frames_problem(2), 2, "cpu", untuned)
+    with pytest.raises(ValueError, match="binds 0 joint-tangent sets"):
+        ik.choose_configuration(frames_problem(2), 2, "cpu", untuned)
+    assert ik.check(Asked(schedule="levels")).specialize is False  # a schedule given alone: its table-driven kernels
+    with pytest.raises(ValueError, match="IKOptimizerBranch: order 'banded'; choose one of tree, dense or 'auto'"):
+        ik.check(Asked(order="banded"))
+    with pytest.raises(ValueError, match="TrajectoryIKBranch: time 'sideways'; choose one of chrono, cyclic or 'auto'"):
+        trajectory.check(Asked(time="sideways"))
+    with pytest.raises(ValueError, match=r"\+specialize needs"):
+        contact.check(Asked(schedule="levels", specialize=True))
 
 
 def test_the_structure_key_is_one_for_every_batch():

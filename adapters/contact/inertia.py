@@ -116,7 +116,7 @@ class InertiaGroup:
     Args:
         group: The group's ``SizeGroup`` (instances, topology, index maps).
         config: ``Configuration`` (order ``"dense"`` or ``"tree"``, schedule, specialise, block size), or
-            ``choose(problem, instances, dofs) -> (Configuration, info)`` for ``"auto"`` (``steel.choose_configuration``).
+            ``choose(problem, instances) -> (Configuration, info)`` for ``"auto"`` (``tuning.contact.choose_configuration``).
         max_rows: Steel's ``articulation_constraint_max`` (``K``: columns per ``Y`` solve).
         device: The model's device; response_columns: columns per sweep for the response blocks (if > max_rows);
             worlds: Steel's world of each instance (host ``(n,)``; ``None``: not known).
@@ -146,7 +146,7 @@ class InertiaGroup:
         if isinstance(config, Configuration):
             self.config, self.choice = config, {"source": "given", "configuration": config.name, "why": "order and schedule given"}
         else:  # "auto": the choice reads the structure of the body-inertia problem (the tuning cache's key)
-            self.config, self.choice = config(self._body_problem(n, robot, device), n, robot.n_dofs)
+            self.config, self.choice = config(self._body_problem(n, robot, device), n)
         config = self.config
         self.steel_mass = config.order == "dense"
         if self.steel_mass:

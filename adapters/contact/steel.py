@@ -17,16 +17,13 @@ plan (``propagation.PropagationGroup``: per-body responses, impulse propagation)
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import functools
 import inspect
 
 import warp as wp
 
-from newton_branch.plan import symbolic
-from newton_branch.schedule.schedule import KINDS, TILE_KINDS
-from newton_branch.tuning import configs
-from newton_branch.tuning.choose import choose
+from newton_branch.tuning import contact as policy
+from newton_branch.tuning.choose import Asked
 from newton_branch.tuning.configs import AUTO, ORDERS, Configuration
 
 from . import _newton
@@ -57,39 +54,6 @@ def check_steel() -> None:
                                f"overrides {params}; this Newton build is not the pinned {_newton.NEWTON_VERSION}")
 
 
-def candidates(cuda: bool) -> list[Configuration]:
-    """The contact search space ``"auto"`` may pick from: every order x schedule of ``configs.candidates``
-    (each gives ``H^-1`` exactly under Steel's immediate response)."""
-    return configs.candidates(cuda=cuda)
-
-
-def rule(order: str = AUTO, schedule: str = AUTO, specialize: bool | None = None, block_dim: int | None = None) -> Configuration:
-    """``"auto"`` without a tuned cell: the paper's dense plan under the levels schedule (the adapter's
-    default), plan-specialised serial where ``specialize`` is asked, within what is fixed."""
-    schedule = schedule if schedule != AUTO else ("serial" if specialize else "levels")
-    return Configuration("dense" if order == AUTO else order, schedule, bool(specialize), block_dim if schedule in TILE_KINDS else None)
-
-
-def choose_configuration(problem, instances: int, dofs: int, device, order: str = AUTO, schedule: str = AUTO,
-                         specialize: bool | None = None, block_dim: int | None = None, cache=None) -> tuple[Configuration, dict]:
-    """Resolve ``order`` / ``schedule`` ``"auto"`` for one size group's inertia problem through
-    ``tuning.choose`` over ``candidates``: the tuning cache's winner for its structure at the nearest tuned
-    instance count on ``device``, else ``rule`` (the cost model is fitted to IK solves and is not asked).
-
-    Returns:
-        ``(Configuration, info)``: ``info`` as ``tuning.choose``'s, with ``structure`` and ``rows``.
-    """
-    structure = symbolic.of(problem).structure_hash(instances=False)
-    config, info = choose(structure, instances, dofs, device, order=order, schedule=schedule, specialize=specialize,
-                          block_dim=block_dim, fallback=rule(order, schedule, specialize, block_dim), cache=cache,
-                          candidates=candidates(wp.get_device(device).is_cuda), costs=False, who="SolverSteelBranch")
-    if block_dim is not None and config.schedule in TILE_KINDS and config.block_dim is None:
-        config = dataclasses.replace(config, block_dim=block_dim)  # the block size asked for (schedule_options)
-    if info["source"] == "rule":
-        info["why"] = f"no tuned cell for this group's {instances} instances x {dofs} dofs; the default rule ({config.name})"
-    return config, {**info, "structure": structure, "rows": instances}
-
-
 def native_dense(model, *args, **kwargs):
     """Newton's ``SolverSteel`` (its own signature) pinned to its general dense path
     (``_newton.DENSE_PATH``): the plan ``SolverSteelBranch`` replaces, and the contact gate's reference."""
@@ -104,7 +68,7 @@ class SolverSteelBranch(_newton.SolverSteel):
 
     Args:
         order: ``"dense"`` (the paper's plan) or ``"tree"`` (both exact under ``"immediate"``), or ``"auto"`` (the
-            default: per group under ``"immediate"``, ``choose_configuration``, else dense; tree under ``"propagation"``);
+            default: per group under ``"immediate"``, ``tuning.contact``, else dense; tree under ``"propagation"``);
             schedule: a ``br.Schedule`` kind or ``"auto"``; schedule_options: its keywords (``block_dim``); specialize:
             plan-specialised kernels (``None``: chosen under ``"auto"``); tuning_cache: what ``"auto"`` reads.
 
@@ -141,12 +105,9 @@ class SolverSteelBranch(_newton.SolverSteel):
         unknown = set(options) - {"block_dim"}
         if unknown:
             raise ValueError(f"SolverSteelBranch: schedule_options {sorted(unknown)} are not taken; only block_dim (tile schedules)")
-        if order == AUTO or schedule == AUTO:
-            if schedule not in (*KINDS, AUTO):
-                raise ValueError(f"SolverSteelBranch: schedule {schedule!r}; choose one of {', '.join(KINDS)} or {AUTO!r}")
-            rule(order, schedule, specialize, options.get("block_dim"))  # what is fixed is a configuration (ValueError)
-            self._asked = {"order": order, "schedule": schedule, "specialize": specialize, "block_dim": options.get("block_dim"),
-                           "cache": tuning_cache}
+        if order == AUTO or schedule == AUTO:  # what is fixed is a configuration (ValueError)
+            self._asked = policy.check(Asked(order=order, schedule=schedule, specialize=specialize, block_dim=options.get("block_dim"),
+                                             cache=tuning_cache))
             self.configuration = None  # set once the groups have chosen (_choose_groups)
         else:
             self._asked = None
@@ -195,7 +156,7 @@ class SolverSteelBranch(_newton.SolverSteel):
             if isinstance(group, str):
                 native[size] = group
                 continue
-            config = self.configuration or functools.partial(choose_configuration, device=model.device, **self._asked)
+            config = self.configuration or functools.partial(policy.choose_configuration, device=model.device, asked=self._asked)
             propagation = self._propagation_active and size in self._propagation_tree_sizes
             self._branch_groups[size] = InertiaGroup(group, config, self._articulation_constraint_max, model.device,
                                                      response_columns=6 * group.robot.n_bodies if propagation else 0,

@@ -2,7 +2,7 @@
 (``IKOptimizerLM``'s), ``IKSolverBranch`` and ``IKSolverNative`` (``IKSolver``'s; the paper's protocol is
 ``sampler="protocol", n_seeds=17``, ``iterations=24``): code written for Newton runs with the names swapped.
 
-* ``optimizer``: ``IKOptimizerBranch``, ``NoDenseJacobianError``; ``kernels``: the optimizer's Warp kernels;
+* ``optimizer``: ``IKOptimizerBranch`` (its ``"auto"``: ``tuning.ik``), ``NoDenseJacobianError``; ``kernels``: its kernels;
 * ``setup``: ``IKSetup``, the set-up checked once and handed down (``IKSolverBranch`` to its optimizer);
 * ``solver``: ``IKSolverBranch``, ``IKSolverNative`` (the registry's ``"branch"``, ``"native"``), ``solve``;
 * ``collision``: ``IKObjectiveSelfCollision``, ``IKObjectiveWorldCollision`` over link spheres;
@@ -28,6 +28,11 @@ from newton_branch.newton_ik.model import (  # noqa: F401
 )
 from newton_branch.newton_ik.objective import BranchObjective, Dofs, Links  # noqa: F401
 from newton_branch.newton_ik.objectives import IKObjectivePosture, as_branch_objective, make_objectives, validate_objectives  # noqa: F401
+from newton_branch.schedule.schedule import KINDS as SCHEDULES  # noqa: F401
+from newton_branch.schedule.schedule import SPECIALIZED_KINDS as SPECIALIZED_SCHEDULES  # noqa: F401
+from newton_branch.tuning.compile_bound import DENSE_REGISTER_FRONT_MAX_DOFS, SPECIALIZE_MAX_DOFS, slow_to_compile  # noqa: F401
+from newton_branch.tuning.configs import ORDERS  # noqa: F401
+from newton_branch.tuning.ik import choose_configuration, default_configuration  # noqa: F401
 from newton_branch.verify.ik import (  # noqa: F401
     COST_ALLOWANCE,
     GATE_ABSOLUTE,
@@ -41,20 +46,7 @@ from newton_branch.verify.ik import (  # noqa: F401
 
 from .collision import IKObjectiveSelfCollision, IKObjectiveWorldCollision, link_clearance, link_spheres, obstacle_clearance  # noqa: F401
 from .metrics import best_costs, ik_metrics  # noqa: F401
-from .optimizer import (  # noqa: F401
-    DENSE_REGISTER_FRONT_MAX_DOFS,
-    JACOBIAN_MODES,
-    NO_DENSE_JACOBIAN,
-    ORDERS,
-    SCHEDULES,
-    SPECIALIZE_MAX_DOFS,
-    SPECIALIZED_SCHEDULES,
-    IKOptimizerBranch,
-    NoDenseJacobianError,
-    choose_configuration,
-    default_configuration,
-    slow_to_compile,
-)
+from .optimizer import JACOBIAN_MODES, NO_DENSE_JACOBIAN, IKOptimizerBranch, NoDenseJacobianError  # noqa: F401
 from .setup import IKSetup  # noqa: F401
 from .solver import (  # noqa: F401
     BRANCH_KEYWORDS,

@@ -16,6 +16,7 @@ allocates or synchronizes after construction: a whole solve captures with ``wp.S
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import ClassVar
 
@@ -23,7 +24,6 @@ import numpy as np
 import warp as wp
 
 import newton_branch as br
-from newton_branch import schedule as schedule_kinds
 from newton_branch.newton_ik._newton import (
     IKJacobianType,
     IKOptimizerLM,
@@ -39,26 +39,15 @@ from newton_branch.runtime import background
 from newton_branch.runtime.background import Build
 from newton_branch.runtime.staged import Staged
 from newton_branch.tuning import configs
-from newton_branch.tuning.choose import choose_configuration
-from newton_branch.tuning.compile_bound import (  # noqa: F401 - the adapter's names of the compile bound
-    DENSE_REGISTER_FRONT_MAX_DOFS,
-    LIBRARY_COMPILE_S,
-    SPECIALIZE_MAX_DOFS,
-    default_configuration,
-    native_cold_compile_seconds,
-    quick_configuration,
-    slow_to_compile,
-)
-from newton_branch.tuning.configs import AUTO, ORDERS, Configuration
+from newton_branch.tuning import ik as policy
+from newton_branch.tuning.choose import Asked
+from newton_branch.tuning.compile_bound import quick_configuration, slow_to_compile
+from newton_branch.tuning.configs import AUTO, Configuration
 from newton_branch.tuning.costmodel import shipped
 
 from ..staging import BackgroundCompiled
 from . import kernels
 from .setup import IKSetup
-
-SCHEDULES = schedule_kinds.KINDS
-SPECIALIZED_SCHEDULES = schedule_kinds.SPECIALIZED_KINDS
-
 
 JACOBIAN_MODES = tuple(m.value for m in IKJacobianType)  # "autodiff", "analytic", "mixed"
 
@@ -90,7 +79,7 @@ class IKOptimizerBranch(BackgroundCompiled, IKOptimizerLM):
     Takes ``IKOptimizerLM``'s parameters (positional order, defaults), then ``locked_joints``, ``order``, ``schedule``,
     ``schedule_options``, ``specialize``, ``tuning_cache``, ``compile``. Every ``jacobian_mode`` gives the same iterates.
     ``objectives`` may be an ``IKSetup``. ``joint_dof_mask`` (``True`` = optimized), ``locked_joints``: held dofs. ``order``,
-    ``schedule``: ``"tree"``, ``"dense"``, a ``br.Schedule`` kind or ``"auto"`` (``tuning.choose``).
+    ``schedule``: ``"tree"``, ``"dense"``, a ``br.Schedule`` kind or ``"auto"`` (``tuning.ik``).
     ``compile``: ``"background"`` (default; ``runtime.staged``: solve at once on a configuration ready in seconds,
     switch at the first ``step`` after the chosen one compiled in another process) or ``"wait"`` (compile it now).
 
@@ -140,16 +129,8 @@ class IKOptimizerBranch(BackgroundCompiled, IKOptimizerLM):
         full, robot, red_to_full = setup.full, setup.robot, setup.solved_dofs
         self.setup = setup
         self.locked_bodies, self.solved_dofs = setup.locked_bodies, red_to_full
-        order = AUTO if order is None else order
-        schedule = AUTO if schedule is None else schedule
-        if order not in (*ORDERS, AUTO):
-            raise ValueError(f"IKOptimizerBranch: order {order!r}; choose one of {', '.join(ORDERS)} or {AUTO!r}")
-        if schedule not in (*SCHEDULES, AUTO):
-            raise ValueError(f"IKOptimizerBranch: schedule {schedule!r}; choose one of {', '.join(SCHEDULES)} or {AUTO!r}")
-        if specialize is None and schedule != AUTO:
-            specialize = False  # a schedule given without specialize: its table-driven kernels, as before "auto"
-        if specialize and schedule != AUTO and schedule not in SPECIALIZED_SCHEDULES:
-            raise ValueError(f"IKOptimizerBranch: specialize=True needs one of the schedules {', '.join(SPECIALIZED_SCHEDULES)} (got {schedule!r})")
+        asked = policy.check(Asked(order=AUTO if order is None else order, schedule=AUTO if schedule is None else schedule,
+                                   specialize=specialize, block_dim=(schedule_options or {}).get("block_dim"), cache=tuning_cache))
         self._jacobian_placeholder = None  # what Newton's _ctx_solver hands on as ctx.jacobian_out
         # Newton's construction in analytic mode (no autodiff buffers or tape: the adapter's rows are
         # exact in every mode); then the mode asked for is what ``jacobian_mode`` reads.
@@ -157,7 +138,6 @@ class IKOptimizerBranch(BackgroundCompiled, IKOptimizerLM):
                          lambda_min, lambda_max, rho_min, problem_idx=problem_idx, joint_dof_mask=joint_dof_mask)
         self.jacobian_mode = jacobian_mode
         self._iteration = 0  # of the LM iteration running (_step), for the kinematics refresh
-        asked = {"order": order, "schedule": schedule, "specialize": specialize, "cache": tuning_cache}
         self._build(full, robot, red_to_full, schedule_options or {}, asked, mode)
 
     # -- Newton's dense-Jacobian seams -------------------------------------------------------------
@@ -207,7 +187,7 @@ class IKOptimizerBranch(BackgroundCompiled, IKOptimizerLM):
     _jacobian_autodiff = _jacobian_analytic = _apply_joint_dof_mask = _no_dense_jacobian
 
     # -- construction ------------------------------------------------------------------------------
-    def _build(self, full: br.Articulation, robot: br.Articulation, red_to_full: np.ndarray, schedule_options: dict, asked: dict,
+    def _build(self, full: br.Articulation, robot: br.Articulation, red_to_full: np.ndarray, schedule_options: dict, asked: Asked,
                mode: str):
         dev, B = self.device, self.n_batch
         n_red = robot.n_dofs
@@ -250,24 +230,19 @@ class IKOptimizerBranch(BackgroundCompiled, IKOptimizerLM):
         self._zero_residuals = len(covered) < self.n_residuals  # rows no item writes (unlimited, unweighted dofs)
         self.terms = terms
         self.problem, self.u, self.x = prob, u, x
-        plan_of = functools.cache(lambda order: br.plan(prob, getattr(br.order, order)(u)))  # the problem's plan per order, planned once
-        config = self._choose_configuration(robot.n_dofs, schedule_options, asked, plan_of)
+        plan_of = policy.plans(prob)  # the problem's plan per order, planned once for the choice and the build
+        # what compile="wait" compiles, and how it was chosen
+        config, self._chosen = policy.choose_configuration(prob, B, dev, dataclasses.replace(asked, plan_of=plan_of))
         final = Build(config.name, plan_of(config.order), config.schedule, {**config.schedule_options(), **schedule_options}, config.specialize)
-        quick = functools.partial(self._quick, config, plan_of, asked["order"], robot.n_dofs)
+        quick = functools.partial(self._quick, config, plan_of, asked.order, robot.n_dofs)
         self._stage(Staged("IKOptimizerBranch", prob, dev, final, mode, quick))
-
-    def _choose_configuration(self, n_dofs: int, schedule_options: dict, asked: dict, plan_of) -> Configuration:
-        """``choose_configuration`` for this optimizer's problem (what ``compile="wait"`` compiles); keeps its info."""
-        config, self._chosen = choose_configuration(self.problem, n_dofs, self.n_batch, self.device, asked, plan_of,
-                                                    block_dim=schedule_options.get("block_dim"))
-        return config
 
     def _quick(self, final: Configuration, plan_of, order: str, n_dofs: int, cached) -> tuple[Build | None, str]:
         """The configuration to solve on while ``final`` compiles (``compile_bound.quick_configuration``): the IK
         candidates of ``order`` (every order for ``"auto"``) that the compile bound's rules keep, the cost model's
         fastest first (the rules' exclusions would take a minute to compile: not worth asking the cache about)."""
         cuda = self.device.is_cuda
-        pool = [c for c in configs.candidates(cuda=cuda) if (order == AUTO or c.order == order) and not slow_to_compile(c, n_dofs, cuda)]
+        pool = [c for c in policy.candidates(cuda) if (order == AUTO or c.order == order) and not slow_to_compile(c, n_dofs, cuda)]
         ranked = [c for c, _ in shipped().rank(pool, self.n_batch, n_dofs, cuda=cuda)]
 
         def build(c: Configuration) -> Build:

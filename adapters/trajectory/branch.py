@@ -14,91 +14,18 @@ from __future__ import annotations
 
 import functools
 
-import warp as wp
-
 import newton_branch as br
-from newton_branch import schedule as schedule_kinds
 from newton_branch.baselines.trajectory.dense import DEFAULT_ITERATIONS, TrajectoryIKDense
-from newton_branch.plan import symbolic
 from newton_branch.runtime import background
 from newton_branch.runtime.background import Build
 from newton_branch.runtime.staged import Staged
 from newton_branch.tuning import configs
-from newton_branch.tuning.choose import choose
+from newton_branch.tuning import trajectory as policy
+from newton_branch.tuning.choose import Asked
 from newton_branch.tuning.compile_bound import quick_configuration
-from newton_branch.tuning.configs import AUTO, TILE_BLOCK_DIMS, TIMES
+from newton_branch.tuning.configs import AUTO
 
 from ..staging import BackgroundCompiled
-
-SCHEDULES = schedule_kinds.KINDS
-AUTO_CHRONO_FROM = 256  # problems: chrono from here (the paper's map: cyclic wins at B <= 64, chrono at B = 256)
-AUTO_SCHEDULE = "fused"  # the paper's map: fused wins 113 of 137 trajectory cells
-
-
-BLOCK_DIMS = TILE_BLOCK_DIMS  # the tile schedules' block sizes the tuner and the benchmark time on CUDA
-TILE_SCHEDULES = ("fused", "cooperative")
-
-
-def auto_configuration(n_problems: int) -> tuple[str, str]:
-    """``(time, schedule)`` of ``"auto"`` without a tuned cell: the paper's trajectory map (Fig. 3,
-    T >= 8 rows) as a rule: cyclic below ``AUTO_CHRONO_FROM`` problems, else chrono; fused."""
-    return ("chrono" if n_problems >= AUTO_CHRONO_FROM else "cyclic"), AUTO_SCHEDULE
-
-
-def configuration_name(time: str, schedule: str, block_dim: int | None = None) -> str:
-    """``"cyclic/fused@64"``: a trajectory configuration in the one spelling (``tuning.configs``)."""
-    return configs.Configuration(configs.FRAMES, schedule, False, block_dim, time=time).name
-
-
-def parse_configuration(name: str) -> dict:
-    """``"TIME/SCHEDULE[+specialize][@BLOCK_DIM]"`` (``tuning.configs.parse``) as ``TrajectoryIKBranch``
-    keywords (``time``, ``schedule``, ``specialize`` where set, ``schedule_options``).
-
-    Raises:
-        ValueError: For another form, time or schedule (naming the supported ones).
-    """
-    try:
-        return configs.parse(name, times=True).solver_options()
-    except configs.ConfigurationFormError:
-        raise ValueError(f"trajectory configuration {name!r}: write TIME/SCHEDULE[@BLOCK_DIM], e.g. cyclic/fused@64") from None
-    except ValueError:
-        raise ValueError(f"trajectory configuration {name!r}: time one of {', '.join(TIMES)}, schedule one of {', '.join(SCHEDULES)}") from None
-
-
-def search_space(cuda: bool, schedules=TILE_SCHEDULES) -> list[configs.Configuration]:
-    """The trajectory configurations of ``schedules``: chrono and cyclic, on CUDA the tile schedules at
-    each of ``BLOCK_DIMS`` (the CPU runs a tile with one thread: no block size there)."""
-    return [configs.Configuration(configs.FRAMES, s, False, b, time=t) for t in TIMES for s in schedules
-            for b in (BLOCK_DIMS if cuda and s in schedule_kinds.TILE_KINDS else (None,))]
-
-
-def candidates(cuda: bool) -> list[str]:
-    """The trajectory search space by name (``search_space``): chrono and cyclic x fused and cooperative,
-    the paper's 8 candidates on CUDA."""
-    return [c.name for c in search_space(cuda)]
-
-
-def choose_configuration(structure: str, n_problems: int, n_frames: int, device, time: str = AUTO, schedule: str = AUTO,
-                         cache=None) -> tuple[dict, dict]:
-    """Resolve ``time`` / ``schedule`` ``"auto"`` through ``tuning.choose`` over ``search_space``: the tuning
-    cache's winner (or fastest gate-passing candidate within what is fixed) for the nearest tuned cell of
-    this structure, horizon and device (``newton-branch tune --frames``), else ``auto_configuration``'s
-    rule (the cost model is fitted to single-frame IK and is not asked).
-
-    Returns:
-        ``(keywords, info)``: ``TrajectoryIKBranch`` keywords, and ``source`` (``"given"``, ``"tuned"`` or
-        ``"rule"``), ``configuration`` (its name) and ``why``.
-    """
-    rule_time, rule_schedule = auto_configuration(n_problems)
-    fallback = configs.Configuration(configs.FRAMES, rule_schedule if schedule == AUTO else schedule,
-                                     time=rule_time if time == AUTO else time)
-    space = search_space(wp.get_device(device).is_cuda, TILE_SCHEDULES if schedule == AUTO else (schedule,))
-    config, info = choose(structure, n_problems, 0, device, frames=n_frames, time=time, schedule=schedule, fallback=fallback,
-                          cache=cache, candidates=space, costs=False, who="TrajectoryIKBranch")
-    if info["source"] == "rule":
-        info["why"] = (f"no tuned cell for {n_problems} problems x {n_frames} frames on this device; the paper's trajectory map as a "
-                       f"rule (cyclic below {AUTO_CHRONO_FROM} problems, else chrono; fused)")
-    return config.solver_options(), info
 
 
 class TrajectoryIKBranch(BackgroundCompiled, TrajectoryIKDense):
@@ -109,7 +36,7 @@ class TrajectoryIKBranch(BackgroundCompiled, TrajectoryIKDense):
 
     Args:
         time: ``"chrono"`` (frame by frame), ``"cyclic"`` (cyclic reduction: depth ``log2 S``) or ``"auto"``.
-        schedule: A ``br.Schedule`` kind or ``"auto"`` (either ``"auto"``: ``choose_configuration``).
+        schedule: A ``br.Schedule`` kind or ``"auto"`` (either ``"auto"``: ``tuning.trajectory.choose_configuration``).
         schedule_options: The ``br.Schedule`` constructor's keywords (fused, cooperative: ``block_dim``).
         specialize: Plan-specialised kernels (``br.compile(..., specialize=True)``).
         tuning_cache: The cache ``"auto"`` reads (a path, a ``TuningCache``, or ``None``: the default file).
@@ -125,13 +52,9 @@ class TrajectoryIKBranch(BackgroundCompiled, TrajectoryIKDense):
                  compile: str = "background"):  # noqa: A002 - the IK adapter's keyword
         who = type(self).__mro__[1].__name__
         self._mode = background.mode_of(compile, who)
-        if time not in (*TIMES, AUTO):
-            raise ValueError(f"{who}: time {time!r}; choose one of {', '.join(TIMES)} or {AUTO!r}")
-        if schedule not in (*SCHEDULES, AUTO):
-            raise ValueError(f"{who}: schedule {schedule!r}; choose one of {', '.join(SCHEDULES)} or {AUTO!r}")
+        self._asked = policy.check(Asked(time=time, schedule=schedule, cache=tuning_cache, frames=n_frames), who)
         if schedule_options is not None and not isinstance(schedule_options, dict):
             raise ValueError(f"{who}: schedule_options must be a dict of br.Schedule keywords, got {type(schedule_options).__name__}")
-        self._asked = {"time": time, "schedule": schedule, "cache": tuning_cache}
         self._schedule_options, self.specialize = dict(schedule_options or {}), bool(specialize)
         super().__init__(model, n_frames, objectives, n_problems, fixed_frames=fixed_frames, frame_counts=frame_counts,
                          lambda_initial=lambda_initial, lambda_factor=lambda_factor, lambda_min=lambda_min, lambda_max=lambda_max,
@@ -149,15 +72,12 @@ class TrajectoryIKBranch(BackgroundCompiled, TrajectoryIKDense):
         if S > 1:
             prob.add(br.coupling(o[:, 1:], o[:, :-1], self.l_bar), name="neighbours")
         self.blocks, self.problem = o, prob
-        structure = symbolic.of(prob).structure_hash(instances=False)
-        asked = self._asked
-        kw, self._chosen = choose_configuration(structure, P, self.n_frames, self.device, asked["time"], asked["schedule"], asked["cache"])
-        self._chosen["structure"] = structure
-        if "schedule_options" in kw and not self._schedule_options:
-            self._schedule_options = kw["schedule_options"]
-        plan = br.plan(prob, br.order.frames(o, time=kw["time"]))
-        name = configs.Configuration(configs.FRAMES, kw["schedule"], self.specialize, self._schedule_options.get("block_dim"), time=kw["time"]).name
-        final = Build(name, plan, kw["schedule"], self._schedule_options, self.specialize, {"resolve": False})
+        config, self._chosen = policy.choose_configuration(prob, P, self.device, self._asked)
+        if config.block_dim is not None and not self._schedule_options:
+            self._schedule_options = config.schedule_options()
+        plan = br.plan(prob, br.order.frames(o, time=config.time))
+        name = configs.Configuration(configs.FRAMES, config.schedule, self.specialize, self._schedule_options.get("block_dim"), time=config.time).name
+        final = Build(name, plan, config.schedule, self._schedule_options, self.specialize, {"resolve": False})
         self._stage(Staged(type(self).__mro__[1].__name__, prob, self.device, final, self._mode, functools.partial(self._quick, final)))
         self._rhs = self.b_bar.flatten()
         self._x_blocks = self.x_bar.reshape((P, S, 1, m))
@@ -166,7 +86,7 @@ class TrajectoryIKBranch(BackgroundCompiled, TrajectoryIKDense):
         """The configuration to solve on while ``final`` compiles (``compile_bound.quick_configuration``): the
         search space's tile schedules where cached, else the table-driven levels schedule on the same plan."""
         cuda, plan = self.device.is_cuda, final.plan
-        pool = [c for c in search_space(cuda) if c.time == configs.parse(final.name, times=True).time]
+        pool = [c for c in policy.search_space(cuda) if c.time == configs.parse(final.name, times=True).time]
         pool.append(configs.Configuration(configs.FRAMES, "levels", time=pool[0].time))
 
         def build(c):

@@ -71,8 +71,9 @@ class ContactScene:
         if unknown:
             raise SceneError(f"{where}: solver_options.{unknown[0]} is not an option of contact solver {self.solver!r}"
                              + (f" (it takes {', '.join(allowed)})" if allowed else " (it takes none)"))
-        from newton_branch.adapters.contact.steel import DEFAULT_ORDER, DEFAULT_SCHEDULE, STEEL_KEYWORDS, rule
+        from newton_branch.adapters.contact.steel import DEFAULT_ORDER, DEFAULT_SCHEDULE, STEEL_KEYWORDS
         from newton_branch.tuning.configs import AUTO, Configuration
+        from newton_branch.tuning.contact import rule
 
         o = self.solver_options
         if self.solver == "branch":

@@ -3,7 +3,7 @@ size and record the winner in the tuning cache (``tuning.cache``), where ``order
 ``schedule="auto"`` find it.
 
 Per cell (batch ``B``, ``B x starts`` LM rows): native (``IKSolverNative``) solves the scene ``newton-branch ik
-ROBOT --batch B`` would solve, as the matched-accuracy reference; the candidates (``tuning.configs.candidates``
+ROBOT --batch B`` would solve, as the matched-accuracy reference; the candidates (``tuning.ik.candidates``
 or ``candidates=``) lose those ``tuning.compile_bound.slow_to_compile`` leaves out (on CUDA: predicted to
 compile cold for longer than native's first call) and those whose plan storage exceeds the device's memory; the rest, the cost model's predicted fastest first, are timed under the
 benchmark protocol (``scenes.solve``; the CPU: the median of ``repeats`` eager solves) and gated against
@@ -27,9 +27,10 @@ CPU_REPEATS = 10  # timed eager solves per candidate on the CPU (CUDA: the proto
 
 def _configurations(candidates, cuda: bool):
     from newton_branch.tuning import configs
+    from newton_branch.tuning.ik import candidates as space_of
 
     if candidates is None:
-        return configs.candidates(cuda=cuda)
+        return space_of(cuda)
     out = [configs.parse(c) if isinstance(c, str) else c for c in candidates]
     if not out:
         raise ValueError("tune: candidates is empty; name at least one configuration such as 'tree/serial+specialize'")

@@ -1,9 +1,9 @@
 """``newton-branch tune ROBOT --batch B ... --frames T ...``: measure the trajectory configurations of one
 robot per (problems B, frames T) and record each cell's winner in the tuning cache, where
-``TrajectoryIKBranch(time="auto", schedule="auto")`` finds it (``adapters.trajectory.choose_configuration``).
+``TrajectoryIKBranch(time="auto", schedule="auto")`` finds it (``tuning.trajectory.choose_configuration``).
 
 Per cell: the waypoint task of ``newton-branch traj ROBOT --frames T --problems B`` (``apps/trajectories``);
-native ``TrajectoryIKDense`` solves it (the reference); every candidate (``adapters.trajectory.candidates``:
+native ``TrajectoryIKDense`` solves it (the reference); every candidate (``tuning.trajectory.candidates``:
 chrono and cyclic x fused and cooperative, on CUDA at block sizes 64 and 128) is timed under the protocol
 (one eager solve, then a CUDA graph: 3 warm and 10 timed replays, median; the CPU: eager solves) and gated
 against native (final costs within 0.2%, the linear-solve gate of its last iteration); the fastest that passes
@@ -24,9 +24,9 @@ def tune_trajectories(source, batches: Sequence[int], frames: Sequence[int], *, 
                       log: Callable[[str], None] | None = None) -> dict:
     """The trajectory half of ``apps.tune.tune`` (which validates ``batches`` and ``budget``); the same
     record, each cell with ``frames``."""
-    from newton_branch.adapters.trajectory import candidates as space_of
-    from newton_branch.adapters.trajectory import parse_configuration
     from newton_branch.tuning import cache as tuning
+    from newton_branch.tuning.trajectory import candidates as space_of
+    from newton_branch.tuning.trajectory import parse_configuration
 
     from . import trajectories
     from .tune_cells import finish_cell, finish_record

@@ -1,14 +1,11 @@
 """The compile bound: which configurations ``"auto"`` and the tuner leave out because they would compile cold
-for longer than native's own first call (``slow_to_compile``, ``native_cold_compile_seconds``), the IK rule
-where nothing else speaks (``default_configuration``), and which configuration serves the first solves while
-the chosen one compiles in the background (``quick_configuration``, ``front_compile_seconds``). Reasons and
-measurements: docs/decisions.md."""
+for longer than native's own first call (``slow_to_compile``, ``native_cold_compile_seconds``), and which
+configuration serves the first solves while the chosen one compiles in the background (``quick_configuration``,
+``front_compile_seconds``). Reasons and measurements: docs/decisions.md."""
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
-
-import warp as wp
 
 from newton_branch.schedule import Schedule
 
@@ -18,17 +15,6 @@ if TYPE_CHECKING:
     from collections.abc import Callable, Iterable
 
 SPECIALIZE_MAX_DOFS = 32  # on the CPU, above this the plan-specialised serial module takes minutes to compile cold
-
-
-def default_configuration(n_dofs: int, n_batch: int, device=None) -> tuple[str, str, bool]:
-    """``(order, schedule, specialize)`` where neither the tuning cache nor the cost model speaks: the tree
-    plan under the plan-specialised serial schedule on CUDA and, on the CPU, up to ``SPECIALIZE_MAX_DOFS``
-    solved dofs; above that on the CPU the plan-specialised instance-blocks schedule (measurements:
-    docs/decisions.md, "The default configuration")."""
-    del n_batch  # one rule for every batch measured so far
-    if n_dofs <= SPECIALIZE_MAX_DOFS or wp.get_device(device).is_cuda:
-        return "tree", "serial", True
-    return "tree", "instance_blocks", True
 
 
 # Newton's IKOptimizerLM compiles cold at its first call in about a + b * dofs seconds on the GPU machine
@@ -67,7 +53,7 @@ def slow_to_compile(config: Configuration, n_dofs: int, cuda: bool, plan_of=None
     """Why ``config`` is left out of ``"auto"`` and of the tuner's candidates on this device, or ``None``.
 
     * Above ``SPECIALIZE_MAX_DOFS`` solved dofs: on the CPU the plan-specialised serial schedule (one
-      straight-line kernel per plan) takes minutes to compile cold (see ``default_configuration``); on
+      straight-line kernel per plan) takes minutes to compile cold (see ``tuning.ik.default_configuration``); on
       either device the dense plan's plan-specialised serial and instance-blocks kernels hold its one
       ``n x n`` front in registers as straight-line code (docs/decisions.md, "The compile bound").
     * On CUDA, the dense plan's plan-specialised serial and instance-blocks kernels above
