@@ -71,8 +71,9 @@ class ContactScene:
         if unknown:
             raise SceneError(f"{where}: solver_options.{unknown[0]} is not an option of contact solver {self.solver!r}"
                              + (f" (it takes {', '.join(allowed)})" if allowed else " (it takes none)"))
-        from newton_branch.adapters.contact.steel import DEFAULT_ORDER, DEFAULT_SCHEDULE, STEEL_KEYWORDS, rule
+        from newton_branch.adapters.contact.steel import DEFAULT_ORDER, DEFAULT_SCHEDULE, STEEL_KEYWORDS
         from newton_branch.tuning.configs import AUTO, Configuration
+        from newton_branch.tuning.contact import rule
 
         o = self.solver_options
         if self.solver == "branch":
@@ -100,7 +101,7 @@ class ContactScene:
 
 
 def load(data: dict, path: Path) -> ContactScene:
-    """The ``ContactScene`` of a parsed TOML table (``scenes.load_scene`` hands ``kind = "contact"`` here)."""
+    """The ``ContactScene`` of a parsed TOML table (``scene_files.load_scene`` hands ``kind = "contact"`` here)."""
     from .scene_common import SceneError, _check_keys, _typed, resolve_robot
 
     where = f"scene {path}"
@@ -193,7 +194,7 @@ def write(result: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
 
 def regress(scene: ContactScene, device=None, log=print):
     """Branch and native side by side from the same state every substep, the contact gate at each:
-    ``scenes.GateRow``."""
+    ``scene_common.GateRow``."""
     from newton_branch.verify import contact as gate
 
     from .scene_common import GateRow
