@@ -157,7 +157,7 @@ def test_signatures_are_newtons_then_the_adapters_own():
     lm = _params(nik.IKOptimizerLM.__init__)
     assert _params(ik.IKOptimizerBranch.__init__)[: len(lm)] == lm
     own = [p[0] for p in _params(ik.IKOptimizerBranch.__init__)[len(lm):]]
-    assert own == ["locked_joints", "order", "schedule", "schedule_options", "specialize", "tuning_cache"]
+    assert own == ["locked_joints", "order", "schedule", "schedule_options", "specialize", "tuning_cache", "compile"]
     solver = _params(nik.IKSolver.__init__)
     assert _params(ik.IKSolverBranch.__init__)[: len(solver)] == solver
     assert [p[0] for p in _params(ik.IKSolverBranch.__init__)[len(solver):]] == own
