@@ -199,6 +199,22 @@ def refine(theta0, targets, fixed=(0,), w_g=W_G):
     return x, np.linalg.norm(J.T @ arm_residuals(x, targets, w_g))
 
 
+def _gravity_sensitive_paths(rng, P: int, T: int, margin: float = 3e-4, tries: int = 20):
+    """``P`` joint paths of ``T`` frames and their tip targets, drawn (from ``rng``) until the float64 optimum of
+    every problem moves by more than ``margin`` [rad] when the gravity term is dropped: otherwise a solve that
+    ignored gravity would land within the test's 1e-4 too, and the test could not fail for that reason."""
+    for _ in range(tries):
+        # hanging, the elbow folded: a straight arm is singular, and float32 costs resolve a soft optimum only to ~1e-4
+        elbow = rng.choice([-2.0, 2.0], (P, 1, 1)) * [0.0, 1.0]
+        path = np.cumsum(rng.normal(0.0, 0.02, (P, T, 2)), axis=1) + rng.uniform(-0.4, 0.4, (P, 1, 2)) + [np.pi / 2, 0.0] + elbow
+        t1, t12 = path[..., 0], path.sum(axis=-1)
+        tips = np.stack([L1 * np.cos(t1) + L2 * np.cos(t12), -(L1 * np.sin(t1) + L2 * np.sin(t12))], axis=-1)
+        start = np.repeat(path[:, :1], T, axis=1)
+        if all(np.abs(refine(start[p], tips[p])[0] - refine(start[p], tips[p], w_g=0.0)[0]).max() > margin for p in range(P)):
+            return path, tips
+    raise AssertionError(f"no draw in {tries} moved every optimum past {margin} with gravity: the test's weights are off")
+
+
 @pytest.mark.parametrize("kind", ["dense", *FAST_BRANCH, *[pytest.param(k, marks=pytest.mark.slow) for k in EVERY_BRANCH if k not in FAST_BRANCH]],
                          ids=kind_id)
 def test_a_nonlinear_gravity_problem_lands_on_its_float64_optimum(kind, rng):
@@ -207,11 +223,7 @@ def test_a_nonlinear_gravity_problem_lands_on_its_float64_optimum(kind, rng):
     closed-form float64 problem within 1e-4 (float64 Gauss-Newton from it moves it less)."""
     model = planar_arm()
     P, T = 2, 11
-    # hanging, the elbow folded: a straight arm is singular, and float32 costs resolve a soft optimum only to ~1e-4
-    elbow = rng.choice([-2.0, 2.0], (P, 1, 1)) * [0.0, 1.0]
-    path = np.cumsum(rng.normal(0.0, 0.02, (P, T, 2)), axis=1) + rng.uniform(-0.4, 0.4, (P, 1, 2)) + [np.pi / 2, 0.0] + elbow
-    t1, t12 = path[..., 0], path.sum(axis=-1)
-    tips = np.stack([L1 * np.cos(t1) + L2 * np.cos(t12), -(L1 * np.sin(t1) + L2 * np.sin(t12))], axis=-1)
+    path, tips = _gravity_sensitive_paths(rng, P, T)
     targets = np.zeros((P * T, 3), np.float32)
     targets[:, [0, 2]] = tips.reshape(P * T, 2)
     objs = [nik.IKObjectivePosition(1, wp.vec3(L2, 0.0, 0.0), wp.array(targets, dtype=wp.vec3, device=DEVICE), weight=W_TIP),
