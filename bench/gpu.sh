@@ -132,6 +132,10 @@ case "$action" in
     n=$(test_workers)
     echo "tests: -m device on cuda, $n workers (NB_TEST_WORKER_GIB=${NB_TEST_WORKER_GIB:-10} GiB each), as $name"
     t0=$(date +%s)
+    # collection first, in one process: every test file imports on the GPU machine (exit 0), or the log names the one that does not
+    pytest_cuda "/tmp/nbtests-$name" "$RES/$name-collect.log" "$RES/$name-collect.xml" \
+      timeout -s INT 120 python -m pytest -p no:cacheprovider -q -m device --collect-only "$@"
+    echo "collect: exit $?, $(grep -E "tests? collected|error" "$RES/$name-collect.log" | tail -n 1)"
     pytest_cuda "/tmp/nbtests-$name" "$RES/$name.log" "$RES/$name.xml" \
       timeout -s INT -k 30 "$limit" python -m pytest -p no:cacheprovider -q -m device -n "$n" --dist loadgroup --durations=15 "$@"
     rc=$?
