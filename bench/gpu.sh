@@ -8,6 +8,7 @@
 #   bash bench/gpu.sh compile LIMIT [GROUP ...]     # the recipe's compile jobs (ik contact trajectory), all at once
 #   bash bench/gpu.sh tests LIMIT [pytest args]     # every device test on cuda, workers sized to the card; JUnit, log, summary
 #                                                   # (NB_TESTS_NAME: the outputs' base name, default tests-cuda)
+#   bash bench/gpu.sh collect [pytest args]         # every device test collected on cuda in one process, none run
 #   bash bench/gpu.sh ik|contact|trajectory LIMIT [ARG ...]  # the recipe's timed map, alone (ARGs appended: they override)
 #   bash bench/gpu.sh sanitize LIMIT NAME TOOL [pytest args] # pytest under compute-sanitizer --tool TOOL (memcheck, racecheck)
 #   bash bench/gpu.sh run LIMIT NAME CMD ...        # any one command alone, logged as NAME
@@ -90,6 +91,16 @@ run_parallel() {  # LIMIT NAME=CMD ...: every command at once, each under timeou
   for job in "$@"; do name=${job%%=*}; summary "job-$name" "$(cat "$RES/job-$name.rc")" "$(( $(date +%s) - start[$name] ))"; done
 }
 
+collect() {  # NAME [pytest args]: the device tests collected in one process, none run (every file imports: exit 0)
+  local name=$1
+  shift
+  pytest_cuda "/tmp/nbtests-$name" "$RES/$name-collect.log" "$RES/$name-collect.xml" \
+    timeout -s INT 120 python -m pytest -p no:cacheprovider -q -m device --collect-only "$@"
+  local rc=$?
+  echo $rc > "$RES/$name-collect.rc"
+  echo "collect: exit $rc, $(grep -E "collected|error" "$RES/$name-collect.log" | tail -n 1)"
+}
+
 pytest_cuda() {  # DIR LOG XML [pytest args]: the device tests from a copy DIR, on cuda, seed 1, derandomized
   local dir=$1 log=$2 xml=$3
   shift 3
@@ -132,10 +143,7 @@ case "$action" in
     n=$(test_workers)
     echo "tests: -m device on cuda, $n workers (NB_TEST_WORKER_GIB=${NB_TEST_WORKER_GIB:-10} GiB each), as $name"
     t0=$(date +%s)
-    # collection first, in one process: every test file imports on the GPU machine (exit 0), or the log names the one that does not
-    pytest_cuda "/tmp/nbtests-$name" "$RES/$name-collect.log" "$RES/$name-collect.xml" \
-      timeout -s INT 120 python -m pytest -p no:cacheprovider -q -m device --collect-only "$@"
-    echo "collect: exit $?, $(grep -E "tests? collected|error" "$RES/$name-collect.log" | tail -n 1)"
+    collect "$name" "$@"
     pytest_cuda "/tmp/nbtests-$name" "$RES/$name.log" "$RES/$name.xml" \
       timeout -s INT -k 30 "$limit" python -m pytest -p no:cacheprovider -q -m device -n "$n" --dist loadgroup --durations=15 "$@"
     rc=$?
@@ -143,6 +151,10 @@ case "$action" in
     python3 bench/summarize_tests.py "$RES/$name.xml" "$RES/$name.log" --card "$card" > "$RES/$name.md" 2>&1
     summary "$name" "$rc" "$(( $(date +%s) - t0 ))"
     head -n 12 "$RES/$name.md"
+    ;;
+  collect)
+    layout
+    collect "${NB_TESTS_NAME:-tests-cuda}" "$@"
     ;;
   sanitize)
     limit=${1:?sanitize LIMIT NAME TOOL [pytest args]}; name=${2:?NAME}; tool=${3:?TOOL}; shift 3
@@ -170,6 +182,6 @@ case "$action" in
     tar czf "$OUT/${1:?pack NAME}.tgz" -C "$RES" . && ls -la "$OUT"
     ;;
   *)
-    echo "unknown action '$action': setup, compile, tests, ik, contact, trajectory, sanitize, run, parallel or pack (see the head of bench/gpu.sh)"; exit 2
+    echo "unknown action '$action': setup, compile, tests, collect, ik, contact, trajectory, sanitize, run, parallel or pack (see the head of bench/gpu.sh)"; exit 2
     ;;
 esac
