@@ -2,7 +2,7 @@
 ``python tests/background_h1.py MODE OUT.json [--seed S] [--plant] [--kill]`` in a process of its own with a
 fresh ``WARP_CACHE_PATH`` (set by the caller), at Warp's default optimization level (what a user compiles).
 
-Targets are forward kinematics of the nominal pose perturbed by up to 0.3 rad per joint (seeded); every step
+Targets are forward kinematics of the nominal pose perturbed by up to SPREAD (0.15 rad) per joint (seeded); every step
 solves them from the nominal pose (``reset()``, then 24 LM iterations). ``compile=MODE``; with ``background``
 it steps until a step ran on the configuration that took over (or the compile failed, then two more). With
 ``--plant`` the compiling process gets a compiler flag clang rejects (a genuine compile error there); with
@@ -23,6 +23,10 @@ import warnings
 
 import numpy as np
 
+# [rad] per joint: a single 24-iteration LM start from the nominal pose (native's) solved at least 2 of the 4
+# problems for each of 40 seeds; at 0.3 rad none of them for 1 seed in 20, and the gate needs a problem both solve
+SPREAD = 0.15
+
 
 def targets(model, robot, links, seed: int):
     """``(q0, positions, rotations)``: the nominal pose ``(4, n_coords)`` and FK targets of its seeded perturbation."""
@@ -35,7 +39,7 @@ def targets(model, robot, links, seed: int):
     coord = ik.dof_coordinates(model)
     for d in range(model.joint_dof_count):
         if hi[d] - lo[d] < 1e5:
-            q[:, coord[d]] = np.clip(nominal[coord[d]] + rng.uniform(-0.3, 0.3, 4), lo[d], hi[d])
+            q[:, coord[d]] = np.clip(nominal[coord[d]] + rng.uniform(-SPREAD, SPREAD, 4), lo[d], hi[d])
     pose = ik.forward_kinematics(model, q)[:, [robot.body_index(link) for link in links]]
     return np.tile(nominal, (4, 1)), pose[..., :3].copy(), pose[..., 3:].copy()
 
