@@ -55,13 +55,18 @@ def run(args) -> int:
     if scene.frames is not None:
         return _run_trajectory_scene(scene, args, log)
     _, result, s = cli_ik.solve_scene(scene, args.device, args.repeats, log)
-    npz, js = scenes.write(result, os.path.join(args.out, f"{scene.name}.npz"))
+    return _report(s, scenes.write(result, os.path.join(args.out, f"{scene.name}.npz")), args, log, cli_ik.print_summary)
+
+
+def _report(s: dict, written: tuple, args, log, print_summary) -> int:
+    """A solved scene's outputs: the summary ``s`` beside the written ``(npz, json)``, then printed (``--json``: as JSON)."""
+    npz, js = written
     write_summary(s, js)
     log(f"wrote {npz} and {js}")
     if args.json:
         print(json.dumps(s, indent=2))
     else:
-        cli_ik.print_summary(s)
+        print_summary(s)
     return 0
 
 
@@ -89,14 +94,7 @@ def _run_trajectory_scene(scene, args, log) -> int:
     from . import trajectories
 
     _, result, s = cli_traj.solve_trajectory(trajectories.from_scene(scene), args.device, log)
-    npz, js = trajectories.write(result, os.path.join(args.out, f"{scene.name}.npz"))
-    write_summary(s, js)
-    log(f"wrote {npz} and {js}")
-    if args.json:
-        print(json.dumps(s, indent=2))
-    else:
-        cli_traj.print_summary(s)
-    return 0
+    return _report(s, trajectories.write(result, os.path.join(args.out, f"{scene.name}.npz")), args, log, cli_traj.print_summary)
 
 
 def _regress_trajectory_scene(scene, device, log):
