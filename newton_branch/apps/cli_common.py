@@ -74,10 +74,22 @@ def check_solver(args, kind: str) -> None:
                          f"drop one (e.g. --solver branch, the default)")
 
 
-def write_summary(s: dict, json_path) -> None:
-    """The command's summary (with what the command added to the run's own) as the JSON beside ``--out``."""
-    with open(json_path, "w") as f:
+def write_summary(s: dict, written: tuple, log) -> None:
+    """The command's summary ``s`` (with what the command added to the run's own) as the JSON beside the written
+    ``(npz, json)`` of ``--out``, and the progress line naming both."""
+    npz, js = written
+    with open(js, "w") as f:
         f.write(json.dumps(s, indent=2) + "\n")
+    log(f"wrote {npz} and {js}")
+
+
+def print_result(s: dict, args, print_summary) -> int:
+    """The summary ``s`` on stdout: as JSON with ``--json``, else ``print_summary``'s lines; the exit status (0)."""
+    if args.json:
+        print(json.dumps(s, indent=2))
+    else:
+        print_summary(s)
+    return 0
 
 
 def fmt(v, scale=1.0):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 
@@ -26,6 +25,7 @@ from .cli_common import (
     device_of,
     fmt,
     modules_line,
+    print_result,
     robot_of,
     warp_setup,
     write_summary,
@@ -183,11 +183,5 @@ def run(args) -> int:
         s.update(compare.ik(prep, result, args.repeats, log))
         log(f"compared: ours {s['time_per_solve_s'] * 1e3:.4g} ms, native {s['native_ms']:.4g} ms per solve")
     if args.out:
-        npz, js = scenes.write(result, args.out)
-        write_summary(s, js)
-        log(f"wrote {npz} and {js}")
-    if args.json:
-        print(json.dumps(s, indent=2))
-    else:
-        print_summary(s)
-    return 0
+        write_summary(s, scenes.write(result, args.out), log)
+    return print_result(s, args, print_summary)

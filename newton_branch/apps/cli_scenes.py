@@ -10,6 +10,7 @@ from .cli_common import (
     COLD_NOTE,
     check_positive,
     device_of,
+    print_result,
     warp_setup,
     write_summary,
 )
@@ -55,19 +56,8 @@ def run(args) -> int:
     if scene.frames is not None:
         return _run_trajectory_scene(scene, args, log)
     _, result, s = cli_ik.solve_scene(scene, args.device, args.repeats, log)
-    return _report(s, scenes.write(result, os.path.join(args.out, f"{scene.name}.npz")), args, log, cli_ik.print_summary)
-
-
-def _report(s: dict, written: tuple, args, log, print_summary) -> int:
-    """A solved scene's outputs: the summary ``s`` beside the written ``(npz, json)``, then printed (``--json``: as JSON)."""
-    npz, js = written
-    write_summary(s, js)
-    log(f"wrote {npz} and {js}")
-    if args.json:
-        print(json.dumps(s, indent=2))
-    else:
-        print_summary(s)
-    return 0
+    write_summary(s, scenes.write(result, os.path.join(args.out, f"{scene.name}.npz")), log)
+    return print_result(s, args, cli_ik.print_summary)
 
 
 def _run_contact_scene(scene, args, log) -> int:
@@ -94,7 +84,8 @@ def _run_trajectory_scene(scene, args, log) -> int:
     from . import trajectories
 
     _, result, s = cli_traj.solve_trajectory(trajectories.from_scene(scene), args.device, log)
-    return _report(s, trajectories.write(result, os.path.join(args.out, f"{scene.name}.npz")), args, log, cli_traj.print_summary)
+    write_summary(s, trajectories.write(result, os.path.join(args.out, f"{scene.name}.npz")), log)
+    return print_result(s, args, cli_traj.print_summary)
 
 
 def _regress_trajectory_scene(scene, device, log):

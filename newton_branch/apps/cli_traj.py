@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 
 from newton_branch import (
     schedule as schedule_kinds,  # pure Python: no Warp import before the help text
@@ -22,6 +21,7 @@ from .cli_common import (
     check_solver,
     device_of,
     modules_line,
+    print_result,
     robot_of,
     warp_setup,
     write_summary,
@@ -120,16 +120,10 @@ def run(args) -> int:
         s.update(compare.trajectory(prep, result, log))
         log(f"compared: ours {s['time_per_solve_s'] * 1e3:.4g} ms, native {s['native_ms']:.4g} ms per solve")
     if args.out:
-        npz, js = trajectories.write(result, args.out)
-        write_summary(s, js)
-        log(f"wrote {npz} and {js}")
+        write_summary(s, trajectories.write(result, args.out), log)
     if args.plot:
         log(f"wrote {trajectories.plot(result, args.plot)}")
-    if args.json:
-        print(json.dumps(s, indent=2))
-    else:
-        print_summary(s)
-    return 0
+    return print_result(s, args, print_summary)
 
 
 def solve_trajectory(task, device, log):
